@@ -1,0 +1,36 @@
+"""arm_control: adaptive neural-network sliding mode control with input saturation on MuJoCo."""
+
+from .errors import ArmControlError, ModelError, ScenarioError, WeightsError
+from .estimators import Estimator, ModelEstimator
+from .laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle, PDGains, SMCGains
+from .loop import Trace, control_callback, simulate
+from .params import ArmParams
+from .plant import AnalyticArm, MujocoArm, make_plant
+from .scenario import Scenario
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AFSMC",
+    "PD",
+    "SMC",
+    "AFSMCGains",
+    "AnalyticArm",
+    "ArmControlError",
+    "ArmParams",
+    "Estimator",
+    "Law",
+    "ModelError",
+    "ModelEstimator",
+    "MujocoArm",
+    "Oracle",
+    "PDGains",
+    "SMCGains",
+    "Scenario",
+    "ScenarioError",
+    "Trace",
+    "WeightsError",
+    "control_callback",
+    "make_plant",
+    "simulate",
+]

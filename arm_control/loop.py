@@ -1,0 +1,291 @@
+"""The closed loop: a law run at a fixed control rate with a zero-order hold on a plant.
+
+On the MuJoCo arm the law runs inside MuJoCo's control callback (`mujoco.set_mjcb_control`).
+The callback is armed by the loop once per control tick and disarms itself when it runs,
+so a stateful law updates exactly once per tick: never at the other physics steps of the
+tick, and never at the extra integrator stages of RK4, which call the callback again.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from . import disturbance as disturbance_mod
+from . import reference as reference_mod
+from .laws import Law
+from .plant import AnalyticArm, MujocoArm, Plant, make_plant
+from .scenario import Scenario
+
+DIVERGED_ANGLE = 100.0  # rad: beyond this |theta| the run is called diverged
+
+#: The channels of a Trace, each an array with one entry per control tick.
+CHANNELS = (
+    "t", "theta", "omega", "theta_d", "error", "v", "u", "s", "v_fa", "f_hat", "g_hat", "tau_dist"
+)  # fmt: skip
+
+
+@dataclass
+class Trace:
+    """What one run recorded, one entry per control tick (u is the force applied over it)."""
+
+    controller: str
+    scenario: Scenario
+    umax: float
+    status: str = "ok"  # "ok", "diverged" or "interrupted"
+    t_diverged: float | None = None
+    steps: int = 0  # physics steps taken
+    wall_s: float = 0.0
+    data: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name in CHANNELS and "data" in self.__dict__:
+            return self.__dict__["data"][name]
+        raise AttributeError(name)
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.steps * self.scenario.plant.timestep
+
+    def truncate(self, ticks: int) -> None:
+        for k in self.data:
+            self.data[k] = self.data[k][:ticks]
+
+
+@contextlib.contextmanager
+def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Iterator[None]:
+    """Install `fn` as MuJoCo's (process-global) control callback for the block.
+
+    The previous callback is put back on exit, also when the block or `fn` raises.
+    """
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(fn)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_control(previous)
+
+
+class _Buffers:
+    """Preallocated trace arrays, and the (1,)-shaped inputs handed to the law."""
+
+    def __init__(self, ticks: int):
+        self.arrays = {name: np.full(ticks, np.nan) for name in CHANNELS}
+
+
+class _Adapter:
+    """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record."""
+
+    def __init__(self, arm: MujocoArm, law: Law, signals: dict[str, np.ndarray], bufs: _Buffers,
+                 noise: np.ndarray | None, tick_dt: float, paper_gain: bool = False):
+        d, m = arm.data, arm.model
+        self.qpos = d.qpos[m.jnt_qposadr[arm.joint_id]: m.jnt_qposadr[arm.joint_id] + 1]
+        self.qvel = d.qvel[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
+        self.qacc = d.qacc[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
+        self.ctrl = d.ctrl[arm.actuator_id: arm.actuator_id + 1]
+        self.force = d.actuator_force[arm.actuator_id: arm.actuator_id + 1]
+        self.gear = arm.gear
+        self.law = law
+        self.xd, self.xd_dot, self.xd_ddot = signals["xd"], signals["xd_dot"], signals["xd_ddot"]
+        self.noise = noise
+        self.tick_dt = tick_dt
+        self.a = bufs.arrays
+        self.armed = False
+        self.tick = 0
+        self.diverged = False
+        self._omega_prev = 0.0
+        self._acc = np.zeros(1)
+
+    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        k = self.tick
+        self.tick = k + 1
+        a = self.a
+        if k > 0:
+            a["u"][k - 1] = self.force[0]
+        theta = self.qpos
+        if self.noise is None:
+            omega = self.qvel
+            acc = self.qacc
+        else:
+            omega = self.qvel + self.noise[k]
+            # An encoder-only arm: the acceleration is the difference of measured velocity.
+            self._acc[0] = (omega[0] - self._omega_prev) / self.tick_dt if k > 0 else 0.0
+            self._omega_prev = omega[0]
+            acc = self._acc
+        th = theta[0]
+        if not (abs(th) <= DIVERGED_ANGLE):  # also catches NaN
+            self.diverged = True
+            return
+        xd = self.xd[k: k + 1]
+        v = self.law.step(theta.copy(), omega.copy(), acc.copy(), xd,
+                          self.xd_dot[k: k + 1], self.xd_ddot[k: k + 1])
+        v0 = float(v[0])
+        if not math.isfinite(v0):
+            self.diverged = True
+            return
+        self.ctrl[0] = v0 / self.gear
+        law = self.law
+        a["t"][k] = d.time
+        a["theta"][k] = th
+        a["omega"][k] = omega[0]
+        a["theta_d"][k] = xd[0]
+        a["error"][k] = th - xd[0]
+        a["v"][k] = v0
+        a["s"][k] = law.s[0]
+        a["v_fa"][k] = law.v_fa[0]
+        a["f_hat"][k] = law.f_hat[0]
+        a["g_hat"][k] = law.g_hat[0]
+
+
+def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
+    t = np.arange(ticks) * scenario.run.control_dt
+    xd, xd_dot, xd_ddot = reference_mod.evaluate(scenario.reference, t)
+    return {"t": t, "xd": xd, "xd_dot": xd_dot, "xd_ddot": xd_ddot}
+
+
+def simulate(
+    scenario: Scenario,
+    law: Law,
+    *,
+    plant: Plant | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Trace:
+    """Run `law` on the scenario's plant for the scenario's duration.
+
+    A run whose state turns NaN or leaves |theta| <= 100 rad stops with status "diverged";
+    one interrupted with Ctrl-C stops with status "interrupted". Either way the trace holds
+    every tick simulated until then.
+
+    Args:
+        scenario: what to run.
+        law: the controller; it is reset here.
+        plant: the plant, or None to build the scenario's.
+        progress: called now and then with the fraction done.
+
+    Returns:
+        The trace.
+    """
+    plant = make_plant(scenario) if plant is None else plant
+    run = scenario.run
+    n_sub = scenario.steps_per_tick
+    ticks = int(round(run.duration / run.control_dt))
+    signals = _signals(scenario, ticks)
+    steps_t = np.arange(ticks * n_sub) * plant.timestep
+    tau = disturbance_mod.torque(scenario.disturbance, steps_t)
+    rng = np.random.default_rng(run.seed)
+    sigma = scenario.sensor.velocity_noise
+    noise = rng.normal(0.0, sigma, ticks) if sigma > 0 else None
+    law.reset(1, run.control_dt)
+    bufs = _Buffers(ticks)
+    trace = Trace(law.name, scenario, plant.params.umax)
+    payload = scenario.payload
+    payload_tick = (
+        int(math.ceil(payload.time / run.control_dt - 1e-9))
+        if payload.mass_scale != 1.0 and payload.time < run.duration
+        else ticks + 1
+    )
+    after = plant.params.scaled(payload.mass_scale) if payload_tick <= ticks else plant.params
+    start = time.perf_counter()
+    try:
+        if isinstance(plant, MujocoArm):
+            done = _run_mujoco(plant, law, signals, tau, bufs, noise, n_sub, ticks, scenario,
+                               payload_tick, after, progress, trace)
+        else:
+            done = _run_analytic(plant, law, signals, tau, bufs, noise, n_sub, ticks, scenario,
+                                 payload_tick, after, progress, trace)
+    except KeyboardInterrupt:
+        trace.status = "interrupted"
+        done = trace.steps // n_sub
+    trace.wall_s = time.perf_counter() - start
+    bufs.arrays["tau_dist"][:] = tau[::n_sub][:ticks]
+    trace.data = bufs.arrays
+    trace.truncate(done)
+    return trace
+
+
+def _run_mujoco(arm: MujocoArm, law: Law, signals, tau, bufs, noise, n_sub, ticks, scenario,  # type: ignore[no-untyped-def]
+                payload_tick, after, progress, trace) -> int:
+    init = scenario.initial
+    arm.reset(init.theta, init.omega)
+    adapter = _Adapter(arm, law, signals, bufs, noise, scenario.run.control_dt)
+    m, d = arm.model, arm.data
+    qfrc = d.qfrc_applied[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
+    step = mujoco.mj_step
+    report = max(1, ticks // 100)
+    with control_callback(adapter):
+        for k in range(ticks):
+            if k == payload_tick:
+                arm.set_params(after)
+                law.on_plant_change(after)
+            adapter.armed = True
+            base = k * n_sub
+            for j in range(n_sub):
+                qfrc[0] = tau[base + j]
+                step(m, d)
+                trace.steps += 1
+            if adapter.diverged or not math.isfinite(d.qpos[0]) or abs(d.time - (base + n_sub) * arm.timestep) > 0.5 * arm.timestep:
+                # MuJoCo resets the data itself when its state turns bad; time going back
+                # is how that shows.
+                trace.status = "diverged"
+                trace.t_diverged = k * scenario.run.control_dt
+                return k
+            if progress is not None and k % report == 0:
+                progress(k / ticks)
+    bufs.arrays["u"][ticks - 1] = adapter.force[0]
+    return ticks
+
+
+def _run_analytic(plant: AnalyticArm, law: Law, signals, tau, bufs, noise, n_sub, ticks, scenario,  # type: ignore[no-untyped-def]
+                  payload_tick, after, progress, trace) -> int:
+    init = scenario.initial
+    theta = np.array([init.theta])
+    omega = np.array([init.omega])
+    acc = np.zeros(1)
+    umax = plant.params.umax
+    dt, h = scenario.run.control_dt, plant.timestep
+    a = bufs.arrays
+    omega_prev = 0.0
+    report = max(1, ticks // 100)
+    zero = np.zeros(1)
+    for k in range(ticks):
+        if k == payload_tick:
+            plant.set_params(after)
+            law.on_plant_change(after)
+        th = theta[0]
+        if not (abs(th) <= DIVERGED_ANGLE):
+            trace.status, trace.t_diverged = "diverged", k * dt
+            return k
+        om = omega if noise is None else omega + noise[k]
+        if noise is not None:
+            acc = np.array([(om[0] - omega_prev) / dt if k > 0 else 0.0])
+            omega_prev = om[0]
+        sl = slice(k, k + 1)
+        v = law.step(theta.copy(), om.copy(), acc.copy(), signals["xd"][sl], signals["xd_dot"][sl],
+                     signals["xd_ddot"][sl])
+        if not np.isfinite(v[0]):
+            trace.status, trace.t_diverged = "diverged", k * dt
+            return k
+        u = np.clip(v, -umax, umax)
+        a["t"][k], a["theta"][k], a["omega"][k] = k * dt, th, om[0]
+        a["theta_d"][k], a["error"][k] = signals["xd"][k], th - signals["xd"][k]
+        a["v"][k], a["u"][k] = v[0], u[0]
+        a["s"][k], a["v_fa"][k] = law.s[0], law.v_fa[0]
+        a["f_hat"][k], a["g_hat"][k] = law.f_hat[0], law.g_hat[0]
+        for j in range(n_sub):
+            t_acc = plant.accel(theta, omega, u, zero + tau[k * n_sub + j])
+            theta, omega = plant.rk4(theta, omega, u, zero + tau[k * n_sub + j], h)
+            trace.steps += 1
+        if noise is None:
+            acc = t_acc
+        if progress is not None and k % report == 0:
+            progress(k / ticks)
+    return ticks

@@ -1,0 +1,262 @@
+"""Scenario files: TOML read with tomllib and checked before anything runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .disturbance import DisturbanceSpec
+from .errors import ScenarioError
+from .laws import AFSMCGains, PDGains, SMCGains
+from .reference import ReferenceSpec
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+MODELS_DIR = REPO_ROOT / "models"
+SCENARIOS_DIR = REPO_ROOT / "scripts" / "scenarios"
+DEFAULT_SCENARIO = SCENARIOS_DIR / "paper.toml"
+
+PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Which plant, and how it differs from its model file."""
+
+    kind: str = "mujoco"  # one of PLANT_KINDS
+    model: str = "scene.xml"  # MJCF path (mujoco, and the source of the analytic plant's arm)
+    umax: float = 11.0  # N m, the saturation: overrides the MJCF ctrlrange
+    timestep: float = 0.001  # s, physics timestep: overrides the MJCF's
+    mass_scale: float = 1.0  # true mass / model-file mass (the mismatch scenarios)
+    damping_scale: float = 1.0  # true damping / model-file damping
+
+    def __post_init__(self) -> None:
+        if self.kind not in PLANT_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
+        for name in ("umax", "timestep", "mass_scale"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.damping_scale) and self.damping_scale >= 0):
+            raise ValueError(f"damping_scale must be finite and >= 0, got {self.damping_scale!r}")
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    theta: float = math.pi / 20  # rad
+    omega: float = 0.0  # rad/s
+
+    def __post_init__(self) -> None:
+        for name in ("theta", "omega"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class PayloadSpec:
+    """A step change of the true mass (and inertia) during the run."""
+
+    mass_scale: float = 1.0  # true mass after `time` / before it
+    time: float = 5.0  # s
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mass_scale) and self.mass_scale > 0):
+            raise ValueError(f"mass_scale must be a finite number > 0, got {self.mass_scale!r}")
+        if not (math.isfinite(self.time) and self.time >= 0):
+            raise ValueError(f"time must be finite and >= 0, got {self.time!r}")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """What the controller measures. With velocity noise the acceleration is no longer read
+    from the simulator but differentiated from the noisy velocity."""
+
+    velocity_noise: float = 0.0  # rad/s RMS, white, added to omega at each control tick
+
+    def __post_init__(self) -> None:
+        v = self.velocity_noise
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"velocity_noise must be finite and >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    duration: float = 10.0  # s
+    control_dt: float = 0.001  # s, a whole multiple of the timestep
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "control_dt"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed!r}")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The gains of every law; each law reads its own table."""
+
+    pd: PDGains = field(default_factory=PDGains)
+    smc: SMCGains = field(default_factory=SMCGains)
+    oracle: SMCGains = field(default_factory=SMCGains)
+    afsmc: AFSMCGains = field(default_factory=AFSMCGains)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = "paper"
+    path: str = ""  # the file it came from, "" if built in code
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    initial: InitialSpec = field(default_factory=InitialSpec)
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
+    disturbance: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    payload: PayloadSpec = field(default_factory=PayloadSpec)
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    run: RunSpec = field(default_factory=RunSpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+
+    def __post_init__(self) -> None:
+        ratio = self.run.control_dt / self.plant.timestep
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"[run] control_dt = {self.run.control_dt} is not a whole multiple of "
+                f"[plant] timestep = {self.plant.timestep}"
+            )
+
+    @property
+    def steps_per_tick(self) -> int:
+        """Physics steps per control tick."""
+        return int(round(self.run.control_dt / self.plant.timestep))
+
+    @property
+    def model_path(self) -> Path:
+        """The MJCF file, resolved against the scenario's folder, then the repository's models/."""
+        return resolve_model(self.plant.model, Path(self.path).parent if self.path else None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario, for the JSON outputs."""
+        d = dataclasses.asdict(self)
+        d["plant"]["model_path"] = str(self.model_path)
+        return d
+
+    def replace(self, **tables: Any) -> Scenario:
+        """A copy with some tables replaced, each given as a dataclass or a dict of changes."""
+        changes: dict[str, Any] = {}
+        for name, value in tables.items():
+            if isinstance(value, dict):
+                value = dataclasses.replace(getattr(self, name), **value)
+            changes[name] = value
+        return dataclasses.replace(self, **changes)
+
+
+_TABLES: dict[str, type] = {
+    "plant": PlantSpec,
+    "initial": InitialSpec,
+    "reference": ReferenceSpec,
+    "disturbance": DisturbanceSpec,
+    "payload": PayloadSpec,
+    "sensor": SensorSpec,
+    "run": RunSpec,
+}
+_CONTROLLER_TABLES: dict[str, type] = {
+    "pd": PDGains,
+    "smc": SMCGains,
+    "oracle": SMCGains,
+    "afsmc": AFSMCGains,
+}
+
+
+def resolve_model(model: str, folder: Path | None) -> Path:
+    """A relative MJCF path against `folder` first, then the repository's models/."""
+    p = Path(model).expanduser()
+    if p.is_absolute():
+        return p
+    if folder is not None and (folder / p).exists():
+        return (folder / p).resolve()
+    return (MODELS_DIR / p).resolve()
+
+
+def _type_name(t: type) -> str:
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[t]
+
+
+def _build(cls: type, table: Any, where: str) -> Any:
+    """A `cls` from a TOML table, checking every key and the type of every value."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where} must be a table, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    defaults = cls()
+    kwargs: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise ScenarioError(
+                f"unknown key {where}.{key}; known keys are: {', '.join(fields)}"
+            )
+        want = type(getattr(defaults, key))
+        ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
+        if want is float and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            raise ScenarioError(f"{where}.{key} must be {_type_name(want)}, got {value!r}")
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -> Scenario:
+    """A checked Scenario from the parsed TOML `data`; errors name `path` or `name`."""
+    label = path or name
+    tables: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _TABLES:
+            tables[key] = _build(_TABLES[key], value, f"{label}: [{key}]")
+        elif key == "controller":
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{label}: [controller] must be a table")
+            laws = {}
+            for law, gains in value.items():
+                if law not in _CONTROLLER_TABLES:
+                    raise ScenarioError(
+                        f"{label}: unknown table [controller.{law}]; known: "
+                        f"{', '.join(_CONTROLLER_TABLES)}"
+                    )
+                laws[law] = _build(_CONTROLLER_TABLES[law], gains, f"{label}: [controller.{law}]")
+            tables["controller"] = ControllerSpec(**laws)
+        elif key == "name":
+            if not isinstance(value, str):
+                raise ScenarioError(f"{label}: name must be a string, got {value!r}")
+            name = value
+        else:
+            raise ScenarioError(
+                f"{label}: unknown table [{key}]; known tables are: name, "
+                f"{', '.join(_TABLES)}, controller"
+            )
+    try:
+        return Scenario(name=name, path=path, **tables)
+    except ValueError as exc:
+        raise ScenarioError(f"{label}: {exc}") from None
+
+
+def load(path: str | Path | None = None) -> Scenario:
+    """Read and check a scenario file; None means the shipped default.
+
+    Raises:
+        ScenarioError: the file is missing, is not TOML, or holds a wrong key or value.
+    """
+    p = Path(path) if path is not None else DEFAULT_SCENARIO
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML ({exc})") from None
+    return from_dict(data, name=p.stem, path=str(p.resolve()))
