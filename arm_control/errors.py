@@ -15,3 +15,7 @@ class ModelError(ArmControlError):
 
 class WeightsError(ArmControlError):
     """A weights file is corrupt, has the wrong shapes, or belongs to another arm."""
+
+
+class OptionError(ArmControlError, ValueError):
+    """An option given to a command or an optimiser is out of range."""

@@ -1,0 +1,41 @@
+"""The `arm-control` command line: one subcommand per module, errors as one line."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import ArmControlError
+
+# Each module has configure(parser) and main(args) -> exit code.
+COMMANDS = {
+    "simulate": ("arm_control.simulate_cli", "run one closed-loop simulation"),
+    "identify": ("arm_control.identify", "identify f_hat, g_hat and phi_hat by differential evolution"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="arm-control", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).configure(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).main(args))
+    except ArmControlError as exc:
+        print(f"arm-control {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"arm-control {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
