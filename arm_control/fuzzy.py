@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
+
+from . import ops as ops_mod
 
 # Centroids of the output sets N, ZO and P on the normalised output universe [-1, 1].
 OUTPUT_CENTROIDS = (-1.0, 0.0, 1.0)
@@ -31,7 +35,7 @@ def memberships(e: npt.ArrayLike, width: float) -> tuple[np.ndarray, np.ndarray,
     return mu_n, mu_zo, mu_p
 
 
-def infer(e: npt.ArrayLike, width: float) -> np.ndarray:
+def infer(e: Any, width: float) -> Any:
     """F(e_m): Table I with product implication, sum aggregation and centroid defuzzification.
 
     With product implication each output set is scaled by its rule's firing degree; the
@@ -44,8 +48,15 @@ def infer(e: npt.ArrayLike, width: float) -> np.ndarray:
         width: the half-width of ZO, rad/s^2.
 
     Returns:
-        F(e) of e's shape, in [-1, 1].
+        F(e) of e's shape (a float for a float), in [-1, 1].
     """
-    mu_n, mu_zo, mu_p = memberships(e, width)
+    if isinstance(e, float):
+        # The same memberships as memberships(), on a Python float.
+        x = e / width
+        mu_n = ops_mod.SCALAR.clip(-x, 0.0, 1.0)
+        mu_p = ops_mod.SCALAR.clip(x, 0.0, 1.0)
+        mu_zo = ops_mod.SCALAR.clip(1.0 - abs(x), 0.0, 1.0)
+    else:
+        mu_n, mu_zo, mu_p = memberships(e, width)
     c_n, c_zo, c_p = OUTPUT_CENTROIDS
     return (c_n * mu_n + c_zo * mu_zo + c_p * mu_p) / (mu_n + mu_zo + mu_p)

@@ -1,19 +1,21 @@
 """Control laws: PD, sliding mode (eqs. 5, 8, 10, 11) and the AFSMC of eq. (20).
 
 Every law is vectorised over a batch of B arms: state arrays of shape (B,) in, the
-command v of shape (B,) out. The laws never touch MjData; the loop adapts them to MuJoCo.
+command v of shape (B,) out. The same code runs on Python floats for a single arm (see
+`ops`), which is what MuJoCo's control callback uses. The laws never touch MjData.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from scipy.special import erf
 
 from . import fuzzy
+from . import ops as ops_mod
 from .estimators import Estimator, ModelEstimator
 from .params import ArmParams
 
@@ -102,45 +104,47 @@ class AFSMCGains(SMCGains):
 
 
 # ---------------------------------------------------------------------------------------
-# Pure functions of arrays.
+# Pure functions: floats or (B,) arrays in, of the same kind out.
 
 
-def sliding_surface(e: np.ndarray, e_dot: np.ndarray, c: float) -> np.ndarray:
+def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:
     """s = c e + e_dot  (eq. 5, n = 2)."""
     return c * e + e_dot
 
 
-def guard_gain(g: np.ndarray, g_min: float) -> np.ndarray:
+def guard_gain(g: Any, g_min: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> Any:
     """g with its magnitude kept >= g_min and its sign kept (zero counts as positive)."""
-    return np.where(g < 0, np.minimum(g, -g_min), np.maximum(g, g_min))
+    return ops.where(g < 0, ops.minimum(g, -g_min), ops.maximum(g, g_min))
 
 
 def smc_target(
-    e_dot: np.ndarray,
-    s: np.ndarray,
-    xd_ddot: np.ndarray,
-    f_hat: np.ndarray,
-    g_hat: np.ndarray,
+    e_dot: Any,
+    s: Any,
+    xd_ddot: Any,
+    f_hat: Any,
+    g_hat: Any,
     gains: SMCGains,
-    v_fa: np.ndarray | float = 0.0,
-) -> np.ndarray:
+    v_fa: Any = 0.0,
+    ops: ops_mod.Ops = ops_mod.ARRAY,
+) -> Any:
     """w = (-c e_dot - f_hat + xd_ddot - K erf(s/eps) - v_FA) / g_hat.
 
     This is eqs. (8), (10) and (20) before the phi compensation: the law asks for
     v + phi_hat(v) = w, the input the actuator should apply.
     """
-    return (-gains.c * e_dot - f_hat + xd_ddot - gains.K * erf(s / gains.eps) - v_fa) / g_hat
+    return (-gains.c * e_dot - f_hat + xd_ddot - gains.K * ops.erf(s / gains.eps) - v_fa) / g_hat
 
 
 def resolve_phi(
-    w: np.ndarray,
-    phi: Callable[[np.ndarray], np.ndarray],
+    w: Any,
+    phi: Callable[[Any], Any],
     *,
     mode: str = "fixed_point",
-    v_prev: np.ndarray | None = None,
+    v_prev: Any = None,
     iterations: int = 8,
     tol: float = 1e-9,
-) -> np.ndarray:
+    ops: ops_mod.Ops = ops_mod.ARRAY,
+) -> Any:
     """Solve the algebraic loop v = w - phi_hat(v) of eqs. (8), (10) and (20).
 
     "fixed_point" iterates v <- w - phi_hat(v) from v = w. Where phi_hat is a smooth
@@ -157,6 +161,7 @@ def resolve_phi(
         v_prev: the previous tick's v, for "delay".
         iterations: the most fixed-point iterations.
         tol: convergence tolerance on the residual, relative to 1 + |w|.
+        ops: ARRAY for arrays, SCALAR for floats.
 
     Returns:
         v, N m, (B,).
@@ -164,14 +169,14 @@ def resolve_phi(
     if mode == "delay":
         return w - phi(w if v_prev is None else v_prev)
     v = w
-    bound = tol * (1.0 + np.abs(w))
+    bound = tol * (1.0 + ops.abs(w))
     for _ in range(iterations):
         residual = v + phi(v) - w
-        if np.all(np.abs(residual) <= bound):
+        if ops.all(ops.abs(residual) <= bound):
             return v
         v = w - phi(v)
     residual = v + phi(v) - w
-    return np.where(np.abs(residual) <= bound, v, w)
+    return ops.where(ops.abs(residual) <= bound, v, w)
 
 
 # ---------------------------------------------------------------------------------------
@@ -181,26 +186,23 @@ def resolve_phi(
 class Law:
     """A controller: `reset(n, dt)` once, then `step(...)` once per control tick.
 
-    After each step the telemetry arrays `s`, `v_fa`, `f_hat` and `g_hat` (each (B,), NaN
-    where a law has no such quantity) describe that tick.
+    `reset(1, dt, scalar=True)` makes the law run on Python floats: the single-arm path.
+    After each step the telemetry `s`, `v_fa`, `f_hat` and `g_hat` (each (B,) or a float,
+    NaN where a law has no such quantity) describe that tick.
     """
 
     name = "law"
+    ops: ops_mod.Ops = ops_mod.ARRAY
 
-    def reset(self, n: int, dt: float) -> None:
+    def reset(self, n: int, dt: float, scalar: bool = False) -> None:
+        if scalar and n != 1:
+            raise ValueError(f"the scalar path runs one arm, got n = {n}")
         self.n, self.dt = n, dt
-        nan = np.full(n, np.nan)
-        self.s, self.v_fa, self.f_hat, self.g_hat = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+        self.ops = o = ops_mod.SCALAR if scalar else ops_mod.ARRAY
+        self.s, self.v_fa = o.full(n, np.nan), o.full(n, np.nan)
+        self.f_hat, self.g_hat = o.full(n, np.nan), o.full(n, np.nan)
 
-    def step(
-        self,
-        theta: np.ndarray,
-        omega: np.ndarray,
-        acc: np.ndarray,
-        xd: np.ndarray,
-        xd_dot: np.ndarray,
-        xd_ddot: np.ndarray,
-    ) -> np.ndarray:
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
         """The command v, N m, (B,), from measured theta, omega, acceleration and the reference."""
         raise NotImplementedError
 
@@ -234,13 +236,13 @@ class SMC(Law):
         self.name = name
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
-        g = self.gains
+        g, o, est = self.gains, self.ops, self.estimator
         e, e_dot = theta - xd, omega - xd_dot
         s = sliding_surface(e, e_dot, g.c)
-        f_hat, g_hat = self.estimator.fg(theta, omega)
-        g_hat = guard_gain(g_hat, g.g_min)
-        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g)
-        v = resolve_phi(w, lambda v: self.estimator.phi(theta, omega, v))
+        f_hat, g_hat = est.fg(theta, omega)
+        g_hat = guard_gain(g_hat, g.g_min, o)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o)
+        v = resolve_phi(w, lambda v: est.phi(theta, omega, v), ops=o)
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
         return v
 
@@ -249,10 +251,11 @@ class Oracle(SMC):
     """Eq. (8) with the true f, g and phi of the plant it runs on; never the disturbance."""
 
     def __init__(self, gains: SMCGains, params: ArmParams, gain: str = "physical"):
+        self.gain = gain
         super().__init__(gains, ModelEstimator(params, gain, knows_saturation=True), "oracle")
 
     def on_plant_change(self, params: ArmParams) -> None:
-        self.estimator = ModelEstimator(params, self.estimator.gain, knows_saturation=True)  # type: ignore[attr-defined]
+        self.estimator = ModelEstimator(params, self.gain, knows_saturation=True)
 
 
 class AFSMC(Law):
@@ -274,63 +277,67 @@ class AFSMC(Law):
         self.estimator = estimator
         self.name = name
 
-    def reset(self, n: int, dt: float) -> None:
-        super().reset(n, dt)
-        self.v_fa = np.zeros(n)
-        self.e_m = np.zeros(n)
-        self._pred_prev = np.zeros(n)
-        self._sat_prev = np.zeros(n, dtype=bool)
-        self._v_prev = np.zeros(n)
-        self._acc_f = np.zeros(n)
-        self._pred_f = np.zeros(n)
+    def reset(self, n: int, dt: float, scalar: bool = False) -> None:
+        super().reset(n, dt, scalar)
+        o = self.ops
+        self.v_fa = o.zeros(n)
+        self.e_m = o.zeros(n)
+        self._pred_prev = o.zeros(n)
+        self._sat_prev: Any = o.zeros(n) > 0
+        self._v_prev = o.zeros(n)
+        self._acc_f = o.zeros(n)
+        self._pred_f = o.zeros(n)
         self._started = False
         self._filter_started = False
         hz = self.gains.accel_filter_hz
         self._alpha = 1.0 - math.exp(-2.0 * math.pi * hz * dt) if hz > 0 else 1.0
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
-        g = self.gains
+        g, o, est = self.gains, self.ops, self.estimator
         e, e_dot = theta - xd, omega - xd_dot
         s = sliding_surface(e, e_dot, g.c)
-        f_hat, g_hat = self.estimator.fg(theta, omega)
-        g_hat = guard_gain(g_hat, g.g_min)
+        f_hat, g_hat = est.fg(theta, omega)
+        g_hat = guard_gain(g_hat, g.g_min, o)
         if g.fuzzy and self._started:
             self._update_v_fa(acc)
-        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, self.v_fa)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, self.v_fa, o)
 
-        def phi(v: np.ndarray) -> np.ndarray:
-            return self.estimator.phi(theta, omega, v)
+        def phi(v: Any) -> Any:
+            return est.phi(theta, omega, v)
 
-        v = resolve_phi(w, phi, mode=g.phi_loop, v_prev=self._v_prev, iterations=g.phi_iterations)
+        v = resolve_phi(
+            w, phi, mode=g.phi_loop, v_prev=self._v_prev, iterations=g.phi_iterations, ops=o
+        )
         phi_v = phi(v)
         # The prediction x_ddot_hat* for this tick (eq. 9), held for the next tick's e_m.
         self._pred_prev = f_hat + g_hat * (v + phi_v)
-        self._sat_prev = np.abs(phi_v) > 1e-9
+        self._sat_prev = o.abs(phi_v) > 1e-9
         self._v_prev = v
         self._started = True
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
         return v
 
-    def _update_v_fa(self, acc: np.ndarray) -> None:
-        g = self.gains
+    def _update_v_fa(self, acc: Any) -> None:
+        g, o = self.gains, self.ops
         a = self._alpha
         if a < 1.0 and not self._filter_started:
             # Start the filters at the first samples, so they begin without a transient.
-            self._acc_f, self._pred_f = np.array(acc, dtype=float), self._pred_prev.copy()
+            self._acc_f, self._pred_f = acc, self._pred_prev
             self._filter_started = True
         elif a < 1.0:
             self._acc_f = self._acc_f + a * (acc - self._acc_f)
             self._pred_f = self._pred_f + a * (self._pred_prev - self._pred_f)
+        if a < 1.0:
             acc_m, pred = self._acc_f, self._pred_f
         else:
             acc_m, pred = acc, self._pred_prev
         self.e_m = acc_m - pred - self.v_fa
         rate = g.lambda_a * fuzzy.infer(self.e_m, g.fuzzy_width)
         if g.freeze_when_saturated:
-            rate = np.where(self._sat_prev, 0.0, rate)
+            rate = o.where(self._sat_prev, 0.0, rate)
         if g.leak > 0:
             rate = rate - g.leak * self.v_fa
         v_fa = self.v_fa + self.dt * rate
         if g.v_fa_max > 0:
-            v_fa = np.clip(v_fa, -g.v_fa_max, g.v_fa_max)
+            v_fa = o.clip(v_fa, -g.v_fa_max, g.v_fa_max)
         self.v_fa = v_fa

@@ -73,34 +73,45 @@ def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Ite
 
 
 class _Buffers:
-    """Preallocated trace arrays, and the (1,)-shaped inputs handed to the law."""
+    """Preallocated trace arrays, one entry per control tick."""
 
     def __init__(self, ticks: int):
         self.arrays = {name: np.full(ticks, np.nan) for name in CHANNELS}
 
 
 class _Adapter:
-    """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record."""
+    """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record.
+
+    It runs the law's single-arm path on Python floats, reads the MjData arrays through
+    views taken once, and writes into preallocated arrays, so a tick allocates almost
+    nothing.
+    """
 
     def __init__(self, arm: MujocoArm, law: Law, signals: dict[str, np.ndarray], bufs: _Buffers,
-                 noise: np.ndarray | None, tick_dt: float, paper_gain: bool = False):
+                 noise: np.ndarray | None, tick_dt: float):
         d, m = arm.data, arm.model
-        self.qpos = d.qpos[m.jnt_qposadr[arm.joint_id]: m.jnt_qposadr[arm.joint_id] + 1]
-        self.qvel = d.qvel[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
-        self.qacc = d.qacc[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
-        self.ctrl = d.ctrl[arm.actuator_id: arm.actuator_id + 1]
-        self.force = d.actuator_force[arm.actuator_id: arm.actuator_id + 1]
-        self.gear = arm.gear
+        qadr, dadr = m.jnt_qposadr[arm.joint_id], m.jnt_dofadr[arm.joint_id]
+        self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
+        self.qadr, self.dadr = int(qadr), int(dadr)
+        self.ctrl = d.ctrl
+        self.aid = arm.actuator_id
+        self.force = d.actuator_force
+        self.inv_gear = 1.0 / arm.gear
         self.law = law
-        self.xd, self.xd_dot, self.xd_ddot = signals["xd"], signals["xd_dot"], signals["xd_ddot"]
-        self.noise = noise
+        # Lists index faster than arrays and give Python floats, which the scalar path needs.
+        self.xd = signals["xd"].tolist()
+        self.xd_dot = signals["xd_dot"].tolist()
+        self.xd_ddot = signals["xd_ddot"].tolist()
+        self.noise = None if noise is None else noise.tolist()
         self.tick_dt = tick_dt
-        self.a = bufs.arrays
+        a = bufs.arrays
+        self.r_t, self.r_theta, self.r_omega = a["t"], a["theta"], a["omega"]
+        self.r_theta_d, self.r_error, self.r_v, self.r_u = a["theta_d"], a["error"], a["v"], a["u"]
+        self.r_s, self.r_v_fa, self.r_f_hat, self.r_g_hat = a["s"], a["v_fa"], a["f_hat"], a["g_hat"]
         self.armed = False
         self.tick = 0
         self.diverged = False
         self._omega_prev = 0.0
-        self._acc = np.zeros(1)
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if not self.armed:
@@ -108,42 +119,37 @@ class _Adapter:
         self.armed = False
         k = self.tick
         self.tick = k + 1
-        a = self.a
         if k > 0:
-            a["u"][k - 1] = self.force[0]
-        theta = self.qpos
+            self.r_u[k - 1] = self.force[self.aid]
+        theta = float(self.qpos[self.qadr])
+        if not (abs(theta) <= DIVERGED_ANGLE):  # also catches NaN
+            self.diverged = True
+            return
         if self.noise is None:
-            omega = self.qvel
-            acc = self.qacc
+            omega = float(self.qvel[self.dadr])
+            acc = float(self.qacc[self.dadr])
         else:
-            omega = self.qvel + self.noise[k]
+            omega = float(self.qvel[self.dadr]) + self.noise[k]
             # An encoder-only arm: the acceleration is the difference of measured velocity.
-            self._acc[0] = (omega[0] - self._omega_prev) / self.tick_dt if k > 0 else 0.0
-            self._omega_prev = omega[0]
-            acc = self._acc
-        th = theta[0]
-        if not (abs(th) <= DIVERGED_ANGLE):  # also catches NaN
-            self.diverged = True
-            return
-        xd = self.xd[k: k + 1]
-        v = self.law.step(theta.copy(), omega.copy(), acc.copy(), xd,
-                          self.xd_dot[k: k + 1], self.xd_ddot[k: k + 1])
-        v0 = float(v[0])
-        if not math.isfinite(v0):
-            self.diverged = True
-            return
-        self.ctrl[0] = v0 / self.gear
+            acc = (omega - self._omega_prev) / self.tick_dt if k > 0 else 0.0
+            self._omega_prev = omega
+        xd = self.xd[k]
         law = self.law
-        a["t"][k] = d.time
-        a["theta"][k] = th
-        a["omega"][k] = omega[0]
-        a["theta_d"][k] = xd[0]
-        a["error"][k] = th - xd[0]
-        a["v"][k] = v0
-        a["s"][k] = law.s[0]
-        a["v_fa"][k] = law.v_fa[0]
-        a["f_hat"][k] = law.f_hat[0]
-        a["g_hat"][k] = law.g_hat[0]
+        v = law.step(theta, omega, acc, xd, self.xd_dot[k], self.xd_ddot[k])
+        if not math.isfinite(v):
+            self.diverged = True
+            return
+        self.ctrl[self.aid] = v * self.inv_gear
+        self.r_t[k] = d.time
+        self.r_theta[k] = theta
+        self.r_omega[k] = omega
+        self.r_theta_d[k] = xd
+        self.r_error[k] = theta - xd
+        self.r_v[k] = v
+        self.r_s[k] = law.s
+        self.r_v_fa[k] = law.v_fa
+        self.r_f_hat[k] = law.f_hat
+        self.r_g_hat[k] = law.g_hat
 
 
 def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
@@ -184,7 +190,7 @@ def simulate(
     rng = np.random.default_rng(run.seed)
     sigma = scenario.sensor.velocity_noise
     noise = rng.normal(0.0, sigma, ticks) if sigma > 0 else None
-    law.reset(1, run.control_dt)
+    law.reset(1, run.control_dt, scalar=True)
     bufs = _Buffers(ticks)
     trace = Trace(law.name, scenario, plant.params.umax)
     payload = scenario.payload
@@ -218,9 +224,11 @@ def _run_mujoco(arm: MujocoArm, law: Law, signals, tau, bufs, noise, n_sub, tick
     arm.reset(init.theta, init.omega)
     adapter = _Adapter(arm, law, signals, bufs, noise, scenario.run.control_dt)
     m, d = arm.model, arm.data
-    qfrc = d.qfrc_applied[m.jnt_dofadr[arm.joint_id]: m.jnt_dofadr[arm.joint_id] + 1]
+    qfrc, dof = d.qfrc_applied, int(m.jnt_dofadr[arm.joint_id])
+    has_tau = bool(np.any(tau))
     step = mujoco.mj_step
     report = max(1, ticks // 100)
+    h = arm.timestep
     with control_callback(adapter):
         for k in range(ticks):
             if k == payload_tick:
@@ -229,63 +237,64 @@ def _run_mujoco(arm: MujocoArm, law: Law, signals, tau, bufs, noise, n_sub, tick
             adapter.armed = True
             base = k * n_sub
             for j in range(n_sub):
-                qfrc[0] = tau[base + j]
+                if has_tau:
+                    qfrc[dof] = tau[base + j]
                 step(m, d)
-                trace.steps += 1
-            if adapter.diverged or not math.isfinite(d.qpos[0]) or abs(d.time - (base + n_sub) * arm.timestep) > 0.5 * arm.timestep:
-                # MuJoCo resets the data itself when its state turns bad; time going back
-                # is how that shows.
+            trace.steps = base + n_sub
+            # MuJoCo resets the data itself when its state turns bad: time going back is
+            # how that shows, besides the callback's own checks.
+            if adapter.diverged or abs(d.time - (base + n_sub) * h) > 0.5 * h:
                 trace.status = "diverged"
                 trace.t_diverged = k * scenario.run.control_dt
                 return k
             if progress is not None and k % report == 0:
                 progress(k / ticks)
-    bufs.arrays["u"][ticks - 1] = adapter.force[0]
+    bufs.arrays["u"][ticks - 1] = adapter.force[arm.actuator_id]
     return ticks
 
 
 def _run_analytic(plant: AnalyticArm, law: Law, signals, tau, bufs, noise, n_sub, ticks, scenario,  # type: ignore[no-untyped-def]
                   payload_tick, after, progress, trace) -> int:
     init = scenario.initial
-    theta = np.array([init.theta])
-    omega = np.array([init.omega])
-    acc = np.zeros(1)
+    theta, omega = float(init.theta), float(init.omega)
+    acc = 0.0
     umax = plant.params.umax
     dt, h = scenario.run.control_dt, plant.timestep
     a = bufs.arrays
+    xd_l, xdd_l, xddd_l = (signals[k].tolist() for k in ("xd", "xd_dot", "xd_ddot"))
+    tau_l = tau.tolist()
+    noise_l = None if noise is None else noise.tolist()
     omega_prev = 0.0
     report = max(1, ticks // 100)
-    zero = np.zeros(1)
     for k in range(ticks):
         if k == payload_tick:
             plant.set_params(after)
             law.on_plant_change(after)
-        th = theta[0]
-        if not (abs(th) <= DIVERGED_ANGLE):
+        if not (abs(theta) <= DIVERGED_ANGLE):
             trace.status, trace.t_diverged = "diverged", k * dt
             return k
-        om = omega if noise is None else omega + noise[k]
-        if noise is not None:
-            acc = np.array([(om[0] - omega_prev) / dt if k > 0 else 0.0])
-            omega_prev = om[0]
-        sl = slice(k, k + 1)
-        v = law.step(theta.copy(), om.copy(), acc.copy(), signals["xd"][sl], signals["xd_dot"][sl],
-                     signals["xd_ddot"][sl])
-        if not np.isfinite(v[0]):
+        om = omega
+        if noise_l is not None:
+            om = omega + noise_l[k]
+            acc = (om - omega_prev) / dt if k > 0 else 0.0
+            omega_prev = om
+        v = law.step(theta, om, acc, xd_l[k], xdd_l[k], xddd_l[k])
+        if not math.isfinite(v):
             trace.status, trace.t_diverged = "diverged", k * dt
             return k
-        u = np.clip(v, -umax, umax)
-        a["t"][k], a["theta"][k], a["omega"][k] = k * dt, th, om[0]
-        a["theta_d"][k], a["error"][k] = signals["xd"][k], th - signals["xd"][k]
-        a["v"][k], a["u"][k] = v[0], u[0]
-        a["s"][k], a["v_fa"][k] = law.s[0], law.v_fa[0]
-        a["f_hat"][k], a["g_hat"][k] = law.f_hat[0], law.g_hat[0]
+        u = min(max(v, -umax), umax)
+        a["t"][k], a["theta"][k], a["omega"][k] = k * dt, theta, om
+        a["theta_d"][k], a["error"][k] = xd_l[k], theta - xd_l[k]
+        a["v"][k], a["u"][k] = v, u
+        a["s"][k], a["v_fa"][k] = law.s, law.v_fa
+        a["f_hat"][k], a["g_hat"][k] = law.f_hat, law.g_hat
         for j in range(n_sub):
-            t_acc = plant.accel(theta, omega, u, zero + tau[k * n_sub + j])
-            theta, omega = plant.rk4(theta, omega, u, zero + tau[k * n_sub + j], h)
+            tq = tau_l[k * n_sub + j]
+            measured = plant.accel(theta, omega, u, tq)
+            theta, omega = plant.rk4(theta, omega, u, tq, h)
             trace.steps += 1
-        if noise is None:
-            acc = t_acc
+        if noise_l is None:
+            acc = measured
         if progress is not None and k % report == 0:
             progress(k / ticks)
     return ticks

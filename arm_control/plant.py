@@ -150,6 +150,9 @@ class MujocoArm:
                 m.body_mass[b] *= mass_scale
                 m.body_inertia[b] *= mass_scale
         m.dof_damping[m.jnt_dofadr[self.joint_id]] = params.damping
+        # Derived constants (subtree masses) follow the new masses; a scratch MjData keeps
+        # the running state untouched, since mj_setConst works at qpos0.
+        mujoco.mj_setConst(m, mujoco.MjData(m))
         self.params = params
 
     def _moves(self, b: int, root: int) -> bool:

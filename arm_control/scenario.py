@@ -185,8 +185,9 @@ def _type_name(t: type) -> str:
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[t]
 
 
-def _build(cls: type, table: Any, where: str) -> Any:
-    """A `cls` from a TOML table, checking every key and the type of every value."""
+def _build(cls: type, table: Any, label: str, section: str) -> Any:
+    """A `cls` from the TOML table [section] of file `label`, checking every key and type."""
+    where = f"{label}: [{section}]"
     if not isinstance(table, dict):
         raise ScenarioError(f"{where} must be a table, got {table!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -195,7 +196,7 @@ def _build(cls: type, table: Any, where: str) -> Any:
     for key, value in table.items():
         if key not in fields:
             raise ScenarioError(
-                f"unknown key {where}.{key}; known keys are: {', '.join(fields)}"
+                f"{label}: unknown key [{section}].{key}; known keys are: {', '.join(fields)}"
             )
         want = type(getattr(defaults, key))
         ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
@@ -216,7 +217,7 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
     tables: dict[str, Any] = {}
     for key, value in data.items():
         if key in _TABLES:
-            tables[key] = _build(_TABLES[key], value, f"{label}: [{key}]")
+            tables[key] = _build(_TABLES[key], value, label, key)
         elif key == "controller":
             if not isinstance(value, dict):
                 raise ScenarioError(f"{label}: [controller] must be a table")
@@ -227,7 +228,9 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
                         f"{label}: unknown table [controller.{law}]; known: "
                         f"{', '.join(_CONTROLLER_TABLES)}"
                     )
-                laws[law] = _build(_CONTROLLER_TABLES[law], gains, f"{label}: [controller.{law}]")
+                laws[law] = _build(
+                    _CONTROLLER_TABLES[law], gains, label, f"controller.{law}"
+                )
             tables["controller"] = ControllerSpec(**laws)
         elif key == "name":
             if not isinstance(value, str):

@@ -1,0 +1,77 @@
+"""Elementwise operations in two flavours, so one law serves a batch and a single arm.
+
+`ARRAY` works on numpy arrays of shape (B,); `SCALAR` on Python floats, which is several
+times faster for B = 1 inside MuJoCo's control callback. The laws are written once
+against this small interface, so the single-arm path is the same code as the batch.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy.special import erf as _erf
+
+
+class _ArrayOps:
+    scalar = False
+    erf = staticmethod(_erf)
+    where = staticmethod(np.where)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    abs = staticmethod(np.abs)
+    cos = staticmethod(np.cos)
+    tanh = staticmethod(np.tanh)
+    all = staticmethod(np.all)
+
+    @staticmethod
+    def clip(x: Any, lo: Any, hi: Any) -> Any:
+        return np.clip(x, lo, hi)
+
+    @staticmethod
+    def zeros(n: int) -> Any:
+        return np.zeros(n)
+
+    @staticmethod
+    def full(n: int, value: float) -> Any:
+        return np.full(n, value)
+
+
+def _where(cond: Any, a: Any, b: Any) -> Any:
+    return a if cond else b
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+class _ScalarOps:
+    scalar = True
+    erf = staticmethod(math.erf)
+    where = staticmethod(_where)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    abs = staticmethod(abs)
+    cos = staticmethod(math.cos)
+    tanh = staticmethod(math.tanh)
+    all = staticmethod(bool)
+    clip = staticmethod(_clip)
+
+    @staticmethod
+    def zeros(n: int) -> float:
+        return 0.0
+
+    @staticmethod
+    def full(n: int, value: float) -> float:
+        return value
+
+
+ARRAY = _ArrayOps()
+SCALAR = _ScalarOps()
+Ops = _ArrayOps | _ScalarOps
+
+
+def of(x: Any) -> Ops:
+    """SCALAR for a Python float, ARRAY for anything else."""
+    return SCALAR if isinstance(x, float) else ARRAY

@@ -1,0 +1,166 @@
+"""The MJCF arm against the analytic plant of eq. (30), and the model checks."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from arm_control import scenario
+from arm_control.errors import ModelError
+from arm_control.estimators import true_f, true_g
+from arm_control.params import ArmParams
+from arm_control.plant import AnalyticArm, MujocoArm, make_plant
+
+SCENE = scenario.MODELS_DIR / "scene.xml"
+
+# A small inline arm for unit tests: a point mass on a massless rod, hinge about -y.
+INLINE = """
+<mujoco>
+  <option gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="link">
+      <joint name="j" type="hinge" axis="0 -1 0" damping="{damping}"/>
+      <inertial pos="{l} 0 0" mass="{m}" diaginertia="0.001 0.001 0.001"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="mot" joint="j" gear="{gear}" ctrlrange="-5 5"/></actuator>
+</mujoco>
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "arm.xml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_paper_arm_parameters_are_read_from_the_mjcf():
+    arm = MujocoArm(SCENE)
+    p = arm.nominal
+    assert_allclose(
+        [p.mass, p.length, p.inertia, p.damping, p.gravity, p.umax],
+        [2.0, 0.4, 4 / 3 * 2.0 * 0.4**2, 4.0, 9.8, 11.0],
+        rtol=1e-12,
+    )
+
+
+def test_mjcf_qacc_equals_the_analytic_acceleration():
+    arm = MujocoArm(SCENE)
+    m, d = arm.model, arm.data
+    rng = np.random.default_rng(0)
+    theta = rng.uniform(-3, 3, 200)
+    omega = rng.uniform(-5, 5, 200)
+    ctrl = rng.uniform(-20, 20, 200)
+    qacc = np.empty(200)
+    force = np.empty(200)
+    for i in range(200):
+        d.qpos[0], d.qvel[0], d.ctrl[0] = theta[i], omega[i], ctrl[i]
+        mujoco.mj_forward(m, d)
+        qacc[i], force[i] = d.qacc[0], d.actuator_force[0]
+    u = np.clip(ctrl, -11, 11)
+    analytic = AnalyticArm(arm.nominal).accel(theta, omega, u, np.zeros(200))
+    assert_allclose(qacc, analytic, rtol=1e-9, atol=1e-9 * np.max(np.abs(analytic)))
+    # The applied force never exceeds umax, while the command does.
+    assert np.max(np.abs(force)) <= 11.0
+    assert np.max(np.abs(ctrl)) > 11.0
+    assert_allclose(force, u, rtol=0, atol=1e-12)
+
+
+def test_inline_arm_with_gear_reads_its_own_parameters(tmp_path):
+    path = _write(tmp_path, INLINE.format(damping=0.5, l=0.3, m=1.5, gear=2))
+    arm = MujocoArm(path)
+    p = arm.nominal
+    assert_allclose([p.mass, p.length, p.damping, p.gravity], [1.5, 0.3, 0.5, 9.81], rtol=1e-12)
+    assert_allclose(p.inertia, 1.5 * 0.3**2 + 0.001, rtol=1e-12)
+    assert p.umax == pytest.approx(10.0)  # ctrlrange 5 times gear 2
+
+
+def test_umax_and_timestep_overrides():
+    arm = MujocoArm(SCENE, umax=7.5, timestep=0.002)
+    assert arm.nominal.umax == 7.5
+    assert arm.timestep == 0.002
+    assert tuple(arm.model.actuator_ctrlrange[0]) == (-7.5, 7.5)
+
+
+def test_analytic_rk4_is_fourth_order():
+    plant = AnalyticArm(ArmParams())
+    th0, om0, u, tau = 0.3, 0.1, 2.0, 0.0
+
+    def run(h: float) -> float:
+        th, om = th0, om0
+        for _ in range(int(round(0.2 / h))):
+            th, om = plant.rk4(th, om, u, tau, h)
+        return th
+
+    ref = run(1e-4)
+    e1, e2 = abs(run(0.02) - ref), abs(run(0.01) - ref)
+    assert 12 < e1 / e2 < 20  # 2^4 = 16
+
+
+def test_paper_gain_vanishes_on_the_line():
+    p = ArmParams()
+    assert true_g(p, np.array([-0.4]), np.array([-0.6]), "paper")[0] == pytest.approx(0.0)
+    assert true_g(p, 0.2, 0.1, "physical") == pytest.approx(1 / p.inertia)
+    # Floats and arrays give the same numbers: the single-arm and batch paths agree.
+    assert true_f(p, 0.3, 0.2) == pytest.approx(float(true_f(p, np.array([0.3]), np.array([0.2]))[0]))
+
+
+def test_make_plant_applies_mismatch_to_every_kind():
+    base = scenario.load()
+    for kind in ("mujoco", "analytic", "analytic-paper-gain"):
+        sc = base.replace(plant={"kind": kind, "mass_scale": 1.2, "damping_scale": 0.75})
+        pl = make_plant(sc)
+        assert pl.params.mass == pytest.approx(2.4)
+        assert pl.params.inertia == pytest.approx(1.2 * 4 / 3 * 2 * 0.16)
+        assert pl.params.damping == pytest.approx(3.0)
+        assert pl.nominal.mass == pytest.approx(2.0)
+    # The MuJoCo arm really carries the scaled mass: read it back from the model.
+    arm = make_plant(base.replace(plant={"mass_scale": 1.2}))
+    assert isinstance(arm, MujocoArm)
+    rebuilt = MujocoArm.__new__(MujocoArm)
+    rebuilt.model, rebuilt.path, rebuilt.joint_id = arm.model, arm.path, arm.joint_id
+    assert rebuilt._read_params(11.0).mass == pytest.approx(2.4)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("<mujoco><worldbody><body><joint type='hinge'/><geom size='.1'/></body></worldbody>"
+         "</mujoco>", "exactly one actuator"),
+        ("<mujoco><worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody>"
+         "</mujoco>", "exactly one joint, a hinge"),
+        ("<mujoco><worldbody/></mujoco>", "exactly one joint, a hinge; joints are: none"),
+        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
+         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+         "<actuator><motor joint='a'/></actuator></mujoco>", "no ctrlrange"),
+        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 0 1'/>"
+         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "not horizontal"),
+        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
+         "<geom size='.1' pos='0 0 -.2'/></body></worldbody>"
+         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "not level"),
+        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 1 0'/>"
+         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "lowers the arm"),
+        ("<mujoco><worldbody><body", "cannot compile MJCF"),
+    ],
+)
+def test_bad_models_are_refused_with_what_is_wrong(tmp_path, text, message):
+    with pytest.raises(ModelError, match=message):
+        MujocoArm(_write(tmp_path, text))
+
+
+def test_missing_model_file(tmp_path):
+    with pytest.raises(ModelError, match="MJCF file not found"):
+        MujocoArm(tmp_path / "nope.xml")
+
+
+def test_home_keyframe_is_pi_over_20():
+    arm = MujocoArm(SCENE)
+    key = arm.model.key("home")
+    assert key.qpos[0] == pytest.approx(math.pi / 20)

@@ -1,0 +1,84 @@
+"""Scenario files: the default loads, and every bad key or value gets a precise error."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from arm_control import scenario
+from arm_control.errors import ScenarioError
+
+
+def test_default_scenario_is_the_paper():
+    sc = scenario.load()
+    assert sc.name == "paper"
+    assert sc.plant.kind == "mujoco" and sc.plant.umax == 11.0 and sc.plant.timestep == 0.001
+    assert sc.initial.theta == pytest.approx(math.pi / 20, abs=1e-5)
+    assert sc.reference.kind == "sine" and sc.reference.amplitude == 1.0
+    assert sc.run.duration == 10.0 and sc.run.control_dt == 0.001
+    assert sc.controller.smc.c == 8.0
+    assert sc.model_path == scenario.MODELS_DIR / "scene.xml"
+    d = sc.to_dict()
+    assert d["plant"]["model_path"].endswith("models/scene.xml")
+
+
+def test_model_path_resolves_against_the_scenario_folder_first(tmp_path):
+    (tmp_path / "scene.xml").write_text("<mujoco/>")
+    f = tmp_path / "s.toml"
+    f.write_text('[plant]\nmodel = "scene.xml"\n')
+    assert scenario.load(f).model_path == tmp_path / "scene.xml"
+    f.write_text('[plant]\nmodel = "arm.xml"\n')
+    assert scenario.load(f).model_path == scenario.MODELS_DIR / "arm.xml"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[plant]\nfoo = 1\n", r"unknown key \[plant\]\.foo; known keys are: kind, model"),
+        ("[plnt]\n", r"unknown table \[plnt\]"),
+        ("[controller.lqr]\n", r"unknown table \[controller\.lqr\]"),
+        ("[controller.smc]\nk = 1\n", r"unknown key \[controller\.smc\]\.k"),
+        ('[plant]\numax = "11"\n', r"\[plant\]\.umax must be a number, got '11'"),
+        ("[plant]\numax = true\n", r"\[plant\]\.umax must be a number, got True"),
+        ("[run]\nseed = 1.5\n", r"\[run\]\.seed must be an integer"),
+        ("[plant]\numax = 0\n", r"\[plant\]: umax must be a finite number > 0, got 0"),
+        ("[plant]\numax = -3\n", r"umax must be a finite number > 0"),
+        ("[run]\nduration = 0\n", r"\[run\]: duration must be a finite number > 0"),
+        ("[run]\nduration = -1.0\n", r"duration must be a finite number > 0"),
+        ("[run]\ncontrol_dt = 0.0015\n", r"control_dt = 0.0015 is not a whole multiple"),
+        ("[run]\ncontrol_dt = 0.0005\n", r"not a whole multiple"),
+        ('[plant]\nkind = "pendulum"\n', r"kind must be one of mujoco, analytic"),
+        ('[reference]\nkind = "ramp"\n', r"\[reference\]: kind must be one of sine"),
+        ("[plant]\numax = nan\n", r"umax must be a finite number"),
+        ("[controller.afsmc]\nlambda_a = 0\n", r"lambda_a must be a finite number > 0"),
+        ("[controller.afsmc]\neps = -1\n", r"eps must be a finite number > 0"),
+        ("plant = 3\n", r"\[plant\] must be a table"),
+        ("[plant\n", r"not valid TOML"),
+    ],
+)
+def test_bad_scenarios_name_the_file_key_and_value(tmp_path, text, message):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError, match=message) as info:
+        scenario.load(f)
+    assert str(f.resolve()) in str(info.value) or str(f) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        scenario.load(tmp_path / "none.toml")
+
+
+def test_control_dt_multiple_is_accepted(tmp_path):
+    f = tmp_path / "ok.toml"
+    f.write_text("[run]\ncontrol_dt = 0.005\n")
+    sc = scenario.load(f)
+    assert sc.steps_per_tick == 5
+
+
+def test_replace_keeps_the_checks():
+    sc = scenario.load()
+    with pytest.raises(ValueError, match="umax"):
+        sc.replace(plant={"umax": -1.0})
