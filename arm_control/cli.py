@@ -11,22 +11,29 @@ from .errors import ArmControlError
 # Each module has configure(parser) and main(args) -> exit code.
 COMMANDS = {
     "simulate": ("arm_control.simulate_cli", "run one closed-loop simulation"),
-    "identify": ("arm_control.identify", "identify f_hat, g_hat and phi_hat by differential evolution"),
+    "identify": (
+        "arm_control.identify",
+        "identify f_hat, g_hat and phi_hat by differential evolution",
+    ),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; only `command`'s module is imported, so start-up stays fast."""
     parser = argparse.ArgumentParser(prog="arm-control", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
-        importlib.import_module(module).configure(p)
+        if name == command:
+            importlib.import_module(module).configure(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(command).parse_args(argv)
     try:
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:

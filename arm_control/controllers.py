@@ -16,7 +16,9 @@ SHIPPED_WEIGHTS = MODELS_DIR / "paper_weights.safetensors"
 CONTROLLERS = ("oracle", "pd", "smc", "afsmc")
 
 
-def network_estimator(scenario: Scenario, weights: str | Path | None, force: bool = False) -> Estimator:
+def network_estimator(
+    scenario: Scenario, weights: str | Path | None, force: bool = False
+) -> Estimator:
     """The identified network for the afsmc law: `weights`, else the shipped file."""
     from .network import load_estimator  # torch is imported only when a network is used
 

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Protocol
-
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 

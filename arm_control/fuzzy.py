@@ -50,6 +50,9 @@ def infer(e: Any, width: float) -> Any:
     Returns:
         F(e) of e's shape (a float for a float), in [-1, 1].
     """
+    mu_n: Any
+    mu_zo: Any
+    mu_p: Any
     if isinstance(e, float):
         # The same memberships as memberships(), on a Python float.
         x = e / width

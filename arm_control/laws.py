@@ -8,8 +8,8 @@ command v of shape (B,) out. The same code runs on Python floats for a single ar
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -85,7 +85,9 @@ class AFSMCGains(SMCGains):
         _check_positive(self, "lambda_a", "fuzzy_width")
         _check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
         if self.phi_loop not in PHI_LOOPS:
-            raise ValueError(f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}")
+            raise ValueError(
+                f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
+            )
         if not (isinstance(self.phi_iterations, int) and self.phi_iterations >= 1):
             raise ValueError(f"phi_iterations must be an integer >= 1, got {self.phi_iterations!r}")
 
@@ -332,7 +334,7 @@ class AFSMC(Law):
         else:
             acc_m, pred = acc, self._pred_prev
         self.e_m = acc_m - pred - self.v_fa
-        rate = g.lambda_a * fuzzy.infer(self.e_m, g.fuzzy_width)
+        rate: Any = g.lambda_a * fuzzy.infer(self.e_m, g.fuzzy_width)
         if g.freeze_when_saturated:
             rate = o.where(self._sat_prev, 0.0, rate)
         if g.leak > 0:

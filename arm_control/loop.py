@@ -87,8 +87,15 @@ class _Adapter:
     nothing.
     """
 
-    def __init__(self, arm: MujocoArm, law: Law, signals: dict[str, np.ndarray], bufs: _Buffers,
-                 noise: np.ndarray | None, tick_dt: float):
+    def __init__(
+        self,
+        arm: MujocoArm,
+        law: Law,
+        signals: dict[str, np.ndarray],
+        bufs: _Buffers,
+        noise: np.ndarray | None,
+        tick_dt: float,
+    ):
         d, m = arm.data, arm.model
         qadr, dadr = m.jnt_qposadr[arm.joint_id], m.jnt_dofadr[arm.joint_id]
         self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
@@ -107,7 +114,12 @@ class _Adapter:
         a = bufs.arrays
         self.r_t, self.r_theta, self.r_omega = a["t"], a["theta"], a["omega"]
         self.r_theta_d, self.r_error, self.r_v, self.r_u = a["theta_d"], a["error"], a["v"], a["u"]
-        self.r_s, self.r_v_fa, self.r_f_hat, self.r_g_hat = a["s"], a["v_fa"], a["f_hat"], a["g_hat"]
+        self.r_s, self.r_v_fa, self.r_f_hat, self.r_g_hat = (
+            a["s"],
+            a["v_fa"],
+            a["f_hat"],
+            a["g_hat"],
+        )
         self.armed = False
         self.tick = 0
         self.diverged = False
@@ -203,11 +215,37 @@ def simulate(
     start = time.perf_counter()
     try:
         if isinstance(plant, MujocoArm):
-            done = _run_mujoco(plant, law, signals, tau, bufs, noise, n_sub, ticks, scenario,
-                               payload_tick, after, progress, trace)
+            done = _run_mujoco(
+                plant,
+                law,
+                signals,
+                tau,
+                bufs,
+                noise,
+                n_sub,
+                ticks,
+                scenario,
+                payload_tick,
+                after,
+                progress,
+                trace,
+            )
         else:
-            done = _run_analytic(plant, law, signals, tau, bufs, noise, n_sub, ticks, scenario,
-                                 payload_tick, after, progress, trace)
+            done = _run_analytic(
+                plant,
+                law,
+                signals,
+                tau,
+                bufs,
+                noise,
+                n_sub,
+                ticks,
+                scenario,
+                payload_tick,
+                after,
+                progress,
+                trace,
+            )
     except KeyboardInterrupt:
         trace.status = "interrupted"
         done = trace.steps // n_sub
@@ -218,8 +256,21 @@ def simulate(
     return trace
 
 
-def _run_mujoco(arm: MujocoArm, law: Law, signals, tau, bufs, noise, n_sub, ticks, scenario,  # type: ignore[no-untyped-def]
-                payload_tick, after, progress, trace) -> int:
+def _run_mujoco(
+    arm: MujocoArm,
+    law: Law,
+    signals,
+    tau,
+    bufs,
+    noise,
+    n_sub,
+    ticks,
+    scenario,  # type: ignore[no-untyped-def]
+    payload_tick,
+    after,
+    progress,
+    trace,
+) -> int:
     init = scenario.initial
     arm.reset(init.theta, init.omega)
     adapter = _Adapter(arm, law, signals, bufs, noise, scenario.run.control_dt)
@@ -253,8 +304,21 @@ def _run_mujoco(arm: MujocoArm, law: Law, signals, tau, bufs, noise, n_sub, tick
     return ticks
 
 
-def _run_analytic(plant: AnalyticArm, law: Law, signals, tau, bufs, noise, n_sub, ticks, scenario,  # type: ignore[no-untyped-def]
-                  payload_tick, after, progress, trace) -> int:
+def _run_analytic(
+    plant: AnalyticArm,
+    law: Law,
+    signals,
+    tau,
+    bufs,
+    noise,
+    n_sub,
+    ticks,
+    scenario,  # type: ignore[no-untyped-def]
+    payload_tick,
+    after,
+    progress,
+    trace,
+) -> int:
     init = scenario.initial
     theta, omega = float(init.theta), float(init.omega)
     acc = 0.0

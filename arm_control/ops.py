@@ -14,10 +14,14 @@ import numpy as np
 from scipy.special import erf as _erf
 
 
+def _np_where(cond: Any, a: Any, b: Any) -> Any:
+    return np.where(cond, a, b)
+
+
 class _ArrayOps:
     scalar = False
     erf = staticmethod(_erf)
-    where = staticmethod(np.where)
+    where = staticmethod(_np_where)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     abs = staticmethod(np.abs)

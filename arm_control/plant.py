@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -43,7 +44,9 @@ class MujocoArm:
         ModelError: naming what the model lacks.
     """
 
-    def __init__(self, path: str | Path, *, umax: float | None = None, timestep: float | None = None):
+    def __init__(
+        self, path: str | Path, *, umax: float | None = None, timestep: float | None = None
+    ):
         self.path = Path(path)
         self.model = load_model(self.path)
         m = self.model
@@ -79,7 +82,9 @@ class MujocoArm:
                 )
             lo, hi = m.actuator_ctrlrange[self.actuator_id]
             if not np.isclose(lo, -hi) or hi <= 0:
-                raise ModelError(f"{self.path}: the motor's ctrlrange must be symmetric, got [{lo}, {hi}]")
+                raise ModelError(
+                    f"{self.path}: the motor's ctrlrange must be symmetric, got [{lo}, {hi}]"
+                )
             umax = float(hi * gear)
         else:
             m.actuator_ctrllimited[self.actuator_id] = 1
@@ -199,16 +204,25 @@ class AnalyticArm:
     def set_params(self, params: ArmParams) -> None:
         self.params = params
 
-    def accel(self, theta: np.ndarray, omega: np.ndarray, u: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def accel(self, theta: Any, omega: Any, u: Any, tau: Any) -> Any:
         """theta_ddot, rad/s^2, for applied input u and disturbance tau (N m)."""
         p = self.params
         return true_f(p, theta, omega) + true_g(p, theta, omega, self.gain) * u + tau / p.inertia
 
-    def rk4(self, theta: np.ndarray, omega: np.ndarray, u: np.ndarray, tau: np.ndarray, h: float):  # type: ignore[no-untyped-def]
-        """One RK4 step of length h with u and tau held; returns (theta, omega)."""
+    def rk4(self, theta: Any, omega: Any, u: Any, tau: Any, h: float) -> tuple[Any, Any]:
+        """One RK4 step of length h with u and tau held; returns (theta, omega).
+
+        Floats or (B,) arrays, as for accel().
+        """
         k1t, k1w = omega, self.accel(theta, omega, u, tau)
-        k2t, k2w = omega + 0.5 * h * k1w, self.accel(theta + 0.5 * h * k1t, omega + 0.5 * h * k1w, u, tau)
-        k3t, k3w = omega + 0.5 * h * k2w, self.accel(theta + 0.5 * h * k2t, omega + 0.5 * h * k2w, u, tau)
+        k2t, k2w = (
+            omega + 0.5 * h * k1w,
+            self.accel(theta + 0.5 * h * k1t, omega + 0.5 * h * k1w, u, tau),
+        )
+        k3t, k3w = (
+            omega + 0.5 * h * k2w,
+            self.accel(theta + 0.5 * h * k2t, omega + 0.5 * h * k2w, u, tau),
+        )
         k4t, k4w = omega + h * k3w, self.accel(theta + h * k3t, omega + h * k3w, u, tau)
         theta = theta + h / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
         omega = omega + h / 6.0 * (k1w + 2 * k2w + 2 * k3w + k4w)
@@ -238,6 +252,3 @@ def make_plant(scenario) -> Plant:  # type: ignore[no-untyped-def]
     plant = AnalyticArm(arm.nominal, gain=gain, timestep=spec.timestep)
     plant.set_params(true)
     return plant
-
-
-

@@ -41,9 +41,7 @@ class ReferenceSpec:
             raise ValueError(f"start must be >= 0, got {self.start!r}")
 
 
-def evaluate(
-    spec: ReferenceSpec, t: npt.ArrayLike
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def evaluate(spec: ReferenceSpec, t: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """x_d, x_d_dot and x_d_ddot at times t.
 
     Args:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from .disturbance import DisturbanceSpec
 from .errors import ScenarioError
@@ -228,9 +229,7 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
                         f"{label}: unknown table [controller.{law}]; known: "
                         f"{', '.join(_CONTROLLER_TABLES)}"
                     )
-                laws[law] = _build(
-                    _CONTROLLER_TABLES[law], gains, label, f"controller.{law}"
-                )
+                laws[law] = _build(_CONTROLLER_TABLES[law], gains, label, f"controller.{law}")
             tables["controller"] = ControllerSpec(**laws)
         elif key == "name":
             if not isinstance(value, str):

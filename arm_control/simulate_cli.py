@@ -15,17 +15,29 @@ from .plant import make_plant
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: scripts/scenarios/paper.toml)")
-    p.add_argument("--controller", default="afsmc", metavar="NAME",
-                   help=f"one of {', '.join(controllers.CONTROLLERS)} (default: afsmc)")
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (default: scripts/scenarios/paper.toml)"
+    )
+    p.add_argument(
+        "--controller",
+        default="afsmc",
+        metavar="NAME",
+        help=f"one of {', '.join(controllers.CONTROLLERS)} (default: afsmc)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--seed", type=int, metavar="N", help="override [run] seed")
-    p.add_argument("--weights", metavar="FILE", help="network weights for afsmc (default: the shipped ones)")
-    p.add_argument("--force", action="store_true", help="use weights identified on another arm, with a warning")
+    p.add_argument(
+        "--weights", metavar="FILE", help="network weights for afsmc (default: the shipped ones)"
+    )
+    p.add_argument(
+        "--force", action="store_true", help="use weights identified on another arm, with a warning"
+    )
     p.add_argument("--rrd", metavar="FILE", help="write a rerun recording")
     p.add_argument("--plot", metavar="FILE", help="write the Fig. 5-8 panels as PNG")
     p.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
-    p.add_argument("--spawn", action="store_true", help="open a live rerun viewer, where there is a display")
+    p.add_argument(
+        "--spawn", action="store_true", help="open a live rerun viewer, where there is a display"
+    )
 
 
 def _override(sc: scenario.Scenario, duration: float | None, seed: int | None) -> scenario.Scenario:
@@ -57,8 +69,16 @@ def result_dict(trace: loop.Trace) -> dict[str, Any]:
 
 def format_metrics(rows: dict[str, dict[str, Any]]) -> str:
     """A plain-text table: one row per run, the headline metrics as columns."""
-    cols = ("status", "iae", "rms_error_after_1s", "max_error_after_1s", "t_reach", "t_settle",
-            "saturation_fraction", "max_abs_u")
+    cols = (
+        "status",
+        "iae",
+        "rms_error_after_1s",
+        "max_error_after_1s",
+        "t_reach",
+        "t_settle",
+        "saturation_fraction",
+        "max_abs_u",
+    )
     head = ["controller", *cols]
     lines = [head]
     for name, r in rows.items():
@@ -69,7 +89,9 @@ def format_metrics(rows: dict[str, dict[str, Any]]) -> str:
             cells.append("-" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v)))
         lines.append(cells)
     widths = [max(len(row[i]) for row in lines) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in lines)
+    return "\n".join(
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in lines
+    )
 
 
 def write_outputs(trace: loop.Trace, args: argparse.Namespace) -> list[str]:
@@ -106,8 +128,10 @@ def main(args: argparse.Namespace) -> int:
     written = write_outputs(trace, args)
     print(format_metrics({trace.controller: result_dict(trace)}))
     rt = trace.sim_time_s / trace.wall_s if trace.wall_s > 0 else float("inf")
-    print(f"{trace.steps} steps, {trace.sim_time_s:.3f} s simulated in {trace.wall_s:.3f} s "
-          f"({rt:.0f}x real time)")
+    print(
+        f"{trace.steps} steps, {trace.sim_time_s:.3f} s simulated in {trace.wall_s:.3f} s "
+        f"({rt:.0f}x real time)"
+    )
     if trace.status == "diverged":
         print(f"diverged at t = {trace.t_diverged:.3f} s", file=sys.stderr)
     for w in written:
@@ -115,4 +139,5 @@ def main(args: argparse.Namespace) -> int:
     if trace.status == "interrupted":
         print("interrupted: the outputs hold what was simulated", file=sys.stderr)
         return 130
-    return 0
+    # A diverged run is a result, but not a success: scripts can tell by the exit code.
+    return 1 if trace.status == "diverged" else 0

@@ -19,7 +19,13 @@ P = ArmParams()
 
 def test_smc_target_is_eq_8_without_phi():
     g = laws.SMCGains(c=8, K=3, eps=0.05)
-    e_dot, s, xdd, f, gh = np.array([0.1]), np.array([0.02]), np.array([-0.5]), np.array([2.0]), np.array([3.0])
+    e_dot, s, xdd, f, gh = (
+        np.array([0.1]),
+        np.array([0.02]),
+        np.array([-0.5]),
+        np.array([2.0]),
+        np.array([3.0]),
+    )
     want = (-8 * 0.1 - 2.0 - 0.5 - 3 * erf(0.02 / 0.05)) / 3.0
     assert_allclose(laws.smc_target(e_dot, s, xdd, f, gh, g), [want], rtol=1e-15)
 
@@ -78,8 +84,14 @@ def test_scalar_path_equals_the_batch_path(make):
     scalar.reset(1, 1e-3, scalar=True)
     batch.reset(3, 1e-3)
     for k in range(n):
-        vs = scalar.step(float(theta[k]), float(omega[k]), float(acc[k]), float(xd[k]),
-                         float(xdd[k]), float(xddd[k]))
+        vs = scalar.step(
+            float(theta[k]),
+            float(omega[k]),
+            float(acc[k]),
+            float(xd[k]),
+            float(xdd[k]),
+            float(xddd[k]),
+        )
         rep = [np.full(3, x[k]) for x in (theta, omega, acc, xd, xdd, xddd)]
         vb = batch.step(*rep)
         assert isinstance(vs, float)
@@ -95,7 +107,7 @@ def _afsmc_run(gains, sat_level, e_m_bias=5.0, ticks=50):
     law.reset(1, 1e-3, scalar=True)
     vs = []
     for _ in range(ticks):
-        v = law.step(0.0, 0.0, law._pred_prev + e_m_bias, 1.0, 0.0, 0.0)
+        law.step(0.0, 0.0, law._pred_prev + e_m_bias, 1.0, 0.0, 0.0)
         vs.append(law.v_fa)
     return np.array(vs)
 
@@ -130,14 +142,24 @@ def test_no_fuzzy_means_no_v_fa():
 def test_paper_faithful_turns_every_switch_off():
     g = laws.AFSMCGains(v_fa_max=3.0, leak=1.0, accel_filter_hz=20.0).paper_faithful()
     assert (g.freeze_when_saturated, g.v_fa_max, g.leak, g.accel_filter_hz, g.phi_loop) == (
-        False, 0.0, 0.0, 0.0, "delay")
+        False,
+        0.0,
+        0.0,
+        0.0,
+        "delay",
+    )
 
 
 @pytest.mark.parametrize(
     "kwargs, message",
-    [({"lambda_a": 0.0}, "lambda_a"), ({"eps": 0.0}, "eps"), ({"eps": -1.0}, "eps"),
-     ({"phi_loop": "newton"}, "phi_loop"), ({"v_fa_max": -1.0}, "v_fa_max"),
-     ({"fuzzy_width": math.nan}, "fuzzy_width")],
+    [
+        ({"lambda_a": 0.0}, "lambda_a"),
+        ({"eps": 0.0}, "eps"),
+        ({"eps": -1.0}, "eps"),
+        ({"phi_loop": "newton"}, "phi_loop"),
+        ({"v_fa_max": -1.0}, "v_fa_max"),
+        ({"fuzzy_width": math.nan}, "fuzzy_width"),
+    ],
 )
 def test_bad_gains(kwargs, message):
     with pytest.raises(ValueError, match=message):

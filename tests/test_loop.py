@@ -165,8 +165,9 @@ def test_payload_step_changes_the_plant_and_tells_the_oracle(default):
 
 
 def test_disturbance_is_applied_and_recorded(default):
-    sc = default.replace(disturbance={"kind": "step", "amplitude": 2.0, "start": 0.5},
-                         run={"duration": 1.0})
+    sc = default.replace(
+        disturbance={"kind": "step", "amplitude": 2.0, "start": 0.5}, run={"duration": 1.0}
+    )
     plant, law = _oracle(sc)
     tr = loop.simulate(sc, law, plant=plant)
     assert_array_equal(tr.tau_dist, np.where(tr.t >= 0.5 - 1e-12, 2.0, 0.0))

@@ -107,7 +107,9 @@ def test_paper_gain_vanishes_on_the_line():
     assert true_g(p, np.array([-0.4]), np.array([-0.6]), "paper")[0] == pytest.approx(0.0)
     assert true_g(p, 0.2, 0.1, "physical") == pytest.approx(1 / p.inertia)
     # Floats and arrays give the same numbers: the single-arm and batch paths agree.
-    assert true_f(p, 0.3, 0.2) == pytest.approx(float(true_f(p, np.array([0.3]), np.array([0.2]))[0]))
+    assert true_f(p, 0.3, 0.2) == pytest.approx(
+        float(true_f(p, np.array([0.3]), np.array([0.2]))[0])
+    )
 
 
 def test_make_plant_applies_mismatch_to_every_kind():
@@ -130,23 +132,41 @@ def test_make_plant_applies_mismatch_to_every_kind():
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("<mujoco><worldbody><body><joint type='hinge'/><geom size='.1'/></body></worldbody>"
-         "</mujoco>", "exactly one actuator"),
-        ("<mujoco><worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody>"
-         "</mujoco>", "exactly one joint, a hinge"),
+        (
+            "<mujoco><worldbody><body><joint type='hinge'/><geom size='.1'/></body></worldbody>"
+            "</mujoco>",
+            "exactly one actuator",
+        ),
+        (
+            "<mujoco><worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody>"
+            "</mujoco>",
+            "exactly one joint, a hinge",
+        ),
         ("<mujoco><worldbody/></mujoco>", "exactly one joint, a hinge; joints are: none"),
-        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
-         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
-         "<actuator><motor joint='a'/></actuator></mujoco>", "no ctrlrange"),
-        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 0 1'/>"
-         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
-         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "not horizontal"),
-        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
-         "<geom size='.1' pos='0 0 -.2'/></body></worldbody>"
-         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "not level"),
-        ("<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 1 0'/>"
-         "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
-         "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>", "lowers the arm"),
+        (
+            "<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
+            "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+            "<actuator><motor joint='a'/></actuator></mujoco>",
+            "no ctrlrange",
+        ),
+        (
+            "<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 0 1'/>"
+            "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+            "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>",
+            "not horizontal",
+        ),
+        (
+            "<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 -1 0'/>"
+            "<geom size='.1' pos='0 0 -.2'/></body></worldbody>"
+            "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>",
+            "not level",
+        ),
+        (
+            "<mujoco><worldbody><body><joint name='a' type='hinge' axis='0 1 0'/>"
+            "<geom size='.1' pos='.2 0 0'/></body></worldbody>"
+            "<actuator><motor joint='a' ctrlrange='-1 1'/></actuator></mujoco>",
+            "lowers the arm",
+        ),
         ("<mujoco><worldbody><body", "cannot compile MJCF"),
     ],
 )
