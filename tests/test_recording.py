@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import subprocess
-import time
 
 import mujoco
 import numpy as np
@@ -193,14 +192,8 @@ def test_spawn_with_display_opens_the_file(tmp_path, monkeypatch, oracle_trace):
     assert len(calls) == 1 and calls[0][-1] == str(path)
 
 
-def test_ten_thousand_ticks_write_fast(tmp_path):
-    """Logging per tick would take about a second here; columns take tens of ms."""
+def test_ten_thousand_ticks_read_back(tmp_path):
+    """A full 10 s run at 1 kHz round-trips (its write time is measured by `bench`)."""
     trace = synthetic(10_000)
-    recording.write_rrd(tmp_path / "warm.rrd", trace)
-    best = np.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        recording.write_rrd(tmp_path / "long.rrd", trace)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.1, f"writing 10,000 ticks took {best * 1e3:.0f} ms"
+    recording.write_rrd(tmp_path / "long.rrd", trace)
     assert_holds(recording.read_rrd(tmp_path / "long.rrd")["synthetic on paper"], trace)
