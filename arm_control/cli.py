@@ -15,6 +15,7 @@ COMMANDS = {
         "arm_control.identify",
         "identify f_hat, g_hat and phi_hat by differential evolution",
     ),
+    "sweep": ("arm_control.sweep", "run every controller on N randomised arms, batched"),
 }
 
 
