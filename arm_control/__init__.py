@@ -6,7 +6,10 @@ from .laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle, PDGains, SMCGains
 from .loop import Trace, control_callback, simulate
 from .params import ArmParams
 from .plant import AnalyticArm, MujocoArm, make_plant
+from .plots import plot_error_overlay, plot_run
+from .recording import read_rrd, write_rrd
 from .scenario import Scenario
+from .scenario import load as load_scenario
 
 __version__ = "0.1.0"
 
@@ -31,6 +34,11 @@ __all__ = [
     "Trace",
     "WeightsError",
     "control_callback",
+    "load_scenario",
     "make_plant",
+    "plot_error_overlay",
+    "plot_run",
+    "read_rrd",
     "simulate",
+    "write_rrd",
 ]

@@ -172,13 +172,19 @@ def resolve_phi(
         return w - phi(w if v_prev is None else v_prev)
     v = w
     bound = tol * (1.0 + ops.abs(w))
+    previous = None
     for _ in range(iterations):
-        residual = v + phi(v) - w
-        if ops.all(ops.abs(residual) <= bound):
+        residual = ops.abs(v + phi(v) - w)
+        if ops.all(residual <= bound):
             return v
+        # A hard clip gives the same residual at every iteration: stop as soon as no entry
+        # contracts any more, since more iterations cannot help.
+        if previous is not None and not ops.any(residual < previous):
+            break
+        previous = residual
         v = w - phi(v)
-    residual = v + phi(v) - w
-    return ops.where(ops.abs(residual) <= bound, v, w)
+    residual = ops.abs(v + phi(v) - w)
+    return ops.where(residual <= bound, v, w)
 
 
 # ---------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ class _ArrayOps:
     cos = staticmethod(np.cos)
     tanh = staticmethod(np.tanh)
     all = staticmethod(np.all)
+    any = staticmethod(np.any)
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
@@ -60,6 +61,7 @@ class _ScalarOps:
     cos = staticmethod(math.cos)
     tanh = staticmethod(math.tanh)
     all = staticmethod(bool)
+    any = staticmethod(bool)
     clip = staticmethod(_clip)
 
     @staticmethod

@@ -164,3 +164,14 @@ def test_paper_faithful_turns_every_switch_off():
 def test_bad_gains(kwargs, message):
     with pytest.raises(ValueError, match=message):
         laws.AFSMCGains(**kwargs)
+
+
+def test_resolve_phi_mixed_batch_keeps_converging_entries():
+    # A soft saturation reaching at most 11: w = 12 has no solution, the others do.
+    def phi(v):
+        return 11.0 * np.tanh(v / 11.0) - v
+
+    w = np.array([3.0, 9.0, 12.0])
+    v = laws.resolve_phi(w, phi, iterations=500, tol=1e-10)
+    assert_allclose((v + phi(v))[:2], w[:2], atol=1e-8)
+    assert v[2] == 12.0  # no solution: the law asks for what it wants

@@ -1,0 +1,202 @@
+"""`arm-control compare`: the controller ladder on every scenario, with tables, figures and one .rrd."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from . import experiments, loop, report, scenario
+from .errors import OptionError
+from .experiments import LADDER, SCENARIOS, Models
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", metavar="FILE", help="the base scenario (default: paper.toml)")
+    p.add_argument(
+        "--scenarios",
+        default=",".join(SCENARIOS),
+        metavar="A,B",
+        help=f"which variants (default: all of {', '.join(SCENARIOS)})",
+    )
+    p.add_argument(
+        "--controllers",
+        default=",".join(LADDER),
+        metavar="A,B",
+        help=f"which controllers (default: {', '.join(LADDER)})",
+    )
+    p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
+    p.add_argument(
+        "--force", action="store_true", help="accept weights of another arm, with a warning"
+    )
+    p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
+    p.add_argument(
+        "--json", metavar="FILE", help="write {scenarios: {name: {controller: metrics}}}"
+    )
+    p.add_argument(
+        "--out-dir",
+        metavar="DIR",
+        default="runs/compare",
+        help="figures, recording and report (default: runs/compare)",
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
+    p.add_argument("--seed", type=int, metavar="N", help="override [run] seed")
+    p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def load_models(base: scenario.Scenario, weights: str | None, force: bool) -> Models:
+    """The trained network (weights, or the shipped file) and the untrained one."""
+    from . import controllers, network
+
+    trained = controllers.network_estimator(base, weights, force)
+    untrained = network.untrained_estimator(base, seed=base.run.seed)
+    return Models(trained=trained, untrained=untrained)
+
+
+def _split(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _progress(total: int, quiet: bool, desc: str):  # type: ignore[no-untyped-def]
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, desc=desc, unit="run", disable=quiet or None, file=sys.stderr, leave=False
+    )
+
+
+def write_figures(runs: dict[str, dict[str, loop.Trace]], out: Path) -> list[Path]:
+    """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per scenario."""
+    from . import plots
+
+    written = []
+    nominal = runs.get("nominal", {})
+    if "afsmc" in nominal:
+        written.append(
+            plots.plot_run(
+                nominal["afsmc"],
+                out / "fig05-08_afsmc_nominal.png",
+                title="AFSMC (DE + v_FA), nominal: paper Figs. 5-8",
+            )
+        )
+    if "nnsmc_no_de" in nominal:
+        written.append(
+            plots.plot_run(
+                nominal["nnsmc_no_de"],
+                out / "fig09-12_nnsmc_no_de_nominal.png",
+                title="NNSMC without DE, nominal: paper Figs. 9-12",
+            )
+        )
+    for sname, row in runs.items():
+        written.append(
+            plots.plot_error_overlay(
+                list(row.values()),
+                out / f"error_{sname}.png",
+                title=f"Tracking error on {sname}: {experiments.SCENARIO_NOTES[sname]}",
+            )
+        )
+    return written
+
+
+def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], int]:
+    """Everything `compare` does; returns (json, files written, exit code)."""
+    from .simulate_cli import _override
+
+    base = _override(scenario.load(args.scenario), args.duration, args.seed)
+    scen = experiments.check_names(_split(args.scenarios), SCENARIOS, "scenario")
+    ctrl = experiments.check_names(_split(args.controllers), LADDER, "controller")
+    if not scen or not ctrl:
+        raise OptionError("--scenarios and --controllers must each name at least one")
+    models = load_models(base, args.weights, args.force)
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n_runs = len(scen) * (len(ctrl) + (len(experiments.ABLATIONS) if args.ablation else 0))
+    bar = _progress(n_runs, args.quiet, "compare")
+    runs: dict[str, dict[str, loop.Trace]] = {}
+    abl: dict[str, dict[str, loop.Trace]] = {}
+    code = 0
+    try:
+        runs = experiments.compare(
+            base,
+            models,
+            scenarios=scen,
+            controllers=ctrl,
+            on_run=lambda s, c: bar.update(1),
+            sink=runs,
+        )
+        if args.ablation:
+            abl = experiments.ablation(
+                base, models, scenarios=scen, on_run=lambda s, c: bar.update(1), sink=abl
+            )
+    except KeyboardInterrupt:
+        # Whatever finished is still written below.
+        code = 130
+    finally:
+        bar.close()
+    table = experiments.metrics_table(runs)
+    result: dict[str, Any] = {
+        "base_scenario": base.to_dict(),
+        "scenarios": table,
+        "claims": report.claims(table, base.plant.umax),
+    }
+    if abl:
+        result["ablation"] = experiments.metrics_table(abl)
+    if code:
+        result["interrupted"] = True
+    written = [_write_json(result, Path(args.json) if args.json else out / "metrics.json")]
+    written += write_figures(runs, out)
+    if not args.no_rrd:
+        from . import recording
+
+        # Each run becomes its own recording, named "<controller> on <scenario>".
+        traces = [tr for row in runs.values() for tr in row.values()]
+        written.append(recording.write_rrd(out / "compare.rrd", traces))
+    written.append(
+        write_report(result, out / "report.md", [p.name for p in written if p.suffix == ".png"])
+    )
+    return result, written, code
+
+
+def _write_json(result: dict[str, Any], path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    return path
+
+
+def write_report(result: dict[str, Any], path: Path, figures: list[str]) -> Path:
+    """report.md: the tables, the claims and the figures."""
+    parts = ["# arm-control comparison", ""]
+    parts += [
+        "Every controller on every scenario, same seed. IAE in rad s; e = theta - theta_d.",
+        "",
+    ]
+    for name in result["scenarios"]:
+        parts.append(f"- `{name}`: {experiments.SCENARIO_NOTES[name]}")
+    parts += ["", "## Results", "", report.markdown_table(result["scenarios"]), ""]
+    parts += ["## Claims", "", report.claims_markdown(result["claims"]), ""]
+    if "ablation" in result:
+        parts += ["## Ablation of the AFSMC", ""]
+        for v, (what, *_rest) in experiments.ABLATIONS.items():
+            parts.append(f"- `{v}`: {what}")
+        parts += ["", report.markdown_table(result["ablation"], first="variant"), ""]
+    if figures:
+        parts += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    path.write_text("\n".join(parts))
+    return path
+
+
+def main(args: argparse.Namespace) -> int:
+    result, written, code = run_compare(args)
+    print(report.markdown_table(result["scenarios"]))
+    if "ablation" in result:
+        print()
+        print(report.markdown_table(result["ablation"], first="variant"))
+    print()
+    print(report.claims_markdown(result["claims"]))
+    print()
+    for p in written:
+        print(f"wrote {p}")
+    return code
