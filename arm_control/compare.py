@@ -1,4 +1,4 @@
-"""`arm-control compare`: the controller ladder on every scenario, with tables, figures and one .rrd."""
+"""`arm-control compare`: the controller ladder on every scenario, with tables, figures and a .rrd."""
 
 from __future__ import annotations
 
