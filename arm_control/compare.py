@@ -1,4 +1,4 @@
-"""`arm-control compare`: the controller ladder on every scenario, with tables, figures and a .rrd."""
+"""`arm-control compare`: the controller ladder on every scenario: tables, figures, a .rrd."""
 
 from __future__ import annotations
 
