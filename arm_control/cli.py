@@ -16,6 +16,9 @@ COMMANDS = {
         "identify f_hat, g_hat and phi_hat by differential evolution",
     ),
     "sweep": ("arm_control.sweep", "run every controller on N randomised arms, batched"),
+    "compare": ("arm_control.compare", "the controller ladder on every scenario, and the ablation"),
+    "demo": ("arm_control.demo", "the paper's comparison on the default arm, into runs/latest/"),
+    "bench": ("arm_control.bench", "measure the speed of every part, in one run"),
 }
 
 
