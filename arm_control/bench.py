@@ -56,7 +56,7 @@ def mj_step_us(sc: scenario.Scenario, repeats: int, steps: int = 10_000) -> floa
 def loop_us_per_step(
     sc: scenario.Scenario, repeats: int, controller: str = "afsmc"
 ) -> tuple[float, float]:
-    """The full `simulate` path with the law and the .rrd recording; (us a step, real-time factor)."""
+    """The full `simulate` path with the law and the .rrd; (us a step, real-time factor)."""
     from . import recording
 
     with tempfile.TemporaryDirectory() as tmp:
