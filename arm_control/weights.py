@@ -1,0 +1,262 @@
+"""Weights files: the network in safetensors, with JSON metadata that ties it to one arm."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from safetensors import safe_open
+from safetensors.numpy import save_file
+
+from .errors import ArmControlError, WeightsError
+from .network import Architecture, Network, Normalisation
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+#: What the `format` metadata entry of a weights file says.
+FORMAT = "arm_control.network/1"
+#: The safetensors metadata key holding the JSON metadata.
+METADATA_KEY = "arm_control"
+#: The arm constants a weights file records and a load compares, with their units.
+ARM_FIELDS = {
+    "mass": "kg",
+    "length": "m",
+    "inertia": "kg m^2",
+    "damping": "N m s/rad",
+    "gravity": "m/s^2",
+    "umax": "N m",
+}
+#: Relative tolerance of that comparison.
+ARM_RTOL = 1e-9
+
+
+class WeightsWarning(UserWarning):
+    """A weights file of another arm was loaded anyway (force=True)."""
+
+
+def mjcf_files(path: str | Path) -> list[Path]:
+    """The MJCF file and the files it `<include>`s, recursively, in reading order.
+
+    Included paths are resolved against the main file's folder, as MuJoCo does.
+    """
+    main = Path(path).resolve()
+    seen: list[Path] = []
+
+    def visit(p: Path) -> None:
+        if p in seen:
+            return
+        seen.append(p)
+        try:
+            root = ET.parse(p).getroot()
+        except (ET.ParseError, OSError):
+            return
+        for inc in root.iter("include"):
+            name = inc.get("file")
+            if name:
+                visit((main.parent / name).resolve())
+
+    visit(main)
+    return seen
+
+
+def mjcf_sha256(path: str | Path) -> str:
+    """sha256 of an MJCF file and its includes: each file's name (relative to the main
+    file's folder) and contents, in reading order."""
+    files = mjcf_files(path)
+    base = files[0].parent
+    h = hashlib.sha256()
+    for f in files:
+        try:
+            rel = f.relative_to(base).as_posix()
+        except ValueError:
+            rel = f.as_posix()
+        h.update(rel.encode() + b"\0")
+        h.update(f.read_bytes() if f.is_file() else b"<missing>")
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def display_path(p: Path) -> str:
+    """A path relative to the repository when inside it, else as given."""
+    from .scenario import REPO_ROOT
+
+    try:
+        return p.resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return str(p)
+
+
+def arm_identity(scenario: Scenario) -> dict[str, Any]:
+    """What ties a network to the scenario's arm: its MJCF (path, files, sha256), the
+    nominal constants m, l, I, d, g and umax read from the compiled model, and the input
+    gain ("paper" for the analytic-paper-gain plant, whose g is (1 + x1 + x2)/I).
+
+    Raises:
+        ModelError: the MJCF is missing or not an arm.
+    """
+    from .plant import MujocoArm
+
+    path = scenario.model_path
+    arm = MujocoArm(path, umax=scenario.plant.umax, timestep=scenario.plant.timestep)
+    return {
+        "model": display_path(path),
+        "files": [display_path(f) for f in mjcf_files(path)],
+        "sha256": mjcf_sha256(path),
+        "arm": {name: float(getattr(arm.nominal, name)) for name in ARM_FIELDS},
+        "gain": "paper" if scenario.plant.kind == "analytic-paper-gain" else "physical",
+    }
+
+
+def save(path: str | Path, network: Network, metadata: dict[str, Any]) -> None:
+    """Write the network and its metadata, atomically (a temporary file, then a rename).
+
+    Args:
+        path: the .safetensors file.
+        network: the network.
+        metadata: JSON-able facts to keep with it (scenario, arm identity, metrics, ...);
+            the architecture and normalisation are added here.
+    """
+    path = Path(path)
+    meta = dict(metadata)
+    meta["format"] = FORMAT
+    meta["architecture"] = {
+        "hidden": network.arch.hidden,
+        "g_min": network.arch.g_min,
+        "activation": "tanh",
+        "phi": "clip",
+        "layout": list(network.arch.shapes()),
+    }
+    meta["normalisation"] = {k: float(v) for k, v in vars(network.norm).items()}
+    blocks = {k: np.ascontiguousarray(v) for k, v in network.arch.split(network.params).items()}
+    header = {"format": FORMAT, METADATA_KEY: json.dumps(meta)}
+    atomic_write(path, lambda tmp: save_file(blocks, tmp, metadata=header))
+
+
+def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
+    """Call write(tmp) on a temporary file beside `path`, then rename it into place, so
+    that `path` holds either its old contents or the whole new file, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        # mkstemp makes the file private; give it the usual permissions of a new file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
+    """The network of a weights file and its metadata, without checking the arm.
+
+    Raises:
+        WeightsError: the file is missing, corrupt, or its tensors have the wrong shapes.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise WeightsError(f"{p}: weights file not found")
+    try:
+        with safe_open(str(p), framework="np") as f:
+            raw_meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+    except Exception as exc:  # safetensors raises its own and several builtin types
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise WeightsError(f"{p}: not a readable safetensors file ({first})") from None
+    if raw_meta.get("format") != FORMAT or METADATA_KEY not in raw_meta:
+        raise WeightsError(
+            f"{p}: not an arm_control weights file (format {raw_meta.get('format')!r})"
+        )
+    try:
+        meta = json.loads(raw_meta[METADATA_KEY])
+        arch = Architecture(
+            int(meta["architecture"]["hidden"]), float(meta["architecture"]["g_min"])
+        )
+        norm = Normalisation(**{k: float(v) for k, v in meta["normalisation"].items()})
+    except (ValueError, KeyError, TypeError) as exc:
+        raise WeightsError(f"{p}: corrupt metadata ({exc})") from None
+    shapes = arch.shapes()
+    if set(tensors) != set(shapes):
+        raise WeightsError(
+            f"{p}: tensors are {', '.join(sorted(tensors)) or 'none'}; expected {', '.join(shapes)}"
+        )
+    for name, shape in shapes.items():
+        if tuple(tensors[name].shape) != shape:
+            raise WeightsError(
+                f"{p}: {name} has shape {tuple(tensors[name].shape)}, expected {shape} "
+                f"for hidden = {arch.hidden}"
+            )
+        if not np.all(np.isfinite(tensors[name])):
+            raise WeightsError(f"{p}: {name} holds NaN or inf")
+    return Network(arch, norm, arch.join(tensors)), meta
+
+
+def check_arm(
+    meta: dict[str, Any], scenario: Scenario, *, force: bool = False, where: str = "weights"
+) -> None:
+    """Compare the arm a file was identified on with the scenario's.
+
+    Raises:
+        WeightsError: the MJCF's sha256 or an arm constant differs (unless `force`, which
+            warns with a WeightsWarning instead).
+    """
+    try:
+        ident = arm_identity(scenario)
+    except ArmControlError as exc:
+        raise WeightsError(f"{where}: cannot read the scenario's arm ({exc})") from None
+    stored = meta.get("mjcf", {})
+    problems = []
+    if stored.get("sha256") != ident["sha256"]:
+        problems.append(
+            f"MJCF sha256 {str(stored.get('sha256'))[:12]} != {ident['sha256'][:12]} "
+            f"of {ident['model']}"
+        )
+    for name, unit in ARM_FIELDS.items():
+        want = ident["arm"][name]
+        got = stored.get("arm", {}).get(name)
+        if not isinstance(got, (int, float)) or not math.isclose(got, want, rel_tol=ARM_RTOL):
+            problems.append(f"{name} {got} != {want:g} {unit}")
+    if stored.get("gain", "physical") != ident["gain"]:
+        problems.append(f"input gain {stored.get('gain', 'physical')} != {ident['gain']}")
+    if not problems:
+        return
+    msg = f"{where} belong to another arm than scenario {scenario.name!r}: " + "; ".join(problems)
+    if not force:
+        raise WeightsError(msg + "; pass force (--force) to use them anyway")
+    warnings.warn(msg + "; used anyway (force)", WeightsWarning, stacklevel=3)
+
+
+def load(path: str | Path, scenario: Scenario | None = None, *, force: bool = False) -> Network:
+    """The network of a weights file, checked against the scenario's arm if one is given.
+
+    Raises:
+        WeightsError: the file is corrupt, has the wrong shapes, or belongs to another
+            arm (unless `force`, which warns instead).
+    """
+    network, meta = read(path)
+    if scenario is not None:
+        check_arm(meta, scenario, force=force, where=str(path))
+    return network
+
+
+def metadata(path: str | Path) -> dict[str, Any]:
+    """The JSON metadata of a weights file.
+
+    Raises:
+        WeightsError: as `read`.
+    """
+    return read(path)[1]

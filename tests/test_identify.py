@@ -1,0 +1,294 @@
+"""Identification (section IV.A): data alignment, determinism, guards, CLI and the numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from arm_control import cli, de, excitation, identify, scenario, weights
+from arm_control.estimators import true_f, true_g
+from arm_control.excitation import ExcitationError, ExcitationOptions
+from arm_control.identify import IdentifyOptions
+from arm_control.plant import AnalyticArm, MujocoArm, make_plant
+
+SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
+SMALL = ExcitationOptions(rollouts=40, duration=0.04, hold=0.01, stride=5)
+
+
+@pytest.fixture(scope="module")
+def paper() -> scenario.Scenario:
+    return scenario.load(None)
+
+
+def _random_rollout(plant, n=30, nstep=25, seed=0):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(seed)
+    theta0 = rng.uniform(-1.3, 1.3, n)
+    omega0 = rng.uniform(-3, 3, n)
+    v = rng.uniform(-30, 30, (n, nstep))
+    return v, excitation.rollout(plant, theta0, omega0, v), theta0, omega0
+
+
+def test_mujoco_rollout_rows_pair_the_pre_step_state_with_its_acceleration(paper):
+    arm = make_plant(paper)
+    assert isinstance(arm, MujocoArm)
+    v, rec, theta0, omega0 = _random_rollout(arm)
+    th, om, u, acc = rec["theta"], rec["omega"], rec["u"], rec["acc"]
+    assert_array_equal(th[:, 0], theta0)
+    assert_array_equal(om[:, 0], omega0)
+    assert_allclose(u, np.clip(v, -11.0, 11.0), rtol=0, atol=1e-12)
+    # qacc describes the state before the step with the applied u (eq. 30) ...
+    expected = true_f(arm.params, th, om) + true_g(arm.params, th, om, "physical") * u
+    assert_allclose(acc, expected, rtol=0, atol=1e-9)
+    # ... and the next row's state is that step's result: MuJoCo's semi-implicit Euler
+    # moves qpos by h times the new velocity.
+    h = arm.timestep
+    assert_allclose(th[:, 1:] - th[:, :-1], h * om[:, 1:], rtol=0, atol=1e-12)
+    # One row off would be far outside that tolerance.
+    shifted = true_f(arm.params, th[:, 1:], om[:, 1:]) + u[:, :-1] / arm.params.inertia
+    assert np.max(np.abs(acc[:, :-1] - shifted)) > 1e-3
+
+
+def test_analytic_rollout_pairs_states_with_rk4_steps(paper):
+    plant = make_plant(paper.replace(plant={"kind": "analytic-paper-gain"}))
+    assert isinstance(plant, AnalyticArm)
+    v, rec, _, _ = _random_rollout(plant, n=10, nstep=8)
+    th, om, u, acc = rec["theta"], rec["omega"], rec["u"], rec["acc"]
+    assert_allclose(acc, plant.accel(th, om, u, np.zeros_like(u)), rtol=0, atol=1e-12)
+    t1, w1 = plant.rk4(th[:, 3], om[:, 3], u[:, 3], np.zeros(10), plant.timestep)
+    assert_array_equal(th[:, 4], t1)
+    assert_array_equal(om[:, 4], w1)
+
+
+def test_collect_covers_the_region_and_splits_by_rollout(paper):
+    data = excitation.collect(paper, SMALL)
+    tr, ho = data.train, data.heldout
+    assert not set(tr.rollout) & set(ho.rollout)
+    assert len(set(ho.rollout)) == 8  # 20% of 40
+    reg = data.region
+    assert reg.theta_lo == pytest.approx(-1.3, abs=1e-6)
+    assert reg.theta_hi == pytest.approx(1.3, abs=1e-6)
+    assert reg.omega_max == pytest.approx(2.5)
+    assert reg.v_max == pytest.approx(2.5 * 11.0)
+    sat = np.abs(tr.v) > 11.0
+    assert 0.3 < sat.mean() < 0.9
+    assert_allclose(tr.u, np.clip(tr.v, -11, 11), atol=1e-12)
+    assert np.all(np.abs(tr.v) <= reg.v_max)
+
+
+def test_collect_is_deterministic(paper):
+    a = excitation.collect(paper, SMALL)
+    b = excitation.collect(paper, SMALL)
+    c = excitation.collect(paper, dataclasses.replace(SMALL, seed=1))
+    for name in ("theta", "omega", "v", "u", "acc", "rollout"):
+        assert_array_equal(getattr(a.train, name), getattr(b.train, name))
+        assert_array_equal(getattr(a.heldout, name), getattr(b.heldout, name))
+    assert not np.array_equal(a.train.v, c.train.v)
+
+
+def test_noisy_velocity_is_differentiated_segment_by_segment(paper):
+    clean = excitation.collect(paper, dataclasses.replace(SMALL, hold=0.02, duration=0.06))
+    noisy = excitation.collect(
+        paper, dataclasses.replace(SMALL, hold=0.02, duration=0.06, noise=0.002)
+    )
+    assert_array_equal(clean.train.theta, noisy.train.theta)
+    # Held-out data are the plant's own; training data are what the sensor gives.
+    assert_array_equal(clean.heldout.acc, noisy.heldout.acc)
+    err = noisy.train.acc - clean.train.acc
+    rms = float(np.sqrt(np.mean(err**2)))
+    # MuJoCo's Euler treats damping implicitly, so the velocity's slope is qacc scaled by
+    # I / (I + h d): about 1% below, well inside this bound; noise adds ~0.1 rad/s^2.
+    assert 0.0 < rms < 0.03 * float(np.std(clean.train.acc)) + 0.5
+    assert float(np.sqrt(np.mean((noisy.train.omega - clean.train.omega) ** 2))) < 0.002
+
+
+def test_an_arm_that_cannot_be_excited_raises_one_line(paper):
+    tiny = paper.replace(plant={"umax": 1e-7})
+    with pytest.raises(ExcitationError, match="torque explains") as err:
+        excitation.collect(tiny, SMALL)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="v_factor"):
+        ExcitationOptions(v_factor=1.0)
+
+
+def test_identify_is_deterministic_and_improves_on_the_initial_population(paper):
+    opts = IdentifyOptions(generations=15, population=8, excitation=SMALL)
+    a = identify.identify(paper, opts)
+    b = identify.identify(paper, opts)
+    assert_array_equal(a.network.params, b.network.params)
+    assert [g.best for g in a.result.trace] == [g.best for g in b.result.trace]
+    assert a.result.fun < a.result.trace[0].best
+    assert a.result.evaluations == 8 * 16
+    c = identify.identify(paper, dataclasses.replace(opts, seed=1))
+    assert not np.array_equal(a.network.params, c.network.params)
+
+
+def test_faithful_mode_evolves_every_weight(paper):
+    opts = IdentifyOptions(mode="faithful", generations=5, population=6, excitation=SMALL)
+    ident = identify.identify(paper, opts)
+    assert ident.result.x.shape == (opts.arch.size,)
+    assert_array_equal(ident.network.params, ident.result.x)
+    lo, hi = identify.bounds("faithful", opts.arch)
+    assert lo.shape == (opts.arch.size,) and np.all(ident.result.x >= lo)
+    assert identify.bounds("hybrid", opts.arch)[0].shape == (opts.arch.n_nonlinear,)
+
+
+def test_the_final_j_is_the_training_mean_square_error(paper):
+    ident = identify.identify(
+        paper, IdentifyOptions(generations=10, population=6, excitation=SMALL)
+    )
+    tr = ident.data.train
+    p = ident.network.predict(tr.theta, tr.omega, tr.v)
+    # J = mean(e_m^2) / var(x_ddot) on the training samples (eq. 14, as a mean square).
+    assert_allclose(
+        ident.result.fun, np.mean((tr.acc - p["acc_hat"]) ** 2) / np.var(tr.acc), rtol=1e-6
+    )
+    assert ident.metrics["nmse_train"] == pytest.approx(ident.result.fun, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"mode": "greedy"}, "mode must be one of"),
+        ({"population": 3}, "population must be >= 4"),
+        ({"F": 0.0}, "F must be in"),
+        ({"C": 2.0}, "C must be in"),
+        ({"generations": 0}, "generations must be >= 1"),
+        ({"noise": -1.0}, "noise"),
+        ({"hidden": 0}, "hidden"),
+    ],
+)
+def test_bad_identify_options_raise_option_errors(change, match):
+    from arm_control.errors import OptionError
+
+    with pytest.raises(OptionError, match=match):
+        IdentifyOptions(**change)
+
+
+def test_cli_writes_weights_json_and_plot(tmp_path, capsys):
+    out, js, png = tmp_path / "w.safetensors", tmp_path / "r.json", tmp_path / "p.png"
+    args = [
+        "identify",
+        "--generations",
+        "4",
+        "--population",
+        "6",
+        "--quiet",
+        "--out",
+        str(out),
+        "--json",
+        str(js),
+        "--plot",
+        str(png),
+        "--compare-modes",
+    ]
+    assert cli.main(args) == 0
+    report = json.loads(js.read_text())
+    for key in (
+        "nmse_heldout",
+        "f_rel_rmse",
+        "g_rel_rmse",
+        "phi_rmse_over_umax",
+        "generations",
+        "evaluations",
+        "wall_s",
+        "final_J",
+        "trace",
+        "mode",
+        "seed",
+    ):
+        assert key in report
+    assert report["mode"] == "hybrid" and report["other_mode"]["mode"] == "faithful"
+    assert report["generations"] == 4 and len(report["trace"]) == 5
+    assert png.stat().st_size > 10_000
+    net = weights.load(out, scenario.load(None))
+    assert_array_equal(net.params.shape, (63,))
+    # An existing --out is kept unless --force.
+    assert cli.main(args) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert cli.main([*args, "--force"]) == 0
+
+
+def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, monkeypatch, capsys):
+    calls = {"n": 0}
+    real = identify.Objective.__call__
+
+    def interrupt_at_the_fourth_generation(self, members):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise KeyboardInterrupt
+        return real(self, members)
+
+    monkeypatch.setattr(identify.Objective, "__call__", interrupt_at_the_fourth_generation)
+    out, js, png = tmp_path / "w.safetensors", tmp_path / "r.json", tmp_path / "p.png"
+    args = [
+        "identify",
+        "--generations",
+        "50",
+        "--population",
+        "6",
+        "--quiet",
+        "--out",
+        str(out),
+        "--json",
+        str(js),
+        "--plot",
+        str(png),
+    ]
+    assert cli.main(args) == 130
+    assert "interrupted" in capsys.readouterr().err
+    report = json.loads(js.read_text())
+    assert report["status"] == "interrupted" and report["generations"] == 3
+    assert weights.metadata(out)["status"] == "interrupted"
+    assert png.is_file()
+
+
+def test_cli_bad_option_is_one_line_and_exit_2(capsys):
+    assert cli.main(["identify", "--population", "3", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "population must be >= 4" in err
+
+
+def test_time_generation_reports_ours_and_scipy(paper):
+    t = identify.time_generation(paper, population=8, generations=2)
+    assert t["ours_s"] > 0 and t["scipy_s"] > 0
+    assert t["population"] == 8 and t["dimension"] == 37
+
+
+@pytest.fixture(scope="module")
+def shipped_run(paper) -> tuple[identify.Identification, dict]:  # type: ignore[type-arg]
+    """The identification with the shipped file's seed and settings, run once."""
+    meta = weights.metadata(SHIPPED)
+    opts = IdentifyOptions.from_dict(meta["options"])
+    return identify.identify(paper, opts), meta
+
+
+@pytest.mark.slow
+def test_the_default_identification_meets_the_numbers(shipped_run):
+    ident, _ = shipped_run
+    m = ident.metrics
+    assert ident.options == IdentifyOptions()  # the shipped file uses the defaults
+    assert m["nmse_heldout"] <= 1e-3
+    assert m["f_rel_rmse"] <= 0.02
+    assert m["g_rel_rmse"] <= 0.02
+    assert m["phi_rmse_over_umax"] <= 0.02
+    # Aimed well past the floors: these hold with a wide margin.
+    assert m["nmse_heldout"] <= 1e-6 and m["f_rel_rmse"] <= 2e-3
+    assert math.isclose(m["umax_hat"], 11.0, rel_tol=2e-3)
+    assert ident.result.status is de.Status.MAX_GENERATIONS
+
+
+@pytest.mark.slow
+def test_identify_reproduces_the_shipped_weights(shipped_run):
+    ident, meta = shipped_run
+    shipped = weights.load(SHIPPED, scenario.load(None))
+    assert_allclose(ident.network.params, shipped.params, rtol=0, atol=1e-6)
+    for k, v in vars(shipped.norm).items():
+        assert getattr(ident.network.norm, k) == pytest.approx(v, rel=1e-12)
+    assert ident.result.fun == pytest.approx(meta["final_J"], rel=1e-6)
+    assert Path(SHIPPED).stat().st_size < 100_000
