@@ -104,6 +104,7 @@ def controller_step_us(sc: scenario.Scenario, repeats: int, calls: int = 2000) -
         ("controller_step_us_torch", TorchEstimator(net), True, calls // 10),
     ):
         law = AFSMC(sc.controller.afsmc, est)
+        args: list[Any]
         if scalar:
             args = [
                 (float(th[k]), float(om[k]), float(acc[k]), float(xd[k]), 0.5, -0.2)

@@ -95,7 +95,7 @@ def write_figures(runs: dict[str, dict[str, loop.Trace]], out: Path) -> list[Pat
             plots.plot_error_overlay(
                 list(row.values()),
                 out / f"error_{sname}.png",
-                title=f"Tracking error on {sname}: {experiments.SCENARIO_NOTES[sname]}",
+                title=f"Tracking error, {sname}\n{experiments.SCENARIO_NOTES[sname]}",
             )
         )
     return written

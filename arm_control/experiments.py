@@ -125,7 +125,11 @@ def compare(
         sc = variant(base, sname)
         out[sname] = {}
         for lname in laws:
-            out[sname][lname] = run_one(sc, lambda s, p, n=lname: build_law(n, s, p, models))
+
+            def factory(s: Scenario, p: Any, n: str = lname) -> Law:
+                return build_law(n, s, p, models)
+
+            out[sname][lname] = run_one(sc, factory)
             if on_run is not None:
                 on_run(sname, lname)
     return out

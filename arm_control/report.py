@@ -84,9 +84,9 @@ def claims(table: dict[str, dict[str, dict[str, Any]]], umax: float) -> list[dic
             )
         tr_n = nom["nnsmc_no_de"].get("t_reach")
         add(
-            "without DE the band is reached later (paper: 2.2 s against 0.3 s)",
-            f"nnsmc_no_de t_reach = {_cell(tr_n)} s, afsmc {_cell(nom['afsmc'].get('t_reach'))} s",
-            tr_n is None or (nom["afsmc"].get("t_reach") or 1e9) < tr_n,
+            "without DE the band is still reached, about 2.2 s in (paper, Fig. 9)",
+            f"nnsmc_no_de t_reach = {'never' if tr_n is None else _cell(tr_n) + ' s'}",
+            tr_n is not None and 1.0 <= tr_n <= 4.0,
         )
     if "afsmc" in nom and "pd" in nom:
         a, p = iae("nominal", "afsmc"), iae("nominal", "pd")
