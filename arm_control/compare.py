@@ -47,12 +47,26 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def load_models(base: scenario.Scenario, weights: str | None, force: bool) -> Models:
-    """The trained network (weights, or the shipped file) and the untrained one."""
-    from . import controllers, network
+def load_models(
+    base: scenario.Scenario,
+    weights: str | None,
+    force: bool,
+    controllers: list[str] | tuple[str, ...] = LADDER,
+    ablation: bool = False,
+) -> Models:
+    """The trained network (weights, or the shipped file) and the untrained one.
 
-    trained = controllers.network_estimator(base, weights, force)
-    untrained = network.untrained_estimator(base, seed=base.run.seed)
+    Only the networks that `controllers` (or the ablation) use are loaded; the others are
+    None, so a ladder without networks runs on any arm.
+    """
+    from . import controllers as ctrl_mod
+    from . import network
+
+    trained = untrained = None
+    if ablation or {"nnsmc", "afsmc"} & set(controllers):
+        trained = ctrl_mod.network_estimator(base, weights, force)
+    if ablation or "nnsmc_no_de" in controllers:
+        untrained = network.untrained_estimator(base, seed=base.run.seed)
     return Models(trained=trained, untrained=untrained)
 
 
@@ -101,6 +115,45 @@ def write_figures(runs: dict[str, dict[str, loop.Trace]], out: Path) -> list[Pat
     return written
 
 
+def compute(
+    base: scenario.Scenario,
+    models: Models,
+    *,
+    scenarios: list[str],
+    controllers: list[str],
+    ablation: bool = False,
+    on_run: Any = None,
+) -> tuple[dict[str, Any], dict[str, dict[str, loop.Trace]], bool]:
+    """The comparison (and the ablation) as JSON, with the ladder's traces.
+
+    Returns:
+        (result, {scenario: {controller: trace}}, interrupted). On Ctrl-C the runs that
+        finished are kept and `interrupted` is True.
+    """
+    runs: dict[str, dict[str, loop.Trace]] = {}
+    abl: dict[str, dict[str, loop.Trace]] = {}
+    interrupted = False
+    try:
+        experiments.compare(
+            base, models, scenarios=scenarios, controllers=controllers, on_run=on_run, sink=runs
+        )
+        if ablation:
+            experiments.ablation(base, models, scenarios=scenarios, on_run=on_run, sink=abl)
+    except KeyboardInterrupt:
+        interrupted = True
+    table = experiments.metrics_table(runs)
+    result: dict[str, Any] = {
+        "base_scenario": base.to_dict(),
+        "scenarios": table,
+        "claims": report.claims(table, base.plant.umax),
+    }
+    if abl:
+        result["ablation"] = experiments.metrics_table(abl)
+    if interrupted:
+        result["interrupted"] = True
+    return result, runs, interrupted
+
+
 def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], int]:
     """Everything `compare` does; returns (json, files written, exit code)."""
     from .simulate_cli import _override
@@ -110,42 +163,23 @@ def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], i
     ctrl = experiments.check_names(_split(args.controllers), LADDER, "controller")
     if not scen or not ctrl:
         raise OptionError("--scenarios and --controllers must each name at least one")
-    models = load_models(base, args.weights, args.force)
+    models = load_models(base, args.weights, args.force, ctrl, args.ablation)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n_runs = len(scen) * (len(ctrl) + (len(experiments.ABLATIONS) if args.ablation else 0))
     bar = _progress(n_runs, args.quiet, "compare")
-    runs: dict[str, dict[str, loop.Trace]] = {}
-    abl: dict[str, dict[str, loop.Trace]] = {}
-    code = 0
     try:
-        runs = experiments.compare(
+        result, runs, interrupted = compute(
             base,
             models,
             scenarios=scen,
             controllers=ctrl,
+            ablation=args.ablation,
             on_run=lambda s, c: bar.update(1),
-            sink=runs,
         )
-        if args.ablation:
-            abl = experiments.ablation(
-                base, models, scenarios=scen, on_run=lambda s, c: bar.update(1), sink=abl
-            )
-    except KeyboardInterrupt:
-        # Whatever finished is still written below.
-        code = 130
     finally:
         bar.close()
-    table = experiments.metrics_table(runs)
-    result: dict[str, Any] = {
-        "base_scenario": base.to_dict(),
-        "scenarios": table,
-        "claims": report.claims(table, base.plant.umax),
-    }
-    if abl:
-        result["ablation"] = experiments.metrics_table(abl)
-    if code:
-        result["interrupted"] = True
+    # Whatever finished is written, also after Ctrl-C.
     written = [_write_json(result, Path(args.json) if args.json else out / "metrics.json")]
     written += write_figures(runs, out)
     if not args.no_rrd:
@@ -153,11 +187,12 @@ def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], i
 
         # Each run becomes its own recording, named "<controller> on <scenario>".
         traces = [tr for row in runs.values() for tr in row.values()]
-        written.append(recording.write_rrd(out / "compare.rrd", traces))
+        if traces:
+            written.append(recording.write_rrd(out / "compare.rrd", traces))
     written.append(
         write_report(result, out / "report.md", [p.name for p in written if p.suffix == ".png"])
     )
-    return result, written, code
+    return result, written, 130 if interrupted else 0
 
 
 def _write_json(result: dict[str, Any], path: Path) -> Path:
@@ -166,22 +201,26 @@ def _write_json(result: dict[str, Any], path: Path) -> Path:
     return path
 
 
+def results_markdown(result: dict[str, Any]) -> str:
+    """The results as markdown: the ladder, the claims and the ablation (the README's block)."""
+    parts = ["Scenarios (each a variant of the base scenario, same seed):", ""]
+    parts += [f"- `{n}`: {experiments.SCENARIO_NOTES[n]}" for n in result["scenarios"]]
+    parts += ["", "#### The controller ladder", "", report.markdown_table(result["scenarios"]), ""]
+    parts += ["#### The paper's claims and the project's targets", ""]
+    parts += [report.claims_markdown(result["claims"]), ""]
+    if "ablation" in result:
+        parts += ["#### Ablation of the AFSMC", ""]
+        parts += [f"- `{v}`: {what}" for v, (what, *_rest) in experiments.ABLATIONS.items()]
+        parts += ["", report.markdown_table(result["ablation"], first="variant"), ""]
+    return "\n".join(parts)
+
+
 def write_report(result: dict[str, Any], path: Path, figures: list[str]) -> Path:
     """report.md: the tables, the claims and the figures."""
-    parts = ["# arm-control comparison", ""]
-    parts += [
-        "Every controller on every scenario, same seed. IAE in rad s; e = theta - theta_d.",
-        "",
-    ]
-    for name in result["scenarios"]:
-        parts.append(f"- `{name}`: {experiments.SCENARIO_NOTES[name]}")
-    parts += ["", "## Results", "", report.markdown_table(result["scenarios"]), ""]
-    parts += ["## Claims", "", report.claims_markdown(result["claims"]), ""]
-    if "ablation" in result:
-        parts += ["## Ablation of the AFSMC", ""]
-        for v, (what, *_rest) in experiments.ABLATIONS.items():
-            parts.append(f"- `{v}`: {what}")
-        parts += ["", report.markdown_table(result["ablation"], first="variant"), ""]
+    parts = ["# arm-control comparison", "", "IAE in rad s; e = theta - theta_d.", ""]
+    if result.get("interrupted"):
+        parts += ["**Interrupted**: the tables hold the runs that finished.", ""]
+    parts += [results_markdown(result), ""]
     if figures:
         parts += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     path.write_text("\n".join(parts))

@@ -68,10 +68,19 @@ def check_names(names: Iterable[str], known: Iterable[str], what: str) -> list[s
 
 @dataclass(frozen=True)
 class Models:
-    """The estimators the ladder needs: the trained network and the untrained one."""
+    """The estimators the ladder needs: the trained network and the untrained one.
 
-    trained: Estimator
-    untrained: Estimator
+    Either may be None when no law of the run uses it.
+    """
+
+    trained: Estimator | None
+    untrained: Estimator | None
+
+    def get(self, which: str) -> Estimator:
+        est = self.trained if which == "trained" else self.untrained
+        if est is None:
+            raise OptionError(f"the {which} network was not loaded for this run")
+        return est
 
 
 def build_law(
@@ -85,11 +94,11 @@ def build_law(
     if name == "smc":
         return SMC(gains.smc, ModelEstimator(plant.nominal, plant.gain), "smc")
     if name == "nnsmc_no_de":
-        return AFSMC(dataclasses.replace(af, fuzzy=False), models.untrained, "nnsmc_no_de")
+        return AFSMC(dataclasses.replace(af, fuzzy=False), models.get("untrained"), "nnsmc_no_de")
     if name == "nnsmc":
-        return AFSMC(dataclasses.replace(af, fuzzy=False), models.trained, "nnsmc")
+        return AFSMC(dataclasses.replace(af, fuzzy=False), models.get("trained"), "nnsmc")
     if name == "afsmc":
-        return AFSMC(af, models.trained, "afsmc")
+        return AFSMC(af, models.get("trained"), "afsmc")
     if name == "oracle":
         return Oracle(gains.oracle, plant.params, plant.gain)
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
@@ -215,7 +224,7 @@ def ablation(
         for v in vnames:
             _, change, net, keep_phi = ABLATIONS[v]
             gains = dataclasses.replace(sc.controller.afsmc, **change)
-            est = models.trained if net == "trained" else models.untrained
+            est = models.get(net)
             est = est if keep_phi else _NoPhi(est)
 
             def factory(
