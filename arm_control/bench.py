@@ -37,8 +37,8 @@ def median_time(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
-def mj_step_us(sc: scenario.Scenario, repeats: int, steps: int = 10_000) -> float:
-    """A plain Python loop that sets ctrl and calls mj_step on the default model, us a step."""
+def _raw_stepper(sc: scenario.Scenario, steps: int) -> Callable[[], None]:
+    """A plain Python loop that sets ctrl and calls mj_step on the default model."""
     arm = MujocoArm(sc.model_path, umax=sc.plant.umax, timestep=sc.plant.timestep)
     m, d = arm.model, arm.data
     step = mujoco.mj_step
@@ -50,27 +50,48 @@ def mj_step_us(sc: scenario.Scenario, repeats: int, steps: int = 10_000) -> floa
             ctrl[0] = 5.0 + 1e-4 * k
             step(m, d)
 
-    return median_time(run, repeats) / steps * 1e6
+    return run
 
 
-def loop_us_per_step(
+def loop_and_raw(
     sc: scenario.Scenario, repeats: int, controller: str = "afsmc"
-) -> tuple[float, float]:
-    """The full `simulate` path with the law and the .rrd; (us a step, real-time factor)."""
+) -> dict[str, float]:
+    """The full `simulate` path (law + .rrd) against raw mj_step, timed in alternation.
+
+    Each repeat times a raw mj_step loop of the same length right before the full path, so
+    that their ratio holds even when the machine's speed drifts between repeats.
+
+    Returns:
+        mj_step_us, loop_us_per_step, loop_overhead_ratio (the median of the per-repeat
+        ratios) and realtime_factor.
+    """
     from . import recording
 
+    steps = int(round(sc.run.duration / sc.plant.timestep))
+    raw = _raw_stepper(sc, steps)
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"
 
-        def run() -> None:
+        def full() -> None:
             plant = make_plant(sc)
             law = controllers.build(controller, sc, plant)
             trace = loop.simulate(sc, law, plant=plant)
             recording.write_rrd(rrd, trace)
 
-        wall = median_time(run, repeats)
-    steps = int(round(sc.run.duration / sc.plant.timestep))
-    return wall / steps * 1e6, sc.run.duration / wall
+        raw()
+        full()
+        raws, fulls = [], []
+        for _ in range(repeats):
+            raws.append(median_time(raw, 1, warmup=0))
+            fulls.append(median_time(full, 1, warmup=0))
+    ratios = [f / r for f, r in zip(fulls, raws, strict=True)]
+    wall = statistics.median(fulls)
+    return {
+        "mj_step_us": statistics.median(raws) / steps * 1e6,
+        "loop_us_per_step": wall / steps * 1e6,
+        "loop_overhead_ratio": statistics.median(ratios),
+        "realtime_factor": sc.run.duration / wall,
+    }
 
 
 class TorchEstimator:
@@ -135,9 +156,7 @@ def measure(repeats: int = 5, *, sweep_arms: int = 256, quick: bool = False) -> 
     if quick:
         sc = sc.replace(run={"duration": 1.0})
     r: dict[str, Any] = {"machine": machine(), "repeats": repeats}
-    r["mj_step_us"] = mj_step_us(sc, repeats)
-    r["loop_us_per_step"], r["realtime_factor"] = loop_us_per_step(sc, repeats)
-    r["loop_overhead_ratio"] = r["loop_us_per_step"] / r["mj_step_us"]
+    r.update(loop_and_raw(sc, repeats))
     r.update(controller_step_us(sc, repeats))
     r.update(de_generation(sc, repeats))
     r["sweep_us_per_arm_step"] = sweep_us(sc, repeats, sweep_arms, quick)

@@ -7,8 +7,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import ops as ops_mod
-
 # Centroids of the output sets N, ZO and P on the normalised output universe [-1, 1].
 OUTPUT_CENTROIDS = (-1.0, 0.0, 1.0)
 
@@ -54,11 +52,11 @@ def infer(e: Any, width: float) -> Any:
     mu_zo: Any
     mu_p: Any
     if isinstance(e, float):
-        # The same memberships as memberships(), on a Python float.
+        # The same memberships as memberships(), spelt out for a Python float.
         x = e / width
-        mu_n = ops_mod.SCALAR.clip(-x, 0.0, 1.0)
-        mu_p = ops_mod.SCALAR.clip(x, 0.0, 1.0)
-        mu_zo = ops_mod.SCALAR.clip(1.0 - abs(x), 0.0, 1.0)
+        mu_n = 0.0 if x >= 0.0 else (1.0 if x <= -1.0 else -x)
+        mu_p = 0.0 if x <= 0.0 else (1.0 if x >= 1.0 else x)
+        mu_zo = 1.0 - mu_n - mu_p
     else:
         mu_n, mu_zo, mu_p = memberships(e, width)
     c_n, c_zo, c_p = OUTPUT_CENTROIDS

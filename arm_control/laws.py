@@ -116,7 +116,12 @@ def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:
 
 def guard_gain(g: Any, g_min: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> Any:
     """g with its magnitude kept >= g_min and its sign kept (zero counts as positive)."""
-    return ops.where(g < 0, ops.minimum(g, -g_min), ops.maximum(g, g_min))
+    if ops.scalar:
+        # The same rule as below, spelt out for a float: builtins min and max cost more.
+        if g < 0:
+            return g if g < -g_min else -g_min
+        return g if g > g_min else g_min
+    return np.where(g < 0, np.minimum(g, -g_min), np.maximum(g, g_min))
 
 
 def smc_target(
@@ -146,7 +151,7 @@ def resolve_phi(
     iterations: int = 8,
     tol: float = 1e-9,
     ops: ops_mod.Ops = ops_mod.ARRAY,
-) -> Any:
+) -> tuple[Any, Any]:
     """Solve the algebraic loop v = w - phi_hat(v) of eqs. (8), (10) and (20).
 
     "fixed_point" iterates v <- w - phi_hat(v) from v = w. Where phi_hat is a smooth
@@ -166,25 +171,28 @@ def resolve_phi(
         ops: ARRAY for arrays, SCALAR for floats.
 
     Returns:
-        v, N m, (B,).
+        (v, phi_hat(v)), N m, each (B,).
     """
     if mode == "delay":
-        return w - phi(w if v_prev is None else v_prev)
+        v = w - phi(w if v_prev is None else v_prev)
+        return v, phi(v)
     v = w
     bound = tol * (1.0 + ops.abs(w))
     previous = None
     for _ in range(iterations):
-        residual = ops.abs(v + phi(v) - w)
+        phi_v = phi(v)
+        residual = ops.abs(v + phi_v - w)
         if ops.all(residual <= bound):
-            return v
+            return v, phi_v
         # A hard clip gives the same residual at every iteration: stop as soon as no entry
         # contracts any more, since more iterations cannot help.
         if previous is not None and not ops.any(residual < previous):
             break
         previous = residual
         v = w - phi(v)
-    residual = ops.abs(v + phi(v) - w)
-    return ops.where(residual <= bound, v, w)
+    phi_v = phi(v)
+    v = ops.where(ops.abs(v + phi_v - w) <= bound, v, w)
+    return v, phi(v)
 
 
 # ---------------------------------------------------------------------------------------
@@ -250,7 +258,7 @@ class SMC(Law):
         f_hat, g_hat = est.fg(theta, omega)
         g_hat = guard_gain(g_hat, g.g_min, o)
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o)
-        v = resolve_phi(w, lambda v: est.phi(theta, omega, v), ops=o)
+        v, _ = resolve_phi(w, lambda v: est.phi(theta, omega, v), ops=o)
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
         return v
 
@@ -313,10 +321,9 @@ class AFSMC(Law):
         def phi(v: Any) -> Any:
             return est.phi(theta, omega, v)
 
-        v = resolve_phi(
+        v, phi_v = resolve_phi(
             w, phi, mode=g.phi_loop, v_prev=self._v_prev, iterations=g.phi_iterations, ops=o
         )
-        phi_v = phi(v)
         # The prediction x_ddot_hat* for this tick (eq. 9), held for the next tick's e_m.
         self._pred_prev = f_hat + g_hat * (v + phi_v)
         self._sat_prev = o.abs(phi_v) > 1e-9

@@ -83,23 +83,25 @@ class _Adapter:
     """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record.
 
     It runs the law's single-arm path on Python floats, reads the MjData arrays through
-    views taken once, and writes into preallocated arrays, so a tick allocates almost
-    nothing.
+    views taken once, and appends one tuple a tick to a list (cheaper than ten array
+    writes), so the recording costs a fraction of a microsecond a tick.
     """
+
+    #: The fields of each recorded row; u is the force applied over the previous tick.
+    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat", "u_prev")
 
     def __init__(
         self,
         arm: MujocoArm,
         law: Law,
         signals: dict[str, np.ndarray],
-        bufs: _Buffers,
         noise: np.ndarray | None,
         tick_dt: float,
     ):
         d, m = arm.data, arm.model
-        qadr, dadr = m.jnt_qposadr[arm.joint_id], m.jnt_dofadr[arm.joint_id]
         self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
-        self.qadr, self.dadr = int(qadr), int(dadr)
+        self.qadr = int(m.jnt_qposadr[arm.joint_id])
+        self.dadr = int(m.jnt_dofadr[arm.joint_id])
         self.ctrl = d.ctrl
         self.aid = arm.actuator_id
         self.force = d.actuator_force
@@ -111,57 +113,55 @@ class _Adapter:
         self.xd_ddot = signals["xd_ddot"].tolist()
         self.noise = None if noise is None else noise.tolist()
         self.tick_dt = tick_dt
-        a = bufs.arrays
-        self.r_t, self.r_theta, self.r_omega = a["t"], a["theta"], a["omega"]
-        self.r_theta_d, self.r_error, self.r_v, self.r_u = a["theta_d"], a["error"], a["v"], a["u"]
-        self.r_s, self.r_v_fa, self.r_f_hat, self.r_g_hat = (
-            a["s"],
-            a["v_fa"],
-            a["f_hat"],
-            a["g_hat"],
-        )
+        self.rows: list[tuple[float, ...]] = []
+        self._append = self.rows.append
         self.armed = False
         self.tick = 0
         self.diverged = False
+        self.entry_force = 0.0  # the applied force when the last tick began
+        self.entered = -1  # the last tick whose callback began
         self._omega_prev = 0.0
 
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         if not self.armed:
             return
         self.armed = False
-        k = self.tick
-        self.tick = k + 1
-        if k > 0:
-            self.r_u[k - 1] = self.force[self.aid]
-        theta = float(self.qpos[self.qadr])
+        k = self.entered = self.tick
+        u_prev = self.entry_force = self.force.item(self.aid)
+        theta = self.qpos.item(self.qadr)
         if not (abs(theta) <= DIVERGED_ANGLE):  # also catches NaN
             self.diverged = True
             return
         if self.noise is None:
-            omega = float(self.qvel[self.dadr])
-            acc = float(self.qacc[self.dadr])
+            omega = self.qvel.item(self.dadr)
+            acc = self.qacc.item(self.dadr)
         else:
-            omega = float(self.qvel[self.dadr]) + self.noise[k]
+            omega = self.qvel.item(self.dadr) + self.noise[k]
             # An encoder-only arm: the acceleration is the difference of measured velocity.
             acc = (omega - self._omega_prev) / self.tick_dt if k > 0 else 0.0
             self._omega_prev = omega
-        xd = self.xd[k]
         law = self.law
-        v = law.step(theta, omega, acc, xd, self.xd_dot[k], self.xd_ddot[k])
+        v = law.step(theta, omega, acc, self.xd[k], self.xd_dot[k], self.xd_ddot[k])
         if not math.isfinite(v):
             self.diverged = True
             return
         self.ctrl[self.aid] = v * self.inv_gear
-        self.r_t[k] = d.time
-        self.r_theta[k] = theta
-        self.r_omega[k] = omega
-        self.r_theta_d[k] = xd
-        self.r_error[k] = theta - xd
-        self.r_v[k] = v
-        self.r_s[k] = law.s
-        self.r_v_fa[k] = law.v_fa
-        self.r_f_hat[k] = law.f_hat
-        self.r_g_hat[k] = law.g_hat
+        self._append((d.time, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat, u_prev))
+        self.tick = k + 1
+
+    def fill(self, arrays: dict[str, np.ndarray], last_force: float) -> int:
+        """Copy the rows into the trace arrays; returns the number of ticks recorded."""
+        n = len(self.rows)
+        if n == 0:
+            return 0
+        rec = np.array(self.rows, dtype=float)
+        for j, name in enumerate(self.ROW[:-1]):
+            arrays[name][:n] = rec[:, j]
+        arrays["u"][: n - 1] = rec[1:, -1]
+        arrays["u"][n - 1] = last_force
+        arrays["theta_d"][:n] = self.xd[:n]
+        arrays["error"][:n] = rec[:, 1] - arrays["theta_d"][:n]
+        return n
 
 
 def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
@@ -273,35 +273,70 @@ def _run_mujoco(
 ) -> int:
     init = scenario.initial
     arm.reset(init.theta, init.omega)
-    adapter = _Adapter(arm, law, signals, bufs, noise, scenario.run.control_dt)
+    adapter = _Adapter(arm, law, signals, noise, scenario.run.control_dt)
     m, d = arm.model, arm.data
     qfrc, dof = d.qfrc_applied, int(m.jnt_dofadr[arm.joint_id])
     has_tau = bool(np.any(tau))
     step = mujoco.mj_step
-    report = max(1, ticks // 100)
     h = arm.timestep
-    with control_callback(adapter):
-        for k in range(ticks):
-            if k == payload_tick:
-                arm.set_params(after)
-                law.on_plant_change(after)
-            adapter.armed = True
-            base = k * n_sub
-            for j in range(n_sub):
-                if has_tau:
-                    qfrc[dof] = tau[base + j]
-                step(m, d)
-            trace.steps = base + n_sub
-            # MuJoCo resets the data itself when its state turns bad: time going back is
-            # how that shows, besides the callback's own checks.
-            if adapter.diverged or abs(d.time - (base + n_sub) * h) > 0.5 * h:
-                trace.status = "diverged"
-                trace.t_diverged = k * scenario.run.control_dt
-                return k
-            if progress is not None and k % report == 0:
-                progress(k / ticks)
-    bufs.arrays["u"][ticks - 1] = adapter.force[arm.actuator_id]
-    return ticks
+    # The run goes in chunks between progress reports and the payload change, so that the
+    # per-tick loop does nothing but arm the callback and step.
+    report = max(1, ticks // 100)
+    cuts = {*range(0, ticks, report), ticks}
+    if payload_tick < ticks:
+        cuts.add(payload_tick)
+    bounds = sorted(cuts)
+    try:
+        with control_callback(adapter):
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+                if lo == payload_tick:
+                    arm.set_params(after)
+                    law.on_plant_change(after)
+                if n_sub == 1 and not has_tau:
+                    for _ in range(lo, hi):
+                        adapter.armed = True
+                        step(m, d)
+                        if adapter.diverged:
+                            break
+                else:
+                    for k in range(lo, hi):
+                        adapter.armed = True
+                        for j in range(k * n_sub, (k + 1) * n_sub):
+                            if has_tau:
+                                qfrc[dof] = tau[j]
+                            step(m, d)
+                        if adapter.diverged:
+                            break
+                # A MuJoCo reset puts the clock back; _finish finds the tick it happened.
+                if adapter.diverged or abs(d.time - hi * n_sub * h) > 0.5 * h:
+                    break
+                if progress is not None:
+                    progress(hi / ticks)
+    except KeyboardInterrupt:
+        trace.status = "interrupted"
+    return _finish(adapter, bufs, d, n_sub, trace, scenario.run.control_dt)
+
+
+def _finish(
+    adapter: _Adapter, bufs: _Buffers, d: mujoco.MjData, n_sub: int, trace: Trace, control_dt: float
+) -> int:
+    """Move the callback's rows into the trace and settle where the run stopped."""
+    n = len(adapter.rows)
+    # If a tick began but did not finish (divergence or Ctrl-C inside the law), the force
+    # over the last finished tick was read as that tick began; otherwise it is current.
+    last = adapter.entry_force if adapter.entered == n else float(d.actuator_force[adapter.aid])
+    done = adapter.fill(bufs.arrays, last)
+    # MuJoCo resets the data itself when its state turns bad: a tick whose time is not
+    # k * control_dt is where that happened.
+    t = bufs.arrays["t"][:done]
+    bad = np.flatnonzero(np.abs(t - np.arange(done) * control_dt) > 0.25 * control_dt)
+    if len(bad):
+        done = int(bad[0])
+    if (adapter.diverged or len(bad)) and trace.status == "ok":
+        trace.status = "diverged"
+        trace.t_diverged = done * control_dt
+    trace.steps = done * n_sub
+    return done
 
 
 def _run_analytic(

@@ -38,7 +38,8 @@ def test_resolve_phi_converges_for_a_smooth_saturation():
         return a * np.tanh(v / a) - v
 
     w = np.array([-10.0, -3.0, 0.0, 4.0, 9.5])
-    v = laws.resolve_phi(w, phi, iterations=200, tol=1e-12)
+    v, phi_v = laws.resolve_phi(w, phi, iterations=200, tol=1e-12)
+    assert_array_equal(phi_v, phi(v))
     assert_allclose(v + phi(v), w, atol=1e-9)
     assert_allclose(v, a * np.arctanh(w / a), rtol=1e-8)
 
@@ -48,10 +49,11 @@ def test_resolve_phi_with_a_hard_clip():
         return np.clip(v, -11, 11) - v
 
     w = np.array([-20.0, -5.0, 5.0, 20.0])
-    assert_array_equal(laws.resolve_phi(w, phi), w)  # inside: v = w; beyond: v = w too
+    assert_array_equal(laws.resolve_phi(w, phi)[0], w)  # inside: v = w; beyond: v = w too
     # The literal one-tick delay winds up while saturated.
     v_prev = np.array([-30.0, -5.0, 5.0, 30.0])
-    assert_allclose(laws.resolve_phi(w, phi, mode="delay", v_prev=v_prev), [-39, -5, 5, 39])
+    v, _ = laws.resolve_phi(w, phi, mode="delay", v_prev=v_prev)
+    assert_allclose(v, [-39, -5, 5, 39])
 
 
 def test_guard_gain_keeps_sign_and_magnitude():
@@ -172,6 +174,6 @@ def test_resolve_phi_mixed_batch_keeps_converging_entries():
         return 11.0 * np.tanh(v / 11.0) - v
 
     w = np.array([3.0, 9.0, 12.0])
-    v = laws.resolve_phi(w, phi, iterations=500, tol=1e-10)
+    v, _ = laws.resolve_phi(w, phi, iterations=500, tol=1e-10)
     assert_allclose((v + phi(v))[:2], w[:2], atol=1e-8)
     assert v[2] == 12.0  # no solution: the law asks for what it wants
