@@ -66,7 +66,7 @@ def load_models(
     if ablation or {"nnsmc", "afsmc"} & set(controllers):
         trained = ctrl_mod.network_estimator(base, weights, force)
     if ablation or "nnsmc_no_de" in controllers:
-        untrained = network.untrained_estimator(base, seed=base.run.seed)
+        untrained = network.untrained_estimator(base, seed=ctrl_mod.UNTRAINED_SEED)
     return Models(trained=trained, untrained=untrained)
 
 

@@ -21,14 +21,14 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from . import loop, metrics
+from . import controllers, loop, metrics
 from .errors import OptionError
-from .estimators import Estimator, ModelEstimator
-from .laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle
+from .estimators import Estimator
+from .laws import AFSMC, AFSMCGains, Law
 from .plant import make_plant
 from .scenario import Scenario
 
-LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
+LADDER = controllers.CONTROLLERS
 
 #: Each scenario as changes to the base scenario's tables.
 SCENARIOS: dict[str, dict[str, dict[str, Any]]] = {
@@ -86,22 +86,17 @@ class Models:
 def build_law(
     name: str, sc: Scenario, plant: Any, models: Models, afsmc_gains: AFSMCGains | None = None
 ) -> Law:
-    """The ladder's law `name` for scenario `sc` on `plant`."""
-    gains = sc.controller
-    af = afsmc_gains if afsmc_gains is not None else gains.afsmc
-    if name == "pd":
-        return PD(gains.pd)
-    if name == "smc":
-        return SMC(gains.smc, ModelEstimator(plant.nominal, plant.gain), "smc")
-    if name == "nnsmc_no_de":
-        return AFSMC(dataclasses.replace(af, fuzzy=False), models.get("untrained"), "nnsmc_no_de")
-    if name == "nnsmc":
-        return AFSMC(dataclasses.replace(af, fuzzy=False), models.get("trained"), "nnsmc")
-    if name == "afsmc":
-        return AFSMC(af, models.get("trained"), "afsmc")
-    if name == "oracle":
-        return Oracle(gains.oracle, plant.params, plant.gain)
-    raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
+    """The ladder's law `name` for scenario `sc` on `plant`, with the networks of `models`."""
+    if name not in LADDER:
+        raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
+    return controllers.build(
+        name,
+        sc,
+        plant,
+        estimator=models.get("trained") if name in ("nnsmc", "afsmc") else None,
+        untrained=models.get("untrained") if name == "nnsmc_no_de" else None,
+        afsmc_gains=afsmc_gains,
+    )
 
 
 def run_one(sc: Scenario, law_factory: Callable[[Scenario, Any], Law]) -> loop.Trace:

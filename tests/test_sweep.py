@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import cli, controllers, laws, loop, metrics, scenario, sweep
+from arm_control import cli, controllers, laws, loop, metrics, network, scenario, sweep
 from arm_control.batch_estimators import BatchModelEstimator
 from arm_control.estimators import ModelEstimator
 from arm_control.plant import make_plant
 
-LAWS = ("pd", "smc", "oracle", "afsmc")
+LAWS = controllers.CONTROLLERS
 
 
 @pytest.fixture(scope="module")
@@ -24,18 +24,19 @@ def short():
 
 
 def _fallback(plant):
-    # The network laws run on the nominal model with the saturation known, whether or not
-    # the shipped weights exist, so the comparison does not depend on an identification.
-    return ModelEstimator(plant.nominal, knows_saturation=True)
+    # The network laws run on the shipped network, in both paths.
+    return controllers.network_estimator(scenario.load(), None)
 
 
-def _single(name, sc):
-    """loop.simulate of the law `name` on the single-arm scenario `sc`."""
+def _single(name, sc, base=None):
+    """loop.simulate of the law `name` on the single-arm scenario `sc` of sweep `base`."""
     plant = make_plant(sc)
     if name == "oracle":
         law = laws.Oracle(sc.controller.oracle, plant.params)
     else:
-        law = controllers.build(name, sc, plant, estimator=_fallback(plant))
+        # The sweep builds the untrained network once, on the nominal scenario.
+        untrained = network.untrained_estimator(base or sc, controllers.UNTRAINED_SEED)
+        law = controllers.build(name, sc, plant, estimator=_fallback(plant), untrained=untrained)
     return loop.simulate(sc, law, plant=plant)
 
 
@@ -63,7 +64,7 @@ def test_batched_chunk_equals_the_single_loop(short, name, variant):
     tr = _chunk(name, sc, eps)
     ms = sweep.chunk_metrics(sc, tr, 11.0)
     for b in range(3):
-        ref = _single(name, sweep.episode_scenario(sc, eps, b))
+        ref = _single(name, sweep.episode_scenario(sc, eps, b), sc)
         assert ref.status == "ok" and tr.reason[b] is None
         assert tr.done[b] == len(ref.t)
         assert_allclose(tr.t, ref.t, rtol=0, atol=1e-12)
