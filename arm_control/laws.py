@@ -177,10 +177,10 @@ def resolve_phi(
         v = w - phi(w if v_prev is None else v_prev)
         return v, phi(v)
     v = w
+    phi_v = phi_w = phi(w)
     bound = tol * (1.0 + ops.abs(w))
     previous = None
     for _ in range(iterations):
-        phi_v = phi(v)
         residual = ops.abs(v + phi_v - w)
         if ops.all(residual <= bound):
             return v, phi_v
@@ -189,10 +189,10 @@ def resolve_phi(
         if previous is not None and not ops.any(residual < previous):
             break
         previous = residual
-        v = w - phi(v)
-    phi_v = phi(v)
-    v = ops.where(ops.abs(v + phi_v - w) <= bound, v, w)
-    return v, phi(v)
+        v = w - phi_v
+        phi_v = phi(v)
+    ok = ops.abs(v + phi_v - w) <= bound
+    return ops.where(ok, v, w), ops.where(ok, phi_v, phi_w)
 
 
 # ---------------------------------------------------------------------------------------
@@ -307,6 +307,53 @@ class AFSMC(Law):
         self._filter_started = False
         hz = self.gains.accel_filter_hz
         self._alpha = 1.0 - math.exp(-2.0 * math.pi * hz * dt) if hz > 0 else 1.0
+        if scalar:
+            g = self.gains
+            self._consts = (g.c, g.K, g.eps, g.g_min, g.fuzzy, g.phi_loop == "delay")
+            self.step = self._step_float  # type: ignore[method-assign]
+        elif "step" in self.__dict__:
+            del self.step
+
+    def _step_float(
+        self, theta: float, omega: float, acc: float, xd: float, xd_dot: float, xd_ddot: float
+    ) -> float:
+        """step() spelt out on Python floats, with the gains bound once at reset.
+
+        The same equations in the same order: this is what MuJoCo's 1 kHz callback runs,
+        and the tests hold it to the batch path within 1e-12.
+        """
+        c, K, eps, g_min, fuzzy_on, delay = self._consts
+        est = self.estimator
+        e_dot = omega - xd_dot
+        s = c * (theta - xd) + e_dot
+        f_hat, g_hat = est.fg(theta, omega)
+        if g_hat < 0:
+            if g_hat > -g_min:
+                g_hat = -g_min
+        elif g_hat < g_min:
+            g_hat = g_min
+        if fuzzy_on and self._started:
+            self._update_v_fa(acc)
+        w = (-c * e_dot - f_hat + xd_ddot - K * math.erf(s / eps) - self.v_fa) / g_hat
+        phi = est.phi
+        if delay:
+            v = w - phi(theta, omega, self._v_prev)
+            phi_v = phi(theta, omega, v)
+        else:
+            v, phi_v = w, phi(theta, omega, w)
+            if abs(w + phi_v - w) > 1e-9 * (1.0 + abs(w)):
+                v, phi_v = resolve_phi(
+                    w,
+                    lambda u: phi(theta, omega, u),
+                    iterations=self.gains.phi_iterations,
+                    ops=ops_mod.SCALAR,
+                )
+        self._pred_prev = f_hat + g_hat * (v + phi_v)
+        self._sat_prev = abs(phi_v) > 1e-9
+        self._v_prev = v
+        self._started = True
+        self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
+        return v
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator

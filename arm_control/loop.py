@@ -82,9 +82,11 @@ class _Buffers:
 class _Adapter:
     """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record.
 
-    It runs the law's single-arm path on Python floats, reads the MjData arrays through
-    views taken once, and appends one tuple a tick to a list (cheaper than ten array
-    writes), so the recording costs a fraction of a microsecond a tick.
+    It runs the law's single-arm path on Python floats, reads MjData through bound methods
+    taken once, keeps its per-tick state in closure variables (cheaper to reach than
+    attributes), and appends one tuple a tick to a list, so that everything around the law
+    costs about a microsecond a tick. `flags[0]` arms it for one tick; `flags[1]` is set
+    when the run diverges.
     """
 
     #: The fields of each recorded row; u is the force applied over the previous tick.
@@ -98,15 +100,8 @@ class _Adapter:
         noise: np.ndarray | None,
         tick_dt: float,
     ):
-        d, m = arm.data, arm.model
-        self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
-        self.qadr = int(m.jnt_qposadr[arm.joint_id])
-        self.dadr = int(m.jnt_dofadr[arm.joint_id])
-        self.ctrl = d.ctrl
+        self.arm, self.law = arm, law
         self.aid = arm.actuator_id
-        self.force = d.actuator_force
-        self.inv_gear = 1.0 / arm.gear
-        self.law = law
         # Lists index faster than arrays and give Python floats, which the scalar path needs.
         self.xd = signals["xd"].tolist()
         self.xd_dot = signals["xd_dot"].tolist()
@@ -114,40 +109,62 @@ class _Adapter:
         self.noise = None if noise is None else noise.tolist()
         self.tick_dt = tick_dt
         self.rows: list[tuple[float, ...]] = []
-        self._append = self.rows.append
-        self.armed = False
-        self.tick = 0
-        self.diverged = False
-        self.entry_force = 0.0  # the applied force when the last tick began
-        self.entered = -1  # the last tick whose callback began
-        self._omega_prev = 0.0
+        self.flags = [False, False]  # armed, diverged
+        self.callback, self.state = self._make()
 
-    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        if not self.armed:
-            return
-        self.armed = False
-        k = self.entered = self.tick
-        u_prev = self.entry_force = self.force.item(self.aid)
-        theta = self.qpos.item(self.qadr)
-        if not (abs(theta) <= DIVERGED_ANGLE):  # also catches NaN
-            self.diverged = True
-            return
-        if self.noise is None:
-            omega = self.qvel.item(self.dadr)
-            acc = self.qacc.item(self.dadr)
-        else:
-            omega = self.qvel.item(self.dadr) + self.noise[k]
-            # An encoder-only arm: the acceleration is the difference of measured velocity.
-            acc = (omega - self._omega_prev) / self.tick_dt if k > 0 else 0.0
-            self._omega_prev = omega
-        law = self.law
-        v = law.step(theta, omega, acc, self.xd[k], self.xd_dot[k], self.xd_ddot[k])
-        if not math.isfinite(v):
-            self.diverged = True
-            return
-        self.ctrl[self.aid] = v * self.inv_gear
-        self._append((d.time, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat, u_prev))
-        self.tick = k + 1
+    @property
+    def diverged(self) -> bool:
+        return self.flags[1]
+
+    def _make(self) -> tuple[Callable[[mujoco.MjModel, mujoco.MjData], None], Callable[[], tuple]]:
+        arm, law, flags = self.arm, self.law, self.flags
+        d, m = arm.data, arm.model
+        qadr = int(m.jnt_qposadr[arm.joint_id])
+        dadr = int(m.jnt_dofadr[arm.joint_id])
+        aid = self.aid
+        qpos, qvel, qacc = d.qpos.item, d.qvel.item, d.qacc.item
+        force = d.actuator_force.item
+        ctrl = d.ctrl
+        inv_gear = 1.0 / arm.gear
+        xd, xd_dot, xd_ddot, noise = self.xd, self.xd_dot, self.xd_ddot, self.noise
+        tick_dt = self.tick_dt
+        append = self.rows.append
+        step = law.step
+        isfinite = math.isfinite
+        tick, entered, entry_force, omega_prev = 0, -1, 0.0, 0.0
+
+        def callback(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+            nonlocal tick, entered, entry_force, omega_prev
+            if not flags[0]:
+                return
+            flags[0] = False
+            k = entered = tick
+            u_prev = entry_force = force(aid)
+            theta = qpos(qadr)
+            if not (abs(theta) <= DIVERGED_ANGLE):  # also catches NaN
+                flags[1] = True
+                return
+            if noise is None:
+                omega = qvel(dadr)
+                acc = qacc(dadr)
+            else:
+                omega = qvel(dadr) + noise[k]
+                # An encoder-only arm: the acceleration is the difference of measured velocity.
+                acc = (omega - omega_prev) / tick_dt if k > 0 else 0.0
+                omega_prev = omega
+            v = step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
+            if not isfinite(v):
+                flags[1] = True
+                return
+            ctrl[aid] = v * inv_gear
+            append((d.time, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat, u_prev))
+            tick = k + 1
+
+        def state() -> tuple[int, int, float]:
+            """(ticks done, the last tick whose callback began, the force as it began)."""
+            return tick, entered, entry_force
+
+        return callback, state
 
     def fill(self, arrays: dict[str, np.ndarray], last_force: float) -> int:
         """Copy the rows into the trace arrays; returns the number of ticks recorded."""
@@ -274,6 +291,7 @@ def _run_mujoco(
     init = scenario.initial
     arm.reset(init.theta, init.omega)
     adapter = _Adapter(arm, law, signals, noise, scenario.run.control_dt)
+    flags = adapter.flags
     m, d = arm.model, arm.data
     qfrc, dof = d.qfrc_applied, int(m.jnt_dofadr[arm.joint_id])
     has_tau = bool(np.any(tau))
@@ -287,25 +305,25 @@ def _run_mujoco(
         cuts.add(payload_tick)
     bounds = sorted(cuts)
     try:
-        with control_callback(adapter):
+        with control_callback(adapter.callback):
             for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
                 if lo == payload_tick:
                     arm.set_params(after)
                     law.on_plant_change(after)
                 if n_sub == 1 and not has_tau:
                     for _ in range(lo, hi):
-                        adapter.armed = True
+                        flags[0] = True
                         step(m, d)
-                        if adapter.diverged:
+                        if flags[1]:
                             break
                 else:
                     for k in range(lo, hi):
-                        adapter.armed = True
+                        flags[0] = True
                         for j in range(k * n_sub, (k + 1) * n_sub):
                             if has_tau:
                                 qfrc[dof] = tau[j]
                             step(m, d)
-                        if adapter.diverged:
+                        if flags[1]:
                             break
                 # A MuJoCo reset puts the clock back; _finish finds the tick it happened.
                 if adapter.diverged or abs(d.time - hi * n_sub * h) > 0.5 * h:
@@ -324,7 +342,8 @@ def _finish(
     n = len(adapter.rows)
     # If a tick began but did not finish (divergence or Ctrl-C inside the law), the force
     # over the last finished tick was read as that tick began; otherwise it is current.
-    last = adapter.entry_force if adapter.entered == n else float(d.actuator_force[adapter.aid])
+    _, entered, entry_force = adapter.state()
+    last = entry_force if entered == n else float(d.actuator_force[adapter.aid])
     done = adapter.fill(bufs.arrays, last)
     # MuJoCo resets the data itself when its state turns bad: a tick whose time is not
     # k * control_dt is where that happened.

@@ -43,7 +43,7 @@ DEFAULT_G_MIN = 0.05
 class Architecture:
     """The network's shape: H tanh units shared by the f and g heads, and g_hat's floor."""
 
-    hidden: int = 12  # H, tanh units of the shared hidden layer
+    hidden: int = 6  # H, tanh units of the shared hidden layer
     g_min: float = DEFAULT_G_MIN  # rad/s^2 per N m, g_hat >= g_min everywhere
 
     def __post_init__(self) -> None:

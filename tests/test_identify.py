@@ -207,7 +207,8 @@ def test_cli_writes_weights_json_and_plot(tmp_path, capsys):
     assert report["generations"] == 4 and len(report["trace"]) == 5
     assert png.stat().st_size > 10_000
     net = weights.load(out, scenario.load(None))
-    assert_array_equal(net.params.shape, (63,))
+    h = IdentifyOptions().hidden  # W1 (2 H), b1 (H), rho (1), alpha and beta (H + 1 each)
+    assert_array_equal(net.params.shape, (5 * h + 3,))
     # An existing --out is kept unless --force.
     assert cli.main(args) == 2
     assert "exists; pass --force" in capsys.readouterr().err
@@ -257,7 +258,8 @@ def test_cli_bad_option_is_one_line_and_exit_2(capsys):
 def test_time_generation_reports_ours_and_scipy(paper):
     t = identify.time_generation(paper, population=8, generations=2)
     assert t["ours_s"] > 0 and t["scipy_s"] > 0
-    assert t["population"] == 8 and t["dimension"] == 37
+    h = IdentifyOptions().hidden  # hybrid evolves W1 (2 H), b1 (H) and rho (1)
+    assert t["population"] == 8 and t["dimension"] == 3 * h + 1
 
 
 @pytest.fixture(scope="module")
