@@ -99,10 +99,32 @@ def build_law(
     )
 
 
-def run_one(sc: Scenario, law_factory: Callable[[Scenario, Any], Law]) -> loop.Trace:
-    """One run of the law made by `law_factory(sc, plant)` on a fresh plant of `sc`."""
-    plant = make_plant(sc)
-    return loop.simulate(sc, law_factory(sc, plant), plant=plant)
+def run_grid(
+    base: Scenario,
+    scenarios: list[str],
+    names: list[str],
+    make: Callable[[str, Scenario, Any], Law],
+    on_run: Callable[[str, str], None] | None = None,
+    sink: dict[str, dict[str, loop.Trace]] | None = None,
+) -> dict[str, dict[str, loop.Trace]]:
+    """`make(name, scenario, plant)` run on a fresh plant of every scenario variant.
+
+    Args:
+        sink: a dict to fill as runs finish, so a caller keeps them on Ctrl-C.
+
+    Returns:
+        {scenario: {name: trace}}.
+    """
+    out: dict[str, dict[str, loop.Trace]] = {} if sink is None else sink
+    for sname in scenarios:
+        sc = variant(base, sname)
+        out[sname] = {}
+        for name in names:
+            plant = make_plant(sc)
+            out[sname][name] = loop.simulate(sc, make(name, sc, plant), plant=plant)
+            if on_run is not None:
+                on_run(sname, name)
+    return out
 
 
 def compare(
@@ -116,27 +138,16 @@ def compare(
 ) -> dict[str, dict[str, loop.Trace]]:
     """Every controller on every scenario, with the base scenario's seed.
 
-    Args:
-        sink: a dict to fill as runs finish, so a caller keeps them on Ctrl-C.
-
     Returns:
-        {scenario: {controller: trace}}.
+        {scenario: {controller: trace}}; `sink`, if given, is filled as runs finish.
     """
     names = check_names(scenarios, SCENARIOS, "scenario")
     laws = check_names(controllers, LADDER, "controller")
-    out: dict[str, dict[str, loop.Trace]] = {} if sink is None else sink
-    for sname in names:
-        sc = variant(base, sname)
-        out[sname] = {}
-        for lname in laws:
 
-            def factory(s: Scenario, p: Any, n: str = lname) -> Law:
-                return build_law(n, s, p, models)
+    def make(name: str, sc: Scenario, plant: Any) -> Law:
+        return build_law(name, sc, plant, models)
 
-            out[sname][lname] = run_one(sc, factory)
-            if on_run is not None:
-                on_run(sname, lname)
-    return out
+    return run_grid(base, names, laws, make, on_run, sink)
 
 
 # ---------------------------------------------------------------------------------------
@@ -204,33 +215,22 @@ def ablation(
 ) -> dict[str, dict[str, loop.Trace]]:
     """Every ablation variant of the AFSMC on every scenario.
 
-    Args:
-        sink: a dict to fill as runs finish, so a caller keeps them on Ctrl-C.
-
     Returns:
-        {scenario: {variant: trace}}.
+        {scenario: {variant: trace}}; `sink`, if given, is filled as runs finish.
     """
     names = check_names(scenarios, SCENARIOS, "scenario")
     vnames = check_names(variants, ABLATIONS, "ablation")
-    out: dict[str, dict[str, loop.Trace]] = {} if sink is None else sink
-    for sname in names:
-        sc = variant(base, sname)
-        out[sname] = {}
-        for v in vnames:
-            _, change, net, keep_phi = ABLATIONS[v]
-            gains = dataclasses.replace(sc.controller.afsmc, **change)
-            est = models.get(net)
-            est = est if keep_phi else _NoPhi(est)
 
-            def factory(
-                s: Scenario, p: Any, g: AFSMCGains = gains, e: Estimator = est, name: str = v
-            ) -> Law:
-                return AFSMC(g, e, name)
+    def make(name: str, sc: Scenario, plant: Any) -> Law:
+        _, change, net, keep_phi = ABLATIONS[name]
+        est = models.get(net)
+        return AFSMC(
+            dataclasses.replace(sc.controller.afsmc, **change),
+            est if keep_phi else _NoPhi(est),
+            name,
+        )
 
-            out[sname][v] = run_one(sc, factory)
-            if on_run is not None:
-                on_run(sname, v)
-    return out
+    return run_grid(base, names, vnames, make, on_run, sink)
 
 
 def metrics_table(runs: dict[str, dict[str, loop.Trace]]) -> dict[str, dict[str, dict[str, Any]]]:

@@ -20,6 +20,7 @@ import numpy as np
 from . import disturbance as disturbance_mod
 from . import reference as reference_mod
 from .laws import Law
+from .params import ArmParams
 from .plant import AnalyticArm, MujocoArm, Plant, make_plant
 from .scenario import Scenario
 
@@ -181,6 +182,23 @@ class _Adapter:
         return n
 
 
+@dataclass
+class _Run:
+    """What one run needs, prepared by simulate() for the plant-specific loops."""
+
+    scenario: Scenario
+    signals: dict[str, np.ndarray]  # xd, xd_dot, xd_ddot per tick
+    tau: np.ndarray  # the disturbance per physics step, N m
+    noise: np.ndarray | None  # velocity noise per tick, rad/s
+    n_sub: int  # physics steps per tick
+    ticks: int
+    payload_tick: int  # the tick at which the payload lands (beyond `ticks` if never)
+    after: ArmParams  # the plant after the payload
+    progress: Callable[[float], None] | None
+    bufs: _Buffers
+    trace: Trace
+
+
 def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
     t = np.arange(ticks) * scenario.run.control_dt
     xd, xd_dot, xd_ddot = reference_mod.evaluate(scenario.reference, t)
@@ -229,40 +247,15 @@ def simulate(
         else ticks + 1
     )
     after = plant.params.scaled(payload.mass_scale) if payload_tick <= ticks else plant.params
+    r = _Run(
+        scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace
+    )
     start = time.perf_counter()
     try:
         if isinstance(plant, MujocoArm):
-            done = _run_mujoco(
-                plant,
-                law,
-                signals,
-                tau,
-                bufs,
-                noise,
-                n_sub,
-                ticks,
-                scenario,
-                payload_tick,
-                after,
-                progress,
-                trace,
-            )
+            done = _run_mujoco(plant, law, r)
         else:
-            done = _run_analytic(
-                plant,
-                law,
-                signals,
-                tau,
-                bufs,
-                noise,
-                n_sub,
-                ticks,
-                scenario,
-                payload_tick,
-                after,
-                progress,
-                trace,
-            )
+            done = _run_analytic(plant, law, r)
     except KeyboardInterrupt:
         trace.status = "interrupted"
         done = trace.steps // n_sub
@@ -273,21 +266,23 @@ def simulate(
     return trace
 
 
-def _run_mujoco(
-    arm: MujocoArm,
-    law: Law,
-    signals,
-    tau,
-    bufs,
-    noise,
-    n_sub,
-    ticks,
-    scenario,  # type: ignore[no-untyped-def]
-    payload_tick,
-    after,
-    progress,
-    trace,
-) -> int:
+def _run_mujoco(arm: MujocoArm, law: Law, r: _Run) -> int:
+    """The MuJoCo loop: the law inside the control callback, armed once per tick."""
+    scenario, signals, tau, noise, n_sub, ticks = (
+        r.scenario,
+        r.signals,
+        r.tau,
+        r.noise,
+        r.n_sub,
+        r.ticks,
+    )
+    payload_tick, after, progress, bufs, trace = (
+        r.payload_tick,
+        r.after,
+        r.progress,
+        r.bufs,
+        r.trace,
+    )
     init = scenario.initial
     arm.reset(init.theta, init.omega)
     adapter = _Adapter(arm, law, signals, noise, scenario.run.control_dt)
@@ -358,21 +353,23 @@ def _finish(
     return done
 
 
-def _run_analytic(
-    plant: AnalyticArm,
-    law: Law,
-    signals,
-    tau,
-    bufs,
-    noise,
-    n_sub,
-    ticks,
-    scenario,  # type: ignore[no-untyped-def]
-    payload_tick,
-    after,
-    progress,
-    trace,
-) -> int:
+def _run_analytic(plant: AnalyticArm, law: Law, r: _Run) -> int:
+    """The analytic loop: RK4 substeps with the command held over each tick."""
+    scenario, signals, tau, noise, n_sub, ticks = (
+        r.scenario,
+        r.signals,
+        r.tau,
+        r.noise,
+        r.n_sub,
+        r.ticks,
+    )
+    payload_tick, after, progress, bufs, trace = (
+        r.payload_tick,
+        r.after,
+        r.progress,
+        r.bufs,
+        r.trace,
+    )
     init = scenario.initial
     theta, omega = float(init.theta), float(init.omega)
     acc = 0.0
