@@ -124,6 +124,16 @@ def guard_gain(g: Any, g_min: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> Any:
     return np.where(g < 0, np.minimum(g, -g_min), np.maximum(g, g_min))
 
 
+def surface_and_model(
+    theta: Any, omega: Any, xd: Any, xd_dot: Any, gains: SMCGains, est: Estimator, ops: Any
+) -> tuple[Any, Any, Any, Any]:
+    """(e_dot, s, f_hat, g_hat): the surface of eq. (5) and the guarded model of eq. (9)."""
+    e_dot = omega - xd_dot
+    s = sliding_surface(theta - xd, e_dot, gains.c)
+    f_hat, g_hat = est.fg(theta, omega)
+    return e_dot, s, f_hat, guard_gain(g_hat, gains.g_min, ops)
+
+
 def smc_target(
     e_dot: Any,
     s: Any,
@@ -253,10 +263,7 @@ class SMC(Law):
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator
-        e, e_dot = theta - xd, omega - xd_dot
-        s = sliding_surface(e, e_dot, g.c)
-        f_hat, g_hat = est.fg(theta, omega)
-        g_hat = guard_gain(g_hat, g.g_min, o)
+        e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o)
         v, _ = resolve_phi(w, lambda v: est.phi(theta, omega, v), ops=o)
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
@@ -357,10 +364,7 @@ class AFSMC(Law):
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator
-        e, e_dot = theta - xd, omega - xd_dot
-        s = sliding_surface(e, e_dot, g.c)
-        f_hat, g_hat = est.fg(theta, omega)
-        g_hat = guard_gain(g_hat, g.g_min, o)
+        e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         if g.fuzzy and self._started:
             self._update_v_fa(acc)
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, self.v_fa, o)

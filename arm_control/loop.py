@@ -9,10 +9,12 @@ tick, and never at the extra integrator stages of RK4, which call the callback a
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -198,6 +200,10 @@ class _Run:
     bufs: _Buffers
     trace: Trace
 
+    def fields(self) -> tuple[Any, ...]:
+        """The fields in their order, to unpack at the top of a loop."""
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+
 
 def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
     t = np.arange(ticks) * scenario.run.control_dt
@@ -268,20 +274,8 @@ def simulate(
 
 def _run_mujoco(arm: MujocoArm, law: Law, r: _Run) -> int:
     """The MuJoCo loop: the law inside the control callback, armed once per tick."""
-    scenario, signals, tau, noise, n_sub, ticks = (
-        r.scenario,
-        r.signals,
-        r.tau,
-        r.noise,
-        r.n_sub,
-        r.ticks,
-    )
-    payload_tick, after, progress, bufs, trace = (
-        r.payload_tick,
-        r.after,
-        r.progress,
-        r.bufs,
-        r.trace,
+    scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace = (
+        r.fields()
     )
     init = scenario.initial
     arm.reset(init.theta, init.omega)
@@ -355,20 +349,8 @@ def _finish(
 
 def _run_analytic(plant: AnalyticArm, law: Law, r: _Run) -> int:
     """The analytic loop: RK4 substeps with the command held over each tick."""
-    scenario, signals, tau, noise, n_sub, ticks = (
-        r.scenario,
-        r.signals,
-        r.tau,
-        r.noise,
-        r.n_sub,
-        r.ticks,
-    )
-    payload_tick, after, progress, bufs, trace = (
-        r.payload_tick,
-        r.after,
-        r.progress,
-        r.bufs,
-        r.trace,
+    scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace = (
+        r.fields()
     )
     init = scenario.initial
     theta, omega = float(init.theta), float(init.omega)
