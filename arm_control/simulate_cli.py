@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -110,11 +111,11 @@ def write_outputs(trace: loop.Trace, args: argparse.Namespace) -> list[str]:
     if args.rrd or args.spawn:
         from . import recording
 
-        if args.rrd:
-            Path(args.rrd).parent.mkdir(parents=True, exist_ok=True)
-        recording.write_rrd(args.rrd, trace, spawn=args.spawn)
-        if args.rrd:
-            written.append(args.rrd)
+        # The viewer opens a file: without --rrd, --spawn writes one to the temp folder.
+        rrd = Path(args.rrd) if args.rrd else Path(tempfile.gettempdir()) / "arm-control-run.rrd"
+        rrd.parent.mkdir(parents=True, exist_ok=True)
+        recording.write_rrd(rrd, trace, spawn=args.spawn)
+        written.append(str(rrd))
     return written
 
 

@@ -132,3 +132,13 @@ def test_the_installed_entry_point_prints_no_traceback(tmp_path):
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert r.stderr.count("\n") == 1 and "umax" in r.stderr
+
+
+def test_spawn_without_rrd_or_display_writes_a_file_and_says_why(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    code, out, err = _run(capsys, "simulate", "--controller", "pd", "--duration", "0.2", "--spawn")
+    assert code == 0
+    assert (tmp_path / "arm-control-run.rrd").is_file()
+    assert "viewer" in err.lower() and "Traceback" not in err
