@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -174,7 +175,9 @@ class _Adapter:
         n = len(self.rows)
         if n == 0:
             return 0
-        rec = np.array(self.rows, dtype=float)
+        rec = np.fromiter(
+            itertools.chain.from_iterable(self.rows), float, count=n * len(self.ROW)
+        ).reshape(n, len(self.ROW))
         for j, name in enumerate(self.ROW[:-1]):
             arrays[name][:n] = rec[:, j]
         arrays["u"][: n - 1] = rec[1:, -1]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -19,6 +20,7 @@ from safetensors.numpy import save_file
 
 from .errors import ArmControlError, WeightsError
 from .network import Architecture, Network, Normalisation
+from .params import ArmParams
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -96,6 +98,14 @@ def display_path(p: Path) -> str:
         return str(p)
 
 
+@functools.lru_cache(maxsize=16)
+def _nominal(path: str, sha256: str, umax: float, timestep: float) -> ArmParams:
+    """The arm's nominal constants, compiled once per content: the sha256 is in the key."""
+    from .plant import MujocoArm
+
+    return MujocoArm(path, umax=umax, timestep=timestep).nominal
+
+
 def arm_identity(scenario: Scenario) -> dict[str, Any]:
     """What ties a network to the scenario's arm: its MJCF (path, files, sha256), the
     nominal constants m, l, I, d, g and umax read from the compiled model, and the input
@@ -104,15 +114,14 @@ def arm_identity(scenario: Scenario) -> dict[str, Any]:
     Raises:
         ModelError: the MJCF is missing or not an arm.
     """
-    from .plant import MujocoArm
-
     path = scenario.model_path
-    arm = MujocoArm(path, umax=scenario.plant.umax, timestep=scenario.plant.timestep)
+    sha = mjcf_sha256(path)
+    nominal = _nominal(str(path), sha, scenario.plant.umax, scenario.plant.timestep)
     return {
         "model": display_path(path),
         "files": [display_path(f) for f in mjcf_files(path)],
-        "sha256": mjcf_sha256(path),
-        "arm": {name: float(getattr(arm.nominal, name)) for name in ARM_FIELDS},
+        "sha256": sha,
+        "arm": {name: float(getattr(nominal, name)) for name in ARM_FIELDS},
         "gain": "paper" if scenario.plant.kind == "analytic-paper-gain" else "physical",
     }
 

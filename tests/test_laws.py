@@ -62,7 +62,9 @@ def test_guard_gain_keeps_sign_and_magnitude():
     assert laws.guard_gain(-0.01, 0.05, ops.SCALAR) == -0.05
 
 
-@pytest.mark.parametrize("make", ["pd", "smc", "oracle", "afsmc", "afsmc_faithful"])
+@pytest.mark.parametrize(
+    "make", ["pd", "smc", "oracle", "afsmc", "afsmc_unfiltered", "afsmc_faithful", "afsmc_default"]
+)
 def test_scalar_path_equals_the_batch_path(make):
     rng = np.random.default_rng(3)
     n = 400
@@ -80,6 +82,10 @@ def test_scalar_path_equals_the_batch_path(make):
         gains = laws.AFSMCGains(accel_filter_hz=30.0, leak=0.5, v_fa_max=8.0)
         if make == "afsmc_faithful":
             gains = gains.paper_faithful()
+        elif make == "afsmc_unfiltered":
+            gains = laws.AFSMCGains(leak=0.5, v_fa_max=0.3)
+        elif make == "afsmc_default":
+            gains = laws.AFSMCGains()
         return laws.AFSMC(gains, ModelEstimator(P, knows_saturation=True))
 
     scalar, batch = build(), build()
