@@ -185,3 +185,38 @@ def test_bad_gains_get_one_line(tmp_path, capsys, key, value):
     code = cli.main(["compare", "--scenario", str(f), "--out-dir", str(tmp_path), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and key in err[0]
+
+
+def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, monkeypatch):
+    from arm_control import loop
+
+    real = loop.simulate
+    calls = []
+
+    def interrupted(*args, **kw):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(loop, "simulate", interrupted)
+    out = tmp_path / "o"
+    code = cli.main(
+        [
+            "compare",
+            "--scenarios",
+            "nominal",
+            "--controllers",
+            "pd,smc,oracle",
+            "--duration",
+            "0.5",
+            "--out-dir",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 130
+    r = json.loads((out / "metrics.json").read_text())
+    assert r["interrupted"] is True
+    assert set(r["scenarios"]["nominal"]) == {"pd", "smc"}
+    assert (out / "compare.rrd").is_file() and "Interrupted" in (out / "report.md").read_text()
