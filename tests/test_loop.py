@@ -175,3 +175,16 @@ def test_disturbance_is_applied_and_recorded(default):
     plant, law = _oracle(calm_sc)
     calm = loop.simulate(calm_sc, law, plant=plant)
     assert not np.allclose(tr.theta, calm.theta)
+
+
+def test_mujoco_resetting_its_own_state_is_divergence(default):
+    # A torque of 1e11 N m drives qacc past MuJoCo's limit: MuJoCo warns and resets the data
+    # (time back to 0), which the loop must report instead of tracking on from the reset.
+    sc = default.replace(
+        disturbance={"kind": "step", "amplitude": 1e11, "start": 0.3}, run={"duration": 1.0}
+    )
+    tr = loop.simulate(sc, laws.PD(sc.controller.pd))
+    assert tr.status == "diverged"
+    assert 0.3 <= tr.t_diverged <= 0.302
+    assert len(tr.t) == round(tr.t_diverged / sc.run.control_dt)
+    np.testing.assert_allclose(tr.t, np.arange(len(tr.t)) * sc.run.control_dt, atol=1e-9)
