@@ -156,9 +156,9 @@ def compute(
 
 def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], int]:
     """Everything `compare` does; returns (json, files written, exit code)."""
-    from .simulate_cli import _override
+    from .simulate_cli import apply_overrides
 
-    base = _override(scenario.load(args.scenario), args.duration, args.seed)
+    base = apply_overrides(scenario.load(args.scenario), args.duration, args.seed)
     scen = experiments.check_names(_split(args.scenarios), SCENARIOS, "scenario")
     ctrl = experiments.check_names(_split(args.controllers), LADDER, "controller")
     if not scen or not ctrl:

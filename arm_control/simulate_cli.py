@@ -41,7 +41,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _override(sc: scenario.Scenario, duration: float | None, seed: int | None) -> scenario.Scenario:
+def apply_overrides(
+    sc: scenario.Scenario, duration: float | None, seed: int | None
+) -> scenario.Scenario:
+    """The scenario with the command line's --duration and --seed, each checked."""
     changes: dict[str, Any] = {}
     if duration is not None:
         if not (math.isfinite(duration) and duration > 0):
@@ -120,7 +123,7 @@ def write_outputs(trace: loop.Trace, args: argparse.Namespace) -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    sc = _override(scenario.load(args.scenario), args.duration, args.seed)
+    sc = apply_overrides(scenario.load(args.scenario), args.duration, args.seed)
     plant = make_plant(sc)
     law = controllers.build(args.controller, sc, plant, weights=args.weights, force=args.force)
     trace = loop.simulate(sc, law, plant=plant)
