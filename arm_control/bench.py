@@ -177,10 +177,10 @@ def de_generation(sc: scenario.Scenario, repeats: int) -> dict[str, float]:
 
 def sweep_us(sc: scenario.Scenario, repeats: int, arms: int, quick: bool) -> float:
     """us per arm-step of the batched afsmc sweep over `arms` arms."""
-    from . import sweep
+    from . import batched
 
     duration = 0.5 if quick else 2.0
-    times = [sweep.time_sweep(arms, "afsmc", duration=duration, seed=k) for k in range(repeats)]
+    times = [batched.time_sweep(arms, "afsmc", duration=duration, seed=k) for k in range(repeats)]
     return statistics.median(times)
 
 

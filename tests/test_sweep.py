@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import cli, controllers, laws, loop, metrics, network, scenario, sweep
+from arm_control import batched, cli, controllers, laws, loop, metrics, network, scenario, sweep
 from arm_control.batch_estimators import BatchModelEstimator
 from arm_control.estimators import ModelEstimator
 from arm_control.plant import make_plant
@@ -41,9 +41,9 @@ def _single(name, sc, base=None):
 
 
 def _chunk(name, sc, eps, **kw):
-    plant = sweep.nominal_plant(sc)
-    law = sweep.make_law(name, sc, plant, eps, estimator=_fallback(plant))
-    return sweep.run_chunk(sc, law, eps, plant=plant, threads=kw.pop("threads", 1), **kw)
+    plant = batched.nominal_plant(sc)
+    law = batched.make_law(name, sc, plant, eps, estimator=_fallback(plant))
+    return batched.run_chunk(sc, law, eps, plant=plant, threads=kw.pop("threads", 1), **kw)
 
 
 VARIANTS = {
@@ -60,11 +60,11 @@ VARIANTS = {
 @pytest.mark.parametrize("name", LAWS)
 def test_batched_chunk_equals_the_single_loop(short, name, variant):
     sc = short.replace(**VARIANTS[variant])
-    eps = sweep.draw_episodes(sc, 3, seed=11)
+    eps = batched.draw_episodes(sc, 3, seed=11)
     tr = _chunk(name, sc, eps)
-    ms = sweep.chunk_metrics(sc, tr, 11.0)
+    ms = batched.chunk_metrics(sc, tr, 11.0)
     for b in range(3):
-        ref = _single(name, sweep.episode_scenario(sc, eps, b), sc)
+        ref = _single(name, batched.episode_scenario(sc, eps, b), sc)
         assert ref.status == "ok" and tr.reason[b] is None
         assert tr.done[b] == len(ref.t)
         assert_allclose(tr.t, ref.t, rtol=0, atol=1e-12)
@@ -78,8 +78,8 @@ def test_batched_chunk_equals_the_single_loop(short, name, variant):
 
 
 def test_episode_scenario_applies_every_drawn_parameter(short):
-    eps = sweep.draw_episodes(short, 4, seed=3)
-    sc = sweep.episode_scenario(short, eps, 2)
+    eps = batched.draw_episodes(short, 4, seed=3)
+    sc = batched.episode_scenario(short, eps, 2)
     p = eps.params(2)
     assert sc.plant.mass_scale == p["mass_scale"] and sc.plant.damping_scale == p["damping_scale"]
     assert sc.initial.theta == p["theta0"]
@@ -88,7 +88,7 @@ def test_episode_scenario_applies_every_drawn_parameter(short):
 
 
 def test_draws_lie_in_their_ranges_and_are_a_prefix(short):
-    eps = sweep.draw_episodes(short, 500, seed=1)
+    eps = batched.draw_episodes(short, 500, seed=1)
     assert np.all((eps.mass_scale >= 0.8) & (eps.mass_scale <= 1.2))
     assert np.all((eps.damping_scale >= 0.7) & (eps.damping_scale <= 1.3))
     assert np.all(np.abs(eps.theta0 - short.initial.theta) <= 0.3)
@@ -96,10 +96,10 @@ def test_draws_lie_in_their_ranges_and_are_a_prefix(short):
     assert np.all((eps.dist_omega >= 0.5) & (eps.dist_omega <= 5))
     assert len(set(eps.noise_seed.tolist())) == 500
     # Episode i's parameters depend on the seed and i only, not on n.
-    few = sweep.draw_episodes(short, 7, seed=1)
-    for name in sweep._EPISODE_FIELDS:
+    few = batched.draw_episodes(short, 7, seed=1)
+    for name in batched._EPISODE_FIELDS:
         assert_array_equal(getattr(few, name), getattr(eps, name)[:7])
-    other = sweep.draw_episodes(short, 7, seed=2)
+    other = batched.draw_episodes(short, 7, seed=2)
     assert not np.array_equal(other.mass_scale, few.mass_scale)
 
 
@@ -159,17 +159,17 @@ class _Wild(laws.PD):
 def test_a_diverging_arm_does_not_poison_its_neighbours(short, tmp_path, monkeypatch, value, why):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT here
     sc = short.replace(plant={"umax": 1e12})
-    eps = sweep.draw_episodes(sc, 3, seed=4)
-    plant = sweep.nominal_plant(sc)
-    tr = sweep.run_chunk(sc, _Wild(sc.controller.pd, 1, value), eps, plant=plant, threads=2)
+    eps = batched.draw_episodes(sc, 3, seed=4)
+    plant = batched.nominal_plant(sc)
+    tr = batched.run_chunk(sc, _Wild(sc.controller.pd, 1, value), eps, plant=plant, threads=2)
     assert tr.reason[1] is not None and why in tr.reason[1]
     assert 20 <= tr.done[1] <= 25
     assert tr.reason[0] is None and tr.reason[2] is None
     assert list(tr.done[[0, 2]]) == [500, 500]
-    ref = sweep.run_chunk(sc, laws.PD(sc.controller.pd), eps.subset([0, 2]), plant=plant)
+    ref = batched.run_chunk(sc, laws.PD(sc.controller.pd), eps.subset([0, 2]), plant=plant)
     for channel in ("theta", "omega", "v", "u"):
         assert_array_equal(getattr(tr, channel)[:, [0, 2]], getattr(ref, channel))
-    ms = sweep.chunk_metrics(sc, tr, 1e12)
+    ms = batched.chunk_metrics(sc, tr, 1e12)
     assert all(np.isfinite(m["iae"]) for m in ms)
 
 
@@ -246,7 +246,7 @@ def test_resume_after_a_cut_file_gives_the_uninterrupted_results(tmp_path, capsy
 
 def test_ctrl_c_keeps_finished_chunks_and_resume_finishes(tmp_path, capsys, monkeypatch):
     _sweep(capsys, tmp_path, out="full.jsonl")
-    real = sweep.run_chunk
+    real = batched.run_chunk
     calls = {"n": 0}
 
     def interrupted(*args, **kw):
