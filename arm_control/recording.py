@@ -47,6 +47,7 @@ SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
     "tau_dist": ("disturbance torque (N m)", (127, 127, 127)),
 }
 UMAX_PATHS = ("umax/upper", "umax/lower")  # under /plots/: the +-umax lines
+ARM_RATE = 200.0  # Hz: poses of the arms logged for the 3D view (the plots get every tick)
 
 _RRD_HEADER = 12  # bytes: "RRF2", the format version and the encoding options
 _MSG_END = 0  # the message kind that ends an RRD stream (a footer may follow it)
@@ -64,8 +65,9 @@ class RrdRecording:
             shape (n,), in tick order.
         times: per series, the sim_time of each value (s), shape (n,).
         ticks: per series, the tick of each value, shape (n,).
-        arm_theta: the arm's angle recovered from the logged rotation (rad), shape (n,);
+        arm_theta: the arm's angle recovered from the logged rotation (rad), shape (m,);
             float32 precision, since rerun stores quaternions as float32.
+        arm_ticks: the ticks the arm's pose was logged at, shape (m,): see ARM_RATE.
         info: the markdown text logged at /info.
     """
 
@@ -76,6 +78,7 @@ class RrdRecording:
     times: dict[str, np.ndarray] = field(default_factory=dict)
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
     arm_theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    arm_ticks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: str = ""
 
 
@@ -214,6 +217,15 @@ def _indexes(t: np.ndarray, ticks: np.ndarray) -> list[rr.TimeColumn]:
     ]
 
 
+def arm_ticks(t: np.ndarray) -> np.ndarray:
+    """The ticks at which the arms' poses are logged: ARM_RATE a second, and the last tick."""
+    n = t.size
+    dt = float(t[1] - t[0]) if n > 1 else 1.0
+    stride = max(1, int(round(1.0 / (ARM_RATE * dt))))
+    ticks = np.arange(0, n, stride)
+    return ticks if ticks[-1] == n - 1 else np.append(ticks, n - 1)
+
+
 def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
     """Log every tick of the trace, one `send_columns` per entity (never one log per tick)."""
     t = np.asarray(trace.data["t"], dtype=np.float64)
@@ -228,16 +240,18 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
         rec.send_columns(
             f"/plots/{channel}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
         )
-    rec.send_columns(
-        "/world/base/arm",
-        indexes=indexes,
-        columns=rr.Transform3D.columns(quaternion=_hinge_quaternions(trace.data["theta"])),
-    )
-    rec.send_columns(
-        "/world/base/reference",
-        indexes=indexes,
-        columns=rr.Transform3D.columns(quaternion=_hinge_quaternions(trace.data["theta_d"])),
-    )
+    # The 3D view needs no more than ARM_RATE poses a second, whatever the control rate:
+    # logging the two arms at every tick would make them a fifth of the file.
+    poses = arm_ticks(t)
+    pose_indexes = _indexes(t[poses], poses)
+    for path, channel in (("/world/base/arm", "theta"), ("/world/base/reference", "theta_d")):
+        rec.send_columns(
+            path,
+            indexes=pose_indexes,
+            columns=rr.Transform3D.columns(
+                quaternion=_hinge_quaternions(np.asarray(trace.data[channel])[poses])
+            ),
+        )
     # Two points per limit are enough for the plot to draw a line over the whole run.
     ends = [0, n - 1] if n > 1 else [0]
     end_indexes = _indexes(t[ends], np.asarray(ends))
@@ -489,6 +503,7 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
             times=times,
             ticks=ticks,
             arm_theta=_in_tick_order(arm)[2] if arm else np.zeros(0),
+            arm_ticks=_in_tick_order(arm)[0] if arm else np.zeros(0, dtype=np.int64),
             info=info,
         )
         out[recording.name] = recording

@@ -46,8 +46,13 @@ def assert_holds(rec: recording.RrdRecording, trace: loop.Trace) -> None:
         assert_array_equal(rec.ticks[channel], np.arange(n))
         # sim_time is stored in whole nanoseconds, rounded to the nearest.
         assert_allclose(rec.times[channel], trace.t, rtol=0, atol=0.5e-9 + 1e-15)
-    # Quaternions are stored as float32.
-    assert_allclose(rec.arm_theta, trace.theta, rtol=0, atol=1e-6)
+    # Quaternions are stored as float32; poses at ARM_RATE a second and at the last tick.
+    poses = recording.arm_ticks(np.asarray(trace.t))
+    assert_array_equal(rec.arm_ticks, poses)
+    assert_allclose(rec.arm_theta, trace.theta[poses], rtol=0, atol=1e-6)
+    if n > 1:
+        assert poses[0] == 0 and poses[-1] == n - 1
+        assert np.max(np.diff(rec.times["theta"][poses])) <= 1.0 / recording.ARM_RATE + 1e-9
 
 
 def test_values_read_back(tmp_path, oracle_trace):
