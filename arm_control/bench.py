@@ -228,7 +228,7 @@ def markdown(r: dict[str, Any]) -> str:
     for key, label, floor, ok in ROWS:
         v = r[key]
         met = "" if ok is None else ("yes" if ok(v) else "**no**")
-        lines.append(f"| {label} (`{key}`) | {v:.3g} | {floor} | {met} |")
+        lines.append(f"| {label} (`{key}`) | {v:.4g} | {floor} | {met} |")
     m = r["machine"]
     lines.append("")
     lines.append(

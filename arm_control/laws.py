@@ -319,7 +319,9 @@ class AFSMC(Law):
             fa = (g.lambda_a, g.fuzzy_width, g.freeze_when_saturated, g.leak, g.v_fa_max, dt)
             est = self.estimator
             delay = g.phi_loop == "delay"
-            self._consts = (g.c, g.K, g.eps, g.g_min, g.fuzzy, delay, fa, est.fg, est.phi)
+            # v_FA: 0 off, 1 without the filter (spelt out below), 2 with it (_update_v_fa).
+            fuzzy_mode = 0 if not g.fuzzy else (2 if self._alpha < 1.0 else 1)
+            self._consts = (g.c, g.K, g.eps, g.g_min, fuzzy_mode, delay, fa, est.fg, est.phi)
             self.step = self._step_float  # type: ignore[method-assign]
         elif "step" in self.__dict__:
             del self.step
@@ -332,7 +334,7 @@ class AFSMC(Law):
         The same equations in the same order: this is what MuJoCo's 1 kHz callback runs,
         and the tests hold it to the batch path within 1e-12.
         """
-        c, K, eps, g_min, fuzzy_on, delay, fa, fg, phi = self._consts
+        c, K, eps, g_min, fuzzy_mode, delay, fa, fg, phi = self._consts
         e_dot = omega - xd_dot
         s = c * (theta - xd) + e_dot
         f_hat, g_hat = fg(theta, omega)
@@ -341,22 +343,24 @@ class AFSMC(Law):
                 g_hat = -g_min
         elif g_hat < g_min:
             g_hat = g_min
-        if fuzzy_on and self._started:
-            if self._alpha < 1.0:
+        started = self._started
+        if fuzzy_mode == 1 and started:
+            # _update_v_fa without the filter, in the same order (eqs. 21 and 23).
+            lam, width, freeze, leak, v_max, dt = fa
+            v_fa = self.v_fa
+            e_m = self.e_m = acc - self._pred_prev - v_fa
+            rate = 0.0 if freeze and self._sat_prev else lam * fuzzy.infer(e_m, width)
+            if leak > 0:
+                rate = rate - leak * v_fa
+            v_fa = v_fa + dt * rate
+            if v_max > 0:
+                v_fa = -v_max if v_fa < -v_max else (v_max if v_fa > v_max else v_fa)
+            self.v_fa = v_fa
+        else:
+            if fuzzy_mode == 2 and started:
                 self._update_v_fa(acc)
-            else:
-                # _update_v_fa without the filter, in the same order (eqs. 21 and 23).
-                lam, width, freeze, leak, v_max, dt = fa
-                v_fa = self.v_fa
-                e_m = self.e_m = acc - self._pred_prev - v_fa
-                rate = 0.0 if freeze and self._sat_prev else lam * fuzzy.infer(e_m, width)
-                if leak > 0:
-                    rate = rate - leak * v_fa
-                v_fa = v_fa + dt * rate
-                if v_max > 0:
-                    v_fa = -v_max if v_fa < -v_max else (v_max if v_fa > v_max else v_fa)
-                self.v_fa = v_fa
-        w = (-c * e_dot - f_hat + xd_ddot - K * math.erf(s / eps) - self.v_fa) / g_hat
+            v_fa = self.v_fa
+        w = (-c * e_dot - f_hat + xd_ddot - K * math.erf(s / eps) - v_fa) / g_hat
         if delay:
             v = w - phi(theta, omega, self._v_prev)
             phi_v = phi(theta, omega, v)
@@ -371,8 +375,10 @@ class AFSMC(Law):
                 )
         self._pred_prev = f_hat + g_hat * (v + phi_v)
         self._sat_prev = abs(phi_v) > 1e-9
-        self._v_prev = v
-        self._started = True
+        if delay:
+            self._v_prev = v  # only the delayed phi loop reads it
+        if not started:
+            self._started = True
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
         return v
 
