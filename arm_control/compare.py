@@ -145,7 +145,7 @@ def compute(
     result: dict[str, Any] = {
         "base_scenario": base.to_dict(),
         "scenarios": table,
-        "claims": report.claims(table, base.plant.umax),
+        "claims": report.claims(table, base.plant.umax, base.run.duration),
     }
     if abl:
         result["ablation"] = experiments.metrics_table(abl)

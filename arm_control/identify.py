@@ -66,7 +66,7 @@ class IdentifyOptions:
     C: float = 0.5  # DE crossover rate (eq. 17)
     seed: int = 0  # seeds both the excitation and DE
     noise: float = 0.0  # rad/s RMS on omega; > 0: acceleration differentiated from it
-    hidden: int = 6  # tanh units: 6 fit better than 12 here (fewer dimensions for DE)
+    hidden: int = 4  # tanh units: fit to 1e-7 (12 units to 1e-8) and cost a third in the loop
     g_min: float = DEFAULT_G_MIN  # rad/s^2 per N m, g_hat's floor
     ridge: float = 1e-8  # hybrid least squares regularisation, relative to N
     patience: int = 0  # stop after this many generations without improvement; 0: never

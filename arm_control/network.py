@@ -43,7 +43,7 @@ DEFAULT_G_MIN = 0.05
 class Architecture:
     """The network's shape: H tanh units shared by the f and g heads, and g_hat's floor."""
 
-    hidden: int = 6  # H, tanh units of the shared hidden layer
+    hidden: int = 4  # H, tanh units of the shared hidden layer
     g_min: float = DEFAULT_G_MIN  # rad/s^2 per N m, g_hat >= g_min everywhere
 
     def __post_init__(self) -> None:
@@ -432,11 +432,18 @@ class NumpyEstimator:
                 f += s * z
                 g += t * z
             return f, (g if g > self.g_min else self.g_min)
+        # The arrays take the float path's operations in its order, with libm's tanh: numpy's
+        # own tanh and a matrix product differ from it in the last bit, which a chattering
+        # sliding mode amplifies, and the batch must give the single arm's trace.
         th = np.asarray(theta, dtype=np.float64)
         om = np.asarray(omega, dtype=np.float64)
-        hidden = np.tanh(th[..., None] * self._A + om[..., None] * self._B + self._c)
-        out = hidden @ self._M + self._bias
-        return out[..., 0], np.maximum(out[..., 1], self.g_min)
+        fa: np.ndarray = np.full(th.shape, self.cf)
+        ga: np.ndarray = np.full(th.shape, self.cg)
+        for p, q, r, s, t in self._units:
+            za = exact_tanh(p * th + q * om + r)
+            fa = fa + s * za
+            ga = ga + t * za
+        return fa, np.maximum(ga, self.g_min)
 
     def phi(self, theta: Any, omega: Any, v: Any) -> Any:
         """phi_hat = clip(v, -a, a) - v, N m: a float, or an array (B,)."""
@@ -445,6 +452,14 @@ class NumpyEstimator:
             return (a if v > a else (-a if v < -a else v)) - v
         vv = np.asarray(v, dtype=np.float64)
         return np.minimum(np.maximum(vv, -a), a) - vv
+
+
+_libm_tanh = np.frompyfunc(math.tanh, 1, 1)
+
+
+def exact_tanh(x: np.ndarray) -> np.ndarray:
+    """tanh of every entry by the same libm call as `math.tanh`, bit for bit."""
+    return np.asarray(_libm_tanh(x), dtype=np.float64)
 
 
 def load_estimator(path: str | Path, scenario: Scenario, force: bool = False) -> NumpyEstimator:

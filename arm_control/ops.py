@@ -11,16 +11,24 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.special import erf as _erf
 
 
 def _np_where(cond: Any, a: Any, b: Any) -> Any:
     return np.where(cond, a, b)
 
 
+_libm_erf = np.frompyfunc(math.erf, 1, 1)
+
+
+def _exact_erf(x: Any) -> Any:
+    # libm's erf entry by entry, as math.erf: scipy's differs from it in the last bit, which
+    # a chattering sliding mode amplifies, and the batch must give the single arm's trace.
+    return np.asarray(_libm_erf(x), dtype=np.float64)
+
+
 class _ArrayOps:
     scalar = False
-    erf = staticmethod(_erf)
+    erf = staticmethod(_exact_erf)
     where = staticmethod(_np_where)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)

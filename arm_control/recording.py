@@ -23,7 +23,6 @@ from .loop import Trace
 
 APPLICATION_ID = "arm-control"
 TIMELINE = "sim_time"  # duration timeline, s
-TICK_TIMELINE = "tick"  # sequence timeline, the control tick index
 
 # The arm's geometry, from models/arm.xml: the hinge sits at the "base" body, the rod lies
 # along the link's +x, and the hinge axis is -y, so theta > 0 lifts the rod towards +z.
@@ -206,15 +205,16 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str) -> None:
     )
 
 
-def _indexes(t: np.ndarray, ticks: np.ndarray) -> list[rr.TimeColumn]:
-    """The two timelines of the rows: sim_time from `t` (s) and the tick index, shapes (n,)."""
+def _indexes(t: np.ndarray) -> list[rr.TimeColumn]:
+    """The timeline of the rows: sim_time from `t` (s), shape (n,).
+
+    There is no second, tick-count timeline: every entity would carry it, and it made a
+    quarter of each file. The reader recovers ticks from sim_time.
+    """
     # Rerun truncates float seconds to whole nanoseconds, which puts 0.003 s at 2999999 ns;
     # rounding here keeps the stored time within half a nanosecond of the trace's.
     nanos = np.rint(t * 1e9).astype(np.int64).astype("timedelta64[ns]")
-    return [
-        rr.TimeColumn(TIMELINE, duration=nanos),
-        rr.TimeColumn(TICK_TIMELINE, sequence=ticks),
-    ]
+    return [rr.TimeColumn(TIMELINE, duration=nanos)]
 
 
 def arm_ticks(t: np.ndarray) -> np.ndarray:
@@ -234,7 +234,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
         # Rerun rejects empty columns; a run that diverged before its first tick logs only
         # its static part, whose text says so.
         return
-    indexes = _indexes(t, np.arange(n))
+    indexes = _indexes(t)
     for channel in SERIES:
         values = np.asarray(trace.data[channel], dtype=np.float64)
         rec.send_columns(
@@ -243,7 +243,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
     # The 3D view needs no more than ARM_RATE poses a second, whatever the control rate:
     # logging the two arms at every tick would make them a fifth of the file.
     poses = arm_ticks(t)
-    pose_indexes = _indexes(t[poses], poses)
+    pose_indexes = _indexes(t[poses])
     for path, channel in (("/world/base/arm", "theta"), ("/world/base/reference", "theta_d")):
         rec.send_columns(
             path,
@@ -254,7 +254,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
         )
     # Two points per limit are enough for the plot to draw a line over the whole run.
     ends = [0, n - 1] if n > 1 else [0]
-    end_indexes = _indexes(t[ends], np.asarray(ends))
+    end_indexes = _indexes(t[ends])
     for path, sign in zip(UMAX_PATHS, (1.0, -1.0), strict=True):
         rec.send_columns(
             f"/plots/{path}",
@@ -394,9 +394,10 @@ def write_rrd(
     """Write traces to one .rrd file, each trace as its own recording.
 
     Each recording is named "<controller> on <scenario>" (with " (2)", " (3)", ... where a
-    name repeats) and holds: the arm at /world/base/arm as a rotation about the hinge per
-    tick, the reference arm at /world/base/reference, the channels of SERIES under /plots/
-    and the +-umax lines under /plots/umax/, on the timelines sim_time (s) and tick; the run's
+    name repeats) and holds: the arm at /world/base/arm as a rotation about the hinge
+    (ARM_RATE poses a second), the reference arm at /world/base/reference, the channels of
+    SERIES under /plots/ at every tick and the +-umax lines under /plots/umax/, on the
+    sim_time timeline (s); the run's
     status and scenario as markdown at /info. The file carries the default blueprint once.
 
     Args:
@@ -470,8 +471,8 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
         entries = reader.recordings()
     out: dict[str, RrdRecording] = {}
     for entry in entries:
-        series: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-        arm: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        series: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        arm: list[tuple[np.ndarray, np.ndarray]] = []
         name, info = "", ""
         for chunk in reader.stream(store=entry):
             batch = chunk.to_record_batch()
@@ -483,18 +484,23 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
                 info = str(_column(batch, "TextDocument:text")[0])
             if chunk.is_static or chunk.num_rows == 0:
                 continue
-            tick = _column(batch, TICK_TIMELINE).astype(np.int64)
             t = _column(batch, TIMELINE)
             if entity.startswith("/plots/") and "Scalars:scalars" in cols:
                 values = _column(batch, "Scalars:scalars").astype(np.float64)
-                series.setdefault(entity.removeprefix("/plots/"), []).append((tick, t, values))
+                series.setdefault(entity.removeprefix("/plots/"), []).append((t, values))
             elif entity == "/world/base/arm" and "Transform3D:quaternion" in cols:
                 q = _column(batch, "Transform3D:quaternion").astype(np.float64).reshape(-1, 4)
                 # The rotation is about -y: q = (0, -sin(theta/2), 0, cos(theta/2)).
-                arm.append((tick, t, 2.0 * np.arctan2(-q[:, 1], q[:, 3])))
+                arm.append((t, 2.0 * np.arctan2(-q[:, 1], q[:, 3])))
+        # Ticks from sim_time: every tick's time is k * control_dt, and theta is logged at
+        # every tick, so its smallest spacing is control_dt.
+        theta_t = [t for t, _ in series.get("theta", [])]
+        t_theta = np.sort(np.concatenate(theta_t)) if theta_t else np.zeros(1)
+        dt = float(np.min(np.diff(t_theta))) if len(t_theta) > 1 else 1.0
         scalars, times, ticks = {}, {}, {}
         for key, pieces in series.items():
-            ticks[key], times[key], scalars[key] = _in_tick_order(pieces)
+            ticks[key], times[key], scalars[key] = _in_tick_order(pieces, dt)
+        arm_ticks, _, arm_theta = _in_tick_order(arm, dt)
         recording = RrdRecording(
             name=name or entry.recording_id,
             recording_id=entry.recording_id,
@@ -502,8 +508,8 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
             scalars=scalars,
             times=times,
             ticks=ticks,
-            arm_theta=_in_tick_order(arm)[2] if arm else np.zeros(0),
-            arm_ticks=_in_tick_order(arm)[0] if arm else np.zeros(0, dtype=np.int64),
+            arm_theta=arm_theta,
+            arm_ticks=arm_ticks,
             info=info,
         )
         out[recording.name] = recording
@@ -511,9 +517,13 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
 
 
 def _in_tick_order(
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    pieces: list[tuple[np.ndarray, np.ndarray]], dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Join the (ticks, times, values) of an entity's chunks, sorted by tick."""
-    tick, t, values = (np.concatenate([p[j] for p in pieces]) for j in range(3))
-    order = np.argsort(tick, kind="stable")
-    return tick[order], t[order], values[order]
+    """(ticks, times, values) of an entity's chunks joined and sorted by time; tick = t / dt."""
+    if not pieces:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    t = np.concatenate([p[0] for p in pieces])
+    values = np.concatenate([p[1] for p in pieces])
+    order = np.argsort(t, kind="stable")
+    t, values = t[order], values[order]
+    return np.rint(t / dt).astype(np.int64), t, values

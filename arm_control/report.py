@@ -42,7 +42,9 @@ def markdown_table(table: dict[str, dict[str, dict[str, Any]]], first: str = "co
     return "\n".join(lines)
 
 
-def claims(table: dict[str, dict[str, dict[str, Any]]], umax: float) -> list[dict[str, Any]]:
+def claims(
+    table: dict[str, dict[str, dict[str, Any]]], umax: float, duration: float
+) -> list[dict[str, Any]]:
     """The paper's claims and this project's targets, each with the measured figure.
 
     Returns:
@@ -82,11 +84,18 @@ def claims(table: dict[str, dict[str, dict[str, Any]]], umax: float) -> list[dic
                 + ("" if n is not None else " (nnsmc_no_de did not finish)"),
                 n is None or a <= n / 3,
             )
-        tr_n = nom["nnsmc_no_de"].get("t_reach")
+        # "Tracks after about 2.2 s" read as: from then on |e| stays in the band.
+        m_n = nom["nnsmc_no_de"]
+        settle = m_n.get("t_settle")
+        settled = settle is not None and settle < duration
+        where = (
+            f"settles in the band at {_cell(settle)} s" if settled else "never settles in the band"
+        )
         add(
-            "without DE the band is still reached, about 2.2 s in (paper, Fig. 9)",
-            f"nnsmc_no_de t_reach = {'never' if tr_n is None else _cell(tr_n) + ' s'}",
-            tr_n is not None and 1.0 <= tr_n <= 4.0,
+            "without DE the arm still tracks, from about 2.2 s on (paper, Fig. 9)",
+            f"nnsmc_no_de {where}; first reach {_cell(m_n.get('t_reach'))} s, "
+            f"RMS e after 1 s {_cell(m_n.get('rms_error_after_1s'))} rad",
+            settled and settle is not None and 1.0 <= settle <= 4.0,
         )
     if "afsmc" in nom and "pd" in nom:
         a, p = iae("nominal", "afsmc"), iae("nominal", "pd")
