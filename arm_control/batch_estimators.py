@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from . import ops
 from .estimators import GAIN_KINDS
 from .params import ArmParams
 
@@ -122,7 +123,7 @@ class BatchModelEstimator:
 
     def fg(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
         """f (rad/s^2) and g (rad/s^2 per N m) of each arm at its state, each (B,)."""
-        f = -(self.damping * omega + self.gravity_torque * np.cos(theta)) / self.inertia
+        f = -(self.damping * omega + self.gravity_torque * ops.cos(theta)) / self.inertia
         if self.gain == "paper":
             return f, (1.0 + theta + omega) / self.inertia
         return f, self._inv_inertia

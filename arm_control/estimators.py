@@ -7,6 +7,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from . import ops
 from .params import ArmParams
 
 GAIN_KINDS = ("physical", "paper")
@@ -29,7 +30,7 @@ class Estimator(Protocol):
 
 def true_f(params: ArmParams, theta: Any, omega: Any) -> Any:
     """f(x) = -(d x2 + m g l cos x1) / I  (eq. 30), rad/s^2; floats or (B,) arrays."""
-    cos = math.cos if isinstance(theta, float) else np.cos
+    cos = math.cos if isinstance(theta, float) else ops.cos
     return -(params.damping * omega + params.gravity_torque * cos(theta)) / params.inertia
 
 

@@ -32,6 +32,8 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from . import ops
+
 if TYPE_CHECKING:
     from .scenario import Scenario
 
@@ -432,15 +434,14 @@ class NumpyEstimator:
                 f += s * z
                 g += t * z
             return f, (g if g > self.g_min else self.g_min)
-        # The arrays take the float path's operations in its order, with libm's tanh: numpy's
-        # own tanh and a matrix product differ from it in the last bit, which a chattering
-        # sliding mode amplifies, and the batch must give the single arm's trace.
+        # The arrays take the float path's operations in its order, with libm's tanh (see
+        # ops.libm): a matrix product sums in another order and numpy's tanh differs too.
         th = np.asarray(theta, dtype=np.float64)
         om = np.asarray(omega, dtype=np.float64)
         fa: np.ndarray = np.full(th.shape, self.cf)
         ga: np.ndarray = np.full(th.shape, self.cg)
         for p, q, r, s, t in self._units:
-            za = exact_tanh(p * th + q * om + r)
+            za = ops.tanh(p * th + q * om + r)
             fa = fa + s * za
             ga = ga + t * za
         return fa, np.maximum(ga, self.g_min)
@@ -452,14 +453,6 @@ class NumpyEstimator:
             return (a if v > a else (-a if v < -a else v)) - v
         vv = np.asarray(v, dtype=np.float64)
         return np.minimum(np.maximum(vv, -a), a) - vv
-
-
-_libm_tanh = np.frompyfunc(math.tanh, 1, 1)
-
-
-def exact_tanh(x: np.ndarray) -> np.ndarray:
-    """tanh of every entry by the same libm call as `math.tanh`, bit for bit."""
-    return np.asarray(_libm_tanh(x), dtype=np.float64)
 
 
 def load_estimator(path: str | Path, scenario: Scenario, force: bool = False) -> NumpyEstimator:

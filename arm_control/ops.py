@@ -1,13 +1,19 @@
 """Elementwise operations in two flavours, so one law serves a batch and a single arm.
 
 `ARRAY` works on numpy arrays of shape (B,); `SCALAR` on Python floats, which is several
-times faster for B = 1 inside MuJoCo's control callback. The laws are written once
-against this small interface, so the single-arm path is the same code as the batch.
+times faster for B = 1 inside MuJoCo's control callback. PD, SMC and the oracle are written
+once against this small interface; the AFSMC spells its float path out (laws.py).
+
+Transcendental functions of arrays go through `libm`, entry by entry: numpy's and scipy's
+own tanh, cos and erf differ from libm's (which `math` uses) in the last bit, a chattering
+sliding mode amplifies that past 1e-9 within a second, and the batch must give the single
+arm's trace.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,24 +23,26 @@ def _np_where(cond: Any, a: Any, b: Any) -> Any:
     return np.where(cond, a, b)
 
 
-_libm_erf = np.frompyfunc(math.erf, 1, 1)
+def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
+    """`fn` (a `math` function) applied to every entry of an array, bit for bit as on floats."""
+    ufunc = np.frompyfunc(fn, 1, 1)
+
+    def apply(x: Any) -> np.ndarray:
+        return np.asarray(ufunc(x), dtype=np.float64)
+
+    return apply
 
 
-def _exact_erf(x: Any) -> Any:
-    # libm's erf entry by entry, as math.erf: scipy's differs from it in the last bit, which
-    # a chattering sliding mode amplifies, and the batch must give the single arm's trace.
-    return np.asarray(_libm_erf(x), dtype=np.float64)
+erf = libm(math.erf)
+cos = libm(math.cos)
+tanh = libm(math.tanh)
 
 
 class _ArrayOps:
     scalar = False
-    erf = staticmethod(_exact_erf)
+    erf = staticmethod(erf)
     where = staticmethod(_np_where)
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
     abs = staticmethod(np.abs)
-    cos = staticmethod(np.cos)
-    tanh = staticmethod(np.tanh)
     all = staticmethod(np.all)
     any = staticmethod(np.any)
 
@@ -63,11 +71,7 @@ class _ScalarOps:
     scalar = True
     erf = staticmethod(math.erf)
     where = staticmethod(_where)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
     abs = staticmethod(abs)
-    cos = staticmethod(math.cos)
-    tanh = staticmethod(math.tanh)
     all = staticmethod(bool)
     any = staticmethod(bool)
     clip = staticmethod(_clip)
@@ -84,8 +88,3 @@ class _ScalarOps:
 ARRAY = _ArrayOps()
 SCALAR = _ScalarOps()
 Ops = _ArrayOps | _ScalarOps
-
-
-def of(x: Any) -> Ops:
-    """SCALAR for a Python float, ARRAY for anything else."""
-    return SCALAR if isinstance(x, float) else ARRAY
