@@ -20,9 +20,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from . import controllers, loop, scenario
-from .errors import OptionError
-from .plant import MujocoArm, make_plant
+from arm_control.closed_loop import core as loop
+from arm_control.errors import OptionError
+from arm_control.experiments import factory as controllers
+from arm_control.plant.mujoco_arm import MujocoArm, make_plant
+from arm_control.scenario import spec as scenario
 
 
 def median_time(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
@@ -65,7 +67,7 @@ def loop_and_raw(
         mj_step_us, loop_us_per_step, loop_overhead_ratio (the median of the per-repeat
         ratios) and realtime_factor.
     """
-    from . import recording
+    from arm_control.outputs import recording
 
     steps = int(round(sc.run.duration / sc.plant.timestep))
     raw = _raw_stepper(sc, steps)
@@ -110,8 +112,8 @@ class TorchEstimator:
 
 def controller_step_us(sc: scenario.Scenario, repeats: int, calls: int = 2000) -> dict[str, float]:
     """One call of the afsmc law: the float path the loop runs, numpy with B = 1, and torch."""
-    from . import weights
-    from .laws import AFSMC
+    from arm_control.control.laws import AFSMC
+    from arm_control.identification import weights
 
     plant = make_plant(sc)
     net = weights.load(controllers.SHIPPED_WEIGHTS, sc)
@@ -165,7 +167,7 @@ def measure(repeats: int = 5, *, sweep_arms: int = 256, quick: bool = False) -> 
 
 def de_generation(sc: scenario.Scenario, repeats: int) -> dict[str, float]:
     """One generation of our DE and of scipy's on the default identification objective."""
-    from . import identify
+    from arm_control.identification import fit as identify
 
     t = identify.time_generation(sc, repeats=repeats)
     return {
@@ -177,7 +179,7 @@ def de_generation(sc: scenario.Scenario, repeats: int) -> dict[str, float]:
 
 def sweep_us(sc: scenario.Scenario, repeats: int, arms: int, quick: bool) -> float:
     """us per arm-step of the batched afsmc sweep over `arms` arms."""
-    from . import batched
+    from arm_control.closed_loop import batched
 
     duration = 0.5 if quick else 2.0
     times = [batched.time_sweep(arms, "afsmc", duration=duration, seed=k) for k in range(repeats)]

@@ -22,9 +22,10 @@ import numpy as np
 import torch
 from scipy.optimize import differential_evolution as scipy_de
 
-from arm_control import de, excitation, identify, network
-from arm_control import scenario as scenario_mod
-from arm_control.network import Network, Normalisation
+from arm_control.identification import de, excitation, network
+from arm_control.identification import fit as identify
+from arm_control.identification.network import Network, Normalisation
+from arm_control.scenario import spec as scenario_mod
 
 
 def run_ours(data, norm, opts, init) -> dict[str, Any]:  # type: ignore[no-untyped-def]

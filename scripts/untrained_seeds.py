@@ -19,8 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_control import controllers, loop, metrics, network, scenario
-from arm_control.plant import make_plant
+from arm_control.closed_loop import core as loop
+from arm_control.closed_loop import metrics
+from arm_control.experiments import factory as controllers
+from arm_control.identification import network
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 
 def run(seeds: int) -> list[dict[str, float | None]]:

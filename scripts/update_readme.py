@@ -14,7 +14,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from arm_control import compare
+from arm_control.experiments import compare
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from arm_control import cli, metrics
+from arm_control.cli import main as cli
+from arm_control.closed_loop import metrics
 
 DATA = Path(__file__).parent / "data"
 
@@ -124,7 +125,7 @@ def test_missing_scenario_file(tmp_path, capsys):
 def test_the_installed_entry_point_prints_no_traceback(tmp_path):
     sc = _bad(tmp_path, "s.toml", "[plant]\numax = -1.0\n")
     r = subprocess.run(
-        [sys.executable, "-m", "arm_control.cli", "simulate", "--scenario", sc],
+        [sys.executable, "-m", "arm_control", "simulate", "--scenario", sc],
         capture_output=True,
         text=True,
         timeout=60,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import de
 from arm_control.errors import OptionError
+from arm_control.identification import de
 
 
 def sphere(x: np.ndarray) -> np.ndarray:

@@ -8,8 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from arm_control import cli, compare, experiments, scenario
-from arm_control.experiments import LADDER, SCENARIOS
+from arm_control.cli import main as cli
+from arm_control.experiments import compare
+from arm_control.experiments import ladder as experiments
+from arm_control.experiments.ladder import LADDER, SCENARIOS
+from arm_control.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -73,7 +76,7 @@ def test_readme_results_are_what_compare_produces(full):
 
 
 def test_demo_writes_every_file_it_promises(tmp_path, capsys):
-    from arm_control import demo
+    from arm_control.cli import demo
 
     out = tmp_path / "latest"
     assert cli.main(["demo", "--out-dir", str(out), "--quiet"]) == 0
@@ -188,7 +191,7 @@ def test_bad_gains_get_one_line(tmp_path, capsys, key, value):
 
 
 def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, monkeypatch):
-    from arm_control import loop
+    from arm_control.closed_loop import core as loop
 
     real = loop.simulate
     calls = []

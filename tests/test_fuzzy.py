@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from arm_control import fuzzy
+from arm_control.control import fuzzy
 
 
 def test_memberships_at_the_corners():

@@ -11,11 +11,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import cli, de, excitation, identify, scenario, weights
-from arm_control.estimators import true_f, true_g
-from arm_control.excitation import ExcitationError, ExcitationOptions
-from arm_control.identify import IdentifyOptions
-from arm_control.plant import AnalyticArm, MujocoArm, make_plant
+from arm_control.cli import main as cli
+from arm_control.control.estimators import true_f, true_g
+from arm_control.identification import de, excitation, weights
+from arm_control.identification import fit as identify
+from arm_control.identification.excitation import ExcitationError, ExcitationOptions
+from arm_control.identification.fit import IdentifyOptions
+from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, make_plant
+from arm_control.scenario import spec as scenario
 
 SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
 SMALL = ExcitationOptions(rollouts=40, duration=0.04, hold=0.01, stride=5)

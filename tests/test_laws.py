@@ -10,9 +10,9 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.special import erf
 
-from arm_control import laws, ops
-from arm_control.estimators import ModelEstimator
-from arm_control.params import ArmParams
+from arm_control.control import laws, ops
+from arm_control.control.estimators import ModelEstimator
+from arm_control.plant.params import ArmParams
 
 P = ArmParams()
 

@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from arm_control import laws, loop, metrics, scenario
-from arm_control.estimators import ModelEstimator
-from arm_control.plant import make_plant
+from arm_control.closed_loop import core as loop
+from arm_control.closed_loop import metrics
+from arm_control.control import laws
+from arm_control.control.estimators import ModelEstimator
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 
 @pytest.fixture(scope="module")

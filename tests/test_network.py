@@ -9,8 +9,9 @@ import pytest
 import torch
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import network, scenario
-from arm_control.network import Architecture, Network, Normalisation
+from arm_control.identification import network
+from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.scenario import spec as scenario
 
 ARCH = Architecture(hidden=5, g_min=0.3)
 NORM = Normalisation(

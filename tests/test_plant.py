@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from arm_control import scenario
+from arm_control.control.estimators import true_f, true_g
 from arm_control.errors import ModelError
-from arm_control.estimators import true_f, true_g
-from arm_control.params import ArmParams
-from arm_control.plant import AnalyticArm, MujocoArm, make_plant
+from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, make_plant
+from arm_control.plant.params import ArmParams
+from arm_control.scenario import spec as scenario
 
 SCENE = scenario.MODELS_DIR / "scene.xml"
 

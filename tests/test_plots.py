@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from arm_control import laws, loop, plots, scenario
-from arm_control.plant import make_plant
+from arm_control.closed_loop import core as loop
+from arm_control.control import laws
+from arm_control.outputs import plots
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

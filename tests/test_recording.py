@@ -11,9 +11,12 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
-from arm_control import laws, loop, recording, scenario
+from arm_control.closed_loop import core as loop
+from arm_control.control import laws
 from arm_control.errors import OptionError
-from arm_control.plant import make_plant
+from arm_control.outputs import recording
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
 

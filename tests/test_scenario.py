@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from arm_control import scenario
 from arm_control.errors import ScenarioError
+from arm_control.scenario import spec as scenario
 
 
 def test_default_scenario_is_the_paper():

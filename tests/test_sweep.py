@@ -10,10 +10,17 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control import batched, cli, controllers, laws, loop, metrics, network, scenario, sweep
-from arm_control.batch_estimators import BatchModelEstimator
-from arm_control.estimators import ModelEstimator
-from arm_control.plant import make_plant
+from arm_control.cli import main as cli
+from arm_control.closed_loop import batched, metrics
+from arm_control.closed_loop import core as loop
+from arm_control.control import laws
+from arm_control.control.batch_estimators import BatchModelEstimator
+from arm_control.control.estimators import ModelEstimator
+from arm_control.experiments import factory as controllers
+from arm_control.experiments import sweep
+from arm_control.identification import network
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 LAWS = controllers.CONTROLLERS
 
@@ -337,6 +344,6 @@ def test_sweep_refuses_an_analytic_plant(tmp_path, capsys):
 
 
 def test_importing_sweep_does_not_import_torch():
-    code = "import sys, arm_control.sweep; print('torch' in sys.modules)"
+    code = "import sys, arm_control.experiments.sweep; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -11,9 +11,11 @@ import pytest
 from numpy.testing import assert_array_equal
 from safetensors.numpy import save_file
 
-from arm_control import __version__, network, scenario, weights
+from arm_control import __version__
 from arm_control.errors import WeightsError
-from arm_control.network import Architecture, Network, Normalisation
+from arm_control.identification import network, weights
+from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.scenario import spec as scenario
 
 SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
 NORM = Normalisation(0.0, 0.7, -0.3, 1.2, 15.8, -11.0, 22.0)

@@ -10,9 +10,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from . import controllers, loop, metrics, scenario
-from .errors import OptionError
-from .plant import make_plant
+from arm_control.closed_loop import core as loop
+from arm_control.closed_loop import metrics
+from arm_control.errors import OptionError
+from arm_control.experiments import factory as controllers
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario import spec as scenario
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -106,13 +109,13 @@ def write_outputs(trace: loop.Trace, args: argparse.Namespace) -> list[str]:
         Path(args.json).write_text(json.dumps(result_dict(trace), indent=2) + "\n")
         written.append(args.json)
     if args.plot:
-        from . import plots
+        from arm_control.outputs import plots
 
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
         plots.plot_run(trace, args.plot)
         written.append(args.plot)
     if args.rrd or args.spawn:
-        from . import recording
+        from arm_control.outputs import recording
 
         # The viewer opens a file: without --rrd, --spawn writes one to the temp folder.
         rrd = Path(args.rrd) if args.rrd else Path(tempfile.gettempdir()) / "arm-control-run.rrd"

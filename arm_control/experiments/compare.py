@@ -8,9 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import experiments, loop, report, scenario
-from .errors import OptionError
-from .experiments import LADDER, SCENARIOS, Models
+from arm_control.closed_loop import core as loop
+from arm_control.errors import OptionError
+from arm_control.experiments import ladder as experiments
+from arm_control.experiments.ladder import LADDER, SCENARIOS, Models
+from arm_control.outputs import report
+from arm_control.scenario import spec as scenario
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -59,8 +62,8 @@ def load_models(
     Only the networks that `controllers` (or the ablation) use are loaded; the others are
     None, so a ladder without networks runs on any arm.
     """
-    from . import controllers as ctrl_mod
-    from . import network
+    from arm_control.experiments import factory as ctrl_mod
+    from arm_control.identification import network
 
     trained = untrained = None
     if ablation or {"nnsmc", "afsmc"} & set(controllers):
@@ -84,7 +87,7 @@ def _progress(total: int, quiet: bool, desc: str):  # type: ignore[no-untyped-de
 
 def write_figures(runs: dict[str, dict[str, loop.Trace]], out: Path) -> list[Path]:
     """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per scenario."""
-    from . import plots
+    from arm_control.outputs import plots
 
     written = []
     nominal = runs.get("nominal", {})
@@ -156,7 +159,7 @@ def compute(
 
 def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], int]:
     """Everything `compare` does; returns (json, files written, exit code)."""
-    from .simulate_cli import apply_overrides
+    from arm_control.cli.simulate import apply_overrides
 
     base = apply_overrides(scenario.load(args.scenario), args.duration, args.seed)
     scen = experiments.check_names(_split(args.scenarios), SCENARIOS, "scenario")
@@ -183,7 +186,7 @@ def run_compare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Path], i
     written = [_write_json(result, Path(args.json) if args.json else out / "metrics.json")]
     written += write_figures(runs, out)
     if not args.no_rrd:
-        from . import recording
+        from arm_control.outputs import recording
 
         # Each run becomes its own recording, named "<controller> on <scenario>".
         traces = [tr for row in runs.values() for tr in row.values()]

@@ -11,7 +11,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .loop import Trace
+from arm_control.closed_loop.core import Trace
 
 DPI = 120  # dots per inch of the saved PNGs
 ERROR_BAND = 0.01  # rad, the tracking band drawn on the error overlay

@@ -6,9 +6,9 @@ import argparse
 import time
 from pathlib import Path
 
-from . import report
-from .compare import run_compare
-from .experiments import LADDER
+from arm_control.experiments.compare import run_compare
+from arm_control.experiments.ladder import LADDER
+from arm_control.outputs import report
 
 #: Everything demo promises to write under --out-dir.
 DEMO_FILES = (

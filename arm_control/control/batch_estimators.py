@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import ops
-from .estimators import GAIN_KINDS
-from .params import ArmParams
+from arm_control.control import ops
+from arm_control.control.estimators import GAIN_KINDS
+from arm_control.plant.params import ArmParams
 
 
 class BatchModelEstimator:

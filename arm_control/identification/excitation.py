@@ -11,11 +11,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import savgol_filter
 
-from . import reference as reference_mod
-from .errors import ArmControlError
-from .params import ArmParams
-from .plant import AnalyticArm, MujocoArm, Plant, make_plant
-from .scenario import Scenario
+from arm_control.errors import ArmControlError
+from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, Plant, make_plant
+from arm_control.plant.params import ArmParams
+from arm_control.scenario.spec import Scenario
+from arm_control.signals import reference as reference_mod
 
 #: Below this share of the acceleration's spread the torque's effect is lost in the rest.
 MIN_TORQUE_SHARE = 1e-3

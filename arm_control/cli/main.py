@@ -6,18 +6,27 @@ import argparse
 import importlib
 import sys
 
-from .errors import ArmControlError
+from arm_control.errors import ArmControlError
 
 # Each module has configure(parser) and main(args) -> exit code.
 COMMANDS = {
-    "simulate": ("arm_control.simulate_cli", "run one closed-loop simulation"),
+    "simulate": ("arm_control.cli.simulate", "run one closed-loop simulation"),
     "identify": (
-        "arm_control.identify",
+        "arm_control.identification.fit",
         "identify f_hat, g_hat and phi_hat by differential evolution",
     ),
-    "sweep": ("arm_control.sweep", "run every controller on N randomised arms, batched"),
-    "compare": ("arm_control.compare", "the controller ladder on every scenario, and the ablation"),
-    "demo": ("arm_control.demo", "the paper's comparison on the default arm, into runs/latest/"),
+    "sweep": (
+        "arm_control.experiments.sweep",
+        "run every controller on N randomised arms, batched",
+    ),
+    "compare": (
+        "arm_control.experiments.compare",
+        "the controller ladder on every scenario, and the ablation",
+    ),
+    "demo": (
+        "arm_control.cli.demo",
+        "the paper's comparison on the default arm, into runs/latest/",
+    ),
     "bench": ("arm_control.bench", "measure the speed of every part, in one run"),
 }
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .errors import OptionError
-from .estimators import Estimator, ModelEstimator
-from .laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle
-from .plant import Plant
-from .scenario import MODELS_DIR, Scenario
+from arm_control.control.estimators import Estimator, ModelEstimator
+from arm_control.control.laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle
+from arm_control.errors import OptionError
+from arm_control.plant.mujoco_arm import Plant
+from arm_control.scenario.spec import MODELS_DIR, Scenario
 
 #: The shipped network for the default scenario, identified by `arm-control identify`.
 SHIPPED_WEIGHTS = MODELS_DIR / "paper_weights.safetensors"
@@ -26,7 +26,9 @@ def network_estimator(
     scenario: Scenario, weights: str | Path | None, force: bool = False
 ) -> Estimator:
     """The identified network for the afsmc law: `weights`, else the shipped file."""
-    from .network import load_estimator  # torch is imported only when a network is used
+    from arm_control.identification.network import (
+        load_estimator,
+    )  # torch is imported only when a network is used
 
     path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
     return load_estimator(path, scenario, force=force)
@@ -66,7 +68,7 @@ def build(
         return SMC(gains.smc, ModelEstimator(plant.nominal, plant.gain), "smc")
     if name == "nnsmc_no_de":
         if untrained is None:
-            from .network import untrained_estimator
+            from arm_control.identification.network import untrained_estimator
 
             untrained = untrained_estimator(scenario, seed=UNTRAINED_SEED)
         return AFSMC(dataclasses.replace(af, fuzzy=False), untrained, "nnsmc_no_de")

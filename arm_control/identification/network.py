@@ -32,10 +32,10 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from . import ops
+from arm_control.control import ops
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from arm_control.scenario.spec import Scenario
 
 #: The floor of g_hat, rad/s^2 per N m. The physical arm has g = 1/I = 2.34.
 DEFAULT_G_MIN = 0.05
@@ -462,7 +462,7 @@ def load_estimator(path: str | Path, scenario: Scenario, force: bool = False) ->
         WeightsError: the file is corrupt, has the wrong shapes, or (unless `force`, which
             warns instead) belongs to another arm.
     """
-    from . import weights
+    from arm_control.identification import weights
 
     return weights.load(path, scenario, force=force).estimator()
 
@@ -473,7 +473,7 @@ def untrained_estimator(scenario: Scenario, seed: int = 0) -> NumpyEstimator:
     The weights are `Network.initial(seed)`; the normalisation is that of the scenario's
     excitation data (seeded), so the untrained network sees inputs of the usual scale.
     """
-    from . import excitation
+    from arm_control.identification import excitation
 
     data = excitation.collect(scenario, excitation.ExcitationOptions(seed=seed))
     t = data.train

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from . import fuzzy
-from . import ops as ops_mod
-from .estimators import Estimator, ModelEstimator
-from .params import ArmParams
+from arm_control.control import fuzzy
+from arm_control.control import ops as ops_mod
+from arm_control.control.estimators import Estimator, ModelEstimator
+from arm_control.plant.params import ArmParams
 
 PHI_LOOPS = ("fixed_point", "delay")
 

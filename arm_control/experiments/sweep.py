@@ -26,10 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from . import controllers as controllers_mod
-from . import metrics as metrics_mod
-from . import scenario as scenario_mod
-from .batched import (
+from arm_control.closed_loop import metrics as metrics_mod
+from arm_control.closed_loop.batched import (
     DAMPING_SCALE,
     DEFAULT_CHUNK,
     DIST_AMPLITUDE,
@@ -46,11 +44,13 @@ from .batched import (
     nominal_plant,
     run_chunk,
 )
-from .errors import OptionError
-from .estimators import Estimator
-from .laws import Law
-from .plant import MujocoArm
-from .scenario import Scenario
+from arm_control.control.estimators import Estimator
+from arm_control.control.laws import Law
+from arm_control.errors import OptionError
+from arm_control.experiments import factory as controllers_mod
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.scenario import spec as scenario_mod
+from arm_control.scenario.spec import Scenario
 
 DEFAULT_N = 1000
 DEFAULT_OUT = Path("runs") / "sweep.jsonl"

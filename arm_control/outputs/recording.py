@@ -18,8 +18,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .errors import OptionError
-from .loop import Trace
+from arm_control.closed_loop.core import Trace
+from arm_control.errors import OptionError
 
 APPLICATION_ID = "arm-control"
 TIMELINE = "sim_time"  # duration timeline, s

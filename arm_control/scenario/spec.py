@@ -10,12 +10,12 @@ from typing import Any
 
 import tomllib
 
-from .disturbance import DisturbanceSpec
-from .errors import ScenarioError
-from .laws import AFSMCGains, PDGains, SMCGains
-from .reference import ReferenceSpec
+from arm_control.control.laws import AFSMCGains, PDGains, SMCGains
+from arm_control.errors import ScenarioError
+from arm_control.signals.disturbance import DisturbanceSpec
+from arm_control.signals.reference import ReferenceSpec
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parent.parent.parent
 MODELS_DIR = REPO_ROOT / "models"
 SCENARIOS_DIR = REPO_ROOT / "scripts" / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "paper.toml"

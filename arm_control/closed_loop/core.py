@@ -20,12 +20,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from . import disturbance as disturbance_mod
-from . import reference as reference_mod
-from .laws import Law
-from .params import ArmParams
-from .plant import AnalyticArm, MujocoArm, Plant, make_plant
-from .scenario import Scenario
+from arm_control.control.laws import Law
+from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, Plant, make_plant
+from arm_control.plant.params import ArmParams
+from arm_control.scenario.spec import Scenario
+from arm_control.signals import disturbance as disturbance_mod
+from arm_control.signals import reference as reference_mod
 
 DIVERGED_ANGLE = 100.0  # rad: beyond this |theta| the run is called diverged
 

@@ -31,13 +31,14 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
-from . import __version__, de, excitation, weights
-from . import scenario as scenario_mod
-from .errors import ArmControlError, OptionError
-from .estimators import true_f, true_g
-from .excitation import Dataset, ExcitationOptions, Samples
-from .network import DEFAULT_G_MIN, Architecture, Network, Normalisation
-from .scenario import Scenario
+from arm_control import __version__
+from arm_control.control.estimators import true_f, true_g
+from arm_control.errors import ArmControlError, OptionError
+from arm_control.identification import de, excitation, weights
+from arm_control.identification.excitation import Dataset, ExcitationOptions, Samples
+from arm_control.identification.network import DEFAULT_G_MIN, Architecture, Network, Normalisation
+from arm_control.scenario import spec as scenario_mod
+from arm_control.scenario.spec import Scenario
 
 MODES = ("hybrid", "faithful")
 
@@ -170,7 +171,7 @@ class Objective:
 
     def full(self, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Full parameter vectors (P, D) of the members, and their J (P,)."""
-        from . import network
+        from arm_control.identification import network
 
         p = torch.from_numpy(
             np.ascontiguousarray(members, dtype=np.float64).reshape(-1, self.dimension)

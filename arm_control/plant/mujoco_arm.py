@@ -8,9 +8,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .errors import ModelError
-from .estimators import GAIN_KINDS, ModelEstimator, true_f, true_g
-from .params import ArmParams
+from arm_control.control.estimators import GAIN_KINDS, ModelEstimator, true_f, true_g
+from arm_control.errors import ModelError
+from arm_control.plant.params import ArmParams
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:

@@ -18,12 +18,12 @@ import numpy as np
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
-from .errors import ArmControlError, WeightsError
-from .network import Architecture, Network, Normalisation
-from .params import ArmParams
+from arm_control.errors import ArmControlError, WeightsError
+from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.plant.params import ArmParams
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from arm_control.scenario.spec import Scenario
 
 #: What the `format` metadata entry of a weights file says.
 FORMAT = "arm_control.network/1"
@@ -90,7 +90,7 @@ def mjcf_sha256(path: str | Path) -> str:
 
 def display_path(p: Path) -> str:
     """A path relative to the repository when inside it, else as given."""
-    from .scenario import REPO_ROOT
+    from arm_control.scenario.spec import REPO_ROOT
 
     try:
         return p.resolve().relative_to(REPO_ROOT).as_posix()
@@ -101,7 +101,7 @@ def display_path(p: Path) -> str:
 @functools.lru_cache(maxsize=16)
 def _nominal(path: str, sha256: str, umax: float, timestep: float) -> ArmParams:
     """The arm's nominal constants, compiled once per content: the sha256 is in the key."""
-    from .plant import MujocoArm
+    from arm_control.plant.mujoco_arm import MujocoArm
 
     return MujocoArm(path, umax=umax, timestep=timestep).nominal
 

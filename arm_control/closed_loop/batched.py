@@ -58,17 +58,17 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from . import controllers as controllers_mod
-from . import metrics as metrics_mod
-from . import reference as reference_mod
-from . import scenario as scenario_mod
-from .batch_estimators import BatchModelEstimator
-from .errors import OptionError
-from .estimators import Estimator, ModelEstimator
-from .laws import SMC, Law
-from .loop import DIVERGED_ANGLE
-from .plant import MujocoArm, make_plant
-from .scenario import Scenario
+from arm_control.closed_loop import metrics as metrics_mod
+from arm_control.closed_loop.core import DIVERGED_ANGLE
+from arm_control.control.batch_estimators import BatchModelEstimator
+from arm_control.control.estimators import Estimator, ModelEstimator
+from arm_control.control.laws import SMC, Law
+from arm_control.errors import OptionError
+from arm_control.experiments import factory as controllers_mod
+from arm_control.plant.mujoco_arm import MujocoArm, make_plant
+from arm_control.scenario import spec as scenario_mod
+from arm_control.scenario.spec import Scenario
+from arm_control.signals import reference as reference_mod
 
 if TYPE_CHECKING:
     from mujoco.batch import Batch

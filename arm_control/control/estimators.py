@@ -7,8 +7,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from . import ops
-from .params import ArmParams
+from arm_control.control import ops
+from arm_control.plant.params import ArmParams
 
 GAIN_KINDS = ("physical", "paper")
 

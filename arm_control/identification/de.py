@@ -22,7 +22,7 @@ from typing import TextIO
 import numpy as np
 import numpy.typing as npt
 
-from .errors import OptionError
+from arm_control.errors import OptionError
 
 BOUND_MODES = ("reflect", "clip")
 

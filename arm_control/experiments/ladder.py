@@ -21,12 +21,14 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from . import controllers, loop, metrics
-from .errors import OptionError
-from .estimators import Estimator
-from .laws import AFSMC, AFSMCGains, Law
-from .plant import make_plant
-from .scenario import Scenario
+from arm_control.closed_loop import core as loop
+from arm_control.closed_loop import metrics
+from arm_control.control.estimators import Estimator
+from arm_control.control.laws import AFSMC, AFSMCGains, Law
+from arm_control.errors import OptionError
+from arm_control.experiments import factory as controllers
+from arm_control.plant.mujoco_arm import make_plant
+from arm_control.scenario.spec import Scenario
 
 LADDER = controllers.CONTROLLERS
 
