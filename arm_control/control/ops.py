@@ -88,3 +88,4 @@ class _ScalarOps:
 ARRAY = _ArrayOps()
 SCALAR = _ScalarOps()
 Ops = _ArrayOps | _ScalarOps
+FLOAT = SCALAR

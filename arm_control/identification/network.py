@@ -419,7 +419,7 @@ class NumpyEstimator:
         self._M = np.ascontiguousarray(np.stack([mf, mg], axis=1))
         self._bias = np.array([self.cf, self.cg])
         # The float path: one tuple of Python floats per unit.
-        self._units = tuple(
+        self.units = tuple(
             (float(p), float(q), float(r), float(s), float(t))
             for p, q, r, s, t in zip(a_th, a_om, c, mf, mg, strict=True)
         )
@@ -429,7 +429,7 @@ class NumpyEstimator:
         if isinstance(theta, float) and isinstance(omega, float):
             f, g = self.cf, self.cg
             tanh = math.tanh
-            for p, q, r, s, t in self._units:
+            for p, q, r, s, t in self.units:
                 z = tanh(p * theta + q * omega + r)
                 f += s * z
                 g += t * z
@@ -440,7 +440,7 @@ class NumpyEstimator:
         om = np.asarray(omega, dtype=np.float64)
         fa: np.ndarray = np.full(th.shape, self.cf)
         ga: np.ndarray = np.full(th.shape, self.cg)
-        for p, q, r, s, t in self._units:
+        for p, q, r, s, t in self.units:
             za = ops.tanh(p * th + q * om + r)
             fa = fa + s * za
             ga = ga + t * za

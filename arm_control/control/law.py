@@ -1,0 +1,58 @@
+"""The interface every control law implements: reset once per run, then one step per tick."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from arm_control.control import ops as ops_mod
+from arm_control.plant.params import ArmParams
+
+
+class Law:
+    """A controller: `reset(n, dt, ops)` once per run, then `step(...)` once per control tick.
+
+    A law never touches MjData: state in, command out. `ops` says what the numbers are:
+    `ops.FLOAT` for one arm on Python floats (MuJoCo's control callback), `ops.ARRAY`
+    for B arms on (B,) arrays; the step is written once against `ops` and serves both.
+
+    After each step the telemetry `s` (rad/s), `v_fa` (rad/s^2), `f_hat` (rad/s^2) and
+    `g_hat` (rad/s^2 per N m) describe that tick, NaN where a law has no such quantity.
+
+    Attributes:
+        name: the law's name in tables and recordings.
+        n: the number of arms of the run (1 on floats).
+        dt: the control interval, s.
+        ops: the number flavour of the run.
+    """
+
+    name = "law"
+    ops: ops_mod.Ops = ops_mod.ARRAY
+
+    def reset(self, n: int, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:
+        """Start a run of `n` arms at control interval `dt` (s), on `ops`' numbers."""
+        if ops.scalar and n != 1:
+            raise ValueError(f"the float path runs one arm, got n = {n}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        self.n, self.dt, self.ops = n, dt, ops
+        nan = ops.full(n, math.nan)
+        self.s = self.v_fa = self.f_hat = self.g_hat = nan
+
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        """The command v, N m at the joint, from the measurements and the reference.
+
+        Args:
+            theta: measured angle, rad.
+            omega: measured angular velocity, rad/s.
+            acc: measured angular acceleration paired with the previous tick's command,
+                rad/s^2 (see `closed_loop.core`); 0 at the first tick.
+            xd, xd_dot, xd_ddot: the reference and its derivatives at this tick.
+
+        Returns:
+            v, N m: a float on `ops.FLOAT`, (B,) on `ops.ARRAY`.
+        """
+        raise NotImplementedError
+
+    def on_plant_change(self, params: ArmParams) -> None:
+        """Told when the true plant changes mid-run (a payload); only the oracle listens."""
