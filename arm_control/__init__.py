@@ -1,44 +1,60 @@
-"""arm_control: adaptive neural-network sliding mode control with input saturation on MuJoCo."""
+"""arm_control: adaptive neural-network sliding mode control with input saturation on MuJoCo.
 
-from arm_control.closed_loop.core import Trace, control_callback, simulate
-from arm_control.control.estimators import Estimator, ModelEstimator
-from arm_control.control.laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle, PDGains, SMCGains
-from arm_control.errors import ArmControlError, ModelError, ScenarioError, WeightsError
-from arm_control.outputs.plots import plot_error_overlay, plot_run
-from arm_control.outputs.recording import read_rrd, write_rrd
-from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, make_plant
-from arm_control.plant.params import ArmParams
-from arm_control.scenario.spec import Scenario
-from arm_control.scenario.spec import load as load_scenario
+The public names are re-exported here and imported on first use, so that `import
+arm_control` stays light and a subpackage can be imported on its own.
+"""
 
-__version__ = "0.1.0"
+from __future__ import annotations
 
-__all__ = [
-    "AFSMC",
-    "PD",
-    "SMC",
-    "AFSMCGains",
-    "AnalyticArm",
-    "ArmControlError",
-    "ArmParams",
-    "Estimator",
-    "Law",
-    "ModelError",
-    "ModelEstimator",
-    "MujocoArm",
-    "Oracle",
-    "PDGains",
-    "SMCGains",
-    "Scenario",
-    "ScenarioError",
-    "Trace",
-    "WeightsError",
-    "control_callback",
-    "load_scenario",
-    "make_plant",
-    "plot_error_overlay",
-    "plot_run",
-    "read_rrd",
-    "simulate",
-    "write_rrd",
-]
+import importlib
+from typing import Any
+
+__version__ = "0.2.0"
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "ArmControlError": "arm_control.errors",
+    "ModelError": "arm_control.errors",
+    "ScenarioError": "arm_control.errors",
+    "WeightsError": "arm_control.errors",
+    "OptionError": "arm_control.errors",
+    "ArmParams": "arm_control.plant.params",
+    "MujocoArm": "arm_control.plant.mujoco_arm",
+    "AnalyticArm": "arm_control.plant.analytic",
+    "Law": "arm_control.control.law",
+    "PD": "arm_control.control.pd",
+    "PDGains": "arm_control.control.pd",
+    "SMC": "arm_control.control.smc",
+    "SMCGains": "arm_control.control.smc",
+    "Oracle": "arm_control.control.smc",
+    "AFSMC": "arm_control.control.afsmc",
+    "AFSMCGains": "arm_control.control.afsmc",
+    "ModelEstimator": "arm_control.control.estimators",
+    "Scenario": "arm_control.scenario.spec",
+    "load_scenario": "arm_control.scenario.spec",
+    "make_plant": "arm_control.scenario.arm",
+    "Trace": "arm_control.closed_loop.trace",
+    "simulate": "arm_control.closed_loop.core",
+    "run_batch": "arm_control.closed_loop.core",
+    "control_callback": "arm_control.closed_loop.core",
+    "Models": "arm_control.experiments.factory",
+    "build_law": "arm_control.experiments.factory",
+    "plot_run": "arm_control.outputs.plots",
+    "plot_error_overlay": "arm_control.outputs.plots",
+    "write_rrd": "arm_control.outputs.recording",
+    "read_rrd": "arm_control.outputs.recording",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'arm_control' has no attribute {name!r}")
+    module = importlib.import_module(_EXPORTS[name])
+    attr = "load" if name == "load_scenario" else name
+    return getattr(module, attr)
+
+
+def __dir__() -> list[str]:
+    return [*globals(), *__all__]

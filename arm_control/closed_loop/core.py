@@ -1,65 +1,61 @@
-"""The closed loop: a law run at a fixed control rate with a zero-order hold on a plant.
+"""The one closed loop: a law at a fixed control rate with a zero-order hold, on any plant.
 
-On the MuJoCo arm the law runs inside MuJoCo's control callback (`mujoco.set_mjcb_control`).
-The callback is armed by the loop once per control tick and disarms itself when it runs,
-so a stateful law updates exactly once per tick: never at the other physics steps of the
-tick, and never at the extra integrator stages of RK4, which call the callback again.
+One run steps B arms (B = 1 for `simulate`, B episodes for `run_batch`) through the ticks
+k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
+
+1. The measurement: theta and omega of the arm at t_k, and the acceleration paired with
+   the previous tick, i.e. MuJoCo's `qacc` of the first physics step of tick k - 1, which
+   is the acceleration at the state and command the law predicted from at tick k - 1 (with
+   several physics steps per tick, the `qacc` left at the end of a tick belongs to its
+   last step, a different state). With velocity noise the sensor model (`signals.sensor`)
+   adds the noise and differences the measured velocity instead.
+2. The divergence rules: theta NaN or beyond 100 rad ends an arm before its law runs; a
+   command NaN, infinite or beyond 1e10 in actuator units (which MuJoCo would zero with a
+   warning) ends it after; so does MuJoCo flagging a bad state or resetting its clock.
+3. The law's step, on floats for one arm and on (B,) arrays for a batch: the same code.
+4. The zero-order hold: the command is held over the tick's physics steps, each with its
+   own disturbance torque.
+5. The record: u is the joint torque applied over the tick (actuator force x gear, after
+   the saturation), in N m like v and umax.
+
+A payload multiplies every arm's mass from its tick on, and the law is told (only the
+oracle listens). The engines in `engines` only step the physics; everything above is here.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import itertools
-import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from arm_control.control.laws import Law
-from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, Plant, make_plant
-from arm_control.plant.params import ArmParams
+from arm_control.closed_loop import engines
+from arm_control.closed_loop.arms import Arms, Plan, plan
+from arm_control.closed_loop.trace import Trace
+from arm_control.control.law import Law
+from arm_control.control.ops import ARRAY, FLOAT, Ops
+from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
-from arm_control.signals import disturbance as disturbance_mod
-from arm_control.signals import reference as reference_mod
+from arm_control.signals.sensor import Sensor
 
-DIVERGED_ANGLE = 100.0  # rad: beyond this |theta| the run is called diverged
+DIVERGED_ANGLE = 100.0  # rad: beyond this |theta| an arm is diverged
+MAX_CTRL = 1e10  # actuator units: MuJoCo zeroes a larger |ctrl| (mjMAXVAL) with a warning
 
-#: The channels of a Trace, each an array with one entry per control tick.
-CHANNELS = (
-    "t", "theta", "omega", "theta_d", "error", "v", "u", "s", "v_fa", "f_hat", "g_hat", "tau_dist"
-)  # fmt: skip
+THETA_RULE = "theta not finite or beyond 100 rad"
+COMMAND_RULE = "command not finite or beyond 1e10 in actuator units"
 
 
-@dataclass
-class Trace:
-    """What one run recorded, one entry per control tick (u is the force applied over it)."""
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) during a run: `trace` holds every tick simulated until then."""
 
-    controller: str
-    scenario: Scenario
-    umax: float
-    status: str = "ok"  # "ok", "diverged" or "interrupted"
-    t_diverged: float | None = None
-    steps: int = 0  # physics steps taken
-    wall_s: float = 0.0
-    data: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def __getattr__(self, name: str) -> np.ndarray:
-        if name in CHANNELS and "data" in self.__dict__:
-            return self.__dict__["data"][name]
-        raise AttributeError(name)
-
-    @property
-    def sim_time_s(self) -> float:
-        return self.steps * self.scenario.plant.timestep
-
-    def truncate(self, ticks: int) -> None:
-        for k in self.data:
-            self.data[k] = self.data[k][:ticks]
+    def __init__(self, trace: Any):
+        super().__init__("interrupted")
+        self.trace = trace
 
 
 @contextlib.contextmanager
@@ -76,142 +72,212 @@ def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Ite
         mujoco.set_mjcb_control(previous)
 
 
-class _Buffers:
-    """Preallocated trace arrays, one entry per control tick."""
+class Health:
+    """Which arms are still running, and when and why the others stopped."""
 
-    def __init__(self, ticks: int):
-        self.arrays = {name: np.full(ticks, np.nan) for name in CHANNELS}
+    def __init__(self, n: int, ticks: int):
+        self.n = n
+        self.alive = np.ones(n, dtype=bool)
+        self.any_dead = False
+        self.done = np.full(n, ticks, dtype=np.int64)  # ticks that belong to each arm's run
+        self.reason: list[str | None] = [None] * n
+
+    def kill(self, mask: Any, k: int, why: str) -> bool:
+        """Stop the arms in `mask` (a bool or (B,) bools) at tick k; True if none is left."""
+        hit = np.asarray(mask, dtype=bool).reshape(-1) & self.alive
+        for b in np.flatnonzero(hit):
+            self.done[b], self.reason[b] = k, why
+        self.alive &= ~hit
+        self.any_dead = self.any_dead or bool(hit.any())
+        return not self.alive.any()
+
+    def mask(self, *values: Any) -> tuple[Any, ...]:
+        """The values with the stopped arms' entries zeroed, so no NaN reaches a law."""
+        return tuple(np.where(self.alive, v, 0.0) for v in values)
 
 
-class _Adapter:
-    """The thin MuJoCo callback: read the sensors, call the law, write ctrl, record.
+class FloatRecorder:
+    """One arm's ticks as rows of Python floats, appended in the callback (cheap)."""
 
-    It runs the law's single-arm path on Python floats, reads MjData through bound methods
-    taken once, keeps its per-tick state in closure variables (cheaper to reach than
-    attributes), and appends one tuple a tick to a list, so that everything around the law
-    costs about a microsecond a tick. `flags[0]` arms it for one tick; `flags[1]` is set
-    when the run diverges.
+    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
+
+    def __init__(self, ticks: int, n: int):
+        self.rows: list[tuple[float, ...]] = []
+        self.u: list[float] = []
+
+    def record(self, k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+        self.rows.append((t, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat))
+
+    def channels(self) -> dict[str, np.ndarray]:
+        n = len(self.rows)
+        rec = np.fromiter(itertools.chain.from_iterable(self.rows), float, n * len(self.ROW))
+        rec = rec.reshape(n, len(self.ROW))
+        out = {name: rec[:, j].copy() for j, name in enumerate(self.ROW)}
+        u = np.full(n, np.nan)
+        m = min(n, len(self.u))
+        u[:m] = self.u[:m]
+        out["u"] = u
+        return out
+
+
+class ArrayRecorder:
+    """B arms' ticks in preallocated (ticks, B) arrays; `full` also keeps the telemetry."""
+
+    def __init__(self, ticks: int, n: int, full: bool = False):
+        names = ["theta", "omega", "v", "u"] + (["s", "v_fa", "f_hat", "g_hat"] if full else [])
+        self.arrays = {name: np.full((ticks, n), np.nan) for name in names}
+        self.t = np.full(ticks, np.nan)
+        self.full = full
+        self.ticks_done = 0
+
+    def record(self, k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+        a = self.arrays
+        self.t[k] = t
+        a["theta"][k] = theta
+        a["omega"][k] = omega
+        a["v"][k] = v
+        if self.full:
+            a["s"][k], a["v_fa"][k] = law.s, law.v_fa
+            a["f_hat"][k], a["g_hat"][k] = law.f_hat, law.g_hat
+        self.ticks_done = k + 1
+
+
+def make_control(
+    plan_: Plan, law: Law, o: Ops, health: Health, record: Callable[..., None], gear: float
+) -> Callable[[int, float, Any, Any, Any], Any]:
+    """The body of every tick, for floats and for arrays alike (see the module docstring).
+
+    `gear` (joint torque per unit of ctrl, N m) sets the command limit MAX_CTRL x gear.
+
+    Returns:
+        control(k, t, theta, omega, acc) -> the command v (N m at the joint), or None when
+        no arm is left running. Stopped arms of a batch get the command 0.
+    """
+    xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
+    sensor = Sensor(plan_.noise, plan_.dt, o.scalar)
+    measure = sensor.measure if sensor.noisy else None
+    step = law.step
+    all_ = o.all
+    limit_theta = DIVERGED_ANGLE
+    limit_v = MAX_CTRL * gear
+
+    def control(k: int, t: float, theta: Any, omega: Any, acc: Any) -> Any:
+        if measure is not None:
+            omega, acc = measure(k, omega, acc)
+        ok = abs(theta) <= limit_theta  # False for NaN too
+        if ok is not True and not all_(ok):
+            if health.kill(np.logical_not(ok), k, THETA_RULE):
+                return None
+        if health.any_dead:
+            theta, omega, acc = health.mask(theta, omega, acc)
+        v = step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
+        ok = abs(v) <= limit_v
+        if ok is not True and not all_(ok):
+            if health.kill(np.logical_not(ok), k, COMMAND_RULE):
+                return None
+            v = np.where(ok, v, 0.0)
+        if health.any_dead:
+            v = np.where(health.alive, v, 0.0)
+        record(k, t, theta, omega, v, law)
+        return v
+
+    return control
+
+
+@dataclass(frozen=True)
+class BatchTrace:
+    """B arms' runs from one batch: per tick and arm, arrays (ticks, B).
+
+    Rows at or after an arm's `done` tick are not part of its run.
     """
 
-    #: The fields of each recorded row; u is the force applied over the previous tick.
-    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat", "u_prev")
+    controller: str
+    scenario: Scenario
+    arms: Arms
+    umax: float  # N m at the joint
+    t: np.ndarray  # (ticks,) s, the clock at each tick
+    theta_d: np.ndarray  # (ticks,) rad
+    channels: dict[str, np.ndarray]  # theta, omega, v, u (and the telemetry if recorded)
+    done: np.ndarray  # (B,) int, ticks that belong to each arm's run
+    reason: list[str | None]  # why each arm stopped, None if it finished
+    status: list[str]  # "ok", "diverged" or "interrupted", per arm
+    wall_s: float  # s, the stepping loop's wall time
+    physics_steps: int  # physics steps per arm the loop took
 
-    def __init__(
-        self,
-        arm: MujocoArm,
-        law: Law,
-        signals: dict[str, np.ndarray],
-        noise: np.ndarray | None,
-        tick_dt: float,
-    ):
-        self.arm, self.law = arm, law
-        self.aid = arm.actuator_id
-        # Lists index faster than arrays and give Python floats, which the scalar path needs.
-        self.xd = signals["xd"].tolist()
-        self.xd_dot = signals["xd_dot"].tolist()
-        self.xd_ddot = signals["xd_ddot"].tolist()
-        self.noise = None if noise is None else noise.tolist()
-        self.tick_dt = tick_dt
-        self.rows: list[tuple[float, ...]] = []
-        self.flags = [False, False]  # armed, diverged
-        self.callback, self.state = self._make()
+    def __getattr__(self, name: str) -> np.ndarray:
+        channels = self.__dict__.get("channels", {})
+        if name in channels:
+            return channels[name]
+        raise AttributeError(name)
 
     @property
-    def diverged(self) -> bool:
-        return self.flags[1]
+    def error(self) -> np.ndarray:
+        """e = theta - theta_d, rad, (ticks, B)."""
+        return self.channels["theta"] - self.theta_d[:, None]
 
-    def _make(self) -> tuple[Callable[[mujoco.MjModel, mujoco.MjData], None], Callable[[], tuple]]:
-        arm, law, flags = self.arm, self.law, self.flags
-        d, m = arm.data, arm.model
-        qadr = int(m.jnt_qposadr[arm.joint_id])
-        dadr = int(m.jnt_dofadr[arm.joint_id])
-        aid = self.aid
-        qpos, qvel, qacc = d.qpos.item, d.qvel.item, d.qacc.item
-        force = d.actuator_force.item
-        ctrl = d.ctrl
-        inv_gear = 1.0 / arm.gear
-        xd, xd_dot, xd_ddot, noise = self.xd, self.xd_dot, self.xd_ddot, self.noise
-        tick_dt = self.tick_dt
-        append = self.rows.append
-        step = law.step
-        isfinite = math.isfinite
-        tick, entered, entry_force, omega_prev = 0, -1, 0.0, 0.0
-
-        def callback(m: mujoco.MjModel, d: mujoco.MjData) -> None:
-            nonlocal tick, entered, entry_force, omega_prev
-            if not flags[0]:
-                return
-            flags[0] = False
-            k = entered = tick
-            u_prev = entry_force = force(aid)
-            theta = qpos(qadr)
-            if not (abs(theta) <= DIVERGED_ANGLE):  # also catches NaN
-                flags[1] = True
-                return
-            if noise is None:
-                omega = qvel(dadr)
-                acc = qacc(dadr)
-            else:
-                omega = qvel(dadr) + noise[k]
-                # An encoder-only arm: the acceleration is the difference of measured velocity.
-                acc = (omega - omega_prev) / tick_dt if k > 0 else 0.0
-                omega_prev = omega
-            v = step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
-            if not isfinite(v):
-                flags[1] = True
-                return
-            ctrl[aid] = v * inv_gear
-            append((d.time, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat, u_prev))
-            tick = k + 1
-
-        def state() -> tuple[int, int, float]:
-            """(ticks done, the last tick whose callback began, the force as it began)."""
-            return tick, entered, entry_force
-
-        return callback, state
-
-    def fill(self, arrays: dict[str, np.ndarray], last_force: float) -> int:
-        """Copy the rows into the trace arrays; returns the number of ticks recorded."""
-        n = len(self.rows)
-        if n == 0:
-            return 0
-        rec = np.fromiter(
-            itertools.chain.from_iterable(self.rows), float, count=n * len(self.ROW)
-        ).reshape(n, len(self.ROW))
-        for j, name in enumerate(self.ROW[:-1]):
-            arrays[name][:n] = rec[:, j]
-        arrays["u"][: n - 1] = rec[1:, -1]
-        arrays["u"][n - 1] = last_force
-        arrays["theta_d"][:n] = self.xd[:n]
-        arrays["error"][:n] = rec[:, 1] - arrays["theta_d"][:n]
-        return n
+    def arm(self, b: int) -> Trace:
+        """Arm b's run as a single-arm Trace (NaN where a channel was not recorded)."""
+        d = int(self.done[b])
+        ch = {k: v[:d, b] for k, v in self.channels.items()}
+        nan = np.full(d, np.nan)
+        return Trace(
+            controller=self.controller,
+            scenario=self.scenario,
+            umax=self.umax,
+            status=self.status[b],
+            t_diverged=d * self.scenario.run.control_dt if self.reason[b] else None,
+            reason=self.reason[b],
+            steps=d * self.scenario.steps_per_tick,
+            wall_s=self.wall_s,
+            t=self.t[:d],
+            theta=ch["theta"],
+            omega=ch["omega"],
+            theta_d=self.theta_d[:d],
+            error=ch["theta"] - self.theta_d[:d],
+            v=ch["v"],
+            u=ch["u"],
+            s=ch.get("s", nan),
+            v_fa=ch.get("v_fa", nan),
+            f_hat=ch.get("f_hat", nan),
+            g_hat=ch.get("g_hat", nan),
+            tau_dist=nan,
+        )
 
 
-@dataclass
-class _Run:
-    """What one run needs, prepared by simulate() for the plant-specific loops."""
-
-    scenario: Scenario
-    signals: dict[str, np.ndarray]  # xd, xd_dot, xd_ddot per tick
-    tau: np.ndarray  # the disturbance per physics step, N m
-    noise: np.ndarray | None  # velocity noise per tick, rad/s
-    n_sub: int  # physics steps per tick
-    ticks: int
-    payload_tick: int  # the tick at which the payload lands (beyond `ticks` if never)
-    after: ArmParams  # the plant after the payload
-    progress: Callable[[float], None] | None
-    bufs: _Buffers
-    trace: Trace
-
-    def fields(self) -> tuple[Any, ...]:
-        """The fields in their order, to unpack at the top of a loop."""
-        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+def _chunks(p: Plan) -> list[tuple[int, int]]:
+    """Tick ranges between progress reports and the payload's tick."""
+    report = max(1, p.ticks // 100)
+    cuts = {*range(0, p.ticks, report), p.ticks}
+    if p.has_payload:
+        cuts.add(p.payload_tick)
+    bounds = sorted(cuts)
+    return list(zip(bounds[:-1], bounds[1:], strict=True))
 
 
-def _signals(scenario: Scenario, ticks: int) -> dict[str, np.ndarray]:
-    t = np.arange(ticks) * scenario.run.control_dt
-    xd, xd_dot, xd_ddot = reference_mod.evaluate(scenario.reference, t)
-    return {"t": t, "xd": xd, "xd_dot": xd_dot, "xd_ddot": xd_ddot}
+def _run(
+    p: Plan,
+    engine: engines.Engine,
+    law: Law,
+    health: Health,
+    progress: Callable[[float], None] | None,
+) -> tuple[int, bool, float]:
+    """Step the engine through the plan's ticks; returns (ticks done, interrupted, wall s)."""
+    start = time.perf_counter()
+    done, interrupted = 0, False
+    try:
+        for lo, hi in _chunks(p):
+            if lo == p.payload_tick:
+                after = engine.scale_mass(p.payload_scale)
+                law.on_plant_change(after)
+            done = engine.advance(lo, hi)
+            if done < hi:
+                break
+            if progress is not None:
+                progress(hi / p.ticks)
+    except KeyboardInterrupt:
+        interrupted = True
+        done = engine.ticks_done()
+    return done, interrupted, time.perf_counter() - start
 
 
 def simulate(
@@ -219,182 +285,133 @@ def simulate(
     law: Law,
     *,
     plant: Plant | None = None,
+    arm: Arms | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> Trace:
-    """Run `law` on the scenario's plant for the scenario's duration.
+    """Run `law` on the scenario's plant (MuJoCo or analytic) for the scenario's duration.
 
-    A run whose state turns NaN or leaves |theta| <= 100 rad stops with status "diverged";
-    one interrupted with Ctrl-C stops with status "interrupted". Either way the trace holds
-    every tick simulated until then.
+    On the MuJoCo arm the law runs inside MuJoCo's control callback on Python floats. A run
+    that breaks a divergence rule stops there with status "diverged"; the trace holds every
+    tick simulated until then.
 
     Args:
         scenario: what to run.
         law: the controller; it is reset here.
-        plant: the plant, or None to build the scenario's.
+        plant: the plant, or None to build the scenario's (or the arm's).
+        arm: one arm of a batch (`Arms` of length 1) to run instead of the scenario's own:
+            its scales, initial state, disturbances and noise seed.
         progress: called now and then with the fraction done.
 
     Returns:
         The trace.
+
+    Raises:
+        Interrupted: on Ctrl-C, carrying the trace of what was simulated (status
+            "interrupted").
+        OptionError: the run is too large to allocate.
     """
-    plant = make_plant(scenario) if plant is None else plant
-    run = scenario.run
-    n_sub = scenario.steps_per_tick
-    ticks = int(round(run.duration / run.control_dt))
-    signals = _signals(scenario, ticks)
-    steps_t = np.arange(ticks * n_sub) * plant.timestep
-    tau = disturbance_mod.torque(scenario.disturbance, steps_t)
-    rng = np.random.default_rng(run.seed)
-    sigma = scenario.sensor.velocity_noise
-    noise = rng.normal(0.0, sigma, ticks) if sigma > 0 else None
-    law.reset(1, run.control_dt, scalar=True)
-    bufs = _Buffers(ticks)
-    trace = Trace(law.name, scenario, plant.params.umax)
-    payload = scenario.payload
-    payload_tick = (
-        int(math.ceil(payload.time / run.control_dt - 1e-9))
-        if payload.mass_scale != 1.0 and payload.time < run.duration
-        else ticks + 1
+    arms = Arms.of(scenario) if arm is None else arm
+    if len(arms) != 1:
+        raise ValueError(f"simulate runs one arm, got {len(arms)}; use run_batch")
+    p = plan(scenario, arms)
+    if plant is None:
+        own = {"mass_scale": float(arms.mass_scale[0]), "damping_scale": float(arms.damping_scale[0])}
+        plant = make_plant(scenario.replace(plant=own))
+    health = Health(1, p.ticks)
+    rec = FloatRecorder(p.ticks, 1)
+    law.reset(1, p.dt, FLOAT)
+    control = make_control(p, law, FLOAT, health, rec.record, scenario.arm.gear)
+    engine = engines.single(plant, p, arms, control, rec)
+    done, interrupted, wall = _run(p, engine, law, health, progress)
+    done = engine.finish(done, health)
+    ch = rec.channels()
+    n = min(done, len(ch["t"]))
+    status = "interrupted" if interrupted else ("diverged" if health.reason[0] else "ok")
+    tau = p.tau[:: p.n_sub, 0][:n] if p.tau is not None else np.zeros(n)
+    xd = p.reference_arrays()[:n]
+    trace = Trace(
+        controller=law.name,
+        scenario=scenario,
+        umax=float(plant.params.umax),
+        status=status,
+        t_diverged=n * p.dt if health.reason[0] else None,
+        reason=health.reason[0],
+        steps=n * p.n_sub,
+        wall_s=wall,
+        t=ch["t"][:n],
+        theta=ch["theta"][:n],
+        omega=ch["omega"][:n],
+        theta_d=xd,
+        error=ch["theta"][:n] - xd,
+        v=ch["v"][:n],
+        u=ch["u"][:n],
+        s=ch["s"][:n],
+        v_fa=ch["v_fa"][:n],
+        f_hat=ch["f_hat"][:n],
+        g_hat=ch["g_hat"][:n],
+        tau_dist=tau,
     )
-    after = plant.params.scaled(payload.mass_scale) if payload_tick <= ticks else plant.params
-    r = _Run(
-        scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace
-    )
-    start = time.perf_counter()
-    try:
-        if isinstance(plant, MujocoArm):
-            done = _run_mujoco(plant, law, r)
-        else:
-            done = _run_analytic(plant, law, r)
-    except KeyboardInterrupt:
-        trace.status = "interrupted"
-        done = trace.steps // n_sub
-    trace.wall_s = time.perf_counter() - start
-    bufs.arrays["tau_dist"][:] = tau[::n_sub][:ticks]
-    trace.data = bufs.arrays
-    trace.truncate(done)
+    if interrupted:
+        raise Interrupted(trace)
     return trace
 
 
-def _run_mujoco(arm: MujocoArm, law: Law, r: _Run) -> int:
-    """The MuJoCo loop: the law inside the control callback, armed once per tick."""
-    scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace = (
-        r.fields()
+def run_batch(
+    scenario: Scenario,
+    law: Law,
+    arms: Arms,
+    *,
+    threads: int = 0,
+    full: bool = False,
+    progress: Callable[[float], None] | None = None,
+) -> BatchTrace:
+    """Run `law` on B arms at once, stepped together by `mujoco.batch`.
+
+    The same loop as `simulate` (see the module docstring) on (B,) arrays; arm b of the
+    result is, to 1e-9, `simulate` of its own single-arm scenario.
+
+    Args:
+        scenario: the run; each arm's scales, initial state, disturbance and noise seed
+            come from `arms` instead.
+        law: the controller, built for these arms; it is reset here.
+        arms: the B arms.
+        threads: the batch's threads, 0 for all cores.
+        full: also record s, v_fa, f_hat and g_hat (4 more (ticks, B) arrays).
+        progress: called now and then with the fraction done.
+
+    Raises:
+        Interrupted: on Ctrl-C, carrying the BatchTrace of what was simulated.
+        OptionError: the scenario's plant is not the MuJoCo arm, or the run is too large.
+    """
+    B = len(arms)
+    p = plan(scenario, arms, channels=8 if full else 4)
+    health = Health(B, p.ticks)
+    rec = ArrayRecorder(p.ticks, B, full)
+    law.reset(B, p.dt, ARRAY)
+    control = make_control(p, law, ARRAY, health, rec.record, scenario.arm.gear)
+    engine = engines.batch(scenario, p, arms, control, rec, threads, health)
+    done, interrupted, wall = _run(p, engine, law, health, progress)
+    engine.finish(done, health)
+    if interrupted:
+        for b in np.flatnonzero(health.alive):
+            health.done[b] = min(int(health.done[b]), done)
+    status = [
+        "diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason
+    ]
+    trace = BatchTrace(
+        controller=law.name,
+        scenario=scenario,
+        arms=arms,
+        umax=float(scenario.umax),
+        t=rec.t,
+        theta_d=p.reference_arrays(),
+        channels=rec.arrays,
+        done=health.done,
+        reason=health.reason,
+        status=status,
+        wall_s=wall,
+        physics_steps=done * p.n_sub,
     )
-    init = scenario.initial
-    arm.reset(init.theta, init.omega)
-    adapter = _Adapter(arm, law, signals, noise, scenario.run.control_dt)
-    flags = adapter.flags
-    m, d = arm.model, arm.data
-    qfrc, dof = d.qfrc_applied, int(m.jnt_dofadr[arm.joint_id])
-    has_tau = bool(np.any(tau))
-    step = mujoco.mj_step
-    h = arm.timestep
-    # The run goes in chunks between progress reports and the payload change, so that the
-    # per-tick loop does nothing but arm the callback and step.
-    report = max(1, ticks // 100)
-    cuts = {*range(0, ticks, report), ticks}
-    if payload_tick < ticks:
-        cuts.add(payload_tick)
-    bounds = sorted(cuts)
-    try:
-        with control_callback(adapter.callback):
-            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
-                if lo == payload_tick:
-                    arm.set_params(after)
-                    law.on_plant_change(after)
-                if n_sub == 1 and not has_tau:
-                    for _ in range(lo, hi):
-                        flags[0] = True
-                        step(m, d)
-                        if flags[1]:
-                            break
-                else:
-                    for k in range(lo, hi):
-                        flags[0] = True
-                        for j in range(k * n_sub, (k + 1) * n_sub):
-                            if has_tau:
-                                qfrc[dof] = tau[j]
-                            step(m, d)
-                        if flags[1]:
-                            break
-                # A MuJoCo reset puts the clock back; _finish finds the tick it happened.
-                if adapter.diverged or abs(d.time - hi * n_sub * h) > 0.5 * h:
-                    break
-                if progress is not None:
-                    progress(hi / ticks)
-    except KeyboardInterrupt:
-        trace.status = "interrupted"
-    return _finish(adapter, bufs, d, n_sub, trace, scenario.run.control_dt)
-
-
-def _finish(
-    adapter: _Adapter, bufs: _Buffers, d: mujoco.MjData, n_sub: int, trace: Trace, control_dt: float
-) -> int:
-    """Move the callback's rows into the trace and settle where the run stopped."""
-    n = len(adapter.rows)
-    # If a tick began but did not finish (divergence or Ctrl-C inside the law), the force
-    # over the last finished tick was read as that tick began; otherwise it is current.
-    _, entered, entry_force = adapter.state()
-    last = entry_force if entered == n else float(d.actuator_force[adapter.aid])
-    done = adapter.fill(bufs.arrays, last)
-    # MuJoCo resets the data itself when its state turns bad: a tick whose time is not
-    # k * control_dt is where that happened.
-    t = bufs.arrays["t"][:done]
-    bad = np.flatnonzero(np.abs(t - np.arange(done) * control_dt) > 0.25 * control_dt)
-    if len(bad):
-        done = int(bad[0])
-    if (adapter.diverged or len(bad)) and trace.status == "ok":
-        trace.status = "diverged"
-        trace.t_diverged = done * control_dt
-    trace.steps = done * n_sub
-    return done
-
-
-def _run_analytic(plant: AnalyticArm, law: Law, r: _Run) -> int:
-    """The analytic loop: RK4 substeps with the command held over each tick."""
-    scenario, signals, tau, noise, n_sub, ticks, payload_tick, after, progress, bufs, trace = (
-        r.fields()
-    )
-    init = scenario.initial
-    theta, omega = float(init.theta), float(init.omega)
-    acc = 0.0
-    umax = plant.params.umax
-    dt, h = scenario.run.control_dt, plant.timestep
-    a = bufs.arrays
-    xd_l, xdd_l, xddd_l = (signals[k].tolist() for k in ("xd", "xd_dot", "xd_ddot"))
-    tau_l = tau.tolist()
-    noise_l = None if noise is None else noise.tolist()
-    omega_prev = 0.0
-    report = max(1, ticks // 100)
-    for k in range(ticks):
-        if k == payload_tick:
-            plant.set_params(after)
-            law.on_plant_change(after)
-        if not (abs(theta) <= DIVERGED_ANGLE):
-            trace.status, trace.t_diverged = "diverged", k * dt
-            return k
-        om = omega
-        if noise_l is not None:
-            om = omega + noise_l[k]
-            acc = (om - omega_prev) / dt if k > 0 else 0.0
-            omega_prev = om
-        v = law.step(theta, om, acc, xd_l[k], xdd_l[k], xddd_l[k])
-        if not math.isfinite(v):
-            trace.status, trace.t_diverged = "diverged", k * dt
-            return k
-        u = min(max(v, -umax), umax)
-        a["t"][k], a["theta"][k], a["omega"][k] = k * dt, theta, om
-        a["theta_d"][k], a["error"][k] = xd_l[k], theta - xd_l[k]
-        a["v"][k], a["u"][k] = v, u
-        a["s"][k], a["v_fa"][k] = law.s, law.v_fa
-        a["f_hat"][k], a["g_hat"][k] = law.f_hat, law.g_hat
-        for j in range(n_sub):
-            tq = tau_l[k * n_sub + j]
-            measured = plant.accel(theta, omega, u, tq)
-            theta, omega = plant.rk4(theta, omega, u, tq, h)
-            trace.steps += 1
-        if noise_l is None:
-            acc = measured
-        if progress is not None and k % report == 0:
-            progress(k / ticks)
-    return ticks
+    if interrupted:
+        raise Interrupted(trace)
+    return trace

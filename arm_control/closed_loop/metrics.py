@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from arm_control.closed_loop.trace import Trace
+
 BAND = 0.01  # rad
 SETTLE_FROM = 1.0  # s: the "after 1 s" metrics start here
 
@@ -22,8 +24,8 @@ def compute(
         t: tick times, s, (N,).
         error: e = theta - theta_d, rad, (N,).
         v: controller output, N m, (N,).
-        u: applied actuator force, N m, (N,).
-        umax: the saturation, N m.
+        u: the applied joint torque, N m, (N,).
+        umax: the saturation at the joint, N m.
         duration: the run's intended length, s (t_settle defaults to it).
 
     Returns:
@@ -62,6 +64,6 @@ def compute(
     }
 
 
-def of_trace(trace) -> dict[str, float | None]:  # type: ignore[no-untyped-def]
-    """compute() on a loop.Trace."""
+def of_trace(trace: Trace) -> dict[str, float | None]:
+    """compute() on a Trace: its ticks, against its scenario's duration."""
     return compute(trace.t, trace.error, trace.v, trace.u, trace.umax, trace.scenario.run.duration)

@@ -1,53 +1,38 @@
-"""Estimators of f(x), g(x) and phi(v): the model the sliding mode laws invert (eq. 9)."""
+"""Estimators of f(x), g(x) and phi(v): the model a sliding mode law inverts (eq. 9)."""
 
 from __future__ import annotations
 
-import math
 from typing import Any, Protocol
 
-import numpy as np
-
-from arm_control.control import ops
-from arm_control.plant.params import ArmParams
-
-GAIN_KINDS = ("physical", "paper")
+from arm_control.control.ops import Ops
+from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain, saturate
 
 
 class Estimator(Protocol):
-    """What a model-based law needs: x_ddot_hat = f_hat + g_hat (v + phi_hat)  (eq. 9)."""
+    """What a model-based law needs: x_ddot_hat = f_hat + g_hat (v + phi_hat)  (eq. 9).
 
-    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states, each (B,).
+    Every method takes the number flavour `o` of the run (`ops.FLOAT` or `ops.ARRAY`).
+    """
 
-        Python floats in give Python floats out: the single-arm fast path.
-        """
+    def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
+        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states."""
         ...
 
-    def phi(self, theta: Any, omega: Any, v: Any) -> Any:
-        """phi_hat = u_hat - v, N m, the estimated saturation error for command v, (B,)."""
+    def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
+        """phi_hat = u_hat - v, N m: the estimated saturation error of the command v."""
         ...
-
-
-def true_f(params: ArmParams, theta: Any, omega: Any) -> Any:
-    """f(x) = -(d x2 + m g l cos x1) / I  (eq. 30), rad/s^2; floats or (B,) arrays."""
-    cos = math.cos if isinstance(theta, float) else ops.cos
-    return -(params.damping * omega + params.gravity_torque * cos(theta)) / params.inertia
-
-
-def true_g(params: ArmParams, theta: Any, omega: Any, gain: str) -> Any:
-    """g(x): 1/I for the physical arm, (1 + x1 + x2)/I for the paper's eq. (30)."""
-    if gain == "paper":
-        return (1.0 + theta + omega) / params.inertia
-    if isinstance(theta, float):
-        return 1.0 / params.inertia
-    return np.full_like(np.asarray(theta, dtype=float), 1.0 / params.inertia)
 
 
 class ModelEstimator:
-    """The analytic model of an arm as an estimator.
+    """An analytic model of the arm (eq. 30) as an estimator, for one arm or B arms.
 
-    With `knows_saturation` the estimator also knows umax, so phi_hat = sat(v) - v exactly
-    (the oracle); without it phi_hat = 0 (the nominal SMC, which ignores the saturation).
+    With `knows_saturation` it also knows umax, so phi_hat = sat(v) - v exactly (the
+    oracle of eq. 8); without it phi_hat = 0 (the nominal SMC, blind to the saturation).
+
+    Args:
+        params: the arm's constants; (B,) arrays give each arm of a batch its own model.
+        gain: "physical" (g = 1/I, the MJCF) or "paper" (g = (1 + x1 + x2)/I).
+        knows_saturation: whether phi_hat models the saturation.
     """
 
     def __init__(self, params: ArmParams, gain: str = "physical", knows_saturation: bool = False):
@@ -57,14 +42,24 @@ class ModelEstimator:
         self.gain = gain
         self.knows_saturation = knows_saturation
 
-    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        return true_f(self.params, theta, omega), true_g(self.params, theta, omega, self.gain)
+    def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
+        p = self.params
+        return drift(p, theta, omega, o.cos), input_gain(p, theta, omega, self.gain)
 
-    def phi(self, theta: Any, omega: Any, v: Any) -> Any:
-        scalar = isinstance(v, float)
+    def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
         if not self.knows_saturation:
-            return 0.0 if scalar else np.zeros_like(v)
-        umax = self.params.umax
-        if scalar:
-            return (umax if v > umax else (-umax if v < -umax else v)) - v
-        return np.clip(v, -umax, umax) - v
+            return v * 0.0
+        return saturate(v, self.params.umax, o.clip) - v
+
+
+class WithoutPhi:
+    """An estimator with its phi_hat removed: the law is told the actuator never saturates."""
+
+    def __init__(self, inner: Estimator):
+        self.inner = inner
+
+    def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
+        return self.inner.fg(theta, omega, o)
+
+    def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
+        return v * 0.0

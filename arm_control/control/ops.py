@@ -1,13 +1,13 @@
-"""Elementwise operations in two flavours, so one law serves a batch and a single arm.
+"""The few operations the laws use, in two flavours: Python floats (one arm) and (B,) arrays.
 
-`ARRAY` works on numpy arrays of shape (B,); `SCALAR` on Python floats, which is several
-times faster for B = 1 inside MuJoCo's control callback. PD, SMC and the oracle are written
-once against this small interface; the AFSMC spells its float path out (laws.py).
+Every law, estimator and the fuzzy map is written once against this interface. `FLOAT`
+runs one arm on Python floats, several times faster than numpy on one element inside
+MuJoCo's 1 kHz control callback; `ARRAY` runs B arms on numpy arrays of shape (B,).
 
-Transcendental functions of arrays go through `libm`, entry by entry: numpy's and scipy's
-own tanh, cos and erf differ from libm's (which `math` uses) in the last bit, a chattering
-sliding mode amplifies that past 1e-9 within a second, and the batch must give the single
-arm's trace.
+The transcendental functions of `ARRAY` go through libm entry by entry (`libm`): numpy's
+and scipy's own tanh, cos and erf differ from libm's, which `math` uses, in the last bit,
+a chattering sliding mode amplifies that past 1e-9 within a second, and the batch must
+give the single arm's trace.
 """
 
 from __future__ import annotations
@@ -17,10 +17,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-
-def _np_where(cond: Any, a: Any, b: Any) -> Any:
-    return np.where(cond, a, b)
 
 
 def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
@@ -33,59 +29,78 @@ def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
     return apply
 
 
-erf = libm(math.erf)
-cos = libm(math.cos)
-tanh = libm(math.tanh)
-
-
-class _ArrayOps:
-    scalar = False
-    erf = staticmethod(erf)
-    where = staticmethod(_np_where)
-    abs = staticmethod(np.abs)
-    all = staticmethod(np.all)
-    any = staticmethod(np.any)
-
-    @staticmethod
-    def clip(x: Any, lo: Any, hi: Any) -> Any:
-        return np.clip(x, lo, hi)
-
-    @staticmethod
-    def zeros(n: int) -> Any:
-        return np.zeros(n)
-
-    @staticmethod
-    def full(n: int, value: float) -> Any:
-        return np.full(n, value)
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
 
 
 def _where(cond: Any, a: Any, b: Any) -> Any:
     return a if cond else b
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
+def _maximum(a: float, b: float) -> float:
+    return a if a > b else b
 
 
-class _ScalarOps:
+def _minimum(a: float, b: float) -> float:
+    return a if a < b else b
+
+
+class _Float:
+    """One arm: Python floats in, Python floats out."""
+
     scalar = True
     erf = staticmethod(math.erf)
-    where = staticmethod(_where)
+    tanh = staticmethod(math.tanh)
+    cos = staticmethod(math.cos)
     abs = staticmethod(abs)
-    all = staticmethod(bool)
-    any = staticmethod(bool)
     clip = staticmethod(_clip)
+    where = staticmethod(_where)
+    maximum = staticmethod(_maximum)
+    minimum = staticmethod(_minimum)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
+
+    @staticmethod
+    def full(n: int, value: float) -> float:
+        return float(value)
 
     @staticmethod
     def zeros(n: int) -> float:
         return 0.0
 
     @staticmethod
-    def full(n: int, value: float) -> float:
-        return value
+    def falses(n: int) -> bool:
+        return False
 
 
-ARRAY = _ArrayOps()
-SCALAR = _ScalarOps()
-Ops = _ArrayOps | _ScalarOps
-FLOAT = SCALAR
+class _Array:
+    """B arms: numpy arrays (B,) in, arrays (B,) out."""
+
+    scalar = False
+    erf = staticmethod(libm(math.erf))
+    tanh = staticmethod(libm(math.tanh))
+    cos = staticmethod(libm(math.cos))
+    abs = staticmethod(np.abs)
+    clip = staticmethod(np.clip)
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+    minimum = staticmethod(np.minimum)
+    any = staticmethod(np.any)
+    all = staticmethod(np.all)
+
+    @staticmethod
+    def full(n: int, value: float) -> np.ndarray:
+        return np.full(n, value, dtype=np.float64)
+
+    @staticmethod
+    def zeros(n: int) -> np.ndarray:
+        return np.zeros(n)
+
+    @staticmethod
+    def falses(n: int) -> np.ndarray:
+        return np.zeros(n, dtype=bool)
+
+
+FLOAT = _Float()
+ARRAY = _Array()
+Ops = _Float | _Array

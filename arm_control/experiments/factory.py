@@ -1,80 +1,228 @@
-"""The named controllers, built for a scenario and the plant it runs on."""
+"""The one place a named law is built: from a scenario's gains and models loaded once."""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from arm_control.control.estimators import Estimator, ModelEstimator
-from arm_control.control.laws import AFSMC, PD, SMC, AFSMCGains, Law, Oracle
+from arm_control.control.afsmc import AFSMC, AFSMCGains
+from arm_control.control.estimators import Estimator, ModelEstimator, WithoutPhi
+from arm_control.control.law import Law
+from arm_control.control.pd import PD
+from arm_control.control.smc import SMC, Oracle
 from arm_control.errors import OptionError
-from arm_control.plant.mujoco_arm import Plant
-from arm_control.scenario.spec import MODELS_DIR, Scenario
-
-#: The shipped network for the default scenario, identified by `arm-control identify`.
-SHIPPED_WEIGHTS = MODELS_DIR / "paper_weights.safetensors"
+from arm_control.plant.params import ArmParams
+from arm_control.resources import SHIPPED_WEIGHTS
+from arm_control.scenario.arm import plant_gain
+from arm_control.scenario.spec import Scenario
 
 #: The seed of the untrained network of nnsmc_no_de: fixed, so that it is the same network
 #: whatever the run's seed, and every episode of a sweep meets the same one.
 UNTRAINED_SEED = 0
 
-#: The ladder, from no model to the true model (see experiments.py for the table).
-CONTROLLERS = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
+#: The ladder, from no model to the true model.
+LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
+#: What each law of the ladder is, for tables.
+LAWS = {
+    "pd": ("v = -kp e - kd e_dot", "none"),
+    "smc": ("eq. (10), phi_hat = 0", "the nominal MJCF model, no saturation knowledge"),
+    "nnsmc_no_de": ("eq. (10)", "the network at its untrained initialisation (no DE)"),
+    "nnsmc": ("eq. (10)", "the network trained by DE"),
+    "afsmc": ("eq. (20), with v_FA", "the network trained by DE"),
+    "oracle": ("eq. (8)", "the true plant of the scenario, never the disturbance"),
+}
+#: The laws that run on the identified network, and the one on the untrained network.
+TRAINED_LAWS = ("nnsmc", "afsmc")
+UNTRAINED_LAWS = ("nnsmc_no_de",)
 
 
-def network_estimator(
-    scenario: Scenario, weights: str | Path | None, force: bool = False
-) -> Estimator:
-    """The identified network for the afsmc law: `weights`, else the shipped file."""
-    from arm_control.identification.network import (
-        load_estimator,
-    )  # torch is imported only when a network is used
+@dataclass(frozen=True)
+class Variant:
+    """A law of the AFSMC family as a change of gains and models: the ablation's unit.
 
-    path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
-    return load_estimator(path, scenario, force=force)
-
-
-def build(
-    name: str,
-    scenario: Scenario,
-    plant: Plant,
-    *,
-    weights: str | Path | None = None,
-    force: bool = False,
-    estimator: Estimator | None = None,
-    untrained: Estimator | None = None,
-    afsmc_gains: AFSMCGains | None = None,
-) -> Law:
-    """The law called `name` with the scenario's gains.
-
-    - oracle: eq. (8) on the true plant (its params, mismatch and payload included);
-    - pd: no model;
-    - smc: eq. (10) on the nominal model read from the MJCF, knowing nothing of the saturation;
-    - nnsmc_no_de: eq. (10) on the network at its untrained initialisation (`untrained`, or
-      seeded from the scenario), the paper's "DE deactivated";
-    - nnsmc: eq. (10) on the identified network (`estimator`, or `weights`, or the shipped file);
-    - afsmc: eq. (20), the same network plus v_FA, with `afsmc_gains` if given.
-
-    Raises:
-        OptionError: an unknown name.
+    Attributes:
+        description: what it changes, in words.
+        gains: changes to the scenario's [controller.afsmc] gains.
+        network: "trained" or "untrained".
+        phi_hat: whether the network's saturation model is used.
     """
-    gains = scenario.controller
-    af = afsmc_gains if afsmc_gains is not None else gains.afsmc
-    if name == "oracle":
-        return Oracle(gains.oracle, plant.params, plant.gain)
-    if name == "pd":
-        return PD(gains.pd)
-    if name == "smc":
-        return SMC(gains.smc, ModelEstimator(plant.nominal, plant.gain), "smc")
-    if name == "nnsmc_no_de":
-        if untrained is None:
+
+    description: str
+    gains: dict[str, Any] = dataclasses.field(default_factory=dict)
+    network: str = "trained"
+    phi_hat: bool = True
+
+
+#: The ablation: each switch of the AFSMC flipped from its default, and each part removed.
+ABLATIONS: dict[str, Variant] = {
+    "afsmc": Variant("the default AFSMC"),
+    "paper_faithful": Variant(
+        "every engineering switch off (eqs. 20-23 as written)",
+        {
+            "freeze_when_saturated": False,
+            "v_fa_max": 0.0,
+            "leak": 0.0,
+            "accel_filter_hz": 0.0,
+            "phi_loop": "delay",
+        },
+    ),
+    "no_freeze": Variant("v_FA integrates while saturated", {"freeze_when_saturated": False}),
+    "bounded_v_fa": Variant("|v_FA| <= 5 rad/s^2", {"v_fa_max": 5.0}),
+    "leak": Variant("leakage 2 1/s on v_FA", {"leak": 2.0}),
+    "accel_filter": Variant(
+        "20 Hz low-pass on measured and predicted acceleration", {"accel_filter_hz": 20.0}
+    ),
+    "phi_delay": Variant("phi_hat loop by a one-tick delay", {"phi_loop": "delay"}),
+    "no_g_guard": Variant("no floor on |g_hat| beyond 1e-9", {"g_min": 1e-9}),
+    "mamdani": Variant(
+        "Table I by Mamdani inference (min, max, centroid)", {"inference": "mamdani"}
+    ),
+    "no_phi_hat": Variant("phi_hat removed: the network's saturation model unused", phi_hat=False),
+    "no_v_fa": Variant("v_FA removed (= nnsmc)", {"fuzzy": False}),
+    "no_de": Variant("untrained network (= nnsmc_no_de with v_FA)", network="untrained"),
+}
+
+
+@dataclass(frozen=True)
+class Models:
+    """The models the laws are built on, each loaded once per run of many laws.
+
+    Attributes:
+        nominal: the model-file arm read from the MJCF (the plain SMC's model).
+        gain: the plant's input gain, "physical" or "paper".
+        trained: the identified network, or None if no law of the run needs it.
+        untrained: the network at its untrained initialisation, or None.
+        note: which network file was loaded, with its sha256, for reports.
+    """
+
+    nominal: ArmParams
+    gain: str
+    trained: Estimator | None = None
+    untrained: Estimator | None = None
+    note: str | None = None
+
+    @classmethod
+    def load(
+        cls,
+        scenario: Scenario,
+        names: tuple[str, ...] | list[str] = LADDER,
+        *,
+        weights: str | Path | None = None,
+        force: bool = False,
+        ablation: bool = False,
+    ) -> Models:
+        """The models that the laws `names` (and the ablation, if asked) need.
+
+        Args:
+            scenario: whose arm the network must belong to.
+            names: the laws that will be built.
+            weights: the network file, None for the shipped one.
+            force: accept a network identified on another arm, with a warning.
+            ablation: the ablation's variants will be built too (both networks).
+
+        Raises:
+            WeightsError: the network file is missing, corrupt or of another arm.
+            OptionError: `weights` is given but no law of the run uses a network.
+        """
+        need_trained = ablation or any(n in TRAINED_LAWS for n in names)
+        need_untrained = ablation or any(n in UNTRAINED_LAWS for n in names)
+        if weights is not None and not need_trained:
+            raise OptionError(
+                f"--weights is given but no controller of this run uses the network "
+                f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}"
+            )
+        trained = untrained = None
+        note = None
+        if need_trained:
+            from arm_control.identification import weights as weights_mod
+
+            path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
+            trained = weights_mod.load_estimator(path, scenario, force=force)
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+            note = f"network {path.name} sha256:{digest}"
+        if need_untrained:
             from arm_control.identification.network import untrained_estimator
 
             untrained = untrained_estimator(scenario, seed=UNTRAINED_SEED)
-        return AFSMC(dataclasses.replace(af, fuzzy=False), untrained, "nnsmc_no_de")
-    if name in ("nnsmc", "afsmc"):
-        est = estimator if estimator is not None else network_estimator(scenario, weights, force)
-        if name == "nnsmc":
-            return AFSMC(dataclasses.replace(af, fuzzy=False), est, "nnsmc")
-        return AFSMC(af, est, "afsmc")
-    raise OptionError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+        return cls(scenario.arm.nominal, plant_gain(scenario), trained, untrained, note)
+
+    def network(self, which: str) -> Estimator:
+        """The "trained" or "untrained" network; an error if it was not loaded."""
+        est = self.trained if which == "trained" else self.untrained
+        if est is None:
+            raise OptionError(f"the {which} network was not loaded for this run")
+        return est
+
+
+def check_names(names: list[str] | tuple[str, ...], known: tuple[str, ...], what: str) -> list[str]:
+    """`names` as a list, each known and none twice.
+
+    Raises:
+        OptionError: an unknown or repeated name, or none at all.
+    """
+    out = list(names)
+    if not out:
+        raise OptionError(f"no {what} given; known: {', '.join(known)}")
+    for n in out:
+        if n not in known:
+            raise OptionError(f"unknown {what} {n!r}; known: {', '.join(known)}")
+    repeated = sorted({n for n in out if out.count(n) > 1})
+    if repeated:
+        raise OptionError(f"{what} named more than once: {', '.join(repeated)}")
+    return out
+
+
+def build(
+    name: str, scenario: Scenario, models: Models, *, truth: ArmParams | None = None
+) -> Law:
+    """The law called `name` (a ladder law or an ablation variant) with the scenario's gains.
+
+    - pd: no model;
+    - smc: eq. (10) on the nominal model read from the MJCF, knowing nothing of the saturation;
+    - nnsmc_no_de: eq. (10) on the untrained network, the paper's "DE deactivated";
+    - nnsmc: eq. (10) on the identified network;
+    - afsmc: eq. (20), the same network plus v_FA;
+    - oracle: eq. (8) on `truth`, the true arm (the scenario's by default; (B,) arrays for
+      a batch of different arms), its saturation included, never the disturbance;
+    - any name of ABLATIONS: the AFSMC with that variant's gains and models.
+
+    Raises:
+        OptionError: an unknown name, or a network the run did not load.
+    """
+    gains = scenario.controller
+    if name == "pd":
+        return PD(gains.pd)
+    if name == "smc":
+        return SMC(gains.smc, ModelEstimator(models.nominal, models.gain), "smc")
+    if name == "oracle":
+        true = truth if truth is not None else true_arm(scenario, models)
+        return Oracle(gains.oracle, true, models.gain)
+    if name == "nnsmc_no_de":
+        af = dataclasses.replace(gains.afsmc, fuzzy=False)
+        return AFSMC(af, models.network("untrained"), name)
+    if name == "nnsmc":
+        af = dataclasses.replace(gains.afsmc, fuzzy=False)
+        return AFSMC(af, models.network("trained"), name)
+    if name in ABLATIONS:
+        return variant(name, gains.afsmc, models)
+    raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
+
+
+def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:
+    """The AFSMC variant `name` of ABLATIONS on the gains `base`."""
+    v = ABLATIONS[name]
+    try:
+        gains = dataclasses.replace(base, **v.gains)
+    except ValueError as exc:
+        raise OptionError(f"ablation {name}: {exc}") from None
+    est = models.network(v.network)
+    return AFSMC(gains, est if v.phi_hat else WithoutPhi(est), name)
+
+
+def true_arm(scenario: Scenario, models: Models) -> ArmParams:
+    """The scenario's true arm: the model file's, with its mass and damping scales."""
+    p = scenario.plant
+    return models.nominal.scaled(p.mass_scale, p.damping_scale)

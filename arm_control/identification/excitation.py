@@ -12,7 +12,9 @@ import numpy.typing as npt
 from scipy.signal import savgol_filter
 
 from arm_control.errors import ArmControlError
-from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, Plant, make_plant
+from arm_control.plant.analytic import AnalyticArm
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.scenario.arm import Plant, make_plant
 from arm_control.plant.params import ArmParams
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import reference as reference_mod
@@ -173,10 +175,11 @@ def rollout(
         batch.qvel[:, dof] = omega0
         ctrl = np.zeros((n, nstep, m.nu))
         ctrl[:, :, act] = v / plant.gear
-        rec = batch.rollout(nstep, control=ctrl, record=("qpos", "qvel", "qacc", "actuator_force"))
+        rec = batch.rollout(nstep, control=ctrl, record=("qpos", "qvel", "qacc", "qfrc_actuator"))
         theta = np.concatenate([theta0[:, None], rec["qpos"][:, :-1, q]], axis=1)
         omega = np.concatenate([omega0[:, None], rec["qvel"][:, :-1, dof]], axis=1)
-        u = rec["actuator_force"][:, :, act] * float(m.actuator_gear[act, 0])
+        # The applied joint torque (actuator force x gear), as the closed loop records u.
+        u = rec["qfrc_actuator"][:, :, dof].copy()
         acc = rec["qacc"][:, :, dof].copy()
         return {"theta": theta, "omega": omega, "u": u, "acc": acc}
     assert isinstance(plant, AnalyticArm)

@@ -32,7 +32,9 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from arm_control.control import ops
+from arm_control.control.ops import ARRAY, Ops
+from arm_control.identification import excitation
+from arm_control.plant import params as plant_params
 
 if TYPE_CHECKING:
     from arm_control.scenario.spec import Scenario
@@ -390,12 +392,20 @@ class Network:
 
 
 class NumpyEstimator:
-    """The network as an `estimators.Estimator`, for the 1 kHz control loop.
+    """The network as an `estimators.Estimator`, for the control loop.
 
     The normalisation is folded into the weights once, so that a call is
-    f_hat = mf . tanh(A theta + B omega + c) + cf and g_hat = max(mg . tanh(...) + cg, g_min).
-    Python floats in give Python floats out, by a loop over the H units with `math.tanh`
-    (cheaper than numpy's per-call overhead for one arm); arrays (B,) in give arrays out.
+    f_hat = mf . tanh(A theta + B omega + c) + cf and g_hat = max(mg . tanh(...) + cg, g_min),
+    written once over the number flavour `o`: a loop over the H units on Python floats for
+    one arm (cheaper than numpy's per-call overhead), or on (B,) arrays for a batch, in the
+    same order and with the same libm tanh, so both give the same bits.
+
+    Attributes:
+        units: per hidden unit (p, q, r, s, t): the unit is tanh(p theta + q omega + r),
+            weighted s in f_hat and t in g_hat.
+        cf, cg: the heads' constants, rad/s^2 and rad/s^2 per N m.
+        g_min: g_hat's floor, rad/s^2 per N m.
+        a: the learned saturation level, N m: phi_hat = clip(v, -a, a) - v.
     """
 
     def __init__(self, network: Network):
@@ -412,59 +422,26 @@ class NumpyEstimator:
         mg = gscale * b["beta"][:-1]
         self.cf = float(nm.acc_mean + nm.acc_std * b["alpha"][-1])
         self.cg = float(gscale * b["beta"][-1])
-        #: The learned saturation level a, N m: phi_hat = clip(v, -a, a) - v.
         self.a = float(math.exp(b["rho"][0]) * nm.v_scale)
-        # The array path: (H,) rows and the (H, 2) output map.
-        self._A, self._B, self._c = a_th, a_om, c
-        self._M = np.ascontiguousarray(np.stack([mf, mg], axis=1))
-        self._bias = np.array([self.cf, self.cg])
-        # The float path: one tuple of Python floats per unit.
         self.units = tuple(
             (float(p), float(q), float(r), float(s), float(t))
             for p, q, r, s, t in zip(a_th, a_om, c, mf, mg, strict=True)
         )
 
-    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m): floats, or arrays (B,)."""
-        if isinstance(theta, float) and isinstance(omega, float):
-            f, g = self.cf, self.cg
-            tanh = math.tanh
-            for p, q, r, s, t in self.units:
-                z = tanh(p * theta + q * omega + r)
-                f += s * z
-                g += t * z
-            return f, (g if g > self.g_min else self.g_min)
-        # The arrays take the float path's operations in its order, with libm's tanh (see
-        # ops.libm): a matrix product sums in another order and numpy's tanh differs too.
-        th = np.asarray(theta, dtype=np.float64)
-        om = np.asarray(omega, dtype=np.float64)
-        fa: np.ndarray = np.full(th.shape, self.cf)
-        ga: np.ndarray = np.full(th.shape, self.cg)
+    def fg(self, theta: Any, omega: Any, o: Ops = ARRAY) -> tuple[Any, Any]:
+        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states (eq. 9)."""
+        tanh = o.tanh
+        f = self.cf + 0.0 * theta
+        g = self.cg + 0.0 * theta
         for p, q, r, s, t in self.units:
-            za = ops.tanh(p * th + q * om + r)
-            fa = fa + s * za
-            ga = ga + t * za
-        return fa, np.maximum(ga, self.g_min)
+            z = tanh(p * theta + q * omega + r)
+            f = f + s * z
+            g = g + t * z
+        return f, o.maximum(g, self.g_min)
 
-    def phi(self, theta: Any, omega: Any, v: Any) -> Any:
-        """phi_hat = clip(v, -a, a) - v, N m: a float, or an array (B,)."""
-        a = self.a
-        if isinstance(v, float):
-            return (a if v > a else (-a if v < -a else v)) - v
-        vv = np.asarray(v, dtype=np.float64)
-        return np.minimum(np.maximum(vv, -a), a) - vv
-
-
-def load_estimator(path: str | Path, scenario: Scenario, force: bool = False) -> NumpyEstimator:
-    """The numpy estimator of a weights file, checked against the scenario's arm.
-
-    Raises:
-        WeightsError: the file is corrupt, has the wrong shapes, or (unless `force`, which
-            warns instead) belongs to another arm.
-    """
-    from arm_control.identification import weights
-
-    return weights.load(path, scenario, force=force).estimator()
+    def phi(self, theta: Any, omega: Any, v: Any, o: Ops = ARRAY) -> Any:
+        """phi_hat = clip(v, -a, a) - v, N m: the learned saturation (eq. 2 at level a)."""
+        return plant_params.saturate(v, self.a, o.clip) - v
 
 
 def untrained_estimator(scenario: Scenario, seed: int = 0) -> NumpyEstimator:
@@ -473,8 +450,6 @@ def untrained_estimator(scenario: Scenario, seed: int = 0) -> NumpyEstimator:
     The weights are `Network.initial(seed)`; the normalisation is that of the scenario's
     excitation data (seeded), so the untrained network sees inputs of the usual scale.
     """
-    from arm_control.identification import excitation
-
     data = excitation.collect(scenario, excitation.ExcitationOptions(seed=seed))
     t = data.train
     norm = Normalisation.from_data(t.theta, t.omega, t.v, t.acc)

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
 import math
 import os
 import tempfile
 import warnings
-import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,8 +16,11 @@ from safetensors import safe_open
 from safetensors.numpy import save_file
 
 from arm_control.errors import ArmControlError, WeightsError
-from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.identification.network import Architecture, Network, Normalisation, NumpyEstimator
+from arm_control.plant.mujoco_arm import mjcf_files, mjcf_sha256
 from arm_control.plant.params import ArmParams
+from arm_control.resources import display_path
+from arm_control.scenario.arm import plant_gain
 
 if TYPE_CHECKING:
     from arm_control.scenario.spec import Scenario
@@ -46,66 +46,6 @@ class WeightsWarning(UserWarning):
     """A weights file of another arm was loaded anyway (force=True)."""
 
 
-def mjcf_files(path: str | Path) -> list[Path]:
-    """The MJCF file and the files it `<include>`s, recursively, in reading order.
-
-    Included paths are resolved against the main file's folder, as MuJoCo does.
-    """
-    main = Path(path).resolve()
-    seen: list[Path] = []
-
-    def visit(p: Path) -> None:
-        if p in seen:
-            return
-        seen.append(p)
-        try:
-            root = ET.parse(p).getroot()
-        except (ET.ParseError, OSError):
-            return
-        for inc in root.iter("include"):
-            name = inc.get("file")
-            if name:
-                visit((main.parent / name).resolve())
-
-    visit(main)
-    return seen
-
-
-def mjcf_sha256(path: str | Path) -> str:
-    """sha256 of an MJCF file and its includes: each file's name (relative to the main
-    file's folder) and contents, in reading order."""
-    files = mjcf_files(path)
-    base = files[0].parent
-    h = hashlib.sha256()
-    for f in files:
-        try:
-            rel = f.relative_to(base).as_posix()
-        except ValueError:
-            rel = f.as_posix()
-        h.update(rel.encode() + b"\0")
-        h.update(f.read_bytes() if f.is_file() else b"<missing>")
-        h.update(b"\0")
-    return h.hexdigest()
-
-
-def display_path(p: Path) -> str:
-    """A path relative to the repository when inside it, else as given."""
-    from arm_control.scenario.spec import REPO_ROOT
-
-    try:
-        return p.resolve().relative_to(REPO_ROOT).as_posix()
-    except ValueError:
-        return str(p)
-
-
-@functools.lru_cache(maxsize=16)
-def _nominal(path: str, sha256: str, umax: float, timestep: float) -> ArmParams:
-    """The arm's nominal constants, compiled once per content: the sha256 is in the key."""
-    from arm_control.plant.mujoco_arm import MujocoArm
-
-    return MujocoArm(path, umax=umax, timestep=timestep).nominal
-
-
 def arm_identity(scenario: Scenario) -> dict[str, Any]:
     """What ties a network to the scenario's arm: its MJCF (path, files, sha256), the
     nominal constants m, l, I, d, g and umax read from the compiled model, and the input
@@ -116,13 +56,13 @@ def arm_identity(scenario: Scenario) -> dict[str, Any]:
     """
     path = scenario.model_path
     sha = mjcf_sha256(path)
-    nominal = _nominal(str(path), sha, scenario.plant.umax, scenario.plant.timestep)
+    nominal = scenario.arm.nominal
     return {
         "model": display_path(path),
         "files": [display_path(f) for f in mjcf_files(path)],
         "sha256": sha,
         "arm": {name: float(getattr(nominal, name)) for name in ARM_FIELDS},
-        "gain": "paper" if scenario.plant.kind == "analytic-paper-gain" else "physical",
+        "gain": plant_gain(scenario),
     }
 
 
@@ -269,3 +209,12 @@ def metadata(path: str | Path) -> dict[str, Any]:
         WeightsError: as `read`.
     """
     return read(path)[1]
+
+
+def load_estimator(path: str | Path, scenario: Scenario, *, force: bool = False) -> NumpyEstimator:
+    """The network of a weights file as an estimator for the laws, checked against the arm.
+
+    Raises:
+        WeightsError: as `load`.
+    """
+    return load(path, scenario, force=force).estimator()

@@ -1,14 +1,15 @@
-"""Plants behind one small interface: the MuJoCo arm and the analytic arm of eq. (30)."""
+"""The arm of eq. (30) as any MJCF with one hinge and one motor, read from the compiled model."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+import hashlib
+import math
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
 
-from arm_control.control.estimators import GAIN_KINDS, ModelEstimator, true_f, true_g
 from arm_control.errors import ModelError
 from arm_control.plant.params import ArmParams
 
@@ -30,15 +31,29 @@ def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
     return ", ".join(names) if names else "none"
 
 
+#: Where an arm's saturation and timestep came from: the MJCF itself, or an override.
+FROM_MJCF = "mjcf"
+FROM_OVERRIDE = "scenario"
+
+
 class MujocoArm:
     """Any MJCF with exactly one hinge joint and one motor on it, as the arm of eq. (30).
 
     m, l, I, d and umax are read from the compiled model: m is the mass of the bodies the
     hinge moves, l the distance from the hinge to their centre of mass, I the joint's
     inertia (mass matrix, armature included), d the joint damping and umax the motor's
-    force limit (ctrlrange times gear). theta must be measured from the horizontal: at
-    qpos = 0 the centre of mass lies level with the hinge, so gravity's torque is
-    -m g l cos(theta).
+    limit at the joint, ctrlrange x gear (x the motor's gain). theta must be measured from
+    the horizontal: at qpos = 0 the centre of mass lies level with the hinge, so gravity's
+    torque is -m g l cos(theta).
+
+    Units: `umax`, commands v and applied torques u are joint torques, N m. MuJoCo's
+    `ctrl` is in actuator units, v / gear; the applied joint torque is `qfrc_actuator`.
+
+    Args:
+        path: the MJCF file.
+        umax: the saturation at the joint, N m, overriding ctrlrange x gear; None keeps
+            the MJCF's.
+        timestep: the physics timestep, s, overriding `<option timestep>`; None keeps it.
 
     Raises:
         ModelError: naming what the model lacks.
@@ -71,38 +86,55 @@ class MujocoArm:
                 f"{self.path}: the arm needs exactly one actuator, a motor on the hinge; "
                 f"actuators are: {_names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)}"
             )
-        self.actuator_id = motors[0]
-        gear = float(m.actuator_gear[self.actuator_id, 0] * m.actuator_gainprm[self.actuator_id, 0])
-        if gear <= 0:
+        self.actuator_id = aid = motors[0]
+        self.qpos_adr = int(m.jnt_qposadr[self.joint_id])
+        self.dof = int(m.jnt_dofadr[self.joint_id])
+        #: Joint torque per unit of ctrl, N m: the gear times the motor's gain.
+        self.gear = gear = float(m.actuator_gear[aid, 0] * m.actuator_gainprm[aid, 0])
+        if not (math.isfinite(gear) and gear > 0):
             raise ModelError(f"{self.path}: the motor's gear must be > 0, got {gear}")
         if umax is None:
-            if not m.actuator_ctrllimited[self.actuator_id]:
+            if not m.actuator_ctrllimited[aid]:
                 raise ModelError(
-                    f"{self.path}: the motor has no ctrlrange, so there is no saturation umax"
+                    f"{self.path}: the motor has no ctrlrange, so there is no saturation umax; "
+                    "add ctrlrange to the motor or set [plant] umax"
                 )
-            lo, hi = m.actuator_ctrlrange[self.actuator_id]
+            lo, hi = m.actuator_ctrlrange[aid]
             if not np.isclose(lo, -hi) or hi <= 0:
                 raise ModelError(
                     f"{self.path}: the motor's ctrlrange must be symmetric, got [{lo}, {hi}]"
                 )
             umax = float(hi * gear)
+            self.umax_source = FROM_MJCF
         else:
-            m.actuator_ctrllimited[self.actuator_id] = 1
-            m.actuator_ctrlrange[self.actuator_id] = (-umax / gear, umax / gear)
+            if not (math.isfinite(umax) and umax > 0):
+                raise ModelError(f"{self.path}: umax must be a finite number > 0, got {umax}")
+            m.actuator_ctrllimited[aid] = 1
+            m.actuator_ctrlrange[aid] = (-umax / gear, umax / gear)
+            self.umax_source = FROM_OVERRIDE
         # The force limit, if set, must not undercut the saturation: the paper's u = sat(v).
-        m.actuator_forcelimited[self.actuator_id] = 0
-        if timestep is not None:
+        m.actuator_forcelimited[aid] = 0
+        if timestep is None:
+            self.timestep_source = FROM_MJCF
+        else:
+            if not (math.isfinite(timestep) and timestep > 0):
+                raise ModelError(
+                    f"{self.path}: timestep must be a finite number > 0, got {timestep}"
+                )
             m.opt.timestep = timestep
-        self.gear = gear
+            self.timestep_source = FROM_OVERRIDE
+        root = int(m.jnt_bodyid[self.joint_id])
+        #: The bodies the hinge moves: a payload or a mass mismatch scales all of them.
+        self.moving_bodies = tuple(b for b in range(m.nbody) if _descends(m, b, root))
+        self.gain = "physical"
         self.data = mujoco.MjData(m)
-        self.nominal = self._read_params(umax)
+        self.nominal = self._read_params(float(umax))
         self.params = self.nominal
         self.reset()
 
     def _read_params(self, umax: float) -> ArmParams:
         m, d = self.model, mujoco.MjData(self.model)
         jid = self.joint_id
-        dof = m.jnt_dofadr[jid]
         body = m.jnt_bodyid[jid]
         mujoco.mj_forward(m, d)
         mass = float(m.body_subtreemass[body])
@@ -130,125 +162,106 @@ class MujocoArm:
         lift = np.dot(np.cross(axis, arm), -gvec)
         if lift <= 0:
             raise ModelError(f"{self.path}: positive theta lowers the arm; flip the hinge axis")
-        inertia = float(d.qM[m.dof_Madr[dof]]) if hasattr(d, "qM") else float(m.dof_M0[dof])
+        inertia = float(m.dof_M0[self.dof]) if hasattr(m, "dof_M0") else float(d.qM[0])
         return ArmParams(
             mass=mass,
             length=length,
             inertia=inertia,
-            damping=float(m.dof_damping[dof]),
+            damping=float(m.dof_damping[self.dof]),
             gravity=gravity,
             umax=umax,
         )
 
     @property
     def timestep(self) -> float:
+        """The physics timestep, s."""
         return float(self.model.opt.timestep)
 
+    def mass_ratio(self, params: ArmParams) -> float:
+        """The factor that takes the simulated arm's masses to `params`' mass."""
+        return params.mass / self.params.mass
+
     def set_params(self, params: ArmParams) -> None:
-        """Make the simulated arm have `params`' mass, inertia and damping."""
+        """Make the simulated arm have `params`' mass, inertia and damping.
+
+        Every moving body's mass and inertia are scaled by one ratio, which scales m, I
+        and m g l together; derived constants follow through mj_setConst.
+        """
         m = self.model
-        body = m.jnt_bodyid[self.joint_id]
-        mass_scale = params.mass / self.params.mass
-        # Scaling every moving body's mass and inertia scales m, I and m g l together.
-        for b in range(m.nbody):
-            if self._moves(b, body):
-                m.body_mass[b] *= mass_scale
-                m.body_inertia[b] *= mass_scale
-        m.dof_damping[m.jnt_dofadr[self.joint_id]] = params.damping
-        # Derived constants (subtree masses) follow the new masses; a scratch MjData keeps
-        # the running state untouched, since mj_setConst works at qpos0.
+        scale_bodies(m.body_mass, m.body_inertia, self.moving_bodies, self.mass_ratio(params))
+        m.dof_damping[self.dof] = params.damping
+        # mj_setConst works at qpos0; a scratch MjData keeps the running state untouched.
         mujoco.mj_setConst(m, mujoco.MjData(m))
         self.params = params
 
-    def _moves(self, b: int, root: int) -> bool:
-        while b > 0:
-            if b == root:
-                return True
-            b = self.model.body_parentid[b]
-        return False
-
     def reset(self, theta: float = 0.0, omega: float = 0.0) -> None:
+        """Zero the data, set the state, and compute everything at it (qacc included)."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self.model.jnt_qposadr[self.joint_id]] = theta
-        self.data.qvel[self.model.jnt_dofadr[self.joint_id]] = omega
+        self.data.qpos[self.qpos_adr] = theta
+        self.data.qvel[self.dof] = omega
         mujoco.mj_forward(self.model, self.data)
 
-    def true_estimator(self) -> ModelEstimator:
-        return ModelEstimator(self.params, "physical", knows_saturation=True)
 
-    @property
-    def gain(self) -> str:
-        return "physical"
+def scale_bodies(
+    body_mass: np.ndarray, body_inertia: np.ndarray, bodies: tuple[int, ...], ratio: object
+) -> None:
+    """Scale the masses and inertias of `bodies` by `ratio`, in place.
 
-
-class AnalyticArm:
-    """Eq. (30) integrated with RK4: theta_ddot = f(x) + g(x) u + tau_dist / I.
-
-    gain "physical" uses g = 1/I, which the MJCF reproduces; "paper" uses the paper's
-    g = (1 + x1 + x2)/I, which vanishes on the line theta + theta_dot = -1.
-    Vectorised: theta and omega are arrays of shape (B,).
+    For one model, arrays (nbody,) and (nbody, 3) with a float ratio; for a batch, the
+    expanded (B, nbody) and (B, nbody, 3) with a (B,) ratio. One arithmetic for both, so
+    that a batch's arm b is bit for bit the single arm of the same ratio.
     """
-
-    def __init__(self, params: ArmParams, gain: str = "physical", timestep: float = 0.001):
-        if gain not in GAIN_KINDS:
-            raise ValueError(f"gain must be one of {', '.join(GAIN_KINDS)}, got {gain!r}")
-        self.nominal = params
-        self.params = params
-        self.gain = gain
-        self._timestep = timestep
-
-    @property
-    def timestep(self) -> float:
-        return self._timestep
-
-    def set_params(self, params: ArmParams) -> None:
-        self.params = params
-
-    def accel(self, theta: Any, omega: Any, u: Any, tau: Any) -> Any:
-        """theta_ddot, rad/s^2, for applied input u and disturbance tau (N m)."""
-        p = self.params
-        return true_f(p, theta, omega) + true_g(p, theta, omega, self.gain) * u + tau / p.inertia
-
-    def rk4(self, theta: Any, omega: Any, u: Any, tau: Any, h: float) -> tuple[Any, Any]:
-        """One RK4 step of length h with u and tau held; returns (theta, omega).
-
-        Floats or (B,) arrays, as for accel().
-        """
-        k1t, k1w = omega, self.accel(theta, omega, u, tau)
-        k2t, k2w = (
-            omega + 0.5 * h * k1w,
-            self.accel(theta + 0.5 * h * k1t, omega + 0.5 * h * k1w, u, tau),
-        )
-        k3t, k3w = (
-            omega + 0.5 * h * k2w,
-            self.accel(theta + 0.5 * h * k2t, omega + 0.5 * h * k2w, u, tau),
-        )
-        k4t, k4w = omega + h * k3w, self.accel(theta + h * k3t, omega + h * k3w, u, tau)
-        theta = theta + h / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
-        omega = omega + h / 6.0 * (k1w + 2 * k2w + 2 * k3w + k4w)
-        return theta, omega
-
-    def true_estimator(self) -> ModelEstimator:
-        return ModelEstimator(self.params, self.gain, knows_saturation=True)
+    r = np.asarray(ratio, dtype=np.float64)
+    for b in bodies:
+        body_mass[..., b] *= r
+        body_inertia[..., b, :] *= r[..., None]
 
 
-Plant = MujocoArm | AnalyticArm
+def _descends(m: mujoco.MjModel, b: int, root: int) -> bool:
+    while b > 0:
+        if b == root:
+            return True
+        b = int(m.body_parentid[b])
+    return False
 
 
-def make_plant(scenario) -> Plant:  # type: ignore[no-untyped-def]
-    """The plant a scenario names, with its mass and damping scales applied.
+def mjcf_files(path: str | Path) -> list[Path]:
+    """The MJCF file and the files it `<include>`s, recursively, in reading order.
 
-    The analytic plants take the arm's constants from the scenario's MJCF, so that both
-    plants describe one arm.
+    Included paths are resolved against the main file's folder, as MuJoCo does.
     """
-    spec = scenario.plant
-    arm = MujocoArm(scenario.model_path, umax=spec.umax, timestep=spec.timestep)
-    true = arm.nominal.scaled(spec.mass_scale, spec.damping_scale)
-    if spec.kind == "mujoco":
-        if true != arm.nominal:
-            arm.set_params(true)
-        return arm
-    gain = "paper" if spec.kind == "analytic-paper-gain" else "physical"
-    plant = AnalyticArm(arm.nominal, gain=gain, timestep=spec.timestep)
-    plant.set_params(true)
-    return plant
+    main = Path(path).resolve()
+    seen: list[Path] = []
+
+    def visit(p: Path) -> None:
+        if p in seen:
+            return
+        seen.append(p)
+        try:
+            root = ET.parse(p).getroot()
+        except (ET.ParseError, OSError):
+            return
+        for inc in root.iter("include"):
+            name = inc.get("file")
+            if name:
+                visit((main.parent / name).resolve())
+
+    visit(main)
+    return seen
+
+
+def mjcf_sha256(path: str | Path) -> str:
+    """sha256 of an MJCF file and its includes: each file's name (relative to the main
+    file's folder) and contents, in reading order."""
+    files = mjcf_files(path)
+    base = files[0].parent
+    h = hashlib.sha256()
+    for f in files:
+        try:
+            rel = f.relative_to(base).as_posix()
+        except ValueError:
+            rel = f.as_posix()
+        h.update(rel.encode() + b"\0")
+        h.update(f.read_bytes() if f.is_file() else b"<missing>")
+        h.update(b"\0")
+    return h.hexdigest()

@@ -6,31 +6,37 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import tomllib
 
-from arm_control.control.laws import AFSMCGains, PDGains, SMCGains
+from arm_control.control.afsmc import AFSMCGains
+from arm_control.control.pd import PDGains
+from arm_control.control.smc import SMCGains
 from arm_control.errors import ScenarioError
+from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
 from arm_control.signals.disturbance import DisturbanceSpec
 from arm_control.signals.reference import ReferenceSpec
+from arm_control.signals.sensor import SensorSpec
 
-REPO_ROOT = Path(__file__).resolve().parent.parent.parent
-MODELS_DIR = REPO_ROOT / "models"
-SCENARIOS_DIR = REPO_ROOT / "scripts" / "scenarios"
-DEFAULT_SCENARIO = SCENARIOS_DIR / "paper.toml"
+if TYPE_CHECKING:
+    from arm_control.scenario.arm import ResolvedArm
 
 PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
 
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """Which plant, and how it differs from its model file."""
+    """Which plant, and how it differs from its model file.
+
+    `umax` and `timestep` absent (None) mean the MJCF's own: the motor's ctrlrange x gear,
+    and `<option timestep>`. Given, they override the MJCF.
+    """
 
     kind: str = "mujoco"  # one of PLANT_KINDS
     model: str = "scene.xml"  # MJCF path (mujoco, and the source of the analytic plant's arm)
-    umax: float = 11.0  # N m, the saturation: overrides the MJCF ctrlrange
-    timestep: float = 0.001  # s, physics timestep: overrides the MJCF's
+    umax: float | None = None  # N m at the joint; None: the MJCF's ctrlrange x gear
+    timestep: float | None = None  # s, physics timestep; None: the MJCF's
     mass_scale: float = 1.0  # true mass / model-file mass (the mismatch scenarios)
     damping_scale: float = 1.0  # true damping / model-file damping
 
@@ -39,7 +45,9 @@ class PlantSpec:
             raise ValueError(f"kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
         for name in ("umax", "timestep", "mass_scale"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
+            if v is None and name != "mass_scale":
+                continue
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if not (math.isfinite(self.damping_scale) and self.damping_scale >= 0):
             raise ValueError(f"damping_scale must be finite and >= 0, got {self.damping_scale!r}")
@@ -71,19 +79,6 @@ class PayloadSpec:
 
 
 @dataclass(frozen=True)
-class SensorSpec:
-    """What the controller measures. With velocity noise the acceleration is no longer read
-    from the simulator but differentiated from the noisy velocity."""
-
-    velocity_noise: float = 0.0  # rad/s RMS, white, added to omega at each control tick
-
-    def __post_init__(self) -> None:
-        v = self.velocity_noise
-        if not (math.isfinite(v) and v >= 0):
-            raise ValueError(f"velocity_noise must be finite and >= 0, got {v!r}")
-
-
-@dataclass(frozen=True)
 class RunSpec:
     duration: float = 10.0  # s
     control_dt: float = 0.001  # s, a whole multiple of the timestep
@@ -110,6 +105,8 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class Scenario:
+    """One run's specification: the plant, the signals, the duration and every law's gains."""
+
     name: str = "paper"
     path: str = ""  # the file it came from, "" if built in code
     plant: PlantSpec = field(default_factory=PlantSpec)
@@ -121,28 +118,74 @@ class Scenario:
     run: RunSpec = field(default_factory=RunSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
 
-    def __post_init__(self) -> None:
-        ratio = self.run.control_dt / self.plant.timestep
-        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-            raise ValueError(
-                f"[run] control_dt = {self.run.control_dt} is not a whole multiple of "
-                f"[plant] timestep = {self.plant.timestep}"
-            )
+    @property
+    def arm(self) -> ResolvedArm:
+        """The arm this scenario names, read from its MJCF (cached per file content)."""
+        from arm_control.scenario.arm import resolve
+
+        return resolve(self)
+
+    @property
+    def umax(self) -> float:
+        """The saturation at the joint, N m: [plant] umax, else the MJCF's ctrlrange x gear."""
+        return self.arm.umax
+
+    @property
+    def timestep(self) -> float:
+        """The physics timestep, s: [plant] timestep, else the MJCF's."""
+        return self.arm.timestep
 
     @property
     def steps_per_tick(self) -> int:
         """Physics steps per control tick."""
-        return int(round(self.run.control_dt / self.plant.timestep))
+        return int(round(self.run.control_dt / self.timestep))
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks of the run: duration / control_dt, rounded."""
+        return int(round(self.run.duration / self.run.control_dt))
 
     @property
     def model_path(self) -> Path:
-        """The MJCF file, resolved against the scenario's folder, then the repository's models/."""
+        """The MJCF file, resolved against the scenario's folder, then the shipped models/."""
         return resolve_model(self.plant.model, Path(self.path).parent if self.path else None)
 
+    def check(self) -> Scenario:
+        """This scenario, once its MJCF is read and the control rate fits its timestep.
+
+        Raises:
+            ModelError: the MJCF is missing or not an arm.
+            ScenarioError: control_dt is not a whole multiple of the timestep, or the run
+                has no tick.
+        """
+        label = self.path or self.name
+        h, dt = self.timestep, self.run.control_dt
+        ratio = dt / h
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ScenarioError(
+                f"{label}: [run] control_dt = {dt} is not a whole multiple of the timestep "
+                f"{h} s ({self.arm.timestep_source})"
+            )
+        if self.ticks < 1:
+            raise ScenarioError(
+                f"{label}: [run] duration = {self.run.duration} s is shorter than one control "
+                f"tick ({dt} s): the run would have no tick"
+            )
+        return self
+
     def to_dict(self) -> dict[str, Any]:
-        """The resolved scenario, for the JSON outputs."""
+        """The resolved scenario, for the JSON outputs: each value and where it came from."""
         d = dataclasses.asdict(self)
-        d["plant"]["model_path"] = str(self.model_path)
+        arm = self.arm
+        d["plant"].update(
+            model_path=str(self.model_path),
+            umax=arm.umax,
+            umax_source=arm.umax_source,
+            timestep=arm.timestep,
+            timestep_source=arm.timestep_source,
+            gear=arm.gear,
+            integrator=arm.integrator,
+        )
         return d
 
     def replace(self, **tables: Any) -> Scenario:
@@ -152,7 +195,7 @@ class Scenario:
             if isinstance(value, dict):
                 value = dataclasses.replace(getattr(self, name), **value)
             changes[name] = value
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes).check()
 
 
 _TABLES: dict[str, type] = {
@@ -199,7 +242,8 @@ def _build(cls: type, table: Any, label: str, section: str) -> Any:
             raise ScenarioError(
                 f"{label}: unknown key [{section}].{key}; known keys are: {', '.join(fields)}"
             )
-        want = type(getattr(defaults, key))
+        default = getattr(defaults, key)
+        want = float if default is None else type(default)
         ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
         if want is float and isinstance(value, int) and not isinstance(value, bool):
             value, ok = float(value), True
@@ -241,9 +285,10 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
                 f"{', '.join(_TABLES)}, controller"
             )
     try:
-        return Scenario(name=name, path=path, **tables)
+        scenario = Scenario(name=name, path=path, **tables)
     except ValueError as exc:
         raise ScenarioError(f"{label}: {exc}") from None
+    return scenario.check()
 
 
 def load(path: str | Path | None = None) -> Scenario:
@@ -254,11 +299,25 @@ def load(path: str | Path | None = None) -> Scenario:
     """
     p = Path(path) if path is not None else DEFAULT_SCENARIO
     try:
-        text = p.read_text()
+        raw = p.read_bytes()
+    except IsADirectoryError:
+        raise ScenarioError(f"{p}: is a directory, not a scenario file") from None
     except OSError as exc:
         raise ScenarioError(f"{p}: cannot read scenario file ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{p}: not a text file (byte {exc.start} is not UTF-8); a scenario is TOML"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{p}: not valid TOML ({exc})") from None
+    if not data:
+        # An empty file would silently run every default; saying so is kinder than guessing.
+        raise ScenarioError(
+            f"{p}: the scenario file is empty; give at least one table or key "
+            f"(see {DEFAULT_SCENARIO.name} for every key)"
+        )
     return from_dict(data, name=p.stem, path=str(p.resolve()))

@@ -1,0 +1,378 @@
+"""The engines that step the physics under the one loop: one MuJoCo arm, a MuJoCo batch, RK4.
+
+Each engine does only what its physics needs: it calls the loop's `control(k, t, theta,
+omega, acc)` once per tick (inside MuJoCo's control callback for the single MuJoCo arm),
+holds the command over the tick's physics steps with each step's disturbance torque,
+keeps the acceleration and the joint torque of each tick's first physics step (the
+measurement paired with the command, see `closed_loop.core`), and applies the payload.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import mujoco
+import numpy as np
+
+from arm_control.closed_loop.arms import Arms, Plan
+from arm_control.errors import OptionError
+from arm_control.plant.analytic import AnalyticArm
+from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies
+from arm_control.plant.params import ArmParams, saturate
+from arm_control.scenario.arm import make_plant
+from arm_control.scenario.spec import Scenario
+
+#: MuJoCo's warnings that mean the state went bad (it then resets the simulation itself).
+BAD_WARNINGS = slice(
+    int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL) + 1
+)
+RESET_RULE = "MuJoCo reset the simulation (its clock no longer matches the ticks)"
+BAD_STATE_RULE = "MuJoCo flagged a bad state and reset it"
+
+Control = Callable[[int, float, Any, Any, Any], Any]
+
+
+class Engine(Protocol):
+    def advance(self, lo: int, hi: int) -> int:
+        """Run ticks lo .. hi - 1; returns the tick reached (hi unless a run stopped)."""
+        ...
+
+    def ticks_done(self) -> int:
+        """The ticks whose command was applied."""
+        ...
+
+    def scale_mass(self, scale: float) -> ArmParams:
+        """Multiply every arm's mass by `scale` (a payload); returns the true arms after."""
+        ...
+
+    def finish(self, done: int, health: Any) -> int:
+        """Settle the record at the end; returns the ticks that belong to the run."""
+        ...
+
+
+class MujocoSingle:
+    """One MuJoCo arm, its law run inside MuJoCo's control callback on Python floats.
+
+    The loop arms the callback once per tick and the callback disarms itself when it runs,
+    so the law updates exactly once per tick: never at the other physics steps of the
+    tick, and never at the extra stages of RK4, which call the callback again.
+    """
+
+    def __init__(self, arm: MujocoArm, p: Plan, arms: Arms, control: Control, rec: Any):
+        self.arm, self.p, self.rec = arm, p, rec
+        arm.reset(float(arms.theta0[0]), float(arms.omega0[0]))
+        self.armed = [False]
+        self.stopped = [False]
+        self.tick = [0]
+        self.stash = [0.0, 0.0]  # qacc and joint torque of the last tick's first step
+        self.callback = self._callback(control)
+
+    def _callback(self, control: Control) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
+        arm, armed, stopped, tick, stash = self.arm, self.armed, self.stopped, self.tick, self.stash
+        d = arm.data
+        qadr, dof, aid = arm.qpos_adr, arm.dof, arm.actuator_id
+        # Bound methods taken once: reading MjData this way costs a fraction of indexing.
+        qpos, qvel, qacc, torque = d.qpos.item, d.qvel.item, d.qacc.item, d.qfrc_actuator.item
+        ctrl = d.ctrl
+        inv_gear = 1.0 / arm.gear
+        u_append = self.rec.u.append
+        one_step = self.p.n_sub == 1
+
+        def callback(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+            if not armed[0]:
+                return
+            armed[0] = False
+            k = tick[0]
+            # With one physics step per tick, MjData still holds the last step's qacc and
+            # actuator torque when the callback runs (they are computed after it).
+            if one_step:
+                acc, u_prev = qacc(dof), torque(dof)
+            else:
+                acc, u_prev = stash
+            if k:
+                u_append(u_prev)
+            v = control(k, d.time, qpos(qadr), qvel(dof), acc)
+            if v is None:
+                stopped[0] = True
+                return
+            ctrl[aid] = v * inv_gear
+            tick[0] = k + 1
+
+        return callback
+
+    def advance(self, lo: int, hi: int) -> int:
+        from arm_control.closed_loop.core import control_callback
+
+        arm, p = self.arm, self.p
+        m, d = arm.model, arm.data
+        armed, stopped, stash = self.armed, self.stopped, self.stash
+        step = mujoco.mj_step
+        n_sub = p.n_sub
+        tau = None if p.tau is None else p.tau[:, 0].tolist()
+        qfrc, dof = d.qfrc_applied, arm.dof
+        qacc, torque = d.qacc.item, d.qfrc_actuator.item
+        with control_callback(self.callback):
+            if n_sub == 1 and tau is None:
+                for _ in range(lo, hi):
+                    armed[0] = True
+                    step(m, d)
+                    if stopped[0]:
+                        return self.tick[0]
+            else:
+                for k in range(lo, hi):
+                    armed[0] = True
+                    base = k * n_sub
+                    if tau is not None:
+                        qfrc[dof] = tau[base]
+                    step(m, d)
+                    if stopped[0]:
+                        return self.tick[0]
+                    stash[0], stash[1] = qacc(dof), torque(dof)
+                    for j in range(base + 1, base + n_sub):
+                        if tau is not None:
+                            qfrc[dof] = tau[j]
+                        step(m, d)
+        # MuJoCo resets its data by itself when the state turns bad; `finish` finds the
+        # tick from the recorded clock.
+        if abs(d.time - hi * n_sub * p.h) > 0.5 * p.h:
+            return self.tick[0]
+        return hi
+
+    def ticks_done(self) -> int:
+        return self.tick[0]
+
+    def scale_mass(self, scale: float) -> ArmParams:
+        after = self.arm.params.scaled(scale)
+        self.arm.set_params(after)
+        return after
+
+    def finish(self, done: int, health: Any) -> int:
+        rec, p = self.rec, self.p
+        n = len(rec.rows)
+        if len(rec.u) < n:
+            last = self.arm.data.qfrc_actuator[self.arm.dof] if p.n_sub == 1 else self.stash[1]
+            rec.u.append(float(last))
+        t = np.fromiter((row[0] for row in rec.rows), float, n)
+        bad = np.flatnonzero(np.abs(t - np.arange(n) * p.dt) > 0.25 * p.dt)
+        w = self.arm.data.warning
+        warned = any(w[i].number for i in range(BAD_WARNINGS.start, BAD_WARNINGS.stop))
+        if len(bad) or (warned and health.reason[0] is None):
+            k = int(bad[0]) if len(bad) else n
+            health.kill(True, k, RESET_RULE if len(bad) else BAD_STATE_RULE)
+            return k
+        return min(done, n) if health.reason[0] is None else int(health.done[0])
+
+
+class AnalyticStepper:
+    """The analytic arm of eq. (30), RK4 substeps with the saturated command held."""
+
+    def __init__(self, plant: AnalyticArm, p: Plan, arms: Arms, control: Control, rec: Any):
+        self.plant, self.p, self.rec, self.control = plant, p, rec, control
+        self.theta, self.omega = float(arms.theta0[0]), float(arms.omega0[0])
+        self.acc = 0.0
+        self.tick = 0
+
+    def advance(self, lo: int, hi: int) -> int:
+        plant, p = self.plant, self.p
+        tau = None if p.tau is None else p.tau[:, 0].tolist()
+        umax = plant.params.umax
+        theta, omega, acc = self.theta, self.omega, self.acc
+        h, n_sub, dt = p.h, p.n_sub, p.dt
+        clip = _clip
+        u_append = self.rec.u.append
+        try:
+            for k in range(lo, hi):
+                v = self.control(k, k * dt, theta, omega, acc)
+                if v is None:
+                    return k
+                u = saturate(v, umax, clip)
+                u_append(u)
+                for j in range(n_sub):
+                    tq = 0.0 if tau is None else tau[k * n_sub + j]
+                    if j == 0:
+                        acc = plant.accel(theta, omega, u, tq)
+                    theta, omega = plant.rk4(theta, omega, u, tq, h)
+                self.tick = k + 1
+        finally:
+            self.theta, self.omega, self.acc = theta, omega, acc
+        return hi
+
+    def ticks_done(self) -> int:
+        return self.tick
+
+    def scale_mass(self, scale: float) -> ArmParams:
+        after = self.plant.params.scaled(scale)
+        self.plant.set_params(after)
+        return after
+
+    def finish(self, done: int, health: Any) -> int:
+        return min(done, len(self.rec.rows))
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def single(plant: Any, p: Plan, arms: Arms, control: Control, rec: Any) -> Engine:
+    """The engine of a single-arm run on `plant`."""
+    if isinstance(plant, MujocoArm):
+        return MujocoSingle(plant, p, arms, control, rec)
+    return AnalyticStepper(plant, p, arms, control, rec)
+
+
+class MujocoBatch:
+    """B MuJoCo arms stepped together by `mujoco.batch.Batch`, the law called between steps.
+
+    A Python control callback makes the batch raise, so the law is called from the loop
+    on (B,) arrays, once per tick. Per-arm masses, inertias and damping go in through
+    `expand` with the arithmetic of `MujocoArm.set_params`, then `set_const`.
+    """
+
+    def __init__(
+        self, arm: MujocoArm, p: Plan, arms: Arms, control: Control, rec: Any, threads: int
+    ):
+        # Imported here: mujoco.batch builds its field tables on import.
+        from mujoco.batch import Batch
+
+        self.arm, self.p, self.arms, self.control, self.rec = arm, p, arms, control, rec
+        B = self.B = len(arms)
+        self.batch = batch = Batch(arm.model, B, nthread=threads)
+        nominal = arm.nominal
+        self.params = arms.params(nominal, single=False)
+        # As MujocoArm.set_params: the ratio of the new to the old mass.
+        scale_bodies(
+            batch.expand("body_mass"),
+            batch.expand("body_inertia"),
+            arm.moving_bodies,
+            self.params.mass / nominal.mass,
+        )
+        batch.expand("dof_damping")[:, arm.dof] = self.params.damping
+        batch.set_const()
+        batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        qpos_all, qvel_all = batch.bind("qpos"), batch.bind("qvel")
+        qpos_all[:, arm.qpos_adr] = arms.theta0
+        qvel_all[:, arm.dof] = arms.omega0
+        batch.bind("ctrl")[:] = 0.0
+        batch.bind("qfrc_applied")[:] = 0.0
+        batch.forward()
+        # Views taken once: each is a strided (B,) column of the batch's live arrays.
+        self.qpos, self.qvel = qpos_all[:, arm.qpos_adr], qvel_all[:, arm.dof]
+        self.qfrc = batch.bind("qfrc_applied")[:, arm.dof]
+        self.ctrl = batch.bind("ctrl")[:, arm.actuator_id]
+        self.qacc = batch.bind("qacc")[:, arm.dof]
+        self.torque = batch.bind("qfrc_actuator")[:, arm.dof]
+        self.clock = batch.bind("time")
+        self.warn = batch.warning[:, BAD_WARNINGS, 1]
+        self.acc = self.qacc.copy()
+        self.tick = 0
+        self.health: Any = None
+
+    def advance(self, lo: int, hi: int) -> int:
+        from mujoco.batch import SimulationError
+
+        p, B, arm, rec = self.p, self.B, self.arm, self.rec
+        health = self.health
+        n_sub, h = p.n_sub, p.h
+        inv_gear = 1.0 / arm.gear
+        ctrl, qfrc, clock = self.ctrl, self.qfrc, self.clock
+        u_rec = rec.arrays["u"]
+        qfrc_spec = int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        ctl = np.zeros((B, n_sub, 1)) if n_sub > 1 else None
+        tau = p.tau
+        with np.errstate(all="ignore"):
+            for k in range(lo, hi):
+                ids = None if not health.any_dead else np.flatnonzero(health.alive)
+                ref = 0 if ids is None else int(ids[0])
+                # Copies, not views: a law may keep its inputs for the next tick.
+                v = self.control(k, float(clock[ref]), self.qpos.copy(), self.qvel.copy(), self.acc)
+                if v is None:
+                    return k
+                np.multiply(v, inv_gear, out=ctrl)
+                ids = None if not health.any_dead else np.flatnonzero(health.alive).astype(np.int32)
+                base = k * n_sub
+                try:
+                    if ctl is None:
+                        if tau is not None:
+                            qfrc[:] = tau[base]
+                        self.batch.step(ids)
+                        self.acc = self.qacc.copy()
+                        u_rec[k] = self.torque
+                    else:
+                        if tau is not None:
+                            ctl[:, :, 0] = tau[base : base + n_sub].T
+                        c = ctl if ids is None else ctl[ids]
+                        out = self.batch.rollout(
+                            n_sub,
+                            control=c,
+                            control_spec=qfrc_spec,
+                            record=("qacc", "qfrc_actuator"),
+                            ids=ids,
+                        )
+                        rows = slice(None) if ids is None else ids
+                        self.acc = self.acc.copy()
+                        self.acc[rows] = out["qacc"][:, 0, arm.dof]
+                        u_rec[k, rows] = out["qfrc_actuator"][:, 0, arm.dof]
+                except SimulationError as exc:
+                    health.kill(np.isin(np.arange(B), exc.ids), k, f"MuJoCo error: {exc}")
+                self.tick = k + 1
+                # MuJoCo resets a simulation whose state turns bad, with a warning: the
+                # reset shows as a warning or as a clock that no longer matches the ticks.
+                late = np.abs(clock - (base + n_sub) * h) > 0.5 * h
+                if late.any() and (late & health.alive).any():
+                    health.kill(late, k, RESET_RULE)
+                if self.warn.any():
+                    flagged = self.warn.any(axis=1)
+                    if (flagged & health.alive).any():
+                        health.kill(flagged, k, BAD_STATE_RULE)
+                if health.any_dead:
+                    if not health.alive.any():
+                        return k + 1
+                    ctrl[~health.alive] = 0.0
+        return hi
+
+    def ticks_done(self) -> int:
+        return self.tick
+
+    def scale_mass(self, scale: float) -> ArmParams:
+        after = self.params.scaled(scale)
+        b = self.batch
+        # As MujocoArm.set_params: the ratio of the new mass to the current one.
+        scale_bodies(
+            b.expand("body_mass"),
+            b.expand("body_inertia"),
+            self.arm.moving_bodies,
+            after.mass / self.params.mass,
+        )
+        b.set_const()
+        self.params = after
+        return after
+
+    def finish(self, done: int, health: Any) -> int:
+        return done
+
+
+def batch(
+    scenario: Scenario,
+    p: Plan,
+    arms: Arms,
+    control: Control,
+    rec: Any,
+    threads: int,
+    health: Any,
+) -> MujocoBatch:
+    """The engine of a batch of MuJoCo arms of the scenario's model file.
+
+    Raises:
+        OptionError: the scenario's plant is not the MuJoCo arm.
+    """
+    if scenario.plant.kind != "mujoco":
+        raise OptionError(
+            f"a batch steps the MuJoCo arm with mujoco.batch; the scenario's plant is "
+            f'{scenario.plant.kind!r} (set [plant] kind = "mujoco")'
+        )
+    arm = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+    assert isinstance(arm, MujocoArm)
+    engine = MujocoBatch(arm, p, arms, control, rec, threads)
+    engine.health = health
+    return engine

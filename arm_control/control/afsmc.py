@@ -1,0 +1,188 @@
+"""The adaptive fuzzy sliding mode law of eq. (20), with e_m (eq. 21) and v_FA (eq. 23)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from arm_control.control import fuzzy
+from arm_control.control.estimators import Estimator
+from arm_control.control.law import Law
+from arm_control.control.ops import ARRAY, Ops
+from arm_control.control.smc import (
+    PHI_LOOPS,
+    SMCGains,
+    check_nonnegative,
+    check_positive,
+    guard_gain,
+    resolve_phi,
+    sliding_surface,
+    smc_target,
+)
+
+#: |phi_hat| above this (N m) counts as saturated, for the freeze of v_FA.
+SATURATED = 1e-9
+
+
+@dataclass(frozen=True)
+class AFSMCGains(SMCGains):
+    """The AFSMC of eq. (20): sliding mode on the estimated model plus the fuzzy term v_FA.
+
+    The switches after `lambda_a` keep v_FA well-behaved under saturation and mismatch;
+    `AFSMCGains.paper_faithful()` turns every one of them off.
+    """
+
+    lambda_a: float = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
+    fuzzy_width: float = 1.0  # rad/s^2, half-width of the ZO membership on e_m
+    fuzzy: bool = True  # use v_FA at all (False gives the NNSMC of eq. 10)
+    inference: str = "product"  # Table I's inference: "product" (sum, centroid) or "mamdani"
+    freeze_when_saturated: bool = True  # conditional integration: hold v_FA while saturated
+    v_fa_max: float = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
+    leak: float = 0.0  # 1/s, sigma-modification: v_FA_dot -= leak * v_FA
+    accel_filter_hz: float = 0.0  # Hz, low-pass on measured and predicted acceleration; 0 = off
+    phi_loop: str = "fixed_point"  # how v = w - phi_hat(v) is resolved: see resolve_phi
+    phi_iterations: int = 8  # most fixed-point iterations per tick
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_positive(self, "lambda_a", "fuzzy_width")
+        check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
+        if self.inference not in fuzzy.INFERENCES:
+            raise ValueError(
+                f"inference must be one of {', '.join(fuzzy.INFERENCES)}, got {self.inference!r}"
+            )
+        if self.phi_loop not in PHI_LOOPS:
+            raise ValueError(
+                f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
+            )
+        n = self.phi_iterations
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            raise ValueError(f"phi_iterations must be an integer >= 1, got {n!r}")
+
+    def paper_faithful(self) -> AFSMCGains:
+        """These gains with every engineering switch off, as eqs. (20) to (23) are written."""
+        return dataclasses.replace(
+            self,
+            freeze_when_saturated=False,
+            v_fa_max=0.0,
+            leak=0.0,
+            accel_filter_hz=0.0,
+            phi_loop="delay",
+        )
+
+
+def model_error(acc: Any, predicted: Any, v_fa: Any) -> Any:
+    """e_m = x_ddot - x_ddot_hat* - v_FA  (eqs. 21 and 22), rad/s^2.
+
+    `predicted` is x_ddot_hat* = f_hat + g_hat (v + phi_hat) (eq. 9), made at the tick
+    the measured acceleration `acc` belongs to.
+    """
+    return acc - predicted - v_fa
+
+
+def v_fa_step(
+    v_fa: Any, e_m: Any, saturated: Any, gains: AFSMCGains, dt: float, o: Ops = ARRAY
+) -> Any:
+    """One tick of v_FA_dot = lambda_A F(e_m)  (eq. 23, Table I), integrated by Euler.
+
+    With the engineering switches: no integration while the actuator was saturated
+    (`freeze_when_saturated`), a leakage -leak v_FA, and a bound |v_FA| <= v_fa_max.
+
+    Args:
+        v_fa: v_FA, rad/s^2.
+        e_m: the model error, rad/s^2.
+        saturated: whether the tick e_m belongs to was saturated (bool or (B,) bool).
+        gains: the gains.
+        dt: the control interval, s.
+        o: the number flavour.
+
+    Returns:
+        The next v_FA, rad/s^2.
+    """
+    rate: Any = gains.lambda_a * fuzzy.inference(gains.inference)(e_m, gains.fuzzy_width, o)
+    if gains.freeze_when_saturated:
+        rate = o.where(saturated, 0.0, rate)
+    if gains.leak > 0:
+        rate = rate - gains.leak * v_fa
+    v_fa = v_fa + dt * rate
+    if gains.v_fa_max > 0:
+        v_fa = o.clip(v_fa, -gains.v_fa_max, gains.v_fa_max)
+    return v_fa
+
+
+class AFSMC(Law):
+    """The adaptive fuzzy sliding mode law of eq. (20):
+
+        v = (1/g_hat) (-c e_dot - f_hat + xd_ddot - K erf(s/eps) - phi_hat g_hat - v_FA)
+
+    with e_m = x_ddot - f_hat - g_hat (v + phi_hat) - v_FA  (eq. 21) and
+    v_FA_dot = lambda_A F(e_m)  (eq. 23 and Table I), integrated once per control tick.
+
+    The measured acceleration arriving at tick k belongs to tick k - 1 (see
+    `closed_loop.core`), so e_m is formed against the prediction stored at tick k - 1.
+    With `accel_filter_hz` both the measurement and that prediction pass through the same
+    first-order low-pass, so the filter's lag does not appear as model error.
+    """
+
+    def __init__(self, gains: AFSMCGains, estimator: Estimator, name: str = "afsmc"):
+        self.gains = gains
+        self.estimator = estimator
+        self.name = name
+
+    def reset(self, n: int, dt: float, ops: Ops = ARRAY) -> None:
+        super().reset(n, dt, ops)
+        o = self.ops
+        self.v_fa = o.zeros(n)
+        self.e_m = o.zeros(n)
+        self.predicted = o.zeros(n)  # x_ddot_hat* of the last tick, rad/s^2
+        self.saturated = o.falses(n)  # whether the last tick's command saturated
+        self.v_prev = o.zeros(n)
+        self.acc_f = o.zeros(n)
+        self.pred_f = o.zeros(n)
+        self.started = False
+        self.filter_started = False
+        hz = self.gains.accel_filter_hz
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * hz * dt) if hz > 0 else 1.0
+
+    def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
+        g, o, est = self.gains, self.ops, self.estimator
+        e_dot = omega - xd_dot
+        s = sliding_surface(theta - xd, e_dot, g.c)
+        f_hat, g_hat = est.fg(theta, omega, o)
+        g_hat = guard_gain(g_hat, g.g_min, o)
+        if g.fuzzy and self.started:
+            acc_m, predicted = self._filtered(acc)
+            self.e_m = model_error(acc_m, predicted, self.v_fa)
+            self.v_fa = v_fa_step(self.v_fa, self.e_m, self.saturated, g, self.dt, o)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, self.v_fa, o)
+        v, phi_v = resolve_phi(
+            w,
+            lambda u: est.phi(theta, omega, u, o),
+            mode=g.phi_loop,
+            v_prev=self.v_prev,
+            iterations=g.phi_iterations,
+            o=o,
+        )
+        # The prediction x_ddot_hat* for this tick (eq. 9), held for the next tick's e_m.
+        self.predicted = f_hat + g_hat * (v + phi_v)
+        self.saturated = o.abs(phi_v) > SATURATED
+        self.v_prev = v
+        self.started = True
+        self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
+        return v
+
+    def _filtered(self, acc: Any) -> tuple[Any, Any]:
+        """The measured and predicted accelerations, through the low-pass if it is on."""
+        a = self.alpha
+        if a >= 1.0:
+            return acc, self.predicted
+        if not self.filter_started:
+            # The filters start at their first samples, so they begin without a transient.
+            self.acc_f, self.pred_f = acc, self.predicted
+            self.filter_started = True
+        else:
+            self.acc_f = self.acc_f + a * (acc - self.acc_f)
+            self.pred_f = self.pred_f + a * (self.predicted - self.pred_f)
+        return self.acc_f, self.pred_f

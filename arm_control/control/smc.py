@@ -1,0 +1,181 @@
+"""Sliding mode control: the surface (eq. 5), the target (eqs. 8, 10, 11) and the phi loop."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from arm_control.control.estimators import Estimator, ModelEstimator
+from arm_control.control.law import Law
+from arm_control.control.ops import ARRAY, Ops
+from arm_control.plant.params import ArmParams
+
+#: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
+PHI_LOOPS = ("fixed_point", "delay")
+
+
+def check_positive(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
+    for name in names:
+        value = getattr(obj, name)
+        if not (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and value > 0
+        ):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def check_nonnegative(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
+    for name in names:
+        value = getattr(obj, name)
+        if not (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and value >= 0
+        ):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Sliding mode gains. The paper's "k1 = 1, k2 = 8" is read as s = k1 e_dot + k2 e,
+    that is, the monic surface of eq. (5) with c = 8."""
+
+    c: float = 8.0  # 1/s, slope of s = c e + e_dot
+    K: float = 3.0  # rad/s^2, switching gain of K erf(s / eps)
+    eps: float = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
+    g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+
+    def __post_init__(self) -> None:
+        check_positive(self, "c", "eps", "g_min")
+        check_nonnegative(self, "K")
+
+
+def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:
+    """s = c e + e_dot  (eq. 5, n = 2), rad/s."""
+    return c * e + e_dot
+
+
+def guard_gain(g: Any, g_min: float, o: Ops = ARRAY) -> Any:
+    """g with its magnitude kept >= g_min and its sign kept (zero counts as positive)."""
+    return o.where(g < 0, o.minimum(g, -g_min), o.maximum(g, g_min))
+
+
+def smc_target(
+    e_dot: Any,
+    s: Any,
+    xd_ddot: Any,
+    f_hat: Any,
+    g_hat: Any,
+    gains: SMCGains,
+    v_fa: Any = 0.0,
+    o: Ops = ARRAY,
+) -> Any:
+    """w = (-c e_dot - f_hat + xd_ddot - K erf(s/eps) - v_FA) / g_hat, N m.
+
+    This is eqs. (8), (10) and (20) before the phi compensation, with the switching term
+    smoothed by erf (eq. 11): the law asks for v + phi_hat(v) = w, the input the actuator
+    should apply.
+    """
+    return (-gains.c * e_dot - f_hat + xd_ddot - gains.K * o.erf(s / gains.eps) - v_fa) / g_hat
+
+
+def resolve_phi(
+    w: Any,
+    phi: Callable[[Any], Any],
+    *,
+    mode: str = "fixed_point",
+    v_prev: Any = None,
+    iterations: int = 8,
+    tol: float = 1e-9,
+    o: Ops = ARRAY,
+) -> tuple[Any, Any]:
+    """Solve the algebraic loop v = w - phi_hat(v) of eqs. (8), (10) and (20).
+
+    "fixed_point" iterates v <- w - phi_hat(v) from v = w. Where phi_hat is a smooth
+    saturation (slope of v + phi_hat in (0, 1]) it converges to the v whose predicted applied
+    input equals w. Where no such v exists (|w| beyond what the actuator can apply, and
+    phi_hat a hard clip) the iteration runs away; those entries keep v = w, the input the
+    law wants, since no command can apply more. "delay" uses the last tick's command,
+    v = w - phi_hat(v_prev): the literal reading, which winds v up while saturated.
+
+    Args:
+        w: the target v + phi_hat(v), N m.
+        phi: phi_hat as a function of v.
+        mode: "fixed_point" or "delay".
+        v_prev: the previous tick's v, for "delay".
+        iterations: the most fixed-point iterations.
+        tol: convergence tolerance on the residual, relative to 1 + |w|.
+        o: the number flavour.
+
+    Returns:
+        (v, phi_hat(v)), N m.
+    """
+    if mode == "delay":
+        v = w - phi(w if v_prev is None else v_prev)
+        return v, phi(v)
+    v = w
+    phi_v = phi_w = phi(w)
+    bound = tol * (1.0 + o.abs(w))
+    previous = None
+    for _ in range(iterations):
+        residual = o.abs(v + phi_v - w)
+        if o.all(residual <= bound):
+            return v, phi_v
+        # A hard clip gives the same residual at every iteration: stop as soon as no entry
+        # contracts any more, since more iterations cannot help.
+        if previous is not None and not o.any(residual < previous):
+            break
+        previous = residual
+        v = w - phi_v
+        phi_v = phi(v)
+    ok = o.abs(v + phi_v - w) <= bound
+    return o.where(ok, v, w), o.where(ok, phi_v, phi_w)
+
+
+class SMC(Law):
+    """Sliding mode control on a model: v solves v + phi_hat(v) = w  (eqs. 8 and 10).
+
+    w = (-c e_dot - f_hat + xd_ddot - K erf(s/eps)) / g_hat, s = c e + e_dot. With the true
+    model and phi this is the oracle of eq. (8); with the nominal model and phi_hat = 0 it
+    is the plain SMC; with the network it is the NNSMC of eq. (10).
+    """
+
+    def __init__(self, gains: SMCGains, estimator: Estimator, name: str = "smc"):
+        self.gains = gains
+        self.estimator = estimator
+        self.name = name
+
+    def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
+        g, o, est = self.gains, self.ops, self.estimator
+        e_dot = omega - xd_dot
+        s = sliding_surface(theta - xd, e_dot, g.c)
+        f_hat, g_hat = est.fg(theta, omega, o)
+        g_hat = guard_gain(g_hat, g.g_min, o)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o)
+        v, _ = resolve_phi(w, lambda v: est.phi(theta, omega, v, o), o=o)
+        self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
+        return v
+
+
+class Oracle(SMC):
+    """Eq. (8) with the true f, g and phi of the plant it runs on; never the disturbance.
+
+    Args:
+        gains: the sliding mode gains.
+        params: the true arm (floats, or (B,) arrays for a batch of different arms).
+        gain: the plant's input gain, "physical" or "paper".
+    """
+
+    def __init__(self, gains: SMCGains, params: ArmParams, gain: str = "physical"):
+        self.gain = gain
+        super().__init__(gains, ModelEstimator(params, gain, knows_saturation=True), "oracle")
+
+    def on_plant_change(self, params: ArmParams) -> None:
+        self.estimator = ModelEstimator(params, self.gain, knows_saturation=True)

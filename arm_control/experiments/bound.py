@@ -1,0 +1,674 @@
+"""The physical limit: the least IAE any zero-order-hold controller can reach on the true arm."""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from arm_control.errors import OptionError
+from arm_control.plant.params import ArmParams
+from arm_control.signals import disturbance as disturbance_mod
+from arm_control.signals import reference as reference_mod
+from arm_control.signals.disturbance import DisturbanceSpec
+from arm_control.signals.reference import ReferenceSpec
+
+#: The integrators the transcription knows, named as MuJoCo's MJCF names them, lower case.
+INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
+
+_MJ_INTEGRATORS = {
+    mujoco.mjtIntegrator.mjINT_EULER: "euler",
+    mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
+    mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
+    mujoco.mjtIntegrator.mjINT_RK4: "rk4",
+}
+
+SETTLE_FROM = 1.0  # s: rms_error_after_1s starts here, as in closed_loop.metrics
+
+# IPOPT's options. The IAE with slacks is an LP-like problem whose optimum sits on many
+# active inequalities at once; the adaptive barrier update takes a third of the iterations
+# of the monotone one on it. `sb` silences IPOPT's banner.
+_IPOPT_OPTIONS = {
+    "mu_strategy": "adaptive",
+    "print_level": 0,
+    "sb": "yes",
+}
+
+
+@dataclass(frozen=True)
+class BoundProblem:
+    """Everything the bound needs, in physical units.
+
+    The plant is the true arm, I theta_ddot = -d theta_dot - m g l cos(theta) + u + tau_dist,
+    with |u| <= params.umax held over each interval of `grid_dt`, stepped as MuJoCo steps it
+    with `integrator` and `timestep`. The error is measured at every control tick
+    t_k = k control_dt, k = 0 .. ticks - 1, before the tick, as the project's loop does.
+
+    Attributes:
+        params: the true arm (mass, length, inertia, damping, gravity, umax).
+        timestep: s, the physics timestep h.
+        control_dt: s, the loop's control period: the clock the IAE is measured on; a whole
+            multiple of `timestep`.
+        grid_dt: s, the interval over which the optimal u is held; a whole multiple of
+            `control_dt`. The bound at grid_dt = control_dt is the limit of a controller at
+            the loop's rate; coarser grids give a slightly larger value, fast.
+        duration: s, a whole multiple of `grid_dt`.
+        theta0: rad, theta at t = 0.
+        omega0: rad/s, theta_dot at t = 0.
+        reference: x_d(t).
+        disturbance: tau_dist(t), N m at the joint, evaluated at every physics step time j h.
+        integrator: "euler", "implicitfast", "implicit" or "rk4" (see `integrator_name`).
+        payload_scale: the true mass, inertia and m g l are multiplied by this from the first
+            control tick at or after `payload_time` on, as the loop lands a payload.
+        payload_time: s, when the payload lands (inf: never).
+    """
+
+    params: ArmParams = field(default_factory=ArmParams)
+    timestep: float = 0.001  # s, h
+    control_dt: float = 0.001  # s
+    grid_dt: float = 0.01  # s
+    duration: float = 10.0  # s
+    theta0: float = math.pi / 20  # rad
+    omega0: float = 0.0  # rad/s
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
+    disturbance: DisturbanceSpec = field(default_factory=DisturbanceSpec)
+    integrator: str = "euler"
+    payload_scale: float = 1.0  # true mass after payload_time / before it
+    payload_time: float = math.inf  # s
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, ArmParams):
+            raise OptionError(f"BoundProblem.params must be an ArmParams, got {self.params!r}")
+        if not isinstance(self.reference, ReferenceSpec):
+            raise OptionError(f"BoundProblem.reference must be a ReferenceSpec, got {self.reference!r}")
+        if not isinstance(self.disturbance, DisturbanceSpec):
+            raise OptionError(
+                f"BoundProblem.disturbance must be a DisturbanceSpec, got {self.disturbance!r}"
+            )
+        for name in ("timestep", "control_dt", "grid_dt", "duration", "payload_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise OptionError(f"BoundProblem.{name} must be a finite number > 0, got {v!r}")
+        for name in ("theta0", "omega0"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise OptionError(f"BoundProblem.{name} must be a finite number, got {v!r}")
+        if not (isinstance(self.payload_time, (int, float)) and self.payload_time >= 0):
+            raise OptionError(
+                f"BoundProblem.payload_time must be >= 0 (inf: never), got {self.payload_time!r}"
+            )
+        if self.integrator not in INTEGRATORS:
+            raise OptionError(
+                f"BoundProblem.integrator must be one of {', '.join(INTEGRATORS)}, "
+                f"got {self.integrator!r}"
+            )
+        _ratio(self.control_dt, self.timestep, "control_dt", "timestep")
+        _ratio(self.grid_dt, self.control_dt, "grid_dt", "control_dt")
+        _ratio(self.duration, self.grid_dt, "duration", "grid_dt")
+
+    @property
+    def steps_per_tick(self) -> int:
+        """Physics steps per control tick."""
+        return _ratio(self.control_dt, self.timestep, "control_dt", "timestep")
+
+    @property
+    def ticks_per_interval(self) -> int:
+        """Control ticks per grid interval."""
+        return _ratio(self.grid_dt, self.control_dt, "grid_dt", "control_dt")
+
+    @property
+    def intervals(self) -> int:
+        """Grid intervals N: the number of values of u."""
+        return _ratio(self.duration, self.grid_dt, "duration", "grid_dt")
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks over the duration."""
+        return self.intervals * self.ticks_per_interval
+
+    @property
+    def payload_tick(self) -> int:
+        """The control tick at which the payload lands (beyond `ticks` if never), as the loop."""
+        if self.payload_scale == 1.0 or not self.payload_time < self.duration:
+            return self.ticks + 1
+        return int(math.ceil(self.payload_time / self.control_dt - 1e-9))
+
+
+@dataclass(frozen=True)
+class BoundResult:
+    """The optimal open-loop u and its trajectory on the transcribed plant.
+
+    iae, ise, theta and error come from rolling `u` out through the same transcription the
+    optimiser used, so they are those of `u` even where the solve failed (then they are what
+    that u reaches, not a bound).
+
+    Attributes:
+        status: "ok" if IPOPT converged, else "failed".
+        message: IPOPT's return status, e.g. "Solve_Succeeded", "Maximum_Iterations_Exceeded".
+        iae: rad s, sum_k |e(t_k)| control_dt over the control ticks.
+        ise: rad^2 s, sum_k e(t_k)^2 control_dt.
+        rms_error_after_1s: rad, RMS of e over the ticks with t >= 1 s (NaN if none).
+        objective: rad s, the optimiser's value of sum_k s_k control_dt (equals iae at the
+            optimum, to the tolerance).
+        grid_dt: s, the interval u is held over.
+        solve_s: s, wall time of building and solving.
+        iterations: IPOPT's iteration count.
+        u: N m, (N,), the joint torque over each grid interval.
+        t: s, (ticks,), the control tick times.
+        theta: rad, (ticks,), theta at each tick, before it.
+        error: rad, (ticks,), e = theta - theta_d at each tick.
+    """
+
+    status: str
+    message: str
+    iae: float
+    ise: float
+    rms_error_after_1s: float
+    objective: float
+    grid_dt: float
+    solve_s: float
+    iterations: int
+    u: np.ndarray = field(repr=False)
+    t: np.ndarray = field(repr=False)
+    theta: np.ndarray = field(repr=False)
+    error: np.ndarray = field(repr=False)
+
+
+def _ratio(a: float, b: float, name_a: str, name_b: str) -> int:
+    """a / b as a whole number >= 1, or an OptionError naming both fields."""
+    r = a / b
+    n = int(round(r))
+    if n < 1 or abs(r - n) > 1e-6 * max(1.0, r):
+        raise OptionError(
+            f"BoundProblem.{name_a} = {a!r} is not a whole multiple of {name_b} = {b!r}"
+        )
+    return n
+
+
+def integrator_name(model: mujoco.MjModel) -> str:
+    """The name in INTEGRATORS of the model's `opt.integrator`.
+
+    Raises:
+        OptionError: for an integrator the transcription does not know.
+    """
+    name = _MJ_INTEGRATORS.get(mujoco.mjtIntegrator(int(model.opt.integrator)))
+    if name is None:
+        raise OptionError(
+            f"integrator {mujoco.mjtIntegrator(int(model.opt.integrator)).name} is not "
+            f"transcribed; known: {', '.join(INTEGRATORS)}"
+        )
+    return name
+
+
+def physics_step(
+    q: Any, v: Any, u: Any, tau: Any, inertia: Any, mgl: Any, damping: float, h: float,
+    integrator: str,
+) -> tuple[Any, Any]:  # fmt: skip
+    """One physics step of the arm as MuJoCo takes it, on floats or casadi symbols.
+
+    Euler, implicitfast and implicit (the same for a 1-DoF hinge with joint damping only,
+    since MuJoCo treats the damping implicitly and there are no Coriolis terms):
+        a = (-d v - m g l cos q + u + tau) / (I + h d),  v' = v + h a,  q' = q + h v'.
+    RK4: the classic explicit four-stage step of
+        I q'' = -d q' - m g l cos q + u + tau,  with u and tau held over the step.
+
+    Args:
+        q: rad, theta before the step.
+        v: rad/s, theta_dot before the step.
+        u: N m, joint torque of the motor.
+        tau: N m, the disturbance torque.
+        inertia: kg m^2, I about the hinge.
+        mgl: N m, m g l.
+        damping: N m s/rad, d.
+        h: s, the timestep.
+        integrator: one of INTEGRATORS.
+
+    Returns:
+        (q', v') after the step.
+    """
+    if integrator == "rk4":
+
+        def acc(q_: Any, v_: Any) -> Any:
+            return (-damping * v_ - mgl * ca.cos(q_) + u + tau) / inertia
+
+        k1q, k1v = v, acc(q, v)
+        k2q, k2v = v + 0.5 * h * k1v, acc(q + 0.5 * h * k1q, v + 0.5 * h * k1v)
+        k3q, k3v = v + 0.5 * h * k2v, acc(q + 0.5 * h * k2q, v + 0.5 * h * k2v)
+        k4q, k4v = v + h * k3v, acc(q + h * k3q, v + h * k3v)
+        return (
+            q + h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
+            v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
+        )
+    a = (-damping * v - mgl * ca.cos(q) + u + tau) / (inertia + h * damping)
+    v_next = v + h * a
+    return q + h * v_next, v_next
+
+
+def interval_function(problem: BoundProblem) -> ca.Function:
+    """The casadi Function of one grid interval: (x, u, p) -> (x_next, e).
+
+    x = [theta, theta_dot] at the interval's start; u the torque held over it; p the
+    interval's known signals stacked as [tau_dist per physics step (M); mass scale per
+    physics step (M); theta_d per control tick (T)]. e (T,) is theta - theta_d at each of the
+    interval's ticks, before the tick; x_next the state after its M physics steps.
+    """
+    prm, h = problem.params, problem.timestep
+    n_sub, n_tick = problem.steps_per_tick, problem.ticks_per_interval
+    m_steps = n_sub * n_tick
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    p = ca.SX.sym("p", 2 * m_steps + n_tick)
+    tau, scale, xd = p[:m_steps], p[m_steps : 2 * m_steps], p[2 * m_steps :]
+    q, v = x[0], x[1]
+    errors = []
+    for j in range(m_steps):
+        if j % n_sub == 0:
+            errors.append(q - xd[j // n_sub])
+        q, v = physics_step(
+            q, v, u, tau[j], prm.inertia * scale[j], prm.gravity_torque * scale[j],
+            prm.damping, h, problem.integrator,
+        )  # fmt: skip
+    return ca.Function("interval", [x, u, p], [ca.vertcat(q, v), ca.vertcat(*errors)])
+
+
+def _signals(problem: BoundProblem) -> tuple[np.ndarray, np.ndarray]:
+    """The tick times (ticks,) and the per-interval parameter matrix (2M + T, N)."""
+    n, n_sub = problem.intervals, problem.steps_per_tick
+    ticks = problem.ticks
+    t_ticks = np.arange(ticks) * problem.control_dt
+    t_steps = np.arange(ticks * n_sub) * problem.timestep
+    tau = disturbance_mod.torque(problem.disturbance, t_steps)
+    scale = np.ones(ticks * n_sub)
+    scale[problem.payload_tick * n_sub :] = problem.payload_scale
+    xd = reference_mod.evaluate(problem.reference, t_ticks)[0]
+    # Column j holds interval j's samples: reshape row-major into (N, per interval), then
+    # transpose.
+    p = np.vstack([tau.reshape(n, -1).T, scale.reshape(n, -1).T, xd.reshape(n, -1).T])
+    return t_ticks, p
+
+
+def rollout(problem: BoundProblem, u: npt.ArrayLike) -> dict[str, np.ndarray | float]:
+    """u rolled out through the transcription, from (theta0, omega0).
+
+    Args:
+        problem: the problem.
+        u: N m, (N,), the torque per grid interval (not clipped here).
+
+    Returns:
+        t (ticks,) s, theta (ticks,) rad, error (ticks,) rad, and iae (rad s), ise (rad^2 s)
+        and rms_error_after_1s (rad) on the control clock.
+    """
+    u = np.asarray(u, dtype=float).reshape(-1)
+    if u.shape != (problem.intervals,):
+        raise OptionError(f"u must have {problem.intervals} values, one per interval; got {u.size}")
+    t, p = _signals(problem)
+    return _rollout(problem, interval_function(problem), t, p, u)
+
+
+def _rollout(
+    problem: BoundProblem, f: ca.Function, t: np.ndarray, p: np.ndarray, u: np.ndarray
+) -> dict[str, Any]:
+    x0 = np.array([problem.theta0, problem.omega0])
+    # mapaccum chains the intervals: each one's x_next is the next one's x.
+    xs, es = f.mapaccum(problem.intervals)(x0, u.reshape(1, -1), p)
+    xs = np.asarray(xs)
+    error = np.asarray(es).T.reshape(-1)  # column j holds interval j's ticks in order
+    xd = reference_mod.evaluate(problem.reference, t)[0]
+    out: dict[str, Any] = {
+        "t": t,
+        "theta": error + xd,
+        "error": error,
+        "x_nodes": np.hstack([x0[:, None], xs]),  # (2, N + 1), the state at each grid node
+    }
+    out.update(_metrics(t, error, problem.control_dt))
+    return out
+
+
+def _metrics(t: np.ndarray, error: np.ndarray, dt: float) -> dict[str, float]:
+    late = t >= SETTLE_FROM
+    return {
+        "iae": float(np.sum(np.abs(error)) * dt),
+        "ise": float(np.sum(error**2) * dt),
+        "rms_error_after_1s": float(np.sqrt(np.mean(error[late] ** 2))) if late.any() else math.nan,
+    }
+
+
+def resample(result: BoundResult, problem: BoundProblem) -> np.ndarray:
+    """A result's u on the problem's grid: the value held at each new interval's start.
+
+    From a coarser grid whose grid_dt is a multiple of the new one this is exact: the same
+    torque history, so the same trajectory.
+    """
+    starts = np.arange(problem.intervals) * problem.grid_dt
+    idx = np.floor(starts / result.grid_dt + 1e-9).astype(int)
+    return result.u[np.clip(idx, 0, len(result.u) - 1)]
+
+
+def solve(
+    problem: BoundProblem,
+    *,
+    warm_start: BoundResult | npt.ArrayLike | None = None,
+    max_iter: int = 3000,
+    tol: float = 1e-8,
+    ipopt_options: dict[str, Any] | None = None,
+) -> BoundResult:
+    """The least IAE over every u with |u| <= umax held over the grid: a lower bound on the IAE.
+
+    Direct multiple shooting: the state at each grid node is a variable, each interval is
+    `interval_function`'s M physics steps, and the IAE is made smooth by one slack per tick:
+        min  sum_k s_k control_dt   s.t.   x_{j+1} = F(x_j, u_j, p_j),   x_0 = (theta0, omega0),
+             -s_k <= e_k <= s_k,   |u_j| <= umax.
+    Solved by casadi's IPOPT with the exact Hessian. A solve that does not converge returns
+    status "failed" with IPOPT's reason; it does not raise.
+
+    Args:
+        problem: the problem.
+        warm_start: a BoundResult (on any grid; its u is resampled to this one) or u (N,),
+            N m, to start from. Its states are rolled out, so the start is feasible. None starts
+            from the clipped inverse dynamics of the reference with the states on it.
+        max_iter: IPOPT's iteration limit.
+        tol: IPOPT's convergence tolerance.
+        ipopt_options: more IPOPT options, overriding the defaults.
+
+    Returns:
+        The result; see BoundResult.
+
+    Raises:
+        OptionError: for a bad option or warm start.
+    """
+    if not (isinstance(max_iter, int) and max_iter >= 0):
+        raise OptionError(f"max_iter must be an integer >= 0, got {max_iter!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
+    start = time.perf_counter()
+    prm = problem.params
+    n, n_tick = problem.intervals, problem.ticks_per_interval
+    t, p = _signals(problem)
+    f = interval_function(problem)
+
+    # The decision vector, interval by interval: w = [x_j (2); u_j; s_j (T)] for j < N, then
+    # x_N. Keeping each interval's variables together keeps the KKT matrix banded.
+    rows = 3 + n_tick
+    w = ca.MX.sym("w", rows * n + 2)
+    block = ca.reshape(w[: rows * n], rows, n)
+    x, uu, s = block[0:2, :], block[2, :], block[3:, :]
+    x_next = ca.horzcat(x[:, 1:], w[rows * n :])
+    fx, fe = f.map(n, "serial")(x, uu, p)
+    g = ca.vec(ca.vertcat(fx - x_next, s - fe, s + fe))
+    # sum s_k, not sum s_k control_dt: with multipliers of order 1 the barrier leaves gaps
+    # s_k - |e_k| of order mu, where the factor control_dt would make them 1/control_dt larger.
+    objective = ca.sum1(ca.sum2(s))
+
+    inf = np.inf
+    lbw = np.tile(np.r_[-inf, -inf, -prm.umax, np.zeros(n_tick)], n)
+    ubw = np.tile(np.r_[inf, inf, prm.umax, np.full(n_tick, inf)], n)
+    lbw, ubw = np.r_[lbw, -inf, -inf], np.r_[ubw, inf, inf]
+    x0 = np.array([problem.theta0, problem.omega0])
+    lbw[:2] = ubw[:2] = x0  # IPOPT removes fixed variables from the problem.
+    lbg = np.tile(np.r_[0.0, 0.0, np.zeros(2 * n_tick)], n)
+    ubg = np.tile(np.r_[0.0, 0.0, np.full(2 * n_tick, inf)], n)
+
+    w0 = _initial_guess(problem, f, t, p, warm_start)
+    options = {**_IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt_options or {})}
+    t_build = time.perf_counter()
+    solver = ca.nlpsol(
+        "bound", "ipopt", {"x": w, "f": objective, "g": g},
+        {"ipopt": options, "expand": False, "print_time": False},
+    )  # fmt: skip
+    print("build", time.perf_counter() - t_build)
+    try:
+        sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        print({k: round(v, 3) for k, v in stats.items() if k.startswith("t_wall")}, stats.get("n_call_nlp_hess_l"))
+        message = str(stats.get("return_status", "unknown"))
+        ok = bool(stats.get("success", False))
+        w_opt = np.asarray(sol["x"]).reshape(-1)
+        obj = float(sol["f"]) * problem.control_dt
+        iterations = int(stats.get("iter_count", -1))
+    except RuntimeError as exc:  # IPOPT gave up so badly that casadi raised.
+        message, ok, w_opt, obj, iterations = f"error: {exc}".splitlines()[0], False, w0, math.nan, -1
+    u_opt = np.clip(w_opt[: rows * n].reshape(n, rows)[:, 2], -prm.umax, prm.umax)
+    roll = _rollout(problem, f, t, p, u_opt)
+    return BoundResult(
+        status="ok" if ok else "failed",
+        message=message,
+        iae=roll["iae"],
+        ise=roll["ise"],
+        rms_error_after_1s=roll["rms_error_after_1s"],
+        objective=obj,
+        grid_dt=problem.grid_dt,
+        solve_s=time.perf_counter() - start,
+        iterations=iterations,
+        u=u_opt,
+        t=t,
+        theta=roll["theta"],
+        error=roll["error"],
+    )
+
+
+def _initial_guess(
+    problem: BoundProblem,
+    f: ca.Function,
+    t: np.ndarray,
+    p: np.ndarray,
+    warm_start: BoundResult | npt.ArrayLike | None,
+) -> np.ndarray:
+    """The starting point w0, laid out as in solve()."""
+    prm, n, n_tick = problem.params, problem.intervals, problem.ticks_per_interval
+    if warm_start is None:
+        # The torque that tracks the reference exactly, I xdd + d xd_dot + m g l cos xd, held
+        # at each interval's start and clipped; the nodes on the reference itself, which
+        # multiple shooting allows even though this start is not feasible.
+        t_nodes = np.arange(n) * problem.grid_dt
+        xd, xd_dot, xd_ddot = reference_mod.evaluate(problem.reference, t_nodes)
+        tau0 = disturbance_mod.torque(problem.disturbance, t_nodes)
+        u0 = np.clip(
+            prm.inertia * xd_ddot + prm.damping * xd_dot + prm.gravity_torque * np.cos(xd) - tau0,
+            -prm.umax, prm.umax,
+        )  # fmt: skip
+        nodes = np.vstack([xd, xd_dot])
+        nodes[:, 0] = problem.theta0, problem.omega0
+        x_end = nodes[:, -1]
+        fx, fe = f.map(n, "serial")(nodes, u0.reshape(1, -1), p)
+        error = np.asarray(fe)
+    else:
+        if isinstance(warm_start, BoundResult):
+            u0 = resample(warm_start, problem)
+        else:
+            u0 = np.asarray(warm_start, dtype=float).reshape(-1)
+            if u0.shape != (n,):
+                raise OptionError(
+                    f"warm_start must have {n} values, one per interval; got {u0.size}"
+                )
+        u0 = np.clip(u0, -prm.umax, prm.umax)
+        roll = _rollout(problem, f, t, p, u0)
+        nodes, x_end = roll["x_nodes"][:, :-1], roll["x_nodes"][:, -1]
+        error = roll["error"].reshape(n, n_tick).T
+    # Slacks a little above |e|, strictly inside their inequalities.
+    slack = np.abs(error) + 1e-4
+    block = np.vstack([nodes, u0.reshape(1, -1), slack])
+    return np.r_[block.T.reshape(-1), x_end]
+
+
+def solve_refined(
+    problem: BoundProblem, grids: tuple[float, ...] = (0.01, 0.005, 0.002), **options: Any
+) -> list[BoundResult]:
+    """The bound on each grid in turn, coarse to fine, each warm-started from the one before.
+
+    The values shrink towards the limit at the finest grid; their differences show how far
+    the finest is from converged.
+
+    Args:
+        problem: the problem; its grid_dt is replaced by each of `grids`.
+        grids: s, grid_dt values, coarse to fine.
+        **options: passed on to solve().
+
+    Returns:
+        One result per grid, in order.
+    """
+    import dataclasses
+
+    results: list[BoundResult] = []
+    for g in grids:
+        sub = dataclasses.replace(problem, grid_dt=g)
+        results.append(solve(sub, warm_start=results[-1] if results else None, **options))
+    return results
+
+
+def replay(model: mujoco.MjModel, problem: BoundProblem, u: npt.ArrayLike) -> dict[str, Any]:
+    """u applied open loop in MuJoCo, measured on the control clock as the loop measures it.
+
+    A copy of `model` is made into the problem's arm: the bodies the hinge moves get their
+    masses and inertias scaled to params.mass, the joint damping set to params.damping, the
+    timestep to the problem's, and the motor limit to umax. Then, from (theta0, omega0),
+    ctrl = u / gear is held over each grid interval, the disturbance goes into qfrc_applied
+    at every physics step, and the payload scales the moving bodies at its tick.
+
+    Args:
+        model: an arm with one hinge and a motor on it (e.g. models/scene.xml), with the
+            problem's length and gravity and integrator. It is not changed.
+        problem: the problem.
+        u: N m, (N,), joint torque per grid interval.
+
+    Returns:
+        iae (rad s), ise (rad^2 s), rms_error_after_1s (rad); t, theta, error (ticks,).
+
+    Raises:
+        OptionError: if the model is not the problem's arm (integrator, inertia, m g l).
+    """
+    u = np.asarray(u, dtype=float).reshape(-1)
+    if u.shape != (problem.intervals,):
+        raise OptionError(f"u must have {problem.intervals} values, one per interval; got {u.size}")
+    m, jid, aid, gear = _arm_model(model, problem)
+    d = mujoco.MjData(m)
+    qadr, dof = int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid])
+    n_sub, n_tick, ticks = problem.steps_per_tick, problem.ticks_per_interval, problem.ticks
+    t = np.arange(ticks) * problem.control_dt
+    tau = disturbance_mod.torque(problem.disturbance, np.arange(ticks * n_sub) * problem.timestep)
+    theta = np.empty(ticks)
+    moving = _moving_bodies(m, jid)
+    d.qpos[qadr], d.qvel[dof] = problem.theta0, problem.omega0
+    for k in range(ticks):
+        if k == problem.payload_tick:
+            m.body_mass[moving] *= problem.payload_scale
+            m.body_inertia[moving] *= problem.payload_scale
+            # A scratch MjData: mj_setConst works at qpos0 and would disturb the running one.
+            mujoco.mj_setConst(m, mujoco.MjData(m))
+        theta[k] = d.qpos[qadr]
+        d.ctrl[aid] = u[k // n_tick] / gear
+        for j in range(k * n_sub, (k + 1) * n_sub):
+            d.qfrc_applied[dof] = tau[j]
+            mujoco.mj_step(m, d)
+    error = theta - reference_mod.evaluate(problem.reference, t)[0]
+    return {"t": t, "theta": theta, "error": error, **_metrics(t, error, problem.control_dt)}
+
+
+def _moving_bodies(m: mujoco.MjModel, jid: int) -> np.ndarray:
+    root = int(m.jnt_bodyid[jid])
+
+    def moves(b: int) -> bool:
+        while b > 0:
+            if b == root:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    return np.array([b for b in range(m.nbody) if moves(b)], dtype=int)
+
+
+def _hinge_constants(m: mujoco.MjModel, dof: int) -> tuple[float, float]:
+    """(I, m g l) of the hinge, from two forward passes at theta = 0, theta_dot = 0.
+
+    qacc = (-m g l + f) / I at theta = 0 for an applied torque f, so f = 0 and f = 1 give both.
+    """
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    a0 = float(d.qacc[dof])
+    d.qfrc_applied[dof] = 1.0
+    mujoco.mj_forward(m, d)
+    inertia = 1.0 / (float(d.qacc[dof]) - a0)
+    return inertia, -inertia * a0
+
+
+def _arm_model(model: mujoco.MjModel, problem: BoundProblem) -> tuple[mujoco.MjModel, int, int, float]:
+    """A copy of `model` made into the problem's arm: (model, joint id, actuator id, gear)."""
+    m = copy.deepcopy(model)
+    hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    if m.njnt != 1 or len(hinges) != 1:
+        raise OptionError(f"replay: the model needs exactly one joint, a hinge; it has {m.njnt} joints")
+    jid = hinges[0]
+    motors = [
+        a for a in range(m.nu)
+        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == jid
+    ]  # fmt: skip
+    if len(motors) != 1:
+        raise OptionError(f"replay: the model needs one actuator on the hinge; it has {m.nu}")
+    aid = motors[0]
+    gear = float(m.actuator_gear[aid, 0] * m.actuator_gainprm[aid, 0])
+    if integrator_name(m) != problem.integrator:
+        raise OptionError(
+            f"replay: the model's integrator is {integrator_name(m)}, the problem's "
+            f"{problem.integrator}"
+        )
+    prm, dof = problem.params, int(m.jnt_dofadr[jid])
+    moving = _moving_bodies(m, jid)
+    mass = float(np.sum(m.body_mass[moving]))
+    m.body_mass[moving] *= prm.mass / mass
+    m.body_inertia[moving] *= prm.mass / mass
+    m.dof_damping[dof] = prm.damping
+    m.opt.timestep = problem.timestep
+    # The bound holds |u| <= umax itself; the limits only catch IPOPT's 1e-8 overshoot.
+    m.actuator_ctrllimited[aid] = 1
+    m.actuator_ctrlrange[aid] = (-prm.umax / gear, prm.umax / gear)
+    m.actuator_forcelimited[aid] = 0
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    inertia, mgl = _hinge_constants(m, dof)
+    for name, got, want in (("inertia", inertia, prm.inertia), ("m g l", mgl, prm.gravity_torque)):
+        if abs(got - want) > 1e-6 * abs(want):
+            raise OptionError(
+                f"replay: the model's {name} is {got:.6g} after scaling to mass {prm.mass:.6g}, "
+                f"the problem's {want:.6g}"
+            )
+    return m, jid, aid, gear
+
+
+def solution_dict(result: BoundResult, *, replay_iae: float | None = None) -> dict[str, Any]:
+    """The result's scalars for a JSON output (NaN becomes None)."""
+
+    def num(x: float) -> float | None:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    return {
+        "status": result.status,
+        "iae": num(result.iae),
+        "ise": num(result.ise),
+        "rms_error_after_1s": num(result.rms_error_after_1s),
+        "replay_iae": num(replay_iae) if replay_iae is not None else None,
+        "objective": num(result.objective),
+        "grid_dt": result.grid_dt,
+        "solve_s": result.solve_s,
+        "iterations": result.iterations,
+        "message": result.message,
+    }
+
+
+__all__ = [
+    "INTEGRATORS",
+    "BoundProblem",
+    "BoundResult",
+    "integrator_name",
+    "physics_step",
+    "interval_function",
+    "rollout",
+    "resample",
+    "solve",
+    "solve_refined",
+    "replay",
+    "solution_dict",
+]

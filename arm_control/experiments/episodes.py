@@ -1,0 +1,128 @@
+"""Randomised episodes around a scenario: drawn up front from a seed, one row per episode.
+
+`draw(scenario, n, seed)` draws every episode before anything runs, as one (N, 6) block
+of `np.random.default_rng(seed).random` read row by row, so episode i's parameters
+depend on the seed and i alone: chunking, resuming or a larger N never change them.
+Episode i is its scenario with:
+
+- `mass_scale` x U[0.8, 1.2]: every body the hinge moves has its mass and inertia
+  scaled, so m, I and m g l scale together (on top of the scenario's own mass_scale);
+- `damping_scale` x U[0.7, 1.3] (on top of the scenario's);
+- `theta0` = [initial] theta + U[-0.3, 0.3] rad, stored as the absolute angle;
+- a sine torque `dist_amplitude` sin(`dist_omega` t), amplitude ~ U[0, 2] N m, frequency
+  ~ U[0.5, 5] rad/s, added to the scenario's own disturbance;
+- `noise_seed` = floor(u 2^53), an exact integer: the seed of the episode's velocity noise,
+  used only when [sensor] velocity_noise > 0.
+
+The payload, sensor, reference and gains are the scenario's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from arm_control.closed_loop.arms import Arms
+from arm_control.scenario.spec import Scenario
+from arm_control.signals.disturbance import DisturbanceSpec
+
+# The ranges the episodes are drawn from.
+MASS_SCALE = (0.8, 1.2)  # x the scenario's mass (and inertia)
+DAMPING_SCALE = (0.7, 1.3)  # x the scenario's joint damping
+THETA_OFFSET = 0.3  # rad: theta0 = [initial] theta + U[-THETA_OFFSET, THETA_OFFSET]
+DIST_AMPLITUDE = (0.0, 2.0)  # N m, of the sine disturbance
+DIST_OMEGA = (0.5, 5.0)  # rad/s, of the sine disturbance
+
+#: The draws, for reports.
+DRAWS = {
+    "mass_scale": MASS_SCALE,
+    "damping_scale": DAMPING_SCALE,
+    "theta0_offset": (-THETA_OFFSET, THETA_OFFSET),
+    "dist_amplitude": DIST_AMPLITUDE,
+    "dist_omega": DIST_OMEGA,
+}
+
+_FIELDS = (
+    "index", "mass_scale", "damping_scale", "theta0", "dist_amplitude", "dist_omega", "noise_seed"
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """The drawn parameters of B episodes, each field (B,)."""
+
+    index: np.ndarray  # episode numbers, int
+    mass_scale: np.ndarray  # the episode's factor on the scenario's mass and inertia
+    damping_scale: np.ndarray  # its factor on the scenario's damping
+    theta0: np.ndarray  # rad, the absolute initial angle
+    dist_amplitude: np.ndarray  # N m
+    dist_omega: np.ndarray  # rad/s
+    noise_seed: np.ndarray  # int, seed of the episode's velocity noise
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def subset(self, rows: Any) -> Episodes:
+        """The episodes at positions `rows` (an index array, a slice or a mask)."""
+        return Episodes(**{k: np.atleast_1d(np.asarray(getattr(self, k)[rows])) for k in _FIELDS})
+
+    def params(self, b: int) -> dict[str, Any]:
+        """Episode b's parameters as JSON-ready Python numbers."""
+        return {
+            "mass_scale": float(self.mass_scale[b]),
+            "damping_scale": float(self.damping_scale[b]),
+            "theta0": float(self.theta0[b]),
+            "dist_amplitude": float(self.dist_amplitude[b]),
+            "dist_omega": float(self.dist_omega[b]),
+            "noise_seed": int(self.noise_seed[b]),
+        }
+
+    def arms(self, scenario: Scenario) -> Arms:
+        """These episodes as the arms of one batched run of `scenario`."""
+        p = scenario.plant
+        return Arms(
+            mass_scale=p.mass_scale * self.mass_scale,
+            damping_scale=p.damping_scale * self.damping_scale,
+            theta0=self.theta0.astype(float),
+            omega0=np.full(len(self), scenario.initial.omega),
+            disturbances=tuple(
+                (
+                    scenario.disturbance,
+                    DisturbanceSpec(kind="sine", amplitude=float(a), omega=float(w)),
+                )
+                for a, w in zip(self.dist_amplitude, self.dist_omega, strict=True)
+            ),
+            noise_seeds=self.noise_seed.astype(np.int64),
+        )
+
+
+def _between(u: np.ndarray, lo_hi: tuple[float, float]) -> np.ndarray:
+    lo, hi = lo_hi
+    return lo + (hi - lo) * u
+
+
+def draw(scenario: Scenario, n: int, seed: int) -> Episodes:
+    """Draw the parameters of episodes 0 .. n-1 (see the module docstring).
+
+    Args:
+        scenario: gives the initial angle the offsets are drawn around.
+        n: the number of episodes, >= 1.
+        seed: the seed of `np.random.default_rng`, >= 0.
+
+    Returns:
+        The episodes; episode i's parameters depend on `seed` and i only.
+    """
+    # One row of six uniforms per episode, read in order: a prefix of a longer sweep.
+    u = np.random.default_rng(seed).random((n, 6))
+    return Episodes(
+        index=np.arange(n),
+        mass_scale=_between(u[:, 0], MASS_SCALE),
+        damping_scale=_between(u[:, 1], DAMPING_SCALE),
+        theta0=scenario.initial.theta + _between(u[:, 2], (-THETA_OFFSET, THETA_OFFSET)),
+        dist_amplitude=_between(u[:, 3], DIST_AMPLITUDE),
+        dist_omega=_between(u[:, 4], DIST_OMEGA),
+        # random() gives k / 2^53, so this is the integer k exactly.
+        noise_seed=(u[:, 5] * 2.0**53).astype(np.int64),
+    )

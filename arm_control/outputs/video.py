@@ -1,0 +1,748 @@
+"""Offscreen video of the arm: a run's per-tick arrays rendered by MuJoCo to MP4 or GIF.
+
+MP4 is encoded in-process by PyAV rather than by imageio-ffmpeg's bundled ffmpeg
+executable. Neither is the smaller download: the av 18.1 wheel is 35.8 MB (106 MB
+unpacked) against 29.5 MB (80 MB) for imageio-ffmpeg 0.6. PyAV was chosen because
+frames go to the encoder as arrays without a pipe to a subprocess, encoder errors
+come back as exceptions, and imageio reads the MP4 back through the same package.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from fractions import Fraction
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from arm_control.errors import ModelError, OptionError
+
+if TYPE_CHECKING:
+    from PIL import ImageFont
+
+GHOST_RGBA = (0.3, 0.75, 1.0, 0.35)  # the reference arm: light blue, translucent
+TEXT_RGB = (255, 255, 255)
+SATURATED_RGB = (255, 80, 60)  # the u text and bar while |u| = umax
+BAR_RGB = (120, 200, 120)  # the u bar while |u| < umax
+BAND_SHADE = 0.35  # the overlay bands keep this fraction of the scene's brightness
+SATURATION_RTOL = 1e-6  # |u| >= (1 - this) umax counts as saturated
+FREE_CAMERA_FILL = 0.92  # the swing circle's share of the rows the overlay leaves clear
+CAMERA_TILT = -8.0  # deg, the free camera looks this far down, so that a floor shows depth
+MAX_ELEVATION = 85.0  # deg, keeps the free camera off its degenerate straight-down pose
+CRF = 23  # H.264 constant rate factor: x264's default, visually clean for this scene
+PALETTE_FRAMES = 8  # frames sampled to build the GIF's single global palette
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoInfo:
+    """What a render wrote.
+
+    Attributes:
+        path: the file written.
+        frames: number of frames.
+        fps: frames per second of simulated time.
+        width: frame width (pixels).
+        height: frame height (pixels).
+        bytes: file size (bytes).
+        render_s: wall time spent rendering and encoding (s).
+    """
+
+    path: Path
+    frames: int
+    fps: float
+    width: int
+    height: int
+    bytes: int
+    render_s: float
+
+
+def frame_samples(
+    t: npt.ArrayLike, fps: float, t0: float | None = None, t1: float | None = None
+) -> np.ndarray:
+    """The index of the sample nearest each frame time t0, t0 + 1/fps, ... up to t1.
+
+    Args:
+        t: sample times (s), shape (n,), non-decreasing.
+        fps: frames per second of simulated time.
+        t0: time of the first frame (s); the first sample's time by default.
+        t1: latest time of a frame (s); the last sample's time by default.
+
+    Returns:
+        Sample indices, shape (floor((t1 - t0) fps) + 1,).
+    """
+    times = np.asarray(t, dtype=float)
+    start = float(times[0]) if t0 is None else float(t0)
+    stop = float(times[-1]) if t1 is None else float(t1)
+    if not times[0] <= start <= stop <= times[-1]:
+        raise OptionError(
+            f"time window {start:g} .. {stop:g} s is not within the run's "
+            f"{times[0]:g} .. {times[-1]:g} s"
+        )
+    # The small slack keeps a window of exactly k / fps seconds at k + 1 frames despite
+    # rounding in t1 - t0.
+    count = int(math.floor((stop - start) * fps + 1e-9)) + 1
+    wanted = start + np.arange(count) / fps
+    if times.size == 1:
+        return np.zeros(count, dtype=int)
+    right = np.clip(np.searchsorted(times, wanted), 1, times.size - 1)
+    left_nearer = wanted - times[right - 1] <= times[right] - wanted
+    return np.where(left_nearer, right - 1, right)
+
+
+def render_frames(
+    model: mujoco.MjModel,
+    t: npt.ArrayLike,
+    theta: npt.ArrayLike,
+    theta_d: npt.ArrayLike,
+    u: npt.ArrayLike,
+    *,
+    umax: float,
+    title: str = "",
+    fps: float = 30,
+    size: tuple[int, int] = (640, 480),
+    camera: str | None = None,
+    t0: float | None = None,
+    t1: float | None = None,
+    ghost_rgba: Sequence[float] = GHOST_RGBA,
+    overlay: bool = True,
+) -> Iterator[np.ndarray]:
+    """Frames of the arm at theta with a translucent ghost at theta_d, one per 1/fps s.
+
+    Args:
+        model: the arm's model; it must have exactly one hinge joint.
+        t: sample times (s), shape (n,), one per control tick, non-decreasing.
+        theta: joint angle (rad), shape (n,).
+        theta_d: reference angle (rad), shape (n,).
+        u: applied joint torque (N m), shape (n,).
+        umax: saturation level of u (N m), for the "(sat)" note and the u bar.
+        title: first overlay line, e.g. the controller and the scenario.
+        fps: frames per second of simulated time.
+        size: (width, height) of a frame (pixels).
+        camera: name of a camera of the model; by default its first camera, or a free
+            camera framing the arm's full swing if it has none.
+        t0: time of the first frame (s); the first sample's time by default.
+        t1: latest time of a frame (s); the last sample's time by default.
+        ghost_rgba: colour and opacity of the reference arm, each in [0, 1].
+        overlay: draw the text and the u bar.
+
+    Returns:
+        An iterator of RGB frames, shape (height, width, 3), dtype uint8, each at the
+        sample nearest its time. The options are checked before it is returned; it holds
+        an offscreen GL context from its first frame until it is exhausted or closed.
+    """
+    clip = _Clip.make(
+        model,
+        t,
+        theta,
+        theta_d,
+        u,
+        umax=umax,
+        title=title,
+        fps=fps,
+        size=size,
+        camera=camera,
+        t0=t0,
+        t1=t1,
+        ghost_rgba=ghost_rgba,
+        overlay=overlay,
+    )
+    return clip.frames(clip.samples)
+
+
+def render_video(
+    path: str | os.PathLike[str],
+    model: mujoco.MjModel,
+    t: npt.ArrayLike,
+    theta: npt.ArrayLike,
+    theta_d: npt.ArrayLike,
+    u: npt.ArrayLike,
+    *,
+    umax: float,
+    title: str = "",
+    fps: float = 30,
+    size: tuple[int, int] = (640, 480),
+    camera: str | None = None,
+    t0: float | None = None,
+    t1: float | None = None,
+    ghost_rgba: Sequence[float] = GHOST_RGBA,
+    crf: int = CRF,
+) -> VideoInfo:
+    """Render a run to an H.264 MP4 (yuv420p), written atomically.
+
+    Args:
+        path: the .mp4 file to write; its folder must exist.
+        model, t, theta, theta_d, u, umax, title, fps, size, camera, t0, t1, ghost_rgba:
+            as for `render_frames`; width and height must be even for yuv420p.
+        crf: H.264 constant rate factor, 0 (lossless) to 51; lower is larger and sharper.
+
+    Returns:
+        What was written.
+    """
+    out = _check_path(path, ".mp4")
+    if size[0] % 2 or size[1] % 2:
+        raise OptionError(f"an MP4 frame needs an even width and height, got {size[0]}x{size[1]}")
+    if not 0 <= crf <= 51:
+        raise OptionError(f"crf must be in 0 .. 51, got {crf}")
+    clip = _Clip.make(
+        model,
+        t,
+        theta,
+        theta_d,
+        u,
+        umax=umax,
+        title=title,
+        fps=fps,
+        size=size,
+        camera=camera,
+        t0=t0,
+        t1=t1,
+        ghost_rgba=ghost_rgba,
+    )
+    frames = clip.frames(clip.samples)
+    return _write_atomically(out, lambda tmp: _encode_mp4(tmp, frames, fps, clip.size, crf), clip)
+
+
+def render_gif(
+    path: str | os.PathLike[str],
+    model: mujoco.MjModel,
+    t: npt.ArrayLike,
+    theta: npt.ArrayLike,
+    theta_d: npt.ArrayLike,
+    u: npt.ArrayLike,
+    *,
+    umax: float,
+    title: str = "",
+    fps: float = 15,
+    size: tuple[int, int] = (320, 240),
+    camera: str | None = None,
+    t0: float | None = None,
+    t1: float | None = None,
+    ghost_rgba: Sequence[float] = GHOST_RGBA,
+) -> VideoInfo:
+    """Render a run to a looping animated GIF, written atomically, e.g. for a README.
+
+    GIF delays are whole centiseconds, so the frames get delays whose running sum tracks
+    k / fps: the clip lasts as long as the window at any fps.
+
+    Args:
+        path: the .gif file to write; its folder must exist.
+        model, t, theta, theta_d, u, umax, title, fps, size, camera, t0, t1, ghost_rgba:
+            as for `render_frames`.
+
+    Returns:
+        What was written.
+    """
+    out = _check_path(path, ".gif")
+    clip = _Clip.make(
+        model,
+        t,
+        theta,
+        theta_d,
+        u,
+        umax=umax,
+        title=title,
+        fps=fps,
+        size=size,
+        camera=camera,
+        t0=t0,
+        t1=t1,
+        ghost_rgba=ghost_rgba,
+    )
+    # One palette for every frame keeps colours from flickering. It is built from frames
+    # spread over the window and the one of largest |u|, so that the saturated red is in it.
+    spread = np.linspace(0, clip.samples.size - 1, PALETTE_FRAMES).astype(int)
+    picks = clip.samples[np.union1d(spread, np.argmax(np.abs(clip.u[clip.samples])))]
+    frames = clip.frames(np.concatenate([picks, clip.samples]))
+    return _write_atomically(out, lambda tmp: _encode_gif(tmp, frames, picks.size, fps), clip)
+
+
+# --- checks ----------------------------------------------------------------------------
+
+
+def _check_path(path: str | os.PathLike[str], suffix: str) -> Path:
+    out = Path(path)
+    if out.suffix.lower() != suffix:
+        raise OptionError(f"{out} must end in {suffix}, not {out.suffix or 'no extension'!r}")
+    if not out.parent.is_dir():
+        raise OptionError(f"cannot write {out}: folder {out.parent} does not exist")
+    return out
+
+
+def _check_arrays(*arrays: npt.ArrayLike) -> tuple[np.ndarray, ...]:
+    names = ("t", "theta", "theta_d", "u")
+    values = tuple(np.asarray(a, dtype=float) for a in arrays)
+    shapes = ", ".join(f"{n} {v.shape}" for n, v in zip(names, values, strict=True))
+    if any(v.ndim != 1 for v in values) or len({v.size for v in values}) != 1:
+        raise OptionError(f"t, theta, theta_d and u must be 1-D of one length; got {shapes}")
+    if values[0].size == 0:
+        raise OptionError("t, theta, theta_d and u are empty")
+    if not np.all(np.isfinite(np.stack(values))):
+        raise OptionError("t, theta, theta_d and u must be finite")
+    if np.any(np.diff(values[0]) < 0):
+        raise OptionError("t must be non-decreasing")
+    return values
+
+
+def _check_size(size: tuple[int, int]) -> tuple[int, int]:
+    if len(size) != 2 or any(int(s) != s or s < 16 for s in size):
+        raise OptionError(f"size must be (width, height) in whole pixels >= 16, got {size}")
+    return int(size[0]), int(size[1])
+
+
+# --- the model -------------------------------------------------------------------------
+
+
+def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
+    names = [mujoco.mj_id2name(model, obj, i) or f"#{i}" for i in range(count)]
+    return ", ".join(names) or "none"
+
+
+def _hinge(model: mujoco.MjModel) -> int:
+    """The id of the model's only hinge joint."""
+    hinges = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    if hinges.size != 1:
+        raise ModelError(
+            f"the video needs exactly one hinge joint, the model has {hinges.size}; "
+            f"joints are: {_names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)}"
+        )
+    return int(hinges[0])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Swing:
+    """The circle that the arm sweeps: centre on the hinge, normal along its axis."""
+
+    anchor: np.ndarray  # m, the pivot in world coordinates, shape (3,)
+    axis: np.ndarray  # unit hinge axis in world coordinates, shape (3,)
+    reach: float  # m, radius that holds every moving geom at any angle
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, joint: int) -> _Swing:
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        anchor = data.xanchor[joint].copy()
+        moving = np.isin(model.geom_bodyid, _subtree(model, int(model.jnt_bodyid[joint])))
+        if not moving.any():
+            raise ModelError("the hinge joint moves no geom, so there is no arm to show")
+        reach = np.linalg.norm(data.geom_xpos[moving] - anchor, axis=1) + model.geom_rbound[moving]
+        return cls(anchor=anchor, axis=data.xaxis[joint].copy(), reach=float(reach.max()))
+
+    def points(self, count: int = 36) -> np.ndarray:
+        """Points on the circle (m), shape (count, 3)."""
+        helper = np.eye(3)[np.argmin(np.abs(self.axis))]
+        e1 = np.cross(self.axis, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(self.axis, e1)
+        phi = np.linspace(0, 2 * np.pi, count, endpoint=False)[:, None]
+        return self.anchor + self.reach * (np.cos(phi) * e1 + np.sin(phi) * e2)
+
+
+def _pick_camera(
+    model: mujoco.MjModel, camera: str | None, size: tuple[int, int], clear: tuple[float, float]
+) -> int | mujoco.MjvCamera:
+    """The camera to render from.
+
+    Args:
+        model: the arm's model.
+        camera: a camera name, used as it is; None picks the model's first camera if it
+            sees the arm's whole swing, else a free camera framed on it.
+        size: (width, height) of a frame (pixels).
+        clear: the top and bottom of the frame left clear of the overlay, as fractions
+            of its height from the top.
+    """
+    if camera is not None:
+        cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam < 0:
+            cameras = _names(model, mujoco.mjtObj.mjOBJ_CAMERA, model.ncam)
+            raise OptionError(f"no camera {camera!r}; cameras are: {cameras}")
+        return cam
+    swing = _Swing.of(model, _hinge(model))
+    if model.ncam > 0 and _sees(model, 0, swing.points(), size, clear):
+        return 0
+    return _free_camera(model, swing, size, clear)
+
+
+def _sees(
+    model: mujoco.MjModel,
+    cam: int,
+    points: np.ndarray,
+    size: tuple[int, int],
+    clear: tuple[float, float],
+) -> bool:
+    """Whether the model's camera cam projects all points (m) into the clear rows."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    # In the camera's frame x is right, y up, and the camera looks along -z.
+    local = (points - data.cam_xpos[cam]) @ data.cam_xmat[cam].reshape(3, 3)
+    if np.any(local[:, 2] >= 0):
+        return False
+    if model.cam_projection[cam] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC:
+        depth, half_height = 1.0, model.cam_fovy[cam] / 2  # fovy is a height (m) here
+    else:
+        depth, half_height = -local[:, 2], math.tan(math.radians(model.cam_fovy[cam]) / 2)
+    x = local[:, 0] / depth / (half_height * size[0] / size[1])
+    row = 0.5 - local[:, 1] / depth / half_height / 2  # fraction of the height from the top
+    return bool(np.all(np.abs(x) <= 1) and np.all((row >= clear[0]) & (row <= clear[1])))
+
+
+def _subtree(model: mujoco.MjModel, root: int) -> np.ndarray:
+    """Ids of root's body and all bodies below it; parents precede children in MJCF order."""
+    inside = np.zeros(model.nbody, dtype=bool)
+    inside[root] = True
+    for body in range(root + 1, model.nbody):
+        inside[body] = inside[model.body_parentid[body]]
+    return np.flatnonzero(inside)
+
+
+def _free_camera(
+    model: mujoco.MjModel, swing: _Swing, size: tuple[int, int], clear: tuple[float, float]
+) -> mujoco.MjvCamera:
+    """A free camera on the hinge axis that keeps the pivot and the full swing in view.
+
+    It looks along minus the joint axis, tilted down by CAMERA_TILT, so that a positive
+    angle turns the arm counter-clockwise on screen. Its distance makes the swing circle
+    fill FREE_CAMERA_FILL of the clear rows, and its lookat is shifted so that the pivot
+    sits at their middle.
+    """
+    forward = -swing.axis
+    azimuth = math.atan2(forward[1], forward[0])
+    elevation = math.asin(float(np.clip(forward[2], -1.0, 1.0))) + math.radians(CAMERA_TILT)
+    elevation = float(np.clip(elevation, -math.radians(MAX_ELEVATION), math.radians(MAX_ELEVATION)))
+    tan_half = math.tan(math.radians(model.vis.global_.fovy) / 2)
+    aspect = size[0] / size[1]
+    # Half the clear rows' height and the offset of their middle, in units of the
+    # frame's half height (+1 is the top).
+    clear_half = clear[1] - clear[0]
+    clear_mid = 1 - (clear[0] + clear[1])
+    fit = min(clear_half, aspect) * FREE_CAMERA_FILL
+    distance = swing.reach / (tan_half * fit)
+    # The camera's up vector, as mujoco's free camera computes it from the two angles.
+    up = np.array(
+        [
+            -math.sin(elevation) * math.cos(azimuth),
+            -math.sin(elevation) * math.sin(azimuth),
+            math.cos(elevation),
+        ]
+    )
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = swing.anchor - up * clear_mid * tan_half * distance
+    cam.distance = distance
+    cam.azimuth = math.degrees(azimuth)
+    cam.elevation = math.degrees(elevation)
+    return cam
+
+
+# --- rendering -------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _egl_if_asked() -> Iterator[None]:
+    """Give mujoco.Renderer the EGL context when MUJOCO_GL=egl was set after `import mujoco`.
+
+    mujoco picks its GL backend from MUJOCO_GL once, at its first import, and falls back
+    to GLFW, which needs a display. A process that sets the variable later (a conftest,
+    a command's main) would otherwise fail headless, so the choice is honoured here for
+    the construction only.
+    """
+    wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # another mujoco layout: leave its choice alone
+        gl_context = None
+    chosen = getattr(gl_context, "GLContext", None)
+    if wanted != "egl" or chosen is None or chosen.__module__.startswith("mujoco.egl"):
+        yield
+        return
+    from mujoco.egl import GLContext as EGLContext
+
+    gl_context.GLContext = EGLContext
+    try:
+        yield
+    finally:
+        gl_context.GLContext = chosen
+
+
+def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    global_ = model.vis.global_
+    if width > global_.offwidth or height > global_.offheight:
+        # Enlarge the offscreen buffer on a copy, leaving the caller's model as it was.
+        model = mujoco.MjModel.__copy__(model)
+        model.vis.global_.offwidth = max(width, global_.offwidth)
+        model.vis.global_.offheight = max(height, global_.offheight)
+    try:
+        with _egl_if_asked():
+            return mujoco.Renderer(model, height=height, width=width)
+    except Exception as err:  # GLFW without a display, EGL without a driver, ...
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise OptionError(f"cannot render offscreen: {reason} (set MUJOCO_GL=egl)") from err
+
+
+@dataclasses.dataclass(frozen=True)
+class _Clip:
+    """A checked request: the run's arrays, the frames' samples and how to draw them."""
+
+    model: mujoco.MjModel
+    adr: int  # qpos address of the hinge
+    camera: int | mujoco.MjvCamera
+    size: tuple[int, int]  # (width, height), pixels
+    ghost_rgba: tuple[float, ...]
+    overlay: _Overlay | None
+    t: np.ndarray  # s, shape (n,)
+    theta: np.ndarray  # rad, shape (n,)
+    theta_d: np.ndarray  # rad, shape (n,)
+    u: np.ndarray  # N m, shape (n,)
+    samples: np.ndarray  # index into the arrays of each frame, shape (frames,)
+    fps: float
+
+    @classmethod
+    def make(
+        cls,
+        model: mujoco.MjModel,
+        t: npt.ArrayLike,
+        theta: npt.ArrayLike,
+        theta_d: npt.ArrayLike,
+        u: npt.ArrayLike,
+        *,
+        umax: float,
+        title: str,
+        fps: float,
+        size: tuple[int, int],
+        camera: str | None,
+        t0: float | None,
+        t1: float | None,
+        ghost_rgba: Sequence[float],
+        overlay: bool = True,
+    ) -> _Clip:
+        """Check the options of render_frames and look up what the model provides."""
+        if not isinstance(model, mujoco.MjModel):
+            raise OptionError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        arrays = _check_arrays(t, theta, theta_d, u)
+        width, height = _check_size(size)
+        if not fps > 0:
+            raise OptionError(f"fps must be > 0, got {fps}")
+        if not umax > 0:
+            raise OptionError(f"umax must be > 0 N m, got {umax}")
+        rgba = tuple(float(c) for c in ghost_rgba)
+        if len(rgba) != 4 or not all(0.0 <= c <= 1.0 for c in rgba):
+            raise OptionError(f"ghost_rgba must be four numbers in [0, 1], got {ghost_rgba}")
+        drawer = _Overlay(width, height, title, umax, rgba) if overlay else None
+        clear = (drawer.top / height, drawer.bottom / height) if drawer else (0.0, 1.0)
+        return cls(
+            model=model,
+            adr=int(model.jnt_qposadr[_hinge(model)]),
+            camera=_pick_camera(model, camera, (width, height), clear),
+            size=(width, height),
+            ghost_rgba=rgba,
+            overlay=drawer,
+            t=arrays[0],
+            theta=arrays[1],
+            theta_d=arrays[2],
+            u=arrays[3],
+            samples=frame_samples(arrays[0], fps, t0, t1),
+            fps=float(fps),
+        )
+
+    def frames(self, samples: np.ndarray) -> Iterator[np.ndarray]:
+        """Render the arm at theta and the ghost at theta_d for each sample index."""
+        model, (width, height) = self.model, self.size
+        data, ghost = mujoco.MjData(model), mujoco.MjData(model)
+        option, perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
+        pixels = np.empty((height, width, 3), dtype=np.uint8)
+        with _open_renderer(model, width, height) as renderer:
+            scene = renderer.scene
+            for k in samples:
+                data.qpos[self.adr], ghost.qpos[self.adr] = self.theta[k], self.theta_d[k]
+                for d in (data, ghost):
+                    # Kinematics place the geoms; camlight places cameras that track a body.
+                    mujoco.mj_kinematics(model, d)
+                    mujoco.mj_camlight(model, d)
+                renderer.update_scene(data, camera=self.camera, scene_option=option)
+                first = scene.ngeom
+                # The ghost: the moving bodies' geoms a second time, at theta_d, recoloured.
+                dynamic = mujoco.mjtCatBit.mjCAT_DYNAMIC
+                mujoco.mjv_addGeoms(model, ghost, option, perturb, dynamic, scene)
+                for geom in scene.geoms[first : scene.ngeom]:
+                    geom.rgba[:] = self.ghost_rgba
+                renderer.render(out=pixels)
+                frame = pixels.copy()
+                if self.overlay is not None:
+                    state = (self.t[k], self.theta[k], self.theta_d[k], self.u[k])
+                    frame = self.overlay.draw(frame, *state)
+                yield frame
+
+
+# --- the overlay -----------------------------------------------------------------------
+
+
+def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    """DejaVu Sans Mono, so the digits do not jitter, else Pillow's bundled font."""
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.truetype("DejaVuSansMono.ttf", size)
+    except OSError:
+        return ImageFont.load_default(size=size)
+
+
+class _Overlay:
+    """Text bands over a frame: the title and the state on top, u against +-umax below."""
+
+    def __init__(
+        self, width: int, height: int, title: str, umax: float, ghost_rgba: Sequence[float]
+    ) -> None:
+        self.width, self.height, self.title, self.umax = width, height, title, umax
+        # Sizes in pixels, floored so that a 320x240 GIF stays readable.
+        big_px, small_px = max(11, round(height / 24)), max(10, round(height / 30))
+        self.big, self.small = _font(big_px), _font(small_px)
+        self.pad = max(3, height // 80)
+        self.title_line, self.line = round(big_px * 1.3), round(small_px * 1.3)
+        self.ghost_rgb = tuple(round(255 * c) for c in ghost_rgba[:3])
+        self.top = self.pad + (self.title_line if title else 0) + 2 * self.line
+        self.bottom = height - (self.line + 2 * self.pad)
+
+    def _rows(
+        self, parts: list[str], font: ImageFont.FreeTypeFont | ImageFont.ImageFont
+    ) -> list[str]:
+        """The parts joined by triple spaces into as few rows as fit the frame's width."""
+        rows = [parts[0]]
+        for part in parts[1:]:
+            joined = f"{rows[-1]}   {part}"
+            if font.getlength(joined) <= self.width - 2 * self.pad:
+                rows[-1] = joined
+            else:
+                rows.append(part)
+        return rows
+
+    def draw(
+        self, frame: np.ndarray, t: float, theta: float, theta_d: float, u: float
+    ) -> np.ndarray:
+        """Draw on frame (height, width, 3) at time t (s), angles (rad) and torque u (N m)."""
+        from PIL import Image, ImageDraw
+
+        # Darkened bands rather than opaque ones keep the scene visible under the text.
+        frame[: self.top] = (frame[: self.top] * BAND_SHADE).astype(np.uint8)
+        frame[self.bottom :] = (frame[self.bottom :] * BAND_SHADE).astype(np.uint8)
+        image = Image.fromarray(frame)
+        pen = ImageDraw.Draw(image)
+        x, y = self.pad, self.pad
+        if self.title:
+            pen.text((x, y), self.title, font=self.big, fill=TEXT_RGB)
+            y += self.title_line
+        state = [f"t = {t:5.2f} s", f"theta = {theta:+.2f} rad", f"theta_d = {theta_d:+.2f} rad"]
+        for text in self._rows(state, self.small)[:2]:
+            pen.text((x, y), text, font=self.small, fill=TEXT_RGB)
+            y += self.line
+        legend = "ghost: theta_d"
+        pen.text(
+            (self.width - self.pad - self.small.getlength(legend), self.top - self.line),
+            legend,
+            font=self.small,
+            fill=self.ghost_rgb,
+        )
+        self._torque(pen, u)
+        return np.asarray(image)
+
+    def _torque(self, pen: Any, u: float) -> None:
+        """u as text and as a bar from 0 towards +-umax, red while saturated."""
+        saturated = abs(u) >= (1 - SATURATION_RTOL) * self.umax
+        colour = SATURATED_RGB if saturated else TEXT_RGB
+        y = self.bottom + self.pad
+        text = f"u = {u:+5.1f} N m" + (" (saturated)" if saturated else "")
+        pen.text((self.pad, y), text, font=self.small, fill=colour)
+        limit = f"\u00b1{self.umax:g}"
+        left = round(2 * self.pad + self.small.getlength("u = +00.0 N m (saturated)"))
+        right = self.width - 2 * self.pad - round(self.small.getlength(limit))
+        mid, top, low = (left + right) / 2, y + 2, y + self.line - 4
+        pen.rectangle((left, top, right, low), outline=(150, 150, 150))
+        tip = mid + (right - mid) * float(np.clip(u / self.umax, -1, 1))
+        pen.rectangle(
+            (min(mid, tip), top + 2, max(mid, tip), low - 2),
+            fill=SATURATED_RGB if saturated else BAR_RGB,
+        )
+        pen.line((mid, top - 2, mid, low + 2), fill=TEXT_RGB)
+        pen.text((right + self.pad, y), limit, font=self.small, fill=(150, 150, 150))
+
+
+# --- encoding --------------------------------------------------------------------------
+
+
+def _write_atomically(out: Path, write: Callable[[str], int], clip: _Clip) -> VideoInfo:
+    """Run write(temporary path) -> frame count, then move the file onto out."""
+    start = time.perf_counter()
+    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=out.suffix)
+    os.close(fd)
+    try:
+        frames = write(tmp)
+        # mkstemp makes the file private (0600); a video is meant to be shared.
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, out)
+    except BaseException:  # also KeyboardInterrupt: never leave a half-written temp file
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return VideoInfo(
+        path=out,
+        frames=frames,
+        fps=clip.fps,
+        width=clip.size[0],
+        height=clip.size[1],
+        bytes=out.stat().st_size,
+        render_s=time.perf_counter() - start,
+    )
+
+
+def _encode_mp4(
+    tmp: str, frames: Iterator[np.ndarray], fps: float, size: tuple[int, int], crf: int
+) -> int:
+    # Imported here so that runs that write no video never pay for loading libav.
+    try:
+        import av
+    except ImportError as err:
+        raise OptionError("writing an MP4 needs PyAV: pip install av") from err
+
+    count = 0
+    # faststart puts the index first, so that a browser starts playing before the end.
+    with av.open(tmp, mode="w", format="mp4", container_options={"movflags": "+faststart"}) as out:
+        stream = out.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+        stream.width, stream.height = size
+        stream.pix_fmt = "yuv420p"
+        stream.options = {"crf": str(crf)}
+        for rgb in frames:
+            out.mux(stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")))
+            count += 1
+        out.mux(stream.encode(None))  # flush the frames the encoder still holds
+    return count
+
+
+def _encode_gif(tmp: str, frames: Iterator[np.ndarray], palette_frames: int, fps: float) -> int:
+    """Write frames as a GIF; the first palette_frames of them only build its palette."""
+    from PIL import Image
+
+    sampled = np.concatenate([next(frames) for _ in range(palette_frames)], axis=0)
+    palette = Image.fromarray(sampled).quantize(256)
+    images = [
+        Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames
+    ]
+    ticks = np.round(np.arange(len(images) + 1) * 100 / fps)  # centiseconds since the start
+    delays = (np.diff(ticks) * 10).astype(int).tolist()  # ms, each a whole centisecond
+    images[0].save(
+        tmp,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=delays,
+        loop=0,
+        optimize=False,
+    )
+    return len(images)

@@ -1,0 +1,70 @@
+"""What the controller measures: the angle, the velocity with its noise, and the acceleration."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """What the controller measures.
+
+    Without noise, omega and the acceleration come from the simulator. With velocity
+    noise, omega gets white noise at each control tick and the acceleration is no longer
+    read from the simulator: it is the difference of the measured velocity, as on an
+    encoder-only arm.
+    """
+
+    velocity_noise: float = 0.0  # rad/s RMS, white, added to omega at each control tick
+
+    def __post_init__(self) -> None:
+        v = self.velocity_noise
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"velocity_noise must be finite and >= 0, got {v!r}")
+
+
+def noise_table(spec: SensorSpec, ticks: int, seeds: Sequence[int]) -> np.ndarray | None:
+    """The velocity noise of each arm at each tick, rad/s, (ticks, B); None without noise.
+
+    Arm b's column is `np.random.default_rng(seeds[b]).normal(0, sigma, ticks)`, so an arm
+    gets the same noise whether it runs alone or in a batch.
+    """
+    sigma = spec.velocity_noise
+    if sigma <= 0:
+        return None
+    out = np.empty((ticks, len(seeds)))
+    for b, seed in enumerate(seeds):
+        out[:, b] = np.random.default_rng(int(seed)).normal(0.0, sigma, ticks)
+    return out
+
+
+class Sensor:
+    """The measurement at each tick, for floats (one arm) or (B,) arrays.
+
+    `measure(k, omega, acc)` takes the true velocity at tick k and the simulator's
+    acceleration paired with the previous tick (see `closed_loop.core`), and returns
+    what the controller sees: both unchanged without noise; with noise, omega + n_k and
+    the difference (omega_k - omega_{k-1}) / dt of the measured velocity, 0 at k = 0.
+    """
+
+    def __init__(self, noise: np.ndarray | None, dt: float, scalar: bool):
+        self.noisy = noise is not None
+        # Lists index faster than arrays and give Python floats, which the float path needs.
+        self.noise: Any = None
+        if noise is not None:
+            self.noise = noise[:, 0].tolist() if scalar else noise
+        self.dt = dt
+        self.previous: Any = 0.0
+
+    def measure(self, k: int, omega: Any, acc: Any) -> tuple[Any, Any]:
+        if not self.noisy:
+            return omega, acc
+        measured = omega + self.noise[k]
+        acc = (measured - self.previous) / self.dt if k > 0 else acc * 0.0
+        self.previous = measured
+        return measured, acc
