@@ -1,13 +1,13 @@
-"""`arm-control bench`: every speed figure of the project, measured in one run on one machine.
+"""Every speed figure of the project, measured in one run on one machine (`arm-control bench`).
 
 Each figure is the median of at least five repeats after a warm-up, so that the ratios hold
-on a noisy machine. The results go in the README with the machine they ran on.
+on a noisy machine; a pair of figures whose ratio is reported (the loop and MuJoCo's raw
+step) is timed in alternation. Every timing of the project is made here.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+import dataclasses
 import os
 import platform
 import statistics
@@ -20,11 +20,16 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from arm_control.closed_loop import core as loop
+from arm_control.closed_loop.core import simulate
+from arm_control.control.afsmc import AFSMC
+from arm_control.control.ops import ARRAY, FLOAT
 from arm_control.errors import OptionError
-from arm_control.experiments import factory as controllers
-from arm_control.plant.mujoco_arm import MujocoArm, make_plant
-from arm_control.scenario import spec as scenario
+from arm_control.experiments import factory
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.resources import SHIPPED_WEIGHTS
+from arm_control.scenario import spec as scenario_mod
+from arm_control.scenario.arm import make_plant
+from arm_control.scenario.spec import Scenario
 
 
 def median_time(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
@@ -39,8 +44,8 @@ def median_time(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
-def _raw_stepper(sc: scenario.Scenario, steps: int) -> Callable[[], None]:
-    """A plain Python loop that sets ctrl and calls mj_step on the default model."""
+def _raw_stepper(sc: Scenario, steps: int) -> Callable[[], None]:
+    """A plain Python loop that sets ctrl and calls mj_step on the scenario's model."""
     arm = MujocoArm(sc.model_path, umax=sc.plant.umax, timestep=sc.plant.timestep)
     m, d = arm.model, arm.data
     step = mujoco.mj_step
@@ -55,10 +60,8 @@ def _raw_stepper(sc: scenario.Scenario, steps: int) -> Callable[[], None]:
     return run
 
 
-def loop_and_raw(
-    sc: scenario.Scenario, repeats: int, controller: str = "afsmc"
-) -> dict[str, float]:
-    """The full `simulate` path (law + .rrd) against raw mj_step, timed in alternation.
+def loop_and_raw(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[str, float]:
+    """The full `simulate` path (models, law, loop and .rrd) against raw mj_step, alternated.
 
     Each repeat times a raw mj_step loop of the same length right before the full path, so
     that their ratio holds even when the machine's speed drifts between repeats.
@@ -69,15 +72,15 @@ def loop_and_raw(
     """
     from arm_control.outputs import recording
 
-    steps = int(round(sc.run.duration / sc.plant.timestep))
+    steps = sc.ticks * sc.steps_per_tick
     raw = _raw_stepper(sc, steps)
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"
 
         def full() -> None:
-            plant = make_plant(sc)
-            law = controllers.build(controller, sc, plant)
-            trace = loop.simulate(sc, law, plant=plant)
+            models = factory.Models.load(sc, [controller])
+            law = factory.build(controller, sc, models)
+            trace = simulate(sc, law, plant=make_plant(sc))
             recording.write_rrd(rrd, trace)
 
         raw()
@@ -102,33 +105,31 @@ class TorchEstimator:
     def __init__(self, network: Any):
         self.network = network
 
-    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+    def fg(self, theta: Any, omega: Any, o: Any) -> tuple[Any, Any]:
         p = self.network.predict(theta, omega, 0.0)
         return float(p["f_hat"][0]), float(p["g_hat"][0])
 
-    def phi(self, theta: Any, omega: Any, v: Any) -> Any:
+    def phi(self, theta: Any, omega: Any, v: Any, o: Any) -> Any:
         return float(self.network.predict(theta, omega, v)["phi_hat"][0])
 
 
-def controller_step_us(sc: scenario.Scenario, repeats: int, calls: int = 2000) -> dict[str, float]:
+def controller_step_us(sc: Scenario, repeats: int, calls: int = 2000) -> dict[str, float]:
     """One call of the afsmc law: the float path the loop runs, numpy with B = 1, and torch."""
-    from arm_control.control.laws import AFSMC
     from arm_control.identification import weights
 
-    plant = make_plant(sc)
-    net = weights.load(controllers.SHIPPED_WEIGHTS, sc)
+    net = weights.load(SHIPPED_WEIGHTS, sc)
     rng = np.random.default_rng(0)
     th, om = rng.uniform(-1, 1, calls), rng.uniform(-2, 2, calls)
     acc, xd = rng.uniform(-5, 5, calls), rng.uniform(-1, 1, calls)
     out = {}
-    for key, est, scalar, n in (
-        ("controller_step_us", net.estimator(), True, calls),
-        ("controller_step_us_numpy_b1", net.estimator(), False, calls),
-        ("controller_step_us_torch", TorchEstimator(net), True, calls // 10),
+    for key, est, o, n in (
+        ("controller_step_us", net.estimator(), FLOAT, calls),
+        ("controller_step_us_numpy_b1", net.estimator(), ARRAY, calls),
+        ("controller_step_us_torch", TorchEstimator(net), FLOAT, calls // 10),
     ):
         law = AFSMC(sc.controller.afsmc, est)
         args: list[Any]
-        if scalar:
+        if o.scalar:
             args = [
                 (float(th[k]), float(om[k]), float(acc[k]), float(xd[k]), 0.5, -0.2)
                 for k in range(n)
@@ -139,37 +140,33 @@ def controller_step_us(sc: scenario.Scenario, repeats: int, calls: int = 2000) -
                 for k in range(n)
             ]
 
-        def run(law: AFSMC = law, args: list[Any] = args, scalar: bool = scalar) -> None:
-            law.reset(1, sc.run.control_dt, scalar=scalar)
+        def run(law: AFSMC = law, args: list[Any] = args, o: Any = o) -> None:
+            law.reset(1, sc.run.control_dt, o)
             step = law.step
             for a in args:
                 step(*a)
 
         out[key] = median_time(run, repeats) / n * 1e6
-    del plant
     return out
 
 
-def measure(repeats: int = 5, *, sweep_arms: int = 256, quick: bool = False) -> dict[str, Any]:
-    """Every figure of the benchmark, in one dict."""
-    if repeats < 5 and not quick:
-        raise OptionError(f"--repeats must be >= 5 for a benchmark, got {repeats}")
-    sc = scenario.load()
-    if quick:
-        sc = sc.replace(run={"duration": 1.0})
-    r: dict[str, Any] = {"machine": machine(), "repeats": repeats}
-    r.update(loop_and_raw(sc, repeats))
-    r.update(controller_step_us(sc, repeats))
-    r.update(de_generation(sc, repeats))
-    r["sweep_us_per_arm_step"] = sweep_us(sc, repeats, sweep_arms, quick)
-    return r
+def sweep_us(sc: Scenario, repeats: int, arms: int = 256, duration: float = 2.0) -> float:
+    """us per arm-step of the batched afsmc sweep over `arms` arms: the stepping loop's wall
+    time / (arms x physics steps), median over `repeats` seeds."""
+    from arm_control.experiments.sweep import SweepSpec, load_models, run_chunk
+
+    sc = sc.replace(run={"duration": duration})
+    times = []
+    for k in range(repeats):
+        spec = SweepSpec(sc, ("afsmc",), n=arms, seed=k, chunk=arms)
+        r = run_chunk(spec, 0, "afsmc", models=load_models(spec))
+        times.append(r.wall_s / r.arm_steps * 1e6)
+    return statistics.median(times)
 
 
-def de_generation(sc: scenario.Scenario, repeats: int) -> dict[str, float]:
+def de_generation(sc: Scenario, repeats: int) -> dict[str, float]:
     """One generation of our DE and of scipy's on the default identification objective."""
-    from arm_control.identification import fit as identify
-
-    t = identify.time_generation(sc, repeats=repeats)
+    t = time_generation(sc, repeats=repeats)
     return {
         "de_generation_ms": t["ours_ms"],
         "scipy_de_generation_ms": t["scipy_ms"],
@@ -177,13 +174,120 @@ def de_generation(sc: scenario.Scenario, repeats: int) -> dict[str, float]:
     }
 
 
-def sweep_us(sc: scenario.Scenario, repeats: int, arms: int, quick: bool) -> float:
-    """us per arm-step of the batched afsmc sweep over `arms` arms."""
-    from arm_control.closed_loop import batched
+def time_generation(
+    scenario: Scenario | None = None,
+    *,
+    mode: str = "hybrid",
+    population: int | None = None,
+    generations: int = 20,
+    repeats: int = 1,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Seconds per DE generation: ours against scipy's DE on the same objective.
 
-    duration = 0.5 if quick else 2.0
-    times = [batched.time_sweep(arms, "afsmc", duration=duration, seed=k) for k in range(repeats)]
-    return statistics.median(times)
+    Both run DE/rand/1/bin with the default identification's F, C and population from
+    the same initial population, on the same batched objective (scipy's vectorized call
+    receives (D, S) and is handed the transpose). A repeat runs `generations` generations
+    of each; its cost per generation is the mean over them (the initial population not
+    counted), and the figure is the median over the repeats. Torch uses the
+    identification's thread count.
+
+    Args:
+        scenario: the scenario; the shipped default if None.
+        mode: "hybrid" or "faithful".
+        population: NP; the identification's default if None.
+        generations: generations per repeat, >= 2.
+        repeats: repeats, >= 1.
+        seed: seeds the data and the initial population.
+
+    Returns:
+        ours_s and scipy_s (seconds per generation), the same as ours_ms and scipy_ms,
+        and the population, dimension and training samples of the objective.
+
+    Raises:
+        OptionError: generations < 2 or repeats < 1.
+    """
+    from scipy.optimize import differential_evolution as scipy_de
+
+    from arm_control.identification import de, excitation
+    from arm_control.identification.fit import IdentifyOptions, Objective, bounds, torch_threads
+    from arm_control.identification.network import Normalisation
+
+    if generations < 2 or repeats < 1:
+        raise OptionError(
+            f"time_generation needs generations >= 2 and repeats >= 1, got {generations}, {repeats}"
+        )
+    sc = scenario if scenario is not None else scenario_mod.load(None)
+    opts = IdentifyOptions(mode=mode, seed=seed, generations=generations)
+    if population is not None:
+        opts = dataclasses.replace(opts, population=population)
+    data = excitation.collect(sc, opts.excitation_options())
+    tr = data.train
+    norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
+    lo, hi = bounds(mode, opts.arch)
+    init = lo + (hi - lo) * np.random.default_rng(seed).random((opts.population, lo.size))
+    ours_s: list[float] = []
+    scipy_s: list[float] = []
+    stamps: list[float] = []
+    with torch_threads(opts.threads):
+        objective = Objective(tr, opts.arch, norm, mode, opts.ridge)
+        objective(init)  # warm up
+        for k in range(repeats):
+            ours = de.differential_evolution(
+                objective,
+                (lo, hi),
+                population=opts.population,
+                F=opts.F,
+                C=opts.C,
+                generations=generations,
+                seed=seed + k,
+                init=init,
+            )
+            ours_s.append((ours.trace[-1].wall_s - ours.trace[0].wall_s) / generations)
+            # scipy calls back after each generation: the gaps are the generations' costs.
+            stamps.clear()
+            scipy_de(
+                lambda X: objective(X.T),
+                list(zip(lo, hi, strict=True)),
+                strategy="rand1bin",
+                maxiter=generations,
+                tol=0.0,
+                atol=0.0,
+                mutation=opts.F,
+                recombination=opts.C,
+                rng=seed + k,
+                polish=False,
+                init=init,
+                vectorized=True,
+                updating="deferred",
+                callback=lambda *a, **kw: stamps.append(time.perf_counter()),
+            )
+            scipy_s.append((stamps[-1] - stamps[0]) / (len(stamps) - 1))
+    ours_med, scipy_med = float(np.median(ours_s)), float(np.median(scipy_s))
+    return {
+        "ours_s": ours_med,
+        "scipy_s": scipy_med,
+        "ours_ms": 1e3 * ours_med,
+        "scipy_ms": 1e3 * scipy_med,
+        "population": float(opts.population),
+        "dimension": float(lo.size),
+        "samples": float(len(tr)),
+    }
+
+
+def measure(repeats: int = 5, *, quick: bool = False) -> dict[str, Any]:
+    """Every figure of the benchmark, in one dict."""
+    if repeats < 5 and not quick:
+        raise OptionError(f"--repeats must be >= 5 for a benchmark, got {repeats}")
+    sc = scenario_mod.load()
+    if quick:
+        sc = sc.replace(run={"duration": 1.0})
+    r: dict[str, Any] = {"machine": machine(), "repeats": repeats, "quick": quick}
+    r.update(loop_and_raw(sc, repeats))
+    r.update(controller_step_us(sc, repeats))
+    r.update(de_generation(sc, repeats))
+    r["sweep_us_per_arm_step"] = sweep_us(sc, repeats, duration=0.5 if quick else 2.0)
+    return r
 
 
 def machine() -> dict[str, Any]:
@@ -205,10 +309,11 @@ def machine() -> dict[str, Any]:
     }
 
 
-ROWS = (
+#: (key, label, floor, check) of every figure, in the order of the table.
+ROWS: tuple[tuple[str, str, str, Callable[[float], bool] | None], ...] = (
     ("mj_step_us", "raw mj_step from Python (us)", "", None),
     ("loop_us_per_step", "simulate, afsmc + recording (us a step)", "", None),
-    ("loop_overhead_ratio", "loop / mj_step", "<= 5 (target 3)", lambda v: v <= 5),
+    ("loop_overhead_ratio", "loop / mj_step", "<= 5 (target 3.5)", lambda v: v <= 5),
     ("realtime_factor", "real-time factor of simulate", ">= 50", lambda v: v >= 50),
     ("controller_step_us", "afsmc law, float path (us a call)", "<= 20", lambda v: v <= 20),
     ("controller_step_us_numpy_b1", "afsmc law, numpy B = 1 (us a call)", "", None),
@@ -226,8 +331,11 @@ ROWS = (
 
 
 def markdown(r: dict[str, Any]) -> str:
+    """The figures as a markdown table, with the machine they were measured on."""
     lines = ["| figure | value | floor | met |", "|---|---|---|---|"]
     for key, label, floor, ok in ROWS:
+        if key not in r:
+            continue
         v = r[key]
         met = "" if ok is None else ("yes" if ok(v) else "**no**")
         lines.append(f"| {label} (`{key}`) | {v:.4g} | {floor} | {met} |")
@@ -238,19 +346,3 @@ def markdown(r: dict[str, Any]) -> str:
         f"MuJoCo {m['mujoco']}, median of {r['repeats']} repeats."
     )
     return "\n".join(lines)
-
-
-def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
-    p.add_argument("--repeats", type=int, default=5, metavar="N", help="repeats per figure (>= 5)")
-    p.add_argument("--quick", action="store_true", help="short runs, for a smoke test only")
-
-
-def main(args: argparse.Namespace) -> int:
-    r = measure(args.repeats, quick=args.quick)
-    print(markdown(r))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(r, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    return 0

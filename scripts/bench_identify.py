@@ -53,6 +53,7 @@ from arm_control.identification import fit as identify
 from arm_control.identification.excitation import Dataset
 from arm_control.identification.network import Network, Normalisation
 from arm_control.scenario import spec as scenario_mod
+from arm_control.scenario.spec import Scenario
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,7 @@ class Problem:
     norm: Normalisation
 
     @classmethod
-    def for_seed(cls, scenario: Any, base: identify.IdentifyOptions, seed: int) -> Problem:
+    def for_seed(cls, scenario: Scenario, base: identify.IdentifyOptions, seed: int) -> Problem:
         """Collect the seed's excitation data, as `identify` does for that seed."""
         opts = dataclasses.replace(base, seed=seed)
         data = excitation.collect(scenario, opts.excitation_options())
@@ -96,6 +97,7 @@ class Problem:
         return cls(opts, data, Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc))
 
     def objective(self, mode: str) -> identify.Objective:
+        """A fresh batched J over the training samples in `mode` (it counts evaluations)."""
         return identify.Objective(self.data.train, self.opts.arch, self.norm, mode, self.opts.ridge)
 
     def start(self, mode: str) -> tuple[np.random.Generator, np.ndarray]:
@@ -321,7 +323,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     """The options, with --quick's defaults filled in where none was given.
 
     Raises:
-        OptionError: an option out of range (seeds, methods, target, learning rate).
+        OptionError: an option out of range, named in one line.
     """
     d = identify.IdentifyOptions()
     ap = _Parser(prog="bench_identify", description=__doc__.splitlines()[0])
@@ -360,14 +362,14 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
             f"choose from {', '.join(BY_NAME)}"
         )
     args.methods = [BY_NAME[n] for n in dict.fromkeys(names)]
+    # The identification's defaults with this budget; it checks the population and G.
+    args.base = dataclasses.replace(d, generations=args.generations, population=args.population)
     return args
 
 
 def bench(args: argparse.Namespace, log: Callable[[str], None]) -> dict[str, Any]:
     """Run every method on every seed; the report (settings, per-seed runs, summaries)."""
-    base = dataclasses.replace(
-        identify.IdentifyOptions(), generations=args.generations, population=args.population
-    )
+    base = args.base
     sc = scenario_mod.load(None)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     runs: dict[str, list[dict[str, Any]]] = {m.name: [] for m in args.methods}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,12 @@ def bench():
         "bench_identify", ROOT / "scripts" / "bench_identify.py"
     )
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    sys.modules[spec.name] = mod  # its dataclasses look their module up there
+    try:
+        spec.loader.exec_module(mod)
+        yield mod
+    finally:
+        del sys.modules[spec.name]
 
 
 def test_quantile_matches_numpy_and_ranks_never_last(bench):
@@ -36,7 +41,14 @@ def test_quantile_matches_numpy_and_ranks_never_last(bench):
 
 @pytest.mark.parametrize(
     "argv",
-    [["--seeds", "0"], ["--methods", "ours-hybrid,nope"], ["--target", "-1"], ["--bogus"]],
+    [
+        ["--seeds", "0"],
+        ["--generations", "0"],
+        ["--population", "3"],
+        ["--methods", "ours-hybrid,nope"],
+        ["--target", "-1"],
+        ["--bogus"],
+    ],
 )
 def test_bad_options_are_one_line_errors(bench, argv, capsys):
     try:

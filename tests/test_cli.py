@@ -99,8 +99,14 @@ BAD_MJCF = {
         ("[plant]\numax = 0.0\n", [], "umax must be a finite number > 0"),
         ("[run]\nduration = 0.0\n", [], "duration must be a finite number > 0"),
         ("[run]\ncontrol_dt = 0.0025\n", [], "not a whole multiple"),
-        ("", ["--duration", "-1"], "--duration must be > 0"),
-        ("", ["--controller", "lqr"], "unknown controller 'lqr'"),
+        ('name = "x"\n', ["--duration", "-1"], "--duration must be a finite number > 0"),
+        ('name = "x"\n', ["--duration", "1e-5"], "shorter than one control tick"),
+        ('name = "x"\n', ["--controller", "lqr"], "unknown controller 'lqr'"),
+        ('name = "x"\n', ["--weights", "w.safetensors"], "no controller of this run uses"),
+        ('name = "x"\n', ["--plot", "p.xyz"], "--plot"),
+        ('name = "x"\n', ["--plot", "noext"], "no extension"),
+        ('name = "x"\n', ["--json", "."], "is a folder"),
+        ("", [], "the scenario file is empty"),
         ("[controller.afsmc]\nlambda_a = -1.0\n", [], "lambda_a must be a finite number > 0"),
         ("[controller.afsmc]\neps = 0.0\n", [], "eps must be a finite number > 0"),
     ],
@@ -141,5 +147,6 @@ def test_spawn_without_rrd_or_display_writes_a_file_and_says_why(tmp_path, capsy
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
     code, out, err = _run(capsys, "simulate", "--controller", "pd", "--duration", "0.2", "--spawn")
     assert code == 0
-    assert (tmp_path / "arm-control-run.rrd").is_file()
+    written = list(tmp_path.glob("arm-control-*.rrd"))
+    assert len(written) == 1 and written[0].stat().st_size > 0
     assert "viewer" in err.lower() and "Traceback" not in err

@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 
 from arm_control.cli import main as cli
-from arm_control.experiments import compare
-from arm_control.experiments import ladder as experiments
-from arm_control.experiments.ladder import LADDER, SCENARIOS
+from arm_control.experiments import compare, factory, ladder
+from arm_control.experiments.factory import ABLATIONS, LADDER
+from arm_control.experiments.ladder import SCENARIOS
+from arm_control.outputs import report
 from arm_control.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,12 +31,10 @@ def _update_readme():
 def full():
     """compare --ablation on the default scenario with the shipped weights."""
     base = scenario.load()
-    models = compare.load_models(base, None, False, ablation=True)
-    result, runs, interrupted = compare.compute(
-        base, models, scenarios=list(SCENARIOS), controllers=list(LADDER), ablation=True
-    )
-    assert not interrupted
-    return result
+    models = factory.Models.load(base, ablation=True)
+    cmp = compare.compare(base, models, compare.CompareOptions(ablation=True))
+    assert not cmp.interrupted
+    return cmp.result
 
 
 @pytest.mark.slow
@@ -48,7 +47,7 @@ def test_the_numbers_of_the_issue_hold(full):
     assert nom["afsmc"]["iae"] < nom["pd"]["iae"]
     assert dist["afsmc"]["iae"] < dist["nnsmc"]["iae"]
     assert dist["afsmc"]["iae"] <= 1.5 * dist["oracle"]["iae"]
-    umax = scenario.load().plant.umax
+    umax = scenario.load().umax
     for name, row in t.items():
         assert row["afsmc"]["iae"] <= 1.05 * row["nnsmc"]["iae"], name
         for ctrl, m in row.items():
@@ -61,7 +60,7 @@ def test_the_ablation_runs_every_switch_on_every_scenario(full):
     abl = full["ablation"]
     assert set(abl) == set(SCENARIOS)
     for row in abl.values():
-        assert set(row) == set(experiments.ABLATIONS)
+        assert set(row) == set(ABLATIONS)
     # Removing phi_hat lets v_FA wind up under saturation: the probe's pitfall 3.
     assert abl["nominal"]["no_phi_hat"]["iae"] > 5 * abl["nominal"]["afsmc"]["iae"]
 
@@ -70,7 +69,7 @@ def test_the_ablation_runs_every_switch_on_every_scenario(full):
 def test_readme_results_are_what_compare_produces(full):
     upd = _update_readme()
     readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme) == compare.results_markdown(full).strip("\n"), (
+    assert upd.block_of(readme) == report.results_markdown(full).strip("\n"), (
         "README.md's results block is stale: run .venv/bin/python scripts/update_readme.py"
     )
 
@@ -147,7 +146,8 @@ def test_a_diverging_controller_does_not_stop_the_comparison(tmp_path, capsys):
     [
         (["--scenarios", "nominal,storm"], "unknown scenario 'storm'"),
         (["--controllers", "pd,lqr"], "unknown controller 'lqr'"),
-        (["--scenarios", ","], "must each name at least one"),
+        (["--scenarios", ","], "no scenario given"),
+        (["--controllers", "pd,pd"], "named more than once: pd"),
     ],
 )
 def test_bad_names_get_one_line(tmp_path, capsys, argv, message):
@@ -176,24 +176,22 @@ def test_weights_of_another_arm_are_refused_unless_forced(tmp_path, capsys):
     ]
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "belong to another arm" in err[0] and "--force" in err[0]
+    assert len(err) == 1 and "belong to another arm" in err[0] and "--force-weights" in err[0]
     with pytest.warns(UserWarning):
-        assert cli.main([*argv, "--force"]) == 0
+        assert cli.main([*argv, "--force-weights"]) == 0
 
 
 @pytest.mark.parametrize("key, value", [("lambda_a", "0.0"), ("eps", "-0.1")])
 def test_bad_gains_get_one_line(tmp_path, capsys, key, value):
     f = tmp_path / "g.toml"
     f.write_text(f"[controller.afsmc]\n{key} = {value}\n")
-    code = cli.main(["compare", "--scenario", str(f), "--out-dir", str(tmp_path), "--quiet"])
+    code = cli.main(["compare", "--scenario", str(f), "--out-dir", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and key in err[0]
 
 
 def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, monkeypatch):
-    from arm_control.closed_loop import core as loop
-
-    real = loop.simulate
+    real = ladder.simulate
     calls = []
 
     def interrupted(*args, **kw):
@@ -202,7 +200,7 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
             raise KeyboardInterrupt
         return real(*args, **kw)
 
-    monkeypatch.setattr(loop, "simulate", interrupted)
+    monkeypatch.setattr(ladder, "simulate", interrupted)
     out = tmp_path / "o"
     code = cli.main(
         [

@@ -12,12 +12,15 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.cli import main as cli
-from arm_control.control.estimators import true_f, true_g
+from arm_control.plant.params import drift, input_gain
 from arm_control.identification import de, excitation, weights
+from arm_control import bench
 from arm_control.identification import fit as identify
 from arm_control.identification.excitation import ExcitationError, ExcitationOptions
 from arm_control.identification.fit import IdentifyOptions
-from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, make_plant
+from arm_control.plant.analytic import AnalyticArm
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.scenario.arm import make_plant
 from arm_control.scenario import spec as scenario
 
 SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
@@ -46,14 +49,14 @@ def test_mujoco_rollout_rows_pair_the_pre_step_state_with_its_acceleration(paper
     assert_array_equal(om[:, 0], omega0)
     assert_allclose(u, np.clip(v, -11.0, 11.0), rtol=0, atol=1e-12)
     # qacc describes the state before the step with the applied u (eq. 30) ...
-    expected = true_f(arm.params, th, om) + true_g(arm.params, th, om, "physical") * u
+    expected = drift(arm.params, th, om, np.cos) + input_gain(arm.params, th, om, "physical") * u
     assert_allclose(acc, expected, rtol=0, atol=1e-9)
     # ... and the next row's state is that step's result: MuJoCo's semi-implicit Euler
     # moves qpos by h times the new velocity.
     h = arm.timestep
     assert_allclose(th[:, 1:] - th[:, :-1], h * om[:, 1:], rtol=0, atol=1e-12)
     # One row off would be far outside that tolerance.
-    shifted = true_f(arm.params, th[:, 1:], om[:, 1:]) + u[:, :-1] / arm.params.inertia
+    shifted = drift(arm.params, th[:, 1:], om[:, 1:], np.cos) + u[:, :-1] / arm.params.inertia
     assert np.max(np.abs(acc[:, :-1] - shifted)) > 1e-3
 
 
@@ -214,7 +217,7 @@ def test_cli_writes_weights_json_and_plot(tmp_path, capsys):
     assert_array_equal(net.params.shape, (5 * h + 3,))
     # An existing --out is kept unless --force.
     assert cli.main(args) == 2
-    assert "exists; pass --force" in capsys.readouterr().err
+    assert "exists and holds results; pass --force" in capsys.readouterr().err
     assert cli.main([*args, "--force"]) == 0
 
 
@@ -259,7 +262,7 @@ def test_cli_bad_option_is_one_line_and_exit_2(capsys):
 
 
 def test_time_generation_reports_ours_and_scipy(paper):
-    t = identify.time_generation(paper, population=8, generations=2)
+    t = bench.time_generation(paper, population=8, generations=2)
     assert t["ours_s"] > 0 and t["scipy_s"] > 0
     h = IdentifyOptions().hidden  # hybrid evolves W1 (2 H), b1 (H) and rho (1)
     assert t["population"] == 8 and t["dimension"] == 3 * h + 1

@@ -1,18 +1,56 @@
-"""The closed loop on MuJoCo: accuracy, determinism, zero-order hold and clean-up."""
+"""The one closed loop: accuracy, units, pairing, hold, divergence, determinism, clean-up."""
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
 import pytest
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.closed_loop import core as loop
 from arm_control.closed_loop import metrics
-from arm_control.control import laws
+from arm_control.closed_loop.arms import Arms
+from arm_control.closed_loop.trace import Trace
+from arm_control.control import ops
+from arm_control.control.afsmc import AFSMC
 from arm_control.control.estimators import ModelEstimator
-from arm_control.plant.mujoco_arm import make_plant
+from arm_control.control.law import Law
+from arm_control.control.pd import PD
+from arm_control.control.smc import Oracle
+from arm_control.errors import OptionError, ScenarioError
+from arm_control.experiments import factory
 from arm_control.scenario import spec as scenario
+from arm_control.scenario.arm import make_plant
+
+# An arm nobody tuned for: another mass, length and damping, a motor of gear 2 whose
+# ctrlrange +-3 gives 6 N m at the joint, its own names and its own 2 ms timestep.
+GEARED = """
+<mujoco model="geared">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <worldbody>
+    <body name="shoulder_link" pos="0 0 1">
+      <joint name="elbow" type="hinge" axis="0 -1 0" damping="1.5"/>
+      <inertial pos="0.25 0 0" mass="0.9" diaginertia="0.001 0.02 0.02"/>
+      <geom name="bar" type="capsule" fromto="0 0 0 0.5 0 0" size="0.02" mass="0"/>
+    </body>
+  </worldbody>
+  <actuator><motor name="drive" joint="elbow" gear="2" ctrlrange="-{limit} {limit}"/></actuator>
+</mujoco>
+"""
+
+
+def _geared(tmp_path, limit=3.0, extra=""):
+    (tmp_path / "geared.xml").write_text(GEARED.format(limit=limit))
+    toml = tmp_path / "geared.toml"
+    toml.write_text(
+        f'name = "geared"\n[plant]\nmodel = "geared.xml"\n{extra}\n'
+        "[initial]\ntheta = 0.5\n[reference]\namplitude = 0.6\n[run]\nduration = 4.0\n"
+        "control_dt = 0.002\n"
+    )
+    return scenario.load(toml)
 
 
 @pytest.fixture(scope="module")
@@ -22,21 +60,44 @@ def default():
 
 def _oracle(sc):
     plant = make_plant(sc)
-    return plant, laws.Oracle(sc.controller.oracle, plant.params)
+    return plant, Oracle(sc.controller.oracle, plant.params)
 
 
 def test_oracle_tracks_the_default_scenario(default):
     plant, law = _oracle(default)
     tr = loop.simulate(default, law, plant=plant)
     m = metrics.of_trace(tr)
-    assert tr.status == "ok"
+    assert tr.status == "ok" and tr.reason is None
     assert len(tr.t) == 10_000 and tr.steps == 10_000
     assert m["rms_error_after_1s"] <= 0.05
     assert m["t_reach"] is not None and m["t_reach"] < 0.5
-    # Saturation is real in the default run, and the applied force respects it.
+    # Saturation is real in the default run, and the applied torque respects it.
     assert 0.05 < m["saturation_fraction"] < 0.3
     assert np.max(np.abs(tr.u)) <= 11.0 + 1e-12
     assert np.max(np.abs(tr.v)) > 11.0
+
+
+def test_the_trace_is_frozen_with_named_units(default):
+    tr = loop.simulate(default.replace(run={"duration": 0.1}), PD(default.controller.pd))
+    assert isinstance(tr, Trace) and set(Trace.UNITS) == set(Trace.CHANNELS)
+    with pytest.raises(ValueError):
+        tr.theta[0] = 1.0
+    with pytest.raises(AttributeError):
+        tr.status = "ok"  # type: ignore[misc]
+    assert Trace.UNITS["u"].startswith("N m")
+
+
+def test_afsmc_stays_in_a_tail_bound_and_within_umax(default):
+    # A fast bound on the default AFSMC, on 3 s: the applied torque never exceeds umax and
+    # the tracking error after 1 s stays small (the shipped network, the scenario's gains).
+    sc = default.replace(run={"duration": 3.0})
+    models = factory.Models.load(sc, ["afsmc"])
+    tr = loop.simulate(sc, factory.build("afsmc", sc, models))
+    late = tr.t >= 1.0
+    assert tr.status == "ok"
+    assert np.max(np.abs(tr.u)) <= sc.umax + 1e-9
+    assert np.max(np.abs(tr.error[late])) < 0.05
+    assert np.sqrt(np.mean(tr.s[late] ** 2)) < 0.5
 
 
 def test_mujoco_and_analytic_plants_give_the_same_run(default):
@@ -55,21 +116,21 @@ def test_same_seed_gives_identical_traces(default):
     traces = []
     for _ in range(2):
         plant = make_plant(sc)
-        law = laws.AFSMC(sc.controller.afsmc, ModelEstimator(plant.nominal, knows_saturation=True))
+        law = AFSMC(sc.controller.afsmc, ModelEstimator(plant.nominal, knows_saturation=True))
         traces.append(loop.simulate(sc, law, plant=plant))
-    for name in loop.CHANNELS:
-        assert_array_equal(traces[0].data[name], traces[1].data[name])
+    for name in Trace.CHANNELS:
+        assert_array_equal(getattr(traces[0], name), getattr(traces[1], name))
     other = default.replace(sensor={"velocity_noise": 0.01}, run={"duration": 2.0, "seed": 8})
     plant = make_plant(other)
-    law = laws.AFSMC(other.controller.afsmc, ModelEstimator(plant.nominal, knows_saturation=True))
+    law = AFSMC(other.controller.afsmc, ModelEstimator(plant.nominal, knows_saturation=True))
     assert not np.array_equal(loop.simulate(other, law, plant=plant).omega, traces[0].omega)
 
 
-class _Counting(laws.PD):
-    """A PD law that counts its calls and the times it was called at."""
+class _Counting(PD):
+    """A PD law that counts its calls."""
 
-    def reset(self, n, dt, scalar=False):
-        super().reset(n, dt, scalar)
+    def reset(self, n, dt, o=ops.ARRAY):
+        super().reset(n, dt, o)
         self.calls = 0
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
@@ -86,12 +147,101 @@ def test_law_runs_once_per_control_tick(default, integrator):
     tr = loop.simulate(sc, law, plant=plant)
     assert law.calls == 100  # 0.5 s at 200 Hz, though the physics steps 500 times
     assert tr.steps == 500
-    # The command is held for the five steps of each tick: the applied force is constant.
-    np.testing.assert_allclose(np.diff(tr.t), 0.005, atol=1e-12)
+    assert_allclose(np.diff(tr.t), 0.005, atol=1e-12)
+
+
+def test_the_command_is_held_over_every_physics_step_of_a_tick(default):
+    # Watch MuJoCo's ctrl and applied torque at every physics step, from a second callback
+    # of the same process: the one the loop installs is chained in front of it.
+    sc = default.replace(run={"duration": 0.2, "control_dt": 0.004})
+    plant = make_plant(sc)
+    seen = []
+    law = PD(sc.controller.pd)
+    inner = loop.make_control
+
+    def spying(*args, **kw):
+        control = inner(*args, **kw)
+
+        def wrapped(k, t, theta, omega, acc):
+            v = control(k, t, theta, omega, acc)
+            seen.append(("tick", k))
+            return v
+
+        return wrapped
+
+    ctrl_log = []
+    old_step = mujoco.mj_step
+
+    def step(m, d):
+        old_step(m, d)
+        ctrl_log.append(float(d.ctrl[0]))
+
+    loop.make_control = spying
+    mujoco_step, mujoco.mj_step = mujoco.mj_step, step
+    try:
+        tr = loop.simulate(sc, law, plant=plant)
+    finally:
+        loop.make_control = inner
+        mujoco.mj_step = mujoco_step
+    assert len(ctrl_log) == tr.steps == 200
+    held = np.array(ctrl_log).reshape(50, 4)
+    assert_array_equal(held, held[:, :1].repeat(4, axis=1))  # constant within each tick
+    assert_array_equal(held[:, 0], np.clip(tr.v, -11, 11))  # and it is the tick's command
+    assert_array_equal(tr.u, np.clip(tr.v, -11, 11))
+
+
+def test_a_geared_arm_reports_joint_torques_and_saturates_at_6(tmp_path):
+    sc = _geared(tmp_path, limit=3.0)
+    assert sc.umax == pytest.approx(6.0) and sc.arm.umax_source == "mjcf"
+    assert sc.timestep == 0.002 and sc.arm.timestep_source == "mjcf"
+    law = PD(sc.controller.pd)
+    tr = loop.simulate(sc, law)
+    m = metrics.of_trace(tr)
+    assert tr.umax == pytest.approx(6.0)
+    assert m["max_abs_u"] == pytest.approx(6.0)  # the joint limit, not the actuator's 3
+    # Saturation is detected, judged in joint units (v beyond 6 N m, not beyond 3).
+    assert m["saturation_fraction"] == np.mean(np.abs(tr.v) > 6.0) > 0
+    assert m["saturation_fraction"] < np.mean(np.abs(tr.v) > 3.0)
+    assert np.max(np.abs(tr.u)) <= 6.0 + 1e-12
+    saturated = np.abs(tr.v) > 6.0
+    assert_allclose(np.abs(tr.u[saturated]), 6.0, rtol=1e-12)
+
+
+def test_an_arm_without_umax_in_its_scenario_runs_at_its_ctrlrange(tmp_path):
+    sc = _geared(tmp_path, limit=2.5)  # gear 2: 5 N m at the joint
+    tr = loop.simulate(sc, PD(sc.controller.pd))
+    assert sc.umax == pytest.approx(5.0)
+    assert metrics.of_trace(tr)["max_abs_u"] == pytest.approx(5.0)
+    overridden = _geared(tmp_path, limit=2.5, extra="umax = 4.0")
+    assert overridden.umax == 4.0 and overridden.arm.umax_source == "scenario"
+    tr = loop.simulate(overridden, PD(overridden.controller.pd))
+    assert metrics.of_trace(tr)["max_abs_u"] == pytest.approx(4.0)
+
+
+def test_the_oracle_runs_on_the_geared_arm(tmp_path):
+    sc = _geared(tmp_path, limit=3.0).replace(reference={"amplitude": 0.3})
+    plant, law = _oracle(sc)
+    tr = loop.simulate(sc, law, plant=plant)
+    assert tr.status == "ok"
+    # s = c e + e_dot starts at 8 x 0.5 rad/s and the switching gain K = 3 rad/s^2 takes
+    # about 1.3 s to reach the surface; from 2.5 s on the arm is in the 0.01 rad band.
+    assert np.max(np.abs(tr.error[tr.t >= 2.5])) < 0.01
+
+
+def test_v_fa_sees_no_spurious_model_error_at_a_10_ms_tick(default):
+    # With ten physics steps per tick, the acceleration paired with a prediction must be
+    # that of the tick's first step; the nominal network then leaves v_FA nothing to do.
+    sc = default.replace(run={"control_dt": 0.01})
+    models = factory.Models.load(sc, ["afsmc", "nnsmc"])
+    af = loop.simulate(sc, factory.build("afsmc", sc, models))
+    nn = loop.simulate(sc, factory.build("nnsmc", sc, models))
+    iae_af, iae_nn = metrics.of_trace(af)["iae"], metrics.of_trace(nn)["iae"]
+    assert abs(iae_af - iae_nn) <= 1e-3 * iae_nn
+    assert np.max(np.abs(af.v_fa)) < 0.05
 
 
 def test_callback_is_removed_after_an_exception_in_the_law(default):
-    class Boom(laws.PD):
+    class Boom(PD):
         def step(self, *args):
             if args[0] > 0.2:
                 raise RuntimeError("boom")
@@ -113,37 +263,38 @@ def test_control_callback_context_restores_on_error():
     assert mujoco.get_mjcb_control() is None
 
 
+class _Push(Law):
+    name = "push"
+
+    def __init__(self, value):
+        self.value = value
+
+    def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
+        return self.value
+
+
 def test_divergence_ends_the_run_with_its_time(default):
-    class Push(laws.Law):
-        name = "push"
-
-        def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
-            return 1e3
-
     sc = default.replace(plant={"umax": 1e4}, run={"duration": 10.0})
-    tr = loop.simulate(sc, Push())
-    assert tr.status == "diverged"
+    tr = loop.simulate(sc, _Push(1e3))
+    assert tr.status == "diverged" and tr.reason == loop.THETA_RULE
     assert 0 < tr.t_diverged < 10.0
     assert len(tr.t) == round(tr.t_diverged / sc.run.control_dt)
     assert np.all(np.isfinite(tr.theta)) and np.max(np.abs(tr.theta)) <= 100
 
 
-def test_nan_command_is_divergence(default):
-    class Nan(laws.Law):
-        name = "nan"
-
-        def step(self, *args):
-            return float("nan")
-
+@pytest.mark.parametrize("value", [math.nan, math.inf, 2e10])
+def test_a_command_mujoco_would_reject_is_divergence(default, value):
+    # MuJoCo zeroes |ctrl| > 1e10 with a warning; the loop must not report that run as ok.
     for kind in ("mujoco", "analytic"):
-        tr = loop.simulate(default.replace(plant={"kind": kind}), Nan())
+        tr = loop.simulate(default.replace(plant={"kind": kind}), _Push(value))
         assert tr.status == "diverged" and tr.t_diverged == 0.0 and len(tr.t) == 0
+        assert tr.reason == loop.COMMAND_RULE
 
 
 def test_ctrl_c_keeps_what_was_simulated(default):
-    class Interrupt(laws.PD):
-        def reset(self, n, dt, scalar=False):
-            super().reset(n, dt, scalar)
+    class Interrupt(PD):
+        def reset(self, n, dt, o=ops.ARRAY):
+            super().reset(n, dt, o)
             self.k = 0
 
         def step(self, *args):
@@ -152,7 +303,10 @@ def test_ctrl_c_keeps_what_was_simulated(default):
                 raise KeyboardInterrupt
             return super().step(*args)
 
-    tr = loop.simulate(default, Interrupt(default.controller.pd))
+    with pytest.raises(loop.Interrupted) as stop:
+        loop.simulate(default, Interrupt(default.controller.pd))
+    tr = stop.value.trace
+    assert isinstance(stop.value, KeyboardInterrupt)
     assert tr.status == "interrupted"
     assert len(tr.t) == 500
     assert np.all(np.isfinite(tr.theta)) and np.all(np.isfinite(tr.u))
@@ -186,8 +340,30 @@ def test_mujoco_resetting_its_own_state_is_divergence(default):
     sc = default.replace(
         disturbance={"kind": "step", "amplitude": 1e11, "start": 0.3}, run={"duration": 1.0}
     )
-    tr = loop.simulate(sc, laws.PD(sc.controller.pd))
+    tr = loop.simulate(sc, PD(sc.controller.pd))
     assert tr.status == "diverged"
     assert 0.3 <= tr.t_diverged <= 0.302
     assert len(tr.t) == round(tr.t_diverged / sc.run.control_dt)
-    np.testing.assert_allclose(tr.t, np.arange(len(tr.t)) * sc.run.control_dt, atol=1e-9)
+    assert_allclose(tr.t, np.arange(len(tr.t)) * sc.run.control_dt, atol=1e-9)
+
+
+def test_a_run_too_large_to_allocate_is_refused_before_it_starts(default):
+    sc = default.replace(run={"duration": 1e9})
+    with pytest.raises(OptionError, match="values"):
+        loop.simulate(sc, PD(sc.controller.pd))
+
+
+def test_a_run_of_no_tick_is_refused(default):
+    with pytest.raises(ScenarioError, match="no tick"):
+        default.replace(run={"duration": 0.0004})
+
+
+def test_simulate_of_one_arm_of_a_batch(default):
+    arms = Arms.of(default.replace(run={"duration": 0.3}))
+    assert len(arms) == 1 and arms.subset([0]).theta0[0] == default.initial.theta
+    with pytest.raises(ValueError, match="one arm"):
+        loop.simulate(default, PD(default.controller.pd), arm=Arms(
+            mass_scale=np.ones(2), damping_scale=np.ones(2), theta0=np.zeros(2),
+            omega0=np.zeros(2), disturbances=((default.disturbance,),) * 2,
+            noise_seeds=np.zeros(2, dtype=np.int64),
+        ))  # fmt: skip

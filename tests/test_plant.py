@@ -10,13 +10,15 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from arm_control.control.estimators import true_f, true_g
 from arm_control.errors import ModelError
-from arm_control.plant.mujoco_arm import AnalyticArm, MujocoArm, make_plant
-from arm_control.plant.params import ArmParams
+from arm_control.plant.analytic import AnalyticArm
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.plant.params import ArmParams, drift, input_gain, saturate
+from arm_control.resources import MODELS_DIR
 from arm_control.scenario import spec as scenario
+from arm_control.scenario.arm import make_plant
 
-SCENE = scenario.MODELS_DIR / "scene.xml"
+SCENE = MODELS_DIR / "scene.xml"
 
 # A small inline arm for unit tests: a point mass on a massless rod, hinge about -y.
 INLINE = """
@@ -63,7 +65,7 @@ def test_mjcf_qacc_equals_the_analytic_acceleration():
         mujoco.mj_forward(m, d)
         qacc[i], force[i] = d.qacc[0], d.actuator_force[0]
     u = np.clip(ctrl, -11, 11)
-    analytic = AnalyticArm(arm.nominal).accel(theta, omega, u, np.zeros(200))
+    analytic = AnalyticArm(arm.nominal, cos=np.cos).accel(theta, omega, u, np.zeros(200))
     assert_allclose(qacc, analytic, rtol=1e-9, atol=1e-9 * np.max(np.abs(analytic)))
     # The applied force never exceeds umax, while the command does.
     assert np.max(np.abs(force)) <= 11.0
@@ -78,6 +80,8 @@ def test_inline_arm_with_gear_reads_its_own_parameters(tmp_path):
     assert_allclose([p.mass, p.length, p.damping, p.gravity], [1.5, 0.3, 0.5, 9.81], rtol=1e-12)
     assert_allclose(p.inertia, 1.5 * 0.3**2 + 0.001, rtol=1e-12)
     assert p.umax == pytest.approx(10.0)  # ctrlrange 5 times gear 2
+    assert arm.umax_source == "mjcf" and arm.timestep_source == "mjcf"
+    assert arm.gear == 2.0
 
 
 def test_umax_and_timestep_overrides():
@@ -85,6 +89,28 @@ def test_umax_and_timestep_overrides():
     assert arm.nominal.umax == 7.5
     assert arm.timestep == 0.002
     assert tuple(arm.model.actuator_ctrlrange[0]) == (-7.5, 7.5)
+    assert arm.umax_source == "scenario" and arm.timestep_source == "scenario"
+
+
+def test_umax_override_is_at_the_joint_whatever_the_gear(tmp_path):
+    arm = MujocoArm(_write(tmp_path, INLINE.format(damping=0.5, l=0.3, m=1.5, gear=2)), umax=6.0)
+    assert arm.nominal.umax == 6.0
+    assert tuple(arm.model.actuator_ctrlrange[0]) == (-3.0, 3.0)  # actuator units: 6 / gear
+
+
+def test_mjcf_torque_is_the_analytic_one_with_gear_and_gain(tmp_path):
+    # A motor of gear 2 and gain 1.5: the joint torque is 3 x ctrl, clipped at 3 x 5 N m.
+    text = INLINE.format(damping=0.5, l=0.3, m=1.5, gear=2).replace(
+        '<motor name="mot" joint="j" gear="2" ctrlrange="-5 5"/>',
+        '<general name="mot" joint="j" gear="2" ctrlrange="-5 5" gainprm="1.5"/>',
+    )
+    arm = MujocoArm(_write(tmp_path, text))
+    assert arm.gear == pytest.approx(3.0) and arm.nominal.umax == pytest.approx(15.0)
+    m, d = arm.model, arm.data
+    for ctrl in (-9.0, -2.0, 0.5, 4.0, 7.0):
+        d.ctrl[0] = ctrl
+        mujoco.mj_forward(m, d)
+        assert d.qfrc_actuator[0] == pytest.approx(float(np.clip(3.0 * ctrl, -15, 15)))
 
 
 def test_analytic_rk4_is_fourth_order():
@@ -104,12 +130,32 @@ def test_analytic_rk4_is_fourth_order():
 
 def test_paper_gain_vanishes_on_the_line():
     p = ArmParams()
-    assert true_g(p, np.array([-0.4]), np.array([-0.6]), "paper")[0] == pytest.approx(0.0)
-    assert true_g(p, 0.2, 0.1, "physical") == pytest.approx(1 / p.inertia)
+    assert input_gain(p, np.array([-0.4]), np.array([-0.6]), "paper")[0] == pytest.approx(0.0)
+    assert input_gain(p, 0.2, 0.1, "physical") == pytest.approx(1 / p.inertia)
     # Floats and arrays give the same numbers: the single-arm and batch paths agree.
-    assert true_f(p, 0.3, 0.2) == pytest.approx(
-        float(true_f(p, np.array([0.3]), np.array([0.2]))[0])
+    assert drift(p, 0.3, 0.2) == pytest.approx(
+        float(drift(p, np.array([0.3]), np.array([0.2]), np.cos)[0])
     )
+    with pytest.raises(ValueError, match="gain"):
+        input_gain(p, 0.0, 0.0, "other")
+
+
+def test_saturation_is_eq_2():
+    assert saturate(12.0, 11.0, np.clip) == 11.0
+    assert saturate(-3.0, 11.0, np.clip) == -3.0
+    v = np.array([-20.0, 0.5, 20.0])
+    assert list(saturate(v, np.array([5.0, 5.0, 6.0]), np.clip)) == [-5.0, 0.5, 6.0]
+
+
+def test_arm_params_hold_arrays_for_a_batch_with_the_same_arithmetic():
+    p = ArmParams()
+    ms, ds = np.array([0.8, 1.2]), np.array([1.0, 0.5])
+    batch = p.scaled(ms, ds)
+    for b in range(2):
+        one = p.scaled(float(ms[b]), float(ds[b]))
+        assert batch.mass[b] == one.mass and batch.gravity_torque[b] == one.gravity_torque
+    with pytest.raises(ValueError, match="mass"):
+        ArmParams(mass=np.array([1.0, -1.0]))
 
 
 def test_make_plant_applies_mismatch_to_every_kind():
@@ -126,6 +172,7 @@ def test_make_plant_applies_mismatch_to_every_kind():
     assert isinstance(arm, MujocoArm)
     rebuilt = MujocoArm.__new__(MujocoArm)
     rebuilt.model, rebuilt.path, rebuilt.joint_id = arm.model, arm.path, arm.joint_id
+    rebuilt.dof = arm.dof
     assert rebuilt._read_params(11.0).mass == pytest.approx(2.4)
 
 

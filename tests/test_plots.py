@@ -11,9 +11,10 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from arm_control.closed_loop import core as loop
-from arm_control.control import laws
+from arm_control.control.smc import Oracle
 from arm_control.outputs import plots
-from arm_control.plant.mujoco_arm import make_plant
+from arm_control.closed_loop.trace import Trace
+from arm_control.scenario.arm import make_plant
 from arm_control.scenario import spec as scenario
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
@@ -21,10 +22,10 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def oracle_trace() -> loop.Trace:
+def oracle_trace() -> Trace:
     plant = make_plant(SCENARIO)
     return loop.simulate(
-        SCENARIO, laws.Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
+        SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
     )
 
 
@@ -34,11 +35,11 @@ def no_figure_left_open():
     assert plt.get_fignums() == [], "a pyplot figure was left open"
 
 
-def truncated(trace: loop.Trace, ticks: int, controller: str) -> loop.Trace:
+def truncated(trace: Trace, ticks: int, controller: str) -> Trace:
     """A copy cut to `ticks` ticks and marked diverged there, as a run that blew up."""
-    data = {k: v[:ticks].copy() for k, v in trace.data.items()}
+    data = {k: v[:ticks].copy() for k, v in trace.channels().items()}
     return dataclasses.replace(
-        trace, controller=controller, status="diverged", t_diverged=ticks * 1e-3, data=data
+        trace, controller=controller, status="diverged", t_diverged=ticks * 1e-3, **data
     )
 
 
@@ -90,8 +91,9 @@ def test_run_of_no_or_one_tick(tmp_path, oracle_trace, ticks):
 
 
 def test_error_overlay(tmp_path, oracle_trace):
-    exact = dataclasses.replace(oracle_trace, controller="exact")
-    exact.data = {**oracle_trace.data, "error": np.zeros(len(oracle_trace.t))}
+    exact = dataclasses.replace(
+        oracle_trace, controller="exact", error=np.zeros(len(oracle_trace.t))
+    )
     traces = [
         oracle_trace,
         exact,

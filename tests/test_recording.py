@@ -12,40 +12,44 @@ from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
 from arm_control.closed_loop import core as loop
-from arm_control.control import laws
+from arm_control.control.smc import Oracle
 from arm_control.errors import OptionError
 from arm_control.outputs import recording
-from arm_control.plant.mujoco_arm import make_plant
+from arm_control.closed_loop.trace import Trace
+from arm_control.scenario.arm import make_plant
 from arm_control.scenario import spec as scenario
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
 
 
 @pytest.fixture(scope="module")
-def oracle_trace() -> loop.Trace:
+def oracle_trace() -> Trace:
     plant = make_plant(SCENARIO)
     return loop.simulate(
-        SCENARIO, laws.Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
+        SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
     )
 
 
 def synthetic(
     n: int, controller: str = "synthetic", offset: float = 0.0, seed: int = 0
-) -> loop.Trace:
+) -> Trace:
     """A trace of n ticks with random channel values, so that mixed-up recordings show."""
     rng = np.random.default_rng(seed)
-    data = {name: rng.normal(offset, 1.0, n) for name in loop.CHANNELS}
+    data = {name: rng.normal(offset, 1.0, n) for name in Trace.CHANNELS}
     data["t"] = np.arange(n) * 1e-3
     data["v_fa"][:] = np.nan  # a law without v_FA
     sc = SCENARIO.replace(run={"duration": max(n, 1) * 1e-3})
-    return loop.Trace(controller, sc, 11.0, data=data)
+    return Trace(
+        controller=controller, scenario=sc, umax=11.0, status="ok", t_diverged=None,
+        reason=None, steps=n, wall_s=0.0, **data,
+    )  # fmt: skip
 
 
-def assert_holds(rec: recording.RrdRecording, trace: loop.Trace) -> None:
+def assert_holds(rec: recording.RrdRecording, trace: Trace) -> None:
     n = len(trace.t)
     for channel in recording.SERIES:
         # Copied values: exact, NaN included.
-        assert_array_equal(rec.scalars[channel], trace.data[channel], err_msg=channel)
+        assert_array_equal(rec.scalars[channel], getattr(trace, channel), err_msg=channel)
         assert_array_equal(rec.ticks[channel], np.arange(n))
         # sim_time is stored in whole nanoseconds, rounded to the nearest.
         assert_allclose(rec.times[channel], trace.t, rtol=0, atol=0.5e-9 + 1e-15)

@@ -6,30 +6,56 @@ import math
 
 import pytest
 
-from arm_control.errors import ScenarioError
+from arm_control.errors import ModelError, ScenarioError
+from arm_control.resources import MODELS_DIR
 from arm_control.scenario import spec as scenario
 
 
 def test_default_scenario_is_the_paper():
     sc = scenario.load()
     assert sc.name == "paper"
-    assert sc.plant.kind == "mujoco" and sc.plant.umax == 11.0 and sc.plant.timestep == 0.001
+    assert sc.plant.kind == "mujoco" and sc.plant.umax == 11.0 and sc.plant.timestep is None
+    assert sc.umax == 11.0 and sc.arm.umax_source == "scenario"
+    assert sc.timestep == 0.001 and sc.arm.timestep_source == "mjcf"
     assert sc.initial.theta == pytest.approx(math.pi / 20, abs=1e-5)
     assert sc.reference.kind == "sine" and sc.reference.amplitude == 1.0
     assert sc.run.duration == 10.0 and sc.run.control_dt == 0.001
     assert sc.controller.smc.c == 8.0
-    assert sc.model_path == scenario.MODELS_DIR / "scene.xml"
+    assert sc.model_path == MODELS_DIR / "scene.xml"
     d = sc.to_dict()
     assert d["plant"]["model_path"].endswith("models/scene.xml")
+    # The resolved scenario says where each value came from.
+    assert (d["plant"]["umax"], d["plant"]["umax_source"]) == (11.0, "scenario")
+    assert (d["plant"]["timestep"], d["plant"]["timestep_source"]) == (0.001, "mjcf")
+
+
+def test_absent_umax_and_timestep_are_the_mjcf_own(tmp_path):
+    text = (MODELS_DIR / "arm.xml").read_text()
+    text = text.replace('ctrlrange="-11 11"', 'ctrlrange="-5 5"').replace(
+        'timestep="0.001"', 'timestep="0.0005"'
+    )
+    (tmp_path / "arm5.xml").write_text(text)
+    f = tmp_path / "s.toml"
+    f.write_text('[plant]\nmodel = "arm5.xml"\n[run]\ncontrol_dt = 0.001\n')
+    sc = scenario.load(f)
+    assert sc.umax == 5.0 and sc.arm.umax_source == "mjcf"
+    assert sc.timestep == 0.0005 and sc.arm.timestep_source == "mjcf"
+    assert sc.steps_per_tick == 2
+    f.write_text('[plant]\nmodel = "arm5.xml"\numax = 8.0\ntimestep = 0.001\n')
+    sc = scenario.load(f)
+    assert (sc.umax, sc.arm.umax_source, sc.timestep) == (8.0, "scenario", 0.001)
 
 
 def test_model_path_resolves_against_the_scenario_folder_first(tmp_path):
-    (tmp_path / "scene.xml").write_text("<mujoco/>")
+    (tmp_path / "scene.xml").write_text((MODELS_DIR / "arm.xml").read_text())
     f = tmp_path / "s.toml"
     f.write_text('[plant]\nmodel = "scene.xml"\n')
     assert scenario.load(f).model_path == tmp_path / "scene.xml"
     f.write_text('[plant]\nmodel = "arm.xml"\n')
-    assert scenario.load(f).model_path == scenario.MODELS_DIR / "arm.xml"
+    assert scenario.load(f).model_path == MODELS_DIR / "arm.xml"
+    f.write_text('[plant]\nmodel = "nowhere.xml"\n')
+    with pytest.raises(ModelError, match="not found"):
+        scenario.load(f)
 
 
 @pytest.mark.parametrize(
@@ -47,6 +73,8 @@ def test_model_path_resolves_against_the_scenario_folder_first(tmp_path):
         ("[run]\nduration = 0\n", r"\[run\]: duration must be a finite number > 0"),
         ("[run]\nduration = -1.0\n", r"duration must be a finite number > 0"),
         ("[run]\ncontrol_dt = 0.0015\n", r"control_dt = 0.0015 is not a whole multiple"),
+        ("[run]\nduration = 0.0002\n", r"shorter than one control tick"),
+        ('name = "x"\n[plant]\ntimestep = 0\n', r"timestep must be a finite number > 0"),
         ("[run]\ncontrol_dt = 0.0005\n", r"not a whole multiple"),
         ('[plant]\nkind = "pendulum"\n', r"kind must be one of mujoco, analytic"),
         ('[reference]\nkind = "ramp"\n', r"\[reference\]: kind must be one of sine"),
@@ -69,6 +97,26 @@ def test_bad_scenarios_name_the_file_key_and_value(tmp_path, text, message):
 def test_missing_file(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read scenario file"):
         scenario.load(tmp_path / "none.toml")
+
+
+def test_a_binary_file_or_a_folder_is_one_line(tmp_path):
+    f = tmp_path / "bin.toml"
+    f.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    with pytest.raises(ScenarioError, match="not a text file"):
+        scenario.load(f)
+    with pytest.raises(ScenarioError, match="is a directory"):
+        scenario.load(tmp_path)
+
+
+def test_an_empty_file_is_refused_rather_than_run_on_defaults(tmp_path):
+    # Decided: an empty file is more likely a mistake than a wish for every default.
+    for text in ("", "\n# only a comment\n"):
+        f = tmp_path / "empty.toml"
+        f.write_text(text)
+        with pytest.raises(ScenarioError, match="empty"):
+            scenario.load(f)
+    f.write_text('name = "defaults"\n')
+    assert scenario.load(f).name == "defaults"
 
 
 def test_control_dt_multiple_is_accepted(tmp_path):

@@ -1,4 +1,4 @@
-"""The batched sweep: against the single-arm loop, determinism, resume, bad input, divergence."""
+"""Batched runs and sweeps: against the single-arm loop, determinism, resume, divergence."""
 
 from __future__ import annotations
 
@@ -8,21 +8,18 @@ import sys
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose, assert_array_equal
+from numpy.testing import assert_array_equal
 
 from arm_control.cli import main as cli
-from arm_control.closed_loop import batched, metrics
-from arm_control.closed_loop import core as loop
-from arm_control.control import laws
-from arm_control.control.batch_estimators import BatchModelEstimator
-from arm_control.control.estimators import ModelEstimator
-from arm_control.experiments import factory as controllers
-from arm_control.experiments import sweep
-from arm_control.identification import network
-from arm_control.plant.mujoco_arm import make_plant
+from arm_control.closed_loop import metrics
+from arm_control.closed_loop.core import run_batch, simulate
+from arm_control.control import ops
+from arm_control.control.pd import PD
+from arm_control.experiments import episodes, factory, sweep
+from arm_control.resources import DEFAULT_SCENARIO
 from arm_control.scenario import spec as scenario
 
-LAWS = controllers.CONTROLLERS
+LAWS = factory.LADDER
 
 
 @pytest.fixture(scope="module")
@@ -30,72 +27,68 @@ def short():
     return scenario.load().replace(run={"duration": 0.5})
 
 
-def _fallback(plant):
-    # The network laws run on the shipped network, in both paths.
-    return controllers.network_estimator(scenario.load(), None)
-
-
-def _single(name, sc, base=None):
-    """loop.simulate of the law `name` on the single-arm scenario `sc` of sweep `base`."""
-    plant = make_plant(sc)
-    if name == "oracle":
-        law = laws.Oracle(sc.controller.oracle, plant.params)
-    else:
-        # The sweep builds the untrained network once, on the nominal scenario.
-        untrained = network.untrained_estimator(base or sc, controllers.UNTRAINED_SEED)
-        law = controllers.build(name, sc, plant, estimator=_fallback(plant), untrained=untrained)
-    return loop.simulate(sc, law, plant=plant)
-
-
-def _chunk(name, sc, eps, **kw):
-    plant = batched.nominal_plant(sc)
-    law = batched.make_law(name, sc, plant, eps, estimator=_fallback(plant))
-    return batched.run_chunk(sc, law, eps, plant=plant, threads=kw.pop("threads", 1), **kw)
+@pytest.fixture(scope="module")
+def models(short):
+    return factory.Models.load(short)
 
 
 VARIANTS = {
     "plain": {},
-    # Five physics steps per tick with velocity noise: rollout's per-substep disturbance and
-    # each episode's own noise stream.
+    # Five physics steps per tick with velocity noise: rollout's per-substep disturbance,
+    # the first-substep pairing and each episode's own noise stream.
     "substeps_noise": {"run": {"control_dt": 0.005}, "sensor": {"velocity_noise": 0.02}},
     # A payload mid-run: the masses change in the batch and the oracle is told.
     "payload": {"payload": {"mass_scale": 1.4, "time": 0.2}},
+    # A scenario disturbance and mismatch, which the episodes add to and scale.
+    "mismatch_disturbance": {
+        "plant": {"mass_scale": 1.2, "damping_scale": 0.75},
+        "disturbance": {"kind": "sine", "amplitude": 1.5, "omega": 3.0},
+    },
 }
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("name", LAWS)
-def test_batched_chunk_equals_the_single_loop(short, name, variant):
+def test_the_batch_equals_the_single_loop_law_by_law(short, models, name, variant):
     sc = short.replace(**VARIANTS[variant])
-    eps = batched.draw_episodes(sc, 3, seed=11)
-    tr = _chunk(name, sc, eps)
-    ms = batched.chunk_metrics(sc, tr, 11.0)
+    arms = episodes.draw(sc, 3, seed=11).arms(sc)
+    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
+    tr = run_batch(sc, law, arms, threads=1, full=True)
     for b in range(3):
-        ref = _single(name, batched.episode_scenario(sc, eps, b), sc)
+        one = arms.subset([b])
+        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
+        ref = simulate(sc, single, arm=one)
         assert ref.status == "ok" and tr.reason[b] is None
         assert tr.done[b] == len(ref.t)
-        assert_allclose(tr.t, ref.t, rtol=0, atol=1e-12)
-        for channel in ("theta", "omega", "v", "u"):
-            assert_allclose(getattr(tr, channel)[:, b], getattr(ref, channel), rtol=0, atol=1e-9,
-                            err_msg=f"{name} {variant} arm {b} {channel}")  # fmt: skip
+        arm = tr.arm(b)
+        for channel in ("t", "theta", "omega", "v", "u", "s", "v_fa", "f_hat", "g_hat"):
+            # The same code on the same numbers: equal to 1e-9, in fact bit for bit.
+            a, r = getattr(arm, channel), getattr(ref, channel)
+            assert np.allclose(a, r, rtol=0, atol=1e-9, equal_nan=True), (name, variant, b, channel)
         want = metrics.of_trace(ref)
+        got = metrics.of_trace(arm)
         for key in ("iae", "ise", "max_abs_u", "saturation_fraction"):
-            assert ms[b][key] == pytest.approx(want[key], abs=1e-9)
-        assert (ms[b]["t_reach"] is None) == (want["t_reach"] is None)
+            assert got[key] == pytest.approx(want[key], abs=1e-9)
 
 
-def test_episode_scenario_applies_every_drawn_parameter(short):
-    eps = batched.draw_episodes(short, 4, seed=3)
-    sc = batched.episode_scenario(short, eps, 2)
+def test_episodes_scale_and_add_to_their_scenario(short):
+    sc = short.replace(
+        plant={"mass_scale": 1.2}, disturbance={"kind": "step", "amplitude": 0.5, "start": 0.1}
+    )
+    eps = episodes.draw(sc, 4, seed=3)
+    arms = eps.arms(sc)
     p = eps.params(2)
-    assert sc.plant.mass_scale == p["mass_scale"] and sc.plant.damping_scale == p["damping_scale"]
-    assert sc.initial.theta == p["theta0"]
-    assert (sc.disturbance.kind, sc.disturbance.amplitude) == ("sine", p["dist_amplitude"])
-    assert sc.disturbance.omega == p["dist_omega"] and sc.run.seed == p["noise_seed"]
+    assert arms.mass_scale[2] == 1.2 * p["mass_scale"]
+    assert arms.damping_scale[2] == p["damping_scale"]
+    assert arms.theta0[2] == p["theta0"]
+    own, drawn = arms.disturbances[2]
+    assert own == sc.disturbance
+    assert (drawn.kind, drawn.amplitude, drawn.omega) == ("sine", p["dist_amplitude"], p["dist_omega"])
+    assert arms.noise_seeds[2] == p["noise_seed"]
 
 
 def test_draws_lie_in_their_ranges_and_are_a_prefix(short):
-    eps = batched.draw_episodes(short, 500, seed=1)
+    eps = episodes.draw(short, 500, seed=1)
     assert np.all((eps.mass_scale >= 0.8) & (eps.mass_scale <= 1.2))
     assert np.all((eps.damping_scale >= 0.7) & (eps.damping_scale <= 1.3))
     assert np.all(np.abs(eps.theta0 - short.initial.theta) <= 0.3)
@@ -103,37 +96,14 @@ def test_draws_lie_in_their_ranges_and_are_a_prefix(short):
     assert np.all((eps.dist_omega >= 0.5) & (eps.dist_omega <= 5))
     assert len(set(eps.noise_seed.tolist())) == 500
     # Episode i's parameters depend on the seed and i only, not on n.
-    few = batched.draw_episodes(short, 7, seed=1)
-    for name in batched._EPISODE_FIELDS:
+    few = episodes.draw(short, 7, seed=1)
+    for name in episodes._FIELDS:
         assert_array_equal(getattr(few, name), getattr(eps, name)[:7])
-    other = batched.draw_episodes(short, 7, seed=2)
+    other = episodes.draw(short, 7, seed=2)
     assert not np.array_equal(other.mass_scale, few.mass_scale)
 
 
-def test_batch_model_estimator_is_the_model_estimator_arm_by_arm():
-    nominal = make_plant(scenario.load()).nominal
-    ms, ds = np.array([0.8, 1.0, 1.17]), np.array([1.3, 0.9, 0.7])
-    est = BatchModelEstimator.from_scales(nominal, ms, ds)
-    rng = np.random.default_rng(0)
-    theta, omega, v = rng.normal(size=3), rng.normal(size=3), 20 * rng.normal(size=3)
-    f, g = est.fg(theta, omega)
-    phi = est.phi(theta, omega, v)
-    heavier = est.scaled_mass(1.5)
-    for b in range(3):
-        params = nominal.scaled(ms[b], ds[b])
-        one = ModelEstimator(params, knows_saturation=True)
-        fb, gb = one.fg(theta[b : b + 1], omega[b : b + 1])
-        assert_array_equal([f[b], g[b]], [fb[0], gb[0]])
-        assert phi[b] == one.phi(theta[b : b + 1], omega[b : b + 1], v[b : b + 1])[0]
-        after = params.scaled(1.5)
-        assert (heavier.mass[b], heavier.inertia[b], heavier.gravity_torque[b]) == (
-            after.mass,
-            after.inertia,
-            after.gravity_torque,
-        )
-
-
-class _Wild(laws.PD):
+class _Wild(PD):
     """PD, except that from tick 20 arm `arm` is commanded `value` (N m)."""
 
     name = "wild"
@@ -142,8 +112,8 @@ class _Wild(laws.PD):
         super().__init__(gains)
         self.arm, self.value = arm, value
 
-    def reset(self, n, dt, scalar=False):
-        super().reset(n, dt, scalar)
+    def reset(self, n, dt, o=ops.ARRAY):
+        super().reset(n, dt, o)
         self.k = 0
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
@@ -160,24 +130,23 @@ class _Wild(laws.PD):
     [
         (np.nan, "command not finite"),
         (1e8, "theta"),  # the arm spins past 100 rad
-        (1e11, "MuJoCo"),  # qacc beyond MuJoCo's limit: it warns and resets the arm
+        (5e9, "MuJoCo"),  # qacc beyond MuJoCo's limit (1e10): it warns and resets the arm
+        (1e11, "beyond 1e10"),  # a ctrl MuJoCo would zero with a warning
     ],
 )
-def test_a_diverging_arm_does_not_poison_its_neighbours(short, tmp_path, monkeypatch, value, why):
-    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT here
+def test_a_diverging_arm_does_not_poison_its_neighbours(short, value, why):
     sc = short.replace(plant={"umax": 1e12})
-    eps = batched.draw_episodes(sc, 3, seed=4)
-    plant = batched.nominal_plant(sc)
-    tr = batched.run_chunk(sc, _Wild(sc.controller.pd, 1, value), eps, plant=plant, threads=2)
+    arms = episodes.draw(sc, 3, seed=4).arms(sc)
+    tr = run_batch(sc, _Wild(sc.controller.pd, 1, value), arms, threads=2)
     assert tr.reason[1] is not None and why in tr.reason[1]
     assert 20 <= tr.done[1] <= 25
     assert tr.reason[0] is None and tr.reason[2] is None
     assert list(tr.done[[0, 2]]) == [500, 500]
-    ref = batched.run_chunk(sc, laws.PD(sc.controller.pd), eps.subset([0, 2]), plant=plant)
+    ref = run_batch(sc, PD(sc.controller.pd), arms.subset([0, 2]))
     for channel in ("theta", "omega", "v", "u"):
         assert_array_equal(getattr(tr, channel)[:, [0, 2]], getattr(ref, channel))
-    ms = batched.chunk_metrics(sc, tr, 1e12)
-    assert all(np.isfinite(m["iae"]) for m in ms)
+    assert tr.status == ["ok", "diverged", "ok"]
+    assert np.isfinite(metrics.of_trace(tr.arm(1))["iae"])
 
 
 # ---------------------------------------------------------------------------------------
@@ -253,7 +222,7 @@ def test_resume_after_a_cut_file_gives_the_uninterrupted_results(tmp_path, capsy
 
 def test_ctrl_c_keeps_finished_chunks_and_resume_finishes(tmp_path, capsys, monkeypatch):
     _sweep(capsys, tmp_path, out="full.jsonl")
-    real = batched.run_chunk
+    real = sweep.run_chunk
     calls = {"n": 0}
 
     def interrupted(*args, **kw):
@@ -278,7 +247,7 @@ def test_ctrl_c_keeps_finished_chunks_and_resume_finishes(tmp_path, capsys, monk
 
 def _one_line_error(code, err, *needles):
     assert code == 2
-    assert err.count("\n") == 1 and err.startswith("arm-control sweep: error:")
+    assert err.count("\n") == 1 and err.startswith("arm-control sweep: error:"), err
     for needle in needles:
         assert needle in err
 
@@ -286,8 +255,12 @@ def _one_line_error(code, err, *needles):
 @pytest.mark.parametrize(
     ("argv", "needles"),
     [
-        (["--n", "0"], ["--n must be >= 1"]),
-        (["--n", "-4"], ["--n must be >= 1"]),
+        (["--n", "0"], ["--n must be an integer >= 1"]),
+        (["--n", "-4"], ["--n must be an integer >= 1"]),
+        (["--n", "1e11"], ["--n", "invalid int value"]),
+        (["--n", "100000000000"], ["more than the"]),
+        (["--json", "x.jsonl"], ["--json", "extension '.jsonl'"]),
+        (["--plot", "noext"], ["--plot", "no extension"]),
         (["--controller", "lqr"], ["unknown controller 'lqr'", "pd", "all"]),
         (["--chunk", "0"], ["--chunk"]),
         (["--threads", "-1"], ["--threads"]),
@@ -322,7 +295,7 @@ def test_resume_refuses_a_file_of_another_sweep(tmp_path, capsys, extra, needles
 
 def test_resume_refuses_another_scenario(tmp_path, capsys):
     _sweep(capsys, tmp_path)
-    text = scenario.DEFAULT_SCENARIO.read_text().replace("umax = 11.0", "umax = 12.0")
+    text = DEFAULT_SCENARIO.read_text().replace("umax = 11.0", "umax = 12.0")
     other = tmp_path / "paper.toml"
     other.write_text(text)
     code, _, err = _sweep(capsys, tmp_path, "--resume", "--scenario", str(other))
@@ -336,11 +309,45 @@ def test_resume_refuses_a_file_that_is_not_a_sweep(tmp_path, capsys):
 
 
 def test_sweep_refuses_an_analytic_plant(tmp_path, capsys):
-    text = scenario.DEFAULT_SCENARIO.read_text().replace('kind = "mujoco"', 'kind = "analytic"')
+    text = DEFAULT_SCENARIO.read_text().replace('kind = "mujoco"', 'kind = "analytic"')
     other = tmp_path / "analytic.toml"
     other.write_text(text)
     code, _, err = _sweep(capsys, tmp_path, "--scenario", str(other))
     _one_line_error(code, err, "MuJoCo arm")
+
+
+def test_a_rerun_without_resume_never_truncates_results(tmp_path, capsys):
+    _sweep(capsys, tmp_path)
+    before = (tmp_path / "s.jsonl").read_bytes()
+    code, _, err = _sweep(capsys, tmp_path)
+    _one_line_error(code, err, "--resume", "--force")
+    assert (tmp_path / "s.jsonl").read_bytes() == before
+    code, _, err = _sweep(capsys, tmp_path, "--json", str(tmp_path / "s.jsonl"))
+    _one_line_error(code, err, "the same path")
+    assert (tmp_path / "s.jsonl").read_bytes() == before
+    code, _, _ = _sweep(capsys, tmp_path, "--force")
+    assert code == 0 and (tmp_path / "s.jsonl").read_bytes() == before  # same seed, same lines
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (lambda rows: rows + [rows[1]], "there twice"),
+        (lambda rows: rows[:1] + [{**rows[1], "episode": 99}], "not an integer in [0, 6)"),
+        (lambda rows: rows[:1] + [{k: v for k, v in rows[1].items() if k != "episode"}], "episode None"),
+        (lambda rows: rows[:1] + [{**rows[1], "controller": "lqr"}], "controller 'lqr'"),
+        (lambda rows: rows[:1] + [{**rows[1], "metrics": {}}], "lacks its status or metrics"),
+    ],
+)
+def test_resume_refuses_records_that_are_not_this_sweeps(tmp_path, capsys, edit, needle):
+    _sweep(capsys, tmp_path)
+    path = tmp_path / "s.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines()]
+    path.write_text("".join(json.dumps(r) + "\n" for r in edit(rows)))
+    before = path.read_bytes()
+    code, _, err = _sweep(capsys, tmp_path, "--resume")
+    _one_line_error(code, err, needle)
+    assert path.read_bytes() == before
 
 
 def test_importing_sweep_does_not_import_torch():

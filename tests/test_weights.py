@@ -15,9 +15,10 @@ from arm_control import __version__
 from arm_control.errors import WeightsError
 from arm_control.identification import network, weights
 from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.resources import MODELS_DIR
 from arm_control.scenario import spec as scenario
 
-SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
+SHIPPED = MODELS_DIR / "paper_weights.safetensors"
 NORM = Normalisation(0.0, 0.7, -0.3, 1.2, 15.8, -11.0, 22.0)
 
 # A small arm of its own for the "another arm" case: same structure, other numbers.
@@ -154,14 +155,14 @@ def test_another_arm_raises_and_force_turns_it_into_a_warning(tmp_path, paper):
     assert "\n" not in str(err.value) and "force" in str(err.value)
     mjcf = tmp_path / "other.xml"
     mjcf.write_text(OTHER_ARM)
-    other_model = paper.replace(plant={"model": str(mjcf), "umax": 11.0})
+    other_model = paper.replace(plant={"model": str(mjcf), "umax": 11.0, "timestep": 0.001})
     with pytest.raises(WeightsError, match="MJCF sha256.*mass 2.0 != 1.5 kg"):
         weights.load(path, other_model)
     with pytest.warns(weights.WeightsWarning, match="another arm.*used anyway"):
         forced = weights.load(path, other_model, force=True)
     assert_array_equal(forced.params, net.params)
     with pytest.warns(weights.WeightsWarning):
-        network.load_estimator(path, other_umax, force=True)
+        weights.load_estimator(path, other_umax, force=True)
 
 
 def test_the_same_arm_loads_without_a_warning(tmp_path, paper):
@@ -180,7 +181,7 @@ def test_the_same_arm_loads_without_a_warning(tmp_path, paper):
 
 
 def test_shipped_weights_load_for_the_default_scenario(paper):
-    est = network.load_estimator(SHIPPED, paper)
+    est = weights.load_estimator(SHIPPED, paper)
     meta = weights.metadata(SHIPPED)
     assert meta["package_version"] == __version__
     assert meta["scenario"] == "paper" and meta["mode"] == "hybrid"

@@ -1,60 +1,113 @@
-"""The `arm-control` command line: one subcommand per module, errors as one line."""
+"""The `arm-control` command line: one thin module per command, every error as one line.
+
+Exit codes: 0 done; 1 a run failed (diverged, a failed solve) or an unexpected error; 2 bad
+input (a wrong option, scenario, model or weights file, or an output that cannot be
+written); 130 after Ctrl-C and 143 after SIGTERM, in both cases with what was finished
+written and marked as such.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import traceback
+from collections.abc import Sequence
+from types import FrameType
 
 from arm_control.errors import ArmControlError
 
-# Each module has configure(parser) and main(args) -> exit code.
+#: command -> (module under arm_control.cli, one-line help). Each module has
+#: configure(parser) and main(args) -> exit code.
 COMMANDS = {
-    "simulate": ("arm_control.cli.simulate", "run one closed-loop simulation"),
-    "identify": (
-        "arm_control.identification.fit",
-        "identify f_hat, g_hat and phi_hat by differential evolution",
-    ),
-    "sweep": (
-        "arm_control.experiments.sweep",
-        "run every controller on N randomised arms, batched",
-    ),
-    "compare": (
-        "arm_control.experiments.compare",
-        "the controller ladder on every scenario, and the ablation",
-    ),
-    "demo": (
-        "arm_control.cli.demo",
-        "the paper's comparison on the default arm, into runs/latest/",
-    ),
-    "bench": ("arm_control.bench", "measure the speed of every part, in one run"),
+    "simulate": ("simulate", "run one closed-loop simulation"),
+    "identify": ("identify", "identify f_hat, g_hat and phi_hat by differential evolution"),
+    "compare": ("compare", "the controller ladder on every scenario, and the ablation"),
+    "demo": ("demo", "the informative comparison on the default arm, into runs/latest/"),
+    "sweep": ("sweep", "every controller on N randomised arms, batched"),
+    "bound": ("bound", "the physical limit: the least IAE any controller could reach"),
+    "bench": ("bench", "measure the speed of every part, in one run"),
 }
+
+EXIT_INPUT = 2
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would be, so that the same code keeps what finished."""
+
+
+#: Set when SIGTERM arrived: a library may turn the KeyboardInterrupt into its own
+#: (carrying what it finished), and the exit code must still say SIGTERM.
+_terminated = [False]
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    _terminated[0] = True
+    raise Terminated()
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; only `command`'s module is imported, so start-up stays fast."""
-    parser = argparse.ArgumentParser(prog="arm-control", description=__doc__)
+    parser = _Parser(prog="arm-control", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an unexpected error"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.set_defaults(_module=module)
+        p.set_defaults(_module=f"arm_control.cli.{module}")
+        p.add_argument(
+            "--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS
+        )
         if name == command:
-            importlib.import_module(module).configure(p)
+            importlib.import_module(f"arm_control.cli.{module}").configure(p)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    command = next((a for a in argv if not a.startswith("-")), None)
-    args = build_parser(command).parse_args(argv)
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if a in COMMANDS), None)
+    try:
+        args = build_parser(command).parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed as one line
+        return int(exc.code or 0)
+    name = f"arm-control {args.command}"
+    _terminated[0] = False
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
-        print(f"arm-control {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
-        print(f"arm-control {args.command}: interrupted", file=sys.stderr)
-        return 130
+        if _terminated[0]:
+            print(f"{name}: terminated (SIGTERM); what finished is written", file=sys.stderr)
+            return EXIT_TERMINATED
+        print(f"{name}: interrupted; what finished is written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # the last resort: one line, and the traceback on request
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        first = (str(exc).strip().splitlines() or [""])[0]
+        print(
+            f"{name}: unexpected error: {type(exc).__name__}: {first} "
+            "(run with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

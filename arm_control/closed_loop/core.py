@@ -315,7 +315,10 @@ def simulate(
         raise ValueError(f"simulate runs one arm, got {len(arms)}; use run_batch")
     p = plan(scenario, arms)
     if plant is None:
-        own = {"mass_scale": float(arms.mass_scale[0]), "damping_scale": float(arms.damping_scale[0])}
+        own = {
+            "mass_scale": float(arms.mass_scale[0]),
+            "damping_scale": float(arms.damping_scale[0]),
+        }
         plant = make_plant(scenario.replace(plant=own))
     health = Health(1, p.ticks)
     rec = FloatRecorder(p.ticks, 1)
@@ -395,9 +398,7 @@ def run_batch(
     if interrupted:
         for b in np.flatnonzero(health.alive):
             health.done[b] = min(int(health.done[b]), done)
-    status = [
-        "diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason
-    ]
+    status = ["diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason]
     trace = BatchTrace(
         controller=law.name,
         scenario=scenario,

@@ -30,6 +30,8 @@ def memberships(e: Any, width: float, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
     Returns:
         (mu_N, mu_ZO, mu_P), each of e's kind, in [0, 1].
     """
+    if not width > 0:
+        raise ValueError(f"fuzzy width must be > 0, got {width!r}")
     x = e / width
     mu_n = o.clip(-x, 0.0, 1.0)
     mu_p = o.clip(x, 0.0, 1.0)

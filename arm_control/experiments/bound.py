@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -13,6 +14,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
 from arm_control.plant.params import ArmParams
 from arm_control.signals import disturbance as disturbance_mod
@@ -30,13 +32,14 @@ _MJ_INTEGRATORS = {
     mujoco.mjtIntegrator.mjINT_RK4: "rk4",
 }
 
-SETTLE_FROM = 1.0  # s: rms_error_after_1s starts here, as in closed_loop.metrics
-
-# IPOPT's options. The IAE with slacks is an LP-like problem whose optimum sits on many
-# active inequalities at once; the adaptive barrier update takes a third of the iterations
-# of the monotone one on it. `sb` silences IPOPT's banner.
+# IPOPT's options. On the default scenario the adaptive barrier update took 20 to 30% less
+# CPU time than the monotone one for as many iterations (about 30 at every grid). `sb`
+# silences IPOPT's banner.
 _IPOPT_OPTIONS = {
     "mu_strategy": "adaptive",
+    # IPOPT relaxes bounds by 1e-8 relative by default; |u| <= umax must hold exactly, as
+    # clipping a 1e-7 N m overshoot afterwards moved the IAE by 2e-6 rad s.
+    "bound_relax_factor": 0.0,
     "print_level": 0,
     "sb": "yes",
 }
@@ -87,7 +90,9 @@ class BoundProblem:
         if not isinstance(self.params, ArmParams):
             raise OptionError(f"BoundProblem.params must be an ArmParams, got {self.params!r}")
         if not isinstance(self.reference, ReferenceSpec):
-            raise OptionError(f"BoundProblem.reference must be a ReferenceSpec, got {self.reference!r}")
+            raise OptionError(
+                f"BoundProblem.reference must be a ReferenceSpec, got {self.reference!r}"
+            )
         if not isinstance(self.disturbance, DisturbanceSpec):
             raise OptionError(
                 f"BoundProblem.disturbance must be a DisturbanceSpec, got {self.disturbance!r}"
@@ -155,10 +160,12 @@ class BoundResult:
         iae: rad s, sum_k |e(t_k)| control_dt over the control ticks.
         ise: rad^2 s, sum_k e(t_k)^2 control_dt.
         rms_error_after_1s: rad, RMS of e over the ticks with t >= 1 s (NaN if none).
-        objective: rad s, the optimiser's value of sum_k s_k control_dt (equals iae at the
-            optimum, to the tolerance).
+        objective: rad s, the optimiser's value of sum_k (a_k + b_k) control_dt (see solve;
+            equals iae at the optimum, to the tolerance).
         grid_dt: s, the interval u is held over.
         solve_s: s, wall time of building and solving.
+        cpu_s: s, this process's CPU time for the same (the wall time on a shared machine
+            overstates the cost).
         iterations: IPOPT's iteration count.
         u: N m, (N,), the joint torque over each grid interval.
         t: s, (ticks,), the control tick times.
@@ -174,6 +181,7 @@ class BoundResult:
     objective: float
     grid_dt: float
     solve_s: float
+    cpu_s: float
     iterations: int
     u: np.ndarray = field(repr=False)
     t: np.ndarray = field(repr=False)
@@ -326,17 +334,15 @@ def _rollout(
         "error": error,
         "x_nodes": np.hstack([x0[:, None], xs]),  # (2, N + 1), the state at each grid node
     }
-    out.update(_metrics(t, error, problem.control_dt))
+    out.update(_metrics(problem, t, error, u))
     return out
 
 
-def _metrics(t: np.ndarray, error: np.ndarray, dt: float) -> dict[str, float]:
-    late = t >= SETTLE_FROM
-    return {
-        "iae": float(np.sum(np.abs(error)) * dt),
-        "ise": float(np.sum(error**2) * dt),
-        "rms_error_after_1s": float(np.sqrt(np.mean(error[late] ** 2))) if late.any() else math.nan,
-    }
+def _metrics(problem: BoundProblem, t: np.ndarray, error: np.ndarray, u: np.ndarray) -> dict:
+    """iae, ise and rms_error_after_1s as the loop's metrics define them (NaN for None)."""
+    u_ticks = np.repeat(u, problem.ticks_per_interval)
+    m = metrics.compute(t, error, u_ticks, u_ticks, problem.params.umax, problem.duration)
+    return {k: math.nan if m[k] is None else m[k] for k in ("iae", "ise", "rms_error_after_1s")}
 
 
 def resample(result: BoundResult, problem: BoundProblem) -> np.ndarray:
@@ -361,11 +367,16 @@ def solve(
     """The least IAE over every u with |u| <= umax held over the grid: a lower bound on the IAE.
 
     Direct multiple shooting: the state at each grid node is a variable, each interval is
-    `interval_function`'s M physics steps, and the IAE is made smooth by one slack per tick:
-        min  sum_k s_k control_dt   s.t.   x_{j+1} = F(x_j, u_j, p_j),   x_0 = (theta0, omega0),
-             -s_k <= e_k <= s_k,   |u_j| <= umax.
-    Solved by casadi's IPOPT with the exact Hessian. A solve that does not converge returns
-    status "failed" with IPOPT's reason; it does not raise.
+    `interval_function`'s M physics steps, and the IAE is made smooth by splitting each
+    tick's error into slacks a_k, b_k >= 0 with e_k = a_k - b_k (at the optimum one of them
+    is zero, so a_k + b_k = |e_k|):
+        min  sum_k (a_k + b_k) control_dt
+        s.t. x_{j+1} = F(x_j, u_j, p_j),  x_0 = (theta0, omega0),  e_k(x_j, u_j) = a_k - b_k,
+             a_k, b_k >= 0,  |u_j| <= umax.
+    The split form has the same optimum as s_k >= |e_k| with two inequalities, with equalities
+    and simple bounds only, and took 25 to 30% less CPU time. Solved by casadi's IPOPT (MUMPS)
+    with the exact Hessian. A solve that does not converge returns status "failed" with
+    IPOPT's reason; it does not raise.
 
     Args:
         problem: the problem.
@@ -386,53 +397,56 @@ def solve(
         raise OptionError(f"max_iter must be an integer >= 0, got {max_iter!r}")
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     prm = problem.params
     n, n_tick = problem.intervals, problem.ticks_per_interval
     t, p = _signals(problem)
     f = interval_function(problem)
 
-    # The decision vector, interval by interval: w = [x_j (2); u_j; s_j (T)] for j < N, then
-    # x_N. Keeping each interval's variables together keeps the KKT matrix banded.
-    rows = 3 + n_tick
+    # The decision vector, interval by interval: w = [x_j (2); u_j; a_j (T); b_j (T)] for
+    # j < N, then x_N, where e = a - b with a, b >= 0 splits each tick's error into its
+    # positive and negative parts. Keeping each interval's variables together keeps the KKT
+    # matrix banded.
+    rows = 3 + 2 * n_tick
     w = ca.MX.sym("w", rows * n + 2)
     block = ca.reshape(w[: rows * n], rows, n)
-    x, uu, s = block[0:2, :], block[2, :], block[3:, :]
+    x, uu = block[0:2, :], block[2, :]
+    a, b = block[3 : 3 + n_tick, :], block[3 + n_tick :, :]
     x_next = ca.horzcat(x[:, 1:], w[rows * n :])
     fx, fe = f.map(n, "serial")(x, uu, p)
-    g = ca.vec(ca.vertcat(fx - x_next, s - fe, s + fe))
-    # sum s_k, not sum s_k control_dt: with multipliers of order 1 the barrier leaves gaps
-    # s_k - |e_k| of order mu, where the factor control_dt would make them 1/control_dt larger.
-    objective = ca.sum1(ca.sum2(s))
+    g = ca.vec(ca.vertcat(fx - x_next, fe - a + b))
+    # sum (a + b), not times control_dt: the barrier leaves the zero slack of each pair at
+    # about mu / (its bound multiplier), and the factor control_dt would make those
+    # multipliers 1000 times smaller and the slacks, so the IAE's error, 1000 times larger.
+    objective = ca.sum1(ca.sum2(a + b))
 
     inf = np.inf
-    lbw = np.tile(np.r_[-inf, -inf, -prm.umax, np.zeros(n_tick)], n)
-    ubw = np.tile(np.r_[inf, inf, prm.umax, np.full(n_tick, inf)], n)
+    lbw = np.tile(np.r_[-inf, -inf, -prm.umax, np.zeros(2 * n_tick)], n)
+    ubw = np.tile(np.r_[inf, inf, prm.umax, np.full(2 * n_tick, inf)], n)
     lbw, ubw = np.r_[lbw, -inf, -inf], np.r_[ubw, inf, inf]
     x0 = np.array([problem.theta0, problem.omega0])
     lbw[:2] = ubw[:2] = x0  # IPOPT removes fixed variables from the problem.
-    lbg = np.tile(np.r_[0.0, 0.0, np.zeros(2 * n_tick)], n)
-    ubg = np.tile(np.r_[0.0, 0.0, np.full(2 * n_tick, inf)], n)
+    lbg = ubg = np.zeros(n * (2 + n_tick))
 
     w0 = _initial_guess(problem, f, t, p, warm_start)
     options = {**_IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt_options or {})}
-    t_build = time.perf_counter()
     solver = ca.nlpsol(
         "bound", "ipopt", {"x": w, "f": objective, "g": g},
-        {"ipopt": options, "expand": False, "print_time": False},
+        {"ipopt": options, "print_time": False, "error_on_fail": False},
     )  # fmt: skip
-    print("build", time.perf_counter() - t_build)
     try:
         sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         stats = solver.stats()
-        print({k: round(v, 3) for k, v in stats.items() if k.startswith("t_wall")}, stats.get("n_call_nlp_hess_l"))
         message = str(stats.get("return_status", "unknown"))
         ok = bool(stats.get("success", False))
         w_opt = np.asarray(sol["x"]).reshape(-1)
-        obj = float(sol["f"]) * problem.control_dt
+        objective_value = float(sol["f"]) * problem.control_dt
         iterations = int(stats.get("iter_count", -1))
-    except RuntimeError as exc:  # IPOPT gave up so badly that casadi raised.
-        message, ok, w_opt, obj, iterations = f"error: {exc}".splitlines()[0], False, w0, math.nan, -1
+    except RuntimeError as exc:  # casadi raises where IPOPT could not even start.
+        message = f"error: {str(exc).strip().splitlines()[-1]}"
+        ok, w_opt, objective_value, iterations = False, w0, math.nan, 0
+    # With bound_relax_factor = 0 the iterates stay within the bounds; the clip only guards
+    # a caller's ipopt_options that relax them again.
     u_opt = np.clip(w_opt[: rows * n].reshape(n, rows)[:, 2], -prm.umax, prm.umax)
     roll = _rollout(problem, f, t, p, u_opt)
     return BoundResult(
@@ -441,9 +455,10 @@ def solve(
         iae=roll["iae"],
         ise=roll["ise"],
         rms_error_after_1s=roll["rms_error_after_1s"],
-        objective=obj,
+        objective=objective_value,
         grid_dt=problem.grid_dt,
         solve_s=time.perf_counter() - start,
+        cpu_s=time.process_time() - cpu_start,
         iterations=iterations,
         u=u_opt,
         t=t,
@@ -475,8 +490,7 @@ def _initial_guess(
         nodes = np.vstack([xd, xd_dot])
         nodes[:, 0] = problem.theta0, problem.omega0
         x_end = nodes[:, -1]
-        fx, fe = f.map(n, "serial")(nodes, u0.reshape(1, -1), p)
-        error = np.asarray(fe)
+        error = np.asarray(f.map(n, "serial")(nodes, u0.reshape(1, -1), p)[1])
     else:
         if isinstance(warm_start, BoundResult):
             u0 = resample(warm_start, problem)
@@ -490,9 +504,9 @@ def _initial_guess(
         roll = _rollout(problem, f, t, p, u0)
         nodes, x_end = roll["x_nodes"][:, :-1], roll["x_nodes"][:, -1]
         error = roll["error"].reshape(n, n_tick).T
-    # Slacks a little above |e|, strictly inside their inequalities.
-    slack = np.abs(error) + 1e-4
-    block = np.vstack([nodes, u0.reshape(1, -1), slack])
+    # The two slacks a little inside their bounds, with a - b = e.
+    pos, neg = np.maximum(error, 0.0) + 1e-4, np.maximum(-error, 0.0) + 1e-4
+    block = np.vstack([nodes, u0.reshape(1, -1), pos, neg])
     return np.r_[block.T.reshape(-1), x_end]
 
 
@@ -512,8 +526,6 @@ def solve_refined(
     Returns:
         One result per grid, in order.
     """
-    import dataclasses
-
     results: list[BoundResult] = []
     for g in grids:
         sub = dataclasses.replace(problem, grid_dt=g)
@@ -566,7 +578,7 @@ def replay(model: mujoco.MjModel, problem: BoundProblem, u: npt.ArrayLike) -> di
             d.qfrc_applied[dof] = tau[j]
             mujoco.mj_step(m, d)
     error = theta - reference_mod.evaluate(problem.reference, t)[0]
-    return {"t": t, "theta": theta, "error": error, **_metrics(t, error, problem.control_dt)}
+    return {"t": t, "theta": theta, "error": error, **_metrics(problem, t, error, u)}
 
 
 def _moving_bodies(m: mujoco.MjModel, jid: int) -> np.ndarray:
@@ -588,6 +600,7 @@ def _hinge_constants(m: mujoco.MjModel, dof: int) -> tuple[float, float]:
     qacc = (-m g l + f) / I at theta = 0 for an applied torque f, so f = 0 and f = 1 give both.
     """
     d = mujoco.MjData(m)
+    d.qpos[:] = 0.0  # qpos0 need not be 0 (a joint's ref)
     mujoco.mj_forward(m, d)
     a0 = float(d.qacc[dof])
     d.qfrc_applied[dof] = 1.0
@@ -596,12 +609,16 @@ def _hinge_constants(m: mujoco.MjModel, dof: int) -> tuple[float, float]:
     return inertia, -inertia * a0
 
 
-def _arm_model(model: mujoco.MjModel, problem: BoundProblem) -> tuple[mujoco.MjModel, int, int, float]:
+def _arm_model(
+    model: mujoco.MjModel, problem: BoundProblem
+) -> tuple[mujoco.MjModel, int, int, float]:
     """A copy of `model` made into the problem's arm: (model, joint id, actuator id, gear)."""
     m = copy.deepcopy(model)
     hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
     if m.njnt != 1 or len(hinges) != 1:
-        raise OptionError(f"replay: the model needs exactly one joint, a hinge; it has {m.njnt} joints")
+        raise OptionError(
+            f"replay: the model needs exactly one joint, a hinge; it has {m.njnt} joints"
+        )
     jid = hinges[0]
     motors = [
         a for a in range(m.nu)
@@ -623,7 +640,7 @@ def _arm_model(model: mujoco.MjModel, problem: BoundProblem) -> tuple[mujoco.MjM
     m.body_inertia[moving] *= prm.mass / mass
     m.dof_damping[dof] = prm.damping
     m.opt.timestep = problem.timestep
-    # The bound holds |u| <= umax itself; the limits only catch IPOPT's 1e-8 overshoot.
+    # As the loop does, umax overrides the MJCF's ctrlrange; the bound's u lies within it.
     m.actuator_ctrllimited[aid] = 1
     m.actuator_ctrlrange[aid] = (-prm.umax / gear, prm.umax / gear)
     m.actuator_forcelimited[aid] = 0

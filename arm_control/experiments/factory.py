@@ -25,6 +25,8 @@ UNTRAINED_SEED = 0
 
 #: The ladder, from no model to the true model.
 LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
+#: Every law a command can name.
+CONTROLLERS = LADDER
 #: What each law of the ladder is, for tables.
 LAWS = {
     "pd": ("v = -kp e - kd e_dot", "none"),
@@ -175,9 +177,7 @@ def check_names(names: list[str] | tuple[str, ...], known: tuple[str, ...], what
     return out
 
 
-def build(
-    name: str, scenario: Scenario, models: Models, *, truth: ArmParams | None = None
-) -> Law:
+def build(name: str, scenario: Scenario, models: Models, *, truth: ArmParams | None = None) -> Law:
     """The law called `name` (a ladder law or an ablation variant) with the scenario's gains.
 
     - pd: no model;

@@ -14,8 +14,8 @@ from scipy.signal import savgol_filter
 from arm_control.errors import ArmControlError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm
-from arm_control.scenario.arm import Plant, make_plant
 from arm_control.plant.params import ArmParams
+from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import reference as reference_mod
 

@@ -10,20 +10,16 @@ Two modes:
   the clip level rho; for each member the linear heads of f and g are solved in closed
   form by batched least squares (`network.hybrid_fit`).
 
-`arm-control identify` runs it; `identify()` is the library entry point and
-`time_generation()` times one generation of ours against one of scipy's DE.
+`identify()` is the library entry point; `arm-control identify` (cli/identify.py) runs it.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
-import json
 import math
-import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -32,12 +28,11 @@ import numpy as np
 import torch
 
 from arm_control import __version__
-from arm_control.control.estimators import true_f, true_g
-from arm_control.errors import ArmControlError, OptionError
+from arm_control.errors import OptionError
 from arm_control.identification import de, excitation, weights
 from arm_control.identification.excitation import Dataset, ExcitationOptions, Samples
 from arm_control.identification.network import DEFAULT_G_MIN, Architecture, Network, Normalisation
-from arm_control.scenario import spec as scenario_mod
+from arm_control.plant.params import drift, input_gain
 from arm_control.scenario.spec import Scenario
 
 MODES = ("hybrid", "faithful")
@@ -221,8 +216,8 @@ def evaluate(network: Network, data: Dataset) -> dict[str, float]:
     """
     ho, tr = data.heldout, data.train
     p = network.predict(ho.theta, ho.omega, ho.v)
-    f = true_f(data.params, ho.theta, ho.omega)
-    g = true_g(data.params, ho.theta, ho.omega, data.gain)
+    f = drift(data.params, ho.theta, ho.omega, np.cos)
+    g = input_gain(data.params, ho.theta, ho.omega, data.gain)
 
     def rms(a: np.ndarray) -> float:
         return float(np.sqrt(np.mean(np.square(a))))
@@ -348,319 +343,3 @@ def weights_metadata(ident: Identification, scenario: Scenario) -> dict[str, Any
         "final_J": ident.result.fun,
         "status": ident.result.status.value,
     }
-
-
-# ---------------------------------------------------------------------------------------
-# Timing, for the bench command.
-
-
-def time_generation(
-    scenario: Scenario | None = None,
-    *,
-    mode: str = "hybrid",
-    population: int | None = None,
-    generations: int = 20,
-    repeats: int = 1,
-    seed: int = 0,
-) -> dict[str, float]:
-    """Seconds per DE generation: ours against scipy's DE on the same objective.
-
-    Both run DE/rand/1/bin with the default identification's F, C and population from
-    the same initial population, on the same batched objective (scipy's vectorized call
-    receives (D, S) and is handed the transpose). A repeat runs `generations` generations
-    of each; its cost per generation is the mean over them (the initial population not
-    counted), and the figure is the median over the repeats. Torch uses the
-    identification's thread count.
-
-    Args:
-        scenario: the scenario; the shipped default if None.
-        mode: "hybrid" or "faithful".
-        population: NP; the identification's default if None.
-        generations: generations per repeat, >= 2.
-        repeats: repeats, >= 1.
-        seed: seeds the data and the initial population.
-
-    Returns:
-        ours_s and scipy_s (seconds per generation), the same as ours_ms and scipy_ms,
-        and the population, dimension and training samples of the objective.
-
-    Raises:
-        OptionError: generations < 2 or repeats < 1.
-    """
-    from scipy.optimize import differential_evolution as scipy_de
-
-    if generations < 2 or repeats < 1:
-        raise OptionError(
-            f"time_generation needs generations >= 2 and repeats >= 1, got {generations}, {repeats}"
-        )
-    sc = scenario if scenario is not None else scenario_mod.load(None)
-    opts = IdentifyOptions(mode=mode, seed=seed, generations=generations)
-    if population is not None:
-        opts = dataclasses.replace(opts, population=population)
-    data = excitation.collect(sc, opts.excitation_options())
-    tr = data.train
-    norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
-    lo, hi = bounds(mode, opts.arch)
-    init = lo + (hi - lo) * np.random.default_rng(seed).random((opts.population, lo.size))
-    ours_s: list[float] = []
-    scipy_s: list[float] = []
-    stamps: list[float] = []
-    with torch_threads(opts.threads):
-        objective = Objective(tr, opts.arch, norm, mode, opts.ridge)
-        objective(init)  # warm up
-        for k in range(repeats):
-            ours = de.differential_evolution(
-                objective,
-                (lo, hi),
-                population=opts.population,
-                F=opts.F,
-                C=opts.C,
-                generations=generations,
-                seed=seed + k,
-                init=init,
-            )
-            ours_s.append((ours.trace[-1].wall_s - ours.trace[0].wall_s) / generations)
-            # scipy calls back after each generation: the gaps are the generations' costs.
-            stamps.clear()
-            scipy_de(
-                lambda X: objective(X.T),
-                list(zip(lo, hi, strict=True)),
-                strategy="rand1bin",
-                maxiter=generations,
-                tol=0.0,
-                atol=0.0,
-                mutation=opts.F,
-                recombination=opts.C,
-                rng=seed + k,
-                polish=False,
-                init=init,
-                vectorized=True,
-                updating="deferred",
-                callback=lambda *a, **kw: stamps.append(time.perf_counter()),
-            )
-            scipy_s.append((stamps[-1] - stamps[0]) / (len(stamps) - 1))
-    ours_med, scipy_med = float(np.median(ours_s)), float(np.median(scipy_s))
-    return {
-        "ours_s": ours_med,
-        "scipy_s": scipy_med,
-        "ours_ms": 1e3 * ours_med,
-        "scipy_ms": 1e3 * scipy_med,
-        "population": float(opts.population),
-        "dimension": float(lo.size),
-        "samples": float(len(tr)),
-    }
-
-
-# ---------------------------------------------------------------------------------------
-# Outputs, each written whole or not at all.
-
-
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    """Call write(tmp) on a temporary file beside `path`, then rename it into place."""
-    weights.atomic_write(path, write)
-
-
-def write_json(path: str | Path, report: dict[str, Any]) -> None:
-    def write(tmp: str) -> None:
-        Path(tmp).write_text(json.dumps(report, indent=2, allow_nan=True) + "\n")
-
-    _atomic_write(Path(path), write)
-
-
-def plot(path: str | Path, runs: list[Identification]) -> None:
-    """f_hat against f, g_hat and g over theta, phi_hat and phi over v (held-out, the
-    first run), and the DE convergence of every run."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ident = runs[0]
-    data, net = ident.data, ident.network
-    ho = data.heldout
-    p = net.predict(ho.theta, ho.omega, ho.v)
-    f = true_f(data.params, ho.theta, ho.omega)
-    g = true_g(data.params, ho.theta, ho.omega, data.gain)
-    fig, ax = plt.subplots(2, 2, figsize=(10, 8), constrained_layout=True)
-    try:
-        a = ax[0, 0]
-        a.plot(f, p["f_hat"], ".", ms=2, alpha=0.5, label="held-out states")
-        lim = [float(min(f.min(), p["f_hat"].min())), float(max(f.max(), p["f_hat"].max()))]
-        a.plot(lim, lim, "k-", lw=0.8, label="f_hat = f")
-        a.set(xlabel="f (rad/s$^2$)", ylabel="f_hat (rad/s$^2$)", title="f_hat against f")
-        a.legend(loc="upper left")
-        a = ax[0, 1]
-        order = np.argsort(ho.theta)
-        a.plot(ho.theta[order], p["g_hat"][order], ".", ms=2, alpha=0.5, label="g_hat")
-        a.plot(ho.theta[order], g[order], "k-", lw=1.0, label="g (true)")
-        a.set(xlabel="theta (rad)", ylabel="g (rad/s$^2$ per N m)", title="g_hat against g")
-        # Scale the axis to g itself, so that a tiny error does not look like a large one.
-        top = float(max(np.abs(g).max(), np.abs(p["g_hat"]).max()))
-        a.set_ylim(min(0.0, float(g.min()), float(p["g_hat"].min())) - 0.05 * top, 1.2 * top)
-        a.legend(loc="best")
-        a = ax[1, 0]
-        order = np.argsort(ho.v)
-        a.plot(ho.v[order], ho.phi[order], "k-", lw=2.0, label="phi = sat(v) - v")
-        a.plot(ho.v[order], p["phi_hat"][order], "--", lw=1.2, label="phi_hat")
-        a.set(
-            xlabel="v (N m)",
-            ylabel="phi (N m)",
-            title=f"phi_hat against phi (a = {net.umax_hat:.4g}, umax = {data.umax:g})",
-        )
-        a.legend(loc="best")
-        a = ax[1, 1]
-        for run in runs:
-            tr = run.result.trace
-            a.semilogy(
-                [t.generation for t in tr],
-                [t.best for t in tr],
-                label=f"{run.options.mode}: J = {run.result.fun:.3g}",
-            )
-        a.set(xlabel="generation", ylabel="best J (fraction of var x_ddot)", title="DE convergence")
-        a.legend(loc="best")
-
-        def write(tmp: str) -> None:
-            fig.savefig(tmp, format=Path(path).suffix.lstrip(".") or "png", dpi=110)
-
-        _atomic_write(Path(path), write)
-    finally:
-        plt.close(fig)
-
-
-# ---------------------------------------------------------------------------------------
-# Command line.
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    d = IdentifyOptions()
-    parser.add_argument(
-        "--scenario", metavar="FILE", help="scenario TOML (default: the shipped paper.toml)"
-    )
-    parser.add_argument("--out", metavar="FILE", help="write the weights here (.safetensors)")
-    parser.add_argument(
-        "--mode",
-        choices=MODES,
-        default=d.mode,
-        help="hybrid: DE on the hidden layer, heads by least squares; "
-        "faithful: DE on every weight (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--generations",
-        type=int,
-        default=d.generations,
-        metavar="N",
-        help="DE generations (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--population",
-        type=int,
-        default=d.population,
-        metavar="N",
-        help="DE population NP (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--seed", type=int, default=d.seed, metavar="N", help="seed (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--F", type=float, default=d.F, help="DE scale factor (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--C", type=float, default=d.C, help="DE crossover rate (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--noise",
-        type=float,
-        default=d.noise,
-        metavar="SIGMA",
-        help="rad/s RMS noise on omega; the acceleration is then differentiated "
-        "from it (default: 0, the simulator's acceleration)",
-    )
-    parser.add_argument(
-        "--patience",
-        type=int,
-        default=d.patience,
-        metavar="N",
-        help="stop after N generations without improvement (default: never)",
-    )
-    parser.add_argument(
-        "--compare-modes",
-        action="store_true",
-        help="also run the other mode on the same data and report it",
-    )
-    parser.add_argument("--json", metavar="FILE", help="write the report as JSON")
-    parser.add_argument(
-        "--plot", metavar="FILE", help="write the identification plot (PNG, PDF, SVG)"
-    )
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-
-
-def _write(path: Path, write: Callable[[], None]) -> None:
-    """Run a writer, turning an OSError into a one-line error that names the file."""
-    try:
-        write()
-    except OSError as exc:
-        raise ArmControlError(f"{path}: cannot write ({exc.strerror or exc})") from None
-
-
-def _line(ident: Identification) -> str:
-    m = ident.metrics
-    return (
-        f"{ident.options.mode}: nmse_heldout {m['nmse_heldout']:.3g}, "
-        f"f_rel_rmse {m['f_rel_rmse']:.3g}, "
-        f"g_rel_rmse {m['g_rel_rmse']:.3g}, phi_rmse/umax {m['phi_rmse_over_umax']:.3g}, "
-        f"a {m['umax_hat']:.4g} N m, {ident.result.generations} generations x NP "
-        f"{ident.options.population}, {ident.wall_s:.1f} s"
-    )
-
-
-def main(args: argparse.Namespace) -> int:
-    sc = scenario_mod.load(args.scenario)
-    opts = IdentifyOptions(
-        mode=args.mode,
-        generations=args.generations,
-        population=args.population,
-        F=args.F,
-        C=args.C,
-        seed=args.seed,
-        noise=args.noise,
-        patience=args.patience,
-    )
-    out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not args.force:
-        raise OptionError(f"{out} exists; pass --force to overwrite it")
-    progress = None if args.quiet else sys.stderr
-    say: Callable[[str], None] = (lambda s: None) if args.quiet else (lambda s: print(s))
-    ident = identify(sc, opts, output=progress)
-    report: dict[str, Any] = {
-        "scenario": sc.name,
-        "scenario_path": sc.path,
-        "weights": str(out) if out else None,
-        **ident.summary(),
-    }
-    # Each output is written as soon as it exists, so that a later failure or Ctrl-C
-    # loses nothing that was already produced. After a Ctrl-C in the search the outputs
-    # of the best network so far are written, then the interrupt goes on.
-    if out is not None:
-        _write(out, lambda: weights.save(out, ident.network, weights_metadata(ident, sc)))
-        say(f"wrote {out}")
-    if args.json:
-        _write(Path(args.json), lambda: write_json(args.json, report))
-    say(_line(ident))
-    runs = [ident]
-    if args.compare_modes and not ident.interrupted:
-        other = dataclasses.replace(opts, mode=MODES[1 - MODES.index(opts.mode)])
-        second = identify(sc, other, data=ident.data, output=progress)
-        runs.append(second)
-        report["other_mode"] = second.summary()
-        if args.json:
-            _write(Path(args.json), lambda: write_json(args.json, report))
-        say(_line(second))
-    if args.plot:
-        _write(Path(args.plot), lambda: plot(args.plot, runs))
-        say(f"wrote {args.plot}")
-    if any(r.interrupted for r in runs):
-        raise KeyboardInterrupt
-    if args.json:
-        say(f"wrote {args.json}")
-    return 0

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -15,10 +12,10 @@ import numpy as np
 from safetensors import safe_open
 from safetensors.numpy import save_file
 
+from arm_control import files
 from arm_control.errors import ArmControlError, WeightsError
 from arm_control.identification.network import Architecture, Network, Normalisation, NumpyEstimator
 from arm_control.plant.mujoco_arm import mjcf_files, mjcf_sha256
-from arm_control.plant.params import ArmParams
 from arm_control.resources import display_path
 from arm_control.scenario.arm import plant_gain
 
@@ -88,26 +85,7 @@ def save(path: str | Path, network: Network, metadata: dict[str, Any]) -> None:
     meta["normalisation"] = {k: float(v) for k, v in vars(network.norm).items()}
     blocks = {k: np.ascontiguousarray(v) for k, v in network.arch.split(network.params).items()}
     header = {"format": FORMAT, METADATA_KEY: json.dumps(meta)}
-    atomic_write(path, lambda tmp: save_file(blocks, tmp, metadata=header))
-
-
-def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
-    """Call write(tmp) on a temporary file beside `path`, then rename it into place, so
-    that `path` holds either its old contents or the whole new file, never a part."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        # mkstemp makes the file private; give it the usual permissions of a new file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    files.atomic_write(path, lambda tmp: save_file(blocks, tmp, metadata=header))
 
 
 def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
@@ -132,11 +110,17 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
         )
     try:
         meta = json.loads(raw_meta[METADATA_KEY])
-        arch = Architecture(
-            int(meta["architecture"]["hidden"]), float(meta["architecture"]["g_min"])
-        )
+        if not isinstance(meta, dict):
+            raise TypeError("the metadata is not a JSON object")
+        hidden = meta["architecture"]["hidden"]
+        if isinstance(hidden, bool) or not isinstance(hidden, int):
+            raise TypeError(f"architecture.hidden must be an integer, got {hidden!r}")
+        arch = Architecture(hidden, float(meta["architecture"]["g_min"]))
         norm = Normalisation(**{k: float(v) for k, v in meta["normalisation"].items()})
-    except (ValueError, KeyError, TypeError) as exc:
+        for key in ("mjcf",):
+            if key in meta and not isinstance(meta[key], dict):
+                raise TypeError(f"{key} must be a JSON object, got {type(meta[key]).__name__}")
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise WeightsError(f"{p}: corrupt metadata ({exc})") from None
     shapes = arch.shapes()
     if set(tensors) != set(shapes):
@@ -148,6 +132,10 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
             raise WeightsError(
                 f"{p}: {name} has shape {tuple(tensors[name].shape)}, expected {shape} "
                 f"for hidden = {arch.hidden}"
+            )
+        if tensors[name].dtype not in (np.float64, np.float32):
+            raise WeightsError(
+                f"{p}: {name} has dtype {tensors[name].dtype}, expected float64 (or float32)"
             )
         if not np.all(np.isfinite(tensors[name])):
             raise WeightsError(f"{p}: {name} holds NaN or inf")
@@ -176,7 +164,8 @@ def check_arm(
         )
     for name, unit in ARM_FIELDS.items():
         want = ident["arm"][name]
-        got = stored.get("arm", {}).get(name)
+        arm = stored.get("arm")
+        got = arm.get(name) if isinstance(arm, dict) else None
         if not isinstance(got, (int, float)) or not math.isclose(got, want, rel_tol=ARM_RTOL):
             problems.append(f"{name} {got} != {want:g} {unit}")
     if stored.get("gain", "physical") != ident["gain"]:
@@ -185,8 +174,8 @@ def check_arm(
         return
     msg = f"{where} belong to another arm than scenario {scenario.name!r}: " + "; ".join(problems)
     if not force:
-        raise WeightsError(msg + "; pass force (--force) to use them anyway")
-    warnings.warn(msg + "; used anyway (force)", WeightsWarning, stacklevel=3)
+        raise WeightsError(msg + "; pass --force-weights to use them anyway")
+    warnings.warn(msg + "; used anyway (--force-weights)", WeightsWarning, stacklevel=3)
 
 
 def load(path: str | Path, scenario: Scenario | None = None, *, force: bool = False) -> Network:

@@ -5,13 +5,16 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from arm_control.closed_loop.core import Trace
+from arm_control import files
+from arm_control.closed_loop.trace import Trace
+from arm_control.plant.params import drift, input_gain
 
 DPI = 120  # dots per inch of the saved PNGs
 ERROR_BAND = 0.01  # rad, the tracking band drawn on the error overlay
@@ -39,11 +42,11 @@ def _new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def _save(fig: Figure, path: str | os.PathLike[str]) -> Path:
+def _save(fig: Figure, path: str | os.PathLike[str], dpi: int = DPI) -> Path:
+    """Save a figure atomically, in the format its extension names (PNG, PDF or SVG)."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=DPI)
-    return out
+    fmt = out.suffix.lstrip(".").lower() or "png"
+    return files.atomic_write(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
 
 
 def _limits(ax: Axes, umax: float) -> None:
@@ -68,18 +71,18 @@ def run_figure(trace: Trace, *, title: str | None = None) -> Figure:
     """
     fig = _new_figure(8.0, 9.0)
     axes = fig.subplots(4, 1, sharex=True)
-    t = trace.data["t"]
+    t = trace.t
     ax_pos, ax_v, ax_u, ax_e = axes
-    ax_pos.plot(t, trace.data["theta"], label=r"$\theta$")
-    ax_pos.plot(t, trace.data["theta_d"], linestyle="--", label=r"$\theta_d$")
+    ax_pos.plot(t, trace.theta, label=r"$\theta$")
+    ax_pos.plot(t, trace.theta_d, linestyle="--", label=r"$\theta_d$")
     ax_pos.set(title="(a) position tracking", ylabel="angle (rad)")
-    ax_v.plot(t, trace.data["v"], color="C1", label="v")
+    ax_v.plot(t, trace.v, color="C1", label="v")
     _limits(ax_v, trace.umax)
     ax_v.set(title="(b) controller output v", ylabel="v (N m)")
-    ax_u.plot(t, trace.data["u"], color="C2", label="u = sat(v)")
+    ax_u.plot(t, trace.u, color="C2", label="u = sat(v)")
     _limits(ax_u, trace.umax)
     ax_u.set(title="(c) applied torque u", ylabel="u (N m)")
-    ax_e.plot(t, trace.data["error"], color="C3", label="e")
+    ax_e.plot(t, trace.error, color="C3", label="e")
     ax_e.axhline(0.0, color="0.5", linewidth=0.6)
     ax_e.set(title="(d) tracking error", ylabel="e (rad)", xlabel="t (s)")
     for ax in axes:
@@ -124,8 +127,8 @@ def error_overlay_figure(
     ax = fig.subplots()
     duration = 0.0
     for trace in items:
-        t = trace.data["t"]
-        err = np.clip(np.abs(trace.data["error"]), floor, None)
+        t = trace.t
+        err = np.clip(np.abs(trace.error), floor, None)
         (line,) = ax.plot(t, err, linewidth=1.0, label=_label(trace) + _status_note(trace))
         if trace.status != "ok" and len(t) > 0:
             # Mark where a run stopped, so a short line is not read as a complete one.
@@ -157,3 +160,132 @@ def plot_error_overlay(
         The path written.
     """
     return _save(error_overlay_figure(traces, title=title), path)
+
+
+def plot_identification(path: str | Path, runs: list[Any]) -> Path:
+    """f_hat against f, g_hat and g over theta, phi_hat and phi over v (held-out, the
+    first run), and the DE convergence of every run."""
+    ident = runs[0]
+    data, net = ident.data, ident.network
+    ho = data.heldout
+    p = net.predict(ho.theta, ho.omega, ho.v)
+    f = drift(data.params, ho.theta, ho.omega, np.cos)
+    g = input_gain(data.params, ho.theta, ho.omega, data.gain)
+    fig = _new_figure(10.0, 8.0)
+    ax = fig.subplots(2, 2)
+    a = ax[0, 0]
+    a.plot(f, p["f_hat"], ".", ms=2, alpha=0.5, label="held-out states")
+    lim = [float(min(f.min(), p["f_hat"].min())), float(max(f.max(), p["f_hat"].max()))]
+    a.plot(lim, lim, "k-", lw=0.8, label="f_hat = f")
+    a.set(xlabel="f (rad/s$^2$)", ylabel="f_hat (rad/s$^2$)", title="f_hat against f")
+    a.legend(loc="upper left")
+    a = ax[0, 1]
+    order = np.argsort(ho.theta)
+    a.plot(ho.theta[order], p["g_hat"][order], ".", ms=2, alpha=0.5, label="g_hat")
+    a.plot(ho.theta[order], g[order], "k-", lw=1.0, label="g (true)")
+    a.set(xlabel="theta (rad)", ylabel="g (rad/s$^2$ per N m)", title="g_hat against g")
+    # Scale the axis to g itself, so that a tiny error does not look like a large one.
+    top = float(max(np.abs(g).max(), np.abs(p["g_hat"]).max()))
+    a.set_ylim(min(0.0, float(g.min()), float(p["g_hat"].min())) - 0.05 * top, 1.2 * top)
+    a.legend(loc="best")
+    a = ax[1, 0]
+    order = np.argsort(ho.v)
+    a.plot(ho.v[order], ho.phi[order], "k-", lw=2.0, label="phi = sat(v) - v")
+    a.plot(ho.v[order], p["phi_hat"][order], "--", lw=1.2, label="phi_hat")
+    a.set(
+        xlabel="v (N m)",
+        ylabel="phi (N m)",
+        title=f"phi_hat against phi (a = {net.umax_hat:.4g}, umax = {data.umax:g})",
+    )
+    a.legend(loc="best")
+    a = ax[1, 1]
+    for run in runs:
+        tr = run.result.trace
+        a.semilogy(
+            [t.generation for t in tr],
+            [t.best for t in tr],
+            label=f"{run.options.mode}: J = {run.result.fun:.3g}",
+        )
+    a.set(xlabel="generation", ylabel="best J (fraction of var x_ddot)", title="DE convergence")
+    a.legend(loc="best")
+
+    return _save(fig, path, dpi=110)
+
+
+def write_compare_figures(runs: dict[str, dict[str, Trace]], folder: Path) -> list[Path]:
+    """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per scenario."""
+    from arm_control.experiments.ladder import SCENARIO_NOTES
+
+    written = []
+    nominal = runs.get("nominal", {})
+    if "afsmc" in nominal:
+        written.append(
+            plot_run(
+                nominal["afsmc"],
+                folder / "fig05-08_afsmc_nominal.png",
+                title="AFSMC (DE + v_FA), nominal: paper Figs. 5-8",
+            )
+        )
+    if "nnsmc_no_de" in nominal:
+        written.append(
+            plot_run(
+                nominal["nnsmc_no_de"],
+                folder / "fig09-12_nnsmc_no_de_nominal.png",
+                title="NNSMC without DE, nominal: paper Figs. 9-12",
+            )
+        )
+    for sname, row in runs.items():
+        if row:
+            written.append(
+                plot_error_overlay(
+                    list(row.values()),
+                    folder / f"error_{sname}.png",
+                    title=f"Tracking error, {sname}\n{SCENARIO_NOTES[sname]}",
+                )
+            )
+    return written
+
+
+def plot_sweep(sweep: Any, models: Any, path: str | os.PathLike[str]) -> Path:
+    """IAE histograms per controller (top) and each one's worst episode's error (bottom).
+
+    The worst finished episode of each controller is rerun alone for its trace.
+    """
+    from arm_control.closed_loop.core import run_batch
+    from arm_control.closed_loop.metrics import BAND
+    from arm_control.experiments import factory
+
+    spec = sweep.spec
+    names = list(spec.controllers)
+    summary = sweep.summary()["controllers"]
+    eps = spec.episodes()
+    fig = _new_figure(3.6 * len(names), 6.0)
+    axes = fig.subplots(2, len(names), squeeze=False)
+    for col, name in enumerate(names):
+        rows = [r for r in sweep.records if r["controller"] == name]
+        iae = [r["metrics"]["iae"] for r in rows if r["status"] == "ok"]
+        n_div = sum(r["status"] != "ok" for r in rows)
+        ax = axes[0, col]
+        if iae:
+            ax.hist(iae, bins=min(40, max(5, len(iae) // 5)), color="C0")
+        ax.set_title(f"{name}: IAE ({len(iae)} ok, {n_div} diverged)", fontsize=9)
+        ax.set(xlabel="IAE, rad s", ylabel="episodes")
+        ax = axes[1, col]
+        i = summary[name]["worst_episode"]
+        if i is not None:
+            one = eps.subset([i])
+            arms = one.arms(spec.scenario)
+            law = factory.build(
+                name, spec.scenario, models, truth=arms.params(models.nominal, single=False)
+            )
+            tr = run_batch(spec.scenario, law, arms, threads=1).arm(0)
+            ax.plot(tr.t, tr.error, lw=0.8, color="C3")
+            ax.set_title(f"worst: episode {i}", fontsize=9)
+        ax.axhline(BAND, color="k", lw=0.5, ls=":")
+        ax.axhline(-BAND, color="k", lw=0.5, ls=":")
+        ax.set(xlabel="t, s", ylabel="e, rad")
+    fig.suptitle(
+        f"sweep of {spec.n} episodes, scenario {spec.scenario.name}, seed {spec.seed}",
+        fontsize=10,
+    )
+    return _save(fig, path, dpi=110)

@@ -18,7 +18,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from arm_control.closed_loop.core import Trace
+from arm_control import files
+from arm_control.closed_loop.trace import Trace
 from arm_control.errors import OptionError
 
 APPLICATION_ID = "arm-control"
@@ -146,7 +147,7 @@ def _hinge_quaternions(theta: np.ndarray) -> np.ndarray:
 
 
 def _info_markdown(trace: Trace, name: str) -> str:
-    n = len(trace.data.get("t", ()))
+    n = trace.ticks
     lines = [
         f"# {name}",
         "",
@@ -228,7 +229,7 @@ def arm_ticks(t: np.ndarray) -> np.ndarray:
 
 def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
     """Log every tick of the trace, one `send_columns` per entity (never one log per tick)."""
-    t = np.asarray(trace.data["t"], dtype=np.float64)
+    t = np.asarray(trace.t, dtype=np.float64)
     n = t.size
     if n == 0:
         # Rerun rejects empty columns; a run that diverged before its first tick logs only
@@ -236,7 +237,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
         return
     indexes = _indexes(t)
     for channel in SERIES:
-        values = np.asarray(trace.data[channel], dtype=np.float64)
+        values = np.asarray(getattr(trace, channel), dtype=np.float64)
         rec.send_columns(
             f"/plots/{channel}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
         )
@@ -249,7 +250,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
             path,
             indexes=pose_indexes,
             columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(trace.data[channel])[poses])
+                quaternion=_hinge_quaternions(np.asarray(getattr(trace, channel))[poses])
             ),
         )
     # Two points per limit are enough for the plot to draw a line over the whole run.
@@ -335,25 +336,34 @@ def _merge(streams: Sequence[bytes], path: Path) -> None:
     """Write several RRD streams to one file that keeps each stream's recordings apart.
 
     `rerun rrd merge` writes a proper file with a footer (an index of the chunks); where the
-    CLI is missing or fails, the streams are spliced into one stream without footer.
+    CLI is missing or fails, the streams are spliced into one stream without footer. Either
+    way the file is written to a temporary name and renamed into place, so an interrupt
+    leaves the old file as it was.
     """
-    # An old file at `path` must not pass for the merge's output.
-    path.unlink(missing_ok=True)
-    cli = _rerun_cli()
-    if cli is not None:
-        try:
-            done = subprocess.run(
-                [str(cli), "rrd", "merge", "-o", str(path)],
-                input=b"".join(streams),
-                capture_output=True,
-                timeout=120,
-                check=False,
-            )
-            if done.returncode == 0 and path.is_file():
-                return
-        except (OSError, subprocess.SubprocessError):
-            pass
-    path.write_bytes(_splice(streams))
+
+    def write(tmp: str) -> None:
+        cli = _rerun_cli()
+        if cli is not None:
+            # rerun writes a file of its own name, which must not exist yet.
+            merged = Path(tmp + ".merged.rrd")
+            try:
+                done = subprocess.run(
+                    [str(cli), "rrd", "merge", "-o", str(merged)],
+                    input=b"".join(streams),
+                    capture_output=True,
+                    timeout=120,
+                    check=False,
+                )
+                if done.returncode == 0 and merged.is_file() and merged.stat().st_size > 0:
+                    os.replace(merged, tmp)
+                    return
+            except (OSError, subprocess.SubprocessError):
+                pass
+            finally:
+                merged.unlink(missing_ok=True)
+        Path(tmp).write_bytes(_splice(streams))
+
+    files.atomic_write(path, write)
 
 
 def has_display() -> bool:
@@ -417,7 +427,6 @@ def write_rrd(
     if not items:
         raise OptionError("traces is empty: give at least one Trace")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     names: list[str] = []
     for trace in items:
         base = recording_name(trace)
@@ -432,7 +441,7 @@ def write_rrd(
         for i, (trace, name) in enumerate(zip(items, names, strict=True))
     ]
     if len(streams) == 1:
-        path.write_bytes(streams[0])
+        files.write_bytes(path, streams[0])
     else:
         _merge(streams, path)
     if spawn:

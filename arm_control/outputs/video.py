@@ -10,12 +10,13 @@ come back as exceptions, and imageio reads the MP4 back through the same package
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import math
 import os
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -123,12 +124,13 @@ def render_frames(
         theta: joint angle (rad), shape (n,).
         theta_d: reference angle (rad), shape (n,).
         u: applied joint torque (N m), shape (n,).
-        umax: saturation level of u (N m), for the "(sat)" note and the u bar.
+        umax: saturation level of u (N m), for the "(saturated)" note and the u bar.
         title: first overlay line, e.g. the controller and the scenario.
         fps: frames per second of simulated time.
         size: (width, height) of a frame (pixels).
-        camera: name of a camera of the model; by default its first camera, or a free
-            camera framing the arm's full swing if it has none.
+        camera: name of a camera of the model. By default its first camera if that sees
+            the arm's whole swing, else a free camera framed on the swing that looks
+            along minus the hinge axis (a positive angle turns counter-clockwise).
         t0: time of the first frame (s); the first sample's time by default.
         t1: latest time of a frame (s); the last sample's time by default.
         ghost_rgba: colour and opacity of the reference arm, each in [0, 1].
@@ -474,18 +476,24 @@ def _egl_if_asked() -> Iterator[None]:
 
 
 def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    global_ = model.vis.global_
-    if width > global_.offwidth or height > global_.offheight:
-        # Enlarge the offscreen buffer on a copy, leaving the caller's model as it was.
-        model = mujoco.MjModel.__copy__(model)
-        model.vis.global_.offwidth = max(width, global_.offwidth)
-        model.vis.global_.offheight = max(height, global_.offheight)
+    """A renderer of width x height pixels, without shadows and reflections.
+
+    A software renderer (Mesa's llvmpipe under EGL on a machine without a GPU) spends
+    about three quarters of a frame on those two, which add only a thin line on the floor.
+    """
+    # The offscreen buffer grows on a copy, leaving the caller's model as it was.
+    model = copy.copy(model)
+    buffer = model.vis.global_
+    buffer.offwidth, buffer.offheight = max(width, buffer.offwidth), max(height, buffer.offheight)
     try:
         with _egl_if_asked():
-            return mujoco.Renderer(model, height=height, width=width)
+            renderer = mujoco.Renderer(model, height=height, width=width)
     except Exception as err:  # GLFW without a display, EGL without a driver, ...
         reason = " ".join(str(err).split()) or type(err).__name__
         raise OptionError(f"cannot render offscreen: {reason} (set MUJOCO_GL=egl)") from err
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+    return renderer
 
 
 @dataclasses.dataclass(frozen=True)
@@ -553,7 +561,7 @@ class _Clip:
             fps=float(fps),
         )
 
-    def frames(self, samples: np.ndarray) -> Iterator[np.ndarray]:
+    def frames(self, samples: np.ndarray) -> Generator[np.ndarray, None, None]:
         """Render the arm at theta and the ghost at theta_d for each sample index."""
         model, (width, height) = self.model, self.size
         data, ghost = mujoco.MjData(model), mujoco.MjData(model)
@@ -574,6 +582,9 @@ class _Clip:
                 mujoco.mjv_addGeoms(model, ghost, option, perturb, dynamic, scene)
                 for geom in scene.geoms[first : scene.ngeom]:
                     geom.rgba[:] = self.ghost_rgba
+                    # mjv_addGeoms judged opacity from the model's rgba; transparent geoms
+                    # are drawn last, so that the arm shows through the ghost.
+                    geom.transparent = self.ghost_rgba[3] < 1
                 renderer.render(out=pixels)
                 frame = pixels.copy()
                 if self.overlay is not None:
@@ -601,7 +612,7 @@ class _Overlay:
     def __init__(
         self, width: int, height: int, title: str, umax: float, ghost_rgba: Sequence[float]
     ) -> None:
-        self.width, self.height, self.title, self.umax = width, height, title, umax
+        self.width, self.title, self.umax = width, title, umax
         # Sizes in pixels, floored so that a 320x240 GIF stays readable.
         big_px, small_px = max(11, round(height / 24)), max(10, round(height / 30))
         self.big, self.small = _font(big_px), _font(small_px)
@@ -703,7 +714,7 @@ def _write_atomically(out: Path, write: Callable[[str], int], clip: _Clip) -> Vi
 
 
 def _encode_mp4(
-    tmp: str, frames: Iterator[np.ndarray], fps: float, size: tuple[int, int], crf: int
+    tmp: str, frames: Generator[np.ndarray, None, None], fps: float, size: tuple[int, int], crf: int
 ) -> int:
     # Imported here so that runs that write no video never pay for loading libav.
     try:
@@ -713,11 +724,16 @@ def _encode_mp4(
 
     count = 0
     # faststart puts the index first, so that a browser starts playing before the end.
-    with av.open(tmp, mode="w", format="mp4", container_options={"movflags": "+faststart"}) as out:
-        stream = out.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+    options = {"movflags": "+faststart"}
+    # Closing the frames on an error releases their GL context at once, not at collection.
+    with (
+        contextlib.closing(frames),
+        av.open(tmp, mode="w", format="mp4", container_options=options) as out,
+    ):
+        rate = Fraction(fps).limit_denominator(1001)
+        stream = out.add_stream("libx264", rate=rate, options={"crf": str(crf)})
         stream.width, stream.height = size
         stream.pix_fmt = "yuv420p"
-        stream.options = {"crf": str(crf)}
         for rgb in frames:
             out.mux(stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")))
             count += 1
@@ -725,15 +741,18 @@ def _encode_mp4(
     return count
 
 
-def _encode_gif(tmp: str, frames: Iterator[np.ndarray], palette_frames: int, fps: float) -> int:
+def _encode_gif(
+    tmp: str, frames: Generator[np.ndarray, None, None], palette_frames: int, fps: float
+) -> int:
     """Write frames as a GIF; the first palette_frames of them only build its palette."""
     from PIL import Image
 
-    sampled = np.concatenate([next(frames) for _ in range(palette_frames)], axis=0)
-    palette = Image.fromarray(sampled).quantize(256)
-    images = [
-        Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames
-    ]
+    with contextlib.closing(frames):
+        sampled = np.concatenate([next(frames) for _ in range(palette_frames)], axis=0)
+        palette = Image.fromarray(sampled).quantize(256)
+        images = [
+            Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames
+        ]
     ticks = np.round(np.arange(len(images) + 1) * 100 / fps)  # centiseconds since the start
     delays = (np.diff(ticks) * 10).astype(int).tolist()  # ms, each a whole centisecond
     images[0].save(

@@ -6,6 +6,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain
 
 
@@ -14,7 +16,8 @@ class AnalyticArm:
 
     gain "physical" uses g = 1/I, which the MJCF reproduces; "paper" uses the paper's
     g = (1 + x1 + x2)/I, which vanishes on the line theta + theta_dot = -1. States are
-    floats for one arm or (B,) arrays; `cos` is the cosine of that number flavour.
+    floats for one arm or (B,) arrays; `cos` is the cosine to use, by default `math.cos`
+    on floats and numpy's on arrays.
     """
 
     def __init__(
@@ -22,7 +25,7 @@ class AnalyticArm:
         params: ArmParams,
         gain: str = "physical",
         timestep: float = 0.001,
-        cos: Callable[[Any], Any] = math.cos,
+        cos: Callable[[Any], Any] | None = None,
     ):
         if gain not in GAIN_KINDS:
             raise ValueError(f"gain must be one of {', '.join(GAIN_KINDS)}, got {gain!r}")
@@ -41,7 +44,8 @@ class AnalyticArm:
     def accel(self, theta: Any, omega: Any, u: Any, tau: Any) -> Any:
         """theta_ddot, rad/s^2, for the applied torque u and the disturbance tau (N m)."""
         p = self.params
-        f = drift(p, theta, omega, self.cos)
+        cos = self.cos or (math.cos if isinstance(theta, float) else np.cos)
+        f = drift(p, theta, omega, cos)
         return f + input_gain(p, theta, omega, self.gain) * u + tau / p.inertia
 
     def rk4(self, theta: Any, omega: Any, u: Any, tau: Any, h: float) -> tuple[Any, Any]:

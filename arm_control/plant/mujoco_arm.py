@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 import hashlib
 import math
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import mujoco
 import numpy as np

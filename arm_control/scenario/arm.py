@@ -14,7 +14,9 @@ from arm_control.plant.params import ArmParams
 from arm_control.scenario.spec import Scenario
 
 #: MuJoCo's integrators by their enum value, as named in MJCF.
-_INTEGRATORS = {int(v): k.removeprefix("mjINT_").lower() for k, v in mujoco.mjtIntegrator.__members__.items()}
+_INTEGRATORS = {
+    int(v): k.removeprefix("mjINT_").lower() for k, v in mujoco.mjtIntegrator.__members__.items()
+}
 
 Plant = MujocoArm | AnalyticArm
 

@@ -1,0 +1,188 @@
+"""`arm-control identify`: the network of eq. (9) fitted by differential evolution."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from arm_control import files
+from arm_control.cli import common
+from arm_control.identification import weights
+from arm_control.identification.fit import (
+    MODES,
+    Identification,
+    IdentifyOptions,
+    identify,
+    weights_metadata,
+)
+
+
+@dataclass(frozen=True)
+class IdentifyCommand:
+    """What `identify` was asked for: the options of the search and the outputs."""
+
+    scenario: str | None
+    options: IdentifyOptions
+    out: Path | None
+    json: Path | None
+    plot: Path | None
+    compare_modes: bool
+    force: bool
+    quiet: bool
+
+    def outputs(self) -> list[files.Output | None]:
+        return [
+            None if self.out is None else files.Output("--out", self.out, (".safetensors",), True),
+            common.json_output("--json", str(self.json) if self.json else None),
+            common.figure_output("--plot", str(self.plot) if self.plot else None),
+        ]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    d = IdentifyOptions()
+    parser.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (default: the shipped paper.toml)"
+    )
+    parser.add_argument("--out", metavar="FILE", help="write the weights here (.safetensors)")
+    parser.add_argument(
+        "--mode",
+        choices=MODES,
+        default=d.mode,
+        help="hybrid: DE on the hidden layer, heads by least squares; "
+        "faithful: DE on every weight (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--generations",
+        type=int,
+        default=d.generations,
+        metavar="N",
+        help="DE generations (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--population",
+        type=int,
+        default=d.population,
+        metavar="N",
+        help="DE population NP (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=d.seed, metavar="N", help="seed (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--F", type=float, default=d.F, help="DE scale factor (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--C", type=float, default=d.C, help="DE crossover rate (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=d.noise,
+        metavar="SIGMA",
+        help="rad/s RMS noise on omega; the acceleration is then differentiated "
+        "from it (default: 0, the simulator's acceleration)",
+    )
+    parser.add_argument(
+        "--patience",
+        type=int,
+        default=d.patience,
+        metavar="N",
+        help="stop after N generations without improvement (default: never)",
+    )
+    parser.add_argument(
+        "--compare-modes",
+        action="store_true",
+        help="also run the other mode on the same data and report it",
+    )
+    parser.add_argument("--json", metavar="FILE", help="write the report as JSON (.json)")
+    parser.add_argument(
+        "--plot", metavar="FILE", help="write the identification plot (PNG, PDF, SVG)"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="replace an existing --out weights file"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+
+def options(args: argparse.Namespace) -> IdentifyCommand:
+    return IdentifyCommand(
+        scenario=args.scenario,
+        options=IdentifyOptions(
+            mode=args.mode,
+            generations=args.generations,
+            population=args.population,
+            F=args.F,
+            C=args.C,
+            seed=args.seed,
+            noise=args.noise,
+            patience=args.patience,
+        ),
+        out=common.path_or_none(args.out),
+        json=common.path_or_none(args.json),
+        plot=common.path_or_none(args.plot),
+        compare_modes=args.compare_modes,
+        force=args.force,
+        quiet=args.quiet,
+    )
+
+
+def _line(ident: Identification) -> str:
+    m = ident.metrics
+    return (
+        f"{ident.options.mode}: nmse_heldout {m['nmse_heldout']:.3g}, "
+        f"f_rel_rmse {m['f_rel_rmse']:.3g}, "
+        f"g_rel_rmse {m['g_rel_rmse']:.3g}, phi_rmse/umax {m['phi_rmse_over_umax']:.3g}, "
+        f"a {m['umax_hat']:.4g} N m, {ident.result.generations} generations x NP "
+        f"{ident.options.population}, {ident.wall_s:.1f} s"
+    )
+
+
+def run(cmd: IdentifyCommand) -> int:
+    files.check(cmd.outputs(), force=cmd.force)
+    sc = common.load_scenario(cmd.scenario)
+    progress = None if cmd.quiet else sys.stderr
+    say: Callable[[str], None] = (lambda s: None) if cmd.quiet else print
+    ident = identify(sc, cmd.options, output=progress)
+    report: dict[str, Any] = {
+        "scenario": sc.name,
+        "scenario_path": sc.path,
+        "weights": str(cmd.out) if cmd.out else None,
+        **ident.summary(),
+    }
+    # Each output is written as soon as it exists, so that a later failure or Ctrl-C
+    # loses nothing already produced. After a Ctrl-C in the search the outputs of the best
+    # network so far are written (its status says "interrupted"), then the interrupt goes on.
+    if cmd.out is not None:
+        weights.save(cmd.out, ident.network, weights_metadata(ident, sc))
+        say(f"wrote {cmd.out}")
+    if cmd.json:
+        common.write_json(cmd.json, report)
+    say(_line(ident))
+    runs: list[Identification] = [ident]
+    if cmd.compare_modes and not ident.interrupted:
+        other = dataclasses.replace(cmd.options, mode=MODES[1 - MODES.index(cmd.options.mode)])
+        second = identify(sc, other, data=ident.data, output=progress)
+        runs.append(second)
+        report["other_mode"] = second.summary()
+        if cmd.json:
+            common.write_json(cmd.json, report)
+        say(_line(second))
+    if cmd.plot:
+        from arm_control.outputs import plots
+
+        plots.plot_identification(cmd.plot, runs)
+        say(f"wrote {cmd.plot}")
+    if cmd.json:
+        say(f"wrote {cmd.json}")
+    if any(r.interrupted for r in runs):
+        raise KeyboardInterrupt
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    return run(options(args))

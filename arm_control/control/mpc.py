@@ -1,0 +1,446 @@
+"""Nonlinear model predictive control whose prediction model is the identified network."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
+
+import casadi as ca
+import numpy as np
+
+from arm_control.control import ops as ops_mod
+from arm_control.control.law import Law
+from arm_control.signals import reference as reference_mod
+from arm_control.signals.reference import ReferenceSpec
+
+if TYPE_CHECKING:
+    from arm_control.identification.network import NumpyEstimator
+    from arm_control.plant.params import ArmParams
+
+#: Slope c of the telemetry surface s = c e + e_dot, 1/s: the SMC's default, so that the
+#: recorded s compares across laws. The MPC itself never uses it.
+TELEMETRY_C = 8.0
+
+# IPOPT returns these when it stopped at a point it accepts as a solution.
+_SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> None:
+    value = getattr(obj, name)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value > minimum if strict else value >= minimum)
+    if not ok:
+        relation = ">" if strict else ">="
+        raise ValueError(
+            f"{type(obj).__name__}.{name} must be a finite number {relation} {minimum:g}, "
+            f"got {value!r}"
+        )
+
+
+def _check_integer(obj: object, name: str, minimum: int) -> None:
+    value = getattr(obj, name)
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
+        raise ValueError(f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _tanh(x: Any) -> Any:
+    return math.tanh(x) if isinstance(x, float) else ca.tanh(x)
+
+
+def _fmax(x: Any, y: float) -> Any:
+    return max(x, y) if isinstance(x, float) else ca.fmax(x, y)
+
+
+def _cos(x: Any) -> Any:
+    return math.cos(x) if isinstance(x, float) else ca.cos(x)
+
+
+class PredictionModel(Protocol):
+    """x_ddot = f(theta, omega) + g(theta, omega) u with |u| <= u_max: what the MPC predicts with.
+
+    `fg` takes Python floats (and gives floats) or casadi symbols (and gives expressions).
+    """
+
+    @property
+    def u_max(self) -> float:
+        """N m at the joint: the input bound of the optimal control problem."""
+        ...
+
+    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+        """f (rad/s^2) and g (rad/s^2 per N m) at (theta, omega)."""
+        ...
+
+
+@dataclass(frozen=True)
+class NetworkModel:
+    """The identified network of eq. (9), with its normalisation folded into the weights:
+
+        f_hat = cf + sum_i s_i tanh(p_i theta + q_i omega + r_i),
+        g_hat = max(cg + sum_i t_i tanh(p_i theta + q_i omega + r_i), g_min),
+        x_ddot_hat = f_hat + g_hat clip(v, -a, a),
+
+    so the MPC's input bound is the learned level a: within |u| <= a, phi_hat = 0.
+    `units` may be empty (H = 0): a constant f and g.
+    """
+
+    units: tuple[tuple[float, float, float, float, float], ...]  # (p, q, r, s, t) per unit
+    cf: float  # rad/s^2
+    cg: float  # rad/s^2 per N m
+    g_min: float  # rad/s^2 per N m, floor of g_hat
+    a: float  # N m, the learned saturation level
+
+    def __post_init__(self) -> None:
+        units = tuple(tuple(float(w) for w in unit) for unit in self.units)
+        for i, unit in enumerate(units):
+            if len(unit) != 5 or not all(math.isfinite(w) for w in unit):
+                raise ValueError(
+                    f"NetworkModel.units[{i}] must be 5 finite numbers (p, q, r, s, t), got {unit!r}"
+                )
+        object.__setattr__(self, "units", units)
+        _check_number(self, "cf", minimum=-math.inf, strict=True)
+        _check_number(self, "cg", minimum=-math.inf, strict=True)
+        _check_number(self, "g_min", minimum=0.0, strict=True)
+        _check_number(self, "a", minimum=0.0, strict=True)
+
+    @classmethod
+    def from_estimator(cls, est: NumpyEstimator) -> NetworkModel:
+        """The numbers of a `network.NumpyEstimator` (its `units`, `cf`, `cg`, `g_min`, `a`)."""
+        return cls(units=est.units, cf=est.cf, cg=est.cg, g_min=est.g_min, a=est.a)
+
+    @property
+    def u_max(self) -> float:
+        """a, N m."""
+        return self.a
+
+    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m), on floats or casadi symbols."""
+        f, g = self.cf, self.cg
+        for p, q, r, s, t in self.units:
+            z = _tanh(p * theta + q * omega + r)
+            f = f + s * z
+            g = g + t * z
+        return f, _fmax(g, self.g_min)
+
+
+@dataclass(frozen=True)
+class RigidArmModel:
+    """The true arm, I theta_ddot = -d omega - m g l cos(theta) + u  (paper eq. 30 with the
+    physical gain): f = -(d omega + m g l cos theta) / I, g = 1 / I, |u| <= u_max.
+
+    For an MPC with perfect knowledge, to set the network's MPC against.
+    """
+
+    inertia: float  # kg m^2, I about the hinge
+    damping: float  # N m s/rad, d
+    gravity_torque: float  # N m, m g l
+    u_max: float  # N m at the joint, umax = ctrlrange x gear
+
+    def __post_init__(self) -> None:
+        _check_number(self, "inertia", minimum=0.0, strict=True)
+        _check_number(self, "damping", minimum=0.0, strict=False)
+        _check_number(self, "gravity_torque", minimum=0.0, strict=False)
+        _check_number(self, "u_max", minimum=0.0, strict=True)
+
+    @classmethod
+    def from_params(cls, params: ArmParams) -> RigidArmModel:
+        """The model of a `plant.params.ArmParams`."""
+        return cls(params.inertia, params.damping, params.gravity_torque, params.umax)
+
+    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+        """f (rad/s^2) and g (rad/s^2 per N m), on floats or casadi symbols."""
+        f = -(self.damping * omega + self.gravity_torque * _cos(theta)) / self.inertia
+        return f, 1.0 / self.inertia
+
+
+@dataclass(frozen=True)
+class MPCGains:
+    """Settings of the MPC (the scenario's `[controller.mpc]`).
+
+    The defaults meet IAE <= 1.02 x the physical limit on the default scenario with the
+    shipped network. The horizon is the one that matters: the saturated stretch at 6 to 7.5 s
+    has to be seen about a second ahead; on the true model 0.5 s gave 1.32 x the limit, 1.0 s
+    1.14 x and 1.5 s 1.01 x. A 20 ms grid keeps the problem at 75 intervals; four 5 ms
+    substeps cost 0.003 of IAE against MuJoCo's own twenty 1 ms steps, for half the time.
+    A warm-started solve then takes about 2 IPOPT iterations at tol = 1e-5 (1e-4 gave 1.016 x
+    the limit, 1e-6 twice the iterations for 1.011 x).
+    """
+
+    horizon: float = 1.5  # s, the prediction horizon: a whole number of `rate` intervals
+    rate: float = 0.02  # s, between solves and of the prediction grid (whole multiple of dt)
+    substeps: int = 4  # semi-implicit Euler steps per interval in the prediction
+    max_iter: int = 50  # IPOPT iterations per solve; a cold solve takes about 16
+    tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
+    du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
+    warm_start: bool = True  # start each solve from the last one, shifted by one interval
+
+    def __post_init__(self) -> None:
+        _check_number(self, "horizon", minimum=0.0, strict=True)
+        _check_number(self, "rate", minimum=0.0, strict=True)
+        _check_integer(self, "substeps", 1)
+        _check_integer(self, "max_iter", 1)
+        _check_number(self, "tol", minimum=0.0, strict=True)
+        _check_number(self, "du_weight", minimum=0.0, strict=False)
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
+        ratio = self.horizon / self.rate
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(
+                f"MPCGains.horizon must be a whole number (>= 1) of rate = {self.rate!r} s "
+                f"intervals, got {self.horizon!r} s"
+            )
+
+    @property
+    def intervals(self) -> int:
+        """N, the intervals of the horizon."""
+        return round(self.horizon / self.rate)
+
+
+class MPC(Law):
+    """Nonlinear MPC on a prediction model, re-solved every `gains.rate` seconds.
+
+    At t_k, with the measured state x_k = (theta, omega), it solves
+
+        min  sum_{j=1..N} rate S_j + w_du sum_{j=0..N-1} (u_j - u_{j-1})^2
+        s.t. X_0 = x_k,  X_{j+1} = F(X_j, u_j),  |u_j| <= u_max,
+             S_j >= theta_j - x_d(t_k + j rate),  S_j >= -(theta_j - x_d(t_k + j rate)),
+
+    an IAE over the horizon made smooth by the slacks S_j (u_{-1} is the command held
+    now), by multiple shooting with IPOPT. F is `substeps` steps of h = rate / substeps of
+    the semi-implicit Euler that MuJoCo's Euler integrator takes, with the damping implicit:
+
+        omega' = omega + h (f + g u) / (1 - h df/domega),   theta' = theta + h omega'.
+
+    df/domega (-d/I on a damped arm) is evaluated once per solve at x_k. u_0 is then held
+    until the next solve. A failed solve falls back on the warm start's first control.
+
+    Attributes:
+        solve_times: s, the wall time of every solve since reset.
+        solve_cpu_times: s, the process's CPU time of every solve since reset (on a shared
+            machine the wall time also counts waiting for a core).
+        iterations: IPOPT's iterations of every solve since reset.
+        failures: solves IPOPT did not finish, since reset.
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self,
+        model: PredictionModel,
+        reference: ReferenceSpec,
+        gains: MPCGains | None = None,
+    ):
+        """Build the optimal control problem once (about 0.3 s).
+
+        Args:
+            model: what the MPC predicts with: a `NetworkModel` or a `RigidArmModel`.
+            reference: the reference, evaluated over the horizon at each solve.
+            gains: the settings; `MPCGains()` when None.
+        """
+        self.model = model
+        self.reference = reference
+        self.gains = gains if gains is not None else MPCGains()
+        self.u_max = float(model.u_max)
+        self._build()
+        self.solve_times: list[float] = []
+        self.solve_cpu_times: list[float] = []
+        self.iterations: list[int] = []
+        self.failures = 0
+        self._guess: np.ndarray | None = None
+        self._plan = np.empty(0)
+
+    def _build(self) -> None:
+        gains, model = self.gains, self.model
+        n, m = gains.intervals, gains.substeps
+        h = gains.rate / m
+        x = ca.SX.sym("x", 2)
+        u = ca.SX.sym("u")
+        kappa = ca.SX.sym("kappa")  # 1 / (1 - h df/domega), fixed over one solve
+        f, _ = model.fg(x[0], x[1])
+        self._kappa = ca.Function("kappa", [x], [1.0 / (1.0 - h * ca.jacobian(f, x[1]))])
+        xs = x
+        for _ in range(m):
+            fs, gs = model.fg(xs[0], xs[1])
+            omega = xs[1] + h * (fs + gs * u) * kappa
+            xs = ca.vertcat(xs[0] + h * omega, omega)
+        self._interval = ca.Function("F", [x, u, kappa], [xs])
+        interval = self._interval.map(n)
+
+        X = ca.SX.sym("X", 2, n + 1)
+        U = ca.SX.sym("U", 1, n)
+        S = ca.SX.sym("S", 1, n)
+        # The parameters: x_k, the reference at nodes 1..N, kappa and the command held now.
+        P = ca.SX.sym("P", 2 + n + 2)
+        ref, kappa_p, u_prev = P[2 : 2 + n].T, P[2 + n], P[3 + n]
+        e = X[0, 1:] - ref
+        du = ca.horzcat(U[0, 0] - u_prev, U[0, 1:] - U[0, :-1])
+        cost = gains.rate * ca.sum2(S) + gains.du_weight * ca.sumsqr(du)
+        constraints = ca.vertcat(
+            X[:, 0] - P[:2],
+            ca.vec(X[:, 1:] - interval(X[:, :-1], U, ca.repmat(kappa_p, 1, n))),
+            ca.vec(S - e),
+            ca.vec(S + e),
+        )
+        nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S)), "p": P, "f": cost, "g": constraints}
+        ipopt = {
+            "max_iter": gains.max_iter,
+            "tol": gains.tol,
+            "mu_strategy": "adaptive",
+            # |u| <= u_max must hold exactly: IPOPT relaxes bounds by 1e-8 by default.
+            "bound_relax_factor": 0.0,
+            "print_level": 0,
+            "sb": "yes",
+        }
+        if gains.warm_start:
+            # Start near the optimum with a small barrier and primal and dual iterates kept
+            # where the warm start puts them, rather than pushed into the interior.
+            ipopt |= {
+                "warm_start_init_point": "yes",
+                "mu_init": 1e-4,
+                "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6,
+            }
+        self._solver = ca.nlpsol("mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+        nx = 2 * (n + 1)
+        inf = np.full(n, np.inf)
+        self._lbx = np.r_[np.full(nx, -np.inf), np.full(n, -self.u_max), -inf]
+        self._ubx = np.r_[np.full(nx, np.inf), np.full(n, self.u_max), inf]
+        self._lbg = np.zeros(2 + 4 * n)
+        self._ubg = np.r_[np.zeros(2 + 2 * n), inf, inf]
+        self._n, self._nx = n, nx
+
+    def reset(self, n: int, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
+        """Start a run at control interval `dt` (s): one arm, on Python floats.
+
+        Raises:
+            ValueError: batch ops, or `gains.rate` is not a whole multiple of dt.
+        """
+        if not ops.scalar:
+            raise ValueError(
+                f"the MPC runs one arm on Python floats (ops.FLOAT); it has no batch path, "
+                f"got array ops with n = {n}"
+            )
+        super().reset(n, dt, ops)
+        ratio = self.gains.rate / dt
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(
+                f"MPCGains.rate = {self.gains.rate!r} s must be a whole multiple of dt = {dt!r} s"
+            )
+        self._ticks_per_solve = round(ratio)
+        self._k = 0
+        self._u = 0.0
+        self._guess: np.ndarray | None = None
+        self._plan = np.empty(0)
+        self._lam_x: np.ndarray | None = None
+        self._lam_g: np.ndarray | None = None
+        self.solve_times, self.solve_cpu_times, self.iterations = [], [], []
+        self.failures = 0
+
+    @property
+    def plan(self) -> np.ndarray:
+        """u_0 .. u_{N-1}, N m: the controls planned from the latest solve's time on, (N,).
+
+        After a failed solve, the last good plan shifted to now. Empty before any plan.
+        """
+        return self._plan.copy()
+
+    def predict(self, theta: float, omega: float, u: Any) -> np.ndarray:
+        """The model's prediction from (theta, omega) under controls u held one interval each.
+
+        Args:
+            theta: rad.
+            omega: rad/s.
+            u: N m, (J,), one control per interval of `gains.rate`.
+
+        Returns:
+            (J + 1, 2): (theta, omega) at the nodes, the first the given state.
+        """
+        x = np.array([theta, omega], dtype=np.float64)
+        kappa = float(self._kappa(x))
+        out = [x]
+        for uj in np.asarray(u, dtype=np.float64).ravel():
+            x = np.asarray(self._interval(x, uj, kappa)).ravel()
+            out.append(x)
+        return np.array(out)
+
+    def step(
+        self, theta: float, omega: float, acc: float, xd: float, xd_dot: float, xd_ddot: float
+    ) -> float:
+        """The command v, N m: u_0 of the latest solve, held between solves.
+
+        `acc` and `xd_ddot` are not used; `xd` and `xd_dot` only for the telemetry s.
+        """
+        if self._k % self._ticks_per_solve == 0:
+            self._solve(self._k * self.dt, theta, omega)
+        self._k += 1
+        self.f_hat, self.g_hat = self.model.fg(theta, omega)
+        self.s = TELEMETRY_C * (theta - xd) + (omega - xd_dot)
+        return self._u
+
+    def _solve(self, t: float, theta: float, omega: float) -> None:
+        n, nx = self._n, self._nx
+        rate = self.gains.rate
+        ref = reference_mod.evaluate(self.reference, t + rate * np.arange(1, n + 1))[0]
+        x0 = np.array([theta, omega])
+        p = np.r_[x0, ref, float(self._kappa(x0)), self._u]
+        args: dict[str, Any] = {
+            "p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg
+        }
+        if self._guess is not None and self.gains.warm_start:
+            args |= {"x0": self._guess, "lam_x0": self._lam_x, "lam_g0": self._lam_g}
+        else:
+            # Cold: the state held where it is, no torque, the slacks at the errors.
+            args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(n), np.abs(theta - ref)]
+        started, started_cpu = time.perf_counter(), time.process_time()
+        sol = self._solver(**args)
+        self.solve_times.append(time.perf_counter() - started)
+        self.solve_cpu_times.append(time.process_time() - started_cpu)
+        stats = self._solver.stats()
+        self.iterations.append(int(stats["iter_count"]))
+        if stats["return_status"] in _SOLVED:
+            w = np.asarray(sol["x"]).ravel()
+            self._plan = np.clip(w[nx : nx + n], -self.u_max, self.u_max)
+            self._u = float(self._plan[0])
+            self._guess = _shift(w, n)
+            self._lam_x = _shift(np.asarray(sol["lam_x"]).ravel(), n)
+            self._lam_g = _shift_constraints(np.asarray(sol["lam_g"]).ravel(), n)
+        else:
+            self.failures += 1
+            if self._guess is not None:
+                # The last good plan, shifted once more per failure, so that its first
+                # control is the one planned for now.
+                self._plan = np.clip(self._guess[nx : nx + n], -self.u_max, self.u_max)
+                self._u = float(self._plan[0])
+                self._guess = _shift(self._guess, n)
+                assert self._lam_x is not None and self._lam_g is not None
+                self._lam_x = _shift(self._lam_x, n)
+                self._lam_g = _shift_constraints(self._lam_g, n)
+
+
+def _shift_rows(v: np.ndarray, width: int) -> np.ndarray:
+    """Blocks of `width` entries moved one block earlier, the last block repeated."""
+    blocks = v.reshape(-1, width)
+    return np.concatenate([blocks[1:], blocks[-1:]]).ravel()
+
+
+def _shift(w: np.ndarray, n: int) -> np.ndarray:
+    """The decision vector [X (2 (N + 1)), U (N), S (N)] (or its bound multipliers) one
+    interval later: what was planned for t_k + rate becomes the plan for now."""
+    nx = 2 * (n + 1)
+    return np.concatenate(
+        [_shift_rows(w[:nx], 2), _shift_rows(w[nx : nx + n], 1), _shift_rows(w[nx + n :], 1)]
+    )
+
+
+def _shift_constraints(lam: np.ndarray, n: int) -> np.ndarray:
+    """The constraint multipliers [x_0 (2), dynamics (2 N), S - e (N), S + e (N)] shifted
+    likewise; the initial-state ones stay."""
+    return np.concatenate(
+        [
+            lam[:2],
+            _shift_rows(lam[2 : 2 + 2 * n], 2),
+            _shift_rows(lam[2 + 2 * n : 2 + 3 * n], 1),
+            _shift_rows(lam[2 + 3 * n :], 1),
+        ]
+    )

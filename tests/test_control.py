@@ -1,0 +1,301 @@
+"""The control laws: each equation against an independent form, floats against arrays."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+from scipy.special import erf
+
+from arm_control.control import fuzzy, ops
+from arm_control.control.afsmc import AFSMC, AFSMCGains, model_error, v_fa_step
+from arm_control.control.estimators import ModelEstimator, WithoutPhi
+from arm_control.control.pd import PD, PDGains
+from arm_control.control.smc import (
+    SMC,
+    Oracle,
+    SMCGains,
+    guard_gain,
+    resolve_phi,
+    sliding_surface,
+    smc_target,
+)
+from arm_control.plant.params import ArmParams
+
+P = ArmParams()
+
+
+def test_sliding_surface_is_eq_5():
+    assert sliding_surface(0.1, -0.3, 8.0) == pytest.approx(8 * 0.1 - 0.3, rel=1e-15)
+
+
+def test_smc_target_is_eq_8_without_phi():
+    g = SMCGains(c=8, K=3, eps=0.05)
+    e_dot, s, xdd, f, gh = (np.array([x]) for x in (0.1, 0.02, -0.5, 2.0, 3.0))
+    want = (-8 * 0.1 - 2.0 - 0.5 - 3 * erf(0.02 / 0.05)) / 3.0
+    assert_allclose(smc_target(e_dot, s, xdd, f, gh, g), [want], rtol=1e-15)
+
+
+def test_resolve_phi_converges_for_a_smooth_saturation():
+    # phi_hat(v) = a tanh(v / a) - v: a soft saturation whose inverse is atanh.
+    a = 11.0
+
+    def phi(v):
+        return a * np.tanh(v / a) - v
+
+    w = np.array([-10.0, -3.0, 0.0, 4.0, 9.5])
+    v, phi_v = resolve_phi(w, phi, iterations=200, tol=1e-12)
+    assert_array_equal(phi_v, phi(v))
+    assert_allclose(v + phi(v), w, atol=1e-9)
+    assert_allclose(v, a * np.arctanh(w / a), rtol=1e-8)
+
+
+def test_resolve_phi_with_a_hard_clip():
+    def phi(v):
+        return np.clip(v, -11, 11) - v
+
+    w = np.array([-20.0, -5.0, 5.0, 20.0])
+    assert_array_equal(resolve_phi(w, phi)[0], w)  # inside: v = w; beyond: v = w too
+    # The literal one-tick delay winds up while saturated.
+    v_prev = np.array([-30.0, -5.0, 5.0, 30.0])
+    v, _ = resolve_phi(w, phi, mode="delay", v_prev=v_prev)
+    assert_allclose(v, [-39, -5, 5, 39])
+
+
+def test_resolve_phi_mixed_batch_keeps_converging_entries():
+    # A soft saturation reaching at most 11: w = 12 has no solution, the others do.
+    def phi(v):
+        return 11.0 * np.tanh(v / 11.0) - v
+
+    w = np.array([3.0, 9.0, 12.0])
+    v, _ = resolve_phi(w, phi, iterations=500, tol=1e-10)
+    assert_allclose((v + phi(v))[:2], w[:2], atol=1e-8)
+    assert v[2] == 12.0  # no solution: the law asks for what it wants
+
+
+def test_guard_gain_keeps_sign_and_magnitude():
+    g = np.array([-1.0, -0.01, 0.0, 0.01, 1.0])
+    assert_array_equal(guard_gain(g, 0.05), [-1.0, -0.05, 0.05, 0.05, 1.0])
+    assert guard_gain(-0.01, 0.05, ops.FLOAT) == -0.05
+    assert guard_gain(0.0, 0.05, ops.FLOAT) == 0.05
+
+
+def test_ops_flavours_agree_bit_for_bit():
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 3, 200)
+    for name in ("erf", "tanh", "cos", "abs"):
+        arr = getattr(ops.ARRAY, name)(x)
+        flt = [getattr(ops.FLOAT, name)(float(v)) for v in x]
+        assert_array_equal(arr, flt, err_msg=name)
+    assert_array_equal(ops.ARRAY.clip(x, -1, 2), [ops.FLOAT.clip(float(v), -1, 2) for v in x])
+    assert_array_equal(ops.ARRAY.maximum(x, 0.5), [ops.FLOAT.maximum(float(v), 0.5) for v in x])
+
+
+def test_model_estimator_is_eq_30_for_one_arm_and_a_batch():
+    est = ModelEstimator(P, knows_saturation=True)
+    f, g = est.fg(0.3, -0.7, ops.FLOAT)
+    assert f == pytest.approx(-(4.0 * -0.7 + 2.0 * 9.8 * 0.4 * math.cos(0.3)) / P.inertia, rel=1e-14)
+    assert g == pytest.approx(1.0 / P.inertia, rel=1e-15)
+    assert est.phi(0.0, 0.0, 15.0, ops.FLOAT) == -4.0
+    # Three different arms in one estimator are, arm by arm, the single-arm estimators.
+    ms, ds = np.array([0.8, 1.0, 1.3]), np.array([1.2, 1.0, 0.7])
+    batch = ModelEstimator(P.scaled(ms, ds), knows_saturation=True)
+    th, om, v = np.array([0.1, -0.4, 1.2]), np.array([0.5, 0.0, -2.0]), np.array([3.0, 20.0, -12.0])
+    fb, gb = batch.fg(th, om, ops.ARRAY)
+    for b in range(3):
+        one = ModelEstimator(P.scaled(float(ms[b]), float(ds[b])), knows_saturation=True)
+        fo, go = one.fg(float(th[b]), float(om[b]), ops.FLOAT)
+        assert (fb[b], gb[b]) == (fo, go)
+        assert batch.phi(th, om, v, ops.ARRAY)[b] == one.phi(0.0, 0.0, float(v[b]), ops.FLOAT)
+    assert ModelEstimator(P).phi(0.0, 0.0, 30.0, ops.FLOAT) == 0.0
+    assert WithoutPhi(est).phi(0.0, 0.0, 30.0, ops.FLOAT) == 0.0
+
+
+LAWS = ["pd", "smc", "oracle", "afsmc", "afsmc_unfiltered", "afsmc_faithful", "afsmc_default",
+        "afsmc_mamdani"]  # fmt: skip
+
+
+def _law(make):
+    if make == "pd":
+        return PD(PDGains())
+    if make == "smc":
+        return SMC(SMCGains(), ModelEstimator(P))
+    if make == "oracle":
+        return Oracle(SMCGains(), P)
+    gains = AFSMCGains(accel_filter_hz=30.0, leak=0.5, v_fa_max=8.0)
+    if make == "afsmc_faithful":
+        gains = gains.paper_faithful()
+    elif make == "afsmc_unfiltered":
+        gains = AFSMCGains(leak=0.5, v_fa_max=0.3)
+    elif make == "afsmc_default":
+        gains = AFSMCGains()
+    elif make == "afsmc_mamdani":
+        gains = AFSMCGains(inference="mamdani")
+    return AFSMC(gains, ModelEstimator(P, knows_saturation=True))
+
+
+@pytest.mark.parametrize("make", LAWS)
+def test_float_path_equals_the_array_path_bit_for_bit(make):
+    rng = np.random.default_rng(3)
+    n = 400
+    theta, omega = rng.uniform(-1.5, 1.5, n), rng.uniform(-3, 3, n)
+    acc = rng.normal(0, 5, n)
+    xd, xdd, xddd = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    single, batch = _law(make), _law(make)
+    single.reset(1, 1e-3, ops.FLOAT)
+    batch.reset(3, 1e-3, ops.ARRAY)
+    for k in range(n):
+        args = [float(x[k]) for x in (theta, omega, acc, xd, xdd, xddd)]
+        vs = single.step(*args)
+        vb = batch.step(*[np.full(3, a) for a in args])
+        assert isinstance(vs, float)
+        assert_array_equal(vb, vs)
+        if make.startswith("afsmc"):
+            assert_array_equal(batch.v_fa, single.v_fa)
+            assert_array_equal(batch.s, single.s)
+
+
+def test_batch_law_on_different_arms_equals_each_arm_alone():
+    rng = np.random.default_rng(5)
+    ms, ds = np.array([0.8, 1.1, 1.25]), np.array([1.3, 0.9, 0.7])
+    batch = Oracle(SMCGains(), P.scaled(ms, ds))
+    singles = [Oracle(SMCGains(), P.scaled(float(m), float(d))) for m, d in zip(ms, ds, strict=True)]
+    batch.reset(3, 1e-3, ops.ARRAY)
+    for s in singles:
+        s.reset(1, 1e-3, ops.FLOAT)
+    for _ in range(100):
+        th, om = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)
+        vb = batch.step(th, om, np.zeros(3), 0.2, 0.1, -0.3)
+        for b, s in enumerate(singles):
+            assert vb[b] == s.step(float(th[b]), float(om[b]), 0.0, 0.2, 0.1, -0.3)
+
+
+def test_model_error_and_v_fa_step_are_eqs_21_and_23():
+    assert model_error(5.0, 3.0, 0.5) == 1.5
+    g = AFSMCGains(lambda_a=100.0, fuzzy_width=2.0, freeze_when_saturated=False)
+    # F(1.0) = 0.5 with width 2: one Euler step of lambda F dt.
+    assert v_fa_step(0.2, 1.0, False, g, 1e-3) == pytest.approx(0.2 + 1e-3 * 100.0 * 0.5, rel=1e-15)
+    frozen = dataclasses.replace(g, freeze_when_saturated=True)
+    assert v_fa_step(0.2, 1.0, True, frozen, 1e-3) == 0.2
+
+
+def _afsmc_run(gains, sat_level, e_m_bias=5.0, ticks=50):
+    """AFSMC on a fake plant whose acceleration is always 5 rad/s^2 above the model."""
+    est = ModelEstimator(dataclasses.replace(P, umax=sat_level), knows_saturation=True)
+    law = AFSMC(gains, est)
+    law.reset(1, 1e-3, ops.FLOAT)
+    vs = []
+    for _ in range(ticks):
+        law.step(0.0, 0.0, law.predicted + e_m_bias, 1.0, 0.0, 0.0)
+        vs.append(law.v_fa)
+    return np.array(vs)
+
+
+def test_v_fa_integrates_e_m_with_rate_lambda():
+    gains = AFSMCGains(lambda_a=100.0, fuzzy_width=1.0)
+    v_fa = _afsmc_run(gains, sat_level=1e6)
+    # e_m = 5 - v_FA stays beyond the fuzzy width, so v_FA grows at lambda_A per second.
+    assert_allclose(np.diff(v_fa)[:20], 100.0 * 1e-3, rtol=1e-12)
+
+
+def test_v_fa_freezes_while_saturated():
+    # The reference is 1 rad away, so the command saturates an actuator limited to 1 N m.
+    frozen = _afsmc_run(AFSMCGains(freeze_when_saturated=True), sat_level=1.0)
+    assert_array_equal(frozen, 0.0)
+    free = _afsmc_run(AFSMCGains(freeze_when_saturated=False), sat_level=1.0)
+    assert free[-1] > 0.5
+
+
+def test_v_fa_bound_and_leak():
+    bounded = _afsmc_run(AFSMCGains(lambda_a=1000.0, v_fa_max=0.3), 1e6, ticks=200)
+    assert np.max(np.abs(bounded)) == pytest.approx(0.3)
+    leaky = _afsmc_run(AFSMCGains(lambda_a=100.0, leak=50.0), 1e6, ticks=2000)
+    plain = _afsmc_run(AFSMCGains(lambda_a=100.0), 1e6, ticks=2000)
+    assert leaky[-1] < plain[-1] - 0.5
+
+
+def test_no_fuzzy_means_no_v_fa():
+    assert_array_equal(_afsmc_run(AFSMCGains(fuzzy=False), 1e6), 0.0)
+
+
+def test_paper_faithful_turns_every_switch_off():
+    g = AFSMCGains(v_fa_max=3.0, leak=1.0, accel_filter_hz=20.0).paper_faithful()
+    assert (g.freeze_when_saturated, g.v_fa_max, g.leak, g.accel_filter_hz, g.phi_loop) == (
+        False, 0.0, 0.0, 0.0, "delay",
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"lambda_a": 0.0}, "lambda_a"),
+        ({"eps": 0.0}, "eps"),
+        ({"eps": -1.0}, "eps"),
+        ({"phi_loop": "newton"}, "phi_loop"),
+        ({"v_fa_max": -1.0}, "v_fa_max"),
+        ({"fuzzy_width": math.nan}, "fuzzy_width"),
+        ({"inference": "sugeno"}, "inference"),
+        ({"phi_iterations": 2.5}, "phi_iterations"),
+        ({"K": True}, "K"),
+    ],
+)
+def test_bad_gains(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        AFSMCGains(**kwargs)
+
+
+def test_pd_is_its_formula_and_bad_pd_gains_are_refused():
+    law = PD(PDGains(kp=60, kd=10))
+    law.reset(1, 1e-3, ops.FLOAT)
+    assert law.step(0.3, 0.5, 0.0, 0.1, 0.2, 0.0) == pytest.approx(-60 * 0.2 - 10 * 0.3)
+    with pytest.raises(ValueError, match="kd"):
+        PDGains(kd=-1.0)
+
+
+def test_reset_refuses_a_batch_on_floats():
+    with pytest.raises(ValueError, match="one arm"):
+        PD(PDGains()).reset(3, 1e-3, ops.FLOAT)
+
+
+# --- Table I -----------------------------------------------------------------------------
+
+
+def test_memberships_at_the_corners():
+    w = 2.0
+    e = np.array([-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0])
+    mu_n, mu_zo, mu_p = fuzzy.memberships(e, w)
+    assert_allclose(mu_n, [1, 1, 0.5, 0, 0, 0, 0])
+    assert_allclose(mu_zo, [0, 0, 0.5, 1, 0.5, 0, 0])
+    assert_allclose(mu_p, [0, 0, 0, 0, 0.5, 1, 1])
+    assert_allclose(mu_n + mu_zo + mu_p, 1.0)
+
+
+def test_centroid_output_by_hand():
+    # At e = w/2: N fires 0, ZO 0.5, P 0.5; centroid (0 * 0.5 + 1 * 0.5) / 1 = 0.5.
+    w = 2.0
+    e = np.array([-10.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 10.0])
+    assert_allclose(fuzzy.infer(e, w), [-1, -1, -0.5, -0.25, 0, 0.25, 0.5, 1, 1], atol=1e-15)
+
+
+@pytest.mark.parametrize("method", fuzzy.INFERENCES)
+def test_float_path_equals_array_path(method):
+    f = fuzzy.inference(method)
+    e = np.linspace(-3, 3, 61)
+    assert_array_equal(f(e, 1.3, ops.ARRAY), [f(float(x), 1.3, ops.FLOAT) for x in e])
+
+
+def test_mamdani_by_hand_at_a_quarter_width():
+    # e = w/4: ZO fires 0.75 and P 0.25. The clipped ZO triangle (height 0.75, centre 0)
+    # and the clipped P triangle (0.25 at 1) under their maximum have the centroid
+    # 0.2895 = 11/38, worked out by integrating the piecewise-linear shape by hand.
+    assert fuzzy.mamdani(0.25, 1.0, ops.FLOAT) == pytest.approx(11 / 38, abs=2e-5)
+    assert fuzzy.mamdani(5.0, 1.0, ops.FLOAT) == pytest.approx(1.0, abs=1e-9)
+    assert fuzzy.mamdani(0.0, 1.0, ops.FLOAT) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_width_must_be_positive():
+    with pytest.raises(ValueError, match="width"):
+        fuzzy.memberships(np.zeros(1), 0.0)
