@@ -13,7 +13,8 @@ from numpy.testing import assert_allclose
 from arm_control.errors import OptionError
 from arm_control.experiments import bound
 from arm_control.plant.params import ArmParams
-from arm_control.signals.disturbance import DisturbanceSpec
+from arm_control.resources import MODELS_DIR
+from arm_control.scenario import spec as scenario_mod
 
 SCENE = Path(__file__).resolve().parent.parent / "models" / "scene.xml"
 GRAVITY = 9.81  # m/s^2, not the project's 9.8, so nothing leans on the default
@@ -137,47 +138,60 @@ def test_bound_beats_a_feasible_controller_and_respects_umax() -> None:
     assert_allclose(warm.iae, result.iae, rtol=1e-4)
 
 
-def test_replay_matches_with_disturbance_payload_and_rk4() -> None:
-    model = mujoco.MjModel.from_xml_path(str(SCENE))
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    problem = bound.BoundProblem(
-        params=ArmParams().scaled(1.2, 0.75),
-        duration=1.5,
-        control_dt=0.002,
-        grid_dt=0.02,
-        integrator="rk4",
-        disturbance=DisturbanceSpec(kind="sine", amplitude=2.0, omega=3.0),
-        payload_scale=1.5,
-        payload_time=0.75,
+def _scenario(tmp_path: Path, integrator: str = "Euler", **tables: dict) -> scenario_mod.Scenario:
+    """The default scenario on a copy of the shipped arm with another integrator."""
+    arm = (
+        (MODELS_DIR / "arm.xml")
+        .read_text()
+        .replace('integrator="Euler"', f'integrator="{integrator}"')
     )
+    (tmp_path / "arm.xml").write_text(arm)
+    (tmp_path / "s.toml").write_text('name = "replay"\n[plant]\nmodel = "arm.xml"\n')
+    return scenario_mod.load(tmp_path / "s.toml").replace(**tables)
+
+
+def test_replay_matches_with_disturbance_payload_and_rk4(tmp_path: Path) -> None:
+    sc = _scenario(
+        tmp_path,
+        "RK4",
+        plant={"mass_scale": 1.2, "damping_scale": 0.75},
+        run={"duration": 1.5, "control_dt": 0.002},
+        disturbance={"kind": "sine", "amplitude": 2.0, "omega": 3.0},
+        payload={"mass_scale": 1.5, "time": 0.75},
+    )
+    problem = bound.problem_of(sc, grid_dt=0.02)
+    assert problem.integrator == "rk4" and problem.params.mass == pytest.approx(2.4)
     result = bound.solve(problem)
     assert result.status == "ok", result.message
-    replayed = bound.replay(model, problem, result.u)
+    replayed = bound.replay(sc, problem, result.u)
+    assert replayed["status"] == "ok"
     assert_allclose(replayed["theta"], result.theta, atol=1e-10)
     assert_allclose(replayed["iae"], result.iae, rtol=1e-8)
     # Without the payload the same u tracks differently: the payload path is live.
-    other = bound.replay(model, dataclasses.replace(problem, payload_scale=1.0), result.u)
+    calm = sc.replace(payload={"mass_scale": 1.0})
+    other = bound.replay(calm, bound.problem_of(calm, grid_dt=0.02), result.u)
     assert np.max(np.abs(other["theta"] - result.theta)) > 1e-3
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("params", "low", "high"),
+    ("plant", "low", "high"),
     [
         # The independent check: its u replayed in MuJoCo gave 0.0713 on the 1 ms clock.
-        (ArmParams(), 0.0705, 0.0722),
+        ({}, 0.0705, 0.0722),
         # Its mismatch figure, 0.360 at 10 ms.
-        (ArmParams().scaled(1.2, 0.75), 0.355, 0.362),
+        ({"mass_scale": 1.2, "damping_scale": 0.75}, 0.355, 0.362),
     ],
     ids=["nominal", "mismatch"],
 )
-def test_default_scenario_bound_and_replay(params: ArmParams, low: float, high: float) -> None:
-    model = mujoco.MjModel.from_xml_path(str(SCENE))
-    problem = bound.BoundProblem(params=params, integrator=bound.integrator_name(model))
+def test_default_scenario_bound_and_replay(plant: dict, low: float, high: float) -> None:
+    sc = scenario_mod.load().replace(plant=plant)
+    problem = bound.problem_of(sc)
+    assert problem.grid_dt == 0.01 and problem.integrator == "euler"
     result = bound.solve(problem)
     assert result.status == "ok", result.message
     assert low < result.iae < high
-    replayed = bound.replay(model, problem, result.u)
+    replayed = bound.replay(sc, problem, result.u)
     assert abs(replayed["iae"] - result.iae) <= 0.02 * result.iae
     assert_allclose(replayed["iae"], result.iae, rtol=1e-8)
     d = bound.solution_dict(result, replay_iae=replayed["iae"])
@@ -233,9 +247,5 @@ def test_bad_solve_options_raise() -> None:
         bound.solve(problem, tol=0.0)
     with pytest.raises(OptionError, match="warm_start"):
         bound.solve(problem, warm_start=np.zeros(3))
-    model = mujoco.MjModel.from_xml_path(str(SCENE))
-    with pytest.raises(OptionError, match="integrator"):
-        bound.replay(model, dataclasses.replace(problem, integrator="rk4"), np.zeros(2))
-    with pytest.raises(OptionError, match="inertia"):
-        short = ArmParams(length=0.3, inertia=4.0 / 3.0 * 2.0 * 0.3**2)
-        bound.replay(model, dataclasses.replace(problem, params=short), np.zeros(2))
+    with pytest.raises(OptionError, match="one per interval"):
+        bound.replay(scenario_mod.load(), problem, np.zeros(3))

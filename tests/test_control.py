@@ -97,7 +97,9 @@ def test_ops_flavours_agree_bit_for_bit():
 def test_model_estimator_is_eq_30_for_one_arm_and_a_batch():
     est = ModelEstimator(P, knows_saturation=True)
     f, g = est.fg(0.3, -0.7, ops.FLOAT)
-    assert f == pytest.approx(-(4.0 * -0.7 + 2.0 * 9.8 * 0.4 * math.cos(0.3)) / P.inertia, rel=1e-14)
+    assert f == pytest.approx(
+        -(4.0 * -0.7 + 2.0 * 9.8 * 0.4 * math.cos(0.3)) / P.inertia, rel=1e-14
+    )
     assert g == pytest.approx(1.0 / P.inertia, rel=1e-15)
     assert est.phi(0.0, 0.0, 15.0, ops.FLOAT) == -4.0
     # Three different arms in one estimator are, arm by arm, the single-arm estimators.
@@ -162,7 +164,9 @@ def test_batch_law_on_different_arms_equals_each_arm_alone():
     rng = np.random.default_rng(5)
     ms, ds = np.array([0.8, 1.1, 1.25]), np.array([1.3, 0.9, 0.7])
     batch = Oracle(SMCGains(), P.scaled(ms, ds))
-    singles = [Oracle(SMCGains(), P.scaled(float(m), float(d))) for m, d in zip(ms, ds, strict=True)]
+    singles = [
+        Oracle(SMCGains(), P.scaled(float(m), float(d))) for m, d in zip(ms, ds, strict=True)
+    ]
     batch.reset(3, 1e-3, ops.ARRAY)
     for s in singles:
         s.reset(1, 1e-3, ops.FLOAT)

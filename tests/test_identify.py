@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from arm_control.cli import main as cli
-from arm_control.plant.params import drift, input_gain
-from arm_control.identification import de, excitation, weights
 from arm_control import bench
+from arm_control.cli import main as cli
+from arm_control.identification import de, excitation, weights
 from arm_control.identification import fit as identify
 from arm_control.identification.excitation import ExcitationError, ExcitationOptions
 from arm_control.identification.fit import IdentifyOptions
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm
-from arm_control.scenario.arm import make_plant
+from arm_control.plant.params import drift, input_gain
 from arm_control.scenario import spec as scenario
+from arm_control.scenario.arm import make_plant
 
 SHIPPED = scenario.MODELS_DIR / "paper_weights.safetensors"
 SMALL = ExcitationOptions(rollouts=40, duration=0.04, hold=0.01, stride=5)

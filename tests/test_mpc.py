@@ -13,7 +13,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.control import ops
-from arm_control.control.mpc import MPC, MPCGains, NetworkModel, RigidArmModel
+from arm_control.control.mpc import MPC, EstimatorModel, MPCGains, arm_model, network_model
+from arm_control.plant.params import ArmParams
 from arm_control.signals.reference import ReferenceSpec, evaluate
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -24,15 +25,13 @@ THETA0 = math.pi / 20  # rad, x(0) = [pi/20, 0]
 BOUND = 0.0714  # rad s, the physical limit's IAE on the default scenario (METHOD.md)
 
 # The nominal arm in closed form: I = 4/3 m l^2, d = 4, m g l = 2 * 9.8 * 0.4, umax = 11.
-NOMINAL = RigidArmModel(inertia=4 / 3 * 2 * 0.4**2, damping=4.0, gravity_torque=7.84, u_max=11.0)
+NOMINAL = arm_model(ArmParams())
 
 # An arm nobody tuned for: 3 kg on the same 0.8 m rod, a gear of 2 and ctrlrange +-7.5, so
 # the joint torque saturates at 15 N m, where sin t asks up to 15.8 N m (the default arm:
 # 11.8 N m against 11).
 HEAVY_GEAR = 2.0
-HEAVY = RigidArmModel(
-    inertia=4 / 3 * 3 * 0.4**2, damping=4.0, gravity_torque=3 * 9.8 * 0.4, u_max=15.0
-)
+HEAVY = arm_model(ArmParams(mass=3.0, inertia=4 / 3 * 3 * 0.4**2, umax=15.0))
 HEAVY_XML = """
 <mujoco model="heavy arm">
   <compiler angle="radian" autolimits="true"/>
@@ -85,9 +84,7 @@ def closed_loop(law, model: mujoco.MjModel, duration: float, gear: float = 1.0) 
     law.reset(1, DT, ops.FLOAT)
     for k in range(ticks):
         theta[k] = data.qpos[0]
-        v[k] = law.step(
-            float(data.qpos[0]), float(data.qvel[0]), 0.0, xd[k], xd_dot[k], xd_ddot[k]
-        )
+        v[k] = law.step(float(data.qpos[0]), float(data.qvel[0]), 0.0, xd[k], xd_dot[k], xd_ddot[k])
         # The law speaks joint torque; the motor's ctrl is in actuator units.
         data.ctrl[0] = v[k] / gear
         mujoco.mj_step(model, data)
@@ -103,8 +100,8 @@ def estimator():
 
 
 @pytest.fixture(scope="module")
-def network(estimator) -> NetworkModel:
-    return NetworkModel.from_estimator(estimator)
+def network(estimator) -> EstimatorModel:
+    return network_model(estimator)
 
 
 @pytest.fixture(scope="module")
@@ -128,17 +125,12 @@ def test_network_model_matches_the_estimator(estimator, network):
     th, om = ca.SX.sym("th"), ca.SX.sym("om")
     fg = ca.Function("fg", [th, om], list(network.fg(th, om)))
     for theta, omega in zip(rng.uniform(-2, 2, 50), rng.uniform(-6, 6, 50), strict=True):
-        f_ref, g_ref = estimator.fg(float(theta), float(omega))
+        f_ref, g_ref = estimator.fg(float(theta), float(omega), ops.FLOAT)
         f, g = (float(y) for y in fg(theta, omega))
         assert_allclose([f, g], [f_ref, g_ref], rtol=0, atol=1e-9)
         # The float path is the estimator's own arithmetic.
         assert network.fg(float(theta), float(omega)) == (f_ref, g_ref)
     assert network.u_max == estimator.a
-
-
-def test_network_model_allows_no_units_and_floors_g():
-    model = NetworkModel(units=(), cf=-3.0, cg=-1.0, g_min=0.05, a=2.0)
-    assert model.fg(0.3, -0.2) == (-3.0, 0.05)
 
 
 def test_rigid_model_matches_the_mjcf():
@@ -197,14 +189,10 @@ def test_bad_gains_name_the_field(field, value):
         MPCGains(**{field: value})
 
 
-@pytest.mark.parametrize(
-    ("field", "value"),
-    [("units", ((1.0, 2.0, 3.0),)), ("g_min", 0.0), ("a", -1.0), ("cf", math.nan)],
-)
-def test_bad_network_model_names_the_field(field, value):
-    kwargs = {"units": (), "cf": 0.0, "cg": 2.0, "g_min": 0.05, "a": 11.0, field: value}
-    with pytest.raises(ValueError, match=field):
-        NetworkModel(**kwargs)
+def test_a_bad_input_bound_is_refused(estimator):
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="u_max"):
+            EstimatorModel(estimator, bad)
 
 
 def test_reset_refuses_batches_and_an_off_grid_rate():
@@ -221,9 +209,9 @@ def test_reset_refuses_batches_and_an_off_grid_rate():
 
 def test_command_is_bounded_and_held_between_solves(short_run, network):
     law, run = short_run
-    assert np.max(np.abs(run.v)) <= network.a
+    assert np.max(np.abs(run.v)) <= network.u_max
     # The bound is active somewhere in the first 3 s: the test is not vacuous.
-    assert np.max(np.abs(run.v)) > 0.99 * network.a
+    assert np.max(np.abs(run.v)) > 0.99 * network.u_max
     held = run.v.reshape(-1, round(law.gains.rate / DT))
     assert_array_equal(held, np.repeat(held[:, :1], held.shape[1], axis=1))
     assert len(law.solve_times) == len(law.iterations) == held.shape[0] == 150
@@ -296,7 +284,7 @@ def test_nominal_run_is_near_the_physical_limit(network, scene):
     law = MPC(network, ReferenceSpec())
     run = closed_loop(law, scene, 10.0)
     assert law.failures == 0
-    assert np.max(np.abs(run.v)) <= network.a
+    assert np.max(np.abs(run.v)) <= network.u_max
     assert run.iae <= 1.15 * BOUND, run.iae / BOUND
 
 
@@ -318,7 +306,7 @@ class _ComputedTorque:
 
     kp, kd = 100.0, 20.0  # 1/s^2, 1/s: a critically damped error at 10 rad/s
 
-    def __init__(self, model: RigidArmModel, reference: ReferenceSpec):
+    def __init__(self, model: EstimatorModel, reference: ReferenceSpec):
         self.model, self.reference = model, reference
 
     def reset(self, n, dt, ops):

@@ -11,11 +11,11 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from arm_control.closed_loop import core as loop
+from arm_control.closed_loop.trace import Trace
 from arm_control.control.smc import Oracle
 from arm_control.outputs import plots
-from arm_control.closed_loop.trace import Trace
-from arm_control.scenario.arm import make_plant
 from arm_control.scenario import spec as scenario
+from arm_control.scenario.arm import make_plant
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -24,9 +24,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def oracle_trace() -> Trace:
     plant = make_plant(SCENARIO)
-    return loop.simulate(
-        SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
-    )
+    return loop.simulate(SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant)
 
 
 @pytest.fixture(autouse=True)

@@ -12,12 +12,12 @@ from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
 from arm_control.closed_loop import core as loop
+from arm_control.closed_loop.trace import Trace
 from arm_control.control.smc import Oracle
 from arm_control.errors import OptionError
 from arm_control.outputs import recording
-from arm_control.closed_loop.trace import Trace
-from arm_control.scenario.arm import make_plant
 from arm_control.scenario import spec as scenario
+from arm_control.scenario.arm import make_plant
 
 SCENARIO = scenario.load().replace(run={"duration": 0.5})
 
@@ -25,14 +25,10 @@ SCENARIO = scenario.load().replace(run={"duration": 0.5})
 @pytest.fixture(scope="module")
 def oracle_trace() -> Trace:
     plant = make_plant(SCENARIO)
-    return loop.simulate(
-        SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant
-    )
+    return loop.simulate(SCENARIO, Oracle(SCENARIO.controller.oracle, plant.params), plant=plant)
 
 
-def synthetic(
-    n: int, controller: str = "synthetic", offset: float = 0.0, seed: int = 0
-) -> Trace:
+def synthetic(n: int, controller: str = "synthetic", offset: float = 0.0, seed: int = 0) -> Trace:
     """A trace of n ticks with random channel values, so that mixed-up recordings show."""
     rng = np.random.default_rng(seed)
     data = {name: rng.normal(offset, 1.0, n) for name in Trace.CHANNELS}

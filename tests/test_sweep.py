@@ -83,7 +83,11 @@ def test_episodes_scale_and_add_to_their_scenario(short):
     assert arms.theta0[2] == p["theta0"]
     own, drawn = arms.disturbances[2]
     assert own == sc.disturbance
-    assert (drawn.kind, drawn.amplitude, drawn.omega) == ("sine", p["dist_amplitude"], p["dist_omega"])
+    assert (drawn.kind, drawn.amplitude, drawn.omega) == (
+        "sine",
+        p["dist_amplitude"],
+        p["dist_omega"],
+    )
     assert arms.noise_seeds[2] == p["noise_seed"]
 
 
@@ -334,7 +338,10 @@ def test_a_rerun_without_resume_never_truncates_results(tmp_path, capsys):
     [
         (lambda rows: rows + [rows[1]], "there twice"),
         (lambda rows: rows[:1] + [{**rows[1], "episode": 99}], "not an integer in [0, 6)"),
-        (lambda rows: rows[:1] + [{k: v for k, v in rows[1].items() if k != "episode"}], "episode None"),
+        (
+            lambda rows: rows[:1] + [{k: v for k, v in rows[1].items() if k != "episode"}],
+            "episode None",
+        ),
         (lambda rows: rows[:1] + [{**rows[1], "controller": "lqr"}], "controller 'lqr'"),
         (lambda rows: rows[:1] + [{**rows[1], "metrics": {}}], "lacks its status or metrics"),
     ],

@@ -13,7 +13,7 @@ from safetensors.numpy import save_file
 
 from arm_control import __version__
 from arm_control.errors import WeightsError
-from arm_control.identification import network, weights
+from arm_control.identification import weights
 from arm_control.identification.network import Architecture, Network, Normalisation
 from arm_control.resources import MODELS_DIR
 from arm_control.scenario import spec as scenario

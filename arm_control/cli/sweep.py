@@ -50,7 +50,7 @@ class SweepCommand:
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    names = ", ".join(factory.CONTROLLERS)
+    names = ", ".join(factory.BATCHED)
     p.add_argument(
         "--n",
         type=int,
@@ -110,7 +110,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 def parse_controllers(text: str) -> tuple[str, ...]:
     """`all`, one name or a comma-separated list."""
     if text.strip() == "all":
-        return factory.CONTROLLERS
+        return factory.BATCHED
     names = [s.strip() for s in text.split(",") if s.strip()]
     try:
         return tuple(factory.check_names(names, factory.CONTROLLERS, "controller"))

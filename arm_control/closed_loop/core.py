@@ -24,18 +24,17 @@ oracle listens). The engines in `engines` only step the physics; everything abov
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from arm_control.closed_loop import engines
 from arm_control.closed_loop.arms import Arms, Plan, plan
+from arm_control.closed_loop.engines import control_callback  # noqa: F401  (re-exported)
 from arm_control.closed_loop.trace import Trace
 from arm_control.control.law import Law
 from arm_control.control.ops import ARRAY, FLOAT, Ops
@@ -56,20 +55,6 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, trace: Any):
         super().__init__("interrupted")
         self.trace = trace
-
-
-@contextlib.contextmanager
-def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Iterator[None]:
-    """Install `fn` as MuJoCo's (process-global) control callback for the block.
-
-    The previous callback is put back on exit, also when the block or `fn` raises.
-    """
-    previous = mujoco.get_mjcb_control()
-    mujoco.set_mjcb_control(fn)
-    try:
-        yield
-    finally:
-        mujoco.set_mjcb_control(previous)
 
 
 class Health:

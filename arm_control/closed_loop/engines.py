@@ -9,7 +9,8 @@ measurement paired with the command, see `closed_loop.core`), and applies the pa
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
 import mujoco
@@ -31,6 +32,20 @@ RESET_RULE = "MuJoCo reset the simulation (its clock no longer matches the ticks
 BAD_STATE_RULE = "MuJoCo flagged a bad state and reset it"
 
 Control = Callable[[int, float, Any, Any, Any], Any]
+
+
+@contextlib.contextmanager
+def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Iterator[None]:
+    """Install `fn` as MuJoCo's (process-global) control callback for the block.
+
+    The previous callback is put back on exit, also when the block or `fn` raises.
+    """
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(fn)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_control(previous)
 
 
 class Engine(Protocol):
@@ -102,8 +117,6 @@ class MujocoSingle:
         return callback
 
     def advance(self, lo: int, hi: int) -> int:
-        from arm_control.closed_loop.core import control_callback
-
         arm, p = self.arm, self.p
         m, d = arm.model, arm.data
         armed, stopped, stash = self.armed, self.stopped, self.stash

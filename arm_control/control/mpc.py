@@ -7,7 +7,6 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-import casadi as ca
 import numpy as np
 
 from arm_control.control import ops as ops_mod
@@ -42,19 +41,9 @@ def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> No
 def _check_integer(obj: object, name: str, minimum: int) -> None:
     value = getattr(obj, name)
     if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-        raise ValueError(f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}")
-
-
-def _tanh(x: Any) -> Any:
-    return math.tanh(x) if isinstance(x, float) else ca.tanh(x)
-
-
-def _fmax(x: Any, y: float) -> Any:
-    return max(x, y) if isinstance(x, float) else ca.fmax(x, y)
-
-
-def _cos(x: Any) -> Any:
-    return math.cos(x) if isinstance(x, float) else ca.cos(x)
+        raise ValueError(
+            f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}"
+        )
 
 
 class PredictionModel(Protocol):
@@ -73,104 +62,60 @@ class PredictionModel(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class NetworkModel:
-    """The identified network of eq. (9), with its normalisation folded into the weights:
+class EstimatorModel:
+    """Any estimator of f and g (eq. 9) as the MPC's prediction model, with an input bound.
 
-        f_hat = cf + sum_i s_i tanh(p_i theta + q_i omega + r_i),
-        g_hat = max(cg + sum_i t_i tanh(p_i theta + q_i omega + r_i), g_min),
-        x_ddot_hat = f_hat + g_hat clip(v, -a, a),
+    The estimator's own `fg` is evaluated on casadi symbols (`ops.symbolic()`) to build the
+    optimal control problem and on floats for telemetry: one definition of the model for
+    the MPC and for every other law.
 
-    so the MPC's input bound is the learned level a: within |u| <= a, phi_hat = 0.
-    `units` may be empty (H = 0): a constant f and g.
+    Args:
+        estimator: e.g. the identified network (`NumpyEstimator`) or `ModelEstimator`.
+        u_max: the input bound, N m at the joint.
     """
 
-    units: tuple[tuple[float, float, float, float, float], ...]  # (p, q, r, s, t) per unit
-    cf: float  # rad/s^2
-    cg: float  # rad/s^2 per N m
-    g_min: float  # rad/s^2 per N m, floor of g_hat
-    a: float  # N m, the learned saturation level
-
-    def __post_init__(self) -> None:
-        units = tuple(tuple(float(w) for w in unit) for unit in self.units)
-        for i, unit in enumerate(units):
-            if len(unit) != 5 or not all(math.isfinite(w) for w in unit):
-                raise ValueError(
-                    f"NetworkModel.units[{i}] must be 5 finite numbers (p, q, r, s, t), got {unit!r}"
-                )
-        object.__setattr__(self, "units", units)
-        _check_number(self, "cf", minimum=-math.inf, strict=True)
-        _check_number(self, "cg", minimum=-math.inf, strict=True)
-        _check_number(self, "g_min", minimum=0.0, strict=True)
-        _check_number(self, "a", minimum=0.0, strict=True)
-
-    @classmethod
-    def from_estimator(cls, est: NumpyEstimator) -> NetworkModel:
-        """The numbers of a `network.NumpyEstimator` (its `units`, `cf`, `cg`, `g_min`, `a`)."""
-        return cls(units=est.units, cf=est.cf, cg=est.cg, g_min=est.g_min, a=est.a)
-
-    @property
-    def u_max(self) -> float:
-        """a, N m."""
-        return self.a
+    def __init__(self, estimator: Any, u_max: float):
+        if not (isinstance(u_max, (int, float)) and math.isfinite(u_max) and u_max > 0):
+            raise ValueError(f"u_max must be a finite number > 0, got {u_max!r}")
+        self.estimator = estimator
+        self.u_max = float(u_max)
 
     def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m), on floats or casadi symbols."""
-        f, g = self.cf, self.cg
-        for p, q, r, s, t in self.units:
-            z = _tanh(p * theta + q * omega + r)
-            f = f + s * z
-            g = g + t * z
-        return f, _fmax(g, self.g_min)
+        o = ops_mod.FLOAT if isinstance(theta, float) else ops_mod.symbolic()
+        return self.estimator.fg(theta, omega, o)
 
 
-@dataclass(frozen=True)
-class RigidArmModel:
-    """The true arm, I theta_ddot = -d omega - m g l cos(theta) + u  (paper eq. 30 with the
-    physical gain): f = -(d omega + m g l cos theta) / I, g = 1 / I, |u| <= u_max.
+def network_model(est: NumpyEstimator) -> EstimatorModel:
+    """The identified network as the prediction model, bounded by its learned level a:
+    within |u| <= a the network's phi_hat is 0, so x_ddot_hat = f_hat + g_hat u."""
+    return EstimatorModel(est, est.a)
 
-    For an MPC with perfect knowledge, to set the network's MPC against.
-    """
 
-    inertia: float  # kg m^2, I about the hinge
-    damping: float  # N m s/rad, d
-    gravity_torque: float  # N m, m g l
-    u_max: float  # N m at the joint, umax = ctrlrange x gear
+def arm_model(params: ArmParams) -> EstimatorModel:
+    """The true arm of eq. (30) (physical gain) as the prediction model, bounded by umax."""
+    from arm_control.control.estimators import ModelEstimator
 
-    def __post_init__(self) -> None:
-        _check_number(self, "inertia", minimum=0.0, strict=True)
-        _check_number(self, "damping", minimum=0.0, strict=False)
-        _check_number(self, "gravity_torque", minimum=0.0, strict=False)
-        _check_number(self, "u_max", minimum=0.0, strict=True)
-
-    @classmethod
-    def from_params(cls, params: ArmParams) -> RigidArmModel:
-        """The model of a `plant.params.ArmParams`."""
-        return cls(params.inertia, params.damping, params.gravity_torque, params.umax)
-
-    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        """f (rad/s^2) and g (rad/s^2 per N m), on floats or casadi symbols."""
-        f = -(self.damping * omega + self.gravity_torque * _cos(theta)) / self.inertia
-        return f, 1.0 / self.inertia
+    return EstimatorModel(ModelEstimator(params), float(params.umax))
 
 
 @dataclass(frozen=True)
 class MPCGains:
     """Settings of the MPC (the scenario's `[controller.mpc]`).
 
-    The defaults meet IAE <= 1.02 x the physical limit on the default scenario with the
-    shipped network. The horizon is the one that matters: the saturated stretch at 6 to 7.5 s
-    has to be seen about a second ahead; on the true model 0.5 s gave 1.32 x the limit, 1.0 s
-    1.14 x and 1.5 s 1.01 x. A 20 ms grid keeps the problem at 75 intervals; four 5 ms
-    substeps cost 0.003 of IAE against MuJoCo's own twenty 1 ms steps, for half the time.
-    A warm-started solve then takes about 2 IPOPT iterations at tol = 1e-5 (1e-4 gave 1.016 x
-    the limit, 1e-6 twice the iterations for 1.011 x).
+    Measured on the default scenario with the shipped network (IAE over the physical limit,
+    0.0714 rad s), each setting varied alone from these defaults, which give 1.014:
+    - horizon: the saturated stretch at 6 to 7.5 s must be seen about a second ahead;
+      1.0 s gives 1.14, 1.2 s 1.08, 1.5 s 1.014, 2.0 s 1.008 for 1.2 times the solve time.
+    - rate: 10 ms (with 2 substeps, the same 5 ms step) gives 1.013 for twice the solves.
+    - substeps: MuJoCo's own twenty 1 ms steps give 1.010 for 3 to 4 times the solve time.
+    - tol (on an objective in rad s): 1e-4 gives 1.017, 1e-6 1.012 for twice the
+      iterations; at 1e-5 a warm-started solve takes 1 or 2 IPOPT iterations, a cold one 13.
     """
 
     horizon: float = 1.5  # s, the prediction horizon: a whole number of `rate` intervals
     rate: float = 0.02  # s, between solves and of the prediction grid (whole multiple of dt)
     substeps: int = 4  # semi-implicit Euler steps per interval in the prediction
-    max_iter: int = 50  # IPOPT iterations per solve; a cold solve takes about 16
+    max_iter: int = 50  # IPOPT iterations per solve; a cold one takes 13 to 19
     tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
     du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
@@ -231,10 +176,10 @@ class MPC(Law):
         reference: ReferenceSpec,
         gains: MPCGains | None = None,
     ):
-        """Build the optimal control problem once (about 0.3 s).
+        """Build the optimal control problem once (about half a second).
 
         Args:
-            model: what the MPC predicts with: a `NetworkModel` or a `RigidArmModel`.
+            model: what the MPC predicts with: `network_model(est)` or `arm_model(params)`.
             reference: the reference, evaluated over the horizon at each solve.
             gains: the settings; `MPCGains()` when None.
         """
@@ -247,10 +192,16 @@ class MPC(Law):
         self.solve_cpu_times: list[float] = []
         self.iterations: list[int] = []
         self.failures = 0
+        # The warm start: the last plan shifted by one interval, with its multipliers.
         self._guess: np.ndarray | None = None
+        self._lam_x: np.ndarray | None = None
+        self._lam_g: np.ndarray | None = None
         self._plan = np.empty(0)
 
     def _build(self) -> None:
+        # casadi is imported here, so that reading a scenario's [controller.mpc] is cheap.
+        import casadi as ca
+
         gains, model = self.gains, self.model
         n, m = gains.intervals, gains.substeps
         h = gains.rate / m
@@ -282,8 +233,13 @@ class MPC(Law):
             ca.vec(S - e),
             ca.vec(S + e),
         )
-        nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S)), "p": P, "f": cost, "g": constraints}
-        ipopt = {
+        nlp = {
+            "x": ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S)),
+            "p": P,
+            "f": cost,
+            "g": constraints,
+        }
+        ipopt: dict[str, Any] = {
             "max_iter": gains.max_iter,
             "tol": gains.tol,
             "mu_strategy": "adaptive",
@@ -330,10 +286,8 @@ class MPC(Law):
         self._ticks_per_solve = round(ratio)
         self._k = 0
         self._u = 0.0
-        self._guess: np.ndarray | None = None
+        self._guess = self._lam_x = self._lam_g = None
         self._plan = np.empty(0)
-        self._lam_x: np.ndarray | None = None
-        self._lam_g: np.ndarray | None = None
         self.solve_times, self.solve_cpu_times, self.iterations = [], [], []
         self.failures = 0
 
@@ -385,7 +339,11 @@ class MPC(Law):
         x0 = np.array([theta, omega])
         p = np.r_[x0, ref, float(self._kappa(x0)), self._u]
         args: dict[str, Any] = {
-            "p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg
+            "p": p,
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "lbg": self._lbg,
+            "ubg": self._ubg,
         }
         if self._guess is not None and self.gains.warm_start:
             args |= {"x0": self._guess, "lam_x0": self._lam_x, "lam_g0": self._lam_g}
@@ -438,6 +396,7 @@ def _shift_constraints(lam: np.ndarray, n: int) -> np.ndarray:
     likewise; the initial-state ones stay."""
     return np.concatenate(
         [
+            # The initial-state multipliers are kept: a guess, as good as any at this size.
             lam[:2],
             _shift_rows(lam[2 : 2 + 2 * n], 2),
             _shift_rows(lam[2 + 2 * n : 2 + 3 * n], 1),

@@ -104,3 +104,30 @@ class _Array:
 FLOAT = _Float()
 ARRAY = _Array()
 Ops = _Float | _Array
+
+
+class _Symbolic:
+    """casadi expressions: the same equations, differentiated and optimised (the MPC)."""
+
+    scalar = True
+
+    def __init__(self) -> None:
+        import casadi as ca
+
+        self.tanh, self.cos, self.erf, self.abs = ca.tanh, ca.cos, ca.erf, ca.fabs
+        self.maximum, self.minimum, self.where = ca.fmax, ca.fmin, ca.if_else
+
+        def clip(x: Any, lo: Any, hi: Any) -> Any:
+            return ca.fmin(ca.fmax(x, lo), hi)
+
+        self.clip = clip
+
+
+_SYMBOLIC: list[_Symbolic] = []
+
+
+def symbolic() -> _Symbolic:
+    """The casadi flavour, built on first use so that casadi is imported only when needed."""
+    if not _SYMBOLIC:
+        _SYMBOLIC.append(_Symbolic())
+    return _SYMBOLIC[0]

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import mujoco
@@ -16,11 +16,17 @@ import numpy.typing as npt
 
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
-from arm_control.plant.params import ArmParams
+from arm_control.plant.params import ArmParams, drift
 from arm_control.signals import disturbance as disturbance_mod
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
 from arm_control.signals.reference import ReferenceSpec
+
+if TYPE_CHECKING:
+    from arm_control.scenario.spec import Scenario
+
+#: The default control grid of the bound, s: converged to 1e-3 of the 1 ms optimum.
+DEFAULT_GRID_DT = 0.01
 
 #: The integrators the transcription knows, named as MuJoCo's MJCF names them, lower case.
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
@@ -221,11 +227,12 @@ def physics_step(
 ) -> tuple[Any, Any]:  # fmt: skip
     """One physics step of the arm as MuJoCo takes it, on floats or casadi symbols.
 
+    With f(x) of eq. (30) (`plant.params.drift`, the one definition) and g = 1/I:
     Euler, implicitfast and implicit (the same for a 1-DoF hinge with joint damping only,
     since MuJoCo treats the damping implicitly and there are no Coriolis terms):
-        a = (-d v - m g l cos q + u + tau) / (I + h d),  v' = v + h a,  q' = q + h v'.
-    RK4: the classic explicit four-stage step of
-        I q'' = -d q' - m g l cos q + u + tau,  with u and tau held over the step.
+        a = (I f(q, v) + u + tau) / (I + h d),  v' = v + h a,  q' = q + h v';
+    RK4: the classic explicit four-stage step of q'' = f(q, q') + (u + tau) / I, with u and
+    tau held over the step.
 
     Args:
         q: rad, theta before the step.
@@ -241,10 +248,13 @@ def physics_step(
     Returns:
         (q', v') after the step.
     """
+    # The arm's constants as drift() reads them; inertia and m g l may be symbols (payload).
+    arm = SimpleNamespace(inertia=inertia, gravity_torque=mgl, damping=damping)
+    cos = math.cos if isinstance(q, float) else ca.cos
     if integrator == "rk4":
 
         def acc(q_: Any, v_: Any) -> Any:
-            return (-damping * v_ - mgl * ca.cos(q_) + u + tau) / inertia
+            return drift(arm, q_, v_, cos) + (u + tau) / inertia
 
         k1q, k1v = v, acc(q, v)
         k2q, k2v = v + 0.5 * h * k1v, acc(q + 0.5 * h * k1q, v + 0.5 * h * k1v)
@@ -254,7 +264,7 @@ def physics_step(
             q + h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
             v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
         )
-    a = (-damping * v - mgl * ca.cos(q) + u + tau) / (inertia + h * damping)
+    a = (inertia * drift(arm, q, v, cos) + u + tau) / (inertia + h * damping)
     v_next = v + h * a
     return q + h * v_next, v_next
 
@@ -533,126 +543,70 @@ def solve_refined(
     return results
 
 
-def replay(model: mujoco.MjModel, problem: BoundProblem, u: npt.ArrayLike) -> dict[str, Any]:
-    """u applied open loop in MuJoCo, measured on the control clock as the loop measures it.
-
-    A copy of `model` is made into the problem's arm: the bodies the hinge moves get their
-    masses and inertias scaled to params.mass, the joint damping set to params.damping, the
-    timestep to the problem's, and the motor limit to umax. Then, from (theta0, omega0),
-    ctrl = u / gear is held over each grid interval, the disturbance goes into qfrc_applied
-    at every physics step, and the payload scales the moving bodies at its tick.
+def problem_of(scenario: Scenario, grid_dt: float | None = None) -> BoundProblem:
+    """The bound's problem for a scenario: its true arm (mismatch and payload included),
+    reference, disturbance, initial state, clocks and integrator, read from its MJCF.
 
     Args:
-        model: an arm with one hinge and a motor on it (e.g. models/scene.xml), with the
-            problem's length and gravity and integrator. It is not changed.
-        problem: the problem.
-        u: N m, (N,), joint torque per grid interval.
+        scenario: the scenario.
+        grid_dt: the control grid of the optimisation, s; None for DEFAULT_GRID_DT
+            rounded to a multiple of the scenario's control_dt.
+
+    Raises:
+        OptionError: a grid or integrator the bound cannot take.
+    """
+    arm = scenario.arm
+    dt = scenario.run.control_dt
+    if grid_dt is None:
+        grid_dt = dt * max(1, round(DEFAULT_GRID_DT / dt))
+    p = scenario.plant
+    return BoundProblem(
+        params=arm.nominal.scaled(p.mass_scale, p.damping_scale),
+        timestep=arm.timestep,
+        control_dt=dt,
+        grid_dt=grid_dt,
+        duration=scenario.run.duration,
+        theta0=scenario.initial.theta,
+        omega0=scenario.initial.omega,
+        reference=scenario.reference,
+        disturbance=scenario.disturbance,
+        integrator=arm.integrator,
+        payload_scale=scenario.payload.mass_scale,
+        payload_time=scenario.payload.time,
+    )
+
+
+def replay(scenario: Scenario, problem: BoundProblem, u: npt.ArrayLike) -> dict[str, Any]:
+    """u applied open loop through the project's one closed loop, on the scenario's plant.
+
+    The torques are played back by `control.openloop.OpenLoop`, each held over its grid
+    interval; the loop applies the disturbance at every physics step and the payload at its
+    tick, and measures the error on the control clock. So the replay checks the bound's
+    transcription against MuJoCo (or the analytic plant) as every controller meets it.
 
     Returns:
         iae (rad s), ise (rad^2 s), rms_error_after_1s (rad); t, theta, error (ticks,).
 
     Raises:
-        OptionError: if the model is not the problem's arm (integrator, inertia, m g l).
+        OptionError: u has not one value per grid interval.
     """
+    from arm_control.closed_loop.core import simulate
+    from arm_control.control.openloop import OpenLoop
+
     u = np.asarray(u, dtype=float).reshape(-1)
     if u.shape != (problem.intervals,):
         raise OptionError(f"u must have {problem.intervals} values, one per interval; got {u.size}")
-    m, jid, aid, gear = _arm_model(model, problem)
-    d = mujoco.MjData(m)
-    qadr, dof = int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid])
-    n_sub, n_tick, ticks = problem.steps_per_tick, problem.ticks_per_interval, problem.ticks
-    t = np.arange(ticks) * problem.control_dt
-    tau = disturbance_mod.torque(problem.disturbance, np.arange(ticks * n_sub) * problem.timestep)
-    theta = np.empty(ticks)
-    moving = _moving_bodies(m, jid)
-    d.qpos[qadr], d.qvel[dof] = problem.theta0, problem.omega0
-    for k in range(ticks):
-        if k == problem.payload_tick:
-            m.body_mass[moving] *= problem.payload_scale
-            m.body_inertia[moving] *= problem.payload_scale
-            # A scratch MjData: mj_setConst works at qpos0 and would disturb the running one.
-            mujoco.mj_setConst(m, mujoco.MjData(m))
-        theta[k] = d.qpos[qadr]
-        d.ctrl[aid] = u[k // n_tick] / gear
-        for j in range(k * n_sub, (k + 1) * n_sub):
-            d.qfrc_applied[dof] = tau[j]
-            mujoco.mj_step(m, d)
-    error = theta - reference_mod.evaluate(problem.reference, t)[0]
-    return {"t": t, "theta": theta, "error": error, **_metrics(problem, t, error, u)}
-
-
-def _moving_bodies(m: mujoco.MjModel, jid: int) -> np.ndarray:
-    root = int(m.jnt_bodyid[jid])
-
-    def moves(b: int) -> bool:
-        while b > 0:
-            if b == root:
-                return True
-            b = int(m.body_parentid[b])
-        return False
-
-    return np.array([b for b in range(m.nbody) if moves(b)], dtype=int)
-
-
-def _hinge_constants(m: mujoco.MjModel, dof: int) -> tuple[float, float]:
-    """(I, m g l) of the hinge, from two forward passes at theta = 0, theta_dot = 0.
-
-    qacc = (-m g l + f) / I at theta = 0 for an applied torque f, so f = 0 and f = 1 give both.
-    """
-    d = mujoco.MjData(m)
-    d.qpos[:] = 0.0  # qpos0 need not be 0 (a joint's ref)
-    mujoco.mj_forward(m, d)
-    a0 = float(d.qacc[dof])
-    d.qfrc_applied[dof] = 1.0
-    mujoco.mj_forward(m, d)
-    inertia = 1.0 / (float(d.qacc[dof]) - a0)
-    return inertia, -inertia * a0
-
-
-def _arm_model(
-    model: mujoco.MjModel, problem: BoundProblem
-) -> tuple[mujoco.MjModel, int, int, float]:
-    """A copy of `model` made into the problem's arm: (model, joint id, actuator id, gear)."""
-    m = copy.deepcopy(model)
-    hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-    if m.njnt != 1 or len(hinges) != 1:
-        raise OptionError(
-            f"replay: the model needs exactly one joint, a hinge; it has {m.njnt} joints"
-        )
-    jid = hinges[0]
-    motors = [
-        a for a in range(m.nu)
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == jid
-    ]  # fmt: skip
-    if len(motors) != 1:
-        raise OptionError(f"replay: the model needs one actuator on the hinge; it has {m.nu}")
-    aid = motors[0]
-    gear = float(m.actuator_gear[aid, 0] * m.actuator_gainprm[aid, 0])
-    if integrator_name(m) != problem.integrator:
-        raise OptionError(
-            f"replay: the model's integrator is {integrator_name(m)}, the problem's "
-            f"{problem.integrator}"
-        )
-    prm, dof = problem.params, int(m.jnt_dofadr[jid])
-    moving = _moving_bodies(m, jid)
-    mass = float(np.sum(m.body_mass[moving]))
-    m.body_mass[moving] *= prm.mass / mass
-    m.body_inertia[moving] *= prm.mass / mass
-    m.dof_damping[dof] = prm.damping
-    m.opt.timestep = problem.timestep
-    # As the loop does, umax overrides the MJCF's ctrlrange; the bound's u lies within it.
-    m.actuator_ctrllimited[aid] = 1
-    m.actuator_ctrlrange[aid] = (-prm.umax / gear, prm.umax / gear)
-    m.actuator_forcelimited[aid] = 0
-    mujoco.mj_setConst(m, mujoco.MjData(m))
-    inertia, mgl = _hinge_constants(m, dof)
-    for name, got, want in (("inertia", inertia, prm.inertia), ("m g l", mgl, prm.gravity_torque)):
-        if abs(got - want) > 1e-6 * abs(want):
-            raise OptionError(
-                f"replay: the model's {name} is {got:.6g} after scaling to mass {prm.mass:.6g}, "
-                f"the problem's {want:.6g}"
-            )
-    return m, jid, aid, gear
+    trace = simulate(scenario, OpenLoop(u, problem.ticks_per_interval))
+    m = metrics.of_trace(trace)
+    return {
+        "t": trace.t,
+        "theta": trace.theta,
+        "error": trace.error,
+        "iae": m["iae"],
+        "ise": m["ise"],
+        "rms_error_after_1s": m["rms_error_after_1s"],
+        "status": trace.status,
+    }
 
 
 def solution_dict(result: BoundResult, *, replay_iae: float | None = None) -> dict[str, Any]:
@@ -689,3 +643,30 @@ __all__ = [
     "replay",
     "solution_dict",
 ]
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The physical limit of one scenario: the solution and its replay."""
+
+    scenario_name: str
+    problem: BoundProblem
+    result: BoundResult
+    replay: dict[str, Any] | None  # None when the solve failed
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON keys: status, iae, ise, rms_error_after_1s, replay_iae, grid_dt, solve_s,
+        and the solver's message, objective and iterations."""
+        rp = None if self.replay is None else self.replay["iae"]
+        return solution_dict(self.result, replay_iae=rp)
+
+
+def bound_of(scenario: Scenario, grid_dt: float | None = None) -> Bound:
+    """Solve the scenario's physical limit and replay it through the closed loop.
+
+    A failed solve is returned with status "failed" and IPOPT's reason, not raised.
+    """
+    problem = problem_of(scenario, grid_dt)
+    result = solve(problem)
+    rp = replay(scenario, problem, result.u) if result.status == "ok" else None
+    return Bound(scenario.name, problem, result, rp)

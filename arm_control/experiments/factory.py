@@ -24,9 +24,11 @@ from arm_control.scenario.spec import Scenario
 UNTRAINED_SEED = 0
 
 #: The ladder, from no model to the true model.
-LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
+LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "mpc", "oracle")
 #: Every law a command can name.
 CONTROLLERS = LADDER
+#: The laws that run on a batch of arms (the MPC solves an optimal control problem per arm).
+BATCHED = tuple(name for name in LADDER if name != "mpc")
 #: What each law of the ladder is, for tables.
 LAWS = {
     "pd": ("v = -kp e - kd e_dot", "none"),
@@ -34,10 +36,11 @@ LAWS = {
     "nnsmc_no_de": ("eq. (10)", "the network at its untrained initialisation (no DE)"),
     "nnsmc": ("eq. (10)", "the network trained by DE"),
     "afsmc": ("eq. (20), with v_FA", "the network trained by DE"),
+    "mpc": ("nonlinear MPC, IAE over a 1.5 s preview", "the network trained by DE, |u| <= a"),
     "oracle": ("eq. (8)", "the true plant of the scenario, never the disturbance"),
 }
 #: The laws that run on the identified network, and the one on the untrained network.
-TRAINED_LAWS = ("nnsmc", "afsmc")
+TRAINED_LAWS = ("nnsmc", "afsmc", "mpc")
 UNTRAINED_LAWS = ("nnsmc_no_de",)
 
 
@@ -185,6 +188,8 @@ def build(name: str, scenario: Scenario, models: Models, *, truth: ArmParams | N
     - nnsmc_no_de: eq. (10) on the untrained network, the paper's "DE deactivated";
     - nnsmc: eq. (10) on the identified network;
     - afsmc: eq. (20), the same network plus v_FA;
+    - mpc: nonlinear MPC on the same network, with the reference previewed over its horizon
+      and the learned saturation level as its input bound ([controller.mpc]);
     - oracle: eq. (8) on `truth`, the true arm (the scenario's by default; (B,) arrays for
       a batch of different arms), its saturation included, never the disturbance;
     - any name of ABLATIONS: the AFSMC with that variant's gains and models.
@@ -206,6 +211,12 @@ def build(name: str, scenario: Scenario, models: Models, *, truth: ArmParams | N
     if name == "nnsmc":
         af = dataclasses.replace(gains.afsmc, fuzzy=False)
         return AFSMC(af, models.network("trained"), name)
+    if name == "mpc":
+        # Imported here: building the MPC's problem is what needs casadi.
+        from arm_control.control.mpc import MPC, network_model
+
+        est = models.network("trained")
+        return MPC(network_model(est), scenario.reference, gains.mpc)  # type: ignore[arg-type]
     if name in ABLATIONS:
         return variant(name, gains.afsmc, models)
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")

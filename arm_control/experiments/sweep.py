@@ -61,7 +61,12 @@ class SweepSpec:
             raise OptionError(
                 f"--n {self.n} is more than the {MAX_EPISODES} episodes a sweep holds"
             )
-        factory.check_names(self.controllers, factory.CONTROLLERS, "controller")
+        if "mpc" in self.controllers:
+            raise OptionError(
+                "mpc solves an optimal control problem per arm and is not batched; a sweep "
+                f"runs {', '.join(factory.BATCHED)} (compare --episodes runs mpc's episodes)"
+            )
+        factory.check_names(self.controllers, factory.BATCHED, "controller")
         if self.scenario.plant.kind != "mujoco":
             raise OptionError(
                 f"a sweep steps the MuJoCo arm with mujoco.batch; the scenario's plant is "

@@ -289,3 +289,28 @@ def plot_sweep(sweep: Any, models: Any, path: str | os.PathLike[str]) -> Path:
         fontsize=10,
     )
     return _save(fig, path, dpi=110)
+
+
+def plot_bound(bound: Any, path: str | os.PathLike[str]) -> Path:
+    """The physical limit's optimal run: theta against theta_d, the torque u, and the error."""
+    res, rp = bound.result, bound.replay
+    umax = float(bound.problem.params.umax)
+    fig = _new_figure(8.0, 7.0)
+    ax_pos, ax_u, ax_e = fig.subplots(3, 1, sharex=True)
+    t = res.t
+    ax_pos.plot(t, res.theta, label=r"$\theta$ (optimum)")
+    ax_pos.plot(t, res.theta - res.error, "--", label=r"$\theta_d$")
+    ax_pos.set(ylabel="angle (rad)", title=f"(a) the optimal run, IAE {res.iae:.4g} rad s")
+    grid_t = np.arange(len(res.u)) * res.grid_dt
+    ax_u.step(grid_t, res.u, where="post", color="C2", label="u (held over each interval)")
+    _limits(ax_u, umax)
+    ax_u.set(ylabel="u (N m)", title=f"(b) torque on a {res.grid_dt * 1e3:g} ms grid")
+    ax_e.plot(t, res.error, color="C3", label="e, optimum")
+    if rp is not None:
+        ax_e.plot(rp["t"], rp["error"], ":", color="k", label=f"e, replayed (IAE {rp['iae']:.4g})")
+    ax_e.set(ylabel="e (rad)", xlabel="t (s)", title="(c) tracking error")
+    for ax in (ax_pos, ax_u, ax_e):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small")
+    fig.suptitle(f"The physical limit on {bound.scenario_name}")
+    return _save(fig, path)

@@ -5,18 +5,21 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm, mjcf_sha256
 from arm_control.plant.params import ArmParams
-from arm_control.scenario.spec import Scenario
 
 #: MuJoCo's integrators by their enum value, as named in MJCF.
 _INTEGRATORS = {
     int(v): k.removeprefix("mjINT_").lower() for k, v in mujoco.mjtIntegrator.__members__.items()
 }
+
+if TYPE_CHECKING:
+    from arm_control.scenario.spec import Scenario
 
 Plant = MujocoArm | AnalyticArm
 

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import tomllib
-
 from arm_control.control.afsmc import AFSMCGains
+from arm_control.control.mpc import MPCGains
 from arm_control.control.pd import PDGains
 from arm_control.control.smc import SMCGains
 from arm_control.errors import ScenarioError
@@ -101,6 +101,7 @@ class ControllerSpec:
     smc: SMCGains = field(default_factory=SMCGains)
     oracle: SMCGains = field(default_factory=SMCGains)
     afsmc: AFSMCGains = field(default_factory=AFSMCGains)
+    mpc: MPCGains = field(default_factory=MPCGains)
 
 
 @dataclass(frozen=True)
@@ -212,6 +213,7 @@ _CONTROLLER_TABLES: dict[str, type] = {
     "smc": SMCGains,
     "oracle": SMCGains,
     "afsmc": AFSMCGains,
+    "mpc": MPCGains,
 }
 
 

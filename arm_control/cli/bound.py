@@ -1,0 +1,74 @@
+"""`arm-control bound`: the physical limit, the least IAE any controller on the grid could reach."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from arm_control import files
+from arm_control.cli import common
+from arm_control.errors import OptionError
+
+
+@dataclass(frozen=True)
+class BoundCommand:
+    scenario: str | None
+    grid_dt: float | None
+    duration: float | None
+    json: Path | None
+    plot: Path | None
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario", metavar="FILE", help="scenario TOML (default: the shipped paper.toml)"
+    )
+    p.add_argument(
+        "--grid-dt",
+        type=float,
+        metavar="S",
+        help="the control grid of the optimisation, s, a whole multiple of control_dt "
+        "(default: 10 ms; 2 ms is converged to 1e-5 relative)",
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
+    p.add_argument("--json", metavar="FILE", help="write the result as JSON (.json)")
+    p.add_argument("--plot", metavar="FILE", help="the optimal run (.png, .pdf, .svg)")
+
+
+def run(cmd: BoundCommand) -> int:
+    files.check([common.json_output("--json", str(cmd.json) if cmd.json else None),
+                 common.figure_output("--plot", str(cmd.plot) if cmd.plot else None)])  # fmt: skip
+    if cmd.grid_dt is not None and not cmd.grid_dt > 0:
+        raise OptionError(f"--grid-dt must be a number > 0, got {cmd.grid_dt}")
+    sc = common.load_scenario(cmd.scenario, cmd.duration)
+    from arm_control.experiments.bound import bound_of
+
+    print(common.header(sc))
+    b = bound_of(sc, cmd.grid_dt)
+    d = b.to_dict()
+    print(
+        f"bound: status {d['status']}, IAE {d['iae']:.6g} rad s, ISE {d['ise']:.6g} rad^2 s, "
+        f"RMS e after 1 s {d['rms_error_after_1s']:.4g} rad, on a {d['grid_dt'] * 1e3:g} ms grid, "
+        f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations)"
+    )
+    if d["replay_iae"] is not None:
+        print(f"replayed open loop through the closed loop: IAE {d['replay_iae']:.6g} rad s")
+    if cmd.json:
+        common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})
+        print(f"wrote {cmd.json}")
+    if cmd.plot and b.replay is not None:
+        from arm_control.outputs import plots
+
+        plots.plot_bound(b, cmd.plot)
+        print(f"wrote {cmd.plot}")
+    if d["status"] != "ok":
+        print(f"the solve failed: {d['message']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    return run(BoundCommand(args.scenario, args.grid_dt, args.duration,
+                            common.path_or_none(args.json), common.path_or_none(args.plot)))  # fmt: skip

@@ -1,0 +1,40 @@
+"""Open loop: a precomputed torque sequence played back, each value held for some ticks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from arm_control.control.law import Law
+from arm_control.control.ops import ARRAY, Ops
+
+
+class OpenLoop(Law):
+    """v_k = u[k // hold]: a plan replayed without feedback (the physical limit's check).
+
+    Args:
+        u: the torques, N m at the joint, one per interval of `hold` ticks; past the end
+            the last one is held.
+        hold: control ticks per value, >= 1.
+    """
+
+    name = "open_loop"
+
+    def __init__(self, u: npt.ArrayLike, hold: int = 1):
+        self.u = [float(x) for x in np.asarray(u, dtype=float).reshape(-1)]
+        if not self.u:
+            raise ValueError("OpenLoop needs at least one torque")
+        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
+        self.hold = hold
+
+    def reset(self, n: int, dt: float, ops: Ops = ARRAY) -> None:
+        super().reset(n, dt, ops)
+        self.k = 0
+
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        v = self.u[min(self.k // self.hold, len(self.u) - 1)]
+        self.k += 1
+        return v + theta * 0.0
