@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import traceback
@@ -17,6 +18,11 @@ from collections.abc import Sequence
 from types import FrameType
 
 from arm_control.errors import ArmControlError
+
+# MuJoCo picks its GL backend when it is first imported, which no command has done yet:
+# without a display, offscreen rendering (simulate --video) needs EGL.
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: command -> (module under arm_control.cli, one-line help). Each module has
 #: configure(parser) and main(args) -> exit code.

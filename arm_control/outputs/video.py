@@ -765,3 +765,28 @@ def _encode_gif(
         optimize=False,
     )
     return len(images)
+
+
+def render_trace(path: str | os.PathLike[str], trace: Any, **options: Any) -> VideoInfo:
+    """`render_video` of a closed-loop Trace, on its scenario's MJCF (also for the analytic
+    plants, which describe the same arm), titled "<controller> on <scenario>"."""
+    from arm_control.plant.mujoco_arm import load_model
+
+    model = load_model(trace.scenario.model_path)
+    title = options.pop("title", f"{trace.controller} on {trace.scenario.name}")
+    return render_video(
+        path, model, trace.t, trace.theta, trace.theta_d, trace.u,
+        umax=trace.umax, title=title, **options,
+    )  # fmt: skip
+
+
+def render_trace_gif(path: str | os.PathLike[str], trace: Any, **options: Any) -> VideoInfo:
+    """`render_gif` of a closed-loop Trace (see `render_trace`)."""
+    from arm_control.plant.mujoco_arm import load_model
+
+    model = load_model(trace.scenario.model_path)
+    title = options.pop("title", f"{trace.controller} on {trace.scenario.name}")
+    return render_gif(
+        path, model, trace.t, trace.theta, trace.theta_d, trace.u,
+        umax=trace.umax, title=title, **options,
+    )  # fmt: skip
