@@ -1,25 +1,31 @@
-"""Regenerate the README's results block and figures from `arm-control compare --ablation`.
+"""Regenerate the README's results block and figures from one full comparison.
 
-    .venv/bin/python scripts/update_readme.py
+    .venv/bin/python scripts/update_readme.py            # run the comparison (about 30 min)
+    .venv/bin/python scripts/update_readme.py --from-json # re-render from docs/results/
 
-The block between the `results:begin` and `results:end` markers is replaced by what compare
-prints today, and the figures are copied to docs/figures/. tests/test_experiments.py checks
-that the README still holds exactly what compare produces.
+The comparison is `arm-control compare --ablation --episodes 1000 --no-de-seeds 20` on the
+default scenario (the MPC on its own 20 episodes). Its JSON is kept in
+docs/results/compare.json, the block between the `results:begin` and `results:end` markers
+of README.md is rendered from it, and its figures are copied to docs/figures/.
+tests/test_experiments.py checks that the README is the rendering of that JSON, and that
+the JSON's numbers are what the code computes today.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 from pathlib import Path
 
-from arm_control.experiments import compare
-
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 FIGURES = ROOT / "docs" / "figures"
+RESULTS = ROOT / "docs" / "results" / "compare.json"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+#: The settings of the README's comparison.
+EPISODES, MPC_EPISODES, NO_DE_SEEDS = 1000, 20, 20
 
 
 def splice(text: str, block: str) -> str:
@@ -36,31 +42,44 @@ def block_of(text: str) -> str:
     return text.partition(BEGIN)[2].partition(END)[0].strip("\n")
 
 
+def render(result: dict) -> str:
+    from arm_control.outputs import report
+
+    return report.results_markdown(result).strip("\n")
+
+
 def main() -> int:
-    out = ROOT / "runs" / "readme"
-    ns = argparse.Namespace(
-        scenario=None,
-        scenarios=",".join(compare.SCENARIOS),
-        controllers=",".join(compare.LADDER),
-        weights=None,
-        force=False,
-        ablation=True,
-        json=None,
-        out_dir=str(out),
-        duration=None,
-        seed=None,
-        no_rrd=True,
-        quiet=False,
-    )
-    result, written, code = compare.run_compare(ns)
-    if code:
-        return code
-    README.write_text(splice(README.read_text(), compare.results_markdown(result)))
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    for p in written:
-        if p.suffix == ".png":
-            shutil.copy(p, FIGURES / p.name)
-    print(f"updated {README} and {FIGURES}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
+    args = ap.parse_args()
+    if not args.from_json:
+        from arm_control.cli import compare as compare_cli
+        from arm_control.experiments.compare import CompareOptions
+
+        out = ROOT / "runs" / "readme"
+        cmd = compare_cli.CompareCommand(
+            options=CompareOptions(
+                ablation=True,
+                episodes=EPISODES,
+                mpc_episodes=MPC_EPISODES,
+                no_de_seeds=NO_DE_SEEDS,
+            ),
+            out_dir=out,
+            rrd=False,
+            force=True,
+        )
+        cmp, written = compare_cli.run(cmd)
+        if cmp.interrupted:
+            return 130
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
+        FIGURES.mkdir(parents=True, exist_ok=True)
+        for p in written:
+            if p.suffix == ".png":
+                shutil.copy(p, FIGURES / p.name)
+    result = json.loads(RESULTS.read_text())
+    README.write_text(splice(README.read_text(), render(result)))
+    print(f"updated {README} from {RESULTS}")
     return 0
 
 

@@ -47,12 +47,22 @@ def test_the_numbers_of_the_issue_hold(full):
     assert nom["afsmc"]["iae"] < nom["pd"]["iae"]
     assert dist["afsmc"]["iae"] < dist["nnsmc"]["iae"]
     assert dist["afsmc"]["iae"] <= 1.5 * dist["oracle"]["iae"]
+    # On the nominal arm the MJCF is the truth: smc on the nominal model is the oracle.
+    assert nom["smc"]["iae"] == nom["oracle"]["iae"]
+    # The MPC on the identified network comes within 15% of the physical limit.
+    assert nom["mpc"]["iae_over_bound"] <= 1.15
     umax = scenario.load().umax
     for name, row in t.items():
+        bound = full["bound"][name]
+        assert bound["status"] == "ok" and abs(bound["replay_iae"] - bound["iae"]) <= 0.02 * bound["iae"]
         assert row["afsmc"]["iae"] <= 1.05 * row["nnsmc"]["iae"], name
         for ctrl, m in row.items():
             assert m["status"] == "ok", (name, ctrl)
             assert m["max_abs_u"] <= umax + 1e-9, (name, ctrl)
+            # Nothing beats the physical limit (the bound's 10 ms grid is within 0.1% of
+            # the 1 ms optimum, which a 1 ms controller could at most reach).
+            assert m["iae"] >= 0.999 * bound["iae"], (name, ctrl)
+    assert all(c["verdict"] in ("holds", "fails", "inconclusive") for c in full["claims"])
 
 
 @pytest.mark.slow
@@ -65,15 +75,62 @@ def test_the_ablation_runs_every_switch_on_every_scenario(full):
     assert abl["nominal"]["no_phi_hat"]["iae"] > 5 * abl["nominal"]["afsmc"]["iae"]
 
 
-@pytest.mark.slow
-def test_readme_results_are_what_compare_produces(full):
+def _committed():
     upd = _update_readme()
+    return upd, json.loads(upd.RESULTS.read_text())
+
+
+def test_the_readme_is_the_rendering_of_the_committed_comparison():
+    upd, result = _committed()
     readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme) == report.results_markdown(full).strip("\n"), (
-        "README.md's results block is stale: run .venv/bin/python scripts/update_readme.py"
+    assert upd.block_of(readme) == upd.render(result), (
+        "README.md's results block is stale: run .venv/bin/python scripts/update_readme.py --from-json"
     )
+    s = result["settings"]
+    assert (s["episodes"], s["mpc_episodes"], s["no_de_seeds"]) == (
+        upd.EPISODES, upd.MPC_EPISODES, upd.NO_DE_SEEDS,
+    )  # fmt: skip
 
 
+@pytest.mark.slow
+def test_the_committed_single_seed_ladder_and_bounds_are_what_compare_computes(full):
+    _, committed = _committed()
+    for key in ("scenarios", "ablation"):
+        for s, row in committed[key].items():
+            for c, m in row.items():
+                for k, v in m.items():
+                    got = full[key][s][c][k]
+                    if isinstance(v, float):
+                        assert got == pytest.approx(v, rel=0, abs=1e-9), (key, s, c, k)
+                    else:
+                        assert got == v, (key, s, c, k)
+    for s, b in committed["bound"].items():
+        # IPOPT is deterministic here; the tolerance only absorbs another CPU's rounding.
+        assert full["bound"][s]["iae"] == pytest.approx(b["iae"], rel=1e-6), s
+
+
+@pytest.mark.slow
+def test_a_committed_statistics_row_is_what_the_episodes_give():
+    from arm_control.experiments import statistics as st
+
+    _, committed = _committed()
+    base = scenario.load()
+    n = committed["settings"]["episodes"]
+    models = factory.Models.load(base, ["afsmc"])
+    recs = st.episode_records(ladder.variant(base, "nominal"), "afsmc", models, n, base.run.seed)
+    bound = committed["bound"]["nominal"]["iae"]
+    got = st.summary(recs, seed=base.run.seed, bound_iae=bound)
+    want = committed["statistics"]["nominal"]["afsmc"]
+    for k, v in want.items():
+        if isinstance(v, float):
+            assert got[k] == pytest.approx(v, rel=0, abs=1e-9), k
+        elif isinstance(v, list):
+            assert list(got[k]) == pytest.approx(v, rel=0, abs=1e-9), k
+        else:
+            assert got[k] == v, k
+
+
+@pytest.mark.slow
 def test_demo_writes_every_file_it_promises(tmp_path, capsys):
     from arm_control.cli import demo
 
@@ -83,6 +140,9 @@ def test_demo_writes_every_file_it_promises(tmp_path, capsys):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     result = json.loads((out / "metrics.json").read_text())
     assert set(result["scenarios"]["nominal"]) == set(LADDER)
+    assert set(result["statistics"]) == {"nominal", "disturbance", "mismatch"}
+    assert result["statistics"]["nominal"]["mpc"]["n"] == demo.MPC_EPISODES
+    assert set(result["bound"]) == {"nominal", "disturbance", "mismatch"}
     text = capsys.readouterr().out
     assert str(out) in text and "afsmc" in text
     assert "![fig05-08_afsmc_nominal.png]" in (out / "report.md").read_text()
@@ -92,27 +152,46 @@ def test_compare_json_has_the_documented_shape(tmp_path, capsys):
     j = tmp_path / "c.json"
     code = cli.main(
         [
-            "compare",
-            "--scenarios",
-            "nominal,noise",
-            "--controllers",
-            "pd,oracle",
-            "--duration",
-            "1",
-            "--json",
-            str(j),
-            "--out-dir",
-            str(tmp_path / "o"),
-            "--quiet",
-            "--no-rrd",
+            "compare", "--scenarios", "nominal,noise", "--controllers", "pd,afsmc,oracle",
+            "--duration", "1", "--episodes", "6", "--json", str(j),
+            "--out-dir", str(tmp_path / "o"), "--quiet", "--no-rrd", "--grid-dt", "0.02",
         ]
-    )
+    )  # fmt: skip
     assert code == 0
     r = json.loads(j.read_text())
     assert set(r["scenarios"]) == {"nominal", "noise"}
-    assert set(r["scenarios"]["noise"]) == {"pd", "oracle"}
-    assert {"iae", "t_reach", "status"} <= set(r["scenarios"]["noise"]["pd"])
+    assert set(r["scenarios"]["noise"]) == {"pd", "afsmc", "oracle"}
+    assert {"iae", "t_reach", "t_settle", "status", "iae_over_bound"} <= set(r["scenarios"]["noise"]["pd"])
+    assert set(r["bound"]["nominal"]) >= {"status", "iae", "ise", "rms_error_after_1s", "replay_iae",
+                                          "grid_dt", "solve_s"}  # fmt: skip
+    s = r["statistics"]["noise"]["afsmc"]
+    assert {"n", "iae_mean", "iae_median", "iae_ci95"} <= set(s) and s["n"] == 6
+    assert len(s["iae_ci95"]) == 2 and s["iae_ci95"][0] <= s["iae_mean"] <= s["iae_ci95"][1]
+    for c in r["claims"]:
+        assert set(c) == {"claim", "criterion", "measured", "ci95", "verdict"}
+        assert c["verdict"] in ("holds", "fails", "inconclusive")
     assert (tmp_path / "o" / "error_noise.png").is_file()
+    assert (tmp_path / "o" / "iae_over_bound.png").is_file()
+
+
+def test_the_statistics_are_those_of_the_same_episodes_batched_or_alone(tmp_path):
+    # The MPC runs its episodes one by one, the others batched: both meet the same draws.
+    from arm_control.experiments import statistics as st
+
+    sc = scenario.load().replace(run={"duration": 0.3})
+    models = factory.Models.load(sc, ["oracle"])
+    batched = st.episode_records(sc, "oracle", models, 5, seed=3)
+    one = []
+    from arm_control.closed_loop.core import simulate
+    from arm_control.closed_loop import metrics as m
+    from arm_control.experiments import episodes as ep
+
+    eps = ep.draw(sc, 5, 3)
+    for i in range(5):
+        arm = eps.subset([i]).arms(sc)
+        law = factory.build("oracle", sc, models, truth=arm.params(models.nominal, single=True))
+        one.append(m.of_trace(simulate(sc, law, arm=arm))["iae"])
+    assert [r["metrics"]["iae"] for r in batched] == pytest.approx(one, abs=1e-9)
 
 
 def test_a_diverging_controller_does_not_stop_the_comparison(tmp_path, capsys):
@@ -177,8 +256,11 @@ def test_weights_of_another_arm_are_refused_unless_forced(tmp_path, capsys):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "belong to another arm" in err[0] and "--force-weights" in err[0]
-    with pytest.warns(UserWarning):
-        assert cli.main([*argv, "--force-weights"]) == 0
+    assert cli.main([*argv, "--force-weights"]) == 0
+    # The warning is one line naming the command, without Python's source line.
+    warned = [ln for ln in capsys.readouterr().err.splitlines() if "warning" in ln]
+    assert len(warned) == 1 and warned[0].startswith("arm-control compare: warning:")
+    assert "used anyway" in warned[0]
 
 
 @pytest.mark.parametrize("key, value", [("lambda_a", "0.0"), ("eps", "-0.1")])

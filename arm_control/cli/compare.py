@@ -9,7 +9,12 @@ from pathlib import Path
 from arm_control import files
 from arm_control.cli import common
 from arm_control.experiments import factory
-from arm_control.experiments.compare import CompareOptions, Comparison, compare
+from arm_control.experiments.compare import (
+    MIN_MPC_EPISODES,
+    CompareOptions,
+    Comparison,
+    compare,
+)
 from arm_control.experiments.factory import LADDER
 from arm_control.experiments.ladder import SCENARIOS
 from arm_control.outputs import report
@@ -32,6 +37,7 @@ class CompareCommand:
     rrd: bool = True
     quiet: bool = False
     force: bool = False  # replace an existing results folder
+    video: tuple[str, str] | None = None  # (scenario, controller) to render as arm.mp4
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -55,6 +61,29 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="accept weights identified on another arm, with a warning",
     )
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=0,
+        metavar="N",
+        help="statistics: every controller on N randomised episodes per scenario (default: 0)",
+    )
+    p.add_argument(
+        "--mpc-episodes",
+        type=int,
+        metavar="M",
+        help=f"the MPC's episodes (default: {MIN_MPC_EPISODES} when --episodes is given)",
+    )
+    p.add_argument(
+        "--no-de-seeds",
+        type=int,
+        default=0,
+        metavar="S",
+        help='seeds of each of the three readings of "DE deactivated" (default: 0, skip)',
+    )
+    p.add_argument("--no-bound", action="store_true", help="skip the physical limit")
+    p.add_argument("--grid-dt", type=float, metavar="S", help="the bound's control grid, s")
+    p.add_argument("--threads", type=int, default=0, metavar="T", help="batch threads (0: all)")
     p.add_argument("--json", metavar="FILE", help="also write the JSON here (.json)")
     p.add_argument(
         "--out-dir",
@@ -82,6 +111,12 @@ def options(args: argparse.Namespace) -> CompareCommand:
             scenarios=split(args.scenarios),
             controllers=split(args.controllers),
             ablation=args.ablation,
+            bound=not args.no_bound,
+            grid_dt=args.grid_dt,
+            episodes=args.episodes,
+            mpc_episodes=args.mpc_episodes,
+            no_de_seeds=args.no_de_seeds,
+            threads=args.threads,
         ),
         scenario=args.scenario,
         weights=args.weights,
@@ -96,17 +131,23 @@ def options(args: argparse.Namespace) -> CompareCommand:
     )
 
 
-def write_folder(cmp: Comparison, folder: Path, rrd: bool) -> list[str]:
-    """Everything of a comparison into `folder`: JSON, figures, recording and report."""
+def write_folder(
+    cmp: Comparison, folder: Path, rrd: bool, video: tuple[str, str] | None = None
+) -> list[str]:
+    """Everything of a comparison into `folder`: JSON, figures, recording, video, report."""
     from arm_control.outputs import plots
 
     written = [common.write_json(folder / "metrics.json", cmp.result)]
-    written += plots.write_compare_figures(cmp.runs, folder)
+    written += plots.write_compare_figures(cmp.runs, folder, cmp.result)
     traces = [tr for row in cmp.runs.values() for tr in row.values()]
     if rrd and traces:
         from arm_control.outputs import recording
 
         written.append(recording.write_rrd(folder / "compare.rrd", traces))
+    if video is not None and video[1] in cmp.runs.get(video[0], {}):
+        from arm_control.outputs import video as video_mod
+
+        written.append(video_mod.render_trace(folder / "arm.mp4", cmp.runs[video[0]][video[1]]).path)
     figures = [p.name for p in written if p.suffix == ".png"]
     written.append(
         files.write_text(folder / "report.md", report.report_markdown(cmp.result, figures))
@@ -130,13 +171,13 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
         base, names, weights=cmd.weights, force=cmd.force_weights, ablation=cmd.options.ablation
     )
     print(common.header(base))
-    bar = common.progress(cmd.options.runs, cmd.quiet, "compare")
+    bar = common.progress(cmd.options.work(), cmd.quiet, "compare", unit="run")
     try:
-        cmp = compare(base, models, cmd.options, on_run=lambda s, c: bar.update(1))
+        cmp = compare(base, models, cmd.options, progress=bar.update)
     finally:
         bar.close()
     with files.staged_folder(cmd.out_dir, force=True) as stage:
-        names_written = write_folder(cmp, stage, cmd.rrd)
+        names_written = write_folder(cmp, stage, cmd.rrd, cmd.video)
     written = [cmd.out_dir / n for n in names_written]
     if cmd.json:
         written.append(common.write_json(cmd.json, cmp.result))
@@ -145,14 +186,7 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
 
 def main(args: argparse.Namespace) -> int:
     cmp, written = run(options(args))
-    result = cmp.result
-    print(report.markdown_table(result["scenarios"]))
-    if "ablation" in result:
-        print()
-        print(report.markdown_table(result["ablation"], first="variant"))
-    print()
-    print(report.claims_markdown(result["claims"]))
-    print()
+    print(report.results_markdown(cmp.result))
     for p in written:
         print(f"wrote {p}")
     if cmp.interrupted:

@@ -1,4 +1,10 @@
-"""`arm-control demo`: the informative comparison on the default arm, into runs/latest/."""
+"""`arm-control demo`: the informative comparison on the default arm, into runs/latest/.
+
+Nominal, disturbance and mismatch, every controller of the ladder with the physical limit
+and the MPC, statistics over a modest number of episodes, the figure of IAE / bound, and a
+video of the AFSMC under the disturbance: in under two minutes on a 2-core machine.
+`runs/latest/` is demo's scratch folder: it is replaced at every run.
+"""
 
 from __future__ import annotations
 
@@ -13,19 +19,23 @@ from arm_control.outputs import report
 
 #: The scratch folder demo replaces at every run.
 DEFAULT_OUT = Path("runs") / "latest"
+#: The scenarios the demo shows: where the laws differ, and nominal, where they cannot.
+DEMO_SCENARIOS = ("nominal", "disturbance", "mismatch")
+#: A modest statistics run: the batched laws on 30 episodes, the MPC on 3.
+EPISODES, MPC_EPISODES = 30, 3
 #: Everything demo promises to write under --out-dir.
 DEMO_FILES = (
     "metrics.json",
     "report.md",
     "compare.rrd",
+    "iae_over_bound.png",
     "fig05-08_afsmc_nominal.png",
     "fig09-12_nnsmc_no_de_nominal.png",
     "error_nominal.png",
     "error_disturbance.png",
     "error_mismatch.png",
+    "arm.mp4",
 )
-#: The scenarios the demo shows: where the laws differ.
-DEMO_SCENARIOS = ("nominal", "disturbance", "mismatch")
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -41,16 +51,20 @@ def configure(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     cmd = compare_cli.CompareCommand(
-        options=CompareOptions(scenarios=DEMO_SCENARIOS, controllers=LADDER),
+        options=CompareOptions(
+            scenarios=DEMO_SCENARIOS,
+            controllers=LADDER,
+            episodes=EPISODES,
+            mpc_episodes=MPC_EPISODES,
+        ),
         out_dir=Path(args.out_dir),
         quiet=args.quiet,
         # runs/latest/ is demo's scratch folder: it is replaced every time, as documented.
         force=True,
+        video=("disturbance", "afsmc"),
     )
     cmp, written = compare_cli.run(cmd)
-    print(report.markdown_table(cmp.result["scenarios"]))
-    print()
-    print(report.claims_markdown(cmp.result["claims"]))
+    print(report.results_markdown(cmp.result))
     out = cmd.out_dir
     print(f"\nDone in {time.perf_counter() - start:.1f} s. Everything is in {out}/:")
     for p in written:

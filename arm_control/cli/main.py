@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 from types import FrameType
 
@@ -90,6 +91,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     name = f"arm-control {args.command}"
     _terminated[0] = False
+
+    def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
+        # A warning is one line naming the command, never the source line Python shows.
+        print(f"{name}: warning: {message}", file=sys.stderr)
+
+    shown = warnings.showwarning
+    warnings.showwarning = one_line  # type: ignore[assignment]
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(importlib.import_module(args._module).main(args))
@@ -114,6 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
     finally:
         signal.signal(signal.SIGTERM, previous)
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

@@ -1,4 +1,20 @@
-"""The comparison: the ladder on every scenario variant, the ablation, and their claims."""
+"""The comparison: the ladder on every scenario, its physical limit, statistics, and claims.
+
+One comparison runs, on every scenario variant of the base scenario:
+
+1. the single-seed ladder (every controller once, with the base seed): the paper's
+   figures, and `iae_over_bound` per controller;
+2. the physical limit (`experiments.bound`), unless switched off;
+3. with `episodes` > 0, the statistics: every batched controller on the same N episodes
+   around the scenario, the MPC on its own smaller number (at least 20), with bootstrap
+   CIs, and paired ratios for the claims;
+4. with `no_de_seeds` > 0, the three readings of "DE deactivated" on the base scenario;
+5. the claims, judged on all of the above (`experiments.claims`);
+6. optionally the ablation of the AFSMC (single seed).
+
+A Ctrl-C stops everything at once: what finished is returned, marked interrupted, and no
+claim is judged on a run that did not finish.
+"""
 
 from __future__ import annotations
 
@@ -6,42 +22,99 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from arm_control.experiments import claims, factory, ladder
+from arm_control.errors import OptionError
+from arm_control.experiments import claims as claims_mod
+from arm_control.experiments import factory, ladder
+from arm_control.experiments import statistics as stats_mod
 from arm_control.experiments.factory import ABLATIONS, LADDER, Models
 from arm_control.experiments.ladder import SCENARIOS, Runs
 from arm_control.scenario.spec import Scenario
 
+#: The claims' paired comparisons: (scenario, a, b) means mean IAE a / mean IAE b.
+PAIRS = (
+    ("nominal", "afsmc", "oracle"),
+    ("nominal", "afsmc", "nnsmc_no_de"),
+    ("nominal", "afsmc", "pd"),
+    ("disturbance", "afsmc", "nnsmc"),
+    ("mismatch", "afsmc", "nnsmc"),
+    ("payload", "afsmc", "nnsmc"),
+    ("noise", "afsmc", "nnsmc"),
+    ("disturbance", "afsmc", "oracle"),
+    ("noise", "afsmc", "oracle"),
+)
+#: The fewest episodes the MPC gets when statistics are asked for.
+MIN_MPC_EPISODES = 20
+
 
 @dataclass(frozen=True)
 class CompareOptions:
-    """What to compare: scenario variants, ladder laws, and whether to run the ablation."""
+    """What to compare.
+
+    Attributes:
+        scenarios: scenario variants (names of `ladder.SCENARIOS`).
+        controllers: ladder laws.
+        ablation: also run the ablation of the AFSMC (single seed).
+        bound: solve each scenario's physical limit.
+        grid_dt: the bound's control grid, s (None: its default).
+        episodes: N randomised episodes per batched controller and scenario; 0 for none.
+        mpc_episodes: the MPC's episodes (None: min(N, 20), at least 20 when N > 0).
+        no_de_seeds: seeds of each reading of "DE deactivated"; 0 to skip.
+        adam_steps: Adam's steps in the `adam` reading.
+        threads: the batches' threads, 0 for all cores.
+    """
 
     scenarios: tuple[str, ...] = tuple(SCENARIOS)
     controllers: tuple[str, ...] = LADDER
     ablation: bool = False
+    bound: bool = True
+    grid_dt: float | None = None
+    episodes: int = 0
+    mpc_episodes: int | None = None
+    no_de_seeds: int = 0
+    adam_steps: int = 2000
+    threads: int = 0
 
     def __post_init__(self) -> None:
         factory.check_names(self.scenarios, tuple(SCENARIOS), "scenario")
         factory.check_names(self.controllers, LADDER, "controller")
+        for name in ("episodes", "no_de_seeds", "threads"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise OptionError(f"--{name.replace('_', '-')} must be an integer >= 0, got {v!r}")
+        if self.mpc_episodes is not None and (
+            isinstance(self.mpc_episodes, bool) or not isinstance(self.mpc_episodes, int)
+            or self.mpc_episodes < 1
+        ):  # fmt: skip
+            raise OptionError(f"--mpc-episodes must be an integer >= 1, got {self.mpc_episodes!r}")
+        if self.adam_steps < 1:
+            raise OptionError(f"--adam-steps must be >= 1, got {self.adam_steps}")
 
     @property
-    def runs(self) -> int:
-        """How many single runs the comparison makes."""
+    def n_mpc(self) -> int:
+        """The MPC's episodes."""
+        if self.mpc_episodes is not None:
+            return self.mpc_episodes
+        return max(MIN_MPC_EPISODES, min(self.episodes, MIN_MPC_EPISODES)) if self.episodes else 0
+
+    def work(self) -> int:
+        """Units of work, for a progress bar: runs, bounds and episodes."""
         per = len(self.controllers) + (len(ABLATIONS) if self.ablation else 0)
-        return len(self.scenarios) * per
+        units = len(self.scenarios) * per + (len(self.scenarios) if self.bound else 0)
+        if self.episodes:
+            for c in self.controllers:
+                units += len(self.scenarios) * (self.n_mpc if c == "mpc" else self.episodes)
+        return units + 3 * self.no_de_seeds
 
 
 @dataclass
 class Comparison:
-    """What a comparison produced: the JSON result and the traces behind it.
-
-    On Ctrl-C, `interrupted` is set and the traces hold the runs that finished plus the
-    cut-short one (status "interrupted"), which no table judges.
-    """
+    """What a comparison produced: the JSON result and the traces behind it."""
 
     result: dict[str, Any]
     runs: Runs
     ablation: Runs = field(default_factory=dict)
+    records: dict[str, dict[str, list[dict[str, Any]]]] = field(default_factory=dict)
+    bounds: dict[str, Any] = field(default_factory=dict)
     interrupted: bool = False
 
 
@@ -50,36 +123,106 @@ def compare(
     models: Models,
     options: CompareOptions,
     *,
-    on_run: Callable[[str, str], None] | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> Comparison:
-    """Every controller on every scenario with the base scenario's seed, and the ablation.
-
-    Stops at the first Ctrl-C: the result then says `"interrupted": true` and holds what
-    finished.
-    """
-    runs: Runs = {}
-    abl: Runs = {}
-    interrupted = False
+    """Everything of the module docstring, in that order; see `CompareOptions`."""
+    tick = progress or (lambda k: None)
+    cmp = Comparison(result={}, runs={})
+    seed = base.run.seed
+    no_de = None
     try:
         ladder.run_grid(
-            base, options.scenarios, options.controllers, models, on_run=on_run, sink=runs
-        )
+            base, options.scenarios, options.controllers, models,
+            on_run=lambda s, c: tick(1), sink=cmp.runs,
+        )  # fmt: skip
+        if options.bound:
+            from arm_control.experiments.bound import bound_of
+
+            for s in options.scenarios:
+                cmp.bounds[s] = bound_of(ladder.variant(base, s), options.grid_dt)
+                tick(1)
+        if options.episodes:
+            for s in options.scenarios:
+                sc = ladder.variant(base, s)
+                cmp.records[s] = {}
+                for c in options.controllers:
+                    n = options.n_mpc if c == "mpc" else options.episodes
+                    cmp.records[s][c] = stats_mod.episode_records(
+                        sc, c, models, n, seed, threads=options.threads, progress=tick
+                    )
+        if options.no_de_seeds:
+            from arm_control.experiments import no_de as no_de_mod
+
+            no_de = no_de_mod.run(
+                base, options.no_de_seeds, adam_steps=options.adam_steps, progress=tick
+            )
         if options.ablation:
             ladder.run_grid(
-                base, options.scenarios, tuple(ABLATIONS), models, on_run=on_run, sink=abl
-            )
+                base, options.scenarios, tuple(ABLATIONS), models,
+                on_run=lambda s, c: tick(1), sink=cmp.ablation,
+            )  # fmt: skip
     except KeyboardInterrupt:
-        # Interrupted (a run cut short, kept in the tables as "interrupted") or an
-        # interrupt between runs: either way nothing more starts.
-        interrupted = True
-    table = ladder.metrics_table(runs)
+        # A run cut short is kept as "interrupted"; an interrupt between runs leaves the
+        # finished ones. Either way nothing more starts and nothing unfinished is judged.
+        cmp.interrupted = True
+    cmp.result = result_of(base, models, options, cmp, no_de)
+    return cmp
+
+
+def result_of(
+    base: Scenario,
+    models: Models,
+    options: CompareOptions,
+    cmp: Comparison,
+    no_de: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """The comparison as JSON: tables, bounds, statistics, paired ratios and claims."""
+    table = ladder.metrics_table(cmp.runs)
+    bounds = {s: b.to_dict() for s, b in cmp.bounds.items()}
+    for s, row in table.items():
+        b = bounds.get(s)
+        for m in row.values():
+            ok = b is not None and b["status"] == "ok" and m.get("iae") is not None
+            m["iae_over_bound"] = m["iae"] / b["iae"] if ok and m["status"] == "ok" else None
+    seed = base.run.seed
     result: dict[str, Any] = {
         "base_scenario": base.to_dict(),
         "models": models.note,
+        "settings": {
+            "episodes": options.episodes,
+            "mpc_episodes": options.n_mpc,
+            "no_de_seeds": options.no_de_seeds,
+            "seed": seed,
+            "bootstrap_resamples": stats_mod.RESAMPLES,
+        },
+        "umax": {s: ladder.variant(base, s).umax for s in table},
         "scenarios": table,
-        "claims": claims.claims(table, base.umax, base.run.duration),
-        "interrupted": interrupted,
+        "bound": bounds,
+        "interrupted": cmp.interrupted,
     }
-    if abl:
-        result["ablation"] = ladder.metrics_table(abl)
-    return Comparison(result, runs, abl, interrupted)
+    complete = {s: all(len(v) for v in row.values()) for s, row in cmp.records.items()}
+    if cmp.records:
+        result["statistics"] = {
+            s: {
+                c: stats_mod.summary(recs, seed=seed, bound_iae=bounds.get(s, {}).get("iae"))
+                for c, recs in row.items()
+            }
+            for s, row in cmp.records.items()
+            if complete[s]
+        }
+        result["paired"] = {}
+        for s, a, b in PAIRS:
+            row = cmp.records.get(s, {})
+            if a in row and b in row:
+                result["paired"].setdefault(s, {})[f"{a}/{b}"] = stats_mod.paired(
+                    row[a], row[b], seed=seed
+                )
+    if no_de is not None:
+        result["no_de"] = {r: {k: v for k, v in d.items() if k != "runs"} | {"runs": d["runs"]}
+                           for r, d in no_de.items()}  # fmt: skip
+    judged = claims_mod.claims(result, cmp.records or None, no_de)
+    result["claims"] = judged["claims"]
+    result["not_judged"] = judged["not_judged"]
+    if cmp.ablation:
+        result["ablation"] = ladder.metrics_table(cmp.ablation)
+    return result

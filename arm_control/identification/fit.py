@@ -19,7 +19,7 @@ import contextlib
 import dataclasses
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -343,3 +343,55 @@ def weights_metadata(ident: Identification, scenario: Scenario) -> dict[str, Any
         "final_J": ident.result.fun,
         "status": ident.result.status.value,
     }
+
+
+def adam_fit(
+    data: Dataset,
+    arch: Architecture,
+    seed: int,
+    *,
+    steps: int = 2000,
+    lr: float = 1e-2,
+    callback: Callable[[int, float], None] | None = None,
+) -> tuple[Network, float]:
+    """Every weight of the network fitted by Adam, without DE: the gradient alternative.
+
+    Full batch on the training samples, J = mean(e_m^2) (eq. 14 as a mean square) in
+    normalised units, the learning rate decayed by a cosine from `lr` to 0 over `steps`,
+    from `Network.initial(seed)`; the best network seen is returned.
+
+    Args:
+        data: the identification data.
+        arch: the architecture.
+        seed: the initial network's seed.
+        steps: Adam steps (one evaluation each).
+        lr: the initial learning rate.
+        callback: called with (step, J before the step) at every step.
+
+    Returns:
+        (the best network, its J).
+    """
+    tr = data.train
+    norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
+    x, v, y = tensors(tr, norm)
+    g_min_n = norm.g_min_normalised(arch.g_min)
+    p0 = Network.initial(arch, norm, seed).params
+    with torch_threads(1):
+        p = torch.tensor(p0[None, :], requires_grad=True)
+        optim = torch.optim.Adam([p], lr=lr)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(optim, steps)
+        best, best_p = math.inf, p0
+        from arm_control.identification import network
+
+        for k in range(steps):
+            optim.zero_grad()
+            loss = network.mean_square_error(p, x, v, y, arch, g_min_n)[0]
+            value = float(loss.detach())
+            if value < best:
+                best, best_p = value, p.detach().numpy()[0].copy()
+            if callback is not None:
+                callback(k, value)
+            loss.backward()
+            optim.step()
+            sched.step()
+    return Network(arch, norm, best_p), best

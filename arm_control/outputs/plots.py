@@ -212,11 +212,16 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
     return _save(fig, path, dpi=110)
 
 
-def write_compare_figures(runs: dict[str, dict[str, Trace]], folder: Path) -> list[Path]:
-    """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per scenario."""
+def write_compare_figures(
+    runs: dict[str, dict[str, Trace]], folder: Path, result: dict[str, Any] | None = None
+) -> list[Path]:
+    """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per
+    scenario; and, given the result with its bounds, IAE / bound per controller."""
     from arm_control.experiments.ladder import SCENARIO_NOTES
 
     written = []
+    if result is not None and result.get("bound"):
+        written.append(plot_iae_over_bound(result, folder / "iae_over_bound.png"))
     nominal = runs.get("nominal", {})
     if "afsmc" in nominal:
         written.append(
@@ -314,3 +319,48 @@ def plot_bound(bound: Any, path: str | os.PathLike[str]) -> Path:
         ax.legend(loc="upper right", fontsize="small")
     fig.suptitle(f"The physical limit on {bound.scenario_name}")
     return _save(fig, path)
+
+
+def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
+    """IAE / the scenario's physical limit per controller and scenario, on a log axis.
+
+    With statistics, the bar is the mean over the episodes and the whisker its 95% CI;
+    without, the single-seed run. 1 is the limit no controller can pass.
+    """
+    stats = result.get("statistics") or {}
+    table = result["scenarios"]
+    scenarios = [s for s in table if result["bound"].get(s, {}).get("status") == "ok"]
+    names = list(dict.fromkeys(c for s in scenarios for c in table[s]))
+    fig = _new_figure(max(6.0, 1.6 * len(scenarios) + 2), 4.5)
+    ax = fig.subplots()
+    width = 0.8 / max(1, len(names))
+    for i, c in enumerate(names):
+        xs, ys, lo, hi = [], [], [], []
+        for j, s in enumerate(scenarios):
+            v = stats.get(s, {}).get(c)
+            if v is not None and v.get("iae_mean_over_bound") is not None:
+                y = v["iae_mean_over_bound"]
+                ci = v.get("iae_ci95_over_bound") or [y, y]
+            else:
+                y = table[s].get(c, {}).get("iae_over_bound")
+                ci = [y, y]
+            if y is None:
+                continue
+            xs.append(j + (i - (len(names) - 1) / 2) * width)
+            ys.append(y)
+            lo.append(y - ci[0])
+            hi.append(ci[1] - y)
+        ax.bar(xs, ys, width=width * 0.9, label=c, yerr=[lo, hi] if stats else None, capsize=2)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="the physical limit")
+    ax.set_yscale("log")
+    ax.set_xticks(range(len(scenarios)), scenarios)
+    what = "mean over episodes, 95% CI" if stats else "one seed"
+    ax.set(ylabel="IAE / bound", title=f"IAE over the physical limit ({what})")
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    ax.legend(loc="upper left", fontsize="small", ncol=2)
+    return fig
+
+
+def plot_iae_over_bound(result: dict[str, Any], path: str | os.PathLike[str]) -> Path:
+    """Save `iae_over_bound_figure(result)`."""
+    return _save(iae_over_bound_figure(result), path)

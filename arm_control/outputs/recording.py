@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+import math
 import os
 import re
 import struct
@@ -14,23 +16,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
 import numpy as np
+import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
 from arm_control import files
 from arm_control.closed_loop.trace import Trace
 from arm_control.errors import OptionError
+from arm_control.plant.mujoco_arm import MujocoArm, mjcf_sha256
 
 APPLICATION_ID = "arm-control"
 TIMELINE = "sim_time"  # duration timeline, s
-
-# The arm's geometry, from models/arm.xml: the hinge sits at the "base" body, the rod lies
-# along the link's +x, and the hinge axis is -y, so theta > 0 lifts the rod towards +z.
-PIVOT = (0.0, 0.0, 1.0)  # m, world position of the hinge
-ROD_LENGTH = 0.8  # m, the rod's length 2 l
-ROD_RADIUS = 0.03  # m, the MJCF capsule's radius
-HINGE_AXIS = (0.0, -1.0, 0.0)  # unit vector, in the base frame
 
 #: The channels logged as time series under /plots/, each with its label and colour (RGB).
 SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
@@ -46,11 +44,245 @@ SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
     "g_hat": ("g_hat (rad/s^2 per N m)", (188, 189, 34)),
     "tau_dist": ("disturbance torque (N m)", (127, 127, 127)),
 }
-UMAX_PATHS = ("umax/upper", "umax/lower")  # under /plots/: the +-umax lines
+UMAX_PATHS = ("umax/upper", "umax/lower")  # the names of the +-umax lines
+#: The entities under /plots/, one per panel, each carrying its channels as the instances of
+#: one Scalars column, in this order. One chunk per panel instead of one per channel halves
+#: what rerun encodes, since every chunk carries its own row ids and times.
+PLOTS: dict[str, tuple[str, ...]] = {
+    "position": ("theta", "theta_d"),
+    "velocity": ("omega",),
+    "sliding": ("error", "s"),
+    "control": ("v", "u"),
+    "model": ("v_fa", "f_hat", "g_hat", "tau_dist"),
+    "umax": UMAX_PATHS,
+}
 ARM_RATE = 200.0  # Hz: poses of the arms logged for the 3D view (the plots get every tick)
+
+# The 3D view: the arm in its MJCF colours, the reference arm as a translucent sleeve around
+# it (visible even where the two coincide), and the swing's circle faint.
+GHOST_COLOR = (90, 170, 235, 90)  # RGBA
+GHOST_SCALE = 1.6  # the reference arm's radii / the arm's (capsules, cylinders, spheres)
+SWING_COLOR = (120, 120, 130, 110)  # RGBA of the reach circle and the floor line
+EYE_DISTANCE = 3.2  # eye to pivot, in reaches: the swing's circle fills the 3D panel
+_LEGACY_AXIS = (0.0, -1.0, 0.0)  # hinge axis of files written before the axis was logged
 
 _RRD_HEADER = 12  # bytes: "RRF2", the format version and the encoding options
 _MSG_END = 0  # the message kind that ends an RRD stream (a footer may follow it)
+
+# Geom types the 3D view draws; planes, meshes, height fields and SDFs it leaves out.
+_SHAPES = {
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
+}
+_HIDDEN_GROUP = 3  # MuJoCo's viewer hides geom groups 3 and up (collision geometry, by habit)
+
+
+@dataclass(frozen=True)
+class Shape:
+    """One MJCF geom as the 3D view draws it, at qpos = 0.
+
+    Attributes:
+        name: the geom's name ("geom<id>" where it has none).
+        kind: "capsule", "cylinder", "box", "sphere" or "ellipsoid".
+        pos: its centre relative to the pivot, in world axes (m), shape (3,).
+        quat: its orientation in the world, (x, y, z, w), shape (4,).
+        size: MuJoCo's geom_size (m): radius and half-length of a capsule or cylinder
+            (along its local z), half-sizes of a box or an ellipsoid, radius of a sphere.
+        rgba: its colour, 0-255.
+    """
+
+    name: str
+    kind: str
+    pos: np.ndarray
+    quat: np.ndarray
+    size: np.ndarray
+    rgba: tuple[int, int, int, int]
+
+    def reach(self, axis: np.ndarray) -> float:
+        """The largest distance of any of its points from the hinge axis through the pivot (m).
+
+        Exact for spheres, boxes and shapes along the axis' normal; otherwise an upper bound.
+        """
+        rot = np.empty(9)
+        w = np.array([self.quat[3], *self.quat[:3]])
+        mujoco.mju_quat2Mat(rot, w)
+        frame = rot.reshape(3, 3)
+        if self.kind == "box":
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            points, pad = self.pos + (signs * self.size) @ frame.T, 0.0
+        elif self.kind in ("capsule", "cylinder"):
+            half = self.size[1] * frame[:, 2]
+            points, pad = np.stack([self.pos - half, self.pos + half]), float(self.size[0])
+        elif self.kind == "sphere":
+            points, pad = self.pos[None, :], float(self.size[0])
+        else:
+            points, pad = self.pos[None, :], float(np.max(self.size))
+        radial = points - np.outer(points @ axis, axis)
+        return float(np.max(np.linalg.norm(radial, axis=1))) + pad
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """An MJCF arm as the 3D view draws it: its hinge, its shapes and the reach of its swing.
+
+    Everything is read at qpos = 0 and placed relative to the pivot, in world axes: the
+    moving shapes rotate with the hinge, by theta about `axis`, as MuJoCo rotates them.
+
+    Attributes:
+        pivot: the hinge's anchor in the world (m), shape (3,).
+        axis: the hinge's axis in the world, a unit vector, shape (3,).
+        up: the unit vector in the swing plane (normal to `axis`) that points most against
+            gravity (+z, or any normal to the axis where gravity is zero or along it).
+        moving: the geoms of the bodies the hinge moves.
+        fixed: the geoms of the other bodies, the world body's (floor, walls) excepted.
+        reach: the largest distance of a moving point from the hinge axis (m).
+        floor: the floor's line in the swing plane, two points in the world (m), shape
+            (2, 3), or None where the model has no floor plane that crosses it near the arm.
+    """
+
+    pivot: np.ndarray
+    axis: np.ndarray
+    up: np.ndarray
+    moving: tuple[Shape, ...]
+    fixed: tuple[Shape, ...]
+    reach: float
+    floor: np.ndarray | None = None
+
+
+def _rgba(model: mujoco.MjModel, g: int) -> tuple[int, int, int, int]:
+    rgba = model.geom_rgba[g]
+    mat = int(model.geom_matid[g])
+    # A geom with a material and MuJoCo's default rgba takes the material's colour.
+    if mat >= 0 and np.allclose(rgba, (0.5, 0.5, 0.5, 1.0)):
+        rgba = model.mat_rgba[mat]
+    r, gr, b, a = (int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in rgba)
+    return r, gr, b, a
+
+
+def _shapes(
+    model: mujoco.MjModel, data: mujoco.MjData, bodies: set[int], pivot: np.ndarray
+) -> tuple[Shape, ...]:
+    out = []
+    for g in range(model.ngeom):
+        kind = _SHAPES.get(int(model.geom_type[g]))
+        if kind is None or int(model.geom_bodyid[g]) not in bodies:
+            continue
+        if model.geom_group[g] >= _HIDDEN_GROUP or model.geom_rgba[g][3] == 0:
+            continue
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
+        out.append(
+            Shape(
+                name=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}",
+                kind=kind,
+                pos=data.geom_xpos[g] - pivot,
+                quat=np.array([*quat[1:], quat[0]]),
+                size=model.geom_size[g].copy(),
+                rgba=_rgba(model, g),
+            )
+        )
+    return tuple(out)
+
+
+def _floor(
+    model: mujoco.MjModel, data: mujoco.MjData, pivot: np.ndarray, axis: np.ndarray, reach: float
+) -> np.ndarray | None:
+    """The segment where the world body's first plane meets the swing plane, below the pivot."""
+    for g in range(model.ngeom):
+        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or model.geom_bodyid[g] != 0:
+            continue
+        normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
+        direction = np.cross(normal, axis)
+        if np.linalg.norm(direction) < 1e-6:
+            continue  # the plane is the swing plane's parallel: no line to draw
+        # The point of both planes nearest the pivot: pivot + alpha (n - (n.a) a).
+        na = float(normal @ axis)
+        alpha = float(normal @ (data.geom_xpos[g] - pivot)) / (1.0 - na * na)
+        foot = pivot + alpha * (normal - na * axis)
+        if np.linalg.norm(foot - pivot) > 1.5 * reach:
+            continue  # too far to frame with the swing
+        half = 1.3 * reach * direction / np.linalg.norm(direction)
+        return np.stack([foot - half, foot + half])
+    return None
+
+
+@functools.lru_cache(maxsize=16)
+def _geometry(path: str, digest: str) -> ArmGeometry:
+    arm = MujocoArm(path)
+    model, data = arm.model, mujoco.MjData(arm.model)
+    data.qpos[:] = 0.0
+    mujoco.mj_forward(model, data)
+    j = arm.joint_id
+    pivot = data.xanchor[j].copy()
+    axis = data.xaxis[j] / np.linalg.norm(data.xaxis[j])
+    moving = set(arm.moving_bodies)
+    fixed = set(range(1, model.nbody)) - moving
+    shapes = _shapes(model, data, moving, pivot)
+    reach = max([s.reach(axis) for s in shapes], default=0.0)
+    if reach <= 0.0:
+        # Nothing drawn moves (a mesh arm): frame the centre of mass's circle instead.
+        reach = max(arm.nominal.l, 0.1)
+    up = -np.asarray(model.opt.gravity, dtype=np.float64)
+    up = up - (up @ axis) * axis
+    if np.linalg.norm(up) < 1e-9:
+        # No gravity, or gravity along the axis: any normal to the axis will do.
+        up = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    return ArmGeometry(
+        pivot=pivot,
+        axis=axis,
+        up=up / np.linalg.norm(up),
+        moving=shapes,
+        fixed=_shapes(model, data, fixed, pivot),
+        reach=reach,
+        floor=_floor(model, data, pivot, axis, reach),
+    )
+
+
+def arm_geometry(path: str | os.PathLike[str]) -> ArmGeometry:
+    """The 3D view's arm, read from an MJCF file (compiled once per file content).
+
+    Args:
+        path: an MJCF file that `MujocoArm` accepts: one hinge, one motor on it.
+
+    Returns:
+        The hinge, the shapes and the reach, at qpos = 0.
+
+    Raises:
+        ModelError: the file is missing, broken, or not an arm.
+    """
+    p = Path(path)
+    return _geometry(str(p), mjcf_sha256(p) if p.is_file() else "missing")
+
+
+@dataclass(frozen=True)
+class Eye:
+    """Where the 3D view's camera starts: on the hinge axis, outside the swing plane.
+
+    Attributes:
+        position: the eye in the world (m), shape (3,).
+        look_target: the point it looks at and orbits around, the pivot (m), shape (3,).
+        eye_up: the direction that is up on screen, shape (3,).
+    """
+
+    position: np.ndarray
+    look_target: np.ndarray
+    eye_up: np.ndarray
+
+
+def eye(geometry: ArmGeometry) -> Eye:
+    """The camera that frames the pivot, the arm and its whole swing.
+
+    It sits at EYE_DISTANCE reaches from the pivot along the hinge axis, so that theta > 0
+    turns the arm anticlockwise on screen, with `geometry.up` up.
+    """
+    return Eye(
+        position=geometry.pivot + EYE_DISTANCE * geometry.reach * geometry.axis,
+        look_target=geometry.pivot.copy(),
+        eye_up=geometry.up.copy(),
+    )
 
 
 @dataclass(frozen=True)
@@ -87,17 +319,30 @@ def recording_name(trace: Trace) -> str:
     return f"{trace.controller} on {trace.scenario.name}"
 
 
-def blueprint() -> rrb.Blueprint:
+def blueprint(geometry: ArmGeometry | None = None) -> rrb.Blueprint:
     """The default layout: the swinging arm and the run's text beside four time-series panels.
+
+    Args:
+        geometry: the arm, whose swing the 3D view's camera frames (see `eye`); None
+            leaves the camera to the viewer.
 
     Returns:
         The blueprint; the panels are position (theta, theta_d), error (e, s), control
         (v, u, +-umax) and model (v_FA, f_hat, g_hat, the disturbance).
     """
+    controls = None
+    if geometry is not None:
+        e = eye(geometry)
+        controls = rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital,
+            position=e.position,
+            look_target=e.look_target,
+            eye_up=e.eye_up,
+        )
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="arm", origin="/world"),
+                rrb.Spatial3DView(name="arm", origin="/world", eye_controls=controls),
                 rrb.TextDocumentView(name="run", origin="/info"),
                 row_shares=[3, 1],
             ),
@@ -105,43 +350,47 @@ def blueprint() -> rrb.Blueprint:
                 rrb.TimeSeriesView(
                     name="position (rad)",
                     origin="/plots",
-                    contents=["/plots/theta", "/plots/theta_d"],
+                    contents=["/plots/position"],
                 ),
                 rrb.TimeSeriesView(
                     name="error e (rad), surface s (rad/s)",
                     origin="/plots",
-                    contents=["/plots/error", "/plots/s"],
+                    contents=["/plots/sliding"],
                 ),
                 rrb.TimeSeriesView(
                     name="control (N m)",
                     origin="/plots",
-                    contents=["/plots/v", "/plots/u", "/plots/umax/**"],
+                    contents=["/plots/control", "/plots/umax"],
                 ),
                 rrb.TimeSeriesView(
                     name="model",
                     origin="/plots",
-                    contents=["/plots/v_fa", "/plots/f_hat", "/plots/g_hat", "/plots/tau_dist"],
+                    contents=["/plots/model"],
                 ),
             ),
             column_shares=[2, 3],
         ),
-        rrb.TimePanel(timeline=TIMELINE),
-        collapse_panels=False,
+        # The side panels start folded, so that the five views get the window; the time
+        # panel keeps its slider and playback controls.
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
     )
 
 
-def _hinge_quaternions(theta: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w) of the rotation by theta about HINGE_AXIS.
+def _hinge_quaternions(theta: npt.ArrayLike, axis: npt.ArrayLike) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of the rotation by theta about the hinge axis.
 
     Args:
         theta: joint angles (rad), shape (n,).
+        axis: the hinge axis, a unit vector, shape (3,).
 
     Returns:
         Quaternions, shape (n, 4).
     """
-    half = 0.5 * np.asarray(theta, dtype=np.float64)
+    half = 0.5 * np.asarray(theta, dtype=np.float64).reshape(-1)
     q = np.empty((half.size, 4))
-    q[:, :3] = np.sin(half)[:, None] * np.asarray(HINGE_AXIS)
+    q[:, :3] = np.sin(half)[:, None] * np.asarray(axis, dtype=np.float64)
     q[:, 3] = np.cos(half)
     return q
 
@@ -162,43 +411,97 @@ def _info_markdown(trace: Trace, name: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _log_static(rec: rr.RecordingStream, trace: Trace, name: str) -> None:
+def _shape_archetype(
+    shapes: Sequence[Shape],
+    color: tuple[int, ...] | None = None,
+    scale: float = 1.0,
+    label: str | None = None,
+) -> list[rr.AsComponents]:
+    """Rerun archetypes of shapes, solid, in their colours or in `color`, radii times `scale`."""
+    out: list[rr.AsComponents] = []
+    for s in shapes:
+        rgba = [color or s.rgba]
+        labels = [label] if label else None
+        if s.kind == "capsule":
+            # Rerun's capsule runs from its origin along +z; MuJoCo's is centred on pos.
+            zaxis = np.empty(9)
+            mujoco.mju_quat2Mat(zaxis, np.array([s.quat[3], *s.quat[:3]]))
+            start = s.pos - s.size[1] * zaxis.reshape(3, 3)[:, 2]
+            out.append(rr.Capsules3D(
+                lengths=[2.0 * s.size[1]], radii=[scale * s.size[0]], translations=[start],
+                quaternions=[s.quat], colors=rgba, labels=labels, fill_mode="solid",
+            ))  # fmt: skip
+        elif s.kind == "cylinder":
+            out.append(rr.Cylinders3D(
+                lengths=[2.0 * s.size[1]], radii=[scale * s.size[0]], centers=[s.pos],
+                quaternions=[s.quat], colors=rgba, labels=labels, fill_mode="solid",
+            ))  # fmt: skip
+        elif s.kind == "box":
+            # The sleeve is thicker by a share of the box's thinnest side, on every side.
+            half = s.size + (scale - 1.0) * float(np.min(s.size))
+            out.append(rr.Boxes3D(
+                half_sizes=[half], centers=[s.pos], quaternions=[s.quat], colors=rgba,
+                labels=labels, fill_mode="solid",
+            ))  # fmt: skip
+        else:
+            half = np.full(3, s.size[0]) if s.kind == "sphere" else s.size
+            out.append(rr.Ellipsoids3D(
+                half_sizes=[scale * half], centers=[s.pos], quaternions=[s.quat], colors=rgba,
+                labels=labels, fill_mode="solid",
+            ))  # fmt: skip
+        label = None  # one label per arm, on its first shape
+    return out
+
+
+def _circle(center: np.ndarray, axis: np.ndarray, up: np.ndarray, radius: float) -> np.ndarray:
+    """Points of the circle of `radius` about `center` in the plane normal to `axis`, (73, 3)."""
+    phi = np.linspace(0.0, 2.0 * math.pi, 73)
+    side = np.cross(up, axis)
+    return center + radius * (np.outer(np.cos(phi), side) + np.outer(np.sin(phi), up))
+
+
+def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeometry) -> None:
     """Log what does not change over the run: geometry, series styles and the run's text."""
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("/world/base", rr.Transform3D(translation=PIVOT), static=True)
+    rec.log("/world/base", rr.Transform3D(translation=geo.pivot), static=True)
+    # The hinge axis, which the reader needs to turn the logged rotations back into theta.
     rec.log(
-        "/world/base/pivot",
-        rr.Points3D([[0.0, 0.0, 0.0]], radii=0.05, colors=[(77, 77, 90)]),
+        "/world/base/hinge",
+        rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02 * geo.reach + 0.01, colors=[(40, 40, 50)]),
+        rr.Arrows3D(vectors=[0.25 * geo.reach * geo.axis], radii=0.004, colors=[(40, 40, 50)]),
         static=True,
     )
     rec.log(
-        "/world/base/arm/rod",
+        "/world/base/swing",
         rr.LineStrips3D(
-            [[[0.0, 0.0, 0.0], [ROD_LENGTH, 0.0, 0.0]]],
-            radii=ROD_RADIUS,
-            colors=[(217, 115, 25)],
-            labels=[trace.controller],
+            [_circle(np.zeros(3), geo.axis, geo.up, geo.reach)], radii=0.003, colors=[SWING_COLOR]
         ),
         static=True,
     )
-    rec.log(
-        "/world/base/reference/rod",
-        rr.LineStrips3D(
-            [[[0.0, 0.0, 0.0], [ROD_LENGTH, 0.0, 0.0]]],
-            radii=0.3 * ROD_RADIUS,
-            colors=[(127, 127, 127, 160)],
-            labels=["theta_d"],
-        ),
-        static=True,
-    )
-    for channel, (label, color) in SERIES.items():
-        rec.log(f"/plots/{channel}", rr.SeriesLines(names=label, colors=[color]), static=True)
-    for path, sign in zip(UMAX_PATHS, ("+", "-"), strict=True):
+    if geo.floor is not None:
         rec.log(
-            f"/plots/{path}",
-            rr.SeriesLines(names=f"{sign}umax (N m)", colors=[(0, 0, 0)], widths=0.5),
+            "/world/floor",
+            rr.LineStrips3D([geo.floor], radii=0.004, colors=[SWING_COLOR]),
             static=True,
         )
+    for shape, arch in zip(geo.fixed, _shape_archetype(geo.fixed), strict=True):
+        rec.log(f"/world/base/fixed/{shape.name}", arch, static=True)
+    # Only the reference is labelled: two labels at one place would cover each other.
+    arm = _shape_archetype(geo.moving)
+    ghost = _shape_archetype(geo.moving, GHOST_COLOR, GHOST_SCALE, label="theta_d")
+    for shape, a, g in zip(geo.moving, arm, ghost, strict=True):
+        rec.log(f"/world/base/arm/{shape.name}", a, static=True)
+        rec.log(f"/world/base/reference/{shape.name}", g, static=True)
+    for entity, channels in PLOTS.items():
+        if entity == "umax":
+            style = rr.SeriesLines(
+                names=["+umax (N m)", "-umax (N m)"], colors=[(0, 0, 0)] * 2, widths=[0.5] * 2
+            )
+        else:
+            style = rr.SeriesLines(
+                names=[SERIES[c][0] for c in channels], colors=[SERIES[c][1] for c in channels]
+            )
+        rec.log(f"/plots/{entity}", style, static=True)
     rec.log(
         "/info",
         rr.TextDocument(_info_markdown(trace, name), media_type=rr.MediaType.MARKDOWN),
@@ -227,7 +530,7 @@ def arm_ticks(t: np.ndarray) -> np.ndarray:
     return ticks if ticks[-1] == n - 1 else np.append(ticks, n - 1)
 
 
-def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
+def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> None:
     """Log every tick of the trace, one `send_columns` per entity (never one log per tick)."""
     t = np.asarray(trace.t, dtype=np.float64)
     n = t.size
@@ -236,10 +539,14 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
         # its static part, whose text says so.
         return
     indexes = _indexes(t)
-    for channel in SERIES:
-        values = np.asarray(getattr(trace, channel), dtype=np.float64)
+    for entity, channels in PLOTS.items():
+        if entity == "umax":
+            continue
+        values = np.empty((n, len(channels)))
+        for k, channel in enumerate(channels):
+            values[:, k] = getattr(trace, channel)
         rec.send_columns(
-            f"/plots/{channel}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
+            f"/plots/{entity}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
         )
     # The 3D view needs no more than ARM_RATE poses a second, whatever the control rate:
     # logging the two arms at every tick would make them a fifth of the file.
@@ -250,21 +557,25 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace) -> None:
             path,
             indexes=pose_indexes,
             columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(getattr(trace, channel))[poses])
+                quaternion=_hinge_quaternions(np.asarray(getattr(trace, channel))[poses], axis)
             ),
         )
     # Two points per limit are enough for the plot to draw a line over the whole run.
     ends = [0, n - 1] if n > 1 else [0]
     end_indexes = _indexes(t[ends])
-    for path, sign in zip(UMAX_PATHS, (1.0, -1.0), strict=True):
-        rec.send_columns(
-            f"/plots/{path}",
-            indexes=end_indexes,
-            columns=rr.Scalars.columns(scalars=np.full(len(ends), sign * trace.umax)),
-        )
+    limits = np.outer(np.ones(len(ends)), [trace.umax, -trace.umax])
+    rec.send_columns(
+        "/plots/umax", indexes=end_indexes, columns=rr.Scalars.columns(scalars=limits)
+    )
 
 
-def _encode(trace: Trace, name: str, application_id: str, layout: rrb.Blueprint | None) -> bytes:
+def _encode(
+    trace: Trace,
+    name: str,
+    application_id: str,
+    layout: rrb.Blueprint | None,
+    geometry: ArmGeometry,
+) -> bytes:
     """Encode one trace as a complete RRD stream (header, messages, footer) in memory.
 
     Args:
@@ -272,6 +583,7 @@ def _encode(trace: Trace, name: str, application_id: str, layout: rrb.Blueprint 
         name: the recording's name.
         application_id: rerun's application id.
         layout: the default blueprint, or None to send none with this recording.
+        geometry: the arm of the trace's scenario.
 
     Returns:
         The encoded stream.
@@ -284,10 +596,9 @@ def _encode(trace: Trace, name: str, application_id: str, layout: rrb.Blueprint 
     rec.send_recording_name(name)
     if layout is not None:
         rec.send_blueprint(layout, make_active=True, make_default=True)
-    _log_static(rec, trace, name)
-    _log_columns(rec, trace)
+    _log_static(rec, trace, name, geometry)
+    _log_columns(rec, trace, geometry.axis)
     return memory.drain_as_bytes()
-
 
 def _rerun_cli() -> Path | None:
     """The rerun command-line binary that ships with rerun-sdk, or None if it is missing."""
@@ -435,10 +746,12 @@ def write_rrd(
             k += 1
             name = f"{base} ({k})"
         names.append(name)
-    layout = blueprint()
+    geometries = [arm_geometry(trace.scenario.model_path) for trace in items]
+    # The file's one blueprint frames the first trace's arm.
+    layout = blueprint(geometries[0])
     streams = [
-        _encode(trace, name, application_id, layout if i == 0 else None)
-        for i, (trace, name) in enumerate(zip(items, names, strict=True))
+        _encode(trace, name, application_id, layout if i == 0 else None, geo)
+        for i, (trace, name, geo) in enumerate(zip(items, names, geometries, strict=True))
     ]
     if len(streams) == 1:
         files.write_bytes(path, streams[0])
@@ -483,6 +796,7 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
         series: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         arm: list[tuple[np.ndarray, np.ndarray]] = []
         name, info = "", ""
+        axis = np.asarray(_LEGACY_AXIS)
         for chunk in reader.stream(store=entry):
             batch = chunk.to_record_batch()
             cols = set(batch.schema.names)
@@ -491,16 +805,22 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
                 name = str(_column(batch, "RecordingInfo:name")[0])
             if entity == "/info" and "TextDocument:text" in cols:
                 info = str(_column(batch, "TextDocument:text")[0])
+            if entity == "/world/base/hinge" and "Arrows3D:vectors" in cols:
+                vector = _column(batch, "Arrows3D:vectors").astype(np.float64)[:3]
+                axis = vector / np.linalg.norm(vector)
             if chunk.is_static or chunk.num_rows == 0:
                 continue
             t = _column(batch, TIMELINE)
             if entity.startswith("/plots/") and "Scalars:scalars" in cols:
                 values = _column(batch, "Scalars:scalars").astype(np.float64)
-                series.setdefault(entity.removeprefix("/plots/"), []).append((t, values))
+                key = entity.removeprefix("/plots/")
+                channels = PLOTS.get(key, (key,))  # files from before PLOTS: one per entity
+                values = values.reshape(t.size, len(channels))
+                for k, channel in enumerate(channels):
+                    series.setdefault(channel, []).append((t, values[:, k]))
             elif entity == "/world/base/arm" and "Transform3D:quaternion" in cols:
                 q = _column(batch, "Transform3D:quaternion").astype(np.float64).reshape(-1, 4)
-                # The rotation is about -y: q = (0, -sin(theta/2), 0, cos(theta/2)).
-                arm.append((t, 2.0 * np.arctan2(-q[:, 1], q[:, 3])))
+                arm.append((t, q))
         # Ticks from sim_time: every tick's time is k * control_dt, and theta is logged at
         # every tick, so its smallest spacing is control_dt.
         theta_t = [t for t, _ in series.get("theta", [])]
@@ -509,7 +829,9 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
         scalars, times, ticks = {}, {}, {}
         for key, pieces in series.items():
             ticks[key], times[key], scalars[key] = _in_tick_order(pieces, dt)
-        arm_ticks, _, arm_theta = _in_tick_order(arm, dt)
+        # The rotation is about the hinge axis a: q = (sin(theta/2) a, cos(theta/2)).
+        angles = [(t, 2.0 * np.arctan2(q[:, :3] @ axis, q[:, 3])) for t, q in arm]
+        arm_ticks, _, arm_theta = _in_tick_order(angles, dt)
         recording = RrdRecording(
             name=name or entry.recording_id,
             recording_id=entry.recording_id,

@@ -1,0 +1,281 @@
+"""Sweeps on Ray: every (chunk, controller) unit one Ray task, appended to the file as it ends.
+
+How it runs
+    The driver (this process) puts the sweep's spec and models into Ray's object store once,
+    submits every unit still missing as one task, `compute`, which is `sweep.run_chunk`, and
+    `ray.wait`s: as each task finishes its chunk is appended to the results file
+    (`Sweep.add`) and reported (`on_chunk`). Ray does all the scheduling. A chunk is a pure
+    function of (spec, chunk, controller), so the records are bit for bit those of a local
+    run whatever the order, the node or the number of workers; only the order of the lines
+    differs (completion order). Local and Ray runs resume each other's files.
+
+Models
+    The driver's, shipped through the object store, rather than loaded by each worker: the
+    network every worker runs is the one the file's header names (with its sha256), no node
+    needs the weights file, and a task pays one unpickle (about 2 kB, 0.1 ms). A worker
+    process's first task still imports the package and torch (about 4 s, once). An actor
+    pool would also hold the models, but then retrying a lost worker's chunk and balancing
+    the load would be ours to write; plain tasks get both from Ray.
+
+Faults
+    A lost worker (its process killed, its node gone) has its chunk rerun, up to
+    `MAX_RETRIES` times, and so does a chunk that raised one of `RETRY_EXCEPTIONS` (the
+    machine's trouble, not the input's). An `ArmControlError` is the input's fault and the
+    same on every rerun: it stops the sweep at once and comes back as itself, one line in the
+    CLI. Ctrl-C cancels the outstanding tasks; every chunk that finished is already in the
+    file, and the KeyboardInterrupt goes on to the caller.
+
+Where (the `address`)
+    "local": a Ray instance on this machine, one CPU per core, no dashboard, shut down at the
+    end (also on an error or Ctrl-C). Its workers import the driver's own copy of
+    arm_control: the folder holding it goes on their PYTHONPATH unless it is installed.
+
+    "auto" (the cluster this node belongs to, or $RAY_ADDRESS), "ray://host:port" (Ray
+    Client, port 10001 by default) or "host:port" (the head's GCS, 6379 by default): an
+    existing cluster, joined and left at the end, never shut down. Every node must have
+    arm-control installed with Ray, the same version as the driver (each task checks it):
+    `pip install 'arm-control[ray]'` or the wheel of `python -m build`, which carries the
+    shipped models and scenarios. A --scenario whose MJCF is not a shipped one needs that
+    MJCF at the same path on every node (a shared folder). Nothing else is read there.
+
+    A process already connected to Ray (it called `ray.init` itself) is used as it is,
+    whatever the address, and left connected.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import socket
+import sysconfig
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import arm_control
+from arm_control.errors import ArmControlError, OptionError
+from arm_control.experiments import sweep as sweep_mod
+from arm_control.experiments.factory import Models
+from arm_control.experiments.sweep import ChunkResult, Sweep, SweepSpec
+
+#: Reruns of a chunk whose worker was lost or which raised one of RETRY_EXCEPTIONS.
+MAX_RETRIES = 3
+#: The exceptions of a chunk that are the machine's trouble (a full disk, a dropped
+#: connection, memory taken by a neighbour), and so worth a rerun. No ArmControlError is one.
+RETRY_EXCEPTIONS: tuple[type[BaseException], ...] = (OSError, MemoryError)
+#: s, how long a cluster's port may take to accept a connection before it is called dead:
+#: Ray's own timeouts are 30 s (Ray Client) and 60 s (GCS), each with a screen of retries.
+CONNECT_TIMEOUT_S = 5.0
+NEEDS_RAY = "--ray needs Ray: pip install 'arm-control[ray]'"
+_ADDRESS = re.compile(r"(ray://)?(?P<host>[^\s:/]+|\[[0-9a-fA-F:]+\]):(?P<port>\d{1,5})")
+
+
+def compute(
+    spec: SweepSpec, models: Models, j: int, name: str, threads: int, version: str
+) -> ChunkResult:
+    """One unit as a Ray task runs it: chunk j of the law `name`, on the driver's models.
+
+    Args:
+        spec: the sweep.
+        models: the driver's models (`sweep.load_models(spec)`).
+        j: the chunk.
+        name: the controller.
+        threads: the batch's threads (>= 1).
+        version: the driver's arm-control version, which this worker's must equal.
+
+    Raises:
+        OptionError: this worker runs another version of arm-control than the driver.
+    """
+    if arm_control.__version__ != version:
+        raise OptionError(
+            f"--ray: the worker on {socket.gethostname()} runs arm-control "
+            f"{arm_control.__version__}, the driver {version}; install the same on every node"
+        )
+    return sweep_mod.run_chunk(spec, j, name, models=models, threads=threads)
+
+
+def run(
+    sweep: Sweep,
+    address: str,
+    *,
+    on_chunk: Callable[[ChunkResult], None] | None = None,
+    threads_per_task: int = 1,
+    num_cpus: int | None = None,
+    models: Models | None = None,
+    runtime_env: dict[str, Any] | None = None,
+) -> None:
+    """Run every unit of `sweep` still missing as a Ray task, adding each as it finishes.
+
+    The sweep must be started (`Sweep.start`); its file is closed at the end.
+
+    Args:
+        sweep: the sweep, started.
+        address: "local", "auto", "ray://host:port" or "host:port" (see the module).
+        on_chunk: called with each finished chunk, after it is in the file.
+        threads_per_task: the batch threads of a chunk, and so the CPUs each task asks Ray
+            for (>= 1).
+        num_cpus: the CPUs of a local instance (default: one per core); a cluster has its own.
+        models: `sweep.load_models(sweep.spec)`, if the caller has them already.
+        runtime_env: Ray's runtime_env for the job, instead of the default (see the module),
+            e.g. {"pip": ["arm-control[ray]==0.2.0"]} on a cluster without it.
+
+    Raises:
+        OptionError: Ray is not installed, the address is not one or nothing answers there,
+            an option is out of range, or a chunk raised it (as did any ArmControlError).
+        RuntimeError: a chunk failed on a worker for another reason, or its worker was lost
+            more than MAX_RETRIES times; the message names the chunk.
+        KeyboardInterrupt: Ctrl-C; what finished is in the file.
+    """
+    if isinstance(threads_per_task, bool) or not isinstance(threads_per_task, int):
+        raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task!r}")
+    if threads_per_task < 1:
+        raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task}")
+    if num_cpus is not None and (address != "local" or num_cpus < 1):
+        raise OptionError(
+            f"num_cpus sizes a local instance (>= 1); got {num_cpus} for --ray {address}"
+        )
+    ray = _import_ray()
+    models = sweep_mod.load_models(sweep.spec) if models is None else models
+    ours = not ray.is_initialized()
+    try:
+        if ours:
+            _connect(ray, address, num_cpus, runtime_env)
+        _run_tasks(ray, sweep, models, threads_per_task, on_chunk)
+    finally:
+        sweep.log.close()
+        if ours:
+            # A local instance stops; a joined cluster is only left (the driver disconnects).
+            ray.shutdown()
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise OptionError(NEEDS_RAY) from None
+    return ray
+
+
+def _connect(ray: Any, address: str, num_cpus: int | None, runtime_env: dict[str, Any] | None) -> None:
+    """Start a local Ray instance or join the cluster at `address`.
+
+    Raises:
+        OptionError: `address` is not an address, or no Ray cluster answers there.
+    """
+    # Ray's INFO lines and the workers' output would tear through the progress bar; the
+    # errors that matter come back as exceptions of the tasks.
+    quiet: dict[str, Any] = {"logging_level": logging.ERROR, "log_to_driver": False}
+    if address == "local":
+        ray.init(
+            address="local",
+            num_cpus=num_cpus or os.cpu_count() or 1,
+            include_dashboard=False,
+            runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
+            **quiet,
+        )
+        return
+    m = _ADDRESS.fullmatch(address)
+    if address != "auto" and m is None:
+        raise OptionError(
+            f"--ray {address!r} is not an address: use local, auto, ray://host:port or host:port"
+        )
+    if m is not None:
+        # Ray would wait (30 s to minutes, retrying) before it says that nothing is there.
+        host, port = m["host"].strip("[]"), int(m["port"])
+        try:
+            socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+        except OSError as exc:
+            why = exc.strerror or str(exc) or type(exc).__name__
+            raise OptionError(
+                f"--ray {address}: nothing answers at {host}:{port} ({why}); is the cluster "
+                "up (ray start --head)?"
+            ) from None
+    try:
+        ray.init(address=address, runtime_env=runtime_env, **quiet)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise OptionError(f"--ray {address}: cannot join a Ray cluster there ({first})") from None
+
+
+def local_runtime_env() -> dict[str, Any] | None:
+    """The runtime_env of a local instance: its workers import this process's arm_control.
+
+    Ray starts workers with the driver's interpreter and environment, and adds only the
+    driver's script folder to their sys.path: a checkout that the driver found through a
+    sys.path changed at run time (pytest, a notebook) would be missed, or an older install
+    found instead. So the folder holding arm_control goes first on their PYTHONPATH, unless
+    it is site-packages (there every worker finds it already, and putting site-packages
+    ahead of the standard library would let a package shadow it).
+    """
+    root = str(Path(arm_control.__file__).resolve().parent.parent)
+    installed = {sysconfig.get_path(k) for k in ("purelib", "platlib")}
+    if root in {str(Path(p).resolve()) for p in installed if p}:
+        return None
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    return {"env_vars": {"PYTHONPATH": path}}
+
+
+def _run_tasks(
+    ray: Any,
+    sweep: Sweep,
+    models: Models,
+    threads: int,
+    on_chunk: Callable[[ChunkResult], None] | None,
+) -> None:
+    """Submit every missing unit, then add the chunks in the order they finish."""
+    task = ray.remote(compute).options(
+        num_cpus=threads,
+        max_retries=MAX_RETRIES,
+        retry_exceptions=list(RETRY_EXCEPTIONS),
+    )
+    # Put once, so that the spec and the models are serialised once, not once per task.
+    spec_ref, models_ref = ray.put(sweep.spec), ray.put(models)
+    version = arm_control.__version__
+    units = {
+        task.remote(spec_ref, models_ref, j, name, threads, version): (j, name)
+        for j, name in sweep.units()
+    }
+    pending = list(units)
+    try:
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                result = _get(ray, ref, *units[ref])
+                sweep.add(result)
+                if on_chunk is not None:
+                    on_chunk(result)
+    finally:
+        # Ctrl-C or a failed chunk: the rest would run for nothing. A running task is
+        # killed with its worker (force), rather than left to finish its chunk.
+        for ref in pending:
+            ray.cancel(ref, force=True)
+
+
+def _get(ray: Any, ref: Any, j: int, name: str) -> ChunkResult:
+    """A finished task's chunk, or its failure as one line naming the chunk.
+
+    Raises:
+        ArmControlError: the one the chunk raised.
+        RuntimeError: any other failure of the chunk or its worker.
+    """
+    try:
+        result: ChunkResult = ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        cause = exc.cause
+        if isinstance(cause, ArmControlError):
+            raise cause from None
+        raise RuntimeError(
+            f"chunk {j} of {name} failed on a Ray worker: {type(cause).__name__}: "
+            f"{_first_line(cause)}"
+        ) from exc
+    except ray.exceptions.RayError as exc:
+        raise RuntimeError(
+            f"chunk {j} of {name} failed on Ray after {MAX_RETRIES} retries: "
+            f"{type(exc).__name__}: {_first_line(exc)}"
+        ) from exc
+    return result
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [""])[0]

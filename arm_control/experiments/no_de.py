@@ -1,0 +1,95 @@
+"""The paper's "DE deactivated" result under three readings, each over many seeds.
+
+The paper shows the NNSMC without DE tracking from about 2.2 s on (its Figs. 9-12). What
+"without DE" means is not said, so three readings are run, each over the same seeds:
+
+- `untrained`: the network at its random initialisation (`Network.initial(seed)`);
+- `random_ls`: that random hidden layer and clip level, with the two linear heads solved by
+  least squares on the identification data (the hybrid mode's fit without the search);
+- `adam`: every weight fitted by Adam from that initialisation (`fit.adam_fit`).
+
+Each network runs the NNSMC (eq. 10) on the scenario. The claim is read as "settles in the
+0.01 rad band by 2.2 + 0.5 s" (t_settle <= 2.7 s), and also by first reach (t_reach).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from arm_control.closed_loop import metrics
+from arm_control.closed_loop.core import simulate
+from arm_control.control.afsmc import AFSMC
+from arm_control.experiments.statistics import fraction_ci
+from arm_control.scenario.spec import Scenario
+
+READINGS = ("untrained", "random_ls", "adam")
+#: The paper's "tracks from about 2.2 s on", with half a second of slack.
+TRACKS_BY = 2.2 + 0.5  # s
+
+
+def network_of(reading: str, scenario: Scenario, seed: int, *, adam_steps: int = 2000) -> Any:
+    """The estimator of one reading and seed (see the module docstring)."""
+    from arm_control.identification import excitation, fit
+    from arm_control.identification.network import Architecture, Network, Normalisation
+
+    data = excitation.collect(scenario, excitation.ExcitationOptions(seed=seed))
+    tr = data.train
+    norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
+    arch = Architecture()
+    net = Network.initial(arch, norm, seed)
+    if reading == "untrained":
+        return net.estimator()
+    if reading == "random_ls":
+        objective = fit.Objective(tr, arch, norm, "hybrid", fit.IdentifyOptions().ridge)
+        full, _ = objective.full(net.params[None, : arch.n_nonlinear].copy())
+        return Network(arch, norm, full[0]).estimator()
+    if reading == "adam":
+        return fit.adam_fit(data, arch, seed, steps=adam_steps)[0].estimator()
+    raise ValueError(f"reading must be one of {', '.join(READINGS)}, got {reading!r}")
+
+
+def run(
+    scenario: Scenario,
+    seeds: int,
+    *,
+    readings: tuple[str, ...] = READINGS,
+    adam_steps: int = 2000,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Every reading over seeds 0 .. seeds-1 on the scenario.
+
+    Returns:
+        {reading: {"runs": [{seed, status, t_reach, t_settle, iae}], "n", "settled_by",
+        "settled_by_ci95", "reached_by", "reached_by_ci95", "iae_median"}}.
+    """
+    out: dict[str, Any] = {}
+    for reading in readings:
+        runs = []
+        for seed in range(seeds):
+            est = network_of(reading, scenario, seed, adam_steps=adam_steps)
+            gains = dataclasses.replace(scenario.controller.afsmc, fuzzy=False)
+            tr = simulate(scenario, AFSMC(gains, est, f"nnsmc_{reading}"))
+            m = metrics.of_trace(tr)
+            runs.append({"seed": seed, "status": tr.status, "t_reach": m["t_reach"],
+                         "t_settle": m["t_settle"], "iae": m["iae"]})  # fmt: skip
+            if progress is not None:
+                progress(1)
+        n = len(runs)
+        settled = sum(r["status"] == "ok" and r["t_settle"] <= TRACKS_BY for r in runs)
+        reached = sum(r["t_reach"] is not None and r["t_reach"] <= TRACKS_BY for r in runs)
+        iae = [r["iae"] for r in runs if r["status"] == "ok" and r["iae"] is not None]
+        out[reading] = {
+            "runs": runs,
+            "n": n,
+            "settled_by": settled / n if n else None,
+            "settled_by_ci95": fraction_ci(settled, n),
+            "reached_by": reached / n if n else None,
+            "reached_by_ci95": fraction_ci(reached, n),
+            "diverged": sum(r["status"] != "ok" for r in runs),
+            "iae_median": float(np.median(iae)) if iae else None,
+        }
+    return out

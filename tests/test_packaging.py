@@ -1,0 +1,63 @@
+"""The built wheel: it carries the models, scenarios and weights, and runs outside the checkout."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _wheel(tmp_path: Path) -> Path:
+    out = tmp_path / "dist"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(out), str(ROOT)],
+        check=True,
+        timeout=600,
+    )
+    (wheel,) = out.glob("arm_control-*.whl")
+    return wheel
+
+
+@pytest.mark.slow
+def test_the_wheel_runs_simulate_next_to_the_local_torch(tmp_path):
+    wheel = _wheel(tmp_path)
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for f in ("models/arm.xml", "models/scene.xml", "models/paper_weights.safetensors",
+              "scenarios/paper.toml"):  # fmt: skip
+        assert f"arm_control/_data/{f}" in names, f
+    meta = next(n for n in names if n.endswith("METADATA"))
+    text = zipfile.ZipFile(wheel).read(meta).decode()
+    assert "Requires-Python: >=3.11" in text
+    torch_req = [ln for ln in text.splitlines() if ln.startswith("Requires-Dist: torch")]
+    assert torch_req and "<" not in torch_req[0]  # no upper cap on torch
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
+           "--disable-pip-version-check"]  # fmt: skip
+    # The CPU build first, as scripts/setup.sh does; then the wheel must keep it.
+    subprocess.run([*pip, "torch==2.13.0"], check=True, timeout=900)
+    subprocess.run([*pip, str(wheel)], check=True, timeout=1800)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["MUJOCO_GL"] = "egl"
+    done = subprocess.run(
+        [str(venv / "bin" / "arm-control"), "simulate", "--duration", "1", "--json", "r.json"],
+        cwd=work, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    r = json.loads((work / "r.json").read_text())
+    assert r["status"] == "ok" and r["controller"] == "afsmc"
+    assert "_data" in r["scenario"]["plant"]["model_path"]  # the packaged model, not the checkout
+    version = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", "import torch; print(torch.__version__)"],
+        capture_output=True, text=True, check=True, env=env, cwd=work,
+    ).stdout.strip()  # fmt: skip
+    assert version.startswith("2.13.0")
