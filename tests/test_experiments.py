@@ -282,24 +282,68 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
             raise KeyboardInterrupt
         return real(*args, **kw)
 
-    monkeypatch.setattr(ladder, "simulate", interrupted)
     out = tmp_path / "o"
-    code = cli.main(
-        [
-            "compare",
-            "--scenarios",
-            "nominal",
-            "--controllers",
-            "pd,smc,oracle",
-            "--duration",
-            "0.5",
-            "--out-dir",
-            str(out),
-            "--quiet",
-        ]
-    )
-    assert code == 130
-    r = json.loads((out / "metrics.json").read_text())
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,smc,oracle",
+            "--duration", "0.5", "--out-dir", str(out), "--quiet", "--no-bound"]  # fmt: skip
+    assert cli.main(argv) == 0
+    before = (out / "metrics.json").read_bytes()
+    monkeypatch.setattr(ladder, "simulate", interrupted)
+    assert cli.main([*argv, "--force"]) == 130
+    assert len(calls) == 3  # no run started after the interrupt
+    # The earlier folder is untouched; what finished is in <out>.partial, marked.
+    assert (out / "metrics.json").read_bytes() == before
+    partial = tmp_path / "o.partial"
+    r = json.loads((partial / "metrics.json").read_text())
     assert r["interrupted"] is True
     assert set(r["scenarios"]["nominal"]) == {"pd", "smc"}
-    assert (out / "compare.rrd").is_file() and "Interrupted" in (out / "report.md").read_text()
+    assert (partial / "compare.rrd").is_file() and "Interrupted" in (partial / "report.md").read_text()
+    # A later run without --force or --resume would replace results: refused, one line.
+    monkeypatch.setattr(ladder, "simulate", real)
+    capsys.readouterr()
+    assert cli.main(argv) == 2
+    assert "--force" in capsys.readouterr().err
+    import shutil
+
+    shutil.rmtree(out)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "interrupted comparison" in err and "--resume" in err and err.count("\n") == 1
+
+
+def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(tmp_path, capsys, monkeypatch):
+    from arm_control.experiments import statistics as st
+
+    argv = ["compare", "--scenarios", "nominal,disturbance", "--controllers", "pd,oracle",
+            "--duration", "0.3", "--episodes", "6", "--no-bound", "--no-rrd", "--quiet"]  # fmt: skip
+    full = tmp_path / "full"
+    assert cli.main([*argv, "--out-dir", str(full)]) == 0
+    want = json.loads((full / "metrics.json").read_text())
+    real = st.run_batch
+    calls = []
+
+    def interrupted(*args, **kw):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    st.CHUNK, old_chunk = 2, st.CHUNK  # three chunks per (scenario, controller)
+    try:
+        cut = tmp_path / "cut"
+        monkeypatch.setattr(st, "run_batch", interrupted)
+        # The uninterrupted run above had chunks of 256; the records are the same either way.
+        assert cli.main([*argv, "--out-dir", str(cut)]) == 130
+        lines = (tmp_path / "cut.partial" / "episodes.jsonl").read_text().splitlines()
+        assert len(lines) == 1 + 4  # the header and the two chunks that finished
+        monkeypatch.setattr(st, "run_batch", real)
+        calls.clear()
+        assert cli.main([*argv, "--out-dir", str(cut), "--resume"]) == 0
+    finally:
+        st.CHUNK = old_chunk
+    got = json.loads((cut / "metrics.json").read_text())
+    assert got["statistics"] == want["statistics"]
+    assert got["paired"] == want["paired"]
+    assert not (tmp_path / "cut.partial").exists()
+    assert (cut / "episodes.jsonl").is_file()
+    # Resuming a comparison with other settings is refused.
+    assert cli.main([*argv, "--out-dir", str(tmp_path / "other"), "--resume"]) == 2

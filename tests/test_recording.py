@@ -8,6 +8,7 @@ import subprocess
 import mujoco
 import numpy as np
 import pytest
+import rerun as rr
 from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
@@ -147,24 +148,187 @@ def test_empty_list_is_an_error(tmp_path):
         recording.write_rrd(tmp_path / "none.rrd", [])
 
 
-def test_arm_rotation_matches_mujoco():
+# An arm nobody tuned the recording for: other names, a 1.2 m rod with a box at its end, the
+# pivot off the origin, and the link turned half a turn about z, so that its local hinge axis
+# -y is +y in the world and its rod, along its local +x, points along -x.
+UNTUNED_XML = """
+<mujoco model="untuned">
+  <compiler angle="radian"/>
+  <option timestep="0.001"/>
+  <worldbody>
+    <body name="mount" pos="0.3 -0.2 1.5">
+      <geom name="bracket" type="box" size="0.04 0.04 0.04" mass="0"/>
+      <body name="forearm" euler="0 0 3.141592653589793">
+        <joint name="elbow" type="hinge" axis="0 -1 0" damping="1"/>
+        <geom name="bar" type="capsule" fromto="0 0 0 1.2 0 0" size="0.02"/>
+        <body name="hand" pos="1.2 0 0">
+          <geom name="palm" type="box" size="0.05 0.04 0.03"/>
+          <site name="fingertip" pos="0.05 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="elbow_drive" joint="elbow" ctrlrange="-30 30"/>
+  </actuator>
+</mujoco>
+"""
+UNTUNED_PIVOT = (0.3, -0.2, 1.5)
+UNTUNED_AXIS = (0.0, 1.0, 0.0)
+UNTUNED_LENGTH = 1.2  # m, the bar's fromto
+UNTUNED_RADIUS = 0.02  # m
+
+
+@pytest.fixture
+def untuned(tmp_path) -> scenario.Scenario:
+    path = tmp_path / "untuned.xml"
+    path.write_text(UNTUNED_XML)
+    return dataclasses.replace(SCENARIO.replace(plant={"model": str(path)}), name="untuned")
+
+
+def static_components(path, entity: str) -> dict[str, list]:
+    """The components logged static at `entity` of a file's only recording, as Python lists."""
+    reader = RrdReader(path)
+    (store,) = reader.recordings()
+    out: dict[str, list] = {}
+    for chunk in reader.stream(store=store):
+        if chunk.is_static and chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            out.update({n: batch.column(n).to_pylist()[0] for n in batch.schema.names if ":" in n})
+    return out
+
+
+def quat_matrix(xyzw) -> np.ndarray:
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array([xyzw[3], *xyzw[:3]], dtype=np.float64))
+    return rot.reshape(3, 3)
+
+
+@pytest.mark.parametrize("which", ["paper", "untuned"])
+def test_arm_rotation_matches_mujoco(request, which):
     """The logged rotation about the hinge puts the rod where MuJoCo puts it."""
-    model = mujoco.MjModel.from_xml_path(str(scenario.MODELS_DIR / "arm.xml"))
+    sc = SCENARIO if which == "paper" else request.getfixturevalue("untuned")
+    geo = recording.arm_geometry(sc.model_path)
+    model = mujoco.MjModel.from_xml_path(str(sc.model_path))
     data = mujoco.MjData(model)
-    link = model.body("link").id
-    tip = model.site("tip").id
+    rod = model.geom("rod" if which == "paper" else "bar").id
+    tip = model.site("tip" if which == "paper" else "fingertip").id
+    (shape,) = [s for s in geo.moving if s.name == model.geom(rod).name]
+    rest = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, rest)  # qpos = 0
     angles = np.array([-2.0, -0.3, 0.0, np.pi / 20, 1.0, 3.0])
-    quats = recording._hinge_quaternions(angles)
-    for theta, (x, y, z, w) in zip(angles, quats, strict=True):
+    for theta, q in zip(angles, recording._hinge_quaternions(angles, geo.axis), strict=True):
         data.qpos[0] = theta
         mujoco.mj_kinematics(model, data)
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
-        tip_world = np.asarray(recording.PIVOT) + rot.reshape(3, 3) @ [recording.ROD_LENGTH, 0, 0]
-        assert_allclose(data.xpos[link], recording.PIVOT, atol=1e-12)
+        rot = quat_matrix(q)
+        # The rod's centre and axes, and the tip carried along by the same rotation.
+        assert_allclose(geo.pivot + rot @ shape.pos, data.geom_xpos[rod], atol=1e-12)
+        assert_allclose(rot @ shape.frame, data.geom_xmat[rod].reshape(3, 3), atol=1e-12)
+        tip_world = geo.pivot + rot @ (rest.site_xpos[tip] - geo.pivot)
         assert_allclose(tip_world, data.site_xpos[tip], atol=1e-12)
-    # theta > 0 lifts the rod.
-    assert data.site_xpos[tip][2] > recording.PIVOT[2]
+    # theta = 3 rad > 0 lifts the tip.
+    assert data.site_xpos[tip][2] > geo.pivot[2]
+
+
+def test_paper_arm_geometry_is_the_mjcf():
+    geo = recording.arm_geometry(SCENARIO.model_path)
+    assert_allclose(geo.pivot, [0.0, 0.0, 1.0], atol=1e-12)
+    assert_allclose(geo.axis, [0.0, -1.0, 0.0], atol=1e-12)
+    assert_allclose(geo.up, [0.0, 0.0, 1.0], atol=1e-12)
+    (rod,) = geo.moving
+    assert (rod.name, rod.kind) == ("rod", "capsule")
+    assert_allclose(rod.size[:2], [0.03, 0.4], atol=1e-12)  # radius, half of 2 l = 0.8 m
+    assert_allclose(rod.pos, [0.4, 0.0, 0.0], atol=1e-12)
+    assert [s.name for s in geo.fixed] == ["pivot"]  # the floor (world body) is left out
+    assert_allclose(geo.reach, 0.8 + 0.03, atol=1e-12)
+
+
+def test_untuned_arm_is_drawn_from_its_model(tmp_path, untuned):
+    trace = dataclasses.replace(synthetic(400, "pd", seed=5), scenario=untuned)
+    path = recording.write_rrd(tmp_path / "untuned.rrd", trace)
+    base = static_components(path, "/world/base")
+    assert_allclose(base["Transform3D:translation"], [UNTUNED_PIVOT], atol=1e-6)
+    hinge = static_components(path, "/world/base/hinge")
+    (vector,) = hinge["Arrows3D:vectors"]
+    assert_allclose(np.asarray(vector) / np.linalg.norm(vector), UNTUNED_AXIS, atol=1e-6)
+    # The bar at its true length and radius, from the pivot to 1.2 m along -x.
+    for entity in ("/world/base/arm/bar", "/world/base/reference/bar"):
+        bar = static_components(path, entity)
+        (length,), (start,), (q,) = (
+            bar[f"Capsules3D:{k}"] for k in ("lengths", "translations", "quaternions")
+        )
+        assert_allclose(length, UNTUNED_LENGTH, rtol=1e-6)
+        end = np.asarray(start) + quat_matrix(q) @ [0.0, 0.0, length]
+        ends = sorted([tuple(np.round(start, 6)), tuple(np.round(end, 6))])
+        assert_allclose(ends, [(-UNTUNED_LENGTH, 0.0, 0.0), (0.0, 0.0, 0.0)], atol=1e-6)
+    arm_radius = static_components(path, "/world/base/arm/bar")["Capsules3D:radii"]
+    ghost = static_components(path, "/world/base/reference/bar")
+    assert_allclose(arm_radius, [UNTUNED_RADIUS], rtol=1e-6)
+    # The reference arm: the same bar, in a translucent sleeve around the arm's.
+    assert ghost["Capsules3D:radii"][0] > arm_radius[0]
+    assert ghost["Capsules3D:colors"][0] % 256 < 255  # RGBA packed in one integer: alpha
+    palm = static_components(path, "/world/base/arm/palm")
+    assert_allclose(palm["Boxes3D:half_sizes"], [[0.05, 0.04, 0.03]], atol=1e-6)
+    assert_allclose(palm["Boxes3D:centers"], [[-UNTUNED_LENGTH, 0.0, 0.0]], atol=1e-6)
+    assert "Boxes3D:half_sizes" in static_components(path, "/world/base/fixed/bracket")
+    assert static_components(path, "/world/base/arm/rod") == {}  # nothing of the paper's arm
+    # theta comes back through the rotation about +y.
+    assert_holds(recording.read_rrd(path)["pd on untuned"], trace)
+
+
+def test_blueprint_frames_the_swing(tmp_path, untuned):
+    """The 3D view's camera looks at the pivot along the hinge axis, from beyond the reach."""
+    # The corner of the palm is the farthest point from the hinge axis.
+    reach = float(np.hypot(UNTUNED_LENGTH + 0.05, 0.03))
+    geo = recording.arm_geometry(untuned.model_path)
+    assert_allclose(geo.reach, reach, atol=1e-12)
+    trace = dataclasses.replace(synthetic(50, "pd"), scenario=untuned)
+    path = recording.write_rrd(tmp_path / "framed.rrd", trace)
+    reader = RrdReader(path)
+    (layout,) = reader.blueprints()
+    eye = {}
+    for chunk in reader.stream(store=layout):
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.startswith("EyeControls3D:"):
+                eye[name.removeprefix("EyeControls3D:")] = batch.column(name).to_pylist()[0][0]
+    target, position, up = (np.asarray(eye[k]) for k in ("look_target", "position", "eye_up"))
+    assert_allclose(target, UNTUNED_PIVOT, atol=1e-6)
+    offset = position - target
+    distance = float(np.linalg.norm(offset))
+    assert_allclose(offset / distance, UNTUNED_AXIS, atol=1e-6)  # along the hinge axis
+    # The swing's circle fits a 45 degree cone around the line of sight (rerun's field of view
+    # is wider), and the eye stays outside the arm's reach.
+    assert reach / distance <= np.tan(np.radians(22.5)) and distance > reach
+    assert_allclose(up, [0.0, 0.0, 1.0], atol=1e-6)
+    e = recording.eye(geo)
+    assert_allclose(e.position, position, atol=1e-5)
+    assert_allclose(e.look_target, geo.pivot, atol=0)
+
+
+def test_each_series_is_in_one_plot_entity():
+    channels = [c for group in recording.PLOTS.values() for c in group]
+    assert sorted(channels) == sorted(recording.SERIES)
+
+
+def test_reads_files_of_the_earlier_layout(tmp_path):
+    """A file with one entity per series and the arm about -y, with no hinge logged."""
+    rec = rr.RecordingStream("old", recording_id="old-1")
+    rec.save(tmp_path / "old.rrd")
+    rec.send_recording_name("oracle on paper")
+    t = np.arange(5) * 1e-3
+    theta = np.linspace(-0.5, 0.5, 5)
+    index = [rr.TimeColumn(recording.TIMELINE, duration=np.rint(t * 1e9).astype("timedelta64[ns]"))]
+    rec.send_columns("/plots/theta", indexes=index, columns=rr.Scalars.columns(scalars=theta))
+    rec.send_columns("/plots/umax/upper", indexes=index, columns=rr.Scalars.columns(scalars=t + 11))
+    q = recording._hinge_quaternions(theta, (0.0, -1.0, 0.0))
+    rec.send_columns("/world/base/arm", indexes=index, columns=rr.Transform3D.columns(quaternion=q))
+    rec.flush()
+    del rec
+    old = recording.read_rrd(tmp_path / "old.rrd")["oracle on paper"]
+    assert_array_equal(old.scalars["theta"], theta)
+    assert_array_equal(old.scalars["umax/upper"], t + 11)
+    assert_allclose(old.arm_theta, theta, atol=1e-6)
 
 
 def test_spawn_false_never_opens_a_viewer(tmp_path, monkeypatch, capsys, oracle_trace):

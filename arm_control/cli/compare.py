@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 from arm_control import files
 from arm_control.cli import common
+from arm_control.errors import OptionError
 from arm_control.experiments import factory
 from arm_control.experiments.compare import (
     MIN_MPC_EPISODES,
+    Checkpoint,
     CompareOptions,
     Comparison,
     compare,
@@ -20,6 +23,8 @@ from arm_control.experiments.ladder import SCENARIOS
 from arm_control.outputs import report
 
 DEFAULT_OUT = Path("runs") / "compare"
+#: The episode records of a statistics run, in its folder.
+EPISODES_FILE = "episodes.jsonl"
 
 
 @dataclass(frozen=True)
@@ -37,7 +42,9 @@ class CompareCommand:
     rrd: bool = True
     quiet: bool = False
     force: bool = False  # replace an existing results folder
-    video: tuple[str, str] | None = None  # (scenario, controller) to render as arm.mp4
+    # (scenario, controller, t0, t1): a run to render as arm.mp4, from t0 to t1 s.
+    video: tuple[str, str, float, float] | None = None
+    resume: bool = False  # continue the interrupted statistics in <out_dir>.partial
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -96,6 +103,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--seed", type=int, metavar="N", help="override [run] seed")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted --episodes run from <out-dir>.partial",
+    )
     p.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -128,11 +140,12 @@ def options(args: argparse.Namespace) -> CompareCommand:
         rrd=not args.no_rrd,
         quiet=args.quiet,
         force=args.force,
+        resume=args.resume,
     )
 
 
 def write_folder(
-    cmp: Comparison, folder: Path, rrd: bool, video: tuple[str, str] | None = None
+    cmp: Comparison, folder: Path, rrd: bool, video: tuple[str, str, float, float] | None = None
 ) -> list[str]:
     """Everything of a comparison into `folder`: JSON, figures, recording, video, report."""
     from arm_control.outputs import plots
@@ -147,7 +160,9 @@ def write_folder(
     if video is not None and video[1] in cmp.runs.get(video[0], {}):
         from arm_control.outputs import video as video_mod
 
-        written.append(video_mod.render_trace(folder / "arm.mp4", cmp.runs[video[0]][video[1]]).path)
+        trace = cmp.runs[video[0]][video[1]]
+        info = video_mod.render_trace(folder / "arm.mp4", trace, t0=video[2], t1=video[3])
+        written.append(info.path)
     figures = [p.name for p in written if p.suffix == ".png"]
     written.append(
         files.write_text(folder / "report.md", report.report_markdown(cmp.result, figures))
@@ -155,29 +170,64 @@ def write_folder(
     return [p.name for p in written]
 
 
+def partial_of(out_dir: Path) -> Path:
+    """Where an interrupted comparison leaves what it finished: `<out_dir>.partial`."""
+    return out_dir.with_name(out_dir.name + ".partial")
+
+
 def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     """Everything `compare` does; returns the comparison and the files written.
 
     The folder is written as a whole: into a staging folder that replaces `out_dir` when
-    everything is written. After Ctrl-C the finished runs are written the same way and
-    marked interrupted, then the interrupt goes on.
+    everything is written, with the episode records in `episodes.jsonl`. A statistics run
+    saves its episode records in `<out_dir>.partial/episodes.jsonl` as it goes; after Ctrl-C
+    the finished runs are written into `<out_dir>.partial/`, marked interrupted, leaving any
+    earlier `out_dir` as it was, and `--resume` continues from there.
     """
     json_out = common.json_output("--json", str(cmd.json) if cmd.json else None, costly=True)
     folder = files.Output("--out-dir", cmd.out_dir, kind="folder", costly=True)
     files.check([folder, json_out], force=cmd.force)
+    partial = partial_of(cmd.out_dir)
+    if cmd.resume and not (partial / EPISODES_FILE).is_file():
+        raise OptionError(
+            f"--resume: {partial / EPISODES_FILE} does not exist; nothing to resume "
+            "(run without --resume)"
+        )
+    if not cmd.resume and partial.exists():
+        if not cmd.force:
+            raise OptionError(
+                f"{partial} holds an interrupted comparison; pass --resume to continue it "
+                "or --force to start over"
+            )
+        shutil.rmtree(partial)
     base = common.load_scenario(cmd.scenario, cmd.duration, cmd.seed)
     names = list(cmd.options.controllers)
     models = factory.Models.load(
         base, names, weights=cmd.weights, force=cmd.force_weights, ablation=cmd.options.ablation
     )
+    checkpoint = None
+    if cmd.options.episodes:
+        partial.mkdir(parents=True, exist_ok=True)
+        checkpoint = Checkpoint(partial / EPISODES_FILE, base, cmd.options, models.note)
+        checkpoint.start(resume=cmd.resume)
     print(common.header(base))
     bar = common.progress(cmd.options.work(), cmd.quiet, "compare", unit="run")
     try:
-        cmp = compare(base, models, cmd.options, progress=bar.update)
+        cmp = compare(base, models, cmd.options, progress=bar.update, checkpoint=checkpoint)
     finally:
         bar.close()
+        if checkpoint is not None:
+            checkpoint.close()
+    if cmp.interrupted:
+        partial.mkdir(parents=True, exist_ok=True)
+        names_written = write_folder(cmp, partial, cmd.rrd, None)
+        return cmp, [partial / n for n in names_written]
     with files.staged_folder(cmd.out_dir, force=True) as stage:
         names_written = write_folder(cmp, stage, cmd.rrd, cmd.video)
+        if checkpoint is not None:
+            shutil.copy(checkpoint.path, stage / EPISODES_FILE)
+            names_written.append(EPISODES_FILE)
+    shutil.rmtree(partial, ignore_errors=True)
     written = [cmd.out_dir / n for n in names_written]
     if cmd.json:
         written.append(common.write_json(cmd.json, cmp.result))

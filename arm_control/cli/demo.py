@@ -61,7 +61,8 @@ def main(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         # runs/latest/ is demo's scratch folder: it is replaced every time, as documented.
         force=True,
-        video=("disturbance", "afsmc"),
+        # The saturated stretch and the recovery after it: 5 s of video.
+        video=("disturbance", "afsmc", 4.0, 9.0),
     )
     cmp, written = compare_cli.run(cmd)
     print(report.results_markdown(cmp.result))

@@ -197,6 +197,12 @@ def run(cmd: SweepCommand) -> int:
     from arm_control.closed_loop.arms import check_size
 
     check_size(sc, min(spec.n, spec.chunk), 4)
+    if cmd.ray:
+        from arm_control.experiments import distributed
+
+        # Before the results file is touched: no Ray or a bad address is one line and
+        # exit 2, not a sweep stopped by an error.
+        distributed.check(cmd.ray)
     models = load_models(spec)
     sw = Sweep(spec, cmd.out)
     sw.start(resume=cmd.resume, force=cmd.force, models_note=models.note)

@@ -152,14 +152,19 @@ class AFSMC(Law):
         s = sliding_surface(theta - xd, e_dot, g.c)
         f_hat, g_hat = est.fg(theta, omega, o)
         g_hat = guard_gain(g_hat, g.g_min, o)
-        if g.fuzzy and self.started:
-            acc_m, predicted = self._filtered(acc)
-            self.e_m = model_error(acc_m, predicted, self.v_fa)
-            self.v_fa = v_fa_step(self.v_fa, self.e_m, self.saturated, g, self.dt, o)
-        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, self.v_fa, o)
+        v_fa = self.v_fa
+        if self.started and g.fuzzy:
+            if self.alpha < 1.0:
+                acc, predicted = self._filtered(acc)
+            else:
+                predicted = self.predicted
+            self.e_m = e_m = model_error(acc, predicted, v_fa)
+            self.v_fa = v_fa = v_fa_step(v_fa, e_m, self.saturated, g, self.dt, o)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, v_fa, o)
+        phi = est.phi
         v, phi_v = resolve_phi(
             w,
-            lambda u: est.phi(theta, omega, u, o),
+            lambda u: phi(theta, omega, u, o),
             mode=g.phi_loop,
             v_prev=self.v_prev,
             iterations=g.phi_iterations,

@@ -122,11 +122,16 @@ def resolve_phi(
         return v, phi(v)
     v = w
     phi_v = phi_w = phi(w)
-    bound = tol * (1.0 + o.abs(w))
+    # The common case, every entry short of the saturation: w is its own fixed point (the
+    # residual below would be exactly 0), so return at once.
+    if o.all(phi_w == 0.0):
+        return w, phi_w
+    abs_, all_ = o.abs, o.all
+    bound = tol * (1.0 + abs_(w))
     previous = None
     for _ in range(iterations):
-        residual = o.abs(v + phi_v - w)
-        if o.all(residual <= bound):
+        residual = abs_(v + phi_v - w)
+        if all_(residual <= bound):
             return v, phi_v
         # A hard clip gives the same residual at every iteration: stop as soon as no entry
         # contracts any more, since more iterations cannot help.

@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
+from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.params import ArmParams, drift
 from arm_control.signals import disturbance as disturbance_mod
 from arm_control.signals import reference as reference_mod
@@ -252,18 +253,9 @@ def physics_step(
     arm = SimpleNamespace(inertia=inertia, gravity_torque=mgl, damping=damping)
     cos = math.cos if isinstance(q, float) else ca.cos
     if integrator == "rk4":
-
-        def acc(q_: Any, v_: Any) -> Any:
-            return drift(arm, q_, v_, cos) + (u + tau) / inertia
-
-        k1q, k1v = v, acc(q, v)
-        k2q, k2v = v + 0.5 * h * k1v, acc(q + 0.5 * h * k1q, v + 0.5 * h * k1v)
-        k3q, k3v = v + 0.5 * h * k2v, acc(q + 0.5 * h * k2q, v + 0.5 * h * k2v)
-        k4q, k4v = v + h * k3v, acc(q + h * k3q, v + h * k3v)
-        return (
-            q + h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
-            v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
-        )
+        # The analytic plant's own RK4 step (eq. 30 with g = 1/I), on symbols or floats.
+        plant = AnalyticArm(arm, "physical", timestep=h, cos=cos)  # type: ignore[arg-type]
+        return plant.rk4(q, v, u, tau, h)
     a = (inertia * drift(arm, q, v, cos) + u + tau) / (inertia + h * damping)
     v_next = v + h * a
     return q + h * v_next, v_next

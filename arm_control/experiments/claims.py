@@ -109,7 +109,9 @@ class _Claims:
             from arm_control.experiments.statistics import bootstrap_ci
 
             ok = [r for r in recs if r["status"] == "ok"]
-            vals = np.array([np.inf if r["metrics"][key] is None else r["metrics"][key] for r in ok])
+            vals = np.array(
+                [np.inf if r["metrics"][key] is None else r["metrics"][key] for r in ok]
+            )
             if len(vals):
                 ci = bootstrap_ci(vals, lambda x: np.median(x, axis=1), seed=11)
                 measured += (
@@ -186,7 +188,11 @@ def claims(
                   "max |u| over every run that finished <= umax", f"{_fmt(top)} N m", None,
                   "holds" if top <= umax + 1e-9 else "fails")  # fmt: skip
         bad = [name for name, mm in row.items() if mm.get("status") == "diverged"]
-        ep_bad = [f"{name} ({v['n_diverged']} of {v['n']})" for name, v in st.items() if v.get("n_diverged")]
+        ep_bad = [
+            f"{name} ({v['n_diverged']} of {v['n']})"
+            for name, v in st.items()
+            if v.get("n_diverged")
+        ]
         c.add(f"every controller finishes on {s} ({target})",
               "no run diverges (single seed" + (" and episodes)" if st else ")"),
               "diverged: " + (", ".join(bad + ep_bad) or "none"), None,

@@ -18,8 +18,11 @@ claim is judged on a run that did not finish.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from arm_control.errors import OptionError
@@ -28,6 +31,7 @@ from arm_control.experiments import factory, ladder
 from arm_control.experiments import statistics as stats_mod
 from arm_control.experiments.factory import ABLATIONS, LADDER, Models
 from arm_control.experiments.ladder import SCENARIOS, Runs
+from arm_control.files import AppendLog
 from arm_control.scenario.spec import Scenario
 
 #: The claims' paired comparisons: (scenario, a, b) means mean IAE a / mean IAE b.
@@ -118,14 +122,100 @@ class Comparison:
     interrupted: bool = False
 
 
+class Checkpoint:
+    """The episode records of a comparison, appended as each chunk finishes: a resume reads
+    them back, so an interrupted statistics run continues where it stopped and gives the
+    records an uninterrupted one gives (a chunk is a pure function of its draws).
+
+    The file is JSON lines: a header with what decides the records (the base scenario's
+    hash, the seed, the episodes, the scenarios and controllers, the models), then one line
+    per episode record, tagged with its scenario and controller.
+    """
+
+    FORMAT = 1
+
+    def __init__(self, path: str | Path, base: Scenario, options: CompareOptions, note: str | None):
+        self.path = Path(path)
+        d = base.to_dict()
+        d.pop("path", None)
+        d["plant"].pop("model_path", None)
+        key = json.dumps(d, sort_keys=True, default=str)
+        self.header = {
+            "type": "header",
+            "format": self.FORMAT,
+            "scenario_hash": hashlib.sha256(key.encode()).hexdigest()[:16],
+            "seed": base.run.seed,
+            "episodes": options.episodes,
+            "mpc_episodes": options.n_mpc,
+            "scenarios": list(options.scenarios),
+            "controllers": list(options.controllers),
+            "models": note,
+        }
+        self.log = AppendLog(self.path)
+        self.have: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
+
+    def start(self, *, resume: bool) -> None:
+        """A fresh checkpoint, or with `resume` the old one read back and checked.
+
+        Raises:
+            OptionError: the file is missing, unreadable, or of another comparison.
+        """
+        if not resume:
+            self.path.unlink(missing_ok=True)
+            self.log.open(fresh=True)
+            self.log.write_lines([json.dumps(self.header)])
+            return
+        try:
+            data = self.path.read_bytes()
+        except OSError:
+            raise OptionError(
+                f"--resume: {self.path} cannot be read; run without --resume"
+            ) from None
+        good = data.rfind(b"\n") + 1
+        try:
+            lines = [json.loads(x) for x in data[:good].decode("utf-8").splitlines()]
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise OptionError(f"--resume: {self.path} is not a comparison checkpoint") from None
+        if not lines or lines[0] != self.header:
+            raise OptionError(
+                f"--resume: {self.path} was written for another comparison (scenario, seed, "
+                "episodes, scenarios, controllers or network differ)"
+            )
+        for line in lines[1:]:
+            try:
+                key = (line["scenario"], line["controller"])
+                rec = {"episode": int(line["episode"]), "status": line["status"],
+                       "metrics": line["metrics"]}  # fmt: skip
+            except (KeyError, TypeError, ValueError):
+                raise OptionError(
+                    f"--resume: {self.path} holds a line that is not a record"
+                ) from None
+            self.have.setdefault(key, {})[rec["episode"]] = rec
+        self.log.truncate_to(good)
+        self.log.open(fresh=False)
+
+    def save(self, s: str, c: str, records: list[dict[str, Any]]) -> None:
+        self.log.write_lines(
+            json.dumps({"type": "episode", "scenario": s, "controller": c, **r}) for r in records
+        )
+
+    def close(self) -> None:
+        self.log.close()
+
+
 def compare(
     base: Scenario,
     models: Models,
     options: CompareOptions,
     *,
     progress: Callable[[int], None] | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> Comparison:
-    """Everything of the module docstring, in that order; see `CompareOptions`."""
+    """Everything of the module docstring, in that order; see `CompareOptions`.
+
+    With a `checkpoint`, the episode records are saved as chunks finish, and those it
+    already holds (a resume) are not run again.
+    """
     tick = progress or (lambda k: None)
     cmp = Comparison(result={}, runs={})
     seed = base.run.seed
@@ -147,9 +237,14 @@ def compare(
                 cmp.records[s] = {}
                 for c in options.controllers:
                     n = options.n_mpc if c == "mpc" else options.episodes
+                    have = None if checkpoint is None else checkpoint.have.get((s, c))
+                    save = None
+                    if checkpoint is not None:
+                        save = lambda recs, s=s, c=c: checkpoint.save(s, c, recs)  # noqa: E731
                     cmp.records[s][c] = stats_mod.episode_records(
-                        sc, c, models, n, seed, threads=options.threads, progress=tick
-                    )
+                        sc, c, models, n, seed, threads=options.threads, progress=tick,
+                        have=have, on_records=save,
+                    )  # fmt: skip
         if options.no_de_seeds:
             from arm_control.experiments import no_de as no_de_mod
 

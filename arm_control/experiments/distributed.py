@@ -26,9 +26,10 @@ Faults
     file, and the KeyboardInterrupt goes on to the caller.
 
 Where (the `address`)
-    "local": a Ray instance on this machine, one CPU per core, no dashboard, shut down at the
-    end (also on an error or Ctrl-C). Its workers import the driver's own copy of
-    arm_control: the folder holding it goes on their PYTHONPATH unless it is installed.
+    "local": a Ray instance on this machine, one CPU per core this process may use, no
+    dashboard, shut down at the end (also on an error or Ctrl-C). Its workers import the
+    driver's own copy of arm_control: the folder holding it goes on their PYTHONPATH unless
+    it is installed.
 
     "auto" (the cluster this node belongs to, or $RAY_ADDRESS), "ray://host:port" (Ray
     Client, port 10001 by default) or "host:port" (the head's GCS, 6379 by default): an
@@ -64,8 +65,7 @@ MAX_RETRIES = 3
 #: The exceptions of a chunk that are the machine's trouble (a full disk, a dropped
 #: connection, memory taken by a neighbour), and so worth a rerun. No ArmControlError is one.
 RETRY_EXCEPTIONS: tuple[type[BaseException], ...] = (OSError, MemoryError)
-#: s, how long a cluster's port may take to accept a connection before it is called dead:
-#: Ray's own timeouts are 30 s (Ray Client) and 60 s (GCS), each with a screen of retries.
+#: s, how long a cluster's port may take to accept a connection before it is called dead.
 CONNECT_TIMEOUT_S = 5.0
 NEEDS_RAY = "--ray needs Ray: pip install 'arm-control[ray]'"
 _ADDRESS = re.compile(r"(ray://)?(?P<host>[^\s:/]+|\[[0-9a-fA-F:]+\]):(?P<port>\d{1,5})")
@@ -135,7 +135,7 @@ def run(
         raise OptionError(
             f"num_cpus sizes a local instance (>= 1); got {num_cpus} for --ray {address}"
         )
-    ray = _import_ray()
+    ray = check(address)
     models = sweep_mod.load_models(sweep.spec) if models is None else models
     ours = not ray.is_initialized()
     try:
@@ -149,53 +149,73 @@ def run(
             ray.shutdown()
 
 
-def _import_ray() -> Any:
+def check(address: str) -> Any:
+    """Check, before a sweep starts, that Ray is there and `address` may be one of it.
+
+    Returns:
+        The ray module, imported.
+
+    Raises:
+        OptionError: Ray is not installed; `address` is not "local", "auto",
+            "ray://host:port" or "host:port"; or nothing accepts a connection at its port.
+    """
     try:
         import ray
     except ImportError:
         raise OptionError(NEEDS_RAY) from None
+    if address in ("local", "auto"):
+        return ray
+    m = _ADDRESS.fullmatch(address)
+    if m is None:
+        raise OptionError(
+            f"--ray {address!r} is not an address: use local, auto, ray://host:port or host:port"
+        )
+    # Ray itself would retry for 30 s (Ray Client) to minutes (GCS) before it gave up.
+    host, port = m["host"].strip("[]"), int(m["port"])
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        why = exc.strerror or str(exc) or type(exc).__name__
+        raise OptionError(
+            f"--ray {address}: nothing answers at {host}:{port} ({why}); is the cluster up "
+            "(ray start --head)?"
+        ) from None
     return ray
 
 
-def _connect(ray: Any, address: str, num_cpus: int | None, runtime_env: dict[str, Any] | None) -> None:
-    """Start a local Ray instance or join the cluster at `address`.
+def _connect(
+    ray: Any, address: str, num_cpus: int | None, runtime_env: dict[str, Any] | None
+) -> None:
+    """Start a local Ray instance, or join the cluster at `address` (already checked).
 
     Raises:
-        OptionError: `address` is not an address, or no Ray cluster answers there.
+        OptionError: no Ray cluster answers at `address`.
     """
     # Ray's INFO lines and the workers' output would tear through the progress bar; the
-    # errors that matter come back as exceptions of the tasks.
+    # errors that matter come back as the tasks' exceptions.
     quiet: dict[str, Any] = {"logging_level": logging.ERROR, "log_to_driver": False}
     if address == "local":
         ray.init(
             address="local",
-            num_cpus=num_cpus or os.cpu_count() or 1,
+            num_cpus=num_cpus or local_cpus(),
             include_dashboard=False,
             runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
             **quiet,
         )
         return
-    m = _ADDRESS.fullmatch(address)
-    if address != "auto" and m is None:
-        raise OptionError(
-            f"--ray {address!r} is not an address: use local, auto, ray://host:port or host:port"
-        )
-    if m is not None:
-        # Ray would wait (30 s to minutes, retrying) before it says that nothing is there.
-        host, port = m["host"].strip("[]"), int(m["port"])
-        try:
-            socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
-        except OSError as exc:
-            why = exc.strerror or str(exc) or type(exc).__name__
-            raise OptionError(
-                f"--ray {address}: nothing answers at {host}:{port} ({why}); is the cluster "
-                "up (ray start --head)?"
-            ) from None
     try:
         ray.init(address=address, runtime_env=runtime_env, **quiet)
     except (ConnectionError, ValueError, RuntimeError) as exc:
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise OptionError(f"--ray {address}: cannot join a Ray cluster there ({first})") from None
+        raise OptionError(
+            f"--ray {address}: cannot join a Ray cluster there ({_first_line(exc)})"
+        ) from None
+
+
+def local_cpus() -> int:
+    """The cores this process may run on (its affinity: taskset, a cgroup's cpuset)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def local_runtime_env() -> dict[str, Any] | None:
@@ -239,7 +259,12 @@ def _run_tasks(
     pending = list(units)
     try:
         while pending:
+            # Block for the first to finish, then take all that have: ray.wait costs about
+            # 1 us per pending task, so a pass per batch of finished ones, not per chunk.
             ready, pending = ray.wait(pending, num_returns=1)
+            if pending:
+                more, pending = ray.wait(pending, num_returns=len(pending), timeout=0)
+                ready += more
             for ref in ready:
                 result = _get(ray, ref, *units[ref])
                 sweep.add(result)
@@ -271,7 +296,7 @@ def _get(ray: Any, ref: Any, j: int, name: str) -> ChunkResult:
         ) from exc
     except ray.exceptions.RayError as exc:
         raise RuntimeError(
-            f"chunk {j} of {name} failed on Ray after {MAX_RETRIES} retries: "
+            f"chunk {j} of {name} is lost on Ray (rerun up to {MAX_RETRIES} times): "
             f"{type(exc).__name__}: {_first_line(exc)}"
         ) from exc
     return result

@@ -36,6 +36,8 @@ def episode_records(
     *,
     threads: int = 0,
     progress: Callable[[int], None] | None = None,
+    have: dict[int, dict[str, Any]] | None = None,
+    on_records: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Controller `name` on episodes 0 .. n-1 of `scenario`: one record per episode.
 
@@ -43,29 +45,44 @@ def episode_records(
     `metrics.compute`. Episode i is the same draw for every controller (the seed and i
     decide it), which is what makes the comparisons paired.
 
+    Args:
+        have: records already computed, by episode (a resumed comparison): a chunk whose
+            episodes are all there is not run again. A chunk is a pure function of the
+            scenario, the seed and its episodes, so the result is the same either way.
+        on_records: called with each newly computed chunk's records (a checkpoint).
+
     Raises:
         Interrupted: on Ctrl-C (nothing of the unfinished chunk is returned).
     """
     eps = episodes_mod.draw(scenario, n, seed)
+    have = have or {}
     out: list[dict[str, Any]] = []
-    if name not in factory.BATCHED:
-        for i in range(n):
-            arm = eps.subset([i]).arms(scenario)
-            law = factory.build(name, scenario, models, truth=arm.params(models.nominal, single=True))
-            tr = simulate(scenario, law, arm=arm)
-            out.append(_record(i, tr.status, metrics_mod.of_trace(tr)))
-            if progress is not None:
-                progress(1)
-        return out
-    for lo in range(0, n, CHUNK):
-        chunk = eps.subset(slice(lo, min(n, lo + CHUNK)))
-        arms = chunk.arms(scenario)
-        law = factory.build(name, scenario, models, truth=arms.params(models.nominal, single=False))
-        tr = run_batch(scenario, law, arms, threads=threads)
-        for b in range(len(chunk)):
-            out.append(_record(int(chunk.index[b]), tr.status[b], metrics_mod.of_trace(tr.arm(b))))
+    size = 1 if name not in factory.BATCHED else CHUNK
+    for lo in range(0, n, size):
+        hi = min(n, lo + size)
+        if all(i in have for i in range(lo, hi)):
+            out.extend(have[i] for i in range(lo, hi))
+        else:
+            chunk = eps.subset(slice(lo, hi))
+            arms = chunk.arms(scenario)
+            if size == 1:
+                truth = arms.params(models.nominal, single=True)
+                law = factory.build(name, scenario, models, truth=truth)
+                tr = simulate(scenario, law, arm=arms)
+                new = [_record(lo, tr.status, metrics_mod.of_trace(tr))]
+            else:
+                truth = arms.params(models.nominal, single=False)
+                law = factory.build(name, scenario, models, truth=truth)
+                bt = run_batch(scenario, law, arms, threads=threads)
+                new = [
+                    _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
+                    for b in range(len(chunk))
+                ]
+            if on_records is not None:
+                on_records(new)
+            out.extend(new)
         if progress is not None:
-            progress(len(chunk))
+            progress(hi - lo)
     return out
 
 
@@ -106,7 +123,9 @@ def _median(x: np.ndarray) -> np.ndarray:
     return np.median(x, axis=1)
 
 
-def summary(records: list[dict[str, Any]], *, seed: int, bound_iae: float | None = None) -> dict[str, Any]:
+def summary(
+    records: list[dict[str, Any]], *, seed: int, bound_iae: float | None = None
+) -> dict[str, Any]:
     """One controller's episodes condensed, with bootstrap CIs.
 
     `n` counts every episode drawn; the IAE and time statistics are over the episodes that
@@ -116,7 +135,9 @@ def summary(records: list[dict[str, Any]], *, seed: int, bound_iae: float | None
     """
     ok = [r for r in records if r["status"] == "ok"]
     iae = np.array([r["metrics"]["iae"] for r in ok], dtype=float)
-    reach = np.array([np.inf if r["metrics"]["t_reach"] is None else r["metrics"]["t_reach"] for r in ok])
+    reach = np.array(
+        [np.inf if r["metrics"]["t_reach"] is None else r["metrics"]["t_reach"] for r in ok]
+    )
     settle = np.array([r["metrics"]["t_settle"] for r in ok], dtype=float)
     out: dict[str, Any] = {
         "n": len(records),

@@ -44,25 +44,24 @@ SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
     "g_hat": ("g_hat (rad/s^2 per N m)", (188, 189, 34)),
     "tau_dist": ("disturbance torque (N m)", (127, 127, 127)),
 }
-UMAX_PATHS = ("umax/upper", "umax/lower")  # the names of the +-umax lines
-#: The entities under /plots/, one per panel, each carrying its channels as the instances of
-#: one Scalars column, in this order. One chunk per panel instead of one per channel halves
-#: what rerun encodes, since every chunk carries its own row ids and times.
+#: The entities under /plots/, one per panel, each carrying its channels of SERIES as the
+#: instances of one Scalars column, in this order. One chunk per panel instead of one per
+#: channel halves what rerun encodes, since every chunk carries its own row ids and times.
 PLOTS: dict[str, tuple[str, ...]] = {
     "position": ("theta", "theta_d"),
     "velocity": ("omega",),
     "sliding": ("error", "s"),
     "control": ("v", "u"),
     "model": ("v_fa", "f_hat", "g_hat", "tau_dist"),
-    "umax": UMAX_PATHS,
 }
+UMAX_PATHS = ("umax/upper", "umax/lower")  # the +-umax lines: the instances of /plots/umax
 ARM_RATE = 200.0  # Hz: poses of the arms logged for the 3D view (the plots get every tick)
 
 # The 3D view: the arm in its MJCF colours, the reference arm as a translucent sleeve around
 # it (visible even where the two coincide), and the swing's circle faint.
 GHOST_COLOR = (90, 170, 235, 90)  # RGBA
 GHOST_SCALE = 1.6  # the reference arm's radii / the arm's (capsules, cylinders, spheres)
-SWING_COLOR = (120, 120, 130, 110)  # RGBA of the reach circle and the floor line
+SWING_COLOR = (120, 120, 130, 110)  # RGBA of the reach circle
 EYE_DISTANCE = 3.2  # eye to pivot, in reaches: the swing's circle fills the 3D panel
 _LEGACY_AXIS = (0.0, -1.0, 0.0)  # hinge axis of files written before the axis was logged
 
@@ -101,15 +100,20 @@ class Shape:
     size: np.ndarray
     rgba: tuple[int, int, int, int]
 
+    @property
+    def frame(self) -> np.ndarray:
+        """Its rotation matrix: its local axes as columns, in world axes, shape (3, 3)."""
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, np.array([self.quat[3], *self.quat[:3]]))
+        return rot.reshape(3, 3)
+
     def reach(self, axis: np.ndarray) -> float:
         """The largest distance of any of its points from the hinge axis through the pivot (m).
 
-        Exact for spheres, boxes and shapes along the axis' normal; otherwise an upper bound.
+        Exact for spheres, boxes and capsules or cylinders normal to the axis; otherwise an
+        upper bound.
         """
-        rot = np.empty(9)
-        w = np.array([self.quat[3], *self.quat[:3]])
-        mujoco.mju_quat2Mat(rot, w)
-        frame = rot.reshape(3, 3)
+        frame = self.frame
         if self.kind == "box":
             signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
             points, pad = self.pos + (signs * self.size) @ frame.T, 0.0
@@ -134,13 +138,10 @@ class ArmGeometry:
     Attributes:
         pivot: the hinge's anchor in the world (m), shape (3,).
         axis: the hinge's axis in the world, a unit vector, shape (3,).
-        up: the unit vector in the swing plane (normal to `axis`) that points most against
-            gravity (+z, or any normal to the axis where gravity is zero or along it).
+        up: the unit vector against gravity, which lies in the swing plane, shape (3,).
         moving: the geoms of the bodies the hinge moves.
         fixed: the geoms of the other bodies, the world body's (floor, walls) excepted.
         reach: the largest distance of a moving point from the hinge axis (m).
-        floor: the floor's line in the swing plane, two points in the world (m), shape
-            (2, 3), or None where the model has no floor plane that crosses it near the arm.
     """
 
     pivot: np.ndarray
@@ -149,7 +150,6 @@ class ArmGeometry:
     moving: tuple[Shape, ...]
     fixed: tuple[Shape, ...]
     reach: float
-    floor: np.ndarray | None = None
 
 
 def _rgba(model: mujoco.MjModel, g: int) -> tuple[int, int, int, int]:
@@ -187,28 +187,6 @@ def _shapes(
     return tuple(out)
 
 
-def _floor(
-    model: mujoco.MjModel, data: mujoco.MjData, pivot: np.ndarray, axis: np.ndarray, reach: float
-) -> np.ndarray | None:
-    """The segment where the world body's first plane meets the swing plane, below the pivot."""
-    for g in range(model.ngeom):
-        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE or model.geom_bodyid[g] != 0:
-            continue
-        normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
-        direction = np.cross(normal, axis)
-        if np.linalg.norm(direction) < 1e-6:
-            continue  # the plane is the swing plane's parallel: no line to draw
-        # The point of both planes nearest the pivot: pivot + alpha (n - (n.a) a).
-        na = float(normal @ axis)
-        alpha = float(normal @ (data.geom_xpos[g] - pivot)) / (1.0 - na * na)
-        foot = pivot + alpha * (normal - na * axis)
-        if np.linalg.norm(foot - pivot) > 1.5 * reach:
-            continue  # too far to frame with the swing
-        half = 1.3 * reach * direction / np.linalg.norm(direction)
-        return np.stack([foot - half, foot + half])
-    return None
-
-
 @functools.lru_cache(maxsize=16)
 def _geometry(path: str, digest: str) -> ArmGeometry:
     arm = MujocoArm(path)
@@ -224,12 +202,9 @@ def _geometry(path: str, digest: str) -> ArmGeometry:
     reach = max([s.reach(axis) for s in shapes], default=0.0)
     if reach <= 0.0:
         # Nothing drawn moves (a mesh arm): frame the centre of mass's circle instead.
-        reach = max(arm.nominal.l, 0.1)
+        reach = float(arm.nominal.length)
+    # MujocoArm has checked that gravity is not zero and is normal to the hinge axis.
     up = -np.asarray(model.opt.gravity, dtype=np.float64)
-    up = up - (up @ axis) * axis
-    if np.linalg.norm(up) < 1e-9:
-        # No gravity, or gravity along the axis: any normal to the axis will do.
-        up = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
     return ArmGeometry(
         pivot=pivot,
         axis=axis,
@@ -237,7 +212,6 @@ def _geometry(path: str, digest: str) -> ArmGeometry:
         moving=shapes,
         fixed=_shapes(model, data, fixed, pivot),
         reach=reach,
-        floor=_floor(model, data, pivot, axis, reach),
     )
 
 
@@ -424,9 +398,7 @@ def _shape_archetype(
         labels = [label] if label else None
         if s.kind == "capsule":
             # Rerun's capsule runs from its origin along +z; MuJoCo's is centred on pos.
-            zaxis = np.empty(9)
-            mujoco.mju_quat2Mat(zaxis, np.array([s.quat[3], *s.quat[:3]]))
-            start = s.pos - s.size[1] * zaxis.reshape(3, 3)[:, 2]
+            start = s.pos - s.size[1] * s.frame[:, 2]
             out.append(rr.Capsules3D(
                 lengths=[2.0 * s.size[1]], radii=[scale * s.size[0]], translations=[start],
                 quaternions=[s.quat], colors=rgba, labels=labels, fill_mode="solid",
@@ -467,7 +439,7 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeomet
     # The hinge axis, which the reader needs to turn the logged rotations back into theta.
     rec.log(
         "/world/base/hinge",
-        rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02 * geo.reach + 0.01, colors=[(40, 40, 50)]),
+        rr.Points3D([[0.0, 0.0, 0.0]], radii=0.03 * geo.reach, colors=[(40, 40, 50)]),
         rr.Arrows3D(vectors=[0.25 * geo.reach * geo.axis], radii=0.004, colors=[(40, 40, 50)]),
         static=True,
     )
@@ -478,12 +450,6 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeomet
         ),
         static=True,
     )
-    if geo.floor is not None:
-        rec.log(
-            "/world/floor",
-            rr.LineStrips3D([geo.floor], radii=0.004, colors=[SWING_COLOR]),
-            static=True,
-        )
     for shape, arch in zip(geo.fixed, _shape_archetype(geo.fixed), strict=True):
         rec.log(f"/world/base/fixed/{shape.name}", arch, static=True)
     # Only the reference is labelled: two labels at one place would cover each other.
@@ -493,15 +459,15 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeomet
         rec.log(f"/world/base/arm/{shape.name}", a, static=True)
         rec.log(f"/world/base/reference/{shape.name}", g, static=True)
     for entity, channels in PLOTS.items():
-        if entity == "umax":
-            style = rr.SeriesLines(
-                names=["+umax (N m)", "-umax (N m)"], colors=[(0, 0, 0)] * 2, widths=[0.5] * 2
-            )
-        else:
-            style = rr.SeriesLines(
-                names=[SERIES[c][0] for c in channels], colors=[SERIES[c][1] for c in channels]
-            )
+        style = rr.SeriesLines(
+            names=[SERIES[c][0] for c in channels], colors=[SERIES[c][1] for c in channels]
+        )
         rec.log(f"/plots/{entity}", style, static=True)
+    rec.log(
+        "/plots/umax",
+        rr.SeriesLines(names=["+umax (N m)", "-umax (N m)"], colors=[(0, 0, 0)] * 2, widths=0.5),
+        static=True,
+    )
     rec.log(
         "/info",
         rr.TextDocument(_info_markdown(trace, name), media_type=rr.MediaType.MARKDOWN),
@@ -540,8 +506,6 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> Non
         return
     indexes = _indexes(t)
     for entity, channels in PLOTS.items():
-        if entity == "umax":
-            continue
         values = np.empty((n, len(channels)))
         for k, channel in enumerate(channels):
             values[:, k] = getattr(trace, channel)
@@ -564,9 +528,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> Non
     ends = [0, n - 1] if n > 1 else [0]
     end_indexes = _indexes(t[ends])
     limits = np.outer(np.ones(len(ends)), [trace.umax, -trace.umax])
-    rec.send_columns(
-        "/plots/umax", indexes=end_indexes, columns=rr.Scalars.columns(scalars=limits)
-    )
+    rec.send_columns("/plots/umax", indexes=end_indexes, columns=rr.Scalars.columns(scalars=limits))
 
 
 def _encode(
@@ -599,6 +561,7 @@ def _encode(
     _log_static(rec, trace, name, geometry)
     _log_columns(rec, trace, geometry.axis)
     return memory.drain_as_bytes()
+
 
 def _rerun_cli() -> Path | None:
     """The rerun command-line binary that ships with rerun-sdk, or None if it is missing."""
@@ -715,11 +678,16 @@ def write_rrd(
     """Write traces to one .rrd file, each trace as its own recording.
 
     Each recording is named "<controller> on <scenario>" (with " (2)", " (3)", ... where a
-    name repeats) and holds: the arm at /world/base/arm as a rotation about the hinge
-    (ARM_RATE poses a second), the reference arm at /world/base/reference, the channels of
-    SERIES under /plots/ at every tick and the +-umax lines under /plots/umax/, on the
-    sim_time timeline (s); the run's
-    status and scenario as markdown at /info. The file carries the default blueprint once.
+    name repeats) and holds, on the sim_time timeline (s):
+    - the 3D view's arm, drawn from the trace's MJCF (`arm_geometry`): its moving geoms
+      under /world/base/arm, which turns about the hinge (ARM_RATE poses a second), the
+      same geoms as the reference arm's translucent sleeve under /world/base/reference,
+      the other bodies' geoms under /world/base/fixed, the hinge at /world/base/hinge and
+      the circle of the arm's reach at /world/base/swing;
+    - the channels of SERIES at every tick, one entity per panel under /plots/ (PLOTS),
+      and the +-umax lines at /plots/umax;
+    - the run's status and scenario as markdown at /info.
+    The file carries the default blueprint once, its camera framing the first trace's arm.
 
     Args:
         path: the .rrd file to write; its folder is created if needed.
@@ -733,6 +701,7 @@ def write_rrd(
 
     Raises:
         OptionError: `traces` is an empty sequence.
+        ModelError: a trace's MJCF is missing, broken, or not an arm.
     """
     items = [traces] if isinstance(traces, Trace) else list(traces)
     if not items:
@@ -814,7 +783,8 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
             if entity.startswith("/plots/") and "Scalars:scalars" in cols:
                 values = _column(batch, "Scalars:scalars").astype(np.float64)
                 key = entity.removeprefix("/plots/")
-                channels = PLOTS.get(key, (key,))  # files from before PLOTS: one per entity
+                # Files from before PLOTS held one channel per entity.
+                channels = UMAX_PATHS if key == "umax" else PLOTS.get(key, (key,))
                 values = values.reshape(t.size, len(channels))
                 for k, channel in enumerate(channels):
                     series.setdefault(channel, []).append((t, values[:, k]))

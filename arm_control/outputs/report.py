@@ -34,7 +34,9 @@ def markdown_table(table: dict[str, dict[str, dict[str, Any]]], first: str = "co
     A run that did not finish shows its status instead of a partial IAE; the columns no
     row has (IAE / bound without a bound) are left out.
     """
-    cols = [(k, h) for k, h in COLUMNS if any(k in m for row in table.values() for m in row.values())]
+    cols = [
+        (k, h) for k, h in COLUMNS if any(k in m for row in table.values() for m in row.values())
+    ]
     head = ["scenario", first, *(h for _, h in cols)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for sname, row in table.items():
