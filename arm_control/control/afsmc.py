@@ -16,10 +16,9 @@ from arm_control.control.smc import (
     SMCGains,
     check_nonnegative,
     check_positive,
-    guard_gain,
     resolve_phi,
-    sliding_surface,
     smc_target,
+    surface_and_model,
 )
 
 #: |phi_hat| above this (N m) counts as saturated, for the freeze of v_FA.
@@ -148,10 +147,7 @@ class AFSMC(Law):
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator
-        e_dot = omega - xd_dot
-        s = sliding_surface(theta - xd, e_dot, g.c)
-        f_hat, g_hat = est.fg(theta, omega, o)
-        g_hat = guard_gain(g_hat, g.g_min, o)
+        e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         v_fa = self.v_fa
         if self.started and g.fuzzy:
             if self.alpha < 1.0:

@@ -16,30 +16,28 @@ from arm_control.plant.params import ArmParams
 PHI_LOOPS = ("fixed_point", "delay")
 
 
-def check_positive(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
+def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
     for name in names:
         value = getattr(obj, name)
-        if not (
+        ok = (
             isinstance(value, (int, float))
             and not isinstance(value, bool)
             and math.isfinite(value)
-            and value > 0
-        ):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+            and (value > 0 if strict else value >= 0)
+        )
+        if not ok:
+            bound = "> 0" if strict else ">= 0"
+            raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+def check_positive(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
+    _check(obj, names, strict=True)
 
 
 def check_nonnegative(obj: object, *names: str) -> None:
     """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
-    for name in names:
-        value = getattr(obj, name)
-        if not (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(value)
-            and value >= 0
-        ):
-            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    _check(obj, names, strict=False)
 
 
 @dataclass(frozen=True)
@@ -65,6 +63,16 @@ def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:
 def guard_gain(g: Any, g_min: float, o: Ops = ARRAY) -> Any:
     """g with its magnitude kept >= g_min and its sign kept (zero counts as positive)."""
     return o.where(g < 0, o.minimum(g, -g_min), o.maximum(g, g_min))
+
+
+def surface_and_model(
+    theta: Any, omega: Any, xd: Any, xd_dot: Any, gains: SMCGains, est: Estimator, o: Ops
+) -> tuple[Any, Any, Any, Any]:
+    """(e_dot, s, f_hat, g_hat): the surface of eq. (5) and the guarded model of eq. (9)."""
+    e_dot = omega - xd_dot
+    s = sliding_surface(theta - xd, e_dot, gains.c)
+    f_hat, g_hat = est.fg(theta, omega, o)
+    return e_dot, s, f_hat, guard_gain(g_hat, gains.g_min, o)
 
 
 def smc_target(
@@ -159,10 +167,7 @@ class SMC(Law):
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator
-        e_dot = omega - xd_dot
-        s = sliding_surface(theta - xd, e_dot, g.c)
-        f_hat, g_hat = est.fg(theta, omega, o)
-        g_hat = guard_gain(g_hat, g.g_min, o)
+        e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o)
         v, _ = resolve_phi(w, lambda v: est.phi(theta, omega, v, o), o=o)
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
