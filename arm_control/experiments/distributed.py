@@ -131,10 +131,7 @@ def run(
         raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task!r}")
     if threads_per_task < 1:
         raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task}")
-    if num_cpus is not None and (address != "local" or num_cpus < 1):
-        raise OptionError(
-            f"num_cpus sizes a local instance (>= 1); got {num_cpus} for --ray {address}"
-        )
+    _check_num_cpus(address, num_cpus)
     ray = check(address)
     models = sweep_mod.load_models(sweep.spec) if models is None else models
     ours = not ray.is_initialized()
@@ -181,6 +178,33 @@ def check(address: str) -> Any:
             "(ray start --head)?"
         ) from None
     return ray
+
+
+def connect(
+    address: str, *, num_cpus: int | None = None, runtime_env: dict[str, Any] | None = None
+) -> None:
+    """Connect this process to Ray as `run` does: start a local instance or join a cluster.
+
+    For a caller that holds one instance over several runs (a benchmark, tests); `run`
+    then uses it and leaves it connected, and `ray.shutdown()` ends it.
+
+    Args:
+        address: as for `run`.
+        num_cpus: the CPUs of a local instance (default: one per core).
+        runtime_env: as for `run`.
+
+    Raises:
+        OptionError: as `check`, or no Ray cluster answers at `address`.
+    """
+    _check_num_cpus(address, num_cpus)
+    _connect(check(address), address, num_cpus, runtime_env)
+
+
+def _check_num_cpus(address: str, num_cpus: int | None) -> None:
+    if num_cpus is not None and (address != "local" or num_cpus < 1):
+        raise OptionError(
+            f"num_cpus sizes a local instance (>= 1); got {num_cpus} for --ray {address}"
+        )
 
 
 def _connect(

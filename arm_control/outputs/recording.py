@@ -30,7 +30,8 @@ from arm_control.plant.mujoco_arm import MujocoArm, mjcf_sha256
 APPLICATION_ID = "arm-control"
 TIMELINE = "sim_time"  # duration timeline, s
 
-#: The channels logged as time series under /plots/, each with its label and colour (RGB).
+#: The channels logged as time series (under /plots/, see PLOTS), each with its label and
+#: colour (RGB).
 SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
     "theta": ("theta (rad)", (31, 119, 180)),
     "theta_d": ("theta_d (rad)", (127, 127, 127)),
@@ -55,6 +56,7 @@ PLOTS: dict[str, tuple[str, ...]] = {
     "model": ("v_fa", "f_hat", "g_hat", "tau_dist"),
 }
 UMAX_PATHS = ("umax/upper", "umax/lower")  # the +-umax lines: the instances of /plots/umax
+UMAX_COLOR = (150, 150, 150)  # RGB of the +-umax lines
 ARM_RATE = 200.0  # Hz: poses of the arms logged for the 3D view (the plots get every tick)
 
 # The 3D view: the arm in its MJCF colours, the reference arm as a translucent sleeve around
@@ -62,7 +64,9 @@ ARM_RATE = 200.0  # Hz: poses of the arms logged for the 3D view (the plots get 
 GHOST_COLOR = (90, 170, 235, 90)  # RGBA
 GHOST_SCALE = 1.6  # the reference arm's radii / the arm's (capsules, cylinders, spheres)
 SWING_COLOR = (120, 120, 130, 110)  # RGBA of the reach circle
-EYE_DISTANCE = 3.2  # eye to pivot, in reaches: the swing's circle fills the 3D panel
+# Eye to pivot, in reaches: the swing's circle spans +-17 degrees, inside the 3D view's
+# field of view across its narrower side (checked with the viewer, docs/figures/viewer.png).
+EYE_DISTANCE = 3.2
 _LEGACY_AXIS = (0.0, -1.0, 0.0)  # hinge axis of files written before the axis was logged
 
 _RRD_HEADER = 12  # bytes: "RRF2", the format version and the encoding options
@@ -79,7 +83,7 @@ _SHAPES = {
 _HIDDEN_GROUP = 3  # MuJoCo's viewer hides geom groups 3 and up (collision geometry, by habit)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Shape:
     """One MJCF geom as the 3D view draws it, at qpos = 0.
 
@@ -128,7 +132,7 @@ class Shape:
         return float(np.max(np.linalg.norm(radial, axis=1))) + pad
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ArmGeometry:
     """An MJCF arm as the 3D view draws it: its hinge, its shapes and the reach of its swing.
 
@@ -231,7 +235,7 @@ def arm_geometry(path: str | os.PathLike[str]) -> ArmGeometry:
     return _geometry(str(p), mjcf_sha256(p) if p.is_file() else "missing")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Eye:
     """Where the 3D view's camera starts: on the hinge axis, outside the swing plane.
 
@@ -463,9 +467,10 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeomet
             names=[SERIES[c][0] for c in channels], colors=[SERIES[c][1] for c in channels]
         )
         rec.log(f"/plots/{entity}", style, static=True)
+    # Grey, not black: the viewer's dark theme hid black limit lines.
     rec.log(
         "/plots/umax",
-        rr.SeriesLines(names=["+umax (N m)", "-umax (N m)"], colors=[(0, 0, 0)] * 2, widths=0.5),
+        rr.SeriesLines(names=["+umax (N m)", "-umax (N m)"], colors=[UMAX_COLOR] * 2, widths=0.5),
         static=True,
     )
     rec.log(
