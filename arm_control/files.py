@@ -179,6 +179,10 @@ def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".stage"))
     try:
+        # mkdtemp makes the folder private; give it the usual permissions of a new folder.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(stage, 0o777 & ~umask)
         yield stage
     except BaseException:
         partial = path.with_name(path.name + ".partial")

@@ -11,18 +11,20 @@ On the default scenario with --duration, one controller (afsmc) on --n episodes:
   cores, from the per-arm-step cost and the overhead per chunk.
 
 Ray instances are started once per CPU count and warmed (every worker has imported the
-package) before anything is timed; the start itself is reported apart. Each Ray run is
-checked against the local run's records, bit for bit. Other work on the machine inflates
-every wall time: the 1-minute load average is reported beside the core count.
-Prints markdown tables; `--json FILE` writes every figure.
+package) before anything is timed; the start itself is reported apart. Each wall time is
+the least of --repeat runs, the local and the Ray runs interleaved so that both meet the
+same load: other work on the machine only ever adds to a wall time (the 1-minute load
+average is reported beside the core count). Each Ray run's records are checked against
+the local run's, bit for bit. Prints markdown tables; `--json FILE` writes every figure.
 
-    .venv/bin/python scripts/bench_ray.py [--n 512] [--duration 2] [--json FILE]
+    .venv/bin/python scripts/bench_ray.py [--n 512] [--duration 2] [--repeat 3] [--json FILE]
     .venv/bin/python scripts/bench_ray.py --quick        # 64 episodes of 0.5 s
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -32,6 +34,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
+
+import numpy as np
 
 from arm_control.cli import common
 from arm_control.errors import ArmControlError, OptionError
@@ -73,6 +77,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--scaling-chunks", help="chunk sizes of the 1 vs 2 CPUs runs (64,128)")
     ap.add_argument("--study-episodes", type=int, default=1_000_000, help="(default 1e6)")
     ap.add_argument("--study-duration", type=float, default=10.0, help="s (default 10)")
+    ap.add_argument("--repeat", type=int, help="runs of each, the least kept (3; --quick 1)")
     ap.add_argument("--quick", action="store_true", help="a smoke test")
     ap.add_argument("--json", metavar="FILE", help="write every figure")
     args = ap.parse_args(argv)
@@ -83,8 +88,10 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     args.scaling_chunks = _sizes(
         args.scaling_chunks or ("16" if quick else "64,128"), "--scaling-chunks"
     )
-    if args.n < 1 or args.study_episodes < 1:
-        raise OptionError("--n and --study-episodes must be >= 1")
+    args.repeat = args.repeat if args.repeat is not None else (1 if quick else 3)
+    for name in ("n", "repeat", "study_episodes"):
+        if getattr(args, name) < 1:
+            raise OptionError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     for name in ("duration", "study_duration"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
@@ -124,8 +131,63 @@ def _start_ray(num_cpus: int, spec: SweepSpec, folder: Path, models: Models) -> 
     return {"start_s": start, "warm_s": warm}
 
 
+def _runs(
+    args: argparse.Namespace,
+    specs: dict[int, SweepSpec],
+    models: Models,
+    folder: Path,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """Every timed run, --repeat times each, as lists of wall seconds keyed by chunk size.
+
+    With Ray on one CPU up: the local path (one thread) and Ray, interleaved, so that both
+    meet the same load. Then with Ray on two CPUs up: Ray, and the local path on two batch
+    threads for comparison. Each Ray run's records are checked against the local ones.
+    """
+    import ray
+
+    walls: dict[str, dict[int, list[float]]] = {
+        k: {} for k in ("local", "ray_1cpu", "ray_2cpu", "local_2threads")
+    }
+    us: dict[int, float] = {}
+    starts: dict[int, dict[str, float]] = {}
+    identical = True
+
+    def timed(kind: str, spec: SweepSpec, run: Callable[[Sweep], None]) -> None:
+        nonlocal identical
+        sw = _sweep(spec, folder, kind, models)
+        wall = _timed(functools.partial(run, sw))
+        walls[kind].setdefault(spec.chunk, []).append(wall)
+        if kind == "local":
+            us[spec.chunk] = min(us.get(spec.chunk, math.inf), sw.us_per_arm_step() or math.inf)
+        else:
+            same = _records(sw.out) == _records(folder / f"local-{spec.chunk}.jsonl")
+            identical &= same
+        log(f"{kind} chunk {spec.chunk}: {wall:.2f} s")
+
+    phases = (
+        (1, sorted(specs), (("local", lambda sw: sw.run(models, threads=1)),
+                            ("ray_1cpu", lambda sw: distributed.run(sw, "local", models=models)))),
+        (2, sorted(set(args.scaling_chunks)),
+         (("ray_2cpu", lambda sw: distributed.run(sw, "local", models=models)),
+          ("local_2threads", lambda sw: sw.run(models, threads=2)))),
+    )  # fmt: skip
+    for cpus, sizes, kinds in phases:
+        starts[cpus] = _start_ray(cpus, specs[sizes[0]], folder, models)
+        log(f"Ray on {cpus} CPU(s): started in {starts[cpus]['start_s']:.1f} s, warm in "
+            f"{starts[cpus]['warm_s']:.1f} s")  # fmt: skip
+        try:
+            for _ in range(args.repeat):
+                for b in sizes:
+                    for kind, run in kinds:
+                        timed(kind, specs[b], run)
+        finally:
+            ray.shutdown()
+    return {"walls": walls, "us_per_arm_step": us, "start": starts, "identical": identical}
+
+
 def bench(args: argparse.Namespace, log: Callable[[str], None]) -> dict[str, Any]:
-    """Every run: the local and the Ray runs, their figures and the study's cost."""
+    """Every run, the figures drawn from them (the least wall of the repeats) and the study."""
     import ray
 
     sc = common.load_scenario(None, args.duration)
@@ -135,63 +197,67 @@ def bench(args: argparse.Namespace, log: Callable[[str], None]) -> dict[str, Any
     }
     models = load_models(next(iter(specs.values())))
     load_before = os.getloadavg()[0]
-    folder = Path(tempfile.mkdtemp(prefix="bench_ray-"))
-    local: dict[int, dict[str, Any]] = {}
-    for b, spec in specs.items():
-        sw = _sweep(spec, folder, "local", models)
-        wall = _timed(lambda sw=sw: sw.run(models, threads=1))
-        local[b] = {"wall_s": wall, "us_per_arm_step": sw.us_per_arm_step(), "chunks": spec.chunks}
-        log(f"local chunk {b}: {wall:.2f} s, {sw.us_per_arm_step():.2f} us/arm-step")
-    ray_runs: dict[int, dict[int, float]] = {1: {}, 2: {}}
-    starts: dict[int, dict[str, float]] = {}
-    identical = True
-    for cpus, sizes in ((1, sorted(specs)), (2, sorted(set(args.scaling_chunks)))):
-        starts[cpus] = _start_ray(cpus, specs[sizes[0]], folder, models)
-        log(f"Ray on {cpus} CPU(s): started in {starts[cpus]['start_s']:.1f} s, warm in "
-            f"{starts[cpus]['warm_s']:.1f} s")  # fmt: skip
-        try:
-            for b in sizes:
-                sw = _sweep(specs[b], folder, f"ray{cpus}", models)
-                wall = _timed(lambda sw=sw: distributed.run(sw, "local", models=models))
-                ray_runs[cpus][b] = wall
-                same = _records(sw.out) == _records(folder / f"local-{b}.jsonl")
-                identical &= same
-                log(f"Ray {cpus} CPU(s) chunk {b}: {wall:.2f} s, records identical: {same}")
-        finally:
-            ray.shutdown()
+    with tempfile.TemporaryDirectory(prefix="bench_ray-") as tmp:
+        runs = _runs(args, specs, models, Path(tmp), log)
     load_after = os.getloadavg()[0]
-
+    # The least of the repeats: other work on the machine only ever adds to a wall time.
+    best = {kind: {b: min(w) for b, w in per.items()} for kind, per in runs["walls"].items()}
     rows = []
-    for b in sorted(args.chunks):
-        lw, rw, n_chunks = local[b]["wall_s"], ray_runs[1][b], local[b]["chunks"]
+    for b in sorted(set(args.chunks)):
+        lw, rw, n_chunks = best["local"][b], best["ray_1cpu"][b], specs[b].chunks
         rows.append({
             "chunk": b, "chunks": n_chunks, "local_s": lw, "ray_1cpu_s": rw,
             "overhead_per_chunk_s": (rw - lw) / n_chunks, "overhead_fraction": (rw - lw) / lw,
-            "us_per_arm_step": local[b]["us_per_arm_step"],
+            "us_per_arm_step": runs["us_per_arm_step"][b],
         })  # fmt: skip
     scaling = []
     for b in sorted(set(args.scaling_chunks)):
-        one, two = ray_runs[1][b], ray_runs[2][b]
+        one, two = best["ray_1cpu"][b], best["ray_2cpu"][b]
         scaling.append({
             "chunk": b, "chunks": specs[b].chunks, "ray_1cpu_s": one, "ray_2cpu_s": two,
-            "local_s": local[b]["wall_s"], "speedup": one / two, "efficiency": one / two / 2,
+            "speedup": one / two, "efficiency": one / two / 2, "local_s": best["local"][b],
+            "local_2threads_s": best["local_2threads"][b],
         })  # fmt: skip
-    under = [r["chunk"] for r in rows if r["overhead_fraction"] < OVERHEAD_TARGET]
+    # The smallest chunk measured whose overhead is under the target, as is every larger's.
+    under = None
+    for r in reversed(rows):
+        if r["overhead_fraction"] >= OVERHEAD_TARGET:
+            break
+        under = r["chunk"]
     return {
         "settings": {
             "scenario": sc.name, "controller": args.controller, "n": args.n,
             "duration_s": args.duration, "control_dt_s": sc.run.control_dt,
-            "timestep_s": sc.timestep, "threads_per_task": 1,
+            "timestep_s": sc.timestep, "threads_per_task": 1, "repeat": args.repeat,
             "cpu_count": os.cpu_count(), "load_average": [load_before, load_after],
             "ray": ray.__version__, "quick": args.quick,
-        },  # fmt: skip
-        "start": starts,
+        },
+        "start": runs["start"],
+        "walls": runs["walls"],
         "overhead": rows,
         "scaling": scaling,
-        "identical": identical,
-        "smallest_chunk_under_target": min(under) if under else None,
-        "study": study(args, rows, scaling, starts),
+        "identical": runs["identical"],
+        "smallest_chunk_under_target": under,
+        "fit": (f := fit(rows, sc.timestep)),
+        "study": study(args, rows, scaling, runs["start"], f["o_s"]),
+    }  # fmt: skip
+
+
+def fit(rows: list[dict[str, Any]], timestep: float) -> dict[str, Any]:
+    """Ray wall - local wall = a + o chunks, by least squares over the chunk sizes: a run's
+    fixed cost a (s) and the overhead of a chunk o (s); and from o the least chunk that keeps
+    the overhead under the target, o / (B S c) < target, for 2 s and 10 s episodes."""
+    chunks = np.array([r["chunks"] for r in rows], dtype=float)
+    extra = np.array([r["ray_1cpu_s"] - r["local_s"] for r in rows])
+    if len(set(chunks)) < 2:
+        return {"a_s": None, "o_s": None, "least_chunk": {}}
+    (a, o), *_ = np.linalg.lstsq(np.stack([np.ones_like(chunks), chunks], 1), extra, rcond=None)
+    c = min(r["us_per_arm_step"] for r in rows) * 1e-6  # s, the batch's cost at its best
+    least = {
+        f"{d:g} s": math.ceil(max(o, 0.0) / (OVERHEAD_TARGET * round(d / timestep) * c))
+        for d in (2.0, 10.0)
     }
+    return {"a_s": float(a), "o_s": float(o), "least_chunk": least}
 
 
 def study(
@@ -199,17 +265,19 @@ def study(
     rows: list[dict[str, Any]],
     scaling: list[dict[str, Any]],
     starts: dict[int, dict[str, float]],
+    o_fit: float | None,
 ) -> dict[str, Any]:
     """The cost of a study of E episodes of S arm-steps each, on N cores, in chunks of B.
 
         T(N) = T0 + (E S c + (E / B) o) / (N eta)
 
-    with c the per-arm-step cost (us) and o the overhead per chunk (s) measured at B (the
-    largest chunk measured), eta the parallel efficiency (measured on 2 cores, 1 ideally)
-    and T0 the start of a local instance and its workers.
+    with c the per-arm-step cost (us) at B (the largest chunk measured), o the overhead per
+    chunk (s; the fit's, else the one measured at B), eta the parallel efficiency (measured
+    on 2 cores, 1 ideally) and T0 the start of a local instance and its workers.
     """
     best = max(rows, key=lambda r: r["chunk"])
-    b, c, o = best["chunk"], best["us_per_arm_step"], max(best["overhead_per_chunk_s"], 0.0)
+    b, c = best["chunk"], best["us_per_arm_step"]
+    o = max(o_fit if o_fit is not None else best["overhead_per_chunk_s"], 0.0)
     eta = next((s["efficiency"] for s in scaling if s["chunk"] == b), None)
     if eta is None and scaling:
         eta = max(scaling, key=lambda s: s["chunk"])["efficiency"]
@@ -253,13 +321,14 @@ def tables(report: dict[str, Any]) -> str:
     out += [
         "",
         "| chunk | chunks | Ray, 1 CPU (s) | Ray, 2 CPUs (s) | speed-up | efficiency "
-        "| local, 1 thread (s) |",
-        "|---|---|---|---|---|---|---|",
+        "| local, 1 thread (s) | local, 2 batch threads (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for s in report["scaling"]:
         out.append(
             f"| {s['chunk']} | {s['chunks']} | {s['ray_1cpu_s']:.2f} | {s['ray_2cpu_s']:.2f} "
-            f"| {s['speedup']:.2f} | {s['efficiency']:.0%} | {s['local_s']:.2f} |"
+            f"| {s['speedup']:.2f} | {s['efficiency']:.0%} | {s['local_s']:.2f} "
+            f"| {s['local_2threads_s']:.2f} |"
         )
     starts = report["start"]
     under = report["smallest_chunk_under_target"]
@@ -270,14 +339,26 @@ def tables(report: dict[str, Any]) -> str:
         "Start of a local instance (s), then warming its workers: "
         + ", ".join(f"{k} CPU {v['start_s']:.1f} + {v['warm_s']:.1f}" for k, v in starts.items())
         + ".",
-        f"Smallest chunk with the overhead under {OVERHEAD_TARGET:.0%}: "
+        f"Smallest chunk with the overhead under {OVERHEAD_TARGET:.0%} (and every larger one): "
         f"{under if under is not None else 'none measured'}.",
+        _fit_line(report["fit"]),
         f"Study: {y['formula']}; E = {y['E']:g} episodes, S = {y['S']} arm-steps, B = {y['B']}, "
         f"c = {y['c_us']:.2f} us, o = {y['o_s'] * 1e3:.0f} ms, T0 = {y['T0_s']:.0f} s: "
         f"{y['core_hours']:.0f} core-hours per controller; on this machine (2 cores, eta "
         f"{(y['eta_2'] or 1.0):.2f}) {y['T_2_cores_h']:.0f} h; ideal on N cores: {ideal}.",
     ]
     return "\n".join(out)
+
+
+def _fit_line(f: dict[str, Any]) -> str:
+    if f["o_s"] is None:
+        return "Fit: needs two chunk sizes or more."
+    least = ", ".join(f"{b} for {d} episodes" for d, b in f["least_chunk"].items())
+    return (
+        f"Fit Ray - local = a + o chunks: a = {f['a_s'] * 1e3:.0f} ms a run, o = "
+        f"{f['o_s'] * 1e3:.1f} ms a chunk; overhead under {OVERHEAD_TARGET:.0%} from chunks "
+        f"of {least}."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

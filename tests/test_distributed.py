@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -17,7 +19,7 @@ from arm_control.errors import OptionError
 from arm_control.experiments import distributed, sweep
 
 SMALL = ["--n", "6", "--chunk", "2", "--duration", "0.2", "--controller", "pd,oracle"]
-UNITS = 6  # 3 chunks x 2 controllers
+RECORDS = 12  # 6 episodes x 2 controllers
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +70,7 @@ def test_ray_records_equal_the_local_ones_whatever_the_order_and_workers(
         if (j, name) == (0, "pd"):
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
-                if out.exists() and len(out.read_text().splitlines()) >= 1 + 2 * (UNITS - 1):
+                if out.exists() and len(out.read_text().splitlines()) >= 1 + RECORDS - 2:
                     break
                 time.sleep(0.05)
         return real(spec, models, j, name, threads, version)
@@ -99,25 +101,49 @@ def test_ray_records_equal_the_local_ones_whatever_the_order_and_workers(
 
 
 @pytest.mark.slow
-def test_a_local_instance_of_its_own_on_one_cpu_is_shut_down(local_run, tmp_path):
-    """The command as a user runs it: `--ray local` starts Ray (here on one CPU), runs,
-    and stops it; in a process of its own, since this one may hold the module's Ray."""
+def test_ctrl_c_stops_a_local_instance_of_its_own_and_resume_finishes(local_run, tmp_path, capsys):
+    """The command as a user runs it, in a process of its own (this one may hold the
+    module's Ray): `--ray local` starts Ray, here on one CPU; a real SIGINT while it
+    waits for chunks exits 130 with the finished chunks in the file and Ray shut down."""
     code = (
-        "import sys, ray\n"
+        "import sys, time, ray\n"
         "from arm_control.cli.main import main\n"
         "from arm_control.experiments import distributed\n"
         "distributed.local_cpus = lambda: 1\n"
+        "real = distributed.compute\n"
+        "def slow(*args):\n"
+        "    time.sleep(0.5)  # chunks slow enough to be interrupted between\n"
+        "    return real(*args)\n"
+        "distributed.compute = slow\n"
         "rc = main(sys.argv[1:])\n"
         "print('still connected:', ray.is_initialized())\n"
         "sys.exit(rc)\n"
     )
     out = tmp_path / "own.jsonl"
     argv = ["sweep", *SMALL, "--quiet", "--out", str(out), "--ray", "local"]
-    p = subprocess.run(
-        [sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=tmp_path
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, *argv],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
-    assert p.returncode == 0, p.stderr
-    assert "still connected: False" in p.stdout
+    try:
+        deadline = time.monotonic() + 120  # Ray's start takes 5 to 30 s here
+        while time.monotonic() < deadline and p.poll() is None:
+            if out.exists() and len(out.read_text().splitlines()) >= 1 + 2:
+                break
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130, stderr
+    assert "resume with" in stderr and "still connected: False" in stdout
+    kept = len(out.read_text().splitlines()) - 1
+    assert 2 <= kept < RECORDS and kept % 2 == 0  # whole chunks
+    code, text, _ = _sweep(capsys, out, "--resume")
+    assert code == 0 and f"{RECORDS - kept} episodes run" in text
     assert _lines(out) == _lines(local_run)
 
 
@@ -257,6 +283,25 @@ def test_bad_options_of_run_are_refused(tmp_path):
             distributed.run(sw, "local", **kw)
     with pytest.raises(OptionError, match="num_cpus sizes a local instance"):
         distributed.run(sw, "auto", num_cpus=2)
+
+
+def test_the_callers_sigterm_handler_outlives_ray_init(monkeypatch):
+    """ray.init puts in a SIGTERM handler of its own; the CLI's (exit 143, what finished
+    kept, the resume command printed) must stay."""
+
+    def init(**kw):
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))
+
+    def mine(signum, frame):
+        pass
+
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(init=init))
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        distributed.connect("local", num_cpus=1)
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def test_importing_distributed_does_not_import_ray():

@@ -19,7 +19,7 @@ from arm_control.experiments import episodes, factory, sweep
 from arm_control.resources import DEFAULT_SCENARIO
 from arm_control.scenario import spec as scenario
 
-LAWS = factory.LADDER
+LAWS = factory.BATCHED
 
 
 @pytest.fixture(scope="module")

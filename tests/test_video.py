@@ -115,7 +115,9 @@ def test_arm_and_ghost_are_where_the_angles_say(scene: mujoco.MjModel) -> None:
     # When theta == theta_d the ghost lies on the arm: nothing of it shows elsewhere.
     assert same[middle(0.0)[1], middle(0.0)[0]].max() < 30
     blue = lambda f: (f[..., 2].astype(int) > f[..., 0] + 30) & (f[..., 2] > 60)  # noqa: E731
-    sky = slice(0, 220)  # rows above the floor's horizon in this camera
+    # The rows above the floor's horizon: where a floor point far behind the arm projects.
+    horizon = project(scene, "side", np.array([0.0, 1e4, 0.0]))[1]
+    sky = slice(0, horizon - 1)
     assert blue(frame[sky]).sum() > 300
     assert blue(same[sky]).sum() < 20
 

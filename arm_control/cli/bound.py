@@ -37,6 +37,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE", help="the optimal run (.png, .pdf, .svg)")
 
 
+def _num(x: float | None, spec: str) -> str:
+    """A number of the result, or "-" where there is none (a failed solve, no tail after 1 s)."""
+    return "-" if x is None else format(x, spec)
+
+
 def run(cmd: BoundCommand) -> int:
     files.check([common.json_output("--json", str(cmd.json) if cmd.json else None),
                  common.figure_output("--plot", str(cmd.plot) if cmd.plot else None)])  # fmt: skip
@@ -49,8 +54,10 @@ def run(cmd: BoundCommand) -> int:
     b = bound_of(sc, cmd.grid_dt)
     d = b.to_dict()
     print(
-        f"bound: status {d['status']}, IAE {d['iae']:.6g} rad s, ISE {d['ise']:.6g} rad^2 s, "
-        f"RMS e after 1 s {d['rms_error_after_1s']:.4g} rad, on a {d['grid_dt'] * 1e3:g} ms grid, "
+        f"bound: status {d['status']}, IAE {_num(d['iae'], '.6g')} rad s, "
+        f"ISE {_num(d['ise'], '.6g')} rad^2 s, "
+        f"RMS e after 1 s {_num(d['rms_error_after_1s'], '.4g')} rad, "
+        f"on a {d['grid_dt'] * 1e3:g} ms grid, "
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations)"
     )
     if d["replay_iae"] is not None:
@@ -64,7 +71,7 @@ def run(cmd: BoundCommand) -> int:
         plots.plot_bound(b, cmd.plot)
         print(f"wrote {cmd.plot}")
     if d["status"] != "ok":
-        print(f"the solve failed: {d['message']}", file=sys.stderr)
+        print(f"arm-control bound: error: the solve failed: {d['message']}", file=sys.stderr)
         return 1
     return 0
 

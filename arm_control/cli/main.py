@@ -82,15 +82,32 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted(name: str, what: str = "what finished is written") -> int:
+    """The one line and the exit code of a Ctrl-C (130) or a SIGTERM (143)."""
+    if _terminated[0]:
+        print(f"{name}: terminated (SIGTERM); {what}", file=sys.stderr)
+        return EXIT_TERMINATED
+    print(f"{name}: interrupted; {what}", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if a in COMMANDS), None)
+    _terminated[0] = False
+    # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
+    # signals are handled from here on: Ctrl-C or SIGTERM there is an interrupt, not a traceback.
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         args = build_parser(command).parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed as one line
+        signal.signal(signal.SIGTERM, previous)
         return int(exc.code or 0)
+    except KeyboardInterrupt:
+        signal.signal(signal.SIGTERM, previous)
+        name = f"arm-control {command}" if command else "arm-control"
+        return _interrupted(name, "stopped before it began, nothing was written")
     name = f"arm-control {args.command}"
-    _terminated[0] = False
 
     def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
         # A warning is one line naming the command, never the source line Python shows.
@@ -98,24 +115,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     shown = warnings.showwarning
     warnings.showwarning = one_line  # type: ignore[assignment]
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
-        if _terminated[0]:
-            print(f"{name}: terminated (SIGTERM); what finished is written", file=sys.stderr)
-            return EXIT_TERMINATED
-        print(f"{name}: interrupted; what finished is written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted(name)
     except Exception as exc:  # the last resort: one line, and the traceback on request
         if getattr(args, "debug", False):
             traceback.print_exc()
         first = (str(exc).strip().splitlines() or [""])[0]
         print(
-            f"{name}: unexpected error: {type(exc).__name__}: {first} "
+            f"{name}: error: unexpected {type(exc).__name__}: {first} "
             "(run with --debug for the traceback)",
             file=sys.stderr,
         )

@@ -57,8 +57,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--seed", type=int, metavar="N", help="override [run] seed")
     p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
+    # --force-weights as in sweep and compare, which the arm-mismatch error names.
     p.add_argument(
-        "--force", action="store_true", help="use weights identified on another arm, with a warning"
+        "--force",
+        "--force-weights",
+        dest="force",
+        action="store_true",
+        help="use weights identified on another arm, with a warning",
     )
     p.add_argument("--rrd", metavar="FILE", help="write a rerun recording (.rrd)")
     p.add_argument("--plot", metavar="FILE", help="write the Fig. 5-8 panels (.png, .pdf, .svg)")
@@ -175,7 +180,11 @@ def run(opts: SimulateOptions) -> int:
     if trace.status == "interrupted":
         raise KeyboardInterrupt
     if trace.status == "diverged":
-        print(f"diverged at t = {trace.t_diverged:.3f} s: {trace.reason}", file=sys.stderr)
+        print(
+            f"arm-control simulate: error: diverged at t = {trace.t_diverged:.3f} s: "
+            f"{trace.reason}",
+            file=sys.stderr,
+        )
         return 1
     return 0
 

@@ -17,6 +17,8 @@ from arm_control.experiments.sweep import DEFAULT_CHUNK, Sweep, SweepSpec, load_
 
 DEFAULT_N = 1000
 DEFAULT_OUT = Path("runs") / "sweep.jsonl"
+#: The most batch threads one may ask for: more is a typo (MuJoCo's batch takes a C int).
+MAX_THREADS = 1024
 
 
 @dataclass(frozen=True)
@@ -181,8 +183,10 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def run(cmd: SweepCommand) -> int:
-    if cmd.threads < 0:
-        raise OptionError(f"--threads must be >= 0 (0 = all cores), got {cmd.threads}")
+    if not 0 <= cmd.threads <= MAX_THREADS:
+        raise OptionError(
+            f"--threads must be in [0, {MAX_THREADS}] (0 = all cores), got {cmd.threads}"
+        )
     files.check(cmd.outputs())
     sc = common.load_scenario(cmd.scenario, cmd.duration)
     spec = SweepSpec(

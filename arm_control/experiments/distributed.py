@@ -48,8 +48,10 @@ from __future__ import annotations
 import logging
 import os
 import re
+import signal
 import socket
 import sysconfig
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -118,19 +120,21 @@ def run(
         num_cpus: the CPUs of a local instance (default: one per core); a cluster has its own.
         models: `sweep.load_models(sweep.spec)`, if the caller has them already.
         runtime_env: Ray's runtime_env for the job, instead of the default (see the module),
-            e.g. {"pip": ["arm-control[ray]==0.2.0"]} on a cluster without it.
+            e.g. {"env_vars": {"PYTHONPATH": "/shared/arm-control"}} on a cluster that
+            shares a folder holding the checkout.
 
     Raises:
         OptionError: Ray is not installed, the address is not one or nothing answers there,
-            an option is out of range, or a chunk raised it (as did any ArmControlError).
+            or an option is out of range.
+        ArmControlError: the one a chunk raised (an OptionError where a worker runs
+            another version of arm-control).
         RuntimeError: a chunk failed on a worker for another reason, or its worker was lost
             more than MAX_RETRIES times; the message names the chunk.
         KeyboardInterrupt: Ctrl-C; what finished is in the file.
     """
-    if isinstance(threads_per_task, bool) or not isinstance(threads_per_task, int):
-        raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task!r}")
-    if threads_per_task < 1:
-        raise OptionError(f"threads_per_task must be an integer >= 1, got {threads_per_task}")
+    t = threads_per_task
+    if isinstance(t, bool) or not isinstance(t, int) or t < 1:
+        raise OptionError(f"threads_per_task must be an integer >= 1, got {t!r}")
     _check_num_cpus(address, num_cpus)
     ray = check(address)
     models = sweep_mod.load_models(sweep.spec) if models is None else models
@@ -218,21 +222,30 @@ def _connect(
     # Ray's INFO lines and the workers' output would tear through the progress bar; the
     # errors that matter come back as the tasks' exceptions.
     quiet: dict[str, Any] = {"logging_level": logging.ERROR, "log_to_driver": False}
-    if address == "local":
-        ray.init(
-            address="local",
-            num_cpus=num_cpus or local_cpus(),
-            include_dashboard=False,
-            runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
-            **quiet,
-        )
-        return
+    # ray.init puts in its own SIGTERM handler (sys.exit): a handler the caller had put in
+    # (the CLI's, which keeps what finished and prints how to resume) is put back.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
     try:
-        ray.init(address=address, runtime_env=runtime_env, **quiet)
+        if address == "local":
+            ray.init(
+                address="local",
+                num_cpus=num_cpus or local_cpus(),
+                include_dashboard=False,
+                runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
+                **quiet,
+            )
+        else:
+            ray.init(address=address, runtime_env=runtime_env, **quiet)
     except (ConnectionError, ValueError, RuntimeError) as exc:
+        if address == "local":
+            raise
         raise OptionError(
             f"--ray {address}: cannot join a Ray cluster there ({_first_line(exc)})"
         ) from None
+    finally:
+        if callable(previous):
+            signal.signal(signal.SIGTERM, previous)
 
 
 def local_cpus() -> int:

@@ -1,0 +1,694 @@
+"""Faults: SIGINT and SIGTERM at seeded random points of real runs, and one regression test
+per defect of the command-line contract (see tests/cli_contract.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_contract import (
+    SIGNAL_CODES,
+    Child,
+    check_error,
+    check_file,
+    check_folder,
+    check_jsonl,
+    leftovers,
+    run_cli,
+    snapshot,
+)
+from safetensors.numpy import save_file
+
+from arm_control.cli import main as cli
+from arm_control.closed_loop import engines
+from arm_control.experiments import ladder
+from arm_control.identification import weights
+from arm_control.resources import MODELS_DIR
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SHIPPED = MODELS_DIR / "paper_weights.safetensors"
+
+
+def _main(capsys, *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _delays(name: str, sig: int, k: int, hi: float) -> list[float]:
+    """k seeded delays in [0, hi] s, spread over the range so that each run lands elsewhere."""
+    rng = random.Random(f"{name}-{int(sig)}")
+    return [hi * (i + rng.random()) / k for i in range(k)]
+
+
+def _check_signalled(child: Child, code: int, sig: int) -> None:
+    """Exit 0 (it finished first) or the signal's code, and no traceback."""
+    assert code in (0, *SIGNAL_CODES[sig]), (code, child.stderr)
+    assert "Traceback" not in child.stderr, child.stderr
+    if code == SIGNAL_CODES[sig][0]:
+        word = "interrupted;" if sig == signal.SIGINT else "terminated (SIGTERM);"
+        assert word in child.stderr.splitlines()[-1], child.stderr
+
+
+def _write_shipped_variant(path: Path, meta_change=None, tensors=None) -> None:  # type: ignore[no-untyped-def]
+    """The shipped weights with some metadata entries or tensors replaced."""
+    net, meta = weights.read(SHIPPED)
+    blocks = {k: np.ascontiguousarray(v) for k, v in net.arch.split(net.params).items()}
+    blocks.update(tensors or {})
+    meta = json.loads(json.dumps(meta))
+    for key, value in (meta_change or {}).items():
+        node = meta
+        *parents, last = key.split(".")
+        for p in parents:
+            node = node[p]
+        node[last] = value
+    save_file(
+        blocks, str(path), metadata={"format": weights.FORMAT, "arm_control": json.dumps(meta)}
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Signals at random points of real runs
+
+
+@pytest.fixture(scope="module")
+def earlier(tmp_path_factory):
+    """Outputs of earlier complete runs, which the interrupted runs find in place."""
+    root = tmp_path_factory.mktemp("earlier")
+    here = Path.cwd()
+    os.chdir(root)
+    try:
+        sim = ["simulate", "--controller", "pd", "--duration", "0.5", "--json", "sim/run.json",
+               "--plot", "sim/run.png", "--rrd", "sim/run.rrd"]  # fmt: skip
+        assert cli.main(sim) == 0
+        ident = ["identify", "--generations", "3", "--population", "8", "--quiet",
+                 "--out", "id/w.safetensors", "--json", "id/id.json"]  # fmt: skip
+        assert cli.main(ident) == 0
+        cmp = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+               "--duration", "0.5", "--quiet", "--out-dir", "cmp/cmp"]  # fmt: skip
+        assert cli.main(cmp) == 0
+        sweep = [*SWEEP, "--out", "sweep/full.jsonl"]
+        assert cli.main(sweep) == 0
+    finally:
+        os.chdir(here)
+    return root
+
+
+SWEEP = ["sweep", "--n", "8", "--chunk", "2", "--duration", "2", "--controller", "pd,oracle",
+         "--quiet"]  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_simulate_signalled_keeps_or_replaces_whole_and_marks(tmp_path, earlier, sig):
+    full_steps = 8_000
+    for i, delay in enumerate(_delays("simulate", sig, 2, 4.0)):
+        out = tmp_path / f"run{i}"
+        shutil.copytree(earlier / "sim", out)
+        before = snapshot(out)
+        argv = ["simulate", "--controller", "pd", "--duration", "8", "--json", "run.json",
+                "--plot", "run.png", "--rrd", "run.rrd"]  # fmt: skip
+        child = Child(argv, out)
+        child.wait_for(["scenario "])
+        _sleep_or_end(child, delay)
+        child.signal(sig)
+        code = child.finish()
+        _check_signalled(child, code, sig)
+        now = snapshot(out)
+        for name, h in before.items():
+            assert name in now, f"{name} was removed"
+            if now[name] != h:
+                check_file(out / name)
+        r = json.loads((out / "run.json").read_text())
+        if code == 0:
+            assert r["status"] == "ok" and r["steps"] == full_steps
+        elif now["run.json"] != before["run.json"]:
+            # Cut while stepping: marked so; cut while writing: the run itself finished.
+            assert r["status"] in ("interrupted", "ok"), r["status"]
+            assert (r["status"] == "ok") == (r["steps"] == full_steps), r["steps"]
+        assert not leftovers(out), leftovers(out)
+
+
+def _sleep_or_end(child: Child, delay: float) -> None:
+    try:
+        child.proc.wait(timeout=delay)
+    except subprocess.TimeoutExpired:
+        pass
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_identify_signalled_with_force_keeps_or_replaces_the_weights_whole(tmp_path, earlier, sig):
+    for i, delay in enumerate(_delays("identify", sig, 1, 3.0)):
+        out = tmp_path / f"id{i}"
+        shutil.copytree(earlier / "id", out)
+        before = snapshot(out)
+        argv = ["identify", "--generations", "400", "--population", "16", "--force",
+                "--out", "w.safetensors", "--json", "id.json", "--plot", "id.png"]  # fmt: skip
+        child = Child(argv, out)
+        child.wait_for(["DE"])
+        _sleep_or_end(child, delay)
+        child.signal(sig)
+        code = child.finish()
+        _check_signalled(child, code, sig)
+        now = snapshot(out)
+        for name in before:
+            assert name in now, f"{name} was removed"
+        statuses = {}
+        if now["w.safetensors"] != before["w.safetensors"]:
+            _, meta = check_file(out / "w.safetensors")
+            statuses["weights"] = meta["status"]
+        if now["id.json"] != before["id.json"]:
+            statuses["json"] = check_file(out / "id.json")["status"]
+        if "id.png" in now:
+            check_file(out / "id.png")
+        if code == 0:
+            assert statuses and "interrupted" not in statuses.values(), statuses
+        if len(set(statuses.values())) > 1:
+            pytest.fail(f"the weights and the report disagree: {statuses}")
+        assert not leftovers(out), leftovers(out)
+
+
+def _sorted_lines(path: Path) -> list[bytes]:
+    lines = path.read_bytes().splitlines()
+    return lines[:1] + sorted(lines[1:])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_sweep_signalled_twice_then_resumed_equals_an_uninterrupted_run(
+    tmp_path, earlier, capsys, sig
+):
+    full = earlier / "sweep" / "full.jsonl"
+    argv = [*SWEEP, "--out", str(tmp_path / "s.jsonl"), "--json", str(tmp_path / "s.json")]
+    for resume, delay in zip((False, True), _delays("sweep", sig, 2, 2.0), strict=True):
+        child = Child([*argv, "--resume"] if resume else argv, tmp_path)
+        child.wait_for(["scenario ", "nothing to run"])
+        _sleep_or_end(child, delay)
+        child.signal(sig)
+        code = child.finish()
+        _check_signalled(child, code, sig)
+        rows = check_jsonl(tmp_path / "s.jsonl", torn_ok=code != 0)
+        assert len({(r["episode"], r["controller"]) for r in rows[1:]}) == len(rows) - 1
+        if (tmp_path / "s.json").exists():
+            summary = check_file(tmp_path / "s.json")
+            assert summary["complete"] is (code == 0 or len(rows) == 17), summary["complete"]
+        assert not leftovers(tmp_path), leftovers(tmp_path)
+    code, _, err = _main(capsys, *argv, "--resume")
+    assert code == 0, err
+    assert _sorted_lines(tmp_path / "s.jsonl") == _sorted_lines(full)
+    assert check_file(tmp_path / "s.json")["complete"] is True
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_compare_signalled_leaves_the_earlier_folder_and_a_marked_partial(tmp_path, earlier, sig):
+    for i, delay in enumerate(_delays("compare", sig, 2, 4.0)):
+        root = tmp_path / f"c{i}"
+        shutil.copytree(earlier / "cmp", root)
+        before = snapshot(root / "cmp")
+        argv = ["compare", "--scenarios", "nominal,disturbance", "--controllers",
+                "pd,smc,oracle", "--no-bound", "--duration", "3", "--quiet", "--force",
+                "--out-dir", "cmp"]  # fmt: skip
+        child = Child(argv, root)
+        child.wait_for(["scenario "])
+        _sleep_or_end(child, delay)
+        child.signal(sig)
+        code = child.finish()
+        _check_signalled(child, code, sig)
+        partial = root / "cmp.partial"
+        if code == 0:
+            check_folder(root / "cmp", interrupted=False)
+            assert not partial.exists()
+        else:
+            assert snapshot(root / "cmp") == before, "the earlier folder was changed"
+            if partial.exists():
+                result = check_folder(partial)
+                runs = [m for row in result["scenarios"].values() for m in row.values()]
+                cut = len(runs) < 6 or any(m["status"] == "interrupted" for m in runs)
+                # Cut while a run steps, it is marked. Cut while the folder is written, every
+                # run had finished and it says "interrupted": false (test_3c_, a known defect).
+                assert result["interrupted"] or not cut, result["interrupted"]
+        assert not leftovers(root), leftovers(root)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_a_signal_while_the_command_starts_is_no_traceback(tmp_path, sig):
+    # Building the parser imports the command's module (torch for identify: seconds).
+    # Not earlier than 0.5 s: a signal while CPython itself starts (before any of the
+    # package runs) prints CPython's own traceback, which no command can catch.
+    for delay in (0.5, 2.0):
+        child = Child(["identify", "--generations", "2", "--population", "4"], tmp_path)
+        _sleep_or_end(child, delay)
+        child.signal(sig)
+        code = child.finish()
+        _check_signalled(child, code, sig)
+
+
+# ---------------------------------------------------------------------------------------
+# One regression test per defect
+
+
+def _sweep_argv(tmp_path: Path, *extra: str, out: str = "s.jsonl") -> list[str]:
+    return ["sweep", "--n", "4", "--chunk", "2", "--duration", "0.05", "--controller", "pd",
+            "--quiet", "--out", str(tmp_path / out), *extra]  # fmt: skip
+
+
+def test_1_a_sweep_rerun_without_resume_never_truncates_results(tmp_path, capsys):
+    assert _main(capsys, *_sweep_argv(tmp_path))[0] == 0
+    before = (tmp_path / "s.jsonl").read_bytes()
+    code, _, err = _main(capsys, *_sweep_argv(tmp_path))
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "--resume" in line and "--force" in line
+    assert (tmp_path / "s.jsonl").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--json", "{out}"],  # --json equal to --out
+        ["--json", "{dir}/summary.jsonl"],  # --json ending in .jsonl
+    ],
+)
+def test_2_sweep_json_equal_to_out_or_jsonl_is_refused_before_anything_runs(
+    tmp_path, capsys, extra
+):
+    out = tmp_path / "s.jsonl"
+    extra = [e.format(out=out, dir=tmp_path) for e in extra]
+    code, stdout, err = _main(capsys, *_sweep_argv(tmp_path, *extra))
+    check_error(code, err, "sweep")
+    assert code == 2 and "--json" in err
+    assert stdout == "" and not list(tmp_path.iterdir()), list(tmp_path.iterdir())
+    # --json x.jsonl alone: --out defaults beside it, to the same path.
+    argv = ["sweep", "--n", "2", "--duration", "0.05", "--controller", "pd", "--quiet",
+            "--json", str(tmp_path / "x.jsonl")]  # fmt: skip
+    code, stdout, err = _main(capsys, *argv)
+    check_error(code, err, "sweep")
+    assert code == 2 and not list(tmp_path.iterdir())
+
+
+def _cut_the_second_run(monkeypatch) -> list[tuple[str, str]]:
+    """Make the second single-seed run of compare see a Ctrl-C while stepping."""
+    real = ladder.simulate
+    calls: list[tuple[str, str]] = []
+
+    def simulate(sc, law, **kw):  # type: ignore[no-untyped-def]
+        calls.append((sc.name, law.name))
+        if len(calls) == 2:
+
+            def ctrl_c(fraction: float) -> None:
+                raise KeyboardInterrupt
+
+            return real(sc, law, progress=ctrl_c, **kw)
+        return real(sc, law, **kw)
+
+    monkeypatch.setattr(ladder, "simulate", simulate)
+    return calls
+
+
+CMP = ["compare", "--scenarios", "nominal,disturbance", "--controllers", "pd,smc,oracle",
+       "--no-bound", "--duration", "0.5", "--quiet"]  # fmt: skip
+
+
+def test_3_ctrl_c_during_compare_stops_it_at_once(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "cmp"
+    assert _main(capsys, *CMP, "--out-dir", str(out))[0] == 0
+    before = snapshot(out)
+    calls = _cut_the_second_run(monkeypatch)
+    code, _, err = _main(capsys, *CMP, "--out-dir", str(out), "--force")
+    assert code == 130 and "Traceback" not in err
+    assert calls == [("nominal", "pd"), ("nominal", "smc")], "a run started after the Ctrl-C"
+    assert snapshot(out) == before, "the earlier folder was changed"
+    result = check_folder(tmp_path / "cmp.partial", interrupted=True)
+    assert result["scenarios"]["nominal"]["smc"]["status"] == "interrupted"
+    assert set(result["scenarios"]["nominal"]) == {"pd", "smc"}
+    assert "disturbance" not in result["scenarios"] or not result["scenarios"]["disturbance"]
+    for claim in result["claims"]:
+        # No claim names the cut run's law; it may only be listed as not judged.
+        assert "smc" not in claim["claim"].replace("nnsmc", ""), claim
+    assert not leftovers(tmp_path)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="defect (experiments/claims.py): 'every controller finishes on nominal' is judged "
+    "'holds' though a run of nominal was cut by Ctrl-C and others never ran",
+)
+def test_3b_a_claim_over_every_controller_is_not_judged_when_a_run_was_cut(
+    tmp_path, capsys, monkeypatch
+):
+    _cut_the_second_run(monkeypatch)
+    code, _, _ = _main(capsys, *CMP, "--out-dir", str(tmp_path / "cmp"))
+    assert code == 130
+    result = check_file(tmp_path / "cmp.partial" / "metrics.json")
+    judged = [c["claim"] for c in result["claims"] if "nominal" in c["claim"]]
+    assert not any(c.startswith("every controller finishes") for c in judged), judged
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="defect (cli/compare.py): a Ctrl-C while the folder is written moves the staging "
+    'folder to <out>.partial with a metrics.json that says "interrupted": false',
+)
+def test_3c_ctrl_c_while_the_compare_folder_is_written_marks_the_partial(
+    tmp_path, capsys, monkeypatch
+):
+    from arm_control.outputs import recording
+
+    def ctrl_c(*args, **kw):  # type: ignore[no-untyped-def]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recording, "write_rrd", ctrl_c)
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.2", "--quiet", "--out-dir", str(tmp_path / "cmp")]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 130 and not (tmp_path / "cmp").exists()
+    check_folder(tmp_path / "cmp.partial", interrupted=True)
+
+
+def _simulate_json(capsys, tmp_path: Path) -> tuple[int, dict, str]:
+    j = tmp_path / "run.json"
+    code, _, err = _main(
+        capsys, "simulate", "--controller", "pd", "--duration", "0.05", "--json", str(j)
+    )
+    return code, (json.loads(j.read_text()) if j.exists() else {}), err
+
+
+def test_4_ctrl_c_just_after_the_last_tick_still_writes_the_run(tmp_path, capsys, monkeypatch):
+    real = engines.MujocoSingle.advance
+
+    def advance(self, lo, hi):  # type: ignore[no-untyped-def]
+        done = real(self, lo, hi)
+        if hi == self.p.ticks:
+            raise KeyboardInterrupt  # the stepping is over; the trace is not made yet
+        return done
+
+    monkeypatch.setattr(engines.MujocoSingle, "advance", advance)
+    code, r, err = _simulate_json(capsys, tmp_path)
+    assert code == 130 and "Traceback" not in err
+    assert r["status"] == "interrupted" and r["steps"] == 50
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="defect (closed_loop/core.py): a Ctrl-C after the stepping, while simulate() "
+    "builds the trace (engine.finish, the recorder's channels), loses the whole run",
+)
+def test_4b_ctrl_c_while_the_trace_is_made_still_writes_the_run(tmp_path, capsys, monkeypatch):
+    real = engines.MujocoSingle.finish
+    calls = []
+
+    def finish(self, done, health):  # type: ignore[no-untyped-def]
+        calls.append(done)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(self, done, health)
+
+    monkeypatch.setattr(engines.MujocoSingle, "finish", finish)
+    code, r, err = _simulate_json(capsys, tmp_path)
+    assert code == 130
+    assert r.get("status") == "interrupted", "nothing was written"
+
+
+def test_5_the_compare_folder_is_replaced_as_a_whole(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = ["compare", "--controllers", "pd", "--no-bound", "--duration", "0.2", "--quiet",
+            "--out-dir", str(out)]  # fmt: skip
+    assert _main(capsys, *argv, "--scenarios", "nominal,disturbance")[0] == 0
+    assert (out / "error_disturbance.png").exists()
+    code, _, err = _main(capsys, *argv, "--scenarios", "nominal")
+    assert code == 2 and "--force" in check_error(code, err, "compare")
+    assert _main(capsys, *argv, "--scenarios", "nominal", "--force")[0] == 0
+    assert not (out / "error_disturbance.png").exists(), "a stale figure of the earlier run"
+    assert set(check_folder(out, interrupted=False)["scenarios"]) == {"nominal"}
+    assert not leftovers(tmp_path)
+
+
+def test_5b_the_compare_folder_gets_the_usual_permissions(tmp_path, capsys):
+    # mkdtemp's private 0o700 used to become the results folder's mode.
+    out = tmp_path / "cmp"
+    argv = ["compare", "--controllers", "pd", "--scenarios", "nominal", "--no-bound",
+            "--duration", "0.1", "--quiet", "--out-dir", str(out)]  # fmt: skip
+    assert _main(capsys, *argv)[0] == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask
+
+
+def test_6_a_control_mujoco_would_zero_is_a_divergence(tmp_path, capsys):
+    # kp e = 1e12 x 0.157 rad at t = 0: past the 1e10 MuJoCo zeroes a ctrl at, and within
+    # the saturation, so only the divergence rule can catch it.
+    sc = tmp_path / "s.toml"
+    sc.write_text("[plant]\numax = 1e12\n[controller.pd]\nkp = 1e12\n")
+    j = tmp_path / "d.json"
+    code, _, err = _main(capsys, "simulate", "--scenario", str(sc), "--controller", "pd",
+                         "--duration", "0.05", "--json", str(j))  # fmt: skip
+    assert code == 1 and "1e10" in check_error(code, err, "simulate")
+    r = json.loads(j.read_text())
+    assert r["status"] == "diverged" and "1e10" in r["reason"]
+
+
+def _scenario(tmp_path: Path, text: str | bytes, name: str = "s.toml") -> str:
+    p = tmp_path / name
+    p.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return str(p)
+
+
+SIM = ["simulate", "--controller", "pd", "--duration", "0.05"]
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "output_is_a_folder",
+        "read_only_folder",
+        "plot_unknown_extension",
+        "binary_scenario",
+        "duration_1e9",
+        "timestep_1e-7_long",
+        "sweep_n_1e11",
+        "sweep_n_huge_int",
+        "metadata_mjcf_string",
+        "afsmc_eps_1e-300",
+        "afsmc_K_1e308",
+        "smc_K_1e308",
+        "resume_line_without_episode",
+    ],
+)
+def test_7_what_used_to_be_a_traceback_is_one_line(tmp_path, capsys, case):
+    expect = {2}
+    if case == "output_is_a_folder":
+        argv = [*SIM, "--json", str(tmp_path)]
+    elif case == "read_only_folder":
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        if os.access(ro, os.W_OK):
+            pytest.skip("running as root: a read-only folder is writable")
+        argv = [*SIM, "--json", str(ro / "x.json")]
+    elif case == "plot_unknown_extension":
+        argv = [*SIM, "--plot", str(tmp_path / "p.jpeg")]
+    elif case == "binary_scenario":
+        argv = [*SIM, "--scenario", _scenario(tmp_path, b"\x89PNG\r\n\x1a\n\xff\xfe\x00")]
+    elif case == "duration_1e9":
+        argv = ["simulate", "--controller", "pd", "--duration", "1e9"]
+    elif case == "timestep_1e-7_long":
+        # 100 s at 1e-7 s is 1e9 physics steps: refused before anything is allocated.
+        argv = ["simulate", "--controller", "pd", "--duration", "100",
+                "--scenario", _scenario(tmp_path, "[plant]\ntimestep = 1e-7\n")]  # fmt: skip
+    elif case == "sweep_n_1e11":
+        argv = _sweep_argv(tmp_path, "--n", "1e11")
+    elif case == "sweep_n_huge_int":
+        argv = _sweep_argv(tmp_path, "--n", "100000000000")
+    elif case == "metadata_mjcf_string":
+        w = tmp_path / "w.safetensors"
+        _write_shipped_variant(w, {"mjcf": "models/scene.xml"})
+        argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
+    elif case in ("afsmc_eps_1e-300", "afsmc_K_1e308", "smc_K_1e308"):
+        law, key, value = case.split("_")
+        argv = ["simulate", "--controller", law, "--duration", "0.05", "--scenario",
+                _scenario(tmp_path, f"[controller.{law}]\n{key} = {value}\n")]  # fmt: skip
+        expect = {0, 1}  # a run, ok or diverged, never an unexpected error
+    elif case == "resume_line_without_episode":
+        assert _main(capsys, *_sweep_argv(tmp_path))[0] == 0
+        path = tmp_path / "s.jsonl"
+        rows = [json.loads(x) for x in path.read_text().splitlines()]
+        del rows[1]["episode"]
+        path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+        argv = _sweep_argv(tmp_path, "--resume")
+    command = argv[0]
+    code, _, err = _main(capsys, *argv)
+    assert code in expect, (code, err)
+    if code:
+        line = check_error(code, err, command)
+        assert "unexpected" not in line, line
+
+
+def test_8_a_duration_shorter_than_control_dt_is_refused(capsys):
+    code, _, err = _main(capsys, "simulate", "--controller", "pd", "--duration", "0.0004")
+    assert code == 2 and "shorter than one control tick" in check_error(code, err, "simulate")
+
+
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda rows: rows + [rows[1]], "there twice"),
+        (
+            lambda rows: rows[:1] + [{**rows[1], "episode": 4}] + rows[2:],
+            "not an integer in [0, 4)",
+        ),
+        (lambda rows: rows[:1] + [{**rows[1], "episode": -1}] + rows[2:], "[0, 4)"),
+    ],
+    ids=["duplicated", "past_n", "negative"],
+)
+def test_9_resume_refuses_duplicated_or_out_of_range_episodes(tmp_path, capsys, edit, needle):
+    assert _main(capsys, *_sweep_argv(tmp_path))[0] == 0
+    path = tmp_path / "s.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines()]
+    path.write_text("".join(json.dumps(r) + "\n" for r in edit(rows)))
+    before = path.read_bytes()
+    code, _, err = _main(capsys, *_sweep_argv(tmp_path, "--resume"))
+    assert code == 2 and needle in check_error(code, err, "sweep")
+    assert path.read_bytes() == before
+
+
+@pytest.mark.parametrize("command", ["sweep", "simulate"])
+def test_10_the_arm_mismatch_error_names_a_flag_the_command_has(tmp_path, capsys, command):
+    w = tmp_path / "w.safetensors"
+    _write_shipped_variant(w, {"mjcf.arm.mass": 3.0})
+    if command == "sweep":
+        argv = _sweep_argv(tmp_path, "--controller", "afsmc", "--weights", str(w))
+    else:
+        argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, command)
+    assert code == 2 and "another arm" in line and "--force-weights" in line
+    # The flag it names is one of the command's own, and it works.
+    code, _, err = _main(capsys, *argv, "--force-weights")
+    assert code == 0, err
+    assert "used anyway" in err
+
+
+def test_11_spawn_without_rrd_writes_a_fresh_temp_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(tmp))
+    victim = tmp_path / "victim.txt"
+    victim.write_text("not a recording")
+    planted = [tmp / "arm-control-run.rrd"]
+    fixed = Path("/tmp/arm-control-run.rrd")
+    if not fixed.exists() and not fixed.is_symlink():
+        planted.append(fixed)
+    for p in planted:
+        p.symlink_to(victim)
+    try:
+        for _ in range(2):
+            code, _, err = _main(capsys, *SIM, "--spawn")
+            assert code == 0 and "Traceback" not in err
+    finally:
+        for p in planted[1:]:
+            p.unlink()
+    assert victim.read_text() == "not a recording", "a planted symlink was followed"
+    written = sorted(p for p in tmp.glob("arm-control-*.rrd") if not p.is_symlink())
+    assert len(written) == 2, written
+    for p in written:
+        check_file(p)
+
+
+@pytest.mark.parametrize(
+    "case, needle",
+    [
+        ("int_tensors", "dtype int64"),
+        ("hidden_4.7", "hidden must be an integer"),
+        ("weights_with_pd", "no controller of this run uses"),
+        ("controllers_pd_pd", "more than once"),
+        ("plot_noext", "no extension"),
+    ],
+)
+def test_12_bad_values_are_refused(tmp_path, capsys, case, needle):
+    w = tmp_path / "w.safetensors"
+    if case == "int_tensors":
+        net, _ = weights.read(SHIPPED)
+        blocks = {k: v.astype(np.int64) for k, v in net.arch.split(net.params).items()}
+        _write_shipped_variant(w, tensors=blocks)
+        argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
+    elif case == "hidden_4.7":
+        _write_shipped_variant(w, {"architecture.hidden": 4.7})
+        argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
+    elif case == "weights_with_pd":
+        argv = [*SIM, "--weights", str(SHIPPED)]
+    elif case == "controllers_pd_pd":
+        argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,pd", "--no-bound",
+                "--duration", "0.05", "--quiet", "--out-dir", str(tmp_path / "c")]  # fmt: skip
+    else:
+        argv = [*SIM, "--plot", str(tmp_path / "noext")]
+    code, _, err = _main(capsys, *argv)
+    assert code == 2 and needle in check_error(code, err, argv[0])
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.slow
+def test_12_the_force_weights_warning_is_one_line_without_source(tmp_path):
+    w = tmp_path / "w.safetensors"
+    _write_shipped_variant(w, {"mjcf.arm.mass": 3.0})
+    r = run_cli(["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights",
+                 str(w), "--force"], tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("arm-control simulate: warning:") and "used anyway" in lines[0]
+    assert "warnings.warn" not in r.stderr and "WeightsWarning" not in r.stderr
+
+
+def test_12_the_warning_is_one_line_in_process_too(tmp_path, capsys):
+    w = tmp_path / "w.safetensors"
+    _write_shipped_variant(w, {"mjcf.arm.mass": 3.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        argv = _sweep_argv(tmp_path, "--controller", "afsmc", "--weights", str(w))
+        code, _, err = _main(capsys, *argv, "--force-weights")
+    assert code == 0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines and all(ln.startswith("arm-control sweep: warning:") for ln in lines), err
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "# nothing but a comment\n"])
+def test_13_an_empty_scenario_file_is_refused_with_one_line(tmp_path, capsys, text):
+    code, _, err = _main(capsys, *SIM, "--scenario", _scenario(tmp_path, text))
+    assert code == 2 and "empty" in check_error(code, err, "simulate")
+
+
+# ---------------------------------------------------------------------------------------
+# Regressions of the defects found while writing these tests
+
+
+def test_bound_of_a_run_shorter_than_one_second_prints_its_result(tmp_path, capsys):
+    # Its RMS error after 1 s is None, which the summary line used to format as a number.
+    j = tmp_path / "b.json"
+    code, out, err = _main(capsys, "bound", "--duration", "0.05", "--json", str(j))
+    assert code == 0, err
+    assert "RMS e after 1 s - rad" in out
+    assert check_file(j)["rms_error_after_1s"] is None
+
+
+def test_sweep_threads_past_any_machine_is_bad_input(tmp_path, capsys):
+    code, _, err = _main(capsys, *_sweep_argv(tmp_path, "--threads", "100000000000"))
+    assert code == 2 and "--threads" in check_error(code, err, "sweep")
+
+
+def test_an_exit_1_is_one_line_naming_the_command(tmp_path, capsys):
+    sc = _scenario(tmp_path, "[plant]\numax = 1e12\n[controller.pd]\nkp = 1e12\n")
+    code, _, err = _main(capsys, *SIM, "--scenario", sc)
+    assert code == 1
+    assert check_error(code, err, "simulate").startswith("arm-control simulate: error: diverged")
