@@ -263,6 +263,21 @@ def test_a_bad_address_is_a_one_line_error(tmp_path, capsys, address, needles):
     assert not out.exists()  # refused before the results file is made
 
 
+def test_a_finished_sweep_resumed_on_ray_starts_nothing(local_run, tmp_path, capsys, monkeypatch):
+    pytest.importorskip("ray")
+    out = tmp_path / "done.jsonl"
+    out.write_bytes(local_run.read_bytes())
+
+    def never(*args, **kw):
+        raise AssertionError("Ray was started or given tasks for a finished sweep")
+
+    monkeypatch.setattr(distributed, "_connect", never)
+    monkeypatch.setattr(distributed, "_run_tasks", never)
+    code, text, _ = _sweep(capsys, out, "--resume", "--ray", "local")
+    assert code == 0 and "nothing to run" in text
+    assert out.read_bytes() == local_run.read_bytes()
+
+
 def test_without_ray_the_option_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     code, _, err = _sweep(capsys, tmp_path / "run.jsonl", "--ray", "local")

@@ -159,6 +159,7 @@ def resume_command(cmd: SweepCommand) -> str:
         ("--json", cmd.json),
         ("--plot", cmd.plot),
         ("--weights", cmd.weights),
+        ("--ray", cmd.ray),
     ):
         if value is not None:
             parts += [opt, str(value)]
@@ -219,7 +220,10 @@ def run(cmd: SweepCommand) -> int:
         if cmd.ray:
             from arm_control.experiments import distributed
 
-            distributed.run(sw, cmd.ray, on_chunk=lambda r: bar.update(1))
+            # Each task steps its chunk on --threads threads (one by default: a task is
+            # one CPU of the cluster).
+            threads = max(1, cmd.threads)
+            distributed.run(sw, cmd.ray, on_chunk=lambda r: bar.update(1), threads_per_task=threads)
         else:
             sw.run(models, threads=cmd.threads, on_chunk=lambda r: bar.update(1))
     except KeyboardInterrupt:

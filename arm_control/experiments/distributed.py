@@ -137,6 +137,10 @@ def run(
         raise OptionError(f"threads_per_task must be an integer >= 1, got {t!r}")
     _check_num_cpus(address, num_cpus)
     ray = check(address)
+    if not sweep.units():
+        # A finished sweep resumed: nothing to start Ray for (10 s and more).
+        sweep.log.close()
+        return
     models = sweep_mod.load_models(sweep.spec) if models is None else models
     ours = not ray.is_initialized()
     try:
