@@ -5,7 +5,8 @@
   two outputs of one run share a path, and a file can be created in its folder.
 - Every file is written whole or not at all (`atomic_write`): into a temporary file from
   `tempfile` in the same folder, then renamed over the target. A failure or Ctrl-C leaves
-  the old file as it was.
+  the old file as it was. A folder written as a whole (`staged_folder`) replaces the old
+  one with Ctrl-C held back for the two renames, so that one is always there.
 - Results that cost time (sweep results, identified weights, a compare folder) are never
   replaced without `--force`; the refusal names `--force` (or `--resume`, where there is one).
 - The one exception to atomic writes is an append-only results file (`AppendLog`), written
@@ -17,10 +18,13 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 from typing import IO
 
 from arm_control.errors import OptionError
@@ -96,21 +100,26 @@ def _has_content(p: Path) -> bool:
 
 
 def _check_writable(folder: Path, where: str) -> None:
-    """Make the folder if needed and try to create a file in it."""
+    """Check that `folder` can be made (if missing) and written, without making it.
+
+    The nearest folder that exists must be a folder and take a file; nothing is left
+    behind, so a refused or interrupted run leaves no empty folder where its output was to go.
+    """
+    existing = folder
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OptionError(f"{where}: {existing} exists and is not a folder")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise OptionError(f"{where}: {folder} exists and is not a folder") from None
+        fd, tmp = tempfile.mkstemp(dir=existing, prefix=".arm-control-check-")
     except OSError as exc:
-        raise OptionError(f"{where}: cannot make the folder {folder} ({exc.strerror})") from None
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".arm-control-check-")
-    except OSError as exc:
-        raise OptionError(f"{where}: cannot write in {folder} ({exc.strerror})") from None
+        raise OptionError(f"{where}: cannot write in {existing} ({exc.strerror})") from None
     try:
         os.write(fd, b"x")
     except OSError as exc:
-        raise OptionError(f"{where}: cannot write in {folder} ({exc.strerror})") from None
+        raise OptionError(f"{where}: cannot write in {existing} ({exc.strerror})") from None
     finally:
         os.close(fd)
         Path(tmp).unlink(missing_ok=True)
@@ -185,20 +194,53 @@ def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path
         os.chmod(stage, 0o777 & ~umask)
         yield stage
     except BaseException:
-        partial = path.with_name(path.name + ".partial")
-        shutil.rmtree(partial, ignore_errors=True)
-        if any(stage.iterdir()):
-            os.replace(stage, partial)
-        else:
-            stage.rmdir()
+        with signals_held():
+            partial = path.with_name(path.name + ".partial")
+            shutil.rmtree(partial, ignore_errors=True)
+            if any(stage.iterdir()):
+                os.replace(stage, partial)
+            else:
+                stage.rmdir()
         raise
-    old = None
-    if path.exists():
-        old = path.with_name(f".{path.name}.old-{os.getpid()}")
-        os.replace(path, old)
-    os.replace(stage, path)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    # Two renames and a removal that a Ctrl-C must not split: it would leave no `path`.
+    with signals_held():
+        old = None
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+        os.replace(stage, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back for the block, then acted on as they would have been.
+
+    For a few renames that must happen together. Only in the main thread, where Python
+    handles signals; elsewhere the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+
+    before = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            # None: a handler installed outside Python, which cannot be put back.
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        if got:
+            handler = before[signal.Signals(got[0])]
+            if callable(handler):
+                handler(got[0], None)  # Python's raises KeyboardInterrupt, the CLI's Terminated
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(got[0])
 
 
 class AppendLog:

@@ -235,38 +235,37 @@ class Child:
             env=child_env(),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
-            text=True,
             preexec_fn=_restore_sigint,
         )
-        self.out: list[str] = []
-        self.err: list[str] = []
+        self._out = bytearray()
+        self._err = bytearray()
         self._readers = [
-            threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True),
-            threading.Thread(target=self._read, args=(self.proc.stderr, self.err), daemon=True),
+            threading.Thread(target=self._read, args=(self.proc.stdout, self._out), daemon=True),
+            threading.Thread(target=self._read, args=(self.proc.stderr, self._err), daemon=True),
         ]
         for t in self._readers:
             t.start()
 
     @staticmethod
-    def _read(stream: Any, sink: list[str]) -> None:
-        for chunk in iter(lambda: stream.read(1), ""):
-            sink.append(chunk)
+    def _read(stream: Any, sink: bytearray) -> None:
+        fd = stream.fileno()
+        while chunk := os.read(fd, 65536):
+            sink.extend(chunk)
 
     @property
     def stdout(self) -> str:
-        return "".join(self.out)
+        return bytes(self._out).decode("utf-8", "replace")
 
     @property
     def stderr(self) -> str:
-        return "".join(self.err)
+        return bytes(self._err).decode("utf-8", "replace")
 
     def wait_for(self, needles: Iterable[str], timeout: float = 90) -> bool:
         """Wait until one of `needles` is on stdout or stderr, or the child ended."""
-        needles = tuple(needles)
+        wanted = tuple(n.encode() for n in needles)
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            text = self.stdout + self.stderr
-            if any(n in text for n in needles):
+            if any(n in self._out or n in self._err for n in wanted):
                 return True
             if self.proc.poll() is not None:
                 return False
@@ -283,4 +282,6 @@ class Child:
         code = self.proc.wait(timeout=timeout)
         for t in self._readers:
             t.join(timeout=10)
+        self.proc.stdout.close()  # type: ignore[union-attr]
+        self.proc.stderr.close()  # type: ignore[union-attr]
         return code

@@ -9,6 +9,7 @@ import random
 import shutil
 import signal
 import subprocess
+import time
 import warnings
 from pathlib import Path
 
@@ -106,19 +107,27 @@ SWEEP = ["sweep", "--n", "8", "--chunk", "2", "--duration", "2", "--controller",
          "--quiet"]  # fmt: skip
 
 
+#: (duration s, outputs, the latest delay s): a long stepping that writes its JSON only
+#: (the earlier plot and recording beside it are not outputs then, and must stay as they
+#: were), and a short one whose writing takes most of the time.
+SIMULATE_RUNS = [
+    (200, ["--json", "run.json"], 3.0),
+    (8, ["--json", "run.json", "--plot", "run.png", "--rrd", "run.rrd"], 4.0),
+]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
 def test_simulate_signalled_keeps_or_replaces_whole_and_marks(tmp_path, earlier, sig):
-    full_steps = 8_000
-    for i, delay in enumerate(_delays("simulate", sig, 2, 4.0)):
+    rng = random.Random(f"simulate-{int(sig)}")
+    for i, (duration, outputs, hi) in enumerate(SIMULATE_RUNS):
         out = tmp_path / f"run{i}"
         shutil.copytree(earlier / "sim", out)
         before = snapshot(out)
-        argv = ["simulate", "--controller", "pd", "--duration", "8", "--json", "run.json",
-                "--plot", "run.png", "--rrd", "run.rrd"]  # fmt: skip
+        argv = ["simulate", "--controller", "pd", "--duration", str(duration), *outputs]
         child = Child(argv, out)
         child.wait_for(["scenario "])
-        _sleep_or_end(child, delay)
+        _sleep_or_end(child, rng.uniform(0, hi))
         child.signal(sig)
         code = child.finish()
         _check_signalled(child, code, sig)
@@ -126,14 +135,17 @@ def test_simulate_signalled_keeps_or_replaces_whole_and_marks(tmp_path, earlier,
         for name, h in before.items():
             assert name in now, f"{name} was removed"
             if now[name] != h:
+                assert name in outputs, f"{name} is no output of this run, and it changed"
                 check_file(out / name)
         r = json.loads((out / "run.json").read_text())
+        full_steps = duration * 1000
         if code == 0:
             assert r["status"] == "ok" and r["steps"] == full_steps
         elif now["run.json"] != before["run.json"]:
             # Cut while stepping: marked so; cut while writing: the run itself finished.
+            # A Ctrl-C just after the last tick is "interrupted" with every step done.
             assert r["status"] in ("interrupted", "ok"), r["status"]
-            assert (r["status"] == "ok") == (r["steps"] == full_steps), r["steps"]
+            assert r["steps"] == full_steps if r["status"] == "ok" else r["steps"] <= full_steps
         assert not leftovers(out), leftovers(out)
 
 
@@ -216,7 +228,7 @@ def test_compare_signalled_leaves_the_earlier_folder_and_a_marked_partial(tmp_pa
         shutil.copytree(earlier / "cmp", root)
         before = snapshot(root / "cmp")
         argv = ["compare", "--scenarios", "nominal,disturbance", "--controllers",
-                "pd,smc,oracle", "--no-bound", "--duration", "3", "--quiet", "--force",
+                "pd,smc,oracle", "--no-bound", "--duration", "10", "--quiet", "--force",
                 "--out-dir", "cmp"]  # fmt: skip
         child = Child(argv, root)
         child.wait_for(["scenario "])
@@ -228,8 +240,11 @@ def test_compare_signalled_leaves_the_earlier_folder_and_a_marked_partial(tmp_pa
         if code == 0:
             check_folder(root / "cmp", interrupted=False)
             assert not partial.exists()
+        elif snapshot(root / "cmp") != before:
+            # Signalled after the new folder had replaced the old one: it is whole.
+            result = check_folder(root / "cmp", interrupted=False)
+            assert sum(len(row) for row in result["scenarios"].values()) == 6
         else:
-            assert snapshot(root / "cmp") == before, "the earlier folder was changed"
             if partial.exists():
                 result = check_folder(partial)
                 runs = [m for row in result["scenarios"].values() for m in row.values()]
@@ -338,11 +353,6 @@ def test_3_ctrl_c_during_compare_stops_it_at_once(tmp_path, capsys, monkeypatch)
     assert not leftovers(tmp_path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="defect (experiments/claims.py): 'every controller finishes on nominal' is judged "
-    "'holds' though a run of nominal was cut by Ctrl-C and others never ran",
-)
 def test_3b_a_claim_over_every_controller_is_not_judged_when_a_run_was_cut(
     tmp_path, capsys, monkeypatch
 ):
@@ -354,11 +364,6 @@ def test_3b_a_claim_over_every_controller_is_not_judged_when_a_run_was_cut(
     assert not any(c.startswith("every controller finishes") for c in judged), judged
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="defect (cli/compare.py): a Ctrl-C while the folder is written moves the staging "
-    'folder to <out>.partial with a metrics.json that says "interrupted": false',
-)
 def test_3c_ctrl_c_while_the_compare_folder_is_written_marks_the_partial(
     tmp_path, capsys, monkeypatch
 ):
@@ -692,3 +697,109 @@ def test_an_exit_1_is_one_line_naming_the_command(tmp_path, capsys):
     code, _, err = _main(capsys, *SIM, "--scenario", sc)
     assert code == 1
     assert check_error(code, err, "simulate").startswith("arm-control simulate: error: diverged")
+
+
+def test_a_toml_key_with_a_line_break_stays_on_the_one_line(tmp_path, capsys):
+    for text, shown in (('"a\\rb" = 1\n', '"a\\rb"'), ('[plant]\n"\\u0085" = 0.0\n', '"\\u0085"')):
+        code, _, err = _main(capsys, *SIM, "--scenario", _scenario(tmp_path, text))
+        line = check_error(code, err, "simulate")
+        assert code == 2 and shown in line, line
+
+
+def test_weights_out_of_range_for_the_network_are_bad_input(tmp_path, capsys):
+    # rho past 709 overflows the learned level exp(rho) v_scale.
+    net, _ = weights.read(SHIPPED)
+    blocks = {k: np.ascontiguousarray(v) for k, v in net.arch.split(net.params).items()}
+    w = tmp_path / "w.safetensors"
+    _write_shipped_variant(w, tensors={"rho": np.full_like(blocks["rho"], 1e300)})
+    argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
+    code, _, err = _main(capsys, *argv)
+    assert code == 2 and "out of range" in check_error(code, err, "simulate")
+
+
+@pytest.mark.parametrize(
+    "key, value, extra",
+    [("iae", "x", []), ("max_abs_u", True, []), ("t_reach", [], []), ("iae", None, ["--plot"])],
+)
+def test_resume_refuses_metrics_that_are_not_numbers(tmp_path, capsys, key, value, extra):
+    assert _main(capsys, *_sweep_argv(tmp_path))[0] == 0
+    path = tmp_path / "s.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines()]
+    rows[1]["metrics"][key] = value
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    before = path.read_bytes()
+    if extra:
+        extra = [*extra, str(tmp_path / "s.png")]
+    code, _, err = _main(capsys, *_sweep_argv(tmp_path, "--resume", *extra))
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "line 2" in line, line
+    assert path.read_bytes() == before
+
+
+def test_bound_past_what_the_replay_can_hold_is_bad_input(capsys):
+    code, _, err = _main(capsys, "bound", "--duration", "1e11")
+    assert code == 2 and "values" in check_error(code, err, "bound")
+
+
+def test_identify_population_past_memory_is_bad_input(capsys):
+    argv = ["identify", "--generations", "2", "--population", "100000000000", "--quiet"]
+    code, _, err = _main(capsys, *argv)
+    assert code == 2, err
+
+
+@pytest.mark.parametrize(
+    "extra", [["--episodes", "100000000000"], ["--episodes", "1", "--threads", "100000000000"]]
+)
+def test_compare_episodes_or_threads_past_any_machine_are_bad_input(tmp_path, capsys, extra):
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.05", "--quiet", "--out-dir", str(tmp_path / "c"), *extra]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 2, err
+
+
+def test_a_signal_while_a_staged_folder_replaces_the_old_one_leaves_one_whole(
+    tmp_path, monkeypatch
+):
+    # The swap is two renames; a Ctrl-C between them used to leave no folder at all.
+    from arm_control import files
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("old")
+    real = os.replace
+
+    def replace(src, dst):  # type: ignore[no-untyped-def]
+        if Path(dst).name.startswith(".out.old-"):
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt), files.staged_folder(out, force=True) as stage:
+        (stage / "new.txt").write_text("new")
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert [p.name for p in out.iterdir()] == ["new.txt"]
+
+
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_a_signal_while_a_finalizer_runs_still_stops_the_command(capsys, monkeypatch, sig):
+    # Python prints an exception raised in a finalizer ("Exception ignored in ...", with a
+    # traceback) and drops it: a signal handled there used to be lost.
+    from arm_control.cli import simulate as simulate_cli
+
+    class Finalised:
+        def __del__(self) -> None:
+            signal.getsignal(sig)(sig, None)  # type: ignore[operator]
+
+    def run(opts):  # type: ignore[no-untyped-def]
+        Finalised()  # dropped at once: its finalizer runs here
+        for _ in range(500):
+            time.sleep(0.01)
+        return 0
+
+    monkeypatch.setattr(simulate_cli, "run", run)
+    start = time.monotonic()
+    code, _, err = _main(capsys, *SIM)
+    assert code == SIGNAL_CODES[sig][0], err
+    assert "Traceback" not in err and "Exception ignored" not in err
+    assert time.monotonic() - start < 4

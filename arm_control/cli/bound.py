@@ -48,7 +48,11 @@ def run(cmd: BoundCommand) -> int:
     if cmd.grid_dt is not None and not cmd.grid_dt > 0:
         raise OptionError(f"--grid-dt must be a number > 0, got {cmd.grid_dt}")
     sc = common.load_scenario(cmd.scenario, cmd.duration)
+    from arm_control.closed_loop.arms import check_size
     from arm_control.experiments.bound import bound_of
+
+    # The solve is replayed through the closed loop: refuse what that could not allocate.
+    check_size(sc, 1, 12)
 
     print(common.header(sc))
     b = bound_of(sc, cmd.grid_dt)

@@ -222,11 +222,21 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
         partial.mkdir(parents=True, exist_ok=True)
         names_written = write_folder(cmp, partial, cmd.rrd, None)
         return cmp, [partial / n for n in names_written]
-    with files.staged_folder(cmd.out_dir, force=True) as stage:
-        names_written = write_folder(cmp, stage, cmd.rrd, cmd.video)
-        if checkpoint is not None:
-            shutil.copy(checkpoint.path, stage / EPISODES_FILE)
-            names_written.append(EPISODES_FILE)
+    try:
+        with files.staged_folder(cmd.out_dir, force=True) as stage:
+            # The checkpoint first: if the writing is cut, the staging folder becomes
+            # <out>.partial, and must still hold it for --resume.
+            if checkpoint is not None:
+                shutil.copy(checkpoint.path, stage / EPISODES_FILE)
+            names_written = write_folder(cmp, stage, cmd.rrd, cmd.video)
+            if checkpoint is not None:
+                names_written.append(EPISODES_FILE)
+    except KeyboardInterrupt:
+        # Cut while writing: the staging folder became <out>.partial; say so in its JSON.
+        with files.signals_held():
+            cmp.result["interrupted"] = True
+            common.write_json(partial / "metrics.json", cmp.result)
+        raise
     shutil.rmtree(partial, ignore_errors=True)
     written = [cmd.out_dir / n for n in names_written]
     if cmd.json:

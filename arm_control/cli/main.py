@@ -13,10 +13,12 @@ import importlib
 import os
 import signal
 import sys
+import threading
 import traceback
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
+from typing import Any
 
 from arm_control.errors import ArmControlError
 
@@ -91,6 +93,21 @@ def _interrupted(name: str, what: str = "what finished is written") -> int:
     return EXIT_INTERRUPTED
 
 
+def _redeliver(unraisable: Any, fallback: Callable[[Any], None]) -> None:
+    """For sys.unraisablehook: a signal that struck while a finalizer ran (where Python prints
+    the exception and drops it) is sent again, so that it stops the command after all."""
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):
+        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        # From another thread, a moment later: the handler then runs in the command's own
+        # code, not here (where it would be dropped again).
+        resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+        resend.daemon = True
+        resend.start()
+        return
+    fallback(unraisable)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if a in COMMANDS), None)
@@ -98,13 +115,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
     # signals are handled from here on: Ctrl-C or SIGTERM there is an interrupt, not a traceback.
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: _redeliver(unraisable, hook)
+    try:
+        return _main(argv, command)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = hook
+
+
+def _main(argv: list[str], command: str | None) -> int:
     try:
         args = build_parser(command).parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed as one line
-        signal.signal(signal.SIGTERM, previous)
         return int(exc.code or 0)
     except KeyboardInterrupt:
-        signal.signal(signal.SIGTERM, previous)
         name = f"arm-control {command}" if command else "arm-control"
         return _interrupted(name, "stopped before it began, nothing was written")
     name = f"arm-control {args.command}"
@@ -118,7 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        # One line whatever the message holds (a line break in a path or a key).
+        print(f"{name}: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         return _interrupted(name)
@@ -133,7 +159,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return EXIT_FAILED
     finally:
-        signal.signal(signal.SIGTERM, previous)
         warnings.showwarning = shown
 
 

@@ -176,8 +176,16 @@ def claims(
               "IAE mpc / bound on nominal <= 1.15 (one deterministic run)",
               f"{_fmt(m['iae'])} / {_fmt(nom_bound['iae'])} = {_fmt(r)}", None,
               _verdict(r, None, 1.15, below=True))  # fmt: skip
+    expected = result.get("controllers")
     for s, row in c.table.items():
         umax = result.get("umax", {}).get(s)
+        cut = [n for n, mm in row.items() if mm.get("status") == "interrupted"]
+        missing = [n for n in (expected or []) if n not in row]
+        if cut or missing:
+            # A claim about every run of a scenario cannot be judged on part of them.
+            why = ", ".join([f"{n} interrupted" for n in cut] + [f"{n} not run" for n in missing])
+            c.not_judged.append(f"the applied torque and every run finishing on {s} ({why})")
+            continue
         runs = [mm for mm in row.values() if mm.get("status") == "ok"]
         peak = max((mm.get("max_abs_u") or 0.0) for mm in runs) if runs else None
         st = (c.stats or {}).get(s, {})

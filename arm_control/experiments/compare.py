@@ -46,6 +46,8 @@ PAIRS = (
     ("disturbance", "afsmc", "oracle"),
     ("noise", "afsmc", "oracle"),
 )
+#: The most episodes per controller and scenario: their records must fit in memory.
+MAX_EPISODES = 10_000_000
 #: The fewest episodes the MPC gets when statistics are asked for.
 MIN_MPC_EPISODES = 20
 
@@ -81,15 +83,20 @@ class CompareOptions:
     def __post_init__(self) -> None:
         factory.check_names(self.scenarios, tuple(SCENARIOS), "scenario")
         factory.check_names(self.controllers, LADDER, "controller")
-        for name in ("episodes", "no_de_seeds", "threads"):
+        for name, most in (("episodes", MAX_EPISODES), ("no_de_seeds", 100_000), ("threads", 4096)):
             v = getattr(self, name)
+            flag = f"--{name.replace('_', '-')}"
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise OptionError(f"--{name.replace('_', '-')} must be an integer >= 0, got {v!r}")
+                raise OptionError(f"{flag} must be an integer >= 0, got {v!r}")
+            if v > most:
+                raise OptionError(f"{flag} {v} is more than the {most} this command can hold")
         if self.mpc_episodes is not None and (
             isinstance(self.mpc_episodes, bool) or not isinstance(self.mpc_episodes, int)
             or self.mpc_episodes < 1
         ):  # fmt: skip
             raise OptionError(f"--mpc-episodes must be an integer >= 1, got {self.mpc_episodes!r}")
+        if self.mpc_episodes is not None and self.mpc_episodes > MAX_EPISODES:
+            raise OptionError(f"--mpc-episodes {self.mpc_episodes} is more than {MAX_EPISODES}")
         if self.adam_steps < 1:
             raise OptionError(f"--adam-steps must be >= 1, got {self.adam_steps}")
 
@@ -291,6 +298,7 @@ def result_of(
             "bootstrap_resamples": stats_mod.RESAMPLES,
         },
         "umax": {s: ladder.variant(base, s).umax for s in table},
+        "controllers": list(options.controllers),
         "scenarios": table,
         "bound": bounds,
         "interrupted": cmp.interrupted,

@@ -413,4 +413,10 @@ def check_records(recs: list[Any], spec: SweepSpec, path: Path) -> None:
             or not all(k in m for k in metrics_mod.METRIC_KEYS)
         ):
             raise OptionError(f"{where}: the record lacks its status or metrics")
+        for k in metrics_mod.METRIC_KEYS:
+            v = m[k]
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise OptionError(f"{where}: metric {k} is {v!r}, not a number or null")
+        if r["status"] == "ok" and m["iae"] is None:
+            raise OptionError(f"{where}: a finished episode without its iae")
         seen.add((i, c))

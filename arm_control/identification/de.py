@@ -25,6 +25,8 @@ import numpy.typing as npt
 from arm_control.errors import OptionError
 
 BOUND_MODES = ("reflect", "clip")
+#: The largest population: each generation draws NP x NP keys to pick the donors.
+MAX_POPULATION = 10_000
 
 
 class Status(enum.Enum):
@@ -61,6 +63,11 @@ class DEOptions:
 
         if integer("population") < 4:
             raise OptionError(f"population must be >= 4, got {self.population!r}")
+        if integer("population") > MAX_POPULATION:
+            raise OptionError(
+                f"population {self.population} is more than the {MAX_POPULATION} DE can hold "
+                "(its population is NP x NP random keys a generation)"
+            )
         if integer("generations") < 1:
             raise OptionError(f"generations must be >= 1, got {self.generations!r}")
         if integer("patience") < 0:

@@ -206,4 +206,9 @@ def load_estimator(path: str | Path, scenario: Scenario, *, force: bool = False)
     Raises:
         WeightsError: as `load`.
     """
-    return load(path, scenario, force=force).estimator()
+    network = load(path, scenario, force=force)
+    try:
+        return network.estimator()
+    except (OverflowError, ValueError) as exc:
+        # Finite weights can still be out of range, e.g. rho past 709 overflows exp(rho).
+        raise WeightsError(f"{path}: weights out of range for the network ({exc})") from None

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,6 +229,12 @@ def resolve_model(model: str, folder: Path | None) -> Path:
     return (MODELS_DIR / p).resolve()
 
 
+def _key(name: str) -> str:
+    """A TOML key as a message shows it: bare if it can be, else quoted (so that a key holding
+    a line break or a control character stays on the message's one line)."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else json.dumps(name)
+
+
 def _type_name(t: type) -> str:
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[t]
 
@@ -242,7 +250,7 @@ def _build(cls: type, table: Any, label: str, section: str) -> Any:
     for key, value in table.items():
         if key not in fields:
             raise ScenarioError(
-                f"{label}: unknown key [{section}].{key}; known keys are: {', '.join(fields)}"
+                f"{label}: unknown key [{section}].{_key(key)}; known keys are: {', '.join(fields)}"
             )
         default = getattr(defaults, key)
         want = float if default is None else type(default)
@@ -272,7 +280,7 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
             for law, gains in value.items():
                 if law not in _CONTROLLER_TABLES:
                     raise ScenarioError(
-                        f"{label}: unknown table [controller.{law}]; known: "
+                        f"{label}: unknown table [controller.{_key(law)}]; known: "
                         f"{', '.join(_CONTROLLER_TABLES)}"
                     )
                 laws[law] = _build(_CONTROLLER_TABLES[law], gains, label, f"controller.{law}")
@@ -283,7 +291,7 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
             name = value
         else:
             raise ScenarioError(
-                f"{label}: unknown table [{key}]; known tables are: name, "
+                f"{label}: unknown table [{_key(key)}]; known tables are: name, "
                 f"{', '.join(_TABLES)}, controller"
             )
     try:
