@@ -7,6 +7,7 @@ step) is timed in alternation. Every timing of the project is made here.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import platform
@@ -21,11 +22,13 @@ import mujoco
 import numpy as np
 
 from arm_control.closed_loop.core import simulate
+from arm_control.closed_loop.engines import control_callback
 from arm_control.control.afsmc import AFSMC
+from arm_control.control.law import Law
 from arm_control.control.ops import ARRAY, FLOAT
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
-from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies
 from arm_control.resources import SHIPPED_WEIGHTS
 from arm_control.scenario import spec as scenario_mod
 from arm_control.scenario.arm import make_plant
@@ -99,6 +102,217 @@ def loop_and_raw(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[
     }
 
 
+class _Hold(Law):
+    """A trivial law: the adapter and the loop around a law that costs nothing."""
+
+    name = "hold"
+
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        return 5.0
+
+
+class _Taping(Law):
+    """A law's inputs taped tick by tick while the law runs (to replay it alone)."""
+
+    def __init__(self, inner: Law):
+        self.inner, self.name = inner, inner.name
+        self.tape: list[tuple[Any, ...]] = []
+
+    def reset(self, n: int, dt: float, ops: Any = FLOAT) -> None:
+        super().reset(n, dt, ops)
+        self.inner.reset(n, dt, ops)
+        self.tape = []
+
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        self.tape.append((theta, omega, acc, xd, xd_dot, xd_ddot))
+        v = self.inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
+        self.s, self.v_fa = self.inner.s, self.inner.v_fa
+        self.f_hat, self.g_hat = self.inner.f_hat, self.inner.g_hat
+        return v
+
+
+#: The parts of `breakdown`, in the order of the loop.
+BREAKDOWN_PARTS = ("mj_step", "stepping", "callback", "adapter", "law", "setup", "recording")
+
+
+def breakdown(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[str, float]:
+    """Where the full `simulate` path's time goes, us per physics step, parts alternated.
+
+    Each repeat times every part once, in turn; each figure is the median over the repeats:
+
+    - mj_step: a raw Python loop of `mj_step` (as `loop_and_raw`);
+    - stepping: the same steps as one `mj_step(m, d, nstep)` per 1% of the run, as the loop
+      takes them, less mj_step (negative: the steps run without Python in between);
+    - callback: those steps with an empty C-pointer (ctypes) control callback installed,
+      as the loop installs its own, less the steps without it;
+    - adapter: `simulate` of a law that returns a constant (the callback's body, the loop's
+      rules, the record and the trace), less the steps with the empty callback;
+    - law: the law alone on floats, replayed on the inputs it saw in a run (its reset and
+      the generation of its float step included), per physics step;
+    - setup: loading the models, building the law and the plant;
+    - recording: writing the run's .rrd.
+
+    Returns:
+        The parts (keys of BREAKDOWN_PARTS), their sum `parts`, the full path `total`
+        (timed in the same repeats) and `unexplained` = total - parts, us per physics step.
+    """
+    import ctypes
+
+    from arm_control.outputs import recording
+
+    steps = sc.ticks * sc.steps_per_tick
+    raw = _raw_stepper(sc, steps)
+    arm = MujocoArm(sc.model_path, umax=sc.plant.umax, timestep=sc.plant.timestep)
+    m, d = arm.model, arm.data
+    stretch = max(1, steps // 100)
+    empty = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(lambda m, d: None)
+
+    def stepping(callback: Any = None) -> None:
+        mujoco.mj_resetData(m, d)
+        step = mujoco.mj_step
+        with control_callback(callback):
+            for lo in range(0, steps, stretch):
+                step(m, d, min(stretch, steps - lo))
+
+    plant = make_plant(sc)
+    models = factory.Models.load(sc, [controller])
+    taping = _Taping(factory.build(controller, sc, models))
+    trace = simulate(sc, taping, plant=plant)
+    tape = taping.tape
+    law = factory.build(controller, sc, models)
+
+    def adapter() -> None:
+        simulate(sc, _Hold(), plant=plant)
+
+    def law_alone() -> None:
+        law.reset(1, sc.run.control_dt, FLOAT)
+        for args in tape:
+            law.step(*args)
+
+    def setup() -> None:
+        mm = factory.Models.load(sc, [controller])
+        factory.build(controller, sc, mm)
+        make_plant(sc)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "bench.rrd"
+
+        def record() -> None:
+            recording.write_rrd(rrd, trace)
+
+        def full() -> None:
+            mm = factory.Models.load(sc, [controller])
+            law = factory.build(controller, sc, mm)
+            recording.write_rrd(rrd, simulate(sc, law, plant=make_plant(sc)))
+
+        parts: dict[str, Callable[[], None]] = {
+            "raw": raw,
+            "stepping": stepping,
+            "empty": lambda: stepping(empty),
+            "hold": adapter,
+            "law": law_alone,
+            "setup": setup,
+            "recording": record,
+            "total": full,
+        }
+        times: dict[str, list[float]] = {k: [] for k in parts}
+        for fn in parts.values():
+            fn()
+        for _ in range(repeats):
+            for key, fn in parts.items():
+                times[key].append(median_time(fn, 1, warmup=0))
+    med = {k: statistics.median(v) / steps * 1e6 for k, v in times.items()}
+    out = {
+        "mj_step": med["raw"],
+        "stepping": med["stepping"] - med["raw"],
+        "callback": med["empty"] - med["stepping"],
+        "adapter": med["hold"] - med["empty"],
+        "law": med["law"],
+        "setup": med["setup"],
+        "recording": med["recording"],
+    }
+    out["parts"] = sum(out[k] for k in BREAKDOWN_PARTS)
+    out["total"] = med["total"]
+    out["unexplained"] = out["total"] - out["parts"]
+    return out
+
+
+def _rollout_models(sc: Scenario, arms: Any) -> tuple[list[mujoco.MjModel], np.ndarray, float]:
+    """Each arm's own MjModel (its mass, inertia and damping, set as the batch sets them)
+    and initial state (mjSTATE_FULLPHYSICS rows), and the joint torque per unit of ctrl."""
+    arm = make_plant(sc.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+    assert isinstance(arm, MujocoArm)
+    params = arms.params(arm.nominal, single=False)
+    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    d = mujoco.MjData(arm.model)
+    state = np.zeros((len(arms), mujoco.mj_stateSize(arm.model, spec)))
+    models = []
+    for b in range(len(arms)):
+        m = copy.copy(arm.model)
+        ratio = float(params.mass[b] / arm.nominal.mass)
+        scale_bodies(m.body_mass, m.body_inertia, arm.moving_bodies, ratio)
+        m.dof_damping[arm.dof] = float(params.damping[b])
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+        models.append(m)
+        mujoco.mj_resetData(m, d)
+        d.qpos[arm.qpos_adr] = float(arms.theta0[b])
+        d.qvel[arm.dof] = float(arms.omega0[b])
+        mujoco.mj_getState(m, d, state[b], spec)
+    return models, state, arm.gear
+
+
+def sweep_and_floor(
+    sc: Scenario, repeats: int, arms: int = 256, duration: float = 2.0, threads: int = 0
+) -> dict[str, float]:
+    """The batched afsmc sweep against `mujoco.rollout`'s open-loop floor, alternated.
+
+    Each repeat runs one chunk of the sweep (`experiments.sweep.run_chunk`: `arms` episodes
+    of `duration` s, afsmc, a seed per repeat) and then `mujoco.rollout.rollout` on the same
+    arms: each arm's own model (its mass, inertia and damping) and initial state, a fixed
+    control sequence (the ramp of `_raw_stepper`) for the same number of physics steps, on
+    the same number of threads. Both are timed over their stepping only (the sweep's
+    stepping loop, rollout's call) and divided by arms x physics steps.
+
+    Args:
+        threads: threads for both, 0 for every core this process may run on.
+
+    Returns:
+        sweep_us_per_arm_step and rollout_us_per_arm_step (medians over the repeats), and
+        sweep_over_rollout_floor, the median of the per-repeat ratios.
+    """
+    from mujoco import rollout
+
+    from arm_control.experiments.sweep import SweepSpec, load_models, run_chunk
+
+    n_thread = threads or len(os.sched_getaffinity(0))
+    sc = sc.replace(run={"duration": duration})
+    steps = sc.ticks * sc.steps_per_tick
+    first = SweepSpec(sc, ("afsmc",), n=arms, seed=0, chunk=arms)
+    models = load_models(first)
+    sweeps, floors = [], []
+    for k in range(repeats + 1):
+        spec = SweepSpec(sc, ("afsmc",), n=arms, seed=k, chunk=arms)
+        r = run_chunk(spec, 0, "afsmc", models=models, threads=n_thread)
+        ms, state, gear = _rollout_models(sc, spec.episodes().subset(spec.rows(0)).arms(sc))
+        datas = [mujoco.MjData(ms[0]) for _ in range(n_thread)]
+        ramp = (5.0 + 1e-4 * np.arange(steps)) / gear
+        ctrl = np.ascontiguousarray(np.broadcast_to(ramp[None, :, None], (arms, steps, 1)))
+        start = time.perf_counter()
+        rollout.rollout(ms, datas, state, ctrl)
+        floor = time.perf_counter() - start
+        if k == 0:
+            continue  # the warm-up
+        sweeps.append(r.wall_s / r.arm_steps * 1e6)
+        floors.append(floor / (arms * steps) * 1e6)
+    ratios = [s / f for s, f in zip(sweeps, floors, strict=True)]
+    return {
+        "sweep_us_per_arm_step": statistics.median(sweeps),
+        "rollout_us_per_arm_step": statistics.median(floors),
+        "sweep_over_rollout_floor": statistics.median(ratios),
+        "sweep_threads": float(n_thread),
+    }
+
+
 class TorchEstimator:
     """The identified network evaluated by torch at every call: what the loop avoids."""
 
@@ -142,26 +356,13 @@ def controller_step_us(sc: Scenario, repeats: int, calls: int = 2000) -> dict[st
 
         def run(law: AFSMC = law, args: list[Any] = args, o: Any = o) -> None:
             law.reset(1, sc.run.control_dt, o)
-            step = law.step
+            # Looked up per call, as the loop does: on floats the law's generated step
+            # replaces itself as it grows (`control.specialise`).
             for a in args:
-                step(*a)
+                law.step(*a)
 
         out[key] = median_time(run, repeats) / n * 1e6
     return out
-
-
-def sweep_us(sc: Scenario, repeats: int, arms: int = 256, duration: float = 2.0) -> float:
-    """us per arm-step of the batched afsmc sweep over `arms` arms: the stepping loop's wall
-    time / (arms x physics steps), median over `repeats` seeds."""
-    from arm_control.experiments.sweep import SweepSpec, load_models, run_chunk
-
-    sc = sc.replace(run={"duration": duration})
-    times = []
-    for k in range(repeats):
-        spec = SweepSpec(sc, ("afsmc",), n=arms, seed=k, chunk=arms)
-        r = run_chunk(spec, 0, "afsmc", models=load_models(spec))
-        times.append(r.wall_s / r.arm_steps * 1e6)
-    return statistics.median(times)
 
 
 def de_generation(sc: Scenario, repeats: int) -> dict[str, float]:
@@ -284,9 +485,10 @@ def measure(repeats: int = 5, *, quick: bool = False) -> dict[str, Any]:
         sc = sc.replace(run={"duration": 1.0})
     r: dict[str, Any] = {"machine": machine(), "repeats": repeats, "quick": quick}
     r.update(loop_and_raw(sc, repeats))
+    r["breakdown_us"] = breakdown(sc, repeats)
     r.update(controller_step_us(sc, repeats))
     r.update(de_generation(sc, repeats))
-    r["sweep_us_per_arm_step"] = sweep_us(sc, repeats, duration=0.5 if quick else 2.0)
+    r.update(sweep_and_floor(sc, repeats, duration=0.5 if quick else 2.0))
     return r
 
 
@@ -313,7 +515,7 @@ def machine() -> dict[str, Any]:
 ROWS: tuple[tuple[str, str, str, Callable[[float], bool] | None], ...] = (
     ("mj_step_us", "raw mj_step from Python (us)", "", None),
     ("loop_us_per_step", "simulate, afsmc + recording (us a step)", "", None),
-    ("loop_overhead_ratio", "loop / mj_step", "<= 5 (target 3.5)", lambda v: v <= 5),
+    ("loop_overhead_ratio", "loop / mj_step", "<= 3.5 (aim 3)", lambda v: v <= 3.5),
     ("realtime_factor", "real-time factor of simulate", ">= 50", lambda v: v >= 50),
     ("controller_step_us", "afsmc law, float path (us a call)", "<= 20", lambda v: v <= 20),
     ("controller_step_us_numpy_b1", "afsmc law, numpy B = 1 (us a call)", "", None),
@@ -327,6 +529,13 @@ ROWS: tuple[tuple[str, str, str, Callable[[float], bool] | None], ...] = (
         "<= 10",
         lambda v: v <= 10,
     ),
+    ("rollout_us_per_arm_step", "mujoco.rollout, the same arms, open loop (us)", "", None),
+    (
+        "sweep_over_rollout_floor",
+        "sweep / rollout",
+        "<= 1.5",
+        lambda v: v <= 1.5,
+    ),
 )
 
 
@@ -339,6 +548,11 @@ def markdown(r: dict[str, Any]) -> str:
         v = r[key]
         met = "" if ok is None else ("yes" if ok(v) else "**no**")
         lines.append(f"| {label} (`{key}`) | {v:.4g} | {floor} | {met} |")
+    b = r.get("breakdown_us")
+    if b:
+        lines += ["", "| where a physics step of `simulate` goes | us |", "|---|---|"]
+        for key in (*BREAKDOWN_PARTS, "unexplained", "total"):
+            lines.append(f"| {key} | {b[key]:.3g} |")
     m = r["machine"]
     lines.append("")
     lines.append(

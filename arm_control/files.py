@@ -159,14 +159,18 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[str], None]) -> 
     return path
 
 
+def _discard(_: object) -> None:
+    """Drop a writer's return value (the count of what it wrote)."""
+
+
 def write_text(path: str | os.PathLike[str], text: str) -> Path:
     """Write `text` to `path` atomically."""
-    return atomic_write(path, lambda tmp: Path(tmp).write_text(text))
+    return atomic_write(path, lambda tmp: _discard(Path(tmp).write_text(text)))
 
 
 def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write `data` to `path` atomically."""
-    return atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+    return atomic_write(path, lambda tmp: _discard(Path(tmp).write_bytes(data)))
 
 
 @contextlib.contextmanager

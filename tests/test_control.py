@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.special import erf
 
-from arm_control.control import fuzzy, ops
+from arm_control.control import fuzzy, ops, specialise
 from arm_control.control.afsmc import AFSMC, AFSMCGains, model_error, v_fa_step
 from arm_control.control.estimators import ModelEstimator, WithoutPhi
 from arm_control.control.pd import PD, PDGains
@@ -303,3 +304,178 @@ def test_mamdani_by_hand_at_a_quarter_width():
 def test_width_must_be_positive():
     with pytest.raises(ValueError, match="width"):
         fuzzy.memberships(np.zeros(1), 0.0)
+
+
+# --- The generated float step (control.specialise) --------------------------------------
+
+
+def _network_estimator(seed=0):
+    from arm_control.identification.network import Architecture, Network, Normalisation
+
+    norm = Normalisation(0.1, 0.8, 0.0, 1.5, 9.0, -2.0, 12.0)
+    return Network.initial(Architecture(), norm, seed).estimator()
+
+
+SPECIALISED = LAWS + ["afsmc_network", "smc_network", "afsmc_network_faithful"]
+
+
+def _any_law(make):
+    if make == "afsmc_network":
+        return AFSMC(AFSMCGains(), _network_estimator())
+    if make == "afsmc_network_faithful":
+        return AFSMC(AFSMCGains(leak=0.2).paper_faithful(), _network_estimator(1))
+    if make == "smc_network":
+        return SMC(SMCGains(), _network_estimator(2))
+    return _law(make)
+
+
+def _inputs(n, seed):
+    """Inputs that visit every branch: saturated and not, e_m beyond and within the fuzzy
+    width, and a state outside the network's usual range."""
+    rng = np.random.default_rng(seed)
+    theta, omega = rng.uniform(-1.5, 1.5, n), rng.uniform(-3, 3, n)
+    acc = rng.normal(0, 5, n)
+    xd, xdd, xddd = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n), rng.uniform(-30, 30, n)
+    return [tuple(float(x[k]) for x in (theta, omega, acc, xd, xdd, xddd)) for k in range(n)]
+
+
+class _Own(AFSMC):
+    specialise = False  # the same law on its own step
+
+
+@pytest.mark.parametrize("make", SPECIALISED)
+def test_the_generated_float_step_is_the_laws_own_bit_for_bit(make):
+    # The one definition run both ways on the same inputs: the law's own step (removed
+    # from specialisation) and the step generated from it by tracing.
+    fast, own = _any_law(make), _any_law(make)
+    fast.reset(1, 1e-3, ops.FLOAT)
+    own.reset(1, 1e-3, ops.FLOAT)
+    specialise.remove(own)
+    names = ("s", "v_fa", "f_hat", "g_hat", "predicted", "saturated", "v_prev", "e_m")
+    for args in _inputs(600, seed=7):
+        vf, vo = fast.step(*args), own.step(*args)
+        assert type(vf) is type(vo)
+        assert_array_equal(vf, vo)
+        for name in names:
+            if hasattr(own, name):
+                assert_array_equal(getattr(fast, name), getattr(own, name), err_msg=name)
+    spec = specialise.specialised(fast)
+    if make == "afsmc_mamdani":
+        # Mamdani's F is computed on a numpy array: the tracer cannot follow it, and the
+        # law keeps its own step.
+        assert spec is not None and spec.failed and "step" not in vars(fast)
+    else:
+        assert spec is not None and not spec.failed and 1 <= spec.paths <= specialise.MAX_PATHS
+        assert "def step(" in spec.source()
+
+
+def test_the_generated_step_has_no_call_but_the_math_functions():
+    law = AFSMC(AFSMCGains(), _network_estimator())
+    law.reset(1, 1e-3, ops.FLOAT)
+    for args in _inputs(200, seed=1):
+        law.step(*args)
+    body = specialise.specialised(law).source().split("def step(", 1)[1]
+    called = set(re.findall(r"([A-Za-z_][A-Za-z_0-9]*)\(", body))
+    assert called <= {"tanh", "erf", "cos", "abs", "miss"}, called
+    assert {"tanh", "erf"} <= called
+
+
+def test_a_kept_step_of_an_earlier_shape_forwards_to_the_latest():
+    # A caller that bound law.step once (before later branches were traced) still gets the
+    # generated results, without a trace per call.
+    law, own = (
+        AFSMC(AFSMCGains(), ModelEstimator(P, knows_saturation=True)),
+        _Own(AFSMCGains(), ModelEstimator(P, knows_saturation=True)),
+    )
+    law.reset(1, 1e-3, ops.FLOAT)
+    own.reset(1, 1e-3, ops.FLOAT)
+    first = law.step
+    for args in _inputs(300, seed=2):
+        assert first(*args) == own.step(*args)
+    spec = specialise.specialised(law)
+    assert spec.paths <= 8 and law.step is spec.current
+
+
+def test_an_opted_out_subclass_and_a_new_step_keep_their_own_step():
+    class Counting(AFSMC):
+        def step(self, *args):
+            return super().step(*args)
+
+    for law in (_Own(AFSMCGains(), ModelEstimator(P)), Counting(AFSMCGains(), ModelEstimator(P))):
+        law.reset(1, 1e-3, ops.FLOAT)
+        assert "step" not in vars(law) and specialise.specialised(law) is None
+    # On arrays every law runs its own step.
+    law = AFSMC(AFSMCGains(), ModelEstimator(P))
+    law.reset(1, 1e-3, ops.FLOAT)
+    assert "step" in vars(law)
+    law.reset(3, 1e-3, ops.NUMPY)
+    assert "step" not in vars(law)
+
+
+def test_refresh_traces_the_new_constants_of_a_changed_plant():
+    law, own = Oracle(SMCGains(), P), Oracle(SMCGains(), P)
+    law.reset(1, 1e-3, ops.FLOAT)
+    own.reset(1, 1e-3, ops.FLOAT)
+    specialise.remove(own)
+    inputs = _inputs(100, seed=3)
+    for args in inputs:
+        assert law.step(*args) == own.step(*args)
+    heavy = P.scaled(1.4)
+    for x in (law, own):
+        x.on_plant_change(heavy)
+    specialise.refresh(law)
+    for args in inputs:
+        assert law.step(*args) == own.step(*args)
+
+
+# --- The array flavours ------------------------------------------------------------------
+
+
+def test_numpy_flavour_differs_from_libm_only_in_the_last_bits():
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 3, 2000)
+    for name in ("erf", "tanh", "cos"):
+        exact, fast = getattr(ops.ARRAY, name)(x), getattr(ops.NUMPY, name)(x)
+        assert_allclose(fast, exact, rtol=4e-16, atol=1e-300, err_msg=name)
+    for name in ("abs", "maximum", "minimum", "clip", "where", "all", "any"):
+        assert getattr(ops.NUMPY, name) is getattr(ops.ARRAY, name), name
+
+
+def test_the_network_is_the_same_on_floats_libm_arrays_and_numpy_arrays():
+    est = _network_estimator()
+    rng = np.random.default_rng(4)
+    th, om = rng.uniform(-2, 2, 300), rng.uniform(-4, 4, 300)
+    fa, ga = est.fg(th, om, ops.ARRAY)
+    fn, gn = est.fg(th, om, ops.NUMPY)
+    for b in range(300):
+        f, g = est.fg(float(th[b]), float(om[b]), ops.FLOAT)
+        assert (fa[b], ga[b]) == (f, g)  # bit for bit
+    assert_allclose(fn, fa, rtol=1e-13, atol=1e-12)
+    assert_allclose(gn, ga, rtol=1e-13, atol=1e-13)
+    # The layer is the units' own numbers.
+    assert [tuple(u) for u in zip(est.p, est.q, est.r, est.s, est.t, strict=True)] == list(
+        est.units
+    )
+    assert est.p.col.shape == (len(est.units), 1)
+
+
+@pytest.mark.parametrize("make", LAWS)
+def test_the_numpy_array_path_is_the_float_path_to_rounding_per_step(make):
+    # One step at a time from the same state: ops.NUMPY's law against the floats'. Over a
+    # run the two part further where a sliding mode chatters (see tests/test_sweep.py).
+    state = ("v_fa", "predicted", "saturated", "v_prev", "acc_f", "pred_f", "started")
+    single, batch = _law(make), _law(make)
+    single.reset(1, 1e-3, ops.FLOAT)
+    batch.reset(2, 1e-3, ops.NUMPY)
+    for args in _inputs(300, seed=5):
+        vs = single.step(*args)
+        vb = batch.step(*[np.full(2, a) for a in args])
+        assert_allclose(vb, vs, rtol=1e-12, atol=1e-9)
+        for name in state:
+            if hasattr(single, name):
+                value = getattr(single, name)
+                setattr(
+                    batch,
+                    name,
+                    value if isinstance(value, bool) and name == "started" else np.full(2, value),
+                )

@@ -12,7 +12,6 @@ from arm_control.cli import main as cli
 from arm_control.experiments import compare, factory, ladder
 from arm_control.experiments.factory import ABLATIONS, LADDER
 from arm_control.experiments.ladder import SCENARIOS
-from arm_control.outputs import report
 from arm_control.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -54,7 +53,10 @@ def test_the_numbers_of_the_issue_hold(full):
     umax = scenario.load().umax
     for name, row in t.items():
         bound = full["bound"][name]
-        assert bound["status"] == "ok" and abs(bound["replay_iae"] - bound["iae"]) <= 0.02 * bound["iae"]
+        assert (
+            bound["status"] == "ok"
+            and abs(bound["replay_iae"] - bound["iae"]) <= 0.02 * bound["iae"]
+        )
         assert row["afsmc"]["iae"] <= 1.05 * row["nnsmc"]["iae"], name
         for ctrl, m in row.items():
             assert m["status"] == "ok", (name, ctrl)
@@ -84,7 +86,8 @@ def test_the_readme_is_the_rendering_of_the_committed_comparison():
     upd, result = _committed()
     readme = (ROOT / "README.md").read_text()
     assert upd.block_of(readme) == upd.render(result), (
-        "README.md's results block is stale: run .venv/bin/python scripts/update_readme.py --from-json"
+        "README.md's results block is stale: "
+        "run .venv/bin/python scripts/update_readme.py --from-json"
     )
     s = result["settings"]
     assert (s["episodes"], s["mpc_episodes"], s["no_de_seeds"]) == (
@@ -161,9 +164,11 @@ def test_compare_json_has_the_documented_shape(tmp_path, capsys):
     r = json.loads(j.read_text())
     assert set(r["scenarios"]) == {"nominal", "noise"}
     assert set(r["scenarios"]["noise"]) == {"pd", "afsmc", "oracle"}
-    assert {"iae", "t_reach", "t_settle", "status", "iae_over_bound"} <= set(r["scenarios"]["noise"]["pd"])
-    assert set(r["bound"]["nominal"]) >= {"status", "iae", "ise", "rms_error_after_1s", "replay_iae",
-                                          "grid_dt", "solve_s"}  # fmt: skip
+    assert {"iae", "t_reach", "t_settle", "status", "iae_over_bound"} <= set(
+        r["scenarios"]["noise"]["pd"]
+    )
+    want = {"status", "iae", "ise", "rms_error_after_1s", "replay_iae", "grid_dt", "solve_s"}
+    assert set(r["bound"]["nominal"]) >= want
     s = r["statistics"]["noise"]["afsmc"]
     assert {"n", "iae_mean", "iae_median", "iae_ci95"} <= set(s) and s["n"] == 6
     assert len(s["iae_ci95"]) == 2 and s["iae_ci95"][0] <= s["iae_mean"] <= s["iae_ci95"][1]
@@ -182,8 +187,8 @@ def test_the_statistics_are_those_of_the_same_episodes_batched_or_alone(tmp_path
     models = factory.Models.load(sc, ["oracle"])
     batched = st.episode_records(sc, "oracle", models, 5, seed=3)
     one = []
-    from arm_control.closed_loop.core import simulate
     from arm_control.closed_loop import metrics as m
+    from arm_control.closed_loop.core import simulate
     from arm_control.experiments import episodes as ep
 
     eps = ep.draw(sc, 5, 3)
@@ -296,7 +301,9 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
     r = json.loads((partial / "metrics.json").read_text())
     assert r["interrupted"] is True
     assert set(r["scenarios"]["nominal"]) == {"pd", "smc"}
-    assert (partial / "compare.rrd").is_file() and "Interrupted" in (partial / "report.md").read_text()
+    assert (partial / "compare.rrd").is_file() and "Interrupted" in (
+        partial / "report.md"
+    ).read_text()
     # A later run without --force or --resume would replace results: refused, one line.
     monkeypatch.setattr(ladder, "simulate", real)
     capsys.readouterr()
@@ -310,11 +317,14 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
     assert "interrupted comparison" in err and "--resume" in err and err.count("\n") == 1
 
 
-def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(tmp_path, capsys, monkeypatch):
+def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(
+    tmp_path, capsys, monkeypatch
+):
     from arm_control.experiments import statistics as st
 
     argv = ["compare", "--scenarios", "nominal,disturbance", "--controllers", "pd,oracle",
-            "--duration", "0.3", "--episodes", "6", "--no-bound", "--no-rrd", "--quiet"]  # fmt: skip
+            "--duration", "0.3", "--episodes", "6", "--no-bound", "--no-rrd",
+            "--quiet"]  # fmt: skip
     full = tmp_path / "full"
     assert cli.main([*argv, "--out-dir", str(full)]) == 0
     want = json.loads((full / "metrics.json").read_text())

@@ -403,11 +403,6 @@ def test_4_ctrl_c_just_after_the_last_tick_still_writes_the_run(tmp_path, capsys
     assert r["status"] == "interrupted" and r["steps"] == 50
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="defect (closed_loop/core.py): a Ctrl-C after the stepping, while simulate() "
-    "builds the trace (engine.finish, the recorder's channels), loses the whole run",
-)
 def test_4b_ctrl_c_while_the_trace_is_made_still_writes_the_run(tmp_path, capsys, monkeypatch):
     real = engines.MujocoSingle.finish
     calls = []

@@ -367,3 +367,63 @@ def test_simulate_of_one_arm_of_a_batch(default):
             omega0=np.zeros(2), disturbances=((default.disturbance,),) * 2,
             noise_seeds=np.zeros(2, dtype=np.int64),
         ))  # fmt: skip
+
+
+@pytest.mark.parametrize("integrator", ["Euler", "RK4", "implicit", "implicitfast"])
+def test_law_runs_once_per_tick_with_one_physics_step_a_tick(default, integrator):
+    # One physics step a tick: under Euler and the implicit integrators one mj_step runs a
+    # whole stretch of ticks with the law in the callback; RK4 calls the callback at each
+    # of its stages and is stepped tick by tick.
+    sc = default.replace(run={"duration": 0.3})
+    plant = make_plant(sc)
+    plant.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    law = _Counting(sc.controller.pd)
+    tr = loop.simulate(sc, law, plant=plant)
+    assert law.calls == 300 == len(tr.t) and tr.steps == 300
+    assert_array_equal(tr.u, np.clip(tr.v, -11, 11))
+
+
+def test_the_recorded_clock_is_mujocos(default):
+    # The chunked callback keeps MuJoCo's clock as MuJoCo does (time += timestep).
+    sc = default.replace(run={"duration": 1.0})
+    plant = make_plant(sc)
+    tr = loop.simulate(sc, PD(sc.controller.pd), plant=plant)
+    t, clock = 0.0, []
+    for _ in range(len(tr.t)):
+        clock.append(t)
+        t += plant.timestep
+    assert_array_equal(tr.t, clock)
+    assert plant.data.time == t
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"disturbance": {"kind": "sine", "amplitude": 1.5, "omega": 3.0},
+         "sensor": {"velocity_noise": 0.02}},
+        {"payload": {"mass_scale": 1.4, "time": 0.6}, "run": {"control_dt": 0.004}},
+    ],
+)  # fmt: skip
+@pytest.mark.parametrize("name", ["afsmc", "oracle", "nnsmc"])
+def test_the_generated_float_step_gives_the_laws_own_trace(default, name, changes, monkeypatch):
+    sc = default.replace(run={"duration": 1.5}).replace(**changes)
+    models = factory.Models.load(sc, [name])
+    fast = loop.simulate(sc, factory.build(name, sc, models))
+    law = factory.build(name, sc, models)
+    monkeypatch.setattr(type(law).__mro__[0], "specialise", False)
+    own = loop.simulate(sc, law)
+    assert "step" not in vars(law)
+    for channel in Trace.CHANNELS:
+        assert_array_equal(getattr(fast, channel), getattr(own, channel), err_msg=channel)
+
+
+def test_a_stopped_run_leaves_the_arm_at_the_tick_it_stopped(default):
+    # The arm spins past 100 rad; the callback keeps no exception, so MuJoCo steps on to
+    # the end of the stretch, and the arm is put back as it was at that tick.
+    sc = default.replace(plant={"umax": 1e4}, run={"duration": 5.0})
+    plant = make_plant(sc)
+    tr = loop.simulate(sc, _Push(1e3), plant=plant)
+    assert tr.status == "diverged"
+    assert plant.data.time == pytest.approx(tr.t_diverged, abs=1e-9)
+    assert abs(plant.data.qpos[0]) > 100

@@ -12,8 +12,11 @@ from arm_control.experiments import statistics as st
 def _recs(values, status=None):
     status = status or ["ok"] * len(values)
     return [
-        {"episode": i, "status": s, "metrics": {"iae": v, "t_reach": 0.2, "t_settle": 1.0,
-                                                 "max_abs_u": 11.0}}  # fmt: skip
+        {
+            "episode": i,
+            "status": s,
+            "metrics": {"iae": v, "t_reach": 0.2, "t_settle": 1.0, "max_abs_u": 11.0},
+        }  # fmt: skip
         for i, (v, s) in enumerate(zip(values, status, strict=True))
     ]
 
@@ -83,7 +86,8 @@ def test_a_paired_claim_holds_fails_or_is_inconclusive_by_its_interval(ci, verdi
 def test_a_run_that_did_not_finish_is_never_judged():
     table = {
         "nominal": {
-            "afsmc": {"status": "ok", "iae": 0.1, "t_reach": 0.29, "t_settle": 7.3, "max_abs_u": 11.0},
+            "afsmc": {"status": "ok", "iae": 0.1, "t_reach": 0.29, "t_settle": 7.3,
+                      "max_abs_u": 11.0},
             "oracle": {"status": "interrupted", "iae": 0.01, "t_reach": None, "t_settle": 0.5,
                        "max_abs_u": 3.0},
         }
@@ -92,9 +96,13 @@ def test_a_run_that_did_not_finish_is_never_judged():
     texts = [c["claim"] for c in judged["claims"]]
     assert not any("oracle IAE on nominal" in t for t in texts)
     assert any("oracle IAE on nominal" in t for t in judged["not_judged"])
-    finishes = next(c for c in judged["claims"] if c["claim"].startswith("every controller finishes"))
+    finishes = next(
+        c for c in judged["claims"] if c["claim"].startswith("every controller finishes")
+    )
     assert finishes["verdict"] == "holds"  # interrupted is not diverged
-    reach = next(c for c in judged["claims"] if "within 0.3 s" in c["claim"] and "t_reach" in c["criterion"])
+    reach = next(
+        c for c in judged["claims"] if "within 0.3 s" in c["claim"] and "t_reach" in c["criterion"]
+    )
     assert reach["verdict"] == "holds"
     settle = next(c for c in judged["claims"] if "t_settle" in c["criterion"])
     assert settle["verdict"] == "fails"  # judged on both criteria: in the band only at 7.3 s

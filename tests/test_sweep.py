@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -53,7 +54,8 @@ def test_the_batch_equals_the_single_loop_law_by_law(short, models, name, varian
     sc = short.replace(**VARIANTS[variant])
     arms = episodes.draw(sc, 3, seed=11).arms(sc)
     law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
-    tr = run_batch(sc, law, arms, threads=1, full=True)
+    # ops.ARRAY: the batch on libm's transcendental functions, as the float path.
+    tr = run_batch(sc, law, arms, threads=1, full=True, ops=ops.ARRAY)
     for b in range(3):
         one = arms.subset([b])
         single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
@@ -69,6 +71,66 @@ def test_the_batch_equals_the_single_loop_law_by_law(short, models, name, varian
         got = metrics.of_trace(arm)
         for key in ("iae", "ise", "max_abs_u", "saturation_fraction"):
             assert got[key] == pytest.approx(want[key], abs=1e-9)
+
+
+def _within_numpy_tolerance(got, want, where):
+    for key, tol in ops.NUMPY_TOLERANCE.items():
+        g, w = got[key], want[key]
+        if g is None or w is None:
+            assert g == w, (*where, key)
+            continue
+        bound = tol if key in ops.NUMPY_ABSOLUTE else tol * abs(w) + 1e-12
+        assert abs(g - w) <= bound, (*where, key, g, w)
+
+
+#: The laws whose sliding mode chatters with the default gains: the untrained network's.
+CHATTERING = ("nnsmc_no_de",)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("name", LAWS)
+def test_the_numpy_batch_gives_the_single_loop_metrics_to_the_stated_tolerance(
+    short, models, name, variant
+):
+    # The default batch (ops.NUMPY) rounds its tanh and erf otherwise than libm: the
+    # metrics agree to ops.NUMPY_TOLERANCE, and to NUMPY_SMOOTH_RTOL where nothing chatters.
+    sc = short.replace(**VARIANTS[variant])
+    arms = episodes.draw(sc, 3, seed=11).arms(sc)
+    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
+    tr = run_batch(sc, law, arms, threads=1)
+    for b in range(3):
+        one = arms.subset([b])
+        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
+        ref = simulate(sc, single, arm=one)
+        assert tr.done[b] == len(ref.t) and tr.reason[b] is None
+        want, got = metrics.of_trace(ref), metrics.of_trace(tr.arm(b))
+        _within_numpy_tolerance(got, want, (name, variant, b))
+        if name not in CHATTERING:
+            assert got["iae"] == pytest.approx(want["iae"], rel=ops.NUMPY_SMOOTH_RTOL)
+
+
+@pytest.mark.parametrize("name", ["afsmc", "nnsmc", "smc"])
+def test_the_numpy_tolerance_holds_where_the_sliding_mode_chatters(short, models, name):
+    # A thin boundary layer, a high switching gain and velocity noise: the runs part (the
+    # command flips between the saturation levels at other ticks), the metrics stay close.
+    sc = short.replace(run={"duration": 1.5}, sensor={"velocity_noise": 0.05})
+    c = sc.controller
+    chatter = {"eps": 1e-4, "K": 30.0}
+    sc = sc.replace(
+        controller=dataclasses.replace(
+            c,
+            smc=dataclasses.replace(c.smc, **chatter),
+            afsmc=dataclasses.replace(c.afsmc, **chatter),
+        )
+    )
+    arms = episodes.draw(sc, 3, seed=5).arms(sc)
+    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
+    tr = run_batch(sc, law, arms, threads=1)
+    for b in range(3):
+        one = arms.subset([b])
+        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
+        want = metrics.of_trace(simulate(sc, single, arm=one))
+        _within_numpy_tolerance(metrics.of_trace(tr.arm(b)), want, (name, b))
 
 
 def test_episodes_scale_and_add_to_their_scenario(short):

@@ -81,5 +81,5 @@ def run(cmd: BoundCommand) -> int:
 
 
 def main(args: argparse.Namespace) -> int:
-    return run(BoundCommand(args.scenario, args.grid_dt, args.duration,
-                            common.path_or_none(args.json), common.path_or_none(args.plot)))  # fmt: skip
+    json_path, plot_path = common.path_or_none(args.json), common.path_or_none(args.plot)
+    return run(BoundCommand(args.scenario, args.grid_dt, args.duration, json_path, plot_path))

@@ -12,7 +12,9 @@ k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
 2. The divergence rules: theta NaN or beyond 100 rad ends an arm before its law runs; a
    command NaN, infinite or beyond 1e10 in actuator units (which MuJoCo would zero with a
    warning) ends it after; so does MuJoCo flagging a bad state or resetting its clock.
-3. The law's step, on floats for one arm and on (B,) arrays for a batch: the same code.
+3. The law's step, on floats for one arm and on (B,) arrays for a batch: the same code
+   (on floats, a step generated from it, `control.specialise`; for a batch, `ops.NUMPY`
+   by default or `ops.ARRAY` for the float path's bits, `control.ops`).
 4. The zero-order hold: the command is held over the tick's physics steps, each with its
    own disturbance torque.
 5. The record: u is the joint torque applied over the tick (actuator force x gear, after
@@ -24,7 +26,7 @@ oracle listens). The engines in `engines` only step the physics; everything abov
 
 from __future__ import annotations
 
-import itertools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,8 +38,9 @@ from arm_control.closed_loop import engines
 from arm_control.closed_loop.arms import Arms, Plan, plan
 from arm_control.closed_loop.engines import control_callback  # noqa: F401  (re-exported)
 from arm_control.closed_loop.trace import Trace
+from arm_control.control import specialise
 from arm_control.control.law import Law
-from arm_control.control.ops import ARRAY, FLOAT, Ops
+from arm_control.control.ops import FLOAT, NUMPY, Ops
 from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.sensor import Sensor
@@ -82,26 +85,56 @@ class Health:
 
 
 class FloatRecorder:
-    """One arm's ticks as rows of Python floats, appended in the callback (cheap)."""
+    """One arm's ticks as Python floats, stored by tick into preallocated lists (cheap).
+
+    A store into a list by index is the cheapest write Python has: no per-tick object,
+    and one conversion to numpy at the end.
+
+    Attributes:
+        u: the joint torque of each tick, N m, NaN until the engine stores it.
+        ticks: the ticks recorded.
+    """
 
     ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
 
     def __init__(self, ticks: int, n: int):
-        self.rows: list[tuple[float, ...]] = []
-        self.u: list[float] = []
+        self.columns = [[math.nan] * ticks for _ in self.ROW]
+        self.u = [math.nan] * ticks
+        self.done = [0]
+        self.record = self._recorder()
 
-    def record(self, k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
-        self.rows.append((t, theta, omega, v, law.s, law.v_fa, law.f_hat, law.g_hat))
+    def _recorder(self) -> Callable[..., None]:
+        ct, cth, com, cv, cs, cfa, cf, cg = self.columns
+        done = self.done
+
+        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+            ct[k] = t
+            cth[k] = theta
+            com[k] = omega
+            cv[k] = v
+            cs[k] = law.s
+            cfa[k] = law.v_fa
+            cf[k] = law.f_hat
+            cg[k] = law.g_hat
+            done[0] = k + 1
+
+        return record
+
+    @property
+    def ticks(self) -> int:
+        return self.done[0]
+
+    def times(self) -> np.ndarray:
+        """The clock at each recorded tick, s."""
+        return np.fromiter(self.columns[0], np.float64, self.ticks)
 
     def channels(self) -> dict[str, np.ndarray]:
-        n = len(self.rows)
-        rec = np.fromiter(itertools.chain.from_iterable(self.rows), float, n * len(self.ROW))
-        rec = rec.reshape(n, len(self.ROW))
-        out = {name: rec[:, j].copy() for j, name in enumerate(self.ROW)}
-        u = np.full(n, np.nan)
-        m = min(n, len(self.u))
-        u[:m] = self.u[:m]
-        out["u"] = u
+        n = self.ticks
+        out = {
+            name: np.fromiter(col, np.float64, n)
+            for name, col in zip(self.ROW, self.columns, strict=True)
+        }
+        out["u"] = np.fromiter(self.u, np.float64, n)
         return out
 
 
@@ -141,7 +174,6 @@ def make_control(
     xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
     sensor = Sensor(plan_.noise, plan_.dt, o.scalar)
     measure = sensor.measure if sensor.noisy else None
-    step = law.step
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
     limit_v = MAX_CTRL * gear
@@ -155,7 +187,9 @@ def make_control(
                 return None
         if health.any_dead:
             theta, omega, acc = health.mask(theta, omega, acc)
-        v = step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
+        # Looked up at every tick: on floats the law's generated step replaces itself as
+        # it grows (`control.specialise`).
+        v = law.step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
         ok = abs(v) <= limit_v
         if ok is not True and not all_(ok):
             if health.kill(np.logical_not(ok), k, COMMAND_RULE):
@@ -254,6 +288,8 @@ def _run(
             if lo == p.payload_tick:
                 after = engine.scale_mass(p.payload_scale)
                 law.on_plant_change(after)
+                # A generated float step holds the law's old constants.
+                specialise.refresh(law)
             done = engine.advance(lo, hi)
             if done < hi:
                 break
@@ -311,6 +347,32 @@ def simulate(
     control = make_control(p, law, FLOAT, health, rec.record, scenario.arm.gear)
     engine = engines.single(plant, p, arms, control, rec)
     done, interrupted, wall = _run(p, engine, law, health, progress)
+    # A Ctrl-C while the record is settled and the trace made (milliseconds) must not
+    # lose the run: the trace is made again, and the run counts as interrupted.
+    while True:
+        try:
+            trace = _trace_of(p, plant, law, scenario, engine, rec, health, done, wall, interrupted)
+            break
+        except KeyboardInterrupt:
+            interrupted = True
+    if interrupted:
+        raise Interrupted(trace)
+    return trace
+
+
+def _trace_of(
+    p: Plan,
+    plant: Plant,
+    law: Law,
+    scenario: Scenario,
+    engine: Any,
+    rec: Any,
+    health: Health,
+    done: int,
+    wall: float,
+    interrupted: bool,
+) -> Trace:
+    """The trace of a single-arm run: the engine's record settled, cut to the ticks run."""
     done = engine.finish(done, health)
     ch = rec.channels()
     n = min(done, len(ch["t"]))
@@ -339,8 +401,6 @@ def simulate(
         g_hat=ch["g_hat"][:n],
         tau_dist=tau,
     )
-    if interrupted:
-        raise Interrupted(trace)
     return trace
 
 
@@ -352,11 +412,14 @@ def run_batch(
     threads: int = 0,
     full: bool = False,
     progress: Callable[[float], None] | None = None,
+    ops: Ops = NUMPY,
 ) -> BatchTrace:
     """Run `law` on B arms at once, stepped together by `mujoco.batch`.
 
-    The same loop as `simulate` (see the module docstring) on (B,) arrays; arm b of the
-    result is, to 1e-9, `simulate` of its own single-arm scenario.
+    The same loop as `simulate` (see the module docstring) on (B,) arrays. With
+    `ops.ARRAY` arm b of the result is, bit for bit, `simulate` of its own single-arm
+    scenario; with `ops.NUMPY` (the default, several times faster) it is that run to the
+    tolerance measured and stated in `control.ops`.
 
     Args:
         scenario: the run; each arm's scales, initial state, disturbance and noise seed
@@ -366,6 +429,7 @@ def run_batch(
         threads: the batch's threads, 0 for all cores.
         full: also record s, v_fa, f_hat and g_hat (4 more (ticks, B) arrays).
         progress: called now and then with the fraction done.
+        ops: the array flavour, `ops.NUMPY` or `ops.ARRAY`.
 
     Raises:
         Interrupted: on Ctrl-C, carrying the BatchTrace of what was simulated.
@@ -375,8 +439,10 @@ def run_batch(
     p = plan(scenario, arms, channels=8 if full else 4)
     health = Health(B, p.ticks)
     rec = ArrayRecorder(p.ticks, B, full)
-    law.reset(B, p.dt, ARRAY)
-    control = make_control(p, law, ARRAY, health, rec.record, scenario.arm.gear)
+    if ops.scalar:
+        raise ValueError("run_batch runs on array ops (ops.NUMPY or ops.ARRAY)")
+    law.reset(B, p.dt, ops)
+    control = make_control(p, law, ops, health, rec.record, scenario.arm.gear)
     engine = engines.batch(scenario, p, arms, control, rec, threads, health)
     done, interrupted, wall = _run(p, engine, law, health, progress)
     engine.finish(done, health)

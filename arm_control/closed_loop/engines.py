@@ -10,6 +10,8 @@ measurement paired with the command, see `closed_loop.core`), and applies the pa
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import math
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
@@ -35,8 +37,10 @@ Control = Callable[[int, float, Any, Any, Any], Any]
 
 
 @contextlib.contextmanager
-def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> Iterator[None]:
+def control_callback(fn: Any) -> Iterator[None]:
     """Install `fn` as MuJoCo's (process-global) control callback for the block.
+
+    `fn` is a Python callable `fn(m, d)` or a C function pointer (a ctypes `CFUNCTYPE`).
 
     The previous callback is put back on exit, also when the block or `fn` raises.
     """
@@ -66,91 +70,191 @@ class Engine(Protocol):
         ...
 
 
+#: The integrators whose mj_step calls the control callback once (RK4 calls it per stage).
+ONE_CALL_PER_STEP = frozenset(
+    int(i)
+    for i in (
+        mujoco.mjtIntegrator.mjINT_EULER,
+        mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    )
+)
+
+
+class _Stop(Exception):
+    """Raised in the callback when no arm is left running."""
+
+
+#: MuJoCo's control callback as a C function pointer: `void (*)(const mjModel*, mjData*)`.
+_C_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+#: What MujocoSingle saves of the arm when its callback raises, to put it back after.
+_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
 class MujocoSingle:
     """One MuJoCo arm, its law run inside MuJoCo's control callback on Python floats.
 
-    The loop arms the callback once per tick and the callback disarms itself when it runs,
-    so the law updates exactly once per tick: never at the other physics steps of the
-    tick, and never at the extra stages of RK4, which call the callback again.
+    The law updates exactly once per tick: never at the other physics steps of the tick,
+    and never at the extra stages of RK4, which call the callback again. Two ways:
+
+    - one physics step per tick under an integrator that calls the callback once per
+      step (Euler, implicit, implicitfast): every call is a tick, and one `mj_step(m, d,
+      nstep)` runs a whole stretch of ticks without returning to Python in between;
+    - otherwise the loop arms the callback once per tick, calls `mj_step` per physics
+      step, and the callback disarms itself when it runs.
+
+    The callback is installed as a C function pointer (ctypes), which MuJoCo calls at
+    less than half the cost of a Python callable, and reads and writes MjData through
+    memoryviews, a fraction of the cost of numpy's scalar indexing. An exception cannot
+    cross a ctypes callback: the callback keeps the first one (a law's error, Ctrl-C, or
+    the end of every arm's run), saves the arm's state, and does nothing more; once
+    `mj_step` returns, the state is put back and the exception raised.
     """
 
     def __init__(self, arm: MujocoArm, p: Plan, arms: Arms, control: Control, rec: Any):
-        self.arm, self.p, self.rec = arm, p, rec
+        self.arm, self.p, self.rec, self.control = arm, p, rec, control
         arm.reset(float(arms.theta0[0]), float(arms.omega0[0]))
         self.armed = [False]
-        self.stopped = [False]
         self.tick = [0]
         self.stash = [0.0, 0.0]  # qacc and joint torque of the last tick's first step
-        self.callback = self._callback(control)
-
-    def _callback(self, control: Control) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
-        arm, armed, stopped, tick, stash = self.arm, self.armed, self.stopped, self.tick, self.stash
+        self.error: list[BaseException | None] = [None]
+        self.saved = np.zeros(mujoco.mj_stateSize(arm.model, _STATE_SPEC))
         d = arm.data
-        qadr, dof, aid = arm.qpos_adr, arm.dof, arm.actuator_id
-        # Bound methods taken once: reading MjData this way costs a fraction of indexing.
-        qpos, qvel, qacc, torque = d.qpos.item, d.qvel.item, d.qacc.item, d.qfrc_actuator.item
-        ctrl = d.ctrl
-        inv_gear = 1.0 / arm.gear
-        u_append = self.rec.u.append
-        one_step = self.p.n_sub == 1
+        self.views = tuple(
+            memoryview(a) for a in (d.qpos, d.qvel, d.qacc, d.qfrc_actuator, d.ctrl, d.qfrc_applied)
+        )
+        self.tau = None if p.tau is None else p.tau[:, 0].tolist()
+        self.callbacks: dict[bool, Any] = {}
+        self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
 
-        def callback(m: mujoco.MjModel, d: mujoco.MjData) -> None:
-            if not armed[0]:
+    def _callback(self, chunked: bool) -> Any:
+        arm, armed, tick, stash, control = self.arm, self.armed, self.tick, self.stash, self.control
+        qpos, qvel, qacc, torque, ctrl, qfrc = self.views
+        qadr, dof, aid = arm.qpos_adr, arm.dof, arm.actuator_id
+        inv_gear = 1.0 / arm.gear
+        u = self.rec.u
+        one_step = self.p.n_sub == 1
+        tau = self.tau
+        m, d = arm.model, arm.data
+        error, saved = self.error, self.saved
+        get_state = mujoco.mj_getState
+
+        def fail(exc: BaseException) -> None:
+            error[0] = exc
+            get_state(m, d, saved, _STATE_SPEC)
+
+        if chunked:
+            clock, h, q0 = self.clock, self.arm.timestep, float(m.qpos0[qadr])
+
+            # Every call is the first (and only) physics step of tick k, whose disturbance
+            # it applies. MjData still holds the previous step's qacc and actuator torque:
+            # they are computed after the callback.
+            def chunk_callback(m_ptr: int, d_ptr: int) -> None:
+                if error[0] is not None:
+                    return
+                try:
+                    k = tick[0]
+                    if tau is not None:
+                        qfrc[dof] = tau[k]
+                    if k:
+                        u[k - 1] = torque[dof]
+                    theta, omega = qpos[qadr], qvel[dof]
+                    # MuJoCo's clock, kept as MuJoCo keeps it (time += timestep at every
+                    # step), since reading d.time costs more than the rest of this. Only
+                    # in MuJoCo's reset state (qpos0, at rest), where MuJoCo puts the arm
+                    # when it resets a bad state (and its clock to 0), is it read.
+                    t = clock[0]
+                    if omega == 0.0 and theta == q0:
+                        t = d.time
+                    clock[0] = t + h
+                    v = control(k, t, theta, omega, qacc[dof])
+                    if v is None:
+                        raise _Stop
+                    ctrl[aid] = v * inv_gear
+                    tick[0] = k + 1
+                except BaseException as exc:
+                    fail(exc)
+
+            return _C_CALLBACK(chunk_callback)
+
+        def callback(m_ptr: int, d_ptr: int) -> None:
+            if not armed[0] or error[0] is not None:
                 return
             armed[0] = False
-            k = tick[0]
-            # With one physics step per tick, MjData still holds the last step's qacc and
-            # actuator torque when the callback runs (they are computed after it).
-            if one_step:
-                acc, u_prev = qacc(dof), torque(dof)
-            else:
-                acc, u_prev = stash
-            if k:
-                u_append(u_prev)
-            v = control(k, d.time, qpos(qadr), qvel(dof), acc)
-            if v is None:
-                stopped[0] = True
-                return
-            ctrl[aid] = v * inv_gear
-            tick[0] = k + 1
+            try:
+                k = tick[0]
+                # With one physics step per tick, MjData still holds the last step's qacc
+                # and actuator torque when the callback runs (they are computed after it).
+                acc: float
+                u_prev: float
+                if one_step:
+                    acc, u_prev = qacc[dof], torque[dof]
+                else:
+                    acc, u_prev = stash
+                if k:
+                    u[k - 1] = u_prev
+                v = control(k, d.time, qpos[qadr], qvel[dof], acc)
+                if v is None:
+                    raise _Stop
+                ctrl[aid] = v * inv_gear
+                tick[0] = k + 1
+            except BaseException as exc:
+                fail(exc)
 
-        return callback
+        return _C_CALLBACK(callback)
 
     def advance(self, lo: int, hi: int) -> int:
         arm, p = self.arm, self.p
         m, d = arm.model, arm.data
-        armed, stopped, stash = self.armed, self.stopped, self.stash
-        step = mujoco.mj_step
         n_sub = p.n_sub
-        tau = None if p.tau is None else p.tau[:, 0].tolist()
-        qfrc, dof = d.qfrc_applied, arm.dof
-        qacc, torque = d.qacc.item, d.qfrc_actuator.item
-        with control_callback(self.callback):
-            if n_sub == 1 and tau is None:
-                for _ in range(lo, hi):
-                    armed[0] = True
-                    step(m, d)
-                    if stopped[0]:
-                        return self.tick[0]
+        chunked = n_sub == 1 and int(m.opt.integrator) in ONE_CALL_PER_STEP
+        step = mujoco.mj_step
+        callback = self.callbacks.get(chunked)
+        if callback is None:
+            callback = self.callbacks[chunked] = self._callback(chunked)
+        with control_callback(callback):
+            if chunked:
+                self.clock[0] = d.time
+                step(m, d, hi - lo)
             else:
-                for k in range(lo, hi):
-                    armed[0] = True
-                    base = k * n_sub
-                    if tau is not None:
-                        qfrc[dof] = tau[base]
-                    step(m, d)
-                    if stopped[0]:
-                        return self.tick[0]
-                    stash[0], stash[1] = qacc(dof), torque(dof)
-                    for j in range(base + 1, base + n_sub):
-                        if tau is not None:
-                            qfrc[dof] = tau[j]
-                        step(m, d)
+                self._per_step(lo, hi, step)
+        exc = self.error[0]
+        if exc is not None:
+            # The arm as it was when the callback raised: the steps after it held on.
+            mujoco.mj_setState(m, d, self.saved, _STATE_SPEC)
+            mujoco.mj_forward(m, d)
+            self.error[0] = None
+            if isinstance(exc, _Stop):
+                return self.tick[0]
+            raise exc
         # MuJoCo resets its data by itself when the state turns bad; `finish` finds the
         # tick from the recorded clock.
         if abs(d.time - hi * n_sub * p.h) > 0.5 * p.h:
             return self.tick[0]
         return hi
+
+    def _per_step(self, lo: int, hi: int, step: Callable[..., None]) -> None:
+        """Ticks lo .. hi - 1, one mj_step per physics step, the callback armed per tick."""
+        m, d, p = self.arm.model, self.arm.data, self.p
+        armed, stash, error = self.armed, self.stash, self.error
+        n_sub = p.n_sub
+        tau = self.tau
+        _, _, qacc, torque, _, qfrc = self.views
+        dof = self.arm.dof
+        for k in range(lo, hi):
+            armed[0] = True
+            base = k * n_sub
+            if tau is not None:
+                qfrc[dof] = tau[base]
+            step(m, d)
+            if error[0] is not None:
+                return
+            if n_sub > 1:
+                stash[0], stash[1] = qacc[dof], torque[dof]
+            for j in range(base + 1, base + n_sub):
+                if tau is not None:
+                    qfrc[dof] = tau[j]
+                step(m, d)
 
     def ticks_done(self) -> int:
         return self.tick[0]
@@ -162,11 +266,12 @@ class MujocoSingle:
 
     def finish(self, done: int, health: Any) -> int:
         rec, p = self.rec, self.p
-        n = len(rec.rows)
-        if len(rec.u) < n:
+        n = rec.ticks
+        if n and math.isnan(rec.u[n - 1]):
+            # The last tick's torque, which no later callback stored.
             last = self.arm.data.qfrc_actuator[self.arm.dof] if p.n_sub == 1 else self.stash[1]
-            rec.u.append(float(last))
-        t = np.fromiter((row[0] for row in rec.rows), float, n)
+            rec.u[n - 1] = float(last)
+        t = rec.times()
         bad = np.flatnonzero(np.abs(t - np.arange(n) * p.dt) > 0.25 * p.dt)
         w = self.arm.data.warning
         warned = any(w[i].number for i in range(BAD_WARNINGS.start, BAD_WARNINGS.stop))
@@ -193,14 +298,14 @@ class AnalyticStepper:
         theta, omega, acc = self.theta, self.omega, self.acc
         h, n_sub, dt = p.h, p.n_sub, p.dt
         clip = _clip
-        u_append = self.rec.u.append
+        u_rec = self.rec.u
         try:
             for k in range(lo, hi):
                 v = self.control(k, k * dt, theta, omega, acc)
                 if v is None:
                     return k
                 u = saturate(v, umax, clip)
-                u_append(u)
+                u_rec[k] = u
                 for j in range(n_sub):
                     tq = 0.0 if tau is None else tau[k * n_sub + j]
                     if j == 0:
@@ -220,7 +325,7 @@ class AnalyticStepper:
         return after
 
     def finish(self, done: int, health: Any) -> int:
-        return min(done, len(self.rec.rows))
+        return min(done, self.rec.ticks)
 
 
 def _clip(x: float, lo: float, hi: float) -> float:

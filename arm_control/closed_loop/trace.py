@@ -92,12 +92,13 @@ class Trace:
 
     def head(self, ticks: int) -> Trace:
         """The first `ticks` ticks of this trace (for tests and figures)."""
-        return dataclasses.replace(self, **{k: v[:ticks] for k, v in self.channels().items()})
+        cut: dict[str, Any] = {k: v[:ticks] for k, v in self.channels().items()}
+        return dataclasses.replace(self, **cut)
 
     @classmethod
     def empty(cls, controller: str, scenario: Scenario, **kw: Any) -> Trace:
         """A trace of no tick (a run that stopped before its first)."""
-        zeros = {name: np.zeros(0) for name in cls.CHANNELS}
+        zeros: dict[str, Any] = {name: np.zeros(0) for name in cls.CHANNELS}
         base: dict[str, Any] = dict(
             umax=scenario.umax, status="ok", t_diverged=None, reason=None, steps=0, wall_s=0.0
         )

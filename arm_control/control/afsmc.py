@@ -125,6 +125,8 @@ class AFSMC(Law):
     first-order low-pass, so the filter's lag does not appear as model error.
     """
 
+    specialise = True
+
     def __init__(self, gains: AFSMCGains, estimator: Estimator, name: str = "afsmc"):
         self.gains = gains
         self.estimator = estimator

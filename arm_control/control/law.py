@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from arm_control.control import ops as ops_mod
+from arm_control.control import specialise as specialise_mod
 from arm_control.plant.params import ArmParams
 
 
@@ -13,8 +14,11 @@ class Law:
     """A controller: `reset(n, dt, ops)` once per run, then `step(...)` once per control tick.
 
     A law never touches MjData: state in, command out. `ops` says what the numbers are:
-    `ops.FLOAT` for one arm on Python floats (MuJoCo's control callback), `ops.ARRAY`
-    for B arms on (B,) arrays; the step is written once against `ops` and serves both.
+    `ops.FLOAT` for one arm on Python floats (MuJoCo's control callback), `ops.NUMPY` or
+    `ops.ARRAY` for B arms on (B,) arrays; the step is written once against `ops` and
+    serves all. On floats a law with `specialise = True` runs a step generated from its
+    own at reset (`control.specialise`), which replaces itself as it grows: call
+    `law.step` afresh at each tick rather than keeping it.
 
     After each step the telemetry `s` (rad/s), `v_fa` (rad/s^2), `f_hat` (rad/s^2) and
     `g_hat` (rad/s^2 per N m) describe that tick, NaN where a law has no such quantity.
@@ -28,6 +32,8 @@ class Law:
 
     name = "law"
     ops: ops_mod.Ops = ops_mod.ARRAY
+    #: Whether the float path runs a step generated from this class's `step` (`specialise`).
+    specialise = False
 
     def reset(self, n: int, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:
         """Start a run of `n` arms at control interval `dt` (s), on `ops`' numbers."""
@@ -38,6 +44,12 @@ class Law:
         self.n, self.dt, self.ops = n, dt, ops
         nan = ops.full(n, math.nan)
         self.s = self.v_fa = self.f_hat = self.g_hat = nan
+        # On floats a law that opts in runs a step generated from its own (see
+        # `specialise`); on arrays, and for the others, its own step serves.
+        if ops.scalar:
+            specialise_mod.install(self)
+        else:
+            specialise_mod.remove(self)
 
     def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
         """The command v, N m at the joint, from the measurements and the reference.

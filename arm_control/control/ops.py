@@ -11,20 +11,39 @@ The two array flavours differ only in their transcendental functions (tanh, erf,
 - `ARRAY` takes libm's, which `math` uses, entry by entry (`libm`): bit for bit the float
   path, at about 100 us for 256 entries. A batch run on it gives each arm's single-arm
   trace exactly (tests/test_sweep.py checks this to 1e-9, in fact bit for bit).
-- `NUMPY` takes numpy's own tanh and cos and scipy's erf, about 2, 5 and 4 us for 256
-  entries. Numpy's tanh and scipy's erf differ from libm's in the last bit on about a
-  quarter and a tenth of the entries; numpy's cos is libm's. The batched sweep runs on it
-  (`closed_loop.core.run_batch`'s default).
+- `NUMPY` takes numpy's own tanh and cos and scipy's erf, about 2, 6 and 4 us for 256
+  entries, and computes a layer of tanh units as one (H, B) array with its heads as a
+  matrix product. Numpy's tanh and scipy's erf differ from libm's in the last bit on
+  about a quarter and a tenth of the entries (numpy's cos is libm's here). Batches run on
+  it by default (`closed_loop.core.run_batch`: the sweeps and the episode statistics).
 
-How far `NUMPY` drifts from the float path, measured (`tests/test_sweep.py`): a last-bit
-difference enters at the first tick, and a sliding mode, whose erf(s / eps) switches on
-the same s, amplifies it. On the default arm (eps = 0.05) the traces stay within about
-1e-12 rad of each other over 10 s and the metrics within 1e-12 relative. A chattering run
-(eps = 1e-4, K = 30, velocity noise 0.05 rad/s) is the worst measured: the traces part
-by up to about 1e-4 rad, while IAE, ISE, max |u| and the saturated fraction of the run
-stay within 1e-5 relative, since they average over the whole run. The tolerance the
-tests hold `NUMPY` to, on every metric of `metrics.compute`, is therefore 1e-4 relative
-(plus 1e-9 absolute), with the bit-for-bit agreement of `ARRAY` checked beside it.
+How far `NUMPY` drifts from the float path, measured: a batch on it against `simulate`
+of each arm alone (the float path, which is libm's), every batched law, 3 to 4 arms each.
+A last-bit difference of tanh or erf enters at the first tick; a sliding mode that
+chatters, switching erf(s / eps) on a thin layer, amplifies it into another switching
+sequence, while a smooth one damps it:
+
+- default gains (eps = 0.05 rad/s, K = 3), the trained network or the true model, 10 s,
+  and the test variants (noise, substeps, payload, mismatch): traces within 5e-16 rad,
+  every metric within 1e-13 relative;
+- the untrained network (nnsmc_no_de), which chatters with the default gains: traces
+  part by up to 8e-5 rad and the command by up to 64 N m at single ticks; IAE 6e-5, ISE
+  3e-5, ITAE 2e-4 relative, the share of saturated ticks by up to 0.014 (7 ticks of 500),
+  the control's total variation by up to 11%;
+- chattering gains (eps = 1e-4, K = 30, with and without 0.05 rad/s velocity noise), 4 s:
+  traces part by up to 1e-3 rad; IAE by up to 4.6e-3, ISE 1.4e-4, ITAE 3.6e-2, the RMS
+  and max error after 1 s 6e-2 relative, the saturated share 5e-3; t_reach and t_settle
+  did not move in any run.
+
+`NUMPY_TOLERANCE` states the bounds a batch is held to (tests/test_sweep.py), a margin
+above these: IAE and ISE 1e-2 relative, ITAE 0.1, the errors after 1 s 0.2, the total
+variation 0.3, max |u| 1e-9, the saturated share 0.03 absolute, t_reach 10 ms and t_settle
+0.5 s (one more excursion out of the 0.01 rad band would move it by a whole stretch);
+and where nothing chatters, IAE to `NUMPY_SMOOTH_RTOL` = 1e-9. `ARRAY` keeps the bit for
+bit agreement for whoever needs it (`run_batch(..., ops=ops.ARRAY)`).
+
+Both array flavours give a machine's own bits: numpy picks its SIMD kernels by CPU, so a
+`NUMPY` chunk of a sweep is reproducible on one kind of CPU, not across kinds.
 """
 
 from __future__ import annotations
@@ -34,7 +53,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import scipy.special
 
 
 def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
@@ -73,6 +91,44 @@ def _zeros_float(n: int) -> float:
 
 def _falses_float(n: int) -> bool:
     return False
+
+
+class Weights(tuple):  # type: ignore[type-arg]
+    """Per-unit weights of a layer: a tuple of floats (what the float path reads) that also
+    holds them as an (H, 1) column, `col` (what the batch path broadcasts)."""
+
+    col: np.ndarray
+
+    def __new__(cls, values: Any) -> Weights:
+        self = super().__new__(cls, (float(v) for v in values))
+        self.col = np.array(self, dtype=np.float64).reshape(-1, 1)
+        self.col.flags.writeable = False
+        return self
+
+
+def tanh_layer_of(tanh: Callable[[Any], Any]) -> Callable[..., list[Any]]:
+    """The layer tanh(p x + q y + r) of H units, unit by unit with `tanh`: a list of H."""
+
+    def tanh_layer(p: Weights, q: Weights, r: Weights, x: Any, y: Any) -> list[Any]:
+        return [tanh(pj * x + qj * y + rj) for pj, qj, rj in zip(p, q, r, strict=True)]
+
+    return tanh_layer
+
+
+def weighted_sum(c: Any, w: Weights, z: Any) -> Any:
+    """c + sum_j w_j z_j, added unit by unit in order (z as `tanh_layer` returns it)."""
+    for wj, zj in zip(w, z, strict=True):
+        c = c + wj * zj
+    return c
+
+
+def _numpy_tanh_layer(p: Weights, q: Weights, r: Weights, x: Any, y: Any) -> np.ndarray:
+    # All H units at once: (H, 1) columns against the (B,) states, an (H, B) array.
+    return np.tanh(p.col * x + q.col * y + r.col)
+
+
+def _numpy_weighted_sum(c: Any, w: Weights, z: np.ndarray) -> np.ndarray:
+    return c + w.col[:, 0] @ z
 
 
 def _array_clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
@@ -120,6 +176,8 @@ class _Float:
         self.full: Callable[[int, float], Any] = _full_float
         self.zeros: Callable[[int], Any] = _zeros_float
         self.falses: Callable[[int], Any] = _falses_float
+        self.tanh_layer: Callable[..., Any] = tanh_layer_of(math.tanh)
+        self.weighted_sum: Callable[..., Any] = weighted_sum
 
 
 class _Array:
@@ -135,7 +193,7 @@ class _Array:
             self.tanh: Callable[[Any], Any] = libm(math.tanh)
             self.cos: Callable[[Any], Any] = libm(math.cos)
         else:
-            self.erf = scipy.special.erf
+            self.erf = self._first_erf
             self.tanh = np.tanh
             self.cos = np.cos
         self.abs: Callable[[Any], Any] = np.abs
@@ -148,6 +206,44 @@ class _Array:
         self.full: Callable[[int, float], Any] = _full_array
         self.zeros: Callable[[int], Any] = _zeros_array
         self.falses: Callable[[int], Any] = _falses_array
+        # A layer of tanh units: unit by unit as on floats (the same bits), or all units
+        # in one (H, B) array with the heads as one matrix product.
+        self.tanh_layer: Callable[..., Any] = (
+            tanh_layer_of(self.tanh) if exact else _numpy_tanh_layer
+        )
+        self.weighted_sum: Callable[..., Any] = weighted_sum if exact else _numpy_weighted_sum
+
+    def _first_erf(self, x: Any) -> Any:
+        # scipy.special costs a quarter of a second to import: only a batch that calls erf
+        # pays it, and from then on the attribute is scipy's ufunc itself.
+        import scipy.special
+
+        self.erf = scipy.special.erf
+        return self.erf(x)
+
+
+#: How closely a run on `NUMPY` gives the float path's metrics (`closed_loop.metrics`),
+#: whatever the law and gains, chattering included: relative for the integrals, the
+#: errors after 1 s, max |u| and the control's total variation, absolute for the share of
+#: saturated ticks and for t_reach and t_settle (s). The measurements behind each bound
+#: are in the module docstring; tests/test_sweep.py holds the batch to them.
+NUMPY_TOLERANCE = {
+    "iae": 1e-2,
+    "ise": 1e-2,
+    "itae": 1e-1,
+    "rms_error_after_1s": 2e-1,
+    "max_error_after_1s": 2e-1,
+    "max_abs_u": 1e-9,
+    "control_tv": 3e-1,
+    "saturation_fraction": 0.03,
+    "t_reach": 0.01,
+    "t_settle": 0.5,
+}
+#: The metrics of NUMPY_TOLERANCE held absolutely, not relatively.
+NUMPY_ABSOLUTE = ("saturation_fraction", "t_reach", "t_settle")
+#: Where no sliding mode chatters (the default gains, a trained network), NUMPY gives the
+#: float path's IAE to this (relative; measured 1e-15).
+NUMPY_SMOOTH_RTOL = 1e-9
 
 
 FLOAT = _Float()
@@ -173,6 +269,8 @@ class _Symbolic:
             return ca.fmin(ca.fmax(x, lo), hi)
 
         self.clip = clip
+        self.tanh_layer = tanh_layer_of(ca.tanh)
+        self.weighted_sum = weighted_sum
 
 
 _SYMBOLIC: list[_Symbolic] = []

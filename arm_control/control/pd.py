@@ -24,6 +24,8 @@ class PD(Law):
 
     name = "pd"
 
+    specialise = True
+
     def __init__(self, gains: PDGains):
         self.gains = gains
 

@@ -137,6 +137,7 @@ def resolve_phi(
     abs_, all_ = o.abs, o.all
     bound = tol * (1.0 + abs_(w))
     previous = None
+    residual = None  # the residual of the current v, once computed
     for _ in range(iterations):
         residual = abs_(v + phi_v - w)
         if all_(residual <= bound):
@@ -148,7 +149,10 @@ def resolve_phi(
         previous = residual
         v = w - phi_v
         phi_v = phi(v)
-    ok = o.abs(v + phi_v - w) <= bound
+        residual = None
+    if residual is None:
+        residual = abs_(v + phi_v - w)
+    ok = residual <= bound
     return o.where(ok, v, w), o.where(ok, phi_v, phi_w)
 
 
@@ -159,6 +163,8 @@ class SMC(Law):
     model and phi this is the oracle of eq. (8); with the nominal model and phi_hat = 0 it
     is the plain SMC; with the network it is the NNSMC of eq. (10).
     """
+
+    specialise = True
 
     def __init__(self, gains: SMCGains, estimator: Estimator, name: str = "smc"):
         self.gains = gains

@@ -250,7 +250,7 @@ def physics_step(
         (q', v') after the step.
     """
     # The arm's constants as drift() reads them; inertia and m g l may be symbols (payload).
-    arm = SimpleNamespace(inertia=inertia, gravity_torque=mgl, damping=damping)
+    arm: Any = SimpleNamespace(inertia=inertia, gravity_torque=mgl, damping=damping)
     cos = math.cos if isinstance(q, float) else ca.cos
     if integrator == "rk4":
         # The analytic plant's own RK4 step (eq. 30 with g = 1/I), on symbols or floats.

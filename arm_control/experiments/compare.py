@@ -285,7 +285,8 @@ def result_of(
         b = bounds.get(s)
         for m in row.values():
             ok = b is not None and b["status"] == "ok" and m.get("iae") is not None
-            m["iae_over_bound"] = m["iae"] / b["iae"] if ok and m["status"] == "ok" else None
+            ratio = m["iae"] / b["iae"] if b is not None and ok and m["status"] == "ok" else None
+            m["iae_over_bound"] = ratio
     seed = base.run.seed
     result: dict[str, Any] = {
         "base_scenario": base.to_dict(),
@@ -315,10 +316,10 @@ def result_of(
         }
         result["paired"] = {}
         for s, a, b in PAIRS:
-            row = cmp.records.get(s, {})
-            if a in row and b in row:
+            recs_of = cmp.records.get(s, {})
+            if a in recs_of and b in recs_of:
                 result["paired"].setdefault(s, {})[f"{a}/{b}"] = stats_mod.paired(
-                    row[a], row[b], seed=seed
+                    recs_of[a], recs_of[b], seed=seed
                 )
     if no_de is not None:
         result["no_de"] = {r: {k: v for k, v in d.items() if k != "runs"} | {"runs": d["runs"]}

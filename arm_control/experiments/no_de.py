@@ -68,7 +68,7 @@ def run(
     """
     out: dict[str, Any] = {}
     for reading in readings:
-        runs = []
+        runs: list[dict[str, Any]] = []
         for seed in range(seeds):
             est = network_of(reading, scenario, seed, adam_steps=adam_steps)
             gains = dataclasses.replace(scenario.controller.afsmc, fuzzy=False)

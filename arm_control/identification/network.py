@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from arm_control.control.ops import ARRAY, Ops
+from arm_control.control.ops import ARRAY, Ops, Weights
 from arm_control.identification import excitation
 from arm_control.plant import params as plant_params
 
@@ -395,13 +395,16 @@ class NumpyEstimator:
 
     The normalisation is folded into the weights once, so that a call is
     f_hat = mf . tanh(A theta + B omega + c) + cf and g_hat = max(mg . tanh(...) + cg, g_min),
-    written once over the number flavour `o`: a loop over the H units on Python floats for
-    one arm (cheaper than numpy's per-call overhead), or on (B,) arrays for a batch, in the
-    same order and with the same libm tanh, so both give the same bits.
+    written once over the number flavour `o` with its layer operations (`ops.tanh_layer`,
+    `ops.weighted_sum`): a loop over the H units on Python floats for one arm (cheaper than
+    numpy's per-call overhead) and on `ops.ARRAY`'s arrays, in the same order and with the
+    same libm tanh, so both give the same bits; all H units in one (H, B) array on
+    `ops.NUMPY` (the same values to its stated tolerance).
 
     Attributes:
         units: per hidden unit (p, q, r, s, t): the unit is tanh(p theta + q omega + r),
             weighted s in f_hat and t in g_hat.
+        p, q, r, s, t: the same numbers, each an `ops.Weights` over the units.
         cf, cg: the heads' constants, rad/s^2 and rad/s^2 per N m.
         g_min: g_hat's floor, rad/s^2 per N m.
         a: the learned saturation level, N m: phi_hat = clip(v, -a, a) - v.
@@ -426,16 +429,13 @@ class NumpyEstimator:
             (float(p), float(q), float(r), float(s), float(t))
             for p, q, r, s, t in zip(a_th, a_om, c, mf, mg, strict=True)
         )
+        self.p, self.q, self.r, self.s, self.t = (Weights(w) for w in zip(*self.units, strict=True))
 
     def fg(self, theta: Any, omega: Any, o: Ops = ARRAY) -> tuple[Any, Any]:
         """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states (eq. 9)."""
-        tanh = o.tanh
-        f = self.cf + 0.0 * theta
-        g = self.cg + 0.0 * theta
-        for p, q, r, s, t in self.units:
-            z = tanh(p * theta + q * omega + r)
-            f = f + s * z
-            g = g + t * z
+        z = o.tanh_layer(self.p, self.q, self.r, theta, omega)
+        f = o.weighted_sum(self.cf + 0.0 * theta, self.s, z)
+        g = o.weighted_sum(self.cg + 0.0 * theta, self.t, z)
         return f, o.maximum(g, self.g_min)
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops = ARRAY) -> Any:
