@@ -262,7 +262,7 @@ def _rollout_models(sc: Scenario, arms: Any) -> tuple[list[mujoco.MjModel], np.n
 
 
 def sweep_and_floor(
-    sc: Scenario, repeats: int, arms: int = 256, duration: float = 2.0, threads: int = 0
+    sc: Scenario, repeats: int, arms: int = 0, duration: float = 2.0, threads: int = 0
 ) -> dict[str, float]:
     """The batched afsmc sweep against `mujoco.rollout`'s open-loop floor, alternated.
 
@@ -274,15 +274,18 @@ def sweep_and_floor(
     stepping loop, rollout's call) and divided by arms x physics steps.
 
     Args:
+        arms: arms in the chunk, 0 for a sweep's default chunk (`sweep.DEFAULT_CHUNK`).
         threads: threads for both, 0 for every core this process may run on.
 
     Returns:
-        sweep_us_per_arm_step and rollout_us_per_arm_step (medians over the repeats), and
-        sweep_over_rollout_floor, the median of the per-repeat ratios.
+        sweep_us_per_arm_step and rollout_us_per_arm_step (medians over the repeats),
+        sweep_over_rollout_floor, the median of the per-repeat ratios, and sweep_arms.
     """
     from mujoco import rollout
 
-    from arm_control.experiments.sweep import SweepSpec, load_models, run_chunk
+    from arm_control.experiments.sweep import DEFAULT_CHUNK, SweepSpec, load_models, run_chunk
+
+    arms = arms or DEFAULT_CHUNK
 
     n_thread = threads or len(os.sched_getaffinity(0))
     sc = sc.replace(run={"duration": duration})
@@ -310,6 +313,7 @@ def sweep_and_floor(
         "rollout_us_per_arm_step": statistics.median(floors),
         "sweep_over_rollout_floor": statistics.median(ratios),
         "sweep_threads": float(n_thread),
+        "sweep_arms": float(arms),
     }
 
 
@@ -525,7 +529,7 @@ ROWS: tuple[tuple[str, str, str, Callable[[float], bool] | None], ...] = (
     ("de_speedup_vs_scipy", "scipy / ours", ">= 1", lambda v: v >= 1),
     (
         "sweep_us_per_arm_step",
-        "sweep, 256 arms, afsmc (us an arm-step)",
+        "sweep, a default chunk of arms, afsmc (us an arm-step)",
         "<= 10",
         lambda v: v <= 10,
     ),

@@ -42,13 +42,13 @@ def test_the_sweep_is_divided_by_rollouts_floor_on_the_same_arms(tiny, monkeypat
     r = bench.sweep_and_floor(tiny, repeats=1, arms=4, duration=0.05, threads=1)
     assert set(r) == {
         "sweep_us_per_arm_step", "rollout_us_per_arm_step", "sweep_over_rollout_floor",
-        "sweep_threads",
+        "sweep_threads", "sweep_arms",
     }  # fmt: skip
     # With one repeat the ratio is that repeat's: the sweep's figure over rollout's.
     assert r["sweep_over_rollout_floor"] == pytest.approx(
         r["sweep_us_per_arm_step"] / r["rollout_us_per_arm_step"]
     )
-    assert r["sweep_threads"] == 1.0
+    assert r["sweep_threads"] == 1.0 and r["sweep_arms"] == 4.0
     # A warm-up and a repeat, each on the 4 arms' own models and initial states, one
     # MjData per thread, a control for each of the 50 physics steps.
     assert len(seen) == 2 and seen[0] == seen[1]

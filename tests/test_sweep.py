@@ -273,6 +273,25 @@ def test_same_seed_same_lines_other_seed_other_lines(tmp_path, capsys):
     assert len(rows_a) == len(rows_c) and all(x != y for x, y in zip(rows_a, rows_c, strict=True))
 
 
+def test_an_episodes_record_does_not_depend_on_the_chunk_size(tmp_path, capsys):
+    # The network's heads on numpy arrays are summed unit by unit: a matrix product's
+    # order of additions follows its BLAS kernel, which follows the batch size, and gave
+    # records that differed in the last bits between --chunk 1, 3 and 8.
+    def records(chunk: int) -> dict:
+        out = tmp_path / f"c{chunk}.jsonl"
+        argv = ["sweep", "--n", "8", "--chunk", str(chunk), "--duration", "0.3", "--controller",
+                "afsmc,nnsmc_no_de,smc", "--quiet", "--out", str(out)]  # fmt: skip
+        assert cli.main(argv) == 0
+        capsys.readouterr()
+        rows = [json.loads(x) for x in out.read_text().splitlines()[1:]]
+        return {(r["episode"], r["controller"]): r["metrics"] for r in rows}
+
+    whole = records(8)
+    assert len(whole) == 24
+    for chunk in (1, 3):
+        assert records(chunk) == whole, f"--chunk {chunk}"
+
+
 def test_resume_after_a_cut_file_gives_the_uninterrupted_results(tmp_path, capsys):
     _sweep(capsys, tmp_path, out="full.jsonl")
     full = (tmp_path / "full.jsonl").read_bytes()

@@ -12,8 +12,8 @@ The two array flavours differ only in their transcendental functions (tanh, erf,
   path, at about 100 us for 256 entries. A batch run on it gives each arm's single-arm
   trace exactly (tests/test_sweep.py checks this to 1e-9, in fact bit for bit).
 - `NUMPY` takes numpy's own tanh and cos and scipy's erf, about 2, 6 and 4 us for 256
-  entries, and computes a layer of tanh units as one (H, B) array with its heads as a
-  matrix product. Numpy's tanh and scipy's erf differ from libm's in the last bit on
+  entries, and computes a layer of tanh units as one (H, B) array (its heads summed unit by unit,
+  in order, so that an arm's bits do not depend on the size of its batch). Numpy's tanh and scipy's erf differ from libm's in the last bit on
   about a quarter and a tenth of the entries (numpy's cos is libm's here). Batches run on
   it by default (`closed_loop.core.run_batch`: the sweeps and the episode statistics).
 
@@ -128,7 +128,12 @@ def _numpy_tanh_layer(p: Weights, q: Weights, r: Weights, x: Any, y: Any) -> np.
 
 
 def _numpy_weighted_sum(c: Any, w: Weights, z: np.ndarray) -> np.ndarray:
-    return c + w.col[:, 0] @ z
+    # Unit by unit, in order, as on floats: a matrix product's order of additions depends
+    # on the BLAS kernel, which depends on B, and would make an arm's bits depend on the
+    # size of its batch (a sweep's records must not depend on its chunk size).
+    for wj, zj in zip(w, z, strict=True):
+        c = c + wj * zj
+    return c
 
 
 def _array_clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
@@ -207,7 +212,7 @@ class _Array:
         self.zeros: Callable[[int], Any] = _zeros_array
         self.falses: Callable[[int], Any] = _falses_array
         # A layer of tanh units: unit by unit as on floats (the same bits), or all units
-        # in one (H, B) array with the heads as one matrix product.
+        # in one (H, B) array with the heads summed unit by unit.
         self.tanh_layer: Callable[..., Any] = (
             tanh_layer_of(self.tanh) if exact else _numpy_tanh_layer
         )

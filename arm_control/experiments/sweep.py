@@ -31,7 +31,11 @@ from arm_control.experiments.factory import Models
 from arm_control.files import AppendLog
 from arm_control.scenario.spec import Scenario
 
-DEFAULT_CHUNK = 256  # episodes per batch: past about 256 the per-tick Python cost is amortised
+#: Episodes per batch. Each tick costs the law a fixed Python overhead that the batch
+#: shares: measured on 2 cores, afsmc, 3.9 us an arm-step at 1024 arms against 5.6 at 256
+#: and 3.1 at 4096 (`arm-control bench`); 1024 arms of a 10 s run at 1 ms ticks hold
+#: about 330 MB of records.
+DEFAULT_CHUNK = 1024
 FORMAT = 2  # of the JSON-lines file
 #: The most episodes a sweep may ask for: its records must fit in memory.
 MAX_EPISODES = 10_000_000
