@@ -12,10 +12,12 @@ The two array flavours differ only in their transcendental functions (tanh, erf,
   path, at about 100 us for 256 entries. A batch run on it gives each arm's single-arm
   trace exactly (tests/test_sweep.py checks this to 1e-9, in fact bit for bit).
 - `NUMPY` takes numpy's own tanh and cos and scipy's erf, about 2, 6 and 4 us for 256
-  entries, and computes a layer of tanh units as one (H, B) array (its heads summed unit by unit,
-  in order, so that an arm's bits do not depend on the size of its batch). Numpy's tanh and scipy's erf differ from libm's in the last bit on
-  about a quarter and a tenth of the entries (numpy's cos is libm's here). Batches run on
-  it by default (`closed_loop.core.run_batch`: the sweeps and the episode statistics).
+  entries, and computes a layer of tanh units as one (H, B) array (its heads summed unit
+  by unit, in order, so that an arm's bits do not depend on the size of its batch, nor
+  on where in it the arm sits). Numpy's tanh and scipy's erf differ from libm's in the
+  last bit on about a quarter and a tenth of the entries (numpy's cos is libm's here).
+  Batches run on it by default (`closed_loop.core.run_batch`: the sweeps and the episode
+  statistics).
 
 How far `NUMPY` drifts from the float path, measured: a batch on it against `simulate`
 of each arm alone (the float path, which is libm's), every batched law, 3 to 4 arms each.
