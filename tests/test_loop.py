@@ -427,3 +427,13 @@ def test_a_stopped_run_leaves_the_arm_at_the_tick_it_stopped(default):
     assert tr.status == "diverged"
     assert plant.data.time == pytest.approx(tr.t_diverged, abs=1e-9)
     assert abs(plant.data.qpos[0]) > 100
+
+
+def test_a_small_batch_steps_on_one_thread_and_a_large_one_on_each_core():
+    from arm_control.closed_loop.engines import ARMS_PER_THREAD, batch_threads
+
+    assert batch_threads(1, 4) == 1 and batch_threads(ARMS_PER_THREAD - 1, 4) == 1
+    assert batch_threads(2 * ARMS_PER_THREAD, 4) == 2
+    assert batch_threads(100 * ARMS_PER_THREAD, 4) == 4
+    assert batch_threads(100 * ARMS_PER_THREAD, 1) == 1
+    assert 1 <= batch_threads(100 * ARMS_PER_THREAD, 0)

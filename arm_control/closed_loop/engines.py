@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
+import os
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
@@ -339,6 +340,23 @@ def single(plant: Any, p: Plan, arms: Arms, control: Control, rec: Any) -> Engin
     return AnalyticStepper(plant, p, arms, control, rec)
 
 
+#: Arms a thread of the batch engine needs before it pays for itself: a thread's hand-off
+#: costs about as much as stepping 128 arms (measured, afsmc, 2 cores: 30 arms 11.7 us an
+#: arm-step on 1 thread against 22.7 on 2; 128 arms 6.9 against 7.1; 256 arms 6.2
+#: against 4.6).
+ARMS_PER_THREAD = 128
+
+
+def batch_threads(arms: int, threads: int) -> int:
+    """The threads to step `arms` arms on: at most `threads` (0 for every core), and one
+    per ARMS_PER_THREAD arms. The arms' results do not depend on it."""
+    if not threads:
+        affinity = getattr(os, "sched_getaffinity", None)
+        threads = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    cores = threads
+    return max(1, min(cores, arms // ARMS_PER_THREAD))
+
+
 class MujocoBatch:
     """B MuJoCo arms stepped together by `mujoco.batch.Batch`, the law called between steps.
 
@@ -355,7 +373,7 @@ class MujocoBatch:
 
         self.arm, self.p, self.arms, self.control, self.rec = arm, p, arms, control, rec
         B = self.B = len(arms)
-        self.batch = batch = Batch(arm.model, B, nthread=threads)
+        self.batch = batch = Batch(arm.model, B, nthread=batch_threads(B, threads))
         nominal = arm.nominal
         self.params = arms.params(nominal, single=False)
         # As MujocoArm.set_params: the ratio of the new to the old mass.
