@@ -96,10 +96,11 @@ def test_a_run_that_did_not_finish_is_never_judged():
     texts = [c["claim"] for c in judged["claims"]]
     assert not any("oracle IAE on nominal" in t for t in texts)
     assert any("oracle IAE on nominal" in t for t in judged["not_judged"])
-    finishes = next(
-        c for c in judged["claims"] if c["claim"].startswith("every controller finishes")
-    )
-    assert finishes["verdict"] == "holds"  # interrupted is not diverged
+    # A claim over every controller cannot be judged while one of them was cut short: the
+    # interrupted run is neither a divergence nor a finish (tests/test_faults.py, 3b).
+    assert not any(t.startswith("every controller finishes on nominal") for t in texts)
+    assert any("every run finishing on nominal (oracle interrupted)" in t
+               for t in judged["not_judged"])  # fmt: skip
     reach = next(
         c for c in judged["claims"] if "within 0.3 s" in c["claim"] and "t_reach" in c["criterion"]
     )
