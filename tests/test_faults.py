@@ -798,3 +798,48 @@ def test_a_signal_while_a_finalizer_runs_still_stops_the_command(capsys, monkeyp
     assert code == SIGNAL_CODES[sig][0], err
     assert "Traceback" not in err and "Exception ignored" not in err
     assert time.monotonic() - start < 4
+
+
+# ---------------------------------------------------------------------------------------
+# Defects found by the slow hypothesis profile (HYPOTHESIS_PROFILE=slow)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--duration", "0.05", "--json", ""],
+        ["bound", "--duration", "0.05", "--json", " "],
+        ["identify", "--generations", "2", "--population", "4", "--out", "", "--force"],
+        ["sweep", "--n", "2", "--duration", "0.05", "--out", ""],
+        ["compare", "--controllers", "pd", "--no-bound", "--duration", "0.05", "--out-dir", ""],
+    ],
+)
+def test_14_an_empty_output_path_is_refused_not_dropped(tmp_path, capsys, argv):
+    # It used to be taken as "not given": exit 0 and no output, although one was asked for.
+    code, _, err = _main(capsys, *argv)
+    assert code == 2 and "empty path" in check_error(code, err, argv[0])
+    assert not any(tmp_path.iterdir())
+
+
+def _arm_with_axis(tmp_path: Path, axis: str) -> str:
+    text = (MODELS_DIR / "arm.xml").read_text()
+    marked = text.replace('axis="0 -1 0"', f'axis="{axis}"')
+    assert marked != text, "the shipped arm's hinge axis is no longer 0 -1 0"
+    (tmp_path / "arm.xml").write_text(marked)
+    return _scenario(tmp_path, '[plant]\nmodel = "arm.xml"\n')
+
+
+def test_15_an_arm_whose_constants_are_not_finite_is_bad_input(tmp_path, capsys):
+    # A NaN hinge axis gave NaN constants, and "unexpected ValueError" with exit 1.
+    code, _, err = _main(capsys, *SIM, "--scenario", _arm_with_axis(tmp_path, "nan 0 0"))
+    assert code == 2 and "not finite" in check_error(code, err, "simulate")
+
+
+def test_15b_a_refused_arm_leaves_no_mujoco_log_in_the_working_folder(tmp_path, capsys):
+    # MuJoCo's warning about a singular inertia went to MUJOCO_LOG.TXT in the working folder
+    # as well as to stderr.
+    sc = _arm_with_axis(tmp_path, "0 -1e308 0")
+    before = set(os.listdir("."))
+    code, _, err = _main(capsys, *SIM, "--scenario", sc)
+    assert code == 2, err
+    assert set(os.listdir(".")) == before, "MuJoCo wrote into the working folder"

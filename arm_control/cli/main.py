@@ -81,7 +81,32 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         )
         if name == command:
             importlib.import_module(f"arm_control.cli.{module}").configure(p)
+            _refuse_empty_paths(p)
     return parser
+
+
+def _no_mujoco_log_file() -> None:
+    """MuJoCo's warnings go to stderr only: by default MuJoCo also appends them to
+    MUJOCO_LOG.TXT in the working folder, a file the user never asked for."""
+    import mujoco
+
+    config = mujoco.MjLogConfig.get()
+    config.logto_file = False
+    config.set()
+
+
+def _nonempty_path(text: str) -> str:
+    # An empty path would name the working folder, or be dropped as if not given.
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; name a file")
+    return text
+
+
+def _refuse_empty_paths(p: argparse.ArgumentParser) -> None:
+    """Every FILE or DIR option refuses an empty value (a one-line usage error, exit 2)."""
+    for action in p._actions:
+        if action.metavar in ("FILE", "DIR") and action.type is None:
+            action.type = _nonempty_path
 
 
 def _interrupted(name: str, what: str = "what finished is written") -> int:
@@ -141,6 +166,7 @@ def _main(argv: list[str], command: str | None) -> int:
     shown = warnings.showwarning
     warnings.showwarning = one_line  # type: ignore[assignment]
     try:
+        _no_mujoco_log_file()
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         # One line whatever the message holds (a line break in a path or a key).

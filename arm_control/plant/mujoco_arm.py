@@ -138,7 +138,7 @@ class MujocoArm:
         body = m.jnt_bodyid[jid]
         mujoco.mj_forward(m, d)
         mass = float(m.body_subtreemass[body])
-        if mass <= 0:
+        if not mass > 0:  # NaN too
             raise ModelError(f"{self.path}: the bodies moved by the hinge have no mass")
         axis = d.xaxis[jid]
         anchor = d.xanchor[jid]
@@ -147,8 +147,12 @@ class MujocoArm:
         length = float(np.linalg.norm(arm))
         gvec = m.opt.gravity
         gravity = float(np.linalg.norm(gvec))
+        if not (np.all(np.isfinite(axis)) and math.isfinite(length)):
+            raise ModelError(f"{self.path}: the hinge axis or the arm's geometry is not finite")
         if length <= 0:
             raise ModelError(f"{self.path}: the centre of mass lies on the hinge axis (l = 0)")
+        if not math.isfinite(gravity):
+            raise ModelError(f"{self.path}: gravity is not finite")
         if gravity <= 0:
             raise ModelError(f"{self.path}: gravity is zero")
         if abs(np.dot(axis, gvec)) > 1e-9 * gravity:
@@ -163,14 +167,17 @@ class MujocoArm:
         if lift <= 0:
             raise ModelError(f"{self.path}: positive theta lowers the arm; flip the hinge axis")
         inertia = float(m.dof_M0[self.dof]) if hasattr(m, "dof_M0") else float(d.qM[0])
-        return ArmParams(
-            mass=mass,
-            length=length,
-            inertia=inertia,
-            damping=float(m.dof_damping[self.dof]),
-            gravity=gravity,
-            umax=umax,
-        )
+        try:
+            return ArmParams(
+                mass=mass,
+                length=length,
+                inertia=inertia,
+                damping=float(m.dof_damping[self.dof]),
+                gravity=gravity,
+                umax=umax,
+            )
+        except ValueError as exc:  # a constant out of range (a NaN or a negative damping)
+            raise ModelError(f"{self.path}: {exc}") from None
 
     @property
     def timestep(self) -> float:
