@@ -40,14 +40,14 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
 import torch
 from scipy.optimize import differential_evolution as scipy_de
 
-from arm_control.errors import OptionError
+from arm_control import files
+from arm_control.errors import ArmControlError, OptionError
 from arm_control.identification import de, excitation, network
 from arm_control.identification import fit as identify
 from arm_control.identification.excitation import Dataset
@@ -443,9 +443,10 @@ def main(argv: list[str] | None = None) -> int:
     print(table(report))
     if args.json:
         try:
-            Path(args.json).write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-        except OSError as exc:
-            print(f"bench_identify: error: {args.json}: {exc.strerror or exc}", file=sys.stderr)
+            # Atomically: minutes of measurements are not lost to a half-written file.
+            files.write_text(args.json, json.dumps(report, indent=2, allow_nan=False) + "\n")
+        except ArmControlError as exc:  # the file cannot be written, named in the message
+            print(f"bench_identify: error: {exc}", file=sys.stderr)
             return 2
         print(f"\nwrote {args.json}", file=sys.stderr)
     return 0

@@ -44,6 +44,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
+from arm_control import files
 from arm_control.cli import common
 from arm_control.errors import ArmControlError, OptionError
 from arm_control.experiments import distributed, factory
@@ -378,9 +379,13 @@ def main(argv: list[str] | None = None) -> int:
     print(tables(report))
     if args.json:
         try:
-            Path(args.json).write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-        except (OSError, ValueError) as exc:
+            # Atomically: minutes of measurements are not lost to a half-written file.
+            files.write_text(args.json, json.dumps(report, indent=2, allow_nan=False) + "\n")
+        except ValueError as exc:  # a figure that is not a number
             print(f"bench_ray: error: {args.json}: {exc}", file=sys.stderr)
+            return 2
+        except ArmControlError as exc:  # the file cannot be written, named in the message
+            print(f"bench_ray: error: {exc}", file=sys.stderr)
             return 2
         print(f"\nwrote {args.json}", file=sys.stderr)
     return 0

@@ -26,3 +26,31 @@ def in_a_scratch_folder(tmp_path_factory, monkeypatch):
     """Every test runs in a folder of its own, so that nothing it writes by a relative path
     (runs/, MuJoCo's MUJOCO_LOG.TXT) lands in the checkout."""
     monkeypatch.chdir(tmp_path_factory.mktemp("cwd"))
+
+
+class Interrupter:
+    """`owner.name` replaced by a wrapper that raises KeyboardInterrupt at its n-th call
+    (a Ctrl-C in the middle of a run) and otherwise calls the real one."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, owner: object, name: str, n: int):
+        self.monkeypatch, self.owner, self.name = monkeypatch, owner, name
+        self.real = getattr(owner, name)
+        self.calls = 0
+
+        def interrupted(*args: object, **kw: object) -> object:
+            self.calls += 1
+            if self.calls == n:
+                raise KeyboardInterrupt
+            return self.real(*args, **kw)
+
+        monkeypatch.setattr(owner, name, interrupted)
+
+    def restore(self) -> None:
+        """Put the real function back (for the resume that follows)."""
+        self.monkeypatch.setattr(self.owner, self.name, self.real)
+
+
+@pytest.fixture
+def interrupt_at(monkeypatch):
+    """interrupt_at(owner, name, n): an Interrupter on owner.name, undone after the test."""
+    return lambda owner, name, n: Interrupter(monkeypatch, owner, name, n)

@@ -148,21 +148,12 @@ def test_ctrl_c_stops_a_local_instance_of_its_own_and_resume_finishes(local_run,
 
 
 @pytest.mark.slow
-def test_a_local_start_resumes_on_ray(ray_session, local_run, tmp_path, capsys, monkeypatch):
-    real = sweep.run_chunk
-    calls = {"n": 0}
-
-    def interrupted(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
+def test_a_local_start_resumes_on_ray(ray_session, local_run, tmp_path, capsys, interrupt_at):
     out = tmp_path / "run.jsonl"
-    monkeypatch.setattr(sweep, "run_chunk", interrupted)
+    cut = interrupt_at(sweep, "run_chunk", 3)
     code, _, err = _sweep(capsys, out)
     assert code == 130 and "4 of 12 episodes" in err
-    monkeypatch.setattr(sweep, "run_chunk", real)
+    cut.restore()
     code, text, _ = _sweep(capsys, out, "--resume", "--ray", "local")
     assert code == 0 and "8 episodes run" in text
     assert _lines(out) == _lines(local_run)
@@ -170,24 +161,15 @@ def test_a_local_start_resumes_on_ray(ray_session, local_run, tmp_path, capsys, 
 
 @pytest.mark.slow
 def test_a_ray_start_stopped_by_ctrl_c_resumes_here(
-    ray_session, local_run, tmp_path, capsys, monkeypatch
+    ray_session, local_run, tmp_path, capsys, interrupt_at
 ):
-    real = sweep.Sweep.add
-    calls = {"n": 0}
-
-    def interrupted(self, result):
-        # Ctrl-C in the driver while it waits, with two chunks in the file.
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(self, result)
-
     out = tmp_path / "run.jsonl"
-    monkeypatch.setattr(sweep.Sweep, "add", interrupted)
+    # Ctrl-C in the driver while it waits, with two chunks in the file.
+    cut = interrupt_at(sweep.Sweep, "add", 3)
     code, _, err = _sweep(capsys, out, "--ray", "local")
     assert code == 130 and "4 of 12 episodes" in err and "--resume" in err
     assert len(out.read_text().splitlines()) == 1 + 4
-    monkeypatch.setattr(sweep.Sweep, "add", real)
+    cut.restore()
     code, text, _ = _sweep(capsys, out, "--resume")
     assert code == 0 and "8 episodes run" in text
     assert _lines(out) == _lines(local_run)

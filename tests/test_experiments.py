@@ -277,24 +277,15 @@ def test_bad_gains_get_one_line(tmp_path, capsys, key, value):
     assert code == 2 and len(err) == 1 and key in err[0]
 
 
-def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, monkeypatch):
-    real = ladder.simulate
-    calls = []
-
-    def interrupted(*args, **kw):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
+def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, interrupt_at):
     out = tmp_path / "o"
     argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,smc,oracle",
             "--duration", "0.5", "--out-dir", str(out), "--quiet", "--no-bound"]  # fmt: skip
     assert cli.main(argv) == 0
     before = (out / "metrics.json").read_bytes()
-    monkeypatch.setattr(ladder, "simulate", interrupted)
+    cut = interrupt_at(ladder, "simulate", 3)
     assert cli.main([*argv, "--force"]) == 130
-    assert len(calls) == 3  # no run started after the interrupt
+    assert cut.calls == 3  # no run started after the interrupt
     # The earlier folder is untouched; what finished is in <out>.partial, marked.
     assert (out / "metrics.json").read_bytes() == before
     partial = tmp_path / "o.partial"
@@ -305,7 +296,7 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
         partial / "report.md"
     ).read_text()
     # A later run without --force or --resume would replace results: refused, one line.
-    monkeypatch.setattr(ladder, "simulate", real)
+    cut.restore()
     capsys.readouterr()
     assert cli.main(argv) == 2
     assert "--force" in capsys.readouterr().err
@@ -318,7 +309,7 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, mo
 
 
 def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(
-    tmp_path, capsys, monkeypatch
+    tmp_path, capsys, interrupt_at
 ):
     from arm_control.experiments import statistics as st
 
@@ -328,25 +319,15 @@ def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(
     full = tmp_path / "full"
     assert cli.main([*argv, "--out-dir", str(full)]) == 0
     want = json.loads((full / "metrics.json").read_text())
-    real = st.run_batch
-    calls = []
-
-    def interrupted(*args, **kw):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
     st.CHUNK, old_chunk = 2, st.CHUNK  # three chunks per (scenario, controller)
     try:
         cut = tmp_path / "cut"
-        monkeypatch.setattr(st, "run_batch", interrupted)
+        interrupted = interrupt_at(st, "run_batch", 3)
         # The uninterrupted run above had chunks of 256; the records are the same either way.
         assert cli.main([*argv, "--out-dir", str(cut)]) == 130
         lines = (tmp_path / "cut.partial" / "episodes.jsonl").read_text().splitlines()
         assert len(lines) == 1 + 4  # the header and the two chunks that finished
-        monkeypatch.setattr(st, "run_batch", real)
-        calls.clear()
+        interrupted.restore()
         assert cli.main([*argv, "--out-dir", str(cut), "--resume"]) == 0
     finally:
         st.CHUNK = old_chunk

@@ -221,17 +221,8 @@ def test_cli_writes_weights_json_and_plot(tmp_path, capsys):
     assert cli.main([*args, "--force"]) == 0
 
 
-def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, monkeypatch, capsys):
-    calls = {"n": 0}
-    real = identify.Objective.__call__
-
-    def interrupt_at_the_fourth_generation(self, members):  # type: ignore[no-untyped-def]
-        calls["n"] += 1
-        if calls["n"] == 5:
-            raise KeyboardInterrupt
-        return real(self, members)
-
-    monkeypatch.setattr(identify.Objective, "__call__", interrupt_at_the_fourth_generation)
+def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, capsys, interrupt_at):
+    interrupt_at(identify.Objective, "__call__", 5)  # at the fourth generation
     out, js, png = tmp_path / "w.safetensors", tmp_path / "r.json", tmp_path / "p.png"
     args = [
         "identify",

@@ -48,18 +48,27 @@ VARIANTS = {
 }
 
 
+def _batch_and_each_alone(sc, name, models, seed, **batch):
+    """Three arms drawn from `sc` run as one batch of law `name` (run_batch's options in
+    `batch`), and each of them alone through `simulate`, with its own truth for the oracle."""
+    arms = episodes.draw(sc, 3, seed=seed).arms(sc)
+    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
+    tr = run_batch(sc, law, arms, threads=1, **batch)
+    alone = []
+    for b in range(3):
+        one = arms.subset([b])
+        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
+        alone.append(simulate(sc, single, arm=one))
+    return tr, alone
+
+
 @pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("name", LAWS)
 def test_the_batch_equals_the_single_loop_law_by_law(short, models, name, variant):
     sc = short.replace(**VARIANTS[variant])
-    arms = episodes.draw(sc, 3, seed=11).arms(sc)
-    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
     # ops.ARRAY: the batch on libm's transcendental functions, as the float path.
-    tr = run_batch(sc, law, arms, threads=1, full=True, ops=ops.ARRAY)
-    for b in range(3):
-        one = arms.subset([b])
-        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
-        ref = simulate(sc, single, arm=one)
+    tr, alone = _batch_and_each_alone(sc, name, models, 11, full=True, ops=ops.ARRAY)
+    for b, ref in enumerate(alone):
         assert ref.status == "ok" and tr.reason[b] is None
         assert tr.done[b] == len(ref.t)
         arm = tr.arm(b)
@@ -95,13 +104,8 @@ def test_the_numpy_batch_gives_the_single_loop_metrics_to_the_stated_tolerance(
     # The default batch (ops.NUMPY) rounds its tanh and erf otherwise than libm: the
     # metrics agree to ops.NUMPY_TOLERANCE, and to NUMPY_SMOOTH_RTOL where nothing chatters.
     sc = short.replace(**VARIANTS[variant])
-    arms = episodes.draw(sc, 3, seed=11).arms(sc)
-    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
-    tr = run_batch(sc, law, arms, threads=1)
-    for b in range(3):
-        one = arms.subset([b])
-        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
-        ref = simulate(sc, single, arm=one)
+    tr, alone = _batch_and_each_alone(sc, name, models, 11)
+    for b, ref in enumerate(alone):
         assert tr.done[b] == len(ref.t) and tr.reason[b] is None
         want, got = metrics.of_trace(ref), metrics.of_trace(tr.arm(b))
         _within_numpy_tolerance(got, want, (name, variant, b))
@@ -123,14 +127,9 @@ def test_the_numpy_tolerance_holds_where_the_sliding_mode_chatters(short, models
             afsmc=dataclasses.replace(c.afsmc, **chatter),
         )
     )
-    arms = episodes.draw(sc, 3, seed=5).arms(sc)
-    law = factory.build(name, sc, models, truth=arms.params(models.nominal, single=False))
-    tr = run_batch(sc, law, arms, threads=1)
-    for b in range(3):
-        one = arms.subset([b])
-        single = factory.build(name, sc, models, truth=one.params(models.nominal, single=True))
-        want = metrics.of_trace(simulate(sc, single, arm=one))
-        _within_numpy_tolerance(metrics.of_trace(tr.arm(b)), want, (name, b))
+    tr, alone = _batch_and_each_alone(sc, name, models, 5)
+    for b, ref in enumerate(alone):
+        _within_numpy_tolerance(metrics.of_trace(tr.arm(b)), metrics.of_trace(ref), (name, b))
 
 
 def test_episodes_scale_and_add_to_their_scenario(short):
@@ -305,23 +304,14 @@ def test_resume_after_a_cut_file_gives_the_uninterrupted_results(tmp_path, capsy
     assert (tmp_path / "cut.jsonl").read_bytes() == full
 
 
-def test_ctrl_c_keeps_finished_chunks_and_resume_finishes(tmp_path, capsys, monkeypatch):
+def test_ctrl_c_keeps_finished_chunks_and_resume_finishes(tmp_path, capsys, interrupt_at):
     _sweep(capsys, tmp_path, out="full.jsonl")
-    real = sweep.run_chunk
-    calls = {"n": 0}
-
-    def interrupted(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
-    monkeypatch.setattr(sweep, "run_chunk", interrupted)
+    cut = interrupt_at(sweep, "run_chunk", 3)
     code, _, err = _sweep(capsys, tmp_path, out="run.jsonl")
     assert code == 130
     assert "4 of 12 episodes" in err and "--resume" in err
     assert len((tmp_path / "run.jsonl").read_text().splitlines()) == 5
-    monkeypatch.setattr(sweep, "run_chunk", real)
+    cut.restore()
     code, out, _ = _sweep(capsys, tmp_path, "--resume", out="run.jsonl")
     assert code == 0 and "8 episodes run" in out
     assert (tmp_path / "run.jsonl").read_bytes() == (tmp_path / "full.jsonl").read_bytes()
