@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from arm_control.closed_loop.core import simulate
-from arm_control.closed_loop.engines import control_callback
+from arm_control.closed_loop.engines import control_callback, local_cpus
 from arm_control.control.afsmc import AFSMC
 from arm_control.control.law import Law
 from arm_control.control.ops import ARRAY, FLOAT
@@ -287,7 +287,7 @@ def sweep_and_floor(
 
     arms = arms or DEFAULT_CHUNK
 
-    n_thread = threads or len(os.sched_getaffinity(0))
+    n_thread = threads or local_cpus()
     sc = sc.replace(run={"duration": duration})
     steps = sc.ticks * sc.steps_per_tick
     first = SweepSpec(sc, ("afsmc",), n=arms, seed=0, chunk=arms)

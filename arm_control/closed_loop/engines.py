@@ -347,14 +347,17 @@ def single(plant: Any, p: Plan, arms: Arms, control: Control, rec: Any) -> Engin
 ARMS_PER_THREAD = 128
 
 
+def local_cpus() -> int:
+    """The cores this process may run on (its affinity: taskset, a cgroup's cpuset)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def batch_threads(arms: int, threads: int) -> int:
     """The threads to step `arms` arms on: at most `threads` (0 for every core), and one
     per ARMS_PER_THREAD arms. The arms' results do not depend on it."""
-    if not threads:
-        affinity = getattr(os, "sched_getaffinity", None)
-        threads = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
-    cores = threads
-    return max(1, min(cores, arms // ARMS_PER_THREAD))
+    return max(1, min(threads or local_cpus(), arms // ARMS_PER_THREAD))
 
 
 class MujocoBatch:

@@ -57,6 +57,7 @@ from pathlib import Path
 from typing import Any
 
 import arm_control
+from arm_control.closed_loop.engines import local_cpus
 from arm_control.errors import ArmControlError, OptionError
 from arm_control.experiments import sweep as sweep_mod
 from arm_control.experiments.factory import Models
@@ -250,13 +251,6 @@ def _connect(
     finally:
         if callable(previous):
             signal.signal(signal.SIGTERM, previous)
-
-
-def local_cpus() -> int:
-    """The cores this process may run on (its affinity: taskset, a cgroup's cpuset)."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
 
 
 def local_runtime_env() -> dict[str, Any] | None:
