@@ -39,6 +39,9 @@ from arm_control.signals.reference import ReferenceSpec
 MODES = ("offline", "receding")
 #: How the torque left to the inner loop is chosen.
 MARGINS = ("fixed", "measured")
+#: The disturbance estimates the receding plan can hold (`PlanGains.disturbance_model`):
+#: the AFSMC's v_FA held, or `AngleFit` on the measured angle (a constant, or sines).
+DISTURBANCE_MODELS = ("v_fa", "window", "sine")
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,10 @@ class PlanGains:
     rate: float = 0.01  # s, the plan's control grid (a whole multiple of control_dt)
     horizon: float = 1.5  # s, the receding plan's horizon (a whole number of rate intervals)
     replan: float = 0.1  # s, between receding plans (a whole number of rate intervals)
-    disturbance: bool = True  # the AFSMC's v_FA in the receding plan's model
+    disturbance: bool = True  # a disturbance estimate in the receding plan's model
+    disturbance_model: str = "sine"  # which: see DISTURBANCE_MODELS
+    disturbance_window: float = 2.0  # s, the angle fit's window ("window" and "sine")
+    disturbance_sines: int = 2  # the most sines of the "sine" model
     disturbance_decay: float = 0.0  # s, v_FA's weight decays as exp(-tau / this); 0: held
     disturbance_mean: bool = False  # v_FA averaged over the ticks since the last plan
     disturbance_gate: float = 0.0  # v_FA used only if |mean| > this x its std since the last plan
@@ -66,6 +72,11 @@ class PlanGains:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"PlanGains.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.disturbance_model not in DISTURBANCE_MODELS:
+            raise ValueError(
+                f"PlanGains.disturbance_model must be one of {', '.join(DISTURBANCE_MODELS)}, "
+                f"got {self.disturbance_model!r}"
+            )
         if self.margin_mode not in MARGINS:
             raise ValueError(
                 f"PlanGains.margin_mode must be one of {', '.join(MARGINS)}, "
@@ -74,7 +85,7 @@ class PlanGains:
         for name in ("disturbance", "disturbance_mean"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
-        for name in ("rate", "horizon", "replan", "tol"):
+        for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
@@ -82,6 +93,9 @@ class PlanGains:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
+        s = self.disturbance_sines
+        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4):
+            raise ValueError(f"PlanGains.disturbance_sines must be an integer in 0 .. 4, got {s!r}")
         for name in ("max_iter", "offline_max_iter"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -171,6 +185,7 @@ class Planner:
         *,
         u_now: float,
         v_fa: float = 0.0,
+        predicted: Any = None,
         decay: float = 0.0,
         margin: float = 0.0,
         shift: int = 1,
@@ -181,6 +196,8 @@ class Planner:
             solver: `offline` or `receding`.
             u_now: N m, the plan's control held now (the smoothness term's start).
             v_fa: rad/s^2, the disturbance estimate held over the plan.
+            predicted: a function of time (s, (N,)) giving the disturbance estimate,
+                rad/s^2, at each interval's middle; replaces v_fa when given.
             decay: s, the estimate's weight decays as exp(-tau / decay) over the plan; 0: held.
             margin: N m, the torque left to the inner loop: the plan's bound is a - margin.
             shift: intervals since this solver's last plan (its warm start).
@@ -190,7 +207,10 @@ class Planner:
             control of every tick.
         """
         n = solver.gains.intervals
-        offset = np.full(n, float(v_fa))
+        if predicted is not None:
+            offset = np.asarray(predicted(t + solver.gains.rate * (np.arange(n) + 0.5)), float)
+        else:
+            offset = np.full(n, float(v_fa))
         if decay > 0:
             offset *= np.exp(-solver.gains.rate * np.arange(n) / decay)
         solver._u = u_now
@@ -222,6 +242,189 @@ def _planner(
         model = EstimatorModel(estimator, u_max)
         _PLANNERS[key] = Planner(model, reference, duration, dt, gains)
     return _PLANNERS[key]
+
+#: rad/s, the frequencies the sine model chooses among (log-spaced), before refinement.
+FREQUENCIES = np.geomspace(0.3, 12.0, 96)
+#: Grid steps between the two frequencies of a pair (17% apart at the least).
+PAIR_GAP = 4
+
+
+def double_sum(x: np.ndarray) -> np.ndarray:
+    """S_q = sum_{m < q} sum_{i <= m} x_i, q = 0 .. len(x), along axis 0: what an
+    acceleration x_i held over tick i adds to the angle after q ticks, in units of dt^2
+    (the semi-implicit Euler step: omega_{i+1} = omega_i + dt a_i, theta_{i+1} = theta_i +
+    dt omega_{i+1})."""
+    c1 = np.cumsum(x, axis=0)
+    out = np.zeros((len(x) + 1,) + x.shape[1:])
+    out[1:] = np.cumsum(c1, axis=0)
+    return out
+
+
+class AngleFit:
+    """The disturbance as the measured angle shows it: a windowed least-squares fit.
+
+    Over the last `window` seconds the angle is the model's prediction (the inner law's
+    x_ddot_hat* of each tick, double-summed) plus a start angle, a start velocity and a
+    disturbance acceleration d(t), all unknown and fitted by least squares on the measured
+    angles. d(t) is a constant (`sines = 0`, the "window" estimate), or a constant plus up
+    to `sines` sines whose frequencies are chosen among `FREQUENCIES` by the fit's residual
+    (refined by a parabola through the best one and its neighbours); a sine is kept only
+    where it removes at least `keep` of the residual left without it. The angle is what
+    the fit reads because it is the measurement the velocity noise does not reach: the
+    velocity (and the acceleration differenced from it) enter only through the prediction's
+    f_hat, never as data.
+    """
+
+    def __init__(self, dt: float, window: float, sines: int, stride: int, keep: float = 0.2):
+        """Args: dt: s, the tick; window: s; sines: the most sines; stride: ticks between
+        the angles fitted; keep: the share of the residual a sine must remove."""
+        self.dt = dt
+        self.ticks = max(2, round(window / dt))
+        self.sines = sines
+        self.stride = max(1, stride)
+        self.keep = keep
+        self.theta: list[float] = []
+        self.predicted: list[float] = []
+        self.limit = math.inf  # rad/s^2, the most |d| a prediction gives (set by each fit)
+
+    def push_angle(self, theta: float) -> None:
+        self.theta.append(theta)
+
+    def push_prediction(self, predicted: float) -> None:
+        self.predicted.append(predicted)
+
+    def _design(self, w: np.ndarray, q: np.ndarray, t0: float) -> np.ndarray:
+        """Columns of the sines at frequencies w at rows q: their angle, -sin(w t) / w^2 and
+        -cos(w t) / w^2 (the double integral; the discrete step's difference from it is
+        O(w dt) relative, and its part linear in t is the start columns')."""
+        t = t0 + q * self.dt
+        w = np.asarray(w, dtype=float)
+        wt = np.outer(t, w)
+        return np.concatenate([-np.sin(wt), -np.cos(wt)], axis=1) / np.concatenate([w, w]) ** 2
+
+    def fit(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(c, w, a, b): d(t) = c + sum a_i sin(w_i t) + b_i cos(w_i t), rad/s^2; None
+        while fewer than 20 ticks are measured."""
+        k = len(self.theta) - 1  # the angle of tick k is the newest; predictions 0 .. k-1
+        n = min(self.ticks, k, len(self.predicted))
+        if n < 20:
+            return None
+        j0 = k - n
+        th = np.asarray(self.theta[j0 : k + 1])
+        pred = np.asarray(self.predicted[j0:k])
+        dt = self.dt
+        q = np.arange(0, n + 1, self.stride)
+        if q[-1] != n:
+            q = np.append(q, n)
+        y = (th - dt**2 * double_sum(pred))[q]
+        base = np.stack([np.ones(len(q)), q * dt, dt**2 * double_sum(np.ones(n))[q]], axis=1)
+        t0 = j0 * dt
+        chosen = self._frequencies(base, y, q, t0)
+        cols = np.hstack([base, self._design(np.array(chosen), q, t0)]) if chosen else base
+        coef = np.linalg.lstsq(cols, y, rcond=None)[0]
+        m = len(chosen)
+        sin_cos = coef[3:].reshape(2, m) if m else np.zeros((2, 0))
+        c, w, a, b = float(coef[2]), np.array(chosen), sin_cos[0], sin_cos[1]
+        # Held to what the window showed (with a quarter more): an extrapolated sine the
+        # window saw too little of to pin down never predicts more than was seen.
+        seen = _disturbance((c, w, a, b))(t0 + dt * np.arange(0, n, self.stride))
+        self.limit = 1.25 * float(np.max(np.abs(seen)))
+        return c, w, a, b
+
+    def _frequencies(
+        self, base: np.ndarray, y: np.ndarray, q: np.ndarray, t0: float
+    ) -> list[float]:
+        """The sines' frequencies (rad/s): every set of up to `sines` grid frequencies
+        (pairs at least `PAIR_GAP` grid steps apart) tried at once on the residual of the base
+        columns; the best kept if it removes `keep` of the residual of one fewer, then each
+        refined by a parabola through its grid neighbours, the others held."""
+        if self.sines == 0:
+            return []
+        f = len(FREQUENCIES)
+        span = q[-1] * self.dt
+        # A sine is told from the start angle, velocity and constant only over at least
+        # half its period: the frequencies below pi / span are not tried.
+        usable = FREQUENCIES >= math.pi / span
+        if usable.sum() <= PAIR_GAP:
+            return []
+        grid = self._design(FREQUENCIES, q, t0)
+        qb, _ = np.linalg.qr(base)
+        ry = y - qb @ (qb.T @ y)
+        rg = grid - qb @ (qb.T @ grid)
+        gram, rhs, yy = rg.T @ rg, rg.T @ ry, float(ry @ ry)
+
+        def rss(sets: np.ndarray) -> np.ndarray:
+            """Residual sum of squares with the sines of each row of `sets` (grid indices)."""
+            idx = np.concatenate([sets, sets + f], axis=1)
+            m = gram[idx[:, :, None], idx[:, None, :]]
+            r = rhs[idx]
+            m = m + 1e-12 * np.trace(m, axis1=1, axis2=2)[:, None, None] * np.eye(idx.shape[1])
+            sol = np.linalg.solve(m, r[:, :, None])[:, :, 0]
+            return yy - np.einsum("ij,ij->i", r, sol)
+
+        best: list[int] = []
+        best_rss = yy
+        singles = np.flatnonzero(usable)[:, None]
+        r1 = np.full(f, np.inf)
+        r1[singles[:, 0]] = rss(singles)
+        i = int(np.argmin(r1))
+        if r1[i] < (1.0 - self.keep) * best_rss:
+            best, best_rss = [i], float(r1[i])
+            if self.sines >= 2:
+                ii, jj = np.triu_indices(f, PAIR_GAP)
+                ii, jj = ii[usable[ii]], jj[usable[ii]]
+                pairs = np.stack([ii, jj], axis=1)
+                r2 = rss(pairs)
+                p = int(np.argmin(r2))
+                if r2[p] < (1.0 - self.keep) * best_rss:
+                    best, best_rss = [int(ii[p]), int(jj[p])], float(r2[p])
+        out = []
+        for slot, i in enumerate(best):
+            if i == 0 or i == f - 1 or not usable[i - 1]:
+                out.append(float(FREQUENCIES[i]))
+                continue
+            others = [j for s2, j in enumerate(best) if s2 != slot]
+            sets = np.array([[k, *others] for k in (i - 1, i, i + 1)])
+            out.append(_refine(FREQUENCIES, np.concatenate([np.full(i - 1, np.inf),
+                                                            rss(sets)]), i))  # fmt: skip
+        return out
+
+    def predict(self, t: np.ndarray) -> np.ndarray | None:
+        """d at times t (s), rad/s^2, from a fit on the window up to now; None before one."""
+        got = self.fit()
+        return None if got is None else np.clip(_disturbance(got)(t), -self.limit, self.limit)
+
+
+def _disturbance(fit: tuple[float, np.ndarray, np.ndarray, np.ndarray]) -> Any:
+    """d(t) of a fit (c, w, a, b): c + sum a_i sin(w_i t) + b_i cos(w_i t), rad/s^2."""
+    c, w, a, b = fit
+
+    def d(t: np.ndarray) -> np.ndarray:
+        wt = np.outer(np.asarray(t, dtype=float), w)
+        return c + np.sin(wt) @ a + np.cos(wt) @ b
+
+    return d
+
+
+def _rss(cols: np.ndarray, y: np.ndarray) -> float:
+    coef, *_ = np.linalg.lstsq(cols, y, rcond=None)
+    r = y - cols @ coef
+    return float(r @ r)
+
+
+def _refine(grid: np.ndarray, rss: np.ndarray, i: int) -> float:
+    """The frequency at the minimum of a parabola through grid point i and its neighbours
+    (on log frequency), or grid[i] at an end."""
+    if i == 0 or i == len(grid) - 1 or not np.isfinite(rss[i - 1 : i + 2]).all():
+        return float(grid[i])
+    x = np.log(grid[i - 1 : i + 2])
+    y = rss[i - 1 : i + 2]
+    den = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+    a = (x[2] * (y[1] - y[0]) + x[1] * (y[0] - y[2]) + x[0] * (y[2] - y[1])) / den
+    b = (x[2] ** 2 * (y[0] - y[1]) + x[1] ** 2 * (y[2] - y[0]) + x[0] ** 2 * (y[1] - y[2])) / den
+    if not a > 0:
+        return float(grid[i])
+    return float(np.exp(np.clip(-b / (2 * a), x[0], x[2])))
 
 
 class AFSMCPlan(Law):
@@ -294,8 +497,14 @@ class AFSMCPlan(Law):
         self._receding_started = False
         # v_FA and its square summed over the ticks since the last plan.
         self._v_fa_sum, self._v_fa_sq, self._v_fa_n = 0.0, 0.0, 0
+        g = self.gains
+        self.fit: AngleFit | None = None
+        if g.mode == "receding" and g.disturbance and g.disturbance_model != "v_fa":
+            sines = g.disturbance_sines if g.disturbance_model == "sine" else 0
+            self.fit = AngleFit(dt, g.disturbance_window, sines, stride=max(1, round(0.005 / dt)))
         self.plan_times: list[float] = []
         self.margins: list[float] = []
+        self.fits: list[tuple[float, tuple[float, np.ndarray, np.ndarray, np.ndarray]]] = []
         self.failures = 0
 
     def _margin(self) -> float:
@@ -311,6 +520,9 @@ class AFSMCPlan(Law):
         k, planner, g = self._k, self._planner, self.gains
         assert planner is not None
         t = k * self.dt
+        fit = self.fit
+        if fit is not None:
+            fit.push_angle(theta)
         if k == 0:
             # No measurement of the inner loop's need yet: the floor (or the fixed margin).
             margin = g.margin
@@ -333,10 +545,22 @@ class AFSMCPlan(Law):
             v_fa = v_fa if g.disturbance else 0.0
             self._v_fa_sum, self._v_fa_sq, self._v_fa_n = 0.0, 0.0, 0
             shift = self._replan_intervals if self._receding_started else 1
+            predicted = None
+            if fit is not None:
+                got = fit.fit()
+                if got is not None:
+                    # Held to what the window showed, and to what the torque can do
+                    # (g_hat a): no fit makes the plan fight more than the arm can.
+                    lim = min(fit.limit, abs(float(self.inner.g_hat)) * planner.u_max)
+                    d = _disturbance(got)
+                    predicted = lambda tt: np.clip(d(tt), -lim, lim)  # noqa: E731
+                    self.fits.append((t, got))
+                else:
+                    v_fa = 0.0
             ok, rows, u = planner.plan(
                 planner.receding, t, theta, omega,
-                u_now=float(self.plan.u[k - 1]), v_fa=v_fa, decay=g.disturbance_decay,
-                margin=margin, shift=shift,
+                u_now=float(self.plan.u[k - 1]), v_fa=v_fa, predicted=predicted,
+                decay=g.disturbance_decay, margin=margin, shift=shift,
             )  # fmt: skip
             self._receding_started = True
             self.plan_times.append(planner.receding.solve_times[-1])
@@ -355,6 +579,8 @@ class AFSMCPlan(Law):
             # Past the plan (a run longer than the duration it was built for): x_d itself.
             v = self.inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
         inner = self.inner
+        if fit is not None:
+            fit.push_prediction(float(inner.predicted))
         self._v_fa_sum += float(inner.v_fa)
         self._v_fa_sq += float(inner.v_fa) ** 2
         self._v_fa_n += 1
