@@ -3,11 +3,12 @@
     .venv/bin/python scripts/update_readme.py            # run the comparison (see below)
     .venv/bin/python scripts/update_readme.py --from-json # re-render from docs/results/
 
-The comparison is `arm-control compare --ablation --episodes 100 --no-de-seeds 20` on the
-default scenario: every controller compare runs by default, the MPC included, on the same
-100 episodes per scenario, each against its own physical limit (afsmc_plan, which compare
-runs only when named, has its own figures in the README's "Plan, then track", from
-scripts/bench_plan.py). The bounds and the MPC's episodes are
+The comparison is `arm-control compare --ablation --episodes 100 --no-de-seeds 20
+--controllers <the whole ladder>` on the default scenario: every controller of the ladder,
+the MPC and afsmc_plan included, on the same 100 episodes per scenario, each against its
+own physical limit. afsmc_plan's block in "Plan, then track" (between the `plan:begin`
+and `plan:end` markers) is rendered from the same JSON. The bounds and the MPC's and
+afsmc_plan's episodes are
 solved on every core and kept in the solve cache (`experiments.solves`), so a rerun
 solves nothing twice. Its JSON is kept in
 docs/results/compare.json, the block between the `results:begin` and `results:end` markers
@@ -31,8 +32,12 @@ RESULTS = ROOT / "docs" / "results" / "compare.json"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 #: The "At a glance" bullets on the comparison, rendered from the same JSON.
 GLANCE = ("<!-- glance:begin -->", "<!-- glance:end -->")
+#: The afsmc_plan block of "Plan, then track", rendered from the same JSON.
+PLAN = ("<!-- plan:begin -->", "<!-- plan:end -->")
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
+#: The scenarios without a disturbance, where issue 17 aims at a sum-ratio <= 1.2.
+UNDISTURBED = ("nominal", "mismatch", "noise", "payload")
 
 
 def splice(text: str, block: str, markers: tuple[str, str] = (BEGIN, END)) -> str:
@@ -62,12 +67,78 @@ def render(result: dict) -> str:
     return report.results_markdown(result).strip("\n")
 
 
+def _f(x: float | None) -> str:
+    return "–" if x is None else f"{x:.3f}"
+
+
+def _ci(v: list[float] | None) -> str:
+    return "" if not v else f" [{v[0]:.3f}, {v[1]:.3f}]"
+
+
+def render_plan(result: dict) -> str:
+    """afsmc_plan on the comparison's episodes: its ratios, its pairs and issue 17's aims."""
+    stats, pairs = result.get("statistics", {}), result.get("paired", {})
+    n = result.get("settings", {}).get("episodes")
+    head = [
+        "| scenario | N | afsmc_plan: sum IAE / sum own bound [95% CI] | median ratio [95% CI] "
+        "| least | afsmc | mpc | afsmc_plan/afsmc [95% CI] | afsmc_plan/mpc [95% CI] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    rows, aims = [], []
+    for sname, row in stats.items():
+        if "afsmc_plan" not in row:
+            continue
+        o = row["afsmc_plan"]["own_bound"]
+        pa, pm = pairs[sname]["afsmc_plan/afsmc"], pairs[sname]["afsmc_plan/mpc"]
+        rows.append(
+            f"| {sname} | {o['n']} | {_f(o['sum_ratio'])}{_ci(o['sum_ratio_ci95'])} "
+            f"| {_f(o['median_ratio'])}{_ci(o['median_ratio_ci95'])} | {_f(o['min_ratio'])} "
+            f"| {_f(row['afsmc']['own_bound']['sum_ratio'])} "
+            f"| {_f(row['mpc']['own_bound']['sum_ratio'])} "
+            f"| {_f(pa['ratio'])}{_ci(pa['ratio_ci95'])} "
+            f"| {_f(pm['ratio'])}{_ci(pm['ratio_ci95'])} |"
+        )
+    if not rows:
+        return "(afsmc_plan is not in docs/results/compare.json)"
+    single = result["scenarios"]["nominal"]["afsmc_plan"]["iae_over_bound"]
+    aims.append(("nominal single run <= 1.05x the bound", _f(single), single <= 1.05))
+    for sname in UNDISTURBED:
+        o = stats[sname]["afsmc_plan"]["own_bound"]
+        got = f"{_f(o['sum_ratio'])}{_ci(o['sum_ratio_ci95'])}"
+        aims.append((f"sum-ratio <= 1.2, {sname}", got, o["sum_ratio"] <= 1.2))
+    dist = {c: v["own_bound"]["sum_ratio"] for c, v in stats["disturbance"].items()}
+    best_other = min((v, c) for c, v in dist.items() if c != "afsmc_plan")
+    aims.append((
+        "the lowest sum-ratio of the ladder under the disturbance",
+        f"{_f(dist['afsmc_plan'])}; next {best_other[1]} {_f(best_other[0])}",
+        dist["afsmc_plan"] < best_other[0],
+    ))  # fmt: skip
+    for sname in ("disturbance", "mismatch"):
+        for other in ("afsmc", "mpc"):
+            p = pairs[sname][f"afsmc_plan/{other}"]
+            aims.append((f"better than {other}, {sname} (CI under 1)",
+                         f"afsmc_plan/{other} {_f(p['ratio'])}{_ci(p['ratio_ci95'])}",
+                         p["ratio_ci95"][1] < 1.0))  # fmt: skip
+    aim_rows = ["| aim | measured | met |", "|---|---|---|"] + [
+        f"| {a} | {m} | {'yes' if ok else '**no**'} |" for a, m, ok in aims
+    ]
+    met = sum(ok for *_, ok in aims)
+    return "\n".join([
+        f"Over the comparison's {n} episodes per scenario (`docs/results/compare.json`; the "
+        "paired ratios are of mean IAE on the same episodes, 95% paired-bootstrap CIs; the "
+        "afsmc and mpc columns are their sum-ratios on the same episodes):",
+        "", *head, *rows, "", f"Against issue 17's aims ({met} of {len(aims)} met):", "",
+        *aim_rows,
+    ])  # fmt: skip
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
     args = ap.parse_args()
     if not args.from_json:
         from arm_control.cli import compare as compare_cli
+        from arm_control.experiments import factory
         from arm_control.experiments.compare import CompareOptions
         from arm_control.experiments.solves import default_cache_dir
 
@@ -75,6 +146,7 @@ def main() -> int:
         cmd = compare_cli.CompareCommand(
             options=CompareOptions(
                 ablation=True,
+                controllers=factory.LADDER,
                 episodes=EPISODES,
                 no_de_seeds=NO_DE_SEEDS,
                 cache=str(default_cache_dir()),
@@ -94,7 +166,8 @@ def main() -> int:
                 shutil.copy(p, FIGURES / p.name)
     result = json.loads(RESULTS.read_text())
     text = splice(README.read_text(), render(result))
-    README.write_text(splice(text, render_glance(result), GLANCE))
+    text = splice(text, render_glance(result), GLANCE)
+    README.write_text(splice(text, render_plan(result), PLAN))
     print(f"updated {README} from {RESULTS}")
     return 0
 

@@ -20,7 +20,7 @@ from arm_control.control import ops
 from arm_control.control.afsmc import AFSMCGains
 from arm_control.control.estimators import ModelEstimator
 from arm_control.control.mpc import MPC, MPCGains, _shift, network_model
-from arm_control.control.plan import AFSMCPlan, PlanGains
+from arm_control.control.plan import AFSMCPlan, AngleFit, PlanGains
 from arm_control.experiments import factory, ladder, statistics
 from arm_control.plant.params import ArmParams
 from arm_control.scenario import load
@@ -253,3 +253,67 @@ def test_compare_runs_afsmc_plan_only_when_named():
     assert compare_cli.options(p.parse_args([])).options.controllers == factory.COMPARED
     named = compare_cli.options(p.parse_args(["--controllers", "afsmc,afsmc_plan"]))
     assert named.options.controllers == ("afsmc", "afsmc_plan")
+
+
+def _fed_fit(d, ticks: int, *, sines: int, window: float = 2.0, dt: float = 0.001) -> AngleFit:
+    """An AngleFit fed the angles of an arm whose acceleration is a known prediction
+    (3 sin 5t rad/s^2, standing for the inner law's) plus the disturbance d(t), stepped as
+    MuJoCo steps (semi-implicit Euler)."""
+    fit = AngleFit(dt, window, sines, stride=5)
+    theta, omega = 0.1, 0.3
+    for k in range(ticks):
+        t = k * dt
+        fit.push_angle(theta)
+        p = 3.0 * math.sin(5.0 * t)
+        fit.push_prediction(p)
+        omega += dt * (p + d(t + dt / 2))
+        theta += dt * omega
+    fit.push_angle(theta)
+    return fit
+
+
+def test_the_angle_fit_finds_a_constant_disturbance_exactly():
+    for sines in (0, 2):
+        c, w, a, b = _fed_fit(lambda t: 0.7, 3000, sines=sines).fit()
+        assert c == pytest.approx(0.7, abs=1e-9)
+        assert len(w) == 0  # no sine removes a fifth of a residual that is already none
+
+
+def test_the_angle_fit_predicts_two_sines_from_the_angle_alone():
+    def d(t):
+        return 0.4 + 1.5 * np.sin(3.0 * t) + 0.8 * np.sin(1.9 * t + 0.5)
+
+    fit = _fed_fit(d, 4000, sines=2)
+    _, w, _, _ = fit.fit()
+    assert sorted(w) == pytest.approx([1.9, 3.0], rel=0.08)
+    ahead = 4.0 + np.arange(0.0, 1.5, 0.01)  # the receding plan's horizon
+    err = fit.predict(ahead) - d(ahead)
+    held = d(4.0) - d(ahead)  # what holding today's value would get wrong
+    assert np.sqrt(np.mean(err**2)) < 0.15 * np.sqrt(np.mean(held**2))
+    # With no sine allowed, it is the window's mean: it cannot predict.
+    flat = _fed_fit(d, 4000, sines=0)
+    assert np.sqrt(np.mean((flat.predict(ahead) - d(ahead)) ** 2)) > 0.5
+
+
+def test_velocity_noise_does_not_reach_the_plans_disturbance_estimate(base, models):
+    """Under the noise scenario (0.01 rad/s RMS on omega, the acceleration differenced from
+    it) the AFSMC's v_FA swings by rad/s^2, and the plan's estimate, fitted on the angle,
+    stays near the network's own small error."""
+    sc = ladder.variant(base, "noise")
+    law = factory.build("afsmc_plan", sc, models)
+    tr = simulate(sc, law)
+    assert law.gains.disturbance_model == "sine" and law.fits
+    half = tr.t > 0.3
+    assert np.max(np.abs(tr.v_fa[half])) > 0.5
+    held = np.concatenate([o for _, o in law.offsets])
+    assert len(law.offsets) == len(law.plan_times) - 1  # every receding plan held one
+    assert np.max(np.abs(held)) < 0.1
+
+
+def test_disturbance_model_gains_are_checked():
+    with pytest.raises(ValueError, match="PlanGains.disturbance_model"):
+        PlanGains(disturbance_model="kalman")
+    with pytest.raises(ValueError, match="PlanGains.disturbance_sines"):
+        PlanGains(disturbance_sines=5)
+    with pytest.raises(ValueError, match="PlanGains.disturbance_window"):
+        PlanGains(disturbance_window=0.0)

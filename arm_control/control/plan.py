@@ -59,6 +59,7 @@ class PlanGains:
     disturbance_model: str = "sine"  # which: see DISTURBANCE_MODELS
     disturbance_window: float = 2.0  # s, the angle fit's window ("window" and "sine")
     disturbance_sines: int = 2  # the most sines of the "sine" model
+    disturbance_floor: float = 0.1  # rad/s^2, the least amplitude a fitted sine must explain
     disturbance_decay: float = 0.0  # s, v_FA's weight decays as exp(-tau / this); 0: held
     disturbance_mean: bool = False  # v_FA averaged over the ticks since the last plan
     disturbance_gate: float = 0.0  # v_FA used only if |mean| > this x its std since the last plan
@@ -89,7 +90,8 @@ class PlanGains:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
-        for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate"):
+        for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate",
+                     "disturbance_floor"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
@@ -269,15 +271,21 @@ class AngleFit:
     angles. d(t) is a constant (`sines = 0`, the "window" estimate), or a constant plus up
     to `sines` sines whose frequencies are chosen among `FREQUENCIES` by the fit's residual
     (refined by a parabola through the best one and its neighbours); a sine is kept only
-    where it removes at least `keep` of the residual left without it. The angle is what
+    where it removes at least `keep` of the residual left without it; the first, also at
+    least what a sine of amplitude `floor` (rad/s^2) moves the angle by over the window
+    (rows x (floor / w^2)^2 / 2): so the network's own small errors, which a pair of sines
+    could fit and extrapolate into beats, stay out. The angle is what
     the fit reads because it is the measurement the velocity noise does not reach: the
     velocity (and the acceleration differenced from it) enter only through the prediction's
     f_hat, never as data.
     """
 
-    def __init__(self, dt: float, window: float, sines: int, stride: int, keep: float = 0.2):
+    def __init__(self, dt: float, window: float, sines: int, stride: int, keep: float = 0.2,
+                 floor: float = 0.0):  # fmt: skip
         """Args: dt: s, the tick; window: s; sines: the most sines; stride: ticks between
-        the angles fitted; keep: the share of the residual a sine must remove."""
+        the angles fitted; keep: the share of the residual a sine must remove; floor:
+        rad/s^2, the least amplitude whose angle a sine must remove."""
+        self.floor = floor
         self.dt = dt
         self.ticks = max(2, round(window / dt))
         self.sines = sines
@@ -368,7 +376,13 @@ class AngleFit:
         r1 = np.full(f, np.inf)
         r1[singles[:, 0]] = rss(singles)
         i = int(np.argmin(r1))
-        if r1[i] < (1.0 - self.keep) * best_rss:
+        rows = len(y)
+
+        def gain(w: float) -> float:
+            """The least residual a sine at w must remove: its angle at amplitude `floor`."""
+            return rows * (self.floor / w**2) ** 2 / 2
+
+        if best_rss - r1[i] > max(self.keep * best_rss, gain(FREQUENCIES[i])):
             best, best_rss = [i], float(r1[i])
             if self.sines >= 2:
                 ii, jj = np.triu_indices(f, PAIR_GAP)
@@ -376,7 +390,9 @@ class AngleFit:
                 pairs = np.stack([ii, jj], axis=1)
                 r2 = rss(pairs)
                 p = int(np.argmin(r2))
-                if r2[p] < (1.0 - self.keep) * best_rss:
+                # Only the relative test: two close frequencies look like one sine over
+                # a short window (what is left is tiny) and part only beyond it.
+                if best_rss - r2[p] > self.keep * best_rss:
                     best, best_rss = [int(ii[p]), int(jj[p])], float(r2[p])
         out = []
         for slot, i in enumerate(best):
@@ -435,6 +451,8 @@ class AFSMCPlan(Law):
         offline_plan: the first (offline) plan, kept.
         plan_times: s, the wall time of every plan since reset (the offline one first).
         margins: N m, the margin of every receding plan.
+        fits: (t, (c, w, a, b)) of every angle fit a receding plan used (`AngleFit.fit`).
+        offsets: (t, rad/s^2 at each interval) the disturbance each of those plans held.
         failures: plans IPOPT did not finish.
     """
 
@@ -501,10 +519,13 @@ class AFSMCPlan(Law):
         self.fit: AngleFit | None = None
         if g.mode == "receding" and g.disturbance and g.disturbance_model != "v_fa":
             sines = g.disturbance_sines if g.disturbance_model == "sine" else 0
-            self.fit = AngleFit(dt, g.disturbance_window, sines, stride=max(1, round(0.005 / dt)))
+            self.fit = AngleFit(dt, g.disturbance_window, sines, stride=max(1, round(0.005 / dt)),
+                                floor=g.disturbance_floor)  # fmt: skip
         self.plan_times: list[float] = []
         self.margins: list[float] = []
         self.fits: list[tuple[float, tuple[float, np.ndarray, np.ndarray, np.ndarray]]] = []
+        # (t, the disturbance the receding plan made at t holds over its horizon, rad/s^2).
+        self.offsets: list[tuple[float, np.ndarray]] = []
         self.failures = 0
 
     def _margin(self) -> float:
@@ -554,6 +575,8 @@ class AFSMCPlan(Law):
                     lim = min(fit.limit, abs(float(self.inner.g_hat)) * planner.u_max)
                     d = _disturbance(got)
                     predicted = lambda tt: np.clip(d(tt), -lim, lim)  # noqa: E731
+                    ahead = g.rate * (np.arange(round(g.horizon / g.rate)) + 0.5)
+                    self.offsets.append((t, predicted(t + ahead)))
                     self.fits.append((t, got))
                 else:
                     v_fa = 0.0
