@@ -24,6 +24,7 @@ import dataclasses
 import hashlib
 import math
 import pickle
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +61,7 @@ class PlanGains:
     disturbance_window: float = 2.0  # s, the angle fit's window ("window" and "sine")
     disturbance_sines: int = 2  # the most sines of the "sine" model
     disturbance_floor: float = 0.1  # rad/s^2, the least amplitude a fitted sine must explain
+    disturbance_gains: bool = False  # also fit the model's control-gain and damping errors
     disturbance_decay: float = 0.0  # s, v_FA's weight decays as exp(-tau / this); 0: held
     disturbance_mean: bool = False  # v_FA averaged over the ticks since the last plan
     disturbance_gate: float = 0.0  # v_FA used only if |mean| > this x its std since the last plan
@@ -83,7 +85,7 @@ class PlanGains:
                 f"PlanGains.margin_mode must be one of {', '.join(MARGINS)}, "
                 f"got {self.margin_mode!r}"
             )
-        for name in ("disturbance", "disturbance_mean"):
+        for name in ("disturbance", "disturbance_mean", "disturbance_gains"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
@@ -245,6 +247,7 @@ def _planner(
         _PLANNERS[key] = Planner(model, reference, duration, dt, gains)
     return _PLANNERS[key]
 
+
 #: rad/s, the frequencies the sine model chooses among (log-spaced), before refinement.
 FREQUENCIES = np.geomspace(0.3, 12.0, 96)
 #: Grid steps between the two frequencies of a pair (17% apart at the least).
@@ -271,20 +274,20 @@ class AngleFit:
     angles. d(t) is a constant (`sines = 0`, the "window" estimate), or a constant plus up
     to `sines` sines whose frequencies are chosen among `FREQUENCIES` by the fit's residual
     (refined by a parabola through the best one and its neighbours); a sine is kept only
-    where it removes at least `keep` of the residual left without it; the first, also at
-    least what a sine of amplitude `floor` (rad/s^2) moves the angle by over the window
-    (rows x (floor / w^2)^2 / 2): so the network's own small errors, which a pair of sines
-    could fit and extrapolate into beats, stay out. The angle is what
+    where it removes at least `keep` of the residual left without it, and the first only
+    if its amplitude is at least `floor` (rad/s^2): so the network's own small errors,
+    which a pair of sines could fit and extrapolate into beats, stay out. The angle is what
     the fit reads because it is the measurement the velocity noise does not reach: the
     velocity (and the acceleration differenced from it) enter only through the prediction's
     f_hat, never as data.
     """
 
     def __init__(self, dt: float, window: float, sines: int, stride: int, keep: float = 0.2,
-                 floor: float = 0.0):  # fmt: skip
+                 floor: float = 0.0, gains_too: bool = False):  # fmt: skip
         """Args: dt: s, the tick; window: s; sines: the most sines; stride: ticks between
         the angles fitted; keep: the share of the residual a sine must remove; floor:
-        rad/s^2, the least amplitude whose angle a sine must remove."""
+        rad/s^2, the least amplitude of the first sine; gains_too: also fit
+        the error proportional to the control term and to the velocity."""
         self.floor = floor
         self.dt = dt
         self.ticks = max(2, round(window / dt))
@@ -293,13 +296,21 @@ class AngleFit:
         self.keep = keep
         self.theta: list[float] = []
         self.predicted: list[float] = []
+        self.control: list[float] = []
+        self.gains_too = gains_too
+        # The fitted relative error of the control term and the velocity's coefficient,
+        # 1/s (with `gains_too`; zero otherwise).
+        self.gain, self.damping = 0.0, 0.0
         self.limit = math.inf  # rad/s^2, the most |d| a prediction gives (set by each fit)
 
     def push_angle(self, theta: float) -> None:
         self.theta.append(theta)
 
-    def push_prediction(self, predicted: float) -> None:
+    def push_prediction(self, predicted: float, control: float = 0.0) -> None:
+        """The inner law's x_ddot_hat* of this tick and, of it, the control term g_hat (v +
+        phi_hat), rad/s^2."""
         self.predicted.append(predicted)
+        self.control.append(control)
 
     def _design(self, w: np.ndarray, q: np.ndarray, t0: float) -> np.ndarray:
         """Columns of the sines at frequencies w at rows q: their angle, -sin(w t) / w^2 and
@@ -314,7 +325,7 @@ class AngleFit:
         """(c, w, a, b): d(t) = c + sum a_i sin(w_i t) + b_i cos(w_i t), rad/s^2; None
         while fewer than 20 ticks are measured."""
         k = len(self.theta) - 1  # the angle of tick k is the newest; predictions 0 .. k-1
-        n = min(self.ticks, k, len(self.predicted))
+        n = min(self.ticks, k - 1, len(self.predicted))
         if n < 20:
             return None
         j0 = k - n
@@ -325,13 +336,23 @@ class AngleFit:
         if q[-1] != n:
             q = np.append(q, n)
         y = (th - dt**2 * double_sum(pred))[q]
-        base = np.stack([np.ones(len(q)), q * dt, dt**2 * double_sum(np.ones(n))[q]], axis=1)
+        columns = [np.ones(len(q)), q * dt, dt**2 * double_sum(np.ones(n))[q]]
+        if self.gains_too:
+            # The model's errors proportional to its control term g_hat (v + phi_hat) (a
+            # wrong mass) and to the velocity (a wrong damping), the velocity of each tick
+            # read from the angle: omega_i = (theta_i - theta_{i-1}) / dt on the step.
+            control = np.asarray(self.control[j0:k])
+            omega = np.diff(np.asarray(self.theta[j0 - 1 : k])) / dt
+            columns += [dt**2 * double_sum(control)[q], dt**2 * double_sum(omega)[q]]
+        base = np.stack(columns, axis=1)
+        nb = base.shape[1]
         t0 = j0 * dt
         chosen = self._frequencies(base, y, q, t0)
         cols = np.hstack([base, self._design(np.array(chosen), q, t0)]) if chosen else base
         coef = np.linalg.lstsq(cols, y, rcond=None)[0]
+        self.gain, self.damping = (float(coef[3]), float(coef[4])) if self.gains_too else (0, 0)
         m = len(chosen)
-        sin_cos = coef[3:].reshape(2, m) if m else np.zeros((2, 0))
+        sin_cos = coef[nb:].reshape(2, m) if m else np.zeros((2, 0))
         c, w, a, b = float(coef[2]), np.array(chosen), sin_cos[0], sin_cos[1]
         # Held to what the window showed (with a quarter more): an extrapolated sine the
         # window saw too little of to pin down never predicts more than was seen.
@@ -361,14 +382,18 @@ class AngleFit:
         rg = grid - qb @ (qb.T @ grid)
         gram, rhs, yy = rg.T @ rg, rg.T @ ry, float(ry @ ry)
 
-        def rss(sets: np.ndarray) -> np.ndarray:
-            """Residual sum of squares with the sines of each row of `sets` (grid indices)."""
+        def solve(sets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """Residual sum of squares with the sines of each row of `sets` (grid indices),
+            and their coefficients (sin of each, then cos of each)."""
             idx = np.concatenate([sets, sets + f], axis=1)
             m = gram[idx[:, :, None], idx[:, None, :]]
             r = rhs[idx]
             m = m + 1e-12 * np.trace(m, axis1=1, axis2=2)[:, None, None] * np.eye(idx.shape[1])
             sol = np.linalg.solve(m, r[:, :, None])[:, :, 0]
-            return yy - np.einsum("ij,ij->i", r, sol)
+            return yy - np.einsum("ij,ij->i", r, sol), sol
+
+        def rss(sets: np.ndarray) -> np.ndarray:
+            return solve(sets)[0]
 
         best: list[int] = []
         best_rss = yy
@@ -376,13 +401,9 @@ class AngleFit:
         r1 = np.full(f, np.inf)
         r1[singles[:, 0]] = rss(singles)
         i = int(np.argmin(r1))
-        rows = len(y)
-
-        def gain(w: float) -> float:
-            """The least residual a sine at w must remove: its angle at amplitude `floor`."""
-            return rows * (self.floor / w**2) ** 2 / 2
-
-        if best_rss - r1[i] > max(self.keep * best_rss, gain(FREQUENCIES[i])):
+        # The coefficients of the regression on the residuals are the full regression's.
+        amplitude = float(np.hypot(*solve(np.array([[i]]))[1][0]))
+        if best_rss - r1[i] > self.keep * best_rss and amplitude >= self.floor:
             best, best_rss = [i], float(r1[i])
             if self.sines >= 2:
                 ii, jj = np.triu_indices(f, PAIR_GAP)
@@ -422,6 +443,21 @@ def _disturbance(fit: tuple[float, np.ndarray, np.ndarray, np.ndarray]) -> Any:
     return d
 
 
+#: The most relative error of the model's control term the plan's torque bound takes in.
+GAIN_MOST = 0.5
+
+
+def _with_damping(d: Any, damping: float, omega: np.ndarray, dt: float) -> Any:
+    """d(t) plus damping x the plan's velocity at t (0 where nothing is planned)."""
+    w = np.nan_to_num(omega, nan=0.0)
+
+    def out(t: np.ndarray) -> np.ndarray:
+        k = np.clip(np.round(np.asarray(t) / dt).astype(int), 0, len(w) - 1)
+        return d(t) + damping * w[k]
+
+    return out
+
+
 def _rss(cols: np.ndarray, y: np.ndarray) -> float:
     coef, *_ = np.linalg.lstsq(cols, y, rcond=None)
     r = y - cols @ coef
@@ -453,6 +489,7 @@ class AFSMCPlan(Law):
         margins: N m, the margin of every receding plan.
         fits: (t, (c, w, a, b)) of every angle fit a receding plan used (`AngleFit.fit`).
         offsets: (t, rad/s^2 at each interval) the disturbance each of those plans held.
+        fit_times: s, the wall time of every angle fit.
         failures: plans IPOPT did not finish.
     """
 
@@ -519,13 +556,17 @@ class AFSMCPlan(Law):
         self.fit: AngleFit | None = None
         if g.mode == "receding" and g.disturbance and g.disturbance_model != "v_fa":
             sines = g.disturbance_sines if g.disturbance_model == "sine" else 0
-            self.fit = AngleFit(dt, g.disturbance_window, sines, stride=max(1, round(0.005 / dt)),
-                                floor=g.disturbance_floor)  # fmt: skip
+            stride = max(1, round(0.005 / dt))
+            self.fit = AngleFit(
+                dt, g.disturbance_window, sines, stride,
+                floor=g.disturbance_floor, gains_too=g.disturbance_gains,
+            )  # fmt: skip
         self.plan_times: list[float] = []
         self.margins: list[float] = []
         self.fits: list[tuple[float, tuple[float, np.ndarray, np.ndarray, np.ndarray]]] = []
         # (t, the disturbance the receding plan made at t holds over its horizon, rad/s^2).
         self.offsets: list[tuple[float, np.ndarray]] = []
+        self.fit_times: list[float] = []  # s, the wall time of each angle fit
         self.failures = 0
 
     def _margin(self) -> float:
@@ -568,12 +609,21 @@ class AFSMCPlan(Law):
             shift = self._replan_intervals if self._receding_started else 1
             predicted = None
             if fit is not None:
+                started = time.perf_counter()
                 got = fit.fit()
+                self.fit_times.append(time.perf_counter() - started)
                 if got is not None:
                     # Held to what the window showed, and to what the torque can do
                     # (g_hat a): no fit makes the plan fight more than the arm can.
                     lim = min(fit.limit, abs(float(self.inner.g_hat)) * planner.u_max)
                     d = _disturbance(got)
+                    if g.disturbance_gains:
+                        # The control term's error as a torque bound: the true arm moves
+                        # as the model does under (1 + gain) u, so the plan may use
+                        # (1 + gain) a; the velocity's, along the plan as it stands.
+                        gain = min(max(fit.gain, -GAIN_MOST), GAIN_MOST)
+                        margin -= gain * planner.u_max
+                        d = _with_damping(d, fit.damping, self.plan.omega, self.dt)
                     predicted = lambda tt: np.clip(d(tt), -lim, lim)  # noqa: E731
                     ahead = g.rate * (np.arange(round(g.horizon / g.rate)) + 0.5)
                     self.offsets.append((t, predicted(t + ahead)))
@@ -603,7 +653,7 @@ class AFSMCPlan(Law):
             v = self.inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
         inner = self.inner
         if fit is not None:
-            fit.push_prediction(float(inner.predicted))
+            fit.push_prediction(float(inner.predicted), float(inner.predicted - inner.f_hat))
         self._v_fa_sum += float(inner.v_fa)
         self._v_fa_sq += float(inner.v_fa) ** 2
         self._v_fa_n += 1
