@@ -317,3 +317,31 @@ def test_disturbance_model_gains_are_checked():
         PlanGains(disturbance_sines=5)
     with pytest.raises(ValueError, match="PlanGains.disturbance_window"):
         PlanGains(disturbance_window=0.0)
+
+
+def test_the_angle_fit_tells_a_wrong_mass_and_damping_from_a_disturbance():
+    """An arm whose control term is 20% stronger than the model's and whose damping adds
+    -0.5 omega rad/s^2, under 1.5 sin 3t: the fit finds all three from the angle."""
+    dt = 0.001
+    fit = AngleFit(dt, 2.0, 2, stride=5, floor=0.1, gains_too=True)
+    theta, omega = 0.1, 0.3
+    for k in range(4000):
+        t = k * dt
+        fit.push_angle(theta)
+        control = 8.0 * math.sin(t) + 2.0 * math.sin(7.0 * t)
+        p = control - 3.0 * math.sin(theta)
+        fit.push_prediction(p, control)
+        omega += dt * (p + 0.2 * control - 0.5 * omega + 1.5 * math.sin(3.0 * (t + dt / 2)))
+        theta += dt * omega
+    fit.push_angle(theta)
+    c, w, a, b = fit.fit()
+    assert fit.gain == pytest.approx(0.2, rel=0.05)
+    assert fit.damping == pytest.approx(-0.5, rel=0.05)
+    main = int(np.argmax(np.hypot(a, b)))
+    assert w[main] == pytest.approx(3.0, rel=0.03)
+    assert np.hypot(a[main], b[main]) == pytest.approx(1.5, rel=0.05)
+    # Without the two columns the same angles read as a disturbance that is not there.
+    plain = AngleFit(dt, 2.0, 2, stride=5, floor=0.1)
+    plain.theta, plain.predicted = fit.theta, fit.predicted
+    c0, *_ = plain.fit()
+    assert abs(c0) > 10 * abs(c)

@@ -556,7 +556,7 @@ class AFSMCPlan(Law):
         self.fit: AngleFit | None = None
         if g.mode == "receding" and g.disturbance and g.disturbance_model != "v_fa":
             sines = g.disturbance_sines if g.disturbance_model == "sine" else 0
-            stride = max(1, round(0.005 / dt))
+            stride = max(1, round(0.01 / dt))  # an angle every 10 ms
             self.fit = AngleFit(
                 dt, g.disturbance_window, sines, stride,
                 floor=g.disturbance_floor, gains_too=g.disturbance_gains,
