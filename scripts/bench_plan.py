@@ -44,9 +44,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "offline": {"mode": "offline"},
     "no_disturbance_estimate": {"disturbance": False},
     "margin_0.2": {"margin": 0.2},
-    "margin_0.5": {"margin": 0.5},
     "margin_measured": {"margin_mode": "measured"},
-    "offline_margin_0.2": {"mode": "offline", "margin": 0.2},
 }
 SCENARIOS = ("nominal", "disturbance")
 

@@ -1,14 +1,17 @@
 """Regenerate the README's results block and figures from one full comparison.
 
     .venv/bin/python scripts/update_readme.py            # run the comparison (see below)
+    .venv/bin/python scripts/update_readme.py --plan N   # run afsmc_plan's comparison
     .venv/bin/python scripts/update_readme.py --from-json # re-render from docs/results/
 
-The comparison is `arm-control compare --ablation --episodes 100 --no-de-seeds 20
---controllers <the whole ladder>` on the default scenario: every controller of the ladder,
-the MPC and afsmc_plan included, on the same 100 episodes per scenario, each against its
-own physical limit. afsmc_plan's block in "Plan, then track" (between the `plan:begin`
-and `plan:end` markers) is rendered from the same JSON. The bounds and the MPC's and
-afsmc_plan's episodes are
+The comparison is `arm-control compare --ablation --episodes 100 --no-de-seeds 20` on the
+default scenario: every controller compare runs by default, the MPC included, on the same
+100 episodes per scenario, each against its own physical limit. afsmc_plan, which compare
+runs only when named, has its own comparison (`--plan N`: `compare --controllers
+afsmc,mpc,afsmc_plan --episodes N`, the same episodes, seeds and bounds, so that
+its afsmc and mpc rows are the first N of the full one's), kept in
+docs/results/plan_compare.json and rendered between the `plan:begin` and `plan:end`
+markers of "Plan, then track". The bounds and the MPC's and afsmc_plan's episodes are
 solved on every core and kept in the solve cache (`experiments.solves`), so a rerun
 solves nothing twice. Its JSON is kept in
 docs/results/compare.json, the block between the `results:begin` and `results:end` markers
@@ -32,8 +35,11 @@ RESULTS = ROOT / "docs" / "results" / "compare.json"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 #: The "At a glance" bullets on the comparison, rendered from the same JSON.
 GLANCE = ("<!-- glance:begin -->", "<!-- glance:end -->")
-#: The afsmc_plan block of "Plan, then track", rendered from the same JSON.
+#: The afsmc_plan block of "Plan, then track", rendered from afsmc_plan's comparison.
 PLAN = ("<!-- plan:begin -->", "<!-- plan:end -->")
+PLAN_RESULTS = ROOT / "docs" / "results" / "plan_compare.json"
+#: afsmc_plan's comparison: it and the two laws it combines.
+PLAN_CONTROLLERS = ("afsmc", "mpc", "afsmc_plan")
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
 #: The scenarios without a disturbance, where issue 17 aims at a sum-ratio <= 1.2.
@@ -76,7 +82,7 @@ def _ci(v: list[float] | None) -> str:
 
 
 def render_plan(result: dict) -> str:
-    """afsmc_plan on the comparison's episodes: its ratios, its pairs and issue 17's aims."""
+    """afsmc_plan on its comparison's episodes: its ratios, its pairs and issue 17's aims."""
     stats, pairs = result.get("statistics", {}), result.get("paired", {})
     n = result.get("settings", {}).get("episodes")
     head = [
@@ -99,7 +105,7 @@ def render_plan(result: dict) -> str:
             f"| {_f(pm['ratio'])}{_ci(pm['ratio_ci95'])} |"
         )
     if not rows:
-        return "(afsmc_plan is not in docs/results/compare.json)"
+        return "(no afsmc_plan comparison in docs/results/plan_compare.json)"
     single = result["scenarios"]["nominal"]["afsmc_plan"]["iae_over_bound"]
     aims.append(("nominal single run <= 1.05x the bound", _f(single), single <= 1.05))
     for sname in UNDISTURBED:
@@ -109,7 +115,8 @@ def render_plan(result: dict) -> str:
     dist = {c: v["own_bound"]["sum_ratio"] for c, v in stats["disturbance"].items()}
     best_other = min((v, c) for c, v in dist.items() if c != "afsmc_plan")
     aims.append((
-        "the lowest sum-ratio of the ladder under the disturbance",
+        "the lowest sum-ratio under the disturbance (of afsmc and mpc; the rest of the "
+        "ladder is far above them in the full comparison)",
         f"{_f(dist['afsmc_plan'])}; next {best_other[1]} {_f(best_other[0])}",
         dist["afsmc_plan"] < best_other[0],
     ))  # fmt: skip
@@ -124,9 +131,11 @@ def render_plan(result: dict) -> str:
     ]
     met = sum(ok for *_, ok in aims)
     return "\n".join([
-        f"Over the comparison's {n} episodes per scenario (`docs/results/compare.json`; the "
-        "paired ratios are of mean IAE on the same episodes, 95% paired-bootstrap CIs; the "
-        "afsmc and mpc columns are their sum-ratios on the same episodes):",
+        f"Over the first {n} of the comparison's episodes per scenario (seed "
+        f"{result['settings']['seed']}; `docs/results/plan_compare.json`, from "
+        f"`scripts/update_readme.py --plan {n}`; the paired ratios are of mean IAE on the "
+        "same episodes, 95% paired-bootstrap CIs; the afsmc and mpc columns are their "
+        "sum-ratios on the same episodes):",
         "", *head, *rows, "", f"Against issue 17's aims ({met} of {len(aims)} met):", "",
         *aim_rows,
     ])  # fmt: skip
@@ -135,10 +144,27 @@ def render_plan(result: dict) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
+    ap.add_argument("--plan", type=int, metavar="N", help="run afsmc_plan's comparison on N")
     args = ap.parse_args()
-    if not args.from_json:
+    if args.plan:
         from arm_control.cli import compare as compare_cli
-        from arm_control.experiments import factory
+        from arm_control.experiments.compare import CompareOptions
+        from arm_control.experiments.solves import default_cache_dir
+
+        cmd = compare_cli.CompareCommand(
+            options=CompareOptions(
+                controllers=PLAN_CONTROLLERS, episodes=args.plan, cache=str(default_cache_dir())
+            ),
+            out_dir=ROOT / "runs" / "readme_plan",
+            rrd=False,
+            force=True,
+        )
+        cmp, _ = compare_cli.run(cmd)
+        if cmp.interrupted:
+            return 130
+        PLAN_RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
+    elif not args.from_json:
+        from arm_control.cli import compare as compare_cli
         from arm_control.experiments.compare import CompareOptions
         from arm_control.experiments.solves import default_cache_dir
 
@@ -146,7 +172,6 @@ def main() -> int:
         cmd = compare_cli.CompareCommand(
             options=CompareOptions(
                 ablation=True,
-                controllers=factory.LADDER,
                 episodes=EPISODES,
                 no_de_seeds=NO_DE_SEEDS,
                 cache=str(default_cache_dir()),
@@ -167,7 +192,8 @@ def main() -> int:
     result = json.loads(RESULTS.read_text())
     text = splice(README.read_text(), render(result))
     text = splice(text, render_glance(result), GLANCE)
-    README.write_text(splice(text, render_plan(result), PLAN))
+    plan = json.loads(PLAN_RESULTS.read_text()) if PLAN_RESULTS.is_file() else {}
+    README.write_text(splice(text, render_plan(plan), PLAN))
     print(f"updated {README} from {RESULTS}")
     return 0
 

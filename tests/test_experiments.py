@@ -98,6 +98,54 @@ def test_the_readme_is_the_rendering_of_the_committed_comparison():
     assert (s["episodes"], s["no_de_seeds"]) == (upd.EPISODES, upd.NO_DE_SEEDS)
 
 
+def _plan_committed():
+    upd = _update_readme()
+    return upd, json.loads(upd.PLAN_RESULTS.read_text())
+
+
+def test_the_readme_plan_block_is_the_rendering_of_the_committed_plan_comparison():
+    upd, plan = _plan_committed()
+    readme = (ROOT / "README.md").read_text()
+    assert upd.block_of(readme, upd.PLAN) == upd.render_plan(plan), (
+        "README.md's afsmc_plan block is stale: run scripts/update_readme.py --from-json"
+    )
+    # afsmc_plan on every scenario, paired against afsmc and mpc on all of its episodes.
+    n = plan["settings"]["episodes"]
+    assert set(plan["controllers"]) == set(upd.PLAN_CONTROLLERS)
+    assert set(plan["statistics"]) == set(SCENARIOS)
+    for s in SCENARIOS:
+        assert plan["statistics"][s]["afsmc_plan"]["own_bound"]["n"] == n, s
+        for other in ("afsmc", "mpc"):
+            assert plan["paired"][s][f"afsmc_plan/{other}"]["n_pairs"] == n, s
+
+
+def test_the_plan_comparison_is_on_the_full_comparisons_episodes():
+    # The same seed and episode draws; and at the same N, afsmc's and mpc's records are the
+    # full comparison's own (the same episodes, the MPC's from the same cache).
+    upd, plan = _plan_committed()
+    _, full = _committed()
+    assert plan["settings"]["seed"] == full["settings"]["seed"]
+    assert plan["episode_distributions"] == full["episode_distributions"]
+    if plan["settings"]["episodes"] == full["settings"]["episodes"]:
+        for s in SCENARIOS:
+            for c in ("afsmc", "mpc"):
+                a, b = plan["statistics"][s][c], full["statistics"][s][c]
+                assert a["iae_mean"] == pytest.approx(b["iae_mean"], rel=1e-12), (s, c)
+
+
+def test_the_plan_block_renders_a_miss_as_a_miss():
+    upd, plan = _plan_committed()
+    worse = json.loads(json.dumps(plan))
+    worse["statistics"]["noise"]["afsmc_plan"]["own_bound"]["sum_ratio"] = 2.5
+    worse["paired"]["mismatch"]["afsmc_plan/mpc"]["ratio_ci95"] = [0.9, 1.1]
+    text = upd.render_plan(worse)
+    n = plan["settings"]["episodes"]
+    assert f"| noise | {n} | 2.500 " in text
+    for aim in ("| sum-ratio <= 1.2, noise", "| better than mpc, mismatch"):
+        line = next(x for x in text.splitlines() if x.startswith(aim))
+        assert line.endswith("| **no** |"), line
+
+
 def test_the_readme_plan_block_is_the_rendering_of_the_committed_comparison():
     upd, result = _committed()
     readme = (ROOT / "README.md").read_text()

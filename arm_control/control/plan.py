@@ -9,13 +9,20 @@ with the plan's angle, velocity and acceleration as its x_d, x_d_dot and x_d_ddo
 plan's feed-forward), in MuJoCo's control callback at the physics rate.
 
 What the planner is given is the network, the reference, the duration and the measured
-state, and (receding) the AFSMC's own v_FA and the torque the AFSMC measured it needed
-beyond the plan: never the true arm, the episode's parameters or its disturbance.
+state, and (receding) a disturbance estimate made from measurements and the inner law's
+own predictions: never the true arm, the episode's parameters or its disturbance.
 
 - `offline`: one plan at the first tick, from the measured start, over the whole run.
 - `receding`: the same offline plan, then every `replan` seconds a plan over `horizon`
-  seconds from the measured state, with v_FA held in the model as an acceleration offset
-  (`disturbance`), and the margin left to the inner loop measured over the last interval.
+  seconds from the measured state, with a disturbance estimate in the model as an
+  acceleration offset over the horizon (`disturbance`, `disturbance_model`):
+  - "sine" (the default): `AngleFit` on the last `disturbance_window` seconds of measured
+    angles, a constant plus up to two sines whose frequencies the fit chooses, so the plan
+    holds the disturbance's predicted course over its horizon;
+  - "window": the same fit with a constant only (the window's mean disturbance);
+  - "v_fa": the AFSMC's v_FA at the re-plan, held (the first build's estimate; under
+    velocity noise v_FA wanders and the plan takes the wander for a disturbance).
+  The margin left to the inner loop is fixed or measured over the last interval.
 """
 
 from __future__ import annotations

@@ -47,7 +47,7 @@ LAWS = {
     "mpc": ("nonlinear MPC, IAE over a 1.5 s preview", "the network trained by DE, |u| <= a"),
     "afsmc_plan": (
         "eq. (20) tracking a plan re-solved every 0.1 s over 1.5 s",
-        "the network trained by DE, |u| <= a; v_FA in the plan",
+        "the network trained by DE, |u| <= a; in the plan, a disturbance fitted on the angle",
     ),
     "oracle": (
         "eq. (8), K + D/I",
