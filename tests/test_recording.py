@@ -42,18 +42,24 @@ def synthetic(n: int, controller: str = "synthetic", offset: float = 0.0, seed: 
     )  # fmt: skip
 
 
+def columns(a) -> np.ndarray:
+    """A channel as (ticks, joints): today's (T,) and the n-joint (T, n) alike."""
+    a = np.asarray(a)
+    return a.reshape(len(a), -1)
+
+
 def assert_holds(rec: recording.RrdRecording, trace: Trace) -> None:
     n = len(trace.t)
     for channel in recording.SERIES:
-        # Copied values: exact, NaN included.
-        assert_array_equal(rec.scalars[channel], getattr(trace, channel), err_msg=channel)
+        # Copied values: exact, NaN included, one column per joint.
+        assert_array_equal(rec.scalars[channel], columns(getattr(trace, channel)), channel)
         assert_array_equal(rec.ticks[channel], np.arange(n))
         # sim_time is stored in whole nanoseconds, rounded to the nearest.
         assert_allclose(rec.times[channel], trace.t, rtol=0, atol=0.5e-9 + 1e-15)
     # Quaternions are stored as float32; poses at ARM_RATE a second and at the last tick.
     poses = recording.arm_ticks(np.asarray(trace.t))
     assert_array_equal(rec.arm_ticks, poses)
-    assert_allclose(rec.arm_theta, trace.theta[poses], rtol=0, atol=1e-6)
+    assert_allclose(rec.arm_theta, columns(trace.theta)[poses, 0], rtol=0, atol=1e-6)
     if n > 1:
         assert poses[0] == 0 and poses[-1] == n - 1
         assert np.max(np.diff(rec.times["theta"][poses])) <= 1.0 / recording.ARM_RATE + 1e-9
@@ -67,8 +73,9 @@ def test_values_read_back(tmp_path, oracle_trace):
     rec = recs["oracle on paper"]
     assert rec.application_id == recording.APPLICATION_ID
     assert_holds(rec, oracle_trace)
-    assert_array_equal(rec.scalars["umax/upper"], [11.0, 11.0])
-    assert_array_equal(rec.scalars["umax/lower"], [-11.0, -11.0])
+    assert_array_equal(rec.scalars["umax/upper"], [[11.0], [11.0]])
+    assert_array_equal(rec.scalars["umax/lower"], [[-11.0], [-11.0]])
+    assert rec.joints == ("shoulder",)
     assert_allclose(rec.times["umax/upper"], oracle_trace.t[[0, -1]], atol=0.5e-9 + 1e-15)
     assert "status: **ok**" in rec.info and "scenario: `paper`" in rec.info
 
@@ -118,9 +125,9 @@ def test_reads_files_whose_model_panel_held_four_channels(tmp_path):
     rec.flush()
     del rec
     old = recording.read_rrd(tmp_path / "old.rrd")["afsmc on paper"]
-    assert_array_equal(old.scalars["g_hat"], model[:, 2])
-    assert_array_equal(old.scalars["tau_dist"], model[:, 3])
-    assert_array_equal(old.scalars["u"], model[:, 1])
+    assert_array_equal(old.scalars["g_hat"], model[:, 2:3])
+    assert_array_equal(old.scalars["tau_dist"], model[:, 3:4])
+    assert_array_equal(old.scalars["u"], model[:, 1:2])
 
 
 def test_several_traces_become_several_recordings(tmp_path, oracle_trace):
@@ -168,7 +175,7 @@ def test_empty_and_one_tick_traces(tmp_path, n):
         assert rec.scalars == {} and rec.arm_theta.size == 0
     else:
         assert_holds(rec, trace)
-        assert_array_equal(rec.scalars["umax/upper"], [11.0])
+        assert_array_equal(rec.scalars["umax/upper"], [[11.0]])
     assert_holds(recs["pd on paper"], synthetic(5, "pd"))
 
 
@@ -246,7 +253,12 @@ def test_arm_rotation_matches_mujoco(request, which):
     rest = mujoco.MjData(model)
     mujoco.mj_kinematics(model, rest)  # qpos = 0
     angles = np.array([-2.0, -0.3, 0.0, np.pi / 20, 1.0, 3.0])
-    for theta, q in zip(angles, recording._hinge_quaternions(angles, geo.axis), strict=True):
+    trans, quats = geo.motions(angles)
+    # One hinge: every moving body turns about it, with no translation, and the quaternion
+    # is the hinge's rotation by theta itself (its sign too).
+    assert_allclose(trans, 0.0, atol=1e-12)
+    assert_allclose(quats[:, 0], hinge_quaternions(angles, geo.axis), atol=1e-12)
+    for theta, q in zip(angles, quats[:, 0], strict=True):
         data.qpos[0] = theta
         mujoco.mj_kinematics(model, data)
         rot = quat_matrix(q)
@@ -281,7 +293,8 @@ def test_untuned_arm_is_drawn_from_its_model(tmp_path, untuned):
     (vector,) = hinge["Arrows3D:vectors"]
     assert_allclose(np.asarray(vector) / np.linalg.norm(vector), UNTUNED_AXIS, atol=1e-6)
     # The bar at its true length and radius, from the pivot to 1.2 m along -x.
-    for entity in ("/world/base/arm/bar", "/world/base/reference/bar"):
+    # Each geom under its body: the entity of the bar is its body's, forearm.
+    for entity in ("/world/base/arm/forearm/bar", "/world/base/reference/forearm/bar"):
         bar = static_components(path, entity)
         (length,), (start,), (q,) = (
             bar[f"Capsules3D:{k}"] for k in ("lengths", "translations", "quaternions")
@@ -290,17 +303,17 @@ def test_untuned_arm_is_drawn_from_its_model(tmp_path, untuned):
         end = np.asarray(start) + quat_matrix(q) @ [0.0, 0.0, length]
         ends = sorted([tuple(np.round(start, 6)), tuple(np.round(end, 6))])
         assert_allclose(ends, [(-UNTUNED_LENGTH, 0.0, 0.0), (0.0, 0.0, 0.0)], atol=1e-6)
-    arm_radius = static_components(path, "/world/base/arm/bar")["Capsules3D:radii"]
-    ghost = static_components(path, "/world/base/reference/bar")
+    arm_radius = static_components(path, "/world/base/arm/forearm/bar")["Capsules3D:radii"]
+    ghost = static_components(path, "/world/base/reference/forearm/bar")
     assert_allclose(arm_radius, [UNTUNED_RADIUS], rtol=1e-6)
     # The reference arm: the same bar, in a translucent sleeve around the arm's.
     assert ghost["Capsules3D:radii"][0] > arm_radius[0]
     assert ghost["Capsules3D:colors"][0] % 256 < 255  # RGBA packed in one integer: alpha
-    palm = static_components(path, "/world/base/arm/palm")
+    palm = static_components(path, "/world/base/arm/hand/palm")
     assert_allclose(palm["Boxes3D:half_sizes"], [[0.05, 0.04, 0.03]], atol=1e-6)
     assert_allclose(palm["Boxes3D:centers"], [[-UNTUNED_LENGTH, 0.0, 0.0]], atol=1e-6)
     assert "Boxes3D:half_sizes" in static_components(path, "/world/base/fixed/bracket")
-    assert static_components(path, "/world/base/arm/rod") == {}  # nothing of the paper's arm
+    assert static_components(path, "/world/base/arm/link/rod") == {}  # nothing of the paper's
     # theta comes back through the rotation about +y.
     assert_holds(recording.read_rrd(path)["pd on untuned"], trace)
 
@@ -340,6 +353,12 @@ def test_each_series_is_in_one_plot_entity():
     assert sorted(channels) == sorted(recording.SERIES)
 
 
+def hinge_quaternions(theta, axis) -> np.ndarray:
+    """Quaternions (x, y, z, w) of rotations by theta about one axis, as older files held."""
+    half = 0.5 * np.asarray(theta, dtype=np.float64)
+    return np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])
+
+
 def test_reads_files_of_the_earlier_layout(tmp_path):
     """A file with one entity per series and the arm about -y, with no hinge logged."""
     rec = rr.RecordingStream("old", recording_id="old-1")
@@ -350,13 +369,13 @@ def test_reads_files_of_the_earlier_layout(tmp_path):
     index = [rr.TimeColumn(recording.TIMELINE, duration=np.rint(t * 1e9).astype("timedelta64[ns]"))]
     rec.send_columns("/plots/theta", indexes=index, columns=rr.Scalars.columns(scalars=theta))
     rec.send_columns("/plots/umax/upper", indexes=index, columns=rr.Scalars.columns(scalars=t + 11))
-    q = recording._hinge_quaternions(theta, (0.0, -1.0, 0.0))
+    q = hinge_quaternions(theta, (0.0, -1.0, 0.0))
     rec.send_columns("/world/base/arm", indexes=index, columns=rr.Transform3D.columns(quaternion=q))
     rec.flush()
     del rec
     old = recording.read_rrd(tmp_path / "old.rrd")["oracle on paper"]
-    assert_array_equal(old.scalars["theta"], theta)
-    assert_array_equal(old.scalars["umax/upper"], t + 11)
+    assert_array_equal(old.scalars["theta"], columns(theta))
+    assert_array_equal(old.scalars["umax/upper"], columns(t + 11))
     assert_allclose(old.arm_theta, theta, atol=1e-6)
 
 
@@ -410,14 +429,14 @@ def test_a_comparison_is_one_recording_per_scenario_with_a_path_per_controller(t
     nominal = recs["compare on nominal"]
     assert nominal.application_id == recording.COMPARE_APPLICATION_ID
     # Every controller is its own entity, on the shared timeline.
-    assert_array_equal(nominal.scalars["position/pd"], a.theta)
-    assert_array_equal(nominal.scalars["position/oracle"], b.theta)
-    assert_array_equal(nominal.scalars["error/oracle"], b.error)
-    assert_array_equal(nominal.scalars["velocity/pd"], a.omega)
-    assert_array_equal(nominal.scalars["torque/oracle"], b.u)
-    assert_array_equal(nominal.scalars["position/theta_d"], a.theta_d)
+    assert_array_equal(nominal.scalars["position/pd"], columns(a.theta))
+    assert_array_equal(nominal.scalars["position/oracle"], columns(b.theta))
+    assert_array_equal(nominal.scalars["error/oracle"], columns(b.error))
+    assert_array_equal(nominal.scalars["velocity/pd"], columns(a.omega))
+    assert_array_equal(nominal.scalars["torque/oracle"], columns(b.u))
+    assert_array_equal(nominal.scalars["position/theta_d"], columns(a.theta_d))
     assert_array_equal(nominal.times["position/pd"], nominal.times["position/oracle"])
-    assert_array_equal(recs["compare on mismatch"].scalars["position/pd"], c.theta)
+    assert_array_equal(recs["compare on mismatch"].scalars["position/pd"], columns(c.theta))
     assert "| oracle | ok |" in nominal.info
     # The blueprint overlays: each panel takes every controller under its entity.
     reader = RrdReader(path)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import importlib.util
 import math
 import os
@@ -16,16 +15,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
-import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
 from arm_control import files
 from arm_control.closed_loop.trace import Trace
 from arm_control.errors import OptionError
-from arm_control.plant.mujoco_arm import MujocoArm, mjcf_sha256
+from arm_control.outputs import bodies
 
 APPLICATION_ID = "arm-control"
 TIMELINE = "sim_time"  # duration timeline, s
@@ -80,172 +77,34 @@ _LEGACY_AXIS = (0.0, -1.0, 0.0)  # hinge axis of files written before the axis w
 _RRD_HEADER = 12  # bytes: "RRF2", the format version and the encoding options
 _MSG_END = 0  # the message kind that ends an RRD stream (a footer may follow it)
 
-# Geom types the 3D view draws; planes, meshes, height fields and SDFs it leaves out.
-_SHAPES = {
-    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
-    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
-    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
-}
-_HIDDEN_GROUP = 3  # MuJoCo's viewer hides geom groups 3 and up (collision geometry, by habit)
+#: The joints' colours in the plots of an arm of several hinges (tab10), one per joint; a
+#: panel's second and third channels take lighter shades of them.
+JOINT_COLORS = (
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194),
+)  # fmt: skip
+JOINTS_PATH = "/joints"  # static: the hinges' names and the moving bodies', in order
+EYE_ELEVATION = 20.0  # deg: a 3D arm's eye looks down on the pivot from this high
 
 
-@dataclass(frozen=True, eq=False)
-class Shape:
-    """One MJCF geom as the 3D view draws it, at qpos = 0.
-
-    Attributes:
-        name: the geom's name ("geom<id>" where it has none).
-        kind: "capsule", "cylinder", "box", "sphere" or "ellipsoid".
-        pos: its centre relative to the pivot, in world axes (m), shape (3,).
-        quat: its orientation in the world, (x, y, z, w), shape (4,).
-        size: MuJoCo's geom_size (m): radius and half-length of a capsule or cylinder
-            (along its local z), half-sizes of a box or an ellipsoid, radius of a sphere.
-        rgba: its colour, 0-255.
-    """
-
-    name: str
-    kind: str
-    pos: np.ndarray
-    quat: np.ndarray
-    size: np.ndarray
-    rgba: tuple[int, int, int, int]
-
-    @property
-    def frame(self) -> np.ndarray:
-        """Its rotation matrix: its local axes as columns, in world axes, shape (3, 3)."""
-        rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, np.array([self.quat[3], *self.quat[:3]]))
-        return rot.reshape(3, 3)
-
-    def reach(self, axis: np.ndarray) -> float:
-        """The largest distance of any of its points from the hinge axis through the pivot (m).
-
-        Exact for spheres, boxes and capsules or cylinders normal to the axis; otherwise an
-        upper bound.
-        """
-        frame = self.frame
-        if self.kind == "box":
-            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
-            points, pad = self.pos + (signs * self.size) @ frame.T, 0.0
-        elif self.kind in ("capsule", "cylinder"):
-            half = self.size[1] * frame[:, 2]
-            points, pad = np.stack([self.pos - half, self.pos + half]), float(self.size[0])
-        elif self.kind == "sphere":
-            points, pad = self.pos[None, :], float(self.size[0])
-        else:
-            points, pad = self.pos[None, :], float(np.max(self.size))
-        radial = points - np.outer(points @ axis, axis)
-        return float(np.max(np.linalg.norm(radial, axis=1))) + pad
-
-
-@dataclass(frozen=True, eq=False)
-class ArmGeometry:
-    """An MJCF arm as the 3D view draws it: its hinge, its shapes and the reach of its swing.
-
-    Everything is read at qpos = 0 and placed relative to the pivot, in world axes: the
-    moving shapes rotate with the hinge, by theta about `axis`, as MuJoCo rotates them.
-
-    Attributes:
-        pivot: the hinge's anchor in the world (m), shape (3,).
-        axis: the hinge's axis in the world, a unit vector, shape (3,).
-        up: the unit vector against gravity, which lies in the swing plane, shape (3,).
-        moving: the geoms of the bodies the hinge moves.
-        fixed: the geoms of the other bodies, the world body's (floor, walls) excepted.
-        reach: the largest distance of a moving point from the hinge axis (m).
-    """
-
-    pivot: np.ndarray
-    axis: np.ndarray
-    up: np.ndarray
-    moving: tuple[Shape, ...]
-    fixed: tuple[Shape, ...]
-    reach: float
-
-
-def _rgba(model: mujoco.MjModel, g: int) -> tuple[int, int, int, int]:
-    rgba = model.geom_rgba[g]
-    mat = int(model.geom_matid[g])
-    # A geom with a material and MuJoCo's default rgba takes the material's colour.
-    if mat >= 0 and np.allclose(rgba, (0.5, 0.5, 0.5, 1.0)):
-        rgba = model.mat_rgba[mat]
-    r, gr, b, a = (int(round(255 * float(np.clip(c, 0.0, 1.0)))) for c in rgba)
-    return r, gr, b, a
-
-
-def _shapes(
-    model: mujoco.MjModel, data: mujoco.MjData, bodies: set[int], pivot: np.ndarray
-) -> tuple[Shape, ...]:
-    out = []
-    for g in range(model.ngeom):
-        kind = _SHAPES.get(int(model.geom_type[g]))
-        if kind is None or int(model.geom_bodyid[g]) not in bodies:
-            continue
-        if model.geom_group[g] >= _HIDDEN_GROUP or model.geom_rgba[g][3] == 0:
-            continue
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, data.geom_xmat[g])
-        out.append(
-            Shape(
-                name=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}",
-                kind=kind,
-                pos=data.geom_xpos[g] - pivot,
-                quat=np.array([*quat[1:], quat[0]]),
-                size=model.geom_size[g].copy(),
-                rgba=_rgba(model, g),
-            )
-        )
-    return tuple(out)
-
-
-@functools.lru_cache(maxsize=16)
-def _geometry(path: str, digest: str) -> ArmGeometry:
-    arm = MujocoArm(path)
-    model, data = arm.model, mujoco.MjData(arm.model)
-    data.qpos[:] = 0.0
-    mujoco.mj_forward(model, data)
-    j = arm.joint_id
-    pivot = data.xanchor[j].copy()
-    axis = data.xaxis[j] / np.linalg.norm(data.xaxis[j])
-    moving = set(arm.moving_bodies)
-    fixed = set(range(1, model.nbody)) - moving
-    shapes = _shapes(model, data, moving, pivot)
-    reach = max([s.reach(axis) for s in shapes], default=0.0)
-    if reach <= 0.0:
-        # Nothing drawn moves (a mesh arm): frame the centre of mass's circle instead.
-        reach = float(arm.nominal.length)
-    # MujocoArm has checked that gravity is not zero and is normal to the hinge axis.
-    up = -np.asarray(model.opt.gravity, dtype=np.float64)
-    return ArmGeometry(
-        pivot=pivot,
-        axis=axis,
-        up=up / np.linalg.norm(up),
-        moving=shapes,
-        fixed=_shapes(model, data, fixed, pivot),
-        reach=reach,
-    )
-
-
-def arm_geometry(path: str | os.PathLike[str]) -> ArmGeometry:
+def arm_geometry(path: str | os.PathLike[str]) -> bodies.Arm:
     """The 3D view's arm, read from an MJCF file (compiled once per file content).
 
     Args:
-        path: an MJCF file that `MujocoArm` accepts: one hinge, one motor on it.
+        path: an MJCF file whose joints are hinges (one or several).
 
     Returns:
-        The hinge, the shapes and the reach, at qpos = 0.
+        The hinges, the shapes and the reach, at qpos = 0 (`bodies.Arm`).
 
     Raises:
-        ModelError: the file is missing, broken, or not an arm.
+        ModelError: the file is missing or broken, or a joint is not a hinge.
     """
-    p = Path(path)
-    return _geometry(str(p), mjcf_sha256(p) if p.is_file() else "missing")
+    return bodies.arm(path)
 
 
 @dataclass(frozen=True, eq=False)
 class Eye:
-    """Where the 3D view's camera starts: on the hinge axis, outside the swing plane.
+    """Where the 3D view's camera starts, outside the reach, looking at the pivot.
 
     Attributes:
         position: the eye in the world (m), shape (3,).
@@ -258,17 +117,44 @@ class Eye:
     eye_up: np.ndarray
 
 
-def eye(geometry: ArmGeometry) -> Eye:
-    """The camera that frames the pivot, the arm and its whole swing.
+def eye(geometry: bodies.Arm) -> Eye:
+    """The camera that frames the pivot, the arm and its whole reach.
 
-    It sits at EYE_DISTANCE reaches from the pivot along the hinge axis, so that theta > 0
-    turns the arm anticlockwise on screen, with `geometry.up` up.
+    It sits at EYE_DISTANCE reaches from the pivot, with `geometry.up` up: for a planar arm
+    along the hinge axis, so that a positive angle turns the arm anticlockwise on screen;
+    for an arm in 3D, EYE_ELEVATION above the horizontal, on the side of world -y (where
+    the shipped scenes' cameras stand), so that the reach's sphere fits the view.
     """
+    if geometry.planar:
+        direction = geometry.axis
+    else:
+        up = geometry.up
+        side = np.array([0.0, -1.0, 0.0]) + up[1] * up
+        if np.linalg.norm(side) < 1e-9:
+            side = np.array([1.0, 0.0, 0.0]) - up[0] * up
+        side /= np.linalg.norm(side)
+        el = math.radians(EYE_ELEVATION)
+        direction = math.cos(el) * side + math.sin(el) * up
     return Eye(
-        position=geometry.pivot + EYE_DISTANCE * geometry.reach * geometry.axis,
+        position=geometry.pivot + EYE_DISTANCE * geometry.reach * direction,
         look_target=geometry.pivot.copy(),
         eye_up=geometry.up.copy(),
     )
+
+
+@dataclass(frozen=True)
+class Poses:
+    """The logged motions of one body entity (see `bodies.Arm.motions`).
+
+    Attributes:
+        ticks: the ticks they were logged at, shape (m,): see ARM_RATE.
+        translation: t (m), shape (m, 3), float32 precision (rerun stores it so).
+        quaternion: (x, y, z, w), shape (m, 4), float32 precision.
+    """
+
+    ticks: np.ndarray
+    translation: np.ndarray
+    quaternion: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -279,12 +165,16 @@ class RrdRecording:
         name: the recording's name, e.g. "afsmc on paper".
         recording_id: its rerun recording id.
         application_id: its rerun application id.
+        joints: the hinges' names, in the order of the series' columns (() in files
+            written before they were logged, which have one hinge).
         scalars: per series under /plots/ (e.g. "theta", "umax/upper"), the logged values,
-            shape (n,), in tick order.
-        times: per series, the sim_time of each value (s), shape (n,).
-        ticks: per series, the tick of each value, shape (n,).
-        arm_theta: the arm's angle recovered from the logged rotation (rad), shape (m,);
-            float32 precision, since rerun stores quaternions as float32.
+            shape (k, n), one column per joint, in tick order.
+        times: per series, the sim_time of each value (s), shape (k,).
+        ticks: per series, the tick of each value, shape (k,).
+        poses: per body entity under /world/base ("arm/<body>", "reference/<body>",
+            "arms/<controller>/<body>"), its logged motions.
+        arm_theta: the angle of the first moving body's rotation about the first hinge's
+            axis (rad), shape (m,): the arm's angle for one hinge; float32 precision.
         arm_ticks: the ticks the arm's pose was logged at, shape (m,): see ARM_RATE.
         info: the markdown text logged at /info.
     """
@@ -292,9 +182,11 @@ class RrdRecording:
     name: str
     recording_id: str
     application_id: str
+    joints: tuple[str, ...] = ()
     scalars: dict[str, np.ndarray] = field(default_factory=dict)
     times: dict[str, np.ndarray] = field(default_factory=dict)
     ticks: dict[str, np.ndarray] = field(default_factory=dict)
+    poses: dict[str, Poses] = field(default_factory=dict)
     arm_theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
     arm_ticks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: str = ""
@@ -305,7 +197,7 @@ def recording_name(trace: Trace) -> str:
     return f"{trace.controller} on {trace.scenario.name}"
 
 
-def blueprint(geometry: ArmGeometry | None = None) -> rrb.Blueprint:
+def blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
     """The default layout: the swinging arm and the run's text beside four time-series panels.
 
     Args:
@@ -373,25 +265,48 @@ def blueprint(geometry: ArmGeometry | None = None) -> rrb.Blueprint:
     )
 
 
-def _hinge_quaternions(theta: npt.ArrayLike, axis: npt.ArrayLike) -> np.ndarray:
-    """Unit quaternions (x, y, z, w) of the rotation by theta about the hinge axis.
-
-    Args:
-        theta: joint angles (rad), shape (n,).
-        axis: the hinge axis, a unit vector, shape (3,).
-
-    Returns:
-        Quaternions, shape (n, 4).
-    """
-    half = 0.5 * np.asarray(theta, dtype=np.float64).reshape(-1)
-    q = np.empty((half.size, 4))
-    q[:, :3] = np.sin(half)[:, None] * np.asarray(axis, dtype=np.float64)
-    q[:, 3] = np.cos(half)
-    return q
+def _joint_count(trace: Trace, geo: bodies.Arm) -> int:
+    """The hinges of the trace's model, checked against the trace's angle columns."""
+    geo.angles(trace.theta, f"{trace.controller}'s theta")
+    return geo.n_joints
 
 
-def _info_markdown(trace: Trace, name: str) -> str:
+def _channel(trace: Trace, name: str, n: int) -> np.ndarray:
+    """A trace's channel as (ticks, n): (T,) for one hinge and (T, n) read alike."""
+    a = bodies.joint_columns(getattr(trace, name), n)
+    if a.shape[1] != n:
+        raise OptionError(f"{trace.controller}'s {name} has {a.shape[1]} columns, not {n} joints")
+    return a
+
+
+def _umax(trace: Trace, n: int) -> np.ndarray:
+    """The saturation of each joint (N m), shape (n,): a number for every joint, or n."""
+    return np.broadcast_to(np.asarray(trace.umax, dtype=np.float64).reshape(-1), (n,))
+
+
+def _joint_label(label: str, joint: str, n: int) -> str:
+    """A series' label with its joint named, e.g. "theta shoulder (rad)"; unchanged for one."""
+    if n == 1:
+        return label
+    head, paren, unit = label.partition(" (")
+    return f"{head} {joint}{paren}{unit}"
+
+
+def _shade(rgb: Sequence[int], k: int, count: int) -> tuple[int, int, int]:
+    """The k-th of `count` shades of a colour, from itself towards white (0.6 of the way)."""
+    base = np.asarray(rgb, dtype=np.float64)
+    mix = 0.6 * k / max(count - 1, 1)
+    r, g, b = (int(round(c)) for c in base + mix * (255.0 - base))
+    return r, g, b
+
+
+def _info_markdown(trace: Trace, name: str, joints: Sequence[str]) -> str:
     n = trace.ticks
+    umax = _umax(trace, len(joints))
+    limits = (
+        f"{umax[0]:g} N m" if len(set(umax.tolist())) == 1 else
+        ", ".join(f"{u:g}" for u in umax) + " N m"
+    )  # fmt: skip
     lines = [
         f"# {name}",
         "",
@@ -399,7 +314,8 @@ def _info_markdown(trace: Trace, name: str) -> str:
         f"- scenario: `{trace.scenario.name}`",
         f"- status: **{trace.status}**",
         f"- ticks: {n} of {trace.scenario.run.duration:g} s at {trace.scenario.run.control_dt:g} s",
-        f"- umax: {trace.umax:g} N m",
+        f"- joints: {', '.join(joints)}",
+        f"- umax: {limits}",
     ]
     if trace.t_diverged is not None:
         lines.append(f"- diverged at t = {trace.t_diverged:g} s")
@@ -407,7 +323,7 @@ def _info_markdown(trace: Trace, name: str) -> str:
 
 
 def _shape_archetype(
-    shapes: Sequence[Shape],
+    shapes: Sequence[bodies.Shape],
     color: tuple[int, ...] | None = None,
     scale: float = 1.0,
     label: str | None = None,
@@ -436,6 +352,13 @@ def _shape_archetype(
                 half_sizes=[half], centers=[s.pos], quaternions=[s.quat], colors=rgba,
                 labels=labels, fill_mode="solid",
             ))  # fmt: skip
+        elif s.kind == "mesh":
+            # In the world at qpos = 0; the ghost's mesh is the arm's, only translucent.
+            vertices = s.pos + s.vertices @ s.frame.T
+            out.append(rr.Mesh3D(
+                vertex_positions=vertices, triangle_indices=s.faces,
+                albedo_factor=rgba[0],
+            ))  # fmt: skip
         else:
             half = np.full(3, s.size[0]) if s.kind == "sphere" else s.size
             out.append(rr.Ellipsoids3D(
@@ -453,25 +376,64 @@ def _circle(center: np.ndarray, axis: np.ndarray, up: np.ndarray, radius: float)
     return center + radius * (np.outer(np.cos(phi), side) + np.outer(np.sin(phi), up))
 
 
-def _log_frame(rec: rr.RecordingStream, geo: ArmGeometry) -> None:
-    """Log the world frame at the pivot, the circle of the arm's reach and its fixed geoms."""
+def _log_frame(rec: rr.RecordingStream, geo: bodies.Arm) -> None:
+    """Log the world frame at the pivot, the reach (a planar arm's circle, else the sphere's
+    three great circles), the fixed geoms, and the joints' and bodies' names."""
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("/world/base", rr.Transform3D(translation=geo.pivot), static=True)
+    origin = np.zeros(3)
+    strips = [_circle(origin, geo.axis, geo.up, geo.reach)]
+    if not geo.planar:
+        side = np.cross(geo.up, geo.axis)
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else geo.axis
+        front = np.cross(side, geo.up)
+        strips = [_circle(origin, a, b, geo.reach) for a, b in
+                  ((geo.up, side), (side, geo.up), (front, geo.up))]  # fmt: skip
     rec.log(
         "/world/base/swing",
-        rr.LineStrips3D(
-            [_circle(np.zeros(3), geo.axis, geo.up, geo.reach)], radii=0.003, colors=[SWING_COLOR]
-        ),
+        rr.LineStrips3D(strips, radii=0.003, colors=[SWING_COLOR] * len(strips)),
         static=True,
     )
     for shape, arch in zip(geo.fixed, _shape_archetype(geo.fixed), strict=True):
         rec.log(f"/world/base/fixed/{shape.name}", arch, static=True)
+    rec.log(
+        JOINTS_PATH,
+        rr.AnyValues(joints=list(geo.joints), bodies=list(geo.body_names)),
+        static=True,
+    )
 
 
-def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeometry) -> None:
+def _log_bodies(
+    rec: rr.RecordingStream,
+    geo: bodies.Arm,
+    entity: str,
+    shapes: Sequence[bodies.Shape],
+    archetypes: Sequence[rr.AsComponents],
+) -> None:
+    """Log the shapes static under their bodies: <entity>/<body>/<geom>."""
+    names = dict(zip(geo.bodies, geo.body_names, strict=True))
+    for shape, arch in zip(shapes, archetypes, strict=True):
+        rec.log(f"{entity}/{names[shape.body]}/{shape.name}", arch, static=True)
+
+
+def _log_motions(
+    rec: rr.RecordingStream, geo: bodies.Arm, entity: str, t: np.ndarray, q: np.ndarray
+) -> None:
+    """Log every moving body's motion at the angles q (m, n), times t (m,): one column each."""
+    trans, quat = geo.motions(q)
+    index = _indexes(t)
+    for b, name in enumerate(geo.body_names):
+        rec.send_columns(
+            f"{entity}/{name}",
+            indexes=index,
+            columns=rr.Transform3D.columns(translation=trans[:, b], quaternion=quat[:, b]),
+        )
+
+
+def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: bodies.Arm) -> None:
     """Log what does not change over the run: geometry, series styles and the run's text."""
     _log_frame(rec, geo)
-    # The hinge axis, which the reader needs to turn the logged rotations back into theta.
+    # The first hinge's axis, which the reader needs to turn rotations back into an angle.
     rec.log(
         "/world/base/hinge",
         rr.Points3D([[0.0, 0.0, 0.0]], radii=0.03 * geo.reach, colors=[(40, 40, 50)]),
@@ -479,25 +441,31 @@ def _log_static(rec: rr.RecordingStream, trace: Trace, name: str, geo: ArmGeomet
         static=True,
     )
     # Only the reference is labelled: two labels at one place would cover each other.
-    arm = _shape_archetype(geo.moving)
+    _log_bodies(rec, geo, "/world/base/arm", geo.moving, _shape_archetype(geo.moving))
     ghost = _shape_archetype(geo.moving, GHOST_COLOR, GHOST_SCALE, label="theta_d")
-    for shape, a, g in zip(geo.moving, arm, ghost, strict=True):
-        rec.log(f"/world/base/arm/{shape.name}", a, static=True)
-        rec.log(f"/world/base/reference/{shape.name}", g, static=True)
+    _log_bodies(rec, geo, "/world/base/reference", geo.moving, ghost)
+    n, joints = geo.n_joints, geo.joints
     for entity, channels in PLOTS.items():
-        style = rr.SeriesLines(
-            names=[SERIES[c][0] for c in channels], colors=[SERIES[c][1] for c in channels]
-        )
-        rec.log(f"/plots/{entity}", style, static=True)
+        if n == 1:
+            names, colors = [SERIES[c][0] for c in channels], [SERIES[c][1] for c in channels]
+        else:
+            names = [_joint_label(SERIES[c][0], j, n) for c in channels for j in joints]
+            colors = [
+                _shade(JOINT_COLORS[j % len(JOINT_COLORS)], k, 3)
+                for k in range(len(channels))
+                for j in range(n)
+            ]
+        rec.log(f"/plots/{entity}", rr.SeriesLines(names=names, colors=colors), static=True)
     # Grey, not black: the viewer's dark theme hid black limit lines.
+    limits = [_joint_label(f"{sign}umax (N m)", j, n) for sign in "+-" for j in joints]
     rec.log(
         "/plots/umax",
-        rr.SeriesLines(names=["+umax (N m)", "-umax (N m)"], colors=[UMAX_COLOR] * 2, widths=0.5),
+        rr.SeriesLines(names=limits, colors=[UMAX_COLOR] * len(limits), widths=0.5),
         static=True,
     )
     rec.log(
         "/info",
-        rr.TextDocument(_info_markdown(trace, name), media_type=rr.MediaType.MARKDOWN),
+        rr.TextDocument(_info_markdown(trace, name, joints), media_type=rr.MediaType.MARKDOWN),
         static=True,
     )
 
@@ -523,39 +491,33 @@ def arm_ticks(t: np.ndarray) -> np.ndarray:
     return ticks if ticks[-1] == n - 1 else np.append(ticks, n - 1)
 
 
-def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> None:
+def _log_columns(rec: rr.RecordingStream, trace: Trace, geo: bodies.Arm) -> None:
     """Log every tick of the trace, one `send_columns` per entity (never one log per tick)."""
     t = np.asarray(trace.t, dtype=np.float64)
-    n = t.size
-    if n == 0:
+    m, n = t.size, geo.n_joints
+    if m == 0:
         # Rerun rejects empty columns; a run that diverged before its first tick logs only
         # its static part, whose text says so.
         return
     indexes = _indexes(t)
     for entity, channels in PLOTS.items():
-        values = np.empty((n, len(channels)))
-        for k, channel in enumerate(channels):
-            values[:, k] = getattr(trace, channel)
+        # Channel-major: every joint's theta, then every joint's theta_d, ...
+        values = np.concatenate([_channel(trace, c, n) for c in channels], axis=1)
         rec.send_columns(
             f"/plots/{entity}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
         )
     # The 3D view needs no more than ARM_RATE poses a second, whatever the control rate:
     # logging the two arms at every tick would make them a fifth of the file.
     poses = arm_ticks(t)
-    pose_indexes = _indexes(t[poses])
-    for path, channel in (("/world/base/arm", "theta"), ("/world/base/reference", "theta_d")):
-        rec.send_columns(
-            path,
-            indexes=pose_indexes,
-            columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(getattr(trace, channel))[poses], axis)
-            ),
-        )
+    for entity, channel in (("/world/base/arm", "theta"), ("/world/base/reference", "theta_d")):
+        _log_motions(rec, geo, entity, t[poses], _channel(trace, channel, n)[poses])
     # Two points per limit are enough for the plot to draw a line over the whole run.
-    ends = [0, n - 1] if n > 1 else [0]
-    end_indexes = _indexes(t[ends])
-    limits = np.outer(np.ones(len(ends)), [trace.umax, -trace.umax])
-    rec.send_columns("/plots/umax", indexes=end_indexes, columns=rr.Scalars.columns(scalars=limits))
+    ends = [0, m - 1] if m > 1 else [0]
+    umax = _umax(trace, n)
+    limits = np.tile(np.concatenate([umax, -umax]), (len(ends), 1))
+    rec.send_columns(
+        "/plots/umax", indexes=_indexes(t[ends]), columns=rr.Scalars.columns(scalars=limits)
+    )
 
 
 def _encode(
@@ -563,7 +525,7 @@ def _encode(
     name: str,
     application_id: str,
     layout: rrb.Blueprint | None,
-    geometry: ArmGeometry,
+    geometry: bodies.Arm,
 ) -> bytes:
     """Encode one trace as a complete RRD stream (header, messages, footer) in memory.
 
@@ -577,6 +539,7 @@ def _encode(
     Returns:
         The encoded stream.
     """
+    _joint_count(trace, geometry)
     # A fresh random recording id per write keeps two files of the same controller from
     # being pooled into one recording when the viewer opens both.
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "run"
@@ -586,7 +549,7 @@ def _encode(
     if layout is not None:
         rec.send_blueprint(layout, make_active=True, make_default=True)
     _log_static(rec, trace, name, geometry)
-    _log_columns(rec, trace, geometry.axis)
+    _log_columns(rec, trace, geometry)
     return memory.drain_as_bytes()
 
 
@@ -786,7 +749,7 @@ def comparison_name(scenario: str) -> str:
     return f"compare on {scenario}"
 
 
-def comparison_blueprint(geometry: ArmGeometry | None = None) -> rrb.Blueprint:
+def comparison_blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
     """The layout of a comparison: the arms overlaid in 3D, and one panel per quantity in
     which every controller is a line of its own colour (`palette`), with the recordings
     panel open, since a file holds one recording per scenario."""
@@ -865,14 +828,18 @@ def _encode_comparison(
     scenario: str,
     traces: Sequence[Trace],
     layout: rrb.Blueprint | None,
-    geo: ArmGeometry,
+    geo: bodies.Arm,
     scenarios: Sequence[str] = (),
 ) -> bytes:
     """One scenario's controllers as one recording: /plots/<panel>/<controller> for each
-    panel of COMPARE_PANELS, the reference and the disturbance once, an arm per controller;
-    its text names every recording of the file (`scenarios`, default: this one)."""
+    panel of COMPARE_PANELS (one instance per joint), the reference and the disturbance
+    once, an arm per controller; its text names every recording of the file (`scenarios`,
+    default: this one)."""
     from arm_control.outputs import palette
 
+    n, joints = geo.n_joints, geo.joints
+    for tr in traces:
+        _joint_count(tr, geo)
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario).strip("-") or "run"
     rec = rr.RecordingStream(
         COMPARE_APPLICATION_ID, recording_id=f"compare-{slug}-{uuid.uuid4().hex[:8]}"
@@ -883,8 +850,7 @@ def _encode_comparison(
         rec.send_blueprint(layout, make_active=True, make_default=True)
     _log_frame(rec, geo)
     ghost = _shape_archetype(geo.moving, GHOST_COLOR, GHOST_SCALE, label="theta_d")
-    for shape, g in zip(geo.moving, ghost, strict=True):
-        rec.log(f"/world/base/reference/{shape.name}", g, static=True)
+    _log_bodies(rec, geo, "/world/base/reference", geo.moving, ghost)
     rec.log(
         "/info",
         rr.TextDocument(
@@ -893,55 +859,46 @@ def _encode_comparison(
         ),
         static=True,
     )
+
+    def series(path: str, label: str, color: tuple[int, int, int], values: np.ndarray,
+               idx: list[rr.TimeColumn], width: float | None = None) -> None:  # fmt: skip
+        names = [label] if n == 1 else [f"{label} {j}" for j in joints]
+        colors = [color] if n == 1 else [_shade(color, j, n) for j in range(n)]
+        rec.log(path, rr.SeriesLines(names=names, colors=colors, widths=width), static=True)
+        rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=values))
+
     first = traces[0]
     if first.ticks:
         t = np.asarray(first.t, dtype=np.float64)
         idx = _indexes(t)
-        rec.log("/plots/position/theta_d", rr.SeriesLines(names="theta_d", colors=[(150, 150, 150)],
-                widths=2.0), static=True)  # fmt: skip
-        rec.send_columns("/plots/position/theta_d", indexes=idx,
-                         columns=rr.Scalars.columns(scalars=first.theta_d))  # fmt: skip
-        if np.any(first.tau_dist != 0):
-            rec.log("/plots/disturbance", rr.SeriesLines(names="disturbance",
-                    colors=[(150, 150, 150)]), static=True)  # fmt: skip
-            rec.send_columns("/plots/disturbance", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=first.tau_dist))  # fmt: skip
+        grey = (150, 150, 150)
+        series("/plots/position/theta_d", "theta_d", grey, _channel(first, "theta_d", n), idx,
+               width=2.0)  # fmt: skip
+        disturbance = _channel(first, "tau_dist", n)
+        if np.any(disturbance != 0):
+            series("/plots/disturbance", "disturbance", grey, disturbance, idx)
         poses = arm_ticks(t)
-        rec.send_columns(
-            "/world/base/reference",
-            indexes=_indexes(t[poses]),
-            columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(first.theta_d)[poses], geo.axis)
-            ),
-        )
+        q = _channel(first, "theta_d", n)[poses]
+        _log_motions(rec, geo, "/world/base/reference", t[poses], q)
     for i, tr in enumerate(traces):
         name = tr.controller
         color = palette.rgb(name, i, dark=True)
-        for shape, arch in zip(
-            geo.moving, _shape_archetype(geo.moving, (*color, 255), label=name), strict=True
-        ):
-            rec.log(f"/world/base/arms/{name}/{shape.name}", arch, static=True)
+        arms = _shape_archetype(geo.moving, (*color, 255), label=name)
+        _log_bodies(rec, geo, f"/world/base/arms/{name}", geo.moving, arms)
         if not tr.ticks:
             continue
         t = np.asarray(tr.t, dtype=np.float64)
         idx = _indexes(t)
         for panel, (channel, _) in COMPARE_PANELS.items():
-            values = np.asarray(getattr(tr, channel), dtype=np.float64)
+            values = _channel(tr, channel, n)
             if np.all(np.isnan(values)) or (channel == "v_fa" and not np.any(values)):
                 continue  # a law without this quantity (pd has no model, nnsmc no v_FA)
-            path = f"/plots/{panel}/{name}"
             # f_hat and v_FA share a panel and a colour: the legend names which is which.
             label = f"{name} v_FA" if channel == "v_fa" else name
-            rec.log(path, rr.SeriesLines(names=label, colors=[color]), static=True)
-            rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=values))
+            series(f"/plots/{panel}/{name}", label, color, values, idx)
         poses = arm_ticks(t)
-        rec.send_columns(
-            f"/world/base/arms/{name}",
-            indexes=_indexes(t[poses]),
-            columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(tr.theta)[poses], geo.axis)
-            ),
-        )
+        _log_motions(rec, geo, f"/world/base/arms/{name}", t[poses],
+                     _channel(tr, "theta", n)[poses])  # fmt: skip
     return memory.drain_as_bytes()
 
 
@@ -1008,9 +965,11 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
         entries = reader.recordings()
     out: dict[str, RrdRecording] = {}
     for entry in entries:
-        series: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-        arm: list[tuple[np.ndarray, np.ndarray]] = []
+        plots: list[tuple[str, np.ndarray, np.ndarray]] = []
+        motions: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         name, info = "", ""
+        joints: tuple[str, ...] = ()
+        body_order: tuple[str, ...] = ()
         axis = np.asarray(_LEGACY_AXIS)
         for chunk in reader.stream(store=entry):
             batch = chunk.to_record_batch()
@@ -1020,6 +979,9 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
                 name = str(_column(batch, "RecordingInfo:name")[0])
             if entity == "/info" and "TextDocument:text" in cols:
                 info = str(_column(batch, "TextDocument:text")[0])
+            if entity == JOINTS_PATH and "joints" in cols:
+                joints = tuple(str(j) for j in _column(batch, "joints"))
+                body_order = tuple(str(b) for b in _column(batch, "bodies"))
             if entity == "/world/base/hinge" and "Arrows3D:vectors" in cols:
                 vector = _column(batch, "Arrows3D:vectors").astype(np.float64)[:3]
                 axis = vector / np.linalg.norm(vector)
@@ -1028,17 +990,26 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
             t = _column(batch, TIMELINE)
             if entity.startswith("/plots/") and "Scalars:scalars" in cols:
                 values = _column(batch, "Scalars:scalars").astype(np.float64)
-                key = entity.removeprefix("/plots/")
-                # Files from before PLOTS held one channel per entity.
-                channels = UMAX_PATHS if key == "umax" else PLOTS.get(key, (key,))
-                if values.size != t.size * len(channels):
-                    channels = _LEGACY_PLOTS.get(key, channels)
-                values = values.reshape(t.size, len(channels))
-                for k, channel in enumerate(channels):
-                    series.setdefault(channel, []).append((t, values[:, k]))
-            elif entity == "/world/base/arm" and "Transform3D:quaternion" in cols:
+                plots.append((entity.removeprefix("/plots/"), t, values))
+            elif entity.startswith("/world/base/") and "Transform3D:quaternion" in cols:
                 q = _column(batch, "Transform3D:quaternion").astype(np.float64).reshape(-1, 4)
-                arm.append((t, q))
+                if "Transform3D:translation" in cols:
+                    x = _column(batch, "Transform3D:translation").astype(np.float64)
+                    x = x.reshape(-1, 3)
+                else:  # files of one hinge that logged its rotation alone
+                    x = np.zeros((len(q), 3))
+                key = entity.removeprefix("/world/base/")
+                motions.setdefault(key, []).append((t, x, q))
+        n = max(len(joints), 1)  # files from before the joints were logged have one hinge
+        series: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for key, t, values in plots:
+            # Files from before PLOTS held one channel per entity.
+            channels = UMAX_PATHS if key == "umax" else PLOTS.get(key, (key,))
+            if values.size != t.size * len(channels) * n:
+                channels = _LEGACY_PLOTS.get(key, channels)
+            values = values.reshape(t.size, len(channels), n)
+            for k, channel in enumerate(channels):
+                series.setdefault(channel, []).append((t, values[:, k]))
         # Ticks from sim_time: every tick's time is k * control_dt, and theta is logged at
         # every tick, so its smallest spacing is control_dt.
         # A comparison has no "theta" entity: any series logged at every tick serves.
@@ -1051,18 +1022,28 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
         scalars, times, ticks = {}, {}, {}
         for key, pieces in series.items():
             ticks[key], times[key], scalars[key] = _in_tick_order(pieces, dt)
-        # The rotation is about the hinge axis a: q = (sin(theta/2) a, cos(theta/2)).
-        angles = [(t, 2.0 * np.arctan2(q[:, :3] @ axis, q[:, 3])) for t, q in arm]
-        arm_ticks, _, arm_theta = _in_tick_order(angles, dt)
+        poses: dict[str, Poses] = {}
+        for key, parts in motions.items():
+            joined = [(t, np.concatenate([x, q], axis=1)) for t, x, q in parts]
+            pose_ticks, _, both = _in_tick_order(joined, dt)
+            poses[key] = Poses(ticks=pose_ticks, translation=both[:, :3], quaternion=both[:, 3:])
+        # The first moving body turns about the first hinge: q = (sin(a/2) axis, cos(a/2)).
+        first = f"arm/{body_order[0]}" if body_order else "arm"
+        arm = poses.get(
+            first, Poses(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+        )
+        quat = arm.quaternion
         recording = RrdRecording(
             name=name or entry.recording_id,
             recording_id=entry.recording_id,
             application_id=entry.application_id,
+            joints=joints,
             scalars=scalars,
             times=times,
             ticks=ticks,
-            arm_theta=arm_theta,
-            arm_ticks=arm_ticks,
+            poses=poses,
+            arm_theta=2.0 * np.arctan2(quat[:, :3] @ axis, quat[:, 3]),
+            arm_ticks=arm.ticks,
             info=info,
         )
         out[recording.name] = recording
@@ -1072,9 +1053,11 @@ def read_rrd(path: str | os.PathLike[str]) -> dict[str, RrdRecording]:
 def _in_tick_order(
     pieces: list[tuple[np.ndarray, np.ndarray]], dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(ticks, times, values) of an entity's chunks joined and sorted by time; tick = t / dt."""
+    """(ticks, times, values) of an entity's chunks joined and sorted by time; tick = t / dt.
+
+    Values are (rows, ...) per piece; with none, (0, 0)."""
     if not pieces:
-        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 0))
     t = np.concatenate([p[0] for p in pieces])
     values = np.concatenate([p[1] for p in pieces])
     order = np.argsort(t, kind="stable")
