@@ -211,7 +211,7 @@ class Arm:
         a = joint_columns(q, self.n_joints)
         if a.shape[1] != self.n_joints:
             raise ModelError(
-                f"{what} have {a.shape[1]} columns, the model has {self.n_joints} hinges "
+                f"{what}: {a.shape[1]} columns, the model has {self.n_joints} hinges "
                 f"({', '.join(self.joints)})"
             )
         return a

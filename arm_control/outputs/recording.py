@@ -14,6 +14,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -384,8 +385,8 @@ def _log_frame(rec: rr.RecordingStream, geo: bodies.Arm) -> None:
     origin = np.zeros(3)
     strips = [_circle(origin, geo.axis, geo.up, geo.reach)]
     if not geo.planar:
-        side = np.cross(geo.up, geo.axis)
-        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else geo.axis
+        side = np.cross(geo.up, np.eye(3)[int(np.argmin(np.abs(geo.up)))])
+        side /= np.linalg.norm(side)
         front = np.cross(side, geo.up)
         strips = [_circle(origin, a, b, geo.reach) for a, b in
                   ((geo.up, side), (side, geo.up), (front, geo.up))]  # fmt: skip
@@ -819,9 +820,24 @@ def _comparison_markdown(scenario: str, traces: Sequence[Trace], scenarios: Sequ
         "|---|---|---|",
     ]
     for tr in traces:
-        iae = metrics.of_trace(tr)["iae"]
+        iae = _iae(tr, metrics.compute)
         lines.append(f"| {tr.controller} | {tr.status} | {'-' if iae is None else f'{iae:.4g}'} |")
     return "\n".join(lines) + "\n"
+
+
+def _iae(trace: Trace, compute: Any) -> float | None:
+    """The trace's IAE summed over its joints (rad s), from `metrics.compute` per joint."""
+    e, v, u = (bodies.joint_columns(getattr(trace, c), 1) for c in ("error", "v", "u"))
+    n = e.shape[1]
+    umax = _umax(trace, n)
+    total = 0.0
+    for j in range(n):
+        got = compute(trace.t, e[:, j], v[:, j], u[:, j], float(umax[j]),
+                      trace.scenario.run.duration)["iae"]  # fmt: skip
+        if got is None:
+            return None
+        total += got
+    return total
 
 
 def _encode_comparison(

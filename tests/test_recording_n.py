@@ -1,0 +1,243 @@
+"""The recording of arms of several hinges: every body's geoms where MuJoCo's kinematics put
+them, the reference arm as a ghost at theta_d, one series per joint, a view of the reach."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from n_joint_runs import SEVEN_LINK, TWO_LINK, as_trace, pd_run
+from numpy.testing import assert_allclose, assert_array_equal
+from random_arms import random_arm_xml
+from rerun.chunk import RrdReader
+
+from arm_control.errors import ModelError, OptionError
+from arm_control.outputs import bodies, recording
+
+# float32: rerun stores translations and quaternions so; 1 m has a spacing of 1.2e-7.
+FLOAT32_ATOL = 2e-6
+
+
+@pytest.fixture(scope="module", params=["two_link", "seven_link"])
+def shipped(request):
+    path = TWO_LINK if request.param == "two_link" else SEVEN_LINK
+    model = mujoco.MjModel.from_xml_path(str(path))
+    return path, model, pd_run(model, duration=0.4, seed=3)
+
+
+def mujoco_geoms(model: mujoco.MjModel, q: np.ndarray, names: list[str]):
+    """MuJoCo's own world centres and frames of the named geoms at the joint angles q."""
+    data = mujoco.MjData(model)
+    data.qpos[model.jnt_qposadr[bodies.hinges(model)]] = q
+    mujoco.mj_kinematics(model, data)
+    ids = [model.geom(n).id for n in names]
+    return data.geom_xpos[ids].copy(), data.geom_xmat[ids].reshape(-1, 3, 3).copy()
+
+
+def static_geoms(path, prefix: str) -> dict[str, np.ndarray]:
+    """Centre (m) of each static shape under prefix/<body>/<geom>, as the file holds it."""
+    reader = RrdReader(path)
+    (store,) = reader.recordings()
+    out = {}
+    for chunk in reader.stream(store=store):
+        entity = chunk.entity_path
+        if not (chunk.is_static and entity.startswith(prefix + "/")):
+            continue
+        batch = chunk.to_record_batch()
+        cols = {n.split(":")[1]: batch.column(n).to_pylist()[0] for n in batch.schema.names
+                if ":" in n}  # fmt: skip
+        if "translations" in cols:  # a capsule: its start, and its axis from the quaternion
+            start, q, length = cols["translations"][0], cols["quaternions"][0], cols["lengths"][0]
+            axis = bodies.quat_matrix(q)[:, 2]
+            out[entity] = np.asarray(start) + 0.5 * length * axis
+        elif "centers" in cols:
+            out[entity] = np.asarray(cols["centers"][0])
+    return out
+
+
+def test_shipped_arm_is_drawn_where_mujoco_puts_it(tmp_path, shipped):
+    path, model, run = shipped
+    trace = as_trace(run, path, path.stem)
+    out = recording.write_rrd(tmp_path / "run.rrd", [trace])
+    (rec,) = recording.read_rrd(out).values()
+    geo = recording.arm_geometry(path)
+    names = [s.name for s in geo.moving]
+    # Every moving body is drawn; the links' capsules, at their MJCF sizes.
+    assert {model.body(b).name for b in geo.bodies} == {
+        model.body(int(model.jnt_bodyid[j])).name for j in range(model.njnt)
+    }
+    assert all(s.kind == "capsule" for s in geo.moving)
+    assert rec.joints == run.joints == tuple(model.joint(j).name for j in range(model.njnt))
+    # One column per joint, exactly as the trace holds them.
+    assert_array_equal(rec.scalars["theta"], run.theta)
+    assert_array_equal(rec.scalars["theta_d"], run.theta_d)
+    assert_array_equal(rec.scalars["u"], run.u)
+    assert_array_equal(rec.scalars["umax/upper"], [run.umax, run.umax])
+    assert_array_equal(rec.scalars["umax/lower"], [-run.umax, -run.umax])
+    poses = recording.arm_ticks(run.t)
+    # In float64, the drawing's motions put each geom where mj_kinematics does.
+    for which, q in (("arm", run.theta), ("reference", run.theta_d)):
+        trans, quat = geo.motions(q[poses])
+        centres, frames = geo.geom_poses(geo.moving, trans, quat)
+        for k, tick in enumerate(poses):
+            xpos, xmat = mujoco_geoms(model, q[tick], names)
+            assert_allclose(centres[k], xpos, rtol=0, atol=1e-12)
+            assert_allclose(frames[k], xmat, rtol=0, atol=1e-12)
+        # What the file holds: the same, to float32 rounding, statics and motions alike.
+        statics = static_geoms(out, f"/world/base/{which}")
+        body_of = dict(zip(geo.bodies, geo.body_names, strict=True))
+        for shape in geo.moving:
+            entity = f"/world/base/{which}/{body_of[shape.body]}/{shape.name}"
+            assert_allclose(statics[entity], shape.pos, rtol=0, atol=FLOAT32_ATOL)
+            logged = rec.poses[f"{which}/{body_of[shape.body]}"]
+            assert_array_equal(logged.ticks, poses)
+            rot = bodies.quat_matrix(logged.quaternion)
+            world = geo.pivot + logged.translation + rot @ statics[entity]
+            expected = np.stack([mujoco_geoms(model, q[k], [shape.name])[0][0] for k in poses])
+            assert_allclose(world, expected, rtol=0, atol=FLOAT32_ATOL, err_msg=entity)
+    # The ghost is the arm at theta_d, not at theta: where the two differ, so do the drawings.
+    far = np.max(np.abs(run.theta - run.theta_d)[poses], axis=1) > 0.05
+    assert far.any()
+    last = geo.body_names[-1]
+    arm, ghost = (rec.poses[f"{w}/{last}"].translation[far] for w in ("arm", "reference"))
+    assert np.all(np.linalg.norm(arm - ghost, axis=1) > 1e-3)
+
+
+def test_the_ghost_is_translucent_and_around_the_arm(tmp_path):
+    model = mujoco.MjModel.from_xml_path(str(SEVEN_LINK))
+    out = recording.write_rrd(tmp_path / "r.rrd", [as_trace(pd_run(model, 0.1), SEVEN_LINK, "s")])
+    reader = RrdReader(out)
+    (store,) = reader.recordings()
+    radii: dict[str, dict[str, float]] = {"arm": {}, "reference": {}}
+    alpha: dict[str, list[int]] = {"arm": [], "reference": []}
+    for chunk in reader.stream(store=store):
+        for which in radii:
+            prefix = f"/world/base/{which}/"
+            if chunk.is_static and chunk.entity_path.startswith(prefix):
+                batch = chunk.to_record_batch()
+                geom = chunk.entity_path.rsplit("/", 1)[1]
+                radii[which][geom] = batch.column("Capsules3D:radii").to_pylist()[0][0]
+                alpha[which].append(batch.column("Capsules3D:colors").to_pylist()[0][0] % 256)
+    assert sorted(radii["arm"]) == sorted(radii["reference"]) == [f"link{i}_capsule" for i in
+                                                                   range(1, 8)]  # fmt: skip
+    for geom, r in radii["arm"].items():
+        assert_allclose(radii["reference"][geom], recording.GHOST_SCALE * r, rtol=1e-6)
+    assert set(alpha["arm"]) == {255} and max(alpha["reference"]) < 255
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
+def test_random_arm_is_drawn_where_mujoco_puts_it(tmp_path, seed):
+    """Arms nobody tuned for: random hinge trees in 3D, random names, gravity and gears."""
+    xml = tmp_path / f"random_{seed}.xml"
+    xml.write_text(random_arm_xml(seed))
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    geo = recording.arm_geometry(xml)
+    n = geo.n_joints
+    assert n == model.njnt and 1 <= n <= 7
+    rng = np.random.default_rng(seed)
+    t = np.arange(60) * 0.005
+    theta = np.cumsum(rng.normal(0, 0.2, (60, n)), axis=0)
+    run = pd_run(model, 0.0)  # only for its joint names and limits
+    run = dataclasses.replace(run, t=t, theta=theta, omega=0 * theta, theta_d=theta[::-1].copy(),
+                              v=0 * theta, u=0 * theta)  # fmt: skip
+    out = recording.write_rrd(tmp_path / "r.rrd", [as_trace(run, xml, "random")])
+    (rec,) = recording.read_rrd(out).values()
+    assert rec.joints == geo.joints
+    names = [s.name for s in geo.moving]
+    body_of = dict(zip(geo.bodies, geo.body_names, strict=True))
+    for which, q in (("arm", theta), ("reference", theta[::-1])):
+        ticks = rec.poses[f"{which}/{geo.body_names[0]}"].ticks
+        trans, quat = geo.motions(q[ticks])
+        centres, _ = geo.geom_poses(geo.moving, trans, quat)
+        for k, tick in enumerate(ticks):
+            assert_allclose(centres[k], mujoco_geoms(model, q[tick], names)[0], atol=1e-12)
+        for g, shape in enumerate(geo.moving):
+            logged = rec.poses[f"{which}/{body_of[shape.body]}"]
+            world = (
+                geo.pivot
+                + logged.translation
+                + np.einsum("kij,j->ki", bodies.quat_matrix(logged.quaternion), shape.pos)
+            )
+            assert_allclose(world, centres[:, g], atol=FLOAT32_ATOL)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_reach_holds_every_point_at_any_angle(tmp_path, seed):
+    """`reach` bounds the distance from the pivot (normal to the axis for a planar arm) of
+    every drawn point at random angles: the circle or sphere the view frames holds the arm."""
+    xml = tmp_path / "a.xml"
+    xml.write_text(random_arm_xml(seed))
+    geo = recording.arm_geometry(xml)
+    q = np.random.default_rng(seed).uniform(-np.pi, np.pi, (200, geo.n_joints))
+    trans, quat = geo.motions(q)
+    centres, frames = geo.geom_poses(geo.moving, trans, quat)
+    for g, s in enumerate(geo.moving):
+        # The capsule's two end points, plus its radius.
+        for k in range(len(q)):
+            half = s.size[1] * frames[k, g][:, 2]
+            for end in (centres[k, g] - half, centres[k, g] + half):
+                r = np.linalg.norm(geo.project @ (end - geo.pivot)) + s.size[0]
+                assert r <= geo.reach + 1e-9
+
+
+def test_planar_and_3d_arms_reach_and_view():
+    two, seven = recording.arm_geometry(TWO_LINK), recording.arm_geometry(SEVEN_LINK)
+    assert two.planar and not seven.planar
+    # The two-link arm reaches 0.5 + 0.4 m and the forearm's radius; its view looks along
+    # the hinge axis, as the single hinge's does.
+    assert_allclose(two.reach, 0.9 + 0.025, atol=1e-12)
+    e = recording.eye(two)
+    assert_allclose((e.position - two.pivot) / np.linalg.norm(e.position - two.pivot), two.axis)
+    # The seven-link arm: the links' lengths from joint 1 up, and the flange's radius.
+    assert_allclose(seven.reach, 0.2025 + 0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045
+                    + 0.04, atol=1e-12)  # fmt: skip
+    e = recording.eye(seven)
+    offset = e.position - e.look_target
+    distance = np.linalg.norm(offset)
+    assert_allclose(e.look_target, seven.pivot)
+    # The reach's sphere fits a 45 degree cone around the line of sight, seen from above.
+    assert seven.reach / distance <= np.tan(np.radians(22.5))
+    assert offset[2] > 0 and abs(offset @ e.eye_up) < distance
+
+
+def test_a_comparison_of_two_link_runs(tmp_path):
+    model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
+    a, b = pd_run(model, 0.3, seed=1), pd_run(model, 0.3, seed=1, kp=20.0)
+    runs = {"nominal": {"pd": as_trace(a, TWO_LINK, "two_link"),
+                        "soft": as_trace(b, TWO_LINK, "two_link", controller="soft")}}  # fmt: skip
+    out = recording.write_comparison(tmp_path / "c.rrd", runs)
+    (rec,) = recording.read_rrd(out).values()
+    assert rec.joints == ("shoulder", "elbow")
+    assert_array_equal(rec.scalars["position/pd"], a.theta)
+    assert_array_equal(rec.scalars["position/soft"], b.theta)
+    assert_array_equal(rec.scalars["torque/soft"], b.u)
+    assert_array_equal(rec.scalars["position/theta_d"], a.theta_d)
+    geo = recording.arm_geometry(TWO_LINK)
+    for name, run in (("pd", a), ("soft", b)):
+        logged = rec.poses[f"arms/{name}/forearm"]
+        trans, _ = geo.motions(run.theta[logged.ticks])
+        assert_allclose(logged.translation, trans[:, 1], atol=FLOAT32_ATOL)
+
+
+def test_columns_that_are_not_one_per_hinge_are_refused(tmp_path):
+    model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
+    run = pd_run(model, 0.1)
+    three = as_trace(run, TWO_LINK, "x", theta=np.zeros((len(run.t), 3)))
+    with pytest.raises(ModelError, match=r"3 columns, the model has 2 hinges \(shoulder, elbow\)"):
+        recording.write_rrd(tmp_path / "r.rrd", [three])
+    bad_u = as_trace(run, TWO_LINK, "x", u=np.zeros((len(run.t), 3)))
+    with pytest.raises(OptionError, match="pd's u has 3 columns, not 2 joints"):
+        recording.write_rrd(tmp_path / "r.rrd", [bad_u])
+    assert not (tmp_path / "r.rrd").exists()
+
+
+def test_a_slide_joint_is_refused_by_name(tmp_path):
+    xml = tmp_path / "slide.xml"
+    xml.write_text(
+        '<mujoco><worldbody><body><joint name="rail" type="slide"/><geom size="0.1"/>'
+        "</body></worldbody></mujoco>"
+    )
+    with pytest.raises(ModelError, match="joint rail is a slide"):
+        recording.arm_geometry(xml)
