@@ -63,6 +63,11 @@ def joint_columns(a: npt.ArrayLike, n: int) -> np.ndarray:
     return x.reshape(len(x), -1)
 
 
+def per_joint(value: npt.ArrayLike, n: int) -> np.ndarray:
+    """A per-joint number as (n,): one number for every joint, or n of them (umax, ...)."""
+    return np.broadcast_to(np.asarray(value, dtype=np.float64).reshape(-1), (n,))
+
+
 def _quat_xyzw(wxyz: npt.ArrayLike) -> np.ndarray:
     q = np.asarray(wxyz, dtype=np.float64)
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)

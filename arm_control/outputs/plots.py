@@ -11,10 +11,12 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from arm_control import files
 from arm_control.closed_loop.trace import Trace
-from arm_control.outputs import palette
+from arm_control.errors import ModelError
+from arm_control.outputs import bodies, palette
 from arm_control.plant.params import drift, input_gain
 
 DPI = 120  # dots per inch of the saved PNGs
@@ -35,7 +37,9 @@ def coinciding(traces: Sequence[Trace], atol: float = COINCIDE_ATOL) -> dict[int
             b = traces[j]
             if j in out or len(a.t) != len(b.t) or len(a.t) == 0:
                 continue
-            if np.allclose(a.error, b.error, rtol=0.0, atol=atol, equal_nan=True):
+            if np.shape(a.error) == np.shape(b.error) and np.allclose(
+                a.error, b.error, rtol=0.0, atol=atol, equal_nan=True
+            ):
                 out[i] = j
                 break
     return out
@@ -74,10 +78,28 @@ def _save(fig: Figure, path: str | os.PathLike[str], dpi: int = DPI) -> Path:
     return files.atomic_write(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
 
 
-def _limits(ax: Axes, umax: float) -> None:
-    """Draw the saturation levels +-umax (N m) as dashed lines."""
-    ax.axhline(umax, color="k", linestyle="--", linewidth=0.8, label=r"$\pm u_{max}$")
-    ax.axhline(-umax, color="k", linestyle="--", linewidth=0.8)
+def _joints(trace: Trace) -> tuple[str, ...]:
+    """The trace's hinges, named from its model where it has one per angle column."""
+    n = bodies.joint_columns(trace.theta, 1).shape[1]
+    try:
+        names = bodies.arm(trace.scenario.model_path).joints
+    except ModelError:
+        names = ()
+    return names if len(names) == n else tuple(f"joint {j + 1}" for j in range(n))
+
+
+def _limits(ax: Axes, umax: Any, joints: Sequence[str] = ("",)) -> None:
+    """Draw the saturation levels +-umax (N m) as dashed lines: black where every joint has
+    the same, else one pair per joint in its colour."""
+    levels = bodies.per_joint(umax, len(joints))
+    if len(set(levels.tolist())) == 1:
+        pairs = [(float(levels[0]), "k", r"$\pm u_{max}$")]
+    else:
+        pairs = [(float(u), f"C{j}", rf"$\pm u_{{max}}$ {name}")
+                 for j, (u, name) in enumerate(zip(levels, joints, strict=True))]  # fmt: skip
+    for level, color, label in pairs:
+        ax.axhline(level, color=color, linestyle="--", linewidth=0.8, label=label)
+        ax.axhline(-level, color=color, linestyle="--", linewidth=0.8)
 
 
 def run_figure(trace: Trace, *, title: str | None = None) -> Figure:
@@ -85,10 +107,11 @@ def run_figure(trace: Trace, *, title: str | None = None) -> Figure:
 
     (a) position tracking theta and theta_d (rad); (b) controller output v (N m) and
     (c) applied torque u = sat(v) (N m), both with the levels +-umax; (d) tracking error
-    e = theta - theta_d (rad).
+    e = theta - theta_d (rad). An arm of several hinges has one series per joint in each
+    panel, in the joint's colour and labelled with its name (theta_d dashed).
 
     Args:
-        trace: the run; it may hold no ticks at all.
+        trace: the run, its channels (T,) for one hinge or (T, n); it may hold no ticks.
         title: the figure's title; None gives "<controller> on <scenario>" and the status.
 
     Returns:
@@ -97,22 +120,47 @@ def run_figure(trace: Trace, *, title: str | None = None) -> Figure:
     fig = _new_figure(8.0, 9.0)
     axes = fig.subplots(4, 1, sharex=True)
     t = trace.t
+    joints = _joints(trace)
+    n = len(joints)
+    theta, theta_d, v, u, e = (
+        bodies.joint_columns(getattr(trace, c), n) for c in ("theta", "theta_d", "v", "u", "error")
+    )
     ax_pos, ax_v, ax_u, ax_e = axes
-    ax_pos.plot(t, trace.theta, label=r"$\theta$")
-    ax_pos.plot(t, trace.theta_d, linestyle="--", label=r"$\theta_d$")
+    for j, name in enumerate(joints):
+        # One hinge keeps the paper's look: the default colours and no joint names.
+        color, dashed = (None, None) if n == 1 else (f"C{j}", f"C{j}")
+        suffix = "" if n == 1 else f" {name}"
+        ax_pos.plot(t, theta[:, j], color=color, label=rf"$\theta${suffix}")
+        ax_pos.plot(t, theta_d[:, j], linestyle="--", color=dashed, label=rf"$\theta_d${suffix}")
+        ax_v.plot(t, v[:, j], color="C1" if n == 1 else color, label=f"v{suffix}")
+        ax_u.plot(t, u[:, j], color="C2" if n == 1 else color, label=f"u = sat(v){suffix}")
+        ax_e.plot(t, e[:, j], color="C3" if n == 1 else color, label=f"e{suffix}")
     ax_pos.set(title="(a) position tracking", ylabel="angle (rad)")
-    ax_v.plot(t, trace.v, color="C1", label="v")
-    _limits(ax_v, trace.umax)
+    _limits(ax_v, trace.umax, joints)
     ax_v.set(title="(b) controller output v", ylabel="v (N m)")
-    ax_u.plot(t, trace.u, color="C2", label="u = sat(v)")
-    _limits(ax_u, trace.umax)
+    _limits(ax_u, trace.umax, joints)
     ax_u.set(title="(c) applied torque u", ylabel="u (N m)")
-    ax_e.plot(t, trace.error, color="C3", label="e")
     ax_e.axhline(0.0, color="0.5", linewidth=0.6)
     ax_e.set(title="(d) tracking error", ylabel="e (rad)", xlabel="t (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
+        if n == 1:
+            ax.legend(loc="upper right", fontsize="small")
+    if n > 1:
+        # Several joints: one legend of the joints' colours beside the panels, and in the
+        # panels only what the line styles mean.
+        def key(style: str, label: str) -> Line2D:
+            return Line2D([], [], color="k", linestyle=style, linewidth=1.0, label=label)
+
+        ax_pos.legend(handles=[key("-", r"$\theta$"), key("--", r"$\theta_d$")],
+                      loc="upper right", fontsize="small")  # fmt: skip
+        for ax in (ax_v, ax_u):
+            ax.legend(handles=[key("--", r"$\pm u_{max}$, per joint")], loc="upper right",
+                      fontsize="small")  # fmt: skip
+        fig.legend(
+            handles=[Line2D([], [], color=f"C{j}", label=name) for j, name in enumerate(joints)],
+            loc="outside right upper", title="joint", fontsize="small",
+        )  # fmt: skip
     ax_e.set_xlim(0.0, trace.scenario.run.duration)
     if len(t) == 0:
         ax_pos.text(0.5, 0.5, "no ticks recorded", transform=ax_pos.transAxes, ha="center")
@@ -137,45 +185,52 @@ def plot_run(trace: Trace, path: str | os.PathLike[str], *, title: str | None = 
 def error_overlay_figure(
     traces: Trace | Sequence[Trace], *, title: str | None = None, floor: float = ERROR_FLOOR
 ) -> Figure:
-    """|e| of every run on a log scale against time, one line per run, and the 0.01 rad band.
+    """|e| of every run on a log scale against time, one line per run, and the 0.01 rad band;
+    for an arm of several hinges, one panel per joint (named), over a shared time axis.
 
     Args:
-        traces: the runs; a run may be short, diverged or empty.
+        traces: the runs, all of one arm; a run may be short, diverged or empty.
         title: the figure's title; None gives "tracking error".
         floor: |e| below this (rad) is drawn at it, so that zeros stay on the log axis.
 
     Returns:
-        The figure, with 1 axes.
+        The figure, with 1 axes per joint.
     """
     items = [traces] if isinstance(traces, Trace) else list(traces)
-    fig = _new_figure(9.5, 4.5)
-    ax = fig.subplots()
+    joints = _joints(items[0]) if items else ("",)
+    n = len(joints)
+    fig = _new_figure(9.5, 4.5 if n == 1 else 1.2 + 2.2 * n)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     duration = 0.0
     same = coinciding(items)
     for i, trace in enumerate(items):
         t = trace.t
-        err = np.clip(np.abs(trace.error), floor, None)
+        errors = np.clip(np.abs(bodies.joint_columns(trace.error, n)), floor, None)
         label = _label(trace) + _status_note(trace)
         if i in same:
             # Drawn dashed over the run it follows, and said, so that no line seems lost.
             label += f"\n  (within {COINCIDE_ATOL:g} rad of {items[same[i]].controller})"
-        (line,) = ax.plot(
-            t, err, linewidth=1.0, label=label, color=palette.mpl(trace.controller, i),
-            linestyle=(0, (4, 3)) if i in same else palette.DASHES.get(trace.controller, "-"),
-        )  # fmt: skip
-        if trace.status != "ok" and len(t) > 0:
-            # Mark where a run stopped, so a short line is not read as a complete one.
-            ax.plot(t[-1:], err[-1:], marker="x", color=line.get_color(), linestyle="none")
+        for ax, err in zip(axes, errors.T, strict=True):
+            (line,) = ax.plot(
+                t, err, linewidth=1.0, label=label, color=palette.mpl(trace.controller, i),
+                linestyle=(0, (4, 3)) if i in same else palette.DASHES.get(trace.controller, "-"),
+            )  # fmt: skip
+            if trace.status != "ok" and len(t) > 0:
+                # Mark where a run stopped, so a short line is not read as a complete one.
+                ax.plot(t[-1:], err[-1:], marker="x", color=line.get_color(), linestyle="none")
         duration = max(duration, trace.scenario.run.duration)
-    ax.axhline(ERROR_BAND, color="k", linestyle="--", linewidth=0.8, label=f"{ERROR_BAND:g} rad")
-    ax.set_yscale("log")
-    ax.set_ylim(bottom=floor)
-    ax.set_xlim(0.0, duration if duration > 0 else 1.0)
-    ax.set(
-        xlabel="t (s)", ylabel="|e| (rad)", title=title if title is not None else "tracking error"
-    )
-    ax.grid(True, which="both", alpha=0.3)
-    _legend_outside(ax)
+    for ax, name in zip(axes, joints, strict=True):
+        ax.axhline(
+            ERROR_BAND, color="k", linestyle="--", linewidth=0.8, label=f"{ERROR_BAND:g} rad"
+        )
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=floor)
+        ax.set(ylabel="|e| (rad)" if n == 1 else f"|e| {name} (rad)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_xlim(0.0, duration if duration > 0 else 1.0)
+    axes[-1].set(xlabel="t (s)")
+    axes[0].set(title=title if title is not None else "tracking error")
+    _legend_outside(axes[0])
     return fig
 
 

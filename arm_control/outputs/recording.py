@@ -282,7 +282,7 @@ def _channel(trace: Trace, name: str, n: int) -> np.ndarray:
 
 def _umax(trace: Trace, n: int) -> np.ndarray:
     """The saturation of each joint (N m), shape (n,): a number for every joint, or n."""
-    return np.broadcast_to(np.asarray(trace.umax, dtype=np.float64).reshape(-1), (n,))
+    return bodies.per_joint(trace.umax, n)
 
 
 def _joint_label(label: str, joint: str, n: int) -> str:
