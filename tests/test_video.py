@@ -156,7 +156,8 @@ def test_bad_options_raise_one_line(scene: mujoco.MjModel, tmp_path: Path) -> No
         lambda: render_video(tmp_path / "arm.avi", scene, t, theta, theta_d, u, umax=UMAX),
         lambda: render_gif(tmp_path / "arm.mp4", scene, t, theta, theta_d, u, umax=UMAX),
         lambda: render_video(tmp_path / "arm.mp4", scene, t, theta[:-1], theta_d, u, umax=UMAX),
-        lambda: render_gif(tmp_path / "arm.gif", scene, t, theta, theta_d, u[:, None], umax=UMAX),
+        # One hinge: (T,) and (T, 1) are its columns, two columns are not.
+        lambda: render_gif(tmp_path / "arm.gif", scene, t, theta, theta_d, np.c_[u, u], umax=UMAX),
         lambda: render_video(tmp_path / "no" / "arm.mp4", scene, t, theta, theta_d, u, umax=UMAX),
         lambda: render_video(tmp_path / "arm.mp4", scene, t, theta, theta_d, u, umax=UMAX, t1=5),
         lambda: render_video(
@@ -172,8 +173,10 @@ def test_bad_options_raise_one_line(scene: mujoco.MjModel, tmp_path: Path) -> No
         assert "\n" not in str(err.value)
     with pytest.raises(OptionError, match=r"cameras are: side"):
         cases[6]()
-    two = OTHER_ARM.replace("</body>\n    </body>", '<joint name="wrist"/></body>\n    </body>')
-    with pytest.raises(ModelError, match=r"joints are: elbow, wrist"):
+    # Any number of hinges is drawn; another kind of joint is refused by name.
+    slide = '<joint name="wrist" type="slide"/></body>\n    </body>'
+    two = OTHER_ARM.replace("</body>\n    </body>", slide)
+    with pytest.raises(ModelError, match=r"joint wrist is a slide \(joints are: elbow, wrist\)"):
         render_frames(mujoco.MjModel.from_xml_string(two), t, theta, theta_d, u, umax=UMAX)
     assert os.listdir(tmp_path) == []
 

@@ -149,7 +149,7 @@ def run_figure(trace: Trace, *, title: str | None = None) -> Figure:
     if n > 1:
         # Several joints: one legend of the joints' colours beside the panels, and in the
         # panels only what the line styles mean.
-        def key(style: str, label: str) -> Line2D:
+        def key(style: Any, label: str) -> Line2D:
             return Line2D([], [], color="k", linestyle=style, linewidth=1.0, label=label)
 
         ax_pos.legend(handles=[key("-", r"$\theta$"), key("--", r"$\theta_d$")],

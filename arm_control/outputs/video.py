@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from arm_control.errors import ModelError, OptionError
+from arm_control.outputs import bodies
 
 if TYPE_CHECKING:
     from PIL import ImageFont
@@ -38,6 +39,8 @@ BAND_SHADE = 0.35  # the overlay bands keep this fraction of the scene's brightn
 SATURATION_RTOL = 1e-6  # |u| >= (1 - this) umax counts as saturated
 FREE_CAMERA_FILL = 0.92  # the swing circle's share of the rows the overlay leaves clear
 CAMERA_TILT = -8.0  # deg, the free camera looks this far down, so that a floor shows depth
+CAMERA_TILT_3D = -20.0  # deg, an arm in 3D is looked down on this steeply
+SPHERE_MARGIN = 1.06  # 1 / cos(asin(1 / 3)), a sphere's outline at three radii away
 MAX_ELEVATION = 85.0  # deg, keeps the free camera off its degenerate straight-down pose
 CRF = 23  # H.264 constant rate factor: x264's default, visually clean for this scene
 PALETTE_FRAMES = 8  # frames sampled to build the GIF's single global palette
@@ -262,7 +265,8 @@ def render_gif(
     # One palette for every frame keeps colours from flickering. It is built from frames
     # spread over the window and the one of largest |u|, so that the saturated red is in it.
     spread = np.linspace(0, clip.samples.size - 1, PALETTE_FRAMES).astype(int)
-    picks = clip.samples[np.union1d(spread, np.argmax(np.abs(clip.u[clip.samples])))]
+    load = np.max(np.abs(clip.u[clip.samples]) / clip.umax, axis=1)
+    picks = clip.samples[np.union1d(spread, np.argmax(load))]
     frames = clip.frames(np.concatenate([picks, clip.samples]))
     return _write_atomically(out, lambda tmp: _encode_gif(tmp, frames, picks.size, fps), clip)
 
@@ -279,15 +283,24 @@ def _check_path(path: str | os.PathLike[str], suffix: str) -> Path:
     return out
 
 
-def _check_arrays(*arrays: npt.ArrayLike) -> tuple[np.ndarray, ...]:
+def _check_arrays(model: mujoco.MjModel, *arrays: npt.ArrayLike) -> tuple[np.ndarray, ...]:
+    """t as (T,) and theta, theta_d, u as (T, n), one column per hinge of the model."""
     names = ("t", "theta", "theta_d", "u")
-    values = tuple(np.asarray(a, dtype=float) for a in arrays)
-    shapes = ", ".join(f"{n} {v.shape}" for n, v in zip(names, values, strict=True))
-    if any(v.ndim != 1 for v in values) or len({v.size for v in values}) != 1:
-        raise OptionError(f"t, theta, theta_d and u must be 1-D of one length; got {shapes}")
-    if values[0].size == 0:
+    n = len(bodies.hinges(model))
+    raw = [np.asarray(a, dtype=float) for a in arrays]
+    shapes = ", ".join(f"{k} {v.shape}" for k, v in zip(names, raw, strict=True))
+    columns = [v.reshape(len(v), -1) if v.ndim and v.size else v for v in raw[1:]]
+    if (
+        raw[0].ndim != 1 or any(v.ndim != 2 or v.shape != (raw[0].size, n) for v in columns)
+    ) and raw[0].size:
+        raise OptionError(
+            f"t must be (T,) and theta, theta_d and u (T,) or (T, {n}), one column per hinge "
+            f"of the model; got {shapes}"
+        )
+    if raw[0].size == 0:
         raise OptionError("t, theta, theta_d and u are empty")
-    if not np.all(np.isfinite(np.stack(values))):
+    values = (raw[0], *columns)
+    if not all(np.all(np.isfinite(v)) for v in values):
         raise OptionError("t, theta, theta_d and u must be finite")
     if np.any(np.diff(values[0]) < 0):
         raise OptionError("t must be non-decreasing")
@@ -303,49 +316,22 @@ def _check_size(size: tuple[int, int]) -> tuple[int, int]:
 # --- the model -------------------------------------------------------------------------
 
 
-def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
-    names = [mujoco.mj_id2name(model, obj, i) or f"#{i}" for i in range(count)]
-    return ", ".join(names) or "none"
+def _swing_points(arm: bodies.Arm, count: int = 36) -> np.ndarray:
+    """Points (m) on what the arm can reach, shape (count or 3 count, 3): for a planar arm
+    its circle about the pivot, normal to the hinge axis; in 3D three great circles of its
+    sphere."""
 
-
-def _hinge(model: mujoco.MjModel) -> int:
-    """The id of the model's only hinge joint."""
-    hinges = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
-    if hinges.size != 1:
-        raise ModelError(
-            f"the video needs exactly one hinge joint, the model has {hinges.size}; "
-            f"joints are: {_names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)}"
-        )
-    return int(hinges[0])
-
-
-@dataclasses.dataclass(frozen=True)
-class _Swing:
-    """The circle that the arm sweeps: centre on the hinge, normal along its axis."""
-
-    anchor: np.ndarray  # m, the pivot in world coordinates, shape (3,)
-    axis: np.ndarray  # unit hinge axis in world coordinates, shape (3,)
-    reach: float  # m, radius that holds every moving geom at any angle
-
-    @classmethod
-    def of(cls, model: mujoco.MjModel, joint: int) -> _Swing:
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        anchor = data.xanchor[joint].copy()
-        moving = np.isin(model.geom_bodyid, _subtree(model, int(model.jnt_bodyid[joint])))
-        if not moving.any():
-            raise ModelError("the hinge joint moves no geom, so there is no arm to show")
-        reach = np.linalg.norm(data.geom_xpos[moving] - anchor, axis=1) + model.geom_rbound[moving]
-        return cls(anchor=anchor, axis=data.xaxis[joint].copy(), reach=float(reach.max()))
-
-    def points(self, count: int = 36) -> np.ndarray:
-        """Points on the circle (m), shape (count, 3)."""
-        helper = np.eye(3)[np.argmin(np.abs(self.axis))]
-        e1 = np.cross(self.axis, helper)
+    def circle(normal: np.ndarray) -> np.ndarray:
+        helper = np.eye(3)[np.argmin(np.abs(normal))]
+        e1 = np.cross(normal, helper)
         e1 /= np.linalg.norm(e1)
-        e2 = np.cross(self.axis, e1)
+        e2 = np.cross(normal, e1)
         phi = np.linspace(0, 2 * np.pi, count, endpoint=False)[:, None]
-        return self.anchor + self.reach * (np.cos(phi) * e1 + np.sin(phi) * e2)
+        return arm.pivot + arm.reach * (np.cos(phi) * e1 + np.sin(phi) * e2)
+
+    if arm.planar:
+        return circle(arm.axis)
+    return np.concatenate([circle(a) for a in np.eye(3)])
 
 
 def _pick_camera(
@@ -364,13 +350,15 @@ def _pick_camera(
     if camera is not None:
         cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if cam < 0:
-            cameras = _names(model, mujoco.mjtObj.mjOBJ_CAMERA, model.ncam)
+            cameras = bodies.object_names(model, mujoco.mjtObj.mjOBJ_CAMERA, model.ncam)
             raise OptionError(f"no camera {camera!r}; cameras are: {cameras}")
         return cam
-    swing = _Swing.of(model, _hinge(model))
-    if model.ncam > 0 and _sees(model, 0, swing.points(), size, clear):
+    arm = bodies.arm_of_model(model)
+    if not arm.moving:
+        raise ModelError("the hinges move no geom that the video draws, so there is no arm")
+    if model.ncam > 0 and _sees(model, 0, _swing_points(arm), size, clear):
         return 0
-    return _free_camera(model, swing, size, clear)
+    return _free_camera(model, arm, size, clear)
 
 
 def _sees(
@@ -397,26 +385,23 @@ def _sees(
     return bool(np.all(np.abs(x) <= 1) and np.all((row >= clear[0]) & (row <= clear[1])))
 
 
-def _subtree(model: mujoco.MjModel, root: int) -> np.ndarray:
-    """Ids of root's body and all bodies below it; parents precede children in MJCF order."""
-    inside = np.zeros(model.nbody, dtype=bool)
-    inside[root] = True
-    for body in range(root + 1, model.nbody):
-        inside[body] = inside[model.body_parentid[body]]
-    return np.flatnonzero(inside)
-
-
 def _free_camera(
-    model: mujoco.MjModel, swing: _Swing, size: tuple[int, int], clear: tuple[float, float]
+    model: mujoco.MjModel, arm: bodies.Arm, size: tuple[int, int], clear: tuple[float, float]
 ) -> mujoco.MjvCamera:
-    """A free camera on the hinge axis that keeps the pivot and the full swing in view.
+    """A free camera that keeps the pivot and all the arm can reach in view.
 
-    It looks along minus the joint axis, tilted down by CAMERA_TILT, so that a positive
-    angle turns the arm counter-clockwise on screen. Its distance makes the swing circle
-    fill FREE_CAMERA_FILL of the clear rows, and its lookat is shifted so that the pivot
-    sits at their middle.
+    A planar arm's camera looks along minus the hinge axis, tilted down by CAMERA_TILT, so
+    that a positive angle turns the arm counter-clockwise on screen; an arm in 3D is seen
+    from world -y (where the shipped scenes' cameras stand), CAMERA_TILT_3D down. Its
+    distance makes the reach's circle (or sphere) fill FREE_CAMERA_FILL of the clear rows,
+    and its lookat is shifted so that the pivot sits at their middle.
     """
-    forward = -swing.axis
+    if arm.planar:
+        forward = -arm.axis
+    else:
+        # Down by CAMERA_TILT_3D in all, with the CAMERA_TILT added below.
+        a = math.radians(CAMERA_TILT_3D - CAMERA_TILT)
+        forward = np.array([0.0, math.cos(a), math.sin(a)])
     azimuth = math.atan2(forward[1], forward[0])
     elevation = math.asin(float(np.clip(forward[2], -1.0, 1.0))) + math.radians(CAMERA_TILT)
     elevation = float(np.clip(elevation, -math.radians(MAX_ELEVATION), math.radians(MAX_ELEVATION)))
@@ -427,7 +412,8 @@ def _free_camera(
     clear_half = clear[1] - clear[0]
     clear_mid = 1 - (clear[0] + clear[1])
     fit = min(clear_half, aspect) * FREE_CAMERA_FILL
-    distance = swing.reach / (tan_half * fit)
+    # A sphere's outline seen from its own distance is a little wider than its radius.
+    distance = arm.reach / (tan_half * fit) * (1.0 if arm.planar else SPHERE_MARGIN)
     # The camera's up vector, as mujoco's free camera computes it from the two angles.
     up = np.array(
         [
@@ -438,7 +424,7 @@ def _free_camera(
     )
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = swing.anchor - up * clear_mid * tan_half * distance
+    cam.lookat[:] = arm.pivot - up * clear_mid * tan_half * distance
     cam.distance = distance
     cam.azimuth = math.degrees(azimuth)
     cam.elevation = math.degrees(elevation)
@@ -501,15 +487,16 @@ class _Clip:
     """A checked request: the run's arrays, the frames' samples and how to draw them."""
 
     model: mujoco.MjModel
-    adr: int  # qpos address of the hinge
+    adrs: np.ndarray  # qpos addresses of the hinges, shape (n,)
     camera: int | mujoco.MjvCamera
     size: tuple[int, int]  # (width, height), pixels
     ghost_rgba: tuple[float, ...]
     overlay: _Overlay | None
-    t: np.ndarray  # s, shape (n,)
-    theta: np.ndarray  # rad, shape (n,)
-    theta_d: np.ndarray  # rad, shape (n,)
-    u: np.ndarray  # N m, shape (n,)
+    t: np.ndarray  # s, shape (T,)
+    theta: np.ndarray  # rad, shape (T, n)
+    theta_d: np.ndarray  # rad, shape (T, n)
+    u: np.ndarray  # N m, shape (T, n)
+    umax: np.ndarray  # N m, shape (n,)
     samples: np.ndarray  # index into the arrays of each frame, shape (frames,)
     fps: float
 
@@ -522,7 +509,7 @@ class _Clip:
         theta_d: npt.ArrayLike,
         u: npt.ArrayLike,
         *,
-        umax: float,
+        umax: npt.ArrayLike,
         title: str,
         fps: float,
         size: tuple[int, int],
@@ -535,20 +522,27 @@ class _Clip:
         """Check the options of render_frames and look up what the model provides."""
         if not isinstance(model, mujoco.MjModel):
             raise OptionError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        arrays = _check_arrays(t, theta, theta_d, u)
+        arrays = _check_arrays(model, t, theta, theta_d, u)
+        n = arrays[1].shape[1]
         width, height = _check_size(size)
         if not fps > 0:
             raise OptionError(f"fps must be > 0, got {fps}")
-        if not umax > 0:
-            raise OptionError(f"umax must be > 0 N m, got {umax}")
+        try:
+            limits = bodies.per_joint(umax, n)
+        except ValueError:
+            raise OptionError(f"umax must be one number or {n}, got {umax!r}") from None
+        if not np.all(limits > 0):
+            shown = umax if np.ndim(umax) else float(np.asarray(umax))
+            raise OptionError(f"umax must be > 0 N m, got {shown!r}")
         rgba = tuple(float(c) for c in ghost_rgba)
         if len(rgba) != 4 or not all(0.0 <= c <= 1.0 for c in rgba):
             raise OptionError(f"ghost_rgba must be four numbers in [0, 1], got {ghost_rgba}")
-        drawer = _Overlay(width, height, title, umax, rgba) if overlay else None
+        names = tuple(bodies.arm_of_model(model).joints)
+        drawer = _Overlay(width, height, title, limits, rgba, names) if overlay else None
         clear = (drawer.top / height, drawer.bottom / height) if drawer else (0.0, 1.0)
         return cls(
             model=model,
-            adr=int(model.jnt_qposadr[_hinge(model)]),
+            adrs=model.jnt_qposadr[bodies.hinges(model)].astype(np.int64),
             camera=_pick_camera(model, camera, (width, height), clear),
             size=(width, height),
             ghost_rgba=rgba,
@@ -557,6 +551,7 @@ class _Clip:
             theta=arrays[1],
             theta_d=arrays[2],
             u=arrays[3],
+            umax=limits.copy(),
             samples=frame_samples(arrays[0], fps, t0, t1),
             fps=float(fps),
         )
@@ -570,7 +565,7 @@ class _Clip:
         with _open_renderer(model, width, height) as renderer:
             scene = renderer.scene
             for k in samples:
-                data.qpos[self.adr], ghost.qpos[self.adr] = self.theta[k], self.theta_d[k]
+                data.qpos[self.adrs], ghost.qpos[self.adrs] = self.theta[k], self.theta_d[k]
                 for d in (data, ghost):
                     # Kinematics place the geoms; camlight places cameras that track a body.
                     mujoco.mj_kinematics(model, d)
@@ -624,9 +619,16 @@ class _Overlay:
     """Text bands over a frame: the title and the state on top, u against +-umax below."""
 
     def __init__(
-        self, width: int, height: int, title: str, umax: float, ghost_rgba: Sequence[float]
+        self,
+        width: int,
+        height: int,
+        title: str,
+        umax: np.ndarray,
+        ghost_rgba: Sequence[float],
+        joints: Sequence[str],
     ) -> None:
-        self.width, self.title, self.umax = width, title, umax
+        self.width, self.title = width, title
+        self.umax, self.joints = np.asarray(umax, dtype=float), tuple(joints)
         # Sizes in pixels, floored so that a 320x240 GIF stays readable.
         big_px, small_px = max(11, round(height / 24)), max(10, round(height / 30))
         self.big, self.small = _font(big_px), _font(small_px)
@@ -650,9 +652,10 @@ class _Overlay:
         return rows
 
     def draw(
-        self, frame: np.ndarray, t: float, theta: float, theta_d: float, u: float
+        self, frame: np.ndarray, t: float, theta: np.ndarray, theta_d: np.ndarray, u: np.ndarray
     ) -> np.ndarray:
-        """Draw on frame (height, width, 3) at time t (s), angles (rad) and torque u (N m)."""
+        """Draw on frame (height, width, 3) at time t (s), angles (rad) and torques u (N m),
+        each of shape (n,)."""
         from PIL import Image, ImageDraw
 
         # Darkened bands rather than opaque ones keep the scene visible under the text.
@@ -664,7 +667,16 @@ class _Overlay:
         if self.title:
             pen.text((x, y), self.title, font=self.big, fill=TEXT_RGB)
             y += self.title_line
-        state = [f"t = {t:5.2f} s", f"theta = {theta:+.2f} rad", f"theta_d = {theta_d:+.2f} rad"]
+        if len(theta) == 1:
+            state = [
+                f"t = {t:5.2f} s",
+                f"theta = {theta[0]:+.2f} rad",
+                f"theta_d = {theta_d[0]:+.2f} rad",
+            ]
+        else:
+            worst = int(np.argmax(np.abs(theta - theta_d)))
+            error = abs(theta[worst] - theta_d[worst])
+            state = [f"t = {t:5.2f} s", f"max |e| = {error:.3f} rad ({self.joints[worst]})"]
         for text in self._rows(state, self.small)[:2]:
             pen.text((x, y), text, font=self.small, fill=TEXT_RGB)
             y += self.line
@@ -675,28 +687,56 @@ class _Overlay:
             font=self.small,
             fill=self.ghost_rgb,
         )
-        self._torque(pen, u)
+        if len(u) == 1:
+            self._torque(pen, float(u[0]))
+        else:
+            self._torques(pen, u)
         return np.asarray(image)
 
-    def _torque(self, pen: Any, u: float) -> None:
-        """u as text and as a bar from 0 towards +-umax, red while saturated."""
-        saturated = abs(u) >= (1 - SATURATION_RTOL) * self.umax
-        colour = SATURATED_RGB if saturated else TEXT_RGB
-        y = self.bottom + self.pad
-        text = f"u = {u:+5.1f} N m" + (" (saturated)" if saturated else "")
-        pen.text((self.pad, y), text, font=self.small, fill=colour)
-        limit = f"\u00b1{self.umax:g}"
-        left = round(2 * self.pad + self.small.getlength("u = +00.0 N m (saturated)"))
-        right = self.width - 2 * self.pad - round(self.small.getlength(limit))
-        mid, top, low = (left + right) / 2, y + 2, y + self.line - 4
-        pen.rectangle((left, top, right, low), outline=(150, 150, 150))
-        tip = mid + (right - mid) * float(np.clip(u / self.umax, -1, 1))
+    def _bar(self, pen: Any, box: tuple[float, float, float, float], ratio: float) -> None:
+        """A bar from the box's middle towards one end by ratio = u / umax in [-1, 1], red
+        while saturated."""
+        left, top, right, low = box
+        saturated = abs(ratio) >= 1 - SATURATION_RTOL
+        mid = (left + right) / 2
+        pen.rectangle(box, outline=(150, 150, 150))
+        tip = mid + (right - mid) * float(np.clip(ratio, -1, 1))
         pen.rectangle(
             (min(mid, tip), top + 2, max(mid, tip), low - 2),
             fill=SATURATED_RGB if saturated else BAR_RGB,
         )
         pen.line((mid, top - 2, mid, low + 2), fill=TEXT_RGB)
+
+    def _torque(self, pen: Any, u: float) -> None:
+        """u as text and as a bar from 0 towards +-umax, red while saturated."""
+        umax = float(self.umax[0])
+        saturated = abs(u) >= (1 - SATURATION_RTOL) * umax
+        colour = SATURATED_RGB if saturated else TEXT_RGB
+        y = self.bottom + self.pad
+        text = f"u = {u:+5.1f} N m" + (" (saturated)" if saturated else "")
+        pen.text((self.pad, y), text, font=self.small, fill=colour)
+        limit = f"\u00b1{umax:g}"
+        left = round(2 * self.pad + self.small.getlength("u = +00.0 N m (saturated)"))
+        right = self.width - 2 * self.pad - round(self.small.getlength(limit))
+        self._bar(pen, (left, y + 2, right, y + self.line - 4), u / umax)
         pen.text((right + self.pad, y), limit, font=self.small, fill=(150, 150, 150))
+
+    def _torques(self, pen: Any, u: np.ndarray) -> None:
+        """Each joint's u / umax as a bar of its own, in joint order, red while saturated."""
+        ratio = u / self.umax
+        saturated = int(np.sum(np.abs(ratio) >= 1 - SATURATION_RTOL))
+        y = self.bottom + self.pad
+        text = f"u/umax, {saturated} saturated" if saturated else "u/umax"
+        pen.text(
+            (self.pad, y), text, font=self.small, fill=SATURATED_RGB if saturated else TEXT_RGB
+        )
+        left = round(2 * self.pad + self.small.getlength("u/umax, 7 saturated"))
+        right = self.width - self.pad
+        step = (right - left) / len(u)
+        gap = min(4.0, step / 5)
+        for j, r in enumerate(ratio):
+            x0 = left + j * step
+            self._bar(pen, (x0, y + 2, x0 + step - gap, y + self.line - 4), float(r))
 
 
 # --- encoding --------------------------------------------------------------------------
