@@ -136,11 +136,64 @@ def as_trace(run: PdRun, model_path: str | os.PathLike[str], name: str, **kw: An
     return NJointTrace(**fields)
 
 
+def viewer_screenshot(path: Path, model_path: Path, screen: tuple[int, int]) -> Path:
+    """A screenshot of MuJoCo's own viewer on the arm at the tick of a PD run where it is
+    farthest from its reference, with the reference ghost (as `simulate --viewer` draws
+    it). Needs a display (run under xvfb-run); the viewer's window is 2/3 of the screen."""
+    import threading
+    import time
+
+    import mujoco.viewer
+    from PIL import ImageGrab
+
+    from arm_control.outputs import video, viewer
+
+    viewer.check_display()
+    model = mujoco.MjModel.from_xml_path(str(model_path))
+    run = pd_run(model, duration=3.0, amplitude=0.9, seed=7)
+    k = int(np.argmax(np.max(np.abs(run.theta - run.theta_d), axis=1)))
+    adrs = model.jnt_qposadr[bodies.hinges(model)]
+    data, ghost = mujoco.MjData(model), mujoco.MjData(model)
+    data.qpos[adrs], ghost.qpos[adrs] = run.theta[k], run.theta_d[k]
+    mujoco.mj_forward(model, data)
+    mujoco.mj_kinematics(model, ghost)
+    before = set(threading.enumerate())
+    handle = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
+    drawing = set(threading.enumerate()) - before
+    try:
+        with handle.lock():
+            handle.cam.lookat[:] = (0.0, 0.0, 0.55)
+            handle.cam.distance, handle.cam.azimuth, handle.cam.elevation = 2.7, 125.0, -18.0
+            video.add_ghost(model, ghost, handle.user_scn)
+        for _ in range(20):
+            handle.sync()
+            time.sleep(0.1)
+        shot = ImageGrab.grab(xdisplay=os.environ["DISPLAY"])
+    finally:
+        handle.close()
+        for thread in drawing:
+            thread.join(timeout=5.0)
+    window = (0, 0, round(screen[0] * 2 / 3), round(screen[1] * 2 / 3))
+    shot.crop(window).save(path)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "figures")
     parser.add_argument("--rrd", type=Path, default=Path("seven_link.rrd"))
+    parser.add_argument(
+        "--mujoco-viewer",
+        type=Path,
+        help="only take the MuJoCo viewer's screenshot of the seven-link arm, to this PNG "
+        "(under xvfb-run -a -s '-screen 0 1500x1020x24' env MUJOCO_GL=glfw)",
+    )
     args = parser.parse_args(argv)
+    if args.mujoco_viewer:
+        shot = viewer_screenshot(args.mujoco_viewer, ROOT / "models" / "seven_link_scene.xml",
+                                 (1500, 1020))  # fmt: skip
+        print(shot)
+        return 0
     os.environ.setdefault("MUJOCO_GL", "egl")
     from arm_control.outputs import recording, video
 

@@ -14,11 +14,13 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.trace import Trace
 from arm_control.control.law import Law
 from arm_control.errors import OptionError
-from arm_control.outputs import video
+from arm_control.outputs import bodies, video
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import reference
@@ -50,6 +52,7 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
 
     model, data = plant.model, plant.data
     ghost = mujoco.MjData(model)
+    adrs = model.jnt_qposadr[bodies.hinges(model)]
     xd = scenario.reference
     dt = scenario.run.control_dt
     duration = scenario.run.duration
@@ -66,7 +69,7 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
             if not handle.is_running():
                 raise KeyboardInterrupt  # the window was closed
             t = fraction * duration
-            ghost.qpos[plant.qpos_adr] = _theta_d(xd, t)
+            ghost.qpos[adrs] = _theta_d(xd, t, len(adrs))
             mujoco.mj_kinematics(model, ghost)
             with handle.lock():
                 handle.user_scn.ngeom = 0
@@ -85,5 +88,6 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
             thread.join(timeout=5.0)
 
 
-def _theta_d(spec: Any, t: float) -> float:
-    return float(reference.evaluate(spec, t)[0])
+def _theta_d(spec: Any, t: float, n: int) -> np.ndarray:
+    """The reference angle of each of the n joints at time t (rad), shape (n,)."""
+    return bodies.per_joint(reference.evaluate(spec, t)[0], n)
