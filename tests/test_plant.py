@@ -231,3 +231,76 @@ def test_home_keyframe_is_pi_over_20():
     arm = MujocoArm(SCENE)
     key = arm.model.key("home")
     assert key.qpos[0] == pytest.approx(math.pi / 20)
+
+
+# ---- n hinges (issue 18) --------------------------------------------------------------
+
+
+def test_the_shipped_two_and_seven_link_arms_read_their_hinges_and_limits():
+    two = MujocoArm(MODELS_DIR / "two_link_scene.xml")
+    assert two.n_joints == 2 and two.joint_names == ("shoulder", "elbow")
+    assert_allclose(two.umax, [14.0, 3.0]) and two.umax_source == "mjcf"
+    m = two.model
+    assert [m.body(b).name for link in two.link_bodies for b in link] == ["upper_arm", "forearm"]
+    seven = MujocoArm(MODELS_DIR / "seven_link_scene.xml")
+    assert seven.joint_names == tuple(f"joint{i}" for i in range(1, 8))
+    assert_allclose(seven.umax, [320, 320, 176, 176, 110, 40, 40])  # the iiwa 14's limits
+    for arm in (two, seven):
+        n = arm.n_joints
+        for i in range(n):
+            a = int(arm.actuator_ids[i])
+            assert arm.model.actuator_trnid[a, 0] == arm.joint_ids[i]
+            assert arm.qpos_adrs[i] == arm.model.jnt_qposadr[arm.joint_ids[i]]
+            assert arm.dofs[i] == arm.model.jnt_dofadr[arm.joint_ids[i]]
+        assert_allclose(arm.gears, np.ones(n))
+
+
+def test_single_hinge_attributes_are_refused_on_more_hinges():
+    two = MujocoArm(MODELS_DIR / "two_link_scene.xml")
+    for name in ("joint_id", "qpos_adr", "dof", "actuator_id", "gear", "nominal", "params"):
+        with pytest.raises(ModelError, match=r"single-hinge arm; two_link_scene.xml has n = 2"):
+            getattr(two, name)
+    with pytest.raises(ModelError, match="single-hinge"):
+        two.set_params(ArmParams())
+
+
+def test_umax_override_per_joint_sets_each_ctrlrange(tmp_path):
+    text = (MODELS_DIR / "two_link.xml").read_text().replace(
+        '<motor gear="1"/>', '<motor gear="2"/>'
+    )
+    path = _write(tmp_path, text, "two_link.xml")
+    arm = MujocoArm(path)
+    assert_allclose(arm.gears, [2, 2]) and assert_allclose(arm.umax, [28, 6])
+    arm = MujocoArm(path, umax=[10.0, 4.0])
+    assert_allclose(arm.umax, [10, 4]) and arm.umax_source == "scenario"
+    assert_allclose(arm.model.actuator_ctrlrange, [[-5, 5], [-2, 2]])
+    assert arm.mjcf_umax_per_joint == (28.0, 6.0)
+    assert_allclose(MujocoArm(path, umax=5.0).umax, [5, 5])
+    with pytest.raises(ModelError, match=r"umax has 3 values; the arm has n = 2 hinges"):
+        MujocoArm(path, umax=[1.0, 2.0, 3.0])
+    with pytest.raises(ModelError, match=r"umax must be a finite number > 0, got -2"):
+        MujocoArm(path, umax=[1.0, -2.0])
+
+
+def test_reset_sets_each_joint_and_link_scales_start_from_the_file():
+    arm = MujocoArm(MODELS_DIR / "two_link_scene.xml")
+    arm.reset([0.3, -0.2], [1.0, 2.0])
+    assert_allclose(arm.data.qpos, [0.3, -0.2]) and assert_allclose(arm.data.qvel, [1, 2])
+    with pytest.raises(ValueError, match="q must be a number or 2 numbers"):
+        arm.reset([0.1, 0.2, 0.3])
+    upper, fore = arm.link_bodies[0][0], arm.link_bodies[1][0]
+    arm.set_link_mass_scales([1.5, 0.5])
+    arm.set_link_mass_scales([1.5, 0.5])  # from the file's masses, not compounded
+    assert arm.model.body_mass[upper] == 3.0 and arm.model.body_mass[fore] == 0.5
+    assert_allclose(arm.model.body_inertia[fore], 0.5 * arm.file_body_inertia[fore])
+    assert arm.model.body_subtreemass[upper] == pytest.approx(3.5)  # mj_setConst ran
+    for bad in ([1.0], [1.0, 0.0], [1.0, np.nan]):
+        with pytest.raises(ValueError, match="link mass scales"):
+            arm.set_link_mass_scales(bad)
+
+
+def test_a_single_hinge_link_scale_updates_its_constants():
+    arm = MujocoArm(SCENE)
+    arm.set_link_mass_scales([1.25])
+    assert arm.params.mass == pytest.approx(2.5) and arm.nominal.mass == 2.0
+    assert arm.params.inertia == pytest.approx(1.25 * arm.nominal.inertia)

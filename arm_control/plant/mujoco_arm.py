@@ -1,4 +1,5 @@
-"""The arm of eq. (30) as any MJCF with one hinge and one motor, read from the compiled model."""
+"""The arm as any MJCF whose joints are 1 to 7 hinges, each driven by one motor, read from
+the compiled model; for one hinge, also the constants of eq. (30)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import copy
 import hashlib
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, Generic, TypeVar
 
 import mujoco
 import numpy as np
@@ -21,6 +24,8 @@ MAX_MJCF_BYTES = 256 << 20
 #: Compiled models by the signature of their files, copied out (MujocoArm edits its copy).
 _MODELS: dict[tuple[object, ...], mujoco.MjModel] = {}
 _MODELS_KEPT = 8
+#: The most hinges an arm may have (a 7-DOF research arm).
+MAX_JOINTS = 7
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:
@@ -50,127 +55,140 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     return copy.copy(model)
 
 
+def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    """An element's name as messages show it: its own, quoted, or #i when it has none."""
+    name = mujoco.mj_id2name(model, obj, i)
+    return f"'{name}'" if name else f"#{i}"
+
+
 def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
     names = [mujoco.mj_id2name(model, obj, i) or f"#{i}" for i in range(count)]
     return ", ".join(names) if names else "none"
 
 
+_JOINT_KINDS = {
+    int(mujoco.mjtJoint.mjJNT_FREE): "free",
+    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
+    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+}
+
 #: Where an arm's saturation and timestep came from: the MJCF itself, or an override.
 FROM_MJCF = "mjcf"
 FROM_OVERRIDE = "scenario"
 
+T = TypeVar("T")
+
+
+class _SingleHinge(Generic[T]):
+    """An attribute of the single-hinge arm (joint_id, dof, gear, ...), kept while code that
+    reads it remains: on an arm of n > 1 hinges reading it is refused in one line, so that
+    single-hinge code never silently drives joint 0 of a longer arm."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> T:
+        if obj is None:
+            return self  # type: ignore[return-value]
+        n = obj.__dict__.get("n_joints", 1)
+        if n != 1:
+            raise ModelError(single_hinge_message(f"MujocoArm.{self.name}", obj.path, n))
+        return obj.__dict__["_" + self.name]  # type: ignore[no-any-return]
+
+    def __set__(self, obj: Any, value: T) -> None:
+        obj.__dict__["_" + self.name] = value
+
+
+def single_hinge_message(what: str, path: str | Path, n: int) -> str:
+    """The one line that refuses an n-hinge arm to code that runs on a single hinge."""
+    return f"{what} runs on a single-hinge arm; {Path(path).name} has n = {n} hinges (issue 19)"
+
 
 class MujocoArm:
-    """Any MJCF with exactly one hinge joint and one motor on it, as the arm of eq. (30).
+    """Any MJCF whose joints are n hinges (1 <= n <= 7), each driven by one motor.
 
-    m, l, I, d and umax are read from the compiled model: m is the mass of the bodies the
-    hinge moves, l the distance from the hinge to their centre of mass, I the joint's
-    inertia (mass matrix, armature included), d the joint damping and umax the motor's
-    limit at the joint, ctrlrange x gear (x the motor's gain). theta must be measured from
-    the horizontal: at qpos = 0 the centre of mass lies level with the hinge, so gravity's
-    torque is -m g l cos(theta).
+    The joints may form any kinematic tree in 3D; gravity, damping, armature and friction
+    loss are the MJCF's, simulated by MuJoCo. Joint i (in dof order) is driven by the motor
+    `actuator_ids[i]`; `umax[i]` is its limit at the joint, N m: ctrlrange x gear (x the
+    motor's gain), narrowed by a forcerange.
+
+    For one hinge the arm is also the arm of eq. (30): `nominal` and `params` hold m, l,
+    I, d and umax read from the compiled model (m the mass the hinge moves, l the distance
+    from the hinge to its centre of mass, I the joint's inertia with its armature, d the
+    damping). theta must then be measured from the horizontal: at qpos = 0 the centre of
+    mass lies level with the hinge, so gravity's torque is -m g l cos(theta). For n > 1
+    there are no such constants: reading `nominal`, `params` or the other single-hinge
+    attributes (joint_id, qpos_adr, dof, actuator_id, gear, mjcf_umax) is refused in one
+    line, and per-link mass scales (`set_link_mass_scales`) do the work of `set_params`.
 
     Units: `umax`, commands v and applied torques u are joint torques, N m. MuJoCo's
     `ctrl` is in actuator units, v / gear; the applied joint torque is `qfrc_actuator`.
 
     Args:
         path: the MJCF file.
-        umax: the saturation at the joint, N m, overriding ctrlrange x gear; None keeps
-            the MJCF's.
+        umax: the saturation at each joint, N m, overriding ctrlrange x gear: one number for
+            every joint or one per joint (in dof order); None keeps the MJCF's.
         timestep: the physics timestep, s, overriding `<option timestep>`; None keeps it.
 
     Raises:
-        ModelError: naming what the model lacks.
+        ModelError: naming the joint or actuator that is not what the arm needs.
     """
 
+    # The single-hinge attributes, refused on n > 1 hinges (see _SingleHinge).
+    joint_id = _SingleHinge[int]()
+    qpos_adr = _SingleHinge[int]()
+    dof = _SingleHinge[int]()
+    actuator_id = _SingleHinge[int]()
+    gear = _SingleHinge[float]()
+    mjcf_umax = _SingleHinge["float | None"]()
+    #: The constants of eq. (30), of the model file's arm and of the simulated one.
+    nominal = _SingleHinge[ArmParams]()
+    params = _SingleHinge[ArmParams]()
+
     def __init__(
-        self, path: str | Path, *, umax: float | None = None, timestep: float | None = None
+        self,
+        path: str | Path,
+        *,
+        umax: float | Sequence[float] | np.ndarray | None = None,
+        timestep: float | None = None,
     ):
         self.path = Path(path)
         self.model = load_model(self.path)
         m = self.model
-        hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-        if m.njnt != 1 or len(hinges) != 1:
-            raise ModelError(
-                f"{self.path}: the arm needs exactly one joint, a hinge; joints are: "
-                f"{_names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)}"
-            )
-        self.joint_id = hinges[0]
-        motors = [
-            a
-            for a in range(m.nu)
-            if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-            and m.actuator_trnid[a, 0] == self.joint_id
-            and m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-            and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-            and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-        ]
-        if m.nu != 1 or len(motors) != 1:
-            raise ModelError(
-                f"{self.path}: the arm needs exactly one actuator, a motor on the hinge; "
-                f"actuators are: {_names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)}"
-            )
-        self.actuator_id = aid = motors[0]
-        self.qpos_adr = int(m.jnt_qposadr[self.joint_id])
-        self.dof = int(m.jnt_dofadr[self.joint_id])
-        #: Joint torque per unit of ctrl, N m: the gear times the motor's gain.
-        self.gear = gear = float(m.actuator_gear[aid, 0] * m.actuator_gainprm[aid, 0])
-        if not (math.isfinite(gear) and gear > 0):
-            raise ModelError(f"{self.path}: the motor's gear must be > 0, got {gear}")
-        # A forcerange clamps the actuator's force (before the gear): honoured, as the
-        # saturation when it is narrower than the ctrlrange, never silently dropped.
-        force_umax = math.inf
-        if m.actuator_forcelimited[aid]:
-            flo, fhi = (float(v) for v in m.actuator_forcerange[aid])
-            if not (np.isclose(flo, -fhi) and fhi > 0):
-                raise ModelError(
-                    f"{self.path}: the motor's forcerange must be symmetric around 0, "
-                    f"got [{flo:g}, {fhi:g}]"
-                )
-            force_umax = fhi * abs(float(m.actuator_gear[aid, 0]))
-        lo, hi = m.actuator_ctrlrange[aid]
-        #: The model file's own saturation in N m: ctrlrange x gear, narrowed by a forcerange
-        #: (None: no symmetric ctrlrange), kept so that an override that differs from it can
-        #: be pointed out.
-        self.mjcf_umax = (
-            min(float(hi * gear), force_umax)
-            if m.actuator_ctrllimited[aid] and np.isclose(lo, -hi) and hi > 0
-            else (force_umax if force_umax < math.inf else None)
+        joints = self._hinges()
+        motors = self._motors(joints)
+        n = len(joints)
+        self.n_joints = n
+        self.joint_ids = np.array(joints, dtype=np.int64)
+        self.joint_names = tuple(
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in joints
         )
-        if umax is None:
-            lo, hi = (float(v) for v in m.actuator_ctrlrange[aid])
-            if not m.actuator_ctrllimited[aid]:
-                if force_umax < math.inf:
-                    umax = force_umax
-                elif lo != 0.0 or hi != 0.0:
-                    raise ModelError(
-                        f"{self.path}: the motor's ctrlrange [{lo:g}, {hi:g}] is not a range "
-                        "(the lower end must be below the upper); write it as -umax umax"
-                    )
-                else:
-                    raise ModelError(
-                        f"{self.path}: the motor has no ctrlrange, so there is no saturation "
-                        "umax; add ctrlrange to the motor or set [plant] umax"
-                    )
-            else:
-                if not np.isclose(lo, -hi) or hi <= 0:
-                    raise ModelError(
-                        f"{self.path}: the motor's ctrlrange must be symmetric, got [{lo}, {hi}]"
-                    )
-                umax = min(float(hi * gear), force_umax)
-            self.umax_source = FROM_MJCF
-        else:
-            if not (math.isfinite(umax) and umax > 0):
-                raise ModelError(f"{self.path}: umax must be a finite number > 0, got {umax}")
-            if umax > force_umax * (1 + 1e-12):
+        self.qpos_adrs = np.array([m.jnt_qposadr[j] for j in joints], dtype=np.int64)
+        self.dofs = np.array([m.jnt_dofadr[j] for j in joints], dtype=np.int64)
+        self.actuator_ids = np.array(motors, dtype=np.int64)
+        #: Joint torque per unit of ctrl, N m: the gear times the motor's gain.
+        self.gears = np.array(
+            [float(m.actuator_gear[a, 0] * m.actuator_gainprm[a, 0]) for a in motors]
+        )
+        for i, a in enumerate(motors):
+            gear = float(self.gears[i])
+            if not (math.isfinite(gear) and gear > 0):
                 raise ModelError(
-                    f"{self.path}: [plant] umax {umax:g} N m is more than the motor's "
-                    f"forcerange allows ({force_umax:g} N m at the joint); lower umax or "
-                    "widen the forcerange"
+                    f"{self.path}: the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
+                    f"of hinge '{self.joint_names[i]}' must have a gear > 0, got {gear}"
+                    if n > 1
+                    else f"{self.path}: the motor's gear must be > 0, got {gear}"
                 )
-            m.actuator_ctrllimited[aid] = 1
-            m.actuator_ctrlrange[aid] = (-umax / gear, umax / gear)
-            self.umax_source = FROM_OVERRIDE
+        overrides = _per_joint_umax(umax, self.path, self.joint_names)
+        limits = [self._saturation(i, overrides[i]) for i in range(n)]
+        #: The saturation at each joint, N m (n,).
+        self.umax = np.array([u for u, _ in limits])
+        #: The model file's own saturation at each joint, N m: ctrlrange x gear, narrowed by
+        #: a forcerange (None: no symmetric ctrlrange), kept so that an override that differs
+        #: from it can be pointed out.
+        self.mjcf_umax_per_joint: tuple[float | None, ...] = tuple(f for _, f in limits)
+        self.umax_source = FROM_MJCF if umax is None else FROM_OVERRIDE
         if timestep is None:
             self.timestep_source = FROM_MJCF
         else:
@@ -180,14 +198,149 @@ class MujocoArm:
                 )
             m.opt.timestep = timestep
             self.timestep_source = FROM_OVERRIDE
-        root = int(m.jnt_bodyid[self.joint_id])
-        #: The bodies the hinge moves: a payload or a mass mismatch scales all of them.
-        self.moving_bodies = tuple(b for b in range(m.nbody) if _descends(m, b, root))
+        #: For joint i, the bodies it moves that the next joint down the tree does not:
+        #: link i with whatever is welded to it. Together they are the moving bodies.
+        self.link_bodies = _links(m, joints)
+        #: The bodies the hinges move: a payload or a mass mismatch scales them.
+        self.moving_bodies = tuple(sorted(b for link in self.link_bodies for b in link))
+        #: The model file's masses and inertias, which per-link scales multiply.
+        self.file_body_mass = m.body_mass.copy()
+        self.file_body_inertia = m.body_inertia.copy()
         self.gain = "physical"
         self.data = mujoco.MjData(m)
-        self.nominal = self._read_params(float(umax))
-        self.params = self.nominal
+        if n == 1:
+            self.joint_id = joints[0]
+            self.qpos_adr = int(self.qpos_adrs[0])
+            self.dof = int(self.dofs[0])
+            self.actuator_id = motors[0]
+            self.gear = float(self.gears[0])
+            self.mjcf_umax = self.mjcf_umax_per_joint[0]
+            self.nominal = self._read_params(float(self.umax[0]))
+            self.params = self.nominal
         self.reset()
+
+    def _hinges(self) -> list[int]:
+        """The joints, every one a hinge, in dof order; refused naming the first that is not."""
+        m = self.model
+        listing = ", ".join(
+            f"{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f'#{j}'} "
+            f"({_JOINT_KINDS.get(int(m.jnt_type[j]), '?')})"
+            for j in range(m.njnt)
+        )
+        need = f"the arm needs 1 to {MAX_JOINTS} motors, each on exactly one joint, a hinge"
+        if m.njnt == 0:
+            raise ModelError(f"{self.path}: the model has no joint; {need}; joints are: none")
+        for j in range(m.njnt):
+            kind = _JOINT_KINDS.get(int(m.jnt_type[j]), "unknown")
+            if kind == "free":
+                raise ModelError(
+                    f"{self.path}: joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} is a free "
+                    f"joint: the arm's base must be fixed to the world; {need}; "
+                    f"joints are: {listing}"
+                )
+            if kind != "hinge":
+                raise ModelError(
+                    f"{self.path}: joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} is a {kind} "
+                    f"joint; {need}; joints are: {listing}"
+                )
+        if m.njnt > MAX_JOINTS:
+            raise ModelError(
+                f"{self.path}: the model has {m.njnt} hinges; the arm may have at most "
+                f"{MAX_JOINTS}; joints are: {listing}"
+            )
+        return sorted(range(m.njnt), key=lambda j: int(m.jnt_dofadr[j]))
+
+    def _motors(self, joints: list[int]) -> list[int]:
+        """The motor of each hinge; refused naming an actuator that is not a plain motor on a
+        hinge, a hinge without one, or a hinge with two."""
+        m = self.model
+        actuators = _names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)
+        on: dict[int, list[int]] = {j: [] for j in joints}
+        for a in range(m.nu):
+            label = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+            if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+                raise ModelError(
+                    f"{self.path}: actuator {label} does not drive a joint (a tendon, site or "
+                    "body transmission); the arm needs one motor on each hinge"
+                )
+            plain = (
+                m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+                and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+                and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+            )
+            joint = _name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.actuator_trnid[a, 0]))
+            if not plain:
+                raise ModelError(
+                    f"{self.path}: actuator {label} on joint {joint} is not a plain motor "
+                    "(a position or velocity servo, or a gain, bias or activation of its "
+                    "own); the arm needs torque motors, ctrl x gear"
+                )
+            on[int(m.actuator_trnid[a, 0])].append(a)
+        for j in joints:
+            joint = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            if not on[j]:
+                raise ModelError(
+                    f"{self.path}: hinge {joint} has no motor; the arm needs exactly one "
+                    f"actuator, a motor on each hinge; actuators are: {actuators}"
+                )
+            if len(on[j]) > 1:
+                both = ", ".join(_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in on[j])
+                raise ModelError(
+                    f"{self.path}: hinge {joint} has {len(on[j])} motors ({both}); the arm "
+                    "needs exactly one actuator, a motor on each hinge"
+                )
+        return [on[j][0] for j in joints]
+
+    def _saturation(self, i: int, override: float | None) -> tuple[float, float | None]:
+        """Joint i's saturation, N m, and the model file's own (None: it has none); an
+        override is written into the motor's ctrlrange, +-umax / gear."""
+        m, aid, gear = self.model, int(self.actuator_ids[i]), float(self.gears[i])
+        motor = "the motor" if self.n_joints == 1 else f"the motor of hinge '{self.joint_names[i]}'"
+        # A forcerange clamps the actuator's force (before the gear): honoured, as the
+        # saturation when it is narrower than the ctrlrange, never silently dropped.
+        force_umax = math.inf
+        if m.actuator_forcelimited[aid]:
+            flo, fhi = (float(v) for v in m.actuator_forcerange[aid])
+            if not (np.isclose(flo, -fhi) and fhi > 0):
+                raise ModelError(
+                    f"{self.path}: {motor}'s forcerange must be symmetric around 0, "
+                    f"got [{flo:g}, {fhi:g}]"
+                )
+            force_umax = fhi * abs(float(m.actuator_gear[aid, 0]))
+        lo, hi = (float(v) for v in m.actuator_ctrlrange[aid])
+        limited = bool(m.actuator_ctrllimited[aid])
+        mjcf_umax = (
+            min(hi * gear, force_umax)
+            if limited and np.isclose(lo, -hi) and hi > 0
+            else (force_umax if force_umax < math.inf else None)
+        )
+        if override is None:
+            if not limited:
+                if force_umax < math.inf:
+                    return force_umax, mjcf_umax
+                if lo != 0.0 or hi != 0.0:
+                    raise ModelError(
+                        f"{self.path}: {motor}'s ctrlrange [{lo:g}, {hi:g}] is not a range "
+                        "(the lower end must be below the upper); write it as -umax umax"
+                    )
+                raise ModelError(
+                    f"{self.path}: {motor} has no ctrlrange, so there is no saturation "
+                    "umax; add ctrlrange to the motor or set [plant] umax"
+                )
+            if not np.isclose(lo, -hi) or hi <= 0:
+                raise ModelError(
+                    f"{self.path}: {motor}'s ctrlrange must be symmetric, got [{lo}, {hi}]"
+                )
+            return min(hi * gear, force_umax), mjcf_umax
+        if override > force_umax * (1 + 1e-12):
+            raise ModelError(
+                f"{self.path}: [plant] umax {override:g} N m is more than {motor}'s "
+                f"forcerange allows ({force_umax:g} N m at the joint); lower umax or "
+                "widen the forcerange"
+            )
+        m.actuator_ctrllimited[aid] = 1
+        m.actuator_ctrlrange[aid] = (-override / gear, override / gear)
+        return override, mjcf_umax
 
     def _read_params(self, umax: float) -> ArmParams:
         m, d = self.model, mujoco.MjData(self.model)
@@ -246,7 +399,7 @@ class MujocoArm:
         return params.mass / self.params.mass
 
     def set_params(self, params: ArmParams) -> None:
-        """Make the simulated arm have `params`' mass, inertia and damping.
+        """Make the single-hinge arm have `params`' mass, inertia and damping.
 
         Every moving body's mass and inertia are scaled by one ratio, which scales m, I
         and m g l together; derived constants follow through mj_setConst.
@@ -258,12 +411,89 @@ class MujocoArm:
         mujoco.mj_setConst(m, mujoco.MjData(m))
         self.params = params
 
-    def reset(self, theta: float = 0.0, omega: float = 0.0) -> None:
-        """Zero the data, set the state, and compute everything at it (qacc included)."""
+    def set_link_mass_scales(self, scales: Sequence[float] | np.ndarray) -> None:
+        """Make link i's mass and inertia `scales[i]` times the model file's, for every i.
+
+        Each link is `link_bodies[i]`; derived constants (the armature-free joint inertias,
+        the subtree masses) follow through mj_setConst. For one hinge `params` follows too.
+
+        Raises:
+            ValueError: scales is not n finite numbers > 0.
+        """
+        s = self.check_link_scales(scales)
+        m = self.model
+        m.body_mass[:] = self.file_body_mass
+        m.body_inertia[:] = self.file_body_inertia
+        scale_links(m.body_mass, m.body_inertia, self.link_bodies, s)
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+        if self.n_joints == 1:
+            self.params = self._read_params(float(self.umax[0]))
+
+    def check_link_scales(self, scales: Sequence[float] | np.ndarray) -> np.ndarray:
+        """`scales` as an (n,) array of finite numbers > 0, or a one-line ValueError."""
+        s = np.asarray(scales, dtype=np.float64)
+        if s.shape != (self.n_joints,):
+            raise ValueError(
+                f"link mass scales must be {self.n_joints} numbers (one per link of "
+                f"{self.path.name}), got shape {s.shape}"
+            )
+        if not np.all(np.isfinite(s) & (s > 0)):
+            raise ValueError(f"link mass scales must be finite numbers > 0, got {s.tolist()}")
+        return s
+
+    def reset(self, q: Any = 0.0, qd: Any = 0.0) -> None:
+        """Zero the data, set the joint angles q (rad) and velocities qd (rad/s), each one
+        number for every joint or (n,), and compute everything at them (qacc included)."""
+        n = self.n_joints
+        qa, qda = np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64)
+        for name, a in (("q", qa), ("qd", qda)):
+            if a.shape not in ((), (n,)):
+                raise ValueError(f"reset: {name} must be a number or {n} numbers, got {a.shape}")
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self.qpos_adr] = theta
-        self.data.qvel[self.dof] = omega
+        self.data.qpos[self.qpos_adrs] = qa
+        self.data.qvel[self.dofs] = qda
         mujoco.mj_forward(self.model, self.data)
+
+
+def _per_joint_umax(
+    umax: float | Sequence[float] | np.ndarray | None, path: Path, joints: tuple[str, ...]
+) -> list[float | None]:
+    """An umax override as one value per joint (None: the MJCF's); refused in one line when
+    it is not one number or n finite numbers > 0."""
+    n = len(joints)
+    if umax is None:
+        return [None] * n
+    a = np.asarray(umax, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    elif a.shape != (n,):
+        raise ModelError(
+            f"{path}: umax has {a.size} values; the arm has n = {n} hinges "
+            f"({', '.join(joints)}): give one number or {n}"
+        )
+    for v in a:
+        if not (math.isfinite(v) and v > 0):
+            got = f"{float(v):g}" if n > 1 else f"{umax}"
+            raise ModelError(f"{path}: umax must be a finite number > 0, got {got}")
+    return [float(v) for v in a]
+
+
+def _links(m: mujoco.MjModel, joints: list[int]) -> tuple[tuple[int, ...], ...]:
+    """For each joint (in the order given), the bodies it moves that no joint further down
+    the tree moves.
+
+    A body belongs to the last joint on the nearest body, itself or an ancestor, that has a
+    joint: welded bodies join their parent's link, and of two hinges on one body the first's
+    link is empty (it moves nothing the second does not).
+    """
+    owner: dict[int, int] = {}
+    for b in range(1, m.nbody):
+        a = b
+        while a > 0 and m.body_jntnum[a] == 0:
+            a = int(m.body_parentid[a])
+        if a > 0:
+            owner[b] = int(m.body_jntadr[a] + m.body_jntnum[a] - 1)
+    return tuple(tuple(b for b in sorted(owner) if owner[b] == j) for j in joints)
 
 
 def scale_bodies(
@@ -281,12 +511,18 @@ def scale_bodies(
         body_inertia[..., b, :] *= r[..., None]
 
 
-def _descends(m: mujoco.MjModel, b: int, root: int) -> bool:
-    while b > 0:
-        if b == root:
-            return True
-        b = int(m.body_parentid[b])
-    return False
+def scale_links(
+    body_mass: np.ndarray,
+    body_inertia: np.ndarray,
+    link_bodies: tuple[tuple[int, ...], ...],
+    scales: object,
+) -> None:
+    """Scale each link's bodies by its own factor, in place: `scales` (n,) for one model
+    ((nbody,) and (nbody, 3) arrays), (B, n) for a batch's expanded (B, nbody) and
+    (B, nbody, 3); link i by scales[..., i], with `scale_bodies`' arithmetic."""
+    s = np.asarray(scales, dtype=np.float64)
+    for i, bodies in enumerate(link_bodies):
+        scale_bodies(body_mass, body_inertia, bodies, s[..., i])
 
 
 def _stat_key(p: Path) -> tuple[int, ...] | None:

@@ -5,12 +5,14 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
+import numpy as np
 
+from arm_control.errors import ModelError
 from arm_control.plant.analytic import AnalyticArm
-from arm_control.plant.mujoco_arm import MujocoArm, mjcf_signature
+from arm_control.plant.mujoco_arm import MujocoArm, mjcf_signature, single_hinge_message
 from arm_control.plant.params import ArmParams
 
 #: MuJoCo's integrators by their enum value, as named in MJCF.
@@ -24,29 +26,79 @@ if TYPE_CHECKING:
 Plant = MujocoArm | AnalyticArm
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ResolvedArm:
     """What a scenario's MJCF says, with the scenario's overrides applied.
 
     Attributes:
-        nominal: m, l, I, d, g and umax of the model-file arm (umax at the joint, N m).
-        umax: the saturation at the joint, N m.
+        joints: the hinges' names, in dof order (n of them).
+        umax_per_joint: the saturation at each joint, N m, (n,) (read only).
         umax_source: "mjcf" (ctrlrange x gear) or "scenario" ([plant] umax).
         timestep: the physics timestep, s.
         timestep_source: "mjcf" (`<option timestep>`) or "scenario" ([plant] timestep).
-        gear: joint torque per unit of ctrl, N m.
+        gears: joint torque per unit of ctrl at each joint, N m, (n,) (read only).
         integrator: MuJoCo's integrator, e.g. "euler", "rk4", "implicitfast".
-        mjcf_umax: the model file's own ctrlrange x gear, N m (None: it has none).
+        mjcf_umax_per_joint: each joint's saturation in the model file itself, N m (None:
+            its motor has none).
+        joint_ranges: each joint's (lower, upper) range, rad, or None where it is unlimited.
+        model: the MJCF's file name, for messages.
+        eq30: m, l, I, d, g and umax of the model-file arm for a single hinge, else None.
+
+    `nominal`, `umax`, `gear` and `mjcf_umax` are the single hinge's; on an arm of n > 1
+    hinges reading them is refused in one line (see `single_hinge_message`).
     """
 
-    nominal: ArmParams
-    umax: float
+    joints: tuple[str, ...]
+    umax_per_joint: np.ndarray
     umax_source: str
     timestep: float
     timestep_source: str
-    gear: float
+    gears: np.ndarray
     integrator: str
-    mjcf_umax: float | None = None
+    mjcf_umax_per_joint: tuple[float | None, ...]
+    joint_ranges: tuple[tuple[float, float] | None, ...]
+    model: str = ""
+    eq30: ArmParams | None = None
+
+    @property
+    def n_joints(self) -> int:
+        """The number of hinges, n."""
+        return len(self.joints)
+
+    def _single(self, what: str) -> None:
+        if self.n_joints != 1:
+            raise ModelError(single_hinge_message(what, self.model, self.n_joints))
+
+    @property
+    def nominal(self) -> ArmParams:
+        """m, l, I, d, g and umax of the model-file single-hinge arm (umax at the joint, N m)."""
+        self._single("the single-hinge constants of eq. (30) (nominal)")
+        assert self.eq30 is not None
+        return self.eq30
+
+    @property
+    def umax(self) -> float:
+        """The single hinge's saturation, N m."""
+        self._single("a scalar umax")
+        return float(self.umax_per_joint[0])
+
+    @property
+    def gear(self) -> float:
+        """The single hinge's joint torque per unit of ctrl, N m."""
+        self._single("a scalar gear")
+        return float(self.gears[0])
+
+    @property
+    def mjcf_umax(self) -> float | None:
+        """The single hinge's saturation in the model file, N m (None: it has none)."""
+        self._single("a scalar mjcf_umax")
+        return self.mjcf_umax_per_joint[0]
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
 
 
 def _digest(path: Path) -> object:
@@ -56,17 +108,27 @@ def _digest(path: Path) -> object:
 
 
 @functools.lru_cache(maxsize=64)
-def _read(path: str, digest: object, umax: float | None, timestep: float | None) -> ResolvedArm:
+def _read(
+    path: str, digest: object, umax: float | tuple[float, ...] | None, timestep: float | None
+) -> ResolvedArm:
     arm = MujocoArm(path, umax=umax, timestep=timestep)
+    m = arm.model
+    ranges = tuple(
+        (float(m.jnt_range[j, 0]), float(m.jnt_range[j, 1])) if m.jnt_limited[j] else None
+        for j in arm.joint_ids
+    )
     return ResolvedArm(
-        nominal=arm.nominal,
-        umax=float(arm.nominal.umax),
+        joints=arm.joint_names,
+        umax_per_joint=_frozen(arm.umax),
         umax_source=arm.umax_source,
         timestep=arm.timestep,
         timestep_source=arm.timestep_source,
-        gear=arm.gear,
-        integrator=_INTEGRATORS.get(int(arm.model.opt.integrator), "unknown"),
-        mjcf_umax=arm.mjcf_umax,
+        gears=_frozen(arm.gears),
+        integrator=_INTEGRATORS.get(int(m.opt.integrator), "unknown"),
+        mjcf_umax_per_joint=arm.mjcf_umax_per_joint,
+        joint_ranges=ranges,
+        model=Path(path).name,
+        eq30=arm.nominal if arm.n_joints == 1 else None,
     )
 
 
@@ -78,7 +140,14 @@ def resolve(scenario: Scenario) -> ResolvedArm:
     """
     path = scenario.model_path
     spec = scenario.plant
-    return _read(str(path), _digest(path), spec.umax, spec.timestep)
+    return _read(str(path), _digest(path), _hashable(spec.umax), spec.timestep)
+
+
+def _hashable(umax: Any) -> float | tuple[float, ...] | None:
+    """[plant] umax as a cache key: None, a number, or a tuple of numbers."""
+    if umax is None or isinstance(umax, (int, float)):
+        return umax
+    return tuple(float(v) for v in umax)
 
 
 def make_plant(scenario: Scenario) -> Plant:
@@ -88,7 +157,17 @@ def make_plant(scenario: Scenario) -> Plant:
     plants describe one arm.
     """
     spec = scenario.plant
-    arm = MujocoArm(scenario.model_path, umax=spec.umax, timestep=spec.timestep)
+    arm = MujocoArm(scenario.model_path, umax=_hashable(spec.umax), timestep=spec.timestep)
+    if arm.n_joints > 1:
+        if spec.kind != "mujoco":
+            raise ModelError(
+                single_hinge_message(f"[plant] kind = {spec.kind!r}", arm.path, arm.n_joints)
+            )
+        if spec.mass_scale != 1.0:
+            arm.set_link_mass_scales(np.full(arm.n_joints, spec.mass_scale))
+        if spec.damping_scale != 1.0:
+            arm.model.dof_damping[arm.dofs] *= spec.damping_scale
+        return arm
     true = arm.nominal.scaled(spec.mass_scale, spec.damping_scale)
     if spec.kind == "mujoco":
         if (spec.mass_scale, spec.damping_scale) != (1.0, 1.0):

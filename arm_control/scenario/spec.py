@@ -183,15 +183,18 @@ class Scenario:
         """The resolved scenario, for the JSON outputs: each value and where it came from."""
         d = dataclasses.asdict(self)
         arm = self.arm
+        single = arm.n_joints == 1
         d["plant"].update(
             model_path=str(self.model_path),
-            umax=arm.umax,
+            umax=arm.umax if single else arm.umax_per_joint.tolist(),
             umax_source=arm.umax_source,
             timestep=arm.timestep,
             timestep_source=arm.timestep_source,
-            gear=arm.gear,
+            gear=arm.gear if single else arm.gears.tolist(),
             integrator=arm.integrator,
         )
+        if not single:  # a single hinge's dict stays as it was (the records hash it)
+            d["plant"]["joints"] = list(arm.joints)
         return d
 
     def replace(self, **tables: Any) -> Scenario:
