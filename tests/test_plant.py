@@ -265,8 +265,8 @@ def test_single_hinge_attributes_are_refused_on_more_hinges():
 
 
 def test_umax_override_per_joint_sets_each_ctrlrange(tmp_path):
-    text = (MODELS_DIR / "two_link.xml").read_text().replace(
-        '<motor gear="1"/>', '<motor gear="2"/>'
+    text = (
+        (MODELS_DIR / "two_link.xml").read_text().replace('<motor gear="1"/>', '<motor gear="2"/>')
     )
     path = _write(tmp_path, text, "two_link.xml")
     arm = MujocoArm(path)
