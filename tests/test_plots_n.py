@@ -6,6 +6,7 @@ import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 import pytest
+from arms import random_arm
 from n_joint_runs import SEVEN_LINK, TWO_LINK, as_trace, pd_run
 from numpy.testing import assert_array_equal
 from random_arms import random_arm_xml
@@ -75,12 +76,14 @@ def test_error_overlay_has_a_panel_per_joint(tmp_path):
     assert plots.plot_error_overlay([a, b], tmp_path / "e.png").stat().st_size > 10_000
 
 
-def test_a_random_arm_is_named_from_its_model(tmp_path):
-    for seed in range(20):  # the first random arm of more than two hinges
-        xml = random_arm_xml(seed)
-        model = mujoco.MjModel.from_xml_string(xml)
-        if model.njnt > 2:
-            break
+@pytest.mark.parametrize("which", ["random_arms", "tree"])
+def test_a_random_arm_is_named_from_its_model(tmp_path, which):
+    if which == "tree":
+        xml = random_arm(6, n=5, layout="tree").xml
+    else:
+        xml = next(x for x in map(random_arm_xml, range(20))  # the first of 3 hinges or more
+                   if mujoco.MjModel.from_xml_string(x).njnt > 2)  # fmt: skip
+    model = mujoco.MjModel.from_xml_string(xml)
     path = tmp_path / "random.xml"
     path.write_text(xml)
     trace = trace_of(path)

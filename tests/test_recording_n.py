@@ -8,6 +8,7 @@ import dataclasses
 import mujoco
 import numpy as np
 import pytest
+from arms import random_arm
 from n_joint_runs import SEVEN_LINK, TWO_LINK, as_trace, pd_run
 from numpy.testing import assert_allclose, assert_array_equal
 from random_arms import random_arm_xml
@@ -27,12 +28,11 @@ def shipped(request):
     return path, model, pd_run(model, duration=0.4, seed=3)
 
 
-def mujoco_geoms(model: mujoco.MjModel, q: np.ndarray, names: list[str]):
-    """MuJoCo's own world centres and frames of the named geoms at the joint angles q."""
+def mujoco_geoms(model: mujoco.MjModel, q: np.ndarray, ids: list[int]):
+    """MuJoCo's own world centres and frames of the geoms `ids` at the joint angles q."""
     data = mujoco.MjData(model)
     data.qpos[model.jnt_qposadr[bodies.hinges(model)]] = q
     mujoco.mj_kinematics(model, data)
-    ids = [model.geom(n).id for n in names]
     return data.geom_xpos[ids].copy(), data.geom_xmat[ids].reshape(-1, 3, 3).copy()
 
 
@@ -63,7 +63,7 @@ def test_shipped_arm_is_drawn_where_mujoco_puts_it(tmp_path, shipped):
     out = recording.write_rrd(tmp_path / "run.rrd", [trace])
     (rec,) = recording.read_rrd(out).values()
     geo = recording.arm_geometry(path)
-    names = [s.name for s in geo.moving]
+    names = [s.geom for s in geo.moving]
     # Every moving body is drawn; the links' capsules, at their MJCF sizes.
     assert {model.body(b).name for b in geo.bodies} == {
         model.body(int(model.jnt_bodyid[j])).name for j in range(model.njnt)
@@ -95,7 +95,7 @@ def test_shipped_arm_is_drawn_where_mujoco_puts_it(tmp_path, shipped):
             assert_array_equal(logged.ticks, poses)
             rot = bodies.quat_matrix(logged.quaternion)
             world = geo.pivot + logged.translation + rot @ statics[entity]
-            expected = np.stack([mujoco_geoms(model, q[k], [shape.name])[0][0] for k in poses])
+            expected = np.stack([mujoco_geoms(model, q[k], [shape.geom])[0][0] for k in poses])
             assert_allclose(world, expected, rtol=0, atol=FLOAT32_ATOL, err_msg=entity)
     # The ghost is the arm at theta_d, not at theta: where the two differ, so do the drawings.
     far = np.max(np.abs(run.theta - run.theta_d)[poses], axis=1) > 0.05
@@ -127,25 +127,43 @@ def test_the_ghost_is_translucent_and_around_the_arm(tmp_path):
     assert set(alpha["arm"]) == {255} and max(alpha["reference"]) < 255
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
-def test_random_arm_is_drawn_where_mujoco_puts_it(tmp_path, seed):
-    """Arms nobody tuned for: random hinge trees in 3D, random names, gravity and gears."""
-    xml = tmp_path / f"random_{seed}.xml"
-    xml.write_text(random_arm_xml(seed))
+RANDOM_ARMS = [("random_arms", seed, None, None) for seed in range(4)] + [
+    ("arms", 1, 3, "planar"), ("arms", 2, 7, "chain3d"), ("arms", 3, 5, "tree"),
+    ("arms", 4, 1, None),
+]  # fmt: skip
+
+
+def write_random_arm(folder, source: str, seed: int, n: int | None, layout: str | None):
+    """An arm nobody tuned for, from tests/random_arms.py (random hinge trees in 3D, random
+    gravity) or tests/arms.py (planar, 3D chains and trees, welded tools)."""
+    path = folder / f"{source}_{seed}.xml"
+    if source == "arms":
+        return random_arm(seed, n=n, layout=layout).write(folder, path.name)
+    path.write_text(random_arm_xml(seed))
+    return path
+
+
+@pytest.mark.parametrize(("source", "seed", "n", "layout"), RANDOM_ARMS)
+def test_random_arm_is_drawn_where_mujoco_puts_it(tmp_path, source, seed, n, layout):
+    """Arms nobody tuned for: random names, trees, axes, gravity, gears and link counts."""
+    xml = write_random_arm(tmp_path, source, seed, n, layout)
     model = mujoco.MjModel.from_xml_path(str(xml))
     geo = recording.arm_geometry(xml)
-    n = geo.n_joints
-    assert n == model.njnt and 1 <= n <= 7
+    n_joints = geo.n_joints
+    assert n_joints == model.njnt and 1 <= n_joints <= 7
+    if source == "arms":
+        assert geo.joints == random_arm(seed, n=n, layout=layout).joints
+        assert geo.planar == (layout == "planar" or n == 1)
     rng = np.random.default_rng(seed)
     t = np.arange(60) * 0.005
-    theta = np.cumsum(rng.normal(0, 0.2, (60, n)), axis=0)
+    theta = np.cumsum(rng.normal(0, 0.2, (60, n_joints)), axis=0)
     run = pd_run(model, 0.0)  # only for its joint names and limits
     run = dataclasses.replace(run, t=t, theta=theta, omega=0 * theta, theta_d=theta[::-1].copy(),
                               v=0 * theta, u=0 * theta)  # fmt: skip
     out = recording.write_rrd(tmp_path / "r.rrd", [as_trace(run, xml, "random")])
     (rec,) = recording.read_rrd(out).values()
     assert rec.joints == geo.joints
-    names = [s.name for s in geo.moving]
+    names = [s.geom for s in geo.moving]
     body_of = dict(zip(geo.bodies, geo.body_names, strict=True))
     for which, q in (("arm", theta), ("reference", theta[::-1])):
         ticks = rec.poses[f"{which}/{geo.body_names[0]}"].ticks

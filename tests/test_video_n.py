@@ -12,6 +12,7 @@ import imageio.v3 as iio
 import mujoco
 import numpy as np
 import pytest
+from arms import random_arm
 from n_joint_runs import MODELS, SEVEN_LINK, TWO_LINK, pd_run
 from random_arms import random_arm_xml
 
@@ -72,9 +73,15 @@ def test_gif_of_a_seven_link_run_reads_back(tmp_path: Path):
     assert len({f.tobytes() for f in frames}) == 6  # the arm moves, and so does the overlay
 
 
-@pytest.mark.parametrize("seed", [0, 3])
-def test_a_random_arm_renders_posed(seed):
-    model = mujoco.MjModel.from_xml_string(random_arm_xml(seed))
+@pytest.mark.parametrize(
+    "xml",
+    [random_arm_xml(0), random_arm_xml(3), random_arm(2, n=7, layout="chain3d").xml,
+     random_arm(5, n=4, layout="tree").xml],
+    ids=["random0", "random3", "chain3d7", "tree4"],
+)  # fmt: skip
+def test_a_random_arm_renders_posed(xml):
+    seed = len(xml)
+    model = mujoco.MjModel.from_xml_string(xml)
     n = model.njnt
     q = np.random.default_rng(seed).uniform(-1, 1, (2, n))
     a, b = bare(model, q, q)

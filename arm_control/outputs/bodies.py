@@ -107,6 +107,7 @@ class Shape:
 
     Attributes:
         name: the geom's name ("geom<id>" where it has none), fit for an entity path.
+        geom: its id in the model.
         body: the id of its body.
         kind: "capsule", "cylinder", "box", "sphere", "ellipsoid" or "mesh".
         pos: its centre relative to the pivot, in world axes (m), shape (3,).
@@ -119,6 +120,7 @@ class Shape:
     """
 
     name: str
+    geom: int
     body: int
     kind: str
     pos: np.ndarray
@@ -312,6 +314,7 @@ def _shapes(
                 name=entity_name(
                     mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
                 ),
+                geom=g,
                 body=int(model.geom_bodyid[g]),
                 kind=kind,
                 pos=data.geom_xpos[g] - pivot,
