@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from arms import random_arm
-from n_joint_runs import SEVEN_LINK, TWO_LINK, as_trace, pd_run
+from n_joint_runs import SEVEN_LINK, TWO_LINK, PdRun, as_trace, pd_run
 from numpy.testing import assert_allclose, assert_array_equal
 from random_arms import random_arm_xml
 from rerun.chunk import RrdReader
@@ -259,3 +259,68 @@ def test_a_slide_joint_is_refused_by_name(tmp_path):
     )
     with pytest.raises(ModelError, match="joint rail is a slide"):
         recording.arm_geometry(xml)
+
+
+MESH_ARM = """
+<mujoco>
+  <asset>
+    <mesh name="wedge" vertex="0 0 0  0.3 0 0  0 0.1 0  0 0 0.1  0.3 0.1 0.1"/>
+  </asset>
+  <worldbody>
+    <body name="base" pos="0.1 0.2 1.0">
+      <body name="upper" euler="0 0 0.5">
+        <joint name="j1" axis="0 1 0"/>
+        <geom name="wedge_geom" type="mesh" mesh="wedge" rgba="0.2 0.7 0.3 1"/>
+        <body name="lower" pos="0.3 0 0">
+          <joint name="j2" axis="1 0 0"/>
+          <geom name="ball" type="ellipsoid" size="0.05 0.03 0.02" pos="0.1 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_a_mesh_is_drawn_from_its_vertices(tmp_path):
+    """A mesh geom: its vertices, as written in the MJCF, where the body puts them."""
+    xml = tmp_path / "mesh.xml"
+    xml.write_text(MESH_ARM)
+    geo = recording.arm_geometry(xml)
+    (mesh,) = [s for s in geo.moving if s.kind == "mesh"]
+    q = np.array([[0.0, 0.0], [0.7, -0.4]])
+    trans, quat = geo.motions(q)
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    written = np.array([[0, 0, 0], [0.3, 0, 0], [0, 0.1, 0], [0, 0, 0.1], [0.3, 0.1, 0.1]])
+    run = PdRun(joints=("j1", "j2"), umax=np.ones(2), t=np.array([0.0, 0.01]), theta=q,
+                omega=0 * q, theta_d=q, v=0 * q, u=0 * q)  # fmt: skip
+    out = recording.write_rrd(tmp_path / "m.rrd", [as_trace(run, xml, "mesh")])
+    reader = RrdReader(out)
+    (store,) = reader.recordings()
+    logged = None
+    for chunk in reader.stream(store=store):
+        if chunk.is_static and chunk.entity_path == "/world/base/arm/upper/wedge_geom":
+            batch = chunk.to_record_batch()
+            logged = np.asarray(batch.column("Mesh3D:vertex_positions").to_pylist()[0])
+    assert logged is not None
+    for k in range(len(q)):
+        data = mujoco.MjData(model)
+        data.qpos[:] = q[k]
+        mujoco.mj_kinematics(model, data)
+        body = model.body("upper").id
+        expected = data.xpos[body] + written @ data.xmat[body].reshape(3, 3).T
+        rot = bodies.quat_matrix(quat[k, geo.bodies.index(body)])
+        drawn = (
+            geo.pivot
+            + trans[k, geo.bodies.index(body)]
+            + (mesh.pos + mesh.vertices @ mesh.frame.T) @ rot.T
+        )
+        # The same points (MuJoCo may reorder a mesh's vertices, and keeps them as float32).
+        d = np.linalg.norm(drawn[:, None] - expected[None], axis=2)
+        assert d.min(axis=0).max() < 1e-7 and d.min(axis=1).max() < 1e-7
+        if k == 0:
+            d0 = np.linalg.norm(geo.pivot + logged[:, None] - expected[None], axis=2)
+            assert d0.min(axis=0).max() < FLOAT32_ATOL
+    # The reach: the mesh's far corner is 0.33 m from the first hinge, the ellipsoid's tip
+    # 0.3 + 0.1 + 0.05 m (its largest half-size: an upper bound for an ellipsoid).
+    assert_allclose(geo.reach, 0.45, atol=1e-7)

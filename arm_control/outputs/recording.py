@@ -199,7 +199,7 @@ def recording_name(trace: Trace) -> str:
 
 
 def blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
-    """The default layout: the swinging arm and the run's text beside four time-series panels.
+    """The default layout: the moving arm and the run's text beside six time-series panels.
 
     Args:
         geometry: the arm, whose swing the 3D view's camera frames (see `eye`); None
@@ -670,13 +670,17 @@ def write_rrd(
 
     Each recording is named "<controller> on <scenario>" (with " (2)", " (3)", ... where a
     name repeats) and holds, on the sim_time timeline (s):
-    - the 3D view's arm, drawn from the trace's MJCF (`arm_geometry`): its moving geoms
-      under /world/base/arm, which turns about the hinge (ARM_RATE poses a second), the
-      same geoms as the reference arm's translucent sleeve under /world/base/reference,
-      the other bodies' geoms under /world/base/fixed, the hinge at /world/base/hinge and
-      the circle of the arm's reach at /world/base/swing;
+    - the 3D view's arm, drawn from the trace's MJCF (`arm_geometry`), with any number of
+      hinges: each moving body's geoms, to scale, under /world/base/arm/<body>/<geom>, each
+      body moved by the rigid motion MuJoCo's kinematics give it at theta (`Arm.motions`,
+      ARM_RATE poses a second); the same geoms at theta_d as the reference arm's
+      translucent sleeve under /world/base/reference/<body>; the other bodies' geoms under
+      /world/base/fixed, the first hinge at /world/base/hinge, the reach (a planar arm's
+      circle, else its sphere) at /world/base/swing, and the hinges' and bodies' names at
+      JOINTS_PATH;
     - the channels of SERIES at every tick, one entity per panel under /plots/ (PLOTS),
-      and the +-umax lines at /plots/umax;
+      one instance per channel and joint (channel-major), and the +-umax lines of every
+      joint at /plots/umax;
     - the run's status and scenario as markdown at /info.
     The file carries the default blueprint once, its camera framing the first trace's arm.
     A comparison (per scenario, per controller, the traces) is written by
@@ -693,8 +697,10 @@ def write_rrd(
         The path written.
 
     Raises:
-        OptionError: `traces` is an empty sequence.
-        ModelError: a trace's MJCF is missing, broken, or not an arm.
+        OptionError: `traces` is an empty sequence, or a channel is not one column per
+            joint.
+        ModelError: a trace's MJCF is missing or broken, a joint is not a hinge, or the
+            trace's angles are not one column per hinge.
     """
     if isinstance(traces, Mapping):
         written = write_comparison(path, traces)
