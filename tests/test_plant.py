@@ -276,7 +276,7 @@ def test_umax_override_per_joint_sets_each_ctrlrange(tmp_path):
     assert_allclose(arm.model.actuator_ctrlrange, [[-5, 5], [-2, 2]])
     assert arm.mjcf_umax_per_joint == (28.0, 6.0)
     assert_allclose(MujocoArm(path, umax=5.0).umax, [5, 5])
-    with pytest.raises(ModelError, match=r"umax has 3 values; the arm has n = 2 hinges"):
+    with pytest.raises(ModelError, match=r"\[plant\] umax has 3 values; the arm has n = 2 hinges"):
         MujocoArm(path, umax=[1.0, 2.0, 3.0])
     with pytest.raises(ModelError, match=r"umax must be a finite number > 0, got -2"):
         MujocoArm(path, umax=[1.0, -2.0])

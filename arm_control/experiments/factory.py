@@ -18,6 +18,7 @@ from arm_control.control.law import Law
 from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle
 from arm_control.errors import OptionError
+from arm_control.plant.joints import values
 from arm_control.plant.params import ArmParams
 from arm_control.resources import SHIPPED_WEIGHTS
 from arm_control.scenario.arm import plant_gain
@@ -260,7 +261,7 @@ def build(
 def disturbance_bound(specs: tuple[DisturbanceSpec, ...]) -> float:
     """sup |tau_dist| of a sum of disturbances, N m: the sum of their amplitudes (a sine's
     and a step's |tau| never exceed their amplitude)."""
-    return float(sum(abs(s.amplitude) for s in specs if s.kind != "none"))
+    return float(sum(np.abs(values(s.amplitude)).max() for s in specs if s.kind != "none"))
 
 
 def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:

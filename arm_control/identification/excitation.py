@@ -134,10 +134,10 @@ def region(scenario: Scenario, umax: float, options: ExcitationOptions) -> Regio
     with the margins of `options`; v within +-v_factor umax."""
     t = np.arange(0.0, scenario.run.duration + 1e-12, scenario.run.control_dt)
     xd, xd_dot, _ = reference_mod.evaluate(scenario.reference, t)
-    init = scenario.initial
-    lo = min(float(xd.min()), init.theta) - options.theta_margin
-    hi = max(float(xd.max()), init.theta) + options.theta_margin
-    w = max(float(np.abs(xd_dot).max()), abs(init.omega)) + options.omega_margin
+    theta0, omega0 = scenario.single("initial", "theta"), scenario.single("initial", "omega")
+    lo = min(float(xd.min()), theta0) - options.theta_margin
+    hi = max(float(xd.max()), theta0) + options.theta_margin
+    w = max(float(np.abs(xd_dot).max()), abs(omega0)) + options.omega_margin
     if hi <= lo:
         hi, lo = lo + 1e-3, lo - 1e-3
     return Region(lo, hi, max(w, 1e-3), options.v_factor * umax)

@@ -16,6 +16,7 @@ import numpy as np
 
 from arm_control import files
 from arm_control.errors import ModelError
+from arm_control.plant.joints import per_joint
 from arm_control.plant.params import ArmParams
 
 #: The largest MJCF file (or included file) read: MuJoCo compiles a 50 MB file in 0.13 s,
@@ -463,14 +464,10 @@ def _per_joint_umax(
     n = len(joints)
     if umax is None:
         return [None] * n
-    a = np.asarray(umax, dtype=np.float64)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    elif a.shape != (n,):
-        raise ModelError(
-            f"{path}: umax has {a.size} values; the arm has n = {n} hinges "
-            f"({', '.join(joints)}): give one number or {n}"
-        )
+    try:
+        a = per_joint(umax, n, "[plant] umax", joints)
+    except ValueError as exc:
+        raise ModelError(f"{path}: {exc}") from None
     for v in a:
         if not (math.isfinite(v) and v > 0):
             got = f"{float(v):g}" if n > 1 else f"{umax}"

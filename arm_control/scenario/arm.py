@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from arm_control.errors import ModelError
+from arm_control.errors import ModelError, ScenarioError
 from arm_control.plant.analytic import AnalyticArm
+from arm_control.plant.joints import per_joint
 from arm_control.plant.mujoco_arm import MujocoArm, mjcf_signature, single_hinge_message
 from arm_control.plant.params import ArmParams
 
@@ -72,26 +73,26 @@ class ResolvedArm:
     @property
     def nominal(self) -> ArmParams:
         """m, l, I, d, g and umax of the model-file single-hinge arm (umax at the joint, N m)."""
-        self._single("the single-hinge constants of eq. (30) (nominal)")
+        self._single("ResolvedArm.nominal (the constants of eq. 30)")
         assert self.eq30 is not None
         return self.eq30
 
     @property
     def umax(self) -> float:
         """The single hinge's saturation, N m."""
-        self._single("a scalar umax")
+        self._single("ResolvedArm.umax (one number)")
         return float(self.umax_per_joint[0])
 
     @property
     def gear(self) -> float:
         """The single hinge's joint torque per unit of ctrl, N m."""
-        self._single("a scalar gear")
+        self._single("ResolvedArm.gear (one number)")
         return float(self.gears[0])
 
     @property
     def mjcf_umax(self) -> float | None:
         """The single hinge's saturation in the model file, N m (None: it has none)."""
-        self._single("a scalar mjcf_umax")
+        self._single("ResolvedArm.mjcf_umax (one number)")
         return self.mjcf_umax_per_joint[0]
 
 
@@ -137,10 +138,18 @@ def resolve(scenario: Scenario) -> ResolvedArm:
 
     Raises:
         ModelError: the MJCF is missing, broken, or not an arm.
+        ScenarioError: [plant] umax is a list that is not one number per joint.
     """
     path = scenario.model_path
     spec = scenario.plant
-    return _read(str(path), _digest(path), _hashable(spec.umax), spec.timestep)
+    umax = _hashable(spec.umax)
+    if isinstance(umax, tuple):  # its length, checked against the arm's n, named as a key
+        bare = _read(str(path), _digest(path), None, spec.timestep)
+        try:
+            per_joint(umax, bare.n_joints, "[plant] umax", bare.joints)
+        except ValueError as exc:
+            raise ScenarioError(f"{scenario.path or scenario.name}: {exc}") from None
+    return _read(str(path), _digest(path), umax, spec.timestep)
 
 
 def _hashable(umax: Any) -> float | tuple[float, ...] | None:

@@ -11,14 +11,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from arm_control import files
 from arm_control.control.afsmc import AFSMCGains
 from arm_control.control.mpc import MPCGains
 from arm_control.control.pd import PDGains
 from arm_control.control.plan import PlanGains
 from arm_control.control.smc import SMCGains
-from arm_control.errors import ScenarioError
+from arm_control.errors import ModelError, ScenarioError
+from arm_control.plant.joints import PerJoint, per_joint, values
+from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
+from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
 from arm_control.signals.reference import ReferenceSpec
 from arm_control.signals.sensor import SensorSpec
@@ -39,10 +44,13 @@ class PlantSpec:
 
     kind: str = "mujoco"  # one of PLANT_KINDS
     model: str = "scene.xml"  # MJCF path (mujoco, and the source of the analytic plant's arm)
-    umax: float | None = None  # N m at the joint; None: the MJCF's ctrlrange x gear
+    umax: PerJoint | None = None  # N m at each joint; None: the MJCF's ctrlrange x gear
     timestep: float | None = None  # s, physics timestep; None: the MJCF's
     mass_scale: float = 1.0  # true mass / model-file mass (the mismatch scenarios)
     damping_scale: float = 1.0  # true damping / model-file damping
+
+    #: The keys that may hold one number per joint.
+    PER_JOINT = ("umax",)
 
     def __post_init__(self) -> None:
         if self.kind not in PLANT_KINDS:
@@ -51,7 +59,8 @@ class PlantSpec:
             v = getattr(self, name)
             if v is None and name != "mass_scale":
                 continue
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            each = v if isinstance(v, tuple) and name == "umax" else (v,)
+            if not all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0 for x in each):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if not (math.isfinite(self.damping_scale) and self.damping_scale >= 0):
             raise ValueError(f"damping_scale must be finite and >= 0, got {self.damping_scale!r}")
@@ -59,18 +68,24 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class InitialSpec:
-    theta: float = math.pi / 20  # rad
-    omega: float = 0.0  # rad/s
+    """The state at t = 0, per joint: one number for every joint, or one per joint."""
+
+    theta: PerJoint = math.pi / 20  # rad
+    omega: PerJoint = 0.0  # rad/s
+
+    #: The keys that may hold one number per joint.
+    PER_JOINT = ("theta", "omega")
 
     def __post_init__(self) -> None:
         for name in ("theta", "omega"):
-            if not math.isfinite(getattr(self, name)):
+            if not np.all(np.isfinite(values(getattr(self, name)))):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
 class PayloadSpec:
-    """A step change of the true mass (and inertia) during the run."""
+    """A step change of the true mass (and inertia) of the last link (the whole arm of a
+    single hinge), `MujocoArm.link_bodies[-1]`, during the run."""
 
     mass_scale: float = 1.0  # true mass after `time` / before it
     time: float = 5.0  # s
@@ -177,7 +192,63 @@ class Scenario:
                 f"{label}: [run] duration = {self.run.duration} s is shorter than one control "
                 f"tick ({dt} s): the run would have no tick"
             )
+        for table in ("initial", "reference", "disturbance"):
+            for key in getattr(self, table).PER_JOINT:
+                self.per_joint(table, key)
+        self._check_ranges(label)
         return self
+
+    def per_joint(self, table: str, key: str) -> np.ndarray:
+        """[table] key resolved against the arm: an (n,) array, joint i at [i].
+
+        Raises:
+            ScenarioError: a list that is not n long, naming the key and n.
+        """
+        arm = self.arm
+        try:
+            return per_joint(getattr(getattr(self, table), key), arm.n_joints, f"[{table}] {key}",
+                             arm.joints)  # fmt: skip
+        except ValueError as exc:
+            raise ScenarioError(f"{self.path or self.name}: {exc}") from None
+
+    def single(self, table: str, key: str) -> float:
+        """[table] key of a single-hinge arm, as a float, for code that runs on one hinge.
+
+        Raises:
+            ModelError: the arm has n > 1 hinges (the contract's one-line refusal).
+            ScenarioError: a list that is not one number long.
+        """
+        arm = self.arm
+        if arm.n_joints != 1:
+            raise ModelError(
+                single_hinge_message(
+                    f"code that takes [{table}] {key} as one number", arm.model, arm.n_joints
+                )
+            )
+        return float(self.per_joint(table, key)[0])
+
+    def _check_ranges(self, label: str) -> None:
+        """The reference's envelope and the initial angle of each limited joint lie in its
+        range (jnt_range), or a one-line ScenarioError names the joint and the key."""
+        arm = self.arm
+        lo, hi = reference_mod.envelope(self.reference, arm.n_joints)
+        theta0 = self.per_joint("initial", "theta")
+        for i, limits in enumerate(arm.joint_ranges):
+            if limits is None:
+                continue
+            r_lo, r_hi = limits
+            where = f"joint '{arm.joints[i]}'s range [{r_lo:.6g}, {r_hi:.6g}] rad ({arm.model})"
+            if lo[i] < r_lo or hi[i] > r_hi:
+                raise ScenarioError(
+                    f"{label}: the [reference] of joint '{arm.joints[i]}' spans "
+                    f"[{lo[i]:.6g}, {hi[i]:.6g}] rad, outside {where}; lower its amplitude "
+                    "or move its offset"
+                )
+            if not r_lo <= theta0[i] <= r_hi:
+                raise ScenarioError(
+                    f"{label}: [initial] theta of joint '{arm.joints[i]}' is "
+                    f"{theta0[i]:.6g} rad, outside {where}"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario, for the JSON outputs: each value and where it came from."""
@@ -195,6 +266,8 @@ class Scenario:
         )
         if not single:  # a single hinge's dict stays as it was (the records hash it)
             d["plant"]["joints"] = list(arm.joints)
+        if self.reference.phase == 0.0:  # the key that came with n joints, absent as before
+            del d["reference"]["phase"]
         return d
 
     def replace(self, **tables: Any) -> Scenario:
@@ -242,6 +315,10 @@ def _key(name: str) -> str:
     return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else json.dumps(name)
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _type_name(t: type) -> str:
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[t]
 
@@ -260,9 +337,17 @@ def _build(cls: type, table: Any, label: str, section: str) -> Any:
                 f"{label}: unknown key [{section}].{_key(key)}; known keys are: {', '.join(fields)}"
             )
         default = getattr(defaults, key)
+        if key in getattr(cls, "PER_JOINT", ()) and isinstance(value, list):
+            if not value or not all(_is_number(v) for v in value):
+                raise ScenarioError(
+                    f"{where}.{key} must be a number or a list of numbers (one per joint), "
+                    f"got {value!r}"
+                )
+            kwargs[key] = tuple(float(v) for v in value)
+            continue
         want = float if default is None else type(default)
         ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
-        if want is float and isinstance(value, int) and not isinstance(value, bool):
+        if want is float and _is_number(value):
             value, ok = float(value), True
         if not ok:
             raise ScenarioError(f"{where}.{key} must be {_type_name(want)}, got {value!r}")
