@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from arm_control.errors import ModelError, ScenarioError
 from arm_control.plant.joints import per_joint
 from arm_control.plant.mujoco_arm import MujocoArm
-from arm_control.resources import DEFAULT_SCENARIO, REPO_ROOT
+from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR, REPO_ROOT
 from arm_control.scenario import spec as scenario
 from arm_control.scenario.arm import make_plant
 from arm_control.signals import disturbance, reference
@@ -268,3 +268,14 @@ def test_single_hinge_code_takes_one_number_or_refuses_an_n_link_arm():
     assert isinstance(sc.single("reference", "amplitude"), float)
     with pytest.raises(ModelError, match=r"\[initial\] theta as one number runs on a single-"):
         scenario.load(TWO).single("initial", "theta")
+
+
+def test_lists_given_in_code_are_kept_as_tuples_and_the_payload_is_the_last_link():
+    sc = scenario.load(TWO).replace(plant={"umax": [10.0, 2.0]}, initial={"theta": [0.1, 0.2]})
+    assert sc.plant.umax == (10.0, 2.0) and sc.initial.theta == (0.1, 0.2)
+    assert_array_equal(sc.arm.umax_per_joint, [10.0, 2.0])
+    assert ReferenceSpec(amplitude=np.array([0.1, 0.2])).amplitude == (0.1, 0.2)
+    arm = MujocoArm(sc.model_path)
+    assert arm.payload_bodies == arm.link_bodies[-1] == (arm.model.body("forearm").id,)
+    one = MujocoArm(MODELS_DIR / "scene.xml")
+    assert one.payload_bodies == one.moving_bodies

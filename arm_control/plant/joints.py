@@ -38,3 +38,12 @@ def per_joint(value: Any, n: int, key: str, joints: Sequence[str] = ()) -> np.nd
 def values(value: Any) -> np.ndarray:
     """Every number of a per-joint value, flat, for the range checks of a spec."""
     return np.atleast_1d(np.asarray(value, dtype=np.float64))
+
+
+def normalise(spec: Any) -> None:
+    """Turn the per-joint fields (`spec.PER_JOINT`) of a frozen spec that hold a list or an
+    array into tuples of floats, in place, so that specs stay hashable and compare by value."""
+    for key in getattr(spec, "PER_JOINT", ()):
+        v = getattr(spec, key)
+        if isinstance(v, (list, tuple, np.ndarray)):
+            object.__setattr__(spec, key, tuple(float(x) for x in np.asarray(v).ravel()))

@@ -202,8 +202,10 @@ class MujocoArm:
         #: For joint i, the bodies it moves that the next joint down the tree does not:
         #: link i with whatever is welded to it. Together they are the moving bodies.
         self.link_bodies = _links(m, joints)
-        #: The bodies the hinges move: a payload or a mass mismatch scales them.
+        #: The bodies the hinges move: a mass mismatch scales them.
         self.moving_bodies = tuple(sorted(b for link in self.link_bodies for b in link))
+        #: The bodies a payload scales: the last link's (for one hinge, the moving bodies).
+        self.payload_bodies = self.link_bodies[-1]
         #: The model file's masses and inertias, which per-link scales multiply.
         self.file_body_mass = m.body_mass.copy()
         self.file_body_inertia = m.body_inertia.copy()

@@ -20,7 +20,7 @@ from arm_control.control.pd import PDGains
 from arm_control.control.plan import PlanGains
 from arm_control.control.smc import SMCGains
 from arm_control.errors import ModelError, ScenarioError
-from arm_control.plant.joints import PerJoint, per_joint, values
+from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
 from arm_control.signals import reference as reference_mod
@@ -53,6 +53,7 @@ class PlantSpec:
     PER_JOINT = ("umax",)
 
     def __post_init__(self) -> None:
+        normalise(self)
         if self.kind not in PLANT_KINDS:
             raise ValueError(f"kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
         for name in ("umax", "timestep", "mass_scale"):
@@ -77,6 +78,7 @@ class InitialSpec:
     PER_JOINT = ("theta", "omega")
 
     def __post_init__(self) -> None:
+        normalise(self)
         for name in ("theta", "omega"):
             if not np.all(np.isfinite(values(getattr(self, name)))):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")

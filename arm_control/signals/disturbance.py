@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from arm_control.plant.joints import PerJoint, per_joint, values
+from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 
 DISTURBANCE_KINDS = ("none", "sine", "step")
 
@@ -29,6 +29,7 @@ class DisturbanceSpec:
     PER_JOINT = ("amplitude", "omega")
 
     def __post_init__(self) -> None:
+        normalise(self)
         if self.kind not in DISTURBANCE_KINDS:
             raise ValueError(
                 f"kind must be one of {', '.join(DISTURBANCE_KINDS)}, got {self.kind!r}"

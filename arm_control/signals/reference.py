@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from arm_control.plant.joints import PerJoint, per_joint, values
+from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 
 REFERENCE_KINDS = ("sine", "multisine", "step")
 
@@ -38,6 +38,7 @@ class ReferenceSpec:
     PER_JOINT = ("amplitude", "omega", "phase", "offset")
 
     def __post_init__(self) -> None:
+        normalise(self)
         if self.kind not in REFERENCE_KINDS:
             raise ValueError(f"kind must be one of {', '.join(REFERENCE_KINDS)}, got {self.kind!r}")
         for name in ("amplitude", "omega", "offset", "start", "rise_time", "phase"):
