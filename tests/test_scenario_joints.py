@@ -216,7 +216,7 @@ def _need(sc: scenario.Scenario) -> np.ndarray:
 def test_the_n_link_scenarios_ask_a_little_more_than_their_limits(path, saturating):
     # As the paper's arm (its sine needs 1.08 x umax at the peak, 11 % of the run beyond):
     # the saturating joints need 1.02 to 1.15 x umax at the peak, beyond it 3 to 20 % of
-    # the run; the others stay below 0.9 x umax. The TOML comments quote these figures.
+    # the run; the others stay below 0.9 x umax.
     sc = scenario.load(path)
     tau = np.abs(_need(sc))
     umax = sc.arm.umax_per_joint
@@ -226,6 +226,15 @@ def test_the_n_link_scenarios_ask_a_little_more_than_their_limits(path, saturati
             assert 1.02 < peak[i] < 1.15 and 0.03 < beyond[i] < 0.2, (i, peak[i], beyond[i])
         else:
             assert peak[i] < 0.9, (i, peak[i])
+    # The figures the TOML comments and models/README.md quote.
+    if path == TWO:
+        assert_array_equal(np.round(peak, 2), [1.08, 1.10])
+        assert_array_equal(np.round(100 * beyond, 1), [8.8, 7.9])
+        assert_array_equal(np.round(tau.max(axis=0), 2), [15.11, 3.31])
+    else:
+        assert_array_equal(np.round(tau.max(axis=0), 1), [7.7, 75.9, 14.6, 25.1, 1.5, 1.9, 1.4])
+        assert round(peak[1], 2) == 1.08 and round(100 * beyond[1]) == 14
+        assert round(float(np.delete(peak, 1).max()), 2) == 0.65
 
 
 def test_make_plant_scales_every_link_of_an_n_link_arm():
