@@ -13,9 +13,10 @@ A single hinge is always an arm of eq. (30) (a horizontal axis, its centre of ma
 with the hinge at qpos = 0, positive angles lifting it), since the single-hinge plant checks
 that (issue 19 lifts it).
 
-    from arms import random_arm
+    from arms import random_arm, random_scenario
     arm = random_arm(3)                 # or random_arm(3, n=7, layout="tree")
     path = arm.write(tmp_path)          # tmp_path / "arm.xml"
+    toml = random_scenario(arm, tmp_path)   # a scenario on it: scenario.load(toml)
 """
 
 from __future__ import annotations
@@ -68,6 +69,10 @@ class RandomArm:
     def motor_line(self, i: int) -> str:
         """The XML line of joints[i]'s motor, for tests that edit it."""
         return next(line for line in self.xml.splitlines() if f'name="{self.motors[i]}"' in line)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.xml.split('timestep="', 1)[1].split('"', 1)[0])
 
     def write(self, folder: Path, name: str = "arm.xml", xml: str | None = None) -> Path:
         """Write the MJCF (or an edited `xml`) into `folder`; the path."""
@@ -211,3 +216,50 @@ def random_arm(seed: int, n: int | None = None, layout: str | None = None) -> Ra
         link_bodies=link_bodies,
         ranges=tuple(ranges[k] for k in order),
     )
+
+
+def random_scenario(
+    arm: RandomArm, folder: Path, *, duration: float = 0.5, name: str = "s.toml"
+) -> Path:
+    """A scenario file on `arm` (written beside it as arm.xml), with every per-joint number a
+    list of n: a sine per joint inside the joint's range, [plant] umax = 0.8 x the MJCF's,
+    an initial state off the reference, a sine disturbance, and a control_dt of 1 to 4
+    timesteps. The path of the TOML."""
+    rng = np.random.default_rng(arm.seed + 7919)
+    arm.write(folder, "arm.xml")
+    n = arm.n
+    lo = np.array([r[0] if r else -2.0 for r in arm.ranges])
+    hi = np.array([r[1] if r else 2.0 for r in arm.ranges])
+    offset = (lo + hi) / 2 + rng.uniform(-0.1, 0.1, n) * (hi - lo)
+    amplitude = rng.uniform(0.1, 0.4, n) * np.minimum(offset - lo, hi - offset)
+    theta0 = offset + rng.uniform(-0.5, 0.5, n) * amplitude
+
+    def vec(a: np.ndarray) -> str:
+        return "[" + ", ".join(f"{float(v):.17g}" for v in a) + "]"
+
+    lines = [
+        f'name = "random_{arm.seed}"',
+        "[plant]",
+        'model = "arm.xml"',
+        f"umax = {vec(0.8 * arm.umax)}",
+        "[initial]",
+        f"theta = {vec(theta0)}",
+        f"omega = {vec(rng.uniform(-0.2, 0.2, n))}",
+        "[reference]",
+        'kind = "sine"',
+        f"amplitude = {vec(amplitude)}",
+        f"omega = {vec(rng.uniform(0.5, 3.0, n))}",
+        f"phase = {vec(rng.uniform(-np.pi, np.pi, n))}",
+        f"offset = {vec(offset)}",
+        "[disturbance]",
+        'kind = "sine"',
+        f"amplitude = {vec(0.05 * arm.umax)}",
+        f"omega = {vec(rng.uniform(0.5, 3.0, n))}",
+        "[run]",
+        f"duration = {duration}",
+        f"control_dt = {arm.timestep * int(rng.integers(1, 5)):.17g}",
+        f"seed = {int(rng.integers(0, 1000))}",
+    ]
+    p = Path(folder) / name
+    p.write_text("\n".join(lines) + "\n")
+    return p

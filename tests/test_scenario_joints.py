@@ -8,7 +8,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from arms import random_arm
+from arms import random_arm, random_scenario
 from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.errors import ModelError, ScenarioError
@@ -288,3 +288,19 @@ def test_lists_given_in_code_are_kept_as_tuples_and_the_payload_is_the_last_link
     assert arm.payload_bodies == arm.link_bodies[-1] == (arm.model.body("forearm").id,)
     one = MujocoArm(MODELS_DIR / "scene.xml")
     assert one.payload_bodies == one.moving_bodies
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_random_scenarios_load_on_every_random_arm(tmp_path, seed):
+    arm = random_arm(seed)
+    sc = scenario.load(random_scenario(arm, tmp_path))
+    n = arm.n
+    assert sc.arm.joints == arm.joints and sc.arm.umax_source == "scenario"
+    assert_allclose(sc.arm.umax_per_joint, 0.8 * arm.umax, rtol=1e-15)
+    assert sc.timestep == arm.timestep and sc.steps_per_tick in (1, 2, 3, 4)
+    for table, key in PER_JOINT_KEYS:
+        if table != "plant":
+            assert sc.per_joint(table, key).shape == (n,)
+    t = np.arange(sc.ticks) * sc.run.control_dt
+    assert reference.evaluate(sc.reference, t, n)[0].shape == (sc.ticks, n)
+    assert disturbance.torque(sc.disturbance, t, n).shape == (sc.ticks, n)
