@@ -178,8 +178,6 @@ class MujocoArm:
                 raise ModelError(
                     f"{self.path}: the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
                     f"of hinge '{self.joint_names[i]}' must have a gear > 0, got {gear}"
-                    if n > 1
-                    else f"{self.path}: the motor's gear must be > 0, got {gear}"
                 )
         overrides = _per_joint_umax(umax, self.path, self.joint_names)
         limits = [self._saturation(i, overrides[i]) for i in range(n)]
