@@ -7,10 +7,16 @@ It is a picture of the outputs, not a result of the project's laws.
 
     MUJOCO_GL=egl .venv/bin/python scripts/n_joint_pictures.py [--out docs/figures]
 
-writes two_link.gif (the two-link arm, 15 fps) and seven_link.rrd (the seven-link arm's
-recording; the README's screenshot is the rerun viewer on it, taken with
-`xvfb-run -a -s "-screen 0 1600x1000x24" rerun seven_link.rrd --window-size 1600x1000
---screenshot-to seven_link_viewer.png`).
+writes two_link.gif (the two-link arm, 12 fps) and seven_link.rrd (the seven-link arm's
+recording). The README's pictures of the seven-link arm are then taken under Xvfb:
+
+    xvfb-run -a -s "-screen 0 1500x1020x24" env MUJOCO_GL=glfw .venv/bin/python \
+        scripts/n_joint_pictures.py --mujoco-viewer docs/figures/seven_link_mujoco_viewer.png
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/rerun seven_link.rrd \
+        --window-size 1600x1000 --screenshot-to shot.png
+    .venv/bin/python scripts/n_joint_pictures.py --shrink shot.png docs/figures/seven_link_rerun.png
+
+(the last halves the viewer's HiDPI screenshot and gives it a 256-colour palette).
 """
 
 from __future__ import annotations
@@ -188,7 +194,20 @@ def main(argv: list[str] | None = None) -> int:
         help="only take the MuJoCo viewer's screenshot of the seven-link arm, to this PNG "
         "(under xvfb-run -a -s '-screen 0 1500x1020x24' env MUJOCO_GL=glfw)",
     )
+    parser.add_argument(
+        "--shrink", nargs=2, type=Path, metavar=("IN", "OUT"),
+        help="only write IN at 1600 x 1000 pixels, 256 colours, to OUT",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.shrink:
+        from PIL import Image
+
+        src, dst = args.shrink
+        Image.open(src).convert("RGB").resize((1600, 1000), Image.Resampling.LANCZOS).quantize(
+            256
+        ).save(dst, optimize=True)
+        print(dst)
+        return 0
     if args.mujoco_viewer:
         shot = viewer_screenshot(args.mujoco_viewer, ROOT / "models" / "seven_link_scene.xml",
                                  (1500, 1020))  # fmt: skip
@@ -199,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args.out.mkdir(parents=True, exist_ok=True)
     two = ROOT / "models" / "two_link_scene.xml"
+    # 6 s at 12 fps and 320 x 240: a few hundred kB.
     model = mujoco.MjModel.from_xml_path(str(two))
     run = pd_run(model, duration=6.0, amplitude=0.8, seed=2)
     info = video.render_gif(
