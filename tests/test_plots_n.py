@@ -91,3 +91,18 @@ def test_a_random_arm_is_named_from_its_model(tmp_path, which):
     fig = plots.run_figure(trace)
     assert len(joint_lines(fig.axes[3], joints)) == model.njnt
     assert [t.get_text() for t in fig.legends[0].get_texts()] == joints
+
+
+def test_a_single_hinge_of_t_by_1_channels_is_drawn_as_today():
+    """Today's (T,) trace and the contract's (T, 1) one: the same figures, pixel for pixel."""
+    from test_recording import synthetic
+    from test_recording_n import as_columns
+
+    flat = synthetic(400, "pd", seed=2)
+    for figure in (plots.run_figure, plots.error_overlay_figure):
+        a, b = figure(flat), figure(as_columns(flat))
+        a.canvas.draw()
+        b.canvas.draw()
+        assert np.array_equal(
+            np.asarray(a.canvas.buffer_rgba()), np.asarray(b.canvas.buffer_rgba())
+        )

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from arms import random_arm
-from n_joint_runs import SEVEN_LINK, TWO_LINK, PdRun, as_trace, pd_run
+from n_joint_runs import SEVEN_LINK, TWO_LINK, PdRun, as_trace, pd_run, pictures
 from numpy.testing import assert_allclose, assert_array_equal
 from random_arms import random_arm_xml
 from rerun.chunk import RrdReader
@@ -324,3 +324,29 @@ def test_a_mesh_is_drawn_from_its_vertices(tmp_path):
     # The reach: the mesh's far corner is 0.33 m from the first hinge, the ellipsoid's tip
     # 0.3 + 0.1 + 0.05 m (its largest half-size: an upper bound for an ellipsoid).
     assert_allclose(geo.reach, 0.45, atol=1e-7)
+
+
+def as_columns(trace):
+    """The same single-hinge trace with the contract's (T, 1) channels and umax (1,)."""
+    channels = {k: np.asarray(v).reshape(-1, 1) for k, v in trace.channels().items() if k != "t"}
+    fields = {f.name: getattr(trace, f.name) for f in dataclasses.fields(trace)}
+    fields.update(channels, umax=np.array([trace.umax]))
+    return pictures.NJointTrace(**fields)
+
+
+def test_a_single_hinge_of_t_by_1_channels_records_as_today(tmp_path):
+    """Today's (T,) trace and the n-joint contract's (T, 1) one give the same recording."""
+    from test_recording import synthetic
+
+    flat = synthetic(300, "pd", seed=4)
+    (a,) = recording.read_rrd(recording.write_rrd(tmp_path / "a.rrd", [flat])).values()
+    (b,) = recording.read_rrd(recording.write_rrd(tmp_path / "b.rrd", [as_columns(flat)])).values()
+    assert a.scalars.keys() == b.scalars.keys()
+    for key in a.scalars:
+        assert_array_equal(a.scalars[key], b.scalars[key], key)
+        assert_array_equal(a.times[key], b.times[key], key)
+    assert a.poses.keys() == b.poses.keys()
+    for key in a.poses:
+        assert_array_equal(a.poses[key].quaternion, b.poses[key].quaternion, key)
+    assert_array_equal(a.arm_theta, b.arm_theta)
+    assert a.info == b.info

@@ -97,3 +97,14 @@ def test_columns_that_are_not_one_per_hinge_are_refused():
     with pytest.raises(OptionError, match="umax must be one number or 2"):
         render_frames(model, t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)),
                       umax=[1.0, 2.0, 3.0])  # fmt: skip
+
+
+def test_a_single_hinge_of_t_by_1_columns_renders_as_today():
+    model = mujoco.MjModel.from_xml_path(str(MODELS / "scene.xml"))
+    t = np.linspace(0.0, 1.0, 11)
+    theta, theta_d, u = np.sin(t), np.cos(t), 20 * np.sin(3 * t)
+    flat = list(render_frames(model, t, theta, theta_d, u, umax=11.0, title="x", fps=4))
+    cols = list(render_frames(model, t, theta[:, None], theta_d[:, None], u[:, None],
+                              umax=np.array([11.0]), title="x", fps=4))  # fmt: skip
+    assert len(flat) == len(cols) == 5
+    assert all(np.array_equal(a, b) for a, b in zip(flat, cols, strict=True))
