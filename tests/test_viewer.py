@@ -63,3 +63,48 @@ def test_under_xvfb_it_runs_in_real_time_and_gives_the_same_run(tmp_path):
     assert a["metrics"] == b["metrics"]  # the viewer watches; it changes nothing
     assert a["wall_s"] >= 0.45  # real time: 0.5 s simulated take 0.5 s
     assert b["wall_s"] < 0.25
+
+
+GHOST_SCRIPT = """
+import sys, types
+import numpy as np
+from arm_control.outputs import video, viewer
+from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.signals.reference import ReferenceSpec, evaluate
+
+plant = MujocoArm(sys.argv[1])
+spec = ReferenceSpec(kind="sine", amplitude=(0.5, -0.3), omega=(1.0, 2.0), phase=(0.0, 0.4))
+run = types.SimpleNamespace(control_dt=0.01, duration=1.0)
+scenario = types.SimpleNamespace(reference=spec, run=run)
+posed, add_ghost = [], video.add_ghost
+
+def spy(model, ghost, scene, *args, **kwargs):
+    posed.append(ghost.qpos.copy())
+    add_ghost(model, ghost, scene, *args, **kwargs)
+
+def loop(sc, law, plant, progress, progress_ticks):
+    for fraction in (0.25, 0.5):
+        progress(fraction)
+    return "ran"
+
+video.add_ghost, viewer.simulate = spy, loop
+assert viewer.run_live(scenario, None, plant, speed=100.0) == "ran"
+want = np.array([evaluate(spec, t, 2)[0] for t in (0.0, 0.25, 0.5)])
+print(plant.n_joints, float(np.max(np.abs(np.array(posed) - want))))
+"""
+
+
+@pytest.mark.skipif(XVFB is None, reason="xvfb-run is not installed (apt-get install xvfb)")
+def test_under_xvfb_the_ghost_of_a_two_link_arm_is_at_every_joints_reference(tmp_path):
+    """The viewer's loop stood in for (the n-joint loop is not here yet): each frame poses
+    the ghost at theta_d of both joints."""
+    env = {**os.environ, "MUJOCO_GL": "glfw"}
+    env.pop("DISPLAY", None)
+    model = resources.MODELS_DIR / "two_link_scene.xml"
+    out = subprocess.run(
+        [XVFB, "-a", sys.executable, "-c", GHOST_SCRIPT, str(model)],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    n, worst = out.stdout.split()
+    assert n == "2" and float(worst) == 0.0

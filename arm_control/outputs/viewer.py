@@ -90,4 +90,4 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
 
 def _theta_d(spec: Any, t: float, n: int) -> np.ndarray:
     """The reference angle of each of the n joints at time t (rad), shape (n,)."""
-    return bodies.per_joint(reference.evaluate(spec, t)[0], n)
+    return np.asarray(reference.evaluate(spec, t, n)[0], dtype=float).reshape(n)
