@@ -182,12 +182,13 @@ class Scenario:
                 has no tick.
         """
         label = self.path or self.name
-        h, dt = self.timestep, self.run.control_dt
+        arm = self.arm  # read once: each read stats the MJCF's files
+        h, dt = arm.timestep, self.run.control_dt
         ratio = dt / h
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(
                 f"{label}: [run] control_dt = {dt} is not a whole multiple of the timestep "
-                f"{h} s ({self.arm.timestep_source})"
+                f"{h} s ({arm.timestep_source})"
             )
         if self.ticks < 1:
             raise ScenarioError(
@@ -196,8 +197,8 @@ class Scenario:
             )
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
-                self.per_joint(table, key)
-        self._check_ranges(label)
+                self._per_joint(arm, table, key)
+        self._check_ranges(arm, label)
         return self
 
     def per_joint(self, table: str, key: str) -> np.ndarray:
@@ -206,7 +207,9 @@ class Scenario:
         Raises:
             ScenarioError: a list that is not n long, naming the key and n.
         """
-        arm = self.arm
+        return self._per_joint(self.arm, table, key)
+
+    def _per_joint(self, arm: ResolvedArm, table: str, key: str) -> np.ndarray:
         try:
             return per_joint(getattr(getattr(self, table), key), arm.n_joints, f"[{table}] {key}",
                              arm.joints)  # fmt: skip
@@ -227,14 +230,15 @@ class Scenario:
                     f"code that takes [{table}] {key} as one number", arm.model, arm.n_joints
                 )
             )
-        return float(self.per_joint(table, key)[0])
+        return float(self._per_joint(arm, table, key)[0])
 
-    def _check_ranges(self, label: str) -> None:
+    def _check_ranges(self, arm: ResolvedArm, label: str) -> None:
         """The reference's envelope and the initial angle of each limited joint lie in its
         range (jnt_range), or a one-line ScenarioError names the joint and the key."""
-        arm = self.arm
+        if all(r is None for r in arm.joint_ranges):
+            return
         lo, hi = reference_mod.envelope(self.reference, arm.n_joints)
-        theta0 = self.per_joint("initial", "theta")
+        theta0 = self._per_joint(arm, "initial", "theta")
         for i, limits in enumerate(arm.joint_ranges):
             if limits is None:
                 continue
