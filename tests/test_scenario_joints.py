@@ -304,3 +304,14 @@ def test_the_random_scenarios_load_on_every_random_arm(tmp_path, seed):
     t = np.arange(sc.ticks) * sc.run.control_dt
     assert reference.evaluate(sc.reference, t, n)[0].shape == (sc.ticks, n)
     assert disturbance.torque(sc.disturbance, t, n).shape == (sc.ticks, n)
+
+
+def test_the_velocity_noise_per_joint_is_each_arms_own_stream():
+    from arm_control.signals.sensor import SensorSpec, noise_table
+
+    spec = SensorSpec(velocity_noise=0.02)
+    flat, one, three = (noise_table(spec, 50, [7, 8], n) for n in (None, 1, 3))
+    assert flat is not None and one is not None and three is not None
+    assert three.shape == (50, 2, 3)
+    assert_array_equal(one[:, :, 0], flat)  # n = 1 draws today's numbers
+    assert_array_equal(three[:, 1], np.random.default_rng(8).normal(0, 0.02, (50, 3)))
