@@ -3,6 +3,7 @@ joint ranges; the signals on (ticks, n); the shipped n-link scenarios."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import mujoco
@@ -244,8 +245,11 @@ def test_make_plant_scales_every_link_of_an_n_link_arm():
     moving = list(arm.moving_bodies)
     assert_allclose(arm.model.body_mass[moving], 1.5 * arm.file_body_mass[moving])
     assert_allclose(arm.model.dof_damping, [0.5, 0.25])
+    with pytest.raises(ScenarioError, match=r"kind = 'analytic' runs on a single-hinge arm"):
+        sc.replace(plant={"kind": "analytic"})
+    bare = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, kind="analytic"))
     with pytest.raises(ModelError, match=r"kind = 'analytic' runs on a single-hinge arm"):
-        make_plant(sc.replace(plant={"kind": "analytic"}))
+        make_plant(bare)  # unchecked, the plant refuses it too
 
 
 @pytest.mark.parametrize("seed", range(0, 30, 4))

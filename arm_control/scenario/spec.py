@@ -178,8 +178,9 @@ class Scenario:
 
         Raises:
             ModelError: the MJCF is missing or not an arm.
-            ScenarioError: control_dt is not a whole multiple of the timestep, or the run
-                has no tick.
+            ScenarioError: control_dt is not a whole multiple of the timestep, the run has
+                no tick, a per-joint value is not one number or n, a reference or an initial
+                angle leaves its joint's range, or an analytic plant is asked of n > 1 hinges.
         """
         label = self.path or self.name
         arm = self.arm  # read once: each read stats the MJCF's files
@@ -195,6 +196,9 @@ class Scenario:
                 f"{label}: [run] duration = {self.run.duration} s is shorter than one control "
                 f"tick ({dt} s): the run would have no tick"
             )
+        if arm.n_joints > 1 and self.plant.kind != "mujoco":
+            what = f"[plant] kind = {self.plant.kind!r}"
+            raise ScenarioError(f"{label}: {single_hinge_message(what, arm.model, arm.n_joints)}")
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
                 self._per_joint(arm, table, key)
