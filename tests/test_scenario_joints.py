@@ -319,3 +319,34 @@ def test_the_velocity_noise_per_joint_is_each_arms_own_stream():
     assert three.shape == (50, 2, 3)
     assert_array_equal(one[:, :, 0], flat)  # n = 1 draws today's numbers
     assert_array_equal(three[:, 1], np.random.default_rng(8).normal(0, 0.02, (50, 3)))
+
+
+def _set(path, table: str, offset: int, line: str) -> None:
+    """Replace the line `offset` lines below `table` in a random_scenario file."""
+    lines = path.read_text().splitlines()
+    lines[lines.index(table) + offset] = line
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("what", ["servo", "length", "range"])
+def test_the_command_line_refuses_a_bad_n_link_arm_or_scenario_in_one_line(tmp_path, capsys, what):
+    from arm_control.cli import main as cli
+
+    spec = random_arm(11, n=3, layout="chain3d")
+    path = random_scenario(spec, tmp_path)
+    if what == "servo":
+        j = spec.joints[2]
+        spec.write(tmp_path, xml=spec.xml.replace(
+            spec.motor_line(2), f'<position name="pos" joint="{j}" kp="5" ctrlrange="-1 1"/>'
+        ))  # fmt: skip
+        want = "actuator 'pos' on joint"
+    elif what == "length":
+        _set(path, "[initial]", 2, "omega = [0.1, 0.2]")
+        want = "[initial] omega has 2 values; the arm has n = 3 hinges"
+    else:
+        _set(path, "[reference]", 2, "amplitude = 9.0")
+        want = "outside joint '"
+    code = cli.main(["simulate", "--scenario", str(path), "--controller", "pd"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and want in err, err
+    assert err.startswith("arm-control simulate: error:")
