@@ -6,6 +6,7 @@ import argparse
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from arm_control import files
 from arm_control.cli import common
@@ -48,6 +49,8 @@ def run(cmd: BoundCommand) -> int:
     if cmd.grid_dt is not None and not cmd.grid_dt > 0:
         raise OptionError(f"--grid-dt must be a number > 0, got {cmd.grid_dt}")
     sc = common.load_scenario(cmd.scenario, cmd.duration)
+    if sc.arm.n_joints > 1:
+        return _run_n(cmd, sc)
     from arm_control.closed_loop.arms import check_size
     from arm_control.experiments.bound import bound_of
 
@@ -84,6 +87,51 @@ def run(cmd: BoundCommand) -> int:
         from arm_control.outputs import plots
 
         plots.plot_bound(b, cmd.plot)
+        print(f"wrote {cmd.plot}")
+    if d["status"] != "ok":
+        print(f"arm-control bound: error: the solve failed: {d['message']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run_n(cmd: BoundCommand, sc: Any) -> int:
+    """The limit on an n-hinge arm (`experiments.bound_n`): per joint and in total."""
+    from arm_control.experiments import bound_n
+
+    print(common.header(sc))
+    try:
+        b = bound_n.of_scenario(sc, cmd.grid_dt)
+    except KeyboardInterrupt:
+        if cmd.json:
+            common.write_json(
+                cmd.json,
+                {"scenario": sc.to_dict(), "status": "interrupted", "iae": None,
+                 "message": "interrupted before the solve finished"},
+            )  # fmt: skip
+            print(f"wrote {cmd.json}")
+        raise
+    d = b.to_dict()
+    print(
+        f"bound on {d['n_joints']} hinges: status {d['status']}, IAE {_num(d['iae'], '.6g')} "
+        f"rad s, ISE {_num(d['ise'], '.6g')} rad^2 s, on a {d['grid_dt'] * 1e3:g} ms grid, "
+        f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations, warm start: "
+        f"{d['warm_start']})"
+    )
+    if d["status"] == "ok":
+        print("| joint | IAE (rad s) | ISE (rad^2 s) | replayed IAE (rad s) |")
+        print("|---|---|---|---|")
+        for j, name in enumerate(d["joints"]):
+            print(
+                f"| {name} | {d['iae_per_joint'][j]:.6g} | {d['ise_per_joint'][j]:.6g} "
+                f"| {d['replay_iae_per_joint'][j]:.6g} |"
+            )
+    if cmd.json:
+        common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})
+        print(f"wrote {cmd.json}")
+    if cmd.plot and d["status"] == "ok":
+        from arm_control.outputs import plots
+
+        plots.plot_bound_n(b, cmd.plot)
         print(f"wrote {cmd.plot}")
     if d["status"] != "ok":
         print(f"arm-control bound: error: the solve failed: {d['message']}", file=sys.stderr)

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import casadi as ca
 import mujoco
@@ -74,6 +75,24 @@ class JointSines:
         return o + a * np.sin(w * ts + p)
 
 
+class JointReference(Protocol):
+    """A signal per joint: `n`, and values (len(t), n) at times t (s)."""
+
+    @property
+    def n(self) -> int: ...
+
+    def __call__(self, t: npt.ArrayLike) -> np.ndarray: ...
+
+
+def _disturbance_at(d: JointReference | None, t: np.ndarray, n: int) -> np.ndarray:
+    """The disturbance (len(t), n) at times t, N m; zeros where there is none."""
+    if d is None:
+        return np.zeros((len(t), n))
+    if d.n != n:
+        raise OptionError(f"the disturbance has {d.n} joints, the arm {n}")
+    return np.asarray(d(t), dtype=float).reshape(len(t), n)
+
+
 @dataclass(frozen=True)
 class BoundN:
     """The solved limit.
@@ -82,6 +101,7 @@ class BoundN:
         iae: the optimum's IAE summed over the joints, rad s: its torques rolled out through
             the transcription, errors taken as they are.
         iae_per_joint: (n,) the same per joint, rad s.
+        ise_per_joint: (n,) the optimum's ISE per joint, rad^2 s (not what it minimises).
         objective: the NLP's objective at the optimum, the slacks' sum, rad s: above iae
             by IPOPT's tolerance on s >= |e|.
         u: (N, n) the held joint torques, N m, one row per grid interval.
@@ -94,6 +114,7 @@ class BoundN:
 
     iae: float
     iae_per_joint: np.ndarray
+    ise_per_joint: np.ndarray
     objective: float
     u: np.ndarray
     q_nodes: np.ndarray
@@ -114,23 +135,27 @@ def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
     return m
 
 
-def interval_function(tree: rb.HingeTree, steps: int) -> ca.Function:
-    """(x, u, r) -> (x_next, e): one grid interval of `steps` Euler steps with u held.
+def interval_function(tree: rb.HingeTree, steps: int, every: int = 1) -> ca.Function:
+    """(x, u, r, d) -> (x_next, e): one grid interval of `steps` Euler steps with u held.
 
     x = (q, v) (2n,) at the interval's start, u (n,) N m, r (n, steps) the reference at
-    the start of each physics step; e (n, steps) = q - r there, before each step.
+    the start of each physics step, d (n, steps) the disturbance torque of each physics
+    step (MuJoCo's `qfrc_applied`, added to the motors' torque); e (n, steps / every) =
+    q - r before every `every`-th step (the control clock's ticks, where the loop measures).
     """
     n = tree.n
-    x, u, r = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n), ca.SX.sym("r", n, steps)
+    x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
+    r, d = ca.SX.sym("r", n, steps), ca.SX.sym("d", n, steps)
     q, v = x[:n], x[n:]
     errors = []
     for k in range(steps):
-        errors.append(q - r[:, k])
-        q, v = rb.euler_step(tree, q, v, u)
-    return ca.Function("interval", [x, u, r], [ca.vertcat(q, v), ca.horzcat(*errors)])
+        if k % every == 0:
+            errors.append(q - r[:, k])
+        q, v = rb.euler_step(tree, q, v, u + d[:, k])
+    return ca.Function("interval", [x, u, r, d], [ca.vertcat(q, v), ca.horzcat(*errors)])
 
 
-def _check(model: mujoco.MjModel, reference: JointSines, horizon: float, control_dt: float,
+def _check(model: mujoco.MjModel, reference: JointReference, horizon: float, control_dt: float,
            q0: np.ndarray, v0: np.ndarray) -> rb.HingeTree:  # fmt: skip
     tree = rb.hinge_tree(model)
     rb.require_euler(model)
@@ -151,12 +176,14 @@ def _check(model: mujoco.MjModel, reference: JointSines, horizon: float, control
 
 def solve(
     model: mujoco.MjModel,
-    reference: JointSines,
+    reference: JointReference,
     *,
     horizon: float,
     control_dt: float,
     q0: npt.ArrayLike,
     v0: npt.ArrayLike | None = None,
+    disturbance: JointReference | None = None,
+    measure_every: int = 1,
     u_guess: npt.ArrayLike | None = None,
     nodes_per_interval: int = 1,
     expand: bool = False,
@@ -166,10 +193,15 @@ def solve(
 
     Args:
         model: a compiled motor-driven hinge tree (`plant.rigid_body.hinge_tree`), Euler.
-        reference: the sine per joint.
+        reference: r(t) per joint (a `JointSines`, or any `JointReference`).
         horizon: s, a whole number of control intervals.
         control_dt: s, the hold of each torque, a whole number of physics steps.
         q0, v0: (n,) the start, rad and rad/s (v0 defaults to rest).
+        disturbance: the torque added at each joint at each physics step, N m, which the
+            limit knows in advance (None: none).
+        measure_every: the error is measured before every this many physics steps (the
+            physics steps of one control tick), each sample weighing that many steps'
+            time, as the loop's IAE weighs its ticks; a divisor of each node's steps.
         u_guess: (N, n) a start for the torques (default: zero), N m.
         nodes_per_interval: shooting nodes per control interval, a divisor of its physics
             steps: 1 ties the nodes by a whole interval's steps; more nodes make more
@@ -210,21 +242,28 @@ def solve(
         )
     h, c = tree.timestep, nodes_per_interval
     segments, seg_steps = intervals * c, steps // c
+    m = measure_every
+    if isinstance(m, bool) or not isinstance(m, int) or m < 1 or seg_steps % m:
+        raise OptionError(
+            f"measure_every must divide the {seg_steps} physics steps of a node, got {m!r}"
+        )
     # r for segment j is columns j*seg_steps .. (j+1)*seg_steps of the (n, N*steps) matrix.
-    r_all = ca.DM(reference(np.arange(intervals * steps) * h).T)
-    segment = interval_function(tree, seg_steps)
+    t_steps = np.arange(intervals * steps) * h
+    r_all = ca.DM(reference(t_steps).T)
+    d_all = ca.DM(_disturbance_at(disturbance, t_steps, n).T)
+    segment = interval_function(tree, seg_steps, m)
 
     nx = 2 * n
-    n_x, n_u, n_s = nx * (segments + 1), n * intervals, n * steps * intervals
+    n_x, n_u, n_s = nx * (segments + 1), n * intervals, n * (steps // m) * intervals
     w = ca.MX.sym("w", n_x + n_u + n_s)
     xs = ca.reshape(w[:n_x], nx, segments + 1)
     us = ca.reshape(w[n_x : n_x + n_u], n, intervals)
-    ss = ca.reshape(w[n_x + n_u :], n, steps * intervals)
+    ss = ca.reshape(w[n_x + n_u :], n, (steps // m) * intervals)
     # Each interval's torque, held over its c segments.
     held = ca.kron(us, ca.DM.ones(1, c))
-    x_next, e = segment.map(segments)(xs[:, :-1], held, r_all)
+    x_next, e = segment.map(segments)(xs[:, :-1], held, r_all, d_all)
     g = ca.vertcat(ca.vec(xs[:, 1:] - x_next), ca.vec(ss - e), ca.vec(ss + e))
-    objective = h * ca.sum1(ca.vec(ss))
+    objective = m * h * ca.sum1(ca.vec(ss))
     # bound_relax_factor 0: IPOPT otherwise lets u pass its bounds by 1e-8 relative, which
     # MuJoCo's ctrl clamp then cuts off, and the replay drifts by about 1e-6.
     options: dict[str, Any] = {
@@ -260,7 +299,7 @@ def solve(
         raise OptionError(f"u_guess must have shape ({intervals}, {n}), got {u0.shape}")
     u0 = np.clip(u0, tree.tau_min, tree.tau_max)
     roll = segment.mapaccum(segments)
-    x_roll, e_roll = roll(x0, np.repeat(u0, c, axis=0).T, r_all)
+    x_roll, e_roll = roll(x0, np.repeat(u0, c, axis=0).T, r_all, d_all)
     w0 = np.concatenate([
         np.column_stack([x0, np.asarray(x_roll)]).ravel(order="F"),
         u0.ravel(),
@@ -278,11 +317,13 @@ def solve(
     # Within the limits to the last bit, as MuJoCo's ctrl clamp will hold them.
     u_opt = np.clip(wopt[n_x : n_x + n_u].reshape(intervals, n), tree.tau_min, tree.tau_max)
     q_nodes = wopt[:n_x].reshape(segments + 1, nx)[::c, :n]
-    _, e_opt = roll(x0, np.repeat(u_opt, c, axis=0).T, r_all)
-    per_joint = h * np.abs(np.asarray(e_opt)).sum(axis=1)
+    _, e_opt = roll(x0, np.repeat(u_opt, c, axis=0).T, r_all, d_all)
+    e_opt = np.asarray(e_opt)
+    per_joint = m * h * np.abs(e_opt).sum(axis=1)
     return BoundN(
         iae=float(per_joint.sum()),
         iae_per_joint=per_joint,
+        ise_per_joint=m * h * (e_opt**2).sum(axis=1),
         objective=float(sol["f"]),
         u=u_opt,
         q_nodes=q_nodes,
@@ -303,15 +344,20 @@ def solve(
 
 def replay(
     model: mujoco.MjModel,
-    reference: JointSines,
+    reference: JointReference,
     u: npt.ArrayLike,
     *,
     control_dt: float,
     q0: npt.ArrayLike,
     v0: npt.ArrayLike | None = None,
+    disturbance: JointReference | None = None,
+    measure_every: int = 1,
+    trajectory: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The IAE per joint (rad s) of held torques u (N, n) stepped by MuJoCo itself (mj_step),
-    the error measured at the start of every physics step as `solve` measures it.
+    the error measured at the start of every physics step as `solve` measures it (every
+    `measure_every`-th step). A dict passed as `trajectory` receives the measured times
+    "t" (K,), angles "q" (K, n) and reference "r" (K, n).
 
     Raises:
         ModelError: if a constraint (a joint limit) acts during the replay, where the
@@ -324,15 +370,204 @@ def replay(
     data.qpos[:] = np.asarray(q0, dtype=float)
     data.qvel[:] = 0.0 if v0 is None else np.asarray(v0, dtype=float)
     act = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in tree.actuators]
-    r = reference(np.arange(ua.shape[0] * steps) * tree.timestep)
+    t_steps = np.arange(ua.shape[0] * steps) * tree.timestep
+    r = reference(t_steps)
+    d = _disturbance_at(disturbance, t_steps, tree.n)
+    dofs = np.array([model.jnt_dofadr[model.joint(j).id] for j in tree.joints])
     iae = np.zeros(tree.n)
+    measured = []
     k = 0
     for row in ua:
         data.ctrl[act] = row / tree.torque_per_ctrl
         for _ in range(steps):
-            iae += tree.timestep * np.abs(data.qpos - r[k])
+            if k % measure_every == 0:
+                iae += measure_every * tree.timestep * np.abs(data.qpos - r[k])
+                if trajectory is not None:
+                    measured.append(data.qpos.copy())
+            data.qfrc_applied[dofs] = d[k]
             mujoco.mj_step(model, data)
             if data.nefc:
                 raise ModelError(f"a constraint acts at t = {data.time:.4f} s in the replay")
             k += 1
+    if trajectory is not None:
+        trajectory["t"] = t_steps[::measure_every]
+        trajectory["q"] = np.array(measured)
+        trajectory["r"] = r[::measure_every]
     return iae
+
+
+#: The default grid of the limit's held torques, s (as the single hinge's, `bound`).
+DEFAULT_GRID_DT = 0.01
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A scenario's per-joint signal (the reference or the disturbance) as a `JointReference`."""
+
+    fn: Callable[[np.ndarray], np.ndarray]
+    n: int
+
+    def __call__(self, t: npt.ArrayLike) -> np.ndarray:
+        return np.asarray(self.fn(np.asarray(t, dtype=float).reshape(-1)), dtype=float)
+
+
+@dataclass(frozen=True)
+class ScenarioBound:
+    """The limit of a scenario on an n-hinge arm, with its replay through MuJoCo.
+
+    Attributes:
+        scenario: the scenario's name.
+        joints: the hinges, in dof order.
+        grid_dt: the hold of each torque, s.
+        result: the solve.
+        replay_iae_per_joint: (n,) the optimum's torques stepped by MuJoCo itself, rad s;
+            None if the solve failed.
+        trajectory: the replay's "t", "q" and "r" on the control clock (empty if failed).
+        warm_start: how the solve started: "inverse dynamics" (the reference's torques,
+            clipped) or "zero".
+    """
+
+    scenario: str
+    joints: tuple[str, ...]
+    grid_dt: float
+    result: BoundN
+    replay_iae_per_joint: np.ndarray | None
+    warm_start: str
+    trajectory: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of `arm-control bound` on n joints: totals, per joint, and the solve."""
+        r, ok = self.result, self.result.success
+        rp = self.replay_iae_per_joint
+
+        def listed(a: np.ndarray | None) -> list[float] | None:
+            return None if a is None or not ok else [float(x) for x in a]
+
+        return {
+            "n_joints": len(self.joints),
+            "joints": list(self.joints),
+            "status": "ok" if ok else "failed",
+            "message": r.status,
+            "iae": float(r.iae) if ok else None,
+            "ise": float(r.ise_per_joint.sum()) if ok else None,
+            "replay_iae": float(rp.sum()) if rp is not None and ok else None,
+            "iae_per_joint": listed(r.iae_per_joint),
+            "ise_per_joint": listed(r.ise_per_joint),
+            "replay_iae_per_joint": listed(rp),
+            "grid_dt": self.grid_dt,
+            "solve_s": r.solve_s,
+            "build_s": r.build_s,
+            "iterations": r.iterations,
+            "warm_start": self.warm_start,
+            "sizes": dict(r.sizes),
+        }
+
+
+def inverse_dynamics_guess(
+    model: mujoco.MjModel,
+    reference: Any,
+    disturbance: JointReference | None,
+    times: np.ndarray,
+) -> np.ndarray:
+    """The motors' torques (len(times), n) that would make the arm follow the reference at
+    `times` (mj_inverse along it, the disturbance taken off), clipped to the limits: the
+    solve's warm start. `reference(t)` gives (x_d, x_d_dot, x_d_ddot), each (len(t), n)."""
+    tree = rb.hinge_tree(model)
+    data = mujoco.MjData(model)
+    x, xd, xdd = (np.asarray(a, dtype=float) for a in reference(times))
+    d = _disturbance_at(disturbance, times, tree.n)
+    tau = np.empty((len(times), tree.n))
+    for k in range(len(times)):
+        data.qpos[:], data.qvel[:], data.qacc[:] = x[k], xd[k], xdd[k]
+        mujoco.mj_inverse(model, data)
+        tau[k] = data.qfrc_inverse - d[k]
+    return np.clip(tau, tree.tau_min, tree.tau_max)
+
+
+def of_scenario(
+    scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True
+) -> ScenarioBound:
+    """Solve the limit of a scenario on its n-hinge MuJoCo arm, and replay it through MuJoCo.
+
+    The limit knows the scenario's true arm (its mass and damping scales), its reference,
+    its disturbance and its start; it measures the error on the control clock, as the loop
+    does. A failed solve is returned with IPOPT's status, not raised.
+
+    Args:
+        scenario: a `Scenario` whose plant is a MuJoCo hinge tree.
+        grid_dt: the hold of each torque, s, a whole number of control ticks; None for
+            DEFAULT_GRID_DT rounded to a multiple of control_dt.
+        warm_start: start from the reference's inverse dynamics (else from zero torque).
+
+    Raises:
+        OptionError, ModelError: naming what the limit cannot take (a payload, an analytic
+            plant, a grid that is not a whole number of ticks).
+    """
+    from arm_control.plant.joints import per_joint
+    from arm_control.scenario.arm import make_plant
+    from arm_control.signals import disturbance as disturbance_mod
+    from arm_control.signals import reference as reference_mod
+
+    if scenario.plant.kind != "mujoco":
+        raise OptionError(
+            f"the n-joint limit steps the MuJoCo arm; the scenario's plant is "
+            f'{scenario.plant.kind!r} (set [plant] kind = "mujoco")'
+        )
+    pl = scenario.payload
+    if pl.mass_scale != 1.0 and pl.time < scenario.run.duration:
+        raise OptionError(
+            "the n-joint limit does not model a payload yet; set [payload] mass_scale = 1 "
+            "or its time past the duration"
+        )
+    from arm_control.plant.mujoco_arm import MujocoArm
+
+    arm = make_plant(scenario)
+    assert isinstance(arm, MujocoArm)  # the kind was checked above
+    model = arm.model
+    n, joints = arm.n_joints, tuple(arm.joint_names)
+    dt = scenario.run.control_dt
+    if grid_dt is None:
+        grid_dt = dt * max(1, round(DEFAULT_GRID_DT / dt))
+    if not (math.isfinite(grid_dt) and grid_dt > 0):
+        raise OptionError(f"--grid-dt must be a number > 0, got {grid_dt}")
+    ticks_per_hold = round(grid_dt / dt)
+    if ticks_per_hold < 1 or abs(ticks_per_hold * dt - grid_dt) > 1e-9 * grid_dt:
+        raise OptionError(f"--grid-dt {grid_dt} s must be a whole number of control_dt {dt} s")
+    every = round(dt / arm.timestep)
+    spec, dist = scenario.reference, scenario.disturbance
+    ref = Signal(lambda t: reference_mod.evaluate(spec, t, n)[0], n)
+    has_dist = dist.kind != "none" and np.any(np.asarray(dist.amplitude) != 0)
+    tau = Signal(lambda t: disturbance_mod.torque(dist, t, n), n) if has_dist else None
+    q0 = per_joint(scenario.initial.theta, n, "[initial] theta", joints)
+    v0 = per_joint(scenario.initial.omega, n, "[initial] omega", joints)
+    horizon = scenario.run.duration
+    intervals = round(horizon / grid_dt)
+    if intervals < 1 or abs(intervals * grid_dt - horizon) > 1e-9 * horizon:
+        raise OptionError(
+            f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
+        )
+    guess = None
+    if warm_start:
+        times = np.arange(intervals) * grid_dt
+        guess = inverse_dynamics_guess(
+            model, lambda t: reference_mod.evaluate(spec, t, n), tau, times
+        )
+    res = solve(
+        model, ref, horizon=horizon, control_dt=grid_dt, q0=q0, v0=v0,
+        disturbance=tau, measure_every=every, u_guess=guess,
+    )  # fmt: skip
+    replayed, trajectory = None, dict[str, np.ndarray]()
+    if res.success:
+        replayed = replay(
+            model, ref, res.u, control_dt=grid_dt, q0=q0, v0=v0,
+            disturbance=tau, measure_every=every, trajectory=trajectory,
+        )  # fmt: skip
+    return ScenarioBound(
+        scenario=scenario.name,
+        joints=joints,
+        grid_dt=grid_dt,
+        result=res,
+        replay_iae_per_joint=replayed,
+        warm_start="inverse dynamics" if warm_start else "zero",
+        trajectory=trajectory,
+    )

@@ -449,3 +449,31 @@ def plot_plan(runs: Sequence[tuple[Any, Any, Trace]], path: str | os.PathLike[st
         "afsmc_plan: the plan on the network, the physical limit, and the AFSMC on the plan"
     )
     return _save(fig, path)
+
+
+def plot_bound_n(bound: Any, path: str | os.PathLike[str]) -> Path:
+    """The physical limit on an n-hinge arm, replayed through MuJoCo: each joint's angle
+    against its reference, its held torque within its limits, and its error."""
+    res, tr = bound.result, bound.trajectory
+    joints = bound.joints
+    fig = _new_figure(8.0, 7.5)
+    ax_pos, ax_u, ax_e = fig.subplots(3, 1, sharex=True)
+    t, q, r = tr["t"], tr["q"], tr["r"]
+    grid_t = np.arange(len(res.u)) * bound.grid_dt
+    for i, name in enumerate(joints):
+        color = f"C{i % 10}"
+        ax_pos.plot(t, q[:, i], color=color, label=name)
+        ax_pos.plot(t, r[:, i], "--", color=color, lw=0.8)
+        ax_u.step(grid_t, res.u[:, i], where="post", color=color, label=name)
+        ax_e.plot(t, q[:, i] - r[:, i], color=color, label=name)
+    ax_pos.set(ylabel="angle (rad)", title=f"(a) the optimal run (dashed: the reference), "
+               f"IAE {res.iae:.4g} rad s")  # fmt: skip
+    ax_u.set(
+        ylabel="u (N m)", title=f"(b) each motor's torque on a {bound.grid_dt * 1e3:g} ms grid"
+    )
+    ax_e.set(ylabel="e (rad)", xlabel="t (s)", title="(c) tracking error, replayed through MuJoCo")
+    for ax in (ax_pos, ax_u, ax_e):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small", ncol=min(len(joints), 4))
+    fig.suptitle(f"The physical limit on {bound.scenario} ({len(joints)} hinges)")
+    return _save(fig, path)

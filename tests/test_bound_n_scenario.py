@@ -1,0 +1,96 @@
+"""The n-hinge limit of a scenario (`bound_n.of_scenario`, `arm-control bound`): the scenario's
+own reference, disturbance, start and arm, measured on the control clock, replayed by MuJoCo."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from arms import random_arm, random_scenario
+from cli_contract import run_cli
+
+from arm_control import api
+from arm_control.errors import ModelError, OptionError
+from arm_control.experiments import bound_n as bn
+from arm_control.resources import SCENARIOS_DIR
+
+TWO_LINK = SCENARIOS_DIR / "two_link.toml"
+
+
+def _two_link(duration: float = 0.3, **changes: object):
+    sc = api.load_scenario(str(TWO_LINK), duration=duration)
+    return sc.replace(**changes) if changes else sc
+
+
+def test_two_link_bound_knows_the_disturbance_and_replays_through_mujoco():
+    calm = bn.of_scenario(_two_link())
+    pushed = bn.of_scenario(_two_link(disturbance={"kind": "sine", "amplitude": [3.0, 0.8]}))
+    for b in (calm, pushed):
+        r = b.result
+        assert r.success, r.status
+        # MuJoCo, stepping the optimum's torques with the scenario's disturbance on
+        # qfrc_applied, meets the transcription's IAE to rounding.
+        np.testing.assert_allclose(b.replay_iae_per_joint, r.iae_per_joint, rtol=1e-9)
+        d = b.to_dict()
+        assert d["n_joints"] == 2 and d["joints"] == ["shoulder", "elbow"]
+        assert d["iae"] == pytest.approx(sum(d["iae_per_joint"]), rel=1e-12)
+        assert d["ise"] == pytest.approx(sum(d["ise_per_joint"]), rel=1e-12)
+        assert len(b.trajectory["t"]) == 300 and b.trajectory["q"].shape == (300, 2)
+    # A known disturbance is a different problem, hence a different optimum.
+    assert abs(pushed.result.iae - calm.result.iae) > 1e-4 * calm.result.iae
+
+
+def test_warm_start_reaches_the_same_optimum():
+    warm = bn.of_scenario(_two_link(duration=0.2))
+    cold = bn.of_scenario(_two_link(duration=0.2), warm_start=False)
+    assert warm.warm_start == "inverse dynamics" and cold.warm_start == "zero"
+    np.testing.assert_allclose(warm.result.iae, cold.result.iae, rtol=1e-7)
+
+
+@pytest.mark.parametrize("seed", [8, 12, pytest.param(26, marks=pytest.mark.slow)])
+def test_random_arm_scenario_limit_is_measured_on_the_control_clock(tmp_path, seed):
+    arm = random_arm(seed, n=2 + seed % 2)
+    path = random_scenario(arm, tmp_path, duration=0.12)
+    sc = api.load_scenario(str(path))
+    b = bn.of_scenario(sc, grid_dt=sc.run.control_dt * 2)
+    assert b.result.success, b.result.status
+    np.testing.assert_allclose(b.replay_iae_per_joint, b.result.iae_per_joint, rtol=1e-9)
+    # The error is taken once per control tick, as the loop takes it.
+    ticks = round(sc.run.duration / sc.run.control_dt)
+    assert len(b.trajectory["t"]) == ticks
+    np.testing.assert_allclose(np.diff(b.trajectory["t"]), sc.run.control_dt, rtol=1e-9)
+
+
+def test_limit_refuses_what_it_does_not_model(tmp_path):
+    # Friction loss is a constraint of MuJoCo's solver, which the transcription does not
+    # model: refused, naming the joint (random arm 0 has it on its first hinge).
+    arm = random_arm(0, n=2)
+    sc = api.load_scenario(str(random_scenario(arm, tmp_path, duration=0.12)))
+    with pytest.raises(ModelError, match=f"joint '{arm.joints[0]}' has frictionloss"):
+        bn.of_scenario(sc)
+    with pytest.raises(OptionError, match="does not model a payload"):
+        bn.of_scenario(_two_link(payload={"mass_scale": 1.3, "time": 0.1}))
+    with pytest.raises(OptionError, match="whole number of control_dt"):
+        bn.of_scenario(_two_link(), grid_dt=0.0105)
+    with pytest.raises(OptionError, match="whole number of --grid-dt"):
+        bn.of_scenario(_two_link(duration=0.305))
+
+
+def test_cli_bound_on_two_links_reports_each_joint(tmp_path):
+    out = tmp_path / "b.json"
+    r = run_cli(
+        ["bound", "--scenario", str(TWO_LINK), "--duration", "0.2", "--json", str(out),
+         "--plot", str(tmp_path / "b.png")],
+        tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "| shoulder |" in r.stdout and "| elbow |" in r.stdout
+    d = json.loads(out.read_text())
+    assert d["status"] == "ok" and d["n_joints"] == 2
+    np.testing.assert_allclose(d["replay_iae_per_joint"], d["iae_per_joint"], rtol=1e-9)
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    bad = run_cli(["bound", "--scenario", str(TWO_LINK), "--duration", "0.2",
+                   "--grid-dt", "0.0105"], tmp_path)  # fmt: skip
+    assert bad.returncode == 2
+    assert bad.stderr.strip().count("\n") == 0 and "--grid-dt" in bad.stderr
