@@ -146,35 +146,6 @@ def test_the_plan_block_renders_a_miss_as_a_miss():
         assert line.endswith("| **no** |"), line
 
 
-def test_the_readme_plan_block_is_the_rendering_of_the_committed_comparison():
-    upd, result = _committed()
-    readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme, upd.PLAN) == upd.render_plan(result), (
-        "README.md's afsmc_plan block is stale: run scripts/update_readme.py --from-json"
-    )
-    # The comparison holds afsmc_plan on every scenario, paired against afsmc and mpc.
-    assert result["settings"]["episodes"] == upd.EPISODES
-    for s in result["scenarios"]:
-        assert result["statistics"][s]["afsmc_plan"]["own_bound"]["n"] == upd.EPISODES, s
-        for other in ("afsmc", "mpc"):
-            assert result["paired"][s][f"afsmc_plan/{other}"]["n_pairs"] == upd.EPISODES, s
-
-
-def test_the_plan_block_renders_a_miss_as_a_miss():
-    upd, result = _committed()
-    worse = json.loads(json.dumps(result))
-    if "afsmc_plan" not in worse["statistics"].get("noise", {}):
-        pytest.skip("the committed comparison has no afsmc_plan yet")
-    worse["statistics"]["noise"]["afsmc_plan"]["own_bound"]["sum_ratio"] = 2.5
-    worse["paired"]["mismatch"]["afsmc_plan/mpc"]["ratio_ci95"] = [0.9, 1.1]
-    text = upd.render_plan(worse)
-    assert "| noise | 100 | 2.500 " in text
-    line = next(x for x in text.splitlines() if x.startswith("| sum-ratio <= 1.2, noise"))
-    assert line.endswith("| **no** |")
-    line = next(x for x in text.splitlines() if x.startswith("| better than mpc, mismatch"))
-    assert line.endswith("| **no** |")
-
-
 @pytest.mark.slow
 def test_the_committed_single_seed_ladder_and_bounds_are_what_compare_computes(full):
     _, committed = _committed()
