@@ -9,11 +9,12 @@ from typing import Any
 
 from arm_control.control import fuzzy
 from arm_control.control.estimators import Estimator
-from arm_control.control.law import Law
+from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.control.smc import (
     PHI_LOOPS,
     SMCGains,
+    apply_input,
     check_nonnegative,
     check_positive,
     resolve_phi,
@@ -119,6 +120,11 @@ class AFSMC(Law):
     with e_m = x_ddot - f_hat - g_hat (v + phi_hat) - v_FA  (eq. 21) and
     v_FA_dot = lambda_A F(e_m)  (eq. 23 and Table I), integrated once per control tick.
 
+    On n hinges it is the paper's law per joint (decentralised): each joint has its own
+    surface, erf term, phi_hat and v_FA, and the coupling between joints is left to v_FA.
+    `coupled` uses the estimator's full input matrix G instead: w = G^-1 (...) and the
+    prediction f_hat + G (v + phi_hat).
+
     The measured acceleration arriving at tick k belongs to tick k - 1 (see
     `closed_loop.core`), so e_m is formed against the prediction stored at tick k - 1.
     With `accel_filter_hz` both the measurement and that prediction pass through the same
@@ -127,12 +133,15 @@ class AFSMC(Law):
 
     specialise = True
 
-    def __init__(self, gains: AFSMCGains, estimator: Estimator, name: str = "afsmc"):
+    def __init__(
+        self, gains: AFSMCGains, estimator: Estimator, name: str = "afsmc", coupled: bool = False
+    ):
         self.gains = gains
         self.estimator = estimator
         self.name = name
+        self.coupled = coupled
 
-    def reset(self, n: int, dt: float, ops: Ops = ARRAY) -> None:
+    def reset(self, n: Shape, dt: float, ops: Ops = ARRAY) -> None:
         super().reset(n, dt, ops)
         o = self.ops
         self.v_fa = o.zeros(n)
@@ -158,7 +167,8 @@ class AFSMC(Law):
                 predicted = self.predicted
             self.e_m = e_m = model_error(acc, predicted, v_fa)
             self.v_fa = v_fa = v_fa_step(v_fa, e_m, self.saturated, g, self.dt, o)
-        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, v_fa, o)
+        G = est.input_matrix(theta, omega) if self.coupled else None  # type: ignore[attr-defined]
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, v_fa, o, None, G)
         phi = est.phi
         v, phi_v = resolve_phi(
             w,
@@ -169,7 +179,7 @@ class AFSMC(Law):
             o=o,
         )
         # The prediction x_ddot_hat* for this tick (eq. 9), held for the next tick's e_m.
-        self.predicted = f_hat + g_hat * (v + phi_v)
+        self.predicted = f_hat + apply_input(g_hat, G, v + phi_v)
         self.saturated = o.abs(phi_v) > SATURATED
         self.v_prev = v
         self.started = True

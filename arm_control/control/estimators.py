@@ -2,25 +2,61 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from typing import Any, Protocol
+
+import mujoco
+import numpy as np
 
 from arm_control.control.ops import Ops
 from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain, saturate
 
 
 class Estimator(Protocol):
-    """What a model-based law needs: x_ddot_hat = f_hat + g_hat (v + phi_hat)  (eq. 9).
+    """What a model-based law needs: q_ddot_hat = f_hat + G (v + phi_hat)  (eq. 9).
 
-    Every method takes the number flavour `o` of the run (`ops.FLOAT` or `ops.ARRAY`).
+    The states q, qd are floats for one single-hinge arm on `ops.FLOAT`, else (B, n)
+    arrays (the joint axis last; (B,) for a single hinge works too). The decentralised
+    law reads g_hat, the diagonal of the input matrix G; the coupled one G itself
+    (`CoupledEstimator`). Every method takes the number flavour `o` of the run.
     """
 
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
-        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states."""
+        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m, G's diagonal) at the states."""
         ...
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
         """phi_hat = u_hat - v, N m: the estimated saturation error of the command v."""
         ...
+
+
+class CoupledEstimator(Estimator, Protocol):
+    """An estimator that also gives the full input matrix G = M^-1 (the coupled law)."""
+
+    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
+        """G at the states (B, n): (B, n, n), rad/s^2 per N m."""
+        ...
+
+
+def per_arm(x: Any, like: Any) -> Any:
+    """A per-arm (B,) array as a (B, 1) column when the states `like` are (B, n), so that
+    it broadcasts over the joints; anything else unchanged (a float, a (B,) run)."""
+    if isinstance(x, np.ndarray) and x.ndim == 1 and np.ndim(like) == 2:
+        return x[:, None]
+    return x
+
+
+def _params_like(params: ArmParams, like: Any) -> ArmParams:
+    """`params` with its (B,) fields as (B, 1) columns for (B, n) states (see `per_arm`)."""
+    if np.ndim(like) != 2:
+        return params
+    cols = {
+        f.name: per_arm(getattr(params, f.name), like)
+        for f in dataclasses.fields(params)
+        if isinstance(getattr(params, f.name), np.ndarray)
+    }
+    return dataclasses.replace(params, **cols) if cols else params
 
 
 class ModelEstimator:
@@ -41,15 +77,24 @@ class ModelEstimator:
         self.params = params
         self.gain = gain
         self.knows_saturation = knows_saturation
+        self._columns: ArmParams | None = None
+
+    def _params(self, like: Any, o: Ops) -> ArmParams:
+        # On (B, 1) states a batch's (B,) constants act as (B, 1) columns.
+        if o.scalar or np.ndim(like) != 2:
+            return self.params
+        if self._columns is None:
+            self._columns = _params_like(self.params, like)
+        return self._columns
 
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
-        p = self.params
+        p = self._params(theta, o)
         return drift(p, theta, omega, o.cos), input_gain(p, theta, omega, self.gain)
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
         if not self.knows_saturation:
             return v * 0.0
-        return saturate(v, self.params.umax, o.clip) - v
+        return saturate(v, self._params(v, o).umax, o.clip) - v
 
 
 class WithoutPhi:
@@ -61,5 +106,98 @@ class WithoutPhi:
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
         return self.inner.fg(theta, omega, o)
 
+    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
+        return self.inner.input_matrix(theta, omega)  # type: ignore[attr-defined, no-any-return]
+
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
         return v * 0.0
+
+
+class RigidBodyEstimator:
+    """The rigid-body model of an MJCF as an estimator, for B arms of n hinges.
+
+    f_hat = M(q)^-1 (qfrc_passive - qfrc_bias) and G = M(q)^-1 are MuJoCo's own, computed
+    on a scratch MjData per arm (`mj_fwdPosition`, `mj_fwdVelocity`, `mj_solveM`): the
+    free acceleration at zero command (gravity, Coriolis, centrifugal, damping, springs;
+    no joint limit or contact) and the input matrix. g_hat is G's diagonal. Each arm may
+    have its own model (its links' masses, `link_models`); the answers at the last states
+    are kept, so that fg and input_matrix at one tick compute them once.
+
+    With `umax` (N m, (n,)) phi_hat = sat(v) - v, the true saturation of each motor (the
+    oracle); without it phi_hat = 0 (the nominal SMC, blind to the saturation).
+
+    Args:
+        models: one compiled model per arm, or one shared by all (same hinges, same order).
+        dofs: (n,) the hinges' dof addresses; qpos_adrs: (n,) their qpos addresses.
+        umax: (n,) each motor's saturation at its joint, or None.
+    """
+
+    def __init__(
+        self,
+        models: Sequence[mujoco.MjModel],
+        dofs: Any,
+        qpos_adrs: Any,
+        umax: Any = None,
+    ):
+        if not models:
+            raise ValueError("a rigid-body estimator needs at least one model")
+        self.models = list(models)
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self.dofs = np.asarray(dofs, dtype=np.intp)
+        self.qpos_adrs = np.asarray(qpos_adrs, dtype=np.intp)
+        n = self.n = len(self.dofs)
+        for m in self.models:
+            if m.nv != n:
+                raise ValueError(
+                    f"a rigid-body estimator needs a model whose every dof is one of its "
+                    f"{n} hinges; the model has nv = {m.nv}"
+                )
+        self.umax = None if umax is None else np.asarray(umax, dtype=np.float64)
+        self._key: tuple[bytes, bytes] | None = None
+        self._f: np.ndarray = np.zeros((0, n))
+        self._G: np.ndarray = np.zeros((0, n, n))
+        self._eye = np.eye(n)
+
+    def _solve(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+        q = np.asarray(theta, dtype=np.float64).reshape(-1, self.n)
+        qd = np.asarray(omega, dtype=np.float64).reshape(-1, self.n)
+        key = (q.tobytes(), qd.tobytes())
+        if key == self._key:
+            return self._f, self._G
+        B = len(q)
+        if len(self.models) not in (1, B):
+            raise ValueError(f"the estimator holds {len(self.models)} arms' models, got {B} arms")
+        f = np.empty((B, self.n))
+        G = np.empty((B, self.n, self.n))
+        eye, rhs, out = self._eye, np.empty((1, self.n)), np.empty((1, self.n))
+        Minv = np.empty((self.n, self.n))
+        shared = len(self.models) == 1
+        for b in range(B):
+            m = self.models[0 if shared else b]
+            d = self.datas[0 if shared else b]
+            d.qpos[self.qpos_adrs] = q[b]
+            d.qvel[self.dofs] = qd[b]
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
+            # In the model's dof order, then read at the hinges' dofs.
+            rhs[0] = d.qfrc_passive - d.qfrc_bias
+            mujoco.mj_solveM(m, d, out, rhs)
+            f[b] = out[0, self.dofs]
+            mujoco.mj_solveM(m, d, Minv, eye)
+            G[b] = Minv[np.ix_(self.dofs, self.dofs)]
+        self._key, self._f, self._G = key, f, G
+        return f, G
+
+    def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
+        f, G = self._solve(theta, omega)
+        shape = np.shape(theta)
+        g = np.diagonal(G, axis1=1, axis2=2)
+        return f.reshape(shape), g.reshape(shape)
+
+    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
+        return self._solve(theta, omega)[1]
+
+    def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
+        if self.umax is None:
+            return v * 0.0
+        return saturate(v, self.umax, o.clip) - v

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from arm_control.control.law import Law
+from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 
 
@@ -30,7 +30,7 @@ class OpenLoop(Law):
             raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
         self.hold = hold
 
-    def reset(self, n: int, dt: float, ops: Ops = ARRAY) -> None:
+    def reset(self, n: Shape, dt: float, ops: Ops = ARRAY) -> None:
         super().reset(n, dt, ops)
         self.k = 0
 

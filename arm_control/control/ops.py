@@ -3,7 +3,9 @@
 Every law, estimator and the fuzzy map is written once against this interface. `FLOAT`
 runs one arm on Python floats, several times faster than numpy on one element inside
 MuJoCo's 1 kHz control callback; `ARRAY` and `NUMPY` run B arms on numpy arrays of
-shape (B,). Each operation is an attribute of the flavour's instance (not a method), so
+shape (B, n), n hinges each (or (B,)): every operation is elementwise, so the joint axis
+changes nothing of an entry's arithmetic and a (B, 1) run has the bits of a (B,) one.
+Each operation is an attribute of the flavour's instance (not a method), so
 that a law reads it as cheaply as a local.
 
 The two array flavours differ only in their transcendental functions (tanh, erf, cos):
@@ -83,15 +85,15 @@ def _minimum(a: float, b: float) -> float:
     return a if a < b else b
 
 
-def _full_float(n: int, value: float) -> float:
+def _full_float(n: Any, value: float) -> float:
     return float(value)
 
 
-def _zeros_float(n: int) -> float:
+def _zeros_float(n: Any) -> float:
     return 0.0
 
 
-def _falses_float(n: int) -> bool:
+def _falses_float(n: Any) -> bool:
     return False
 
 
@@ -125,7 +127,12 @@ def weighted_sum(c: Any, w: Weights, z: Any) -> Any:
 
 
 def _numpy_tanh_layer(p: Weights, q: Weights, r: Weights, x: Any, y: Any) -> np.ndarray:
-    # All H units at once: (H, 1) columns against the (B,) states, an (H, B) array.
+    # All H units at once: (H, 1, ...) columns against the states ((B,) or (B, n)), an
+    # (H, B) or (H, B, n) array.
+    pad = max(np.ndim(x), np.ndim(y), 1) - 1
+    if pad:
+        shape = (-1, 1) + (1,) * pad
+        return np.tanh(p.col.reshape(shape) * x + q.col.reshape(shape) * y + r.col.reshape(shape))
     return np.tanh(p.col * x + q.col * y + r.col)
 
 
@@ -151,15 +158,15 @@ def _array_any(x: Any) -> bool:
     return bool(np.asarray(x).any())
 
 
-def _full_array(n: int, value: float) -> np.ndarray:
+def _full_array(n: Any, value: float) -> np.ndarray:
     return np.full(n, value, dtype=np.float64)
 
 
-def _zeros_array(n: int) -> np.ndarray:
+def _zeros_array(n: Any) -> np.ndarray:
     return np.zeros(n)
 
 
-def _falses_array(n: int) -> np.ndarray:
+def _falses_array(n: Any) -> np.ndarray:
     return np.zeros(n, dtype=bool)
 
 
@@ -180,9 +187,9 @@ class _Float:
         self.minimum: Callable[[Any, Any], Any] = _minimum
         self.any: Callable[[Any], bool] = bool
         self.all: Callable[[Any], bool] = bool
-        self.full: Callable[[int, float], Any] = _full_float
-        self.zeros: Callable[[int], Any] = _zeros_float
-        self.falses: Callable[[int], Any] = _falses_float
+        self.full: Callable[[Any, float], Any] = _full_float
+        self.zeros: Callable[[Any], Any] = _zeros_float
+        self.falses: Callable[[Any], Any] = _falses_float
         self.tanh_layer: Callable[..., Any] = tanh_layer_of(math.tanh)
         self.weighted_sum: Callable[..., Any] = weighted_sum
 
@@ -210,9 +217,9 @@ class _Array:
         self.minimum: Callable[[Any, Any], Any] = np.minimum
         self.any: Callable[[Any], bool] = _array_any
         self.all: Callable[[Any], bool] = _array_all
-        self.full: Callable[[int, float], Any] = _full_array
-        self.zeros: Callable[[int], Any] = _zeros_array
-        self.falses: Callable[[int], Any] = _falses_array
+        self.full: Callable[[Any, float], Any] = _full_array
+        self.zeros: Callable[[Any], Any] = _zeros_array
+        self.falses: Callable[[Any], Any] = _falses_array
         # A layer of tanh units: unit by unit as on floats (the same bits), or all units
         # in one (H, B) array with the heads summed unit by unit.
         self.tanh_layer: Callable[..., Any] = (

@@ -7,8 +7,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from arm_control.control.estimators import Estimator, ModelEstimator
-from arm_control.control.law import Law
+import numpy as np
+
+from arm_control.control.estimators import Estimator, ModelEstimator, per_arm
+from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.plant.params import ArmParams
 
@@ -85,15 +87,29 @@ def smc_target(
     v_fa: Any = 0.0,
     o: Ops = ARRAY,
     k: Any = None,
+    G: Any = None,
 ) -> Any:
     """w = (-c e_dot - f_hat + xd_ddot - K erf(s/eps) - v_FA) / g_hat, N m.
 
     This is eqs. (8), (10) and (20) before the phi compensation, with the switching term
     smoothed by erf (eq. 11): the law asks for v + phi_hat(v) = w, the input the actuator
-    should apply. `k` overrides gains.K (a float, or (B,) for a batch of arms).
+    should apply. Per joint (decentralised) on (B, n) numbers; with the input matrix `G`
+    ((B, n, n), the coupled law) w = G^-1 (...) instead of the division by g_hat. `k`
+    overrides gains.K (a float, or an array that broadcasts against s).
     """
     k = gains.K if k is None else k
-    return (-gains.c * e_dot - f_hat + xd_ddot - k * o.erf(s / gains.eps) - v_fa) / g_hat
+    a = -gains.c * e_dot - f_hat + xd_ddot - k * o.erf(s / gains.eps) - v_fa
+    return a / g_hat if G is None else solve_input(G, a)
+
+
+def solve_input(G: np.ndarray, a: Any) -> np.ndarray:
+    """x with G x = a, per arm: G (B, n, n), a (B, n)."""
+    return np.linalg.solve(G, np.asarray(a)[..., None])[..., 0]
+
+
+def apply_input(g_hat: Any, G: Any, u: Any) -> Any:
+    """The acceleration the input u gives: g_hat u per joint, or G u with the input matrix."""
+    return g_hat * u if G is None else (G @ np.asarray(u)[..., None])[..., 0]
 
 
 def resolve_phi(
@@ -163,21 +179,33 @@ class SMC(Law):
 
     w = (-c e_dot - f_hat + xd_ddot - K erf(s/eps)) / g_hat, s = c e + e_dot. With the true
     model and phi this is the oracle of eq. (8); with the nominal model and phi_hat = 0 it
-    is the plain SMC; with the network it is the NNSMC of eq. (10).
+    is the plain SMC; with the network it is the NNSMC of eq. (10). On n hinges each joint
+    has its own surface; `coupled` inverts the estimator's full input matrix
+    (`smc_target`'s G) instead of dividing by its diagonal.
     """
 
     specialise = True
+    #: sup |tau_dist| per joint, N m, that the switching gain meets through the input
+    #: matrix (`coupled_sliding_gain`); None: the switching gain is K.
+    disturbance_bound: Any = None
 
-    def __init__(self, gains: SMCGains, estimator: Estimator, name: str = "smc"):
+    def __init__(
+        self, gains: SMCGains, estimator: Estimator, name: str = "smc", coupled: bool = False
+    ):
         self.gains = gains
         self.estimator = estimator
         self.name = name
+        self.coupled = coupled
         self.K: Any = gains.K  # the switching gain, rad/s^2: gains.K unless a law sets it
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.gains, self.ops, self.estimator
         e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
-        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o, self.K)
+        G = est.input_matrix(theta, omega) if self.coupled else None  # type: ignore[attr-defined]
+        k = self.K
+        if self.disturbance_bound is not None:
+            k = coupled_sliding_gain(k, self.disturbance_bound, G)
+        w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o, k, G)
         v, _ = resolve_phi(w, lambda v: est.phi(theta, omega, v, o), o=o)
         self.s, self.f_hat, self.g_hat = s, f_hat, g_hat
         return v
@@ -193,6 +221,17 @@ def sliding_gain(K: Any, disturbance_bound: Any, inertia: Any) -> Any:
     be (B,) arrays.
     """
     return K + disturbance_bound / inertia
+
+
+def coupled_sliding_gain(K: Any, disturbance_bound: Any, G: np.ndarray) -> np.ndarray:
+    """`sliding_gain` on n hinges: K + |G| D per joint, rad/s^2, (B, n).
+
+    A disturbance d with |d_j| <= D_j adds G d to the acceleration, and |(G d)_i| <=
+    sum_j |G_ij| D_j at the state of the tick: the bound the switching term must meet at
+    joint i. D is (n,), (B, n) or a number; for one hinge this is K + D / I.
+    """
+    D = np.broadcast_to(np.asarray(disturbance_bound, dtype=np.float64), G.shape[:-1])
+    return K + (np.abs(G) @ D[..., None])[..., 0]
 
 
 class Oracle(SMC):
@@ -217,6 +256,46 @@ class Oracle(SMC):
             self.K = gains.K
         else:
             self.K = sliding_gain(gains.K, disturbance_bound, params.inertia)
+        self._K = self.K
 
-    def on_plant_change(self, params: ArmParams) -> None:
+    def reset(self, n: Shape, dt: float, ops: Ops = ARRAY) -> None:
+        super().reset(n, dt, ops)
+        # On (B, 1) numbers a batch's (B,) gains act as (B, 1) columns.
+        self.K = per_arm(self._K, np.empty(n) if not isinstance(n, int) else 0.0)
+
+    def on_plant_change(self, params: Any) -> None:
         self.estimator = ModelEstimator(params, self.gain, knows_saturation=True)
+
+
+class RigidOracle(SMC):
+    """The oracle on n hinges: computed torque with the true rigid-body model of each arm.
+
+    w = G^-1 (-c e_dot - f + xd_ddot - K_i erf(s_i/eps)) = M (...) per arm, with f and
+    G = M^-1 the plant's own (`estimators.RigidBodyEstimator` at the arms' true link
+    masses), the true saturation of each motor as phi, and a switching gain that meets the
+    sliding condition against the disturbance's bound through the input matrix
+    (`coupled_sliding_gain`); it never knows the disturbance's signal. A payload gives it
+    the arms' new link mass scales (`on_plant_change`).
+
+    Args:
+        gains: the sliding mode gains; gains.K is the margin over the disturbance.
+        truth: the true model of arms of given link mass scales ((B, n)) as an estimator.
+        scales: the arms' link mass scales, (B, n).
+        disturbance_bound: N m, sup |tau_dist| of each arm's joints ((B, n), (n,) or a
+            number; 0: none, K = gains.K).
+    """
+
+    def __init__(
+        self,
+        gains: SMCGains,
+        truth: Callable[[Any], Estimator],
+        scales: Any,
+        disturbance_bound: Any = 0.0,
+    ):
+        super().__init__(gains, truth(scales), "oracle", coupled=True)
+        self.truth = truth
+        if np.any(np.asarray(disturbance_bound) != 0):
+            self.disturbance_bound = np.asarray(disturbance_bound, dtype=np.float64)
+
+    def on_plant_change(self, params: Any) -> None:
+        self.estimator = self.truth(params)
