@@ -54,6 +54,21 @@ def _raw_stepper(sc: Scenario, steps: int) -> Callable[[], None]:
     step = mujoco.mj_step
     ctrl = d.ctrl
 
+    if arm.n_joints > 1:
+        inv = (1.0 / arm.gears).tolist()
+        aids = arm.actuator_ids.tolist()
+
+        def run_joints() -> None:
+            # Every motor's ctrl set at every step, as the loop sets them.
+            mujoco.mj_resetData(m, d)
+            for k in range(steps):
+                tq = 5.0 + 1e-4 * k
+                for a, g in zip(aids, inv, strict=True):
+                    ctrl[a] = tq * g
+                step(m, d)
+
+        return run_joints
+
     def run() -> None:
         mujoco.mj_resetData(m, d)
         for k in range(steps):
@@ -255,8 +270,8 @@ def _rollout_models(sc: Scenario, arms: Any) -> tuple[list[mujoco.MjModel], np.n
         mujoco.mj_setConst(m, mujoco.MjData(m))
         models.append(m)
         mujoco.mj_resetData(m, d)
-        d.qpos[arm.qpos_adr] = float(arms.theta0[b])
-        d.qvel[arm.dof] = float(arms.omega0[b])
+        d.qpos[arm.qpos_adr] = float(arms.theta0[b, 0])
+        d.qvel[arm.dof] = float(arms.omega0[b, 0])
         mujoco.mj_getState(m, d, state[b], spec)
     return models, state, arm.gear
 
@@ -480,6 +495,112 @@ def time_generation(
     }
 
 
+#: The n-hinge arms of the bench (the single hinge is the default scenario's): the model,
+#: and the laws timed on it.
+JOINT_MODELS = {2: "two_link_scene.xml", 7: "seven_link_scene.xml"}
+JOINT_LAWS = ("pd", "smc")
+
+
+def _joint_arms(n: int, B: int, seed: int) -> Any:
+    """B arms of n hinges nobody tuned: per-link masses x U[0.8, 1.2], damping x U[0.7,
+    1.3], initial angles U[-0.2, 0.2] rad."""
+    from arm_control.closed_loop.arms import Arms
+
+    rng = np.random.default_rng(seed)
+    return Arms(
+        mass_scale=rng.uniform(0.8, 1.2, (B, n)),
+        damping_scale=rng.uniform(0.7, 1.3, (B, n)),
+        theta0=rng.uniform(-0.2, 0.2, (B, n)),
+        omega0=np.zeros((B, n)),
+        disturbances=((scenario_mod.DisturbanceSpec(),),) * B,
+        noise_seeds=np.arange(B),
+    )
+
+
+def joints_figures(
+    n: int, repeats: int, *, duration: float = 2.0, arms: int = 256, threads: int = 0
+) -> dict[str, Any]:
+    """The loop and batch figures of an n-hinge arm against its own model's floors.
+
+    - loop_overhead_ratio[law]: `simulate` of the law (its law on (1, n) arrays in MuJoCo's
+      control callback; no recording) over a raw Python loop of `mj_step` on the same
+      model that sets every motor's ctrl, alternated per repeat, the median of the ratios;
+    - sweep_over_rollout_floor[law]: `run_batch` of `arms` arms (their own link masses and
+      damping, `_joint_arms`) over `mujoco.rollout` of the same arms' models, open loop,
+      as many physics steps and threads, per arm-step, the median of the ratios.
+    """
+    from mujoco import rollout
+
+    from arm_control.closed_loop.core import run_batch
+    from arm_control.control.estimators import RigidBodyEstimator
+
+    sc = scenario_mod.load().replace(
+        plant={"model": JOINT_MODELS[n], "umax": None}, run={"duration": duration}
+    )
+    steps = sc.ticks * sc.steps_per_tick
+    raw = _raw_stepper(sc, steps)
+    models = factory.Models.load(sc, list(JOINT_LAWS))
+    n_thread = threads or local_cpus()
+    batch_arms = _joint_arms(n, arms, seed=0)
+    arm = make_plant(sc)
+    assert isinstance(arm, MujocoArm)
+    # Each arm's own model for the floor, as the batch sets it (the rigid-body estimator's
+    # copies are made with the plant's arithmetic).
+    own = RigidBodyEstimator.of_arm(arm, batch_arms.mass_scale, batch_arms.damping_scale)
+    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state = np.zeros((arms, mujoco.mj_stateSize(arm.model, spec)))
+    d = mujoco.MjData(arm.model)
+    for b, m in enumerate(own.models):
+        mujoco.mj_resetData(m, d)
+        d.qpos[arm.qpos_adrs] = batch_arms.theta0[b]
+        mujoco.mj_getState(m, d, state[b], spec)
+    ramp = (5.0 + 1e-4 * np.arange(steps))[None, :, None] / arm.gears[None, None, :]
+    ctrl = np.ascontiguousarray(np.broadcast_to(ramp, (arms, steps, arm.model.nu)))
+    ctrl = ctrl[:, :, np.argsort(arm.actuator_ids)]
+    out: dict[str, Any] = {
+        "model": JOINT_MODELS[n],
+        "n_joints": n,
+        "duration": duration,
+        "arms": arms,
+        "threads": n_thread,
+        "loop_overhead_ratio": {},
+        "loop_us_per_step": {},
+        "sweep_over_rollout_floor": {},
+        "sweep_us_per_arm_step": {},
+    }
+    raws, floors = [], []
+    for law_name in JOINT_LAWS:
+        ratios, loops, sweeps, sweep_ratios = [], [], [], []
+        for k in range(repeats + 1):
+            r = median_time(raw, 1, warmup=0)
+            law = factory.build(law_name, sc, models)
+            start = time.perf_counter()
+            simulate(sc, law, plant=arm)
+            loop = time.perf_counter() - start
+            blaw = factory.build(law_name, sc, models, arms=batch_arms)
+            bt = run_batch(sc, blaw, batch_arms, threads=n_thread)
+            datas = [mujoco.MjData(own.models[0]) for _ in range(n_thread)]
+            start = time.perf_counter()
+            rollout.rollout(own.models, datas, state, ctrl)
+            floor = time.perf_counter() - start
+            if k == 0:
+                continue  # the warm-up
+            raws.append(r / steps * 1e6)
+            floors.append(floor / (arms * steps) * 1e6)
+            ratios.append(loop / r)
+            loops.append(loop / steps * 1e6)
+            sweep = bt.wall_s / (arms * bt.physics_steps) * 1e6
+            sweeps.append(sweep)
+            sweep_ratios.append(sweep / floors[-1])
+        out["loop_overhead_ratio"][law_name] = statistics.median(ratios)
+        out["loop_us_per_step"][law_name] = statistics.median(loops)
+        out["sweep_over_rollout_floor"][law_name] = statistics.median(sweep_ratios)
+        out["sweep_us_per_arm_step"][law_name] = statistics.median(sweeps)
+    out["mj_step_us"] = statistics.median(raws)
+    out["rollout_us_per_arm_step"] = statistics.median(floors)
+    return out
+
+
 def measure(repeats: int = 5, *, quick: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, in one dict."""
     if repeats < 5 and not quick:
@@ -493,6 +614,12 @@ def measure(repeats: int = 5, *, quick: bool = False) -> dict[str, Any]:
     r.update(controller_step_us(sc, repeats))
     r.update(de_generation(sc, repeats))
     r.update(sweep_and_floor(sc, repeats, duration=0.5 if quick else 2.0))
+    r["joints"] = {
+        str(n): joints_figures(
+            n, repeats, duration=0.2 if quick else 1.0, arms=64 if quick else 256
+        )
+        for n in JOINT_MODELS
+    }
     return r
 
 
@@ -557,6 +684,17 @@ def markdown(r: dict[str, Any]) -> str:
         lines += ["", "| where a physics step of `simulate` goes | us |", "|---|---|"]
         for key in (*BREAKDOWN_PARTS, "unexplained", "total"):
             lines.append(f"| {key} | {b[key]:.3g} |")
+    for n, j in r.get("joints", {}).items():
+        lines += [
+            "",
+            f"| n = {n} ({j['model']}) | mj_step us | loop / mj_step | batch / rollout |",
+            "|---|---|---|---|",
+        ]
+        for law in j["loop_overhead_ratio"]:
+            lines.append(
+                f"| {law} | {j['mj_step_us']:.3g} | {j['loop_overhead_ratio'][law]:.3g} | "
+                f"{j['sweep_over_rollout_floor'][law]:.3g} |"
+            )
     m = r["machine"]
     lines.append("")
     lines.append(

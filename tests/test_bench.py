@@ -71,7 +71,7 @@ def test_rollouts_arms_are_the_batchs_arms(tiny):
         assert_array_equal(m.body_inertia, inertia[b])
         assert_array_equal(m.dof_damping, damping[b])
     arm = engine.arm
-    assert_array_equal(state[:, 1 + arm.qpos_adr], arms.theta0)
+    assert_array_equal(state[:, 1 + arm.qpos_adr], arms.theta0[:, 0])
     assert gear == arm.gear
 
 

@@ -186,7 +186,7 @@ def test_the_command_is_held_over_every_physics_step_of_a_tick(default):
     assert len(ctrl_log) == tr.steps == 200
     held = np.array(ctrl_log).reshape(50, 4)
     assert_array_equal(held, held[:, :1].repeat(4, axis=1))  # constant within each tick
-    assert_array_equal(held[:, 0], np.clip(tr.v, -11, 11))  # and it is the tick's command
+    assert_array_equal(held[:, 0], np.clip(tr.v[:, 0], -11, 11))  # and it is the tick's command
     assert_array_equal(tr.u, np.clip(tr.v, -11, 11))
 
 
@@ -327,7 +327,7 @@ def test_disturbance_is_applied_and_recorded(default):
     )
     plant, law = _oracle(sc)
     tr = loop.simulate(sc, law, plant=plant)
-    assert_array_equal(tr.tau_dist, np.where(tr.t >= 0.5 - 1e-12, 2.0, 0.0))
+    assert_array_equal(tr.tau_dist[:, 0], np.where(tr.t >= 0.5 - 1e-12, 2.0, 0.0))
     calm_sc = sc.replace(disturbance={"amplitude": 0.0})
     plant, law = _oracle(calm_sc)
     calm = loop.simulate(calm_sc, law, plant=plant)

@@ -65,11 +65,11 @@ def test_run_figure_panels(oracle_trace):
     assert all(axes[0].get_shared_x_axes().joined(axes[0], ax) for ax in axes[1:])
     assert fig.get_suptitle() == "oracle on paper"
     # The panels draw the trace's own arrays.
-    assert_array_equal(axes[0].lines[0].get_ydata(), oracle_trace.theta)
-    assert_array_equal(axes[0].lines[1].get_ydata(), oracle_trace.theta_d)
-    assert_array_equal(axes[1].lines[0].get_ydata(), oracle_trace.v)
-    assert_array_equal(axes[2].lines[0].get_ydata(), oracle_trace.u)
-    assert_array_equal(axes[3].lines[0].get_ydata(), oracle_trace.error)
+    assert_array_equal(axes[0].lines[0].get_ydata(), oracle_trace.theta[:, 0])
+    assert_array_equal(axes[0].lines[1].get_ydata(), oracle_trace.theta_d[:, 0])
+    assert_array_equal(axes[1].lines[0].get_ydata(), oracle_trace.v[:, 0])
+    assert_array_equal(axes[2].lines[0].get_ydata(), oracle_trace.u[:, 0])
+    assert_array_equal(axes[3].lines[0].get_ydata(), oracle_trace.error[:, 0])
     # +-umax on the v and u panels.
     for ax in axes[1:3]:
         levels = sorted({float(y) for line in ax.lines[1:] for y in line.get_ydata()})
@@ -111,7 +111,7 @@ def test_error_overlay(tmp_path, oracle_trace):
         "0.01 rad",
     ]
     by_label = {line.get_label(): line for line in ax.lines}
-    assert_array_equal(by_label["oracle on paper"].get_ydata(), np.abs(oracle_trace.error))
+    assert_array_equal(by_label["oracle on paper"].get_ydata(), np.abs(oracle_trace.error[:, 0]))
     # Zeros are drawn at the floor, where a log axis can show them.
     assert_array_equal(by_label["exact on paper"].get_ydata(), plots.ERROR_FLOOR)
     band = by_label["0.01 rad"]

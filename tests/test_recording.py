@@ -46,14 +46,15 @@ def assert_holds(rec: recording.RrdRecording, trace: Trace) -> None:
     n = len(trace.t)
     for channel in recording.SERIES:
         # Copied values: exact, NaN included.
-        assert_array_equal(rec.scalars[channel], getattr(trace, channel), err_msg=channel)
+        want = np.asarray(getattr(trace, channel)).reshape(n, -1)[:, 0]  # one hinge: (T, 1)
+        assert_array_equal(rec.scalars[channel], want, err_msg=channel)
         assert_array_equal(rec.ticks[channel], np.arange(n))
         # sim_time is stored in whole nanoseconds, rounded to the nearest.
         assert_allclose(rec.times[channel], trace.t, rtol=0, atol=0.5e-9 + 1e-15)
     # Quaternions are stored as float32; poses at ARM_RATE a second and at the last tick.
     poses = recording.arm_ticks(np.asarray(trace.t))
     assert_array_equal(rec.arm_ticks, poses)
-    assert_allclose(rec.arm_theta, trace.theta[poses], rtol=0, atol=1e-6)
+    assert_allclose(rec.arm_theta, trace.theta[poses, 0], rtol=0, atol=1e-6)
     if n > 1:
         assert poses[0] == 0 and poses[-1] == n - 1
         assert np.max(np.diff(rec.times["theta"][poses])) <= 1.0 / recording.ARM_RATE + 1e-9
@@ -410,14 +411,14 @@ def test_a_comparison_is_one_recording_per_scenario_with_a_path_per_controller(t
     nominal = recs["compare on nominal"]
     assert nominal.application_id == recording.COMPARE_APPLICATION_ID
     # Every controller is its own entity, on the shared timeline.
-    assert_array_equal(nominal.scalars["position/pd"], a.theta)
-    assert_array_equal(nominal.scalars["position/oracle"], b.theta)
-    assert_array_equal(nominal.scalars["error/oracle"], b.error)
-    assert_array_equal(nominal.scalars["velocity/pd"], a.omega)
-    assert_array_equal(nominal.scalars["torque/oracle"], b.u)
-    assert_array_equal(nominal.scalars["position/theta_d"], a.theta_d)
+    assert_array_equal(nominal.scalars["position/pd"], a.theta[:, 0])
+    assert_array_equal(nominal.scalars["position/oracle"], b.theta[:, 0])
+    assert_array_equal(nominal.scalars["error/oracle"], b.error[:, 0])
+    assert_array_equal(nominal.scalars["velocity/pd"], a.omega[:, 0])
+    assert_array_equal(nominal.scalars["torque/oracle"], b.u[:, 0])
+    assert_array_equal(nominal.scalars["position/theta_d"], a.theta_d[:, 0])
     assert_array_equal(nominal.times["position/pd"], nominal.times["position/oracle"])
-    assert_array_equal(recs["compare on mismatch"].scalars["position/pd"], c.theta)
+    assert_array_equal(recs["compare on mismatch"].scalars["position/pd"], c.theta[:, 0])
     assert "| oracle | ok |" in nominal.info
     # The blueprint overlays: each panel takes every controller under its entity.
     reader = RrdReader(path)

@@ -26,6 +26,15 @@ def load_scenario(
 def header(sc: Scenario) -> str:
     """One line naming the scenario and where its saturation and timestep came from."""
     arm = sc.arm
+    if arm.n_joints > 1:
+        umax = " ".join(f"{u:g}" for u in arm.umax_per_joint)
+        gears = " ".join(f"{g:g}" for g in arm.gears)
+        return (
+            f"scenario {sc.name}: {arm.n_joints} hinges ({', '.join(arm.joints)}), umax "
+            f"{umax} N m ({arm.umax_source}), timestep {arm.timestep:g} s "
+            f"({arm.timestep_source}), control_dt {sc.run.control_dt:g} s, gears {gears}, "
+            f"{sc.run.duration:g} s, seed {sc.run.seed}"
+        )
     line = (
         f"scenario {sc.name}: umax {arm.umax:g} N m ({arm.umax_source}), timestep "
         f"{arm.timestep:g} s ({arm.timestep_source}), control_dt {sc.run.control_dt:g} s, "

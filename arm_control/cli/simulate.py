@@ -103,7 +103,10 @@ def options(args: argparse.Namespace) -> SimulateOptions:
 
 
 def result_dict(trace: Trace) -> dict[str, Any]:
-    """The JSON of one run: scenario (resolved), controller, status, sizes, timing, metrics."""
+    """The JSON of one run: scenario (resolved), controller, status, sizes, timing, metrics
+    (each figure summed or the worst over the joints, `metrics.aggregate`) and the metrics
+    of each joint (`metrics_per_joint`: each figure a list, one entry per joint)."""
+    joints = metrics.of_trace_per_joint(trace)
     return {
         "scenario": trace.scenario.to_dict(),
         "controller": trace.controller,
@@ -115,8 +118,12 @@ def result_dict(trace: Trace) -> dict[str, Any]:
         "sim_time_s": trace.sim_time_s,
         "wall_s": trace.wall_s,
         "units": {"u": "N m at the joint", "v": "N m at the joint", "umax": "N m at the joint"},
-        "umax": trace.umax,
-        "metrics": metrics.of_trace(trace),
+        "umax": trace.umax if trace.n_joints == 1 else trace.umax_per_joint.tolist(),
+        "metrics": metrics.aggregate(joints),
+        "n_joints": trace.n_joints,
+        "joints": list(trace.scenario.arm.joints),
+        "umax_per_joint": trace.umax_per_joint.tolist(),
+        "metrics_per_joint": metrics.transpose(joints),
     }
 
 

@@ -22,18 +22,26 @@ from arm_control.signals.sensor import noise_table
 MAX_VALUES = 400_000_000
 
 
+#: The fields of Arms that have one value per arm and joint, (B, n).
+PER_JOINT = ("mass_scale", "damping_scale", "theta0", "omega0")
+
+
 @dataclass(frozen=True)
 class Arms:
-    """The B arms of one run, each a variant of its scenario's arm. All fields are (B,).
+    """The B arms of one run of n-hinge arms, each a variant of its scenario's arm.
 
-    The scales are relative to the model file's arm, as [plant] mass_scale is; a single
-    run is `Arms.of(scenario)`, a batch of episodes is built by `experiments.episodes`.
+    mass_scale, damping_scale, theta0 and omega0 are (B, n), one column per hinge (a
+    (B,) array given to the constructor is the column of a single hinge); the other
+    fields are (B,). The scales are relative to the model file's arm, as [plant]
+    mass_scale is: column i of mass_scale scales link i (`MujocoArm.link_bodies`), of
+    damping_scale joint i's damping. A single run is `Arms.of(scenario)`, a batch of
+    episodes is built by `experiments.episodes`.
     """
 
-    mass_scale: np.ndarray  # true mass (and inertia) / model-file mass
-    damping_scale: np.ndarray  # true damping / model-file damping
-    theta0: np.ndarray  # rad, the initial angle
-    omega0: np.ndarray  # rad/s, the initial velocity
+    mass_scale: np.ndarray  # true mass (and inertia) / model-file mass, per link
+    damping_scale: np.ndarray  # true damping / model-file damping, per joint
+    theta0: np.ndarray  # rad, the initial angle of each joint
+    omega0: np.ndarray  # rad/s, the initial velocity of each joint
     disturbances: tuple[tuple[DisturbanceSpec, ...], ...]  # each arm's torques, summed
     noise_seeds: np.ndarray  # int, the seed of each arm's velocity noise
     #: The factor the payload brings to each arm's mass when it lands, (B,); None: the
@@ -42,13 +50,21 @@ class Arms:
 
     def __post_init__(self) -> None:
         n = len(self.disturbances)
-        names = ["mass_scale", "damping_scale", "theta0", "omega0", "noise_seeds"]
-        if self.payload_scale is not None:
-            names.append("payload_scale")
+        names = ["noise_seeds"] + (["payload_scale"] if self.payload_scale is not None else [])
         for name in names:
             a = np.atleast_1d(np.asarray(getattr(self, name)))
             if a.shape != (n,):
                 raise ValueError(f"Arms.{name} must have shape ({n},), got {a.shape}")
+            object.__setattr__(self, name, a)
+        joints = None
+        for name in PER_JOINT:
+            a = np.asarray(getattr(self, name))
+            if a.ndim <= 1:
+                a = np.atleast_1d(a).reshape(-1, 1)
+            if joints is None:
+                joints = a.shape[-1]
+            if a.shape != (n, joints):
+                raise ValueError(f"Arms.{name} must have shape ({n}, {joints}), got {a.shape}")
             object.__setattr__(self, name, a)
         if n < 1:
             raise ValueError("a run needs at least one arm")
@@ -56,15 +72,26 @@ class Arms:
     def __len__(self) -> int:
         return len(self.disturbances)
 
+    @property
+    def joints(self) -> int:
+        """The hinges of each arm, n."""
+        return int(self.theta0.shape[1])
+
     @classmethod
     def of(cls, scenario: Scenario) -> Arms:
         """The scenario's own arm: its scales, initial state, disturbance and seed."""
         p, init = scenario.plant, scenario.initial
+        n = scenario.arm.n_joints
+
+        def row(x: Any) -> np.ndarray:
+            # One number for every joint, or n of them.
+            return np.broadcast_to(np.asarray(x, dtype=np.float64), (n,))[None, :].copy()
+
         return cls(
-            mass_scale=np.array([p.mass_scale]),
-            damping_scale=np.array([p.damping_scale]),
-            theta0=np.array([init.theta]),
-            omega0=np.array([init.omega]),
+            mass_scale=row(p.mass_scale),
+            damping_scale=row(p.damping_scale),
+            theta0=row(init.theta),
+            omega0=row(init.omega),
             disturbances=((scenario.disturbance,),),
             noise_seeds=np.array([scenario.run.seed], dtype=np.int64),
         )
@@ -83,10 +110,14 @@ class Arms:
         )
 
     def params(self, nominal: ArmParams, *, single: bool) -> ArmParams:
-        """Each arm's true constants: floats for a single run, else (B,) arrays."""
+        """Each single-hinge arm's true constants (eq. 30): floats for a single run, else
+        (B,) arrays."""
+        if self.joints != 1:
+            raise ValueError(f"the constants of eq. (30) are a single hinge's; n = {self.joints}")
+        mass, damping = self.mass_scale[:, 0], self.damping_scale[:, 0]
         if single:
-            return nominal.scaled(float(self.mass_scale[0]), float(self.damping_scale[0]))
-        return nominal.scaled(self.mass_scale.astype(float), self.damping_scale.astype(float))
+            return nominal.scaled(float(mass[0]), float(damping[0]))
+        return nominal.scaled(mass.astype(float), damping.astype(float))
 
 
 @dataclass(frozen=True)
@@ -95,9 +126,13 @@ class Plan:
 
     Attributes:
         ticks: control ticks; n_sub: physics steps per tick; dt, h: their lengths, s.
-        xd, xd_dot, xd_ddot: the reference at each tick, lists of floats.
-        tau: the disturbance at each physics step, N m, (ticks x n_sub, B); None if zero.
-        noise: the velocity noise at each tick, rad/s, (ticks, B); None without noise.
+        joints: the hinges of each arm, n.
+        xd, xd_dot, xd_ddot: the reference at each tick: for one hinge lists of floats
+            (what the float path indexes fastest), else (ticks, n) arrays.
+        tau: the disturbance at each physics step, N m, (ticks x n_sub, B) for one hinge,
+            (ticks x n_sub, B, n) for n; None if zero.
+        noise: the velocity noise at each tick, rad/s, (ticks, B) for one hinge, (ticks,
+            B, n) for n; None without noise.
         payload_tick: the tick at which the payload lands (beyond `ticks` if never).
         payload_scale: the mass factor it brings to each arm, (B,).
     """
@@ -106,21 +141,22 @@ class Plan:
     n_sub: int
     dt: float
     h: float
-    xd: list[float]
-    xd_dot: list[float]
-    xd_ddot: list[float]
+    xd: Any
+    xd_dot: Any
+    xd_ddot: Any
     tau: np.ndarray | None
     noise: np.ndarray | None
     payload_tick: int
     payload_scale: np.ndarray
+    joints: int = 1
 
     @property
     def has_payload(self) -> bool:
         return self.payload_tick < self.ticks
 
     def reference_arrays(self) -> np.ndarray:
-        """theta_d at each tick, rad, (ticks,)."""
-        return np.asarray(self.xd)
+        """theta_d at each tick, rad, (ticks, n)."""
+        return np.asarray(self.xd).reshape(self.ticks, self.joints)
 
 
 def check_size(scenario: Scenario, n_arms: int, channels: int) -> None:
@@ -151,18 +187,36 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
     Raises:
         OptionError: the run is too large to allocate.
     """
-    check_size(scenario, len(arms), channels)
+    n = arms.joints
+    check_size(scenario, len(arms) * n, channels)
     ticks, n_sub = scenario.ticks, scenario.steps_per_tick
     dt, h = scenario.run.control_dt, scenario.timestep
     t = np.arange(ticks) * dt
-    xd, xd_dot, xd_ddot = reference_mod.evaluate(scenario.reference, t)
+    ref: Any = reference_mod.evaluate(scenario.reference, t)
+    xd: Any
+    xd_dot: Any
+    xd_ddot: Any
+    if n == 1:
+        xd, xd_dot, xd_ddot = (np.asarray(r).reshape(ticks).tolist() for r in ref)
+    else:
+        # A reference given once serves every joint.
+        xd, xd_dot, xd_ddot = (
+            np.ascontiguousarray(np.broadcast_to(np.asarray(r).reshape(ticks, -1), (ticks, n)))
+            for r in ref
+        )
     steps_t = np.arange(ticks * n_sub) * h
     tau: Any = None
     if any(s.kind != "none" and s.amplitude != 0 for specs in arms.disturbances for s in specs):
-        tau = np.zeros((ticks * n_sub, len(arms)))
+        tau = np.zeros((ticks * n_sub, len(arms)) + ((n,) if n > 1 else ()))
         for b, specs in enumerate(arms.disturbances):
             for spec in specs:
-                tau[:, b] += disturbance_mod.torque(spec, steps_t)
+                torque = disturbance_mod.torque(spec, steps_t)
+                if n > 1:
+                    # A torque given once acts at every joint.
+                    torque = np.broadcast_to(
+                        np.asarray(torque).reshape(len(steps_t), -1), (len(steps_t), n)
+                    )
+                tau[:, b] += torque
     payload = scenario.payload
     if arms.payload_scale is None:
         scales = np.full(len(arms), float(payload.mass_scale))
@@ -176,11 +230,12 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
         n_sub=n_sub,
         dt=dt,
         h=h,
-        xd=xd.tolist(),
-        xd_dot=xd_dot.tolist(),
-        xd_ddot=xd_ddot.tolist(),
+        xd=xd,
+        xd_dot=xd_dot,
+        xd_ddot=xd_ddot,
         tau=tau,
-        noise=noise_table(scenario.sensor, ticks, arms.noise_seeds.tolist()),
+        noise=noise_table(scenario.sensor, ticks, arms.noise_seeds.tolist(), n),
         payload_tick=payload_tick,
         payload_scale=scales,
+        joints=n,
     )

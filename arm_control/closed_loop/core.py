@@ -12,16 +12,20 @@ k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
 2. The divergence rules: theta NaN or beyond 100 rad ends an arm before its law runs; a
    command NaN, infinite or beyond 1e10 in actuator units (which MuJoCo would zero with a
    warning) ends it after; so does MuJoCo flagging a bad state or resetting its clock.
-3. The law's step, on floats for one arm and on (B,) arrays for a batch: the same code
-   (on floats, a step generated from it, `control.specialise`; for a batch, `ops.NUMPY`
-   by default or `ops.ARRAY` for the float path's bits, `control.ops`).
+3. The law's step, on floats for one single-hinge arm and on (B, n) arrays otherwise (a
+   batch, or one arm of n > 1 hinges as a batch of one): the same code (on floats, a step
+   generated from it, `control.specialise`; on arrays, `ops.NUMPY` by default for a batch
+   or `ops.ARRAY` for the float path's bits, `control.ops`; one n-hinge arm runs on
+   `ops.ARRAY`).
 4. The zero-order hold: the command is held over the tick's physics steps, each with its
    own disturbance torque.
 5. The record: u is the joint torque applied over the tick (actuator force x gear, after
    the saturation), in N m like v and umax.
 
-A payload multiplies each arm's mass by that arm's own factor from its tick on, and the
-law is told each arm's true constants after it (only the oracle listens). The engines in
+A payload multiplies each arm's mass by that arm's own factor from its tick on (a single
+hinge: every body the hinge moves; n hinges: the last link), and the law is told each
+arm's true constants after it (only the oracle listens): the ArmParams of eq. (30) for
+one hinge, the new link mass scales (B, n) for n. The engines in
 `engines` only step the physics; everything above is here.
 """
 
@@ -41,8 +45,8 @@ from arm_control.closed_loop.engines import control_callback  # noqa: F401  (re-
 from arm_control.closed_loop.trace import Trace
 from arm_control.control import specialise
 from arm_control.control.law import Law
-from arm_control.control.ops import FLOAT, NUMPY, Ops
-from arm_control.scenario.arm import Plant, make_plant
+from arm_control.control.ops import ARRAY, FLOAT, NUMPY, Ops
+from arm_control.scenario.arm import Plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.sensor import Sensor
 
@@ -72,8 +76,12 @@ class Health:
         self.reason: list[str | None] = [None] * n
 
     def kill(self, mask: Any, k: int, why: str) -> bool:
-        """Stop the arms in `mask` (a bool or (B,) bools) at tick k; True if none is left."""
-        hit = np.asarray(mask, dtype=bool).reshape(-1) & self.alive
+        """Stop the arms in `mask` (a bool, (B,) bools, or (B, n): an arm stops if any of
+        its joints is hit) at tick k; True if none is left."""
+        m: np.ndarray = np.asarray(mask, dtype=bool)
+        if m.ndim == 2:
+            m = np.asarray(m.any(axis=1))
+        hit = m.reshape(-1) & self.alive
         for b in np.flatnonzero(hit):
             self.done[b], self.reason[b] = k, why
         self.alive &= ~hit
@@ -81,8 +89,12 @@ class Health:
         return not self.alive.any()
 
     def mask(self, *values: Any) -> tuple[Any, ...]:
-        """The values with the stopped arms' entries zeroed, so no NaN reaches a law."""
-        return tuple(np.where(self.alive, v, 0.0) for v in values)
+        """The values ((B,) or (B, n)) with the stopped arms' entries zeroed, so no NaN
+        reaches a law."""
+        return tuple(np.where(self._alive_like(v), v, 0.0) for v in values)
+
+    def _alive_like(self, v: Any) -> np.ndarray:
+        return self.alive[:, None] if np.ndim(v) == 2 else self.alive
 
 
 class FloatRecorder:
@@ -140,11 +152,12 @@ class FloatRecorder:
 
 
 class ArrayRecorder:
-    """B arms' ticks in preallocated (ticks, B) arrays; `full` also keeps the telemetry."""
+    """B arms' ticks in preallocated (ticks, B, joints) arrays; `full` also keeps the
+    telemetry."""
 
-    def __init__(self, ticks: int, n: int, full: bool = False):
+    def __init__(self, ticks: int, n: int, full: bool = False, joints: int = 1):
         names = ["theta", "omega", "v", "u"] + (["s", "v_fa", "f_hat", "g_hat"] if full else [])
-        self.arrays = {name: np.full((ticks, n), np.nan) for name in names}
+        self.arrays = {name: np.full((ticks, n, joints), np.nan) for name in names}
         self.t = np.full(ticks, np.nan)
         self.full = full
         self.ticks_done = 0
@@ -161,23 +174,50 @@ class ArrayRecorder:
         self.ticks_done = k + 1
 
 
+class JointsRecorder(ArrayRecorder):
+    """One arm of n hinges: an ArrayRecorder of one arm read as FloatRecorder is read,
+    with (ticks, n) channels."""
+
+    def __init__(self, ticks: int, joints: int):
+        super().__init__(ticks, 1, True, joints)
+        #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
+        self.u = self.arrays["u"][:, 0, :]
+
+    @property
+    def ticks(self) -> int:
+        return self.ticks_done
+
+    def times(self) -> np.ndarray:
+        return self.t[: self.ticks_done].copy()
+
+    def channels(self) -> dict[str, np.ndarray]:
+        n = self.ticks_done
+        out = {name: a[:n, 0, :].copy() for name, a in self.arrays.items()}
+        out["t"] = self.times()
+        return out
+
+
 def make_control(
-    plan_: Plan, law: Law, o: Ops, health: Health, record: Callable[..., None], gear: float
+    plan_: Plan, law: Law, o: Ops, health: Health, record: Callable[..., None], gear: Any
 ) -> Callable[[int, float, Any, Any, Any], Any]:
     """The body of every tick, for floats and for arrays alike (see the module docstring).
 
-    `gear` (joint torque per unit of ctrl, N m) sets the command limit MAX_CTRL x gear.
+    `gear` (joint torque per unit of ctrl, N m; (n,) for n hinges) sets the command limit
+    MAX_CTRL x gear.
 
     Returns:
         control(k, t, theta, omega, acc) -> the command v (N m at the joint), or None when
         no arm is left running. Stopped arms of a batch get the command 0.
     """
     xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
-    sensor = Sensor(plan_.noise, plan_.dt, o.scalar)
+    noise = plan_.noise
+    if noise is not None and not o.scalar and noise.ndim == 2:
+        noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
+    sensor = Sensor(noise, plan_.dt, o.scalar)
     measure = sensor.measure if sensor.noisy else None
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
-    limit_v = MAX_CTRL * gear
+    limit_v = MAX_CTRL * np.abs(gear) if np.ndim(gear) else MAX_CTRL * abs(gear)
 
     def control(k: int, t: float, theta: Any, omega: Any, acc: Any) -> Any:
         if measure is not None:
@@ -197,7 +237,7 @@ def make_control(
                 return None
             v = np.where(ok, v, 0.0)
         if health.any_dead:
-            v = np.where(health.alive, v, 0.0)
+            (v,) = health.mask(v)
         record(k, t, theta, omega, v, law)
         return v
 
@@ -206,7 +246,7 @@ def make_control(
 
 @dataclass(frozen=True)
 class BatchTrace:
-    """B arms' runs from one batch: per tick and arm, arrays (ticks, B).
+    """B arms' runs from one batch: per tick, arm and joint, arrays (ticks, B, n).
 
     Rows at or after an arm's `done` tick are not part of its run.
     """
@@ -214,9 +254,9 @@ class BatchTrace:
     controller: str
     scenario: Scenario
     arms: Arms
-    umax: float  # N m at the joint
+    umax: Any  # N m at each joint: a float for one hinge, (n,) for n
     t: np.ndarray  # (ticks,) s, the clock at each tick
-    theta_d: np.ndarray  # (ticks,) rad
+    theta_d: np.ndarray  # (ticks, n) rad
     channels: dict[str, np.ndarray]  # theta, omega, v, u (and the telemetry if recorded)
     done: np.ndarray  # (B,) int, ticks that belong to each arm's run
     reason: list[str | None]  # why each arm stopped, None if it finished
@@ -232,14 +272,14 @@ class BatchTrace:
 
     @property
     def error(self) -> np.ndarray:
-        """e = theta - theta_d, rad, (ticks, B)."""
-        return self.channels["theta"] - self.theta_d[:, None]
+        """e = theta - theta_d, rad, (ticks, B, n)."""
+        return self.channels["theta"] - self.theta_d[:, None, :]
 
     def arm(self, b: int) -> Trace:
         """Arm b's run as a single-arm Trace (NaN where a channel was not recorded)."""
         d = int(self.done[b])
         ch = {k: v[:d, b] for k, v in self.channels.items()}
-        nan = np.full(d, np.nan)
+        nan = np.full((d, self.theta_d.shape[1]), np.nan)
         return Trace(
             controller=self.controller,
             scenario=self.scenario,
@@ -315,7 +355,8 @@ def simulate(
 ) -> Trace:
     """Run `law` on the scenario's plant (MuJoCo or analytic) for the scenario's duration.
 
-    On the MuJoCo arm the law runs inside MuJoCo's control callback on Python floats. A run
+    On the MuJoCo arm the law runs inside MuJoCo's control callback, on Python floats for
+    one hinge and on (1, n) arrays for n (`ops.ARRAY`: each arm's bits). A run
     that breaks a divergence rule stops there with status "diverged"; the trace holds every
     tick simulated until then.
 
@@ -341,16 +382,21 @@ def simulate(
     if len(arms) != 1:
         raise ValueError(f"simulate runs one arm, got {len(arms)}; use run_batch")
     p = plan(scenario, arms)
+    n = arms.joints
     if plant is None:
-        own = {
-            "mass_scale": float(arms.mass_scale[0]),
-            "damping_scale": float(arms.damping_scale[0]),
-        }
-        plant = make_plant(scenario.replace(plant=own))
+        plant = engines.own_plant(scenario, arms)
     health = Health(1, p.ticks)
-    rec = FloatRecorder(p.ticks, 1)
-    law.reset(1, p.dt, FLOAT)
-    control = make_control(p, law, FLOAT, health, rec.record, scenario.arm.gear)
+    rec: Any
+    o: Ops
+    shape: Any
+    if n == 1:
+        # One hinge: the law on Python floats (the float path).
+        rec, o, shape = FloatRecorder(p.ticks, 1), FLOAT, 1
+    else:
+        rec, o, shape = JointsRecorder(p.ticks, n), ARRAY, (1, n)
+    law.reset(shape, p.dt, o)
+    gear = scenario.arm.gear if n == 1 else scenario.arm.gears
+    control = make_control(p, law, o, health, rec.record, gear)
     engine = engines.single(plant, p, arms, control, rec)
     done, interrupted, wall = _run(p, engine, law, health, progress, progress_ticks)
     # A Ctrl-C while the record is settled and the trace made (milliseconds) must not
@@ -383,12 +429,12 @@ def _trace_of(
     ch = rec.channels()
     n = min(done, len(ch["t"]))
     status = "interrupted" if interrupted else ("diverged" if health.reason[0] else "ok")
-    tau = p.tau[:: p.n_sub, 0][:n] if p.tau is not None else np.zeros(n)
     xd = p.reference_arrays()[:n]
+    tau = p.tau[:: p.n_sub, 0][:n] if p.tau is not None else np.zeros_like(xd)
     trace = Trace(
         controller=law.name,
         scenario=scenario,
-        umax=float(plant.params.umax),
+        umax=float(plant.params.umax) if p.joints == 1 else np.asarray(plant.umax, float),  # type: ignore[union-attr]
         status=status,
         t_diverged=n * p.dt if health.reason[0] else None,
         reason=health.reason[0],
@@ -398,7 +444,7 @@ def _trace_of(
         theta=ch["theta"][:n],
         omega=ch["omega"][:n],
         theta_d=xd,
-        error=ch["theta"][:n] - xd,
+        error=ch["theta"][:n].reshape(xd.shape) - xd,
         v=ch["v"][:n],
         u=ch["u"][:n],
         s=ch["s"][:n],
@@ -422,7 +468,7 @@ def run_batch(
 ) -> BatchTrace:
     """Run `law` on B arms at once, stepped together by `mujoco.batch`.
 
-    The same loop as `simulate` (see the module docstring) on (B,) arrays. With
+    The same loop as `simulate` (see the module docstring) on (B, n) arrays. With
     `ops.ARRAY` arm b of the result is, bit for bit, `simulate` of its own single-arm
     scenario; with `ops.NUMPY` (the default, several times faster) it is that run to the
     tolerance measured and stated in `control.ops`.
@@ -433,7 +479,7 @@ def run_batch(
         law: the controller, built for these arms; it is reset here.
         arms: the B arms.
         threads: the batch's threads, 0 for all cores.
-        full: also record s, v_fa, f_hat and g_hat (4 more (ticks, B) arrays).
+        full: also record s, v_fa, f_hat and g_hat (4 more (ticks, B, n) arrays).
         progress: called now and then with the fraction done.
         ops: the array flavour, `ops.NUMPY` or `ops.ARRAY`.
 
@@ -441,14 +487,15 @@ def run_batch(
         Interrupted: on Ctrl-C, carrying the BatchTrace of what was simulated.
         OptionError: the scenario's plant is not the MuJoCo arm, or the run is too large.
     """
-    B = len(arms)
+    B, n = len(arms), arms.joints
     p = plan(scenario, arms, channels=8 if full else 4)
     health = Health(B, p.ticks)
-    rec = ArrayRecorder(p.ticks, B, full)
+    rec = ArrayRecorder(p.ticks, B, full, n)
     if ops.scalar:
         raise ValueError("run_batch runs on array ops (ops.NUMPY or ops.ARRAY)")
-    law.reset(B, p.dt, ops)
-    control = make_control(p, law, ops, health, rec.record, scenario.arm.gear)
+    law.reset((B, n), p.dt, ops)
+    gear = scenario.arm.gear if n == 1 else scenario.arm.gears
+    control = make_control(p, law, ops, health, rec.record, gear)
     engine = engines.batch(scenario, p, arms, control, rec, threads, health)
     done, interrupted, wall = _run(p, engine, law, health, progress)
     engine.finish(done, health)
@@ -460,7 +507,7 @@ def run_batch(
         controller=law.name,
         scenario=scenario,
         arms=arms,
-        umax=float(scenario.umax),
+        umax=float(scenario.umax) if n == 1 else np.asarray(scenario.arm.umax_per_joint, float),
         t=rec.t,
         theta_d=p.reference_arrays(),
         channels=rec.arrays,

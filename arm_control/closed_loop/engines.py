@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import math
 import os
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
@@ -22,9 +21,9 @@ import numpy as np
 from arm_control.closed_loop.arms import Arms, Plan
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
-from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies
+from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies, scale_links
 from arm_control.plant.params import ArmParams, saturate
-from arm_control.scenario.arm import make_plant
+from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
 
 #: MuJoCo's warnings that mean the state went bad (it then resets the simulation itself).
@@ -62,9 +61,10 @@ class Engine(Protocol):
         """The ticks whose command was applied."""
         ...
 
-    def scale_mass(self, scale: np.ndarray) -> ArmParams:
-        """Multiply each arm b's mass by scale[b] (a payload; `scale` is (B,)); returns the
-        true arms after."""
+    def scale_mass(self, scale: np.ndarray) -> Any:
+        """Multiply each arm b's mass by scale[b] (a payload; `scale` is (B,)): a single
+        hinge's every moving body, the last link of n hinges; returns the true arms after
+        (ArmParams for one hinge, the link mass scales (B, n) for n)."""
         ...
 
     def finish(self, done: int, health: Any) -> int:
@@ -93,8 +93,28 @@ _C_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 _STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 
+def own_plant(scenario: Scenario, arms: Arms) -> Plant:
+    """The plant of a single-arm run of `arms` (one arm): the scenario's, with that arm's
+    mass and damping scales (per link and joint for n hinges)."""
+    if arms.joints == 1:
+        own = {
+            "mass_scale": float(arms.mass_scale[0, 0]),
+            "damping_scale": float(arms.damping_scale[0, 0]),
+        }
+        return make_plant(scenario.replace(plant=own))
+    plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+    assert isinstance(plant, MujocoArm)
+    if not np.all(arms.mass_scale[0] == 1.0):
+        plant.set_link_mass_scales(arms.mass_scale[0])
+    plant.model.dof_damping[plant.dofs] = (
+        plant.model.dof_damping[plant.dofs] * arms.damping_scale[0]
+    )
+    return plant
+
+
 class MujocoSingle:
-    """One MuJoCo arm, its law run inside MuJoCo's control callback on Python floats.
+    """One MuJoCo arm, its law run inside MuJoCo's control callback on Python floats (one
+    hinge) or on (1, n) arrays (n hinges).
 
     The law updates exactly once per tick: never at the other physics steps of the tick,
     and never at the extra stages of RK4, which call the callback again. Two ways:
@@ -115,21 +135,34 @@ class MujocoSingle:
 
     def __init__(self, arm: MujocoArm, p: Plan, arms: Arms, control: Control, rec: Any):
         self.arm, self.p, self.rec, self.control = arm, p, rec, control
-        arm.reset(float(arms.theta0[0]), float(arms.omega0[0]))
+        self.joints = n = arms.joints
+        self.link_scales = arms.mass_scale.astype(float)
+        arm.reset(arms.theta0[0], arms.omega0[0])
         self.armed = [False]
         self.tick = [0]
-        self.stash = [0.0, 0.0]  # qacc and joint torque of the last tick's first step
+        self.stash: list[Any] = [0.0, 0.0]  # qacc and joint torque of the last tick's first step
         self.error: list[BaseException | None] = [None]
         self.saved = np.zeros(mujoco.mj_stateSize(arm.model, _STATE_SPEC))
         d = arm.data
-        self.views = tuple(
-            memoryview(a) for a in (d.qpos, d.qvel, d.qacc, d.qfrc_actuator, d.ctrl, d.qfrc_applied)
-        )
-        self.tau = None if p.tau is None else p.tau[:, 0].tolist()
+        arrays = (d.qpos, d.qvel, d.qacc, d.qfrc_actuator, d.ctrl, d.qfrc_applied)
+        self.views: tuple[Any, ...]
+        self.tau: Any
+        if n == 1:
+            # One hinge: memoryviews (a fraction of numpy's scalar indexing) and floats.
+            self.views = tuple(memoryview(a) for a in arrays)
+            self.tau = None if p.tau is None else p.tau[:, 0].tolist()
+            self.dof: Any = arm.dof
+        else:
+            self.views = arrays
+            self.tau = None if p.tau is None else p.tau[:, 0, :]
+            self.dof = arm.dofs
+            self.stash = [np.zeros(n), np.zeros(n)]
         self.callbacks: dict[bool, Any] = {}
         self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
 
     def _callback(self, chunked: bool) -> Any:
+        if self.joints > 1:
+            return self._joints_callback(chunked)
         arm, armed, tick, stash, control = self.arm, self.armed, self.tick, self.stash, self.control
         qpos, qvel, qacc, torque, ctrl, qfrc = self.views
         qadr, dof, aid = arm.qpos_adr, arm.dof, arm.actuator_id
@@ -212,6 +245,51 @@ class MujocoSingle:
 
         return _C_CALLBACK(callback)
 
+    def _joints_callback(self, chunked: bool) -> Any:
+        """The callback of n > 1 hinges: the law on (1, n) arrays, the clock read from
+        MjData (see `_callback` for the rest, which is the same)."""
+        armed, tick, stash, control = self.armed, self.tick, self.stash, self.control
+        qpos, qvel, qacc, torque, ctrl, qfrc = self.views
+        arm = self.arm
+        adrs, dofs, aids = arm.qpos_adrs, arm.dofs, arm.actuator_ids
+        inv_gears = 1.0 / arm.gears
+        u = self.rec.u
+        one_step = self.p.n_sub == 1
+        tau = self.tau
+        m, d = arm.model, arm.data
+        error, saved = self.error, self.saved
+        get_state = mujoco.mj_getState
+        ticks = self.p.ticks
+
+        def callback(m_ptr: int, d_ptr: int) -> None:
+            if not chunked and (not armed[0] or error[0] is not None):
+                return
+            if error[0] is not None:
+                return
+            armed[0] = False
+            try:
+                k = tick[0]
+                if k >= ticks:
+                    raise _Stop  # see _callback
+                if chunked and tau is not None:
+                    qfrc[dofs] = tau[k]
+                if chunked or one_step:
+                    acc, u_prev = qacc[dofs], torque[dofs]
+                else:
+                    acc, u_prev = stash
+                if k:
+                    u[k - 1] = u_prev
+                v = control(k, d.time, qpos[adrs][None, :], qvel[dofs][None, :], acc[None, :])
+                if v is None:
+                    raise _Stop
+                ctrl[aids] = v[0] * inv_gears
+                tick[0] = k + 1
+            except BaseException as exc:
+                error[0] = exc
+                get_state(m, d, saved, _STATE_SPEC)
+
+        return _C_CALLBACK(callback)
+
     def advance(self, lo: int, hi: int) -> int:
         arm, p = self.arm, self.p
         m, d = arm.model, arm.data
@@ -249,7 +327,7 @@ class MujocoSingle:
         n_sub = p.n_sub
         tau = self.tau
         _, _, qacc, torque, _, qfrc = self.views
-        dof = self.arm.dof
+        dof = self.dof
         for k in range(lo, hi):
             armed[0] = True
             base = k * n_sub
@@ -268,7 +346,12 @@ class MujocoSingle:
     def ticks_done(self) -> int:
         return self.tick[0]
 
-    def scale_mass(self, scale: np.ndarray) -> ArmParams:
+    def scale_mass(self, scale: np.ndarray) -> Any:
+        if self.joints > 1:
+            # The payload lands on the last link.
+            self.link_scales = payload_scales(self.link_scales, scale)
+            self.arm.set_link_mass_scales(self.link_scales[0])
+            return self.link_scales
         after = self.arm.params.scaled(float(scale[0]))
         self.arm.set_params(after)
         return after
@@ -276,10 +359,10 @@ class MujocoSingle:
     def finish(self, done: int, health: Any) -> int:
         rec, p = self.rec, self.p
         n = rec.ticks
-        if n and math.isnan(rec.u[n - 1]):
+        if n and np.any(np.isnan(rec.u[n - 1])):
             # The last tick's torque, which no later callback stored.
-            last = self.arm.data.qfrc_actuator[self.arm.dof] if p.n_sub == 1 else self.stash[1]
-            rec.u[n - 1] = float(last)
+            last = self.arm.data.qfrc_actuator[self.dof] if p.n_sub == 1 else self.stash[1]
+            rec.u[n - 1] = float(last) if self.joints == 1 else last
         t = rec.times()
         bad = np.flatnonzero(np.abs(t - np.arange(n) * p.dt) > 0.25 * p.dt)
         w = self.arm.data.warning
@@ -296,7 +379,7 @@ class AnalyticStepper:
 
     def __init__(self, plant: AnalyticArm, p: Plan, arms: Arms, control: Control, rec: Any):
         self.plant, self.p, self.rec, self.control = plant, p, rec, control
-        self.theta, self.omega = float(arms.theta0[0]), float(arms.omega0[0])
+        self.theta, self.omega = float(arms.theta0[0, 0]), float(arms.omega0[0, 0])
         self.acc = 0.0
         self.tick = 0
 
@@ -337,6 +420,13 @@ class AnalyticStepper:
         return min(done, self.rec.ticks)
 
 
+def payload_scales(link_scales: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The link mass scales (B, n) after a payload of factor scale (B,) on the last link."""
+    after = np.array(link_scales, dtype=np.float64)
+    after[:, -1] = after[:, -1] * np.asarray(scale, dtype=np.float64)
+    return after
+
+
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
@@ -372,7 +462,7 @@ class MujocoBatch:
     """B MuJoCo arms stepped together by `mujoco.batch.Batch`, the law called between steps.
 
     A Python control callback makes the batch raise, so the law is called from the loop
-    on (B,) arrays, once per tick. Per-arm masses, inertias and damping go in through
+    on (B, n) arrays, once per tick. Per-arm masses, inertias and damping go in through
     `expand` with the arithmetic of `MujocoArm.set_params`, then `set_const`.
     """
 
@@ -384,70 +474,95 @@ class MujocoBatch:
 
         self.arm, self.p, self.arms, self.control, self.rec = arm, p, arms, control, rec
         B = self.B = len(arms)
+        self.joints = n = arms.joints
         self.batch = batch = Batch(arm.model, B, nthread=batch_threads(B, threads))
-        nominal = arm.nominal
-        self.params = arms.params(nominal, single=False)
-        # As MujocoArm.set_params: the ratio of the new to the old mass.
-        scale_bodies(
-            batch.expand("body_mass"),
-            batch.expand("body_inertia"),
-            arm.moving_bodies,
-            self.params.mass / nominal.mass,
-        )
-        batch.expand("dof_damping")[:, arm.dof] = self.params.damping
+        if n == 1:
+            nominal = arm.nominal
+            self.params: Any = arms.params(nominal, single=False)
+            # As MujocoArm.set_params: the ratio of the new to the old mass.
+            scale_bodies(
+                batch.expand("body_mass"),
+                batch.expand("body_inertia"),
+                arm.moving_bodies,
+                self.params.mass / nominal.mass,
+            )
+            batch.expand("dof_damping")[:, arm.dof] = self.params.damping
+        else:
+            # As MujocoArm.set_link_mass_scales: each link's bodies from the model file's.
+            self.link_scales = arms.mass_scale.astype(float)
+            self._set_links(self.link_scales)
+            damping = batch.expand("dof_damping")
+            damping[:, arm.dofs] = arm.model.dof_damping[arm.dofs] * arms.damping_scale
         batch.set_const()
         batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE.value)
-        qpos_all, qvel_all = batch.bind("qpos"), batch.bind("qvel")
-        qpos_all[:, arm.qpos_adr] = arms.theta0
-        qvel_all[:, arm.dof] = arms.omega0
+        self.adrs, self.dofs = arm.qpos_adrs, arm.dofs
+        self.qpos_all, self.qvel_all = qpos_all, qvel_all = batch.bind("qpos"), batch.bind("qvel")
+        qpos_all[:, self.adrs] = arms.theta0
+        qvel_all[:, self.dofs] = arms.omega0
         batch.bind("ctrl")[:] = 0.0
         batch.bind("qfrc_applied")[:] = 0.0
         batch.forward()
-        # Views taken once: each is a strided (B,) column of the batch's live arrays.
-        self.qpos, self.qvel = qpos_all[:, arm.qpos_adr], qvel_all[:, arm.dof]
-        self.qfrc = batch.bind("qfrc_applied")[:, arm.dof]
-        self.ctrl = batch.bind("ctrl")[:, arm.actuator_id]
-        self.qacc = batch.bind("qacc")[:, arm.dof]
-        self.torque = batch.bind("qfrc_actuator")[:, arm.dof]
+        # The live arrays, read and written at the hinges' columns (B, n) at each tick.
+        self.qfrc_all = batch.bind("qfrc_applied")
+        self.ctrl_all = batch.bind("ctrl")
+        self.qacc_all = batch.bind("qacc")
+        self.torque_all = batch.bind("qfrc_actuator")
+        self.aids = arm.actuator_ids
+        self.inv_gears = 1.0 / arm.gears
         self.clock = batch.bind("time")
         self.warn = batch.warning[:, BAD_WARNINGS, 1]
-        self.acc = self.qacc.copy()
+        self.acc = self.qacc_all[:, self.dofs]
         self.tick = 0
         self.health: Any = None
+
+    def _set_links(self, scales: np.ndarray) -> None:
+        b, arm = self.batch, self.arm
+        mass, inertia = b.expand("body_mass"), b.expand("body_inertia")
+        mass[:] = arm.file_body_mass
+        inertia[:] = arm.file_body_inertia
+        scale_links(mass, inertia, arm.link_bodies, scales)
 
     def advance(self, lo: int, hi: int) -> int:
         from mujoco.batch import SimulationError
 
-        p, B, arm, rec = self.p, self.B, self.arm, self.rec
+        p, B, rec = self.p, self.B, self.rec
         health = self.health
         n_sub, h = p.n_sub, p.h
-        inv_gear = 1.0 / arm.gear
-        ctrl, qfrc, clock = self.ctrl, self.qfrc, self.clock
+        inv_gears = self.inv_gears
+        adrs, dofs, aids = self.adrs, self.dofs, self.aids
+        qpos_all, qvel_all, ctrl_all = self.qpos_all, self.qvel_all, self.ctrl_all
+        qfrc_all, qacc_all, torque_all = self.qfrc_all, self.qacc_all, self.torque_all
+        clock = self.clock
         u_rec = rec.arrays["u"]
         qfrc_spec = int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
-        ctl = np.zeros((B, n_sub, 1)) if n_sub > 1 else None
+        nv = self.arm.model.nv
+        ctl = np.zeros((B, n_sub, nv)) if n_sub > 1 else None
         tau = p.tau
+        if tau is not None and tau.ndim == 2:
+            tau = tau[:, :, None]  # one hinge: (steps, B, 1)
         with np.errstate(all="ignore"):
             for k in range(lo, hi):
                 ids = None if not health.any_dead else np.flatnonzero(health.alive)
                 ref = 0 if ids is None else int(ids[0])
-                # Copies, not views: a law may keep its inputs for the next tick.
-                v = self.control(k, float(clock[ref]), self.qpos.copy(), self.qvel.copy(), self.acc)
+                # Copies (fancy indexing), not views: a law may keep its inputs.
+                v = self.control(
+                    k, float(clock[ref]), qpos_all[:, adrs], qvel_all[:, dofs], self.acc
+                )
                 if v is None:
                     return k
-                np.multiply(v, inv_gear, out=ctrl)
+                ctrl_all[:, aids] = v * inv_gears
                 ids = None if not health.any_dead else np.flatnonzero(health.alive).astype(np.int32)
                 base = k * n_sub
                 try:
                     if ctl is None:
                         if tau is not None:
-                            qfrc[:] = tau[base]
+                            qfrc_all[:, dofs] = tau[base]
                         self.batch.step(ids)
-                        self.acc = self.qacc.copy()
-                        u_rec[k] = self.torque
+                        self.acc = qacc_all[:, dofs]
+                        u_rec[k] = torque_all[:, dofs]
                     else:
                         if tau is not None:
-                            ctl[:, :, 0] = tau[base : base + n_sub].T
+                            ctl[:, :, dofs] = tau[base : base + n_sub].transpose(1, 0, 2)
                         c = ctl if ids is None else ctl[ids]
                         out = self.batch.rollout(
                             n_sub,
@@ -458,8 +573,8 @@ class MujocoBatch:
                         )
                         rows = slice(None) if ids is None else ids
                         self.acc = self.acc.copy()
-                        self.acc[rows] = out["qacc"][:, 0, arm.dof]
-                        u_rec[k, rows] = out["qfrc_actuator"][:, 0, arm.dof]
+                        self.acc[rows] = out["qacc"][:, 0][:, dofs]
+                        u_rec[k, rows] = out["qfrc_actuator"][:, 0][:, dofs]
                 except SimulationError as exc:
                     health.kill(np.isin(np.arange(B), exc.ids), k, f"MuJoCo error: {exc}")
                 self.tick = k + 1
@@ -475,13 +590,19 @@ class MujocoBatch:
                 if health.any_dead:
                     if not health.alive.any():
                         return k + 1
-                    ctrl[~health.alive] = 0.0
+                    ctrl_all[~health.alive] = 0.0
         return hi
 
     def ticks_done(self) -> int:
         return self.tick
 
-    def scale_mass(self, scale: np.ndarray) -> ArmParams:
+    def scale_mass(self, scale: np.ndarray) -> Any:
+        if self.joints > 1:
+            # The payload lands on the last link.
+            self.link_scales = payload_scales(self.link_scales, scale)
+            self._set_links(self.link_scales)
+            self.batch.set_const()
+            return self.link_scales
         after = self.params.scaled(scale.astype(float))
         b = self.batch
         # As MujocoArm.set_params: the ratio of the new mass to the current one.

@@ -1,6 +1,14 @@
-"""Tracking metrics of a trace: e = theta - theta_d in rad, with the 0.01 rad band."""
+"""Tracking metrics of a trace: e = theta - theta_d in rad, with the 0.01 rad band.
+
+`compute` judges one joint; on n hinges `per_joint` judges each, and `aggregate` gives the
+arm's figure: the integrals (IAE, ISE, ITAE and the control's total variation) summed
+over the joints, every other figure (the errors after 1 s, the times, the saturated share,
+max |u|) the worst joint's. For one hinge the aggregate is that joint's figure.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -66,6 +74,51 @@ def compute(
     }
 
 
+#: The metrics summed over the joints; every other one is the worst joint's (`aggregate`).
+SUMMED = ("iae", "ise", "itae", "control_tv")
+
+
+def per_joint(
+    t: np.ndarray, error: Any, v: Any, u: Any, umax: Any, duration: float
+) -> list[dict[str, float | None]]:
+    """`compute` of each joint: error, v, u (T, n) (or (T,) for one), umax a number or (n,)."""
+    e = np.asarray(error)
+    n = e.shape[1] if e.ndim == 2 else 1
+    e2 = e.reshape(len(t), n)
+    v2, u2 = np.asarray(v).reshape(len(t), n), np.asarray(u).reshape(len(t), n)
+    lim = np.broadcast_to(np.asarray(umax, dtype=np.float64), (n,))
+    return [compute(t, e2[:, i], v2[:, i], u2[:, i], float(lim[i]), duration) for i in range(n)]
+
+
+def aggregate(joints: list[dict[str, float | None]]) -> dict[str, float | None]:
+    """The arm's metrics from its joints': SUMMED summed, the others the worst (the largest;
+    a time is None if it is None at any joint: that event did not happen there)."""
+    if len(joints) == 1:
+        return dict(joints[0])
+    out: dict[str, float | None] = {}
+    for key in METRIC_KEYS:
+        values = [j[key] for j in joints]
+        if any(x is None for x in values):
+            out[key] = None
+        else:
+            nums = [float(x) for x in values if x is not None]
+            out[key] = float(sum(nums)) if key in SUMMED else max(nums)
+    return out
+
+
+def transpose(joints: list[dict[str, float | None]]) -> dict[str, list[float | None]]:
+    """Per-joint metrics as figure -> [one value per joint] (the JSON's metrics_per_joint)."""
+    return {key: [j[key] for j in joints] for key in METRIC_KEYS}
+
+
+def of_trace_per_joint(trace: Trace) -> list[dict[str, float | None]]:
+    """per_joint() on a Trace."""
+    return per_joint(
+        trace.t, trace.error, trace.v, trace.u, trace.umax, trace.scenario.run.duration
+    )
+
+
 def of_trace(trace: Trace) -> dict[str, float | None]:
-    """compute() on a Trace: its ticks, against its scenario's duration."""
-    return compute(trace.t, trace.error, trace.v, trace.u, trace.umax, trace.scenario.run.duration)
+    """The arm's metrics of a Trace (`aggregate` of its joints'), against its scenario's
+    duration; for one hinge, compute() of its ticks."""
+    return aggregate(of_trace_per_joint(trace))

@@ -18,9 +18,11 @@ STATUSES = ("ok", "diverged", "interrupted")
 class Trace:
     """One arm's run, one entry per control tick k at t_k = k control_dt.
 
-    Every channel is an array of shape (ticks,) (the ticks actually run); `u` is the joint
-    torque applied over tick k, after the actuator's saturation, and `v` the command the
-    law asked for. NaN stands for a quantity a law does not have (v_fa of pd, say).
+    `t` is (ticks,) (the ticks actually run); every other channel is (ticks, n), one
+    column per hinge in the plant's joint order (a single hinge's are (ticks, 1); a
+    (ticks,) array given to the constructor is that column). `u` is the joint torque
+    applied over tick k, after the actuator's saturation, and `v` the command the law
+    asked for. NaN stands for a quantity a law does not have (v_fa of pd, say).
     """
 
     UNITS: ClassVar[dict[str, str]] = {
@@ -41,7 +43,7 @@ class Trace:
 
     controller: str
     scenario: Scenario
-    umax: float  # N m at the joint: the saturation of the plant it ran on
+    umax: Any  # N m at each joint: a float for one hinge, (n,) for n, the plant's saturation
     status: str  # one of STATUSES
     t_diverged: float | None  # s, the tick a divergence rule stopped the run, if one did
     reason: str | None  # which rule, in words
@@ -63,11 +65,18 @@ class Trace:
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
             raise ValueError(f"status must be one of {', '.join(STATUSES)}, got {self.status!r}")
-        n = len(self.t)
+        t = np.asarray(self.t, dtype=np.float64)
+        n = len(t)
+        if t.shape != (n,):
+            raise ValueError(f"Trace.t must have shape ({n},), got {t.shape}")
+        joints = int(np.size(self.umax))
         for name in self.CHANNELS:
-            a = np.asarray(getattr(self, name), dtype=np.float64)
-            if a.shape != (n,):
-                raise ValueError(f"Trace.{name} must have shape ({n},), got {a.shape}")
+            a = t if name == "t" else np.asarray(getattr(self, name), dtype=np.float64)
+            if a.ndim == 1 and name != "t":
+                a = a.reshape(-1, 1)
+            want = (n,) if name == "t" else (n, joints)
+            if a.shape != want:
+                raise ValueError(f"Trace.{name} must have shape {want}, got {a.shape}")
             a.flags.writeable = False
             object.__setattr__(self, name, a)
 
@@ -75,6 +84,16 @@ class Trace:
     def ticks(self) -> int:
         """The ticks recorded."""
         return len(self.t)
+
+    @property
+    def n_joints(self) -> int:
+        """The hinges of the arm it ran on."""
+        return int(np.size(self.umax))
+
+    @property
+    def umax_per_joint(self) -> np.ndarray:
+        """The saturation at each joint, N m, (n,)."""
+        return np.atleast_1d(np.asarray(self.umax, dtype=np.float64))
 
     @property
     def sim_time_s(self) -> float:
@@ -98,9 +117,12 @@ class Trace:
     @classmethod
     def empty(cls, controller: str, scenario: Scenario, **kw: Any) -> Trace:
         """A trace of no tick (a run that stopped before its first)."""
-        zeros: dict[str, Any] = {name: np.zeros(0) for name in cls.CHANNELS}
         base: dict[str, Any] = dict(
             umax=scenario.umax, status="ok", t_diverged=None, reason=None, steps=0, wall_s=0.0
         )
         base.update(kw)
+        joints = int(np.size(base["umax"]))
+        zeros: dict[str, Any] = {
+            name: np.zeros(0) if name == "t" else np.zeros((0, joints)) for name in cls.CHANNELS
+        }
         return cls(controller=controller, scenario=scenario, **base, **zeros)

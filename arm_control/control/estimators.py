@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
 from typing import Any, Protocol
@@ -10,6 +11,7 @@ import mujoco
 import numpy as np
 
 from arm_control.control.ops import Ops
+from arm_control.plant.mujoco_arm import MujocoArm, scale_links
 from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain, saturate
 
 
@@ -157,6 +159,39 @@ class RigidBodyEstimator:
         self._f: np.ndarray = np.zeros((0, n))
         self._G: np.ndarray = np.zeros((0, n, n))
         self._eye = np.eye(n)
+        # The hinges' dofs in the model's order, which the contract makes them (then no
+        # reordering is needed), or any order.
+        self._ordered = bool(np.array_equal(self.dofs, np.arange(n)))
+        self._ix = np.ix_(self.dofs, self.dofs)
+
+    @classmethod
+    def of_arm(
+        cls,
+        arm: MujocoArm,
+        mass_scales: Any = None,
+        damping_scales: Any = None,
+        knows_saturation: bool = False,
+    ) -> RigidBodyEstimator:
+        """The estimator of a MuJoCo arm: its model file's (one model for every arm), or B
+        arms' own with link mass scales and joint damping scales (B, n), each applied as
+        the plant applies them (`MujocoArm.set_link_mass_scales`, and the model file's
+        damping times the scale); with `knows_saturation` the motors' umax too."""
+        umax = np.asarray(arm.umax, dtype=np.float64) if knows_saturation else None
+        if mass_scales is None and damping_scales is None:
+            return cls([arm.model], arm.dofs, arm.qpos_adrs, umax)
+        n = arm.n_joints
+        ms = np.ones((1, n)) if mass_scales is None else np.atleast_2d(mass_scales)
+        ds = np.ones_like(ms) if damping_scales is None else np.atleast_2d(damping_scales)
+        models = []
+        for mrow, drow in zip(ms, np.broadcast_to(ds, ms.shape), strict=True):
+            m = copy.copy(arm.model)
+            m.body_mass[:] = arm.file_body_mass
+            m.body_inertia[:] = arm.file_body_inertia
+            scale_links(m.body_mass, m.body_inertia, arm.link_bodies, mrow)
+            m.dof_damping[arm.dofs] = arm.model.dof_damping[arm.dofs] * drow
+            mujoco.mj_setConst(m, mujoco.MjData(m))
+            models.append(m)
+        return cls(models, arm.dofs, arm.qpos_adrs, umax)
 
     def _solve(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(theta, dtype=np.float64).reshape(-1, self.n)
@@ -181,10 +216,14 @@ class RigidBodyEstimator:
             mujoco.mj_fwdVelocity(m, d)
             # In the model's dof order, then read at the hinges' dofs.
             rhs[0] = d.qfrc_passive - d.qfrc_bias
-            mujoco.mj_solveM(m, d, out, rhs)
-            f[b] = out[0, self.dofs]
-            mujoco.mj_solveM(m, d, Minv, eye)
-            G[b] = Minv[np.ix_(self.dofs, self.dofs)]
+            if self._ordered:
+                mujoco.mj_solveM(m, d, f[b : b + 1], rhs)
+                mujoco.mj_solveM(m, d, G[b], eye)
+            else:
+                mujoco.mj_solveM(m, d, out, rhs)
+                f[b] = out[0, self.dofs]
+                mujoco.mj_solveM(m, d, Minv, eye)
+                G[b] = Minv[self._ix]
         self._key, self._f, self._G = key, f, G
         return f, G
 

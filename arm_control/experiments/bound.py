@@ -695,8 +695,8 @@ def replay(scenario: Scenario, problem: BoundProblem, u: npt.ArrayLike) -> dict[
     m = metrics.of_trace(trace)
     return {
         "t": trace.t,
-        "theta": trace.theta,
-        "error": trace.error,
+        "theta": trace.theta[:, 0],
+        "error": trace.error[:, 0],
         "iae": m["iae"],
         "ise": m["ise"],
         "rms_error_after_1s": m["rms_error_after_1s"],

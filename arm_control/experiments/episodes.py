@@ -27,6 +27,12 @@ The payload's time, the sensor, reference and gains are the scenario's. The unif
 row are the same whatever the family, so episode i of `nominal` and of `noise` start from
 the same theta0. The payload's uniforms are a stream of their own (the generator seeded
 with [seed, 1]), read one per episode, so that adding them left every other draw as it was.
+
+An arm of n > 1 hinges draws the mass of each link, the damping of each joint and the
+initial angle of each joint on their own: three (n,) rows per episode from a stream of
+their own (the generator seeded with [seed, 2]), in place of the row's first three
+uniforms, so that the single hinge's draws are as they were; those fields are then
+(N, n).
 """
 
 from __future__ import annotations
@@ -109,7 +115,8 @@ _FIELDS = (
 
 @dataclass(frozen=True)
 class Episodes:
-    """The drawn parameters of B episodes, each field (B,)."""
+    """The drawn parameters of B episodes, each field (B,); mass_scale, damping_scale and
+    theta0 are (B, n) for an arm of n > 1 hinges (per link and joint)."""
 
     index: np.ndarray  # episode numbers, int
     mass_scale: np.ndarray  # the episode's factor on the scenario's mass and inertia
@@ -128,11 +135,16 @@ class Episodes:
         return Episodes(**{k: np.atleast_1d(np.asarray(getattr(self, k)[rows])) for k in _FIELDS})
 
     def params(self, b: int) -> dict[str, Any]:
-        """Episode b's parameters as JSON-ready Python numbers."""
+        """Episode b's parameters as JSON-ready Python numbers (lists of n per joint for
+        an arm of n > 1 hinges)."""
+
+        def joint(a: np.ndarray) -> Any:
+            return a[b].tolist() if a.ndim == 2 else float(a[b])
+
         return {
-            "mass_scale": float(self.mass_scale[b]),
-            "damping_scale": float(self.damping_scale[b]),
-            "theta0": float(self.theta0[b]),
+            "mass_scale": joint(self.mass_scale),
+            "damping_scale": joint(self.damping_scale),
+            "theta0": joint(self.theta0),
             "dist_amplitude": float(self.dist_amplitude[b]),
             "dist_omega": float(self.dist_omega[b]),
             "noise_seed": int(self.noise_seed[b]),
@@ -153,7 +165,9 @@ class Episodes:
             mass_scale=p.mass_scale * self.mass_scale,
             damping_scale=p.damping_scale * self.damping_scale,
             theta0=self.theta0.astype(float),
-            omega0=np.full(len(self), scenario.initial.omega),
+            omega0=np.broadcast_to(
+                np.asarray(scenario.initial.omega, dtype=float), self.theta0.shape
+            ).copy(),
             disturbances=tuple(self.disturbances(scenario, b) for b in range(len(self))),
             noise_seeds=self.noise_seed.astype(np.int64),
             payload_scale=scenario.payload.mass_scale * self.payload_scale.astype(float),
@@ -188,11 +202,26 @@ def draw(scenario: Scenario, n: int, seed: int, family: str = DEFAULT_FAMILY) ->
     def pick(key: str, col: int, neutral: np.ndarray) -> np.ndarray:
         return _between(u[:, col], DRAWS[key]) if key in drawn else neutral
 
+    mass = pick("mass_scale", 0, ones)
+    damping = pick("damping_scale", 1, ones)
+    offset = pick("theta0_offset", 2, np.zeros(n))
+    joints = scenario.arm.n_joints
+    if joints > 1:
+        # Per link and joint, from a stream of their own (see the module docstring).
+        v = np.random.default_rng([seed, 2]).random((n, 3, joints))
+        full = np.ones((n, joints))
+
+        def pick_joints(key: str, row: int, neutral: np.ndarray) -> np.ndarray:
+            return _between(v[:, row], DRAWS[key]) if key in drawn else neutral
+
+        mass = pick_joints("mass_scale", 0, full)
+        damping = pick_joints("damping_scale", 1, full)
+        offset = pick_joints("theta0_offset", 2, np.zeros((n, joints)))
     return Episodes(
         index=np.arange(n),
-        mass_scale=pick("mass_scale", 0, ones),
-        damping_scale=pick("damping_scale", 1, ones),
-        theta0=scenario.initial.theta + pick("theta0_offset", 2, np.zeros(n)),
+        mass_scale=mass,
+        damping_scale=damping,
+        theta0=np.asarray(scenario.initial.theta, dtype=float) + offset,
         dist_amplitude=pick("dist_amplitude", 3, np.zeros(n)),
         dist_omega=pick("dist_omega", 4, ones),
         # random() gives k / 2^53, so this is the integer k exactly.

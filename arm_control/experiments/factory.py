@@ -13,14 +13,20 @@ import numpy as np
 
 from arm_control.closed_loop.arms import Arms
 from arm_control.control.afsmc import AFSMC, AFSMCGains
-from arm_control.control.estimators import Estimator, ModelEstimator, WithoutPhi
+from arm_control.control.estimators import (
+    Estimator,
+    ModelEstimator,
+    RigidBodyEstimator,
+    WithoutPhi,
+)
 from arm_control.control.law import Law
 from arm_control.control.pd import PD
-from arm_control.control.smc import SMC, Oracle
+from arm_control.control.smc import SMC, Oracle, RigidOracle
 from arm_control.errors import OptionError
+from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.plant.params import ArmParams
 from arm_control.resources import SHIPPED_WEIGHTS
-from arm_control.scenario.arm import plant_gain
+from arm_control.scenario.arm import make_plant, plant_gain
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.disturbance import DisturbanceSpec
 
@@ -111,18 +117,26 @@ class Models:
     """The models the laws are built on, each loaded once per run of many laws.
 
     Attributes:
-        nominal: the model-file arm read from the MJCF (the plain SMC's model).
+        nominal: the model-file arm read from the MJCF (the plain SMC's model); None for
+            an arm of n > 1 hinges, whose model is `arm`.
         gain: the plant's input gain, "physical" or "paper".
         trained: the identified network, or None if no law of the run needs it.
         untrained: the network at its untrained initialisation, or None.
         note: which network file was loaded, with its sha256, for reports.
     """
 
-    nominal: ArmParams
+    nominal: ArmParams | None
     gain: str
     trained: Estimator | None = None
     untrained: Estimator | None = None
     note: str | None = None
+    #: The model-file arm of n > 1 hinges (its rigid-body model is the laws'), else None.
+    arm: MujocoArm | None = None
+
+    @property
+    def joints(self) -> int:
+        """The hinges of the arm."""
+        return 1 if self.arm is None else self.arm.n_joints
 
     @classmethod
     def load(
@@ -167,6 +181,10 @@ class Models:
             from arm_control.identification.network import untrained_estimator
 
             untrained = untrained_estimator(scenario, seed=UNTRAINED_SEED)
+        if scenario.arm.n_joints > 1:
+            plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+            assert isinstance(plant, MujocoArm)
+            return cls(None, plant_gain(scenario), trained, untrained, note, plant)
         return cls(scenario.arm.nominal, plant_gain(scenario), trained, untrained, note)
 
     def network(self, which: str) -> Estimator:
@@ -226,7 +244,10 @@ def build(
     gains = scenario.controller
     if name == "pd":
         return PD(gains.pd)
+    if models.arm is not None:
+        return _build_joints(name, scenario, models, arms)
     if name == "smc":
+        assert models.nominal is not None
         return SMC(gains.smc, ModelEstimator(models.nominal, models.gain), "smc")
     if name == "oracle":
         true = truth if truth is not None else true_arm(scenario, models)
@@ -257,6 +278,38 @@ def build(
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
 
 
+#: The laws an arm of n > 1 hinges runs (the network laws need its identified network).
+JOINT_LAWS = ("pd", "smc", "oracle", "nnsmc_no_de", "nnsmc", "afsmc")
+
+
+def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:
+    """The law `name` on an arm of n > 1 hinges: smc per joint on the model file's rigid
+    body (no saturation knowledge); the oracle on each arm's true rigid body (its link
+    masses and damping), its motors' saturation and its disturbance's bound per joint."""
+    gains, arm = scenario.controller, models.arm
+    assert arm is not None
+    if name == "smc":
+        return SMC(gains.smc, RigidBodyEstimator.of_arm(arm), "smc")
+    if name == "oracle":
+        arms = arms if arms is not None else Arms.of(scenario)
+        damping = arms.damping_scale
+
+        def truth(scales: Any) -> Estimator:
+            return RigidBodyEstimator.of_arm(arm, scales, damping, knows_saturation=True)
+
+        n = arm.n_joints
+        d = np.array([[disturbance_bound(s)] * n for s in arms.disturbances])
+        return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
+    if name in ("nnsmc", "afsmc", "nnsmc_no_de"):
+        # The paper's law per joint on the arm's network (its estimator's (B, n) contract).
+        af = gains.afsmc if name == "afsmc" else dataclasses.replace(gains.afsmc, fuzzy=False)
+        return AFSMC(af, models.network("untrained" if name == "nnsmc_no_de" else "trained"), name)
+    raise OptionError(
+        f"{name} does not run yet on an arm of n = {arm.n_joints} hinges ({arm.path.name}); "
+        f"the laws that do: {', '.join(JOINT_LAWS)} (issue 18)"
+    )
+
+
 def disturbance_bound(specs: tuple[DisturbanceSpec, ...]) -> float:
     """sup |tau_dist| of a sum of disturbances, N m: the sum of their amplitudes (a sine's
     and a step's |tau| never exceed their amplitude)."""
@@ -277,4 +330,6 @@ def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:
 def true_arm(scenario: Scenario, models: Models) -> ArmParams:
     """The scenario's true arm: the model file's, with its mass and damping scales."""
     p = scenario.plant
+    if models.nominal is None:
+        raise OptionError("the constants of eq. (30) are a single hinge's (issue 19)")
     return models.nominal.scaled(p.mass_scale, p.damping_scale)

@@ -79,7 +79,7 @@ def episode_records(
         else:
             chunk = eps.subset(slice(lo, hi))
             arms = chunk.arms(scenario)
-            truth = arms.params(models.nominal, single=False)
+            truth = None if models.nominal is None else arms.params(models.nominal, single=False)
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
             new = [
@@ -107,7 +107,7 @@ def one_episode(scenario: Scenario, name: str, models: Models, eps: episodes_mod
                 b: int) -> dict[str, Any]:  # fmt: skip
     """Controller `name` alone on episode b of `eps`: its record (a pool's task)."""
     arms = eps.subset([b]).arms(scenario)
-    truth = arms.params(models.nominal, single=True)
+    truth = None if models.nominal is None else arms.params(models.nominal, single=True)
     law = factory.build(name, scenario, models, truth=truth, arms=arms)
     tr = simulate(scenario, law, arm=arms)
     return _record(int(eps.index[b]), tr.status, metrics_mod.of_trace(tr))

@@ -133,7 +133,7 @@ def run_chunk(
     models = load_models(spec) if models is None else models
     eps = spec.episodes().subset(spec.rows(j))
     arms = eps.arms(spec.scenario)
-    truth = arms.params(models.nominal, single=False)
+    truth = None if models.nominal is None else arms.params(models.nominal, single=False)
     # The arms too: the oracle's switching gain meets each arm's own disturbance bound.
     law = factory.build(name, spec.scenario, models, truth=truth, arms=arms)
     trace = run_batch(spec.scenario, law, arms, threads=threads, progress=progress)
@@ -151,8 +151,10 @@ def records(spec: SweepSpec, eps: episodes_mod.Episodes, trace: BatchTrace) -> l
     key = scenario_hash(spec.scenario)
     for b in range(len(eps)):
         d = int(trace.done[b])
-        m = metrics_mod.compute(
-            trace.t[:d], err[:d, b], trace.v[:d, b], trace.u[:d, b], trace.umax, duration
+        m = metrics_mod.aggregate(
+            metrics_mod.per_joint(
+                trace.t[:d], err[:d, b], trace.v[:d, b], trace.u[:d, b], trace.umax, duration
+            )
         )
         diverged = trace.reason[b] is not None
         out.append(

@@ -432,7 +432,7 @@ def plot_plan(runs: Sequence[tuple[Any, Any, Trace]], path: str | os.PathLike[st
         ax_pos.plot(tr.t, tr.theta, ":", color="C0", lw=1.4, label=r"$\theta$, tracked run")
         ax_pos.set(ylabel="angle (rad)", title=f"({'ab'[col]}) {tr.scenario.name}")
         ax_e.plot(res.t, res.error, color="C2", label=f"optimum, IAE {res.iae:.4g}")
-        ax_e.plot(tr.t, plan.theta[:n] - tr.theta_d, color="C1", label="plan")
+        ax_e.plot(tr.t, plan.theta[:n] - tr.theta_d[:, 0], color="C1", label="plan")
         iae = float(np.sum(np.abs(tr.error)) * (tr.t[1] - tr.t[0]))
         ax_e.plot(tr.t, tr.error, ":", color="C0", lw=1.4, label=f"tracked, IAE {iae:.4g}")
         ax_e.set(ylabel=r"$\theta - \theta_d$ (rad)")

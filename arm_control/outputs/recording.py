@@ -164,6 +164,14 @@ class ArmGeometry:
     reach: float
 
 
+def _hinge(a: object) -> np.ndarray:
+    """A single-hinge trace's channel, (T,) or (T, 1), as (T,) floats."""
+    x = np.asarray(a, dtype=np.float64)
+    if x.ndim == 2 and x.shape[1] != 1:
+        raise OptionError(f"the recording draws a single-hinge arm; got {x.shape[1]} joints")
+    return x.reshape(len(x))
+
+
 def _rgba(model: mujoco.MjModel, g: int) -> tuple[int, int, int, int]:
     rgba = model.geom_rgba[g]
     mat = int(model.geom_matid[g])
@@ -535,7 +543,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> Non
     for entity, channels in PLOTS.items():
         values = np.empty((n, len(channels)))
         for k, channel in enumerate(channels):
-            values[:, k] = getattr(trace, channel)
+            values[:, k] = _hinge(getattr(trace, channel))
         rec.send_columns(
             f"/plots/{entity}", indexes=indexes, columns=rr.Scalars.columns(scalars=values)
         )
@@ -548,7 +556,7 @@ def _log_columns(rec: rr.RecordingStream, trace: Trace, axis: np.ndarray) -> Non
             path,
             indexes=pose_indexes,
             columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(getattr(trace, channel))[poses], axis)
+                quaternion=_hinge_quaternions(_hinge(getattr(trace, channel))[poses], axis)
             ),
         )
     # Two points per limit are enough for the plot to draw a line over the whole run.
@@ -900,18 +908,19 @@ def _encode_comparison(
         rec.log("/plots/position/theta_d", rr.SeriesLines(names="theta_d", colors=[(150, 150, 150)],
                 widths=2.0), static=True)  # fmt: skip
         rec.send_columns("/plots/position/theta_d", indexes=idx,
-                         columns=rr.Scalars.columns(scalars=first.theta_d))  # fmt: skip
+                         columns=rr.Scalars.columns(scalars=_hinge(first.theta_d)))  # fmt: skip
         if np.any(first.tau_dist != 0):
             rec.log("/plots/disturbance", rr.SeriesLines(names="disturbance",
                     colors=[(150, 150, 150)]), static=True)  # fmt: skip
+            dist = _hinge(first.tau_dist)
             rec.send_columns("/plots/disturbance", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=first.tau_dist))  # fmt: skip
+                             columns=rr.Scalars.columns(scalars=dist))  # fmt: skip
         poses = arm_ticks(t)
         rec.send_columns(
             "/world/base/reference",
             indexes=_indexes(t[poses]),
             columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(first.theta_d)[poses], geo.axis)
+                quaternion=_hinge_quaternions(_hinge(first.theta_d)[poses], geo.axis)
             ),
         )
     for i, tr in enumerate(traces):
@@ -926,7 +935,7 @@ def _encode_comparison(
         t = np.asarray(tr.t, dtype=np.float64)
         idx = _indexes(t)
         for panel, (channel, _) in COMPARE_PANELS.items():
-            values = np.asarray(getattr(tr, channel), dtype=np.float64)
+            values = _hinge(getattr(tr, channel))
             if np.all(np.isnan(values)) or (channel == "v_fa" and not np.any(values)):
                 continue  # a law without this quantity (pd has no model, nnsmc no v_FA)
             path = f"/plots/{panel}/{name}"
@@ -939,7 +948,7 @@ def _encode_comparison(
             f"/world/base/arms/{name}",
             indexes=_indexes(t[poses]),
             columns=rr.Transform3D.columns(
-                quaternion=_hinge_quaternions(np.asarray(tr.theta)[poses], geo.axis)
+                quaternion=_hinge_quaternions(_hinge(tr.theta)[poses], geo.axis)
             ),
         )
     return memory.drain_as_bytes()

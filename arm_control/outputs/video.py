@@ -805,6 +805,16 @@ def check_renderer(model_path: str | os.PathLike[str]) -> None:
     renderer.close()
 
 
+def _single_hinge(trace: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """theta, theta_d and u of a single-hinge trace as (T,) arrays (its (T, 1) columns)."""
+    if trace.n_joints != 1:
+        raise OptionError(
+            f"the video draws a single-hinge arm; {trace.scenario.model_path} has "
+            f"n = {trace.n_joints} hinges"
+        )
+    return trace.theta[:, 0], trace.theta_d[:, 0], trace.u[:, 0]
+
+
 def render_trace(path: str | os.PathLike[str], trace: Any, **options: Any) -> VideoInfo:
     """`render_video` of a closed-loop Trace, on its scenario's MJCF (also for the analytic
     plants, which describe the same arm), titled "<controller> on <scenario>"."""
@@ -812,8 +822,9 @@ def render_trace(path: str | os.PathLike[str], trace: Any, **options: Any) -> Vi
 
     model = load_model(trace.scenario.model_path)
     title = options.pop("title", f"{trace.controller} on {trace.scenario.name}")
+    th, thd, u = _single_hinge(trace)
     return render_video(
-        path, model, trace.t, trace.theta, trace.theta_d, trace.u,
+        path, model, trace.t, th, thd, u,
         umax=trace.umax, title=title, **options,
     )  # fmt: skip
 
@@ -824,7 +835,8 @@ def render_trace_gif(path: str | os.PathLike[str], trace: Any, **options: Any) -
 
     model = load_model(trace.scenario.model_path)
     title = options.pop("title", f"{trace.controller} on {trace.scenario.name}")
+    th, thd, u = _single_hinge(trace)
     return render_gif(
-        path, model, trace.t, trace.theta, trace.theta_d, trace.u,
+        path, model, trace.t, th, thd, u,
         umax=trace.umax, title=title, **options,
     )  # fmt: skip

@@ -28,18 +28,23 @@ class SensorSpec:
             raise ValueError(f"velocity_noise must be finite and >= 0, got {v!r}")
 
 
-def noise_table(spec: SensorSpec, ticks: int, seeds: Sequence[int]) -> np.ndarray | None:
-    """The velocity noise of each arm at each tick, rad/s, (ticks, B); None without noise.
+def noise_table(
+    spec: SensorSpec, ticks: int, seeds: Sequence[int], joints: int = 1
+) -> np.ndarray | None:
+    """The velocity noise of each arm at each tick, rad/s, (ticks, B) for one hinge,
+    (ticks, B, joints) for several; None without noise.
 
-    Arm b's column is `np.random.default_rng(seeds[b]).normal(0, sigma, ticks)`, so an arm
-    gets the same noise whether it runs alone or in a batch.
+    Arm b's column is `np.random.default_rng(seeds[b]).normal(0, sigma, ticks)` (with
+    several hinges, `(ticks, joints)` of it), so an arm gets the same noise whether it
+    runs alone or in a batch.
     """
     sigma = spec.velocity_noise
     if sigma <= 0:
         return None
-    out = np.empty((ticks, len(seeds)))
+    shape = (ticks,) if joints == 1 else (ticks, joints)
+    out = np.empty((ticks, len(seeds)) + shape[1:])
     for b, seed in enumerate(seeds):
-        out[:, b] = np.random.default_rng(int(seed)).normal(0.0, sigma, ticks)
+        out[:, b] = np.random.default_rng(int(seed)).normal(0.0, sigma, shape)
     return out
 
 
