@@ -10,6 +10,7 @@ import numpy as np
 
 from arm_control import sizes
 from arm_control.errors import OptionError
+from arm_control.plant.joints import values
 from arm_control.plant.params import ArmParams
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import disturbance as disturbance_mod
@@ -192,31 +193,25 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
     ticks, n_sub = scenario.ticks, scenario.steps_per_tick
     dt, h = scenario.run.control_dt, scenario.timestep
     t = np.arange(ticks) * dt
-    ref: Any = reference_mod.evaluate(scenario.reference, t)
+    ref: Any = reference_mod.evaluate(scenario.reference, t, None if n == 1 else n)
     xd: Any
     xd_dot: Any
     xd_ddot: Any
     if n == 1:
         xd, xd_dot, xd_ddot = (np.asarray(r).reshape(ticks).tolist() for r in ref)
     else:
-        # A reference given once serves every joint.
-        xd, xd_dot, xd_ddot = (
-            np.ascontiguousarray(np.broadcast_to(np.asarray(r).reshape(ticks, -1), (ticks, n)))
-            for r in ref
-        )
+        xd, xd_dot, xd_ddot = (np.ascontiguousarray(r, dtype=np.float64) for r in ref)
     steps_t = np.arange(ticks * n_sub) * h
     tau: Any = None
-    if any(s.kind != "none" and s.amplitude != 0 for specs in arms.disturbances for s in specs):
+    if any(
+        s.kind != "none" and np.any(values(s.amplitude) != 0)
+        for specs in arms.disturbances
+        for s in specs
+    ):
         tau = np.zeros((ticks * n_sub, len(arms)) + ((n,) if n > 1 else ()))
         for b, specs in enumerate(arms.disturbances):
             for spec in specs:
-                torque = disturbance_mod.torque(spec, steps_t)
-                if n > 1:
-                    # A torque given once acts at every joint.
-                    torque = np.broadcast_to(
-                        np.asarray(torque).reshape(len(steps_t), -1), (len(steps_t), n)
-                    )
-                tau[:, b] += torque
+                tau[:, b] += disturbance_mod.torque(spec, steps_t, None if n == 1 else n)
     payload = scenario.payload
     if arms.payload_scale is None:
         scales = np.full(len(arms), float(payload.mass_scale))
@@ -234,7 +229,7 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
         xd_dot=xd_dot,
         xd_ddot=xd_ddot,
         tau=tau,
-        noise=noise_table(scenario.sensor, ticks, arms.noise_seeds.tolist(), n),
+        noise=noise_table(scenario.sensor, ticks, arms.noise_seeds.tolist(), None if n == 1 else n),
         payload_tick=payload_tick,
         payload_scale=scales,
         joints=n,

@@ -23,6 +23,7 @@ from arm_control.control.law import Law
 from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle, RigidOracle
 from arm_control.errors import OptionError
+from arm_control.plant.joints import per_joint, values
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.plant.params import ArmParams
 from arm_control.resources import SHIPPED_WEIGHTS
@@ -297,8 +298,7 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
         def truth(scales: Any) -> Estimator:
             return RigidBodyEstimator.of_arm(arm, scales, damping, knows_saturation=True)
 
-        n = arm.n_joints
-        d = np.array([[disturbance_bound(s)] * n for s in arms.disturbances])
+        d = np.array([disturbance_bounds(s, arm.n_joints) for s in arms.disturbances])
         return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
     if name in ("nnsmc", "afsmc", "nnsmc_no_de"):
         # The paper's law per joint on the arm's network (its estimator's (B, n) contract).
@@ -313,7 +313,17 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
 def disturbance_bound(specs: tuple[DisturbanceSpec, ...]) -> float:
     """sup |tau_dist| of a sum of disturbances, N m: the sum of their amplitudes (a sine's
     and a step's |tau| never exceed their amplitude)."""
-    return float(sum(abs(s.amplitude) for s in specs if s.kind != "none"))
+    return float(sum(np.abs(values(s.amplitude)).max() for s in specs if s.kind != "none"))
+
+
+def disturbance_bounds(specs: tuple[DisturbanceSpec, ...], n: int) -> np.ndarray:
+    """sup |tau_dist| of a sum of disturbances at each of n joints, N m, (n,): the sum of
+    their amplitudes at that joint."""
+    out = np.zeros(n)
+    for s in specs:
+        if s.kind != "none":
+            out = out + np.abs(per_joint(s.amplitude, n, "[disturbance] amplitude"))
+    return out
 
 
 def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:

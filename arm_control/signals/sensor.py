@@ -29,20 +29,20 @@ class SensorSpec:
 
 
 def noise_table(
-    spec: SensorSpec, ticks: int, seeds: Sequence[int], joints: int = 1
+    spec: SensorSpec, ticks: int, seeds: Sequence[int], n: int | None = None
 ) -> np.ndarray | None:
-    """The velocity noise of each arm at each tick, rad/s, (ticks, B) for one hinge,
-    (ticks, B, joints) for several; None without noise.
+    """The velocity noise of each arm at each tick, rad/s, (ticks, B), or (ticks, B, n) for
+    n joints; None without noise.
 
-    Arm b's column is `np.random.default_rng(seeds[b]).normal(0, sigma, ticks)` (with
-    several hinges, `(ticks, joints)` of it), so an arm gets the same noise whether it
+    Arm b's noise is `np.random.default_rng(seeds[b]).normal(0, sigma, (ticks, n))` (for n
+    None, `(ticks,)`: the same draws as n = 1), so an arm gets the same noise whether it
     runs alone or in a batch.
     """
     sigma = spec.velocity_noise
     if sigma <= 0:
         return None
-    shape = (ticks,) if joints == 1 else (ticks, joints)
-    out = np.empty((ticks, len(seeds)) + shape[1:])
+    shape = (ticks,) if n is None else (ticks, n)
+    out = np.empty((ticks, len(seeds), *shape[1:]))
     for b, seed in enumerate(seeds):
         out[:, b] = np.random.default_rng(int(seed)).normal(0.0, sigma, shape)
     return out
