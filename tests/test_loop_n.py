@@ -18,6 +18,7 @@ from arm_control.control.estimators import RigidBodyEstimator
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
 from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.resources import SCENARIOS_DIR
 from tests.arms import random_arm
 
 BASE = scenario.load().replace(plant={"umax": None}, run={"duration": 0.3})
@@ -193,3 +194,31 @@ def test_simulate_json_of_the_single_hinge_reads_as_before(tmp_path, capsys):
     r = json.loads(j.read_text())
     assert r["n_joints"] == 1 and r["umax"] == 11.0 and r["umax_per_joint"] == [11.0]
     assert {k: [v] for k, v in r["metrics"].items()} == r["metrics_per_joint"]
+
+
+def test_episodes_of_an_n_hinge_arm_draw_each_link_and_joint():
+    from arm_control.experiments import episodes
+
+    sc = scenario.load(SCENARIOS_DIR / "two_link.toml").replace(
+        run={"duration": 0.05}
+    )
+    eps = episodes.draw(sc, 6, seed=3, family="randomised")
+    assert eps.mass_scale.shape == eps.damping_scale.shape == eps.theta0.shape == (6, 2)
+    assert np.all((eps.mass_scale >= 0.8) & (eps.mass_scale <= 1.2))
+    assert len(np.unique(eps.mass_scale)) == 12  # each link its own draw
+    # Episode i depends on the seed and i alone.
+    more = episodes.draw(sc, 9, seed=3, family="randomised")
+    assert_array_equal(more.mass_scale[:6], eps.mass_scale)
+    assert_array_equal(more.theta0[:6], eps.theta0)
+    assert isinstance(eps.params(0)["mass_scale"], list)
+    arms = eps.subset(slice(0, 2)).arms(sc)
+    assert arms.joints == 2 and arms.omega0.shape == (2, 2)
+    _batch_is_each_arm_alone(sc, "smc", arms)
+
+
+@pytest.mark.parametrize("name", ["mpc", "afsmc_plan"])
+def test_single_hinge_laws_refuse_an_n_hinge_arm_in_one_line(name):
+    sc = _scene("two_link_scene.xml")
+    models = factory.Models(None, "physical", arm=MujocoArm(sc.model_path))
+    with pytest.raises(OptionError, match=f"{name} does not run yet on an arm of n = 2"):
+        factory.build(name, sc, models)

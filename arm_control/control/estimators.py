@@ -128,6 +128,13 @@ class RigidBodyEstimator:
     With `umax` (N m, (n,)) phi_hat = sat(v) - v, the true saturation of each motor (the
     oracle); without it phi_hat = 0 (the nominal SMC, blind to the saturation).
 
+    Why MuJoCo's functions and not the casadi CRBA/RNEA of `plant.rigid_body` (measured
+    once, this machine shared by five sessions, f and G per arm): MuJoCo 10-25 us an arm
+    on the two- and seven-link arms, at B = 1 and 64; casadi's function mapped over B arms
+    44-65 us at B = 1, 1.6 us (two-link) and 19 us (seven-link) an arm at B = 64. One arm
+    (`simulate`) is the case that must be cheap, and MuJoCo's model is the plant itself
+    (armature, every joint option), with each arm's own model at no extra cost.
+
     Args:
         models: one compiled model per arm, or one shared by all (same hinges, same order).
         dofs: (n,) the hinges' dof addresses; qpos_adrs: (n,) their qpos addresses.
