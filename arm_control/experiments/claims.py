@@ -376,7 +376,14 @@ def _checks(c: _Claims, result: dict[str, Any]) -> None:
         peak = max((mm.get("max_abs_u") or 0.0) for mm in runs) if runs else None
         st = (c.stats or {}).get(s, {})
         ep_peak = max((v.get("max_abs_u") or 0.0) for v in st.values()) if st else None
-        if peak is not None and umax is not None:
+        if isinstance(umax, list):
+            # n hinges: max |u| is the worst joint's, against that joint's own limit, which
+            # the table's aggregate no longer says.
+            c.not_judged.append(
+                f"the applied torque within each joint's umax on {s} (n = {len(umax)} joints: "
+                "see simulate --json's metrics_per_joint)"
+            )
+        elif peak is not None and umax is not None:
             top = max(peak, ep_peak or 0.0)
             c.check(
                 f"the applied torque stays within umax = {umax:g} N m on {s}",

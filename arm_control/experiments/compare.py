@@ -432,6 +432,11 @@ def compare(
     return cmp
 
 
+def _umax(sc: Scenario) -> Any:
+    """The saturation at the joint, N m: a number for one hinge, a list of n for n."""
+    return sc.umax if sc.arm.n_joints == 1 else sc.arm.umax_per_joint.tolist()
+
+
 def result_of(
     base: Scenario,
     models: Models,
@@ -458,7 +463,7 @@ def result_of(
             "seed": seed,
             "bootstrap_resamples": stats_mod.RESAMPLES,
         },
-        "umax": {s: ladder.variant(base, s).umax for s in table},
+        "umax": {s: _umax(ladder.variant(base, s)) for s in table},
         "controllers": list(options.controllers),
         "scenarios": table,
         "bound": bounds,
