@@ -199,9 +199,7 @@ def test_simulate_json_of_the_single_hinge_reads_as_before(tmp_path, capsys):
 def test_episodes_of_an_n_hinge_arm_draw_each_link_and_joint():
     from arm_control.experiments import episodes
 
-    sc = scenario.load(SCENARIOS_DIR / "two_link.toml").replace(
-        run={"duration": 0.05}
-    )
+    sc = scenario.load(SCENARIOS_DIR / "two_link.toml").replace(run={"duration": 0.05})
     eps = episodes.draw(sc, 6, seed=3, family="randomised")
     assert eps.mass_scale.shape == eps.damping_scale.shape == eps.theta0.shape == (6, 2)
     assert np.all((eps.mass_scale >= 0.8) & (eps.mass_scale <= 1.2))
