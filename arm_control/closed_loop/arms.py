@@ -193,7 +193,7 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
     ticks, n_sub = scenario.ticks, scenario.steps_per_tick
     dt, h = scenario.run.control_dt, scenario.timestep
     t = np.arange(ticks) * dt
-    ref: Any = reference_mod.evaluate(scenario.reference, t, None if n == 1 else n)
+    ref: Any = reference_mod.evaluate(scenario.reference, t, n)
     xd: Any
     xd_dot: Any
     xd_ddot: Any
@@ -211,7 +211,8 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
         tau = np.zeros((ticks * n_sub, len(arms)) + ((n,) if n > 1 else ()))
         for b, specs in enumerate(arms.disturbances):
             for spec in specs:
-                tau[:, b] += disturbance_mod.torque(spec, steps_t, None if n == 1 else n)
+                torque = disturbance_mod.torque(spec, steps_t, n)
+                tau[:, b] += torque[:, 0] if n == 1 else torque
     payload = scenario.payload
     if arms.payload_scale is None:
         scales = np.full(len(arms), float(payload.mass_scale))
