@@ -220,3 +220,37 @@ def test_single_hinge_laws_refuse_an_n_hinge_arm_in_one_line(name):
     models = factory.Models(None, "physical", arm=MujocoArm(sc.model_path))
     with pytest.raises(OptionError, match=f"{name} does not run yet on an arm of n = 2"):
         factory.build(name, sc, models)
+
+
+def test_a_sweep_of_an_n_hinge_arm_runs_and_resumes(tmp_path, capsys):
+    from arm_control.cli import main as cli
+
+    args = [
+        "sweep", "--scenario", str(SCENARIOS_DIR / "two_link.toml"), "--controllers",
+        "pd,oracle", "--n", "3", "--duration", "0.05", "--out", str(tmp_path / "s.jsonl"),
+        "--json", str(tmp_path / "s.json"), "--quiet",
+    ]  # fmt: skip
+    assert cli.main(args) == 0
+    first = (tmp_path / "s.jsonl").read_text()
+    assert '"mass_scale": [' in first  # each link's own scale
+    # The records written per joint are read back: a resume has nothing left to run.
+    assert cli.main([*args, "--resume"]) == 0
+    assert "nothing to run" in capsys.readouterr().out
+
+
+def test_the_network_laws_of_an_n_hinge_arm_run_on_its_estimator():
+    # Any estimator of the (B, n) contract serves: here the arm's own rigid body.
+    sc = _scene("two_link_scene.xml", duration=0.05)
+    arm = MujocoArm(sc.model_path)
+    est = RigidBodyEstimator.of_arm(arm, knows_saturation=True)
+    models = factory.Models(None, "physical", trained=est, untrained=est, arm=arm)
+    arms = _arms(2, 2, seed=6)
+    for name in ("nnsmc", "afsmc", "nnsmc_no_de"):
+        law = factory.build(name, sc, models, arms=arms)
+        assert isinstance(law, AFSMC) and law.gains.fuzzy == (name == "afsmc")
+        bt = core.run_batch(sc, law, arms, ops=ops.ARRAY, full=True)
+        for b in range(2):
+            one = arms.subset([b])
+            alone = core.simulate(sc, factory.build(name, sc, models, arms=one), arm=one)
+            assert_array_equal(bt.arm(b).theta, alone.theta)
+            assert_array_equal(bt.arm(b).v_fa, alone.v_fa)

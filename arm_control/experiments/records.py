@@ -54,6 +54,23 @@ def number(lo: float = -math.inf, hi: float = math.inf, *, null: bool = False) -
     return check
 
 
+def per_joint(inner: Check) -> Check:
+    """A value `inner` accepts, or a non-empty list of them (one per joint of an n-hinge arm)."""
+
+    def check(v: Any) -> str | None:
+        if isinstance(v, list):
+            if not v:
+                return "[] is not a value per joint"
+            for x in v:
+                why = inner(x)
+                if why is not None:
+                    return why
+            return None
+        return inner(v)
+
+    return check
+
+
 def integer(lo: int, hi: int) -> Check:
     """An integer in [lo, hi)."""
 
@@ -190,13 +207,14 @@ def metrics_schema(duration: float) -> Schema:
 
 
 def params_schema() -> Schema:
-    """An episode's drawn parameters (`episodes.Episodes.params`)."""
+    """An episode's drawn parameters (`episodes.Episodes.params`): the scales and the
+    initial angle a number, or a list of n for an arm of n > 1 hinges."""
     return Schema(
         "the parameters",
         {
-            "mass_scale": number(),
-            "damping_scale": number(),
-            "theta0": number(),
+            "mass_scale": per_joint(number()),
+            "damping_scale": per_joint(number()),
+            "theta0": per_joint(number()),
             "dist_amplitude": number(),
             "dist_omega": number(),
             "noise_seed": integer(0, 2**63),

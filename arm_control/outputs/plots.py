@@ -375,9 +375,8 @@ def plot_sweep(sweep: Any, models: Any, path: str | os.PathLike[str]) -> Path:
         if i is not None:
             one = eps.subset([i])
             arms = one.arms(spec.scenario)
-            law = factory.build(
-                name, spec.scenario, models, truth=arms.params(models.nominal, single=False)
-            )
+            truth = None if models.nominal is None else arms.params(models.nominal, single=False)
+            law = factory.build(name, spec.scenario, models, truth=truth, arms=arms)
             tr = run_batch(spec.scenario, law, arms, threads=1).arm(0)
             ax.plot(tr.t, tr.error, lw=0.8, color="C3")
             ax.set_title(f"worst: episode {i}", fontsize=9)
