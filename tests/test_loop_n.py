@@ -254,3 +254,16 @@ def test_the_network_laws_of_an_n_hinge_arm_run_on_its_estimator():
             alone = core.simulate(sc, factory.build(name, sc, models, arms=one), arm=one)
             assert_array_equal(bt.arm(b).theta, alone.theta)
             assert_array_equal(bt.arm(b).v_fa, alone.v_fa)
+
+
+def test_the_aggregate_of_joint_metrics_sums_the_integrals_and_takes_the_worst():
+    a = {k: 1.0 for k in metrics.METRIC_KEYS}
+    b = {k: 2.0 for k in metrics.METRIC_KEYS}
+    b["t_settle"] = None  # joint 1 never settles: the arm does not
+    agg = metrics.aggregate([a, b])
+    for k in metrics.SUMMED:
+        assert agg[k] == 3.0
+    assert agg["t_reach"] == agg["max_abs_u"] == agg["rms_error_after_1s"] == 2.0
+    assert agg["t_settle"] is None
+    assert metrics.aggregate([a]) == a
+    assert metrics.transpose([a, b])["t_settle"] == [1.0, None]

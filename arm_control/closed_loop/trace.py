@@ -117,8 +117,10 @@ class Trace:
     @classmethod
     def empty(cls, controller: str, scenario: Scenario, **kw: Any) -> Trace:
         """A trace of no tick (a run that stopped before its first)."""
+        arm = scenario.arm
+        umax = arm.umax if arm.n_joints == 1 else np.asarray(arm.umax_per_joint, float)
         base: dict[str, Any] = dict(
-            umax=scenario.umax, status="ok", t_diverged=None, reason=None, steps=0, wall_s=0.0
+            umax=umax, status="ok", t_diverged=None, reason=None, steps=0, wall_s=0.0
         )
         base.update(kw)
         joints = int(np.size(base["umax"]))
