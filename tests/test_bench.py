@@ -94,3 +94,24 @@ def test_the_table_holds_the_targets_and_the_breakdown():
     assert "(`sweep_over_rollout_floor`) | 1.7 | <= 1.5 | **no** |" in text
     for key in bench.BREAKDOWN_PARTS:
         assert f"| {key} | 1 |" in text
+
+
+def test_the_n_hinge_floor_runs_the_batchs_own_arms_and_the_figures_are_measured():
+    # The n-hinge floor's models (RigidBodyEstimator.of_arm) are the batch engine's arms.
+    from arm_control.control.estimators import RigidBodyEstimator
+    from arm_control.scenario.arm import make_plant
+
+    sc = scenario.load().replace(plant={"model": bench.JOINT_MODELS[2], "umax": None})
+    sc = sc.replace(run={"duration": 0.02})
+    arms = bench._joint_arms(2, 3, seed=1)
+    engine = engines.batch(sc, plan(sc, arms), arms, None, None, 1, None)
+    own = RigidBodyEstimator.of_arm(make_plant(sc), arms.mass_scale, arms.damping_scale)
+    for b, m in enumerate(own.models):
+        assert_array_equal(m.body_mass, engine.batch.expand("body_mass")[b])
+        assert_array_equal(m.body_inertia, engine.batch.expand("body_inertia")[b])
+        assert_array_equal(m.dof_damping, engine.batch.expand("dof_damping")[b])
+    r = bench.joints_figures(2, 1, duration=0.02, arms=4)
+    for key in ("loop_overhead_ratio", "sweep_over_rollout_floor"):
+        assert set(r[key]) == set(bench.JOINT_LAWS)
+        assert all(v > 0 and math.isfinite(v) for v in r[key].values())
+    assert r["n_joints"] == 2 and r["mj_step_us"] > 0
