@@ -5,6 +5,12 @@ omega, acc)` once per tick (inside MuJoCo's control callback for the single MuJo
 holds the command over the tick's physics steps with each step's disturbance torque,
 keeps the acceleration and the joint torque of each tick's first physics step (the
 measurement paired with the command, see `closed_loop.core`), and applies the payload.
+
+On n hinges every per-joint quantity is read and written at the hinges' addresses
+(`MujocoArm.qpos_adrs`, `dofs`, `actuator_ids`, `gears`); per-link masses and damping go in
+as `MujocoArm.set_link_mass_scales` sets them, and a payload scales the last link. A single
+hinge keeps its own arithmetic (`MujocoArm.set_params`, the ratio of masses), so that its
+bits are today's.
 """
 
 from __future__ import annotations
@@ -127,7 +133,8 @@ class MujocoSingle:
 
     The callback is installed as a C function pointer (ctypes), which MuJoCo calls at
     less than half the cost of a Python callable, and reads and writes MjData through
-    memoryviews, a fraction of the cost of numpy's scalar indexing. An exception cannot
+    memoryviews, a fraction of the cost of numpy's scalar indexing (n hinges: numpy's
+    arrays at the hinges' addresses, and MuJoCo's clock read from MjData). An exception cannot
     cross a ctypes callback: the callback keeps the first one (a law's error, Ctrl-C, or
     the end of every arm's run), saves the arm's state, and does nothing more; once
     `mj_step` returns, the state is put back and the exception raised.
