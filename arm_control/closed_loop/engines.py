@@ -259,6 +259,8 @@ class MujocoSingle:
         qpos, qvel, qacc, torque, ctrl, qfrc = self.views
         arm = self.arm
         adrs, dofs, aids = arm.qpos_adrs, arm.dofs, arm.actuator_ids
+        # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
+        rows_q, rows_v = adrs[None, :], dofs[None, :]
         inv_gears = 1.0 / arm.gears
         u = self.rec.u
         one_step = self.p.n_sub == 1
@@ -281,12 +283,12 @@ class MujocoSingle:
                 if chunked and tau is not None:
                     qfrc[dofs] = tau[k]
                 if chunked or one_step:
-                    acc, u_prev = qacc[dofs], torque[dofs]
+                    acc, u_prev = qacc[rows_v], torque[dofs]
                 else:
-                    acc, u_prev = stash
+                    acc, u_prev = stash[0][None, :], stash[1]
                 if k:
                     u[k - 1] = u_prev
-                v = control(k, d.time, qpos[adrs][None, :], qvel[dofs][None, :], acc[None, :])
+                v = control(k, d.time, qpos[rows_q], qvel[rows_v], acc)
                 if v is None:
                     raise _Stop
                 ctrl[aids] = v[0] * inv_gears
