@@ -1,4 +1,10 @@
-"""Identification data: many short rollouts of the arm under random piecewise-constant commands."""
+"""Identification data: many short rollouts of the arm under random piecewise-constant commands.
+
+On n joints each joint is driven by its own command, held and redrawn uniformly within
++-v_factor umax_i, so that every joint's saturation is exercised; the samples are
+(N, n) arrays, joint axis last, and the true f and g (the diagonal of M^-1) that judge a
+model come from MuJoCo itself (`true_fg`).
+"""
 
 from __future__ import annotations
 
@@ -13,7 +19,7 @@ import numpy.typing as npt
 from arm_control.errors import ArmControlError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm
-from arm_control.plant.params import ArmParams
+from arm_control.plant.params import ArmParams, drift, input_gain
 from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import reference as reference_mod
@@ -76,25 +82,27 @@ class ExcitationOptions:
 
 @dataclass(frozen=True)
 class Region:
-    """Where the rollouts start: the states the controller visits, with margins."""
+    """Where the rollouts start: the states the controller visits, with margins; each
+    field (n,), joint by joint."""
 
-    theta_lo: float  # rad
-    theta_hi: float  # rad
-    omega_max: float  # rad/s, |omega| <= omega_max
-    v_max: float  # N m, |v| <= v_max
+    theta_lo: np.ndarray  # rad
+    theta_hi: np.ndarray  # rad
+    omega_max: np.ndarray  # rad/s, |qd_i| <= omega_max_i
+    v_max: np.ndarray  # N m, |v_i| <= v_max_i
 
 
 @dataclass(frozen=True)
 class Samples:
-    """Samples of the arm, each (N,): the state before a step, the command v, the applied
-    u = sat(v) and the acceleration over the step; `rollout` says which run each came from."""
+    """Samples of the arm, each (N, n), joint axis last: the state (q, qd) before a step,
+    the command v, the applied joint torque u = sat(v) and the acceleration qdd over the
+    step; `rollout` (N,) says which run each came from."""
 
-    theta: np.ndarray  # rad
-    omega: np.ndarray  # rad/s
+    theta: np.ndarray  # rad, q
+    omega: np.ndarray  # rad/s, qd
     v: np.ndarray  # N m
     u: np.ndarray  # N m
-    acc: np.ndarray  # rad/s^2
-    rollout: np.ndarray  # int
+    acc: np.ndarray  # rad/s^2, qdd
+    rollout: np.ndarray  # int, (N,)
 
     def __len__(self) -> int:
         return int(self.theta.shape[0])
@@ -104,15 +112,149 @@ class Samples:
 
     @property
     def phi(self) -> np.ndarray:
-        """phi = u - v, N m."""
+        """phi = u - v, N m, (N, n)."""
         return self.u - self.v
+
+
+@dataclass(frozen=True)
+class Hinges:
+    """The actuated hinges of a MuJoCo arm, in dof order, as the plant API names them
+    (plant/mujoco_arm.py): what the excitation and the truth need of the model.
+
+    Attributes:
+        model: the compiled model (the plant's own, with its scales applied).
+        joint_names: the hinges' names.
+        qpos_adrs, dofs, actuator_ids: (n,) ints; joint i's motor is actuator_ids[i].
+        gears: (n,) joint torque per unit of ctrl (gear x gain).
+        umax: (n,) N m, each joint's saturation.
+    """
+
+    model: mujoco.MjModel
+    joint_names: tuple[str, ...]
+    qpos_adrs: np.ndarray
+    dofs: np.ndarray
+    actuator_ids: np.ndarray
+    gears: np.ndarray
+    umax: np.ndarray
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @classmethod
+    def of(cls, plant: MujocoArm) -> Hinges:
+        """The hinges of a MuJoCo plant, from its per-joint attributes where it has them
+        (the n-hinge plant API), else from its single hinge's."""
+        if hasattr(plant, "joint_names"):
+            return cls(
+                plant.model,
+                tuple(plant.joint_names),
+                np.asarray(plant.qpos_adrs, dtype=int),
+                np.asarray(plant.dofs, dtype=int),
+                np.asarray(plant.actuator_ids, dtype=int),
+                np.asarray(plant.gears, dtype=np.float64),
+                np.broadcast_to(np.asarray(plant.umax, dtype=np.float64), (len(plant.dofs),)),
+            )
+        m = plant.model
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, plant.joint_id) or "joint0"
+        return cls(
+            m,
+            (name,),
+            np.array([plant.qpos_adr]),
+            np.array([plant.dof]),
+            np.array([plant.actuator_id]),
+            np.array([plant.gear]),
+            np.array([plant.params.umax], dtype=np.float64),
+        )
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> Hinges:
+        """Every hinge of a model of motor-driven hinges, read from the MjModel itself:
+        umax_i = |gear x gain| x the ctrlrange's smaller side, narrowed by the forcerange.
+
+        Raises:
+            ExcitationError: a joint that is not a hinge, a hinge without exactly one motor.
+        """
+        m = model
+        names, qadr, dofs, acts, gears, umax = [], [], [], [], [], []
+        for j in range(m.njnt):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+            if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ExcitationError(f"joint {name!r} is not a hinge")
+            motors = [
+                a
+                for a in range(m.nu)
+                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and m.actuator_trnid[a, 0] == j
+            ]
+            if len(motors) != 1:
+                raise ExcitationError(f"hinge {name!r} has {len(motors)} motors, not one")
+            a = motors[0]
+            gear = float(m.actuator_gear[a, 0] * m.actuator_gainprm[a, 0])
+            limit = math.inf
+            if m.actuator_ctrllimited[a]:
+                lo, hi = m.actuator_ctrlrange[a]
+                limit = min(-lo, hi) * abs(gear)
+            if m.actuator_forcelimited[a]:
+                lo, hi = m.actuator_forcerange[a]
+                limit = min(limit, min(-lo, hi) * abs(float(m.actuator_gear[a, 0])))
+            names.append(name)
+            qadr.append(int(m.jnt_qposadr[j]))
+            dofs.append(int(m.jnt_dofadr[j]))
+            acts.append(a)
+            gears.append(gear)
+            umax.append(limit)
+        order = np.argsort(dofs, kind="stable")
+        return cls(
+            m,
+            tuple(names[i] for i in order),
+            np.array(qadr)[order],
+            np.array(dofs)[order],
+            np.array(acts)[order],
+            np.array(gears)[order],
+            np.array(umax, dtype=np.float64)[order],
+        )
+
+    def joint_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi), rad, (n,): each hinge's range, +-inf where it has none."""
+        m = self.model
+        ids = m.dof_jntid[self.dofs]
+        limited = m.jnt_limited[ids].astype(bool)
+        lo = np.where(limited, m.jnt_range[ids, 0], -np.inf)
+        hi = np.where(limited, m.jnt_range[ids, 1], np.inf)
+        return lo, hi
+
+
+def true_fg(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's true f and g at states (N, n), from MuJoCo itself: f = qacc at zero
+    command (mj_forward), g = the diagonal of the input matrix M(q)^-1 (mj_solveM on the
+    unit vectors), each (N, n)."""
+    m = hinges.model
+    d = mujoco.MjData(m)
+    n = hinges.n_joints
+    f = np.empty((len(q), n))
+    g = np.empty((len(q), n))
+    unit = np.zeros((n, m.nv))
+    unit[np.arange(n), hinges.dofs] = 1.0
+    out = np.empty((n, m.nv))
+    for k in range(len(q)):
+        d.qpos[:] = m.qpos0
+        d.qpos[hinges.qpos_adrs] = q[k]
+        d.qvel[:] = 0.0
+        d.qvel[hinges.dofs] = qd[k]
+        d.ctrl[:] = 0.0
+        mujoco.mj_forward(m, d)
+        f[k] = d.qacc[hinges.dofs]
+        mujoco.mj_solveM(m, d, out, unit)
+        g[k] = out[np.arange(n), hinges.dofs]
+    return f, g
 
 
 @dataclass(frozen=True)
 class Dataset:
     """Training and held-out samples of one plant.
 
-    `train` is what a sensor would give: with noise, omega filtered and the acceleration
+    `train` is what a sensor would give: with noise, qd filtered and the acceleration
     differentiated from it. `heldout` is the plant's own state and acceleration, for
     judging the model.
     """
@@ -120,124 +262,193 @@ class Dataset:
     train: Samples
     heldout: Samples
     region: Region
-    params: ArmParams  # the plant's true constants
+    params: ArmParams | None  # the single hinge's true constants (eq. 30); None for n > 1
     gain: str  # "physical" or "paper"
     options: ExcitationOptions = field(default_factory=ExcitationOptions)
+    hinges: Hinges | None = None  # the MuJoCo plant's hinges; None for the analytic plant
+    umax_per_joint: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N m, (n,)
 
     @property
     def umax(self) -> float:
-        return self.params.umax
+        """The single hinge's umax, N m (`umax_per_joint` for n joints)."""
+        if self.params is not None:
+            return self.params.umax
+        if self.n_joints != 1:
+            raise ValueError(f"umax is a single hinge's; this arm has {self.n_joints}")
+        return float(self.umax_per_joint[0])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.train.theta.shape[1])
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        if self.hinges is not None:
+            return self.hinges.joint_names
+        return tuple(f"joint{i}" for i in range(self.n_joints))
+
+    def truth(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+        """The true f and g (the diagonal of M^-1) at the samples' states, (N, n) each:
+        MuJoCo's for the MuJoCo arm (`true_fg`), eq. (30)'s for the analytic plant."""
+        if self.hinges is not None:
+            return true_fg(self.hinges, samples.theta, samples.omega)
+        assert self.params is not None
+        th, om = samples.theta, samples.omega
+        return drift(self.params, th, om, np.cos), input_gain(self.params, th, om, self.gain)
 
 
-def region(scenario: Scenario, umax: float, options: ExcitationOptions) -> Region:
+def _joint_values(value: object, n: int) -> np.ndarray:
+    """A scenario's per-joint number (a number for every joint, or a list of n) as (n,)."""
+    return np.broadcast_to(np.asarray(value, dtype=np.float64).reshape(-1), (n,)).copy()
+
+
+def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) -> Region:
     """The excitation region: the reference's range over the run, and the initial state,
-    with the margins of `options`; v within +-v_factor umax."""
+    with the margins of `options`, joint by joint; v within +-v_factor umax_i."""
+    umax = np.atleast_1d(np.asarray(umax, dtype=np.float64))
+    n = umax.size
     t = np.arange(0.0, scenario.run.duration + 1e-12, scenario.run.control_dt)
     xd, xd_dot, _ = reference_mod.evaluate(scenario.reference, t)
+    xd = np.broadcast_to(np.asarray(xd).reshape(len(t), -1), (len(t), n))
+    xd_dot = np.broadcast_to(np.asarray(xd_dot).reshape(len(t), -1), (len(t), n))
     init = scenario.initial
-    lo = min(float(xd.min()), init.theta) - options.theta_margin
-    hi = max(float(xd.max()), init.theta) + options.theta_margin
-    w = max(float(np.abs(xd_dot).max()), abs(init.omega)) + options.omega_margin
-    if hi <= lo:
-        hi, lo = lo + 1e-3, lo - 1e-3
-    return Region(lo, hi, max(w, 1e-3), options.v_factor * umax)
+    th0, om0 = _joint_values(init.theta, n), _joint_values(init.omega, n)
+    lo = np.minimum(xd.min(axis=0), th0) - options.theta_margin
+    hi = np.maximum(xd.max(axis=0), th0) + options.theta_margin
+    w = np.maximum(np.abs(xd_dot).max(axis=0), np.abs(om0)) + options.omega_margin
+    flat = hi <= lo
+    lo, hi = np.where(flat, lo - 1e-3, lo), np.where(flat, lo + 1e-3, hi)
+    return Region(lo, hi, np.maximum(w, 1e-3), options.v_factor * umax)
+
+
+def within_ranges(reg: Region, hinges: Hinges | None, margin: float = 0.05) -> Region:
+    """The region with each joint's start range kept inside its hinge's range (less
+    `margin` rad on each side), where the hinge has one."""
+    if hinges is None:
+        return reg
+    lo, hi = hinges.joint_ranges()
+    if not np.any(np.isfinite(lo) | np.isfinite(hi)):
+        return reg
+    t_lo = np.clip(reg.theta_lo, lo + margin, hi - margin)
+    t_hi = np.clip(reg.theta_hi, lo + margin, hi - margin)
+    return Region(t_lo, np.maximum(t_hi, t_lo + 1e-3), reg.omega_max, reg.v_max)
 
 
 def rollout(
-    plant: Plant, theta0: np.ndarray, omega0: np.ndarray, v: np.ndarray
+    plant: Plant | Hinges, theta0: np.ndarray, omega0: np.ndarray, v: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """Run n rollouts of nstep physics steps with the commands v held over each step.
+    """Run R rollouts of nstep physics steps with the commands v held over each step.
 
     The MuJoCo arm is stepped by `mujoco.batch.Batch.rollout`. Its derived fields (qacc,
     actuator_force) recorded after substep k describe the state before that substep,
     while qpos and qvel are after it; so the state of row k is the initial state for
-    k = 0 and the recorded qpos, qvel of row k - 1 after that. The analytic arm is stepped
-    by its vectorised RK4, with the acceleration taken at the start of each step, which is
-    also what the closed loop measures.
+    k = 0 and the recorded qpos, qvel of row k - 1 after that. The analytic arm (one
+    joint) is stepped by its vectorised RK4, with the acceleration taken at the start of
+    each step, which is also what the closed loop measures.
 
     Args:
-        plant: the arm.
-        theta0, omega0: initial states, rad and rad/s, (n,).
-        v: commands, N m, (n, nstep).
+        plant: the arm (a MuJoCo plant, its `Hinges`, or the analytic plant).
+        theta0, omega0: initial states, rad and rad/s, (R, n) (or (R,) for one joint).
+        v: commands, N m, (R, nstep, n) (or (R, nstep) for one joint).
 
     Returns:
-        theta, omega (the state before each step), u (the applied torque) and acc (the
-        acceleration over the step), each (n, nstep).
+        theta, omega (the state before each step), u (the applied joint torque) and acc
+        (the acceleration over the step), each of v's shape.
     """
-    n, nstep = v.shape
-    if isinstance(plant, MujocoArm):
-        m = plant.model
-        q, dof, act = m.jnt_qposadr[plant.joint_id], m.jnt_dofadr[plant.joint_id], plant.actuator_id
-        batch = mujoco.batch.Batch(m, n, nthread=0)
+    shape = v.shape
+    R, nstep = shape[0], shape[1]
+    v3 = v.reshape(R, nstep, -1)
+    th0, om0 = theta0.reshape(R, -1), omega0.reshape(R, -1)
+    if isinstance(plant, (MujocoArm, Hinges)):
+        hn = plant if isinstance(plant, Hinges) else Hinges.of(plant)
+        m = hn.model
+        q, dof, act = hn.qpos_adrs, hn.dofs, hn.actuator_ids
+        batch = mujoco.batch.Batch(m, R, nthread=0)
         batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        batch.qpos[:, q] = theta0
-        batch.qvel[:, dof] = omega0
-        ctrl = np.zeros((n, nstep, m.nu))
-        ctrl[:, :, act] = v / plant.gear
+        batch.qpos[:, q] = th0
+        batch.qvel[:, dof] = om0
+        ctrl = np.zeros((R, nstep, m.nu))
+        ctrl[:, :, act] = v3 / hn.gears
         rec = batch.rollout(nstep, control=ctrl, record=("qpos", "qvel", "qacc", "qfrc_actuator"))
-        theta = np.concatenate([theta0[:, None], rec["qpos"][:, :-1, q]], axis=1)
-        omega = np.concatenate([omega0[:, None], rec["qvel"][:, :-1, dof]], axis=1)
+        theta = np.concatenate([th0[:, None, :], rec["qpos"][:, :-1][:, :, q]], axis=1)
+        omega = np.concatenate([om0[:, None, :], rec["qvel"][:, :-1][:, :, dof]], axis=1)
         # The applied joint torque (actuator force x gear), as the closed loop records u.
-        u = rec["qfrc_actuator"][:, :, dof].copy()
-        acc = rec["qacc"][:, :, dof].copy()
-        return {"theta": theta, "omega": omega, "u": u, "acc": acc}
+        u = rec["qfrc_actuator"][:, :, dof]
+        acc = rec["qacc"][:, :, dof]
+        out = {"theta": theta, "omega": omega, "u": u, "acc": acc}
+        return {k: np.ascontiguousarray(a).reshape(shape) for k, a in out.items()}
     assert isinstance(plant, AnalyticArm)
+    if v3.shape[2] != 1:
+        raise ValueError(f"the analytic plant has one joint; got commands for {v3.shape[2]}")
     umax, h = plant.params.umax, plant.timestep
-    out = {k: np.empty((n, nstep)) for k in ("theta", "omega", "u", "acc")}
-    th, om = np.array(theta0, dtype=float), np.array(omega0, dtype=float)
-    zero = np.zeros(n)
+    res = {k: np.empty((R, nstep)) for k in ("theta", "omega", "u", "acc")}
+    th, om = np.array(th0[:, 0], dtype=float), np.array(om0[:, 0], dtype=float)
+    zero = np.zeros(R)
     for k in range(nstep):
-        u = np.clip(v[:, k], -umax, umax)
-        out["theta"][:, k], out["omega"][:, k], out["u"][:, k] = th, om, u
-        out["acc"][:, k] = plant.accel(th, om, u, zero)
+        u = np.clip(v3[:, k, 0], -umax, umax)
+        res["theta"][:, k], res["omega"][:, k], res["u"][:, k] = th, om, u
+        res["acc"][:, k] = plant.accel(th, om, u, zero)
         th, om = plant.rk4(th, om, u, zero, h)
-    return out
+    return {k: a.reshape(shape) for k, a in res.items()}
 
 
 def _differentiate(omega: np.ndarray, hold_steps: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Smoothed omega and its derivative from noisy omega (n, nstep), segment by segment.
+    """Smoothed qd and its derivative from noisy qd (R, nstep, n), segment by segment.
 
-    Within one hold the applied torque is constant, so omega is smooth there; a quadratic
+    Within one hold the applied torque is constant, so qd is smooth there; a quadratic
     Savitzky-Golay fit over each hold (zero phase, its own polynomial at the ends) gives
     both without smearing the jumps of the acceleration where the command changes.
     """
     # Imported here: scipy.signal takes seconds to import, and only noisy identification uses it.
     from scipy.signal import savgol_filter
 
-    n, nstep = omega.shape
-    seg = omega.reshape(n, nstep // hold_steps, hold_steps)
+    R, nstep, n = omega.shape
+    seg = omega.reshape(R, nstep // hold_steps, hold_steps, n)
     window = hold_steps if hold_steps % 2 else hold_steps - 1
-    smooth = savgol_filter(seg, window, 2, deriv=0, axis=-1, mode="interp")
-    acc = savgol_filter(seg, window, 2, deriv=1, delta=h, axis=-1, mode="interp")
-    return smooth.reshape(n, nstep), acc.reshape(n, nstep)
+    smooth = savgol_filter(seg, window, 2, deriv=0, axis=2, mode="interp")
+    acc = savgol_filter(seg, window, 2, deriv=1, delta=h, axis=2, mode="interp")
+    return smooth.reshape(R, nstep, n), acc.reshape(R, nstep, n)
 
 
-def _check(samples: Samples, umax: float) -> None:
-    """Raise ExcitationError if the data cannot identify f, g and phi."""
+def _check(samples: Samples, umax: np.ndarray, names: tuple[str, ...]) -> None:
+    """Raise ExcitationError if the data cannot identify f, g and phi at every joint."""
     values = np.stack([samples.theta, samples.omega, samples.v, samples.u, samples.acc])
     if not np.all(np.isfinite(values)):
         raise ExcitationError("the excitation rollouts diverged: their data hold NaN or inf")
+    n = samples.theta.shape[1]
     for name in ("theta", "omega", "v", "acc"):
-        if float(np.std(getattr(samples, name))) <= 0:
-            raise ExcitationError(f"the excitation shows no variation of {name}")
+        std = np.std(getattr(samples, name), axis=0)
+        if not np.all(std > 0):
+            i = int(np.argmin(std > 0))
+            raise ExcitationError(
+                f"the excitation shows no variation of {name} at joint {names[i]!r}"
+            )
     sat = np.abs(samples.v - samples.u) > 1e-9 * (1.0 + np.abs(samples.v))
-    frac = float(sat.mean())
-    if frac < MIN_FRACTION or frac > 1 - MIN_FRACTION:
-        raise ExcitationError(
-            f"{100 * frac:.1f}% of the excitation's commands saturate (umax = {umax:g} N m); "
-            "phi cannot be identified unless both saturated and unsaturated ones occur"
-        )
-    # How much of the acceleration the torque explains: a linear fit on features that
-    # span this arm's f, plus a gain on u.
+    for i in range(n):
+        frac = float(sat[:, i].mean())
+        if frac < MIN_FRACTION or frac > 1 - MIN_FRACTION:
+            raise ExcitationError(
+                f"{100 * frac:.1f}% of the excitation's commands saturate at joint {names[i]!r} "
+                f"(umax = {umax[i]:g} N m); phi cannot be identified unless both saturated "
+                "and unsaturated ones occur"
+            )
+    # How much of each joint's acceleration its torque explains: a linear fit on features
+    # that span a single hinge's f, for every joint, plus a gain on each joint's u.
     th = samples.theta
-    basis = np.stack([np.ones_like(th), th, samples.omega, np.cos(th), np.sin(th), samples.u], 1)
+    basis = np.concatenate(
+        [np.ones((len(th), 1)), th, samples.omega, np.cos(th), np.sin(th), samples.u], axis=1
+    )
     coef, *_ = np.linalg.lstsq(basis, samples.acc, rcond=None)
-    share = float(np.std(coef[-1] * samples.u) / np.std(samples.acc))
-    if not share >= MIN_TORQUE_SHARE:
-        raise ExcitationError(
-            f"the torque explains {share:.2g} of the acceleration's spread (umax = {umax:g} N m), "
-            f"under {MIN_TORQUE_SHARE:g}: g cannot be identified"
+    for i in range(n):
+        share = float(
+            np.std(coef[basis.shape[1] - n + i, i] * samples.u[:, i]) / np.std(samples.acc[:, i])
         )
+        if not share >= MIN_TORQUE_SHARE:
+            raise ExcitationError(
+                f"the torque explains {share:.2g} of the acceleration's spread at joint "
+                f"{names[i]!r} (umax = {umax[i]:g} N m), under {MIN_TORQUE_SHARE:g}: g cannot "
+                "be identified"
+            )
 
 
 def collect(
@@ -245,24 +456,63 @@ def collect(
 ) -> Dataset:
     """Roll out the scenario's plant under random excitation and split it by rollout.
 
-    Initial states are uniform over the `region`; each rollout holds a uniformly drawn v
-    for `hold` seconds at a time. Deterministic for a given `options.seed`.
+    The region is the scenario's (`region`), kept inside the hinges' ranges; see
+    `collect_from` for the rest. Deterministic for a given `options.seed`.
 
     Args:
         scenario: the scenario; its plant (MuJoCo by default) is rolled out.
         options: the excitation; the defaults if None.
         plant: the plant to roll out instead of `make_plant(scenario)`.
 
-    Returns:
-        The dataset.
-
     Raises:
         ExcitationError: the rollouts diverged, or saturation or the torque's effect is
-            not seen.
+            not seen at some joint.
     """
     opts = options if options is not None else ExcitationOptions()
     plant = make_plant(scenario) if plant is None else plant
-    h = plant.timestep
+    hinges = Hinges.of(plant) if isinstance(plant, MujocoArm) else None
+    umax = hinges.umax if hinges is not None else np.array([plant.params.umax])
+    reg = within_ranges(region(scenario, umax, opts), hinges)
+    return collect_from(plant, reg, opts)
+
+
+def collect_from(
+    plant: Plant | Hinges, reg: Region, options: ExcitationOptions | None = None
+) -> Dataset:
+    """Roll out the arm under random excitation from the region and split it by rollout.
+
+    Initial states are uniform over the region, joint by joint; each rollout holds a
+    uniformly drawn v_i (each joint its own, within +-v_max_i) for `hold` seconds at a
+    time. Deterministic for a given `options.seed`.
+
+    Args:
+        plant: the arm: a MuJoCo plant, the `Hinges` of a MuJoCo model, or the analytic
+            plant.
+        reg: where the rollouts start and how hard they are driven, (n,) per field.
+        options: the excitation; the defaults if None.
+
+    Returns:
+        The dataset, samples (N, n).
+
+    Raises:
+        ExcitationError: as `collect`.
+    """
+    opts = options if options is not None else ExcitationOptions()
+    if isinstance(plant, AnalyticArm):
+        hinges, params, gain = None, plant.params, plant.gain
+        h = plant.timestep
+        umax, names = np.array([plant.params.umax]), ("joint0",)
+    else:
+        hinges = plant if isinstance(plant, Hinges) else Hinges.of(plant)
+        params = getattr(plant, "params", None) if hinges.n_joints == 1 else None
+        gain = "physical"
+        h = float(hinges.model.opt.timestep)
+        umax, names = hinges.umax, hinges.joint_names
+    n = umax.size
+    if np.shape(reg.theta_lo) != (n,):
+        raise ExcitationError(
+            f"the excitation region is for {np.size(reg.theta_lo)} joints; the arm has {n}"
+        )
     hold_steps = max(1, int(round(opts.hold / h)))
     nseg = max(1, int(round(opts.duration / (hold_steps * h))))
     nstep = nseg * hold_steps
@@ -270,22 +520,20 @@ def collect(
         raise ExcitationError(
             f"hold = {opts.hold} s is {hold_steps} steps; differentiating noisy omega needs >= 5"
         )
-    umax = plant.params.umax
-    reg = region(scenario, umax, opts)
     rng = np.random.default_rng(opts.seed)
-    n = opts.rollouts
-    theta0 = rng.uniform(reg.theta_lo, reg.theta_hi, n)
-    omega0 = rng.uniform(-reg.omega_max, reg.omega_max, n)
-    v = np.repeat(rng.uniform(-reg.v_max, reg.v_max, (n, nseg)), hold_steps, axis=1)
-    n_held = min(n - 1, max(1, int(round(opts.heldout * n))))
-    held = np.zeros(n, dtype=bool)
-    held[rng.permutation(n)[:n_held]] = True
+    R = opts.rollouts
+    theta0 = rng.uniform(reg.theta_lo, reg.theta_hi, (R, n))
+    omega0 = rng.uniform(-reg.omega_max, reg.omega_max, (R, n))
+    v = np.repeat(rng.uniform(-reg.v_max, reg.v_max, (R, nseg, n)), hold_steps, axis=1)
+    n_held = min(R - 1, max(1, int(round(opts.heldout * R))))
+    held = np.zeros(R, dtype=bool)
+    held[rng.permutation(R)[:n_held]] = True
     # The noise is drawn last, so that the same seed gives the same rollouts and split
     # with and without it.
-    noise = rng.normal(0.0, opts.noise, (n, nstep)) if opts.noise > 0 else None
+    noise = rng.normal(0.0, opts.noise, (R, nstep, n)) if opts.noise > 0 else None
 
     rec = rollout(plant, theta0, omega0, v)
-    ids = np.broadcast_to(np.arange(n)[:, None], (n, nstep))
+    ids = np.broadcast_to(np.arange(R)[:, None], (R, nstep))
     omega_m, acc_m = rec["omega"], rec["acc"]
     if noise is not None:
         omega_m, acc_m = _differentiate(rec["omega"] + noise, hold_steps, h)
@@ -293,13 +541,13 @@ def collect(
     keep[min(opts.stride // 2, nstep - 1) :: opts.stride] = True
     tr = ~held[:, None] & keep[None, :]
     train = Samples(rec["theta"][tr], omega_m[tr], v[tr], rec["u"][tr], acc_m[tr], ids[tr])
-    he = np.broadcast_to(held[:, None], (n, nstep))
+    he = np.broadcast_to(held[:, None], (R, nstep))
     heldout = Samples(
         rec["theta"][he], rec["omega"][he], v[he], rec["u"][he], rec["acc"][he], ids[he]
     )
-    _check(train, umax)
-    _check(heldout, umax)
-    return Dataset(train, heldout, reg, plant.params, plant.gain, opts)
+    _check(train, umax, names)
+    _check(heldout, umax, names)
+    return Dataset(train, heldout, reg, params, gain, opts, hinges, umax)
 
 
 def as_arrays(samples: Samples) -> dict[str, np.ndarray]:

@@ -1,8 +1,9 @@
 """Identification of f_hat, g_hat and phi_hat by differential evolution (section IV.A).
 
-The network of eq. (9) is fitted to rollouts of the scenario's plant by minimising
-J = mean(e_m^2), e_m = x_ddot - x_ddot_hat  (eqs. 12 and 14, read as a mean square), over
-the training samples, in normalised units (so J is a fraction of the variance of x_ddot).
+The network of eq. (9) is fitted to rollouts of the plant by minimising J, the mean over
+the n joints of mean(e_m,i^2), e_m,i = qdd_i - qdd_hat_i  (eqs. 12 and 14, read as a mean
+square, joint by joint), over the training samples, in normalised units (so each joint's
+term is a fraction of the variance of its qdd). For one joint this is the paper's J.
 
 Two modes:
 - "faithful": DE evolves every weight of the network, as the paper does.
@@ -32,7 +33,6 @@ from arm_control.errors import OptionError
 from arm_control.identification import de, excitation, weights
 from arm_control.identification.excitation import Dataset, ExcitationOptions, Samples
 from arm_control.identification.network import DEFAULT_G_MIN, Architecture, Network, Normalisation
-from arm_control.plant.params import drift, input_gain
 from arm_control.scenario.spec import Scenario
 
 MODES = ("hybrid", "faithful")
@@ -43,7 +43,8 @@ HIDDEN_BOUND = 3.0  # |W1|, |b1|
 RHO_BOUNDS = (-3.0, 1.0)  # a = exp(rho) v_scale in [0.05, 2.7] v_scale
 HEAD_BOUND = 4.0  # |alpha|, |beta| (faithful mode only; hybrid solves them)
 
-#: The keys of the metrics a run reports.
+#: The keys of the metrics a run reports: the NMSE as the mean over the joints (as J is),
+#: the errors of f, g and phi as the worst joint's; `metrics_per_joint` has each joint's.
 METRIC_KEYS = ("nmse_heldout", "f_rel_rmse", "g_rel_rmse", "phi_rmse_over_umax")
 
 
@@ -90,7 +91,12 @@ class IdentifyOptions:
 
     @property
     def arch(self) -> Architecture:
-        return Architecture(self.hidden, self.g_min)
+        """The architecture for a single hinge (`arch_for` for n joints)."""
+        return self.arch_for(1)
+
+    def arch_for(self, joints: int) -> Architecture:
+        """The architecture for an arm of n joints."""
+        return Architecture(self.hidden, self.g_min, joints)
 
     def seeds(self) -> tuple[int, np.random.Generator]:
         """The excitation's seed and DE's generator, two independent streams of `seed`."""
@@ -134,9 +140,9 @@ def torch_threads(n: int) -> Iterator[None]:
 
 def bounds(mode: str, arch: Architecture) -> tuple[np.ndarray, np.ndarray]:
     """The DE search box: the nonlinear parameters (hybrid) or every weight (faithful)."""
-    h = arch.hidden
-    lo = np.concatenate([np.full(3 * h, -HIDDEN_BOUND), [RHO_BOUNDS[0]]])
-    hi = np.concatenate([np.full(3 * h, HIDDEN_BOUND), [RHO_BOUNDS[1]]])
+    hidden = arch.hidden * (arch.inputs + 1)  # W1 and b1
+    lo = np.concatenate([np.full(hidden, -HIDDEN_BOUND), np.full(arch.joints, RHO_BOUNDS[0])])
+    hi = np.concatenate([np.full(hidden, HIDDEN_BOUND), np.full(arch.joints, RHO_BOUNDS[1])])
     if mode == "faithful":
         lo = np.concatenate([lo, np.full(arch.n_linear, -HEAD_BOUND)])
         hi = np.concatenate([hi, np.full(arch.n_linear, HEAD_BOUND)])
@@ -150,7 +156,7 @@ class Objective:
         samples: the training samples.
         arch: the network's shape.
         norm: the normalisation.
-        mode: "hybrid": members are (P, 3 H + 1) and their heads are solved;
+        mode: "hybrid": members are (P, H (2 n + 1) + n) and their heads are solved;
             "faithful": members are full (P, D) vectors.
         ridge: the hybrid least squares regularisation, relative to N.
     """
@@ -190,47 +196,79 @@ class Objective:
 def tensors(
     samples: Samples, norm: Normalisation
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Normalised training tensors: x (N, 2), v_n (N,) and x_ddot_n (N,), float64."""
-    x = np.stack(
-        [
-            (samples.theta - norm.theta_mean) / norm.theta_std,
-            (samples.omega - norm.omega_mean) / norm.omega_std,
-        ],
-        axis=1,
-    )
+    """Normalised training tensors: x (N, 2 n), v_n (N, n) and qdd_n (N, n), float64."""
+    n = norm.joints
+    v = samples.v.reshape(len(samples), n) / norm.vector("v_scale")
+    y = (samples.acc.reshape(len(samples), n) - norm.vector("acc_mean")) / norm.vector("acc_std")
     return (
-        torch.from_numpy(np.ascontiguousarray(x)),
-        torch.from_numpy(samples.v / norm.v_scale),
-        torch.from_numpy((samples.acc - norm.acc_mean) / norm.acc_std),
+        torch.from_numpy(norm.inputs(samples.theta, samples.omega)),
+        torch.from_numpy(np.ascontiguousarray(v)),
+        torch.from_numpy(np.ascontiguousarray(y)),
     )
 
 
-def evaluate(network: Network, data: Dataset) -> dict[str, float]:
-    """The model's errors on the held-out samples, against the plant's true f, g and phi.
+def _nmse(a_hat: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """mean (a_hat - a)^2 / var(a), per joint: (n,) of (N, n) samples."""
+    return np.mean((a_hat - a) ** 2, axis=0) / np.var(a, axis=0)
+
+
+def _rms(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(a), axis=0))
+
+
+def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]]:
+    """The model's errors on the held-out samples, joint by joint, against the plant's true
+    f, g (the diagonal of M^-1, from MuJoCo itself for the MuJoCo arm) and phi.
 
     Returns:
-        nmse_heldout: mean (x_ddot_hat - x_ddot)^2 over var(x_ddot);
-        f_rel_rmse, g_rel_rmse: RMS(f_hat - f) / RMS(f), likewise for g;
-        phi_rmse_over_umax: RMS(phi_hat - phi) / umax;
-        umax_hat: the learned clip level a, N m; nmse_train likewise on the training set.
+        Each a list of n:
+        nmse_heldout: mean (qdd_hat_i - qdd_i)^2 over var(qdd_i);
+        f_rel_rmse, g_rel_rmse: RMS(f_hat_i - f_i) / RMS(f_i), likewise for g;
+        phi_rmse_over_umax: RMS(phi_hat_i - phi_i) / umax_i;
+        level: the learned clip level a_i, N m; nmse_train likewise on the training set;
+        nmse_diagonal_floor: the NMSE of the true diagonal model f_i + g_i u_i on the
+            held-out samples, what a torque at another joint leaves unexplained by any
+            model with a diagonal input matrix (0 for one joint, up to rounding).
     """
     ho, tr = data.heldout, data.train
     p = network.predict(ho.theta, ho.omega, ho.v)
-    f = drift(data.params, ho.theta, ho.omega, np.cos)
-    g = input_gain(data.params, ho.theta, ho.omega, data.gain)
-
-    def rms(a: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(np.square(a))))
-
+    f, g = data.truth(ho)
     pt = network.predict(tr.theta, tr.omega, tr.v)
-    return {
-        "nmse_heldout": float(np.mean((p["acc_hat"] - ho.acc) ** 2) / np.var(ho.acc)),
-        "f_rel_rmse": rms(p["f_hat"] - f) / rms(f),
-        "g_rel_rmse": rms(p["g_hat"] - g) / rms(g),
-        "phi_rmse_over_umax": rms(p["phi_hat"] - ho.phi) / data.umax,
-        "umax_hat": network.umax_hat,
-        "nmse_train": float(np.mean((pt["acc_hat"] - tr.acc) ** 2) / np.var(tr.acc)),
+    out = {
+        "nmse_heldout": _nmse(p["acc_hat"], ho.acc),
+        "f_rel_rmse": _rms(p["f_hat"] - f) / _rms(f),
+        "g_rel_rmse": _rms(p["g_hat"] - g) / _rms(g),
+        "phi_rmse_over_umax": _rms(p["phi_hat"] - ho.phi) / data.umax_per_joint,
+        "level": network.levels,
+        "nmse_train": _nmse(pt["acc_hat"], tr.acc),
+        "nmse_diagonal_floor": _nmse(f + g * ho.u, ho.acc),
     }
+    return {k: [float(x) for x in v] for k, v in out.items()}
+
+
+def evaluate(network: Network, data: Dataset) -> dict[str, Any]:
+    """The model's errors on the held-out samples (`evaluate_per_joint`), summarised.
+
+    Returns:
+        nmse_heldout, nmse_train: the mean over the joints (as J is);
+        f_rel_rmse, g_rel_rmse, phi_rmse_over_umax: the worst joint's;
+        umax_hat: the learned clip level a, N m (one joint only);
+        metrics_per_joint: every figure joint by joint; joints: the joints' names.
+        For one joint each figure is that joint's.
+    """
+    per = evaluate_per_joint(network, data)
+    out: dict[str, Any] = {
+        "nmse_heldout": float(np.mean(per["nmse_heldout"])),
+        "f_rel_rmse": max(per["f_rel_rmse"]),
+        "g_rel_rmse": max(per["g_rel_rmse"]),
+        "phi_rmse_over_umax": max(per["phi_rmse_over_umax"]),
+    }
+    if network.arch.joints == 1:
+        out["umax_hat"] = network.umax_hat
+    out["nmse_train"] = float(np.mean(per["nmse_train"]))
+    out["joints"] = list(data.joint_names)
+    out["metrics_per_joint"] = per
+    return out
 
 
 @dataclass(frozen=True)
@@ -239,7 +277,7 @@ class Identification:
 
     network: Network
     result: de.Result
-    metrics: dict[str, float]
+    metrics: dict[str, Any]
     options: IdentifyOptions
     data: Dataset
     wall_s: float  # s, data collection, search and evaluation together
@@ -258,8 +296,10 @@ class Identification:
             "F": self.options.F,
             "C": self.options.C,
             "noise": self.options.noise,
+            "n_joints": self.data.n_joints,
             **self.metrics,
-            "umax": self.data.umax,
+            **({"umax": self.data.umax} if self.data.n_joints == 1 else {}),
+            "umax_per_joint": [float(x) for x in self.data.umax_per_joint],
             "generations": r.generations,
             "evaluations": r.evaluations,
             "wall_s": self.wall_s,
@@ -272,7 +312,7 @@ class Identification:
 
 
 def identify(
-    scenario: Scenario,
+    scenario: Scenario | None,
     options: IdentifyOptions | None = None,
     *,
     data: Dataset | None = None,
@@ -284,7 +324,8 @@ def identify(
     from `options.seed`, and torch runs on `options.threads` threads.
 
     Args:
-        scenario: the scenario; its plant is rolled out (`excitation.collect`).
+        scenario: the scenario; its plant is rolled out (`excitation.collect`). None
+            with `data` (e.g. `excitation.collect_from` a model's hinges).
         options: the settings; the defaults if None.
         data: excitation data to use instead of collecting it.
         output: a stream for DE's progress bar, or None.
@@ -301,10 +342,12 @@ def identify(
     start = time.perf_counter()
     _, rng = opts.seeds()
     if data is None:
+        if scenario is None:
+            raise OptionError("identify needs a scenario or its excitation data")
         data = excitation.collect(scenario, opts.excitation_options())
     tr = data.train
     norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
-    arch = opts.arch
+    arch = opts.arch_for(data.n_joints)
     with torch_threads(opts.threads):
         objective = Objective(tr, arch, norm, opts.mode, opts.ridge)
         result = de.differential_evolution(
@@ -326,18 +369,39 @@ def identify(
 
 def weights_metadata(ident: Identification, scenario: Scenario) -> dict[str, Any]:
     """What a weights file records about the run that made it."""
+    return run_metadata(
+        ident,
+        weights.arm_identity(scenario),
+        {
+            "scenario": scenario.name,
+            "scenario_path": weights.display_path(Path(scenario.path)) if scenario.path else "",
+            "plant_kind": scenario.plant.kind,
+        },
+    )
+
+
+def run_metadata(
+    ident: Identification, identity: dict[str, Any], source: dict[str, Any]
+) -> dict[str, Any]:
+    """What a weights file records: the arm's identity (`weights.arm_identity` or
+    `weights.model_identity`), where the run came from, and the run itself."""
     p = ident.data.params
+    on: dict[str, Any] = {"umax_per_joint": [float(x) for x in ident.data.umax_per_joint]}
+    if p is not None:
+        on = {name: float(getattr(p, name)) for name in weights.ARM_FIELDS} | on
+    keys = (*METRIC_KEYS, *(("umax_hat",) if "umax_hat" in ident.metrics else ()), "nmse_train")
     return {
         "package_version": __version__,
-        "scenario": scenario.name,
-        "scenario_path": weights.display_path(Path(scenario.path)) if scenario.path else "",
-        "plant_kind": scenario.plant.kind,
-        "mjcf": weights.arm_identity(scenario),
-        "identified_on": {name: float(getattr(p, name)) for name in weights.ARM_FIELDS},
+        **source,
+        "mjcf": identity,
+        "n_joints": ident.data.n_joints,
+        "joints": list(ident.data.joint_names),
+        "identified_on": on,
         "mode": ident.options.mode,
         "seed": ident.options.seed,
         "options": ident.options.to_dict(),
-        "metrics": {k: ident.metrics[k] for k in (*METRIC_KEYS, "umax_hat", "nmse_train")},
+        "metrics": {k: ident.metrics[k] for k in keys}
+        | {"metrics_per_joint": ident.metrics["metrics_per_joint"]},
         "generations": ident.result.generations,
         "evaluations": ident.result.evaluations,
         "final_J": ident.result.fun,
@@ -373,6 +437,8 @@ def adam_fit(
     """
     tr = data.train
     norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
+    if arch.joints != norm.joints:
+        arch = dataclasses.replace(arch, joints=norm.joints)
     x, v, y = tensors(tr, norm)
     g_min_n = norm.g_min_normalised(arch.g_min)
     p0 = Network.initial(arch, norm, seed).params

@@ -1,32 +1,41 @@
-"""The network of eq. (9): f_hat, g_hat and phi_hat of the arm, in torch and in numpy.
+"""The network of eq. (9) on n joints: f_hat, g_hat and phi_hat of the arm, in torch and numpy.
 
-One hidden layer of tanh units h(x) on the normalised state x = (theta, omega) is shared by
-two linear heads, and the saturation is a hard clip at a learned level:
+One hidden layer of H tanh units h(x) on the whole normalised state x = (q, qd) (2 n inputs:
+the n joint angles, then the n joint velocities) is shared by two linear heads per joint,
+and each joint's saturation is a hard clip at its own learned level:
 
-    f_hat(x) = [h, 1] . alpha,     g_hat(x) = max([h, 1] . beta, g_min),
-    phi_hat(v) = clip(v, -a, a) - v,   a = exp(rho) v_scale,
+    f_hat_i(x) = [h, 1] . alpha_i,     g_hat_i(x) = max([h, 1] . beta_i, g_min),
+    phi_hat_i(v_i) = clip(v_i, -a_i, a_i) - v_i,   a_i = exp(rho_i) v_scale_i,
 
-so that x_ddot_hat = f_hat + g_hat (v + phi_hat) = f_hat + g_hat clip(v, -a, a)  (eq. 9).
-g_hat is positive and bounded away from zero by construction, and the network is never told
-umax: the level a is learned. Everything is computed in normalised units (`Normalisation`,
-stored with the weights); the physical functions follow from it.
+so that qdd_hat_i = f_hat_i + g_hat_i (v_i + phi_hat_i) = f_hat_i + g_hat_i clip(v_i, -a_i, a_i)
+(eq. 9, joint by joint). g_hat is the diagonal of the input matrix M(q)^-1 (rad/s^2 per N m
+at joint i for a torque at joint i): the decentralised law of the paper, applied per joint,
+needs only the diagonal, and a torque at another joint enters joint i's model as part of
+the error the fuzzy term absorbs. g_hat is positive and bounded away from zero by
+construction, and the network is never told umax: the levels a_i are learned. Everything is
+computed in normalised units (`Normalisation`, per joint, stored with the weights); the
+physical functions follow from it. For n = 1 this is the single-hinge network of the paper.
 
 A network is one flat float64 vector, laid out as `Architecture` says:
 
-    [W1 (H x 2, row-major), b1 (H), rho (1) | alpha (H + 1), beta (H + 1)]
+    [W1 (H x 2 n, row-major), b1 (H), rho (n) | alpha (n (H + 1)), beta (n (H + 1))]
 
-The part before the bar is what the hybrid identification evolves; the heads after it are
-linear in the model and are solved by least squares. Every torch function here takes a
-population of such vectors, (P, D), and evaluates all of them in one batched call. torch is
-imported inside them, not here: the control loop runs `NumpyEstimator` on floats, and a
-run that only loads weights never pays torch's 2.5 s import.
+with joint i's head at alpha[i (H + 1) : (i + 1) (H + 1)] (its H unit weights, then its
+constant), likewise beta. For n = 1 it is [W1 (H x 2), b1 (H), rho (1) | alpha (H + 1),
+beta (H + 1)], the layout of every weights file before n joints. The part before the bar
+is what the hybrid identification evolves; the heads after it are linear in the model and
+are solved by least squares, joint by joint. Every torch function here takes a population
+of such vectors, (P, D), and evaluates all of them in one batched call, and its samples as
+(N, n) arrays (or (N,) for one joint, which then gives (P, N) results). torch is imported
+inside them, not here: the control loop runs `NumpyEstimator` on floats, and a run that
+only loads weights never pays torch's 2.5 s import.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -43,42 +52,61 @@ if TYPE_CHECKING:
 
 #: The floor of g_hat, rad/s^2 per N m. The physical arm has g = 1/I = 2.34.
 DEFAULT_G_MIN = 0.05
+#: The most joints a network takes (issue 18: 1 <= n <= 7).
+MAX_JOINTS = 7
 
 
 @dataclass(frozen=True)
 class Architecture:
-    """The network's shape: H tanh units shared by the f and g heads, and g_hat's floor."""
+    """The network's shape: H tanh units shared by the f and g heads of n joints, and
+    g_hat's floor (one for every joint)."""
 
     hidden: int = 4  # H, tanh units of the shared hidden layer
     g_min: float = DEFAULT_G_MIN  # rad/s^2 per N m, g_hat >= g_min everywhere
+    joints: int = 1  # n, the arm's actuated hinges: 2 n inputs, n outputs of each kind
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.hidden, int) and not isinstance(self.hidden, bool)):
-            raise ValueError(f"Architecture.hidden must be an integer, got {self.hidden!r}")
+        for name in ("hidden", "joints"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool)):
+                raise ValueError(f"Architecture.{name} must be an integer, got {v!r}")
         if self.hidden < 1:
             raise ValueError(f"Architecture.hidden must be >= 1, got {self.hidden!r}")
+        if not 1 <= self.joints <= MAX_JOINTS:
+            raise ValueError(f"Architecture.joints must be in 1..{MAX_JOINTS}, got {self.joints!r}")
         if not (math.isfinite(self.g_min) and self.g_min > 0):
             raise ValueError(f"Architecture.g_min must be a finite number > 0, got {self.g_min!r}")
 
     @property
+    def inputs(self) -> int:
+        """2 n: the joint angles, then the joint velocities."""
+        return 2 * self.joints
+
+    @property
     def n_nonlinear(self) -> int:
-        """Entries the hybrid mode evolves: W1, b1 and rho, 3 H + 1."""
-        return 3 * self.hidden + 1
+        """Entries the hybrid mode evolves: W1, b1 and rho, H (2 n + 1) + n (3 H + 1 for n = 1)."""
+        return self.hidden * (self.inputs + 1) + self.joints
 
     @property
     def n_linear(self) -> int:
-        """Entries of the two linear heads alpha and beta, 2 (H + 1)."""
-        return 2 * (self.hidden + 1)
+        """Entries of the linear heads alpha and beta, 2 n (H + 1)."""
+        return 2 * self.joints * (self.hidden + 1)
 
     @property
     def size(self) -> int:
-        """D, the length of the flat parameter vector, 5 H + 3."""
+        """D, the length of the flat parameter vector (5 H + 3 for n = 1)."""
         return self.n_nonlinear + self.n_linear
 
     def shapes(self) -> dict[str, tuple[int, ...]]:
         """The named blocks of the flat vector with their shapes, in layout order."""
-        h = self.hidden
-        return {"W1": (h, 2), "b1": (h,), "rho": (1,), "alpha": (h + 1,), "beta": (h + 1,)}
+        h, n = self.hidden, self.joints
+        return {
+            "W1": (h, self.inputs),
+            "b1": (h,),
+            "rho": (n,),
+            "alpha": (n * (h + 1),),
+            "beta": (n * (h + 1),),
+        }
 
     def split(self, params: npt.ArrayLike) -> dict[str, np.ndarray]:
         """The flat vector (D,) as its named blocks (views)."""
@@ -92,6 +120,10 @@ class Architecture:
             i += n
         return out
 
+    def heads(self, block: np.ndarray) -> np.ndarray:
+        """An alpha or beta block (n (H + 1),) as (n, H + 1): row i is joint i's head."""
+        return np.asarray(block).reshape(self.joints, self.hidden + 1)
+
     def join(self, blocks: Mapping[str, npt.ArrayLike]) -> np.ndarray:
         """The flat vector (D,) from named blocks of the shapes `shapes()` gives."""
         parts = []
@@ -103,57 +135,112 @@ class Architecture:
         return np.concatenate(parts)
 
 
+#: A per-joint number of `Normalisation`: a float for one joint, a tuple of n for n.
+PerJoint = float | tuple[float, ...]
+
+
+def _per_joint(value: Any) -> PerJoint:
+    """A float for one joint, a tuple of floats for n: one written form for each n."""
+    a = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"a per-joint number must be a number or a list of n, got {value!r}")
+    return float(a[0]) if a.size == 1 else tuple(float(x) for x in a)
+
+
 @dataclass(frozen=True)
 class Normalisation:
-    """Affine maps between physical and network units, from the training data.
+    """Affine maps between physical and network units, per joint, from the training data.
 
-    theta_n = (theta - theta_mean) / theta_std, omega_n likewise, v_n = v / v_scale (no
-    offset, so that the clip stays symmetric), and the target x_ddot_n =
-    (x_ddot - acc_mean) / acc_std.
+    For joint i: q_n = (q - theta_mean) / theta_std, qd_n likewise with omega_mean and
+    omega_std, v_n = v / v_scale (no offset, so that the clip stays symmetric), and the
+    target qdd_n = (qdd - acc_mean) / acc_std. Each field is a float for one joint (the
+    single-hinge names theta and omega are kept) or a tuple of n floats.
     """
 
-    theta_mean: float  # rad
-    theta_std: float  # rad
-    omega_mean: float  # rad/s
-    omega_std: float  # rad/s
-    v_scale: float  # N m, RMS of the commands
-    acc_mean: float  # rad/s^2
-    acc_std: float  # rad/s^2
+    theta_mean: PerJoint  # rad
+    theta_std: PerJoint  # rad
+    omega_mean: PerJoint  # rad/s
+    omega_std: PerJoint  # rad/s
+    v_scale: PerJoint  # N m, RMS of the commands
+    acc_mean: PerJoint  # rad/s^2
+    acc_std: PerJoint  # rad/s^2
 
     def __post_init__(self) -> None:
+        sizes = set()
+        for f in fields(self):
+            value = _per_joint(getattr(self, f.name))
+            object.__setattr__(self, f.name, value)
+            sizes.add(1 if isinstance(value, float) else len(value))
+        if len(sizes) != 1:
+            raise ValueError(
+                f"Normalisation fields must all have one entry per joint, got sizes {sorted(sizes)}"
+            )
         for name in ("theta_mean", "omega_mean", "acc_mean"):
-            if not math.isfinite(getattr(self, name)):
+            v = self.vector(name)
+            if not np.all(np.isfinite(v)):
                 raise ValueError(
                     f"Normalisation.{name} must be finite, got {getattr(self, name)!r}"
                 )
         for name in ("theta_std", "omega_std", "v_scale", "acc_std"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"Normalisation.{name} must be a finite number > 0, got {v!r}")
+            v = self.vector(name)
+            if not np.all(np.isfinite(v) & (v > 0)):
+                raise ValueError(
+                    f"Normalisation.{name} must be a finite number > 0, got {getattr(self, name)!r}"
+                )
+
+    @property
+    def joints(self) -> int:
+        """n, the joints it normalises."""
+        v = self.theta_mean
+        return 1 if isinstance(v, float) else len(v)
+
+    def vector(self, name: str) -> np.ndarray:
+        """The field `name` as an (n,) array."""
+        return np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64))
+
+    def to_dict(self) -> dict[str, float | list[float]]:
+        """JSON-able: a float per field for one joint, a list of n for n."""
+        return {
+            f.name: v if isinstance(v := getattr(self, f.name), float) else list(v)
+            for f in fields(self)
+        }
 
     @classmethod
     def from_data(
         cls, theta: npt.ArrayLike, omega: npt.ArrayLike, v: npt.ArrayLike, acc: npt.ArrayLike
     ) -> Normalisation:
-        """Means and standard deviations of training samples, each (N,).
+        """Means and standard deviations of training samples, each (N, n) (or (N,) for one
+        joint), joint by joint.
 
         Raises:
             ValueError: a signal is constant or not finite.
         """
         th, om, vv, ac = (np.asarray(a, dtype=np.float64) for a in (theta, omega, v, acc))
+        th, om, vv, ac = (a.reshape(len(a), -1) for a in (th, om, vv, ac))
         return cls(
-            theta_mean=float(th.mean()),
-            theta_std=float(th.std()),
-            omega_mean=float(om.mean()),
-            omega_std=float(om.std()),
-            v_scale=float(np.sqrt(np.mean(vv**2))),
-            acc_mean=float(ac.mean()),
-            acc_std=float(ac.std()),
+            theta_mean=_per_joint(th.mean(axis=0)),
+            theta_std=_per_joint(th.std(axis=0)),
+            omega_mean=_per_joint(om.mean(axis=0)),
+            omega_std=_per_joint(om.std(axis=0)),
+            v_scale=_per_joint(np.sqrt(np.mean(vv**2, axis=0))),
+            acc_mean=_per_joint(ac.mean(axis=0)),
+            acc_std=_per_joint(ac.std(axis=0)),
         )
 
-    def g_min_normalised(self, g_min: float) -> float:
-        """g_min in network units: g_hat = (acc_std / v_scale) g_n."""
-        return g_min * self.v_scale / self.acc_std
+    def g_min_normalised(self, g_min: float) -> Any:
+        """g_min in network units, per joint: g_hat = (acc_std / v_scale) g_n. A float for
+        one joint, an (n,) array for n."""
+        g = g_min * self.vector("v_scale") / self.vector("acc_std")
+        return float(g[0]) if self.joints == 1 else g
+
+    def inputs(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> np.ndarray:
+        """The network's normalised inputs x (N, 2 n) of states q, qd (N, n) (or (N,))."""
+        n = self.joints
+        qq = np.asarray(q, dtype=np.float64).reshape(-1, n)
+        qqd = np.asarray(qd, dtype=np.float64).reshape(-1, n)
+        x_q = (qq - self.vector("theta_mean")) / self.vector("theta_std")
+        x_qd = (qqd - self.vector("omega_mean")) / self.vector("omega_std")
+        return np.ascontiguousarray(np.concatenate([x_q, x_qd], axis=1))
 
 
 # ---------------------------------------------------------------------------------------
@@ -162,8 +249,8 @@ class Normalisation:
 
 @dataclass(frozen=True)
 class Blocks:
-    """A population's parameters as tensors: W1 (P, H, 2), b1 (P, H), rho (P,),
-    alpha (P, H + 1), beta (P, H + 1)."""
+    """A population's parameters as tensors: W1 (P, H, 2 n), b1 (P, H), rho (P, n),
+    alpha (P, n, H + 1), beta (P, n, H + 1)."""
 
     W1: torch.Tensor
     b1: torch.Tensor
@@ -174,18 +261,18 @@ class Blocks:
 
 def unpack(params: torch.Tensor, arch: Architecture) -> Blocks:
     """Views of a population (P, D) as its blocks (P, ...)."""
-    h = arch.hidden
+    h, n, m = arch.hidden, arch.joints, arch.inputs
     p = params.reshape(-1, arch.size)
     i = 0
-    W1 = p[:, i : i + 2 * h].reshape(-1, h, 2)
-    i += 2 * h
+    W1 = p[:, i : i + m * h].reshape(-1, h, m)
+    i += m * h
     b1 = p[:, i : i + h]
     i += h
-    rho = p[:, i]
-    i += 1
-    alpha = p[:, i : i + h + 1]
-    i += h + 1
-    beta = p[:, i : i + h + 1]
+    rho = p[:, i : i + n]
+    i += n
+    alpha = p[:, i : i + n * (h + 1)].reshape(-1, n, h + 1)
+    i += n * (h + 1)
+    beta = p[:, i : i + n * (h + 1)].reshape(-1, n, h + 1)
     return Blocks(W1, b1, rho, alpha, beta)
 
 
@@ -193,9 +280,9 @@ def hidden_layer(W1: torch.Tensor, b1: torch.Tensor, x: torch.Tensor) -> torch.T
     """h = tanh(W1 x + b1) for P networks at N normalised states, feature-major.
 
     Args:
-        W1: (P, H, 2).
+        W1: (P, H, 2 n).
         b1: (P, H).
-        x: (N, 2), normalised (theta, omega).
+        x: (N, 2 n), normalised (q, qd).
 
     Returns:
         (P, H, N). Feature-major, so that each unit's row is contiguous: slicing and
@@ -203,18 +290,19 @@ def hidden_layer(W1: torch.Tensor, b1: torch.Tensor, x: torch.Tensor) -> torch.T
     """
     import torch
 
-    return torch.tanh(torch.baddbmm(b1[:, :, None], W1, x.T.expand(W1.shape[0], 2, -1)))
+    return torch.tanh(torch.baddbmm(b1[:, :, None], W1, x.T.expand(W1.shape[0], x.shape[1], -1)))
 
 
 def clip_level(rho: torch.Tensor) -> torch.Tensor:
-    """a_n = exp(rho), the clip level in units of v_scale, (P,)."""
+    """a_n = exp(rho), the clip level in units of v_scale, of the shape of rho."""
     import torch
 
     return torch.exp(rho)
 
 
 def saturate(rho: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """u_n = clip(v_n, -a_n, a_n) = v_n + phi_hat_n, (P, N), for v_n (N,) and rho (P,)."""
+    """u_n = clip(v_n, -a_n, a_n) = v_n + phi_hat_n, (P, N), for one joint's v_n (N,) and
+    rho (P,)."""
     import torch
 
     a = clip_level(rho)[:, None]
@@ -228,28 +316,59 @@ def _head(w: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
     return torch.bmm(w[:, None, :-1], h)[:, 0, :] + w[:, -1:]
 
 
+def _columns(a: torch.Tensor, n: int, what: str) -> list[torch.Tensor]:
+    """The n joints' columns (N,) of samples (N, n), or the one of (N,) for n = 1."""
+    if a.ndim == 1 and n == 1:
+        return [a]
+    if a.ndim != 2 or a.shape[1] != n:
+        raise ValueError(f"{what} must have shape (N, {n}), got {tuple(a.shape)}")
+    return [a[:, i].contiguous() for i in range(n)]
+
+
+def _per_joint_floor(g_min_n: Any, n: int) -> list[float]:
+    """g_n's floor of each joint: one number for all, or (n,)."""
+    g = np.broadcast_to(np.asarray(g_min_n, dtype=np.float64), (n,))
+    return [float(x) for x in g]
+
+
+def _stack(parts: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
+    """Per-joint results (P, N) as (P, N, n), or the one (P, N) where the samples were (N,)."""
+    import torch
+
+    return parts[0] if like.ndim == 1 else torch.stack(parts, dim=-1)
+
+
 def forward(
-    params: torch.Tensor, x: torch.Tensor, v: torch.Tensor, arch: Architecture, g_min_n: float
+    params: torch.Tensor, x: torch.Tensor, v: torch.Tensor, arch: Architecture, g_min_n: Any
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """f_n, g_n and u_n of P networks at N samples, in network units  (eq. 9).
 
     Args:
         params: (P, D) flat parameter vectors.
-        x: (N, 2) normalised states.
-        v: (N,) normalised commands v_n.
+        x: (N, 2 n) normalised states.
+        v: (N, n) normalised commands v_n ((N,) for one joint).
         arch: the architecture.
-        g_min_n: the floor of g_n (`Normalisation.g_min_normalised`).
+        g_min_n: the floor of g_n (`Normalisation.g_min_normalised`), one or (n,).
 
     Returns:
-        (f_n, g_n, u_n), each (P, N); x_ddot_n = f_n + g_n u_n.
+        (f_n, g_n, u_n), each (P, N, n) ((P, N) for v of (N,)); qdd_n = f_n + g_n u_n.
     """
     import torch
 
     b = unpack(params, arch)
     h = hidden_layer(b.W1, b.b1, x)
-    f = _head(b.alpha, h)
-    g = torch.clamp(_head(b.beta, h), min=g_min_n)
-    return f, g, saturate(b.rho, v)
+    floors = _per_joint_floor(g_min_n, arch.joints)
+    f, g, u = [], [], []
+    for i, vi in enumerate(_columns(v, arch.joints, "v")):
+        f.append(_head(b.alpha[:, i], h))
+        g.append(torch.clamp(_head(b.beta[:, i], h), min=floors[i]))
+        u.append(saturate(b.rho[:, i], vi))
+    return _stack(f, v), _stack(g, v), _stack(u, v)
+
+
+def _mean_over_joints(parts: list[torch.Tensor]) -> torch.Tensor:
+    """J = the mean of the joints' J_i: for one joint J_0 itself, bit for bit."""
+    return sum(parts[1:], parts[0]) / len(parts) if len(parts) > 1 else parts[0]
 
 
 def mean_square_error(
@@ -258,11 +377,13 @@ def mean_square_error(
     v: torch.Tensor,
     y: torch.Tensor,
     arch: Architecture,
-    g_min_n: float,
+    g_min_n: Any,
 ) -> torch.Tensor:
-    """J = mean(e_m^2), e_m = x_ddot_n - x_ddot_hat_n  (eqs. 12 and 14, read as a mean square).
+    """J = mean over the joints of mean(e_m,i^2), e_m,i = qdd_n,i - qdd_hat_n,i  (eqs. 12
+    and 14, read as a mean square, joint by joint).
 
-    In network units, so J is the model error's mean square over the variance of x_ddot.
+    In network units, so each joint's term is its model error's mean square over the
+    variance of its qdd, and every joint weighs the same.
 
     Returns:
         (P,), one J per network.
@@ -270,7 +391,15 @@ def mean_square_error(
     import torch
 
     f, g, u = forward(params, x, v, arch, g_min_n)
-    return torch.mean((y[None, :] - f - g * u) ** 2, dim=1)
+    if y.ndim == 1:
+        return torch.mean((y[None, :] - f - g * u) ** 2, dim=1)
+    ys = _columns(y, arch.joints, "y")
+    return _mean_over_joints(
+        [
+            torch.mean((ys[i][None, :] - f[..., i] - g[..., i] * u[..., i]) ** 2, dim=1)
+            for i in range(arch.joints)
+        ]
+    )
 
 
 def hybrid_fit(
@@ -279,55 +408,73 @@ def hybrid_fit(
     v: torch.Tensor,
     y: torch.Tensor,
     arch: Architecture,
-    g_min_n: float,
+    g_min_n: Any,
     ridge: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The heads alpha, beta that fit x_ddot_n best for each member's hidden layer and clip.
+    """The heads alpha, beta that fit qdd_n best for each member's hidden layer and clips.
 
-    The model is linear in them: x_ddot_n = [h, 1] . alpha + u_n [h, 1] . beta, so for
-    each of the P members the ridge-regularised normal equations
-    (Phi^T Phi + ridge N I) theta = Phi^T y, with Phi = [h, 1, u_n h, u_n] (N, 2 H + 2),
-    are solved by one batched Cholesky factorisation. g's floor is not part of this
-    linear fit; J is then evaluated with it, as `mean_square_error` does.
+    The model is linear in them: joint i's qdd_n,i = [h, 1] . alpha_i + u_n,i [h, 1] .
+    beta_i, so for each of the P members and each joint the ridge-regularised normal
+    equations (Phi_i^T Phi_i + ridge N I) theta_i = Phi_i^T y_i, with Phi_i = [h, 1,
+    u_n,i h, u_n,i] (N, 2 H + 2), are solved by one batched Cholesky factorisation, joint
+    after joint (the hidden layer is computed once). g's floor is not part of this linear
+    fit; J is then evaluated with it, as `mean_square_error` does.
 
     Args:
-        nonlinear: (P, 3 H + 1) hidden-layer weights, biases and rho, float64.
-        x, v, y: (N, 2), (N,), (N,) normalised training data.
+        nonlinear: (P, H (2 n + 1) + n) hidden-layer weights, biases and rho, float64.
+        x, v, y: (N, 2 n), (N, n), (N, n) normalised training data ((N,) for one joint).
         arch: the architecture.
-        g_min_n: the floor of g_n.
+        g_min_n: the floor of g_n, one or (n,).
         ridge: the regularisation, relative to N.
 
     Returns:
         (P, D) full parameter vectors and their J (P,). A member whose normal equations
-        are singular gets NaN heads and J, which DE counts as the worst.
+        are singular (at any joint) gets NaN heads and J, which DE counts as the worst.
     """
     import torch
 
-    P, n = nonlinear.shape[0], x.shape[0]
-    h = arch.hidden
-    W1 = nonlinear[:, : 2 * h].reshape(P, h, 2)
-    b1 = nonlinear[:, 2 * h : 3 * h]
-    u = saturate(nonlinear[:, 3 * h], v)
+    P, N = nonlinear.shape[0], x.shape[0]
+    h, n, m = arch.hidden, arch.joints, arch.inputs
+    W1 = nonlinear[:, : m * h].reshape(P, h, m)
+    b1 = nonlinear[:, m * h : (m + 1) * h]
+    rho = nonlinear[:, (m + 1) * h :]
     k = h + 1
-    phi = torch.empty((P, 2 * k, n), dtype=nonlinear.dtype)
+    floors = _per_joint_floor(g_min_n, n)
+    vs, ys = _columns(v, n, "v"), _columns(y, n, "y")
+    phi = torch.empty((P, 2 * k, N), dtype=nonlinear.dtype)
     # The hidden layer is written straight into the feature block: hidden_layer, in place.
-    torch.baddbmm(b1[:, :, None], W1, x.T.expand(P, 2, n), out=phi[:, :h]).tanh_()
+    torch.baddbmm(b1[:, :, None], W1, x.T.expand(P, m, N), out=phi[:, :h]).tanh_()
     phi[:, h] = 1.0
-    torch.mul(phi[:, :k], u[:, None, :], out=phi[:, k:])
-    gram = torch.bmm(phi, phi.transpose(1, 2))
-    gram.diagonal(dim1=1, dim2=2).add_(ridge * n)
-    rhs = torch.bmm(phi, y.expand(P, n)[:, :, None])
-    chol, info = torch.linalg.cholesky_ex(gram)
-    heads = torch.cholesky_solve(rhs, chol)[..., 0]
-    heads = torch.where((info == 0)[:, None], heads, torch.full_like(heads, math.nan))
-    f = torch.bmm(heads[:, None, :k], phi[:, :k])[:, 0]
-    g = torch.clamp(torch.bmm(heads[:, None, k:], phi[:, :k])[:, 0], min=g_min_n)
-    J = torch.mean((y[None, :] - f - g * u) ** 2, dim=1)
-    return torch.cat([nonlinear, heads], dim=1), J
+    alphas, betas, Js = [], [], []
+    for i in range(n):
+        u = saturate(rho[:, i], vs[i])
+        torch.mul(phi[:, :k], u[:, None, :], out=phi[:, k:])
+        gram = torch.bmm(phi, phi.transpose(1, 2))
+        gram.diagonal(dim1=1, dim2=2).add_(ridge * N)
+        rhs = torch.bmm(phi, ys[i].expand(P, N)[:, :, None])
+        chol, info = torch.linalg.cholesky_ex(gram)
+        heads = torch.cholesky_solve(rhs, chol)[..., 0]
+        heads = torch.where((info == 0)[:, None], heads, torch.full_like(heads, math.nan))
+        f = torch.bmm(heads[:, None, :k], phi[:, :k])[:, 0]
+        g = torch.clamp(torch.bmm(heads[:, None, k:], phi[:, :k])[:, 0], min=floors[i])
+        Js.append(torch.mean((ys[i][None, :] - f - g * u) ** 2, dim=1))
+        alphas.append(heads[:, :k])
+        betas.append(heads[:, k:])
+    return torch.cat([nonlinear, *alphas, *betas], dim=1), _mean_over_joints(Js)
 
 
 # ---------------------------------------------------------------------------------------
 # One network in physical units.
+
+
+def _levels(rho: np.ndarray, norm: Normalisation) -> np.ndarray:
+    """a_i = exp(rho_i) v_scale_i, N m, (n,), with libm's exp (as `umax_hat` has it)."""
+    a = np.array(
+        [math.exp(r) * s for r, s in zip(rho, norm.vector("v_scale"), strict=True)],
+        dtype=np.float64,
+    )
+    a.flags.writeable = False
+    return a
 
 
 @dataclass(frozen=True)
@@ -342,29 +489,45 @@ class Network:
         p = np.array(self.params, dtype=np.float64)
         if p.shape != (self.arch.size,):
             raise ValueError(f"params must have shape ({self.arch.size},), got {p.shape}")
+        if self.norm.joints != self.arch.joints:
+            raise ValueError(
+                f"the normalisation is for {self.norm.joints} joints, the architecture "
+                f"for {self.arch.joints}"
+            )
         p.flags.writeable = False
         object.__setattr__(self, "params", p)
 
     @classmethod
     def initial(cls, arch: Architecture, norm: Normalisation, seed: int) -> Network:
         """The untrained network: every layer uniform in +-1/sqrt(fan_in), as torch's
-        nn.Linear initialises it, and the clip at one v_scale (rho = 0). Seeded.
+        nn.Linear initialises it, and the clips at one v_scale (rho = 0). Seeded.
         """
         rng = np.random.default_rng(seed)
-        h = arch.hidden
-        k1, k2 = 1.0 / math.sqrt(2.0), 1.0 / math.sqrt(h)
+        h, n = arch.hidden, arch.joints
+        k1, k2 = 1.0 / math.sqrt(arch.inputs), 1.0 / math.sqrt(h)
         blocks = {
-            "W1": rng.uniform(-k1, k1, (h, 2)),
+            "W1": rng.uniform(-k1, k1, (h, arch.inputs)),
             "b1": rng.uniform(-k1, k1, h),
-            "rho": np.zeros(1),
-            "alpha": rng.uniform(-k2, k2, h + 1),
-            "beta": rng.uniform(-k2, k2, h + 1),
+            "rho": np.zeros(n),
+            "alpha": rng.uniform(-k2, k2, n * (h + 1)),
+            "beta": rng.uniform(-k2, k2, n * (h + 1)),
         }
         return cls(arch, norm, arch.join(blocks))
 
     @property
+    def levels(self) -> np.ndarray:
+        """a_i = exp(rho_i) v_scale_i, N m, (n,): the learned saturation level of each joint."""
+        return _levels(self.arch.split(self.params)["rho"], self.norm)
+
+    @property
     def umax_hat(self) -> float:
-        """a = exp(rho) v_scale, N m: the learned saturation level."""
+        """a = exp(rho) v_scale, N m: the learned saturation level of a single-hinge network
+        (`levels` for n joints)."""
+        if self.arch.joints != 1:
+            raise ValueError(
+                f"umax_hat is the level of a single-hinge network; this one has "
+                f"{self.arch.joints} joints: use levels"
+            )
         return float(math.exp(self.arch.split(self.params)["rho"][0]) * self.norm.v_scale)
 
     def predict(
@@ -373,36 +536,38 @@ class Network:
         """The reference (torch) evaluation in physical units.
 
         Args:
-            theta: rad, (N,).
-            omega: rad/s, (N,).
-            v: commands, N m, (N,).
+            theta: joint angles q, rad, (N, n) (or (N,) for one joint).
+            omega: joint velocities qd, rad/s, likewise.
+            v: commands, N m, likewise.
 
         Returns:
-            f_hat (rad/s^2), g_hat (rad/s^2 per N m), phi_hat (N m) and acc_hat
-            (rad/s^2, eq. 9), each (N,).
+            f_hat (rad/s^2), g_hat (rad/s^2 per N m, the diagonal of M^-1), phi_hat (N m)
+            and acc_hat (rad/s^2, eq. 9), each of the shape of v.
         """
         import torch
 
-        nm = self.norm
-        th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
-        om = np.atleast_1d(np.asarray(omega, dtype=np.float64))
-        vv = np.atleast_1d(np.asarray(v, dtype=np.float64))
-        x = torch.from_numpy(
-            np.stack([(th - nm.theta_mean) / nm.theta_std, (om - nm.omega_mean) / nm.omega_std], 1)
-        )
+        nm, n = self.norm, self.arch.joints
+        vv = np.asarray(v, dtype=np.float64)
+        # A command for every state, as the states are given (one v for all: broadcast).
+        vv = np.broadcast_to(vv, np.broadcast_shapes(vv.shape, np.shape(theta)))
+        shape = vv.shape if vv.ndim else (1,)
+        vv = vv.reshape(-1, n)
+        x = torch.from_numpy(nm.inputs(theta, omega))
         p = torch.from_numpy(self.params.copy())[None, :]
         g_min_n = nm.g_min_normalised(self.arch.g_min)
         with torch.no_grad():
-            f, g, u = forward(p, x, torch.from_numpy(vv / nm.v_scale), self.arch, g_min_n)
-        f_hat = nm.acc_mean + nm.acc_std * f[0].numpy()
-        g_hat = nm.acc_std / nm.v_scale * g[0].numpy()
-        u_hat = nm.v_scale * u[0].numpy()
-        return {
+            vn = torch.from_numpy(vv / nm.vector("v_scale"))
+            f, g, u = forward(p, x, vn, self.arch, g_min_n)
+        f_hat = nm.vector("acc_mean") + nm.vector("acc_std") * f[0].numpy()
+        g_hat = nm.vector("acc_std") / nm.vector("v_scale") * g[0].numpy()
+        u_hat = nm.vector("v_scale") * u[0].numpy()
+        out = {
             "f_hat": f_hat,
             "g_hat": g_hat,
             "phi_hat": u_hat - vv,
             "acc_hat": f_hat + g_hat * u_hat,
         }
+        return {k: a.reshape(shape) for k, a in out.items()}
 
     def estimator(self) -> NumpyEstimator:
         """The fast numpy / pure-Python path for the control loop."""
@@ -410,55 +575,120 @@ class Network:
 
 
 class NumpyEstimator:
-    """The network as an `estimators.Estimator`, for the control loop.
+    """The network as an `estimators.Estimator`, for the control loop, on n joints.
 
-    The normalisation is folded into the weights once, so that a call is
-    f_hat = mf . tanh(A theta + B omega + c) + cf and g_hat = max(mg . tanh(...) + cg, g_min),
-    written once over the number flavour `o` with its layer operations (`ops.tanh_layer`,
-    `ops.weighted_sum`): a loop over the H units on Python floats for one arm (cheaper than
-    numpy's per-call overhead) and on `ops.ARRAY`'s arrays, in the same order and with the
-    same libm tanh, so both give the same bits; all H units in one (H, B) array on
-    `ops.NUMPY` (the same values to its stated tolerance).
+    The normalisation is folded into the weights once, so that hidden unit j is
+    z_j = tanh(sum_k P_jk q_k + sum_k Q_jk qd_k + r_j) and joint i's heads are
+    f_hat_i = cf_i + sum_j S_ij z_j and g_hat_i = max(cg_i + sum_j T_ij z_j, g_min):
+    g_hat is the diagonal of the input matrix M^-1 (the decentralised law's gain).
+
+    Two forms, written over the number flavour `o`:
+    - q, qd of shape (B, n) on an array flavour (the contract of control/estimators.py):
+      f_hat, g_hat and phi_hat (B, n); the H units as one (H, B) array, summed input by
+      input and unit by unit, in order (an arm's bits do not depend on its batch), with the
+      flavour's tanh: on `ops.ARRAY` libm's, which gives the float path's bits for n = 1.
+    - one joint on floats (`ops.FLOAT`, the casadi flavour, the tracer of
+      control/specialise.py) or on (B,) arrays: a loop over the H units with the flavour's
+      layer operations (`ops.tanh_layer`, `ops.weighted_sum`), as before n joints.
 
     Attributes:
-        units: per hidden unit (p, q, r, s, t): the unit is tanh(p theta + q omega + r),
-            weighted s in f_hat and t in g_hat.
+        joints: n.
+        units: one joint: per hidden unit (p, q, r, s, t): the unit is tanh(p theta + q
+            omega + r), weighted s in f_hat and t in g_hat.
         p, q, r, s, t: the same numbers, each an `ops.Weights` over the units.
-        cf, cg: the heads' constants, rad/s^2 and rad/s^2 per N m.
+        cf, cg: one joint: the heads' constants, rad/s^2 and rad/s^2 per N m.
         g_min: g_hat's floor, rad/s^2 per N m.
-        a: the learned saturation level, N m: phi_hat = clip(v, -a, a) - v.
+        levels: the learned saturation levels a_i, N m, (n,): phi_hat_i = clip(v_i, -a_i,
+            a_i) - v_i; `a` is the one level of a single-hinge network.
     """
 
     def __init__(self, network: Network):
         nm, arch = network.norm, network.arch
+        n, h = arch.joints, arch.hidden
         b = arch.split(network.params)
         W1, b1 = b["W1"], b["b1"]
         self.network = network
+        self.joints = n
         self.g_min = float(arch.g_min)
-        a_th = W1[:, 0] / nm.theta_std
-        a_om = W1[:, 1] / nm.omega_std
-        c = b1 - a_th * nm.theta_mean - a_om * nm.omega_mean
-        gscale = nm.acc_std / nm.v_scale
-        mf = nm.acc_std * b["alpha"][:-1]
-        mg = gscale * b["beta"][:-1]
-        self.cf = float(nm.acc_mean + nm.acc_std * b["alpha"][-1])
-        self.cg = float(gscale * b["beta"][-1])
-        self.a = float(math.exp(b["rho"][0]) * nm.v_scale)
-        self.units = tuple(
-            (float(p), float(q), float(r), float(s), float(t))
-            for p, q, r, s, t in zip(a_th, a_om, c, mf, mg, strict=True)
-        )
-        self.p, self.q, self.r, self.s, self.t = (Weights(w) for w in zip(*self.units, strict=True))
+        a_q = W1[:, :n] / nm.vector("theta_std")  # (H, n)
+        a_qd = W1[:, n:] / nm.vector("omega_std")
+        c = b1
+        for k in range(n):
+            c = c - a_q[:, k] * nm.vector("theta_mean")[k]
+        for k in range(n):
+            c = c - a_qd[:, k] * nm.vector("omega_mean")[k]
+        acc_std, acc_mean = nm.vector("acc_std"), nm.vector("acc_mean")
+        gscale = acc_std / nm.vector("v_scale")
+        alpha, beta = arch.heads(b["alpha"]), arch.heads(b["beta"])
+        mf = acc_std[:, None] * alpha[:, :-1]  # (n, H)
+        mg = gscale[:, None] * beta[:, :-1]
+        cf = acc_mean + acc_std * alpha[:, -1]  # (n,)
+        cg = gscale * beta[:, -1]
+        self.levels = _levels(b["rho"], nm)
+        # The (B, n) form: one (H, 1) column per input, (n,) rows of the heads per unit.
+        self._in_cols = tuple(np.ascontiguousarray(w.reshape(h, 1)) for w in (*a_q.T, *a_qd.T))
+        self._c_col = np.ascontiguousarray(c.reshape(h, 1))
+        self._cf, self._cg = cf.copy(), cg.copy()
+        self._mf_rows = tuple(np.ascontiguousarray(mf[:, j]) for j in range(h))
+        self._mg_rows = tuple(np.ascontiguousarray(mg[:, j]) for j in range(h))
+        if n == 1:
+            self.cf = float(cf[0])
+            self.cg = float(cg[0])
+            self.a = float(self.levels[0])
+            self.units = tuple(
+                (float(p), float(q), float(r), float(s), float(t))
+                for p, q, r, s, t in zip(a_q[:, 0], a_qd[:, 0], c, mf[0], mg[0], strict=True)
+            )
+            self.p, self.q, self.r, self.s, self.t = (
+                Weights(w) for w in zip(*self.units, strict=True)
+            )
+
+    def _joints_form(self, q: Any, o: Ops) -> bool:
+        """Whether q is a (B, n) array (else one joint on floats or (B,) arrays)."""
+        if not o.scalar and np.ndim(q) == 2:
+            if np.shape(q)[1] != self.joints:
+                raise ValueError(
+                    f"states must have shape (B, {self.joints}) for this network, got {np.shape(q)}"
+                )
+            return True
+        if self.joints != 1:
+            raise ValueError(
+                f"this network has {self.joints} joints: give states of shape (B, "
+                f"{self.joints}) on an array flavour, got {np.shape(q)} on {o.name}"
+            )
+        return False
 
     def fg(self, theta: Any, omega: Any, o: Ops = ARRAY) -> tuple[Any, Any]:
-        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m) at the states (eq. 9)."""
+        """f_hat (rad/s^2) and g_hat (rad/s^2 per N m, the diagonal of M^-1) at the states
+        (eq. 9): (B, n) each for q, qd (B, n); floats or (B,) for one joint."""
+        if self._joints_form(theta, o):
+            return self._fg_joints(np.asarray(theta), np.asarray(omega), o)
         z = o.tanh_layer(self.p, self.q, self.r, theta, omega)
         f = o.weighted_sum(self.cf + 0.0 * theta, self.s, z)
         g = o.weighted_sum(self.cg + 0.0 * theta, self.t, z)
         return f, o.maximum(g, self.g_min)
 
+    def _fg_joints(self, q: np.ndarray, qd: np.ndarray, o: Ops) -> tuple[np.ndarray, np.ndarray]:
+        n = self.joints
+        ins = [q[:, k] for k in range(n)] + [qd[:, k] for k in range(n)]
+        pre = self._in_cols[0] * ins[0]
+        for w, x in zip(self._in_cols[1:], ins[1:], strict=True):
+            pre = pre + w * x
+        z = o.tanh(pre + self._c_col)  # (H, B)
+        zero = 0.0 * q
+        f = self._cf + zero
+        g = self._cg + zero
+        for j in range(len(self._mf_rows)):
+            zj = z[j][:, None]
+            f = f + self._mf_rows[j] * zj
+            g = g + self._mg_rows[j] * zj
+        return f, o.maximum(g, self.g_min)
+
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops = ARRAY) -> Any:
-        """phi_hat = clip(v, -a, a) - v, N m: the learned saturation (eq. 2 at level a)."""
+        """phi_hat = clip(v, -a, a) - v, N m, per joint: the learned saturation (eq. 2 at
+        each joint's level a_i); (B, n) for v (B, n)."""
+        if self._joints_form(theta, o):
+            return plant_params.saturate(v, self.levels, o.clip) - v
         return plant_params.saturate(v, self.a, o.clip) - v
 
 
@@ -471,4 +701,4 @@ def untrained_estimator(scenario: Scenario, seed: int = 0) -> NumpyEstimator:
     data = excitation.collect(scenario, excitation.ExcitationOptions(seed=seed))
     t = data.train
     norm = Normalisation.from_data(t.theta, t.omega, t.v, t.acc)
-    return Network.initial(Architecture(), norm, seed).estimator()
+    return Network.initial(Architecture(joints=norm.joints), norm, seed).estimator()

@@ -15,7 +15,6 @@ from matplotlib.figure import Figure
 from arm_control import files
 from arm_control.closed_loop.trace import Trace
 from arm_control.outputs import palette
-from arm_control.plant.params import drift, input_gain
 
 DPI = 120  # dots per inch of the saved PNGs
 ERROR_BAND = 0.01  # rad, the tracking band drawn on the error overlay
@@ -196,41 +195,61 @@ def plot_error_overlay(
 
 
 def plot_identification(path: str | Path, runs: list[Any]) -> Path:
-    """f_hat against f, g_hat and g over theta, phi_hat and phi over v (held-out, the
-    first run), and the DE convergence of every run."""
+    """f_hat against f, g_hat against g (the diagonal of M^-1), phi_hat and phi over v
+    (held-out, the first run; one series per joint), and the DE convergence of every run."""
     ident = runs[0]
     data, net = ident.data, ident.network
     ho = data.heldout
     p = net.predict(ho.theta, ho.omega, ho.v)
-    f = drift(data.params, ho.theta, ho.omega, np.cos)
-    g = input_gain(data.params, ho.theta, ho.omega, data.gain)
+    f, g = data.truth(ho)
+    names = data.joint_names
+    n = len(names)
     fig = _new_figure(10.0, 8.0)
     ax = fig.subplots(2, 2)
-    a = ax[0, 0]
-    a.plot(f, p["f_hat"], ".", ms=2, alpha=0.5, label="held-out states")
-    lim = [float(min(f.min(), p["f_hat"].min())), float(max(f.max(), p["f_hat"].max()))]
-    a.plot(lim, lim, "k-", lw=0.8, label="f_hat = f")
-    a.set(xlabel="f (rad/s$^2$)", ylabel="f_hat (rad/s$^2$)", title="f_hat against f")
-    a.legend(loc="upper left")
-    a = ax[0, 1]
-    order = np.argsort(ho.theta)
-    a.plot(ho.theta[order], p["g_hat"][order], ".", ms=2, alpha=0.5, label="g_hat")
-    a.plot(ho.theta[order], g[order], "k-", lw=1.0, label="g (true)")
-    a.set(xlabel="theta (rad)", ylabel="g (rad/s$^2$ per N m)", title="g_hat against g")
-    # Scale the axis to g itself, so that a tiny error does not look like a large one.
-    top = float(max(np.abs(g).max(), np.abs(p["g_hat"]).max()))
-    a.set_ylim(min(0.0, float(g.min()), float(p["g_hat"].min())) - 0.05 * top, 1.2 * top)
-    a.legend(loc="best")
+    for a, true, hat, what, unit in (
+        (ax[0, 0], f, p["f_hat"], "f", "rad/s$^2$"),
+        (ax[0, 1], g, p["g_hat"], "g", "rad/s$^2$ per N m"),
+    ):
+        for i in range(n):
+            label = "held-out states" if n == 1 else names[i]
+            a.plot(true[:, i], hat[:, i], ".", ms=2, alpha=0.5, label=label)
+        lim = [float(min(true.min(), hat.min())), float(max(true.max(), hat.max()))]
+        a.plot(lim, lim, "k-", lw=0.8, label=f"{what}_hat = {what}")
+        title = f"{what}_hat against {what}" + (" (diagonal of M$^{-1}$)" if what == "g" else "")
+        a.set(xlabel=f"{what} ({unit})", ylabel=f"{what}_hat ({unit})", title=title)
+        a.legend(loc="upper left", fontsize="small")
     a = ax[1, 0]
-    order = np.argsort(ho.v)
-    a.plot(ho.v[order], ho.phi[order], "k-", lw=2.0, label="phi = sat(v) - v")
-    a.plot(ho.v[order], p["phi_hat"][order], "--", lw=1.2, label="phi_hat")
+    levels = net.levels
+    for i in range(n):
+        order = np.argsort(ho.v[:, i])
+        one = n == 1
+        a.plot(
+            ho.v[order, i],
+            ho.phi[order, i],
+            "-",
+            lw=2.0,
+            color="k" if one else f"C{i}",
+            label="phi = sat(v) - v" if one else f"phi, {names[i]}",
+        )
+        a.plot(
+            ho.v[order, i],
+            p["phi_hat"][order, i],
+            "--",
+            lw=1.2,
+            color=f"C{i}",
+            label="phi_hat" if one else None,
+        )
+    umax = data.umax_per_joint
     a.set(
         xlabel="v (N m)",
         ylabel="phi (N m)",
-        title=f"phi_hat against phi (a = {net.umax_hat:.4g}, umax = {data.umax:g})",
+        title="phi_hat against phi (a = "
+        + ", ".join(f"{x:.4g}" for x in levels)
+        + ", umax = "
+        + ", ".join(f"{x:g}" for x in umax)
+        + ")",
     )
-    a.legend(loc="best")
+    a.legend(loc="best", fontsize="small")
     a = ax[1, 1]
     for run in runs:
         tr = run.result.trace
