@@ -19,7 +19,6 @@ from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle
 from arm_control.errors import OptionError
 from arm_control.plant.params import ArmParams
-from arm_control.resources import SHIPPED_WEIGHTS
 from arm_control.scenario.arm import plant_gain
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.disturbance import DisturbanceSpec
@@ -139,7 +138,8 @@ class Models:
         Args:
             scenario: whose arm the network must belong to.
             names: the laws that will be built.
-            weights: the network file, None for the shipped one.
+            weights: the network file, None for the shipped one of this arm
+                (`weights.default_path`).
             force: accept a network identified on another arm, with a warning.
             ablation: the ablation's variants will be built too (both networks).
 
@@ -159,7 +159,7 @@ class Models:
         if need_trained:
             from arm_control.identification import weights as weights_mod
 
-            path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
+            path = Path(weights) if weights is not None else weights_mod.default_path(scenario)
             trained = weights_mod.load_estimator(path, scenario, force=force)
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
             note = f"network {path.name} sha256:{digest}"

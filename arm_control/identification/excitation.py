@@ -225,15 +225,15 @@ class Hinges:
         return lo, hi
 
 
-def true_fg(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The plant's true f and g at states (N, n), from MuJoCo itself: f = qacc at zero
-    command (mj_forward), g = the diagonal of the input matrix M(q)^-1 (mj_solveM on the
-    unit vectors), each (N, n)."""
+def true_model(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's true f and input matrix at states (N, n), from MuJoCo itself: f = qacc
+    at zero command (mj_forward), (N, n), and M(q)^-1 over the hinges' dofs (mj_solveM on
+    the unit vectors), (N, n, n): [k, i, j] is joint i's acceleration per N m at joint j."""
     m = hinges.model
     d = mujoco.MjData(m)
     n = hinges.n_joints
     f = np.empty((len(q), n))
-    g = np.empty((len(q), n))
+    G = np.empty((len(q), n, n))
     unit = np.zeros((n, m.nv))
     unit[np.arange(n), hinges.dofs] = 1.0
     out = np.empty((n, m.nv))
@@ -246,8 +246,14 @@ def true_fg(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, 
         mujoco.mj_forward(m, d)
         f[k] = d.qacc[hinges.dofs]
         mujoco.mj_solveM(m, d, out, unit)
-        g[k] = out[np.arange(n), hinges.dofs]
-    return f, g
+        G[k] = out[:, hinges.dofs].T  # row j of out is M^-1 e_j: column j of M^-1
+    return f, G
+
+
+def true_fg(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's true f and g, the diagonal of M^-1 (`true_model`), (N, n) each."""
+    f, G = true_model(hinges, q, qd)
+    return f, np.diagonal(G, axis1=1, axis2=2).copy()
 
 
 @dataclass(frozen=True)
@@ -288,13 +294,14 @@ class Dataset:
         return tuple(f"joint{i}" for i in range(self.n_joints))
 
     def truth(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
-        """The true f and g (the diagonal of M^-1) at the samples' states, (N, n) each:
-        MuJoCo's for the MuJoCo arm (`true_fg`), eq. (30)'s for the analytic plant."""
+        """The true f (N, n) and input matrix M^-1 (N, n, n) at the samples' states:
+        MuJoCo's for the MuJoCo arm (`true_model`), eq. (30)'s for the analytic plant."""
         if self.hinges is not None:
-            return true_fg(self.hinges, samples.theta, samples.omega)
+            return true_model(self.hinges, samples.theta, samples.omega)
         assert self.params is not None
         th, om = samples.theta, samples.omega
-        return drift(self.params, th, om, np.cos), input_gain(self.params, th, om, self.gain)
+        g = input_gain(self.params, th, om, self.gain)
+        return drift(self.params, th, om, np.cos), np.asarray(g)[..., None]
 
 
 def _joint_values(value: object, n: int) -> np.ndarray:

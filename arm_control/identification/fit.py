@@ -226,14 +226,19 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
         f_rel_rmse, g_rel_rmse: RMS(f_hat_i - f_i) / RMS(f_i), likewise for g;
         phi_rmse_over_umax: RMS(phi_hat_i - phi_i) / umax_i;
         level: the learned clip level a_i, N m; nmse_train likewise on the training set;
-        nmse_diagonal_floor: the NMSE of the true diagonal model f_i + g_i u_i on the
-            held-out samples, what a torque at another joint leaves unexplained by any
-            model with a diagonal input matrix (0 for one joint, up to rounding).
+        coupling_share: RMS(sum_{j != i} (M^-1)_ij u_j) / std(qdd_i), how much of joint
+            i's acceleration the other joints' torques make (0 for one joint);
+        coupling_rel_rmse: the error of the network's off-diagonal terms on that part,
+            RMS(sum_{j != i} G_hat_ij u_j - sum_{j != i} (M^-1)_ij u_j) / its RMS.
     """
     ho, tr = data.heldout, data.train
     p = network.predict(ho.theta, ho.omega, ho.v)
-    f, g = data.truth(ho)
+    f, G = data.truth(ho)
+    g = np.diagonal(G, axis1=1, axis2=2)
     pt = network.predict(tr.theta, tr.omega, tr.v)
+    off = ~np.eye(network.arch.joints, dtype=bool)
+    coupling = np.einsum("kij,kj->ki", np.where(off, G, 0.0), ho.u)
+    coupling_hat = np.einsum("kij,kj->ki", np.where(off, p["input_matrix"], 0.0), ho.u)
     out = {
         "nmse_heldout": _nmse(p["acc_hat"], ho.acc),
         "f_rel_rmse": _rms(p["f_hat"] - f) / _rms(f),
@@ -241,7 +246,10 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
         "phi_rmse_over_umax": _rms(p["phi_hat"] - ho.phi) / data.umax_per_joint,
         "level": network.levels,
         "nmse_train": _nmse(pt["acc_hat"], tr.acc),
-        "nmse_diagonal_floor": _nmse(f + g * ho.u, ho.acc),
+        # The other joints' torques through M^-1: what the diagonal alone leaves out, and
+        # how well the network's off-diagonal terms give it (0 and 0 for one joint).
+        "coupling_share": _rms(coupling) / np.std(ho.acc, axis=0),
+        "coupling_rel_rmse": _rms(coupling_hat - coupling) / np.maximum(_rms(coupling), 1e-300),
     }
     return {k: [float(x) for x in v] for k, v in out.items()}
 

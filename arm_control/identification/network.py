@@ -1,28 +1,35 @@
 """The network of eq. (9) on n joints: f_hat, g_hat and phi_hat of the arm, in torch and numpy.
 
 One hidden layer of H tanh units h(x) on the whole normalised state x = (q, qd) (2 n inputs:
-the n joint angles, then the n joint velocities) is shared by two linear heads per joint,
-and each joint's saturation is a hard clip at its own learned level:
+the n joint angles, then the n joint velocities) is shared by linear heads, and each
+joint's saturation is a hard clip at its own learned level:
 
-    f_hat_i(x) = [h, 1] . alpha_i,     g_hat_i(x) = max([h, 1] . beta_i, g_min),
-    phi_hat_i(v_i) = clip(v_i, -a_i, a_i) - v_i,   a_i = exp(rho_i) v_scale_i,
+    f_hat_i(x) = [h, 1] . alpha_i,
+    G_hat_ij(x) = [h, 1] . beta_ij,     g_hat_i(x) = max(G_hat_ii(x), g_min),
+    u_hat_j = clip(v_j, -a_j, a_j) = v_j + phi_hat_j,   a_j = exp(rho_j) v_scale_j,
 
-so that qdd_hat_i = f_hat_i + g_hat_i (v_i + phi_hat_i) = f_hat_i + g_hat_i clip(v_i, -a_i, a_i)
-(eq. 9, joint by joint). g_hat is the diagonal of the input matrix M(q)^-1 (rad/s^2 per N m
-at joint i for a torque at joint i): the decentralised law of the paper, applied per joint,
-needs only the diagonal, and a torque at another joint enters joint i's model as part of
-the error the fuzzy term absorbs. g_hat is positive and bounded away from zero by
-construction, and the network is never told umax: the levels a_i are learned. Everything is
+so that qdd_hat_i = f_hat_i + sum_j G_hat_ij u_hat_j (eq. 9 with the input matrix; for one
+joint qdd_hat = f_hat + g_hat (v + phi_hat)). G_hat is the network's estimate of the input
+matrix M(q)^-1 (rad/s^2 at joint i per N m at joint j), and g_hat, what `fg` gives the
+laws, is its diagonal: the paper's law applied per joint (decentralised) divides by its
+own joint's gain only, and leaves a torque at another joint to the fuzzy term. The
+off-diagonal terms are identified with the diagonal all the same: without them each
+joint's model would carry the other joints' torques as an error (on the two-link arm half
+the elbow's acceleration), and the coupled variant uses them (`input_matrix`). g_hat is
+positive and bounded away from zero by construction (the off-diagonal terms are not
+bounded), and the network is never told umax: the levels a_j are learned. Everything is
 computed in normalised units (`Normalisation`, per joint, stored with the weights); the
-physical functions follow from it. For n = 1 this is the single-hinge network of the paper.
+physical functions follow from it. For n = 1 this is the single-hinge network of the
+paper, G_hat = g_hat.
 
 A network is one flat float64 vector, laid out as `Architecture` says:
 
-    [W1 (H x 2 n, row-major), b1 (H), rho (n) | alpha (n (H + 1)), beta (n (H + 1))]
+    [W1 (H x 2 n, row-major), b1 (H), rho (n) | alpha (n (H + 1)), beta (n n (H + 1))]
 
-with joint i's head at alpha[i (H + 1) : (i + 1) (H + 1)] (its H unit weights, then its
-constant), likewise beta. For n = 1 it is [W1 (H x 2), b1 (H), rho (1) | alpha (H + 1),
-beta (H + 1)], the layout of every weights file before n joints. The part before the bar
+with joint i's f head at alpha[i (H + 1) : (i + 1) (H + 1)] (its H unit weights, then its
+constant), and the head of G_ij at beta[(i n + j) (H + 1) : (i n + j + 1) (H + 1)]. For
+n = 1 it is [W1 (H x 2), b1 (H), rho (1) | alpha (H + 1), beta (H + 1)], the layout of
+every weights file before n joints. The part before the bar
 is what the hybrid identification evolves; the heads after it are linear in the model and
 are solved by least squares, joint by joint. Every torch function here takes a population
 of such vectors, (P, D), and evaluates all of them in one batched call, and its samples as
@@ -89,8 +96,8 @@ class Architecture:
 
     @property
     def n_linear(self) -> int:
-        """Entries of the linear heads alpha and beta, 2 n (H + 1)."""
-        return 2 * self.joints * (self.hidden + 1)
+        """Entries of the linear heads alpha and beta, n (n + 1) (H + 1)."""
+        return self.joints * (self.joints + 1) * (self.hidden + 1)
 
     @property
     def size(self) -> int:
@@ -105,7 +112,7 @@ class Architecture:
             "b1": (h,),
             "rho": (n,),
             "alpha": (n * (h + 1),),
-            "beta": (n * (h + 1),),
+            "beta": (n * n * (h + 1),),
         }
 
     def split(self, params: npt.ArrayLike) -> dict[str, np.ndarray]:
@@ -120,9 +127,13 @@ class Architecture:
             i += n
         return out
 
-    def heads(self, block: np.ndarray) -> np.ndarray:
-        """An alpha or beta block (n (H + 1),) as (n, H + 1): row i is joint i's head."""
-        return np.asarray(block).reshape(self.joints, self.hidden + 1)
+    def heads(self, blocks: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The heads of `split`'s blocks: alpha as (n, H + 1) (row i: joint i's f head) and
+        beta as (n, n, H + 1) ([i, j]: the head of G_ij)."""
+        n, k = self.joints, self.hidden + 1
+        return np.asarray(blocks["alpha"]).reshape(n, k), np.asarray(blocks["beta"]).reshape(
+            n, n, k
+        )
 
     def join(self, blocks: Mapping[str, npt.ArrayLike]) -> np.ndarray:
         """The flat vector (D,) from named blocks of the shapes `shapes()` gives."""
@@ -250,7 +261,7 @@ class Normalisation:
 @dataclass(frozen=True)
 class Blocks:
     """A population's parameters as tensors: W1 (P, H, 2 n), b1 (P, H), rho (P, n),
-    alpha (P, n, H + 1), beta (P, n, H + 1)."""
+    alpha (P, n, H + 1), beta (P, n, n, H + 1)."""
 
     W1: torch.Tensor
     b1: torch.Tensor
@@ -272,7 +283,7 @@ def unpack(params: torch.Tensor, arch: Architecture) -> Blocks:
     i += n
     alpha = p[:, i : i + n * (h + 1)].reshape(-1, n, h + 1)
     i += n * (h + 1)
-    beta = p[:, i : i + n * (h + 1)].reshape(-1, n, h + 1)
+    beta = p[:, i : i + n * n * (h + 1)].reshape(-1, n, n, h + 1)
     return Blocks(W1, b1, rho, alpha, beta)
 
 
@@ -338,10 +349,39 @@ def _stack(parts: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
     return parts[0] if like.ndim == 1 else torch.stack(parts, dim=-1)
 
 
+def _model(
+    b: Blocks, x: torch.Tensor, vs: list[torch.Tensor], floors: list[float]
+) -> tuple[list[torch.Tensor], list[list[torch.Tensor]], list[torch.Tensor]]:
+    """f_n,i, G_n,ij (the diagonal floored) and u_n,j of P networks, each (P, N), by joint."""
+    import torch
+
+    h = hidden_layer(b.W1, b.b1, x)
+    n = len(vs)
+    u = [saturate(b.rho[:, j], vs[j]) for j in range(n)]
+    f = [_head(b.alpha[:, i], h) for i in range(n)]
+    G = [[_head(b.beta[:, i, j], h) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        G[i][i] = torch.clamp(G[i][i], min=floors[i])
+    return f, G, u
+
+
+def _residual(
+    y: torch.Tensor, f: torch.Tensor, G: list[torch.Tensor], u: list[torch.Tensor], i: int
+) -> torch.Tensor:
+    """e_m,i = y_i - f_i - G_ii u_i - sum_{j != i} G_ij u_j, (P, N): for one joint
+    y - f - g u, in that order."""
+    e = y[None, :] - f - G[i] * u[i]
+    for j in range(len(u)):
+        if j != i:
+            e = e - G[j] * u[j]
+    return e
+
+
 def forward(
     params: torch.Tensor, x: torch.Tensor, v: torch.Tensor, arch: Architecture, g_min_n: Any
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """f_n, g_n and u_n of P networks at N samples, in network units  (eq. 9).
+    """f_n, g_n (the diagonal of G_n) and u_n of P networks at N samples, in network units
+    (eq. 9).
 
     Args:
         params: (P, D) flat parameter vectors.
@@ -351,19 +391,27 @@ def forward(
         g_min_n: the floor of g_n (`Normalisation.g_min_normalised`), one or (n,).
 
     Returns:
-        (f_n, g_n, u_n), each (P, N, n) ((P, N) for v of (N,)); qdd_n = f_n + g_n u_n.
+        (f_n, g_n, u_n), each (P, N, n) ((P, N) for v of (N,)); for one joint
+        qdd_n = f_n + g_n u_n (`input_matrix_n` gives the whole G_n).
     """
+    b = unpack(params, arch)
+    floors = _per_joint_floor(g_min_n, arch.joints)
+    f, G, u = _model(b, x, _columns(v, arch.joints, "v"), floors)
+    return _stack(f, v), _stack([G[i][i] for i in range(arch.joints)], v), _stack(u, v)
+
+
+def input_matrix_n(
+    params: torch.Tensor, x: torch.Tensor, arch: Architecture, g_min_n: Any
+) -> torch.Tensor:
+    """G_n of P networks at N states, (P, N, n, n), in network units: G_n,ij is joint i's
+    normalised acceleration per unit of joint j's normalised command."""
     import torch
 
     b = unpack(params, arch)
-    h = hidden_layer(b.W1, b.b1, x)
-    floors = _per_joint_floor(g_min_n, arch.joints)
-    f, g, u = [], [], []
-    for i, vi in enumerate(_columns(v, arch.joints, "v")):
-        f.append(_head(b.alpha[:, i], h))
-        g.append(torch.clamp(_head(b.beta[:, i], h), min=floors[i]))
-        u.append(saturate(b.rho[:, i], vi))
-    return _stack(f, v), _stack(g, v), _stack(u, v)
+    n = arch.joints
+    zero = torch.zeros(x.shape[0], n, dtype=x.dtype)
+    _, G, _ = _model(b, x, _columns(zero, n, "v"), _per_joint_floor(g_min_n, n))
+    return torch.stack([torch.stack(row, dim=-1) for row in G], dim=-2)
 
 
 def _mean_over_joints(parts: list[torch.Tensor]) -> torch.Tensor:
@@ -390,15 +438,12 @@ def mean_square_error(
     """
     import torch
 
-    f, g, u = forward(params, x, v, arch, g_min_n)
-    if y.ndim == 1:
-        return torch.mean((y[None, :] - f - g * u) ** 2, dim=1)
-    ys = _columns(y, arch.joints, "y")
+    n = arch.joints
+    b = unpack(params, arch)
+    f, G, u = _model(b, x, _columns(v, n, "v"), _per_joint_floor(g_min_n, n))
+    ys = _columns(y, n, "y")
     return _mean_over_joints(
-        [
-            torch.mean((ys[i][None, :] - f[..., i] - g[..., i] * u[..., i]) ** 2, dim=1)
-            for i in range(arch.joints)
-        ]
+        [torch.mean(_residual(ys[i], f[i], G[i], u, i) ** 2, dim=1) for i in range(n)]
     )
 
 
@@ -413,12 +458,12 @@ def hybrid_fit(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The heads alpha, beta that fit qdd_n best for each member's hidden layer and clips.
 
-    The model is linear in them: joint i's qdd_n,i = [h, 1] . alpha_i + u_n,i [h, 1] .
-    beta_i, so for each of the P members and each joint the ridge-regularised normal
-    equations (Phi_i^T Phi_i + ridge N I) theta_i = Phi_i^T y_i, with Phi_i = [h, 1,
-    u_n,i h, u_n,i] (N, 2 H + 2), are solved by one batched Cholesky factorisation, joint
-    after joint (the hidden layer is computed once). g's floor is not part of this linear
-    fit; J is then evaluated with it, as `mean_square_error` does.
+    The model is linear in them: qdd_n,i = [h, 1] . alpha_i + sum_j u_n,j [h, 1] .
+    beta_ij, so every joint's equation has the same features Phi = [h, 1, u_n,1 h, u_n,1,
+    ..., u_n,n h, u_n,n] (N, (n + 1) (H + 1)); for each of the P members the
+    ridge-regularised normal equations (Phi^T Phi + ridge N I) theta_i = Phi^T y_i are
+    solved for all n joints by one batched Cholesky factorisation. g's floor is not part
+    of this linear fit; J is then evaluated with it, as `mean_square_error` does.
 
     Args:
         nonlinear: (P, H (2 n + 1) + n) hidden-layer weights, biases and rho, float64.
@@ -429,7 +474,7 @@ def hybrid_fit(
 
     Returns:
         (P, D) full parameter vectors and their J (P,). A member whose normal equations
-        are singular (at any joint) gets NaN heads and J, which DE counts as the worst.
+        are singular gets NaN heads and J, which DE counts as the worst.
     """
     import torch
 
@@ -441,25 +486,29 @@ def hybrid_fit(
     k = h + 1
     floors = _per_joint_floor(g_min_n, n)
     vs, ys = _columns(v, n, "v"), _columns(y, n, "y")
-    phi = torch.empty((P, 2 * k, N), dtype=nonlinear.dtype)
+    u = [saturate(rho[:, j], vs[j]) for j in range(n)]
+    phi = torch.empty((P, (n + 1) * k, N), dtype=nonlinear.dtype)
     # The hidden layer is written straight into the feature block: hidden_layer, in place.
     torch.baddbmm(b1[:, :, None], W1, x.T.expand(P, m, N), out=phi[:, :h]).tanh_()
     phi[:, h] = 1.0
+    for j in range(n):
+        torch.mul(phi[:, :k], u[j][:, None, :], out=phi[:, (j + 1) * k : (j + 2) * k])
+    gram = torch.bmm(phi, phi.transpose(1, 2))
+    gram.diagonal(dim1=1, dim2=2).add_(ridge * N)
+    target = ys[0][:, None] if n == 1 else torch.stack(ys, dim=1)  # (N, n)
+    rhs = torch.bmm(phi, target.expand(P, N, n))
+    chol, info = torch.linalg.cholesky_ex(gram)
+    heads = torch.cholesky_solve(rhs, chol)  # (P, (n + 1) k, n)
+    heads = torch.where((info == 0)[:, None, None], heads, torch.full_like(heads, math.nan))
     alphas, betas, Js = [], [], []
     for i in range(n):
-        u = saturate(rho[:, i], vs[i])
-        torch.mul(phi[:, :k], u[:, None, :], out=phi[:, k:])
-        gram = torch.bmm(phi, phi.transpose(1, 2))
-        gram.diagonal(dim1=1, dim2=2).add_(ridge * N)
-        rhs = torch.bmm(phi, ys[i].expand(P, N)[:, :, None])
-        chol, info = torch.linalg.cholesky_ex(gram)
-        heads = torch.cholesky_solve(rhs, chol)[..., 0]
-        heads = torch.where((info == 0)[:, None], heads, torch.full_like(heads, math.nan))
-        f = torch.bmm(heads[:, None, :k], phi[:, :k])[:, 0]
-        g = torch.clamp(torch.bmm(heads[:, None, k:], phi[:, :k])[:, 0], min=floors[i])
-        Js.append(torch.mean((ys[i][None, :] - f - g * u) ** 2, dim=1))
-        alphas.append(heads[:, :k])
-        betas.append(heads[:, k:])
+        hi = heads[..., i]
+        f = torch.bmm(hi[:, None, :k], phi[:, :k])[:, 0]
+        G = [torch.bmm(hi[:, None, (j + 1) * k : (j + 2) * k], phi[:, :k])[:, 0] for j in range(n)]
+        G[i] = torch.clamp(G[i], min=floors[i])
+        Js.append(torch.mean(_residual(ys[i], f, G, u, i) ** 2, dim=1))
+        alphas.append(hi[:, :k])
+        betas.append(hi[:, k:])
     return torch.cat([nonlinear, *alphas, *betas], dim=1), _mean_over_joints(Js)
 
 
@@ -541,8 +590,9 @@ class Network:
             v: commands, N m, likewise.
 
         Returns:
-            f_hat (rad/s^2), g_hat (rad/s^2 per N m, the diagonal of M^-1), phi_hat (N m)
-            and acc_hat (rad/s^2, eq. 9), each of the shape of v.
+            f_hat (rad/s^2), g_hat (rad/s^2 per N m, the diagonal of the input matrix),
+            phi_hat (N m) and acc_hat (rad/s^2, eq. 9 with the whole input matrix), each
+            of the shape of v; and input_matrix, G_hat (N, n, n), rad/s^2 per N m.
         """
         import torch
 
@@ -558,16 +608,19 @@ class Network:
         with torch.no_grad():
             vn = torch.from_numpy(vv / nm.vector("v_scale"))
             f, g, u = forward(p, x, vn, self.arch, g_min_n)
-        f_hat = nm.vector("acc_mean") + nm.vector("acc_std") * f[0].numpy()
-        g_hat = nm.vector("acc_std") / nm.vector("v_scale") * g[0].numpy()
-        u_hat = nm.vector("v_scale") * u[0].numpy()
-        out = {
-            "f_hat": f_hat,
-            "g_hat": g_hat,
-            "phi_hat": u_hat - vv,
-            "acc_hat": f_hat + g_hat * u_hat,
-        }
-        return {k: a.reshape(shape) for k, a in out.items()}
+            G = input_matrix_n(p, x, self.arch, g_min_n)[0].numpy()
+        acc_std, v_scale = nm.vector("acc_std"), nm.vector("v_scale")
+        f_hat = nm.vector("acc_mean") + acc_std * f[0].numpy()
+        g_hat = acc_std / v_scale * g[0].numpy()
+        u_hat = v_scale * u[0].numpy()
+        G_hat = acc_std[:, None] / v_scale[None, :] * G
+        acc_hat = f_hat + g_hat * u_hat
+        for i in range(n):
+            for j in range(n):
+                if j != i:
+                    acc_hat[:, i] = acc_hat[:, i] + G_hat[:, i, j] * u_hat[:, j]
+        out = {"f_hat": f_hat, "g_hat": g_hat, "phi_hat": u_hat - vv, "acc_hat": acc_hat}
+        return {k: a.reshape(shape) for k, a in out.items()} | {"input_matrix": G_hat}
 
     def estimator(self) -> NumpyEstimator:
         """The fast numpy / pure-Python path for the control loop."""
@@ -619,11 +672,16 @@ class NumpyEstimator:
             c = c - a_qd[:, k] * nm.vector("omega_mean")[k]
         acc_std, acc_mean = nm.vector("acc_std"), nm.vector("acc_mean")
         gscale = acc_std / nm.vector("v_scale")
-        alpha, beta = arch.heads(b["alpha"]), arch.heads(b["beta"])
+        alpha, beta = arch.heads(b)
+        diagonal = beta[np.arange(n), np.arange(n)]  # (n, H + 1): the heads of G_ii
         mf = acc_std[:, None] * alpha[:, :-1]  # (n, H)
-        mg = gscale[:, None] * beta[:, :-1]
+        mg = gscale[:, None] * diagonal[:, :-1]
         cf = acc_mean + acc_std * alpha[:, -1]  # (n,)
-        cg = gscale * beta[:, -1]
+        cg = gscale * diagonal[:, -1]
+        # The whole input matrix, G_ij in rad/s^2 at joint i per N m at joint j: (n, n, H).
+        mscale = acc_std[:, None] / nm.vector("v_scale")[None, :]
+        self._mG = tuple(np.ascontiguousarray(mscale * beta[:, :, j]) for j in range(h))
+        self._cG = np.ascontiguousarray(mscale * beta[:, :, -1])
         self.levels = _levels(b["rho"], nm)
         # The (B, n) form: one (H, 1) column per input, (n,) rows of the heads per unit.
         self._in_cols = tuple(np.ascontiguousarray(w.reshape(h, 1)) for w in (*a_q.T, *a_qd.T))
@@ -668,13 +726,17 @@ class NumpyEstimator:
         g = o.weighted_sum(self.cg + 0.0 * theta, self.t, z)
         return f, o.maximum(g, self.g_min)
 
-    def _fg_joints(self, q: np.ndarray, qd: np.ndarray, o: Ops) -> tuple[np.ndarray, np.ndarray]:
+    def _hidden(self, q: np.ndarray, qd: np.ndarray, o: Ops) -> np.ndarray:
+        """The hidden units z (H, B) at states (B, n): the inputs added one by one, in order."""
         n = self.joints
         ins = [q[:, k] for k in range(n)] + [qd[:, k] for k in range(n)]
         pre = self._in_cols[0] * ins[0]
         for w, x in zip(self._in_cols[1:], ins[1:], strict=True):
             pre = pre + w * x
-        z = o.tanh(pre + self._c_col)  # (H, B)
+        return np.asarray(o.tanh(pre + self._c_col))
+
+    def _fg_joints(self, q: np.ndarray, qd: np.ndarray, o: Ops) -> tuple[np.ndarray, np.ndarray]:
+        z = self._hidden(q, qd, o)
         zero = 0.0 * q
         f = self._cf + zero
         g = self._cg + zero
@@ -683,6 +745,23 @@ class NumpyEstimator:
             f = f + self._mf_rows[j] * zj
             g = g + self._mg_rows[j] * zj
         return f, o.maximum(g, self.g_min)
+
+    def input_matrix(self, q: Any, qd: Any, o: Ops = ARRAY) -> np.ndarray:
+        """G_hat, the network's input matrix M^-1 (rad/s^2 at joint i per N m at joint j),
+        (B, n, n) at states (B, n); its diagonal is `fg`'s g_hat, floored likewise."""
+        q, qd = np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self.joints or o.scalar:
+            raise ValueError(
+                f"input_matrix takes states of shape (B, {self.joints}) on an array flavour, "
+                f"got {q.shape} on {o.name}"
+            )
+        z = self._hidden(q, qd, o)
+        G = self._cG + 0.0 * q[:, :, None]
+        for j in range(len(self._mG)):
+            G = G + self._mG[j] * z[j][:, None, None]
+        d = np.arange(self.joints)
+        G[:, d, d] = o.maximum(G[:, d, d], self.g_min)
+        return G
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops = ARRAY) -> Any:
         """phi_hat = clip(v, -a, a) - v, N m, per joint: the learned saturation (eq. 2 at

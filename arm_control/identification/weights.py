@@ -1,7 +1,18 @@
-"""Weights files: the network in safetensors, with JSON metadata that ties it to one arm."""
+"""Weights files: the network in safetensors, with JSON metadata that ties it to one arm.
+
+A file records the arm's MJCF (its files and their sha256), its n hinges by name, each
+joint's umax and, for a single hinge, the constants of eq. (30); a load checks them
+against the scenario's arm. Files written before n joints (models/paper_weights.safetensors)
+hold one hinge and no names, and load as they always did.
+
+The shipped files are found by the arm: `default_path` picks the file in models/ whose
+recorded MJCF sha256 is the scenario's (paper_weights, two_link_weights and
+seven_link_weights for scene.xml, two_link_scene.xml and seven_link_scene.xml).
+"""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import warnings
@@ -14,9 +25,10 @@ from safetensors.numpy import save_file
 
 from arm_control import files
 from arm_control.errors import ArmControlError, WeightsError
+from arm_control.identification.excitation import Hinges
 from arm_control.identification.network import Architecture, Network, Normalisation, NumpyEstimator
-from arm_control.plant.mujoco_arm import mjcf_files, mjcf_sha256
-from arm_control.resources import display_path
+from arm_control.plant.mujoco_arm import load_model, mjcf_files, mjcf_sha256, mjcf_signature
+from arm_control.resources import MODELS_DIR, SHIPPED_WEIGHTS, display_path
 from arm_control.scenario.arm import plant_gain
 
 if TYPE_CHECKING:
@@ -43,24 +55,52 @@ class WeightsWarning(UserWarning):
     """A weights file of another arm was loaded anyway (force=True)."""
 
 
+@functools.lru_cache(maxsize=32)
+def _model_hinges(path: str, signature: object) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    h = Hinges.from_model(load_model(path))
+    return h.joint_names, tuple(float(x) for x in h.umax)
+
+
+def model_identity(path: str | Path, joints: tuple[str, ...], umax: Any) -> dict[str, Any]:
+    """What ties a network to an arm: its MJCF (path, files, sha256), its hinges by name
+    and each joint's umax, N m."""
+    return {
+        "model": display_path(Path(path)),
+        "files": [display_path(f) for f in mjcf_files(path)],
+        "sha256": mjcf_sha256(path),
+        "n_joints": len(joints),
+        "joints": list(joints),
+        "umax_per_joint": [float(x) for x in np.atleast_1d(umax)],
+        "gain": "physical",
+    }
+
+
 def arm_identity(scenario: Scenario) -> dict[str, Any]:
-    """What ties a network to the scenario's arm: its MJCF (path, files, sha256), the
-    nominal constants m, l, I, d, g and umax read from the compiled model, and the input
-    gain ("paper" for the analytic-paper-gain plant, whose g is (1 + x1 + x2)/I).
+    """What ties a network to the scenario's arm: `model_identity` (the MJCF, the hinges'
+    names, umax per joint), and for a single hinge the nominal constants m, l, I, d, g and
+    umax read from the compiled model and the input gain ("paper" for the
+    analytic-paper-gain plant, whose g is (1 + x1 + x2)/I).
 
     Raises:
         ModelError: the MJCF is missing or not an arm.
     """
     path = scenario.model_path
-    sha = mjcf_sha256(path)
-    nominal = scenario.arm.nominal
-    return {
-        "model": display_path(path),
-        "files": [display_path(f) for f in mjcf_files(path)],
-        "sha256": sha,
-        "arm": {name: float(getattr(nominal, name)) for name in ARM_FIELDS},
-        "gain": plant_gain(scenario),
-    }
+    arm = scenario.arm
+    names = getattr(arm, "joint_names", None)
+    if names is None:
+        names = _model_hinges(str(path), mjcf_signature(path))[0]
+    out = model_identity(path, tuple(names), getattr(arm, "umax_per_joint", arm.umax))
+    nominal = arm.nominal
+    if nominal is not None:
+        out["arm"] = {name: float(getattr(nominal, name)) for name in ARM_FIELDS}
+    out["gain"] = plant_gain(scenario)
+    return out
+
+
+def _hinges_text(n: int, names: Any) -> str:
+    """n = 2 hinges (shoulder, elbow)."""
+    named = f" ({', '.join(str(x) for x in names)})" if names else ""
+    return f"n = {n} hinge{'s' if n != 1 else ''}{named}"
 
 
 def save(
@@ -82,11 +122,13 @@ def save(
     meta["architecture"] = {
         "hidden": network.arch.hidden,
         "g_min": network.arch.g_min,
+        "joints": network.arch.joints,
         "activation": "tanh",
         "phi": "clip",
+        "g": "diagonal of the input matrix M^-1",
         "layout": list(network.arch.shapes()),
     }
-    meta["normalisation"] = {k: float(v) for k, v in vars(network.norm).items()}
+    meta["normalisation"] = network.norm.to_dict()
     blocks = {k: np.ascontiguousarray(v) for k, v in network.arch.split(network.params).items()}
     header = {"format": FORMAT, METADATA_KEY: json.dumps(meta)}
     files.atomic_write(path, lambda tmp: save_file(blocks, tmp, metadata=header), replace=replace)
@@ -124,10 +166,16 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
         if not isinstance(meta, dict):
             raise TypeError("the metadata is not a JSON object")
         hidden = meta["architecture"]["hidden"]
-        if isinstance(hidden, bool) or not isinstance(hidden, int):
-            raise TypeError(f"architecture.hidden must be an integer, got {hidden!r}")
-        arch = Architecture(hidden, float(meta["architecture"]["g_min"]))
-        norm = Normalisation(**{k: float(v) for k, v in meta["normalisation"].items()})
+        joints = meta["architecture"].get("joints", 1)
+        for name, v in (("hidden", hidden), ("joints", joints)):
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise TypeError(f"architecture.{name} must be an integer, got {v!r}")
+        arch = Architecture(hidden, float(meta["architecture"]["g_min"]), joints)
+        norm = Normalisation(**{k: _number_or_list(v) for k, v in meta["normalisation"].items()})
+        if norm.joints != arch.joints:
+            raise ValueError(
+                f"the normalisation is for {norm.joints} joints, the architecture for {joints}"
+            )
         for key in ("mjcf",):
             if key in meta and not isinstance(meta[key], dict):
                 raise TypeError(f"{key} must be a JSON object, got {type(meta[key]).__name__}")
@@ -143,6 +191,7 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
             raise WeightsError(
                 f"{p}: {name} has shape {tuple(tensors[name].shape)}, expected {shape} "
                 f"for hidden = {arch.hidden}"
+                + (f" and {arch.joints} joints" if arch.joints != 1 else "")
             )
         if tensors[name].dtype not in (np.float64, np.float32):
             raise WeightsError(
@@ -153,32 +202,65 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
     return Network(arch, norm, arch.join(tensors)), meta
 
 
+def _number_or_list(v: Any) -> float | list[float]:
+    if isinstance(v, list):
+        return [float(x) for x in v]
+    return float(v)
+
+
 def check_arm(
     meta: dict[str, Any], scenario: Scenario, *, force: bool = False, where: str = "weights"
 ) -> None:
     """Compare the arm a file was identified on with the scenario's.
 
     Raises:
-        WeightsError: the MJCF's sha256 or an arm constant differs (unless `force`, which
-            warns with a WeightsWarning instead).
+        WeightsError: the number of hinges differs (always: such a network cannot run on
+            the arm), or their names, the MJCF's sha256, umax or an arm constant differs
+            (unless `force`, which warns with a WeightsWarning instead).
     """
     try:
         ident = arm_identity(scenario)
     except ArmControlError as exc:
         raise WeightsError(f"{where}: cannot read the scenario's arm ({exc})") from None
     stored = meta.get("mjcf", {})
+    arch = meta.get("architecture", {})
+    n_file = arch.get("joints", 1) if isinstance(arch, dict) else 1
+    names_file = stored.get("joints")
+    n_arm, names_arm = ident["n_joints"], ident["joints"]
+    if n_file != n_arm:
+        raise WeightsError(
+            f"{where} were identified on {stored.get('model', 'another arm')} "
+            f"({_hinges_text(n_file, names_file)}), not on {ident['model']} of scenario "
+            f"{scenario.name!r} ({_hinges_text(n_arm, names_arm)}): a network of "
+            f"{n_file} joints cannot run on {n_arm}; identify this arm (arm-control identify)"
+        )
     problems = []
     if stored.get("sha256") != ident["sha256"]:
         problems.append(
             f"MJCF sha256 {str(stored.get('sha256'))[:12]} != {ident['sha256'][:12]} "
             f"of {ident['model']}"
         )
-    for name, unit in ARM_FIELDS.items():
-        want = ident["arm"][name]
-        arm = stored.get("arm")
-        got = arm.get(name) if isinstance(arm, dict) else None
-        if not isinstance(got, (int, float)) or not math.isclose(got, want, rel_tol=ARM_RTOL):
-            problems.append(f"{name} {got} != {want:g} {unit}")
+    if "arm" in ident:
+        for name, unit in ARM_FIELDS.items():
+            want = ident["arm"][name]
+            arm = stored.get("arm")
+            got = arm.get(name) if isinstance(arm, dict) else None
+            if not isinstance(got, (int, float)) or not math.isclose(got, want, rel_tol=ARM_RTOL):
+                problems.append(f"{name} {got} != {want:g} {unit}")
+    else:
+        got_u = stored.get("umax_per_joint")
+        want_u = ident["umax_per_joint"]
+        if not (
+            isinstance(got_u, list)
+            and len(got_u) == len(want_u)
+            and all(
+                isinstance(a, (int, float)) and math.isclose(a, b, rel_tol=ARM_RTOL)
+                for a, b in zip(got_u, want_u, strict=True)
+            )
+        ):
+            problems.append(f"umax per joint {got_u} != {want_u} N m")
+    if names_file is not None and list(names_file) != list(names_arm):
+        problems.append(f"hinges ({', '.join(names_file)}) != ({', '.join(names_arm)})")
     if stored.get("gain", "physical") != ident["gain"]:
         problems.append(f"input gain {stored.get('gain', 'physical')} != {ident['gain']}")
     if not problems:
@@ -209,6 +291,38 @@ def metadata(path: str | Path) -> dict[str, Any]:
         WeightsError: as `read`.
     """
     return read(path)[1]
+
+
+def default_path(scenario: Scenario) -> Path:
+    """The shipped weights of the scenario's arm: the file in models/ whose recorded MJCF
+    sha256 is that of the scenario's model, else models/paper_weights.safetensors (which a
+    load then refuses for another arm, naming both)."""
+    try:
+        sha = mjcf_sha256(scenario.model_path)
+    except (ArmControlError, OSError):
+        return SHIPPED_WEIGHTS
+    for path in [SHIPPED_WEIGHTS, *sorted(MODELS_DIR.glob("*.safetensors"))]:
+        if _recorded_sha(str(path), _stat(path)) == sha:
+            return path
+    return SHIPPED_WEIGHTS
+
+
+def _stat(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=32)
+def _recorded_sha(path: str, stat: object) -> str | None:
+    """The MJCF sha256 a weights file records, None for a file that cannot be read."""
+    try:
+        mjcf = read(path)[1].get("mjcf", {})
+    except WeightsError:
+        return None
+    return mjcf.get("sha256") if isinstance(mjcf, dict) else None
 
 
 def load_estimator(path: str | Path, scenario: Scenario, *, force: bool = False) -> NumpyEstimator:
