@@ -1,26 +1,28 @@
 """Identification on n joints: the network of 2 n inputs, the excitation of every joint, the
 truth from MuJoCo, DE from rollouts, the (B, n) estimator and the weights of an n-joint arm,
-on random arms that nobody tuned (tests/random_arms.py)."""
+on random arms that nobody tuned (tests/arms.py)."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import numpy as np
 import pytest
 import torch
+from arms import random_arm
 from numpy.testing import assert_allclose, assert_array_equal
-from random_arms import random_arm_xml
 
 from arm_control import __version__
 from arm_control.control import ops
 from arm_control.errors import WeightsError
 from arm_control.identification import excitation, network, weights
 from arm_control.identification import fit as identify
-from arm_control.identification.excitation import ExcitationOptions, Hinges, Region
+from arm_control.identification.excitation import ExcitationOptions, Region
 from arm_control.identification.fit import IdentifyOptions
 from arm_control.identification.network import Architecture, Network, Normalisation
+from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.resources import MODELS_DIR, SHIPPED_WEIGHTS
 from arm_control.scenario import spec as scenario
 
@@ -38,18 +40,19 @@ OTHER_HINGE = """
 </mujoco>
 """
 SMALL = ExcitationOptions(rollouts=40, duration=0.04, hold=0.01, stride=5)
-# Random arms of 4, 3 and 6 hinges (and seed 11: one hinge), each with its own tree,
-# masses, gears (of either sign), ctrlranges, timestep and gravity.
-SEEDS = (1, 9, 0)
+# Random arms (seed, hinges, layout), each with its own names, masses, gears, ctrlranges,
+# damping, armature, friction loss, ranges, timestep and welded tools.
+ARMS = ((1, 2, "planar"), (2, 4, "chain3d"), (3, 6, "tree"))
 
 
-def random_hinges(seed: int) -> Hinges:
-    return Hinges.from_model(mujoco.MjModel.from_xml_string(random_arm_xml(seed)))
+def random_plant(tmp_path, seed: int, n: int, layout: str) -> MujocoArm:  # type: ignore[no-untyped-def]
+    return MujocoArm(random_arm(seed, n, layout).write(tmp_path))
 
 
-def region_of(h: Hinges) -> Region:
+def region_of(h: MujocoArm) -> Region:
     n = h.n_joints
-    return Region(np.full(n, -1.0), np.full(n, 1.0), np.full(n, 2.0), 2.5 * h.umax)
+    wide = Region(np.full(n, -1.0), np.full(n, 1.0), np.full(n, 2.0), 2.5 * h.umax)
+    return excitation.within_ranges(wide, h)
 
 
 def random_norm(rng: np.random.Generator, n: int) -> Normalisation:
@@ -203,9 +206,14 @@ def test_the_shipped_single_hinge_weights_give_the_same_numbers():
     assert_array_equal(g[:, 0], [w[1] for w in want])
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_the_truth_from_mujoco_gives_the_rollouts_acceleration(seed):
-    h = random_hinges(seed)
+@pytest.mark.parametrize("arm", ARMS)
+def test_the_truth_from_mujoco_gives_the_rollouts_acceleration(tmp_path, arm):
+    # Friction loss is a constraint in MuJoCo, whose force depends on the torque: without
+    # it the arm is exactly qdd = f(q, qd) + M^-1(q) u, which this checks.
+    spec = random_arm(*arm)
+    h = MujocoArm(
+        spec.write(tmp_path, xml=re.sub(r'frictionloss="[^"]*"', 'frictionloss="0"', spec.xml))
+    )
     data = excitation.collect_from(h, region_of(h), SMALL)
     ho = data.heldout
     f, G = data.truth(ho)
@@ -227,9 +235,9 @@ def test_the_truth_from_mujoco_gives_the_rollouts_acceleration(seed):
     )
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_each_joint_is_excited_within_its_own_umax_and_saturates(seed):
-    h = random_hinges(seed)
+@pytest.mark.parametrize("arm", ARMS)
+def test_each_joint_is_excited_within_its_own_umax_and_saturates(tmp_path, arm):
+    h = random_plant(tmp_path, *arm)
     n = h.n_joints
     reg = region_of(h)
     a = excitation.collect_from(h, reg, SMALL)
@@ -250,16 +258,16 @@ def test_each_joint_is_excited_within_its_own_umax_and_saturates(seed):
 
 
 def test_the_region_stays_inside_the_hinges_ranges():
-    h = Hinges.from_model(mujoco.MjModel.from_xml_path(str(MODELS_DIR / "seven_link_scene.xml")))
-    lo, hi = h.joint_ranges()
+    h = MujocoArm(MODELS_DIR / "seven_link_scene.xml")
+    lo, hi = excitation.joint_ranges(h)
     wide = Region(np.full(7, -5.0), np.full(7, 5.0), np.full(7, 1.0), h.umax)
     reg = excitation.within_ranges(wide, h)
     assert np.all(reg.theta_lo >= lo) and np.all(reg.theta_hi <= hi)
     assert np.all(reg.theta_lo < reg.theta_hi)
 
 
-def test_identify_on_n_joints_is_deterministic_and_reports_every_joint():
-    h = random_hinges(9)
+def test_identify_on_n_joints_is_deterministic_and_reports_every_joint(tmp_path):
+    h = random_plant(tmp_path, 4, 3, "tree")
     data = excitation.collect_from(h, region_of(h), SMALL)
     opts = IdentifyOptions(generations=8, population=6, hidden=5)
     a = identify.identify(None, opts, data=data)
@@ -285,13 +293,12 @@ def test_identify_on_n_joints_is_deterministic_and_reports_every_joint():
 
 
 def test_an_n_joint_weights_file_round_trips_and_another_arm_is_refused(tmp_path):
-    h = random_hinges(1)
+    model = random_arm(5, 4, "chain3d").write(tmp_path, "random_arm.xml")
+    h = MujocoArm(model)
     data = excitation.collect_from(h, region_of(h), SMALL)
     ident = identify.identify(
         None, IdentifyOptions(generations=3, population=5, hidden=3), data=data
     )
-    model = tmp_path / "random_arm.xml"
-    model.write_text(random_arm_xml(1))
     meta = identify.run_metadata(
         ident, weights.model_identity(model, h.joint_names, h.umax), {"scenario": "test"}
     )

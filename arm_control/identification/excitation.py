@@ -116,143 +116,43 @@ class Samples:
         return self.u - self.v
 
 
-@dataclass(frozen=True)
-class Hinges:
-    """The actuated hinges of a MuJoCo arm, in dof order, as the plant API names them
-    (plant/mujoco_arm.py): what the excitation and the truth need of the model.
-
-    Attributes:
-        model: the compiled model (the plant's own, with its scales applied).
-        joint_names: the hinges' names.
-        qpos_adrs, dofs, actuator_ids: (n,) ints; joint i's motor is actuator_ids[i].
-        gears: (n,) joint torque per unit of ctrl (gear x gain).
-        umax: (n,) N m, each joint's saturation.
-    """
-
-    model: mujoco.MjModel
-    joint_names: tuple[str, ...]
-    qpos_adrs: np.ndarray
-    dofs: np.ndarray
-    actuator_ids: np.ndarray
-    gears: np.ndarray
-    umax: np.ndarray
-
-    @property
-    def n_joints(self) -> int:
-        return len(self.joint_names)
-
-    @classmethod
-    def of(cls, plant: MujocoArm) -> Hinges:
-        """The hinges of a MuJoCo plant, from its per-joint attributes where it has them
-        (the n-hinge plant API), else from its single hinge's."""
-        if hasattr(plant, "joint_names"):
-            return cls(
-                plant.model,
-                tuple(plant.joint_names),
-                np.asarray(plant.qpos_adrs, dtype=int),
-                np.asarray(plant.dofs, dtype=int),
-                np.asarray(plant.actuator_ids, dtype=int),
-                np.asarray(plant.gears, dtype=np.float64),
-                np.broadcast_to(np.asarray(plant.umax, dtype=np.float64), (len(plant.dofs),)),
-            )
-        m = plant.model
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, plant.joint_id) or "joint0"
-        return cls(
-            m,
-            (name,),
-            np.array([plant.qpos_adr]),
-            np.array([plant.dof]),
-            np.array([plant.actuator_id]),
-            np.array([plant.gear]),
-            np.array([plant.params.umax], dtype=np.float64),
-        )
-
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> Hinges:
-        """Every hinge of a model of motor-driven hinges, read from the MjModel itself:
-        umax_i = |gear x gain| x the ctrlrange's smaller side, narrowed by the forcerange.
-
-        Raises:
-            ExcitationError: a joint that is not a hinge, a hinge without exactly one motor.
-        """
-        m = model
-        names, qadr, dofs, acts, gears, umax = [], [], [], [], [], []
-        for j in range(m.njnt):
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
-            if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-                raise ExcitationError(f"joint {name!r} is not a hinge")
-            motors = [
-                a
-                for a in range(m.nu)
-                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-                and m.actuator_trnid[a, 0] == j
-            ]
-            if len(motors) != 1:
-                raise ExcitationError(f"hinge {name!r} has {len(motors)} motors, not one")
-            a = motors[0]
-            gear = float(m.actuator_gear[a, 0] * m.actuator_gainprm[a, 0])
-            limit = math.inf
-            if m.actuator_ctrllimited[a]:
-                lo, hi = m.actuator_ctrlrange[a]
-                limit = min(-lo, hi) * abs(gear)
-            if m.actuator_forcelimited[a]:
-                lo, hi = m.actuator_forcerange[a]
-                limit = min(limit, min(-lo, hi) * abs(float(m.actuator_gear[a, 0])))
-            names.append(name)
-            qadr.append(int(m.jnt_qposadr[j]))
-            dofs.append(int(m.jnt_dofadr[j]))
-            acts.append(a)
-            gears.append(gear)
-            umax.append(limit)
-        order = np.argsort(dofs, kind="stable")
-        return cls(
-            m,
-            tuple(names[i] for i in order),
-            np.array(qadr)[order],
-            np.array(dofs)[order],
-            np.array(acts)[order],
-            np.array(gears)[order],
-            np.array(umax, dtype=np.float64)[order],
-        )
-
-    def joint_ranges(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi), rad, (n,): each hinge's range, +-inf where it has none."""
-        m = self.model
-        ids = m.dof_jntid[self.dofs]
-        limited = m.jnt_limited[ids].astype(bool)
-        lo = np.where(limited, m.jnt_range[ids, 0], -np.inf)
-        hi = np.where(limited, m.jnt_range[ids, 1], np.inf)
-        return lo, hi
+def joint_ranges(arm: MujocoArm) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi), rad, (n,): each hinge's range, +-inf where it has none."""
+    m = arm.model
+    limited = m.jnt_limited[arm.joint_ids].astype(bool)
+    lo = np.where(limited, m.jnt_range[arm.joint_ids, 0], -np.inf)
+    hi = np.where(limited, m.jnt_range[arm.joint_ids, 1], np.inf)
+    return lo, hi
 
 
-def true_model(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def true_model(arm: MujocoArm, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The plant's true f and input matrix at states (N, n), from MuJoCo itself: f = qacc
     at zero command (mj_forward), (N, n), and M(q)^-1 over the hinges' dofs (mj_solveM on
     the unit vectors), (N, n, n): [k, i, j] is joint i's acceleration per N m at joint j."""
-    m = hinges.model
+    m = arm.model
     d = mujoco.MjData(m)
-    n = hinges.n_joints
+    n = arm.n_joints
     f = np.empty((len(q), n))
     G = np.empty((len(q), n, n))
     unit = np.zeros((n, m.nv))
-    unit[np.arange(n), hinges.dofs] = 1.0
+    unit[np.arange(n), arm.dofs] = 1.0
     out = np.empty((n, m.nv))
     for k in range(len(q)):
         d.qpos[:] = m.qpos0
-        d.qpos[hinges.qpos_adrs] = q[k]
+        d.qpos[arm.qpos_adrs] = q[k]
         d.qvel[:] = 0.0
-        d.qvel[hinges.dofs] = qd[k]
+        d.qvel[arm.dofs] = qd[k]
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
-        f[k] = d.qacc[hinges.dofs]
+        f[k] = d.qacc[arm.dofs]
         mujoco.mj_solveM(m, d, out, unit)
-        G[k] = out[:, hinges.dofs].T  # row j of out is M^-1 e_j: column j of M^-1
+        G[k] = out[:, arm.dofs].T  # row j of out is M^-1 e_j: column j of M^-1
     return f, G
 
 
-def true_fg(hinges: Hinges, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def true_fg(arm: MujocoArm, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The plant's true f and g, the diagonal of M^-1 (`true_model`), (N, n) each."""
-    f, G = true_model(hinges, q, qd)
+    f, G = true_model(arm, q, qd)
     return f, np.diagonal(G, axis1=1, axis2=2).copy()
 
 
@@ -271,7 +171,7 @@ class Dataset:
     params: ArmParams | None  # the single hinge's true constants (eq. 30); None for n > 1
     gain: str  # "physical" or "paper"
     options: ExcitationOptions = field(default_factory=ExcitationOptions)
-    hinges: Hinges | None = None  # the MuJoCo plant's hinges; None for the analytic plant
+    arm: MujocoArm | None = None  # the MuJoCo plant rolled out; None for the analytic plant
     umax_per_joint: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N m, (n,)
 
     @property
@@ -289,15 +189,15 @@ class Dataset:
 
     @property
     def joint_names(self) -> tuple[str, ...]:
-        if self.hinges is not None:
-            return self.hinges.joint_names
+        if self.arm is not None:
+            return self.arm.joint_names
         return tuple(f"joint{i}" for i in range(self.n_joints))
 
     def truth(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
         """The true f (N, n) and input matrix M^-1 (N, n, n) at the samples' states:
         MuJoCo's for the MuJoCo arm (`true_model`), eq. (30)'s for the analytic plant."""
-        if self.hinges is not None:
-            return true_model(self.hinges, samples.theta, samples.omega)
+        if self.arm is not None:
+            return true_model(self.arm, samples.theta, samples.omega)
         assert self.params is not None
         th, om = samples.theta, samples.omega
         g = input_gain(self.params, th, om, self.gain)
@@ -328,12 +228,12 @@ def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) 
     return Region(lo, hi, np.maximum(w, 1e-3), options.v_factor * umax)
 
 
-def within_ranges(reg: Region, hinges: Hinges | None, margin: float = 0.05) -> Region:
+def within_ranges(reg: Region, arm: MujocoArm | None, margin: float = 0.05) -> Region:
     """The region with each joint's start range kept inside its hinge's range (less
     `margin` rad on each side), where the hinge has one."""
-    if hinges is None:
+    if arm is None:
         return reg
-    lo, hi = hinges.joint_ranges()
+    lo, hi = joint_ranges(arm)
     if not np.any(np.isfinite(lo) | np.isfinite(hi)):
         return reg
     t_lo = np.clip(reg.theta_lo, lo + margin, hi - margin)
@@ -342,7 +242,7 @@ def within_ranges(reg: Region, hinges: Hinges | None, margin: float = 0.05) -> R
 
 
 def rollout(
-    plant: Plant | Hinges, theta0: np.ndarray, omega0: np.ndarray, v: np.ndarray
+    plant: Plant, theta0: np.ndarray, omega0: np.ndarray, v: np.ndarray
 ) -> dict[str, np.ndarray]:
     """Run R rollouts of nstep physics steps with the commands v held over each step.
 
@@ -354,7 +254,7 @@ def rollout(
     each step, which is also what the closed loop measures.
 
     Args:
-        plant: the arm (a MuJoCo plant, its `Hinges`, or the analytic plant).
+        plant: the arm (the MuJoCo plant, or the analytic plant).
         theta0, omega0: initial states, rad and rad/s, (R, n) (or (R,) for one joint).
         v: commands, N m, (R, nstep, n) (or (R, nstep) for one joint).
 
@@ -366,16 +266,15 @@ def rollout(
     R, nstep = shape[0], shape[1]
     v3 = v.reshape(R, nstep, -1)
     th0, om0 = theta0.reshape(R, -1), omega0.reshape(R, -1)
-    if isinstance(plant, (MujocoArm, Hinges)):
-        hn = plant if isinstance(plant, Hinges) else Hinges.of(plant)
-        m = hn.model
-        q, dof, act = hn.qpos_adrs, hn.dofs, hn.actuator_ids
+    if isinstance(plant, MujocoArm):
+        m = plant.model
+        q, dof, act = plant.qpos_adrs, plant.dofs, plant.actuator_ids
         batch = mujoco.batch.Batch(m, R, nthread=0)
         batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         batch.qpos[:, q] = th0
         batch.qvel[:, dof] = om0
         ctrl = np.zeros((R, nstep, m.nu))
-        ctrl[:, :, act] = v3 / hn.gears
+        ctrl[:, :, act] = v3 / plant.gears
         rec = batch.rollout(nstep, control=ctrl, record=("qpos", "qvel", "qacc", "qfrc_actuator"))
         theta = np.concatenate([th0[:, None, :], rec["qpos"][:, :-1][:, :, q]], axis=1)
         omega = np.concatenate([om0[:, None, :], rec["qvel"][:, :-1][:, :, dof]], axis=1)
@@ -477,15 +376,13 @@ def collect(
     """
     opts = options if options is not None else ExcitationOptions()
     plant = make_plant(scenario) if plant is None else plant
-    hinges = Hinges.of(plant) if isinstance(plant, MujocoArm) else None
-    umax = hinges.umax if hinges is not None else np.array([plant.params.umax])
-    reg = within_ranges(region(scenario, umax, opts), hinges)
+    arm = plant if isinstance(plant, MujocoArm) else None
+    umax = arm.umax if arm is not None else np.array([plant.params.umax])
+    reg = within_ranges(region(scenario, umax, opts), arm)
     return collect_from(plant, reg, opts)
 
 
-def collect_from(
-    plant: Plant | Hinges, reg: Region, options: ExcitationOptions | None = None
-) -> Dataset:
+def collect_from(plant: Plant, reg: Region, options: ExcitationOptions | None = None) -> Dataset:
     """Roll out the arm under random excitation from the region and split it by rollout.
 
     Initial states are uniform over the region, joint by joint; each rollout holds a
@@ -493,8 +390,7 @@ def collect_from(
     time. Deterministic for a given `options.seed`.
 
     Args:
-        plant: the arm: a MuJoCo plant, the `Hinges` of a MuJoCo model, or the analytic
-            plant.
+        plant: the arm: the MuJoCo plant (n hinges) or the analytic plant (one).
         reg: where the rollouts start and how hard they are driven, (n,) per field.
         options: the excitation; the defaults if None.
 
@@ -505,16 +401,15 @@ def collect_from(
         ExcitationError: as `collect`.
     """
     opts = options if options is not None else ExcitationOptions()
-    if isinstance(plant, AnalyticArm):
-        hinges, params, gain = None, plant.params, plant.gain
-        h = plant.timestep
+    arm = plant if isinstance(plant, MujocoArm) else None
+    if arm is None:
+        params, gain = plant.params, plant.gain
         umax, names = np.array([plant.params.umax]), ("joint0",)
     else:
-        hinges = plant if isinstance(plant, Hinges) else Hinges.of(plant)
-        params = getattr(plant, "params", None) if hinges.n_joints == 1 else None
+        params = arm.params if arm.n_joints == 1 else None
         gain = "physical"
-        h = float(hinges.model.opt.timestep)
-        umax, names = hinges.umax, hinges.joint_names
+        umax, names = np.asarray(arm.umax, dtype=np.float64), arm.joint_names
+    h = plant.timestep
     n = umax.size
     if np.shape(reg.theta_lo) != (n,):
         raise ExcitationError(
@@ -554,7 +449,7 @@ def collect_from(
     )
     _check(train, umax, names)
     _check(heldout, umax, names)
-    return Dataset(train, heldout, reg, params, gain, opts, hinges, umax)
+    return Dataset(train, heldout, reg, params, gain, opts, arm, umax)
 
 
 def as_arrays(samples: Samples) -> dict[str, np.ndarray]:

@@ -25,9 +25,8 @@ from safetensors.numpy import save_file
 
 from arm_control import files
 from arm_control.errors import ArmControlError, WeightsError
-from arm_control.identification.excitation import Hinges
 from arm_control.identification.network import Architecture, Network, Normalisation, NumpyEstimator
-from arm_control.plant.mujoco_arm import load_model, mjcf_files, mjcf_sha256, mjcf_signature
+from arm_control.plant.mujoco_arm import mjcf_files, mjcf_sha256
 from arm_control.resources import MODELS_DIR, SHIPPED_WEIGHTS, display_path
 from arm_control.scenario.arm import plant_gain
 
@@ -55,12 +54,6 @@ class WeightsWarning(UserWarning):
     """A weights file of another arm was loaded anyway (force=True)."""
 
 
-@functools.lru_cache(maxsize=32)
-def _model_hinges(path: str, signature: object) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    h = Hinges.from_model(load_model(path))
-    return h.joint_names, tuple(float(x) for x in h.umax)
-
-
 def model_identity(path: str | Path, joints: tuple[str, ...], umax: Any) -> dict[str, Any]:
     """What ties a network to an arm: its MJCF (path, files, sha256), its hinges by name
     and each joint's umax, N m."""
@@ -86,13 +79,9 @@ def arm_identity(scenario: Scenario) -> dict[str, Any]:
     """
     path = scenario.model_path
     arm = scenario.arm
-    names = getattr(arm, "joint_names", None)
-    if names is None:
-        names = _model_hinges(str(path), mjcf_signature(path))[0]
-    out = model_identity(path, tuple(names), getattr(arm, "umax_per_joint", arm.umax))
-    nominal = arm.nominal
-    if nominal is not None:
-        out["arm"] = {name: float(getattr(nominal, name)) for name in ARM_FIELDS}
+    out = model_identity(path, arm.joints, arm.umax_per_joint)
+    if arm.eq30 is not None:
+        out["arm"] = {name: float(getattr(arm.eq30, name)) for name in ARM_FIELDS}
     out["gain"] = plant_gain(scenario)
     return out
 
