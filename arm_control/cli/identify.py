@@ -1,4 +1,4 @@
-"""`arm-control identify`: the network of eq. (9) fitted by differential evolution."""
+"""`arm-control identify`: the network of eq. (9) fitted by differential evolution, on n joints."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ from typing import Any
 
 from arm_control import files
 from arm_control.cli import common
+from arm_control.errors import OptionError
 from arm_control.identification import weights
+from arm_control.identification.excitation import ExcitationOptions
 from arm_control.identification.fit import (
     MODES,
     Identification,
@@ -95,6 +97,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="stop after N generations without improvement (default: never)",
     )
     parser.add_argument(
+        "--hidden",
+        type=int,
+        default=d.hidden,
+        metavar="H",
+        help="tanh units of the network's hidden layer (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--rollouts",
+        type=int,
+        default=d.excitation.rollouts,
+        metavar="N",
+        help="excitation rollouts (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--stride",
+        type=int,
+        default=d.excitation.stride,
+        metavar="N",
+        help="training keeps every N-th sample of a rollout (default: %(default)s)",
+    )
+    parser.add_argument(
         "--compare-modes",
         action="store_true",
         help="also run the other mode on the same data and report it",
@@ -111,6 +134,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
+def _excitation(rollouts: int, stride: int) -> ExcitationOptions:
+    """The excitation of `IdentifyOptions` with the rollouts and stride asked for.
+
+    Raises:
+        OptionError: either out of range, in one line.
+    """
+    try:
+        return dataclasses.replace(IdentifyOptions().excitation, rollouts=rollouts, stride=stride)
+    except ValueError as exc:
+        raise OptionError(str(exc).replace("ExcitationOptions.", "--")) from None
+
+
 def options(args: argparse.Namespace) -> IdentifyCommand:
     return IdentifyCommand(
         scenario=args.scenario,
@@ -123,6 +158,8 @@ def options(args: argparse.Namespace) -> IdentifyCommand:
             seed=args.seed,
             noise=args.noise,
             patience=args.patience,
+            hidden=args.hidden,
+            excitation=_excitation(args.rollouts, args.stride),
         ),
         out=common.path_or_none(args.out),
         json=common.path_or_none(args.json),
@@ -134,12 +171,22 @@ def options(args: argparse.Namespace) -> IdentifyCommand:
 
 
 def _line(ident: Identification) -> str:
+    """One run's summary: the figures of eq. (9)'s model, each joint's for n joints."""
     m = ident.metrics
+    per = m["metrics_per_joint"]
+    levels = ", ".join(f"{a:.4g}" for a in per["level"])
+
+    def fig(key: str) -> str:
+        if len(per[key]) == 1:
+            return f"{m[key]:.3g}"
+        return "[" + ", ".join(f"{x:.3g}" for x in per[key]) + "]"
+
+    joints = "" if len(per["level"]) == 1 else f" over {', '.join(m['joints'])}"
     return (
-        f"{ident.options.mode}: nmse_heldout {m['nmse_heldout']:.3g}, "
-        f"f_rel_rmse {m['f_rel_rmse']:.3g}, "
-        f"g_rel_rmse {m['g_rel_rmse']:.3g}, phi_rmse/umax {m['phi_rmse_over_umax']:.3g}, "
-        f"a {m['umax_hat']:.4g} N m, {ident.result.generations} generations x NP "
+        f"{ident.options.mode}{joints}: nmse_heldout {fig('nmse_heldout')}, "
+        f"f_rel_rmse {fig('f_rel_rmse')}, "
+        f"g_rel_rmse {fig('g_rel_rmse')}, phi_rmse/umax {fig('phi_rmse_over_umax')}, "
+        f"a {levels} N m, {ident.result.generations} generations x NP "
         f"{ident.options.population}, {ident.wall_s:.1f} s"
     )
 

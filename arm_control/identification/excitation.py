@@ -402,6 +402,8 @@ def collect_from(plant: Plant, reg: Region, options: ExcitationOptions | None = 
     """
     opts = options if options is not None else ExcitationOptions()
     arm = plant if isinstance(plant, MujocoArm) else None
+    params: ArmParams | None
+    names: tuple[str, ...]
     if arm is None:
         params, gain = plant.params, plant.gain
         umax, names = np.array([plant.params.umax]), ("joint0",)

@@ -224,6 +224,9 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
         Each a list of n:
         nmse_heldout: mean (qdd_hat_i - qdd_i)^2 over var(qdd_i);
         f_rel_rmse, g_rel_rmse: RMS(f_hat_i - f_i) / RMS(f_i), likewise for g;
+        f_rmse_over_acc_std: RMS(f_hat_i - f_i) / std(qdd_i), f's error against what the
+            torques make of the acceleration (where they dwarf f, as on the seven-link
+            arm, f_rel_rmse is large while this is small);
         phi_rmse_over_umax: RMS(phi_hat_i - phi_i) / umax_i;
         level: the learned clip level a_i, N m; nmse_train likewise on the training set;
         coupling_share: RMS(sum_{j != i} (M^-1)_ij u_j) / std(qdd_i), how much of joint
@@ -242,6 +245,7 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
     out = {
         "nmse_heldout": _nmse(p["acc_hat"], ho.acc),
         "f_rel_rmse": _rms(p["f_hat"] - f) / _rms(f),
+        "f_rmse_over_acc_std": _rms(p["f_hat"] - f) / np.std(ho.acc, axis=0),
         "g_rel_rmse": _rms(p["g_hat"] - g) / _rms(g),
         "phi_rmse_over_umax": _rms(p["phi_hat"] - ho.phi) / data.umax_per_joint,
         "level": network.levels,

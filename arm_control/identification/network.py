@@ -577,7 +577,9 @@ class Network:
                 f"umax_hat is the level of a single-hinge network; this one has "
                 f"{self.arch.joints} joints: use levels"
             )
-        return float(math.exp(self.arch.split(self.params)["rho"][0]) * self.norm.v_scale)
+        return float(
+            math.exp(self.arch.split(self.params)["rho"][0]) * self.norm.vector("v_scale")[0]
+        )
 
     def predict(
         self, theta: npt.ArrayLike, omega: npt.ArrayLike, v: npt.ArrayLike

@@ -191,9 +191,9 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
     return Network(arch, norm, arch.join(tensors)), meta
 
 
-def _number_or_list(v: Any) -> float | list[float]:
+def _number_or_list(v: Any) -> float | tuple[float, ...]:
     if isinstance(v, list):
-        return [float(x) for x in v]
+        return tuple(float(x) for x in v)
     return float(v)
 
 
