@@ -16,6 +16,7 @@ import numpy as np
 
 from arm_control import files
 from arm_control.errors import ModelError
+from arm_control.plant.joints import per_joint
 from arm_control.plant.params import ArmParams
 
 #: The largest MJCF file (or included file) read: MuJoCo compiles a 50 MB file in 0.13 s,
@@ -177,8 +178,6 @@ class MujocoArm:
                 raise ModelError(
                     f"{self.path}: the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
                     f"of hinge '{self.joint_names[i]}' must have a gear > 0, got {gear}"
-                    if n > 1
-                    else f"{self.path}: the motor's gear must be > 0, got {gear}"
                 )
         overrides = _per_joint_umax(umax, self.path, self.joint_names)
         limits = [self._saturation(i, overrides[i]) for i in range(n)]
@@ -201,8 +200,10 @@ class MujocoArm:
         #: For joint i, the bodies it moves that the next joint down the tree does not:
         #: link i with whatever is welded to it. Together they are the moving bodies.
         self.link_bodies = _links(m, joints)
-        #: The bodies the hinges move: a payload or a mass mismatch scales them.
+        #: The bodies the hinges move: a mass mismatch scales them.
         self.moving_bodies = tuple(sorted(b for link in self.link_bodies for b in link))
+        #: The bodies a payload scales: the last link's (for one hinge, the moving bodies).
+        self.payload_bodies = self.link_bodies[-1]
         #: The model file's masses and inertias, which per-link scales multiply.
         self.file_body_mass = m.body_mass.copy()
         self.file_body_inertia = m.body_inertia.copy()
@@ -463,14 +464,10 @@ def _per_joint_umax(
     n = len(joints)
     if umax is None:
         return [None] * n
-    a = np.asarray(umax, dtype=np.float64)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    elif a.shape != (n,):
-        raise ModelError(
-            f"{path}: umax has {a.size} values; the arm has n = {n} hinges "
-            f"({', '.join(joints)}): give one number or {n}"
-        )
+    try:
+        a = per_joint(umax, n, "[plant] umax", joints)
+    except ValueError as exc:
+        raise ModelError(f"{path}: {exc}") from None
     for v in a:
         if not (math.isfinite(v) and v > 0):
             got = f"{float(v):g}" if n > 1 else f"{umax}"
