@@ -204,22 +204,14 @@ class Dataset:
         return drift(self.params, th, om, np.cos), np.asarray(g)[..., None]
 
 
-def _joint_values(value: object, n: int) -> np.ndarray:
-    """A scenario's per-joint number (a number for every joint, or a list of n) as (n,)."""
-    return np.broadcast_to(np.asarray(value, dtype=np.float64).reshape(-1), (n,)).copy()
-
-
 def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) -> Region:
     """The excitation region: the reference's range over the run, and the initial state,
     with the margins of `options`, joint by joint; v within +-v_factor umax_i."""
     umax = np.atleast_1d(np.asarray(umax, dtype=np.float64))
     n = umax.size
     t = np.arange(0.0, scenario.run.duration + 1e-12, scenario.run.control_dt)
-    xd, xd_dot, _ = reference_mod.evaluate(scenario.reference, t)
-    xd = np.broadcast_to(np.asarray(xd).reshape(len(t), -1), (len(t), n))
-    xd_dot = np.broadcast_to(np.asarray(xd_dot).reshape(len(t), -1), (len(t), n))
-    init = scenario.initial
-    th0, om0 = _joint_values(init.theta, n), _joint_values(init.omega, n)
+    xd, xd_dot, _ = reference_mod.evaluate(scenario.reference, t, n)
+    th0, om0 = scenario.per_joint("initial", "theta"), scenario.per_joint("initial", "omega")
     lo = np.minimum(xd.min(axis=0), th0) - options.theta_margin
     hi = np.maximum(xd.max(axis=0), th0) + options.theta_margin
     w = np.maximum(np.abs(xd_dot).max(axis=0), np.abs(om0)) + options.omega_margin

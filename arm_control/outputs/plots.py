@@ -201,7 +201,8 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
     data, net = ident.data, ident.network
     ho = data.heldout
     p = net.predict(ho.theta, ho.omega, ho.v)
-    f, g = data.truth(ho)
+    f, G = data.truth(ho)
+    g = np.diagonal(G, axis1=1, axis2=2)
     names = data.joint_names
     n = len(names)
     fig = _new_figure(10.0, 8.0)
