@@ -332,3 +332,48 @@ def test_the_shipped_weights_are_found_by_the_arm(tmp_path):
     assert weights.default_path(sc) == SHIPPED_WEIGHTS
     with pytest.raises(WeightsError, match="another arm"):
         weights.load(weights.default_path(sc), sc)
+
+
+def test_the_cli_identifies_a_random_n_joint_scenario_and_its_weights_load(tmp_path, capsys):
+    from arms import random_scenario
+
+    from arm_control.cli import main as cli
+
+    toml = random_scenario(random_arm(8, 3, "planar"), tmp_path)
+    out, report = tmp_path / "w.safetensors", tmp_path / "r.json"
+    args = ["identify", "--scenario", str(toml), "--generations", "3", "--population", "5"]
+    args += ["--hidden", "3", "--rollouts", "30", "--quiet", "--out", str(out)]
+    assert cli.main([*args, "--json", str(report)]) == 0
+    sc = scenario.load(toml)
+    est = weights.load_estimator(out, sc)
+    f, g = est.fg(np.zeros((2, 3)), np.zeros((2, 3)))
+    assert f.shape == g.shape == (2, 3) and np.all(g > 0)
+    meta = weights.metadata(out)
+    assert meta["joints"] == list(sc.arm.joints) and meta["architecture"]["joints"] == 3
+    # [plant] umax is per joint: a scenario with other limits is refused by name.
+    other = sc.replace(plant={"umax": list(0.5 * sc.arm.umax_per_joint)})
+    with pytest.raises(WeightsError, match="umax per joint"):
+        weights.load(out, other)
+    assert cli.main([*args, "--rollouts", "1"]) == 2
+    assert "--rollouts must be >= 2" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("toml", "weights_file", "n"),
+    [("two_link.toml", "two_link_weights.safetensors", 2),
+     ("seven_link.toml", "seven_link_weights.safetensors", 7)],
+)  # fmt: skip
+def test_the_shipped_n_joint_weights_are_found_for_their_scenarios(toml, weights_file, n):
+    from arm_control.resources import SCENARIOS_DIR
+
+    sc = scenario.load(SCENARIOS_DIR / toml)
+    path = weights.default_path(sc)
+    assert path == MODELS_DIR / weights_file
+    est = weights.load_estimator(path, sc)
+    assert est.joints == n
+    meta = weights.metadata(path)
+    assert meta["scenario"] == sc.name and meta["joints"] == list(sc.arm.joints)
+    assert_allclose(est.levels, sc.arm.umax_per_joint, rtol=0.25)
+    # On the single hinge's scenario they are refused, naming both arms.
+    with pytest.raises(WeightsError, match=rf"n = {n} hinges.*not on .*scene.xml.*n = 1 hinge"):
+        weights.load(path, scenario.load(None))

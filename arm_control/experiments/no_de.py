@@ -43,7 +43,7 @@ def network_of(reading: str, scenario: Scenario, seed: int, *, adam_steps: int =
     data = excitation.collect(scenario, excitation.ExcitationOptions(seed=seed))
     tr = data.train
     norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
-    arch = Architecture()
+    arch = Architecture(joints=norm.joints)
     net = Network.initial(arch, norm, seed)
     if reading == "untrained":
         return net.estimator()

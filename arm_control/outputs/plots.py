@@ -220,17 +220,18 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
         a.set(xlabel=f"{what} ({unit})", ylabel=f"{what}_hat ({unit})", title=title)
         a.legend(loc="upper left", fontsize="small")
     a = ax[1, 0]
-    levels = net.levels
+    levels, umax = net.levels, data.umax_per_joint
+    one = n == 1
     for i in range(n):
         order = np.argsort(ho.v[:, i])
-        one = n == 1
+        label = f"phi, {names[i]} (a = {levels[i]:.4g}, umax = {umax[i]:g})"
         a.plot(
             ho.v[order, i],
             ho.phi[order, i],
             "-",
             lw=2.0,
             color="k" if one else f"C{i}",
-            label="phi = sat(v) - v" if one else f"phi, {names[i]}",
+            label="phi = sat(v) - v" if one else label,
         )
         a.plot(
             ho.v[order, i],
@@ -240,16 +241,10 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
             color=f"C{i}",
             label="phi_hat" if one else None,
         )
-    umax = data.umax_per_joint
-    a.set(
-        xlabel="v (N m)",
-        ylabel="phi (N m)",
-        title="phi_hat against phi (a = "
-        + ", ".join(f"{x:.4g}" for x in levels)
-        + ", umax = "
-        + ", ".join(f"{x:g}" for x in umax)
-        + ")",
-    )
+    title = "phi_hat (dashed) against phi"
+    if one:
+        title = f"phi_hat against phi (a = {levels[0]:.4g}, umax = {umax[0]:g})"
+    a.set(xlabel="v (N m)", ylabel="phi (N m)", title=title)
     a.legend(loc="best", fontsize="small")
     a = ax[1, 1]
     for run in runs:
