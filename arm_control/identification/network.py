@@ -688,9 +688,9 @@ class NumpyEstimator:
         # The (B, n) form: one (H, 1) column per input, (n,) rows of the heads per unit.
         self._in_cols = tuple(np.ascontiguousarray(w.reshape(h, 1)) for w in (*a_q.T, *a_qd.T))
         self._c_col = np.ascontiguousarray(c.reshape(h, 1))
-        self._cf, self._cg = cf.copy(), cg.copy()
-        self._mf_rows = tuple(np.ascontiguousarray(mf[:, j]) for j in range(h))
-        self._mg_rows = tuple(np.ascontiguousarray(mg[:, j]) for j in range(h))
+        # f and g side by side, (2 n,): [f_hat_1..n, G_hat_11..nn's diagonal].
+        self._c_fg = np.concatenate([cf, cg])
+        self._m_fg = tuple(np.concatenate([mf[:, j], mg[:, j]]) for j in range(h))
         if n == 1:
             self.cf = float(cf[0])
             self.cg = float(cg[0])
@@ -739,14 +739,11 @@ class NumpyEstimator:
 
     def _fg_joints(self, q: np.ndarray, qd: np.ndarray, o: Ops) -> tuple[np.ndarray, np.ndarray]:
         z = self._hidden(q, qd, o)
-        zero = 0.0 * q
-        f = self._cf + zero
-        g = self._cg + zero
-        for j in range(len(self._mf_rows)):
-            zj = z[j][:, None]
-            f = f + self._mf_rows[j] * zj
-            g = g + self._mg_rows[j] * zj
-        return f, o.maximum(g, self.g_min)
+        fg = self._c_fg + 0.0 * np.concatenate([q, q], axis=1)  # (B, 2 n)
+        for j in range(len(self._m_fg)):
+            fg = fg + self._m_fg[j] * z[j][:, None]
+        n = self.joints
+        return fg[:, :n], o.maximum(fg[:, n:], self.g_min)
 
     def input_matrix(self, q: Any, qd: Any, o: Ops = ARRAY) -> np.ndarray:
         """G_hat, the network's input matrix M^-1 (rad/s^2 at joint i per N m at joint j),
