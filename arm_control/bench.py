@@ -55,16 +55,15 @@ def _raw_stepper(sc: Scenario, steps: int) -> Callable[[], None]:
     ctrl = d.ctrl
 
     if arm.n_joints > 1:
-        inv = (1.0 / arm.gears).tolist()
-        aids = arm.actuator_ids.tolist()
+        inv = 1.0 / arm.gears
+        aids = arm.actuator_ids
 
         def run_joints() -> None:
-            # Every motor's ctrl set at every step, as the loop sets them.
+            # Every motor's ctrl set at every step by one numpy assignment, as the loop
+            # sets them.
             mujoco.mj_resetData(m, d)
             for k in range(steps):
-                tq = 5.0 + 1e-4 * k
-                for a, g in zip(aids, inv, strict=True):
-                    ctrl[a] = tq * g
+                ctrl[aids] = (5.0 + 1e-4 * k) * inv
                 step(m, d)
 
         return run_joints
