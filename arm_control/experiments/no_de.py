@@ -27,7 +27,8 @@ import numpy as np
 from arm_control.closed_loop import metrics
 from arm_control.closed_loop.core import simulate
 from arm_control.control.afsmc import AFSMC
-from arm_control.experiments.statistics import bootstrap_ci, fraction_ci
+from arm_control.experiments import statistics as stats_mod
+from arm_control.experiments.statistics import fraction_ci
 from arm_control.scenario.spec import Scenario
 
 READINGS = ("untrained", "random_ls", "adam")
@@ -73,12 +74,13 @@ def run(
     Returns:
         {reading: {"runs": [{seed, status, t_reach, t_settle, tracks, iae}], "n",
         "tracks_until", "tracks", "tracks_ci95", "settled_by", "settled_by_ci95",
-        "reached_by", "reached_by_ci95", "iae_median", "iae_median_ci95"}}.
+        "reached_by", "reached_by_ci95", "diverged", and the keys of `statistics.summary`}}.
     """
     end = scenario.run.duration if until is None else until
     out: dict[str, Any] = {}
     for reading in readings:
         runs: list[dict[str, Any]] = []
+        recs: list[dict[str, Any]] = []
         for seed in range(seeds):
             est = network_of(reading, scenario, seed, adam_steps=adam_steps)
             gains = dataclasses.replace(scenario.controller.afsmc, fuzzy=False)
@@ -89,15 +91,19 @@ def run(
             runs.append({"seed": seed, "status": tr.status, "t_reach": m["t_reach"],
                          "t_settle": m["t_settle"], "tracks": tracks,
                          "iae": m["iae"]})  # fmt: skip
+            recs.append({"episode": seed, "status": tr.status, "metrics": m})
             if progress is not None:
                 progress(1)
-        n = len(runs)
+        # The one summary of episodes, the seeds as its episodes: seed 6 draws the median's
+        # interval with seed 7, as the committed rows were drawn, and its n_diverged is
+        # named `diverged` here, the name the committed rows and the report read.
+        s = stats_mod.summary(recs, seed=6)
+        n = s["n"]
         settled = sum(
             r["status"] == "ok" and r["t_settle"] is not None and r["t_settle"] <= TRACKS_BY
             for r in runs
         )
         reached = sum(r["t_reach"] is not None and r["t_reach"] <= TRACKS_BY for r in runs)
-        iae = [r["iae"] for r in runs if r["status"] == "ok" and r["iae"] is not None]
         tracked = sum(bool(r["tracks"]) for r in runs)
         out[reading] = {
             "runs": runs,
@@ -109,8 +115,7 @@ def run(
             "settled_by_ci95": fraction_ci(settled, n),
             "reached_by": reached / n if n else None,
             "reached_by_ci95": fraction_ci(reached, n),
-            "diverged": sum(r["status"] != "ok" for r in runs),
-            "iae_median": float(np.median(iae)) if iae else None,
-            "iae_median_ci95": bootstrap_ci(iae, lambda x: np.median(x, axis=1), seed=7),
+            "diverged": s.pop("n_diverged"),
+            **s,
         }
     return out

@@ -4,8 +4,9 @@
 the scenario's name, `experiments.episodes`): batched for every law but the MPC, whose
 episodes are solved one by one, in parallel and cached (`experiments.solves`).
 `own_bounds` solves each episode's own physical limit (its arm, theta0 and disturbance, all
-known to the bound), in parallel and cached. `summary` condenses one controller's records,
-with percentile-bootstrap 95% confidence intervals from a seeded resampler;
+known to the bound), in parallel and cached. `summary` condenses one controller's records
+(the one summary of episodes, which the sweep and `no_de` use too), with
+percentile-bootstrap 95% confidence intervals from a seeded resampler;
 `own_bound_summary` gives its IAE against the episodes' own bounds (the headline ratio);
 `paired` compares two controllers on the episodes both finished, resampling the pairs
 together.
@@ -361,44 +362,64 @@ def _median(x: np.ndarray) -> np.ndarray:
 
 
 def summary(
-    records: list[dict[str, Any]], *, seed: int, bound_iae: float | None = None
+    records: Sequence[dict[str, Any]],
+    *,
+    seed: int | None = None,
+    bound_iae: float | None = None,
 ) -> dict[str, Any]:
-    """One controller's episodes condensed, with bootstrap CIs.
+    """One controller's episodes condensed: the one summary of episodes (the comparison's
+    statistics, the sweep's summary and the "DE deactivated" readings all use it).
 
-    `n` counts every episode drawn; the IAE and time statistics are over the episodes that
-    finished (`n_finished`), since a diverged episode's IAE covers a cut-short run; the
-    diverged ones are counted in `n_diverged`. With `bound_iae` (the physical limit of the
+    Each record has the episode number, its status and the metrics of `metrics.compute`
+    (`episode_records`). `n` counts every episode drawn; the IAE and time statistics are
+    over the episodes that finished (`n_finished`), since a diverged episode's IAE covers a
+    cut-short run; the others are counted in `n_diverged` and `diverged_fraction`.
+    `reach_fraction` is the share of all n that entered the band at some tick, `max_abs_u`
+    the largest |u| of any episode, `worst_episode` the finished episode of the largest
+    IAE. With `seed`, the mean and the median IAE get percentile-bootstrap 95% CIs
+    (`iae_ci95` with `seed`, `iae_median_ci95` with seed + 1; without one, as in a sweep of
+    millions of episodes, there are none). With `bound_iae` (the physical limit of the
     unperturbed scenario) the IAE statistics are also given divided by it.
     """
+    n = len(records)
     ok = [r for r in records if r["status"] == "ok"]
-    iae = np.array([r["metrics"]["iae"] for r in ok], dtype=float)
-    reach = np.array(
-        [np.inf if r["metrics"]["t_reach"] is None else r["metrics"]["t_reach"] for r in ok]
-    )
-    settle = np.array(
-        [np.inf if r["metrics"]["t_settle"] is None else r["metrics"]["t_settle"] for r in ok]
-    )
+    scored = [r for r in ok if r["metrics"]["iae"] is not None]
+    iae = np.array([r["metrics"]["iae"] for r in scored], dtype=float)
+    have = len(iae) > 0
+
+    def median_time(key: str) -> float | None:
+        t = [np.inf if r["metrics"][key] is None else r["metrics"][key] for r in ok]
+        m = float(np.median(t)) if t else None
+        return None if m is None or m == np.inf else m
+
+    us = [r["metrics"]["max_abs_u"] for r in records if r["metrics"]["max_abs_u"] is not None]
     out: dict[str, Any] = {
-        "n": len(records),
+        "n": n,
         "n_finished": len(ok),
-        "n_diverged": sum(r["status"] == "diverged" for r in records),
-        "iae_mean": float(iae.mean()) if len(iae) else None,
-        "iae_median": float(np.median(iae)) if len(iae) else None,
-        "iae_ci95": bootstrap_ci(iae, _mean, seed=seed),
-        "iae_median_ci95": bootstrap_ci(iae, _median, seed=seed + 1),
-        "t_reach_median": float(np.median(reach)) if len(reach) else None,
-        "t_settle_median": float(np.median(settle)) if len(settle) else None,
-        "max_abs_u": max((r["metrics"]["max_abs_u"] or 0.0) for r in records) if records else None,
+        "n_diverged": n - len(ok),
+        "iae_mean": float(iae.mean()) if have else None,
+        "iae_median": float(np.median(iae)) if have else None,
+    }
+    if seed is not None:
+        out["iae_ci95"] = bootstrap_ci(iae, _mean, seed=seed)
+        out["iae_median_ci95"] = bootstrap_ci(iae, _median, seed=seed + 1)
+    reached = sum(r["metrics"]["t_reach"] is not None for r in records)
+    out |= {
+        "t_reach_median": median_time("t_reach"),
+        "t_settle_median": median_time("t_settle"),
+        "max_abs_u": max(us) if us else None,
+        "iae_p95": float(np.percentile(iae, 95)) if have else None,
+        "iae_worst": float(iae.max()) if have else None,
+        "worst_episode": scored[int(np.argmax(iae))]["episode"] if have else None,
+        "reach_fraction": reached / n if n else None,
+        "diverged_fraction": (n - len(ok)) / n if n else None,
     }
     if bound_iae:
         for key in ("iae_mean", "iae_median"):
             v = out[key]
             out[f"{key}_over_bound"] = None if v is None else v / bound_iae
-        ci = out["iae_ci95"]
+        ci = out.get("iae_ci95")
         out["iae_ci95_over_bound"] = None if ci is None else [ci[0] / bound_iae, ci[1] / bound_iae]
-    for key in ("t_reach_median", "t_settle_median"):
-        if out[key] == np.inf:
-            out[key] = None
     return out
 
 

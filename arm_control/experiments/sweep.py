@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from arm_control import interrupts, sizes
 from arm_control.closed_loop import metrics as metrics_mod
@@ -28,6 +26,7 @@ from arm_control.errors import OptionError
 from arm_control.experiments import episodes as episodes_mod
 from arm_control.experiments import factory
 from arm_control.experiments import records as records_mod
+from arm_control.experiments import statistics as stats_mod
 from arm_control.experiments.factory import Models
 from arm_control.files import AppendLog
 from arm_control.scenario.spec import Scenario
@@ -318,8 +317,11 @@ class Sweep:
             rows = sorted(
                 (r for r in self.records if r["controller"] == c), key=lambda r: r["episode"]
             )
-            per[c] = summarise(rows)
-            per[c]["us_per_arm_step"] = self.us_per_arm_step(c)
+            # The one summary of episodes, without intervals (a bootstrap over up to
+            # MAX_EPISODES episodes would cost more than the sweep), its n named
+            # `episodes`, the name the sweep's table and JSON have always given it.
+            s = stats_mod.summary(rows)
+            per[c] = {"episodes": s.pop("n"), **s, "us_per_arm_step": self.us_per_arm_step(c)}
         return {
             "controllers": per,
             "n": self.spec.n,
@@ -333,33 +335,6 @@ class Sweep:
             "results": str(self.out),
             "us_per_arm_step": self.us_per_arm_step(),
         }
-
-
-def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One controller's episodes condensed.
-
-    The IAE statistics are over the episodes that finished (a diverged episode's IAE covers
-    a cut-short run); `diverged_fraction` counts the others.
-    """
-    n = len(rows)
-    ok = [r for r in rows if r["status"] == "ok"]
-    iae = np.array([r["metrics"]["iae"] for r in ok], dtype=float)
-    us = [r["metrics"]["max_abs_u"] for r in rows if r["metrics"]["max_abs_u"] is not None]
-    have = len(iae) > 0
-    worst = ok[int(np.argmax(iae))]["episode"] if have else None
-    reached = sum(r["metrics"]["t_reach"] is not None for r in rows)
-    diverged = sum(r["status"] != "ok" for r in rows)
-    return {
-        "episodes": n,
-        "iae_mean": float(np.mean(iae)) if have else None,
-        "iae_median": float(np.median(iae)) if have else None,
-        "iae_p95": float(np.percentile(iae, 95)) if have else None,
-        "iae_worst": float(np.max(iae)) if have else None,
-        "worst_episode": worst,
-        "reach_fraction": reached / n if n else None,
-        "diverged_fraction": diverged / n if n else None,
-        "max_abs_u": max(us) if us else None,
-    }
 
 
 def read_results(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
