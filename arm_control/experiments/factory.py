@@ -77,6 +77,10 @@ class Variant:
     phi_hat: bool = True
 
 
+#: The NNSMC of eq. (10) is the AFSMC with v_FA off: said here once, for nnsmc, nnsmc_no_de,
+#: the ablation's no_v_fa and the readings of `no_de` (`nnsmc`).
+NNSMC = Variant("v_FA removed (= nnsmc)", {"fuzzy": False})
+
 #: The ablation: each switch of the AFSMC flipped from its default, and each part removed.
 ABLATIONS: dict[str, Variant] = {
     "afsmc": Variant("the default AFSMC"),
@@ -102,7 +106,7 @@ ABLATIONS: dict[str, Variant] = {
         "Table I by Mamdani inference (min, max, centroid)", {"inference": "mamdani"}
     ),
     "no_phi_hat": Variant("phi_hat removed: the network's saturation model unused", phi_hat=False),
-    "no_v_fa": Variant("v_FA removed (= nnsmc)", {"fuzzy": False}),
+    "no_v_fa": NNSMC,
     "no_de": Variant("untrained network (= nnsmc_no_de with v_FA)", network="untrained"),
 }
 
@@ -235,12 +239,9 @@ def build(
         d = [disturbance_bound(s) for s in specs]
         single = not isinstance(true.inertia, np.ndarray)
         return Oracle(gains.oracle, true, models.gain, d[0] if single else np.array(d))
-    if name == "nnsmc_no_de":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("untrained"), name)
-    if name == "nnsmc":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("trained"), name)
+    if name in ("nnsmc", "nnsmc_no_de"):
+        net = models.network("untrained" if name == "nnsmc_no_de" else "trained")
+        return nnsmc(gains.afsmc, net, name)
     if name == "mpc":
         # Imported here: building the MPC's problem is what needs casadi.
         from arm_control.control.mpc import MPC, network_model
@@ -262,6 +263,11 @@ def disturbance_bound(specs: tuple[DisturbanceSpec, ...]) -> float:
     """sup |tau_dist| of a sum of disturbances, N m: the sum of their amplitudes (a sine's
     and a step's |tau| never exceed their amplitude)."""
     return float(sum(np.abs(values(s.amplitude)).max() for s in specs if s.kind != "none"))
+
+
+def nnsmc(gains: AFSMCGains, est: Estimator, name: str) -> AFSMC:
+    """The NNSMC of eq. (10) on the network `est`: the AFSMC of `gains` with v_FA off."""
+    return AFSMC(dataclasses.replace(gains, **NNSMC.gains), est, name)
 
 
 def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:

@@ -1,13 +1,7 @@
 """The single-seed comparison: every law of the ladder on five variants of a base scenario.
 
-| name | law | model |
-|---|---|---|
-| pd | v = -kp e - kd e_dot | none |
-| smc | eq. (10), phi_hat = 0 | the nominal MJCF model, no saturation knowledge |
-| nnsmc_no_de | eq. (10) | the network at its untrained initialisation (paper: "DE deactivated") |
-| nnsmc | eq. (10) | the network trained by DE |
-| afsmc | eq. (20), with v_FA | the network trained by DE |
-| oracle | eq. (8), K + D/I | the true plant and its disturbance bound D (never the signal) |
+The laws are `factory.LADDER`, each described once in `factory.LAWS` (the nnsmc laws are
+the AFSMC with v_FA off, `factory.NNSMC`).
 
 On the nominal arm the MJCF is the truth, so `smc` with the nominal model equals the oracle
 there, bit for bit: the ladder is read on the other scenarios and in the statistics.

@@ -18,7 +18,6 @@ and by its IAE, against the trained network's (the paper's "degradation").
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -26,7 +25,7 @@ import numpy as np
 
 from arm_control.closed_loop import metrics
 from arm_control.closed_loop.core import simulate
-from arm_control.control.afsmc import AFSMC
+from arm_control.experiments import factory
 from arm_control.experiments import statistics as stats_mod
 from arm_control.experiments.statistics import fraction_ci
 from arm_control.scenario.spec import Scenario
@@ -83,8 +82,9 @@ def run(
         recs: list[dict[str, Any]] = []
         for seed in range(seeds):
             est = network_of(reading, scenario, seed, adam_steps=adam_steps)
-            gains = dataclasses.replace(scenario.controller.afsmc, fuzzy=False)
-            tr = simulate(scenario, AFSMC(gains, est, f"nnsmc_{reading}"))
+            tr = simulate(
+                scenario, factory.nnsmc(scenario.controller.afsmc, est, f"nnsmc_{reading}")
+            )
             m = metrics.of_trace(tr)
             window = (tr.t >= TRACKS_BY) & (tr.t < end)
             tracks = tr.status == "ok" and bool(np.all(np.abs(tr.error[window]) <= metrics.BAND))
