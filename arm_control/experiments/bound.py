@@ -20,7 +20,7 @@ from arm_control import interrupts, sizes
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
-from arm_control.plant.params import ArmParams, drift
+from arm_control.plant.params import ArmParams, drift, input_gain
 from arm_control.signals import disturbance as disturbance_mod
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
@@ -582,16 +582,15 @@ def _initial_guess(
     """The starting point w0, laid out as in solve()."""
     prm, n, n_tick = problem.params, problem.intervals, problem.ticks_per_interval
     if warm_start is None:
-        # The torque that tracks the reference exactly, I xdd + d xd_dot + m g l cos xd, held
-        # at each interval's start and clipped; the nodes on the reference itself, which
-        # multiple shooting allows even though this start is not feasible.
+        # The torque that tracks the reference exactly, eq. (30) solved for u, (xdd - f) / g
+        # less the disturbance, held at each interval's start and clipped; the nodes on
+        # the reference itself, which multiple shooting allows though this start is not
+        # feasible.
         t_nodes = np.arange(n) * problem.grid_dt
         xd, xd_dot, xd_ddot = reference_mod.evaluate(problem.reference, t_nodes)
-        tau0 = problem.torque(t_nodes)
-        u0 = np.clip(
-            prm.inertia * xd_ddot + prm.damping * xd_dot + prm.gravity_torque * np.cos(xd) - tau0,
-            -prm.umax, prm.umax,
-        )  # fmt: skip
+        f0 = drift(prm, xd, xd_dot, np.cos)
+        g0 = input_gain(prm, xd, xd_dot, "physical")
+        u0 = np.clip((xd_ddot - f0) / g0 - problem.torque(t_nodes), -prm.umax, prm.umax)
         nodes = np.vstack([xd, xd_dot])
         nodes[:, 0] = problem.theta0, problem.omega0
         x_end = nodes[:, -1]
