@@ -14,6 +14,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.control import ops
 from arm_control.control.mpc import MPC, EstimatorModel, MPCGains, arm_model, network_model
+from arm_control.control.smc import SMCGains
 from arm_control.plant.params import ArmParams
 from arm_control.signals.reference import ReferenceSpec, evaluate
 
@@ -193,6 +194,26 @@ def test_a_bad_input_bound_is_refused(estimator):
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="u_max"):
             EstimatorModel(estimator, bad)
+
+
+def test_the_telemetry_s_is_the_scenarios_surface():
+    # The surface of smc.sliding_surface with the scenario's [controller.smc] c, not a c of
+    # its own: with c = 5 the MPC reports 5 e + e_dot, and the default is SMCGains()'s c.
+    theta, omega, xd, xd_dot = 0.3, -0.2, 0.1, 0.4
+    for surface, c in ((SMCGains(c=5.0), 5.0), (None, SMCGains().c)):
+        law = MPC(NOMINAL, ReferenceSpec(), MPCGains(horizon=0.2), surface)
+        law.reset(1, DT, ops.FLOAT)
+        law.step(theta, omega, 0.0, xd, xd_dot, 0.0)
+        assert law.s == c * (theta - xd) + (omega - xd_dot)
+    # The comparison's MPC takes the scenario's c.
+    from arm_control import scenario
+    from arm_control.experiments import factory
+
+    base = scenario.load()
+    gains = dataclasses.replace(base.controller, smc=SMCGains(c=5.0), mpc=MPCGains(horizon=0.2))
+    sc = base.replace(controller=gains)
+    built = factory.build("mpc", sc, factory.Models.load(sc, ["mpc"]))
+    assert built.surface_c == 5.0  # type: ignore[attr-defined]
 
 
 def test_reset_refuses_batches_and_an_off_grid_rate():

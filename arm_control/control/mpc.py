@@ -12,6 +12,7 @@ import numpy as np
 from arm_control import interrupts, sizes
 from arm_control.control import ops as ops_mod
 from arm_control.control.law import Law
+from arm_control.control.smc import SMCGains, sliding_surface
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.reference import ReferenceSpec
 
@@ -29,10 +30,6 @@ BYTES_PER_NODE = 15_000
 #: 2 s at 1500 and 15 s at 10000 on a loaded machine) and runs in C, where no signal is
 #: handled. Larger horizons are built over MX, in under 0.1 s at any of these sizes.
 SX_NODES = 500
-
-#: Slope c of the telemetry surface s = c e + e_dot, 1/s: the SMC's default, so that the
-#: recorded s compares across laws. The MPC itself never uses it.
-TELEMETRY_C = 8.0
 
 # IPOPT returns these when it stopped at a point it accepts as a solution.
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -187,6 +184,7 @@ class MPC(Law):
         model: PredictionModel,
         reference: ReferenceSpec,
         gains: MPCGains | None = None,
+        surface: SMCGains | None = None,
     ):
         """Build the optimal control problem once (about half a second).
 
@@ -197,8 +195,12 @@ class MPC(Law):
             model: what the MPC predicts with: `network_model(est)` or `arm_model(params)`.
             reference: the reference, evaluated over the horizon at each solve.
             gains: the settings; `MPCGains()` when None.
+            surface: the gains whose c the telemetry s = c e + e_dot (`smc.sliding_surface`)
+                has, so that the MPC reports the surface the other laws report: the
+                scenario's [controller.smc]; `SMCGains()` when None. The MPC never uses s.
         """
         self.model = model
+        self.surface_c = (surface if surface is not None else SMCGains()).c
         self.reference = reference
         self.gains = gains if gains is not None else MPCGains()
         self.u_max = float(model.u_max)
@@ -369,7 +371,7 @@ class MPC(Law):
             self._solve(self._k * self.dt, theta, omega)
         self._k += 1
         self.f_hat, self.g_hat = self.model.fg(theta, omega)
-        self.s = TELEMETRY_C * (theta - xd) + (omega - xd_dot)
+        self.s = sliding_surface(theta - xd, omega - xd_dot, self.surface_c)
         return self._u
 
     def _solve(self, t: float, theta: float, omega: float) -> None:

@@ -247,7 +247,8 @@ def build(
         from arm_control.control.mpc import MPC, network_model
 
         est = models.network("trained")
-        return MPC(network_model(est), scenario.reference, gains.mpc)  # type: ignore[arg-type]
+        model = network_model(est)  # type: ignore[arg-type]
+        return MPC(model, scenario.reference, gains.mpc, gains.smc)
     if name == "afsmc_plan":
         from arm_control.control.plan import AFSMCPlan
 
