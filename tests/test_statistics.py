@@ -44,6 +44,20 @@ def test_a_summary_counts_every_episode_and_judges_the_finished_ones():
     assert 1.0 <= lo <= 2.0 <= hi <= 3.0
 
 
+def test_the_one_summary_gives_every_figure_the_sweep_and_no_de_read():
+    recs = _recs([1.0, 4.0, 3.0, 2.0, 50.0], ["ok", "ok", "ok", "ok", "diverged"])
+    recs[2]["metrics"] |= {"t_reach": None, "t_settle": None, "max_abs_u": 12.5}
+    recs[3]["metrics"] |= {"t_reach": None, "t_settle": None}
+    s = st.summary(recs)
+    assert "iae_ci95" not in s and "iae_median_ci95" not in s  # no seed, no intervals
+    assert (s["n"], s["n_finished"], s["n_diverged"], s["diverged_fraction"]) == (5, 4, 1, 0.2)
+    assert (s["iae_worst"], s["worst_episode"]) == (4.0, 1)  # the diverged 50 is not scored
+    assert s["iae_p95"] == pytest.approx(np.percentile([1.0, 4.0, 3.0, 2.0], 95))
+    assert s["reach_fraction"] == 3 / 5 and s["max_abs_u"] == 12.5
+    # Two of the four finished never reach: the median is a never, so None.
+    assert s["t_reach_median"] is None and st.summary(recs[:3])["t_reach_median"] == 0.2
+
+
 def test_paired_ratios_pair_by_episode_and_leave_out_the_unfinished():
     rng = np.random.default_rng(1)
     common = rng.uniform(0.5, 5.0, 300)  # what the draw does to both controllers
@@ -351,3 +365,17 @@ def test_a_record_key_leaves_out_a_payload_factor_of_one_and_keeps_any_other():
     assert st.record_key(sc, "mpc", models, params) == st.record_key(sc, "mpc", models, bare)
     heavier = {**params, "payload_scale": 1.1}
     assert st.record_key(sc, "mpc", models, heavier) != st.record_key(sc, "mpc", models, params)
+
+
+@pytest.mark.slow
+def test_the_no_de_readings_are_the_one_summary_of_their_seeds():
+    from arm_control import scenario
+    from arm_control.experiments import no_de
+
+    sc = scenario.load().replace(run={"duration": 0.5})
+    r = no_de.run(sc, 2, readings=("untrained",))["untrained"]
+    iae = [x["iae"] for x in r["runs"]]
+    assert r["n"] == 2 and r["diverged"] == sum(x["status"] != "ok" for x in r["runs"])
+    assert r["iae_median"] == float(np.median(iae))
+    # The median's interval is drawn with seed 7, as the committed rows were.
+    assert r["iae_median_ci95"] == st.bootstrap_ci(iae, lambda x: np.median(x, axis=1), seed=7)

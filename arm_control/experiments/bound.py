@@ -20,7 +20,7 @@ from arm_control import interrupts, sizes
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
-from arm_control.plant.params import ArmParams, drift, input_gain
+from arm_control.plant.params import ArmParams, drift, input_gain, saturate
 from arm_control.signals import disturbance as disturbance_mod
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
@@ -508,7 +508,7 @@ def _solve(
         ok, w_opt, objective_value, iterations = False, w0, math.nan, 0
     # With bound_relax_factor = 0 the iterates stay within the bounds; the clip only guards
     # a caller's ipopt_options that relax them again.
-    u_opt = np.clip(w_opt[: rows * n].reshape(n, rows)[:, 2], -prm.umax, prm.umax)
+    u_opt = saturate(w_opt[: rows * n].reshape(n, rows)[:, 2], prm.umax, np.clip)
     roll = _rollout(problem, f, t, p, u_opt)
     return BoundResult(
         status="ok" if ok else "failed",
@@ -590,7 +590,7 @@ def _initial_guess(
         xd, xd_dot, xd_ddot = reference_mod.evaluate(problem.reference, t_nodes)
         f0 = drift(prm, xd, xd_dot, np.cos)
         g0 = input_gain(prm, xd, xd_dot, "physical")
-        u0 = np.clip((xd_ddot - f0) / g0 - problem.torque(t_nodes), -prm.umax, prm.umax)
+        u0 = saturate((xd_ddot - f0) / g0 - problem.torque(t_nodes), prm.umax, np.clip)
         nodes = np.vstack([xd, xd_dot])
         nodes[:, 0] = problem.theta0, problem.omega0
         x_end = nodes[:, -1]
@@ -604,7 +604,7 @@ def _initial_guess(
                 raise OptionError(
                     f"warm_start must have {n} values, one per interval; got {u0.size}"
                 )
-        u0 = np.clip(u0, -prm.umax, prm.umax)
+        u0 = saturate(u0, prm.umax, np.clip)
         roll = _rollout(problem, f, t, p, u0)
         nodes, x_end = roll["x_nodes"][:, :-1], roll["x_nodes"][:, -1]
         error = roll["error"].reshape(n, n_tick).T

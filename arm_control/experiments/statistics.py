@@ -306,26 +306,31 @@ def bound_times(bounds: list[dict[str, Any]]) -> dict[str, Any]:
     solve = np.array([b["solve_s"] for b in bounds], dtype=float)
     cpu = np.array([b["cpu_s"] for b in bounds if b.get("cpu_s") is not None], dtype=float)
     iae = np.array([b["iae"] for b in ok], dtype=float)
-    reach = np.array([np.inf if b["t_reach"] is None else b["t_reach"] for b in ok])
-    settle = np.array([np.inf if b["t_settle"] is None else b["t_settle"] for b in ok])
-
-    def med(v: np.ndarray) -> float | None:
-        m = float(np.median(v)) if len(v) else None
-        return None if m is None or not np.isfinite(m) else m
-
     return {
         "n": len(bounds),
         "n_failed": len(bounds) - len(ok),
         "iae_min": float(iae.min()) if len(iae) else None,
-        "iae_median": med(iae),
+        "iae_median": _finite_median(iae),
         "iae_max": float(iae.max()) if len(iae) else None,
-        "solve_s_median": med(solve),
+        "solve_s_median": _finite_median(solve),
         "solve_s_max": float(solve.max()) if len(solve) else None,
-        "cpu_s_median": med(cpu),
+        "cpu_s_median": _finite_median(cpu),
         "cpu_s_max": float(cpu.max()) if len(cpu) else None,
-        "t_reach_median": med(reach),
-        "t_settle_median": med(settle),
+        "t_reach_median": _median_time(ok, "t_reach"),
+        "t_settle_median": _median_time(ok, "t_settle"),
     }
+
+
+def _finite_median(values: Sequence[float] | np.ndarray) -> float | None:
+    """The median, or None where there is no value or it is not finite."""
+    m = float(np.median(values)) if len(values) else None
+    return None if m is None or not np.isfinite(m) else m
+
+
+def _median_time(rows: Sequence[dict[str, Any]], key: str) -> float | None:
+    """The median of a time that may be None (never reached, never settled), which counts
+    as later than any: None where the median itself is such a time."""
+    return _finite_median([np.inf if r[key] is None else r[key] for r in rows])
 
 
 def bootstrap_ci(
@@ -386,12 +391,6 @@ def summary(
     scored = [r for r in ok if r["metrics"]["iae"] is not None]
     iae = np.array([r["metrics"]["iae"] for r in scored], dtype=float)
     have = len(iae) > 0
-
-    def median_time(key: str) -> float | None:
-        t = [np.inf if r["metrics"][key] is None else r["metrics"][key] for r in ok]
-        m = float(np.median(t)) if t else None
-        return None if m is None or m == np.inf else m
-
     us = [r["metrics"]["max_abs_u"] for r in records if r["metrics"]["max_abs_u"] is not None]
     out: dict[str, Any] = {
         "n": n,
@@ -405,8 +404,8 @@ def summary(
         out["iae_median_ci95"] = bootstrap_ci(iae, _median, seed=seed + 1)
     reached = sum(r["metrics"]["t_reach"] is not None for r in records)
     out |= {
-        "t_reach_median": median_time("t_reach"),
-        "t_settle_median": median_time("t_settle"),
+        "t_reach_median": _median_time([r["metrics"] for r in ok], "t_reach"),
+        "t_settle_median": _median_time([r["metrics"] for r in ok], "t_settle"),
         "max_abs_u": max(us) if us else None,
         "iae_p95": float(np.percentile(iae, 95)) if have else None,
         "iae_worst": float(iae.max()) if have else None,
