@@ -372,19 +372,16 @@ def summary(
     seed: int | None = None,
     bound_iae: float | None = None,
 ) -> dict[str, Any]:
-    """One controller's episodes condensed: the one summary of episodes (the comparison's
-    statistics, the sweep's summary and the "DE deactivated" readings all use it).
+    """One controller's episodes condensed: the one summary of episodes, which the
+    comparison's statistics, the sweep and the "DE deactivated" readings all use.
 
-    Each record has the episode number, its status and the metrics of `metrics.compute`
-    (`episode_records`). `n` counts every episode drawn; the IAE and time statistics are
-    over the episodes that finished (`n_finished`), since a diverged episode's IAE covers a
-    cut-short run; the others are counted in `n_diverged` and `diverged_fraction`.
-    `reach_fraction` is the share of all n that entered the band at some tick, `max_abs_u`
-    the largest |u| of any episode, `worst_episode` the finished episode of the largest
-    IAE. With `seed`, the mean and the median IAE get percentile-bootstrap 95% CIs
-    (`iae_ci95` with `seed`, `iae_median_ci95` with seed + 1; without one, as in a sweep of
-    millions of episodes, there are none). With `bound_iae` (the physical limit of the
-    unperturbed scenario) the IAE statistics are also given divided by it.
+    Each record has the episode number, its status and its `metrics.compute`. `n` counts
+    every episode; the IAE and time statistics are over those that finished (`n_finished`),
+    as a diverged episode's IAE covers a cut-short run; the others are `n_diverged`.
+    `reach_fraction` is the share of all n that ever entered the band, `worst_episode` the
+    finished one of the largest IAE. With `seed`, the mean and median IAE get bootstrap 95%
+    CIs (seeds `seed` and seed + 1; none without, as in a sweep of millions of episodes).
+    With `bound_iae` (the unperturbed scenario's limit) the IAE figures also divided by it.
     """
     n = len(records)
     ok = [r for r in records if r["status"] == "ok"]
