@@ -82,6 +82,10 @@ class Variant:
     phi_hat: bool = True
 
 
+#: The NNSMC of eq. (10) is the AFSMC with v_FA off: said here once, for nnsmc, nnsmc_no_de,
+#: the ablation's no_v_fa and the readings of `no_de` (`nnsmc`).
+NNSMC = Variant("v_FA removed (= nnsmc)", {"fuzzy": False})
+
 #: The ablation: each switch of the AFSMC flipped from its default, and each part removed.
 ABLATIONS: dict[str, Variant] = {
     "afsmc": Variant("the default AFSMC"),
@@ -107,7 +111,7 @@ ABLATIONS: dict[str, Variant] = {
         "Table I by Mamdani inference (min, max, centroid)", {"inference": "mamdani"}
     ),
     "no_phi_hat": Variant("phi_hat removed: the network's saturation model unused", phi_hat=False),
-    "no_v_fa": Variant("v_FA removed (= nnsmc)", {"fuzzy": False}),
+    "no_v_fa": NNSMC,
     "no_de": Variant("untrained network (= nnsmc_no_de with v_FA)", network="untrained"),
 }
 
@@ -245,7 +249,7 @@ def build(
     gains = scenario.controller
     if name == "pd":
         return PD(gains.pd)
-    if models.arm is not None:
+    if models.arm is not None and name in ONE_HINGE_LAWS:
         return _build_joints(name, scenario, models, arms)
     if name == "smc":
         assert models.nominal is not None
@@ -256,18 +260,16 @@ def build(
         d = [disturbance_bound(s) for s in specs]
         single = not isinstance(true.inertia, np.ndarray)
         return Oracle(gains.oracle, true, models.gain, d[0] if single else np.array(d))
-    if name == "nnsmc_no_de":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("untrained"), name)
-    if name == "nnsmc":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("trained"), name)
+    if name in ("nnsmc", "nnsmc_no_de"):
+        net = models.network("untrained" if name == "nnsmc_no_de" else "trained")
+        return nnsmc(gains.afsmc, net, name)
     if name == "mpc":
         # Imported here: building the MPC's problem is what needs casadi.
         from arm_control.control.mpc import MPC, network_model
 
         est = models.network("trained")
-        return MPC(network_model(est), scenario.reference, gains.mpc)  # type: ignore[arg-type]
+        model = network_model(est)  # type: ignore[arg-type]
+        return MPC(model, scenario.reference, gains.mpc, gains.smc)
     if name == "afsmc_plan":
         from arm_control.control.plan import AFSMCPlan
 
@@ -279,8 +281,12 @@ def build(
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
 
 
-#: The laws an arm of n > 1 hinges runs (the network laws need its identified network).
-JOINT_LAWS = ("pd", "smc", "oracle", "nnsmc_no_de", "nnsmc", "afsmc")
+#: The laws whose model is the single hinge's eq. (30) (smc, oracle: an n-hinge arm's is
+#: its rigid body, `_build_joints`) or that run on one hinge only (mpc, afsmc_plan). The
+#: network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for any n.
+ONE_HINGE_LAWS = ("smc", "oracle", "mpc", "afsmc_plan")
+#: The laws an arm of n > 1 hinges runs (the network laws on its identified network).
+JOINT_LAWS = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
 
 
 def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:
@@ -300,10 +306,6 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
 
         d = np.array([disturbance_bounds(s, arm.n_joints) for s in arms.disturbances])
         return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
-    if name in ("nnsmc", "afsmc", "nnsmc_no_de"):
-        # The paper's law per joint on the arm's network (its estimator's (B, n) contract).
-        af = gains.afsmc if name == "afsmc" else dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("untrained" if name == "nnsmc_no_de" else "trained"), name)
     raise OptionError(
         f"{name} does not run yet on an arm of n = {arm.n_joints} hinges ({arm.path.name}); "
         f"the laws that do: {', '.join(JOINT_LAWS)} (issue 18)"
@@ -324,6 +326,11 @@ def disturbance_bounds(specs: tuple[DisturbanceSpec, ...], n: int) -> np.ndarray
         if s.kind != "none":
             out = out + np.abs(per_joint(s.amplitude, n, "[disturbance] amplitude"))
     return out
+
+
+def nnsmc(gains: AFSMCGains, est: Estimator, name: str) -> AFSMC:
+    """The NNSMC of eq. (10) on the network `est`: the AFSMC of `gains` with v_FA off."""
+    return AFSMC(dataclasses.replace(gains, **NNSMC.gains), est, name)
 
 
 def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:
