@@ -13,15 +13,20 @@ import numpy as np
 
 from arm_control.closed_loop.arms import Arms
 from arm_control.control.afsmc import AFSMC, AFSMCGains
-from arm_control.control.estimators import Estimator, ModelEstimator, WithoutPhi
+from arm_control.control.estimators import (
+    Estimator,
+    ModelEstimator,
+    RigidBodyEstimator,
+    WithoutPhi,
+)
 from arm_control.control.law import Law
 from arm_control.control.pd import PD
-from arm_control.control.smc import SMC, Oracle
+from arm_control.control.smc import SMC, Oracle, RigidOracle
 from arm_control.errors import OptionError
-from arm_control.plant.joints import values
+from arm_control.plant.joints import per_joint, values
+from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.plant.params import ArmParams
-from arm_control.resources import SHIPPED_WEIGHTS
-from arm_control.scenario.arm import plant_gain
+from arm_control.scenario.arm import make_plant, plant_gain
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.disturbance import DisturbanceSpec
 
@@ -77,6 +82,10 @@ class Variant:
     phi_hat: bool = True
 
 
+#: The NNSMC of eq. (10) is the AFSMC with v_FA off: said here once, for nnsmc, nnsmc_no_de,
+#: the ablation's no_v_fa and the readings of `no_de` (`nnsmc`).
+NNSMC = Variant("v_FA removed (= nnsmc)", {"fuzzy": False})
+
 #: The ablation: each switch of the AFSMC flipped from its default, and each part removed.
 ABLATIONS: dict[str, Variant] = {
     "afsmc": Variant("the default AFSMC"),
@@ -102,7 +111,7 @@ ABLATIONS: dict[str, Variant] = {
         "Table I by Mamdani inference (min, max, centroid)", {"inference": "mamdani"}
     ),
     "no_phi_hat": Variant("phi_hat removed: the network's saturation model unused", phi_hat=False),
-    "no_v_fa": Variant("v_FA removed (= nnsmc)", {"fuzzy": False}),
+    "no_v_fa": NNSMC,
     "no_de": Variant("untrained network (= nnsmc_no_de with v_FA)", network="untrained"),
 }
 
@@ -112,18 +121,26 @@ class Models:
     """The models the laws are built on, each loaded once per run of many laws.
 
     Attributes:
-        nominal: the model-file arm read from the MJCF (the plain SMC's model).
+        nominal: the model-file arm read from the MJCF (the plain SMC's model); None for
+            an arm of n > 1 hinges, whose model is `arm`.
         gain: the plant's input gain, "physical" or "paper".
         trained: the identified network, or None if no law of the run needs it.
         untrained: the network at its untrained initialisation, or None.
         note: which network file was loaded, with its sha256, for reports.
     """
 
-    nominal: ArmParams
+    nominal: ArmParams | None
     gain: str
     trained: Estimator | None = None
     untrained: Estimator | None = None
     note: str | None = None
+    #: The model-file arm of n > 1 hinges (its rigid-body model is the laws'), else None.
+    arm: MujocoArm | None = None
+
+    @property
+    def joints(self) -> int:
+        """The hinges of the arm."""
+        return 1 if self.arm is None else self.arm.n_joints
 
     @classmethod
     def load(
@@ -140,7 +157,8 @@ class Models:
         Args:
             scenario: whose arm the network must belong to.
             names: the laws that will be built.
-            weights: the network file, None for the shipped one.
+            weights: the network file, None for the shipped one of this arm
+                (`weights.default_path`).
             force: accept a network identified on another arm, with a warning.
             ablation: the ablation's variants will be built too (both networks).
 
@@ -160,7 +178,7 @@ class Models:
         if need_trained:
             from arm_control.identification import weights as weights_mod
 
-            path = Path(weights) if weights is not None else SHIPPED_WEIGHTS
+            path = Path(weights) if weights is not None else weights_mod.default_path(scenario)
             trained = weights_mod.load_estimator(path, scenario, force=force)
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
             note = f"network {path.name} sha256:{digest}"
@@ -168,6 +186,10 @@ class Models:
             from arm_control.identification.network import untrained_estimator
 
             untrained = untrained_estimator(scenario, seed=UNTRAINED_SEED)
+        if scenario.arm.n_joints > 1:
+            plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+            assert isinstance(plant, MujocoArm)
+            return cls(None, plant_gain(scenario), trained, untrained, note, plant)
         return cls(scenario.arm.nominal, plant_gain(scenario), trained, untrained, note)
 
     def network(self, which: str) -> Estimator:
@@ -227,7 +249,10 @@ def build(
     gains = scenario.controller
     if name == "pd":
         return PD(gains.pd)
+    if models.arm is not None and name in ONE_HINGE_LAWS:
+        return _build_joints(name, scenario, models, arms)
     if name == "smc":
+        assert models.nominal is not None
         return SMC(gains.smc, ModelEstimator(models.nominal, models.gain), "smc")
     if name == "oracle":
         true = truth if truth is not None else true_arm(scenario, models)
@@ -235,18 +260,16 @@ def build(
         d = [disturbance_bound(s) for s in specs]
         single = not isinstance(true.inertia, np.ndarray)
         return Oracle(gains.oracle, true, models.gain, d[0] if single else np.array(d))
-    if name == "nnsmc_no_de":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("untrained"), name)
-    if name == "nnsmc":
-        af = dataclasses.replace(gains.afsmc, fuzzy=False)
-        return AFSMC(af, models.network("trained"), name)
+    if name in ("nnsmc", "nnsmc_no_de"):
+        net = models.network("untrained" if name == "nnsmc_no_de" else "trained")
+        return nnsmc(gains.afsmc, net, name)
     if name == "mpc":
         # Imported here: building the MPC's problem is what needs casadi.
         from arm_control.control.mpc import MPC, network_model
 
         est = models.network("trained")
-        return MPC(network_model(est), scenario.reference, gains.mpc)  # type: ignore[arg-type]
+        model = network_model(est)  # type: ignore[arg-type]
+        return MPC(model, scenario.reference, gains.mpc, gains.smc)
     if name == "afsmc_plan":
         from arm_control.control.plan import AFSMCPlan
 
@@ -258,10 +281,56 @@ def build(
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
 
 
+#: The laws whose model is the single hinge's eq. (30) (smc, oracle: an n-hinge arm's is
+#: its rigid body, `_build_joints`) or that run on one hinge only (mpc, afsmc_plan). The
+#: network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for any n.
+ONE_HINGE_LAWS = ("smc", "oracle", "mpc", "afsmc_plan")
+#: The laws an arm of n > 1 hinges runs (the network laws on its identified network).
+JOINT_LAWS = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
+
+
+def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:
+    """The law `name` on an arm of n > 1 hinges: smc per joint on the model file's rigid
+    body (no saturation knowledge); the oracle on each arm's true rigid body (its link
+    masses and damping), its motors' saturation and its disturbance's bound per joint."""
+    gains, arm = scenario.controller, models.arm
+    assert arm is not None
+    if name == "smc":
+        return SMC(gains.smc, RigidBodyEstimator.of_arm(arm), "smc")
+    if name == "oracle":
+        arms = arms if arms is not None else Arms.of(scenario)
+        damping = arms.damping_scale
+
+        def truth(scales: Any) -> Estimator:
+            return RigidBodyEstimator.of_arm(arm, scales, damping, knows_saturation=True)
+
+        d = np.array([disturbance_bounds(s, arm.n_joints) for s in arms.disturbances])
+        return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
+    raise OptionError(
+        f"{name} does not run yet on an arm of n = {arm.n_joints} hinges ({arm.path.name}); "
+        f"the laws that do: {', '.join(JOINT_LAWS)} (issue 18)"
+    )
+
+
 def disturbance_bound(specs: tuple[DisturbanceSpec, ...]) -> float:
     """sup |tau_dist| of a sum of disturbances, N m: the sum of their amplitudes (a sine's
     and a step's |tau| never exceed their amplitude)."""
     return float(sum(np.abs(values(s.amplitude)).max() for s in specs if s.kind != "none"))
+
+
+def disturbance_bounds(specs: tuple[DisturbanceSpec, ...], n: int) -> np.ndarray:
+    """sup |tau_dist| of a sum of disturbances at each of n joints, N m, (n,): the sum of
+    their amplitudes at that joint."""
+    out = np.zeros(n)
+    for s in specs:
+        if s.kind != "none":
+            out = out + np.abs(per_joint(s.amplitude, n, "[disturbance] amplitude"))
+    return out
+
+
+def nnsmc(gains: AFSMCGains, est: Estimator, name: str) -> AFSMC:
+    """The NNSMC of eq. (10) on the network `est`: the AFSMC of `gains` with v_FA off."""
+    return AFSMC(dataclasses.replace(gains, **NNSMC.gains), est, name)
 
 
 def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:
@@ -278,4 +347,6 @@ def variant(name: str, base: AFSMCGains, models: Models) -> AFSMC:
 def true_arm(scenario: Scenario, models: Models) -> ArmParams:
     """The scenario's true arm: the model file's, with its mass and damping scales."""
     p = scenario.plant
+    if models.nominal is None:
+        raise OptionError("the constants of eq. (30) are a single hinge's (issue 19)")
     return models.nominal.scaled(p.mass_scale, p.damping_scale)

@@ -54,6 +54,23 @@ def number(lo: float = -math.inf, hi: float = math.inf, *, null: bool = False) -
     return check
 
 
+def per_joint(inner: Check) -> Check:
+    """A value `inner` accepts, or a non-empty list of them (one per joint of an n-hinge arm)."""
+
+    def check(v: Any) -> str | None:
+        if isinstance(v, list):
+            if not v:
+                return "[] is not a value per joint"
+            for x in v:
+                why = inner(x)
+                if why is not None:
+                    return why
+            return None
+        return inner(v)
+
+    return check
+
+
 def integer(lo: int, hi: int) -> Check:
     """An integer in [lo, hi)."""
 
@@ -159,14 +176,21 @@ def scenario_hash(scenario: Scenario) -> str:
     """A hash of what decides a scenario's episodes, bar the duration (checked on its own).
 
     The scenario's tables without its file path and run duration and seed (the sweep draws
-    its own seeds), and the arm's constants read from the MJCF.
+    its own seeds), and the arm's constants read from the MJCF (an arm of n > 1 hinges:
+    the sha256 of its MJCF files).
     """
     d = scenario.to_dict()
     d.pop("path", None)
     d["plant"].pop("model_path", None)
     d["run"].pop("duration", None)
     d["run"].pop("seed", None)
-    d["nominal_arm"] = scenario.arm.nominal.as_floats()
+    if scenario.arm.n_joints == 1:
+        d["nominal_arm"] = scenario.arm.nominal.as_floats()
+    else:
+        # n hinges: the model files themselves (their rigid bodies are the arm).
+        from arm_control.plant.mujoco_arm import mjcf_sha256
+
+        d["mjcf_sha256"] = mjcf_sha256(scenario.model_path)
     text = json.dumps(d, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -183,13 +207,14 @@ def metrics_schema(duration: float) -> Schema:
 
 
 def params_schema() -> Schema:
-    """An episode's drawn parameters (`episodes.Episodes.params`)."""
+    """An episode's drawn parameters (`episodes.Episodes.params`): the scales and the
+    initial angle a number, or a list of n for an arm of n > 1 hinges."""
     return Schema(
         "the parameters",
         {
-            "mass_scale": number(),
-            "damping_scale": number(),
-            "theta0": number(),
+            "mass_scale": per_joint(number()),
+            "damping_scale": per_joint(number()),
+            "theta0": per_joint(number()),
             "dist_amplitude": number(),
             "dist_omega": number(),
             "noise_seed": integer(0, 2**63),

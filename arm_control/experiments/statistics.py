@@ -4,8 +4,9 @@
 the scenario's name, `experiments.episodes`): batched for every law but the MPC, whose
 episodes are solved one by one, in parallel and cached (`experiments.solves`).
 `own_bounds` solves each episode's own physical limit (its arm, theta0 and disturbance, all
-known to the bound), in parallel and cached. `summary` condenses one controller's records,
-with percentile-bootstrap 95% confidence intervals from a seeded resampler;
+known to the bound), in parallel and cached. `summary` condenses one controller's records
+(the one summary of episodes, which the sweep and `no_de` use too), with
+percentile-bootstrap 95% confidence intervals from a seeded resampler;
 `own_bound_summary` gives its IAE against the episodes' own bounds (the headline ratio);
 `paired` compares two controllers on the episodes both finished, resampling the pairs
 together.
@@ -79,7 +80,7 @@ def episode_records(
         else:
             chunk = eps.subset(slice(lo, hi))
             arms = chunk.arms(scenario)
-            truth = arms.params(models.nominal, single=False)
+            truth = None if models.nominal is None else arms.params(models.nominal, single=False)
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
             new = [
@@ -107,7 +108,7 @@ def one_episode(scenario: Scenario, name: str, models: Models, eps: episodes_mod
                 b: int) -> dict[str, Any]:  # fmt: skip
     """Controller `name` alone on episode b of `eps`: its record (a pool's task)."""
     arms = eps.subset([b]).arms(scenario)
-    truth = arms.params(models.nominal, single=True)
+    truth = None if models.nominal is None else arms.params(models.nominal, single=True)
     law = factory.build(name, scenario, models, truth=truth, arms=arms)
     tr = simulate(scenario, law, arm=arms)
     return _record(int(eps.index[b]), tr.status, metrics_mod.of_trace(tr))
@@ -305,26 +306,31 @@ def bound_times(bounds: list[dict[str, Any]]) -> dict[str, Any]:
     solve = np.array([b["solve_s"] for b in bounds], dtype=float)
     cpu = np.array([b["cpu_s"] for b in bounds if b.get("cpu_s") is not None], dtype=float)
     iae = np.array([b["iae"] for b in ok], dtype=float)
-    reach = np.array([np.inf if b["t_reach"] is None else b["t_reach"] for b in ok])
-    settle = np.array([np.inf if b["t_settle"] is None else b["t_settle"] for b in ok])
-
-    def med(v: np.ndarray) -> float | None:
-        m = float(np.median(v)) if len(v) else None
-        return None if m is None or not np.isfinite(m) else m
-
     return {
         "n": len(bounds),
         "n_failed": len(bounds) - len(ok),
         "iae_min": float(iae.min()) if len(iae) else None,
-        "iae_median": med(iae),
+        "iae_median": _finite_median(iae),
         "iae_max": float(iae.max()) if len(iae) else None,
-        "solve_s_median": med(solve),
+        "solve_s_median": _finite_median(solve),
         "solve_s_max": float(solve.max()) if len(solve) else None,
-        "cpu_s_median": med(cpu),
+        "cpu_s_median": _finite_median(cpu),
         "cpu_s_max": float(cpu.max()) if len(cpu) else None,
-        "t_reach_median": med(reach),
-        "t_settle_median": med(settle),
+        "t_reach_median": _median_time(ok, "t_reach"),
+        "t_settle_median": _median_time(ok, "t_settle"),
     }
+
+
+def _finite_median(values: Sequence[float] | np.ndarray) -> float | None:
+    """The median, or None where there is no value or it is not finite."""
+    m = float(np.median(values)) if len(values) else None
+    return None if m is None or not np.isfinite(m) else m
+
+
+def _median_time(rows: Sequence[dict[str, Any]], key: str) -> float | None:
+    """The median of a time that may be None (never reached, never settled), which counts
+    as later than any: None where the median itself is such a time."""
+    return _finite_median([np.inf if r[key] is None else r[key] for r in rows])
 
 
 def bootstrap_ci(
@@ -361,44 +367,55 @@ def _median(x: np.ndarray) -> np.ndarray:
 
 
 def summary(
-    records: list[dict[str, Any]], *, seed: int, bound_iae: float | None = None
+    records: Sequence[dict[str, Any]],
+    *,
+    seed: int | None = None,
+    bound_iae: float | None = None,
 ) -> dict[str, Any]:
-    """One controller's episodes condensed, with bootstrap CIs.
+    """One controller's episodes condensed: the one summary of episodes, which the
+    comparison's statistics, the sweep and the "DE deactivated" readings all use.
 
-    `n` counts every episode drawn; the IAE and time statistics are over the episodes that
-    finished (`n_finished`), since a diverged episode's IAE covers a cut-short run; the
-    diverged ones are counted in `n_diverged`. With `bound_iae` (the physical limit of the
-    unperturbed scenario) the IAE statistics are also given divided by it.
+    Each record has the episode number, its status and its `metrics.compute`. `n` counts
+    every episode; the IAE and time statistics are over those that finished (`n_finished`),
+    as a diverged episode's IAE covers a cut-short run; the others are `n_diverged`.
+    `reach_fraction` is the share of all n that ever entered the band, `worst_episode` the
+    finished one of the largest IAE. With `seed`, the mean and median IAE get bootstrap 95%
+    CIs (seeds `seed` and seed + 1; none without, as in a sweep of millions of episodes).
+    With `bound_iae` (the unperturbed scenario's limit) the IAE figures also divided by it.
     """
+    n = len(records)
     ok = [r for r in records if r["status"] == "ok"]
-    iae = np.array([r["metrics"]["iae"] for r in ok], dtype=float)
-    reach = np.array(
-        [np.inf if r["metrics"]["t_reach"] is None else r["metrics"]["t_reach"] for r in ok]
-    )
-    settle = np.array(
-        [np.inf if r["metrics"]["t_settle"] is None else r["metrics"]["t_settle"] for r in ok]
-    )
+    scored = [r for r in ok if r["metrics"]["iae"] is not None]
+    iae = np.array([r["metrics"]["iae"] for r in scored], dtype=float)
+    have = len(iae) > 0
+    us = [r["metrics"]["max_abs_u"] for r in records if r["metrics"]["max_abs_u"] is not None]
     out: dict[str, Any] = {
-        "n": len(records),
+        "n": n,
         "n_finished": len(ok),
-        "n_diverged": sum(r["status"] == "diverged" for r in records),
-        "iae_mean": float(iae.mean()) if len(iae) else None,
-        "iae_median": float(np.median(iae)) if len(iae) else None,
-        "iae_ci95": bootstrap_ci(iae, _mean, seed=seed),
-        "iae_median_ci95": bootstrap_ci(iae, _median, seed=seed + 1),
-        "t_reach_median": float(np.median(reach)) if len(reach) else None,
-        "t_settle_median": float(np.median(settle)) if len(settle) else None,
-        "max_abs_u": max((r["metrics"]["max_abs_u"] or 0.0) for r in records) if records else None,
+        "n_diverged": n - len(ok),
+        "iae_mean": float(iae.mean()) if have else None,
+        "iae_median": float(np.median(iae)) if have else None,
+    }
+    if seed is not None:
+        out["iae_ci95"] = bootstrap_ci(iae, _mean, seed=seed)
+        out["iae_median_ci95"] = bootstrap_ci(iae, _median, seed=seed + 1)
+    reached = sum(r["metrics"]["t_reach"] is not None for r in records)
+    out |= {
+        "t_reach_median": _median_time([r["metrics"] for r in ok], "t_reach"),
+        "t_settle_median": _median_time([r["metrics"] for r in ok], "t_settle"),
+        "max_abs_u": max(us) if us else None,
+        "iae_p95": float(np.percentile(iae, 95)) if have else None,
+        "iae_worst": float(iae.max()) if have else None,
+        "worst_episode": scored[int(np.argmax(iae))]["episode"] if have else None,
+        "reach_fraction": reached / n if n else None,
+        "diverged_fraction": (n - len(ok)) / n if n else None,
     }
     if bound_iae:
         for key in ("iae_mean", "iae_median"):
             v = out[key]
             out[f"{key}_over_bound"] = None if v is None else v / bound_iae
-        ci = out["iae_ci95"]
+        ci = out.get("iae_ci95")
         out["iae_ci95_over_bound"] = None if ci is None else [ci[0] / bound_iae, ci[1] / bound_iae]
-    for key in ("t_reach_median", "t_settle_median"):
-        if out[key] == np.inf:
-            out[key] = None
     return out
 
 
