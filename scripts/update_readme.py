@@ -130,8 +130,9 @@ def render_plan(result: dict) -> str:
         f"| {a} | {m} | {'yes' if ok else '**no**'} |" for a, m, ok in aims
     ]
     met = sum(ok for *_, ok in aims)
+    which = f"the comparison's {n}" if n == EPISODES else f"the first {n} of the comparison's"
     return "\n".join([
-        f"Over the first {n} of the comparison's episodes per scenario (seed "
+        f"Over {which} episodes per scenario (seed "
         f"{result['settings']['seed']}; `docs/results/plan_compare.json`, from "
         f"`scripts/update_readme.py --plan {n}`; the paired ratios are of mean IAE on the "
         "same episodes, 95% paired-bootstrap CIs; the afsmc and mpc columns are their "
