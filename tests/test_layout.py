@@ -41,12 +41,13 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _imports(path: Path) -> set[str]:
-    """The arm_control modules a file imports at run time (TYPE_CHECKING blocks excluded)."""
+def _imports(path: Path, type_only: bool = False) -> set[str]:
+    """The arm_control modules a file imports at run time, deferred imports included, and
+    with `type_only` those of its TYPE_CHECKING blocks too."""
     tree = ast.parse(path.read_text())
     skip: set[int] = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        if not type_only and isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
             skip.update(id(n) for n in ast.walk(node))
     found = set()
     for node in ast.walk(tree):
@@ -64,9 +65,9 @@ def _imports(path: Path) -> set[str]:
     return found
 
 
-def _graph() -> dict[str, set[str]]:
+def _graph(type_only: bool = False) -> dict[str, set[str]]:
     mods = _modules()
-    return {m: {i for i in _imports(p) if i in mods and i != m} for m, p in mods.items()}
+    return {m: {i for i in _imports(p, type_only) if i in mods and i != m} for m, p in mods.items()}
 
 
 def _layer(module: str) -> str:
@@ -80,15 +81,30 @@ def test_every_module_is_in_a_layer():
             assert _layer(m) in RANK, f"{m} is in no layer of tests/test_layout.py"
 
 
-def test_no_module_imports_a_higher_layer():
+def test_no_module_imports_a_higher_layer_not_even_for_its_types():
     bad = []
-    for m, deps in _graph().items():
+    for m, deps in _graph(type_only=True).items():
         if m in EXEMPT:
             continue
         for d in deps:
             if d not in EXEMPT and d != "arm_control" and RANK[_layer(d)] > RANK[_layer(m)]:
                 bad.append(f"{m} imports {d}")
     assert not bad, "\n".join(sorted(bad))
+
+
+def test_the_scenario_reads_the_gains_and_imports_no_law():
+    # A scenario checks its [controller.*] tables against the gains' dataclasses, which are
+    # data only (control/gains.py); no law, type-only imports included.
+    bad = [
+        f"{m} imports {d}"
+        for m, deps in _graph(type_only=True).items()
+        if _layer(m) == "scenario"
+        for d in deps
+        if _layer(d) == "control" and d != "arm_control.control.gains"
+    ]
+    assert not bad, "\n".join(sorted(bad))
+    gains = _imports(_modules()["arm_control.control.gains"], type_only=True)
+    assert not gains, f"control/gains.py imports {sorted(gains)}"
 
 
 def test_the_import_graph_has_no_cycle():

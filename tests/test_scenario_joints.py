@@ -88,12 +88,18 @@ def test_a_list_on_a_single_hinge_is_that_hinge_and_the_default_dict_does_not_mo
     assert_array_equal(one.per_joint("reference", "amplitude"), [1.0])
     with pytest.raises(ScenarioError, match=r"\[initial\] theta has 2 values; the arm has n = 1"):
         sc.replace(initial={"theta": (0.1, 0.2)})
-    # The resolved default scenario is the one the committed comparison was made from.
-    committed = json.loads((REPO_ROOT / "docs" / "results" / "compare.json").read_text())
-    base, now = committed["base_scenario"], sc.to_dict()
-    for d in (base, now):
-        d.pop("path"), d["plant"].pop("model_path")
-    assert now == base
+    # The resolved default scenario is the one each committed comparison was made from, as
+    # far as that comparison reads it: the gains of a law it did not run (afsmc_plan's in
+    # compare.json, which came before the plan's angle fit) are not part of its runs.
+    for name in ("compare.json", "plan_compare.json"):
+        committed = json.loads((REPO_ROOT / "docs" / "results" / name).read_text())
+        base, now = committed["base_scenario"], sc.to_dict()
+        for d in (base, now):
+            d.pop("path"), d["plant"].pop("model_path")
+            for law in list(d["controller"]):
+                if law not in committed["controllers"]:
+                    del d["controller"][law]
+        assert now == base, name
 
 
 @pytest.mark.parametrize("kind", REFERENCE_KINDS)

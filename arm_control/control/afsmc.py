@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any
 
 from arm_control.control import fuzzy
 from arm_control.control.estimators import Estimator
+from arm_control.control.gains import AFSMCGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.control.smc import (
-    PHI_LOOPS,
-    SMCGains,
     apply_input,
-    check_nonnegative,
-    check_positive,
     resolve_phi,
     smc_target,
     surface_and_model,
@@ -24,53 +19,6 @@ from arm_control.control.smc import (
 
 #: |phi_hat| above this (N m) counts as saturated, for the freeze of v_FA.
 SATURATED = 1e-9
-
-
-@dataclass(frozen=True)
-class AFSMCGains(SMCGains):
-    """The AFSMC of eq. (20): sliding mode on the estimated model plus the fuzzy term v_FA.
-
-    The switches after `lambda_a` keep v_FA well-behaved under saturation and mismatch;
-    `AFSMCGains.paper_faithful()` turns every one of them off.
-    """
-
-    lambda_a: float = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
-    fuzzy_width: float = 1.0  # rad/s^2, half-width of the ZO membership on e_m
-    fuzzy: bool = True  # use v_FA at all (False gives the NNSMC of eq. 10)
-    inference: str = "product"  # Table I's inference: "product" (sum, centroid) or "mamdani"
-    freeze_when_saturated: bool = True  # conditional integration: hold v_FA while saturated
-    v_fa_max: float = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
-    leak: float = 0.0  # 1/s, sigma-modification: v_FA_dot -= leak * v_FA
-    accel_filter_hz: float = 0.0  # Hz, low-pass on measured and predicted acceleration; 0 = off
-    phi_loop: str = "fixed_point"  # how v = w - phi_hat(v) is resolved: see resolve_phi
-    phi_iterations: int = 8  # most fixed-point iterations per tick
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_positive(self, "lambda_a", "fuzzy_width")
-        check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
-        if self.inference not in fuzzy.INFERENCES:
-            raise ValueError(
-                f"inference must be one of {', '.join(fuzzy.INFERENCES)}, got {self.inference!r}"
-            )
-        if self.phi_loop not in PHI_LOOPS:
-            raise ValueError(
-                f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
-            )
-        n = self.phi_iterations
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise ValueError(f"phi_iterations must be an integer >= 1, got {n!r}")
-
-    def paper_faithful(self) -> AFSMCGains:
-        """These gains with every engineering switch off, as eqs. (20) to (23) are written."""
-        return dataclasses.replace(
-            self,
-            freeze_when_saturated=False,
-            v_fa_max=0.0,
-            leak=0.0,
-            accel_filter_hz=0.0,
-            phi_loop="delay",
-        )
 
 
 def model_error(acc: Any, predicted: Any, v_fa: Any) -> Any:

@@ -6,12 +6,11 @@ from typing import Any
 
 import numpy as np
 
+from arm_control.control.gains import INFERENCES  # noqa: F401  (re-exported)
 from arm_control.control.ops import ARRAY, Ops
 
 #: Centroids of the output sets N, ZO and P: triangles of half-width 1 on [-2, 2].
 OUTPUT_CENTROIDS = (-1.0, 0.0, 1.0)
-#: The inference methods: product implication with sum aggregation, or Mamdani's min/max.
-INFERENCES = ("product", "mamdani")
 #: The output universe of the Mamdani inference, sampled as scikit-fuzzy samples its own.
 MAMDANI_UNIVERSE = np.linspace(-2.0, 2.0, 801)
 

@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from arm_control import interrupts, sizes
 from arm_control.control import ops as ops_mod
+from arm_control.control.gains import MPCGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law
 from arm_control.control.smc import SMCGains, sliding_surface
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.reference import ReferenceSpec
 
 if TYPE_CHECKING:
-    from arm_control.identification.network import NumpyEstimator
     from arm_control.plant.params import ArmParams
 
 #: Bytes per interval and substep of the horizon, casadi's graph and IPOPT's work space:
@@ -33,26 +32,6 @@ SX_NODES = 500
 
 # IPOPT returns these when it stopped at a point it accepts as a solution.
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
-def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> None:
-    value = getattr(obj, name)
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > minimum if strict else value >= minimum)
-    if not ok:
-        relation = ">" if strict else ">="
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be a finite number {relation} {minimum:g}, "
-            f"got {value!r}"
-        )
-
-
-def _check_integer(obj: object, name: str, minimum: int) -> None:
-    value = getattr(obj, name)
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}"
-        )
 
 
 class PredictionModel(Protocol):
@@ -94,7 +73,15 @@ class EstimatorModel:
         return self.estimator.fg(theta, omega, o)
 
 
-def network_model(est: NumpyEstimator) -> EstimatorModel:
+class LevelledEstimator(Protocol):
+    """An estimator with a learned saturation level `a` (N m), as the identified network is."""
+
+    a: float
+
+    def fg(self, theta: Any, omega: Any, o: Any) -> tuple[Any, Any]: ...
+
+
+def network_model(est: LevelledEstimator) -> EstimatorModel:
     """The identified network as the prediction model, bounded by its learned level a:
     within |u| <= a the network's phi_hat is 0, so x_ddot_hat = f_hat + g_hat u."""
     return EstimatorModel(est, est.a)
@@ -105,50 +92,6 @@ def arm_model(params: ArmParams) -> EstimatorModel:
     from arm_control.control.estimators import ModelEstimator
 
     return EstimatorModel(ModelEstimator(params), float(params.umax))
-
-
-@dataclass(frozen=True)
-class MPCGains:
-    """Settings of the MPC (the scenario's `[controller.mpc]`).
-
-    Measured on the default scenario with the shipped network (IAE over the physical limit,
-    0.0714 rad s), each setting varied alone from these defaults, which give 1.014:
-    - horizon: the saturated stretch at 6 to 7.5 s must be seen about a second ahead;
-      1.0 s gives 1.14, 1.2 s 1.08, 1.5 s 1.014, 2.0 s 1.008 for 1.2 times the solve time.
-    - rate: 10 ms (with 2 substeps, the same 5 ms step) gives 1.013 for twice the solves.
-    - substeps: MuJoCo's own twenty 1 ms steps give 1.010 for 3 to 4 times the solve time.
-    - tol (on an objective in rad s): 1e-4 gives 1.017, 1e-6 1.012 for twice the
-      iterations; at 1e-5 a warm-started solve takes 1 or 2 IPOPT iterations, a cold one 13.
-    """
-
-    horizon: float = 1.5  # s, the prediction horizon: a whole number of `rate` intervals
-    rate: float = 0.02  # s, between solves and of the prediction grid (whole multiple of dt)
-    substeps: int = 4  # semi-implicit Euler steps per interval in the prediction
-    max_iter: int = 50  # IPOPT iterations per solve; a cold one takes 13 to 19
-    tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
-    du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
-    warm_start: bool = True  # start each solve from the last one, shifted by one interval
-
-    def __post_init__(self) -> None:
-        _check_number(self, "horizon", minimum=0.0, strict=True)
-        _check_number(self, "rate", minimum=0.0, strict=True)
-        _check_integer(self, "substeps", 1)
-        _check_integer(self, "max_iter", 1)
-        _check_number(self, "tol", minimum=0.0, strict=True)
-        _check_number(self, "du_weight", minimum=0.0, strict=False)
-        if not isinstance(self.warm_start, bool):
-            raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
-        ratio = self.horizon / self.rate
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ValueError(
-                f"MPCGains.horizon must be a whole number (>= 1) of rate = {self.rate!r} s "
-                f"intervals, got {self.horizon!r} s"
-            )
-
-    @property
-    def intervals(self) -> int:
-        """N, the intervals of the horizon."""
-        return round(self.horizon / self.rate)
 
 
 class MPC(Law):

@@ -2,21 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
+from arm_control.control.gains import PDGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law
-from arm_control.control.smc import check_nonnegative
-
-
-@dataclass(frozen=True)
-class PDGains:
-    """v = -kp e - kd e_dot, with no model and no gravity compensation."""
-
-    kp: float = 60.0  # N m / rad
-    kd: float = 10.0  # N m s / rad
-
-    def __post_init__(self) -> None:
-        check_nonnegative(self, "kp", "kd")
 
 
 class PD(Law):

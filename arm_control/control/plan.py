@@ -32,95 +32,22 @@ import hashlib
 import math
 import pickle
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from arm_control.control import ops as ops_mod
 from arm_control.control.afsmc import AFSMC, AFSMCGains
+from arm_control.control.gains import (  # noqa: F401  (re-exported)
+    DISTURBANCE_MODELS,
+    MARGINS,
+    MODES,
+    PlanGains,
+    whole_intervals,
+)
 from arm_control.control.law import Law
 from arm_control.control.mpc import MPC, EstimatorModel, MPCGains
 from arm_control.signals.reference import ReferenceSpec
-
-#: The plan modes.
-MODES = ("offline", "receding")
-#: How the torque left to the inner loop is chosen.
-MARGINS = ("fixed", "measured")
-#: The disturbance estimates the receding plan can hold (`PlanGains.disturbance_model`):
-#: the AFSMC's v_FA held, or `AngleFit` on the measured angle (a constant, or sines).
-DISTURBANCE_MODELS = ("v_fa", "window", "sine")
-
-
-@dataclass(frozen=True)
-class PlanGains:
-    """Settings of the plan-then-track controller (the scenario's `[controller.afsmc_plan]`).
-
-    Measured on the default scenario (`scripts/bench_plan.py`, README "Plan, then track").
-    """
-
-    mode: str = "receding"  # "offline" or "receding"
-    rate: float = 0.01  # s, the plan's control grid (a whole multiple of control_dt)
-    horizon: float = 1.5  # s, the receding plan's horizon (a whole number of rate intervals)
-    replan: float = 0.1  # s, between receding plans (a whole number of rate intervals)
-    disturbance: bool = True  # a disturbance estimate in the receding plan's model
-    disturbance_model: str = "sine"  # which: see DISTURBANCE_MODELS
-    disturbance_window: float = 2.0  # s, the angle fit's window ("window" and "sine")
-    disturbance_sines: int = 2  # the most sines of the "sine" model
-    disturbance_floor: float = 0.1  # rad/s^2, the least amplitude a fitted sine must explain
-    disturbance_gains: bool = False  # also fit the model's control-gain and damping errors
-    disturbance_decay: float = 0.0  # s, v_FA's weight decays as exp(-tau / this); 0: held
-    disturbance_mean: bool = False  # v_FA averaged over the ticks since the last plan
-    disturbance_gate: float = 0.0  # v_FA used only if |mean| > this x its std since the last plan
-    margin_mode: str = "fixed"  # "fixed": `margin`; "measured": the torque the inner loop lacked
-    margin: float = 0.0  # N m, the fixed margin, or the floor of the measured one
-    margin_max: float = 2.0  # N m, the most the measured margin may take from the plan
-    tol: float = 1e-5  # IPOPT's tolerance, on an objective in rad s
-    max_iter: int = 60  # IPOPT iterations per receding plan
-    offline_max_iter: int = 300  # IPOPT iterations of the offline plan
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"PlanGains.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.disturbance_model not in DISTURBANCE_MODELS:
-            raise ValueError(
-                f"PlanGains.disturbance_model must be one of {', '.join(DISTURBANCE_MODELS)}, "
-                f"got {self.disturbance_model!r}"
-            )
-        if self.margin_mode not in MARGINS:
-            raise ValueError(
-                f"PlanGains.margin_mode must be one of {', '.join(MARGINS)}, "
-                f"got {self.margin_mode!r}"
-            )
-        for name in ("disturbance", "disturbance_mean", "disturbance_gains"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
-        for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
-        for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate",
-                     "disturbance_floor"):  # fmt: skip
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
-        s = self.disturbance_sines
-        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4):
-            raise ValueError(f"PlanGains.disturbance_sines must be an integer in 0 .. 4, got {s!r}")
-        for name in ("max_iter", "offline_max_iter"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise ValueError(f"PlanGains.{name} must be an integer >= 1, got {v!r}")
-        for name in ("horizon", "replan"):
-            _intervals(getattr(self, name), self.rate, f"PlanGains.{name}")
-
-
-def _intervals(span: float, step: float, what: str) -> int:
-    """span / step as a whole number >= 1, or a ValueError naming `what`."""
-    ratio = span / step
-    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise ValueError(f"{what} = {span!r} s must be a whole number (>= 1) of {step!r} s")
-    return round(ratio)
 
 
 class Plan:
@@ -169,7 +96,7 @@ class Planner:
         self.gains = gains
         self.u_max = float(model.u_max)
         self.dt = dt
-        substeps = _intervals(gains.rate, dt, "PlanGains.rate (as a multiple of control_dt)")
+        substeps = whole_intervals(gains.rate, dt, "PlanGains.rate (as a multiple of control_dt)")
         self.ticks_per_interval = substeps
         self.offline_intervals = max(1, math.ceil(duration / gains.rate - 1e-9))
         common = MPCGains(

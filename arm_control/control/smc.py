@@ -2,59 +2,21 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from arm_control.control.estimators import Estimator, ModelEstimator, per_arm
+from arm_control.control.gains import (  # noqa: F401  (re-exported)
+    PHI_LOOPS,
+    SMCGains,
+    check_nonnegative,
+    check_positive,
+)
 from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.plant.params import ArmParams
-
-#: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
-PHI_LOOPS = ("fixed_point", "delay")
-
-
-def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        ok = (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(value)
-            and (value > 0 if strict else value >= 0)
-        )
-        if not ok:
-            bound = "> 0" if strict else ">= 0"
-            raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-
-
-def check_positive(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
-    _check(obj, names, strict=True)
-
-
-def check_nonnegative(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
-    _check(obj, names, strict=False)
-
-
-@dataclass(frozen=True)
-class SMCGains:
-    """Sliding mode gains. The paper's "k1 = 1, k2 = 8" is read as s = k1 e_dot + k2 e,
-    that is, the monic surface of eq. (5) with c = 8."""
-
-    c: float = 8.0  # 1/s, slope of s = c e + e_dot
-    K: float = 3.0  # rad/s^2, switching gain of K erf(s / eps)
-    eps: float = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
-    g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
-
-    def __post_init__(self) -> None:
-        check_positive(self, "c", "eps", "g_min")
-        check_nonnegative(self, "K")
 
 
 def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:

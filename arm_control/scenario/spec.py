@@ -14,11 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from arm_control import files
-from arm_control.control.afsmc import AFSMCGains
-from arm_control.control.mpc import MPCGains
-from arm_control.control.pd import PDGains
-from arm_control.control.plan import PlanGains
-from arm_control.control.smc import SMCGains
+from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
 from arm_control.errors import ModelError, ScenarioError
 from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 from arm_control.plant.mujoco_arm import single_hinge_message

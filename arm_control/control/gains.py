@@ -1,0 +1,258 @@
+"""The gains and settings of every law: frozen dataclasses, checked when they are made.
+
+They are data only, so that a scenario reads and checks its `[controller.*]` tables without
+importing any law; each law module imports its own from here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+#: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
+INFERENCES = ("product", "mamdani")
+
+#: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
+PHI_LOOPS = ("fixed_point", "delay")
+
+
+def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        ok = (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and (value > 0 if strict else value >= 0)
+        )
+        if not ok:
+            bound = "> 0" if strict else ">= 0"
+            raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+def check_positive(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
+    _check(obj, names, strict=True)
+
+
+def check_nonnegative(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
+    _check(obj, names, strict=False)
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Sliding mode gains. The paper's "k1 = 1, k2 = 8" is read as s = k1 e_dot + k2 e,
+    that is, the monic surface of eq. (5) with c = 8."""
+
+    c: float = 8.0  # 1/s, slope of s = c e + e_dot
+    K: float = 3.0  # rad/s^2, switching gain of K erf(s / eps)
+    eps: float = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
+    g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+
+    def __post_init__(self) -> None:
+        check_positive(self, "c", "eps", "g_min")
+        check_nonnegative(self, "K")
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """v = -kp e - kd e_dot, with no model and no gravity compensation."""
+
+    kp: float = 60.0  # N m / rad
+    kd: float = 10.0  # N m s / rad
+
+    def __post_init__(self) -> None:
+        check_nonnegative(self, "kp", "kd")
+
+
+@dataclass(frozen=True)
+class AFSMCGains(SMCGains):
+    """The AFSMC of eq. (20): sliding mode on the estimated model plus the fuzzy term v_FA.
+
+    The switches after `lambda_a` keep v_FA well-behaved under saturation and mismatch;
+    `AFSMCGains.paper_faithful()` turns every one of them off.
+    """
+
+    lambda_a: float = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
+    fuzzy_width: float = 1.0  # rad/s^2, half-width of the ZO membership on e_m
+    fuzzy: bool = True  # use v_FA at all (False gives the NNSMC of eq. 10)
+    inference: str = "product"  # Table I's inference: "product" (sum, centroid) or "mamdani"
+    freeze_when_saturated: bool = True  # conditional integration: hold v_FA while saturated
+    v_fa_max: float = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
+    leak: float = 0.0  # 1/s, sigma-modification: v_FA_dot -= leak * v_FA
+    accel_filter_hz: float = 0.0  # Hz, low-pass on measured and predicted acceleration; 0 = off
+    phi_loop: str = "fixed_point"  # how v = w - phi_hat(v) is resolved: see resolve_phi
+    phi_iterations: int = 8  # most fixed-point iterations per tick
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_positive(self, "lambda_a", "fuzzy_width")
+        check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
+        if self.inference not in INFERENCES:
+            raise ValueError(
+                f"inference must be one of {', '.join(INFERENCES)}, got {self.inference!r}"
+            )
+        if self.phi_loop not in PHI_LOOPS:
+            raise ValueError(
+                f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
+            )
+        n = self.phi_iterations
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            raise ValueError(f"phi_iterations must be an integer >= 1, got {n!r}")
+
+    def paper_faithful(self) -> AFSMCGains:
+        """These gains with every engineering switch off, as eqs. (20) to (23) are written."""
+        return dataclasses.replace(
+            self,
+            freeze_when_saturated=False,
+            v_fa_max=0.0,
+            leak=0.0,
+            accel_filter_hz=0.0,
+            phi_loop="delay",
+        )
+
+
+def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> None:
+    value = getattr(obj, name)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value > minimum if strict else value >= minimum)
+    if not ok:
+        relation = ">" if strict else ">="
+        raise ValueError(
+            f"{type(obj).__name__}.{name} must be a finite number {relation} {minimum:g}, "
+            f"got {value!r}"
+        )
+
+
+def _check_integer(obj: object, name: str, minimum: int) -> None:
+    value = getattr(obj, name)
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
+        raise ValueError(
+            f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}"
+        )
+
+
+@dataclass(frozen=True)
+class MPCGains:
+    """Settings of the MPC (the scenario's `[controller.mpc]`).
+
+    Measured on the default scenario with the shipped network (IAE over the physical limit,
+    0.0714 rad s), each setting varied alone from these defaults, which give 1.014:
+    - horizon: the saturated stretch at 6 to 7.5 s must be seen about a second ahead;
+      1.0 s gives 1.14, 1.2 s 1.08, 1.5 s 1.014, 2.0 s 1.008 for 1.2 times the solve time.
+    - rate: 10 ms (with 2 substeps, the same 5 ms step) gives 1.013 for twice the solves.
+    - substeps: MuJoCo's own twenty 1 ms steps give 1.010 for 3 to 4 times the solve time.
+    - tol (on an objective in rad s): 1e-4 gives 1.017, 1e-6 1.012 for twice the
+      iterations; at 1e-5 a warm-started solve takes 1 or 2 IPOPT iterations, a cold one 13.
+    """
+
+    horizon: float = 1.5  # s, the prediction horizon: a whole number of `rate` intervals
+    rate: float = 0.02  # s, between solves and of the prediction grid (whole multiple of dt)
+    substeps: int = 4  # semi-implicit Euler steps per interval in the prediction
+    max_iter: int = 50  # IPOPT iterations per solve; a cold one takes 13 to 19
+    tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
+    du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
+    warm_start: bool = True  # start each solve from the last one, shifted by one interval
+
+    def __post_init__(self) -> None:
+        _check_number(self, "horizon", minimum=0.0, strict=True)
+        _check_number(self, "rate", minimum=0.0, strict=True)
+        _check_integer(self, "substeps", 1)
+        _check_integer(self, "max_iter", 1)
+        _check_number(self, "tol", minimum=0.0, strict=True)
+        _check_number(self, "du_weight", minimum=0.0, strict=False)
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
+        ratio = self.horizon / self.rate
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(
+                f"MPCGains.horizon must be a whole number (>= 1) of rate = {self.rate!r} s "
+                f"intervals, got {self.horizon!r} s"
+            )
+
+    @property
+    def intervals(self) -> int:
+        """N, the intervals of the horizon."""
+        return round(self.horizon / self.rate)
+
+
+#: The plan modes.
+MODES = ("offline", "receding")
+#: How the torque left to the inner loop is chosen.
+MARGINS = ("fixed", "measured")
+#: The disturbance estimates the receding plan can hold (`PlanGains.disturbance_model`):
+#: the AFSMC's v_FA held, or `AngleFit` on the measured angle (a constant, or sines).
+DISTURBANCE_MODELS = ("v_fa", "window", "sine")
+
+
+@dataclass(frozen=True)
+class PlanGains:
+    """Settings of the plan-then-track controller (the scenario's `[controller.afsmc_plan]`).
+
+    Measured on the default scenario (`scripts/bench_plan.py`, README "Plan, then track").
+    """
+
+    mode: str = "receding"  # "offline" or "receding"
+    rate: float = 0.01  # s, the plan's control grid (a whole multiple of control_dt)
+    horizon: float = 1.5  # s, the receding plan's horizon (a whole number of rate intervals)
+    replan: float = 0.1  # s, between receding plans (a whole number of rate intervals)
+    disturbance: bool = True  # a disturbance estimate in the receding plan's model
+    disturbance_model: str = "sine"  # which: see DISTURBANCE_MODELS
+    disturbance_window: float = 2.0  # s, the angle fit's window ("window" and "sine")
+    disturbance_sines: int = 2  # the most sines of the "sine" model
+    disturbance_floor: float = 0.1  # rad/s^2, the least amplitude a fitted sine must explain
+    disturbance_gains: bool = False  # also fit the model's control-gain and damping errors
+    disturbance_decay: float = 0.0  # s, v_FA's weight decays as exp(-tau / this); 0: held
+    disturbance_mean: bool = False  # v_FA averaged over the ticks since the last plan
+    disturbance_gate: float = 0.0  # v_FA used only if |mean| > this x its std since the last plan
+    margin_mode: str = "fixed"  # "fixed": `margin`; "measured": the torque the inner loop lacked
+    margin: float = 0.0  # N m, the fixed margin, or the floor of the measured one
+    margin_max: float = 2.0  # N m, the most the measured margin may take from the plan
+    tol: float = 1e-5  # IPOPT's tolerance, on an objective in rad s
+    max_iter: int = 60  # IPOPT iterations per receding plan
+    offline_max_iter: int = 300  # IPOPT iterations of the offline plan
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"PlanGains.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.disturbance_model not in DISTURBANCE_MODELS:
+            raise ValueError(
+                f"PlanGains.disturbance_model must be one of {', '.join(DISTURBANCE_MODELS)}, "
+                f"got {self.disturbance_model!r}"
+            )
+        if self.margin_mode not in MARGINS:
+            raise ValueError(
+                f"PlanGains.margin_mode must be one of {', '.join(MARGINS)}, "
+                f"got {self.margin_mode!r}"
+            )
+        for name in ("disturbance", "disturbance_mean", "disturbance_gains"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
+        for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
+        for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate",
+                     "disturbance_floor"):  # fmt: skip
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
+        s = self.disturbance_sines
+        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4):
+            raise ValueError(f"PlanGains.disturbance_sines must be an integer in 0 .. 4, got {s!r}")
+        for name in ("max_iter", "offline_max_iter"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"PlanGains.{name} must be an integer >= 1, got {v!r}")
+        for name in ("horizon", "replan"):
+            whole_intervals(getattr(self, name), self.rate, f"PlanGains.{name}")
+
+
+def whole_intervals(span: float, step: float, what: str) -> int:
+    """span / step as a whole number >= 1, or a ValueError naming `what`."""
+    ratio = span / step
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ValueError(f"{what} = {span!r} s must be a whole number (>= 1) of {step!r} s")
+    return round(ratio)
