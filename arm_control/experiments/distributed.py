@@ -149,7 +149,7 @@ def run(
     try:
         if ours:
             _connect(ray, address, num_cpus, runtime_env)
-        _run_tasks(ray, sweep, models, threads_per_task, on_chunk)
+        _run_tasks(ray, sweep, models, threads_per_task, on_chunk, cancel=not ours)
     finally:
         sweep.log.close()
         if ours:
@@ -317,8 +317,17 @@ def _run_tasks(
     models: Models,
     threads: int,
     on_chunk: Callable[[ChunkResult], None] | None,
+    *,
+    cancel: bool = True,
 ) -> None:
-    """Submit every missing unit, then add the chunks in the order they finish."""
+    """Submit every missing unit, then add the chunks in the order they finish.
+
+    With `cancel`, Ctrl-C or a failed chunk cancels the outstanding tasks (on a joined
+    cluster, which goes on running). A local instance of our own is shut down at once
+    instead, which ends its workers anyway: a force-cancel there can race a task's reply
+    and make Ray's core worker abort ("Tried to complete task that was not pending", exit 1;
+    seen twice in this build's test runs of the Ctrl-C test).
+    """
     task = ray.remote(compute).options(
         num_cpus=threads,
         max_retries=MAX_RETRIES,
@@ -348,8 +357,9 @@ def _run_tasks(
     finally:
         # Ctrl-C or a failed chunk: the rest would run for nothing. A running task is
         # killed with its worker (force), rather than left to finish its chunk.
-        for ref in pending:
-            ray.cancel(ref, force=True)
+        if cancel:
+            for ref in pending:
+                ray.cancel(ref, force=True)
 
 
 def _get(ray: Any, ref: Any, j: int, name: str) -> ChunkResult:
