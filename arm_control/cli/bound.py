@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,21 @@ def _num(x: float | None, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _solve(cmd: BoundCommand, sc: Any, solve: Callable[[], Any]) -> Any:
+    """`solve()`, and on Ctrl-C the JSON of an interrupted solve (no bound: no numbers)."""
+    try:
+        return solve()
+    except KeyboardInterrupt:
+        if cmd.json:
+            common.write_json(
+                cmd.json,
+                {"scenario": sc.to_dict(), "status": "interrupted", "iae": None,
+                 "message": "interrupted before the solve finished"},
+            )  # fmt: skip
+            print(f"wrote {cmd.json}")
+        raise
+
+
 def run(cmd: BoundCommand) -> int:
     files.check([common.json_output("--json", str(cmd.json) if cmd.json else None),
                  common.figure_output("--plot", str(cmd.plot) if cmd.plot else None)])  # fmt: skip
@@ -58,18 +74,7 @@ def run(cmd: BoundCommand) -> int:
     check_size(sc, 1, 12)
 
     print(common.header(sc))
-    try:
-        b = bound_of(sc, cmd.grid_dt)
-    except KeyboardInterrupt:
-        # An interrupted solve is no bound: the JSON says so, with no numbers.
-        if cmd.json:
-            common.write_json(
-                cmd.json,
-                {"scenario": sc.to_dict(), "status": "interrupted", "iae": None,
-                 "message": "interrupted before the solve finished"},
-            )  # fmt: skip
-            print(f"wrote {cmd.json}")
-        raise
+    b = _solve(cmd, sc, lambda: bound_of(sc, cmd.grid_dt))
     d = b.to_dict()
     print(
         f"bound: status {d['status']}, IAE {_num(d['iae'], '.6g')} rad s, "
@@ -99,17 +104,7 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
     from arm_control.experiments import bound_n
 
     print(common.header(sc))
-    try:
-        b = bound_n.of_scenario(sc, cmd.grid_dt)
-    except KeyboardInterrupt:
-        if cmd.json:
-            common.write_json(
-                cmd.json,
-                {"scenario": sc.to_dict(), "status": "interrupted", "iae": None,
-                 "message": "interrupted before the solve finished"},
-            )  # fmt: skip
-            print(f"wrote {cmd.json}")
-        raise
+    b = _solve(cmd, sc, lambda: bound_n.of_scenario(sc, cmd.grid_dt))
     d = b.to_dict()
     print(
         f"bound on {d['n_joints']} hinges: status {d['status']}, IAE {_num(d['iae'], '.6g')} "
