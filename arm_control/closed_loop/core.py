@@ -161,17 +161,28 @@ class ArrayRecorder:
         self.t = np.full(ticks, np.nan)
         self.full = full
         self.ticks_done = 0
+        self.record = self._recorder()
 
-    def record(self, k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
-        a = self.arrays
-        self.t[k] = t
-        a["theta"][k] = theta
-        a["omega"][k] = omega
-        a["v"][k] = v
-        if self.full:
-            a["s"][k], a["v_fa"][k] = law.s, law.v_fa
-            a["f_hat"][k], a["g_hat"][k] = law.f_hat, law.g_hat
-        self.ticks_done = k + 1
+    def _recorder(self) -> Callable[..., None]:
+        # The arrays bound once: a tick's stores are then item assignments only (no
+        # attribute or dict look-ups, which cost as much as the stores on one arm).
+        a, ct, full = self.arrays, self.t, self.full
+        cth, com, cv = a["theta"], a["omega"], a["v"]
+        cs, cfa, cf, cg = (a[k] for k in ("s", "v_fa", "f_hat", "g_hat")) if full else (cv,) * 4
+
+        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+            ct[k] = t
+            cth[k] = theta
+            com[k] = omega
+            cv[k] = v
+            if full:
+                cs[k] = law.s
+                cfa[k] = law.v_fa
+                cf[k] = law.f_hat
+                cg[k] = law.g_hat
+            self.ticks_done = k + 1
+
+        return record
 
 
 class JointsRecorder(ArrayRecorder):
@@ -197,6 +208,38 @@ class JointsRecorder(ArrayRecorder):
         return out
 
 
+def _within(limit: Any, one_arm: bool) -> Callable[[Any], Any]:
+    """|x| <= limit entry by entry (False for NaN) on arrays: True when every entry is
+    within, else the (B, n) mask. One arm's (1, n) numbers are checked on their floats (a
+    fraction of the cost of numpy's elementwise operations on n entries)."""
+
+    def mask(x: Any) -> Any:
+        return abs(x) <= limit
+
+    if not one_arm:
+        return mask
+    if np.ndim(limit) == 0:
+        bound = float(limit)
+
+        def within_all(x: Any) -> Any:
+            for a in (x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist():
+                if not abs(a) <= bound:
+                    return mask(x)
+            return True
+
+        return within_all
+    bounds = np.ravel(limit).tolist()
+
+    def within(x: Any) -> Any:
+        values = (x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist()
+        for a, b in zip(values, bounds, strict=True):
+            if not abs(a) <= b:
+                return mask(x)
+        return True
+
+    return within
+
+
 def make_control(
     plan_: Plan, law: Law, o: Ops, health: Health, record: Callable[..., None], gear: Any
 ) -> Callable[[int, float, Any, Any, Any], Any]:
@@ -210,6 +253,10 @@ def make_control(
         no arm is left running. Stopped arms of a batch get the command 0.
     """
     xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
+    if not o.scalar and np.ndim(xd) == 2:
+        # n hinges: each tick's reference as a (1, n) row, the shape of one arm's states,
+        # for which numpy's elementwise operations cost half of a broadcast (n,) row's.
+        xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
     noise = plan_.noise
     if noise is not None and not o.scalar and noise.ndim == 2:
         noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
@@ -218,11 +265,15 @@ def make_control(
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
     limit_v = MAX_CTRL * np.abs(gear) if np.ndim(gear) else MAX_CTRL * abs(gear)
+    scalar = o.scalar
+    theta_within = _within(limit_theta, health.n == 1)
+    v_within = _within(limit_v, health.n == 1)
 
     def control(k: int, t: float, theta: Any, omega: Any, acc: Any) -> Any:
         if measure is not None:
             omega, acc = measure(k, omega, acc)
-        ok = abs(theta) <= limit_theta  # False for NaN too
+        # False for NaN too.
+        ok = abs(theta) <= limit_theta if scalar else theta_within(theta)
         if ok is not True and not all_(ok):
             if health.kill(np.logical_not(ok), k, THETA_RULE):
                 return None
@@ -231,7 +282,7 @@ def make_control(
         # Looked up at every tick: on floats the law's generated step replaces itself as
         # it grows (`control.specialise`).
         v = law.step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
-        ok = abs(v) <= limit_v
+        ok = abs(v) <= limit_v if scalar else v_within(v)
         if ok is not True and not all_(ok):
             if health.kill(np.logical_not(ok), k, COMMAND_RULE):
                 return None
