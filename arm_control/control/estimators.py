@@ -170,6 +170,12 @@ class RigidBodyEstimator:
         # reordering is needed), or any order.
         self._ordered = bool(np.array_equal(self.dofs, np.arange(n)))
         self._ix = np.ix_(self.dofs, self.dofs)
+        # Each scratch MjData's arrays, bound once (MjData makes a new numpy view at every
+        # attribute read), and the right-hand sides of one solve: the free acceleration's
+        # row, then the identity's rows (G = M^-1), solved in one mj_solveM call (each row
+        # is solved on its own, so the bits are those of one call per right-hand side).
+        self._views = [(d.qpos, d.qvel, d.qfrc_passive, d.qfrc_bias) for d in self.datas]
+        self._rhs = np.vstack([np.zeros((1, n)), self._eye])
 
     @classmethod
     def of_arm(
@@ -206,31 +212,36 @@ class RigidBodyEstimator:
         key = (q.tobytes(), qd.tobytes())
         if key == self._key:
             return self._f, self._G
-        B = len(q)
+        B, n = len(q), self.n
         if len(self.models) not in (1, B):
             raise ValueError(f"the estimator holds {len(self.models)} arms' models, got {B} arms")
-        f = np.empty((B, self.n))
-        G = np.empty((B, self.n, self.n))
-        eye, rhs, out = self._eye, np.empty((1, self.n)), np.empty((1, self.n))
-        Minv = np.empty((self.n, self.n))
+        f = np.empty((B, n))
+        G = np.empty((B, n, n))
+        rhs, out = self._rhs, np.empty((n + 1, n))
         shared = len(self.models) == 1
+        adrs, dofs, ordered = self.qpos_adrs, self.dofs, self._ordered
+        fwd_position, fwd_velocity, solve = (
+            mujoco.mj_fwdPosition,
+            mujoco.mj_fwdVelocity,
+            mujoco.mj_solveM,
+        )
         for b in range(B):
             m = self.models[0 if shared else b]
             d = self.datas[0 if shared else b]
-            d.qpos[self.qpos_adrs] = q[b]
-            d.qvel[self.dofs] = qd[b]
-            mujoco.mj_fwdPosition(m, d)
-            mujoco.mj_fwdVelocity(m, d)
+            qpos, qvel, passive, bias = self._views[0 if shared else b]
+            qpos[adrs] = q[b]
+            qvel[dofs] = qd[b]
+            fwd_position(m, d)
+            fwd_velocity(m, d)
             # In the model's dof order, then read at the hinges' dofs.
-            rhs[0] = d.qfrc_passive - d.qfrc_bias
-            if self._ordered:
-                mujoco.mj_solveM(m, d, f[b : b + 1], rhs)
-                mujoco.mj_solveM(m, d, G[b], eye)
+            np.subtract(passive, bias, out=rhs[0])
+            solve(m, d, out, rhs)
+            if ordered:
+                f[b] = out[0]
+                G[b] = out[1:]
             else:
-                mujoco.mj_solveM(m, d, out, rhs)
-                f[b] = out[0, self.dofs]
-                mujoco.mj_solveM(m, d, Minv, eye)
-                G[b] = Minv[self._ix]
+                f[b] = out[0, dofs]
+                G[b] = out[1:][self._ix]
         self._key, self._f, self._G = key, f, G
         return f, G
 

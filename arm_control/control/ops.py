@@ -58,12 +58,19 @@ from typing import Any
 
 import numpy as np
 
+#: Entries up to which an array is cheaper to handle as a list of floats than through a
+#: numpy call (one arm's (1, n) numbers, n <= 7: about 1 us a numpy call, 0.1 us an entry).
+SMALL = 16
+
 
 def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
     """`fn` (a `math` function) applied to every entry of an array, bit for bit as on floats."""
     ufunc = np.frompyfunc(fn, 1, 1)
 
     def apply(x: Any) -> np.ndarray:
+        if isinstance(x, np.ndarray) and x.size <= SMALL:
+            # The same function on the same floats, through a list.
+            return np.array([fn(v) for v in x.ravel().tolist()]).reshape(x.shape)
         return np.asarray(ufunc(x), dtype=np.float64)
 
     return apply
@@ -151,10 +158,14 @@ def _array_clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
 
 
 def _array_all(x: Any) -> bool:
+    if isinstance(x, np.ndarray) and x.size <= SMALL:
+        return all(x.ravel().tolist())
     return bool(np.asarray(x).all())
 
 
 def _array_any(x: Any) -> bool:
+    if isinstance(x, np.ndarray) and x.size <= SMALL:
+        return any(x.ravel().tolist())
     return bool(np.asarray(x).any())
 
 
