@@ -185,6 +185,58 @@ class ArrayRecorder:
         return record
 
 
+class TupleRecorder:
+    """One arm of n hinges whose law runs a generated step on arrays: each tick's (1, n)
+    numbers (nested tuples of floats, or arrays) kept by reference in preallocated lists,
+    and made into arrays once at the end, read as `JointsRecorder` is read."""
+
+    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
+    #: The engine hands this recorder's law nested tuples (see `engines.MujocoSingle`).
+    tuples = True
+
+    def __init__(self, ticks: int, joints: int):
+        self.joints = joints
+        self.columns: list[list[Any]] = [[None] * ticks for _ in self.ROW]
+        #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
+        self.u = np.full((ticks, joints), np.nan)
+        self.done = [0]
+        self.record = self._recorder()
+
+    def _recorder(self) -> Callable[..., None]:
+        ct, cth, com, cv, cs, cfa, cf, cg = self.columns
+        done = self.done
+
+        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+            ct[k] = t
+            cth[k] = theta
+            com[k] = omega
+            cv[k] = v
+            cs[k] = law.s
+            cfa[k] = law.v_fa
+            cf[k] = law.f_hat
+            cg[k] = law.g_hat
+            done[0] = k + 1
+
+        return record
+
+    @property
+    def ticks(self) -> int:
+        return self.done[0]
+
+    def times(self) -> np.ndarray:
+        return np.array(self.columns[0][: self.ticks], dtype=np.float64).reshape(-1)
+
+    def channels(self) -> dict[str, np.ndarray]:
+        n, shape = self.ticks, (-1, self.joints)
+        out = {
+            name: np.array(col[:n], dtype=np.float64).reshape(shape)
+            for name, col in zip(self.ROW[1:], self.columns[1:], strict=True)
+        }
+        out["t"] = self.times()
+        out["u"] = self.u[:n].copy()
+        return out
+
+
 class JointsRecorder(ArrayRecorder):
     """One arm of n hinges: an ArrayRecorder of one arm read as FloatRecorder is read,
     with (ticks, n) channels."""
@@ -208,13 +260,20 @@ class JointsRecorder(ArrayRecorder):
         return out
 
 
+def _entries(x: Any) -> Any:
+    """One arm's (1, n) numbers (an array, or nested tuples) as a sequence of n floats."""
+    if isinstance(x, tuple):
+        return x[0]
+    return (x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist()
+
+
 def _within(limit: Any, one_arm: bool) -> Callable[[Any], Any]:
     """|x| <= limit entry by entry (False for NaN) on arrays: True when every entry is
     within, else the (B, n) mask. One arm's (1, n) numbers are checked on their floats (a
     fraction of the cost of numpy's elementwise operations on n entries)."""
 
     def mask(x: Any) -> Any:
-        return abs(x) <= limit
+        return np.abs(np.asarray(x)) <= limit
 
     if not one_arm:
         return mask
@@ -222,7 +281,7 @@ def _within(limit: Any, one_arm: bool) -> Callable[[Any], Any]:
         bound = float(limit)
 
         def within_all(x: Any) -> Any:
-            for a in (x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist():
+            for a in _entries(x):
                 if not abs(a) <= bound:
                     return mask(x)
             return True
@@ -231,7 +290,7 @@ def _within(limit: Any, one_arm: bool) -> Callable[[Any], Any]:
     bounds = np.ravel(limit).tolist()
 
     def within(x: Any) -> Any:
-        values = (x.ravel() if isinstance(x, np.ndarray) else np.ravel(x)).tolist()
+        values = _entries(x)
         for a, b in zip(values, bounds, strict=True):
             if not abs(a) <= b:
                 return mask(x)
@@ -241,12 +300,19 @@ def _within(limit: Any, one_arm: bool) -> Callable[[Any], Any]:
 
 
 def make_control(
-    plan_: Plan, law: Law, o: Ops, health: Health, record: Callable[..., None], gear: Any
+    plan_: Plan,
+    law: Law,
+    o: Ops,
+    health: Health,
+    record: Callable[..., None],
+    gear: Any,
+    tuples: bool = False,
 ) -> Callable[[int, float, Any, Any, Any], Any]:
     """The body of every tick, for floats and for arrays alike (see the module docstring).
 
     `gear` (joint torque per unit of ctrl, N m; (n,) for n hinges) sets the command limit
-    MAX_CTRL x gear.
+    MAX_CTRL x gear. With `tuples` (one arm of n hinges whose law runs a generated step on
+    arrays) the reference goes to the law as (1, n) nested tuples of floats.
 
     Returns:
         control(k, t, theta, omega, acc) -> the command v (N m at the joint), or None when
@@ -257,11 +323,22 @@ def make_control(
         # n hinges: each tick's reference as a (1, n) row, the shape of one arm's states,
         # for which numpy's elementwise operations cost half of a broadcast (n,) row's.
         xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
+        if tuples:
+            xd, xd_dot, xd_ddot = (
+                [(tuple(row),) for row in r[:, 0].tolist()] for r in (xd, xd_dot, xd_ddot)
+            )
     noise = plan_.noise
     if noise is not None and not o.scalar and noise.ndim == 2:
         noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
     sensor = Sensor(noise, plan_.dt, o.scalar)
     measure = sensor.measure if sensor.noisy else None
+    if measure is not None and tuples:
+        noisy = measure
+
+        def measure(k: int, omega: Any, acc: Any) -> tuple[Any, Any]:
+            # The sensor adds its noise to arrays.
+            return noisy(k, np.asarray(omega), np.asarray(acc))
+
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
     limit_v = MAX_CTRL * np.abs(gear) if np.ndim(gear) else MAX_CTRL * abs(gear)
@@ -444,12 +521,20 @@ def simulate(
         # One hinge: the law on Python floats (the float path).
         rec, o, shape = FloatRecorder(p.ticks, 1), FLOAT, 1
     else:
-        rec, o, shape = JointsRecorder(p.ticks, n), ARRAY, (1, n)
+        o, shape = ARRAY, (1, n)
     law.reset(shape, p.dt, o)
+    # n hinges: a law that opts in runs a step generated from its own on the (1, n)
+    # arrays' entries (`specialise.install_arrays`), with its bits.
+    tuples = n > 1 and specialise.install_arrays(law, ((1, n),) * 6)
+    if n > 1:
+        rec = TupleRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
     gear = scenario.arm.gear if n == 1 else scenario.arm.gears
-    control = make_control(p, law, o, health, rec.record, gear)
+    control = make_control(p, law, o, health, rec.record, gear, tuples)
     engine = engines.single(plant, p, arms, control, rec)
-    done, interrupted, wall = _run(p, engine, law, health, progress, progress_ticks)
+    try:
+        done, interrupted, wall = _run(p, engine, law, health, progress, progress_ticks)
+    finally:
+        specialise.settle(law)
     # A Ctrl-C while the record is settled and the trace made (milliseconds) must not
     # lose the run: the trace is made again, and the run counts as interrupted.
     while True:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import operator
 import os
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
@@ -262,6 +263,13 @@ class MujocoSingle:
         # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
         rows_q, rows_v = adrs[None, :], dofs[None, :]
         inv_gears = 1.0 / arm.gears
+        # A law with a generated step on arrays (`specialise.install_arrays`) takes the
+        # states as nested tuples of floats, read through memoryviews, and gives its
+        # command so: the same floats, without a numpy call per quantity.
+        tuples = bool(getattr(self.rec, "tuples", False))
+        get_q, get_v = operator.itemgetter(*adrs.tolist()), operator.itemgetter(*dofs.tolist())
+        mv_qpos, mv_qvel, mv_qacc, _, mv_ctrl, _ = (memoryview(a) for a in self.views)
+        ctrl_joints = list(zip(aids.tolist(), inv_gears.tolist(), strict=True))
         u = self.rec.u
         one_step = self.p.n_sub == 1
         tau = self.tau
@@ -283,15 +291,25 @@ class MujocoSingle:
                 if chunked and tau is not None:
                     qfrc[dofs] = tau[k]
                 if chunked or one_step:
-                    acc, u_prev = qacc[rows_v], torque[dofs]
+                    acc = (get_v(mv_qacc),) if tuples else qacc[rows_v]
+                    u_prev = torque[dofs]
                 else:
                     acc, u_prev = stash[0][None, :], stash[1]
                 if k:
                     u[k - 1] = u_prev
-                v = control(k, d.time, qpos[rows_q], qvel[rows_v], acc)
-                if v is None:
-                    raise _Stop
-                ctrl[aids] = v[0] * inv_gears
+                if tuples:
+                    v = control(k, d.time, (get_q(mv_qpos),), (get_v(mv_qvel),), acc)
+                    if v is None:
+                        raise _Stop
+                    # v * (1 / gear) per joint, as numpy multiplies the row.
+                    row = v[0]
+                    for i, (aid, inv) in enumerate(ctrl_joints):
+                        mv_ctrl[aid] = row[i] * inv
+                else:
+                    v = control(k, d.time, qpos[rows_q], qvel[rows_v], acc)
+                    if v is None:
+                        raise _Stop
+                    ctrl[aids] = v[0] * inv_gears
                 tick[0] = k + 1
             except BaseException as exc:
                 error[0] = exc

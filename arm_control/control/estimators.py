@@ -176,6 +176,8 @@ class RigidBodyEstimator:
         # is solved on its own, so the bits are those of one call per right-hand side).
         self._views = [(d.qpos, d.qvel, d.qfrc_passive, d.qfrc_bias) for d in self.datas]
         self._rhs = np.vstack([np.zeros((1, n)), self._eye])
+        self._out = np.empty((n + 1, n))
+        self._adrs_list, self._dofs_list = self.qpos_adrs.tolist(), self.dofs.tolist()
 
     @classmethod
     def of_arm(
@@ -246,6 +248,31 @@ class RigidBodyEstimator:
         return f, G
 
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
+        # MuJoCo's functions, outside the ops (a traced step calls them as one function,
+        # on one arm's floats).
+        return o.external(self._fg, theta, omega, floats=self._fg_floats)  # type: ignore[no-any-return]
+
+    def _fg_floats(self, *x: float) -> tuple[float, ...]:
+        """`_fg` of one arm on its flat floats, q then qd, as flat floats, f_hat then g_hat:
+        the same MuJoCo calls on the same numbers."""
+        if len(self.models) != 1:
+            raise ValueError(f"the estimator holds {len(self.models)} arms' models, got 1 arm")
+        n, m, d = self.n, self.models[0], self.datas[0]
+        qpos, qvel, passive, bias = self._views[0]
+        for i, a in enumerate(self._adrs_list):
+            qpos[a] = x[i]
+        for i, a in enumerate(self._dofs_list):
+            qvel[a] = x[n + i]
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        rhs, out = self._rhs, self._out
+        np.subtract(passive, bias, out=rhs[0])
+        mujoco.mj_solveM(m, d, out, rhs)
+        rows = out.tolist()
+        dofs = self._dofs_list
+        return tuple(rows[0][j] for j in dofs) + tuple(rows[1 + j][j] for j in dofs)
+
+    def _fg(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
         f, G = self._solve(theta, omega)
         shape = np.shape(theta)
         g = np.diagonal(G, axis1=1, axis2=2)

@@ -92,6 +92,10 @@ def _minimum(a: float, b: float) -> float:
     return a if a < b else b
 
 
+def _external(fn: Callable[..., Any], *args: Any, floats: Any = None) -> Any:
+    return fn(*args)
+
+
 def _full_float(n: Any, value: float) -> float:
     return float(value)
 
@@ -203,6 +207,9 @@ class _Float:
         self.falses: Callable[[Any], Any] = _falses_float
         self.tanh_layer: Callable[..., Any] = tanh_layer_of(math.tanh)
         self.weighted_sum: Callable[..., Any] = weighted_sum
+        # fn(*args): a computation outside the ops (MuJoCo's), on the flavour's numbers;
+        # a traced step calls it as one opaque function of its inputs' entries.
+        self.external: Callable[..., Any] = _external
 
 
 class _Array:
@@ -237,6 +244,7 @@ class _Array:
             tanh_layer_of(self.tanh) if exact else _numpy_tanh_layer
         )
         self.weighted_sum: Callable[..., Any] = weighted_sum if exact else _numpy_weighted_sum
+        self.external: Callable[..., Any] = _external
 
     def _first_erf(self, x: Any) -> Any:
         # scipy.special costs a quarter of a second to import: only a batch that calls erf

@@ -44,6 +44,8 @@ import types
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from arm_control.control import ops as ops_mod
 
 #: The most branches (leaves) one law's function grows; beyond, misses run the law's step.
@@ -150,6 +152,28 @@ def _tracer_of(*xs: Any) -> _Tracer | None:
     return None
 
 
+def _nest(x: np.ndarray, fn: Callable[[Any], Any]) -> Any:
+    """fn of every entry of x, as nested tuples of x's shape (a 0-d array: fn of its entry)."""
+    if x.ndim == 0:
+        return fn(x[()])
+    return tuple(_nest(row, fn) if x.ndim > 1 else fn(row) for row in x)
+
+
+def _flat(names: Any) -> list[str]:
+    """The names of a nest (or the one name), in order."""
+    if isinstance(names, tuple):
+        return [n for part in names for n in _flat(part)]
+    return [names]
+
+
+def _values(x: Any) -> Any:
+    """A traced result's values: an array's as nested tuples, a number's itself."""
+    if isinstance(x, np.ndarray):
+        return _nest(x, _values)
+    x = _value(x)
+    return x.item() if isinstance(x, np.generic) else x
+
+
 _BINARY: dict[str, Callable[[Any, Any], Any]] = {
     "+": operator.add,
     "-": operator.sub,
@@ -185,6 +209,8 @@ class _Consts:
         self.values: list[Any] = []
 
     def name(self, x: Any) -> str:
+        if isinstance(x, np.bool_):
+            x = bool(x)
         if isinstance(x, bool):
             key: tuple[type, str] = (bool, repr(x))
         elif isinstance(x, int):
@@ -193,6 +219,8 @@ class _Consts:
             # repr tells 0.0 from -0.0 (which compare equal), and keeps every bit.
             x = float(x)
             key = (float, repr(x))
+        elif callable(x):
+            key = (object, _callable_key(x))
         else:
             raise NotSpecialisable(f"a traced step used a {type(x).__name__} as a number")
         name = self.names.get(key)
@@ -205,17 +233,21 @@ class _Consts:
 class _Tracer:
     """One run of a law's step on traced numbers: the events it produced, in order."""
 
-    def __init__(self, consts: _Consts):
+    def __init__(self, consts: _Consts, arrays: bool = False):
         self.consts = consts
+        self.arrays = arrays  # one arm's (1, n) arrays, not floats
         self.events: list[Event] = []
         self.count = 0
         self.seen: dict[tuple[str, tuple[str, ...]], Sym] = {}
 
-    def name(self, x: Any) -> str:
+    def name(self, x: Any) -> Any:
+        """The name of a number; of an array, its names as nested tuples (its shape)."""
         if isinstance(x, Sym):
             if x.tr is not self:
                 raise NotSpecialisable("a number of another trace")
             return x.n
+        if isinstance(x, np.ndarray):
+            return _nest(x, self.name)
         return self.consts.name(x)
 
     def node(self, value: Any, fmt: str, args: tuple[str, ...], inl: tuple[bool, ...]) -> Sym:
@@ -246,7 +278,20 @@ class _Tracer:
             return fn(x)
         return self.node(fn(x.v), f"{name}({{0}})", (x.n,), (True,))
 
-    def load(self, attr: str, value: Any) -> Sym:
+    def load(self, attr: str, value: Any) -> Any:
+        if self.arrays and isinstance(value, np.ndarray | tuple):
+            # One arm's state on arrays, an array of traced numbers, one per entry.
+            values = np.asarray(value)
+            if values.dtype.kind not in "fb":
+                raise NotSpecialisable(f"the law's {attr} is an array of {values.dtype}")
+            syms = np.empty(values.shape, dtype=object)
+            for i, v in enumerate(values.ravel().tolist()):
+                syms.flat[i] = Sym(v, f"t{self.count}", self)
+                self.count += 1
+            self.events.append(("load", _nest(syms, self.name), attr))
+            return syms
+        if isinstance(value, np.floating | np.bool_):
+            value = value.item()
         if not isinstance(value, (float, int)):
             raise NotSpecialisable(f"the law's {attr} is a {type(value).__name__}")
         n = f"t{self.count}"
@@ -322,6 +367,121 @@ class _TracedOps:
 TRACED = _TracedOps()
 
 
+def _np_maximum(a: Any, b: Any) -> Any:
+    # numpy's maximum on two floats: a NaN wins, and of two equal numbers (0.0 and -0.0)
+    # the second.
+    return a if a > b or a != a else b
+
+
+def _np_minimum(a: Any, b: Any) -> Any:
+    return a if a < b or a != a else b
+
+
+def _callable_key(fn: Any) -> str:
+    """What makes two callables the same constant of a step (a bound method is made anew
+    at each read of it)."""
+    if isinstance(fn, types.MethodType):
+        return f"{id(fn.__self__)} {fn.__func__.__qualname__}"
+    if isinstance(fn, _Opaque):
+        return f"opaque {_callable_key(fn.fn)} {fn.shapes}"
+    return str(id(fn))
+
+
+class _Opaque:
+    """A function of arrays called by a generated step on its inputs' entries: the floats
+    in, as arrays of the traced shapes; the floats of its arrays out, as one flat tuple."""
+
+    def __init__(self, fn: Callable[..., Any], shapes: list[tuple[int, ...]]):
+        self.fn, self.shapes = fn, shapes
+        self.sizes = [int(np.prod(s)) for s in shapes]
+
+    def __call__(self, *floats: float) -> tuple[Any, ...]:
+        args, lo = [], 0
+        for shape, size in zip(self.shapes, self.sizes, strict=True):
+            args.append(np.array(floats[lo : lo + size]).reshape(shape))
+            lo += size
+        out = self.fn(*args)
+        return tuple(v for a in out for v in np.ravel(a).tolist())
+
+
+class _TracedArrayOps:
+    """`ops.ARRAY` on one arm's arrays of traced numbers (numpy object arrays of Sym): the
+    same functions entry by entry, recorded; maximum, minimum and clip as numpy computes
+    them on floats. numpy turns each comparison of an entry into a bool, which the
+    tracer records as a branch."""
+
+    scalar = False
+    exact = True
+    name = "traced array"
+    full = staticmethod(ops_mod.ARRAY.full)
+    zeros = staticmethod(ops_mod.ARRAY.zeros)
+    falses = staticmethod(ops_mod.ARRAY.falses)
+    weighted_sum = staticmethod(ops_mod.weighted_sum)
+    abs = staticmethod(np.abs)  # abs() of each entry
+
+    def __init__(self) -> None:
+        self.erf = np.frompyfunc(TRACED.erf, 1, 1)
+        self.tanh = np.frompyfunc(TRACED.tanh, 1, 1)
+        self.cos = np.frompyfunc(TRACED.cos, 1, 1)
+        self.where = np.frompyfunc(TRACED.where, 3, 1)
+        self.maximum = np.frompyfunc(self._maximum, 2, 1)
+        self.minimum = np.frompyfunc(self._minimum, 2, 1)
+        self.tanh_layer = ops_mod.tanh_layer_of(self.tanh)
+
+    @staticmethod
+    def _pick(a: Any, b: Any, fmt: str, fn: Callable[[Any, Any], Any]) -> Any:
+        tr = _tracer_of(a, b)
+        if tr is None:
+            return fn(a, b)
+        value = fn(_value(a), _value(b))
+        return tr.node(value, fmt, (tr.name(a), tr.name(b)), (False, False))
+
+    def _maximum(self, a: Any, b: Any) -> Any:
+        return self._pick(a, b, "({0} if {0} > {1} or {0} != {0} else {1})", _np_maximum)
+
+    def _minimum(self, a: Any, b: Any) -> Any:
+        return self._pick(a, b, "({0} if {0} < {1} or {0} != {0} else {1})", _np_minimum)
+
+    def clip(self, x: Any, lo: Any, hi: Any) -> Any:
+        return self.minimum(self.maximum(x, lo), hi)
+
+    @staticmethod
+    def external(fn: Callable[..., Any], *args: Any, floats: Any = None) -> Any:
+        """fn on the arrays' values, recorded as one call of their entries: `floats`, fn's
+        own form on the flat floats with fn's bits, or else fn through `_Opaque`."""
+        entries = [x for a in args for x in np.asarray(a, dtype=object).ravel().tolist()]
+        tr = _tracer_of(*entries)
+        if tr is None:
+            return fn(*args)
+        values = [np.asarray(_values(a), dtype=np.float64) for a in args]
+        out = fn(*values)
+        results = []
+        names: list[str] = []
+        for a in out:
+            a = np.asarray(a, dtype=np.float64)
+            syms = np.empty(a.shape, dtype=object)
+            for i, v in enumerate(a.ravel().tolist()):
+                syms.flat[i] = Sym(v, f"t{tr.count}", tr)
+                names.append(f"t{tr.count}")
+                tr.count += 1
+            results.append(syms)
+        call = floats if floats is not None else _Opaque(fn, [np.shape(v) for v in values])
+        ins = tuple(tr.name(x) for x in entries)
+        tr.events.append(("call", tuple(names), tr.consts.name(call), ins))
+        return tuple(results)
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        return all(np.asarray(x, dtype=object).ravel().tolist())
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        return any(np.asarray(x, dtype=object).ravel().tolist())
+
+
+TRACED_ARRAY = _TracedArrayOps()
+
+
 class _Self:
     """The law as its traced step sees it: state read and written through the tracer."""
 
@@ -337,7 +497,7 @@ class _Self:
             return d["_loaded"][name]
         law = d["_law"]
         if name == "ops":
-            return TRACED
+            return TRACED_ARRAY if d["_tr"].arrays else TRACED
         if name in d["_state"]:
             sym = d["_loaded"][name] = d["_tr"].load(name, getattr(law, name))
             return sym
@@ -386,9 +546,9 @@ def _uses(node: _Node, counts: dict[str, int]) -> dict[str, int]:
     """How often each name is read in the node's segment, its branch and below."""
     for ev in node.segment:
         kind = ev[0]
-        names = ev[3] if kind == "op" else (ev[2],) if kind == "write" else ()
+        names = ev[3] if kind in ("op", "call") else _flat(ev[2]) if kind == "write" else ()
         if kind == "return":
-            names = (ev[1],)
+            names = _flat(ev[1])
         for n in names:
             counts[n] = counts.get(n, 0) + 1
     if node.cond is not None:
@@ -416,8 +576,12 @@ _STATE: dict[type, set[str]] = {}
 class Specialised:
     """One law's generated step as it grows: its branches, its constants, its state."""
 
-    def __init__(self, law: Any, generic: Step, params: list[str]):
+    def __init__(
+        self, law: Any, generic: Step, params: list[str], shapes: tuple[Any, ...] | None = None
+    ):
         self.law, self.generic, self.params = law, generic, params
+        #: One arm's inputs on arrays: each parameter's shape ((1, n), or (n,)); None: floats.
+        self.shapes = shapes
         self.consts = _Consts()
         self.root: _Node | None = None
         self.state: set[str] = set(_STATE.get(type(law), ()))
@@ -429,11 +593,15 @@ class Specialised:
     def _trace(self, args: tuple[Any, ...]) -> tuple[Any, _Tracer, dict[str, Any]]:
         """Run the law's own step once on traced inputs: its result, events and writes."""
         for _ in range(8):
-            tr = _Tracer(self.consts)
+            tr = _Tracer(self.consts, arrays=self.shapes is not None)
             me = _Self(self.law, tr, self.state)
-            result = self.generic(
-                me, *(Sym(a, p, tr) for a, p in zip(args, self.params, strict=True))
-            )
+            if self.shapes is None:
+                inputs: list[Any] = [Sym(a, p, tr) for a, p in zip(args, self.params, strict=True)]
+            else:
+                inputs = [_inputs(a, p, tr) for a, p in zip(args, self.params, strict=True)]
+                if tuple(x.shape for x in inputs) != self.shapes:
+                    raise NotSpecialisable("the inputs' shapes changed between ticks")
+            result = self.generic(me, *inputs)
             written = _written(me)
             new = set(written) - self.state
             if not new:
@@ -455,7 +623,7 @@ class Specialised:
         """A case not yet traced: trace it (this tick's result) and grow the function."""
         law = self.law
         if self.failed or self.paths >= MAX_PATHS:
-            return self.generic(law, *args)
+            return self._generic(args)
         current = self.current
         if current is not None and not self.forwarding:
             # Called from an older generated step (or the first one) that a caller kept:
@@ -475,14 +643,23 @@ class Specialised:
             # The law keeps its own step for the rest of the run (this tick included: the
             # trace wrote nothing to the law).
             self.failed = True
-            law.__dict__.pop("step", None)
-            return self.generic(law, *args)
+            if self.shapes is None:
+                law.__dict__.pop("step", None)
+            return self._generic(args)
         for attr, value in written.items():
-            setattr(law, attr, _value(value))
+            setattr(law, attr, _values(value))
         if grew:
             self.paths += 1
         self.current = law.step = step
-        return _value(result)
+        return _values(result)
+
+    def _generic(self, args: tuple[Any, ...]) -> Any:
+        """The law's own step on these inputs (on arrays: the inputs and the state as
+        numpy arrays again, as the law's step takes them)."""
+        if self.shapes is None:
+            return self.generic(self.law, *args)
+        settle(self.law)
+        return self.generic(self.law, *(np.asarray(a, dtype=np.float64) for a in args))
 
     def _merge(self, events: list[Event]) -> bool:
         """Add a traced run to the branches; whether it was a new one."""
@@ -516,6 +693,12 @@ class Specialised:
         ks = "".join(f", k{i}" for i in range(len(self.consts.values)))
         params = ", ".join(self.params)
         lines = [f"def make(law, miss, tanh, erf, cos{ks}):", f"    def step({params}):"]
+        if self.shapes is not None:
+            # One arm's arrays (or nested tuples) unpacked into their entries' floats.
+            for p, shape in zip(self.params, self.shapes, strict=True):
+                entries = np.array([f"{p}_{i}" for i in range(int(np.prod(shape)))])
+                names = _nest(entries.reshape(shape), str)
+                lines.append(f"        {_render_nest(names, str)} = {p}")
 
         def emit(node: _Node, indent: str) -> None:
             # A name read once only, in this stretch and at a place where it is always
@@ -557,13 +740,16 @@ class Specialised:
                         pending[ev[1]] = ev
                         continue
                     body.append(f"{ev[1]} = {expr(ev)}")
+                elif kind == "call":
+                    args = ", ".join(render(a) for a in ev[3])
+                    body.append(f"{', '.join(ev[1])}, = {ev[2]}({args})")
                 elif kind == "load":
-                    if uses.get(ev[1], 0):
-                        body.append(f"{ev[1]} = law.{ev[2]}")
+                    if any(uses.get(n, 0) for n in _flat(ev[1])):
+                        body.append(f"{_render_nest(ev[1], str)} = law.{ev[2]}")
                 elif kind == "write":
-                    body.append(f"law.{ev[1]} = {render(ev[2])}")
+                    body.append(f"law.{ev[1]} = {_render_nest(ev[2], render)}")
                 else:
-                    body.append(f"return {render(ev[1])}")
+                    body.append(f"return {_render_nest(ev[1], render)}")
             for ev in pending.values():
                 body.append(f"{ev[1]} = {expr(ev)}")  # not reached at a kept place
             lines.extend(indent + b for b in body)
@@ -591,14 +777,16 @@ class Specialised:
             kind = ev[0]
             if kind == "op" and ev[1] not in dropped and name in ev[3]:
                 return all(ok for a, ok in zip(ev[3], ev[4], strict=True) if a == name)
-            if kind in ("write", "return") and name == ev[-1]:
+            if kind == "call" and name in ev[3]:
+                return True
+            if kind in ("write", "return") and name in _flat(ev[-1]):
                 return True
         return False
 
     def build(self) -> Step:
         """The step of the branches traced so far (compiled once per shape)."""
         assert self.root is not None
-        key = (tuple(self.params), len(self.consts.values), _key(self.root))
+        key = (tuple(self.params), self.shapes, len(self.consts.values), _key(self.root))
         maker = _MAKERS.get(key)
         if maker is None:
             src = self.source()
@@ -611,6 +799,24 @@ class Specialised:
         return maker(self.law, self.miss, math.tanh, math.erf, math.cos, *self.consts.values)
 
 
+def _inputs(a: Any, param: str, tr: _Tracer) -> np.ndarray:
+    """One arm's input array (or nested tuples) as an array of traced numbers, entry i
+    named <param>_i."""
+    values = np.asarray(a, dtype=np.float64)
+    syms = np.empty(values.shape, dtype=object)
+    for i, v in enumerate(values.ravel().tolist()):
+        syms.flat[i] = Sym(v, f"{param}_{i}", tr)
+    return syms
+
+
+def _render_nest(names: Any, render: Callable[[str], str]) -> str:
+    """A nest of names as a Python display of tuples (a target or a value)."""
+    if not isinstance(names, tuple):
+        return render(names)
+    inner = ", ".join(_render_nest(n, render) for n in names)
+    return f"({inner},)" if len(names) == 1 else f"({inner})"
+
+
 def _defining_class(law: Any) -> type:
     for cls in type(law).__mro__:
         if "step" in vars(cls):
@@ -618,8 +824,14 @@ def _defining_class(law: Any) -> type:
     raise TypeError(f"{type(law).__name__} has no step")
 
 
-def install(law: Any) -> bool:
+def install(law: Any, shapes: tuple[Any, ...] | None = None) -> bool:
     """Give `law` (just reset on `ops.FLOAT`) a generated step, grown from its first call.
+
+    With `shapes` (each input's shape: one arm of n hinges on `ops.ARRAY`, (1, n) states
+    and (1, n) or (n,) references) the step is generated over the arrays' entries: it
+    takes the inputs as arrays or nested tuples of floats, keeps the law's array state as
+    nested tuples between ticks (`settle` turns them back into arrays), and returns the
+    command as nested tuples, with the bits of the law's own step on `ops.ARRAY`.
 
     Returns:
         Whether the law opted in (`specialise = True` on the class that defines its step,
@@ -633,14 +845,46 @@ def install(law: Any) -> bool:
         return False
     generic = vars(cls)["step"]
     params = list(inspect.signature(generic).parameters)[1:]
-    spec = Specialised(law, generic, params)
+    spec = Specialised(law, generic, params, shapes)
     law.__dict__["_specialised"] = spec
     law.__dict__["step"] = spec.miss
     return True
 
 
+def install_arrays(law: Any, shapes: tuple[Any, ...]) -> bool:
+    """`install` on one arm's arrays of `shapes`, traced at once at zero inputs (the
+    law's state untouched); whether the law runs a generated step. A law whose step cannot
+    be traced on arrays is left on its own step."""
+    if not install(law, shapes):
+        return False
+    spec = specialised(law)
+    assert spec is not None
+    try:
+        _, tr, _ = spec._trace(tuple(np.zeros(shape) for shape in shapes))
+        spec._merge(tr.events)
+        spec.paths += 1
+        spec.current = law.step = spec.build()
+    except Exception:
+        remove(law)
+        return False
+    return True
+
+
+def settle(law: Any) -> None:
+    """The law's array state kept as nested tuples by a generated step on arrays (see
+    `install`) as numpy arrays again, as its own step leaves it."""
+    spec = specialised(law)
+    if spec is None or spec.shapes is None:
+        return
+    for attr in spec.state:
+        value = law.__dict__.get(attr)
+        if isinstance(value, tuple):
+            setattr(law, attr, np.asarray(value))
+
+
 def remove(law: Any) -> None:
     """Put the law back on its own step (for a run on arrays)."""
+    settle(law)
     law.__dict__.pop("step", None)
     law.__dict__.pop("_specialised", None)
 
@@ -657,5 +901,6 @@ def refresh(law: Any) -> None:
     For a law whose configuration changed mid-run (`Law.on_plant_change`): the generated
     step holds the constants of the old one. The law's state is kept.
     """
-    if specialised(law) is not None:
-        install(law)
+    spec = specialised(law)
+    if spec is not None:
+        install(law, spec.shapes)
