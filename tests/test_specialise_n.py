@@ -37,9 +37,7 @@ def _generic(monkeypatch):
 
 @pytest.mark.parametrize("n", [2, 7])
 @pytest.mark.parametrize("name", LAWS)
-def test_a_generated_step_gives_the_bits_of_the_laws_own_step_in_the_loop(
-    n, name, monkeypatch
-):
+def test_a_generated_step_gives_the_bits_of_the_laws_own_step_in_the_loop(n, name, monkeypatch):
     # A step disturbance, velocity noise and a payload that retraces the step mid-run.
     sc = _scenario(
         n,
