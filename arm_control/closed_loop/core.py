@@ -31,6 +31,7 @@ one hinge, the new link mass scales (B, n) for n. The engines in
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -227,11 +228,15 @@ class TupleRecorder:
         return np.array(self.columns[0][: self.ticks], dtype=np.float64).reshape(-1)
 
     def channels(self) -> dict[str, np.ndarray]:
-        n, shape = self.ticks, (-1, self.joints)
-        out = {
-            name: np.array(col[:n], dtype=np.float64).reshape(shape)
-            for name, col in zip(self.ROW[1:], self.columns[1:], strict=True)
-        }
+        n, joints = self.ticks, self.joints
+
+        def rows(col: list[Any]) -> np.ndarray:
+            # Each tick's (1, n) row, its floats chained: a fifth of the cost of numpy
+            # reading the nested sequence.
+            entries = itertools.chain.from_iterable(r[0] for r in col[:n])
+            return np.fromiter(entries, np.float64, count=n * joints).reshape(n, joints)
+
+        out = {name: rows(col) for name, col in zip(self.ROW[1:], self.columns[1:], strict=True)}
         out["t"] = self.times()
         out["u"] = self.u[:n].copy()
         return out
@@ -325,7 +330,7 @@ def make_control(
         xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
         if tuples:
             xd, xd_dot, xd_ddot = (
-                [(tuple(row),) for row in r[:, 0].tolist()] for r in (xd, xd_dot, xd_ddot)
+                list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
             )
     noise = plan_.noise
     if noise is not None and not o.scalar and noise.ndim == 2:
