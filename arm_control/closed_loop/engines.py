@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from arm_control.closed_loop.arms import Arms, Plan
+from arm_control.control.ops import FLOAT
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies, scale_links
@@ -145,156 +146,108 @@ class MujocoSingle:
         self.joints = n = arms.joints
         self.link_scales = arms.mass_scale.astype(float)
         arm.reset(arms.theta0[0], arms.omega0[0])
-        self.armed = [False]
+        #: Whether the callback runs the law at its next call: always with the chunked
+        #: callback until it fails; armed once per tick otherwise.
+        self.go = [True]
         self.tick = [0]
-        self.stash: list[Any] = [0.0, 0.0]  # qacc and joint torque of the last tick's first step
         self.error: list[BaseException | None] = [None]
         self.saved = np.zeros(mujoco.mj_stateSize(arm.model, _STATE_SPEC))
         d = arm.data
-        arrays = (d.qpos, d.qvel, d.qacc, d.qfrc_actuator, d.ctrl, d.qfrc_applied)
+        nv = arm.model.nv
+        #: qacc and joint torque of the last tick's first physics step (n_sub > 1).
+        self.stash = (np.zeros(nv), np.zeros(nv))
+        arrays: tuple[Any, ...] = (
+            d.qpos,
+            d.qvel,
+            d.qacc,
+            d.qfrc_actuator,
+            d.ctrl,
+            d.qfrc_applied,
+            *self.stash,
+        )
         self.views: tuple[Any, ...]
         self.tau: Any
         if n == 1:
             # One hinge: memoryviews (a fraction of numpy's scalar indexing) and floats.
             self.views = tuple(memoryview(a) for a in arrays)
             self.tau = None if p.tau is None else p.tau[:, 0].tolist()
-            self.dof: Any = arm.dof
+            self.dof: Any = int(arm.dofs[0])
+            # Where the law's angle and rates are read, the torques and disturbances are
+            # read and written, and the motors are set.
+            self.at: tuple[Any, ...] = (int(arm.qpos_adrs[0]), self.dof, self.dof)
+            self.motors: Any = int(arm.actuator_ids[0])
+            self.inv_gear: Any = 1.0 / float(arm.gears[0])
         else:
             self.views = arrays
             self.tau = None if p.tau is None else p.tau[:, 0, :]
             self.dof = arm.dofs
-            self.stash = [np.zeros(n), np.zeros(n)]
+            # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
+            self.at = (arm.qpos_adrs[None, :], arm.dofs[None, :], arm.dofs)
+            self.motors = arm.actuator_ids[None, :]
+            self.inv_gear = 1.0 / arm.gears
         self.callbacks: dict[bool, Any] = {}
         self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
 
     def _callback(self, chunked: bool) -> Any:
-        if self.joints > 1:
-            return self._joints_callback(chunked)
-        arm, armed, tick, stash, control = self.arm, self.armed, self.tick, self.stash, self.control
-        qpos, qvel, qacc, torque, ctrl, qfrc = self.views
-        qadr, dof, aid = arm.qpos_adr, arm.dof, arm.actuator_id
-        inv_gear = 1.0 / arm.gear
+        """The control callback: the law on Python floats (one hinge) or on (1, n) arrays.
+
+        `chunked`: every call is the first (and only) physics step of tick k, whose
+        disturbance it applies; otherwise the loop arms the callback per tick and applies the
+        disturbance itself. With one physics step per tick, MjData still holds the previous
+        step's qacc and actuator torque when the callback runs (they are computed after it);
+        with more, those of the tick's first step are stashed.
+        """
+        go, tick, error, saved, control = self.go, self.tick, self.error, self.saved, self.control
+        qpos, qvel, qacc, torque, ctrl, qfrc, acc_stash, torque_stash = self.views
+        at_q, at_v, at_dof = self.at
+        motors, inv_gear = self.motors, self.inv_gear
+        arm = self.arm
         u = self.rec.u
         one_step = self.p.n_sub == 1
-        tau = self.tau
+        acc_at = qacc if one_step else acc_stash
+        torque_at = torque if one_step else torque_stash
+        tau = self.tau if chunked else None
         m, d = arm.model, arm.data
-        error, saved = self.error, self.saved
         get_state = mujoco.mj_getState
         ticks = self.p.ticks
+        # MuJoCo's clock is read from MjData, except on one hinge with the chunked callback:
+        # there it is kept as MuJoCo keeps it (time += timestep at every step), since reading
+        # d.time costs more than the rest of the tick. Only in MuJoCo's reset state (qpos0,
+        # at rest), where MuJoCo puts the arm when it resets a bad state (and its clock to
+        # 0), is it read.
+        read_clock = not chunked or self.joints > 1
+        clock, h, q0 = self.clock, arm.timestep, float(m.qpos0[arm.qpos_adrs[0]])
 
-        def fail(exc: BaseException) -> None:
-            error[0] = exc
-            get_state(m, d, saved, _STATE_SPEC)
-
-        if chunked:
-            clock, h, q0 = self.clock, self.arm.timestep, float(m.qpos0[qadr])
-
-            # Every call is the first (and only) physics step of tick k, whose disturbance
-            # it applies. MjData still holds the previous step's qacc and actuator torque:
-            # they are computed after the callback.
-            def chunk_callback(m_ptr: int, d_ptr: int) -> None:
-                if error[0] is not None:
-                    return
-                try:
-                    k = tick[0]
-                    if k >= ticks:
-                        # MuJoCo reset a bad state inside this stretch and stepped on: more
-                        # calls than ticks. `finish` finds the reset from the clock.
-                        raise _Stop
-                    if tau is not None:
-                        qfrc[dof] = tau[k]
-                    if k:
-                        u[k - 1] = torque[dof]
-                    theta, omega = qpos[qadr], qvel[dof]
-                    # MuJoCo's clock, kept as MuJoCo keeps it (time += timestep at every
-                    # step), since reading d.time costs more than the rest of this. Only
-                    # in MuJoCo's reset state (qpos0, at rest), where MuJoCo puts the arm
-                    # when it resets a bad state (and its clock to 0), is it read.
+        def callback(m_ptr: int, d_ptr: int) -> None:
+            if not go[0]:
+                return
+            go[0] = chunked
+            try:
+                k = tick[0]
+                if k >= ticks:
+                    # MuJoCo reset a bad state inside this stretch and stepped on: more
+                    # calls than ticks. `finish` finds the reset from the clock.
+                    raise _Stop
+                if tau is not None:
+                    qfrc[at_dof] = tau[k]
+                if k:
+                    u[k - 1] = torque_at[at_dof]
+                theta, omega = qpos[at_q], qvel[at_v]
+                if read_clock:
+                    t = d.time
+                else:
                     t = clock[0]
                     if omega == 0.0 and theta == q0:
                         t = d.time
                     clock[0] = t + h
-                    v = control(k, t, theta, omega, qacc[dof])
-                    if v is None:
-                        raise _Stop
-                    ctrl[aid] = v * inv_gear
-                    tick[0] = k + 1
-                except BaseException as exc:
-                    fail(exc)
-
-            return _C_CALLBACK(chunk_callback)
-
-        def callback(m_ptr: int, d_ptr: int) -> None:
-            if not armed[0] or error[0] is not None:
-                return
-            armed[0] = False
-            try:
-                k = tick[0]
-                if k >= ticks:
-                    raise _Stop  # see chunk_callback
-                # With one physics step per tick, MjData still holds the last step's qacc
-                # and actuator torque when the callback runs (they are computed after it).
-                acc: float
-                u_prev: float
-                if one_step:
-                    acc, u_prev = qacc[dof], torque[dof]
-                else:
-                    acc, u_prev = stash
-                if k:
-                    u[k - 1] = u_prev
-                v = control(k, d.time, qpos[qadr], qvel[dof], acc)
+                v = control(k, t, theta, omega, acc_at[at_v])
                 if v is None:
                     raise _Stop
-                ctrl[aid] = v * inv_gear
-                tick[0] = k + 1
-            except BaseException as exc:
-                fail(exc)
-
-        return _C_CALLBACK(callback)
-
-    def _joints_callback(self, chunked: bool) -> Any:
-        """The callback of n > 1 hinges: the law on (1, n) arrays, the clock read from
-        MjData (see `_callback` for the rest, which is the same)."""
-        armed, tick, stash, control = self.armed, self.tick, self.stash, self.control
-        qpos, qvel, qacc, torque, ctrl, qfrc = self.views
-        arm = self.arm
-        adrs, dofs, aids = arm.qpos_adrs, arm.dofs, arm.actuator_ids
-        # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
-        rows_q, rows_v = adrs[None, :], dofs[None, :]
-        inv_gears = 1.0 / arm.gears
-        u = self.rec.u
-        one_step = self.p.n_sub == 1
-        tau = self.tau
-        m, d = arm.model, arm.data
-        error, saved = self.error, self.saved
-        get_state = mujoco.mj_getState
-        ticks = self.p.ticks
-
-        def callback(m_ptr: int, d_ptr: int) -> None:
-            if not chunked and (not armed[0] or error[0] is not None):
-                return
-            if error[0] is not None:
-                return
-            armed[0] = False
-            try:
-                k = tick[0]
-                if k >= ticks:
-                    raise _Stop  # see _callback
-                if chunked and tau is not None:
-                    qfrc[dofs] = tau[k]
-                if chunked or one_step:
-                    acc, u_prev = qacc[rows_v], torque[dofs]
-                else:
-                    acc, u_prev = stash[0][None, :], stash[1]
-                if k:
-                    u[k - 1] = u_prev
-                v = control(k, d.time, qpos[rows_q], qvel[rows_v], acc)
-                if v is None:
-                    raise _Stop
-                ctrl[aids] = v[0] * inv_gears
+                ctrl[motors] = v * inv_gear
                 tick[0] = k + 1
             except BaseException as exc:
                 error[0] = exc
+                go[0] = False
                 get_state(m, d, saved, _STATE_SPEC)
 
         return _C_CALLBACK(callback)
@@ -311,6 +264,7 @@ class MujocoSingle:
         with control_callback(callback):
             if chunked:
                 self.clock[0] = d.time
+                self.go[0] = True
                 step(m, d, hi - lo)
             else:
                 self._per_step(lo, hi, step)
@@ -332,13 +286,13 @@ class MujocoSingle:
     def _per_step(self, lo: int, hi: int, step: Callable[..., None]) -> None:
         """Ticks lo .. hi - 1, one mj_step per physics step, the callback armed per tick."""
         m, d, p = self.arm.model, self.arm.data, self.p
-        armed, stash, error = self.armed, self.stash, self.error
+        go, error = self.go, self.error
         n_sub = p.n_sub
         tau = self.tau
-        _, _, qacc, torque, _, qfrc = self.views
+        _, _, qacc, torque, _, qfrc, acc_stash, torque_stash = self.views
         dof = self.dof
         for k in range(lo, hi):
-            armed[0] = True
+            go[0] = True
             base = k * n_sub
             if tau is not None:
                 qfrc[dof] = tau[base]
@@ -346,7 +300,7 @@ class MujocoSingle:
             if error[0] is not None:
                 return
             if n_sub > 1:
-                stash[0], stash[1] = qacc[dof], torque[dof]
+                acc_stash[dof], torque_stash[dof] = qacc[dof], torque[dof]
             for j in range(base + 1, base + n_sub):
                 if tau is not None:
                     qfrc[dof] = tau[j]
@@ -370,7 +324,7 @@ class MujocoSingle:
         n = rec.ticks
         if n and np.any(np.isnan(rec.u[n - 1])):
             # The last tick's torque, which no later callback stored.
-            last = self.arm.data.qfrc_actuator[self.dof] if p.n_sub == 1 else self.stash[1]
+            last = (self.arm.data.qfrc_actuator if p.n_sub == 1 else self.stash[1])[self.dof]
             rec.u[n - 1] = float(last) if self.joints == 1 else last
         t = rec.times()
         bad = np.flatnonzero(np.abs(t - np.arange(n) * p.dt) > 0.25 * p.dt)
@@ -398,7 +352,7 @@ class AnalyticStepper:
         umax = plant.params.umax
         theta, omega, acc = self.theta, self.omega, self.acc
         h, n_sub, dt = p.h, p.n_sub, p.dt
-        clip = _clip
+        clip = FLOAT.clip
         u_rec = self.rec.u
         try:
             for k in range(lo, hi):
@@ -434,10 +388,6 @@ def payload_scales(link_scales: np.ndarray, scale: np.ndarray) -> np.ndarray:
     after = np.array(link_scales, dtype=np.float64)
     after[:, -1] = after[:, -1] * np.asarray(scale, dtype=np.float64)
     return after
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
 
 
 def single(plant: Any, p: Plan, arms: Arms, control: Control, rec: Any) -> Engine:

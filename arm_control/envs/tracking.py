@@ -146,7 +146,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         omega = float(d.qvel[dof])
         # Where the engine reads it (`engines.MujocoSingle`): MjData's qacc with one physics
         # step per tick, else the first step's, stashed. _AgentLaw checks that they agree.
-        acc = float(d.qacc[dof]) if p.n_sub == 1 else float(eng.stash[0])
+        acc = float(d.qacc[dof]) if p.n_sub == 1 else float(eng.stash[0][dof])
         shown = (theta, omega, acc, p.xd[k], p.xd_dot[k], p.xd_ddot[k])
         self._law.shown = shown
         return np.array(shown, dtype=np.float64)
