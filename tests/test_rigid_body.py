@@ -189,14 +189,14 @@ def _refusal(body: str, actuators: str, extra: str = "") -> str:
             _refusal(
                 "<joint name='servo' type='hinge'/>", "<position name='pos' joint='servo' kp='10'/>"
             ),
-            "actuator 'pos' is not a motor",
+            "actuator 'pos' on joint 'servo' is not a plain motor",
         ),
         (
             _refusal(
                 "<joint name='j' type='hinge'/>",
                 "<motor name='one' joint='j'/><motor name='two' joint='j'/>",
             ),
-            "joint 'j' is driven by two actuators, 'one' and 'two'",
+            r"hinge 'j' has 2 motors \('one', 'two'\)",
         ),
         (
             _refusal(

@@ -16,6 +16,7 @@ import numpy as np
 
 from arm_control import files
 from arm_control.errors import ModelError
+from arm_control.plant.hinges import quoted_name, read_hinges
 from arm_control.plant.joints import per_joint
 from arm_control.plant.params import ArmParams
 
@@ -25,8 +26,6 @@ MAX_MJCF_BYTES = 256 << 20
 #: Compiled models by the signature of their files, copied out (MujocoArm edits its copy).
 _MODELS: dict[tuple[object, ...], mujoco.MjModel] = {}
 _MODELS_KEPT = 8
-#: The most hinges an arm may have (a 7-DOF research arm).
-MAX_JOINTS = 7
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:
@@ -55,24 +54,6 @@ def load_model(path: str | Path) -> mujoco.MjModel:
         _MODELS[key] = model
     return copy.copy(model)
 
-
-def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
-    """An element's name as messages show it: its own, quoted, or #i when it has none."""
-    name = mujoco.mj_id2name(model, obj, i)
-    return f"'{name}'" if name else f"#{i}"
-
-
-def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
-    names = [mujoco.mj_id2name(model, obj, i) or f"#{i}" for i in range(count)]
-    return ", ".join(names) if names else "none"
-
-
-_JOINT_KINDS = {
-    int(mujoco.mjtJoint.mjJNT_FREE): "free",
-    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
-    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
-    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
-}
 
 #: Where an arm's saturation and timestep came from: the MJCF itself, or an override.
 FROM_MJCF = "mjcf"
@@ -157,26 +138,26 @@ class MujocoArm:
         self.path = Path(path)
         self.model = load_model(self.path)
         m = self.model
-        joints = self._hinges()
-        motors = self._motors(joints)
-        n = len(joints)
+        try:
+            hinges = read_hinges(m)
+        except ModelError as exc:
+            raise ModelError(f"{self.path}: {exc}") from None
+        n = hinges.n
         self.n_joints = n
-        self.joint_ids = np.array(joints, dtype=np.int64)
-        self.joint_names = tuple(
-            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in joints
-        )
-        self.qpos_adrs = np.array([m.jnt_qposadr[j] for j in joints], dtype=np.int64)
-        self.dofs = np.array([m.jnt_dofadr[j] for j in joints], dtype=np.int64)
-        self.actuator_ids = np.array(motors, dtype=np.int64)
+        self.joint_ids = hinges.joint_ids
+        self.joint_names = hinges.joint_names
+        self.qpos_adrs = hinges.qpos_adrs
+        self.dofs = hinges.dofs
+        self.actuator_ids = hinges.actuator_ids
         #: Joint torque per unit of ctrl, N m: the gear times the motor's gain.
-        self.gears = np.array(
-            [float(m.actuator_gear[a, 0] * m.actuator_gainprm[a, 0]) for a in motors]
-        )
+        self.gears = hinges.gears
+        joints = [int(j) for j in hinges.joint_ids]
+        motors = [int(a) for a in hinges.actuator_ids]
         for i, a in enumerate(motors):
             gear = float(self.gears[i])
             if not (math.isfinite(gear) and gear > 0):
                 raise ModelError(
-                    f"{self.path}: the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
+                    f"{self.path}: the motor {quoted_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
                     f"of hinge '{self.joint_names[i]}' must have a gear > 0, got {gear}"
                 )
         overrides = _per_joint_umax(umax, self.path, self.joint_names)
@@ -219,78 +200,6 @@ class MujocoArm:
             self.nominal = self._read_params(float(self.umax[0]))
             self.params = self.nominal
         self.reset()
-
-    def _hinges(self) -> list[int]:
-        """The joints, every one a hinge, in dof order; refused naming the first that is not."""
-        m = self.model
-        listing = ", ".join(
-            f"{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f'#{j}'} "
-            f"({_JOINT_KINDS.get(int(m.jnt_type[j]), '?')})"
-            for j in range(m.njnt)
-        )
-        need = f"the arm needs 1 to {MAX_JOINTS} motors, each on exactly one joint, a hinge"
-        if m.njnt == 0:
-            raise ModelError(f"{self.path}: the model has no joint; {need}; joints are: none")
-        for j in range(m.njnt):
-            kind = _JOINT_KINDS.get(int(m.jnt_type[j]), "unknown")
-            if kind == "free":
-                raise ModelError(
-                    f"{self.path}: joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} is a free "
-                    f"joint: the arm's base must be fixed to the world; {need}; "
-                    f"joints are: {listing}"
-                )
-            if kind != "hinge":
-                raise ModelError(
-                    f"{self.path}: joint {_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)} is a {kind} "
-                    f"joint; {need}; joints are: {listing}"
-                )
-        if m.njnt > MAX_JOINTS:
-            raise ModelError(
-                f"{self.path}: the model has {m.njnt} hinges; the arm may have at most "
-                f"{MAX_JOINTS}; joints are: {listing}"
-            )
-        return sorted(range(m.njnt), key=lambda j: int(m.jnt_dofadr[j]))
-
-    def _motors(self, joints: list[int]) -> list[int]:
-        """The motor of each hinge; refused naming an actuator that is not a plain motor on a
-        hinge, a hinge without one, or a hinge with two."""
-        m = self.model
-        actuators = _names(m, mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu)
-        on: dict[int, list[int]] = {j: [] for j in joints}
-        for a in range(m.nu):
-            label = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
-            if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-                raise ModelError(
-                    f"{self.path}: actuator {label} does not drive a joint (a tendon, site or "
-                    "body transmission); the arm needs one motor on each hinge"
-                )
-            plain = (
-                m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-                and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-                and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-            )
-            joint = _name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.actuator_trnid[a, 0]))
-            if not plain:
-                raise ModelError(
-                    f"{self.path}: actuator {label} on joint {joint} is not a plain motor "
-                    "(a position or velocity servo, or a gain, bias or activation of its "
-                    "own); the arm needs torque motors, ctrl x gear"
-                )
-            on[int(m.actuator_trnid[a, 0])].append(a)
-        for j in joints:
-            joint = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-            if not on[j]:
-                raise ModelError(
-                    f"{self.path}: hinge {joint} has no motor; the arm needs exactly one "
-                    f"actuator, a motor on each hinge; actuators are: {actuators}"
-                )
-            if len(on[j]) > 1:
-                both = ", ".join(_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in on[j])
-                raise ModelError(
-                    f"{self.path}: hinge {joint} has {len(on[j])} motors ({both}); the arm "
-                    "needs exactly one actuator, a motor on each hinge"
-                )
-        return [on[j][0] for j in joints]
 
     def _saturation(self, i: int, override: float | None) -> tuple[float, float | None]:
         """Joint i's saturation, N m, and the model file's own (None: it has none); an

@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from arm_control.errors import ModelError
+from arm_control.plant.hinges import plain_name, read_hinges
 
 #: A casadi expression: SX or MX symbols, or DM numbers (casadi's own typing mixes them badly).
 Expr = Any
@@ -98,10 +99,6 @@ class HingeTree:
         return len(self.joints)
 
 
-def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
-    return mujoco.mj_id2name(model, obj, i) or f"#{i}"
-
-
 def _quat_to_rot(quat: np.ndarray) -> np.ndarray:
     out = np.zeros(9)
     mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
@@ -112,19 +109,13 @@ def _refuse_what_is_not_modelled(model: mujoco.MjModel) -> None:
     """Raise ModelError for the first feature of the model that the dynamics leave out."""
     joint = mujoco.mjtObj.mjOBJ_JOINT
     for j in range(model.njnt):
-        kind = mujoco.mjtJoint(model.jnt_type[j])
-        if kind != mujoco.mjtJoint.mjJNT_HINGE:
-            raise ModelError(
-                f"joint {_name(model, joint, j)!r} is a {kind.name[6:].lower()} joint; "
-                "the rigid-body dynamics take hinges only"
-            )
         if model.jnt_stiffness[j] != 0 or np.any(model.jnt_stiffnesspoly[j] != 0):
             raise ModelError(
-                f"joint {_name(model, joint, j)!r} has a spring (stiffness), "
+                f"joint {plain_name(model, joint, j)!r} has a spring (stiffness), "
                 "which the rigid-body dynamics do not model"
             )
     for d in range(model.nv):
-        name = _name(model, joint, int(model.dof_jntid[d]))
+        name = plain_name(model, joint, int(model.dof_jntid[d]))
         if model.dof_frictionloss[d] != 0:
             raise ModelError(
                 f"joint {name!r} has frictionloss, a constraint that the "
@@ -138,7 +129,7 @@ def _refuse_what_is_not_modelled(model: mujoco.MjModel) -> None:
     for b in range(1, model.nbody):
         if model.body_gravcomp[b] != 0:
             raise ModelError(
-                f"body {_name(model, mujoco.mjtObj.mjOBJ_BODY, b)!r} has "
+                f"body {plain_name(model, mujoco.mjtObj.mjOBJ_BODY, b)!r} has "
                 "gravcomp, which the rigid-body dynamics do not model"
             )
     others = [
@@ -159,7 +150,7 @@ def _refuse_what_is_not_modelled(model: mujoco.MjModel) -> None:
         for g in range(model.ngeom):
             if model.geom_contype[g] or model.geom_conaffinity[g]:
                 raise ModelError(
-                    f"geom {_name(model, mujoco.mjtObj.mjOBJ_GEOM, g)!r} can collide "
+                    f"geom {plain_name(model, mujoco.mjtObj.mjOBJ_GEOM, g)!r} can collide "
                     "(contype or conaffinity is not 0); the rigid-body dynamics have no contacts"
                 )
 
@@ -178,50 +169,19 @@ def hinge_tree(model: mujoco.MjModel) -> HingeTree:
         ModelError: one line naming the joint, actuator or feature that is not a
             motor-driven hinge tree without constraints.
     """
+    hinges = read_hinges(model)
     _refuse_what_is_not_modelled(model)
-    joint, act_obj = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR
-    if model.njnt == 0:
-        raise ModelError("the model has no joint; the rigid-body dynamics need a hinge")
-    motor_of: dict[int, int] = {}
+    act_obj = mujoco.mjtObj.mjOBJ_ACTUATOR
     for a in range(model.nu):
-        name = _name(model, act_obj, a)
-        if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-            raise ModelError(
-                f"actuator {name!r} does not drive a joint; the rigid-body "
-                "dynamics take motors on hinges only"
-            )
-        is_motor = (
-            model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-            and model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-            and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-        )
-        if not is_motor:
-            raise ModelError(
-                f"actuator {name!r} is not a motor (it has activation dynamics, "
-                "a bias such as a position servo's, or a non-fixed gain)"
-            )
         if model.actuator_damping[a] != 0 or model.actuator_armature[a] != 0:
             raise ModelError(
-                f"actuator {name!r} has damping or armature of its own, which "
-                "the rigid-body dynamics do not model; put them on the joint"
-            )
-        j = int(model.actuator_trnid[a, 0])
-        if j in motor_of:
-            raise ModelError(
-                f"joint {_name(model, joint, j)!r} is driven by two actuators, "
-                f"{_name(model, act_obj, motor_of[j])!r} and {name!r}"
-            )
-        motor_of[j] = a
-    for j in range(model.njnt):
-        if j not in motor_of:
-            raise ModelError(
-                f"hinge {_name(model, joint, j)!r} has no motor; every hinge must be driven by one"
+                f"actuator {plain_name(model, act_obj, a)!r} has damping or armature of its own, "
+                "which the rigid-body dynamics do not model; put them on the joint"
             )
 
-    n = model.nv
-    dof_joint = [int(model.dof_jntid[d]) for d in range(n)]
-    acts = [motor_of[j] for j in dof_joint]
-    per_ctrl = np.array([model.actuator_gear[a, 0] * model.actuator_gainprm[a, 0] for a in acts])
+    n = hinges.n
+    dof_joint = [int(j) for j in hinges.joint_ids]
+    acts = [int(a) for a in hinges.actuator_ids]
     lo = np.full(n, -np.inf)
     hi = np.full(n, np.inf)
     for d, a in enumerate(acts):
@@ -249,8 +209,8 @@ def hinge_tree(model: mujoco.MjModel) -> HingeTree:
     if flags & mujoco.mjtDisableBit.mjDSBL_ACTUATION:
         raise ModelError("the model disables actuation; the motors would apply no torque")
     return HingeTree(
-        joints=tuple(_name(model, joint, j) for j in dof_joint),
-        actuators=tuple(_name(model, act_obj, a) for a in acts),
+        joints=hinges.joint_names,
+        actuators=hinges.actuator_names,
         parent=tuple(int(model.body_parentid[b]) - 1 for b in range(1, model.nbody)),
         body_dofs=tuple(tuple(ds) for ds in body_dofs),
         body_pos=np.array(model.body_pos[1:], dtype=float),
@@ -267,7 +227,7 @@ def hinge_tree(model: mujoco.MjModel) -> HingeTree:
         gravity=np.zeros(3) if no_gravity else np.array(model.opt.gravity, dtype=float),
         timestep=float(model.opt.timestep),
         implicit_damping=not flags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP,
-        torque_per_ctrl=per_ctrl,
+        torque_per_ctrl=hinges.gears,
         tau_min=lo,
         tau_max=hi,
     )
