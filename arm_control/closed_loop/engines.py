@@ -183,7 +183,7 @@ class MujocoSingle:
             self.dof = arm.dofs
             # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
             self.at = (arm.qpos_adrs[None, :], arm.dofs[None, :], arm.dofs)
-            self.motors = arm.actuator_ids[None, :]
+            self.motors = arm.actuator_ids
             self.inv_gear = 1.0 / arm.gears
         self.callbacks: dict[bool, Any] = {}
         self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
@@ -215,7 +215,8 @@ class MujocoSingle:
         # d.time costs more than the rest of the tick. Only in MuJoCo's reset state (qpos0,
         # at rest), where MuJoCo puts the arm when it resets a bad state (and its clock to
         # 0), is it read.
-        read_clock = not chunked or self.joints > 1
+        row = self.joints > 1
+        read_clock = not chunked or row
         clock, h, q0 = self.clock, arm.timestep, float(m.qpos0[arm.qpos_adrs[0]])
 
         def callback(m_ptr: int, d_ptr: int) -> None:
@@ -243,7 +244,12 @@ class MujocoSingle:
                 v = control(k, t, theta, omega, acc_at[at_v])
                 if v is None:
                     raise _Stop
-                ctrl[motors] = v * inv_gear
+                if row:
+                    # The law's (1, n) row, as (n,): numpy sets n entries from (n,) at a
+                    # third of the cost of broadcasting (1, n) into them.
+                    ctrl[motors] = v[0] * inv_gear
+                else:
+                    ctrl[motors] = v * inv_gear
                 tick[0] = k + 1
             except BaseException as exc:
                 error[0] = exc
