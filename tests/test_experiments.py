@@ -6,12 +6,15 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from arm_control.cli import main as cli
+from arm_control.closed_loop.core import simulate
 from arm_control.experiments import compare, factory, ladder
 from arm_control.experiments.factory import ABLATIONS
 from arm_control.experiments.ladder import SCENARIOS
+from arm_control.resources import SCENARIOS_DIR
 from arm_control.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -481,3 +484,23 @@ def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt
     got = json.loads((cut / "metrics.json").read_text())
     assert got["statistics"] == want["statistics"]
     assert got["own_bounds"]["nominal"]["iae_median"] == want["own_bounds"]["nominal"]["iae_median"]
+
+
+@pytest.mark.parametrize(("toml", "same"), [("paper.toml", True), ("two_link.toml", False)])
+def test_the_nominal_caption_says_what_smc_and_the_oracle_do(toml, same):
+    """The caption of `nominal` for one hinge says smc is the oracle there, bit for bit; for
+    n > 1 it says it is not (smc per joint on the model file, the oracle computed torque on
+    the true arm with its saturation): both checked on a short run."""
+    sc = scenario.load(SCENARIOS_DIR / toml).replace(run={"duration": 0.3})
+    models = factory.Models.load(sc, ["smc", "oracle"])
+    smc, oracle = (simulate(sc, factory.build(c, sc, models)) for c in ("smc", "oracle"))
+    n = smc.n_joints
+    note, reading = ladder.scenario_note("nominal", n), ladder.nominal_reading(n)
+    if same:
+        assert np.array_equal(smc.u, oracle.u) and np.array_equal(smc.theta, oracle.theta)
+        assert "smc equals the oracle" in note and "bit for bit" in reading
+    else:
+        assert n > 1 and not np.allclose(smc.u, oracle.u)
+        assert "is not the oracle" in note and "is not the oracle" in reading
+    for name in SCENARIOS:
+        assert ladder.scenario_note(name, n)

@@ -46,7 +46,10 @@ BATCHED = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
 #: What each law of the ladder is, for tables.
 LAWS = {
     "pd": ("v = -kp e - kd e_dot", "none"),
-    "smc": ("eq. (10), phi_hat = 0", "the nominal MJCF model, no saturation knowledge"),
+    "smc": (
+        "eq. (10), phi_hat = 0 (on n hinges per joint, by the input matrix's diagonal)",
+        "the nominal MJCF model (on n hinges its rigid body), no saturation knowledge",
+    ),
     "nnsmc_no_de": ("eq. (10)", "the network at its untrained initialisation (no DE)"),
     "nnsmc": ("eq. (10)", "the network trained by DE"),
     "afsmc": ("eq. (20), with v_FA", "the network trained by DE"),
@@ -56,8 +59,9 @@ LAWS = {
         "the network trained by DE, |u| <= a; in the plan, a disturbance fitted on the angle",
     ),
     "oracle": (
-        "eq. (8), K + D/I",
-        "the true plant, and the disturbance's bound D (not its signal)",
+        "eq. (8), K + D/I (on n hinges computed torque with the full input matrix, K + |G| D)",
+        "the true plant (on n hinges each arm's true rigid body), its saturation, and the "
+        "disturbance's bound D (not its signal)",
     ),
 }
 #: The laws that run on the identified network, and the one on the untrained network.

@@ -3,8 +3,11 @@
 The laws are `factory.LADDER`, each described once in `factory.LAWS` (the nnsmc laws are
 the AFSMC with v_FA off, `factory.NNSMC`).
 
-On the nominal arm the MJCF is the truth, so `smc` with the nominal model equals the oracle
-there, bit for bit: the ladder is read on the other scenarios and in the statistics.
+On the nominal single hinge the MJCF is the truth, so `smc` with the nominal model equals the
+oracle there, bit for bit: the ladder is read on the other scenarios and in the statistics.
+On n > 1 hinges it does not: smc is decentralised on the model file's rigid body, without
+the saturation, and the oracle is computed torque on each arm's true rigid body with its
+saturation (`scenario_note`, `NOMINAL_READING`).
 """
 
 from __future__ import annotations
@@ -38,6 +41,51 @@ SCENARIO_NOTES = {
     "noise": "velocity noise 0.01 rad/s RMS; the acceleration is differenced from it",
     "payload": "the true mass steps to +30% at t = 5 s",
 }
+#: The notes that read otherwise on an arm of n > 1 hinges (the others hold for any n).
+JOINT_SCENARIO_NOTES = {
+    "nominal": (
+        "the base scenario; the MJCF is the truth, yet smc (per joint on the model file's "
+        "rigid body, no saturation knowledge) is not the oracle (computed torque on the true "
+        "rigid body, its saturation known)"
+    ),
+    "disturbance": "a torque disturbance 1.5 sin(3 t) N m at every joint, unknown to every law",
+    "mismatch": (
+        "the true arm has every link's mass +20% and every joint's damping -25%; the models "
+        "are the nominal arm's"
+    ),
+    "noise": (
+        "velocity noise 0.01 rad/s RMS at every joint; the acceleration is differenced from it"
+    ),
+    "payload": "the last link's true mass steps to +30% at t = 5 s",
+}
+#: How the nominal row reads, for one hinge and for n > 1.
+NOMINAL_READING = {
+    1: (
+        "On `nominal` the MJCF is the truth, so `smc` on the nominal model is the oracle "
+        "there, bit for bit, and the network's error on the trajectory is too small for "
+        "v_FA to matter: the nominal row cannot tell the laws apart. The ladder is read on "
+        "the other scenarios and in the statistics."
+    ),
+    2: (
+        "On `nominal` the MJCF is the truth, but on n > 1 hinges `smc` is not the oracle: "
+        "smc runs per joint on the model file's rigid body (the diagonal of its input "
+        "matrix) and knows nothing of the saturation; the oracle is computed torque on each "
+        "arm's true rigid body (the full input matrix) with its motors' saturation."
+    ),
+}
+
+
+def scenario_note(name: str, n_joints: int = 1) -> str:
+    """What scenario `name` changes, in words, on an arm of `n_joints` hinges."""
+    if n_joints > 1:
+        return JOINT_SCENARIO_NOTES[name]
+    return SCENARIO_NOTES[name]
+
+
+def nominal_reading(n_joints: int = 1) -> str:
+    """How the nominal row of the ladder reads on an arm of `n_joints` hinges."""
+    return NOMINAL_READING[min(n_joints, 2)]
+
 
 Runs = dict[str, dict[str, Trace]]
 

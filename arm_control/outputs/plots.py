@@ -324,7 +324,7 @@ def write_compare_figures(
     """Figs. 5-8 for afsmc and 9-12 for nnsmc_no_de on nominal; one error overlay per
     scenario; and, given the result with its bounds, IAE / bound per controller; each in
     `fmt` (one of FORMATS)."""
-    from arm_control.experiments.ladder import SCENARIO_NOTES
+    from arm_control.experiments.ladder import scenario_note
 
     if fmt not in FORMATS:
         raise ValueError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
@@ -351,11 +351,12 @@ def write_compare_figures(
         )
     for sname, row in runs.items():
         if row:
+            note = scenario_note(sname, next(iter(row.values())).n_joints)
             written.append(
                 plot_error_overlay(
                     list(row.values()),
                     folder / f"error_{sname}{ext}",
-                    title=f"Tracking error, {sname}\n{SCENARIO_NOTES[sname]}",
+                    title=f"Tracking error, {sname}\n{note}",
                 )
             )
     return written

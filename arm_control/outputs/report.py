@@ -198,19 +198,15 @@ def no_de_markdown(no_de: dict[str, Any]) -> str:
 def results_markdown(result: dict[str, Any]) -> str:
     """The results as markdown: every table of a comparison (the README's block)."""
     from arm_control.experiments.factory import ABLATIONS
-    from arm_control.experiments.ladder import SCENARIO_NOTES
+    from arm_control.experiments.ladder import nominal_reading, scenario_note
 
     st = result.get("settings", {})
+    # The saturation of the first scenario: a number for one hinge, a list of n for n.
+    umax = next(iter(result.get("umax", {}).values()), None)
+    n = len(umax) if isinstance(umax, list) else 1
     parts = ["Scenarios (each a variant of the base scenario):", ""]
-    parts += [f"- `{n}`: {SCENARIO_NOTES[n]}" for n in result["scenarios"]]
-    parts += [
-        "",
-        "On `nominal` the MJCF is the truth, so `smc` on the nominal model is the oracle "
-        "there, bit for bit, and the network's error on the trajectory is too small for "
-        "v_FA to matter: the nominal row cannot tell the laws apart. The ladder is read on "
-        "the other scenarios and in the statistics.",
-        "",
-    ]
+    parts += [f"- `{s}`: {scenario_note(s, n)}" for s in result["scenarios"]]
+    parts += ["", nominal_reading(n), ""]
     if result.get("bound"):
         parts += ["#### The physical limit", "", bound_markdown(result["bound"]), ""]
     parts += ["#### The controller ladder, one seed", "", markdown_table(result["scenarios"]), ""]
