@@ -257,7 +257,7 @@ def test_a_slide_joint_is_refused_by_name(tmp_path):
         '<mujoco><worldbody><body><joint name="rail" type="slide"/><geom size="0.1"/>'
         "</body></worldbody></mujoco>"
     )
-    with pytest.raises(ModelError, match="joint rail is a slide"):
+    with pytest.raises(ModelError, match="joint 'rail' is a slide joint; the drawing poses hinges"):
         recording.arm_geometry(xml)
 
 

@@ -176,7 +176,11 @@ def test_bad_options_raise_one_line(scene: mujoco.MjModel, tmp_path: Path) -> No
     # Any number of hinges is drawn; another kind of joint is refused by name.
     slide = '<joint name="wrist" type="slide"/></body>\n    </body>'
     two = OTHER_ARM.replace("</body>\n    </body>", slide)
-    with pytest.raises(ModelError, match=r"joint wrist is a slide \(joints are: elbow, wrist\)"):
+    refused = (
+        r"joint 'wrist' is a slide joint; the drawing poses hinges only; "
+        r"joints are: elbow \(hinge\), wrist \(slide\)"
+    )
+    with pytest.raises(ModelError, match=refused):
         render_frames(mujoco.MjModel.from_xml_string(two), t, theta, theta_d, u, umax=UMAX)
     assert os.listdir(tmp_path) == []
 

@@ -19,7 +19,7 @@ import numpy.typing as npt
 from arm_control.errors import ArmControlError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm
-from arm_control.plant.params import ArmParams, drift, input_gain
+from arm_control.plant.params import ArmParams, drift, input_gain, saturate
 from arm_control.scenario.arm import Plant, make_plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals import reference as reference_mod
@@ -283,7 +283,7 @@ def rollout(
     th, om = np.array(th0[:, 0], dtype=float), np.array(om0[:, 0], dtype=float)
     zero = np.zeros(R)
     for k in range(nstep):
-        u = np.clip(v3[:, k, 0], -umax, umax)
+        u = saturate(v3[:, k, 0], umax, np.clip)
         res["theta"][:, k], res["omega"][:, k], res["u"][:, k] = th, om, u
         res["acc"][:, k] = plant.accel(th, om, u, zero)
         th, om = plant.rk4(th, om, u, zero, h)

@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from arm_control.errors import ModelError
+from arm_control.plant.hinges import hinge_ids
 
 # Geom types drawn; planes, height fields and SDFs are left out.
 SHAPES = {
@@ -28,29 +29,13 @@ HIDDEN_GROUP = 3  # MuJoCo's viewer hides geom groups 3 and up (collision geomet
 PARALLEL_ATOL = 1e-9  # hinge axes whose unit vectors differ by less are parallel: a planar arm
 
 
-def object_names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> str:
-    """The names of a model's objects of one kind, "#<id>" where one has none."""
-    names = [mujoco.mj_id2name(model, obj, i) or f"#{i}" for i in range(count)]
-    return ", ".join(names) or "none"
-
-
 def hinges(model: mujoco.MjModel) -> np.ndarray:
     """The ids of the model's joints, all hinges, in dof order (the trace's joint order).
 
     Raises:
         ModelError: the model has no joint, or a joint that is not a hinge (named).
     """
-    if model.njnt == 0:
-        raise ModelError("the model has no joint, so there is no arm to draw")
-    for j in range(model.njnt):
-        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-            kind = mujoco.mjtJoint(int(model.jnt_type[j])).name.removeprefix("mjJNT_").lower()
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
-            raise ModelError(
-                f"the drawing poses hinges only; joint {name} is a {kind} (joints are: "
-                f"{object_names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)})"
-            )
-    return np.argsort(model.jnt_dofadr, kind="stable")
+    return np.array(hinge_ids(model, "the drawing poses hinges only"), dtype=np.int64)
 
 
 def joint_columns(a: npt.ArrayLike, n: int) -> np.ndarray:

@@ -198,6 +198,19 @@ def recording_name(trace: Trace) -> str:
     return f"{trace.controller} on {trace.scenario.name}"
 
 
+def eye_controls(geometry: bodies.Arm | None) -> rrb.EyeControls3D | None:
+    """The 3D view's camera, orbiting the arm's swing from `eye`; None for the viewer's."""
+    if geometry is None:
+        return None
+    e = eye(geometry)
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=e.position,
+        look_target=e.look_target,
+        eye_up=e.eye_up,
+    )
+
+
 def blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
     """The default layout: the moving arm and the run's text beside six time-series panels.
 
@@ -210,15 +223,7 @@ def blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
         (e, s), control (v, u, the disturbance, +-umax), the model's accelerations (v_FA,
         f_hat) and its gain (g_hat), one unit to a panel.
     """
-    controls = None
-    if geometry is not None:
-        e = eye(geometry)
-        controls = rrb.EyeControls3D(
-            kind=rrb.Eye3DKind.Orbital,
-            position=e.position,
-            look_target=e.look_target,
-            eye_up=e.eye_up,
-        )
+    controls = eye_controls(geometry)
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -760,15 +765,7 @@ def comparison_blueprint(geometry: bodies.Arm | None = None) -> rrb.Blueprint:
     """The layout of a comparison: the arms overlaid in 3D, and one panel per quantity in
     which every controller is a line of its own colour (`palette`), with the recordings
     panel open, since a file holds one recording per scenario."""
-    controls = None
-    if geometry is not None:
-        e = eye(geometry)
-        controls = rrb.EyeControls3D(
-            kind=rrb.Eye3DKind.Orbital,
-            position=e.position,
-            look_target=e.look_target,
-            eye_up=e.eye_up,
-        )
+    controls = eye_controls(geometry)
 
     def panel(name: str, *entities: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(

@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from arm_control.errors import ModelError, OptionError
 from arm_control.outputs import bodies
+from arm_control.plant.hinges import listing
 
 if TYPE_CHECKING:
     from PIL import ImageFont
@@ -350,7 +351,7 @@ def _pick_camera(
     if camera is not None:
         cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if cam < 0:
-            cameras = bodies.object_names(model, mujoco.mjtObj.mjOBJ_CAMERA, model.ncam)
+            cameras = listing(model, mujoco.mjtObj.mjOBJ_CAMERA, model.ncam)
             raise OptionError(f"no camera {camera!r}; cameras are: {cameras}")
         return cam
     arm = bodies.arm_of_model(model)

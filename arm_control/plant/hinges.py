@@ -18,6 +18,8 @@ from arm_control.errors import ModelError
 
 #: The most hinges an arm may have (a 7-DOF research arm).
 MAX_JOINTS = 7
+#: What the arm needs of a model's joints and motors, as refusals say it.
+ARM_NEEDS = f"the arm needs 1 to {MAX_JOINTS} motors, each on exactly one joint, a hinge"
 
 _JOINT = mujoco.mjtObj.mjOBJ_JOINT
 _ACTUATOR = mujoco.mjtObj.mjOBJ_ACTUATOR
@@ -80,7 +82,12 @@ def read_hinges(model: mujoco.MjModel) -> Hinges:
             MAX_JOINTS hinges, an actuator that drives no joint or is not a plain motor, a
             hinge without a motor or with two.
     """
-    joints = _hinge_ids(model)
+    joints = hinge_ids(model, ARM_NEEDS)
+    if len(joints) > MAX_JOINTS:
+        raise ModelError(
+            f"the model has {len(joints)} hinges; the arm may have at most {MAX_JOINTS}; "
+            f"joints are: {_kinds(model)}"
+        )
     motors = _motors(model, joints)
     return Hinges(
         joint_ids=np.array(joints, dtype=np.int64),
@@ -95,13 +102,23 @@ def read_hinges(model: mujoco.MjModel) -> Hinges:
     )
 
 
-def _hinge_ids(m: mujoco.MjModel) -> list[int]:
-    """The joints, every one a hinge, in dof order; refused naming the first that is not."""
-    joints = ", ".join(
+def _kinds(m: mujoco.MjModel) -> str:
+    """The model's joints, each with its kind: "elbow (hinge), rail (slide)"."""
+    return ", ".join(
         f"{plain_name(m, _JOINT, j)} ({JOINT_KINDS.get(int(m.jnt_type[j]), '?')})"
         for j in range(m.njnt)
     )
-    need = f"the arm needs 1 to {MAX_JOINTS} motors, each on exactly one joint, a hinge"
+
+
+def hinge_ids(m: mujoco.MjModel, need: str) -> list[int]:
+    """The ids of the model's joints, every one a hinge, in dof order.
+
+    Args:
+        need: what the caller needs, said in the refusal ("the drawing poses hinges only").
+
+    Raises:
+        ModelError: the model has no joint, or a joint that is not a hinge (named).
+    """
     if m.njnt == 0:
         raise ModelError(f"the model has no joint; {need}; joints are: none")
     for j in range(m.njnt):
@@ -109,17 +126,13 @@ def _hinge_ids(m: mujoco.MjModel) -> list[int]:
         if kind == "free":
             raise ModelError(
                 f"joint {quoted_name(m, _JOINT, j)} is a free joint: the arm's base must be "
-                f"fixed to the world; {need}; joints are: {joints}"
+                f"fixed to the world; {need}; joints are: {_kinds(m)}"
             )
         if kind != "hinge":
             raise ModelError(
-                f"joint {quoted_name(m, _JOINT, j)} is a {kind} joint; {need}; joints are: {joints}"
+                f"joint {quoted_name(m, _JOINT, j)} is a {kind} joint; {need}; "
+                f"joints are: {_kinds(m)}"
             )
-    if m.njnt > MAX_JOINTS:
-        raise ModelError(
-            f"the model has {m.njnt} hinges; the arm may have at most {MAX_JOINTS}; "
-            f"joints are: {joints}"
-        )
     return sorted(range(m.njnt), key=lambda j: int(m.jnt_dofadr[j]))
 
 
