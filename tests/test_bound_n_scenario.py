@@ -69,8 +69,8 @@ def test_limit_refuses_what_it_does_not_model(tmp_path):
     sc = api.load_scenario(str(random_scenario(arm, tmp_path, duration=0.12)))
     with pytest.raises(ModelError, match=f"joint '{arm.joints[0]}' has frictionloss"):
         bn.of_scenario(sc)
-    with pytest.raises(OptionError, match="does not model a payload"):
-        bn.of_scenario(_two_link(payload={"mass_scale": 1.3, "time": 0.1}))
+    with pytest.raises(OptionError, match="inside a 0.01 s hold"):
+        bn.of_scenario(_two_link(payload={"mass_scale": 1.3, "time": 0.105}))
     with pytest.raises(OptionError, match="whole number of control_dt"):
         bn.of_scenario(_two_link(), grid_dt=0.0105)
     with pytest.raises(OptionError, match="whole number of --grid-dt"):
@@ -94,3 +94,39 @@ def test_cli_bound_on_two_links_reports_each_joint(tmp_path):
                    "--grid-dt", "0.0105"], tmp_path)  # fmt: skip
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "--grid-dt" in bad.stderr
+
+
+def test_payload_on_the_last_link_is_known_to_the_limit_and_replayed_by_the_loop():
+    # The payload lands on the elbow's link at 0.1 s: the limit solves the arm before and
+    # after it, and the closed loop (which lands it at the same tick) meets the same IAE.
+    sc = _two_link(duration=0.3, payload={"mass_scale": 1.6, "time": 0.1})
+    heavy = bn.of_scenario(sc)
+    calm = bn.of_scenario(_two_link(duration=0.3))
+    for b in (heavy, calm):
+        assert b.result.success, b.result.status
+        np.testing.assert_allclose(b.replay_iae_per_joint, b.result.iae_per_joint, rtol=1e-9)
+    assert abs(heavy.result.iae - calm.result.iae) > 1e-4 * calm.result.iae
+
+
+@pytest.mark.parametrize("seed", [12, pytest.param(18, marks=pytest.mark.slow)])
+def test_random_arm_episode_limit_knows_its_links_and_keys_its_content(tmp_path, seed):
+    from arm_control.experiments import bound as bound_mod
+    from arm_control.experiments import episodes as episodes_mod
+
+    arm = random_arm(seed, n=2 + seed % 2)
+    sc = api.load_scenario(str(random_scenario(arm, tmp_path, duration=0.12)))
+    sc = sc.replace(payload={"mass_scale": 1.5, "time": 0.06})
+    eps = episodes_mod.draw(sc, 2, 0, "mismatch")
+    problems = [bound_mod.episode_problem(sc, eps, b, sc.run.control_dt * 2) for b in (0, 1)]
+    summaries = [bound_mod.bound_summary(p) for p in problems]
+    for p, s in zip(problems, summaries, strict=True):
+        assert s["status"] == "ok", s["message"]
+        assert s["key"] == p.key() and len(s["iae_per_joint"]) == arm.n
+        # The closed loop, given this episode's arm (link masses, damping, payload), meets
+        # the limit's IAE: the limit solved that arm, not the scenario's.
+        assert s["replay_iae"] == pytest.approx(s["iae"], rel=1e-9)
+    # Other link masses are another problem: another key and another optimum.
+    assert problems[0].key() != problems[1].key()
+    assert summaries[0]["iae"] != summaries[1]["iae"]
+    again = bound_mod.episode_problem(sc, eps, 0, sc.run.control_dt * 2)
+    assert again.key() == problems[0].key()

@@ -142,7 +142,7 @@ def test_rollout_matches_the_prediction_and_adds_the_offset(models):
     # An acceleration offset d is an acceleration: the first substep's rises by kappa d.
     d = np.full(5, 2.0)
     shifted = mpc.rollout(0.2, 0.5, u, d)
-    kappa = float(mpc._kappa(np.array([0.2, 0.5])))
+    kappa = float(mpc._kappa(np.array([0.2, 0.5]))[0, 0])
     assert_allclose(shifted[0, 2] - rows[0, 2], kappa * 2.0, rtol=1e-12)
 
 

@@ -8,6 +8,7 @@ max |u|) the worst joint's. For one hinge the aggregate is that joint's figure.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -122,3 +123,16 @@ def of_trace(trace: Trace) -> dict[str, float | None]:
     """The arm's metrics of a Trace (`aggregate` of its joints'), against its scenario's
     duration; for one hinge, compute() of its ticks."""
     return aggregate(of_trace_per_joint(trace))
+
+
+def band_times(t: np.ndarray, error: np.ndarray, duration: float) -> dict[str, float | None]:
+    """t_reach and t_settle as the loop's metrics define them, and t_leave: the first time
+    after t_reach at which |e| leaves the band again (None if it never does, or never
+    reached it). For the bound, t_leave is where the saturated stretch begins to cost."""
+    m = compute(t, error, np.zeros_like(t), np.zeros_like(t), math.inf, duration)
+    t_leave = None
+    if m["t_reach"] is not None:
+        after = (t > m["t_reach"]) & (np.abs(error) > BAND)
+        idx = np.flatnonzero(after)
+        t_leave = float(t[idx[0]]) if len(idx) else None
+    return {"t_reach": m["t_reach"], "t_settle": m["t_settle"], "t_leave": t_leave}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -35,56 +34,145 @@ _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class PredictionModel(Protocol):
-    """x_ddot = f(theta, omega) + g(theta, omega) u with |u| <= u_max: what the MPC predicts with.
+    """x_ddot = f(q, qd) + G(q, qd) u with |u_i| <= u_max_i: what the MPC predicts with.
 
-    `fg` takes Python floats (and gives floats) or casadi symbols (and gives expressions).
+    On one joint `fg` takes Python floats (and gives floats) or casadi symbols (and gives
+    expressions); on n joints, (1, n) arrays (telemetry). `dynamics` gives the casadi
+    expressions of any n.
     """
 
     @property
-    def u_max(self) -> float:
-        """N m at the joint: the input bound of the optimal control problem."""
+    def joints(self) -> int:
+        """n, the joints predicted."""
+        ...
+
+    @property
+    def u_max(self) -> Any:
+        """N m at each joint: the input bound of the optimal control problem (a float for
+        one joint, (n,) for n)."""
         ...
 
     def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
         """f (rad/s^2) and g (rad/s^2 per N m) at (theta, omega)."""
         ...
 
+    def dynamics(self, q: Any, qd: Any) -> tuple[Any, Any]:
+        """f (n, 1) and the input matrix G (n, n) as casadi expressions of the columns
+        q, qd (n, 1)."""
+        ...
+
 
 class EstimatorModel:
     """Any estimator of f and g (eq. 9) as the MPC's prediction model, with an input bound.
 
-    The estimator's own `fg` is evaluated on casadi symbols (`ops.symbolic()`) to build the
-    optimal control problem and on floats for telemetry: one definition of the model for
-    the MPC and for every other law.
+    The estimator's own equations are evaluated on casadi symbols to build the optimal
+    control problem and on numbers for telemetry: one definition of the model for the MPC
+    and for every other law. One joint: `fg` on `ops.symbolic()`, G = g. n joints: the
+    estimator's (B, n) form on `ops.symbolic_array()`, G its full `input_matrix` (the
+    network's M^-1, coupling included).
 
     Args:
         estimator: e.g. the identified network (`NumpyEstimator`) or `ModelEstimator`.
-        u_max: the input bound, N m at the joint.
+        u_max: the input bound, N m at the joint: a number for one joint, n numbers for n.
     """
 
-    def __init__(self, estimator: Any, u_max: float):
-        if not (isinstance(u_max, (int, float)) and math.isfinite(u_max) and u_max > 0):
-            raise ValueError(f"u_max must be a finite number > 0, got {u_max!r}")
+    def __init__(self, estimator: Any, u_max: Any):
+        bound = np.atleast_1d(np.asarray(u_max, dtype=float)) if _numeric(u_max) else None
+        if bound is None or bound.ndim != 1 or not np.all(np.isfinite(bound) & (bound > 0)):
+            raise ValueError(f"u_max must be finite numbers > 0, one per joint, got {u_max!r}")
         self.estimator = estimator
-        self.u_max = float(u_max)
+        self.joints = len(bound)
+        self.u_max: Any = float(bound[0]) if self.joints == 1 else bound
 
     def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+        if self.joints > 1:
+            return self.estimator.fg(theta, omega, ops_mod.ARRAY)
         o = ops_mod.FLOAT if isinstance(theta, float) else ops_mod.symbolic()
         return self.estimator.fg(theta, omega, o)
 
+    def dynamics(self, q: Any, qd: Any) -> tuple[Any, Any]:
+        import casadi as ca
+
+        if self.joints == 1:
+            return self.fg(q[0], qd[0])
+        o = ops_mod.symbolic_array()
+        rows = [np.array([[q[i] for i in range(self.joints)]], dtype=object),
+                np.array([[qd[i] for i in range(self.joints)]], dtype=object)]  # fmt: skip
+        f, _ = self.estimator.fg(*rows, o)
+        G = self.estimator.input_matrix(*rows, o)
+        n = self.joints
+        return (
+            ca.vertcat(*[f[0, i] for i in range(n)]),
+            ca.vertcat(*[ca.horzcat(*[G[0, i, j] for j in range(n)]) for i in range(n)]),
+        )
+
+
+def _numeric(x: Any) -> bool:
+    """A number or a sequence of numbers (never a bool)."""
+    values = np.ravel(np.asarray(x, dtype=object))
+    return len(values) > 0 and all(
+        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+        for v in values
+    )
+
 
 class LevelledEstimator(Protocol):
-    """An estimator with a learned saturation level `a` (N m), as the identified network is."""
+    """An estimator with learned saturation levels (N m), as the identified network is:
+    `a` for one joint, `levels` (n,) for n."""
 
-    a: float
+    joints: int
+    levels: np.ndarray
 
     def fg(self, theta: Any, omega: Any, o: Any) -> tuple[Any, Any]: ...
 
 
-def network_model(est: LevelledEstimator) -> EstimatorModel:
-    """The identified network as the prediction model, bounded by its learned level a:
-    within |u| <= a the network's phi_hat is 0, so x_ddot_hat = f_hat + g_hat u."""
-    return EstimatorModel(est, est.a)
+def network_model(est: LevelledEstimator, umax: Any = None) -> EstimatorModel:
+    """The identified network as the prediction model, bounded by its learned levels a_i:
+    within |u_i| <= a_i the network's phi_hat is 0, so x_ddot_hat = f_hat + G_hat u. On n
+    joints the bound is also kept within the motors' `umax` (n,), so that |u_i| <= umax_i
+    whatever the network learned; one joint keeps its level alone."""
+    if est.joints == 1:
+        return EstimatorModel(est, float(est.levels[0]))
+    levels = np.asarray(est.levels, dtype=float)
+    if umax is not None:
+        levels = np.minimum(levels, np.asarray(umax, dtype=float))
+    return EstimatorModel(est, levels)
+
+
+class RigidModel:
+    """The true rigid body of an n-hinge MJCF as the MPC's prediction model (a reference
+    for what the network's model costs): f = M^-1 (-b - D qd), G = M^-1
+    (`plant.rigid_body`), bounded by the motors' limits.
+
+    Args:
+        model: the compiled MjModel of a motor-driven hinge tree (its true masses).
+    """
+
+    def __init__(self, model: Any):
+        import casadi as ca
+
+        from arm_control.plant import rigid_body as rb
+
+        self.tree = rb.hinge_tree(model)
+        self.joints = self.tree.n
+        self.u_max: Any = np.minimum(-self.tree.tau_min, self.tree.tau_max)
+        q, qd = ca.SX.sym("q", self.joints), ca.SX.sym("qd", self.joints)
+        f, G = self.dynamics(q, qd)
+        self._fg = ca.Function("fg", [q, qd], [f, ca.diag(G)])
+
+    def dynamics(self, q: Any, qd: Any) -> tuple[Any, Any]:
+        import casadi as ca
+
+        from arm_control.plant import rigid_body as rb
+
+        n = self.joints
+        f = rb.forward_dynamics(self.tree, q, qd, ca.DM.zeros(n, 1))
+        G = ca.solve(rb.mass_matrix(self.tree, q), ca.DM.eye(n))
+        return f, G
+
+    def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
+        f, g = self._fg(np.ravel(theta), np.ravel(omega))
+        return np.asarray(f).reshape(1, -1), np.asarray(g).reshape(1, -1)
 
 
 def arm_model(params: ArmParams) -> EstimatorModel:
@@ -95,24 +183,30 @@ def arm_model(params: ArmParams) -> EstimatorModel:
 
 
 class MPC(Law):
-    """Nonlinear MPC on a prediction model, re-solved every `gains.rate` seconds.
+    """Nonlinear MPC on a prediction model of n joints, re-solved every `gains.rate` seconds.
 
-    At t_k, with the measured state x_k = (theta, omega), it solves
+    At t_k, with the measured state x_k = (q, qd), it solves
 
-        min  sum_{j=1..N} rate S_j + w_du sum_{j=0..N-1} (u_j - u_{j-1})^2
-        s.t. X_0 = x_k,  X_{j+1} = F(X_j, u_j),  |u_j| <= u_max,
-             S_j >= theta_j - x_d(t_k + j rate),  S_j >= -(theta_j - x_d(t_k + j rate)),
+        min  sum_{j=1..N} rate sum_i S_ij + w_du sum_{j=0..N-1} |u_j - u_{j-1}|^2
+        s.t. X_0 = x_k,  X_{j+1} = F(X_j, u_j),  |u_ij| <= u_max_i,
+             S_ij >= q_ij - x_d,i(t_k + j rate),  S_ij >= -(q_ij - x_d,i(t_k + j rate)),
 
-    an IAE over the horizon made smooth by the slacks S_j (u_{-1} is the command held
-    now), by multiple shooting with IPOPT. F is `substeps` steps of h = rate / substeps of
-    the semi-implicit Euler that MuJoCo's Euler integrator takes, with the damping implicit:
+    an IAE over the horizon and the joints made smooth by the slacks S_ij (u_{-1} is the
+    command held now), by multiple shooting with IPOPT. F is `substeps` steps of h = rate /
+    substeps of the semi-implicit Euler that MuJoCo's Euler integrator takes, with the
+    damping implicit:
 
-        omega' = omega + h (f + g u) / (1 - h df/domega),   theta' = theta + h omega'.
+        qd' = qd + K h (f + G u),   q' = q + h qd',   K = (I - h df/dqd)^-1,
 
-    df/domega (-d/I on a damped arm) is evaluated once per solve at x_k. u_0 is then held
-    until the next solve. A failed solve falls back on the warm start's first control.
+    K evaluated once per solve at x_k (on one joint 1 / (1 - h df/domega), -d/I's share
+    on a damped arm). u_0 is then held until the next solve. A failed solve falls back on
+    the warm start's first control.
+
+    One joint runs on Python floats (`ops.FLOAT`); n joints on (1, n) arrays (one arm: the
+    MPC has no batch path).
 
     Attributes:
+        joints: n.
         solve_times: s, the wall time of every solve since reset.
         solve_cpu_times: s, the process's CPU time of every solve since reset (on a shared
             machine the wall time also counts waiting for a core).
@@ -146,11 +240,13 @@ class MPC(Law):
         self.surface_c = (surface if surface is not None else SMCGains()).c
         self.reference = reference
         self.gains = gains if gains is not None else MPCGains()
-        self.u_max = float(model.u_max)
+        self.joints = int(model.joints)
+        self.u_max = model.u_max
+        self._bound = np.atleast_1d(np.asarray(model.u_max, dtype=float))
         n, m = self.gains.intervals, self.gains.substeps
         sizes.refuse_past(
             f"the MPC's horizon of {n} intervals x {m} substeps",
-            BYTES_PER_NODE * n * (m + 1),
+            BYTES_PER_NODE * n * (m + 1) * self.joints,
             "shorten [controller.mpc] horizon, or lengthen its rate",
         )
         self._build()
@@ -162,25 +258,30 @@ class MPC(Law):
         self._guess: np.ndarray | None = None
         self._lam_x: np.ndarray | None = None
         self._lam_g: np.ndarray | None = None
-        self._plan = np.empty(0)
+        self._plan = np.empty((0, self.joints))
 
     def _build(self) -> None:
         # casadi is imported here, so that reading a scenario's [controller.mpc] is cheap.
         import casadi as ca
 
-        gains, model = self.gains, self.model
+        gains, model, nj = self.gains, self.model, self.joints
         n, m = gains.intervals, gains.substeps
         h = gains.rate / m
-        x = ca.SX.sym("x", 2)
-        u = ca.SX.sym("u")
-        kappa = ca.SX.sym("kappa")  # 1 / (1 - h df/domega), fixed over one solve
-        d = ca.SX.sym("d")  # rad/s^2, an acceleration added to the model's (0 for the MPC)
-        f, g = model.fg(x[0], x[1])
-        self._kappa = ca.Function("kappa", [x], [1.0 / (1.0 - h * ca.jacobian(f, x[1]))])
-        omega = x[1] + h * (f + g * u + d) * kappa
-        # One semi-implicit Euler step of h: the (theta, omega) after it and its acceleration.
+        x = ca.SX.sym("x", 2 * nj)
+        u = ca.SX.sym("u", nj)
+        # K = (I - h df/dqd)^-1, fixed over one solve; d (rad/s^2) an acceleration added to
+        # the model's (0 for the MPC).
+        kappa = ca.SX.sym("kappa", nj, nj)
+        d = ca.SX.sym("d", nj)
+        q, qd = x[:nj], x[nj:]
+        f, G = model.dynamics(q, qd)
+        self._jacobian = ca.Function("df_dqd", [x], [ca.jacobian(f, qd)])
+        self._h = h
+        acc = f + ca.mtimes(G, u) + d
+        omega = qd + ca.mtimes(kappa, h * acc)
+        # One semi-implicit Euler step of h: the (q, qd) after it and its acceleration.
         self._substep = ca.Function(
-            "step", [x, u, kappa, d], [ca.vertcat(x[0] + h * omega, omega), (f + g * u + d) * kappa]
+            "step", [x, u, kappa, d], [ca.vertcat(q + h * omega, omega), ca.mtimes(kappa, acc)]
         )
         xs = x
         for _ in range(m):
@@ -194,21 +295,26 @@ class MPC(Law):
         # derivatives casadi builds from the interval's once, so that building stays cheap
         # (expanded, afsmc_plan's offline plan of 1000 x 10 substeps took 8 to 20 s in
         # nlpsol, in C, where no signal is handled; over MX under 0.1 s). See SX_NODES.
-        sym: Any = ca.SX if n * m <= SX_NODES else ca.MX  # one type for the stubs
+        sym: Any = ca.SX if n * m * nj <= SX_NODES else ca.MX  # one type for the stubs
         self._symbolic = sym.__name__
-        X = sym.sym("X", 2, n + 1)
-        U = sym.sym("U", 1, n)
-        S = sym.sym("S", 1, n)
-        # The parameters: x_k, the reference at nodes 1..N, kappa, the command held now and
+        X = sym.sym("X", 2 * nj, n + 1)
+        U = sym.sym("U", nj, n)
+        S = sym.sym("S", nj, n)
+        # The parameters: x_k, the reference at nodes 1..N, K, the command held now and
         # the acceleration offset of each interval.
-        P = sym.sym("P", 2 + n + 2 + n)
-        ref, kappa_p, u_prev = P[2 : 2 + n].T, P[2 + n], P[3 + n]
-        offset = P[4 + n :].T
-        e = X[0, 1:] - ref
-        du = ca.horzcat(U[0, 0] - u_prev, U[0, 1:] - U[0, :-1])
-        cost = gains.rate * ca.sum2(S) + gains.du_weight * ca.sumsqr(du)
+        sizes_p = (2 * nj, nj * n, nj * nj, nj, nj * n)
+        P = sym.sym("P", sum(sizes_p))
+        cut = np.cumsum((0,) + sizes_p)
+        x_k = P[cut[0] : cut[1]]
+        ref = ca.reshape(P[cut[1] : cut[2]], nj, n)
+        kappa_p = ca.reshape(P[cut[2] : cut[3]], nj, nj)
+        u_prev = P[cut[3] : cut[4]]
+        offset = ca.reshape(P[cut[4] : cut[5]], nj, n)
+        e = X[:nj, 1:] - ref
+        du = ca.horzcat(U[:, 0] - u_prev, U[:, 1:] - U[:, :-1])
+        cost = gains.rate * ca.sum2(ca.sum1(S)) + gains.du_weight * ca.sumsqr(du)
         constraints = ca.vertcat(
-            X[:, 0] - P[:2],
+            X[:, 0] - x_k,
             ca.vec(X[:, 1:] - interval(X[:, :-1], U, ca.repmat(kappa_p, 1, n), offset)),
             ca.vec(S - e),
             ca.vec(S + e),
@@ -237,30 +343,42 @@ class MPC(Law):
                 "warm_start_bound_push": 1e-6,
                 "warm_start_mult_bound_push": 1e-6,
             }
+        nx = 2 * nj * (n + 1)
+        nw, ng = nx + 2 * nj * n, 2 * nj + 4 * nj * n
         # IPOPT stops at its next iteration on Ctrl-C or SIGTERM (see `interrupts`).
         # The callback must outlive the solver, which holds no Python reference to it.
-        self._stop = interrupts.ipopt_stop(4 * n + 2, 2 + 4 * n, 2 * n + 4)
+        self._stop = interrupts.ipopt_stop(nw, ng, int(P.shape[0]))
         self._solver = ca.nlpsol(
             "mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, **self._stop}
         )
-        nx = 2 * (n + 1)
-        inf = np.full(n, np.inf)
-        self._lbx = np.r_[np.full(nx, -np.inf), np.full(n, -self.u_max), -inf]
-        self._ubx = np.r_[np.full(nx, np.inf), np.full(n, self.u_max), inf]
-        self._lbg = np.zeros(2 + 4 * n)
-        self._ubg = np.r_[np.zeros(2 + 2 * n), inf, inf]
+        inf = np.full(nj * n, np.inf)
+        bound = np.tile(self._bound, n)
+        self._lbx = np.r_[np.full(nx, -np.inf), -bound, -inf]
+        self._ubx = np.r_[np.full(nx, np.inf), bound, inf]
+        self._lbg = np.zeros(ng)
+        self._ubg = np.r_[np.zeros(2 * nj + 2 * nj * n), inf, inf]
         self._n, self._nx = n, nx
 
-    def reset(self, n: int, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
-        """Start a run at control interval `dt` (s): one arm, on Python floats.
+    def _kappa(self, x: np.ndarray) -> np.ndarray:
+        """K = (I - h df/dqd)^-1 at the state x (2n,), (n, n)."""
+        J = np.asarray(self._jacobian(x), dtype=np.float64).reshape(self.joints, self.joints)
+        A = np.eye(self.joints) - self._h * J
+        # One joint: 1 / (1 - h df/domega), as written (LAPACK's inverse of a 1 x 1 is too).
+        return 1.0 / A if self.joints == 1 else np.linalg.inv(A)
+
+    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
+        """Start a run at control interval `dt` (s): one arm, on Python floats for one
+        joint, on (1, n) arrays (`n` the shape (1, joints)) for n.
 
         Raises:
-            ValueError: batch ops, or `gains.rate` is not a whole multiple of dt.
+            ValueError: more than one arm, the wrong number of joints or the wrong
+                flavour, or `gains.rate` is not a whole multiple of dt.
         """
-        if not ops.scalar:
+        shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
+        if shape[0] != 1 or shape[1] != self.joints or ops.scalar != (self.joints == 1):
             raise ValueError(
-                f"the MPC runs one arm on Python floats (ops.FLOAT); it has no batch path, "
-                f"got array ops with n = {n}"
+                f"the MPC runs one arm of its model's {self.joints} joint(s), on Python "
+                f"floats for one joint and on (1, n) arrays for n; got {n} on {ops.name}"
             )
         super().reset(n, dt, ops)
         ratio = self.gains.rate / dt
@@ -270,43 +388,46 @@ class MPC(Law):
             )
         self._ticks_per_solve = round(ratio)
         self._k = 0
-        self._u = 0.0
+        self._u: Any = 0.0 if self.joints == 1 else np.zeros((1, self.joints))
         self._guess = self._lam_x = self._lam_g = None
-        self._plan = np.empty(0)
+        self._plan = np.empty((0, self.joints))
         self.solve_times, self.solve_cpu_times, self.iterations = [], [], []
         self.failures = 0
 
     @property
     def plan(self) -> np.ndarray:
-        """u_0 .. u_{N-1}, N m: the controls planned from the latest solve's time on, (N,).
+        """u_0 .. u_{N-1}, N m: the controls planned from the latest solve's time on, (N,)
+        for one joint, (N, n) for n.
 
         After a failed solve, the last good plan shifted to now. Empty before any plan.
         """
-        return self._plan.copy()
+        return (self._plan[:, 0] if self.joints == 1 else self._plan).copy()
 
-    def predict(self, theta: float, omega: float, u: Any) -> np.ndarray:
+    def _state(self, theta: Any, omega: Any) -> np.ndarray:
+        return np.concatenate([np.ravel(theta), np.ravel(omega)]).astype(np.float64)
+
+    def predict(self, theta: Any, omega: Any, u: Any) -> np.ndarray:
         """The model's prediction from (theta, omega) under controls u held one interval each.
 
         Args:
-            theta: rad.
-            omega: rad/s.
-            u: N m, (J,), one control per interval of `gains.rate`.
+            theta: rad, a float or (n,).
+            omega: rad/s, likewise.
+            u: N m, (J,) for one joint or (J, n): one control per interval of `gains.rate`.
 
         Returns:
-            (J + 1, 2): (theta, omega) at the nodes, the first the given state.
+            (J + 1, 2 n): (q, qd) at the nodes, the first the given state.
         """
-        x = np.array([theta, omega], dtype=np.float64)
-        kappa = float(self._kappa(x))
+        x = self._state(theta, omega)
+        kappa = self._kappa(x)
         out = [x]
-        for uj in np.asarray(u, dtype=np.float64).ravel():
-            x = np.asarray(self._interval(x, uj, kappa, 0.0)).ravel()
+        for uj in np.asarray(u, dtype=np.float64).reshape(-1, self.joints):
+            x = np.asarray(self._interval(x, uj, kappa, np.zeros(self.joints))).ravel()
             out.append(x)
         return np.array(out)
 
-    def step(
-        self, theta: float, omega: float, acc: float, xd: float, xd_dot: float, xd_ddot: float
-    ) -> float:
-        """The command v, N m: u_0 of the latest solve, held between solves.
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        """The command v, N m: u_0 of the latest solve, held between solves (a float on one
+        joint, (1, n) on n).
 
         `acc` and `xd_ddot` are not used; `xd` and `xd_dot` only for the telemetry s.
         """
@@ -315,30 +436,30 @@ class MPC(Law):
         self._k += 1
         self.f_hat, self.g_hat = self.model.fg(theta, omega)
         self.s = sliding_surface(theta - xd, omega - xd_dot, self.surface_c)
-        return self._u
+        return self._u if self.joints == 1 else self._u.copy()
 
-    def _solve(self, t: float, theta: float, omega: float) -> None:
+    def _solve(self, t: float, theta: Any, omega: Any) -> None:
         self.solve(t, theta, omega)
 
     def solve(
         self,
         t: float,
-        theta: float,
-        omega: float,
+        theta: Any,
+        omega: Any,
         *,
         offset: np.ndarray | None = None,
-        u_max: float | None = None,
+        u_max: Any = None,
         shift: int = 1,
     ) -> bool:
         """Solve the horizon from (theta, omega) at t; `plan` is then its controls.
 
         Args:
             t: s, the time of the state.
-            theta, omega: rad, rad/s: the state the horizon starts from.
-            offset: rad/s^2, (N,): an acceleration added to the model's in each interval
-                (a disturbance estimate); zeros when None.
-            u_max: N m, the input bound of this solve (at most the model's); the model's
-                when None.
+            theta, omega: rad, rad/s: the state the horizon starts from (floats, or (n,)).
+            offset: rad/s^2, (N,) for one joint or (N, n): an acceleration added to the
+                model's in each interval (a disturbance estimate); zeros when None.
+            u_max: N m, the input bound of this solve (at most the model's, per joint); the
+                model's when None.
             shift: intervals between this solve and the last, for the warm start.
 
         Returns:
@@ -353,20 +474,23 @@ class MPC(Law):
     def _solve_held(
         self,
         t: float,
-        theta: float,
-        omega: float,
+        theta: Any,
+        omega: Any,
         offset: np.ndarray | None,
-        u_max: float | None,
+        u_max: Any,
         shift: int,
     ) -> bool:
-        n, nx = self._n, self._nx
+        n, nx, nj = self._n, self._nx, self.joints
         rate = self.gains.rate
-        bound = self.u_max if u_max is None else min(float(u_max), self.u_max)
-        self._lbx[nx : nx + n], self._ubx[nx : nx + n] = -bound, bound
-        d = np.zeros(n) if offset is None else np.asarray(offset, dtype=np.float64)
-        ref = reference_mod.evaluate(self.reference, t + rate * np.arange(1, n + 1))[0]
-        x0 = np.array([theta, omega])
-        p = np.r_[x0, ref, float(self._kappa(x0)), self._u, d]
+        bound = self._bound if u_max is None else np.minimum(u_max, self._bound)
+        bounds = np.tile(bound, n)
+        self._lbx[nx : nx + nj * n], self._ubx[nx : nx + nj * n] = -bounds, bounds
+        d = np.zeros(nj * n) if offset is None else np.asarray(offset, dtype=np.float64).ravel()
+        # (N, n): row j the reference at node j + 1, so that its ravel is the (n, N) vec.
+        ref = reference_mod.evaluate(self.reference, t + rate * np.arange(1, n + 1), nj)[0]
+        x0 = self._state(theta, omega)
+        u_held = np.ravel(self._u).astype(np.float64)
+        p = np.r_[x0, ref.ravel(), self._kappa(x0).ravel(order="F"), u_held, d]
         args: dict[str, Any] = {
             "p": p,
             "lbx": self._lbx,
@@ -376,66 +500,69 @@ class MPC(Law):
         }
         if self._guess is not None and self.gains.warm_start:
             guess = self._guess.copy()
-            guess[nx : nx + n] = np.clip(guess[nx : nx + n], -bound, bound)
+            guess[nx : nx + nj * n] = np.clip(guess[nx : nx + nj * n], -bounds, bounds)
             args |= {"x0": guess, "lam_x0": self._lam_x, "lam_g0": self._lam_g}
         else:
             # Cold: the state held where it is, no torque, the slacks at the errors.
-            args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(n), np.abs(theta - ref)]
+            args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(nj * n), np.abs(x0[:nj] - ref).ravel()]
         started, started_cpu = time.perf_counter(), time.process_time()
         sol = self._solver(**args)
         self.solve_times.append(time.perf_counter() - started)
         self.solve_cpu_times.append(time.process_time() - started_cpu)
         stats = self._solver.stats()
         self.iterations.append(int(stats["iter_count"]))
+        w = self._guess
         if stats["return_status"] in _SOLVED:
             w = np.asarray(sol["x"]).ravel()
-            self._plan = np.clip(w[nx : nx + n], -bound, bound)
-            self._u = float(self._plan[0])
-            self._guess = _shift(w, n, shift)
-            self._lam_x = _shift(np.asarray(sol["lam_x"]).ravel(), n, shift)
-            self._lam_g = _shift_constraints(np.asarray(sol["lam_g"]).ravel(), n, shift)
-            return True
-        self.failures += 1
-        if self._guess is not None:
-            # The last good plan, shifted once more per failure, so that its first
-            # control is the one planned for now.
-            self._plan = np.clip(self._guess[nx : nx + n], -bound, bound)
-            self._u = float(self._plan[0])
-            self._guess = _shift(self._guess, n, shift)
-            assert self._lam_x is not None and self._lam_g is not None
-            self._lam_x = _shift(self._lam_x, n, shift)
-            self._lam_g = _shift_constraints(self._lam_g, n, shift)
-        return False
+            self._lam_x = np.asarray(sol["lam_x"]).ravel()
+            self._lam_g = np.asarray(sol["lam_g"]).ravel()
+        else:
+            self.failures += 1
+        if w is None:
+            return False
+        # The plan solved now, or after a failure the last good plan shifted once more per
+        # failure, so that its first control is the one planned for now.
+        self._plan = np.clip(w[nx : nx + nj * n].reshape(n, nj), -bound, bound)
+        self._u = float(self._plan[0, 0]) if nj == 1 else self._plan[:1].copy()
+        self._guess = _shift(w, n, shift, nj)
+        assert self._lam_x is not None and self._lam_g is not None
+        self._lam_x = _shift(self._lam_x, n, shift, nj)
+        self._lam_g = _shift_constraints(self._lam_g, n, shift, nj)
+        return stats["return_status"] in _SOLVED
 
     def rollout(
-        self, theta: float, omega: float, u: np.ndarray, offset: np.ndarray | None = None
+        self, theta: Any, omega: Any, u: np.ndarray, offset: np.ndarray | None = None
     ) -> np.ndarray:
         """The model's states and accelerations at every substep under controls u.
 
         Args:
-            theta, omega: rad, rad/s: the start.
-            u: N m, (J,), one control per interval of `gains.rate`.
-            offset: rad/s^2, (J,): the acceleration offset of each interval; zeros if None.
+            theta, omega: rad, rad/s: the start (floats, or (n,)).
+            u: N m, (J,) for one joint or (J, n): one control per interval of `gains.rate`.
+            offset: rad/s^2, like u: the acceleration offset of each interval; zeros if None.
 
         Returns:
-            (J substeps + 1, 3): theta, omega and the acceleration taken from each node (the
+            (J substeps + 1, 3 n): q, qd and the acceleration taken from each node (the
             last row's acceleration repeats the one before it).
         """
-        m = self.gains.substeps
-        u = np.repeat(np.asarray(u, dtype=np.float64).ravel(), m)
-        d = np.zeros(len(u)) if offset is None else np.repeat(np.asarray(offset, float), m)
-        x0 = np.array([theta, omega])
-        kappa = float(self._kappa(x0))
+        m, nj = self.gains.substeps, self.joints
+        u = np.repeat(np.asarray(u, dtype=np.float64).reshape(-1, nj), m, axis=0)
+        d = (
+            np.zeros_like(u)
+            if offset is None
+            else np.repeat(np.asarray(offset, float).reshape(-1, nj), m, axis=0)
+        )
+        x0 = self._state(theta, omega)
+        kappa = self._kappa(x0)
         steps = self._rollouts.get(len(u))
         if steps is None:
             steps = self._rollouts[len(u)] = self._substep.mapaccum(len(u))
-        xs, acc = steps(x0, u[None, :], kappa, d[None, :])
-        xs, acc = np.asarray(xs), np.asarray(acc).ravel()
-        out = np.empty((len(u) + 1, 3))
-        out[0, :2] = x0
-        out[1:, :2] = xs.T
-        out[:-1, 2] = acc
-        out[-1, 2] = acc[-1]
+        xs, acc = steps(x0, u.T, kappa, d.T)
+        xs, acc = np.asarray(xs), np.asarray(acc)
+        out = np.empty((len(u) + 1, 3 * nj))
+        out[0, : 2 * nj] = x0
+        out[1:, : 2 * nj] = xs.T
+        out[:-1, 2 * nj :] = acc.T
+        out[-1, 2 * nj :] = acc[:, -1]
         return out
 
 
@@ -446,25 +573,29 @@ def _shift_rows(v: np.ndarray, width: int, k: int = 1) -> np.ndarray:
     return np.concatenate([blocks[k:], np.repeat(blocks[-1:], k, axis=0)]).ravel()
 
 
-def _shift(w: np.ndarray, n: int, k: int = 1) -> np.ndarray:
-    """The decision vector [X (2 (N + 1)), U (N), S (N)] (or its bound multipliers) k
-    intervals later: what was planned for t_k + k rate becomes the plan for now."""
-    nx = 2 * (n + 1)
+def _shift(w: np.ndarray, n: int, k: int = 1, joints: int = 1) -> np.ndarray:
+    """The decision vector [X (2 n_j (N + 1)), U (n_j N), S (n_j N)] (or its bound
+    multipliers) k intervals later: what was planned for t_k + k rate becomes the plan for
+    now."""
+    nx = 2 * joints * (n + 1)
+    nu = joints * n
     return np.concatenate(
-        [_shift_rows(w[:nx], 2, k), _shift_rows(w[nx : nx + n], 1, k),
-         _shift_rows(w[nx + n :], 1, k)]
+        [_shift_rows(w[:nx], 2 * joints, k), _shift_rows(w[nx : nx + nu], joints, k),
+         _shift_rows(w[nx + nu :], joints, k)]
     )  # fmt: skip
 
 
-def _shift_constraints(lam: np.ndarray, n: int, k: int = 1) -> np.ndarray:
-    """The constraint multipliers [x_0 (2), dynamics (2 N), S - e (N), S + e (N)] shifted
-    likewise; the initial-state ones stay."""
+def _shift_constraints(lam: np.ndarray, n: int, k: int = 1, joints: int = 1) -> np.ndarray:
+    """The constraint multipliers [x_0 (2 n_j), dynamics (2 n_j N), S - e (n_j N), S + e
+    (n_j N)] shifted likewise; the initial-state ones stay."""
+    a, b = 2 * joints, 2 * joints * (n + 1)
+    c = b + joints * n
     return np.concatenate(
         [
             # The initial-state multipliers are kept: a guess, as good as any at this size.
-            lam[:2],
-            _shift_rows(lam[2 : 2 + 2 * n], 2, k),
-            _shift_rows(lam[2 + 2 * n : 2 + 3 * n], 1, k),
-            _shift_rows(lam[2 + 3 * n :], 1, k),
+            lam[:a],
+            _shift_rows(lam[a:b], 2 * joints, k),
+            _shift_rows(lam[b:c], joints, k),
+            _shift_rows(lam[c:], joints, k),
         ]
     )

@@ -15,15 +15,20 @@ class OpenLoop(Law):
     """v_k = u[k // hold]: a plan replayed without feedback (the physical limit's check).
 
     Args:
-        u: the torques, N m at the joint, one per interval of `hold` ticks; past the end
-            the last one is held.
+        u: the torques, N m at the joint, one per interval of `hold` ticks: (N,) for one
+            joint, (N, n) for n; past the end the last one is held.
         hold: control ticks per value, >= 1.
     """
 
     name = "open_loop"
 
     def __init__(self, u: npt.ArrayLike, hold: int = 1):
-        self.u = [float(x) for x in np.asarray(u, dtype=float).reshape(-1)]
+        a = np.asarray(u, dtype=float)
+        # One joint: Python floats (the float path); n joints: one (n,) row per interval.
+        self.u: list[Any] = (
+            [float(x) for x in a.reshape(-1)] if a.ndim <= 1 or a.shape[1] == 1
+            else [row.copy() for row in a.reshape(len(a), -1)]
+        )  # fmt: skip
         if not self.u:
             raise ValueError("OpenLoop needs at least one torque")
         if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:

@@ -287,7 +287,31 @@ class _Symbolic:
         self.weighted_sum = weighted_sum
 
 
+class _SymbolicArray:
+    """casadi scalars held in numpy object arrays of shape (B, n): an estimator's (B, n)
+    form (the n-joint network) evaluated into expressions, entry by entry (the MPC on n
+    joints)."""
+
+    scalar = False
+    exact = True
+    name = "symbolic array"
+
+    def __init__(self) -> None:
+        import casadi as ca
+
+        def entrywise(fn: Callable[..., Any], args: int) -> Callable[..., Any]:
+            ufunc = np.frompyfunc(fn, args, 1)
+            return lambda *x: ufunc(*x)
+
+        self.tanh, self.cos, self.erf = (entrywise(f, 1) for f in (ca.tanh, ca.cos, ca.erf))
+        self.abs = entrywise(ca.fabs, 1)
+        self.maximum, self.minimum = entrywise(ca.fmax, 2), entrywise(ca.fmin, 2)
+        self.where = entrywise(ca.if_else, 3)
+        self.clip = entrywise(lambda x, lo, hi: ca.fmin(ca.fmax(x, lo), hi), 3)
+
+
 _SYMBOLIC: list[_Symbolic] = []
+_SYMBOLIC_ARRAY: list[_SymbolicArray] = []
 
 
 def symbolic() -> _Symbolic:
@@ -295,3 +319,10 @@ def symbolic() -> _Symbolic:
     if not _SYMBOLIC:
         _SYMBOLIC.append(_Symbolic())
     return _SYMBOLIC[0]
+
+
+def symbolic_array() -> _SymbolicArray:
+    """The casadi flavour on (B, n) object arrays, built on first use like `symbolic`."""
+    if not _SYMBOLIC_ARRAY:
+        _SYMBOLIC_ARRAY.append(_SymbolicArray())
+    return _SYMBOLIC_ARRAY[0]

@@ -705,14 +705,14 @@ def replay(scenario: Scenario, problem: BoundProblem, u: npt.ArrayLike) -> dict[
 
 def solution_dict(result: BoundResult, *, replay_iae: float | None = None) -> dict[str, Any]:
     """The result's scalars for a JSON output (NaN becomes None), with the bound's own
-    t_reach, t_settle and t_leave (`band_times`)."""
+    t_reach, t_settle and t_leave (`metrics.band_times`)."""
 
     def num(x: float) -> float | None:
         return None if x is None or not math.isfinite(x) else float(x)
 
     duration = float(result.t[-1] + (result.t[1] - result.t[0])) if len(result.t) > 1 else 0.0
     return {
-        **band_times(result.t, result.error, duration),
+        **metrics.band_times(result.t, result.error, duration),
         "status": result.status,
         "iae": num(result.iae),
         "ise": num(result.ise),
@@ -761,25 +761,18 @@ class Bound:
 def bound_of(scenario: Scenario, grid_dt: float | None = None) -> Bound:
     """Solve the scenario's physical limit and replay it through the closed loop.
 
-    A failed solve is returned with status "failed" and IPOPT's reason, not raised.
+    A failed solve is returned with status "failed" and IPOPT's reason, not raised. An arm
+    of n > 1 hinges gets `bound_n.of_scenario`, whose `to_dict` has the same keys (and
+    each per joint).
     """
+    if scenario.arm.n_joints > 1:
+        from arm_control.experiments import bound_n
+
+        return bound_n.of_scenario(scenario, grid_dt)  # type: ignore[return-value]
     problem = problem_of(scenario, grid_dt)
     result = solve(problem)
     rp = replay(scenario, problem, result.u) if result.status == "ok" else None
     return Bound(scenario.name, problem, result, rp)
-
-
-def band_times(t: np.ndarray, error: np.ndarray, duration: float) -> dict[str, float | None]:
-    """t_reach and t_settle as the loop's metrics define them, and t_leave: the first time
-    after t_reach at which |e| leaves the band again (None if it never does, or never
-    reached it). For the bound, t_leave is where the saturated stretch begins to cost."""
-    m = metrics.compute(t, error, np.zeros_like(t), np.zeros_like(t), math.inf, duration)
-    t_leave = None
-    if m["t_reach"] is not None:
-        after = (t > m["t_reach"]) & (np.abs(error) > metrics.BAND)
-        idx = np.flatnonzero(after)
-        t_leave = float(t[idx[0]]) if len(idx) else None
-    return {"t_reach": m["t_reach"], "t_settle": m["t_settle"], "t_leave": t_leave}
 
 
 def episode_problem(
@@ -788,7 +781,15 @@ def episode_problem(
     """The bound's problem of episode b of `episodes` (an `experiments.episodes.Episodes`):
     the scenario's problem with the episode's arm, initial angle, disturbances and payload
     (the scenario's payload mass_scale times the episode's factor, at the scenario's time),
-    all of which the bound knows."""
+    all of which the bound knows. An arm of n > 1 hinges gets a `bound_n.EpisodeProblem`
+    (per-link masses, per-joint damping and start, the payload on the last link), which
+    `bound_summary` solves alike."""
+    if scenario.arm.n_joints > 1:
+        from arm_control.experiments import bound_n
+
+        return bound_n.EpisodeProblem(  # type: ignore[return-value]
+            scenario, episodes.subset([b]).arms(scenario), grid_dt
+        )
     prob = problem_of(scenario, grid_dt)
     p = scenario.plant
     specs = episodes.disturbances(scenario, b)
@@ -809,8 +810,11 @@ def bound_summary(problem: BoundProblem) -> dict[str, Any]:
     """Solve one problem and keep what the statistics read: JSON-ready, for the cache.
 
     Keys: key (the problem's content key), status, message, iae, t_reach, t_settle, t_leave,
-    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran).
+    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran); an
+    n-hinge episode's (`bound_n.EpisodeProblem.summary`) also iae_per_joint.
     """
+    if not isinstance(problem, BoundProblem):
+        return problem.summary()  # type: ignore[no-any-return]
     r = solve(problem)
     out = {
         "key": problem.key(),
@@ -821,5 +825,5 @@ def bound_summary(problem: BoundProblem) -> dict[str, Any]:
         "solve_s": r.solve_s,
         "cpu_s": r.cpu_s,
     }
-    out.update(band_times(r.t, r.error, problem.duration))
+    out.update(metrics.band_times(r.t, r.error, problem.duration))
     return out

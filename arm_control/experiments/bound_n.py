@@ -155,6 +155,49 @@ def interval_function(tree: rb.HingeTree, steps: int, every: int = 1) -> ca.Func
     return ca.Function("interval", [x, u, r, d], [ca.vertcat(q, v), ca.horzcat(*errors)])
 
 
+class _Shooting:
+    """The segments of the horizon: `first`'s interval function on segments 0 .. cut - 1
+    and `after`'s (another arm: a payload) from `cut` on; one function if `after` is None.
+    The reference and disturbance columns of each segment follow its place."""
+
+    def __init__(self, first: ca.Function, segments: int, after: ca.Function | None = None,
+                 cut: int | None = None):  # fmt: skip
+        self.first, self.segments = first, segments
+        self.cut = segments if after is None or cut is None else min(cut, segments)
+        self.after = after
+
+    def _parts(self) -> list[tuple[ca.Function, int, int]]:
+        parts = [(self.first, 0, self.cut)]
+        if self.after is not None and self.cut < self.segments:
+            parts.append((self.after, self.cut, self.segments))
+        return [(f, lo, hi) for f, lo, hi in parts if hi > lo]
+
+    def _columns(self, lo: int, hi: int, a: Any, per: int) -> Any:
+        return a[:, lo * per : hi * per]
+
+    def map(self, xs: Any, held: Any, r: Any, d: Any) -> tuple[Any, Any]:
+        """(x_next, e) of every segment shot from its own node xs[:, j]."""
+        per = r.shape[1] // self.segments
+        outs = [
+            f.map(hi - lo)(xs[:, lo:hi], held[:, lo:hi], self._columns(lo, hi, r, per),
+                           self._columns(lo, hi, d, per))
+            for f, lo, hi in self._parts()
+        ]  # fmt: skip
+        return ca.horzcat(*[o[0] for o in outs]), ca.horzcat(*[o[1] for o in outs])
+
+    def roll(self, x0: Any, held: Any, r: Any, d: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The nodes after each segment and the errors, rolled out from x0 (numbers)."""
+        per = r.shape[1] // self.segments
+        xs, es, x = [], [], x0
+        for f, lo, hi in self._parts():
+            xk, ek = f.mapaccum(hi - lo)(x, held[:, lo:hi], self._columns(lo, hi, r, per),
+                                         self._columns(lo, hi, d, per))  # fmt: skip
+            xs.append(np.asarray(xk))
+            es.append(np.asarray(ek))
+            x = xs[-1][:, -1]
+        return np.hstack(xs), np.hstack(es)
+
+
 def _check(model: mujoco.MjModel, reference: JointReference, horizon: float, control_dt: float,
            q0: np.ndarray, v0: np.ndarray) -> rb.HingeTree:  # fmt: skip
     tree = rb.hinge_tree(model)
@@ -185,6 +228,8 @@ def solve(
     disturbance: JointReference | None = None,
     measure_every: int = 1,
     u_guess: npt.ArrayLike | None = None,
+    x_guess: npt.ArrayLike | None = None,
+    payload: tuple[int, mujoco.MjModel] | None = None,
     nodes_per_interval: int = 1,
     expand: bool = False,
     ipopt_options: dict[str, Any] | None = None,
@@ -203,6 +248,10 @@ def solve(
             physics steps of one control tick), each sample weighing that many steps'
             time, as the loop's IAE weighs its ticks; a divisor of each node's steps.
         u_guess: (N, n) a start for the torques (default: zero), N m.
+        x_guess: (N + 1, 2 n) a start for (q, v) at the grid nodes (default: the guessed
+            torques rolled out from the start); the first row is replaced by the start.
+        payload: (k, model_after): from grid interval k on, the arm is `model_after` (the
+            same tree with other link masses: a payload landing at interval k's start).
         nodes_per_interval: shooting nodes per control interval, a divisor of its physics
             steps: 1 ties the nodes by a whole interval's steps; more nodes make more
             variables but smaller functions, whose exact Hessians are cheaper (the bench
@@ -251,7 +300,16 @@ def solve(
     t_steps = np.arange(intervals * steps) * h
     r_all = ca.DM(reference(t_steps).T)
     d_all = ca.DM(_disturbance_at(disturbance, t_steps, n).T)
-    segment = interval_function(tree, seg_steps, m)
+    segment = _Shooting(interval_function(tree, seg_steps, m), segments)
+    if payload is not None:
+        k, after = payload
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= intervals:
+            raise OptionError(f"the payload's interval must be 0 .. {intervals}, got {k!r}")
+        tree_after = rb.hinge_tree(after)
+        if tree_after.joints != tree.joints or tree_after.timestep != tree.timestep:
+            raise ModelError("the payload's model must be the same hinge tree and timestep")
+        segment = _Shooting(segment.first, segments, interval_function(tree_after, seg_steps, m),
+                            k * c)  # fmt: skip
 
     nx = 2 * n
     n_x, n_u, n_s = nx * (segments + 1), n * intervals, n * (steps // m) * intervals
@@ -261,7 +319,7 @@ def solve(
     ss = ca.reshape(w[n_x + n_u :], n, (steps // m) * intervals)
     # Each interval's torque, held over its c segments.
     held = ca.kron(us, ca.DM.ones(1, c))
-    x_next, e = segment.map(segments)(xs[:, :-1], held, r_all, d_all)
+    x_next, e = segment.map(xs[:, :-1], held, r_all, d_all)
     g = ca.vertcat(ca.vec(xs[:, 1:] - x_next), ca.vec(ss - e), ca.vec(ss + e))
     objective = m * h * ca.sum1(ca.vec(ss))
     # bound_relax_factor 0: IPOPT otherwise lets u pass its bounds by 1e-8 relative, which
@@ -301,10 +359,18 @@ def solve(
     if u0.shape != (intervals, n):
         raise OptionError(f"u_guess must have shape ({intervals}, {n}), got {u0.shape}")
     u0 = np.clip(u0, tree.tau_min, tree.tau_max)
-    roll = segment.mapaccum(segments)
-    x_roll, e_roll = roll(x0, np.repeat(u0, c, axis=0).T, r_all, d_all)
+    roll = segment.roll
+    if x_guess is None:
+        x_roll, e_roll = roll(x0, np.repeat(u0, c, axis=0).T, r_all, d_all)
+        x_nodes = np.column_stack([x0, np.asarray(x_roll)])
+    else:
+        # The nodes where the guess puts them (x_0 the start): each segment is shot from
+        # its own node, so the start need not be a trajectory.
+        x_nodes = np.asarray(x_guess, dtype=float).reshape(segments + 1, nx).T.copy()
+        x_nodes[:, 0] = x0
+        _, e_roll = segment.map(x_nodes[:, :-1], np.repeat(u0, c, axis=0).T, r_all, d_all)
     w0 = np.concatenate([
-        np.column_stack([x0, np.asarray(x_roll)]).ravel(order="F"),
+        x_nodes.ravel(order="F"),
         u0.ravel(),
         np.abs(np.asarray(e_roll)).ravel(order="F") + 1e-6,
     ])  # fmt: skip
@@ -454,6 +520,7 @@ class ScenarioBound:
             "iae": float(r.iae) if ok else None,
             "ise": float(r.ise_per_joint.sum()) if ok else None,
             "replay_iae": float(rp.sum()) if rp is not None and ok else None,
+            "rms_error_after_1s": self._rms_after_1s() if ok else None,
             "iae_per_joint": listed(r.iae_per_joint),
             "ise_per_joint": listed(r.ise_per_joint),
             "replay_iae_per_joint": listed(rp),
@@ -463,7 +530,30 @@ class ScenarioBound:
             "iterations": r.iterations,
             "warm_start": self.warm_start,
             "sizes": dict(r.sizes),
+            **self.band_times(),
         }
+
+    def _rms_after_1s(self) -> float | None:
+        """The replay's RMS error after 1 s, rad: the worst joint's, as `metrics.aggregate`."""
+        tr = self.trajectory
+        if not tr:
+            return None
+        late = np.asarray(tr["t"]) >= 1.0
+        e = np.asarray(tr["q"]) - np.asarray(tr["r"])
+        return float(np.sqrt(np.mean(e[late] ** 2, axis=0)).max()) if late.any() else None
+
+    def band_times(self) -> dict[str, float | None]:
+        """t_reach, t_settle and t_leave of the replay's worst joint (`metrics.band_times`
+        of max_i |e_i|); None each where the solve failed."""
+        from arm_control.closed_loop.metrics import band_times
+
+        tr = self.trajectory
+        if not self.result.success or not tr:
+            return {"t_reach": None, "t_settle": None, "t_leave": None}
+        t = np.asarray(tr["t"])
+        worst = np.abs(np.asarray(tr["q"]) - np.asarray(tr["r"])).max(axis=1)
+        duration = float(t[-1] + (t[1] - t[0])) if len(t) > 1 else 0.0
+        return band_times(t, worst, duration)
 
 
 def inverse_dynamics_guess(
@@ -490,24 +580,42 @@ def inverse_dynamics_guess(
 def of_scenario(
     scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True
 ) -> ScenarioBound:
-    """Solve the limit of a scenario on its n-hinge MuJoCo arm, and replay it through MuJoCo.
+    """Solve the limit of a scenario on its n-hinge MuJoCo arm, and replay it through the
+    project's closed loop: `of_arms` of the scenario's own arm."""
+    from arm_control.closed_loop.arms import Arms
 
-    The limit knows the scenario's true arm (its mass and damping scales), its reference,
-    its disturbance and its start; it measures the error on the control clock, as the loop
-    does. A failed solve is returned with IPOPT's status, not raised.
+    return of_arms(scenario, Arms.of(scenario), grid_dt, warm_start=warm_start)
+
+
+def of_arms(
+    scenario: Any, arms: Any, grid_dt: float | None = None, *, warm_start: bool = True
+) -> ScenarioBound:
+    """Solve the limit of one arm of `arms` (an `closed_loop.arms.Arms` of one) on the
+    scenario's n-hinge MuJoCo model, and replay it through the project's closed loop.
+
+    The limit knows that arm's truth: its link masses and damping (`engines.own_plant`),
+    its start, its disturbance torques (summed as the loop sums them) and its payload on
+    the last link (at the tick the loop lands it, `arms.plan`); and the scenario's
+    reference. It measures the error on the control clock, as the loop does. The replay
+    plays the held torques back through `closed_loop.core.simulate` (`OpenLoop`), so it
+    meets MuJoCo as every controller does. A failed solve is returned with IPOPT's status,
+    not raised.
 
     Args:
         scenario: a `Scenario` whose plant is a MuJoCo hinge tree.
+        arms: the arm (one), as a run of it would be given.
         grid_dt: the hold of each torque, s, a whole number of control ticks; None for
             DEFAULT_GRID_DT rounded to a multiple of control_dt.
-        warm_start: start from the reference's inverse dynamics (else from zero torque).
+        warm_start: start from the reference's inverse dynamics, the nodes on the
+            reference (else from zero torque rolled out).
 
     Raises:
-        OptionError, ModelError: naming what the limit cannot take (a payload, an analytic
-            plant, a grid that is not a whole number of ticks).
+        OptionError, ModelError: naming what the limit cannot take (an analytic plant, a
+            grid that is not a whole number of ticks, a payload off the grid).
     """
-    from arm_control.plant.joints import per_joint
-    from arm_control.scenario.arm import make_plant
+    from arm_control.closed_loop import arms as arms_mod
+    from arm_control.closed_loop import engines
+    from arm_control.plant.mujoco_arm import MujocoArm
     from arm_control.signals import disturbance as disturbance_mod
     from arm_control.signals import reference as reference_mod
 
@@ -516,18 +624,12 @@ def of_scenario(
             f"the n-joint limit steps the MuJoCo arm; the scenario's plant is "
             f'{scenario.plant.kind!r} (set [plant] kind = "mujoco")'
         )
-    pl = scenario.payload
-    if pl.mass_scale != 1.0 and pl.time < scenario.run.duration:
-        raise OptionError(
-            "the n-joint limit does not model a payload yet; set [payload] mass_scale = 1 "
-            "or its time past the duration"
-        )
-    from arm_control.plant.mujoco_arm import MujocoArm
-
-    arm = make_plant(scenario)
-    assert isinstance(arm, MujocoArm)  # the kind was checked above
-    model = arm.model
-    n, joints = arm.n_joints, tuple(arm.joint_names)
+    if len(arms) != 1:
+        raise OptionError(f"the limit is one arm's; got {len(arms)}")
+    plant = engines.own_plant(scenario, arms)
+    assert isinstance(plant, MujocoArm)  # the kind was checked above
+    model = plant.model
+    n, joints = plant.n_joints, tuple(plant.joint_names)
     dt = scenario.run.control_dt
     if grid_dt is None:
         grid_dt = dt * max(1, round(DEFAULT_GRID_DT / dt))
@@ -536,35 +638,61 @@ def of_scenario(
     ticks_per_hold = round(grid_dt / dt)
     if ticks_per_hold < 1 or abs(ticks_per_hold * dt - grid_dt) > 1e-9 * grid_dt:
         raise OptionError(f"--grid-dt {grid_dt} s must be a whole number of control_dt {dt} s")
-    every = round(dt / arm.timestep)
-    spec, dist = scenario.reference, scenario.disturbance
+    every = round(dt / plant.timestep)
+    spec = scenario.reference
     ref = Signal(lambda t: reference_mod.evaluate(spec, t, n)[0], n)
-    has_dist = dist.kind != "none" and np.any(np.asarray(dist.amplitude) != 0)
-    tau = Signal(lambda t: disturbance_mod.torque(dist, t, n), n) if has_dist else None
-    q0 = per_joint(scenario.initial.theta, n, "[initial] theta", joints)
-    v0 = per_joint(scenario.initial.omega, n, "[initial] omega", joints)
+    specs = [
+        d for d in arms.disturbances[0] if d.kind != "none" and np.any(np.asarray(d.amplitude) != 0)
+    ]
+
+    def torques(t: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(t), n))
+        for d in specs:  # summed in the loop's order (`arms.plan`)
+            out += disturbance_mod.torque(d, t, n)
+        return out
+
+    tau = Signal(torques, n) if specs else None
+    q0, v0 = arms.theta0[0].astype(float), arms.omega0[0].astype(float)
     horizon = scenario.run.duration
     intervals = round(horizon / grid_dt)
     if intervals < 1 or abs(intervals * grid_dt - horizon) > 1e-9 * horizon:
         raise OptionError(
             f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
         )
-    guess = None
+    payload = None
+    p = arms_mod.plan(scenario, arms, channels=0)
+    if p.payload_tick < p.ticks:
+        if p.payload_tick % ticks_per_hold:
+            raise OptionError(
+                f"the payload lands at tick {p.payload_tick}, inside a {grid_dt} s hold of "
+                f"the limit's grid; give a --grid-dt that divides its time"
+            )
+        after = arms_mod.Arms(
+            mass_scale=engines.payload_scales(arms.mass_scale, p.payload_scale),
+            damping_scale=arms.damping_scale, theta0=arms.theta0, omega0=arms.omega0,
+            disturbances=arms.disturbances, noise_seeds=arms.noise_seeds,
+        )  # fmt: skip
+        heavier = engines.own_plant(scenario, after)
+        assert isinstance(heavier, MujocoArm)
+        payload = (p.payload_tick // ticks_per_hold, heavier.model)
+    u_guess = x_guess = None
     if warm_start:
         times = np.arange(intervals) * grid_dt
-        guess = inverse_dynamics_guess(
+        u_guess = inverse_dynamics_guess(
             model, lambda t: reference_mod.evaluate(spec, t, n), tau, times
         )
+        x, xd, _ = reference_mod.evaluate(spec, np.arange(intervals + 1) * grid_dt, n)
+        # Measured on the two-link arm over 3 s: 79 iterations from the nodes on the
+        # reference against 107 from the guessed torques rolled out.
+        x_guess = np.hstack([x, xd])
     res = solve(
         model, ref, horizon=horizon, control_dt=grid_dt, q0=q0, v0=v0,
-        disturbance=tau, measure_every=every, u_guess=guess,
+        disturbance=tau, measure_every=every, u_guess=u_guess, x_guess=x_guess,
+        payload=payload,
     )  # fmt: skip
     replayed, trajectory = None, dict[str, np.ndarray]()
     if res.success:
-        replayed = replay(
-            model, ref, res.u, control_dt=grid_dt, q0=q0, v0=v0,
-            disturbance=tau, measure_every=every, trajectory=trajectory,
-        )  # fmt: skip
+        replayed, trajectory = replay_loop(scenario, arms, res.u, ticks_per_hold)
     return ScenarioBound(
         scenario=scenario.name,
         joints=joints,
@@ -574,3 +702,81 @@ def of_scenario(
         warm_start="inverse dynamics" if warm_start else "zero",
         trajectory=trajectory,
     )
+
+
+def replay_loop(
+    scenario: Any, arms: Any, u: np.ndarray, hold: int
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Held torques u (N, n) played back through the project's closed loop (`OpenLoop` in
+    `closed_loop.core.simulate`, on the arm of `arms`): the IAE per joint, rad s, and the
+    trajectory "t", "q", "r" on the control clock."""
+    from arm_control.closed_loop.core import simulate
+    from arm_control.closed_loop.metrics import of_trace_per_joint
+    from arm_control.control.openloop import OpenLoop
+
+    trace = simulate(scenario, OpenLoop(u, hold), arm=arms)
+    iae = [j["iae"] for j in of_trace_per_joint(trace)]
+    q = trace.theta.reshape(len(trace.t), -1)
+    r = trace.theta_d.reshape(len(trace.t), -1)
+    return np.asarray(iae, dtype=float), {"t": trace.t, "q": q, "r": r}
+
+
+@dataclass(frozen=True)
+class EpisodeProblem:
+    """The limit of one episode of an n-hinge scenario: the scenario and that episode's arm
+    (`Episodes.arms`), with the grid. `key` is its content key, `summary` solves it (a
+    pool's task) into what the statistics read."""
+
+    scenario: Any
+    arms: Any
+    grid_dt: float | None = None
+
+    def key(self) -> str:
+        """A sha256 of everything the solve depends on: the scenario (bar its file paths,
+        with its MJCF's content), the arm's numbers and the grid."""
+        import hashlib
+        import json
+
+        from arm_control.plant.mujoco_arm import mjcf_sha256
+
+        d = self.scenario.to_dict()
+        d.pop("path", None)
+        d["plant"].pop("model_path", None)
+        a = self.arms
+        text = json.dumps(
+            {
+                "format": "bound_n/1",
+                "scenario": d,
+                "mjcf": mjcf_sha256(self.scenario.model_path),
+                "arm": {
+                    k: np.asarray(getattr(a, k)).tolist()
+                    for k in ("mass_scale", "damping_scale", "theta0", "omega0", "payload_scale")
+                }
+                | {"disturbances": [[repr(s) for s in specs] for specs in a.disturbances]},
+                "grid_dt": self.grid_dt,
+            },
+            sort_keys=True,
+            default=repr,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def summary(self) -> dict[str, Any]:
+        """Solve it: the keys of `bound.bound_summary` (key, status, message, iae,
+        t_reach, t_settle, t_leave, iterations, solve_s, cpu_s), and the IAE per joint."""
+        cpu = time.process_time()
+        b = of_arms(self.scenario, self.arms, self.grid_dt)
+        d = b.to_dict()
+        return {
+            "key": self.key(),
+            "status": d["status"],
+            "message": d["message"],
+            "iae": d["iae"],
+            "iae_per_joint": d["iae_per_joint"],
+            "replay_iae": d["replay_iae"],
+            "iterations": d["iterations"],
+            "solve_s": d["solve_s"],
+            "cpu_s": time.process_time() - cpu,
+            "t_reach": d["t_reach"],
+            "t_settle": d["t_settle"],
+            "t_leave": d["t_leave"],
+        }

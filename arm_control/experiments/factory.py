@@ -285,8 +285,9 @@ def build(
 #: its rigid body, `_build_joints`) or that run on one hinge only (mpc, afsmc_plan). The
 #: network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for any n.
 ONE_HINGE_LAWS = ("smc", "oracle", "mpc", "afsmc_plan")
-#: The laws an arm of n > 1 hinges runs (the network laws on its identified network).
-JOINT_LAWS = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
+#: The laws an arm of n > 1 hinges runs (the network laws and the MPC on its identified
+#: network).
+JOINT_LAWS = tuple(name for name in LADDER if name != "afsmc_plan")
 
 
 def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:
@@ -306,9 +307,15 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
 
         d = np.array([disturbance_bounds(s, arm.n_joints) for s in arms.disturbances])
         return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
+    if name == "mpc":
+        from arm_control.control.mpc import MPC, network_model
+
+        est = models.network("trained")
+        model = network_model(est, arm.umax)  # type: ignore[arg-type]
+        return MPC(model, scenario.reference, gains.mpc, gains.smc)
     raise OptionError(
         f"{name} does not run yet on an arm of n = {arm.n_joints} hinges ({arm.path.name}); "
-        f"the laws that do: {', '.join(JOINT_LAWS)} (issue 18)"
+        f"the laws that do: {', '.join(JOINT_LAWS)}"
     )
 
 

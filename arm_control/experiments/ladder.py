@@ -31,9 +31,14 @@ SCENARIOS: dict[str, dict[str, dict[str, Any]]] = {
     "payload": {"payload": {"mass_scale": 1.3, "time": 5.0}},
 }
 
+#: N m, the paper arm's saturation: an n-hinge arm's disturbance is the same share of each
+#: joint's own.
+PAPER_UMAX = 11.0
+
 SCENARIO_NOTES = {
     "nominal": "the base scenario; the MJCF is the truth, so smc equals the oracle here",
-    "disturbance": "a torque disturbance 1.5 sin(3 t) N m, unknown to every law",
+    "disturbance": "a torque disturbance 1.5 sin(3 t) N m (n hinges: 1.5 / 11 of each "
+    "joint's umax), unknown to every law",
     "mismatch": "the true arm has mass +20% and damping -25%; the models are the nominal arm's",
     "noise": "velocity noise 0.01 rad/s RMS; the acceleration is differenced from it",
     "payload": "the true mass steps to +30% at t = 5 s",
@@ -50,7 +55,13 @@ def variant(base: Scenario, name: str) -> Scenario:
     """
     if name not in SCENARIOS:
         raise OptionError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
-    sc = base.replace(**SCENARIOS[name]) if SCENARIOS[name] else base
+    changes = SCENARIOS[name]
+    if name == "disturbance" and base.arm.n_joints > 1:
+        # The same share of each joint's motor as the paper arm's 1.5 of 11 N m.
+        share = changes["disturbance"]["amplitude"] / PAPER_UMAX
+        amplitude = [share * float(u) for u in base.arm.umax_per_joint]
+        changes = {"disturbance": changes["disturbance"] | {"amplitude": amplitude}}
+    sc = base.replace(**changes) if changes else base
     return dataclasses.replace(sc, name=name)
 
 

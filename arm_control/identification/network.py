@@ -559,7 +559,7 @@ class Network:
             "b1": rng.uniform(-k1, k1, h),
             "rho": np.zeros(n),
             "alpha": rng.uniform(-k2, k2, n * (h + 1)),
-            "beta": rng.uniform(-k2, k2, n * (h + 1)),
+            "beta": rng.uniform(-k2, k2, n * n * (h + 1)),
         }
         return cls(arch, norm, arch.join(blocks))
 
@@ -748,7 +748,8 @@ class NumpyEstimator:
     def input_matrix(self, q: Any, qd: Any, o: Ops = ARRAY) -> np.ndarray:
         """G_hat, the network's input matrix M^-1 (rad/s^2 at joint i per N m at joint j),
         (B, n, n) at states (B, n); its diagonal is `fg`'s g_hat, floored likewise."""
-        q, qd = np.asarray(q, dtype=np.float64), np.asarray(qd, dtype=np.float64)
+        symbols = getattr(o, "name", "") == "symbolic array"  # casadi entries (the MPC)
+        q, qd = (np.asarray(x, dtype=object if symbols else np.float64) for x in (q, qd))
         if q.ndim != 2 or q.shape[1] != self.joints or o.scalar:
             raise ValueError(
                 f"input_matrix takes states of shape (B, {self.joints}) on an array flavour, "

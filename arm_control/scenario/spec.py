@@ -277,12 +277,17 @@ class Scenario:
         return d
 
     def replace(self, **tables: Any) -> Scenario:
-        """A copy with some tables replaced, each given as a dataclass or a dict of changes."""
-        changes: dict[str, Any] = {}
-        for name, value in tables.items():
-            if isinstance(value, dict):
-                value = dataclasses.replace(getattr(self, name), **value)
-            changes[name] = value
+        """A copy with some tables replaced, each given as a dataclass or a dict of changes
+        (a table of tables, [controller], as a dict of dicts of changes)."""
+
+        def changed(current: Any, value: Any) -> Any:
+            if not isinstance(value, dict):
+                return value
+            return dataclasses.replace(
+                current, **{k: changed(getattr(current, k), v) for k, v in value.items()}
+            )
+
+        changes = {name: changed(getattr(self, name), v) for name, v in tables.items()}
         return dataclasses.replace(self, **changes).check()
 
 
