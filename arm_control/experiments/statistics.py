@@ -124,7 +124,13 @@ def record_key(scenario: Scenario, name: str, models: Models, params: dict[str, 
     d = scenario.to_dict()
     d.pop("path", None)
     d["plant"].pop("model_path", None)
-    d["nominal_arm"] = scenario.arm.nominal.as_floats()
+    if scenario.arm.n_joints == 1:
+        d["nominal_arm"] = scenario.arm.nominal.as_floats()
+    else:
+        # An n-hinge arm has no eq. (30) constants: its MJCF's content stands for it.
+        from arm_control.plant.mujoco_arm import mjcf_sha256
+
+        d["mjcf"] = mjcf_sha256(scenario.model_path)
     if name != "afsmc_plan":
         # The plan's gains change no other law's record (and came after the cache's first
         # entries, which stay valid so).
