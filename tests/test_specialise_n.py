@@ -16,12 +16,11 @@ from arm_control.experiments import factory
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.resources import SCENARIOS_DIR
 
-#: The laws of the ladder on n hinges; the untrained network's law is left out (its
-#: network cannot be built for n > 1 in this build, with or without this path).
-LAWS = ("pd", "smc", "nnsmc", "afsmc", "oracle")
+#: The laws of the ladder on n hinges.
+LAWS = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
 #: The laws whose step traces on arrays (the oracle's coupled solve does not: it keeps
 #: its own step).
-TRACED = ("pd", "smc", "nnsmc", "afsmc")
+TRACED = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc")
 CHANNELS = ("t", "theta", "omega", "v", "u", "s", "v_fa", "f_hat", "g_hat")
 
 
