@@ -12,6 +12,7 @@ from arm_control import scenario
 from arm_control.closed_loop import core
 from arm_control.control import ops, specialise
 from arm_control.control.estimators import RigidBodyEstimator
+from arm_control.control.law import Law
 from arm_control.experiments import factory
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.resources import SCENARIOS_DIR
@@ -106,3 +107,26 @@ def test_a_law_whose_step_cannot_be_traced_keeps_its_own_step():
     law.reset((1, 2), sc.run.control_dt, ops.ARRAY)
     assert not specialise.install_arrays(law, ((1, 2),) * 6)
     assert specialise.specialised(law) is None and "step" not in vars(law)
+
+
+class _Ratio(Law):
+    """theta / omega: a division that Python's floats refuse at omega = 0."""
+
+    name = "ratio"
+    specialise = True
+
+    def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
+        return theta / omega
+
+
+def test_a_division_by_zero_gives_numpys_result_as_the_laws_own_step():
+    law = _Ratio()
+    law.reset((1, 2), 0.01, ops.ARRAY)
+    assert specialise.install_arrays(law, ((1, 2),) * 6)
+    zero = ((0.0, 0.0),)
+    assert np.array_equal(
+        np.asarray(law.step(((3.0, 1.0),), ((2.0, 4.0),), *[zero] * 4)), [[1.5, 0.25]]
+    )
+    with np.errstate(divide="ignore"):
+        got = law.step(((1.0, 2.0),), ((0.0, 4.0),), *[zero] * 4)
+    assert_array_equal(np.asarray(got), [[np.inf, 0.5]])

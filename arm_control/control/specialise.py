@@ -763,7 +763,16 @@ class Specialised:
                 else:
                     emit(kid, indent + "    ")
 
-        emit(self.root, "        ")
+        if self.shapes is None:
+            emit(self.root, "        ")
+        else:
+            # Where Python's floats raise and numpy's give inf or NaN (a division by zero,
+            # an overflowing power), the tick goes to `miss`, which ends on the law's own
+            # step on arrays (tracing it raises too).
+            lines.append("        try:")
+            emit(self.root, "            ")
+            lines.append("        except (ZeroDivisionError, OverflowError):")
+            lines.append(f"            return miss({params})")
         lines.append("    return step")
         return "\n".join(lines) + "\n"
 
@@ -854,7 +863,8 @@ def install(law: Any, shapes: tuple[Any, ...] | None = None) -> bool:
 def install_arrays(law: Any, shapes: tuple[Any, ...]) -> bool:
     """`install` on one arm's arrays of `shapes`, traced at once at zero inputs (the
     law's state untouched); whether the law runs a generated step. A law whose step cannot
-    be traced on arrays is left on its own step."""
+    be traced on arrays (an operation that traced numbers do not support) is left on its
+    own step."""
     if not install(law, shapes):
         return False
     spec = specialised(law)
@@ -864,6 +874,9 @@ def install_arrays(law: Any, shapes: tuple[Any, ...]) -> bool:
         spec._merge(tr.events)
         spec.paths += 1
         spec.current = law.step = spec.build()
+    except (ZeroDivisionError, OverflowError):
+        # Arithmetic that zero inputs break (not the law's form): traced at its first tick.
+        pass
     except Exception:
         remove(law)
         return False
