@@ -16,7 +16,8 @@ k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
    batch, or one arm of n > 1 hinges as a batch of one): the same code (on floats, a step
    generated from it, `control.specialise`; on arrays, `ops.NUMPY` by default for a batch
    or `ops.ARRAY` for the float path's bits, `control.ops`; one n-hinge arm runs on
-   `ops.ARRAY`).
+   `ops.ARRAY`, through a step generated from the law's over the (1, n) arrays' entries
+   where the law's step traces, `specialise.install_arrays`, with the same bits).
 4. The zero-order hold: the command is held over the tick's physics steps, each with its
    own disturbance torque.
 5. The record: u is the joint torque applied over the tick (actuator force x gear, after
@@ -489,7 +490,8 @@ def simulate(
     """Run `law` on the scenario's plant (MuJoCo or analytic) for the scenario's duration.
 
     On the MuJoCo arm the law runs inside MuJoCo's control callback, on Python floats for
-    one hinge and on (1, n) arrays for n (`ops.ARRAY`: each arm's bits). A run
+    one hinge and on (1, n) arrays for n (`ops.ARRAY`: each arm's bits; a step generated
+    from the law's over the arrays' entries where it traces). A run
     that breaks a divergence rule stops there with status "diverged"; the trace holds every
     tick simulated until then.
 

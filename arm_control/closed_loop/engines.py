@@ -136,7 +136,9 @@ class MujocoSingle:
     The callback is installed as a C function pointer (ctypes), which MuJoCo calls at
     less than half the cost of a Python callable, and reads and writes MjData through
     memoryviews, a fraction of the cost of numpy's scalar indexing (n hinges: numpy's
-    arrays at the hinges' addresses, and MuJoCo's clock read from MjData). An exception cannot
+    arrays at the hinges' addresses, or, for a law with a generated step on arrays, the
+    hinges' floats through memoryviews as (1, n) nested tuples; MuJoCo's clock read from
+    MjData). An exception cannot
     cross a ctypes callback: the callback keeps the first one (a law's error, Ctrl-C, or
     the end of every arm's run), saves the arm's state, and does nothing more; once
     `mj_step` returns, the state is put back and the exception raised.

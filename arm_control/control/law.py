@@ -40,7 +40,8 @@ class Law:
 
     name = "law"
     ops: ops_mod.Ops = ops_mod.ARRAY
-    #: Whether the float path runs a step generated from this class's `step` (`specialise`).
+    #: Whether one arm (on floats, or on (1, n) arrays in `simulate`) runs a step generated
+    #: from this class's `step` (`specialise`).
     specialise = False
 
     def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:

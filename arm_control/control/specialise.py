@@ -32,6 +32,18 @@ operation, `super()` on the law) raises inside the trace, and the law then keeps
 step. A law opts in with `specialise = True` on the class that defines its step (a
 subclass may set it False again); `tests/test_control.py` runs each opted-in law both
 ways on the same inputs and asserts the same bits.
+
+One arm of n hinges (`install_arrays`, which `closed_loop.core.simulate` uses): the law's
+step on `ops.ARRAY` runs once on numpy object arrays of traced numbers, entry by entry
+(`_TracedArrayOps`: libm's functions, and maximum, minimum and clip as numpy computes them
+on floats; numpy turns each comparison of an entry into a bool, a branch here). The
+generated function takes the (1, n) inputs as arrays or nested tuples of floats, keeps the
+law's array state as nested tuples between ticks (`settle` makes them arrays again), and
+returns the command as nested tuples, with the bits of the law's own step on `ops.ARRAY`;
+a computation outside the ops (MuJoCo's rigid-body model, `ops.external`) is one opaque
+call on the entries' floats. Where Python's floats raise and numpy's do not (a division by
+zero), the tick runs the law's own step. `tests/test_specialise_n.py` holds every law's
+trace on the two- and seven-link arms to the generic path's bits.
 """
 
 from __future__ import annotations
