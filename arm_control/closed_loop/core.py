@@ -187,46 +187,20 @@ class ArrayRecorder:
         return record
 
 
-class TupleRecorder:
-    """One arm of n hinges whose law runs a generated step on arrays: each tick's (1, n)
-    numbers (nested tuples of floats, or arrays) kept by reference in preallocated lists,
-    and made into arrays once at the end, read as `JointsRecorder` is read."""
+class TupleRecorder(FloatRecorder):
+    """One arm of n hinges whose law runs a generated step on arrays: a FloatRecorder whose
+    entries are each tick's (1, n) numbers (nested tuples of floats, or arrays) kept by
+    reference, made into (ticks, n) arrays once at the end, read as `JointsRecorder` is
+    read."""
 
-    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
     #: The engine hands this recorder's law nested tuples (see `engines.MujocoSingle`).
     tuples = True
 
     def __init__(self, ticks: int, joints: int):
+        super().__init__(ticks, 1)
         self.joints = joints
-        self.columns: list[list[Any]] = [[None] * ticks for _ in self.ROW]
         #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
-        self.u = np.full((ticks, joints), np.nan)
-        self.done = [0]
-        self.record = self._recorder()
-
-    def _recorder(self) -> Callable[..., None]:
-        ct, cth, com, cv, cs, cfa, cf, cg = self.columns
-        done = self.done
-
-        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
-            ct[k] = t
-            cth[k] = theta
-            com[k] = omega
-            cv[k] = v
-            cs[k] = law.s
-            cfa[k] = law.v_fa
-            cf[k] = law.f_hat
-            cg[k] = law.g_hat
-            done[0] = k + 1
-
-        return record
-
-    @property
-    def ticks(self) -> int:
-        return self.done[0]
-
-    def times(self) -> np.ndarray:
-        return np.array(self.columns[0][: self.ticks], dtype=np.float64).reshape(-1)
+        self.u: Any = np.full((ticks, joints), np.nan)
 
     def channels(self) -> dict[str, np.ndarray]:
         n, joints = self.ticks, self.joints
