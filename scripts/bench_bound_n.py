@@ -6,9 +6,9 @@ Cases, all on a 10 ms zero-order-hold grid over the models' 1 ms Euler step, IPO
 - n = 1, models/arm.xml: r = sin t from theta0 = pi/20 at rest (the paper's), horizons
   1, 2, 5, 10 s;
 - n = 2, models/two_link.xml: r = (sin 2t, 0.8 sin 3t) from (pi/20, 0) at rest, horizons
-  0.5, 1, 2, 5 s;
+  0.5, 1, 2, 5, 10 s;
 - n = 7, models/seven_link.xml: r_i = home_i + 0.2 sin(w_i t), w = 2 to 3 rad/s, from
-  home + pi/20 on A2 and A4 at rest, horizons 0.05, 0.1, 0.2 s (the solver's time limits
+  home + pi/20 on A2 and A4 at rest, horizons 0.1, 0.2, 0.5, 1 s (the solver's time limits
   this one: see the output).
 
 Each case is solved with one shooting node per control interval and with one per physics
@@ -29,6 +29,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -63,9 +64,9 @@ def cases(quick: bool) -> list[Case]:
         Case("arm.xml", bn.JointSines((1.0,), (1.0,), (0.0,), (0.0,)), (np.pi / 20,),
              (1.0, 2.0, 5.0, 10.0), 1),
         Case("two_link.xml", bn.JointSines((1.0, 0.8), (2.0, 3.0), (0.0, 0.0), (0.0, 0.0)),
-             (np.pi / 20, 0.0), (0.5, 1.0, 2.0, 5.0), 1),
+             (np.pi / 20, 0.0), (0.5, 1.0, 2.0, 5.0, 10.0), 1),
         Case("seven_link.xml", bn.JointSines((0.2,) * 7, (2.0, 2.5, 3.0, 2.0, 3.0, 2.5, 3.0),
-                                             (0.0,) * 7, home), start7, (0.05, 0.1, 0.2), 10),
+                                             (0.0,) * 7, home), start7, (0.1, 0.2, 0.5, 1.0), 10),
     ]  # fmt: skip
     if quick:
         out = [Case(c.file, c.reference, c.q0, c.horizons[:1], c.nodes) for c in out]
@@ -86,17 +87,38 @@ def peak_demand(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -> np
     return np.abs(np.asarray(f(r.T, rd.T, rdd.T))).max(axis=1)
 
 
-def run(case: Case, horizon: float, nodes: int, expand: bool = False) -> dict:
+def reference_start(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -> dict:
+    """The start `bound_n.of_arms` takes: the nodes on the reference (r, r') and the torques
+    of its inverse dynamics, clipped."""
+    amp, w, ph = (np.asarray(x)[None, :] for x in (ref.amplitude, ref.frequency, ref.phase))
+
+    def derivatives(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = w * np.asarray(t)[:, None] + ph
+        return ref(t), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
+
+    n = round(horizon / CONTROL_DT)
+    t = np.arange(n + 1) * CONTROL_DT
+    r, rd, _ = derivatives(t)
+    u = bn.inverse_dynamics_guess(model, derivatives, None, t[:-1])
+    return {"x_guess": np.hstack([r, rd]), "u_guess": u}
+
+
+def run(case: Case, horizon: float, nodes: int, expand: bool = False,
+        start: str = "reference") -> dict:  # fmt: skip
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
+    guess = reference_start(model, case.reference, horizon) if start == "reference" else {}
+    cpu = time.process_time()
     res = bn.solve(model, case.reference, horizon=horizon, control_dt=CONTROL_DT, q0=case.q0,
-                   nodes_per_interval=nodes, expand=expand)  # fmt: skip
+                   nodes_per_interval=nodes, expand=expand, **guess)  # fmt: skip
+    cpu = time.process_time() - cpu
     replayed = bn.replay(model, case.reference, res.u, control_dt=CONTROL_DT, q0=case.q0)
     return {
         "model": case.file, "n": len(case.q0), "horizon_s": horizon, "nodes_per_interval": nodes,
-        "expand": expand,
+        "expand": expand, "start": start,
         "variables": res.sizes["variables"], "constraints": res.sizes["constraints"],
         "status": res.status, "iterations": res.iterations, "build_s": res.build_s,
-        "solve_s": res.solve_s, "iae": res.iae, "iae_per_joint": res.iae_per_joint.tolist(),
+        "solve_s": res.solve_s, "cpu_s": cpu, "iae": res.iae,
+        "iae_per_joint": res.iae_per_joint.tolist(),
         "objective": res.objective, "replay_iae": float(replayed.sum()),
         "replay_rel_error": abs(float(replayed.sum()) - res.iae) / res.iae,
         "saturated_fraction": float(np.mean(np.isclose(np.abs(res.u),
@@ -109,6 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full", action="store_true", help="both node layouts for every case")
     parser.add_argument("--quick", action="store_true", help="the shortest horizon only")
     parser.add_argument("--json", default=None)
+    parser.add_argument(
+        "--start", choices=("reference", "rollout", "both"), default="reference",
+        help="the solver's start: the nodes on the reference (what the CLI does), the "
+        "guessed torques rolled out, or both",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     rows, demand = [], {}
     for case in cases(args.quick):
@@ -121,17 +148,18 @@ def main(argv: list[str] | None = None) -> int:
             f"{np.round(peak, 2).tolist()} N m against umax {tree.tau_max.tolist()}"
         )
         layouts = (1, 10) if args.full else (case.nodes,)
-        runs = [(h, c, False) for h in case.horizons for c in layouts]
+        starts = ("reference", "rollout") if args.start == "both" else (args.start,)
+        runs = [(h, c, False, st) for h in case.horizons for c in layouts for st in starts]
         if args.full:
-            runs += [(h, case.nodes, True) for h in case.horizons[:2]]
-        for horizon, nodes, expand in runs:
-            r = run(case, horizon, nodes, expand)
+            runs += [(h, case.nodes, True, starts[0]) for h in case.horizons[:2]]
+        for horizon, nodes, expand, start in runs:
+            r = run(case, horizon, nodes, expand, start)
             rows.append(r)
             print(
-                f"  horizon {horizon:>5} s, nodes/interval {nodes:>2}"
+                f"  horizon {horizon:>5} s, nodes/interval {nodes:>2}, from the {start}"
                 f"{', expanded' if expand else ''}: {r['status']}, "
                 f"{r['iterations']} it, build {r['build_s']:.2f} s, "
-                f"solve {r['solve_s']:.2f} s, IAE {r['iae']:.6g}, "
+                f"solve {r['solve_s']:.2f} s (CPU {r['cpu_s']:.2f} s), IAE {r['iae']:.6g}, "
                 f"replay rel. error {r['replay_rel_error']:.1e}",
                 flush=True,
             )

@@ -40,6 +40,10 @@ PLAN = ("<!-- plan:begin -->", "<!-- plan:end -->")
 PLAN_RESULTS = ROOT / "docs" / "results" / "plan_compare.json"
 #: afsmc_plan's comparison: it and the two laws it combines.
 PLAN_CONTROLLERS = ("afsmc", "mpc", "afsmc_plan")
+#: The two-link arm's comparison (`--two-link N`), rendered in "Arms with n hinges".
+TWO_LINK = ("<!-- two_link:begin -->", "<!-- two_link:end -->")
+TWO_LINK_RESULTS = ROOT / "docs" / "results" / "compare_two_link.json"
+TWO_LINK_SCENARIO = ROOT / "scripts" / "scenarios" / "two_link.toml"
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
 #: The scenarios without a disturbance, where issue 17 aims at a sum-ratio <= 1.2.
@@ -142,12 +146,94 @@ def render_plan(result: dict) -> str:
     ])  # fmt: skip
 
 
+def render_two_link(result: dict) -> str:
+    """The two-link comparison: each controller's sum IAE / sum own bound per scenario with
+    its CI, the limit of each scenario's own run per joint, and the MPC against afsmc."""
+    if not result:
+        return "(no two-link comparison in docs/results/compare_two_link.json)"
+    stats, pairs = result.get("statistics", {}), result.get("paired", {})
+    n = result["settings"]["episodes"]
+    laws = list(result["controllers"])
+    lines = [
+        f"Over {n} episodes per scenario (seed {result['settings']['seed']}; "
+        "`docs/results/compare_two_link.json`, from `scripts/update_readme.py --two-link "
+        f"{n}`): each controller's sum IAE / sum of the episodes' own limits, with 95% "
+        "paired-bootstrap CIs (every controller on the same episodes, each episode's limit "
+        "solved for its link masses, damping, start, disturbance and payload).",
+        "",
+        "| scenario | " + " | ".join(laws) + " |",
+        "|---|" + "---|" * len(laws),
+    ]
+    for sname, row in stats.items():
+        cells = []
+        for c in laws:
+            o = row[c]["own_bound"]
+            cells.append(f"{_f(o['sum_ratio'])}{_ci(o['sum_ratio_ci95'])}")
+        lines.append(f"| {sname} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "The limit of each scenario's own run (its start, no episode draw), per joint "
+        "(shoulder, elbow), with its IPOPT iterations and solve time on this shared VM:",
+        "",
+        "| scenario | limit IAE (rad s) | per joint | replayed by the loop | iterations "
+        "| solve (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for sname, b in result.get("bound", {}).items():
+        per = ", ".join(_f(x) for x in b.get("iae_per_joint") or [])
+        lines.append(
+            f"| {sname} | {b['iae']:.5f} | {per} | {b['replay_iae']:.5f} | "
+            f"{b['iterations']} | {b['solve_s']:.1f} |"
+        )
+    own = result.get("own_bounds", {})
+    if own:
+        solve = [o["cpu_s_median"] for o in own.values() if o.get("cpu_s_median") is not None]
+        lines += [
+            "",
+            f"The episodes' own limits: {sum(o['n'] for o in own.values())} solved, "
+            f"{sum(o['n_failed'] for o in own.values())} failed; median CPU time per solve "
+            f"{min(solve):.1f} to {max(solve):.1f} s over the scenarios.",
+        ]
+    mpc = [
+        (sname, d["mpc/afsmc"]) for sname, d in pairs.items() if "mpc/afsmc" in d
+    ]
+    if mpc:
+        lines += [
+            "",
+            "mpc against afsmc on the same episodes (ratio of mean IAE [95% CI]): "
+            + "; ".join(f"{sname} {_f(p['ratio'])}{_ci(p['ratio_ci95'])}" for sname, p in mpc)
+            + ".",
+        ]
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
     ap.add_argument("--plan", type=int, metavar="N", help="run afsmc_plan's comparison on N")
+    ap.add_argument("--two-link", type=int, metavar="N",
+                    help="run the two-link arm's comparison on N episodes")  # fmt: skip
     args = ap.parse_args()
-    if args.plan:
+    if args.two_link:
+        from arm_control.cli import compare as compare_cli
+        from arm_control.experiments.compare import CompareOptions
+        from arm_control.experiments.solves import default_cache_dir
+
+        cmd = compare_cli.CompareCommand(
+            scenario=str(TWO_LINK_SCENARIO),
+            options=CompareOptions(episodes=args.two_link, cache=str(default_cache_dir())),
+            out_dir=ROOT / "runs" / "readme_two_link",
+            rrd=False,
+            force=True,
+        )
+        cmp, written = compare_cli.run(cmd)
+        if cmp.interrupted:
+            return 130
+        TWO_LINK_RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
+        for p in written:
+            if p.suffix == ".png":
+                shutil.copy(p, FIGURES / f"two_link_{p.name}")
+    elif args.plan:
         from arm_control.cli import compare as compare_cli
         from arm_control.experiments.compare import CompareOptions
         from arm_control.experiments.solves import default_cache_dir
@@ -194,7 +280,9 @@ def main() -> int:
     text = splice(README.read_text(), render(result))
     text = splice(text, render_glance(result), GLANCE)
     plan = json.loads(PLAN_RESULTS.read_text()) if PLAN_RESULTS.is_file() else {}
-    README.write_text(splice(text, render_plan(plan), PLAN))
+    text = splice(text, render_plan(plan), PLAN)
+    two = json.loads(TWO_LINK_RESULTS.read_text()) if TWO_LINK_RESULTS.is_file() else {}
+    README.write_text(splice(text, render_two_link(two), TWO_LINK))
     print(f"updated {README} from {RESULTS}")
     return 0
 
