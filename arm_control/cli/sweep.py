@@ -52,7 +52,7 @@ class SweepCommand:
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    names = ", ".join(factory.BATCHED)
+    names = ", ".join(factory.BATCHED + factory.COUPLED)
     p.add_argument(
         "--n",
         type=int,
@@ -67,7 +67,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--controllers",
         default="all",
         metavar="A,B",
-        help=f"a comma-separated list of {names}, or all (default: all)",
+        help=f"a comma-separated list of {names} (n > 1 hinges), or all: every one but "
+        f"{', '.join(factory.COUPLED)} (default: all)",
     )
     # The old spelling, as compare and simulate have it: --controller names one, --controllers
     # a list, in every command. Still accepted, not shown.

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from arm_control.control import fuzzy
 from arm_control.control.estimators import Estimator
 from arm_control.control.gains import AFSMCGains  # noqa: F401  (re-exported)
@@ -55,8 +57,13 @@ def v_fa_step(
     if gains.leak > 0:
         rate = rate - gains.leak * v_fa
     v_fa = v_fa + dt * rate
-    if gains.v_fa_max > 0:
-        v_fa = o.clip(v_fa, -gains.v_fa_max, gains.v_fa_max)
+    bound: Any = gains.v_fa_max  # a float, or (n,) per joint (`law.joint_gains`)
+    if isinstance(bound, np.ndarray):  # per joint, 0 (unbounded) at some
+        if np.any(bound > 0):
+            bound = np.where(bound > 0, bound, np.inf)
+            v_fa = o.clip(v_fa, -bound, bound)
+    elif bound > 0:
+        v_fa = o.clip(v_fa, -bound, bound)
     return v_fa
 
 
@@ -105,7 +112,7 @@ class AFSMC(Law):
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * hz * dt) if hz > 0 else 1.0
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
-        g, o, est = self.gains, self.ops, self.estimator
+        g, o, est = self.joint_gains, self.ops, self.estimator
         e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         v_fa = self.v_fa
         if self.started and g.fuzzy:

@@ -15,7 +15,7 @@ OUTPUT_CENTROIDS = (-1.0, 0.0, 1.0)
 MAMDANI_UNIVERSE = np.linspace(-2.0, 2.0, 801)
 
 
-def memberships(e: Any, width: float, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
+def memberships(e: Any, width: Any, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
     """Degrees of N, ZO and P for the input e (Table I).
 
     N is 1 for e <= -width and falls linearly to 0 at e = 0; ZO is a triangle that peaks
@@ -23,13 +23,13 @@ def memberships(e: Any, width: float, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
 
     Args:
         e: the input, e_m in rad/s^2, a float or an array.
-        width: the half-width of ZO, rad/s^2, > 0.
+        width: the half-width of ZO, rad/s^2, > 0: a float, or one per joint ((n,)).
         o: the number flavour.
 
     Returns:
         (mu_N, mu_ZO, mu_P), each of e's kind, in [0, 1].
     """
-    if not width > 0:
+    if not (np.all(width > 0) if isinstance(width, np.ndarray) else width > 0):
         raise ValueError(f"fuzzy width must be > 0, got {width!r}")
     x = e / width
     mu_n = o.clip(-x, 0.0, 1.0)

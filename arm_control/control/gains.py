@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 #: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
 INFERENCES = ("product", "mamdani")
@@ -16,15 +17,24 @@ INFERENCES = ("product", "mamdani")
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
 PHI_LOOPS = ("fixed_point", "delay")
 
+#: A gain per joint (the fields a gains class names in PER_JOINT): one number for every
+#: joint, or a tuple of one per joint in dof order, as a scenario's list gives it. A law
+#: resolves it against its arm at reset (`control.law.joint_gains`). The same type as
+#: `plant.joints.PerJoint`, which this module, importing nothing of the package, does not name.
+PerJoint = float | tuple[float, ...]
+
 
 def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
     for name in names:
         value = getattr(obj, name)
-        ok = (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(value)
-            and (value > 0 if strict else value >= 0)
+        # A per-joint gain is checked entry by entry (an empty tuple is not a number).
+        entries = value if isinstance(value, tuple) and value else (value,)
+        ok = all(
+            isinstance(x, (int, float))
+            and not isinstance(x, bool)
+            and math.isfinite(x)
+            and (x > 0 if strict else x >= 0)
+            for x in entries
         )
         if not ok:
             bound = "> 0" if strict else ">= 0"
@@ -46,10 +56,13 @@ class SMCGains:
     """Sliding mode gains. The paper's "k1 = 1, k2 = 8" is read as s = k1 e_dot + k2 e,
     that is, the monic surface of eq. (5) with c = 8."""
 
-    c: float = 8.0  # 1/s, slope of s = c e + e_dot
-    K: float = 3.0  # rad/s^2, switching gain of K erf(s / eps)
-    eps: float = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
-    g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+    c: PerJoint = 8.0  # 1/s, slope of s = c e + e_dot
+    K: PerJoint = 3.0  # rad/s^2, switching gain of K erf(s / eps)
+    eps: PerJoint = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
+    g_min: PerJoint = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+
+    #: The gains that may hold one number per joint (a scenario's list of n).
+    PER_JOINT: ClassVar[tuple[str, ...]] = ("c", "K", "eps", "g_min")
 
     def __post_init__(self) -> None:
         check_positive(self, "c", "eps", "g_min")
@@ -60,8 +73,11 @@ class SMCGains:
 class PDGains:
     """v = -kp e - kd e_dot, with no model and no gravity compensation."""
 
-    kp: float = 60.0  # N m / rad
-    kd: float = 10.0  # N m s / rad
+    kp: PerJoint = 60.0  # N m / rad
+    kd: PerJoint = 10.0  # N m s / rad
+
+    #: The gains that may hold one number per joint (a scenario's list of n).
+    PER_JOINT: ClassVar[tuple[str, ...]] = ("kp", "kd")
 
     def __post_init__(self) -> None:
         check_nonnegative(self, "kp", "kd")
@@ -75,16 +91,20 @@ class AFSMCGains(SMCGains):
     `AFSMCGains.paper_faithful()` turns every one of them off.
     """
 
-    lambda_a: float = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
-    fuzzy_width: float = 1.0  # rad/s^2, half-width of the ZO membership on e_m
+    lambda_a: PerJoint = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
+    fuzzy_width: PerJoint = 1.0  # rad/s^2, half-width of the ZO membership on e_m
     fuzzy: bool = True  # use v_FA at all (False gives the NNSMC of eq. 10)
     inference: str = "product"  # Table I's inference: "product" (sum, centroid) or "mamdani"
     freeze_when_saturated: bool = True  # conditional integration: hold v_FA while saturated
-    v_fa_max: float = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
+    v_fa_max: PerJoint = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
     leak: float = 0.0  # 1/s, sigma-modification: v_FA_dot -= leak * v_FA
     accel_filter_hz: float = 0.0  # Hz, low-pass on measured and predicted acceleration; 0 = off
     phi_loop: str = "fixed_point"  # how v = w - phi_hat(v) is resolved: see resolve_phi
     phi_iterations: int = 8  # most fixed-point iterations per tick
+
+    #: The gains that may hold one number per joint; the rest (the switches, the leak's
+    #: and the filter's rates, the phi loop) are one setting for the whole law.
+    PER_JOINT: ClassVar[tuple[str, ...]] = SMCGains.PER_JOINT + ("lambda_a", "fuzzy_width", "v_fa_max")
 
     def __post_init__(self) -> None:
         super().__post_init__()

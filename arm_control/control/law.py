@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import copy
 import math
-from typing import Any
+from typing import Any, TypeVar
 
 from arm_control.control import ops as ops_mod
 from arm_control.control import specialise as specialise_mod
+from arm_control.plant.joints import per_joint
 from arm_control.plant.params import ArmParams
+
+G = TypeVar("G")
 
 #: What `Law.reset` takes for the run's numbers: B arms, or the shape (B, joints).
 Shape = int | tuple[int, int]
@@ -25,6 +29,9 @@ class Law:
     `specialise = True` runs a step generated from its own at reset
     (`control.specialise`), which replaces itself as it grows: call `law.step` afresh at
     each tick rather than keeping it.
+
+    A law with `gains` reads them in its step as `joint_gains`, set at reset: the gains
+    resolved against the arm's hinges (`joint_gains`).
 
     After each step the telemetry `s` (rad/s), `v_fa` (rad/s^2), `f_hat` (rad/s^2) and
     `g_hat` (rad/s^2 per N m) describe that tick, NaN where a law has no such quantity.
@@ -54,6 +61,9 @@ class Law:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
         self.n, self.joints, self.shape, self.dt, self.ops = arms, joints, n, dt, ops
+        gains = getattr(self, "gains", None)
+        if gains is not None:
+            self.joint_gains = joint_gains(gains, joints)
         nan = ops.full(n, math.nan)
         self.s = self.v_fa = self.f_hat = self.g_hat = nan
         # On floats a law that opts in runs a step generated from its own (see
@@ -80,3 +90,27 @@ class Law:
 
     def on_plant_change(self, params: ArmParams) -> None:
         """Told when the true plant changes mid-run (a payload); only the oracle listens."""
+
+
+def joint_gains(gains: G, n: int) -> G:
+    """`gains` as a law on n hinges reads them: each per-joint field (the class's
+    PER_JOINT) that holds a tuple of n becomes an (n,) array in dof order, which
+    broadcasts over the (B, n) numbers of a step, or a float on one hinge (so that the
+    single hinge's float path reads plain floats); a field of one number stays that number.
+    The gains themselves when nothing changes.
+
+    Raises:
+        ValueError: a tuple that is not n long, naming the field and n.
+    """
+    changes = {}
+    for name in getattr(gains, "PER_JOINT", ()):
+        value = getattr(gains, name)
+        if isinstance(value, tuple):
+            a = per_joint(value, n, f"{type(gains).__name__}.{name}")
+            changes[name] = float(a[0]) if n == 1 else a
+    if not changes:
+        return gains
+    out = copy.copy(gains)  # a frozen dataclass, its fields checked when it was made
+    for name, value in changes.items():
+        object.__setattr__(out, name, value)
+    return out

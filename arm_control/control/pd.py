@@ -17,4 +17,5 @@ class PD(Law):
         self.gains = gains
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
-        return -self.gains.kp * (theta - xd) - self.gains.kd * (omega - xd_dot)
+        g = self.joint_gains
+        return -g.kp * (theta - xd) - g.kd * (omega - xd_dot)

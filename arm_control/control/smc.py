@@ -14,17 +14,17 @@ from arm_control.control.gains import (  # noqa: F401  (re-exported)
     check_nonnegative,
     check_positive,
 )
-from arm_control.control.law import Law, Shape
+from arm_control.control.law import Law, Shape, joint_gains
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.plant.params import ArmParams
 
 
-def sliding_surface(e: Any, e_dot: Any, c: float) -> Any:
-    """s = c e + e_dot  (eq. 5, n = 2), rad/s."""
+def sliding_surface(e: Any, e_dot: Any, c: Any) -> Any:
+    """s = c e + e_dot  (eq. 5, n = 2), rad/s; c a float, or one per joint ((n,))."""
     return c * e + e_dot
 
 
-def guard_gain(g: Any, g_min: float, o: Ops = ARRAY) -> Any:
+def guard_gain(g: Any, g_min: Any, o: Ops = ARRAY) -> Any:
     """g with its magnitude kept >= g_min and its sign kept (zero counts as positive)."""
     return o.where(g < 0, o.minimum(g, -g_min), o.maximum(g, g_min))
 
@@ -60,7 +60,8 @@ def smc_target(
     overrides gains.K (a float, or an array that broadcasts against s).
     """
     k = gains.K if k is None else k
-    a = -gains.c * e_dot - f_hat + xd_ddot - k * o.erf(s / gains.eps) - v_fa
+    c: Any = gains.c  # a float, or (n,) per joint (`law.joint_gains`)
+    a = -c * e_dot - f_hat + xd_ddot - k * o.erf(s / gains.eps) - v_fa
     return a / g_hat if G is None else solve_input(G, a)
 
 
@@ -158,13 +159,14 @@ class SMC(Law):
         self.estimator = estimator
         self.name = name
         self.coupled = coupled
-        self.K: Any = gains.K  # the switching gain, rad/s^2: gains.K unless a law sets it
+        # The switching gain, rad/s^2, where a law sets its own; None: gains.K per joint.
+        self.K: Any = None
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
-        g, o, est = self.gains, self.ops, self.estimator
+        g, o, est = self.joint_gains, self.ops, self.estimator
         e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
         G = est.input_matrix(theta, omega) if self.coupled else None  # type: ignore[attr-defined]
-        k = self.K
+        k = g.K if self.K is None else self.K
         if self.disturbance_bound is not None:
             k = coupled_sliding_gain(k, self.disturbance_bound, G)
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, 0.0, o, k, G)
@@ -214,10 +216,11 @@ class Oracle(SMC):
     ):  # fmt: skip
         self.gain = gain
         super().__init__(gains, ModelEstimator(params, gain, knows_saturation=True), "oracle")
+        K = joint_gains(gains, 1).K  # a single hinge's
         if isinstance(disturbance_bound, float | int) and disturbance_bound == 0:
-            self.K = gains.K
+            self.K = K
         else:
-            self.K = sliding_gain(gains.K, disturbance_bound, params.inertia)
+            self.K = sliding_gain(K, disturbance_bound, params.inertia)
         self._K = self.K
 
     def reset(self, n: Shape, dt: float, ops: Ops = ARRAY) -> None:

@@ -19,7 +19,7 @@ from arm_control.control.estimators import (
     RigidBodyEstimator,
     WithoutPhi,
 )
-from arm_control.control.law import Law
+from arm_control.control.law import Law, joint_gains
 from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle, RigidOracle
 from arm_control.errors import OptionError
@@ -36,12 +36,18 @@ UNTRAINED_SEED = 0
 
 #: The ladder, from no model to the true model.
 LADDER = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "mpc", "afsmc_plan", "oracle")
+#: Beside the ladder, for arms of n > 1 hinges only: the AFSMC on the network's full input
+#: matrix G_hat (`AFSMC(coupled=True)`), where the ladder's afsmc divides by its diagonal.
+#: On one hinge G_hat is g_hat and the law is afsmc, so it is refused there
+#: (`check_joints`). The n-hinge oracle is computed torque, coupled already.
+COUPLED = ("afsmc_coupled",)
 #: Every law a command can name.
-CONTROLLERS = LADDER
+CONTROLLERS = LADDER + COUPLED
 #: What `compare` runs unless --controllers names more: the ladder bar afsmc_plan, whose
 #: plans (about a second of solving per run) doubled the default comparison's time.
 COMPARED = tuple(name for name in LADDER if name != "afsmc_plan")
-#: The laws that run on a batch of arms (the MPC solves an optimal control problem per arm).
+#: The laws that run on a batch of arms (the MPC solves an optimal control problem per arm),
+#: those a sweep's "all" runs; a sweep also runs COUPLED, named.
 BATCHED = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
 #: What each law of the ladder is, for tables.
 LAWS = {
@@ -59,9 +65,13 @@ LAWS = {
         "eq. (8), K + D/I",
         "the true plant, and the disturbance's bound D (not its signal)",
     ),
+    "afsmc_coupled": (
+        "eq. (20) with G_hat^-1 for 1/g_hat, n > 1 hinges",
+        "the network trained by DE, its full input matrix",
+    ),
 }
 #: The laws that run on the identified network, and the one on the untrained network.
-TRAINED_LAWS = ("nnsmc", "afsmc", "mpc", "afsmc_plan")
+TRAINED_LAWS = ("nnsmc", "afsmc", "mpc", "afsmc_plan", "afsmc_coupled")
 UNTRAINED_LAWS = ("nnsmc_no_de",)
 
 
@@ -200,6 +210,22 @@ class Models:
         return est
 
 
+def check_joints(names: list[str] | tuple[str, ...], scenario: Scenario) -> None:
+    """Refuse a law of `names` that does not run on the scenario's arm: a coupled law
+    (COUPLED) on a single hinge.
+
+    Raises:
+        OptionError: one line naming the law and the arm.
+    """
+    arm = scenario.arm
+    for name in names:
+        if name in COUPLED and arm.n_joints == 1:
+            raise OptionError(
+                f"{name} runs on an arm of n > 1 hinges; {arm.model} has one, where the input "
+                f"matrix is g_hat itself and the law is afsmc: name afsmc"
+            )
+
+
 def check_names(names: list[str] | tuple[str, ...], known: tuple[str, ...], what: str) -> list[str]:
     """`names` as a list, each known and none twice.
 
@@ -249,6 +275,9 @@ def build(
     gains = scenario.controller
     if name == "pd":
         return PD(gains.pd)
+    if name in COUPLED:
+        check_joints([name], scenario)
+        return AFSMC(gains.afsmc, models.network("trained"), name, coupled=True)
     if models.arm is not None and name in ONE_HINGE_LAWS:
         return _build_joints(name, scenario, models, arms)
     if name == "smc":
@@ -269,7 +298,7 @@ def build(
 
         est = models.network("trained")
         model = network_model(est)  # type: ignore[arg-type]
-        return MPC(model, scenario.reference, gains.mpc, gains.smc)
+        return MPC(model, scenario.reference, gains.mpc, joint_gains(gains.smc, 1))
     if name == "afsmc_plan":
         from arm_control.control.plan import AFSMCPlan
 
@@ -278,7 +307,7 @@ def build(
                          scenario.run.duration)  # fmt: skip
     if name in ABLATIONS:
         return variant(name, gains.afsmc, models)
-    raise OptionError(f"unknown controller {name!r}; known: {', '.join(LADDER)}")
+    raise OptionError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
 
 
 #: The laws whose model is the single hinge's eq. (30) (smc, oracle: an n-hinge arm's is
@@ -286,7 +315,7 @@ def build(
 #: network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for any n.
 ONE_HINGE_LAWS = ("smc", "oracle", "mpc", "afsmc_plan")
 #: The laws an arm of n > 1 hinges runs (the network laws on its identified network).
-JOINT_LAWS = tuple(name for name in LADDER if name not in ("mpc", "afsmc_plan"))
+JOINT_LAWS = tuple(name for name in CONTROLLERS if name not in ("mpc", "afsmc_plan"))
 
 
 def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:

@@ -73,9 +73,11 @@ class SweepSpec:
         if "mpc" in self.controllers:
             raise OptionError(
                 "mpc solves an optimal control problem per arm and is not batched; a sweep "
-                f"runs {', '.join(factory.BATCHED)} (compare --episodes runs mpc's episodes)"
+                f"runs {', '.join(factory.BATCHED + factory.COUPLED)} (compare --episodes runs "
+                "mpc's episodes)"
             )
-        factory.check_names(self.controllers, factory.BATCHED, "controller")
+        factory.check_names(self.controllers, factory.BATCHED + factory.COUPLED, "controller")
+        factory.check_joints(self.controllers, self.scenario)
         if self.scenario.plant.kind != "mujoco":
             raise OptionError(
                 f"a sweep steps the MuJoCo arm with mujoco.batch; the scenario's plant is "

@@ -198,6 +198,10 @@ class Scenario:
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
                 self._per_joint(arm, table, key)
+        for law in dataclasses.fields(self.controller):
+            gains = getattr(self.controller, law.name)
+            for key in getattr(gains, "PER_JOINT", ()):
+                self._resolve(arm, getattr(gains, key), f"[controller.{law.name}] {key}")
         self._check_ranges(arm, label)
         return self
 
@@ -210,9 +214,11 @@ class Scenario:
         return self._per_joint(self.arm, table, key)
 
     def _per_joint(self, arm: ResolvedArm, table: str, key: str) -> np.ndarray:
+        return self._resolve(arm, getattr(getattr(self, table), key), f"[{table}] {key}")
+
+    def _resolve(self, arm: ResolvedArm, value: Any, key: str) -> np.ndarray:
         try:
-            return per_joint(getattr(getattr(self, table), key), arm.n_joints, f"[{table}] {key}",
-                             arm.joints)  # fmt: skip
+            return per_joint(value, arm.n_joints, key, arm.joints)
         except ValueError as exc:
             raise ScenarioError(f"{self.path or self.name}: {exc}") from None
 
