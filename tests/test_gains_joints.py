@@ -53,7 +53,7 @@ def test_every_per_joint_gain_takes_a_number_or_a_list_of_n(tmp_path, law, key):
     for value, want in ((v, [v, v]), ([v, 2 * v], [v, 2 * v])):
         sc = scenario.load(_with_gains(TWO_LINK, tmp_path, {law: {key: value}}))
         gains = getattr(sc.controller, law)
-        assert_array_equal(np.broadcast_to(joint_gains(gains, 2).__dict__[key], 2), want)
+        assert_array_equal(np.broadcast_to(getattr(joint_gains(gains, 2), key), 2), want)
     for bad in ([v], [v, v, v]):
         f = _with_gains(TWO_LINK, tmp_path, {law: {key: bad}})
         with pytest.raises(ScenarioError) as info:
@@ -173,6 +173,15 @@ def test_list_gains_reach_every_law_on_a_random_arm(tmp_path, seed):
         # Against the same law on the scalar defaults: the lists changed the run.
         plain = sc.replace(controller=dataclasses.replace(sc.controller, **{name: SMCGains()}))
         assert not np.allclose(tr.v, core.simulate(plain, factory.build(name, plain, models)).v)
+
+
+def test_the_seven_link_scenario_gives_its_afsmc_gains_per_joint():
+    sc = scenario.load(SCENARIOS_DIR / "seven_link.toml").replace(run={"duration": 0.01})
+    law = factory.build("afsmc", sc, factory.Models.load(sc, ["afsmc"]))
+    assert core.simulate(sc, law).status == "ok"
+    for key in ("c", "K", "lambda_a"):
+        assert_array_equal(getattr(law.joint_gains, key), getattr(sc.controller.afsmc, key))
+        assert len(set(getattr(sc.controller.afsmc, key))) > 1
 
 
 # --- The coupled AFSMC as a named law -----------------------------------------------------
