@@ -54,7 +54,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--controller",
         default="afsmc",
         metavar="NAME",
-        help=f"one of {', '.join(factory.CONTROLLERS)} (default: afsmc)",
+        help=f"one of {', '.join(factory.CONTROLLERS)} ({', '.join(factory.COUPLED)}: n > 1 "
+        "hinges; default: afsmc)",
     )
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--seed", type=int, metavar="N", help="override [run] seed")
