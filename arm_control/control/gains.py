@@ -104,7 +104,11 @@ class AFSMCGains(SMCGains):
 
     #: The gains that may hold one number per joint; the rest (the switches, the leak's
     #: and the filter's rates, the phi loop) are one setting for the whole law.
-    PER_JOINT: ClassVar[tuple[str, ...]] = SMCGains.PER_JOINT + ("lambda_a", "fuzzy_width", "v_fa_max")
+    PER_JOINT: ClassVar[tuple[str, ...]] = SMCGains.PER_JOINT + (
+        "lambda_a",
+        "fuzzy_width",
+        "v_fa_max",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
