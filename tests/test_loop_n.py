@@ -147,7 +147,7 @@ def test_afsmc_on_a_model_estimator_runs_per_joint_and_coupled():
 
 def test_a_network_law_on_n_hinges_without_its_network_is_one_line():
     sc = _scene("two_link_scene.xml")
-    with pytest.raises(OptionError, match="mpc does not run yet on an arm of n = 2 hinges"):
+    with pytest.raises(OptionError, match="the trained network was not loaded"):
         models = factory.Models(None, "physical", arm=MujocoArm(sc.model_path))
         factory.build("mpc", sc, models)
 
@@ -214,7 +214,7 @@ def test_episodes_of_an_n_hinge_arm_draw_each_link_and_joint():
     _batch_is_each_arm_alone(sc, "smc", arms)
 
 
-@pytest.mark.parametrize("name", ["mpc", "afsmc_plan"])
+@pytest.mark.parametrize("name", ["afsmc_plan"])
 def test_single_hinge_laws_refuse_an_n_hinge_arm_in_one_line(name):
     sc = _scene("two_link_scene.xml")
     models = factory.Models(None, "physical", arm=MujocoArm(sc.model_path))

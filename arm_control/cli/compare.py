@@ -18,7 +18,7 @@ from arm_control.experiments.compare import (
     Comparison,
     compare,
 )
-from arm_control.experiments.factory import COMPARED, LADDER
+from arm_control.experiments.factory import COMPARED, CONTROLLERS
 from arm_control.experiments.ladder import SCENARIOS
 from arm_control.outputs import report
 
@@ -60,7 +60,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--controllers",
         default=",".join(COMPARED),
         metavar="A,B",
-        help=f"which controllers, of {', '.join(LADDER)} (default: all but afsmc_plan)",
+        help=f"which controllers, of {', '.join(CONTROLLERS)} (default: all but afsmc_plan)",
     )
     p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
     p.add_argument(

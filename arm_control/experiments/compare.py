@@ -35,7 +35,7 @@ from arm_control.experiments import episodes as episodes_mod
 from arm_control.experiments import factory, ladder
 from arm_control.experiments import records as records_mod
 from arm_control.experiments import statistics as stats_mod
-from arm_control.experiments.factory import ABLATIONS, COMPARED, LADDER, Models
+from arm_control.experiments.factory import ABLATIONS, COMPARED, Models
 from arm_control.experiments.ladder import SCENARIOS, Runs
 from arm_control.files import AppendLog
 from arm_control.scenario.spec import Scenario
@@ -96,7 +96,7 @@ class CompareOptions:
 
     def __post_init__(self) -> None:
         factory.check_names(self.scenarios, tuple(SCENARIOS), "scenario")
-        factory.check_names(self.controllers, LADDER, "controller")
+        factory.check_names(self.controllers, factory.CONTROLLERS, "controller")
         for name, most in (("episodes", MAX_EPISODES), ("no_de_seeds", 100_000), ("threads", 4096),
                            ("workers", 256)):  # fmt: skip
             v = getattr(self, name)

@@ -68,7 +68,7 @@ def episode_records(
     """
     eps = draw(scenario, n, seed)
     have = have or {}
-    if name not in factory.BATCHED:
+    if name not in factory.BATCHED + factory.COUPLED:
         return _solved_records(scenario, name, models, eps, have, on_records, workers,
                                cache or solves.Cache(None), progress, ray)  # fmt: skip
     out: list[dict[str, Any]] = []
