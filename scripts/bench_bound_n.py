@@ -87,9 +87,10 @@ def peak_demand(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -> np
     return np.abs(np.asarray(f(r.T, rd.T, rdd.T))).max(axis=1)
 
 
-def reference_start(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -> dict:
-    """The start `bound_n.of_arms` takes: the nodes on the reference (r, r') and the torques
-    of its inverse dynamics, clipped."""
+def reference_start(model: mujoco.MjModel, ref: bn.JointSines, horizon: float,
+                    nodes: int) -> dict:  # fmt: skip
+    """The start `bound_n.of_arms` takes: the shooting nodes (`nodes` per interval) on the
+    reference (r, r') and the torques of its inverse dynamics, clipped."""
     amp, w, ph = (np.asarray(x)[None, :] for x in (ref.amplitude, ref.frequency, ref.phase))
 
     def derivatives(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -97,16 +98,15 @@ def reference_start(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -
         return ref(t), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
 
     n = round(horizon / CONTROL_DT)
-    t = np.arange(n + 1) * CONTROL_DT
-    r, rd, _ = derivatives(t)
-    u = bn.inverse_dynamics_guess(model, derivatives, None, t[:-1])
+    r, rd, _ = derivatives(np.arange(n * nodes + 1) * (CONTROL_DT / nodes))
+    u = bn.inverse_dynamics_guess(model, derivatives, None, np.arange(n) * CONTROL_DT)
     return {"x_guess": np.hstack([r, rd]), "u_guess": u}
 
 
 def run(case: Case, horizon: float, nodes: int, expand: bool = False,
         start: str = "reference") -> dict:  # fmt: skip
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
-    guess = reference_start(model, case.reference, horizon) if start == "reference" else {}
+    guess = reference_start(model, case.reference, horizon, nodes) if start == "reference" else {}
     cpu = time.process_time()
     res = bn.solve(model, case.reference, horizon=horizon, control_dt=CONTROL_DT, q0=case.q0,
                    nodes_per_interval=nodes, expand=expand, **guess)  # fmt: skip

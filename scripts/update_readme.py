@@ -194,9 +194,7 @@ def render_two_link(result: dict) -> str:
             f"{sum(o['n_failed'] for o in own.values())} failed; median CPU time per solve "
             f"{min(solve):.1f} to {max(solve):.1f} s over the scenarios.",
         ]
-    mpc = [
-        (sname, d["mpc/afsmc"]) for sname, d in pairs.items() if "mpc/afsmc" in d
-    ]
+    mpc = [(sname, d["mpc/afsmc"]) for sname, d in pairs.items() if "mpc/afsmc" in d]
     if mpc:
         lines += [
             "",

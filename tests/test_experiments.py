@@ -481,3 +481,50 @@ def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt
     got = json.loads((cut / "metrics.json").read_text())
     assert got["statistics"] == want["statistics"]
     assert got["own_bounds"]["nominal"]["iae_median"] == want["own_bounds"]["nominal"]["iae_median"]
+
+
+def _two_link_committed():
+    upd = _update_readme()
+    return upd, json.loads(upd.TWO_LINK_RESULTS.read_text())
+
+
+def test_the_readme_two_link_block_is_the_rendering_of_the_committed_comparison():
+    upd, two = _two_link_committed()
+    readme = (ROOT / "README.md").read_text()
+    assert upd.block_of(readme, upd.TWO_LINK) == upd.render_two_link(two), (
+        "README.md's two-link block is stale: run scripts/update_readme.py --from-json"
+    )
+    # Every scenario, every controller compared, each against its episodes' own limits,
+    # every limit solved, and none of them beaten by a controller on the same episodes.
+    n = two["settings"]["episodes"]
+    assert set(two["statistics"]) == set(SCENARIOS)
+    assert two["base_scenario"]["name"] == "two_link"
+    for sname, row in two["statistics"].items():
+        assert set(row) == set(factory.COMPARED), sname
+        assert two["own_bounds"][sname]["n"] == n and two["own_bounds"][sname]["n_failed"] == 0
+        for c, v in row.items():
+            o = v["own_bound"]
+            assert o["n"] + o["n_diverged"] == n, (sname, c)
+            assert o["min_ratio"] >= 0.999, (sname, c)
+        assert set(two["paired"][sname]) >= {"mpc/afsmc"}
+    for sname, b in two["bound"].items():
+        assert b["status"] == "ok"
+        assert b["replay_iae"] == pytest.approx(b["iae"], rel=1e-6), sname
+
+
+@pytest.mark.slow
+def test_the_committed_two_link_numbers_are_todays():
+    # The single runs of the committed comparison are what the code gives now: the
+    # batched laws on nominal and payload, bit for bit up to the JSON's digits.
+    from arm_control import api
+    from arm_control.closed_loop.core import simulate
+    from arm_control.closed_loop.metrics import of_trace
+
+    upd, two = _two_link_committed()
+    base = api.load_scenario(str(upd.TWO_LINK_SCENARIO))
+    models = factory.Models.load(base, ["afsmc", "pd", "oracle"])
+    for sname in ("nominal", "payload"):
+        sc = ladder.variant(base, sname)
+        for c in ("afsmc", "pd", "oracle"):
+            iae = of_trace(simulate(sc, factory.build(c, sc, models)))["iae"]
+            assert iae == pytest.approx(two["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
