@@ -41,18 +41,12 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _imports(path: Path, type_only: bool = False) -> set[str]:
-    """The arm_control modules a file imports at run time, deferred imports included, and
-    with `type_only` those of its TYPE_CHECKING blocks too."""
-    tree = ast.parse(path.read_text())
-    skip: set[int] = set()
-    for node in ast.walk(tree):
-        if not type_only and isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            skip.update(id(n) for n in ast.walk(node))
+def _imports(path: Path) -> set[str]:
+    """Every arm_control module a file imports: at the top, in a function (deferred) and
+    under TYPE_CHECKING (type-only). Each is a dependency, so each counts for the layers and
+    for the cycles."""
     found = set()
-    for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if a.name.startswith("arm_control"))
         elif (
@@ -65,9 +59,9 @@ def _imports(path: Path, type_only: bool = False) -> set[str]:
     return found
 
 
-def _graph(type_only: bool = False) -> dict[str, set[str]]:
+def _graph() -> dict[str, set[str]]:
     mods = _modules()
-    return {m: {i for i in _imports(p, type_only) if i in mods and i != m} for m, p in mods.items()}
+    return {m: {i for i in _imports(p) if i in mods and i != m} for m, p in mods.items()}
 
 
 def _layer(module: str) -> str:
@@ -83,7 +77,7 @@ def test_every_module_is_in_a_layer():
 
 def test_no_module_imports_a_higher_layer_not_even_for_its_types():
     bad = []
-    for m, deps in _graph(type_only=True).items():
+    for m, deps in _graph().items():
         if m in EXEMPT:
             continue
         for d in deps:
@@ -97,24 +91,45 @@ def test_the_scenario_reads_the_gains_and_imports_no_law():
     # data only (control/gains.py); no law, type-only imports included.
     bad = [
         f"{m} imports {d}"
-        for m, deps in _graph(type_only=True).items()
+        for m, deps in _graph().items()
         if _layer(m) == "scenario"
         for d in deps
         if _layer(d) == "control" and d != "arm_control.control.gains"
     ]
     assert not bad, "\n".join(sorted(bad))
-    gains = _imports(_modules()["arm_control.control.gains"], type_only=True)
+    gains = _imports(_modules()["arm_control.control.gains"])
     assert not gains, f"control/gains.py imports {sorted(gains)}"
 
 
+def _cycle(graph: dict[str, set[str]], component: list[str]) -> list[str]:
+    """The shortest cycle through the first module of a strongly connected component, as a
+    path that ends where it starts."""
+    inside, start = set(component), component[0]
+    came = {start: start}
+    frontier = [start]
+    while frontier:
+        v = frontier.pop(0)
+        for w in sorted(graph[v] & inside):
+            if w == start:
+                path = [v]
+                while path[-1] != start:
+                    path.append(came[path[-1]])
+                return [*reversed(path), start]
+            if w not in came:
+                came[w] = v
+                frontier.append(w)
+    raise AssertionError(f"{component} is not a cycle")
+
+
 def test_the_import_graph_has_no_cycle():
+    # Type-only and deferred imports count: either one still makes one module know the other.
     graph = {m: {d for d in deps if d not in EXEMPT} for m, deps in _graph().items()}
     # Tarjan's strongly connected components: a component of two or more is a cycle.
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
     on: set[str] = set()
-    cycles: list[list[str]] = []
+    cycles: list[str] = []
 
     def visit(v: str) -> None:
         index[v] = low[v] = len(index)
@@ -135,12 +150,26 @@ def test_the_import_graph_has_no_cycle():
                 if w == v:
                     break
             if len(comp) > 1:
-                cycles.append(sorted(comp))
+                cycles.append(" -> ".join(_cycle(graph, sorted(comp))))
 
     for v in graph:
         if v not in index:
             visit(v)
-    assert not cycles, cycles
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_graph_sees_type_only_and_deferred_imports(tmp_path):
+    # The two kinds of import that a run-time-only graph misses are edges here.
+    src = tmp_path / "m.py"
+    src.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n"
+        "    from arm_control.scenario.spec import Scenario\n"
+        "def f():\n"
+        "    import arm_control.control.smc\n"
+    )
+    found = _imports(src)
+    assert {"arm_control.scenario.spec", "arm_control.control.smc"} <= found
 
 
 def test_library_code_never_imports_the_command_line():

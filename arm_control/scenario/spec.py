@@ -9,7 +9,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -19,13 +19,11 @@ from arm_control.errors import ModelError, ScenarioError
 from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
+from arm_control.scenario.resolved import ResolvedArm, resolve
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
 from arm_control.signals.reference import ReferenceSpec
 from arm_control.signals.sensor import SensorSpec
-
-if TYPE_CHECKING:
-    from arm_control.scenario.arm import ResolvedArm
 
 PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
 
@@ -140,9 +138,9 @@ class Scenario:
     @property
     def arm(self) -> ResolvedArm:
         """The arm this scenario names, read from its MJCF (cached per file content)."""
-        from arm_control.scenario.arm import resolve
-
-        return resolve(self)
+        return resolve(
+            self.model_path, self.plant.umax, self.plant.timestep, self.path or self.name
+        )
 
     @property
     def umax(self) -> float:
