@@ -1,0 +1,168 @@
+"""One way to check a number: finite, never a bool, in its range, and whole where it must be.
+
+Every range check of the package goes through `number`, `integer` or `numbers`, so that
+bad input fails the same way everywhere, in one line naming what is wrong:
+
+    checks.number(dt, "dt", above=0)       # dt must be a finite number > 0, got 0
+    checks.integer(n, "hold", minimum=1)  # hold must be an integer >= 1, got 0.5
+    checks.numbers(umax, "umax", above=0, error=ModelError)
+                                          # umax[1] must be a finite number > 0, got -2.0
+
+The caller names the exception (`error=`): ValueError for a dataclass's fields, the
+package's own `ScenarioError`, `OptionError` or `ModelError` where the caller raises those.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers as _numbers
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+#: What the check raises: an exception class, or anything that makes one of a message.
+Error = Callable[[str], Exception]
+
+
+def _show(v: float) -> str:
+    """A bound as short as it reads back exactly: 0, 1e-06, 0.1 (and 1.0000001 in full)."""
+    if isinstance(v, _numbers.Integral):
+        return str(int(v))
+    short = f"{v:g}"
+    return short if float(short) == v else repr(float(v))
+
+
+def _range(
+    minimum: float | None, maximum: float | None, above: float | None, below: float | None
+) -> str:
+    """The range as the message writes it: " > 0", " >= 1", " in (0, 2]", " in [0, 4]", ""."""
+    low = (
+        f"({_show(above)}"
+        if above is not None
+        else f"[{_show(minimum)}"
+        if minimum is not None
+        else ""
+    )
+    high = (
+        f"{_show(below)})"
+        if below is not None
+        else f"{_show(maximum)}]"
+        if maximum is not None
+        else ""
+    )
+    if low and high:
+        return f" in {low}, {high}"
+    if low:
+        return f" > {low[1:]}" if low[0] == "(" else f" >= {low[1:]}"
+    if high:
+        return f" < {high[:-1]}" if high[-1] == ")" else f" <= {high[:-1]}"
+    return ""
+
+
+def _in_range(
+    v: Any, minimum: float | None, maximum: float | None, above: float | None, below: float | None
+) -> bool:
+    return (
+        (minimum is None or v >= minimum)
+        and (maximum is None or v <= maximum)
+        and (above is None or v > above)
+        and (below is None or v < below)
+    )
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def number(
+    value: Any,
+    what: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+    below: float | None = None,
+    unit: str = "",
+    error: Error = ValueError,
+) -> float:
+    """`value` as a float, if it is a finite real number (not a bool) in the range.
+
+    Args:
+        value: what to check.
+        what: its name, as the message shows it ("PlanGains.rate", "[run] duration").
+        minimum, maximum: inclusive bounds (value >= minimum, value <= maximum).
+        above, below: strict bounds (value > above, value < below).
+        unit: the bounds' unit, for the message ("rad/s").
+        error: the exception to raise, made from the one-line message.
+
+    Raises:
+        `error`: "<what> must be a finite number <range> <unit>, got <value>".
+    """
+    try:
+        f = float(value) if isinstance(value, _numbers.Real) and not _is_bool(value) else math.nan
+    except OverflowError:  # an int too large for a float
+        f = math.nan
+    if not (math.isfinite(f) and _in_range(f, minimum, maximum, above, below)):
+        bounds = _range(minimum, maximum, above, below)
+        unit = f" {unit}" if unit else ""
+        raise error(f"{what} must be a finite number{bounds}{unit}, got {value!r}")
+    return f
+
+
+def integer(
+    value: Any,
+    what: str,
+    *,
+    minimum: int | None = None,
+    maximum: int | None = None,
+    error: Error = ValueError,
+) -> int:
+    """`value` as an int, if it is an integer (a Python or numpy int, not a bool, not a
+    float such as 3.0) in [minimum, maximum].
+
+    Raises:
+        `error`: "<what> must be an integer <range>, got <value>".
+    """
+    ok = (
+        isinstance(value, _numbers.Integral)
+        and not _is_bool(value)
+        and _in_range(int(value), minimum, maximum, None, None)
+    )
+    if not ok:
+        raise error(
+            f"{what} must be an integer{_range(minimum, maximum, None, None)}, got {value!r}"
+        )
+    return int(value)
+
+
+def numbers(
+    value: Any,
+    what: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+    below: float | None = None,
+    unit: str = "",
+    error: Error = ValueError,
+) -> np.ndarray:
+    """`value` (a number, or a sequence or array of them, such as one per joint) as a flat
+    float array, if every entry passes `number`.
+
+    Raises:
+        `error`: naming the first bad entry, "<what>[i] must be a finite number <range>,
+            got <entry>" (or "<what> ..." for a single number).
+    """
+    bounds = {"minimum": minimum, "maximum": maximum, "above": above, "below": below}
+    if isinstance(value, np.ndarray):
+        value = value.ravel().tolist()  # numpy bools become bools, and are refused
+    if isinstance(value, (list, tuple)):
+        return np.array(
+            [
+                number(v, f"{what}[{i}]", **bounds, unit=unit, error=error)
+                for i, v in enumerate(value)
+            ],
+            dtype=np.float64,
+        )
+    return np.array([number(value, what, **bounds, unit=unit, error=error)])
