@@ -158,6 +158,8 @@ def numbers(
     if isinstance(value, np.ndarray):
         value = value.ravel().tolist()  # numpy bools become bools, and are refused
     if isinstance(value, (list, tuple)):
+        if not value:
+            raise error(f"{what} must be one or more finite numbers, got {value!r}")
         return np.array(
             [
                 number(v, f"{what}[{i}]", **bounds, unit=unit, error=error)

@@ -97,8 +97,9 @@ def test_the_scenario_reads_the_gains_and_imports_no_law():
         if _layer(d) == "control" and d != "arm_control.control.gains"
     ]
     assert not bad, "\n".join(sorted(bad))
-    gains = _imports(_modules()["arm_control.control.gains"])
-    assert not gains, f"control/gains.py imports {sorted(gains)}"
+    # The gains' fields are checked by the bottom layer's `checks`, which imports nothing.
+    gains = _imports(_modules()["arm_control.control.gains"]) - {"arm_control"}
+    assert all(RANK[_layer(d)] == 0 for d in gains), f"control/gains.py imports {sorted(gains)}"
 
 
 def _cycle(graph: dict[str, set[str]], component: list[str]) -> list[str]:

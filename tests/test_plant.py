@@ -278,7 +278,7 @@ def test_umax_override_per_joint_sets_each_ctrlrange(tmp_path):
     assert_allclose(MujocoArm(path, umax=5.0).umax, [5, 5])
     with pytest.raises(ModelError, match=r"\[plant\] umax has 3 values; the arm has n = 2 hinges"):
         MujocoArm(path, umax=[1.0, 2.0, 3.0])
-    with pytest.raises(ModelError, match=r"umax must be a finite number > 0, got -2"):
+    with pytest.raises(ModelError, match=r"umax\[1\] must be a finite number > 0, got -2"):
         MujocoArm(path, umax=[1.0, -2.0])
 
 
@@ -295,7 +295,7 @@ def test_reset_sets_each_joint_and_link_scales_start_from_the_file():
     assert_allclose(arm.model.body_inertia[fore], 0.5 * arm.file_body_inertia[fore])
     assert arm.model.body_subtreemass[upper] == pytest.approx(3.5)  # mj_setConst ran
     for bad in ([1.0], [1.0, 0.0], [1.0, np.nan]):
-        with pytest.raises(ValueError, match="link mass scales"):
+        with pytest.raises(ValueError, match="link mass scale"):
             arm.set_link_mass_scales(bad)
 
 

@@ -156,7 +156,12 @@ def test_what_is_not_an_arm_of_motor_driven_hinges_is_refused_naming_it(tmp_path
     unlimited = x.replace(line, line.replace(f' ctrlrange="-{c} {c}"', ""))
     _refused(tmp_path, unlimited, f"hinge '{j}'", "no ctrlrange")
     gear = f"{spec.gears[1]:.17g}"
-    _refused(tmp_path, x.replace(line, line.replace(gear, "0")), f"'{mot}'", "gear > 0")
+    _refused(
+        tmp_path,
+        x.replace(line, line.replace(gear, "0")),
+        f"gear of the motor '{mot}'",
+        "must be a finite number > 0",
+    )
 
 
 def test_more_than_seven_hinges_are_refused(tmp_path):

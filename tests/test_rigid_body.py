@@ -138,7 +138,7 @@ def test_substeps_hold_the_torque():
     q10, v10 = ten(q, v, tau)
     np.testing.assert_allclose(np.array(q10), np.array(qk), rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(np.array(v10), np.array(vk), rtol=1e-13, atol=1e-15)
-    with pytest.raises(ModelError, match="substeps must be a positive integer"):
+    with pytest.raises(ModelError, match="substeps must be an integer >= 1"):
         rb.step_function(tree, substeps=0)
 
 

@@ -156,7 +156,7 @@ def test_the_disturbance_per_joint():
     step = DisturbanceSpec(kind="step", amplitude=(2.0, 1.0), start=1.0)
     assert_array_equal(disturbance.torque(step, t, 2), [[0, 0], [0, 0], [2, 1], [2, 1]])
     assert_array_equal(disturbance.torque(DisturbanceSpec(), t, 3), np.zeros((4, 3)))
-    with pytest.raises(ValueError, match="omega must be > 0"):
+    with pytest.raises(ValueError, match=r"omega\[1\] must be a finite number > 0, got 0.0"):
         DisturbanceSpec(kind="sine", omega=(1.0, 0.0))
 
 

@@ -7,38 +7,15 @@ importing any law; each law module imports its own from here.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+
+from arm_control import checks
 
 #: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
 INFERENCES = ("product", "mamdani")
 
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
 PHI_LOOPS = ("fixed_point", "delay")
-
-
-def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        ok = (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(value)
-            and (value > 0 if strict else value >= 0)
-        )
-        if not ok:
-            bound = "> 0" if strict else ">= 0"
-            raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-
-
-def check_positive(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
-    _check(obj, names, strict=True)
-
-
-def check_nonnegative(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
-    _check(obj, names, strict=False)
 
 
 @dataclass(frozen=True)
@@ -52,8 +29,9 @@ class SMCGains:
     g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
 
     def __post_init__(self) -> None:
-        check_positive(self, "c", "eps", "g_min")
-        check_nonnegative(self, "K")
+        for name in ("c", "eps", "g_min"):
+            checks.number(getattr(self, name), name, above=0)
+        checks.number(self.K, "K", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -64,7 +42,8 @@ class PDGains:
     kd: float = 10.0  # N m s / rad
 
     def __post_init__(self) -> None:
-        check_nonnegative(self, "kp", "kd")
+        for name in ("kp", "kd"):
+            checks.number(getattr(self, name), name, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -88,8 +67,10 @@ class AFSMCGains(SMCGains):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_positive(self, "lambda_a", "fuzzy_width")
-        check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
+        for name in ("lambda_a", "fuzzy_width"):
+            checks.number(getattr(self, name), name, above=0)
+        for name in ("v_fa_max", "leak", "accel_filter_hz"):
+            checks.number(getattr(self, name), name, minimum=0)
         if self.inference not in INFERENCES:
             raise ValueError(
                 f"inference must be one of {', '.join(INFERENCES)}, got {self.inference!r}"
@@ -98,9 +79,7 @@ class AFSMCGains(SMCGains):
             raise ValueError(
                 f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
             )
-        n = self.phi_iterations
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise ValueError(f"phi_iterations must be an integer >= 1, got {n!r}")
+        checks.integer(self.phi_iterations, "phi_iterations", minimum=1)
 
     def paper_faithful(self) -> AFSMCGains:
         """These gains with every engineering switch off, as eqs. (20) to (23) are written."""
@@ -111,26 +90,6 @@ class AFSMCGains(SMCGains):
             leak=0.0,
             accel_filter_hz=0.0,
             phi_loop="delay",
-        )
-
-
-def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> None:
-    value = getattr(obj, name)
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > minimum if strict else value >= minimum)
-    if not ok:
-        relation = ">" if strict else ">="
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be a finite number {relation} {minimum:g}, "
-            f"got {value!r}"
-        )
-
-
-def _check_integer(obj: object, name: str, minimum: int) -> None:
-    value = getattr(obj, name)
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}"
         )
 
 
@@ -157,12 +116,11 @@ class MPCGains:
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
 
     def __post_init__(self) -> None:
-        _check_number(self, "horizon", minimum=0.0, strict=True)
-        _check_number(self, "rate", minimum=0.0, strict=True)
-        _check_integer(self, "substeps", 1)
-        _check_integer(self, "max_iter", 1)
-        _check_number(self, "tol", minimum=0.0, strict=True)
-        _check_number(self, "du_weight", minimum=0.0, strict=False)
+        for name in ("horizon", "rate", "tol"):
+            checks.number(getattr(self, name), f"MPCGains.{name}", above=0)
+        checks.number(self.du_weight, "MPCGains.du_weight", minimum=0)
+        for name in ("substeps", "max_iter"):
+            checks.integer(getattr(self, name), f"MPCGains.{name}", minimum=1)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
         ratio = self.horizon / self.rate
@@ -231,21 +189,13 @@ class PlanGains:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
+            checks.number(getattr(self, name), f"PlanGains.{name}", above=0)
         for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate",
                      "disturbance_floor"):  # fmt: skip
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
-        s = self.disturbance_sines
-        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4):
-            raise ValueError(f"PlanGains.disturbance_sines must be an integer in 0 .. 4, got {s!r}")
+            checks.number(getattr(self, name), f"PlanGains.{name}", minimum=0)
+        checks.integer(self.disturbance_sines, "PlanGains.disturbance_sines", minimum=0, maximum=4)
         for name in ("max_iter", "offline_max_iter"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise ValueError(f"PlanGains.{name} must be an integer >= 1, got {v!r}")
+            checks.integer(getattr(self, name), f"PlanGains.{name}", minimum=1)
         for name in ("horizon", "replan"):
             whole_intervals(getattr(self, name), self.rate, f"PlanGains.{name}")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from arm_control import checks
 from arm_control.control import ops as ops_mod
 from arm_control.control import specialise as specialise_mod
 from arm_control.plant.params import ArmParams
@@ -51,8 +52,7 @@ class Law:
             raise ValueError(
                 f"the float path runs one arm of one hinge, got {arms} arms of {joints} hinges"
             )
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        checks.number(dt, "dt", above=0)
         self.n, self.joints, self.shape, self.dt, self.ops = arms, joints, n, dt, ops
         nan = ops.full(n, math.nan)
         self.s = self.v_fa = self.f_hat = self.g_hat = nan

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 
@@ -26,9 +27,7 @@ class OpenLoop(Law):
         self.u = [float(x) for x in np.asarray(u, dtype=float).reshape(-1)]
         if not self.u:
             raise ValueError("OpenLoop needs at least one torque")
-        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
-            raise ValueError(f"hold must be an integer >= 1, got {hold!r}")
-        self.hold = hold
+        self.hold = checks.integer(hold, "hold", minimum=1)
 
     def reset(self, n: Shape, dt: float, ops: Ops = ARRAY) -> None:
         super().reset(n, dt, ops)

@@ -8,12 +8,7 @@ from typing import Any
 import numpy as np
 
 from arm_control.control.estimators import Estimator, ModelEstimator, per_arm
-from arm_control.control.gains import (  # noqa: F401  (re-exported)
-    PHI_LOOPS,
-    SMCGains,
-    check_nonnegative,
-    check_positive,
-)
+from arm_control.control.gains import PHI_LOOPS, SMCGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law, Shape
 from arm_control.control.ops import ARRAY, Ops
 from arm_control.plant.params import ArmParams

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from arm_control import checks
 from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain
 
 
@@ -29,8 +30,7 @@ class AnalyticArm:
     ):
         if gain not in GAIN_KINDS:
             raise ValueError(f"gain must be one of {', '.join(GAIN_KINDS)}, got {gain!r}")
-        if not (math.isfinite(timestep) and timestep > 0):
-            raise ValueError(f"timestep must be a finite number > 0, got {timestep!r}")
+        checks.number(timestep, "timestep", above=0)
         self.nominal = params
         self.params = params
         self.gain = gain

@@ -14,7 +14,7 @@ from typing import Any, Generic, TypeVar
 import mujoco
 import numpy as np
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.errors import ModelError
 from arm_control.plant.joints import per_joint
 from arm_control.plant.params import ArmParams
@@ -173,12 +173,11 @@ class MujocoArm:
             [float(m.actuator_gear[a, 0] * m.actuator_gainprm[a, 0]) for a in motors]
         )
         for i, a in enumerate(motors):
-            gear = float(self.gears[i])
-            if not (math.isfinite(gear) and gear > 0):
-                raise ModelError(
-                    f"{self.path}: the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
-                    f"of hinge '{self.joint_names[i]}' must have a gear > 0, got {gear}"
-                )
+            what = (
+                f"{self.path}: the gear of the motor {_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
+                f"of hinge '{self.joint_names[i]}'"
+            )
+            checks.number(float(self.gears[i]), what, above=0, error=ModelError)
         overrides = _per_joint_umax(umax, self.path, self.joint_names)
         limits = [self._saturation(i, overrides[i]) for i in range(n)]
         #: The saturation at each joint, N m (n,).
@@ -191,10 +190,7 @@ class MujocoArm:
         if timestep is None:
             self.timestep_source = FROM_MJCF
         else:
-            if not (math.isfinite(timestep) and timestep > 0):
-                raise ModelError(
-                    f"{self.path}: timestep must be a finite number > 0, got {timestep}"
-                )
+            checks.number(timestep, f"{self.path}: timestep", above=0, error=ModelError)
             m.opt.timestep = timestep
             self.timestep_source = FROM_OVERRIDE
         #: For joint i, the bodies it moves that the next joint down the tree does not:
@@ -438,9 +434,7 @@ class MujocoArm:
                 f"link mass scales must be {self.n_joints} numbers (one per link of "
                 f"{self.path.name}), got shape {s.shape}"
             )
-        if not np.all(np.isfinite(s) & (s > 0)):
-            raise ValueError(f"link mass scales must be finite numbers > 0, got {s.tolist()}")
-        return s
+        return checks.numbers(s, "link mass scale", above=0)
 
     def reset(self, q: Any = 0.0, qd: Any = 0.0) -> None:
         """Zero the data, set the joint angles q (rad) and velocities qd (rad/s), each one
@@ -464,14 +458,11 @@ def _per_joint_umax(
     n = len(joints)
     if umax is None:
         return [None] * n
+    checks.numbers(umax, f"{path}: umax", above=0, error=ModelError)
     try:
         a = per_joint(umax, n, "[plant] umax", joints)
     except ValueError as exc:
         raise ModelError(f"{path}: {exc}") from None
-    for v in a:
-        if not (math.isfinite(v) and v > 0):
-            got = f"{float(v):g}" if n > 1 else f"{umax}"
-            raise ModelError(f"{path}: umax must be a finite number > 0, got {got}")
     return [float(v) for v in a]
 
 

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
+from arm_control import checks
 
 #: The paper's arm (section V): m = 2 kg, l = 0.4 m, d = 4 N m s/rad, I = 4/3 m l^2.
 PAPER_MASS = 2.0  # kg
@@ -19,13 +19,6 @@ PAPER_UMAX = 11.0  # N m
 
 #: The input gains of eq. (30): the physical 1/I, or the paper's (1 + x1 + x2)/I.
 GAIN_KINDS = ("physical", "paper")
-
-
-def _finite(value: Any, positive: bool) -> bool:
-    a = np.asarray(value, dtype=float) if not isinstance(value, bool) else None
-    if a is None or a.size == 0:
-        return False
-    return bool(np.all(np.isfinite(a)) and (np.all(a > 0) if positive else np.all(a >= 0)))
 
 
 @dataclass(frozen=True)
@@ -46,12 +39,8 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for name in ("mass", "length", "inertia", "gravity", "umax"):
-            if not _finite(getattr(self, name), positive=True):
-                raise ValueError(
-                    f"ArmParams.{name} must be a finite number > 0, got {getattr(self, name)!r}"
-                )
-        if not _finite(self.damping, positive=False):
-            raise ValueError(f"ArmParams.damping must be finite and >= 0, got {self.damping!r}")
+            checks.numbers(getattr(self, name), f"ArmParams.{name}", above=0)
+        checks.numbers(self.damping, "ArmParams.damping", minimum=0)
 
     @property
     def gravity_torque(self) -> Any:

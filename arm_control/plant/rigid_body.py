@@ -33,6 +33,7 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from arm_control import checks
 from arm_control.errors import ModelError
 
 #: A casadi expression: SX or MX symbols, or DM numbers (casadi's own typing mixes them badly).
@@ -529,10 +530,9 @@ def step_function(tree: HingeTree, substeps: int = 1) -> ca.Function:
         An SX Function with inputs q, v, tau (n each) and outputs q_next, v_next.
 
     Raises:
-        ModelError: if substeps is not a positive integer.
+        ModelError: if substeps is not an integer >= 1.
     """
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ModelError(f"substeps must be a positive integer, got {substeps!r}")
+    checks.integer(substeps, "substeps", minimum=1, error=ModelError)
     q = ca.SX.sym("q", tree.n)
     v = ca.SX.sym("v", tree.n)
     tau = ca.SX.sym("tau", tree.n)

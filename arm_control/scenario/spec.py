@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
 from arm_control.errors import ModelError, ScenarioError
-from arm_control.plant.joints import PerJoint, normalise, per_joint, values
+from arm_control.plant.joints import PerJoint, normalise, per_joint
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
 from arm_control.scenario.resolved import ResolvedArm, resolve
@@ -50,15 +50,12 @@ class PlantSpec:
         normalise(self)
         if self.kind not in PLANT_KINDS:
             raise ValueError(f"kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
-        for name in ("umax", "timestep", "mass_scale"):
-            v = getattr(self, name)
-            if v is None and name != "mass_scale":
-                continue
-            each = v if isinstance(v, tuple) and name == "umax" else (v,)
-            if not all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0 for x in each):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (math.isfinite(self.damping_scale) and self.damping_scale >= 0):
-            raise ValueError(f"damping_scale must be finite and >= 0, got {self.damping_scale!r}")
+        if self.umax is not None:
+            checks.numbers(self.umax, "umax", above=0)
+        if self.timestep is not None:
+            checks.number(self.timestep, "timestep", above=0)
+        checks.number(self.mass_scale, "mass_scale", above=0)
+        checks.number(self.damping_scale, "damping_scale", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -74,8 +71,7 @@ class InitialSpec:
     def __post_init__(self) -> None:
         normalise(self)
         for name in ("theta", "omega"):
-            if not np.all(np.isfinite(values(getattr(self, name)))):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+            checks.numbers(getattr(self, name), name)
 
 
 @dataclass(frozen=True)
@@ -87,10 +83,8 @@ class PayloadSpec:
     time: float = 5.0  # s
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.mass_scale) and self.mass_scale > 0):
-            raise ValueError(f"mass_scale must be a finite number > 0, got {self.mass_scale!r}")
-        if not (math.isfinite(self.time) and self.time >= 0):
-            raise ValueError(f"time must be finite and >= 0, got {self.time!r}")
+        checks.number(self.mass_scale, "mass_scale", above=0)
+        checks.number(self.time, "time", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -101,11 +95,8 @@ class RunSpec:
 
     def __post_init__(self) -> None:
         for name in ("duration", "control_dt"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed!r}")
+            checks.number(getattr(self, name), name, above=0)
+        checks.integer(self.seed, "seed", minimum=0)
 
 
 @dataclass(frozen=True)

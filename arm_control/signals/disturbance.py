@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from arm_control.plant.joints import PerJoint, normalise, per_joint, values
+from arm_control import checks
+from arm_control.plant.joints import PerJoint, normalise, per_joint
 
 DISTURBANCE_KINDS = ("none", "sine", "step")
 
@@ -34,11 +35,9 @@ class DisturbanceSpec:
             raise ValueError(
                 f"kind must be one of {', '.join(DISTURBANCE_KINDS)}, got {self.kind!r}"
             )
-        for name in ("amplitude", "omega", "start"):
-            if not np.all(np.isfinite(values(getattr(self, name)))):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
-        if np.any(values(self.omega) <= 0):
-            raise ValueError(f"omega must be > 0, got {self.omega!r}")
+        checks.numbers(self.amplitude, "amplitude")
+        checks.numbers(self.omega, "omega", above=0)
+        checks.number(self.start, "start")
 
 
 def torque(spec: DisturbanceSpec, t: npt.ArrayLike, n: int | None = None) -> np.ndarray:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.plant.joints import PerJoint, normalise, per_joint, values
 
 REFERENCE_KINDS = ("sine", "multisine", "step")
@@ -41,15 +42,11 @@ class ReferenceSpec:
         normalise(self)
         if self.kind not in REFERENCE_KINDS:
             raise ValueError(f"kind must be one of {', '.join(REFERENCE_KINDS)}, got {self.kind!r}")
-        for name in ("amplitude", "omega", "offset", "start", "rise_time", "phase"):
-            if not np.all(np.isfinite(values(getattr(self, name)))):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
-        if np.any(values(self.omega) <= 0):
-            raise ValueError(f"omega must be > 0, got {self.omega!r}")
-        if self.rise_time <= 0:
-            raise ValueError(f"rise_time must be > 0, got {self.rise_time!r}")
-        if self.start < 0:
-            raise ValueError(f"start must be >= 0, got {self.start!r}")
+        for name in ("amplitude", "offset", "phase"):
+            checks.numbers(getattr(self, name), name)
+        checks.numbers(self.omega, "omega", above=0)
+        checks.number(self.rise_time, "rise_time", above=0)
+        checks.number(self.start, "start", minimum=0)
         if self.kind == "step" and np.any(values(self.phase) != 0):
             raise ValueError(f"phase applies to sine and multisine, not step; got {self.phase!r}")
 

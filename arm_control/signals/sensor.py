@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from arm_control import checks
 
 
 @dataclass(frozen=True)
@@ -23,9 +24,7 @@ class SensorSpec:
     velocity_noise: float = 0.0  # rad/s RMS, white, added to omega at each control tick
 
     def __post_init__(self) -> None:
-        v = self.velocity_noise
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ValueError(f"velocity_noise must be finite and >= 0, got {v!r}")
+        checks.number(self.velocity_noise, "velocity_noise", minimum=0, unit="rad/s")
 
 
 def noise_table(
