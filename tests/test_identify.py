@@ -161,10 +161,10 @@ def test_the_final_j_is_the_training_mean_square_error(paper):
     ("change", "match"),
     [
         ({"mode": "greedy"}, "mode must be one of"),
-        ({"population": 3}, "population must be >= 4"),
-        ({"F": 0.0}, "F must be in"),
-        ({"C": 2.0}, "C must be in"),
-        ({"generations": 0}, "generations must be >= 1"),
+        ({"population": 3}, "population must be an integer >= 4"),
+        ({"F": 0.0}, "F must be a finite number in"),
+        ({"C": 2.0}, "C must be a finite number in"),
+        ({"generations": 0}, "generations must be an integer >= 1"),
         ({"noise": -1.0}, "noise"),
         ({"hidden": 0}, "hidden"),
     ],
@@ -249,7 +249,7 @@ def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, capsys, interr
 def test_cli_bad_option_is_one_line_and_exit_2(capsys):
     assert cli.main(["identify", "--population", "3", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "population must be >= 4" in err
+    assert err.count("\n") == 0 and "population must be an integer >= 4" in err
 
 
 def test_time_generation_reports_ours_and_scipy(paper):

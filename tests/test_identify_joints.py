@@ -355,7 +355,7 @@ def test_the_cli_identifies_a_random_n_joint_scenario_and_its_weights_load(tmp_p
     with pytest.raises(WeightsError, match="umax per joint"):
         weights.load(out, other)
     assert cli.main([*args, "--rollouts", "1"]) == 2
-    assert "--rollouts must be >= 2" in capsys.readouterr().err
+    assert "--rollouts must be an integer >= 2" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

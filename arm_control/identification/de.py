@@ -22,6 +22,7 @@ from typing import TextIO
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.errors import OptionError
 
 BOUND_MODES = ("reflect", "clip")
@@ -55,27 +56,17 @@ class DEOptions:
     bounds_mode: str = "reflect"  # how a mutant outside the bounds is brought back
 
     def __post_init__(self) -> None:
-        def integer(name: str) -> int:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise OptionError(f"{name} must be an integer, got {v!r}")
-            return int(v)
-
-        if integer("population") < 4:
-            raise OptionError(f"population must be >= 4, got {self.population!r}")
-        if integer("population") > MAX_POPULATION:
+        if checks.integer(self.population, "population", minimum=4, error=OptionError) > (
+            MAX_POPULATION
+        ):
             raise OptionError(
                 f"population {self.population} is more than the {MAX_POPULATION} DE can hold "
                 "(its population is NP x NP random keys a generation)"
             )
-        if integer("generations") < 1:
-            raise OptionError(f"generations must be >= 1, got {self.generations!r}")
-        if integer("patience") < 0:
-            raise OptionError(f"patience must be >= 0, got {self.patience!r}")
-        if not (isinstance(self.F, (int, float)) and 0.0 < self.F <= 2.0):
-            raise OptionError(f"F must be in (0, 2], got {self.F!r}")
-        if not (isinstance(self.C, (int, float)) and 0.0 <= self.C <= 1.0):
-            raise OptionError(f"C must be in [0, 1], got {self.C!r}")
+        checks.integer(self.generations, "generations", minimum=1, error=OptionError)
+        checks.integer(self.patience, "patience", minimum=0, error=OptionError)
+        checks.number(self.F, "F", above=0, maximum=2, error=OptionError)
+        checks.number(self.C, "C", minimum=0, maximum=1, error=OptionError)
         if not isinstance(self.threshold, (int, float)) or math.isnan(self.threshold):
             raise OptionError(f"threshold must be a number, got {self.threshold!r}")
         if self.bounds_mode not in BOUND_MODES:
@@ -131,9 +122,7 @@ def _bounds(bounds: tuple[npt.ArrayLike, npt.ArrayLike]) -> tuple[np.ndarray, np
 def _generator(seed: int | np.random.Generator) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise OptionError(f"seed must be an integer >= 0 or a numpy Generator, got {seed!r}")
-    return np.random.default_rng(int(seed))
+    return np.random.default_rng(checks.integer(seed, "seed", minimum=0, error=OptionError))
 
 
 def _evaluate(fitness: Callable[[np.ndarray], npt.ArrayLike], pop: np.ndarray) -> np.ndarray:

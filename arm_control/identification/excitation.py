@@ -8,7 +8,6 @@ model come from MuJoCo itself (`true_fg`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 
 import mujoco
@@ -16,6 +15,7 @@ import mujoco.batch
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.errors import ArmControlError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm
@@ -55,26 +55,16 @@ class ExcitationOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("rollouts", "stride"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"ExcitationOptions.{name} must be an integer >= 1, got {v!r}")
-        if self.rollouts < 2:
-            raise ValueError(f"ExcitationOptions.rollouts must be >= 2, got {self.rollouts!r}")
+        what = "ExcitationOptions."
+        checks.integer(self.rollouts, what + "rollouts", minimum=2)
+        checks.integer(self.stride, what + "stride", minimum=1)
+        checks.integer(self.seed, what + "seed", minimum=0)
         for name in ("duration", "hold"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ExcitationOptions.{name} must be a finite number > 0, got {v!r}")
-        if not (math.isfinite(self.v_factor) and self.v_factor > 1):
-            raise ValueError(f"ExcitationOptions.v_factor must be > 1, got {self.v_factor!r}")
+            checks.number(getattr(self, name), what + name, above=0)
+        checks.number(self.v_factor, what + "v_factor", above=1)
         for name in ("theta_margin", "omega_margin", "noise"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ExcitationOptions.{name} must be finite and >= 0, got {v!r}")
-        if not (0 < self.heldout < 1):
-            raise ValueError(f"ExcitationOptions.heldout must be in (0, 1), got {self.heldout!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"ExcitationOptions.seed must be an integer >= 0, got {self.seed!r}")
+            checks.number(getattr(self, name), what + name, minimum=0)
+        checks.number(self.heldout, what + "heldout", above=0, below=1)
 
     def to_dict(self) -> dict[str, float | int]:
         return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -28,7 +28,7 @@ from typing import Any, TextIO
 import numpy as np
 import torch
 
-from arm_control import __version__
+from arm_control import __version__, checks
 from arm_control.errors import OptionError
 from arm_control.identification import de, excitation, weights
 from arm_control.identification.excitation import Dataset, ExcitationOptions, Samples
@@ -76,14 +76,10 @@ class IdentifyOptions:
         if self.mode not in MODES:
             raise OptionError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         de.DEOptions(self.population, self.F, self.C, self.generations, patience=self.patience)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise OptionError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise OptionError(f"noise must be finite and >= 0 rad/s, got {self.noise!r}")
-        if not (math.isfinite(self.ridge) and self.ridge >= 0):
-            raise OptionError(f"ridge must be finite and >= 0, got {self.ridge!r}")
-        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1:
-            raise OptionError(f"threads must be an integer >= 1, got {self.threads!r}")
+        checks.integer(self.seed, "seed", minimum=0, error=OptionError)
+        checks.number(self.noise, "noise", minimum=0, unit="rad/s", error=OptionError)
+        checks.number(self.ridge, "ridge", minimum=0, error=OptionError)
+        checks.integer(self.threads, "threads", minimum=1, error=OptionError)
         try:
             Architecture(self.hidden, self.g_min)
         except ValueError as exc:

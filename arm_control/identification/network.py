@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.control.ops import ARRAY, Ops, Weights
 from arm_control.identification import excitation
 from arm_control.plant import params as plant_params
@@ -73,16 +74,9 @@ class Architecture:
     joints: int = 1  # n, the arm's actuated hinges: 2 n inputs, n outputs of each kind
 
     def __post_init__(self) -> None:
-        for name in ("hidden", "joints"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool)):
-                raise ValueError(f"Architecture.{name} must be an integer, got {v!r}")
-        if self.hidden < 1:
-            raise ValueError(f"Architecture.hidden must be >= 1, got {self.hidden!r}")
-        if not 1 <= self.joints <= MAX_JOINTS:
-            raise ValueError(f"Architecture.joints must be in 1..{MAX_JOINTS}, got {self.joints!r}")
-        if not (math.isfinite(self.g_min) and self.g_min > 0):
-            raise ValueError(f"Architecture.g_min must be a finite number > 0, got {self.g_min!r}")
+        checks.integer(self.hidden, "Architecture.hidden", minimum=1)
+        checks.integer(self.joints, "Architecture.joints", minimum=1, maximum=MAX_JOINTS)
+        checks.number(self.g_min, "Architecture.g_min", above=0)
 
     @property
     def inputs(self) -> int:
@@ -187,17 +181,9 @@ class Normalisation:
                 f"Normalisation fields must all have one entry per joint, got sizes {sorted(sizes)}"
             )
         for name in ("theta_mean", "omega_mean", "acc_mean"):
-            v = self.vector(name)
-            if not np.all(np.isfinite(v)):
-                raise ValueError(
-                    f"Normalisation.{name} must be finite, got {getattr(self, name)!r}"
-                )
+            checks.numbers(getattr(self, name), f"Normalisation.{name}")
         for name in ("theta_std", "omega_std", "v_scale", "acc_std"):
-            v = self.vector(name)
-            if not np.all(np.isfinite(v) & (v > 0)):
-                raise ValueError(
-                    f"Normalisation.{name} must be a finite number > 0, got {getattr(self, name)!r}"
-                )
+            checks.numbers(getattr(self, name), f"Normalisation.{name}", above=0)
 
     @property
     def joints(self) -> int:

@@ -154,16 +154,14 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
         meta = json.loads(raw_meta[METADATA_KEY])
         if not isinstance(meta, dict):
             raise TypeError("the metadata is not a JSON object")
-        hidden = meta["architecture"]["hidden"]
         joints = meta["architecture"].get("joints", 1)
-        for name, v in (("hidden", hidden), ("joints", joints)):
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise TypeError(f"architecture.{name} must be an integer, got {v!r}")
-        arch = Architecture(hidden, float(meta["architecture"]["g_min"]), joints)
+        arch = Architecture(
+            meta["architecture"]["hidden"], float(meta["architecture"]["g_min"]), joints
+        )
         norm = Normalisation(**{k: _number_or_list(v) for k, v in meta["normalisation"].items()})
         if norm.joints != arch.joints:
             raise ValueError(
-                f"the normalisation is for {norm.joints} joints, the architecture for {joints}"
+                f"the normalisation is for {norm.joints} joints, the architecture for {arch.joints}"
             )
         for key in ("mjcf",):
             if key in meta and not isinstance(meta[key], dict):
