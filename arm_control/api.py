@@ -10,11 +10,11 @@ Each is what the command of the same name does, without its files: the commands 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from arm_control import checks
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.trace import Trace
@@ -40,13 +40,9 @@ def load_scenario(
     sc = scenario_mod.load(path)
     changes: dict[str, Any] = {}
     if duration is not None:
-        if not (math.isfinite(duration) and duration > 0):
-            raise OptionError(f"--duration must be a finite number > 0, got {duration}")
-        changes["duration"] = duration
+        changes["duration"] = checks.number(duration, "--duration", above=0, error=OptionError)
     if seed is not None:
-        if seed < 0:
-            raise OptionError(f"--seed must be >= 0, got {seed}")
-        changes["seed"] = seed
+        changes["seed"] = checks.integer(seed, "--seed", minimum=0, error=OptionError)
     return sc.replace(run=changes) if changes else sc
 
 

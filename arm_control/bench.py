@@ -21,6 +21,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from arm_control import checks
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.engines import control_callback, local_cpus
 from arm_control.control.afsmc import AFSMC
@@ -432,10 +433,8 @@ def time_generation(
     from arm_control.identification.fit import IdentifyOptions, Objective, bounds, torch_threads
     from arm_control.identification.network import Normalisation
 
-    if generations < 2 or repeats < 1:
-        raise OptionError(
-            f"time_generation needs generations >= 2 and repeats >= 1, got {generations}, {repeats}"
-        )
+    checks.integer(generations, "time_generation's generations", minimum=2, error=OptionError)
+    checks.integer(repeats, "time_generation's repeats", minimum=1, error=OptionError)
     sc = scenario if scenario is not None else scenario_mod.load(None)
     opts = IdentifyOptions(mode=mode, seed=seed, generations=generations)
     if population is not None:
@@ -602,8 +601,7 @@ def joints_figures(
 
 def measure(repeats: int = 5, *, quick: bool = False) -> dict[str, Any]:
     """Every figure of the benchmark, in one dict."""
-    if repeats < 5 and not quick:
-        raise OptionError(f"--repeats must be >= 5 for a benchmark, got {repeats}")
+    checks.integer(repeats, "--repeats", minimum=1 if quick else 5, error=OptionError)
     sc = scenario_mod.load()
     if quick:
         sc = sc.replace(run={"duration": 1.0})

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.cli import common
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
@@ -178,10 +178,9 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def run(cmd: SweepCommand) -> int:
-    if not 0 <= cmd.threads <= MAX_THREADS:
-        raise OptionError(
-            f"--threads must be in [0, {MAX_THREADS}] (0 = all cores), got {cmd.threads}"
-        )
+    checks.integer(
+        cmd.threads, "--threads (0 = all cores)", minimum=0, maximum=MAX_THREADS, error=OptionError
+    )
     files.check(cmd.outputs())
     sc = common.load_scenario(cmd.scenario, cmd.duration)
     spec = SweepSpec(

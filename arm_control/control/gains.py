@@ -123,12 +123,7 @@ class MPCGains:
             checks.integer(getattr(self, name), f"MPCGains.{name}", minimum=1)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
-        ratio = self.horizon / self.rate
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ValueError(
-                f"MPCGains.horizon must be a whole number (>= 1) of rate = {self.rate!r} s "
-                f"intervals, got {self.horizon!r} s"
-            )
+        whole_intervals(self.horizon, self.rate, "MPCGains.horizon")
 
     @property
     def intervals(self) -> int:

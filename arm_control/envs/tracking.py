@@ -25,13 +25,13 @@ running IAE, so `info["iae"] / env.unwrapped.afsmc_iae()` places an episode on t
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from arm_control import checks
 from arm_control.closed_loop import engines
 from arm_control.closed_loop.arms import Arms, plan
 from arm_control.closed_loop.core import FloatRecorder, Health, make_control, simulate
@@ -157,9 +157,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         p, k = self._plan, self._k
         if k >= p.ticks:
             raise RuntimeError("the episode is over; call reset()")
-        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-        if not math.isfinite(a):
-            raise ValueError(f"the action must be finite, got {a}")
+        a = checks.number(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), "the action")
         self._law.torque = a * self._law.gear
         error = self._law.shown[0] - self._law.shown[3]
         reward = -abs(error) * self.dt

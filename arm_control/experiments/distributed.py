@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 import arm_control
-from arm_control import interrupts
+from arm_control import checks, interrupts
 from arm_control.closed_loop.engines import local_cpus
 from arm_control.errors import ArmControlError, OptionError
 from arm_control.experiments import sweep as sweep_mod
@@ -135,9 +135,7 @@ def run(
             more than MAX_RETRIES times; the message names the chunk.
         KeyboardInterrupt: Ctrl-C; what finished is in the file.
     """
-    t = threads_per_task
-    if isinstance(t, bool) or not isinstance(t, int) or t < 1:
-        raise OptionError(f"threads_per_task must be an integer >= 1, got {t!r}")
+    checks.integer(threads_per_task, "threads_per_task", minimum=1, error=OptionError)
     _check_num_cpus(address, num_cpus)
     ray = check(address)
     if not sweep.units():

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import interrupts, sizes
+from arm_control import checks, interrupts, sizes
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.closed_loop.core import BatchTrace, run_batch
 from arm_control.errors import OptionError
@@ -58,9 +58,7 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         for name, lo in (("n", 1), ("chunk", 1), ("seed", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise OptionError(f"--{name} must be an integer >= {lo}, got {v!r}")
+            checks.integer(getattr(self, name), f"--{name}", minimum=lo, error=OptionError)
         if self.n > MAX_EPISODES:
             raise OptionError(
                 f"--n {self.n} is more than the {MAX_EPISODES} episodes a sweep holds"

@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from arm_control import checks
 from arm_control.errors import ModelError, OptionError
 from arm_control.outputs import bodies
 
@@ -195,8 +196,7 @@ def render_video(
     out = _check_path(path, ".mp4")
     if size[0] % 2 or size[1] % 2:
         raise OptionError(f"an MP4 frame needs an even width and height, got {size[0]}x{size[1]}")
-    if not 0 <= crf <= 51:
-        raise OptionError(f"crf must be in 0 .. 51, got {crf}")
+    checks.number(crf, "crf", minimum=0, maximum=51, error=OptionError)
     clip = _Clip.make(
         model,
         t,
@@ -525,18 +525,15 @@ class _Clip:
         arrays = _check_arrays(model, t, theta, theta_d, u)
         n = arrays[1].shape[1]
         width, height = _check_size(size)
-        if not fps > 0:
-            raise OptionError(f"fps must be > 0, got {fps}")
+        checks.number(fps, "fps", above=0, error=OptionError)
         try:
             limits = bodies.per_joint(umax, n)
         except ValueError:
             raise OptionError(f"umax must be one number or {n}, got {umax!r}") from None
-        if not np.all(limits > 0):
-            shown = umax if np.ndim(umax) else float(np.asarray(umax))
-            raise OptionError(f"umax must be > 0 N m, got {shown!r}")
-        rgba = tuple(float(c) for c in ghost_rgba)
-        if len(rgba) != 4 or not all(0.0 <= c <= 1.0 for c in rgba):
+        checks.numbers(limits, "umax", above=0, unit="N m", error=OptionError)
+        if len(ghost_rgba) != 4:
             raise OptionError(f"ghost_rgba must be four numbers in [0, 1], got {ghost_rgba}")
+        rgba = tuple(checks.numbers(ghost_rgba, "ghost_rgba", minimum=0, maximum=1).tolist())
         names = tuple(bodies.arm_of_model(model).joints)
         drawer = _Overlay(width, height, title, limits, rgba, names) if overlay else None
         clear = (drawer.top / height, drawer.bottom / height) if drawer else (0.0, 1.0)
