@@ -1,6 +1,7 @@
 """One way to check a number: finite, never a bool, in its range, and whole where it must be.
 
-Every range check of the package goes through `number`, `integer` or `numbers`, so that
+Every range check of the package goes through `number`, `integer` or `numbers` (or, where
+what is wrong is collected rather than raised, `problem`, which they all use), so that
 bad input fails the same way everywhere, in one line naming what is wrong:
 
     checks.number(dt, "dt", above=0)       # dt must be a finite number > 0, got 0
@@ -75,6 +76,39 @@ def _is_bool(value: Any) -> bool:
     return isinstance(value, (bool, np.bool_))
 
 
+def problem(
+    value: Any,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+    below: float | None = None,
+    integer: bool = False,
+    unit: str = "",
+) -> str | None:
+    """What is wrong with `value` ("must be a finite number > 0, got -1"), or None.
+
+    The one test behind `number` and `integer`, for callers that collect what is wrong
+    rather than raise (the resume files' schemas, `experiments.records`).
+    """
+    if integer:
+        ok = isinstance(value, _numbers.Integral) and not _is_bool(value)
+        ok = ok and _in_range(int(value), minimum, maximum, above, below)
+        kind = "an integer"
+    else:
+        try:
+            f = float(value) if isinstance(value, _numbers.Real) and not _is_bool(value) else None
+        except OverflowError:  # an int too large for a float
+            f = None
+        ok = f is not None and math.isfinite(f) and _in_range(f, minimum, maximum, above, below)
+        kind = "a finite number"
+    if ok:
+        return None
+    unit = f" {unit}" if unit else ""
+    got = "null" if value is None else repr(value)
+    return f"must be {kind}{_range(minimum, maximum, above, below)}{unit}, got {got}"
+
+
 def number(
     value: Any,
     what: str,
@@ -99,15 +133,10 @@ def number(
     Raises:
         `error`: "<what> must be a finite number <range> <unit>, got <value>".
     """
-    try:
-        f = float(value) if isinstance(value, _numbers.Real) and not _is_bool(value) else math.nan
-    except OverflowError:  # an int too large for a float
-        f = math.nan
-    if not (math.isfinite(f) and _in_range(f, minimum, maximum, above, below)):
-        bounds = _range(minimum, maximum, above, below)
-        unit = f" {unit}" if unit else ""
-        raise error(f"{what} must be a finite number{bounds}{unit}, got {value!r}")
-    return f
+    why = problem(value, minimum=minimum, maximum=maximum, above=above, below=below, unit=unit)
+    if why is not None:
+        raise error(f"{what} {why}")
+    return float(value)
 
 
 def integer(
@@ -124,15 +153,9 @@ def integer(
     Raises:
         `error`: "<what> must be an integer <range>, got <value>".
     """
-    ok = (
-        isinstance(value, _numbers.Integral)
-        and not _is_bool(value)
-        and _in_range(int(value), minimum, maximum, None, None)
-    )
-    if not ok:
-        raise error(
-            f"{what} must be an integer{_range(minimum, maximum, None, None)}, got {value!r}"
-        )
+    why = problem(value, minimum=minimum, maximum=maximum, integer=True)
+    if why is not None:
+        raise error(f"{what} {why}")
     return int(value)
 
 

@@ -549,9 +549,12 @@ def test_8_a_duration_shorter_than_control_dt_is_refused(capsys):
         (lambda rows: rows + [rows[1]], "there twice"),
         (
             lambda rows: rows[:1] + [{**rows[1], "episode": 4}] + rows[2:],
-            "not an integer in [0, 4)",
+            "episode must be an integer in [0, 3], got 4",
         ),
-        (lambda rows: rows[:1] + [{**rows[1], "episode": -1}] + rows[2:], "[0, 4)"),
+        (
+            lambda rows: rows[:1] + [{**rows[1], "episode": -1}] + rows[2:],
+            "episode must be an integer in [0, 3], got -1",
+        ),
     ],
     ids=["duplicated", "past_n", "negative"],
 )
@@ -1143,11 +1146,14 @@ def _set(*keys: str, value: object):  # type: ignore[no-untyped-def]
 
 
 RESUME_EDITS = [
-    (_set("metrics", "iae", value=float("nan")), "iae nan is not a finite number"),
-    (_set("metrics", "iae", value=float("inf")), "iae inf is not a finite number"),
-    (_set("metrics", "iae", value=-0.5), "iae -0.5 is outside"),
-    (_set("metrics", "t_reach", value=1e6), "t_reach 1000000.0 is outside"),
-    (_set("metrics", "saturation_fraction", value=1.5), "saturation_fraction 1.5"),
+    (_set("metrics", "iae", value=float("nan")), "iae must be a finite number >= 0, got nan"),
+    (_set("metrics", "iae", value=float("inf")), "iae must be a finite number >= 0, got inf"),
+    (_set("metrics", "iae", value=-0.5), "iae must be a finite number >= 0, got -0.5"),
+    (_set("metrics", "t_reach", value=1e6), "t_reach must be a finite number in [0, "),
+    (
+        _set("metrics", "saturation_fraction", value=1.5),
+        "saturation_fraction must be a finite number in [0, 1], got 1.5",
+    ),
     (_set("params", "mass_scale", value=99.0), "params.mass_scale is 99.0"),
     (_set("params", "theta0", value=0.1), "belongs to another run"),
     (_set("seed", value=1), "seed is 1"),
@@ -1200,7 +1206,7 @@ def checkpoint_lines(tmp_path_factory) -> list[str]:
 
 COMPARE_EDITS = [
     *RESUME_EDITS,
-    (_set("episode", value=10**6), "episode 1000000 is not an integer in [0, 4)"),
+    (_set("episode", value=10**6), "episode must be an integer in [0, 3], got 1000000"),
     (_set("controller", value="lqr"), "controller 'lqr' is not one of"),
     (_set("scenario", value="mismatch"), "scenario 'mismatch' is not one of"),
     (_set("status", value="interrupted"), "status 'interrupted'"),

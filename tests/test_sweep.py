@@ -427,7 +427,10 @@ def test_a_rerun_without_resume_never_truncates_results(tmp_path, capsys):
     ("edit", "needle"),
     [
         (lambda rows: rows + [rows[1]], "there twice"),
-        (lambda rows: rows[:1] + [{**rows[1], "episode": 99}], "not an integer in [0, 6)"),
+        (
+            lambda rows: rows[:1] + [{**rows[1], "episode": 99}],
+            "episode must be an integer in [0, 5], got 99",
+        ),
         (
             lambda rows: rows[:1] + [{k: v for k, v in rows[1].items() if k != "episode"}],
             "lacks episode",

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from arm_control import checks
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.errors import OptionError
 
@@ -29,27 +29,16 @@ if TYPE_CHECKING:
 #: Bytes of one episode record held in memory (parsed JSON, measured 2.7 kB a record).
 RECORD_BYTES = 3_000
 
-#: A check of one value: None if it is good, else what is wrong ("-1 is outside [0, 1]").
+#: A check of one value: None if it is good, else what is wrong ("must be a finite number in
+#: [0, 1], got -1", as `checks.problem` words it).
 Check = Callable[[Any], "str | None"]
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def number(lo: float = -math.inf, hi: float = math.inf, *, null: bool = False) -> Check:
+def number(lo: float | None = None, hi: float | None = None, *, null: bool = False) -> Check:
     """A finite number in [lo, hi] (or null when `null`)."""
 
     def check(v: Any) -> str | None:
-        if v is None:
-            return None if null else "null is not a number"
-        if not _is_number(v):
-            return f"{v!r} is not a number"
-        if not math.isfinite(v):
-            return f"{v!r} is not a finite number"
-        if not lo <= v <= hi:
-            return f"{v!r} is outside [{lo:g}, {hi:g}]"
-        return None
+        return None if v is None and null else checks.problem(v, minimum=lo, maximum=hi)
 
     return check
 
@@ -75,9 +64,7 @@ def integer(lo: int, hi: int) -> Check:
     """An integer in [lo, hi)."""
 
     def check(v: Any) -> str | None:
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v < hi:
-            return f"{v!r} is not an integer in [{lo}, {hi})"
-        return None
+        return checks.problem(v, minimum=lo, maximum=hi - 1, integer=True)
 
     return check
 
