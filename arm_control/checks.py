@@ -63,13 +63,18 @@ def _range(
 
 def _in_range(
     v: Any, minimum: float | None, maximum: float | None, above: float | None, below: float | None
-) -> bool:
-    return (
-        (minimum is None or v >= minimum)
-        and (maximum is None or v <= maximum)
-        and (above is None or v > above)
-        and (below is None or v < below)
-    )
+) -> Any:
+    """Whether v (a number, or an array of them, entry by entry) lies in the bounds given."""
+    ok = v == v  # True (an array of them), NaN aside: it is in no range
+    if minimum is not None:
+        ok = ok & (v >= minimum)
+    if maximum is not None:
+        ok = ok & (v <= maximum)
+    if above is not None:
+        ok = ok & (v > above)
+    if below is not None:
+        ok = ok & (v < below)
+    return ok
 
 
 def _is_bool(value: Any) -> bool:
@@ -178,6 +183,11 @@ def numbers(
             got <entry>" (or "<what> ..." for a single number).
     """
     bounds = {"minimum": minimum, "maximum": maximum, "above": above, "below": below}
+    if isinstance(value, np.ndarray) and value.size and value.dtype.kind in "iuf":
+        # A batch's (B,) arrays: one vectorised test; the loop below only to name the entry.
+        flat = value.astype(np.float64).ravel()
+        if np.isfinite(flat).all() and _in_range(flat, minimum, maximum, above, below).all():
+            return flat
     if isinstance(value, np.ndarray):
         value = value.ravel().tolist()  # numpy bools become bools, and are refused
     if isinstance(value, (list, tuple)):

@@ -87,8 +87,9 @@ def test_numbers_name_the_first_bad_entry(values, i, bad):
     values = values[:i] + [lo - 1.0 if bad >= lo else bad] + values[i + 1 :]
     if values[i] < lo:
         first = next(k for k, v in enumerate(values) if v < lo)
-        with pytest.raises(ValueError, match=rf"^umax\[{first}\] must be a finite number >= "):
-            checks.numbers(values, "umax", minimum=lo)
+        for form in (values, tuple(values), np.array(values)):
+            with pytest.raises(ValueError, match=rf"^umax\[{first}\] must be a finite number >= "):
+                checks.numbers(form, "umax", minimum=lo)
 
 
 def test_the_caller_names_the_exception_and_the_message_reads_in_one_line():

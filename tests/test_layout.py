@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import arm_control
@@ -181,3 +182,83 @@ def test_library_code_never_imports_the_command_line():
         names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert "argparse" not in names, f"{m} imports argparse"
+
+
+#: The files of issue 19's work in flight, whose range checks move to arm_control/checks.py
+#: once it lands; each must still hold one (so that the list only shrinks).
+CHECKS_PENDING = {
+    "control/mpc.py",
+    "experiments/bound.py",
+    "experiments/bound_n.py",
+    "experiments/compare.py",
+    "cli/bound.py",
+}
+#: How a range refusal reads ("must be a finite number > 0", "must be an integer >= 1").
+RANGE_WORDS = re.compile(
+    r"must be (a finite|finite|an integer|a positive|positive|non-?negative|a number [<>]"
+    r"|[<>]=? ?-?\d|in [\[(][^,]*, )|is not (a finite number|an integer)|is outside \["
+)
+#: The names the old helper families went by (_check_number, check_positive, _finite, ...);
+#: a function of such a name that calls checks (experiments/records' schema checks) is fine.
+HELPER_NAMES = re.compile(
+    r"_?(check_?)?(positive|nonnegative|non_negative|number|integer|finite|in_range)"
+)
+
+
+def _range_checks(path: Path) -> list[str]:
+    """Where a module words a range refusal or defines a range-check helper of its own."""
+    tree = ast.parse(path.read_text())
+    docstrings = {
+        id(n.value)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)
+    }
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and HELPER_NAMES.fullmatch(node.name):
+            # A helper of that name is one of its own unless it hands the test to checks.
+            if not any(
+                isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
+                and n.value.id == "checks"
+                for n in ast.walk(node)
+            ):  # fmt: skip
+                found.append(f"line {node.lineno}: def {node.name}")
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and id(node) not in docstrings
+            and RANGE_WORDS.search(node.value)
+        ):
+            found.append(f"line {node.lineno}: {node.value.strip()!r}")
+    return found
+
+
+def test_a_number_s_range_is_checked_only_by_checks():
+    # One check, one helper: every other module calls checks.number, integer or numbers
+    # (or checks.problem) instead of testing and wording a range itself.
+    bad, pending = [], set()
+    for path in _modules().values():
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel == "checks.py":
+            continue
+        found = _range_checks(path)
+        if rel in CHECKS_PENDING:
+            pending.update([rel] if found else [])
+            continue
+        bad += [f"{rel} {f}" for f in found]
+    assert not bad, "range checks outside arm_control/checks.py:\n" + "\n".join(bad)
+    assert pending == CHECKS_PENDING, f"now through checks: {sorted(CHECKS_PENDING - pending)}"
+
+
+def test_the_range_check_test_sees_an_inline_check_and_a_helper_family(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text(
+        "def _check_number(v):\n"
+        '    """Refuse v unless it is a finite number > 0."""\n'
+        "    if not v > 0:\n"
+        '        raise ValueError(f"{v} must be a finite number > 0")\n'
+        "def hold(n):\n"
+        "    if n < 1:\n"
+        '        raise ValueError(f"hold must be >= 1, got {n}")\n'
+    )
+    assert [f.split(":")[0] for f in _range_checks(src)] == ["line 1", "line 4", "line 7"]

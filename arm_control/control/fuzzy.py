@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from arm_control import checks
 from arm_control.control.gains import INFERENCES  # noqa: F401  (re-exported)
 from arm_control.control.ops import ARRAY, Ops
 
@@ -29,8 +30,8 @@ def memberships(e: Any, width: float, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
     Returns:
         (mu_N, mu_ZO, mu_P), each of e's kind, in [0, 1].
     """
-    if not width > 0:
-        raise ValueError(f"fuzzy width must be > 0, got {width!r}")
+    if not width > 0:  # one comparison a tick; checks words the refusal
+        checks.number(width, "fuzzy width", above=0)
     x = e / width
     mu_n = o.clip(-x, 0.0, 1.0)
     mu_p = o.clip(x, 0.0, 1.0)

@@ -111,11 +111,11 @@ def _bounds(bounds: tuple[npt.ArrayLike, npt.ArrayLike]) -> tuple[np.ndarray, np
         raise OptionError(
             f"bounds must be two arrays (D,) of one shape, got {lo.shape} and {hi.shape}"
         )
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
-        bad = int(np.argmax(~(np.isfinite(lo) & np.isfinite(hi) & (lo < hi))))
-        raise OptionError(
-            f"bounds must be finite with lower < upper; entry {bad} is [{lo[bad]}, {hi[bad]}]"
-        )
+    checks.numbers(lo, "lower bound", error=OptionError)
+    checks.numbers(hi, "upper bound", error=OptionError)
+    if not np.all(lo < hi):
+        bad = int(np.argmax(lo >= hi))
+        raise OptionError(f"bounds must have lower < upper; entry {bad} is [{lo[bad]}, {hi[bad]}]")
     return lo, hi
 
 

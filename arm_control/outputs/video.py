@@ -301,7 +301,7 @@ def _check_arrays(model: mujoco.MjModel, *arrays: npt.ArrayLike) -> tuple[np.nda
         raise OptionError("t, theta, theta_d and u are empty")
     values = (raw[0], *columns)
     if not all(np.all(np.isfinite(v)) for v in values):
-        raise OptionError("t, theta, theta_d and u must be finite")
+        raise OptionError("t, theta, theta_d or u holds NaN or inf")
     if np.any(np.diff(values[0]) < 0):
         raise OptionError("t must be non-decreasing")
     return values
