@@ -38,26 +38,13 @@ def _range(
     minimum: float | None, maximum: float | None, above: float | None, below: float | None
 ) -> str:
     """The range as the message writes it: " > 0", " >= 1", " in (0, 2]", " in [0, 4]", ""."""
-    low = (
-        f"({_show(above)}"
-        if above is not None
-        else f"[{_show(minimum)}"
-        if minimum is not None
-        else ""
-    )
-    high = (
-        f"{_show(below)})"
-        if below is not None
-        else f"{_show(maximum)}]"
-        if maximum is not None
-        else ""
-    )
-    if low and high:
-        return f" in {low}, {high}"
-    if low:
-        return f" > {low[1:]}" if low[0] == "(" else f" >= {low[1:]}"
-    if high:
-        return f" < {high[:-1]}" if high[-1] == ")" else f" <= {high[:-1]}"
+    low = ("(", ">", above) if above is not None else ("[", ">=", minimum)
+    high = (")", "<", below) if below is not None else ("]", "<=", maximum)
+    if low[2] is not None and high[2] is not None:
+        return f" in {low[0]}{_show(low[2])}, {_show(high[2])}{high[0]}"
+    for _, relation, bound in (low, high):
+        if bound is not None:
+            return f" {relation} {_show(bound)}"
     return ""
 
 
