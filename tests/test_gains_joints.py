@@ -61,8 +61,10 @@ def test_every_per_joint_gain_takes_a_number_or_a_list_of_n(tmp_path, law, key):
         msg = str(info.value)
         assert f"[controller.{law}] {key} has {len(bad)} values; the arm has n = 2 hinges" in msg
         assert "(shoulder, elbow)" in msg and "\n" not in msg
-    # Each entry meets the range check of the number it stands for.
-    with pytest.raises(ScenarioError, match=rf"\[controller\.{law}\]: {key} must be a finite"):
+    # Each entry meets the range check of the number it stands for, and the bad one is named.
+    with pytest.raises(
+        ScenarioError, match=rf"\[controller\.{law}\]: {key}\[1\] must be a finite number"
+    ):
         scenario.load(_with_gains(TWO_LINK, tmp_path, {law: {key: [v, -1.0]}}))
 
 
@@ -74,9 +76,9 @@ def test_the_settings_of_the_whole_law_take_no_list(tmp_path, key):
 
 
 def test_gains_made_in_code_are_checked_per_entry_and_against_the_arm():
-    with pytest.raises(ValueError, match=r"^K must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"^K\[1\] must be a finite number >= 0, got -1.0"):
         AFSMCGains(K=(1.0, -1.0))
-    with pytest.raises(ValueError, match=r"^c must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"^c must be one or more finite numbers"):
         SMCGains(c=())
     law = PD(PDGains(kp=(1.0, 2.0)))
     with pytest.raises(ValueError, match=r"^PDGains.kp has 2 values; the arm has n = 3 hinges"):

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from arm_control import checks
 from arm_control.control.gains import INFERENCES  # noqa: F401  (re-exported)
 from arm_control.control.ops import ARRAY, Ops
 
@@ -29,8 +30,9 @@ def memberships(e: Any, width: Any, o: Ops = ARRAY) -> tuple[Any, Any, Any]:
     Returns:
         (mu_N, mu_ZO, mu_P), each of e's kind, in [0, 1].
     """
+    # One comparison a tick (per joint: an (n,) width); checks words the refusal.
     if not (np.all(width > 0) if isinstance(width, np.ndarray) else width > 0):
-        raise ValueError(f"fuzzy width must be > 0, got {width!r}")
+        checks.numbers(width, "fuzzy width", above=0)
     x = e / width
     mu_n = o.clip(-x, 0.0, 1.0)
     mu_p = o.clip(x, 0.0, 1.0)

@@ -6,6 +6,7 @@ import copy
 import math
 from typing import Any, TypeVar
 
+from arm_control import checks
 from arm_control.control import ops as ops_mod
 from arm_control.control import specialise as specialise_mod
 from arm_control.plant.joints import per_joint
@@ -58,8 +59,7 @@ class Law:
             raise ValueError(
                 f"the float path runs one arm of one hinge, got {arms} arms of {joints} hinges"
             )
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        checks.number(dt, "dt", above=0)
         self.n, self.joints, self.shape, self.dt, self.ops = arms, joints, n, dt, ops
         gains = getattr(self, "gains", None)
         if gains is not None:
