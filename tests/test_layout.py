@@ -186,13 +186,7 @@ def test_library_code_never_imports_the_command_line():
 
 #: The files of issue 19's work in flight, whose range checks move to arm_control/checks.py
 #: once it lands; each must still hold one (so that the list only shrinks).
-CHECKS_PENDING = {
-    "control/mpc.py",
-    "experiments/bound.py",
-    "experiments/bound_n.py",
-    "experiments/compare.py",
-    "cli/bound.py",
-}
+CHECKS_PENDING: set[str] = set()
 #: How a range refusal reads ("must be a finite number > 0", "must be an integer >= 1").
 RANGE_WORDS = re.compile(
     r"must be (a finite|finite|an integer|a positive|positive|non-?negative|a number [<>]"

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.cli import common
 from arm_control.errors import OptionError
 
@@ -62,8 +62,8 @@ def _solve(cmd: BoundCommand, sc: Any, solve: Callable[[], Any]) -> Any:
 def run(cmd: BoundCommand) -> int:
     files.check([common.json_output("--json", str(cmd.json) if cmd.json else None),
                  common.figure_output("--plot", str(cmd.plot) if cmd.plot else None)])  # fmt: skip
-    if cmd.grid_dt is not None and not cmd.grid_dt > 0:
-        raise OptionError(f"--grid-dt must be a number > 0, got {cmd.grid_dt}")
+    if cmd.grid_dt is not None:
+        checks.number(cmd.grid_dt, "--grid-dt", above=0, unit="s", error=OptionError)
     sc = common.load_scenario(cmd.scenario, cmd.duration)
     if sc.arm.n_joints > 1:
         return _run_n(cmd, sc)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from arm_control import interrupts, sizes
+from arm_control import checks, interrupts, sizes
 from arm_control.control import ops as ops_mod
 from arm_control.control.gains import MPCGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law
@@ -77,9 +77,7 @@ class EstimatorModel:
     """
 
     def __init__(self, estimator: Any, u_max: Any):
-        bound = np.atleast_1d(np.asarray(u_max, dtype=float)) if _numeric(u_max) else None
-        if bound is None or bound.ndim != 1 or not np.all(np.isfinite(bound) & (bound > 0)):
-            raise ValueError(f"u_max must be finite numbers > 0, one per joint, got {u_max!r}")
+        bound = checks.numbers(u_max, "u_max", above=0)
         self.estimator = estimator
         self.joints = len(bound)
         self.u_max: Any = float(bound[0]) if self.joints == 1 else bound
@@ -105,15 +103,6 @@ class EstimatorModel:
             ca.vertcat(*[f[0, i] for i in range(n)]),
             ca.vertcat(*[ca.horzcat(*[G[0, i, j] for j in range(n)]) for i in range(n)]),
         )
-
-
-def _numeric(x: Any) -> bool:
-    """A number or a sequence of numbers (never a bool)."""
-    values = np.ravel(np.asarray(x, dtype=object))
-    return len(values) > 0 and all(
-        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-        for v in values
-    )
 
 
 class LevelledEstimator(Protocol):

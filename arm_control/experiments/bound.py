@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from arm_control import interrupts, sizes
+from arm_control import checks, interrupts, sizes
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
@@ -116,17 +116,12 @@ class BoundProblem:
         if not all(isinstance(d, DisturbanceSpec) for d in self.extra_disturbances):
             raise OptionError("BoundProblem.extra_disturbances must hold DisturbanceSpecs")
         for name in ("timestep", "control_dt", "grid_dt", "duration", "payload_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise OptionError(f"BoundProblem.{name} must be a finite number > 0, got {v!r}")
+            checks.number(getattr(self, name), f"BoundProblem.{name}", above=0, error=OptionError)
         for name in ("theta0", "omega0"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise OptionError(f"BoundProblem.{name} must be a finite number, got {v!r}")
-        if not (isinstance(self.payload_time, (int, float)) and self.payload_time >= 0):
-            raise OptionError(
-                f"BoundProblem.payload_time must be >= 0 (inf: never), got {self.payload_time!r}"
-            )
+            checks.number(getattr(self, name), f"BoundProblem.{name}", error=OptionError)
+        if self.payload_time != math.inf:  # inf: never
+            checks.number(self.payload_time, "BoundProblem.payload_time", minimum=0,
+                          error=OptionError)  # fmt: skip
         if self.integrator not in INTEGRATORS:
             raise OptionError(
                 f"BoundProblem.integrator must be one of {', '.join(INTEGRATORS)}, "
@@ -467,10 +462,8 @@ def _solve(
     tol: float,
     ipopt_options: dict[str, Any] | None,
 ) -> BoundResult:
-    if not (isinstance(max_iter, int) and max_iter >= 0):
-        raise OptionError(f"max_iter must be an integer >= 0, got {max_iter!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-        raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
+    checks.integer(max_iter, "max_iter", minimum=0, error=OptionError)
+    checks.number(tol, "tol", above=0, error=OptionError)
     ticks = problem.intervals * (problem.ticks_per_interval + 1)
     sizes.refuse_past(
         f"the bound's problem of {problem.intervals} intervals x "

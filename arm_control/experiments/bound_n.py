@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from arm_control import interrupts
+from arm_control import checks, interrupts
 from arm_control.errors import ModelError, OptionError
 from arm_control.plant import rigid_body as rb
 
@@ -57,8 +57,7 @@ class JointSines:
                 "amplitude, frequency, phase and offset must have one value per joint"
             )
         for name in ("amplitude", "frequency", "phase", "offset"):
-            if not all(math.isfinite(x) for x in getattr(self, name)):
-                raise OptionError(f"{name} must be finite numbers")
+            checks.numbers(getattr(self, name), name, error=OptionError)
 
     @property
     def n(self) -> int:
@@ -204,10 +203,8 @@ def _check(model: mujoco.MjModel, reference: JointReference, horizon: float, con
     rb.require_euler(model)
     if reference.n != tree.n:
         raise OptionError(f"the reference has {reference.n} joints, the arm {tree.n}")
-    if not (math.isfinite(horizon) and horizon > 0):
-        raise OptionError(f"horizon must be a positive number of seconds, got {horizon}")
-    if not (math.isfinite(control_dt) and control_dt > 0):
-        raise OptionError(f"control_dt must be a positive number of seconds, got {control_dt}")
+    checks.number(horizon, "horizon", above=0, unit="s", error=OptionError)
+    checks.number(control_dt, "control_dt", above=0, unit="s", error=OptionError)
     if q0.shape != (tree.n,) or v0.shape != (tree.n,):
         raise OptionError(f"q0 and v0 must have {tree.n} values each")
     if not np.all(np.isfinite(tree.tau_min)) or not np.all(np.isfinite(tree.tau_max)):
@@ -633,8 +630,7 @@ def of_arms(
     dt = scenario.run.control_dt
     if grid_dt is None:
         grid_dt = dt * max(1, round(DEFAULT_GRID_DT / dt))
-    if not (math.isfinite(grid_dt) and grid_dt > 0):
-        raise OptionError(f"--grid-dt must be a number > 0, got {grid_dt}")
+    checks.number(grid_dt, "--grid-dt", above=0, unit="s", error=OptionError)
     ticks_per_hold = round(grid_dt / dt)
     if ticks_per_hold < 1 or abs(ticks_per_hold * dt - grid_dt) > 1e-9 * grid_dt:
         raise OptionError(f"--grid-dt {grid_dt} s must be a whole number of control_dt {dt} s")

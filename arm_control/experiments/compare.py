@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import sizes
+from arm_control import checks, sizes
 from arm_control.errors import OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
@@ -101,8 +101,7 @@ class CompareOptions:
                            ("workers", 256)):  # fmt: skip
             v = getattr(self, name)
             flag = f"--{name.replace('_', '-')}"
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise OptionError(f"{flag} must be an integer >= 0, got {v!r}")
+            checks.integer(v, flag, minimum=0, error=OptionError)
             if v > most:
                 raise OptionError(f"{flag} {v} is more than the {most} this command can hold")
         if self.episodes:
@@ -113,8 +112,7 @@ class CompareOptions:
                 records_mod.RECORD_BYTES * runs * len(self.scenarios),
                 "use fewer --episodes",
             )
-        if self.adam_steps < 1:
-            raise OptionError(f"--adam-steps must be >= 1, got {self.adam_steps}")
+        checks.integer(self.adam_steps, "--adam-steps", minimum=1, error=OptionError)
 
     @property
     def n_workers(self) -> int:
