@@ -7,8 +7,10 @@ importing any law; each law module imports its own from here.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+from typing import ClassVar
+
+from arm_control import checks
 
 #: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
 INFERENCES = ("product", "mamdani")
@@ -16,29 +18,11 @@ INFERENCES = ("product", "mamdani")
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
 PHI_LOOPS = ("fixed_point", "delay")
 
-
-def _check(obj: object, names: tuple[str, ...], strict: bool) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        ok = (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(value)
-            and (value > 0 if strict else value >= 0)
-        )
-        if not ok:
-            bound = "> 0" if strict else ">= 0"
-            raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-
-
-def check_positive(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number > 0."""
-    _check(obj, names, strict=True)
-
-
-def check_nonnegative(obj: object, *names: str) -> None:
-    """Raise ValueError naming the first field of `obj` that is not a finite number >= 0."""
-    _check(obj, names, strict=False)
+#: A gain per joint (the fields a gains class names in PER_JOINT): one number for every
+#: joint, or a tuple of one per joint in dof order, as a scenario's list gives it. A law
+#: resolves it against its arm at reset (`control.law.joint_gains`). The same type as
+#: `plant.joints.PerJoint`, which this module, importing nothing of the package, does not name.
+PerJoint = float | tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -46,25 +30,34 @@ class SMCGains:
     """Sliding mode gains. The paper's "k1 = 1, k2 = 8" is read as s = k1 e_dot + k2 e,
     that is, the monic surface of eq. (5) with c = 8."""
 
-    c: float = 8.0  # 1/s, slope of s = c e + e_dot
-    K: float = 3.0  # rad/s^2, switching gain of K erf(s / eps)
-    eps: float = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
-    g_min: float = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+    c: PerJoint = 8.0  # 1/s, slope of s = c e + e_dot
+    K: PerJoint = 3.0  # rad/s^2, switching gain of K erf(s / eps)
+    eps: PerJoint = 0.05  # rad/s, boundary width of the erf smoothing (eq. 11)
+    g_min: PerJoint = 0.05  # rad/s^2 per N m, guard: |g_hat| is never taken below this
+
+    #: The gains that may hold one number per joint (a scenario's list of n).
+    PER_JOINT: ClassVar[tuple[str, ...]] = ("c", "K", "eps", "g_min")
 
     def __post_init__(self) -> None:
-        check_positive(self, "c", "eps", "g_min")
-        check_nonnegative(self, "K")
+        # A per-joint gain is checked entry by entry (`checks.numbers`).
+        for name in ("c", "eps", "g_min"):
+            checks.numbers(getattr(self, name), name, above=0)
+        checks.numbers(self.K, "K", minimum=0)
 
 
 @dataclass(frozen=True)
 class PDGains:
     """v = -kp e - kd e_dot, with no model and no gravity compensation."""
 
-    kp: float = 60.0  # N m / rad
-    kd: float = 10.0  # N m s / rad
+    kp: PerJoint = 60.0  # N m / rad
+    kd: PerJoint = 10.0  # N m s / rad
+
+    #: The gains that may hold one number per joint (a scenario's list of n).
+    PER_JOINT: ClassVar[tuple[str, ...]] = ("kp", "kd")
 
     def __post_init__(self) -> None:
-        check_nonnegative(self, "kp", "kd")
+        for name in ("kp", "kd"):
+            checks.numbers(getattr(self, name), name, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -75,21 +68,32 @@ class AFSMCGains(SMCGains):
     `AFSMCGains.paper_faithful()` turns every one of them off.
     """
 
-    lambda_a: float = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
-    fuzzy_width: float = 1.0  # rad/s^2, half-width of the ZO membership on e_m
+    lambda_a: PerJoint = 200.0  # rad/s^3, gain of v_FA_dot = lambda_A F(e_m)  (eq. 23)
+    fuzzy_width: PerJoint = 1.0  # rad/s^2, half-width of the ZO membership on e_m
     fuzzy: bool = True  # use v_FA at all (False gives the NNSMC of eq. 10)
     inference: str = "product"  # Table I's inference: "product" (sum, centroid) or "mamdani"
     freeze_when_saturated: bool = True  # conditional integration: hold v_FA while saturated
-    v_fa_max: float = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
+    v_fa_max: PerJoint = 0.0  # rad/s^2, bound on |v_FA|; 0 = unbounded
     leak: float = 0.0  # 1/s, sigma-modification: v_FA_dot -= leak * v_FA
     accel_filter_hz: float = 0.0  # Hz, low-pass on measured and predicted acceleration; 0 = off
     phi_loop: str = "fixed_point"  # how v = w - phi_hat(v) is resolved: see resolve_phi
     phi_iterations: int = 8  # most fixed-point iterations per tick
 
+    #: The gains that may hold one number per joint; the rest (the switches, the leak's
+    #: and the filter's rates, the phi loop) are one setting for the whole law.
+    PER_JOINT: ClassVar[tuple[str, ...]] = SMCGains.PER_JOINT + (
+        "lambda_a",
+        "fuzzy_width",
+        "v_fa_max",
+    )
+
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_positive(self, "lambda_a", "fuzzy_width")
-        check_nonnegative(self, "v_fa_max", "leak", "accel_filter_hz")
+        for name in ("lambda_a", "fuzzy_width"):
+            checks.numbers(getattr(self, name), name, above=0)
+        for name in ("v_fa_max", "leak", "accel_filter_hz"):
+            check = checks.numbers if name in self.PER_JOINT else checks.number
+            check(getattr(self, name), name, minimum=0)
         if self.inference not in INFERENCES:
             raise ValueError(
                 f"inference must be one of {', '.join(INFERENCES)}, got {self.inference!r}"
@@ -98,9 +102,7 @@ class AFSMCGains(SMCGains):
             raise ValueError(
                 f"phi_loop must be one of {', '.join(PHI_LOOPS)}, got {self.phi_loop!r}"
             )
-        n = self.phi_iterations
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            raise ValueError(f"phi_iterations must be an integer >= 1, got {n!r}")
+        checks.integer(self.phi_iterations, "phi_iterations", minimum=1)
 
     def paper_faithful(self) -> AFSMCGains:
         """These gains with every engineering switch off, as eqs. (20) to (23) are written."""
@@ -111,26 +113,6 @@ class AFSMCGains(SMCGains):
             leak=0.0,
             accel_filter_hz=0.0,
             phi_loop="delay",
-        )
-
-
-def _check_number(obj: object, name: str, *, minimum: float, strict: bool) -> None:
-    value = getattr(obj, name)
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > minimum if strict else value >= minimum)
-    if not ok:
-        relation = ">" if strict else ">="
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be a finite number {relation} {minimum:g}, "
-            f"got {value!r}"
-        )
-
-
-def _check_integer(obj: object, name: str, minimum: int) -> None:
-    value = getattr(obj, name)
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-        raise ValueError(
-            f"{type(obj).__name__}.{name} must be an integer >= {minimum}, got {value!r}"
         )
 
 
@@ -157,20 +139,14 @@ class MPCGains:
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
 
     def __post_init__(self) -> None:
-        _check_number(self, "horizon", minimum=0.0, strict=True)
-        _check_number(self, "rate", minimum=0.0, strict=True)
-        _check_integer(self, "substeps", 1)
-        _check_integer(self, "max_iter", 1)
-        _check_number(self, "tol", minimum=0.0, strict=True)
-        _check_number(self, "du_weight", minimum=0.0, strict=False)
+        for name in ("horizon", "rate", "tol"):
+            checks.number(getattr(self, name), f"MPCGains.{name}", above=0)
+        checks.number(self.du_weight, "MPCGains.du_weight", minimum=0)
+        for name in ("substeps", "max_iter"):
+            checks.integer(getattr(self, name), f"MPCGains.{name}", minimum=1)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")
-        ratio = self.horizon / self.rate
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ValueError(
-                f"MPCGains.horizon must be a whole number (>= 1) of rate = {self.rate!r} s "
-                f"intervals, got {self.horizon!r} s"
-            )
+        whole_intervals(self.horizon, self.rate, "MPCGains.horizon")
 
     @property
     def intervals(self) -> int:
@@ -231,21 +207,13 @@ class PlanGains:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("rate", "horizon", "replan", "tol", "disturbance_window"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number > 0, got {v!r}")
+            checks.number(getattr(self, name), f"PlanGains.{name}", above=0)
         for name in ("margin", "margin_max", "disturbance_decay", "disturbance_gate",
                      "disturbance_floor"):  # fmt: skip
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"PlanGains.{name} must be a finite number >= 0, got {v!r}")
-        s = self.disturbance_sines
-        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4):
-            raise ValueError(f"PlanGains.disturbance_sines must be an integer in 0 .. 4, got {s!r}")
+            checks.number(getattr(self, name), f"PlanGains.{name}", minimum=0)
+        checks.integer(self.disturbance_sines, "PlanGains.disturbance_sines", minimum=0, maximum=4)
         for name in ("max_iter", "offline_max_iter"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise ValueError(f"PlanGains.{name} must be an integer >= 1, got {v!r}")
+            checks.integer(getattr(self, name), f"PlanGains.{name}", minimum=1)
         for name in ("horizon", "replan"):
             whole_intervals(getattr(self, name), self.rate, f"PlanGains.{name}")
 

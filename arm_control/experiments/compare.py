@@ -28,14 +28,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import sizes
+from arm_control import checks, sizes
 from arm_control.errors import OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
 from arm_control.experiments import factory, ladder
 from arm_control.experiments import records as records_mod
 from arm_control.experiments import statistics as stats_mod
-from arm_control.experiments.factory import ABLATIONS, COMPARED, LADDER, Models
+from arm_control.experiments.factory import ABLATIONS, COMPARED, Models
 from arm_control.experiments.ladder import SCENARIOS, Runs
 from arm_control.files import AppendLog
 from arm_control.scenario.spec import Scenario
@@ -96,13 +96,12 @@ class CompareOptions:
 
     def __post_init__(self) -> None:
         factory.check_names(self.scenarios, tuple(SCENARIOS), "scenario")
-        factory.check_names(self.controllers, LADDER, "controller")
+        factory.check_names(self.controllers, factory.CONTROLLERS, "controller")
         for name, most in (("episodes", MAX_EPISODES), ("no_de_seeds", 100_000), ("threads", 4096),
                            ("workers", 256)):  # fmt: skip
             v = getattr(self, name)
             flag = f"--{name.replace('_', '-')}"
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise OptionError(f"{flag} must be an integer >= 0, got {v!r}")
+            checks.integer(v, flag, minimum=0, error=OptionError)
             if v > most:
                 raise OptionError(f"{flag} {v} is more than the {most} this command can hold")
         if self.episodes:
@@ -113,8 +112,7 @@ class CompareOptions:
                 records_mod.RECORD_BYTES * runs * len(self.scenarios),
                 "use fewer --episodes",
             )
-        if self.adam_steps < 1:
-            raise OptionError(f"--adam-steps must be >= 1, got {self.adam_steps}")
+        checks.integer(self.adam_steps, "--adam-steps", minimum=1, error=OptionError)
 
     @property
     def n_workers(self) -> int:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import interrupts, sizes
+from arm_control import checks, interrupts, sizes
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.closed_loop.core import BatchTrace, run_batch
 from arm_control.errors import OptionError
@@ -58,9 +58,7 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         for name, lo in (("n", 1), ("chunk", 1), ("seed", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise OptionError(f"--{name} must be an integer >= {lo}, got {v!r}")
+            checks.integer(getattr(self, name), f"--{name}", minimum=lo, error=OptionError)
         if self.n > MAX_EPISODES:
             raise OptionError(
                 f"--n {self.n} is more than the {MAX_EPISODES} episodes a sweep holds"
@@ -73,9 +71,11 @@ class SweepSpec:
         if "mpc" in self.controllers:
             raise OptionError(
                 "mpc solves an optimal control problem per arm and is not batched; a sweep "
-                f"runs {', '.join(factory.BATCHED)} (compare --episodes runs mpc's episodes)"
+                f"runs {', '.join(factory.BATCHED + factory.COUPLED)} (compare --episodes runs "
+                "mpc's episodes)"
             )
-        factory.check_names(self.controllers, factory.BATCHED, "controller")
+        factory.check_names(self.controllers, factory.BATCHED + factory.COUPLED, "controller")
+        factory.check_joints(self.controllers, self.scenario)
         if self.scenario.plant.kind != "mujoco":
             raise OptionError(
                 f"a sweep steps the MuJoCo arm with mujoco.batch; the scenario's plant is "
