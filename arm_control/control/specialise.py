@@ -767,6 +767,17 @@ class Specialised:
             lines.extend(indent + b for b in body)
             if node.cond is None:
                 return
+            if len(node.kids) == 1:
+                # A branch only one side of which was traced: a guard, and the traced side
+                # at the same depth (so that a step of many such branches, one per entry of
+                # an n-hinge arm's comparisons, stays within Python's 100 levels of
+                # indentation: with MAX_PATHS leaves, at most MAX_PATHS - 1 nest).
+                ((answer, kid),) = node.kids.items()
+                guard = f"if not {node.cond}:" if answer == "1" else f"if {node.cond}:"
+                lines.append(indent + guard)
+                lines.append(f"{indent}    return miss({params})")
+                emit(kid, indent)
+                return
             for answer, head in (("1", f"if {node.cond}:"), ("0", "else:")):
                 lines.append(indent + head)
                 kid = node.kids.get(answer)
