@@ -40,10 +40,19 @@ PLAN = ("<!-- plan:begin -->", "<!-- plan:end -->")
 PLAN_RESULTS = ROOT / "docs" / "results" / "plan_compare.json"
 #: afsmc_plan's comparison: it and the two laws it combines.
 PLAN_CONTROLLERS = ("afsmc", "mpc", "afsmc_plan")
-#: The two-link arm's comparison (`--two-link N`), rendered in "Arms with n hinges".
-TWO_LINK = ("<!-- two_link:begin -->", "<!-- two_link:end -->")
-TWO_LINK_RESULTS = ROOT / "docs" / "results" / "compare_two_link.json"
-TWO_LINK_SCENARIO = ROOT / "scripts" / "scenarios" / "two_link.toml"
+#: The n-hinge arms' comparisons (`--two-link N`, `--seven-link N`), each rendered in "Arms
+#: with n hinges": its markers, its JSON, its scenario and the run's duration (None: the
+#: scenario's; the seven-link arm's limit takes a minute of CPU per second of horizon).
+ARMS = {
+    name: (
+        (f"<!-- {name}:begin -->", f"<!-- {name}:end -->"),
+        ROOT / "docs" / "results" / f"compare_{name}.json",
+        ROOT / "scripts" / "scenarios" / f"{name}.toml",
+        duration,
+    )
+    for name, duration in (("two_link", None), ("seven_link", 0.5))
+}
+TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _ = ARMS["two_link"]
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
 #: The scenarios without a disturbance, where issue 17 aims at a sum-ratio <= 1.2.
@@ -146,17 +155,19 @@ def render_plan(result: dict) -> str:
     ])  # fmt: skip
 
 
-def render_two_link(result: dict) -> str:
-    """The two-link comparison: each controller's sum IAE / sum own bound per scenario with
-    its CI, the limit of each scenario's own run per joint, and the MPC against afsmc."""
+def render_arm(result: dict, name: str = "two_link") -> str:
+    """An n-hinge arm's comparison: each controller's sum IAE / sum own bound per scenario
+    with its CI, the limit of each scenario's own run per joint, and the MPC against afsmc."""
     if not result:
-        return "(no two-link comparison in docs/results/compare_two_link.json)"
+        return f"(no comparison in docs/results/compare_{name}.json)"
     stats, pairs = result.get("statistics", {}), result.get("paired", {})
     n = result["settings"]["episodes"]
     laws = list(result["controllers"])
+    duration = result["base_scenario"]["run"]["duration"]
+    flag = name.replace("_", "-")
     lines = [
-        f"Over {n} episodes per scenario (seed {result['settings']['seed']}; "
-        "`docs/results/compare_two_link.json`, from `scripts/update_readme.py --two-link "
+        f"Over {n} episodes of {duration:g} s per scenario (seed {result['settings']['seed']}; "
+        f"`docs/results/compare_{name}.json`, from `scripts/update_readme.py --{flag} "
         f"{n}`): each controller's sum IAE / sum of the episodes' own limits, with 95% "
         "paired-bootstrap CIs (every controller on the same episodes, each episode's limit "
         "solved for its link masses, damping, start, disturbance and payload).",
@@ -173,7 +184,8 @@ def render_two_link(result: dict) -> str:
     lines += [
         "",
         "The limit of each scenario's own run (its start, no episode draw), per joint "
-        "(shoulder, elbow), with its IPOPT iterations and solve time on this shared VM:",
+        f"({', '.join(next(iter(result['bound'].values()))['joints'])}), with its IPOPT "
+        "iterations and solve time on this shared VM:",
         "",
         "| scenario | limit IAE (rad s) | per joint | replayed by the loop | iterations "
         "| solve (s) |",
@@ -209,28 +221,31 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
     ap.add_argument("--plan", type=int, metavar="N", help="run afsmc_plan's comparison on N")
-    ap.add_argument("--two-link", type=int, metavar="N",
-                    help="run the two-link arm's comparison on N episodes")  # fmt: skip
+    for name in ARMS:
+        flag = name.replace("_", "-")
+        ap.add_argument(f"--{flag}", type=int, metavar="N",
+                        help=f"run the {flag} arm's comparison on N episodes")  # fmt: skip
     args = ap.parse_args()
-    if args.two_link:
+    arm = next(((k, getattr(args, k)) for k in ARMS if getattr(args, k)), None)
+    if arm is not None:
         from arm_control.cli import compare as compare_cli
         from arm_control.experiments.compare import CompareOptions
         from arm_control.experiments.solves import default_cache_dir
 
+        name, episodes = arm
+        _, results, scenario, duration = ARMS[name]
         cmd = compare_cli.CompareCommand(
-            scenario=str(TWO_LINK_SCENARIO),
-            options=CompareOptions(episodes=args.two_link, cache=str(default_cache_dir())),
-            out_dir=ROOT / "runs" / "readme_two_link",
+            scenario=str(scenario),
+            duration=duration,
+            options=CompareOptions(episodes=episodes, cache=str(default_cache_dir())),
+            out_dir=ROOT / "runs" / f"readme_{name}",
             rrd=False,
             force=True,
         )
-        cmp, written = compare_cli.run(cmd)
+        cmp, _written = compare_cli.run(cmd)
         if cmp.interrupted:
             return 130
-        TWO_LINK_RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
-        for p in written:
-            if p.suffix == ".png":
-                shutil.copy(p, FIGURES / f"two_link_{p.name}")
+        results.write_text(json.dumps(cmp.result, indent=1) + "\n")
     elif args.plan:
         from arm_control.cli import compare as compare_cli
         from arm_control.experiments.compare import CompareOptions
@@ -279,8 +294,10 @@ def main() -> int:
     text = splice(text, render_glance(result), GLANCE)
     plan = json.loads(PLAN_RESULTS.read_text()) if PLAN_RESULTS.is_file() else {}
     text = splice(text, render_plan(plan), PLAN)
-    two = json.loads(TWO_LINK_RESULTS.read_text()) if TWO_LINK_RESULTS.is_file() else {}
-    README.write_text(splice(text, render_two_link(two), TWO_LINK))
+    for name, (markers, results, _, _) in ARMS.items():
+        got = json.loads(results.read_text()) if results.is_file() else {}
+        text = splice(text, render_arm(got, name), markers)
+    README.write_text(text)
     print(f"updated {README} from {RESULTS}")
     return 0
 

@@ -491,7 +491,7 @@ def _two_link_committed():
 def test_the_readme_two_link_block_is_the_rendering_of_the_committed_comparison():
     upd, two = _two_link_committed()
     readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme, upd.TWO_LINK) == upd.render_two_link(two), (
+    assert upd.block_of(readme, upd.TWO_LINK) == upd.render_arm(two, "two_link"), (
         "README.md's two-link block is stale: run scripts/update_readme.py --from-json"
     )
     # Every scenario, every controller compared, each against its episodes' own limits,
