@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import arm_control
@@ -11,7 +12,7 @@ PACKAGE = Path(arm_control.__file__).parent
 
 #: The layers, lowest first: a module may import its own layer and those before it.
 LAYERS = (
-    ("errors", "resources", "interrupts", "sizes", "files"),
+    ("errors", "checks", "resources", "interrupts", "sizes", "files"),
     ("plant",),
     ("signals",),
     ("control",),
@@ -41,18 +42,12 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _imports(path: Path, type_only: bool = False) -> set[str]:
-    """The arm_control modules a file imports at run time, deferred imports included, and
-    with `type_only` those of its TYPE_CHECKING blocks too."""
-    tree = ast.parse(path.read_text())
-    skip: set[int] = set()
-    for node in ast.walk(tree):
-        if not type_only and isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            skip.update(id(n) for n in ast.walk(node))
+def _imports(path: Path) -> set[str]:
+    """Every arm_control module a file imports: at the top, in a function (deferred) and
+    under TYPE_CHECKING (type-only). Each is a dependency, so each counts for the layers and
+    for the cycles."""
     found = set()
-    for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names if a.name.startswith("arm_control"))
         elif (
@@ -65,9 +60,9 @@ def _imports(path: Path, type_only: bool = False) -> set[str]:
     return found
 
 
-def _graph(type_only: bool = False) -> dict[str, set[str]]:
+def _graph() -> dict[str, set[str]]:
     mods = _modules()
-    return {m: {i for i in _imports(p, type_only) if i in mods and i != m} for m, p in mods.items()}
+    return {m: {i for i in _imports(p) if i in mods and i != m} for m, p in mods.items()}
 
 
 def _layer(module: str) -> str:
@@ -83,7 +78,7 @@ def test_every_module_is_in_a_layer():
 
 def test_no_module_imports_a_higher_layer_not_even_for_its_types():
     bad = []
-    for m, deps in _graph(type_only=True).items():
+    for m, deps in _graph().items():
         if m in EXEMPT:
             continue
         for d in deps:
@@ -97,24 +92,46 @@ def test_the_scenario_reads_the_gains_and_imports_no_law():
     # data only (control/gains.py); no law, type-only imports included.
     bad = [
         f"{m} imports {d}"
-        for m, deps in _graph(type_only=True).items()
+        for m, deps in _graph().items()
         if _layer(m) == "scenario"
         for d in deps
         if _layer(d) == "control" and d != "arm_control.control.gains"
     ]
     assert not bad, "\n".join(sorted(bad))
-    gains = _imports(_modules()["arm_control.control.gains"], type_only=True)
-    assert not gains, f"control/gains.py imports {sorted(gains)}"
+    # The gains' fields are checked by the bottom layer's `checks`, which imports nothing.
+    gains = _imports(_modules()["arm_control.control.gains"]) - {"arm_control"}
+    assert all(RANK[_layer(d)] == 0 for d in gains), f"control/gains.py imports {sorted(gains)}"
+
+
+def _cycle(graph: dict[str, set[str]], component: list[str]) -> list[str]:
+    """The shortest cycle through the first module of a strongly connected component, as a
+    path that ends where it starts."""
+    inside, start = set(component), component[0]
+    came = {start: start}
+    frontier = [start]
+    while frontier:
+        v = frontier.pop(0)
+        for w in sorted(graph[v] & inside):
+            if w == start:
+                path = [v]
+                while path[-1] != start:
+                    path.append(came[path[-1]])
+                return [*reversed(path), start]
+            if w not in came:
+                came[w] = v
+                frontier.append(w)
+    raise AssertionError(f"{component} is not a cycle")
 
 
 def test_the_import_graph_has_no_cycle():
+    # Type-only and deferred imports count: either one still makes one module know the other.
     graph = {m: {d for d in deps if d not in EXEMPT} for m, deps in _graph().items()}
     # Tarjan's strongly connected components: a component of two or more is a cycle.
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
     on: set[str] = set()
-    cycles: list[list[str]] = []
+    cycles: list[str] = []
 
     def visit(v: str) -> None:
         index[v] = low[v] = len(index)
@@ -135,12 +152,26 @@ def test_the_import_graph_has_no_cycle():
                 if w == v:
                     break
             if len(comp) > 1:
-                cycles.append(sorted(comp))
+                cycles.append(" -> ".join(_cycle(graph, sorted(comp))))
 
     for v in graph:
         if v not in index:
             visit(v)
-    assert not cycles, cycles
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_graph_sees_type_only_and_deferred_imports(tmp_path):
+    # The two kinds of import that a run-time-only graph misses are edges here.
+    src = tmp_path / "m.py"
+    src.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n"
+        "    from arm_control.scenario.spec import Scenario\n"
+        "def f():\n"
+        "    import arm_control.control.smc\n"
+    )
+    found = _imports(src)
+    assert {"arm_control.scenario.spec", "arm_control.control.smc"} <= found
 
 
 def test_library_code_never_imports_the_command_line():
@@ -151,3 +182,77 @@ def test_library_code_never_imports_the_command_line():
         names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert "argparse" not in names, f"{m} imports argparse"
+
+
+#: The files of issue 19's work in flight, whose range checks move to arm_control/checks.py
+#: once it lands; each must still hold one (so that the list only shrinks).
+CHECKS_PENDING: set[str] = set()
+#: How a range refusal reads ("must be a finite number > 0", "must be an integer >= 1").
+RANGE_WORDS = re.compile(
+    r"must be (a finite|finite|an integer|a positive|positive|non-?negative|a number [<>]"
+    r"|[<>]=? ?-?\d|in [\[(][^,]*, )|is not (a finite number|an integer)|is outside \["
+)
+#: The names the old helper families went by (_check_number, check_positive, _finite, ...);
+#: a function of such a name that calls checks (experiments/records' schema checks) is fine.
+HELPER_NAMES = re.compile(
+    r"_?(check_?)?(positive|nonnegative|non_negative|number|integer|finite|in_range)"
+)
+
+
+def _range_checks(path: Path) -> list[str]:
+    """Where a module words a range refusal or defines a range-check helper of its own."""
+    tree = ast.parse(path.read_text())
+    docstrings = {
+        id(n.value)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)
+    }
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and HELPER_NAMES.fullmatch(node.name):
+            # A helper of that name is one of its own unless it hands the test to checks.
+            if not any(
+                isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
+                and n.value.id == "checks"
+                for n in ast.walk(node)
+            ):  # fmt: skip
+                found.append(f"line {node.lineno}: def {node.name}")
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and id(node) not in docstrings
+            and RANGE_WORDS.search(node.value)
+        ):
+            found.append(f"line {node.lineno}: {node.value.strip()!r}")
+    return found
+
+
+def test_a_number_s_range_is_checked_only_by_checks():
+    # One check, one helper: every other module calls checks.number, integer or numbers
+    # (or checks.problem) instead of testing and wording a range itself.
+    bad, pending = [], set()
+    for path in _modules().values():
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel == "checks.py":
+            continue
+        found = _range_checks(path)
+        if rel in CHECKS_PENDING:
+            pending.update([rel] if found else [])
+            continue
+        bad += [f"{rel} {f}" for f in found]
+    assert not bad, "range checks outside arm_control/checks.py:\n" + "\n".join(bad)
+    assert pending == CHECKS_PENDING, f"now through checks: {sorted(CHECKS_PENDING - pending)}"
+
+
+def test_the_range_check_test_sees_an_inline_check_and_a_helper_family(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text(
+        "def _check_number(v):\n"
+        '    """Refuse v unless it is a finite number > 0."""\n'
+        "    if not v > 0:\n"
+        '        raise ValueError(f"{v} must be a finite number > 0")\n'
+        "def hold(n):\n"
+        "    if n < 1:\n"
+        '        raise ValueError(f"hold must be >= 1, got {n}")\n'
+    )
+    assert [f.split(":")[0] for f in _range_checks(src)] == ["line 1", "line 4", "line 7"]

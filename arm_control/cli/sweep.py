@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.cli import common
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
@@ -52,7 +52,7 @@ class SweepCommand:
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    names = ", ".join(factory.BATCHED)
+    names = ", ".join(factory.BATCHED + factory.COUPLED)
     p.add_argument(
         "--n",
         type=int,
@@ -67,7 +67,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--controllers",
         default="all",
         metavar="A,B",
-        help=f"a comma-separated list of {names}, or all (default: all)",
+        help=f"a comma-separated list of {names} (n > 1 hinges), or all: every one but "
+        f"{', '.join(factory.COUPLED)} (default: all)",
     )
     # The old spelling, as compare and simulate have it: --controller names one, --controllers
     # a list, in every command. Still accepted, not shown.
@@ -178,10 +179,9 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def run(cmd: SweepCommand) -> int:
-    if not 0 <= cmd.threads <= MAX_THREADS:
-        raise OptionError(
-            f"--threads must be in [0, {MAX_THREADS}] (0 = all cores), got {cmd.threads}"
-        )
+    checks.integer(
+        cmd.threads, "--threads (0 = all cores)", minimum=0, maximum=MAX_THREADS, error=OptionError
+    )
     files.check(cmd.outputs())
     sc = common.load_scenario(cmd.scenario, cmd.duration)
     spec = SweepSpec(

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from arm_control import interrupts, sizes
+from arm_control import checks, interrupts, sizes
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
@@ -116,17 +116,12 @@ class BoundProblem:
         if not all(isinstance(d, DisturbanceSpec) for d in self.extra_disturbances):
             raise OptionError("BoundProblem.extra_disturbances must hold DisturbanceSpecs")
         for name in ("timestep", "control_dt", "grid_dt", "duration", "payload_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise OptionError(f"BoundProblem.{name} must be a finite number > 0, got {v!r}")
+            checks.number(getattr(self, name), f"BoundProblem.{name}", above=0, error=OptionError)
         for name in ("theta0", "omega0"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise OptionError(f"BoundProblem.{name} must be a finite number, got {v!r}")
-        if not (isinstance(self.payload_time, (int, float)) and self.payload_time >= 0):
-            raise OptionError(
-                f"BoundProblem.payload_time must be >= 0 (inf: never), got {self.payload_time!r}"
-            )
+            checks.number(getattr(self, name), f"BoundProblem.{name}", error=OptionError)
+        if self.payload_time != math.inf:  # inf: never
+            checks.number(self.payload_time, "BoundProblem.payload_time", minimum=0,
+                          error=OptionError)  # fmt: skip
         if self.integrator not in INTEGRATORS:
             raise OptionError(
                 f"BoundProblem.integrator must be one of {', '.join(INTEGRATORS)}, "
@@ -467,10 +462,8 @@ def _solve(
     tol: float,
     ipopt_options: dict[str, Any] | None,
 ) -> BoundResult:
-    if not (isinstance(max_iter, int) and max_iter >= 0):
-        raise OptionError(f"max_iter must be an integer >= 0, got {max_iter!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-        raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
+    checks.integer(max_iter, "max_iter", minimum=0, error=OptionError)
+    checks.number(tol, "tol", above=0, error=OptionError)
     ticks = problem.intervals * (problem.ticks_per_interval + 1)
     sizes.refuse_past(
         f"the bound's problem of {problem.intervals} intervals x "
@@ -705,14 +698,14 @@ def replay(scenario: Scenario, problem: BoundProblem, u: npt.ArrayLike) -> dict[
 
 def solution_dict(result: BoundResult, *, replay_iae: float | None = None) -> dict[str, Any]:
     """The result's scalars for a JSON output (NaN becomes None), with the bound's own
-    t_reach, t_settle and t_leave (`band_times`)."""
+    t_reach, t_settle and t_leave (`metrics.band_times`)."""
 
     def num(x: float) -> float | None:
         return None if x is None or not math.isfinite(x) else float(x)
 
     duration = float(result.t[-1] + (result.t[1] - result.t[0])) if len(result.t) > 1 else 0.0
     return {
-        **band_times(result.t, result.error, duration),
+        **metrics.band_times(result.t, result.error, duration),
         "status": result.status,
         "iae": num(result.iae),
         "ise": num(result.ise),
@@ -761,25 +754,18 @@ class Bound:
 def bound_of(scenario: Scenario, grid_dt: float | None = None) -> Bound:
     """Solve the scenario's physical limit and replay it through the closed loop.
 
-    A failed solve is returned with status "failed" and IPOPT's reason, not raised.
+    A failed solve is returned with status "failed" and IPOPT's reason, not raised. An arm
+    of n > 1 hinges gets `bound_n.of_scenario`, whose `to_dict` has the same keys (and
+    each per joint).
     """
+    if scenario.arm.n_joints > 1:
+        from arm_control.experiments import bound_n
+
+        return bound_n.of_scenario(scenario, grid_dt)  # type: ignore[return-value]
     problem = problem_of(scenario, grid_dt)
     result = solve(problem)
     rp = replay(scenario, problem, result.u) if result.status == "ok" else None
     return Bound(scenario.name, problem, result, rp)
-
-
-def band_times(t: np.ndarray, error: np.ndarray, duration: float) -> dict[str, float | None]:
-    """t_reach and t_settle as the loop's metrics define them, and t_leave: the first time
-    after t_reach at which |e| leaves the band again (None if it never does, or never
-    reached it). For the bound, t_leave is where the saturated stretch begins to cost."""
-    m = metrics.compute(t, error, np.zeros_like(t), np.zeros_like(t), math.inf, duration)
-    t_leave = None
-    if m["t_reach"] is not None:
-        after = (t > m["t_reach"]) & (np.abs(error) > metrics.BAND)
-        idx = np.flatnonzero(after)
-        t_leave = float(t[idx[0]]) if len(idx) else None
-    return {"t_reach": m["t_reach"], "t_settle": m["t_settle"], "t_leave": t_leave}
 
 
 def episode_problem(
@@ -788,7 +774,15 @@ def episode_problem(
     """The bound's problem of episode b of `episodes` (an `experiments.episodes.Episodes`):
     the scenario's problem with the episode's arm, initial angle, disturbances and payload
     (the scenario's payload mass_scale times the episode's factor, at the scenario's time),
-    all of which the bound knows."""
+    all of which the bound knows. An arm of n > 1 hinges gets a `bound_n.EpisodeProblem`
+    (per-link masses, per-joint damping and start, the payload on the last link), which
+    `bound_summary` solves alike."""
+    if scenario.arm.n_joints > 1:
+        from arm_control.experiments import bound_n
+
+        return bound_n.EpisodeProblem(  # type: ignore[return-value]
+            scenario, episodes.subset([b]).arms(scenario), grid_dt
+        )
     prob = problem_of(scenario, grid_dt)
     p = scenario.plant
     specs = episodes.disturbances(scenario, b)
@@ -809,8 +803,11 @@ def bound_summary(problem: BoundProblem) -> dict[str, Any]:
     """Solve one problem and keep what the statistics read: JSON-ready, for the cache.
 
     Keys: key (the problem's content key), status, message, iae, t_reach, t_settle, t_leave,
-    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran).
+    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran); an
+    n-hinge episode's (`bound_n.EpisodeProblem.summary`) also iae_per_joint.
     """
+    if not isinstance(problem, BoundProblem):
+        return problem.summary()  # type: ignore[no-any-return]
     r = solve(problem)
     out = {
         "key": problem.key(),
@@ -821,5 +818,5 @@ def bound_summary(problem: BoundProblem) -> dict[str, Any]:
         "solve_s": r.solve_s,
         "cpu_s": r.cpu_s,
     }
-    out.update(band_times(r.t, r.error, problem.duration))
+    out.update(metrics.band_times(r.t, r.error, problem.duration))
     return out

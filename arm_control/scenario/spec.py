@@ -9,23 +9,21 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
 from arm_control.errors import ModelError, ScenarioError
-from arm_control.plant.joints import PerJoint, normalise, per_joint, values
+from arm_control.plant.joints import PerJoint, normalise, per_joint
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
+from arm_control.scenario.resolved import ResolvedArm, resolve
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.disturbance import DisturbanceSpec
 from arm_control.signals.reference import ReferenceSpec
 from arm_control.signals.sensor import SensorSpec
-
-if TYPE_CHECKING:
-    from arm_control.scenario.arm import ResolvedArm
 
 PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
 
@@ -52,15 +50,12 @@ class PlantSpec:
         normalise(self)
         if self.kind not in PLANT_KINDS:
             raise ValueError(f"kind must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
-        for name in ("umax", "timestep", "mass_scale"):
-            v = getattr(self, name)
-            if v is None and name != "mass_scale":
-                continue
-            each = v if isinstance(v, tuple) and name == "umax" else (v,)
-            if not all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0 for x in each):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (math.isfinite(self.damping_scale) and self.damping_scale >= 0):
-            raise ValueError(f"damping_scale must be finite and >= 0, got {self.damping_scale!r}")
+        if self.umax is not None:
+            checks.numbers(self.umax, "umax", above=0)
+        if self.timestep is not None:
+            checks.number(self.timestep, "timestep", above=0)
+        checks.number(self.mass_scale, "mass_scale", above=0)
+        checks.number(self.damping_scale, "damping_scale", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -76,8 +71,7 @@ class InitialSpec:
     def __post_init__(self) -> None:
         normalise(self)
         for name in ("theta", "omega"):
-            if not np.all(np.isfinite(values(getattr(self, name)))):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+            checks.numbers(getattr(self, name), name)
 
 
 @dataclass(frozen=True)
@@ -89,10 +83,8 @@ class PayloadSpec:
     time: float = 5.0  # s
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.mass_scale) and self.mass_scale > 0):
-            raise ValueError(f"mass_scale must be a finite number > 0, got {self.mass_scale!r}")
-        if not (math.isfinite(self.time) and self.time >= 0):
-            raise ValueError(f"time must be finite and >= 0, got {self.time!r}")
+        checks.number(self.mass_scale, "mass_scale", above=0)
+        checks.number(self.time, "time", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -103,11 +95,8 @@ class RunSpec:
 
     def __post_init__(self) -> None:
         for name in ("duration", "control_dt"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed!r}")
+            checks.number(getattr(self, name), name, above=0)
+        checks.integer(self.seed, "seed", minimum=0)
 
 
 @dataclass(frozen=True)
@@ -140,9 +129,9 @@ class Scenario:
     @property
     def arm(self) -> ResolvedArm:
         """The arm this scenario names, read from its MJCF (cached per file content)."""
-        from arm_control.scenario.arm import resolve
-
-        return resolve(self)
+        return resolve(
+            self.model_path, self.plant.umax, self.plant.timestep, self.path or self.name
+        )
 
     @property
     def umax(self) -> float:
@@ -198,6 +187,10 @@ class Scenario:
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
                 self._per_joint(arm, table, key)
+        for law in dataclasses.fields(self.controller):
+            gains = getattr(self.controller, law.name)
+            for key in getattr(gains, "PER_JOINT", ()):
+                self._resolve(arm, getattr(gains, key), f"[controller.{law.name}] {key}")
         self._check_ranges(arm, label)
         return self
 
@@ -210,9 +203,11 @@ class Scenario:
         return self._per_joint(self.arm, table, key)
 
     def _per_joint(self, arm: ResolvedArm, table: str, key: str) -> np.ndarray:
+        return self._resolve(arm, getattr(getattr(self, table), key), f"[{table}] {key}")
+
+    def _resolve(self, arm: ResolvedArm, value: Any, key: str) -> np.ndarray:
         try:
-            return per_joint(getattr(getattr(self, table), key), arm.n_joints, f"[{table}] {key}",
-                             arm.joints)  # fmt: skip
+            return per_joint(value, arm.n_joints, key, arm.joints)
         except ValueError as exc:
             raise ScenarioError(f"{self.path or self.name}: {exc}") from None
 
@@ -277,12 +272,17 @@ class Scenario:
         return d
 
     def replace(self, **tables: Any) -> Scenario:
-        """A copy with some tables replaced, each given as a dataclass or a dict of changes."""
-        changes: dict[str, Any] = {}
-        for name, value in tables.items():
-            if isinstance(value, dict):
-                value = dataclasses.replace(getattr(self, name), **value)
-            changes[name] = value
+        """A copy with some tables replaced, each given as a dataclass or a dict of changes
+        (a table of tables, [controller], as a dict of dicts of changes)."""
+
+        def changed(current: Any, value: Any) -> Any:
+            if not isinstance(value, dict):
+                return value
+            return dataclasses.replace(
+                current, **{k: changed(getattr(current, k), v) for k, v in value.items()}
+            )
+
+        changes = {name: changed(getattr(self, name), v) for name, v in tables.items()}
         return dataclasses.replace(self, **changes).check()
 
 
