@@ -40,8 +40,7 @@ PAPER_UMAX = 11.0
 
 SCENARIO_NOTES = {
     "nominal": "the base scenario; the MJCF is the truth, so smc equals the oracle here",
-    "disturbance": "a torque disturbance 1.5 sin(3 t) N m (n hinges: 1.5 / 11 of each "
-    "joint's umax), unknown to every law",
+    "disturbance": "a torque disturbance 1.5 sin(3 t) N m, unknown to every law",
     "mismatch": "the true arm has mass +20% and damping -25%; the models are the nominal arm's",
     "noise": "velocity noise 0.01 rad/s RMS; the acceleration is differenced from it",
     "payload": "the true mass steps to +30% at t = 5 s",
@@ -53,7 +52,10 @@ JOINT_SCENARIO_NOTES = {
         "rigid body, no saturation knowledge) is not the oracle (computed torque on the true "
         "rigid body, its saturation known)"
     ),
-    "disturbance": "a torque disturbance 1.5 sin(3 t) N m at every joint, unknown to every law",
+    "disturbance": (
+        "a torque disturbance a_i sin(3 t) at every joint i, a_i = 1.5 / 11 of its umax (the "
+        "paper arm's 1.5 of 11 N m), unknown to every law"
+    ),
     "mismatch": (
         "the true arm has every link's mass +20% and every joint's damping -25%; the models "
         "are the nominal arm's"
