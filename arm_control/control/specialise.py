@@ -772,11 +772,11 @@ class Specialised:
                 # at the same depth (so that a step of many such branches, one per entry of
                 # an n-hinge arm's comparisons, stays within Python's 100 levels of
                 # indentation: with MAX_PATHS leaves, at most MAX_PATHS - 1 nest).
-                ((answer, kid),) = node.kids.items()
-                guard = f"if not {node.cond}:" if answer == "1" else f"if {node.cond}:"
+                ((traced, only),) = node.kids.items()
+                guard = f"if not {node.cond}:" if traced == "1" else f"if {node.cond}:"
                 lines.append(indent + guard)
                 lines.append(f"{indent}    return miss({params})")
-                emit(kid, indent)
+                emit(only, indent)
                 return
             for answer, head in (("1", f"if {node.cond}:"), ("0", "else:")):
                 lines.append(indent + head)

@@ -154,11 +154,8 @@ class MujocoArm:
         joints = [int(j) for j in hinges.joint_ids]
         motors = [int(a) for a in hinges.actuator_ids]
         for i, a in enumerate(motors):
-            what = (
-                f"{self.path}: the gear of the motor "
-                f"{quoted_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)} "
-                f"of hinge '{self.joint_names[i]}'"
-            )
+            motor = quoted_name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+            what = f"{self.path}: the gear of the motor {motor} of hinge '{self.joint_names[i]}'"
             checks.number(float(self.gears[i]), what, above=0, error=ModelError)
         overrides = _per_joint_umax(umax, self.path, self.joint_names)
         limits = [self._saturation(i, overrides[i]) for i in range(n)]
