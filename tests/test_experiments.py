@@ -511,26 +511,31 @@ def _two_link_committed():
     return upd, json.loads(upd.TWO_LINK_RESULTS.read_text())
 
 
-def test_the_readme_two_link_block_is_the_rendering_of_the_committed_comparison():
-    upd, two = _two_link_committed()
+@pytest.mark.parametrize("arm", ["two_link", "seven_link"])
+def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison(arm):
+    upd = _update_readme()
+    markers, results, _, duration = upd.ARMS[arm]
+    got = json.loads(results.read_text())
     readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme, upd.TWO_LINK) == upd.render_arm(two, "two_link"), (
-        "README.md's two-link block is stale: run scripts/update_readme.py --from-json"
+    assert upd.block_of(readme, markers) == upd.render_arm(got, arm), (
+        f"README.md's {arm} block is stale: run scripts/update_readme.py --from-json"
     )
     # Every scenario, every controller compared, each against its episodes' own limits,
     # every limit solved, and none of them beaten by a controller on the same episodes.
-    n = two["settings"]["episodes"]
-    assert set(two["statistics"]) == set(SCENARIOS)
-    assert two["base_scenario"]["name"] == "two_link"
-    for sname, row in two["statistics"].items():
+    n = got["settings"]["episodes"]
+    assert set(got["statistics"]) == set(SCENARIOS)
+    assert got["base_scenario"]["name"] == arm
+    if duration is not None:
+        assert got["base_scenario"]["run"]["duration"] == duration
+    for sname, row in got["statistics"].items():
         assert set(row) == set(factory.COMPARED), sname
-        assert two["own_bounds"][sname]["n"] == n and two["own_bounds"][sname]["n_failed"] == 0
+        assert got["own_bounds"][sname]["n"] == n and got["own_bounds"][sname]["n_failed"] == 0
         for c, v in row.items():
             o = v["own_bound"]
             assert o["n"] + o["n_diverged"] == n, (sname, c)
             assert o["min_ratio"] >= 0.999, (sname, c)
-        assert set(two["paired"][sname]) >= {"mpc/afsmc"}
-    for sname, b in two["bound"].items():
+        assert set(got["paired"][sname]) >= {"mpc/afsmc"}
+    for sname, b in got["bound"].items():
         assert b["status"] == "ok"
         assert b["replay_iae"] == pytest.approx(b["iae"], rel=1e-6), sname
 
