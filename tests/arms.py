@@ -11,7 +11,7 @@ plant against what was written, not against the plant's own reading.
 
 A single hinge is always an arm of eq. (30) (a horizontal axis, its centre of mass level
 with the hinge at qpos = 0, positive angles lifting it), since the single-hinge plant checks
-that (issue 19 lifts it).
+that.
 
     from arms import random_arm, random_scenario
     arm = random_arm(3)                 # or random_arm(3, n=7, layout="tree")

@@ -184,8 +184,8 @@ def test_library_code_never_imports_the_command_line():
         assert "argparse" not in names, f"{m} imports argparse"
 
 
-#: The files of issue 19's work in flight, whose range checks move to arm_control/checks.py
-#: once it lands; each must still hold one (so that the list only shrinks).
+#: Files whose range checks are still to move to arm_control/checks.py (none now); each
+#: must still hold one, so that the list only shrinks.
 CHECKS_PENDING: set[str] = set()
 #: How a range refusal reads ("must be a finite number > 0", "must be an integer >= 1").
 RANGE_WORDS = re.compile(

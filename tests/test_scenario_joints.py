@@ -197,7 +197,7 @@ def test_the_shipped_n_link_scenarios_resolve():
                 assert sc.per_joint(table, key).shape == (n,)
         x, _, _ = reference.evaluate(sc.reference, np.arange(sc.ticks) * sc.run.control_dt, n)
         assert x.shape == (sc.ticks, n)
-        with pytest.raises(ModelError, match=rf"has n = {n} hinges \(issue 19\)"):
+        with pytest.raises(ModelError, match=rf"has n = {n} hinges$"):
             _ = sc.umax
         with pytest.raises(ModelError, match="single-hinge"):
             _ = sc.arm.nominal

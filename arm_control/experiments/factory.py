@@ -388,5 +388,5 @@ def true_arm(scenario: Scenario, models: Models) -> ArmParams:
     """The scenario's true arm: the model file's, with its mass and damping scales."""
     p = scenario.plant
     if models.nominal is None:
-        raise OptionError("the constants of eq. (30) are a single hinge's (issue 19)")
+        raise OptionError("the constants of eq. (30) are a single hinge's")
     return models.nominal.scaled(p.mass_scale, p.damping_scale)

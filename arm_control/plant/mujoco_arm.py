@@ -84,7 +84,7 @@ class _SingleHinge(Generic[T]):
 
 def single_hinge_message(what: str, path: str | Path, n: int) -> str:
     """The one line that refuses an n-hinge arm to code that runs on a single hinge."""
-    return f"{what} runs on a single-hinge arm; {Path(path).name} has n = {n} hinges (issue 19)"
+    return f"{what} runs on a single-hinge arm; {Path(path).name} has n = {n} hinges"
 
 
 class MujocoArm:
