@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from arms import random_arm, random_scenario
 from numpy.testing import assert_array_equal
+from test_mpc import _FailingSolver
 
 from arm_control import api
 from arm_control.closed_loop.core import simulate
@@ -105,17 +106,6 @@ def test_mpc_on_the_true_rigid_body_reaches_the_limit(two_link):
     tr = simulate(sc, law)
     limit = bn.of_scenario(sc).result.iae
     assert limit < of_trace(tr)["iae"] < 1.03 * limit
-
-
-class _FailingSolver:
-    def __init__(self, solver):
-        self._solver = solver
-
-    def __call__(self, **kwargs):
-        return self._solver(**kwargs)
-
-    def stats(self):
-        return {"return_status": "Maximum_Iterations_Exceeded", "iter_count": 0}
 
 
 def test_failed_solve_falls_back_on_the_shifted_plan_on_n_joints(random_three):
