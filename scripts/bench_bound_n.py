@@ -31,6 +31,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import mujoco
@@ -80,33 +81,31 @@ def peak_demand(model: mujoco.MjModel, ref: bn.JointSines, horizon: float) -> np
     q, v, a = (ca.SX.sym(s, tree.n) for s in "qva")
     tau = rb.inverse_dynamics(tree, q, v, a) + ca.DM(tree.armature) * a + ca.DM(tree.damping) * v
     t = np.arange(0.0, horizon, tree.timestep)
-    amp, w, ph = (np.asarray(x)[None, :] for x in (ref.amplitude, ref.frequency, ref.phase))
-    arg = w * t[:, None] + ph
-    r, rd, rdd = ref(t), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
+    r, rd, rdd = _derivatives(ref)(t)
     f = ca.Function("tau", [q, v, a], [tau]).map(len(t))
     return np.abs(np.asarray(f(r.T, rd.T, rdd.T))).max(axis=1)
 
 
-def reference_start(model: mujoco.MjModel, ref: bn.JointSines, horizon: float,
-                    nodes: int) -> dict:  # fmt: skip
-    """The start `bound_n.of_arms` takes: the shooting nodes (`nodes` per interval) on the
-    reference (r, r') and the torques of its inverse dynamics, clipped."""
+def _derivatives(ref: bn.JointSines) -> Any:
+    """The sines' (r, r', r'') at times t, each (len(t), n)."""
     amp, w, ph = (np.asarray(x)[None, :] for x in (ref.amplitude, ref.frequency, ref.phase))
 
-    def derivatives(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         arg = w * np.asarray(t)[:, None] + ph
         return ref(t), amp * w * np.cos(arg), -amp * w**2 * np.sin(arg)
 
-    n = round(horizon / CONTROL_DT)
-    r, rd, _ = derivatives(np.arange(n * nodes + 1) * (CONTROL_DT / nodes))
-    u = bn.inverse_dynamics_guess(model, derivatives, None, np.arange(n) * CONTROL_DT)
-    return {"x_guess": np.hstack([r, rd]), "u_guess": u}
+    return at
 
 
 def run(case: Case, horizon: float, nodes: int, expand: bool = False,
         start: str = "reference") -> dict:  # fmt: skip
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
-    guess = reference_start(model, case.reference, horizon, nodes) if start == "reference" else {}
+    guess = {}
+    if start == "reference":  # what `bound_n.of_arms` starts from
+        intervals = round(horizon / CONTROL_DT)
+        u, x = bn.reference_start(model, _derivatives(case.reference), None, intervals,
+                                  CONTROL_DT, nodes)  # fmt: skip
+        guess = {"u_guess": u, "x_guess": x}
     cpu = time.process_time()
     res = bn.solve(model, case.reference, horizon=horizon, control_dt=CONTROL_DT, q0=case.q0,
                    nodes_per_interval=nodes, expand=expand, **guess)  # fmt: skip

@@ -27,6 +27,7 @@ import json
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -217,6 +218,32 @@ def render_arm(result: dict, name: str = "two_link") -> str:
     return "\n".join(lines)
 
 
+def run_compare(results: Path, folder: str, **options: Any) -> list[Path] | None:
+    """One comparison through the CLI's own path (`compare_cli.run`, the solve cache on),
+    its JSON written to `results`: the files it wrote, None if it was interrupted.
+
+    Options: `scenario` and `duration` of the command; the rest `CompareOptions`'."""
+    from arm_control.cli import compare as compare_cli
+    from arm_control.experiments.compare import CompareOptions
+    from arm_control.experiments.solves import default_cache_dir
+
+    scenario, duration = options.pop("scenario", None), options.pop("duration", None)
+    cmd = compare_cli.CompareCommand(
+        scenario=None if scenario is None else str(scenario),
+        duration=duration,
+        options=CompareOptions(cache=str(default_cache_dir()), **options),
+        out_dir=ROOT / "runs" / folder,
+        rrd=False,
+        force=True,
+    )
+    cmp, written = compare_cli.run(cmd)
+    if cmp.interrupted:
+        return None
+    results.parent.mkdir(parents=True, exist_ok=True)
+    results.write_text(json.dumps(cmp.result, indent=1) + "\n")
+    return list(written)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
@@ -228,63 +255,25 @@ def main() -> int:
     args = ap.parse_args()
     arm = next(((k, getattr(args, k)) for k in ARMS if getattr(args, k)), None)
     if arm is not None:
-        from arm_control.cli import compare as compare_cli
-        from arm_control.experiments.compare import CompareOptions
-        from arm_control.experiments.solves import default_cache_dir
-
         name, episodes = arm
         _, results, scenario, duration = ARMS[name]
-        cmd = compare_cli.CompareCommand(
-            scenario=str(scenario),
-            duration=duration,
-            options=CompareOptions(episodes=episodes, cache=str(default_cache_dir())),
-            out_dir=ROOT / "runs" / f"readme_{name}",
-            rrd=False,
-            force=True,
-        )
-        cmp, _written = compare_cli.run(cmd)
-        if cmp.interrupted:
+        written = run_compare(results, f"readme_{name}", scenario=scenario, duration=duration,
+                              episodes=episodes)  # fmt: skip
+        if written is None:
             return 130
-        results.write_text(json.dumps(cmp.result, indent=1) + "\n")
+        # Its ratios' figure, which the README shows.
+        for p in written:
+            if p.name == "iae_over_bound.png":
+                shutil.copy(p, FIGURES / f"{name}_{p.name}")
     elif args.plan:
-        from arm_control.cli import compare as compare_cli
-        from arm_control.experiments.compare import CompareOptions
-        from arm_control.experiments.solves import default_cache_dir
-
-        cmd = compare_cli.CompareCommand(
-            options=CompareOptions(
-                controllers=PLAN_CONTROLLERS, episodes=args.plan, cache=str(default_cache_dir())
-            ),
-            out_dir=ROOT / "runs" / "readme_plan",
-            rrd=False,
-            force=True,
-        )
-        cmp, _ = compare_cli.run(cmd)
-        if cmp.interrupted:
+        if run_compare(PLAN_RESULTS, "readme_plan", controllers=PLAN_CONTROLLERS,
+                       episodes=args.plan) is None:  # fmt: skip
             return 130
-        PLAN_RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
     elif not args.from_json:
-        from arm_control.cli import compare as compare_cli
-        from arm_control.experiments.compare import CompareOptions
-        from arm_control.experiments.solves import default_cache_dir
-
-        out = ROOT / "runs" / "readme"
-        cmd = compare_cli.CompareCommand(
-            options=CompareOptions(
-                ablation=True,
-                episodes=EPISODES,
-                no_de_seeds=NO_DE_SEEDS,
-                cache=str(default_cache_dir()),
-            ),
-            out_dir=out,
-            rrd=False,
-            force=True,
-        )
-        cmp, written = compare_cli.run(cmd)
-        if cmp.interrupted:
+        written = run_compare(RESULTS, "readme", ablation=True, episodes=EPISODES,
+                              no_de_seeds=NO_DE_SEEDS)  # fmt: skip
+        if written is None:
             return 130
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps(cmp.result, indent=1) + "\n")
         FIGURES.mkdir(parents=True, exist_ok=True)
         for p in written:
             if p.suffix == ".png":

@@ -351,9 +351,8 @@ class MPC(Law):
     def _kappa(self, x: np.ndarray) -> np.ndarray:
         """K = (I - h df/dqd)^-1 at the state x (2n,), (n, n)."""
         J = np.asarray(self._jacobian(x), dtype=np.float64).reshape(self.joints, self.joints)
-        A = np.eye(self.joints) - self._h * J
-        # One joint: 1 / (1 - h df/domega), as written (LAPACK's inverse of a 1 x 1 is too).
-        return 1.0 / A if self.joints == 1 else np.linalg.inv(A)
+        # One joint: 1 / (1 - h df/domega) to the bit (LAPACK's inverse of a 1 x 1 divides).
+        return np.linalg.inv(np.eye(self.joints) - self._h * J)
 
     def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
         """Start a run at control interval `dt` (s): one arm, on Python floats for one

@@ -316,17 +316,15 @@ class _SymbolicArray:
     name = "symbolic array"
 
     def __init__(self) -> None:
-        import casadi as ca
-
-        def entrywise(fn: Callable[..., Any], args: int) -> Callable[..., Any]:
-            ufunc = np.frompyfunc(fn, args, 1)
-            return lambda *x: ufunc(*x)
-
-        self.tanh, self.cos, self.erf = (entrywise(f, 1) for f in (ca.tanh, ca.cos, ca.erf))
-        self.abs = entrywise(ca.fabs, 1)
-        self.maximum, self.minimum = entrywise(ca.fmax, 2), entrywise(ca.fmin, 2)
-        self.where = entrywise(ca.if_else, 3)
-        self.clip = entrywise(lambda x, lo, hi: ca.fmin(ca.fmax(x, lo), hi), 3)
+        one = symbolic()  # the scalar flavour's operations, applied entry by entry
+        self.tanh, self.cos, self.erf, self.abs = (
+            np.frompyfunc(f, 1, 1) for f in (one.tanh, one.cos, one.erf, one.abs)
+        )
+        self.maximum, self.minimum = (
+            np.frompyfunc(one.maximum, 2, 1),
+            np.frompyfunc(one.minimum, 2, 1),
+        )
+        self.where, self.clip = np.frompyfunc(one.where, 3, 1), np.frompyfunc(one.clip, 3, 1)
 
 
 _SYMBOLIC: list[_Symbolic] = []

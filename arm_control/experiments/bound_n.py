@@ -574,6 +574,28 @@ def inverse_dynamics_guess(
     return np.clip(tau, tree.tau_min, tree.tau_max)
 
 
+def reference_start(
+    model: mujoco.MjModel,
+    reference: Any,
+    disturbance: JointReference | None,
+    intervals: int,
+    grid_dt: float,
+    nodes_per_interval: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`solve`'s start on the reference: (u_guess, x_guess), the torques of its inverse
+    dynamics (`inverse_dynamics_guess`) and the shooting nodes at (r, r').
+
+    Measured on two_link.toml over 10 s: 84 iterations from here against 327 from the
+    guessed torques rolled out from the initial state, which drift far from the reference
+    once they saturate. `reference(t)` gives (x_d, x_d_dot, x_d_ddot), each (len(t), n).
+    """
+    x, xd, _ = reference(
+        np.arange(intervals * nodes_per_interval + 1) * (grid_dt / nodes_per_interval)
+    )
+    u = inverse_dynamics_guess(model, reference, disturbance, np.arange(intervals) * grid_dt)
+    return u, np.hstack([x, xd])
+
+
 def of_scenario(
     scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True
 ) -> ScenarioBound:
@@ -637,17 +659,16 @@ def of_arms(
     every = round(dt / plant.timestep)
     spec = scenario.reference
     ref = Signal(lambda t: reference_mod.evaluate(spec, t, n)[0], n)
-    specs = [
-        d for d in arms.disturbances[0] if d.kind != "none" and np.any(np.asarray(d.amplitude) != 0)
-    ]
+    # The loop's plan of this run: where the payload lands, and whether any torque acts.
+    p = arms_mod.plan(scenario, arms, channels=0)
 
     def torques(t: np.ndarray) -> np.ndarray:
         out = np.zeros((len(t), n))
-        for d in specs:  # summed in the loop's order (`arms.plan`)
+        for d in arms.disturbances[0]:  # summed as `arms.plan` sums them
             out += disturbance_mod.torque(d, t, n)
         return out
 
-    tau = Signal(torques, n) if specs else None
+    tau = Signal(torques, n) if p.tau is not None else None
     q0, v0 = arms.theta0[0].astype(float), arms.omega0[0].astype(float)
     horizon = scenario.run.duration
     intervals = round(horizon / grid_dt)
@@ -656,7 +677,6 @@ def of_arms(
             f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
         )
     payload = None
-    p = arms_mod.plan(scenario, arms, channels=0)
     if p.payload_tick < p.ticks:
         if p.payload_tick % ticks_per_hold:
             raise OptionError(
@@ -673,14 +693,9 @@ def of_arms(
         payload = (p.payload_tick // ticks_per_hold, heavier.model)
     u_guess = x_guess = None
     if warm_start:
-        times = np.arange(intervals) * grid_dt
-        u_guess = inverse_dynamics_guess(
-            model, lambda t: reference_mod.evaluate(spec, t, n), tau, times
+        u_guess, x_guess = reference_start(
+            model, lambda t: reference_mod.evaluate(spec, t, n), tau, intervals, grid_dt
         )
-        x, xd, _ = reference_mod.evaluate(spec, np.arange(intervals + 1) * grid_dt, n)
-        # Measured on the two-link arm over 3 s: 79 iterations from the nodes on the
-        # reference against 107 from the guessed torques rolled out.
-        x_guess = np.hstack([x, xd])
     res = solve(
         model, ref, horizon=horizon, control_dt=grid_dt, q0=q0, v0=v0,
         disturbance=tau, measure_every=every, u_guess=u_guess, x_guess=x_guess,
@@ -728,22 +743,16 @@ class EpisodeProblem:
     grid_dt: float | None = None
 
     def key(self) -> str:
-        """A sha256 of everything the solve depends on: the scenario (bar its file paths,
-        with its MJCF's content), the arm's numbers and the grid."""
+        """A sha256 of everything the solve depends on: the scenario (`Scenario.content`:
+        bar its file paths, with its MJCF's content), the arm's numbers and the grid."""
         import hashlib
         import json
 
-        from arm_control.plant.mujoco_arm import mjcf_sha256
-
-        d = self.scenario.to_dict()
-        d.pop("path", None)
-        d["plant"].pop("model_path", None)
         a = self.arms
         text = json.dumps(
             {
                 "format": "bound_n/1",
-                "scenario": d,
-                "mjcf": mjcf_sha256(self.scenario.model_path),
+                "scenario": self.scenario.content(),
                 "arm": {
                     k: np.asarray(getattr(a, k)).tolist()
                     for k in ("mass_scale", "damping_scale", "theta0", "omega0", "payload_scale")

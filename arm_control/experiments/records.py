@@ -166,18 +166,9 @@ def scenario_hash(scenario: Scenario) -> str:
     its own seeds), and the arm's constants read from the MJCF (an arm of n > 1 hinges:
     the sha256 of its MJCF files).
     """
-    d = scenario.to_dict()
-    d.pop("path", None)
-    d["plant"].pop("model_path", None)
+    d = scenario.content()
     d["run"].pop("duration", None)
     d["run"].pop("seed", None)
-    if scenario.arm.n_joints == 1:
-        d["nominal_arm"] = scenario.arm.nominal.as_floats()
-    else:
-        # n hinges: the model files themselves (their rigid bodies are the arm).
-        from arm_control.plant.mujoco_arm import mjcf_sha256
-
-        d["mjcf_sha256"] = mjcf_sha256(scenario.model_path)
     text = json.dumps(d, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

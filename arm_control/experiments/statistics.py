@@ -121,16 +121,7 @@ def record_key(scenario: Scenario, name: str, models: Models, params: dict[str, 
     import hashlib
     import json
 
-    d = scenario.to_dict()
-    d.pop("path", None)
-    d["plant"].pop("model_path", None)
-    if scenario.arm.n_joints == 1:
-        d["nominal_arm"] = scenario.arm.nominal.as_floats()
-    else:
-        # An n-hinge arm has no eq. (30) constants: its MJCF's content stands for it.
-        from arm_control.plant.mujoco_arm import mjcf_sha256
-
-        d["mjcf"] = mjcf_sha256(scenario.model_path)
+    d = scenario.content()
     if name != "afsmc_plan":
         # The plan's gains change no other law's record (and came after the cache's first
         # entries, which stay valid so).

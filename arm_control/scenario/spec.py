@@ -251,6 +251,22 @@ class Scenario:
                     f"{theta0[i]:.6g} rad, outside {where}"
                 )
 
+    def content(self) -> dict[str, Any]:
+        """What decides a run of this scenario, as data, the base of every content key:
+        `to_dict` without its file paths, with the arm's constants read from its MJCF (one
+        hinge: eq. (30)'s, "nominal_arm"; n > 1 hinges, whose rigid bodies are the arm: the
+        sha256 of its MJCF files, "mjcf_sha256")."""
+        from arm_control.plant.mujoco_arm import mjcf_sha256
+
+        d = self.to_dict()
+        d.pop("path", None)
+        d["plant"].pop("model_path", None)
+        if self.arm.n_joints == 1:
+            d["nominal_arm"] = self.arm.nominal.as_floats()
+        else:
+            d["mjcf_sha256"] = mjcf_sha256(self.model_path)
+        return d
+
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario, for the JSON outputs: each value and where it came from."""
         d = dataclasses.asdict(self)
