@@ -130,3 +130,25 @@ def test_random_arm_episode_limit_knows_its_links_and_keys_its_content(tmp_path,
     assert summaries[0]["iae"] != summaries[1]["iae"]
     again = bound_mod.episode_problem(sc, eps, 0, sc.run.control_dt * 2)
     assert again.key() == problems[0].key()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_seven_link_limit_whose_iterations_take_seconds(tmp_path):
+    # Over 1 s an IPOPT iteration of the seven-link limit takes about 2 s, longer than a
+    # signal may wait between iterations: the solve runs in a worker that Ctrl-C kills.
+    import signal
+    import time
+
+    from cli_contract import Child
+
+    assert bn.iteration_s(7, 100) > bn.ISOLATE_ABOVE_S
+    out = tmp_path / "b.json"
+    child = Child(["bound", "--scenario", str(SCENARIOS_DIR / "seven_link.toml"),
+                   "--duration", "1", "--json", str(out)], tmp_path)  # fmt: skip
+    assert child.wait_for(["scenario seven_link"])
+    time.sleep(8)  # the worker started, the NLP built, IPOPT iterating
+    sent = child.signal(signal.SIGINT)
+    code = child.finish()
+    assert time.monotonic() - sent < 2.0, child.stderr
+    assert code == 130, child.stderr
+    assert json.loads(out.read_text())["status"] == "interrupted"

@@ -462,6 +462,18 @@ def replay(
     return iae
 
 
+#: s, the IPOPT iteration above which `of_arms` solves in a worker that Ctrl-C kills (a
+#: signal is otherwise seen between iterations only, and must stop a solve within 2 s).
+ISOLATE_ABOVE_S = 0.5
+
+
+def iteration_s(n: int, intervals: int) -> float:
+    """The time of one IPOPT iteration of an n-hinge limit over `intervals` intervals of
+    10 physics steps, s, estimated from scripts/bench_bound_n.py on this 2-core VM
+    (64 us, 246 us and 22 ms an interval for n = 1, 2 and 7: about 64 us n^3)."""
+    return 64e-6 * n**3 * intervals
+
+
 #: The default grid of the limit's held torques, s (as the single hinge's, `bound`).
 DEFAULT_GRID_DT = 0.01
 
@@ -632,12 +644,6 @@ def of_arms(
         OptionError, ModelError: naming what the limit cannot take (an analytic plant, a
             grid that is not a whole number of ticks, a payload off the grid).
     """
-    from arm_control.closed_loop import arms as arms_mod
-    from arm_control.closed_loop import engines
-    from arm_control.plant.mujoco_arm import MujocoArm
-    from arm_control.signals import disturbance as disturbance_mod
-    from arm_control.signals import reference as reference_mod
-
     if scenario.plant.kind != "mujoco":
         raise OptionError(
             f"the n-joint limit steps the MuJoCo arm; the scenario's plant is "
@@ -645,10 +651,7 @@ def of_arms(
         )
     if len(arms) != 1:
         raise OptionError(f"the limit is one arm's; got {len(arms)}")
-    plant = engines.own_plant(scenario, arms)
-    assert isinstance(plant, MujocoArm)  # the kind was checked above
-    model = plant.model
-    n, joints = plant.n_joints, tuple(plant.joint_names)
+    n = scenario.arm.n_joints
     dt = scenario.run.control_dt
     if grid_dt is None:
         grid_dt = dt * max(1, round(DEFAULT_GRID_DT / dt))
@@ -656,6 +659,35 @@ def of_arms(
     ticks_per_hold = round(grid_dt / dt)
     if ticks_per_hold < 1 or abs(ticks_per_hold * dt - grid_dt) > 1e-9 * grid_dt:
         raise OptionError(f"--grid-dt {grid_dt} s must be a whole number of control_dt {dt} s")
+    horizon = scenario.run.duration
+    intervals = round(horizon / grid_dt)
+    if intervals < 1 or abs(intervals * grid_dt - horizon) > 1e-9 * horizon:
+        raise OptionError(
+            f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
+        )
+    if iteration_s(n, intervals) > ISOLATE_ABOVE_S:
+        # A signal reaches IPOPT between iterations only: a long one is solved in a worker
+        # that Ctrl-C kills (there, this runs on).
+        from arm_control.experiments import solves
+
+        return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start)  # type: ignore[no-any-return]
+    return of_arms_here(scenario, arms, grid_dt, warm_start)
+
+
+def of_arms_here(scenario: Any, arms: Any, grid_dt: float, warm_start: bool) -> ScenarioBound:
+    """`of_arms` in this process, its arguments checked (a pool's task)."""
+    from arm_control.closed_loop import arms as arms_mod
+    from arm_control.closed_loop import engines
+    from arm_control.plant.mujoco_arm import MujocoArm
+    from arm_control.signals import disturbance as disturbance_mod
+    from arm_control.signals import reference as reference_mod
+
+    plant = engines.own_plant(scenario, arms)
+    assert isinstance(plant, MujocoArm)
+    model = plant.model
+    n, joints = plant.n_joints, tuple(plant.joint_names)
+    dt = scenario.run.control_dt
+    ticks_per_hold = round(grid_dt / dt)
     every = round(dt / plant.timestep)
     spec = scenario.reference
     ref = Signal(lambda t: reference_mod.evaluate(spec, t, n)[0], n)
@@ -672,10 +704,6 @@ def of_arms(
     q0, v0 = arms.theta0[0].astype(float), arms.omega0[0].astype(float)
     horizon = scenario.run.duration
     intervals = round(horizon / grid_dt)
-    if intervals < 1 or abs(intervals * grid_dt - horizon) > 1e-9 * horizon:
-        raise OptionError(
-            f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
-        )
     payload = None
     if p.payload_tick < p.ticks:
         if p.payload_tick % ticks_per_hold:

@@ -92,10 +92,15 @@ class Cache:
 _ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
+#: Whether this process is one of a pool's workers (`_worker_start` says so).
+_IN_WORKER: list[bool] = [False]
+
+
 def _worker_start() -> None:
     # The parent alone decides on Ctrl-C (the terminal sends it to the whole group): a
     # worker that raised KeyboardInterrupt inside IPOPT would only delay the kill.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _IN_WORKER[0] = True
 
 
 class _Pool:
@@ -183,6 +188,23 @@ def run_tasks(
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 on_result(pending.pop(fut), fut.result())
+    except BaseException:
+        _POOL.kill()
+        raise
+
+
+def isolated(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """fn(*args, **kwargs) in a worker process, which Ctrl-C or SIGTERM kills at once: for
+    a solve whose IPOPT iterations each take longer than a signal may wait (the signal is
+    otherwise seen only between iterations). In a worker already, it runs here.
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C or SIGTERM, the worker killed first.
+    """
+    if _IN_WORKER[0]:
+        return fn(*args, **kwargs)
+    try:
+        return _POOL.get(1).submit(fn, *args, **kwargs).result()
     except BaseException:
         _POOL.kill()
         raise
