@@ -7,11 +7,30 @@ import os
 # MuJoCo picks its GL backend once, when it is imported: set EGL (offscreen) before that.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from pathlib import Path  # noqa: E402
+
 import matplotlib  # noqa: E402
 import mujoco  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis.database import DirectoryBasedExampleDatabase  # noqa: E402
 
 matplotlib.use("Agg")
+
+#: Hypothesis keeps every failing example it finds here, in the checkout (the tests run in
+#: scratch folders, where its default `.hypothesis` would be lost). Committed, it makes CI
+#: replay each example found on any machine before it draws new ones.
+EXAMPLES = DirectoryBasedExampleDatabase(Path(__file__).parent / "data" / "hypothesis")
+settings.register_profile("arm_control", database=EXAMPLES)
+settings.load_profile("arm_control")
+_SUPPRESS = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+# The property tests' profiles (tests/test_properties.py picks one by HYPOTHESIS_PROFILE).
+settings.register_profile(
+    "ci", max_examples=25, deadline=None, suppress_health_check=_SUPPRESS, database=EXAMPLES
+)
+settings.register_profile(
+    "slow", max_examples=250, deadline=None, suppress_health_check=_SUPPRESS, database=EXAMPLES
+)
 
 
 @pytest.fixture(autouse=True)

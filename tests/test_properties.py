@@ -37,7 +37,7 @@ from cli_contract import (
     run_cli,
     snapshot,
 )
-from hypothesis import HealthCheck, event, given, note, settings
+from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 from safetensors.numpy import save_file
 
@@ -46,10 +46,8 @@ from arm_control.identification import weights
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
 from arm_control.scenario import spec
 
-_SUPPRESS = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
-settings.register_profile("ci", max_examples=25, deadline=None, suppress_health_check=_SUPPRESS)
-settings.register_profile("slow", max_examples=250, deadline=None, suppress_health_check=_SUPPRESS)
-#: The selected profile, applied test by test (so that other modules keep their own).
+#: The selected profile (registered in conftest.py, with the stored examples), applied
+#: test by test, so that other modules keep their own.
 PROFILE = settings.get_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 

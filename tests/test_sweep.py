@@ -387,6 +387,22 @@ def test_resume_refuses_a_file_of_another_sweep(tmp_path, capsys, extra, needles
     _one_line_error(code, err, "was written for", *needles)
 
 
+@pytest.mark.parametrize("value", [3, None, {"pd": 1}, [1, 2], "pd", True])
+def test_resume_refuses_a_header_whose_controllers_are_not_names(tmp_path, capsys, value):
+    # Found by hypothesis: a header with `"controllers": 3` ended in "unexpected TypeError:
+    # 'int' object is not iterable" instead of a refusal.
+    _sweep(capsys, tmp_path)
+    path = tmp_path / "s.jsonl"
+    lines = path.read_text().splitlines()
+    header = json.loads(lines[0])
+    header["controllers"] = value
+    path.write_text("\n".join([json.dumps(header), *lines[1:]]) + "\n")
+    before = path.read_bytes()
+    code, _, err = _sweep(capsys, tmp_path, "--resume")
+    _one_line_error(code, err, "was written for", f"controllers {json.dumps(value)}")
+    assert path.read_bytes() == before
+
+
 def test_resume_refuses_another_scenario(tmp_path, capsys):
     _sweep(capsys, tmp_path)
     text = DEFAULT_SCENARIO.read_text().replace("umax = 11.0", "umax = 12.0")

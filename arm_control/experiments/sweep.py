@@ -243,8 +243,8 @@ class Sweep:
                 raise OptionError(f"{where} {label} {old.get(key)}, not {new[key]}")
         if old.get("controllers") != new["controllers"]:
             raise OptionError(
-                f"{where} controllers {','.join(map(str, old.get('controllers') or []))}, "
-                f"not {','.join(new['controllers'])}"
+                f"{where} controllers {_names(old.get('controllers'))}, "
+                f"not {_names(new['controllers'])}"
             )
         if old.get("models") != new["models"]:
             raise OptionError(
@@ -337,6 +337,14 @@ class Sweep:
             "results": str(self.out),
             "us_per_arm_step": self.us_per_arm_step(),
         }
+
+
+def _names(value: Any) -> str:
+    """A header's list of names as the command line spells it; any other value (a header
+    edited by hand: a number, null, a dict) as JSON, so that the refusal can say it."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return ",".join(value)
+    return json.dumps(value)[:80]
 
 
 def read_results(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
