@@ -1,4 +1,4 @@
-"""Benchmark the n-joint physical limit (arm_control.experiments.bound_n): solve time against n
+"""Benchmark the n-joint physical limit (arm_control.optimal.bound_n): solve time against n
 and the horizon, each optimum replayed through MuJoCo.
 
 Cases, all on a 10 ms zero-order-hold grid over the models' 1 ms Euler step, IPOPT to 1e-10:
@@ -37,8 +37,8 @@ import casadi as ca
 import mujoco
 import numpy as np
 
-from arm_control.experiments import bound_n as bn
 from arm_control.files import write_text
+from arm_control.optimal import bound_n as bn
 from arm_control.plant import rigid_body as rb
 from arm_control.resources import MODELS_DIR
 

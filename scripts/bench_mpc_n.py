@@ -30,10 +30,10 @@ import numpy as np
 from arm_control import api
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.metrics import of_trace, of_trace_per_joint
-from arm_control.control.mpc import MPC, RigidModel
-from arm_control.experiments import bound_n as bn
 from arm_control.experiments import factory
 from arm_control.files import write_text
+from arm_control.optimal import bound_n as bn
+from arm_control.optimal.mpc import MPC, RigidModel
 from arm_control.resources import SCENARIOS_DIR
 from arm_control.scenario.arm import make_plant
 

@@ -12,7 +12,7 @@ run (`outputs.plots.plot_plan`). Timings are wall times on whatever load the mac
 
 With `--episodes N`, each variant also runs on the first N episodes of the comparison's
 nominal and disturbance families (seed 0, the README's episodes), each against its own
-physical limit (the bounds from the solve cache, `experiments.solves`): sum IAE / sum own
+physical limit (the bounds from the solve cache, `optimal.solves`): sum IAE / sum own
 bound with its 95% CI, and the variant paired against the default (ratio of mean IAE).
 The plan's own records are not cached (the cache keys a record by the gains, not the code).
 """
@@ -30,8 +30,8 @@ import numpy as np
 from arm_control import files
 from arm_control.closed_loop import metrics
 from arm_control.closed_loop.core import simulate
-from arm_control.experiments import bound as bound_mod
 from arm_control.experiments import factory, ladder
+from arm_control.optimal import bound as bound_mod
 from arm_control.outputs import plots
 from arm_control.scenario import load
 
@@ -119,8 +119,8 @@ def with_variant(sc: Any, name: str) -> Any:
 
 def episodes(base: Any, models: Any, names: list[str], n: int) -> dict[str, Any]:
     """Each variant on episodes 0 .. n-1 of nominal and disturbance, against own bounds."""
-    from arm_control.experiments import solves
     from arm_control.experiments import statistics as st
+    from arm_control.optimal import solves
 
     cache = solves.Cache(str(solves.default_cache_dir()))
     seed = base.run.seed

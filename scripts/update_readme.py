@@ -12,7 +12,7 @@ afsmc,mpc,afsmc_plan --episodes N`, the same episodes, seeds and bounds, so that
 its afsmc and mpc rows are the first N of the full one's), kept in
 docs/results/plan_compare.json and rendered between the `plan:begin` and `plan:end`
 markers of "Plan, then track". The bounds and the MPC's and afsmc_plan's episodes are
-solved on every core and kept in the solve cache (`experiments.solves`), so a rerun
+solved on every core and kept in the solve cache (`optimal.solves`), so a rerun
 solves nothing twice. Its JSON is kept in
 docs/results/compare.json, the block between the `results:begin` and `results:end` markers
 of README.md is rendered from it, and its figures are copied to docs/figures/.
@@ -225,7 +225,7 @@ def run_compare(results: Path, folder: str, **options: Any) -> list[Path] | None
     Options: `scenario` and `duration` of the command; the rest `CompareOptions`'."""
     from arm_control.cli import compare as compare_cli
     from arm_control.experiments.compare import CompareOptions
-    from arm_control.experiments.solves import default_cache_dir
+    from arm_control.optimal.solves import default_cache_dir
 
     scenario, duration = options.pop("scenario", None), options.pop("duration", None)
     cmd = compare_cli.CompareCommand(

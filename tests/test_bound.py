@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from arm_control.errors import OptionError
-from arm_control.experiments import bound
+from arm_control.optimal import bound
 from arm_control.plant.params import ArmParams
 from arm_control.resources import MODELS_DIR
 from arm_control.scenario import spec as scenario_mod

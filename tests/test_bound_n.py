@@ -13,7 +13,7 @@ import pytest
 from random_arms import random_arm_xml
 
 from arm_control.errors import ModelError, OptionError
-from arm_control.experiments import bound_n as bn
+from arm_control.optimal import bound_n as bn
 from arm_control.plant import rigid_body as rb
 from arm_control.resources import MODELS_DIR
 

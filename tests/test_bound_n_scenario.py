@@ -12,7 +12,7 @@ from cli_contract import run_cli
 
 from arm_control import api
 from arm_control.errors import ModelError, OptionError
-from arm_control.experiments import bound_n as bn
+from arm_control.optimal import bound_n as bn
 from arm_control.resources import SCENARIOS_DIR
 
 TWO_LINK = SCENARIOS_DIR / "two_link.toml"
@@ -110,8 +110,8 @@ def test_payload_on_the_last_link_is_known_to_the_limit_and_replayed_by_the_loop
 
 @pytest.mark.parametrize("seed", [12, pytest.param(18, marks=pytest.mark.slow)])
 def test_random_arm_episode_limit_knows_its_links_and_keys_its_content(tmp_path, seed):
-    from arm_control.experiments import bound as bound_mod
     from arm_control.experiments import episodes as episodes_mod
+    from arm_control.optimal import bound as bound_mod
 
     arm = random_arm(seed, n=2 + seed % 2)
     sc = api.load_scenario(str(random_scenario(arm, tmp_path, duration=0.12)))

@@ -168,8 +168,8 @@ def test_the_committed_single_seed_ladder_and_bounds_are_what_compare_computes(f
 
 @pytest.mark.slow
 def test_a_committed_statistics_row_is_what_the_episodes_give():
-    from arm_control.experiments import solves
     from arm_control.experiments import statistics as st
+    from arm_control.optimal import solves
 
     _, committed = _committed()
     base = scenario.load()
@@ -460,7 +460,7 @@ def test_the_readme_prose_quotes_the_committed_comparison():
 
 
 def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt_at):
-    from arm_control.experiments import bound as bound_mod
+    from arm_control.optimal import bound as bound_mod
 
     argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--duration", "0.3",
             "--episodes", "3", "--grid-dt", "0.02", "--no-rrd", "--quiet", "--workers", "1",

@@ -1044,7 +1044,7 @@ def signal_inside(monkeypatch):
 def test_19_a_signal_inside_an_mpc_solve_ends_simulate_interrupted(
     tmp_path, capsys, signal_inside, sig
 ):
-    from arm_control.control import mpc
+    from arm_control.optimal import mpc
 
     inside = signal_inside(mpc.MPC, "_solve", sig, f"mpc-{sig}", 0.05, 0.8)
     out = tmp_path / "j.json"
@@ -1059,7 +1059,7 @@ def test_19_a_signal_inside_an_mpc_solve_ends_simulate_interrupted(
 def test_19b_a_signal_inside_an_mpc_solve_marks_compare_interrupted(
     tmp_path, capsys, signal_inside, sig
 ):
-    from arm_control.control import mpc
+    from arm_control.optimal import mpc
 
     inside = signal_inside(mpc.MPC, "_solve", sig, f"cmp-{sig}", 0.05, 0.8)
     out = tmp_path / "out"
@@ -1077,7 +1077,7 @@ def test_19b_a_signal_inside_an_mpc_solve_marks_compare_interrupted(
 def test_20_a_signal_inside_the_bound_solve_is_an_interrupt_not_a_failure(
     tmp_path, capsys, signal_inside, sig
 ):
-    from arm_control.experiments import bound
+    from arm_control.optimal import bound
 
     inside = signal_inside(bound, "solve", sig, f"bound-{sig}", 0.05, 0.6)
     out = tmp_path / "b.json"
@@ -1090,7 +1090,7 @@ def test_20_a_signal_inside_the_bound_solve_is_an_interrupt_not_a_failure(
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
 def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, signal_inside, sig):
-    from arm_control.experiments import bound
+    from arm_control.optimal import bound
 
     latest = tmp_path / "latest"
     latest.mkdir()
@@ -1105,7 +1105,7 @@ def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, si
 def test_20c_the_interrupt_mechanism_stops_a_solve_in_c_and_raises_after_it():
     """A bare bound solve (seconds in IPOPT): SIGINT from another thread while IPOPT
     iterates in C is a KeyboardInterrupt within 2 s, not a failed solve."""
-    from arm_control.experiments import bound
+    from arm_control.optimal import bound
     from arm_control.scenario import spec
 
     problem = bound.problem_of(spec.load(None))
@@ -1627,7 +1627,7 @@ def test_30b_a_signal_while_ray_starts_ends_the_sweep_and_leaves_no_process(tmp_
 
 def _solve_in_a_worker(n: int) -> int:
     """In a pool's worker: n bound solves (seconds each), each inside interrupts.held."""
-    from arm_control.experiments import bound
+    from arm_control.optimal import bound
     from arm_control.scenario import spec
 
     problem = bound.problem_of(spec.load(None))

@@ -19,6 +19,7 @@ LAYERS = (
     ("scenario",),
     ("identification",),
     ("closed_loop",),
+    ("optimal",),
     ("experiments",),
     ("api",),
     ("envs",),

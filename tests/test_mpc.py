@@ -13,8 +13,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.control import ops
-from arm_control.control.mpc import MPC, EstimatorModel, MPCGains, arm_model, network_model
 from arm_control.control.smc import SMCGains
+from arm_control.optimal.mpc import MPC, EstimatorModel, MPCGains, arm_model, network_model
 from arm_control.plant.params import ArmParams
 from arm_control.signals.reference import ReferenceSpec, evaluate
 

@@ -16,10 +16,10 @@ from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.metrics import of_trace
 from arm_control.control import ops
 from arm_control.control.gains import MPCGains
-from arm_control.control.mpc import MPC, RigidModel, network_model
-from arm_control.experiments import bound_n as bn
 from arm_control.experiments import factory
 from arm_control.identification.network import untrained_estimator
+from arm_control.optimal import bound_n as bn
+from arm_control.optimal.mpc import MPC, RigidModel, network_model
 from arm_control.resources import SCENARIOS_DIR
 from arm_control.scenario.arm import make_plant
 

@@ -15,13 +15,13 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.closed_loop import metrics
 from arm_control.closed_loop.core import simulate
-from arm_control.control import mpc as mpc_mod
 from arm_control.control import ops
 from arm_control.control.afsmc import AFSMCGains
 from arm_control.control.estimators import ModelEstimator
-from arm_control.control.mpc import MPC, MPCGains, _shift, network_model
-from arm_control.control.plan import AFSMCPlan, AngleFit, PlanGains
 from arm_control.experiments import factory, ladder, statistics
+from arm_control.optimal import mpc as mpc_mod
+from arm_control.optimal.mpc import MPC, MPCGains, _shift, network_model
+from arm_control.optimal.plan import AFSMCPlan, AngleFit, PlanGains
 from arm_control.plant.params import ArmParams
 from arm_control.scenario import load
 from arm_control.signals.reference import ReferenceSpec

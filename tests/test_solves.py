@@ -10,8 +10,9 @@ import time
 
 import pytest
 
-from arm_control.experiments import ladder, solves
+from arm_control.experiments import ladder
 from arm_control.experiments import statistics as st
+from arm_control.optimal import solves
 from arm_control.scenario import spec
 
 
@@ -63,7 +64,7 @@ def test_an_unreadable_cache_entry_is_solved_again(tmp_path):
 _STOPPED = """
 import signal, sys, time
 from pathlib import Path
-from arm_control.experiments import solves
+from arm_control.optimal import solves
 
 
 def nap(path):

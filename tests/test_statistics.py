@@ -324,8 +324,8 @@ def test_an_episode_record_carries_its_payload_and_nothing_made_up():
 def test_the_payload_familys_bound_is_solved_on_each_episodes_own_payload():
     import dataclasses
 
-    from arm_control.experiments import bound
     from arm_control.experiments import episodes as ep
+    from arm_control.optimal import bound
     from arm_control.scenario import spec
 
     sc = spec.load().replace(run={"duration": 1.0}, payload={"mass_scale": 1.3, "time": 0.3})

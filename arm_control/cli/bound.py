@@ -68,7 +68,7 @@ def run(cmd: BoundCommand) -> int:
     if sc.arm.n_joints > 1:
         return _run_n(cmd, sc)
     from arm_control.closed_loop.arms import check_size
-    from arm_control.experiments.bound import bound_of
+    from arm_control.optimal.bound import bound_of
 
     # The solve is replayed through the closed loop: refuse what that could not allocate.
     check_size(sc, 1, 12)
@@ -100,8 +100,8 @@ def run(cmd: BoundCommand) -> int:
 
 
 def _run_n(cmd: BoundCommand, sc: Any) -> int:
-    """The limit on an n-hinge arm (`experiments.bound_n`): per joint and in total."""
-    from arm_control.experiments import bound_n
+    """The limit on an n-hinge arm (`optimal.bound_n`): per joint and in total."""
+    from arm_control.optimal import bound_n
 
     print(common.header(sc))
     b = _solve(cmd, sc, lambda: bound_n.of_scenario(sc, cmd.grid_dt))

@@ -131,7 +131,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def cache_of(args: argparse.Namespace) -> str | None:
     """The cache folder the options name: --cache, none with --no-cache, else the default."""
-    from arm_control.experiments.solves import default_cache_dir
+    from arm_control.optimal.solves import default_cache_dir
 
     if args.no_cache:
         if args.cache:

@@ -18,7 +18,7 @@ from pathlib import Path
 from arm_control.cli import compare as compare_cli
 from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
-from arm_control.experiments.solves import default_cache_dir
+from arm_control.optimal.solves import default_cache_dir
 from arm_control.outputs import report
 
 #: The scratch folder demo replaces at every run.

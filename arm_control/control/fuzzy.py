@@ -72,7 +72,7 @@ def _mamdani_array(e: np.ndarray, width: float) -> np.ndarray:
     # The trapezoidal rule over the sampled universe; the memberships sum to 1, so some
     # rule always fires and the area is never zero.
     area = np.trapezoid(agg, y, axis=-1)
-    return np.trapezoid(agg * y, y, axis=-1) / area
+    return np.asarray(np.trapezoid(agg * y, y, axis=-1) / area)
 
 
 def mamdani(e: Any, width: float, o: Ops = ARRAY) -> Any:

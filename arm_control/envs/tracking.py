@@ -17,7 +17,7 @@ the same divergence rules and record. One `step` is one control tick.
   finite). Truncation: the scenario's duration is over.
 
 So that an agent can be put on the scale of the paper's controllers, `physical_limit()` is
-the episode's least IAE any controller could reach (`experiments.bound`) and
+the episode's least IAE any controller could reach (`optimal.bound`) and
 `afsmc_iae()` the IAE of the AFSMC on the same episode; both are computed on first call and
 kept (the AFSMC needs weights identified on the scenario's arm). `info` carries the
 running IAE, so `info["iae"] / env.unwrapped.afsmc_iae()` places an episode on that scale.
@@ -184,7 +184,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         """The least IAE any controller could reach on this episode, rad s (the bound:
         full knowledge, |u| <= umax on the default 10 ms grid; seconds to solve)."""
         if self._limit is None:
-            from arm_control.experiments import bound
+            from arm_control.optimal import bound
 
             result = bound.solve(bound.problem_of(self.scenario))
             if result.status != "ok":

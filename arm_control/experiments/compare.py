@@ -4,13 +4,13 @@ One comparison runs, on every scenario variant of the base scenario:
 
 1. the single-seed ladder (every controller once, with the base seed): the paper's
    figures, and `iae_over_bound` per controller;
-2. the physical limit (`experiments.bound`), unless switched off;
+2. the physical limit (`optimal.bound`), unless switched off;
 3. with `episodes` > 0, the statistics: every controller, the MPC included, on the same N
    episodes of the scenario's family (`experiments.episodes.FAMILIES`), each episode's own
    physical limit (unless the bound is switched off), with bootstrap CIs, the ratio of
    every controller's IAE to the episodes' own bounds, and paired ratios for the claims.
    The MPC's episodes and the bounds are solved on `workers` processes and cached by
-   content (`experiments.solves`);
+   content (`optimal.solves`);
 4. with `no_de_seeds` > 0, the three readings of "DE deactivated" on the base scenario;
 5. the claims, judged on all of the above (`experiments.claims`);
 6. optionally the ablation of the AFSMC (single seed).
@@ -360,13 +360,13 @@ def compare(
             on_run=lambda s, c: tick(1), sink=cmp.runs,
         )  # fmt: skip
         if options.bound:
-            from arm_control.experiments.bound import bound_of
+            from arm_control.optimal.bound import bound_of
 
             for s in options.scenarios:
                 cmp.bounds[s] = bound_of(ladder.variant(base, s), options.grid_dt)
                 tick(1)
         if options.episodes:
-            from arm_control.experiments.solves import Cache
+            from arm_control.optimal.solves import Cache
 
             cache = Cache(options.cache)
             n, workers = options.episodes, options.n_workers
@@ -421,7 +421,7 @@ def compare(
         # finished ones. Either way nothing more starts and nothing unfinished is judged.
         cmp.interrupted = True
     finally:
-        from arm_control.experiments import solves
+        from arm_control.optimal import solves
 
         solves.shutdown()
         if stop_ray is not None:

@@ -298,13 +298,13 @@ def build(
         return nnsmc(gains.afsmc, net, name)
     if name == "mpc":
         # Imported here: building the MPC's problem is what needs casadi.
-        from arm_control.control.mpc import MPC, network_model
+        from arm_control.optimal.mpc import MPC, network_model
 
         est = models.network("trained")
         model = network_model(est)  # type: ignore[arg-type]
         return MPC(model, scenario.reference, gains.mpc, joint_gains(gains.smc, 1))
     if name == "afsmc_plan":
-        from arm_control.control.plan import AFSMCPlan
+        from arm_control.optimal.plan import AFSMCPlan
 
         est = models.network("trained")
         return AFSMCPlan(gains.afsmc_plan, gains.afsmc, est, scenario.reference,
@@ -341,7 +341,7 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
         d = np.array([disturbance_bounds(s, arm.n_joints) for s in arms.disturbances])
         return RigidOracle(gains.oracle, truth, arms.mass_scale, d)
     if name == "mpc":
-        from arm_control.control.mpc import MPC, network_model
+        from arm_control.optimal.mpc import MPC, network_model
 
         est = models.network("trained")
         model = network_model(est, arm.umax)  # type: ignore[arg-type]

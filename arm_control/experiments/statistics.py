@@ -2,7 +2,7 @@
 
 `episode_records` runs one controller on N episodes of a scenario (drawn from the family of
 the scenario's name, `experiments.episodes`): batched for every law but the MPC, whose
-episodes are solved one by one, in parallel and cached (`experiments.solves`).
+episodes are solved one by one, in parallel and cached (`optimal.solves`).
 `own_bounds` solves each episode's own physical limit (its arm, theta0 and disturbance, all
 known to the bound), in parallel and cached. `summary` condenses one controller's records
 (the one summary of episodes, which the sweep and `no_de` use too), with
@@ -23,8 +23,9 @@ from arm_control import __version__
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.closed_loop.core import run_batch, simulate
 from arm_control.experiments import episodes as episodes_mod
-from arm_control.experiments import factory, solves
+from arm_control.experiments import factory
 from arm_control.experiments.factory import Models
+from arm_control.optimal import solves
 from arm_control.scenario.spec import Scenario
 
 #: Bootstrap resamples for every confidence interval.
@@ -210,7 +211,7 @@ def own_bounds(
         One summary per episode, in order, each with its `episode` number; a failed solve
         has status "failed" and is kept (counted, never dropped).
     """
-    from arm_control.experiments import bound as bound_mod
+    from arm_control.optimal import bound as bound_mod
 
     cache = cache or solves.Cache(None)
     have = have or {}

@@ -486,8 +486,8 @@ def plot_plan(runs: Sequence[tuple[Any, Any, Trace]], path: str | os.PathLike[st
 
     Args:
         runs: (bound, plan, trace) per scenario: the scenario's physical limit
-            (`experiments.bound.Bound`), the plan the inner loop tracked at every tick
-            (`control.plan.Plan`) and the run of afsmc_plan (its trace).
+            (`optimal.bound.Bound`), the plan the inner loop tracked at every tick
+            (`optimal.plan.Plan`) and the run of afsmc_plan (its trace).
         path: the image (.png, .pdf or .svg).
     """
     fig = _new_figure(6.0 * len(runs), 8.0)

@@ -1,7 +1,7 @@
 """Costly solves across episodes: a content-keyed cache, and a process pool a signal stops.
 
 The statistics solve an optimal control problem per episode twice over: the episode's own
-physical limit (`experiments.bound`) and the MPC's run. Both are pure functions of what
+physical limit (`optimal.bound`) and the MPC's run. Both are pure functions of what
 they are given, so
 
 - `Cache` keeps each result under the sha256 of its inputs (`BoundProblem.key()`, or the

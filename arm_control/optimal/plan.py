@@ -1,6 +1,6 @@
 """Plan, then track: a feasible reference planned on the identified network, tracked by the AFSMC.
 
-The outer layer solves the MPC's optimal control problem (`control.mpc`: IAE against x_d
+The outer layer solves the MPC's optimal control problem (`optimal.mpc`: IAE against x_d
 made smooth by slacks, the network as the model, |u| <= its learned saturation level a
 less a margin) to turn the known reference into a plan the saturated arm can follow: it
 leaves x_d ahead of a stretch the torque cannot hold and comes back after it, which a
@@ -46,7 +46,7 @@ from arm_control.control.gains import (  # noqa: F401  (re-exported)
     whole_intervals,
 )
 from arm_control.control.law import Law
-from arm_control.control.mpc import MPC, EstimatorModel, MPCGains
+from arm_control.optimal.mpc import MPC, EstimatorModel, MPCGains
 from arm_control.signals.reference import ReferenceSpec
 
 

@@ -759,7 +759,7 @@ def bound_of(scenario: Scenario, grid_dt: float | None = None) -> Bound:
     each per joint).
     """
     if scenario.arm.n_joints > 1:
-        from arm_control.experiments import bound_n
+        from arm_control.optimal import bound_n
 
         return bound_n.of_scenario(scenario, grid_dt)  # type: ignore[return-value]
     problem = problem_of(scenario, grid_dt)
@@ -778,7 +778,7 @@ def episode_problem(
     (per-link masses, per-joint damping and start, the payload on the last link), which
     `bound_summary` solves alike."""
     if scenario.arm.n_joints > 1:
-        from arm_control.experiments import bound_n
+        from arm_control.optimal import bound_n
 
         return bound_n.EpisodeProblem(  # type: ignore[return-value]
             scenario, episodes.subset([b]).arms(scenario), grid_dt

@@ -668,7 +668,7 @@ def of_arms(
     if iteration_s(n, intervals) > ISOLATE_ABOVE_S:
         # A signal reaches IPOPT between iterations only: a long one is solved in a worker
         # that Ctrl-C kills (there, this runs on).
-        from arm_control.experiments import solves
+        from arm_control.optimal import solves
 
         return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start)  # type: ignore[no-any-return]
     return of_arms_here(scenario, arms, grid_dt, warm_start)
