@@ -18,6 +18,6 @@ step 2 "upgrading pip"
 "${PIP[@]}" --upgrade pip
 step 3 "installing torch 2.13.0 (the CPU build)"
 "${PIP[@]}" "torch==2.13.0"
-step 4 "installing arm-control with its test tools and the ray and gym extras"
-"${PIP[@]}" -e ".[test,ray,gym]"
+step 4 "installing arm-control with its test tools and the ray, gym and docs extras"
+"${PIP[@]}" -e ".[test,ray,gym,docs]"
 printf '\n==> setup.sh done: .venv/bin/arm-control --help\n'

@@ -1,4 +1,4 @@
-"""Regenerate the README's results block and figures from one full comparison.
+"""Regenerate the results blocks of the README and the docs, and their figures.
 
     .venv/bin/python scripts/update_readme.py            # run the comparison (see below)
     .venv/bin/python scripts/update_readme.py --plan N   # run afsmc_plan's comparison
@@ -15,9 +15,10 @@ markers of "Plan, then track". The bounds and the MPC's and afsmc_plan's episode
 solved on every core and kept in the solve cache (`optimal.solves`), so a rerun
 solves nothing twice. Its JSON is kept in
 docs/results/compare.json, the block between the `results:begin` and `results:end` markers
-of README.md is rendered from it, and its figures are copied to docs/figures/.
-tests/test_experiments.py checks that the README is the rendering of that JSON, and that
-the JSON's numbers are what the code computes today.
+(in docs/results.md) and the README's "At a glance" are rendered from it, and its figures
+are copied to docs/figures/. Each block lives in the one page of README.md and docs/*.md
+that holds its markers. tests/test_experiments.py checks that every block is the rendering
+of its JSON, and that the JSON's numbers are what the code computes today.
 """
 
 from __future__ import annotations
@@ -56,8 +57,28 @@ ARMS = {
 TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _ = ARMS["two_link"]
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
-#: The scenarios without a disturbance, where issue 17 aims at a sum-ratio <= 1.2.
+#: The scenarios without a disturbance, where the plan aims at a sum-ratio <= 1.2.
 UNDISTURBED = ("nominal", "mismatch", "noise", "payload")
+
+
+def documents() -> list[Path]:
+    """The pages a block may live in: the README and the docs site's pages."""
+    return [README, *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def holder(markers: tuple[str, str] = (BEGIN, END)) -> Path:
+    """The one page that holds a block's markers."""
+    found = [p for p in documents() if markers[0] in p.read_text()]
+    if len(found) != 1:
+        names = ", ".join(str(p.relative_to(ROOT)) for p in found) or "no page"
+        raise SystemExit(f"{markers[0]} must be in exactly one page, found in {names}")
+    return found[0]
+
+
+def splice_into(markers: tuple[str, str], block: str) -> None:
+    """Write `block` between `markers` in the page that holds them."""
+    page = holder(markers)
+    page.write_text(splice(page.read_text(), block, markers))
 
 
 def splice(text: str, block: str, markers: tuple[str, str] = (BEGIN, END)) -> str:
@@ -96,7 +117,7 @@ def _ci(v: list[float] | None) -> str:
 
 
 def render_plan(result: dict) -> str:
-    """afsmc_plan on its comparison's episodes: its ratios, its pairs and issue 17's aims."""
+    """afsmc_plan on its comparison's episodes: its ratios, its pairs and its aims."""
     stats, pairs = result.get("statistics", {}), result.get("paired", {})
     n = result.get("settings", {}).get("episodes")
     head = [
@@ -151,7 +172,7 @@ def render_plan(result: dict) -> str:
         f"`scripts/update_readme.py --plan {n}`; the paired ratios are of mean IAE on the "
         "same episodes, 95% paired-bootstrap CIs; the afsmc and mpc columns are their "
         "sum-ratios on the same episodes):",
-        "", *head, *rows, "", f"Against issue 17's aims ({met} of {len(aims)} met):", "",
+        "", *head, *rows, "", f"Against the plan's aims ({met} of {len(aims)} met):", "",
         *aim_rows,
     ])  # fmt: skip
 
@@ -279,15 +300,14 @@ def main() -> int:
             if p.suffix == ".png":
                 shutil.copy(p, FIGURES / p.name)
     result = json.loads(RESULTS.read_text())
-    text = splice(README.read_text(), render(result))
-    text = splice(text, render_glance(result), GLANCE)
+    splice_into((BEGIN, END), render(result))
+    splice_into(GLANCE, render_glance(result))
     plan = json.loads(PLAN_RESULTS.read_text()) if PLAN_RESULTS.is_file() else {}
-    text = splice(text, render_plan(plan), PLAN)
+    splice_into(PLAN, render_plan(plan))
     for name, (markers, results, _, _) in ARMS.items():
         got = json.loads(results.read_text()) if results.is_file() else {}
-        text = splice(text, render_arm(got, name), markers)
-    README.write_text(text)
-    print(f"updated {README} from {RESULTS}")
+        splice_into(markers, render_arm(got, name))
+    print(f"updated the README and docs/ from {RESULTS.parent}")
     return 0
 
 

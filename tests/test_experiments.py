@@ -89,14 +89,14 @@ def _committed():
 
 def test_the_readme_is_the_rendering_of_the_committed_comparison():
     upd, result = _committed()
-    readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme) == upd.render(result), (
-        "README.md's results block is stale: "
-        "run .venv/bin/python scripts/update_readme.py --from-json"
+    page = upd.holder().read_text()
+    assert upd.block_of(page) == upd.render(result), (
+        "the results block is stale: run .venv/bin/python scripts/update_readme.py --from-json"
     )
-    assert upd.block_of(readme, upd.GLANCE) == upd.render_glance(result), (
-        "README.md's glance block is stale: run scripts/update_readme.py --from-json"
-    )
+    assert upd.holder(upd.GLANCE) == ROOT / "README.md"
+    assert upd.block_of(upd.holder(upd.GLANCE).read_text(), upd.GLANCE) == upd.render_glance(
+        result
+    ), "README.md's glance block is stale: run scripts/update_readme.py --from-json"
     s = result["settings"]
     assert (s["episodes"], s["no_de_seeds"]) == (upd.EPISODES, upd.NO_DE_SEEDS)
 
@@ -108,9 +108,9 @@ def _plan_committed():
 
 def test_the_readme_plan_block_is_the_rendering_of_the_committed_plan_comparison():
     upd, plan = _plan_committed()
-    readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme, upd.PLAN) == upd.render_plan(plan), (
-        "README.md's afsmc_plan block is stale: run scripts/update_readme.py --from-json"
+    page = upd.holder(upd.PLAN).read_text()
+    assert upd.block_of(page, upd.PLAN) == upd.render_plan(plan), (
+        "the afsmc_plan block is stale: run scripts/update_readme.py --from-json"
     )
     # afsmc_plan on every scenario, paired against afsmc and mpc on all of its episodes.
     n = plan["settings"]["episodes"]
@@ -449,8 +449,8 @@ def test_the_readme_prose_quotes_the_committed_comparison():
     # Figures of the comparison outside the rendered blocks are checked against its JSON.
     import re
 
-    _, committed = _committed()
-    readme = (ROOT / "README.md").read_text()
+    upd, committed = _committed()
+    readme = "\n".join(p.read_text() for p in upd.documents())
     m = re.search(r"On the default scenario it reaches IAE ([0-9.]+) rad s,\s+([0-9.]+) times "
                   r"the physical limit", readme)  # fmt: skip
     assert m is not None
@@ -516,9 +516,9 @@ def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison
     upd = _update_readme()
     markers, results, _, duration = upd.ARMS[arm]
     got = json.loads(results.read_text())
-    readme = (ROOT / "README.md").read_text()
-    assert upd.block_of(readme, markers) == upd.render_arm(got, arm), (
-        f"README.md's {arm} block is stale: run scripts/update_readme.py --from-json"
+    page = upd.holder(markers).read_text()
+    assert upd.block_of(page, markers) == upd.render_arm(got, arm), (
+        f"the {arm} block is stale: run scripts/update_readme.py --from-json"
     )
     # Every scenario, every controller compared, each against its episodes' own limits,
     # every limit solved, and none of them beaten by a controller on the same episodes.

@@ -257,3 +257,39 @@ def test_the_range_check_test_sees_an_inline_check_and_a_helper_family(tmp_path)
         '        raise ValueError(f"hold must be >= 1, got {n}")\n'
     )
     assert [f.split(":")[0] for f in _range_checks(src)] == ["line 1", "line 4", "line 7"]
+
+
+DEVELOPMENT = PACKAGE.parent / "docs" / "development.md"
+
+
+def _layer_table() -> list[tuple[str, set[str]]]:
+    """The rows of the layer table in docs/development.md: (layer, the modules it names)."""
+    rows = []
+    for line in DEVELOPMENT.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0] and cells[0] not in ("layer", "---"):
+            if cells[0] == "base" or cells[0].startswith("`"):
+                layer = cells[0].strip("`").rstrip("/")
+                rows.append((layer, set(re.findall(r"`([a-z_]+)`", cells[1]))))
+    return rows
+
+
+def test_every_module_of_the_package_is_named_in_the_documented_layer_table():
+    table = _layer_table()
+    # The table lists the layers in the order the test enforces.
+    assert [name for name, _ in table] == [
+        "base" if len(names) > 1 else names[0] for names in LAYERS
+    ], "docs/development.md's layer table is not in tests/test_layout.py's order"
+    named = {("base" if name == "base" else name, m) for name, mods in table for m in mods}
+    missing = []
+    for m, path in _modules().items():
+        parts = m.split(".")[1:]
+        if m in EXEMPT or path.name == "__init__.py":
+            continue
+        if len(parts) == 1:  # a module of the package root: the base layer, or a layer alone
+            layer = "base" if parts[0] in LAYERS[0] else parts[0]
+        else:
+            layer = parts[0]
+        if (layer, parts[-1]) not in named:
+            missing.append(m)
+    assert not missing, f"modules not named in docs/development.md's layer table: {missing}"

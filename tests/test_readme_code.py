@@ -1,4 +1,4 @@
-"""The README's Python blocks run as written and print what the README says they print."""
+"""The Python blocks of the README and the docs run as written and print what they say."""
 
 from __future__ import annotations
 
@@ -9,12 +9,14 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+CLI_PAGE = ROOT / "docs" / "cli.md"
 
 
-def _blocks(section: str) -> tuple[str, str]:
+def _blocks(section: str, page: Path = README) -> tuple[str, str]:
     """The section's first ```python block and the ``` block of output after it."""
-    text = README.read_text()
+    text = page.read_text()
     start = text.index(f"\n## {section}")
     end = text.find("\n## ", start + 1)
     body = text[start : end if end > 0 else None]
@@ -42,5 +44,5 @@ def test_the_python_api_block():
 @pytest.mark.slow
 def test_the_gymnasium_block():
     pytest.importorskip("gymnasium")
-    code, printed = _blocks("A Gymnasium environment")
+    code, printed = _blocks("A Gymnasium environment", CLI_PAGE)
     assert _run(code) == printed

@@ -62,9 +62,9 @@ def test_a_pipe_in_a_cell_is_escaped_and_keeps_its_column():
     assert rows[2] == ["a\\|b", "fails"]
 
 
-def test_the_readme_and_a_report_parse_with_every_verdict_in_its_column(tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    assert _check_claims_tables(readme, "README.md") > 0
+def test_the_results_page_and_a_report_parse_with_every_verdict_in_its_column(tmp_path):
+    results = (ROOT / "docs" / "results.md").read_text()
+    assert _check_claims_tables(results, "docs/results.md") > 0
     result = json.loads((ROOT / "docs" / "results" / "compare.json").read_text())
     md = report.report_markdown(result, ["iae_over_bound.png"])
     assert _check_claims_tables(md, "report.md") == len(result["claims"])

@@ -267,8 +267,13 @@ def test_sweep_writes_lines_json_and_plot(tmp_path, capsys):
     for name in ("pd", "oracle"):
         c = s["controllers"][name]
         assert c["episodes"] == 6 and c["diverged_fraction"] == 0.0
-        assert c["iae_mean"] <= c["iae_worst"] and c["iae_median"] <= c["iae_p95"] <= c["iae_worst"]
-        assert 0.0 <= c["reach_fraction"] <= 1.0
+        # The summary against numpy's statistics of the records written beside it.
+        iae = np.array([r["metrics"]["iae"] for r in rows if r["controller"] == name])
+        assert c["iae_mean"] == pytest.approx(iae.mean(), rel=1e-12)
+        assert c["iae_median"] == pytest.approx(np.median(iae), rel=1e-12)
+        assert c["iae_worst"] == pytest.approx(iae.max(), rel=1e-12)
+        reach = [r["metrics"]["t_reach"] for r in rows if r["controller"] == name]
+        assert c["reach_fraction"] == pytest.approx(np.mean([t is not None for t in reach]))
         assert c["max_abs_u"] <= 11.0 + 1e-12
     assert png.stat().st_size > 10_000
 

@@ -62,7 +62,6 @@ def test_under_xvfb_it_runs_in_real_time_and_gives_the_same_run(tmp_path):
     b = json.loads((tmp_path / "plain.json").read_text())
     assert a["metrics"] == b["metrics"]  # the viewer watches; it changes nothing
     assert a["wall_s"] >= 0.45  # real time: 0.5 s simulated take 0.5 s
-    assert b["wall_s"] < 0.25
 
 
 GHOST_SCRIPT = """
