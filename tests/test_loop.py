@@ -437,3 +437,51 @@ def test_a_small_batch_steps_on_one_thread_and_a_large_one_on_each_core():
     assert batch_threads(100 * ARMS_PER_THREAD, 4) == 4
     assert batch_threads(100 * ARMS_PER_THREAD, 1) == 1
     assert 1 <= batch_threads(100 * ARMS_PER_THREAD, 0)
+
+
+def _lost_by_hand(error, dt):
+    """The lost-arm rule tick by tick, as a reader would check it: a run of ticks beyond
+    pi rad at one joint, counted until it lasts LOST_TIME."""
+    e = np.abs(np.asarray(error, float).reshape(len(error), -1))
+    hold = round(loop.LOST_TIME / dt)
+    runs = np.zeros(e.shape[1], int)
+    for k, row in enumerate(e):
+        runs = np.where(row > loop.LOST_ERROR, runs + 1, 0)
+        if (runs >= hold).any():
+            return k
+    return None
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_lost_tick_is_the_rule_counted_tick_by_tick(seed):
+    rng = np.random.default_rng(seed)
+    dt = rng.choice([0.001, 0.002, 0.01])
+    n, ticks = int(rng.integers(1, 4)), int(rng.integers(10, 3000))
+    # Stretches of large and small errors of random lengths, at random joints.
+    e = rng.uniform(-1, 1, (ticks, n))
+    for _ in range(int(rng.integers(0, 6))):
+        a = int(rng.integers(0, ticks))
+        e[a : a + int(rng.integers(1, 900)), rng.integers(0, n)] = rng.choice([-4.0, 4.0])
+    assert loop.lost_tick(e, dt) == _lost_by_hand(e, dt)
+    assert loop.lost_tick(e[:, 0], dt) == _lost_by_hand(e[:, 0], dt)
+
+
+def test_an_arm_that_spins_away_from_its_reference_is_diverged_where_it_was_lost(default):
+    # umax x 1.0 held at +11 N m against a gravity torque of at most 7.84 N m: the arm
+    # turns over and over, far from sin t, yet never reaches 100 rad in 10 s.
+    sc = default.replace(run={"duration": 10.0})
+    tr = loop.simulate(sc, _Push(11.0))
+    assert tr.status == "diverged" and tr.reason == loop.LOST_RULE
+    beyond = np.flatnonzero(np.abs(tr.error) > math.pi)
+    assert beyond.size and tr.t_diverged == pytest.approx(
+        (beyond[0] + round(loop.LOST_TIME / sc.run.control_dt)) * sc.run.control_dt, abs=1e-9
+    )
+    assert len(tr.t) == round(tr.t_diverged / sc.run.control_dt)
+    assert np.max(np.abs(tr.theta)) < 100
+    # The same arm in a batch beside one that tracks: only the lost one is diverged, at the
+    # same tick.
+    arms = Arms.of(sc).subset([0, 0])
+    bt = loop.run_batch(sc, _Push(np.array([[11.0], [-2.0]])), arms)
+    assert bt.status[0] == "diverged" and bt.reason[0] == loop.LOST_RULE
+    assert bt.arm(0).t_diverged == pytest.approx(tr.t_diverged, abs=1e-9)
+    assert bt.status[1] == "ok" and np.max(np.abs(bt.arm(1).error)) < math.pi

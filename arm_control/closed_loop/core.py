@@ -11,7 +11,10 @@ k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
    adds the noise and differences the measured velocity instead.
 2. The divergence rules: theta NaN or beyond 100 rad ends an arm before its law runs; a
    command NaN, infinite or beyond 1e10 in actuator units (which MuJoCo would zero with a
-   warning) ends it after; so does MuJoCo flagging a bad state or resetting its clock.
+   warning) ends it after; so does MuJoCo flagging a bad state or resetting its clock. A
+   lost arm (`LOST_RULE`: the tracking error beyond pi rad at one joint for 0.5 s) is
+   diverged too, its run cut at the tick that broke the rule, found from the record once
+   the run is over (it costs the loop nothing).
 3. The law's step, on floats for one single-hinge arm and on (B, n) arrays otherwise (a
    batch, or one arm of n > 1 hinges as a batch of one): the same code (on floats, a step
    generated from it, `control.specialise`; on arrays, `ops.NUMPY` by default for a batch
@@ -57,6 +60,38 @@ MAX_CTRL = 1e10  # actuator units: MuJoCo zeroes a larger |ctrl| (mjMAXVAL) with
 
 THETA_RULE = "theta not finite or beyond 100 rad"
 COMMAND_RULE = "command not finite or beyond 1e10 in actuator units"
+#: A lost arm: the tracking error beyond LOST_ERROR at one joint over LOST_TIME on end. An
+#: arm that has turned half a revolution away from its reference and stays there is not
+#: tracking, whatever its IAE; such a run is "diverged", cut where the rule broke.
+LOST_ERROR = math.pi  # rad
+LOST_TIME = 0.5  # s
+LOST_RULE = "tracking error beyond pi rad for 0.5 s"
+
+
+def lost_tick(error: Any, dt: float) -> int | None:
+    """The tick at which an arm's run breaks the lost-arm rule, or None.
+
+    Args:
+        error: the arm's tracking error theta - theta_d at each tick, rad, (ticks,) or
+            (ticks, n).
+        dt: the control interval, s.
+
+    Returns:
+        k such that at some joint |error| > LOST_ERROR at every tick of the LOST_TIME
+        (rounded to ticks) ending at tick k, the first such k; None if there is none.
+    """
+    e = np.asarray(error, dtype=float)
+    beyond = (np.abs(e.reshape(e.shape[0], -1)) > LOST_ERROR).astype(np.int64)
+    hold = max(1, round(LOST_TIME / dt))
+    if beyond.shape[0] < hold:
+        return None
+    # The ticks beyond the band in each window of `hold` ticks, from a running count.
+    count = np.cumsum(beyond, axis=0)
+    window = count[hold - 1 :] - np.vstack(
+        [np.zeros((1, beyond.shape[1]), np.int64), count[:-hold]]
+    )
+    full = np.flatnonzero((window == hold).any(axis=1))
+    return int(full[0]) + hold - 1 if full.size else None
 
 
 class Interrupted(KeyboardInterrupt):
@@ -545,16 +580,21 @@ def _trace_of(
     done = engine.finish(done, health)
     ch = rec.channels()
     n = min(done, len(ch["t"]))
-    status = "interrupted" if interrupted else ("diverged" if health.reason[0] else "ok")
     xd = p.reference_arrays()[:n]
+    reason = health.reason[0]
+    if reason is None:
+        k = lost_tick(ch["theta"][:n].reshape(xd.shape) - xd, p.dt)
+        if k is not None:  # the run ends with the tick that broke the rule
+            n, reason, xd = k + 1, LOST_RULE, xd[: k + 1]
+    status = "diverged" if reason else ("interrupted" if interrupted else "ok")
     tau = p.tau[:: p.n_sub, 0][:n] if p.tau is not None else np.zeros_like(xd)
     trace = Trace(
         controller=law.name,
         scenario=scenario,
         umax=float(plant.params.umax) if p.joints == 1 else np.asarray(plant.umax, float),  # type: ignore[union-attr]
         status=status,
-        t_diverged=n * p.dt if health.reason[0] else None,
-        reason=health.reason[0],
+        t_diverged=n * p.dt if reason else None,
+        reason=reason,
         steps=n * p.n_sub,
         wall_s=wall,
         t=ch["t"][:n],
@@ -619,6 +659,14 @@ def run_batch(
     if interrupted:
         for b in np.flatnonzero(health.alive):
             health.done[b] = min(int(health.done[b]), done)
+    xd = p.reference_arrays()
+    theta = rec.arrays["theta"]
+    for b in range(B):
+        if health.reason[b] is None:
+            m = int(health.done[b])
+            k = lost_tick(theta[:m, b].reshape(m, -1) - xd[:m].reshape(m, -1), p.dt)
+            if k is not None:
+                health.done[b], health.reason[b] = k + 1, LOST_RULE
     status = ["diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason]
     trace = BatchTrace(
         controller=law.name,
