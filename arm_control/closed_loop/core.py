@@ -661,12 +661,12 @@ def run_batch(
             health.done[b] = min(int(health.done[b]), done)
     xd = p.reference_arrays()
     theta = rec.arrays["theta"]
-    for b in range(B):
-        if health.reason[b] is None:
-            m = int(health.done[b])
-            k = lost_tick(theta[:m, b].reshape(m, -1) - xd[:m].reshape(m, -1), p.dt)
+    for arm in range(B):
+        if health.reason[arm] is None:
+            m = int(health.done[arm])
+            k = lost_tick(theta[:m, arm].reshape(m, -1) - xd[:m].reshape(m, -1), p.dt)
             if k is not None:
-                health.done[b], health.reason[b] = k + 1, LOST_RULE
+                health.done[arm], health.reason[arm] = k + 1, LOST_RULE
     status = ["diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason]
     trace = BatchTrace(
         controller=law.name,
