@@ -39,6 +39,7 @@ COMMANDS = {
     "demo": ("demo", "the informative comparison on the default arm, into runs/latest/"),
     "sweep": ("sweep", "every controller on N randomised arms, batched"),
     "bound": ("bound", "the physical limit: the least IAE any controller could reach"),
+    "tune": ("tune", "a law's gains tuned for the arm by DE, against each episode's own limit"),
     "bench": ("bench", "measure the speed of every part, in one run"),
     "init": ("init", "copy the shipped arm and a commented scenario into a folder, to edit"),
 }
@@ -90,6 +91,17 @@ EXAMPLES = {
         ),
     ],
     "bound": [("the physical limit, on a 5 ms grid", "arm-control bound --grid-dt 0.005")],
+    "tune": [
+        (
+            "pd's gains for your own arm, written into its scenario",
+            "arm-control tune --scenario my_arm/scenario.toml --controller pd",
+        ),
+        (
+            "the AFSMC's, on more episodes, printed only",
+            "arm-control tune --scenario my_arm/scenario.toml --weights "
+            "my_arm/weights.safetensors --controller afsmc --episodes 8 --no-write",
+        ),
+    ],
     "bench": [("a quick smoke run", "arm-control bench --quick --repeats 5")],
     "init": [
         ("a copy of the arm to edit", "arm-control init my_arm"),

@@ -1,0 +1,379 @@
+"""Gains measured for the arm: a law's gains tuned by DE against each episode's own limit.
+
+`tune` searches a law's per-joint gains (`SEARCHED`) with the project's DE
+(`identification.de`) on training episodes drawn from the scenario's families
+(`experiments.episodes`, the same draws as `compare`'s statistics). Its objective is the
+headline ratio of the comparison, sum IAE / sum of the episodes' own limits, pooled over
+the families, where an episode the law loses (status "diverged") counts as
+`DIVERGED_RATIO` times its own limit. The result is judged on held-out episodes drawn with
+another seed, before and after; `write_gains` puts the gains into the scenario's TOML with
+a comment that gives those measurements.
+
+The limits do not depend on the gains: they are solved once per episode (cached, as in
+`compare`), and every member of every generation is one batched run per family.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_control import checks
+from arm_control.errors import OptionError
+from arm_control.experiments import ladder, statistics
+from arm_control.experiments.factory import Models
+from arm_control.identification import de
+from arm_control.optimal import solves
+from arm_control.scenario.spec import Scenario
+
+#: An episode the law loses counts as this many times its own limit.
+DIVERGED_RATIO = 1000.0
+
+#: The gains searched per law, each per joint, on a log scale between bounds that are
+#: fixed (c in 1/s, K in rad/s^2, lambda_a in 1/s) or, for pd's, proportional to the
+#: joint's torque limit umax (kp in N m/rad = umax x [lo, hi] per rad, kd in N m s/rad).
+SEARCHED: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
+    "pd": (("kp", 0.1, 100.0, True), ("kd", 0.01, 10.0, True)),
+    "smc": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False)),
+    "oracle": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False)),
+    "afsmc": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False), ("lambda_a", 1.0, 2000.0, False)),
+}
+#: The scenario table each tuned law reads its gains from.
+TABLE = {"pd": "pd", "smc": "smc", "oracle": "oracle", "afsmc": "afsmc"}
+#: The families the training and held-out episodes come from, by default.
+FAMILIES = ("nominal", "disturbance", "mismatch")
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """What `tune` searches and on which episodes.
+
+    Attributes:
+        controller: the law whose gains are tuned (a key of SEARCHED).
+        families: the scenario families the episodes come from.
+        episodes: training episodes per family.
+        held_out: held-out episodes per family, drawn with `held_out_seed`.
+        population: DE's NP.
+        generations: DE's most generations.
+        seed: the training draws' seed and DE's.
+        held_out_seed: the held-out draws' seed (another than `seed`).
+        grid_dt: the limits' control grid, s (None: the limit's default).
+    """
+
+    controller: str
+    families: tuple[str, ...] = FAMILIES
+    episodes: int = 4
+    held_out: int = 8
+    population: int = 12
+    generations: int = 10
+    seed: int = 0
+    held_out_seed: int = 1
+    grid_dt: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.controller not in SEARCHED:
+            raise OptionError(
+                f"--controller {self.controller!r} has no tuned gains; tuned laws are: "
+                f"{', '.join(SEARCHED)}"
+            )
+        for name in self.families:
+            if name not in ladder.SCENARIOS:
+                raise OptionError(
+                    f"--families: unknown family {name!r}; known: {', '.join(ladder.SCENARIOS)}"
+                )
+        if not self.families:
+            raise OptionError("--families: name at least one family")
+        checks.integer(self.episodes, "--episodes", minimum=1, error=OptionError)
+        checks.integer(self.held_out, "--held-out", minimum=1, error=OptionError)
+        checks.integer(self.population, "--population", minimum=4, maximum=de.MAX_POPULATION,
+                       error=OptionError)  # fmt: skip
+        checks.integer(self.generations, "--generations", minimum=1, error=OptionError)
+        if self.held_out_seed == self.seed:
+            raise OptionError(
+                f"--held-out-seed {self.held_out_seed} is the training seed: held-out "
+                "episodes must be other draws"
+            )
+
+
+@dataclass(frozen=True)
+class Score:
+    """A law's gains measured on a set of episodes (every family pooled).
+
+    Attributes:
+        ratio: sum IAE / sum own limit over the finished episodes, or None if none was.
+        fitness: the objective: a lost episode counted as DIVERGED_RATIO x its limit.
+        episodes: the episodes measured.
+        diverged: how many the law lost.
+    """
+
+    ratio: float | None
+    fitness: float
+    episodes: int
+    diverged: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What `tune` found.
+
+    Attributes:
+        controller: the law tuned.
+        before: the scenario's gains, as a dict of per-joint tuples.
+        after: the tuned gains, the same keys.
+        train_before, train_after: both scored on the training episodes.
+        held_out_before, held_out_after: both scored on the held-out episodes.
+        generations: the generations DE ran; status: why it stopped.
+        evaluations: batched runs made; wall_s: the tuning's wall time, s.
+    """
+
+    controller: str
+    before: dict[str, tuple[float, ...]]
+    after: dict[str, tuple[float, ...]]
+    train_before: Score
+    train_after: Score
+    held_out_before: Score
+    held_out_after: Score
+    generations: int
+    status: str
+    options: TuneOptions
+    evaluations: int = 0
+    wall_s: float = 0.0
+    trace: tuple[float, ...] = field(default=())  # the best fitness of each generation
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["options"] = dataclasses.asdict(self.options)
+        return d
+
+
+def _per_joint(value: Any, n: int) -> tuple[float, ...]:
+    a = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    return tuple(float(x) for x in a)
+
+
+def current_gains(scenario: Scenario, controller: str) -> dict[str, tuple[float, ...]]:
+    """The scenario's gains of `controller` that `tune` searches, one value per joint."""
+    gains = getattr(scenario.controller, TABLE[controller])
+    n = scenario.arm.n_joints
+    return {name: _per_joint(getattr(gains, name), n) for name, *_ in SEARCHED[controller]}
+
+
+def with_gains(
+    scenario: Scenario, controller: str, gains: dict[str, tuple[float, ...]]
+) -> Scenario:
+    """`scenario` with `controller`'s table holding `gains` (per joint; one hinge: floats)."""
+    n = scenario.arm.n_joints
+    values = {k: (v[0] if n == 1 else tuple(v)) for k, v in gains.items()}
+    return scenario.replace(controller={TABLE[controller]: values})
+
+
+def _box(scenario: Scenario, controller: str) -> tuple[np.ndarray, np.ndarray]:
+    """The search box in log10 of each gain, joint by joint: (lower, upper)."""
+    umax = np.broadcast_to(np.asarray(scenario.arm.umax_per_joint, float), (scenario.arm.n_joints,))
+    lo, hi = [], []
+    for _, a, b, scaled in SEARCHED[controller]:
+        for j in range(scenario.arm.n_joints):
+            s = umax[j] if scaled else 1.0
+            lo.append(math.log10(a * s))
+            hi.append(math.log10(b * s))
+    return np.array(lo), np.array(hi)
+
+
+def _decode(x: np.ndarray, scenario: Scenario, controller: str) -> dict[str, tuple[float, ...]]:
+    n = scenario.arm.n_joints
+    out = {}
+    for i, (name, *_) in enumerate(SEARCHED[controller]):
+        out[name] = tuple(float(10.0**v) for v in x[i * n : (i + 1) * n])
+    return out
+
+
+def _encode(gains: dict[str, tuple[float, ...]], controller: str) -> np.ndarray:
+    return np.log10(np.concatenate([gains[name] for name, *_ in SEARCHED[controller]]))
+
+
+class Episodes:
+    """One set of episodes (a seed, N per family) with their own limits, solved once."""
+
+    def __init__(self, scenario: Scenario, opts: TuneOptions, n: int, seed: int,
+                 cache: solves.Cache, workers: int) -> None:  # fmt: skip
+        self.n, self.seed = n, seed
+        self.families = opts.families
+        self.limits: dict[str, np.ndarray] = {}
+        for fam in opts.families:
+            sc = ladder.variant(scenario, fam)
+            bounds = statistics.own_bounds(
+                sc, n, seed, grid_dt=opts.grid_dt, workers=workers, cache=cache
+            )
+            failed = [b["episode"] for b in bounds if b["status"] != "ok" or b.get("iae") is None]
+            if failed:
+                raise OptionError(
+                    f"the own limit of {fam} episode(s) {failed} (seed {seed}) failed to "
+                    "solve; tune needs every limit"
+                )
+            self.limits[fam] = np.array([b["iae"] for b in bounds], dtype=float)
+
+    def score(self, scenario: Scenario, controller: str, models: Models) -> Score:
+        """`controller` with the gains of `scenario` on these episodes."""
+        iae_ok, lim_ok, penalty, diverged, total = 0.0, 0.0, 0.0, 0, 0
+        for fam in self.families:
+            sc = ladder.variant(scenario, fam)
+            recs = statistics.episode_records(sc, controller, models, self.n, self.seed)
+            for r, lim in zip(recs, self.limits[fam], strict=True):
+                total += 1
+                if r["status"] == "ok" and math.isfinite(r["metrics"]["iae"]):
+                    iae_ok += r["metrics"]["iae"]
+                    lim_ok += lim
+                else:
+                    diverged += 1
+                    penalty += DIVERGED_RATIO * lim
+        lim_all = float(sum(lim.sum() for lim in self.limits.values()))
+        ratio = float(iae_ok / lim_ok) if lim_ok > 0 else None
+        return Score(ratio, float((iae_ok + penalty) / lim_all), total, diverged)
+
+
+def tune(
+    scenario: Scenario,
+    opts: TuneOptions,
+    models: Models,
+    *,
+    cache: solves.Cache | None = None,
+    workers: int = 1,
+    output: Any = None,
+    on_generation: Callable[[int, float], None] | None = None,
+) -> TuneResult:
+    """Tune `opts.controller`'s gains for the arm of `scenario` (see the module docstring).
+
+    The DE population starts with the scenario's own gains as one member (clipped to the
+    box), so the tuned gains are never worse on the training episodes than the shipped ones.
+
+    Raises:
+        OptionError: an episode's limit failed to solve, or the options are out of range.
+        KeyboardInterrupt: on Ctrl-C (nothing is written).
+    """
+    t0 = time.perf_counter()
+    cache = cache or solves.Cache(None)
+    c = opts.controller
+    train = Episodes(scenario, opts, opts.episodes, opts.seed, cache, workers)
+    held = Episodes(scenario, opts, opts.held_out, opts.held_out_seed, cache, workers)
+    before = current_gains(scenario, c)
+    lo, hi = _box(scenario, c)
+    evaluations = [0]
+
+    def fitness(pop: np.ndarray) -> np.ndarray:
+        out = np.empty(len(pop))
+        for i, x in enumerate(pop):
+            sc = with_gains(scenario, c, _decode(x, scenario, c))
+            out[i] = train.score(sc, c, models).fitness
+            evaluations[0] += len(opts.families)
+        return out
+
+    rng = np.random.default_rng(opts.seed)
+    init = lo + (hi - lo) * rng.random((opts.population, lo.size))
+    init[0] = np.clip(_encode(before, c), lo, hi)
+    result = de.differential_evolution(
+        fitness, (lo, hi), population=opts.population, generations=opts.generations,
+        seed=rng, init=init, output=output,
+    )  # fmt: skip
+    if result.status is de.Status.INTERRUPTED:
+        raise KeyboardInterrupt
+    after = _decode(result.x, scenario, c)
+    tuned = with_gains(scenario, c, after)
+    return TuneResult(
+        controller=c,
+        before=before,
+        after=after,
+        train_before=train.score(scenario, c, models),
+        train_after=train.score(tuned, c, models),
+        held_out_before=held.score(scenario, c, models),
+        held_out_after=held.score(tuned, c, models),
+        generations=result.generations,
+        status=result.status.value,
+        options=opts,
+        evaluations=evaluations[0],
+        wall_s=time.perf_counter() - t0,
+        trace=tuple(float(g.best) for g in result.trace),
+    )
+
+
+def _toml_value(v: tuple[float, ...]) -> str:
+    # Every digit: the file holds exactly the gains the comment's ratios were measured with.
+    shown = [repr(float(x)) for x in v]
+    return shown[0] if len(shown) == 1 else "[" + ", ".join(shown) + "]"
+
+
+#: The comment `write_gains` writes above the tuned keys (replaced by the next tuning).
+MARK = "# tuned by `arm-control tune`:"
+
+
+def write_gains(path: Path, result: TuneResult) -> None:
+    """Put the tuned gains into the scenario file at `path`, in the law's table, with a
+    comment giving the ratios before and after; every other line is kept as it was.
+
+    The file is replaced atomically (a temporary file beside it, then a rename).
+
+    Raises:
+        OptionError: the file cannot be read or written.
+    """
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise OptionError(f"--scenario: cannot read {path} ({exc.strerror})") from None
+    table = f"[controller.{TABLE[result.controller]}]"
+    lines = text.splitlines()
+
+    def fmt(s: Score) -> str:
+        r = "none finished" if s.ratio is None else f"{s.ratio:.4g}"
+        return f"{r} ({s.diverged} of {s.episodes} lost)"
+
+    o = result.options
+    comment = [
+        f"{MARK} sum IAE / sum own limit over {', '.join(o.families)};",
+        f"# held-out ({o.held_out} a family, seed {o.held_out_seed}): {fmt(result.held_out_before)}"
+        f" before, {fmt(result.held_out_after)} after;",
+        f"# training ({o.episodes} a family, seed {o.seed}): {fmt(result.train_before)} before,"
+        f" {fmt(result.train_after)} after; DE {o.population} x {result.generations} generations.",
+    ]
+    keys = {k: _toml_value(v) for k, v in result.after.items()}
+    header = next((i for i, x in enumerate(lines) if x.strip() == table), None)
+    if header is None:
+        lines += ["", table, *comment, *(f"{k} = {v}" for k, v in keys.items())]
+    else:
+        end = next(
+            (i for i in range(header + 1, len(lines)) if lines[i].lstrip().startswith("[")),
+            len(lines),
+        )
+        body = lines[header + 1 : end]
+        # The previous tuning's comment goes; the new one takes its place.
+        if body and body[0].startswith(MARK):
+            body.pop(0)
+            while body and body[0].startswith(("# held-out (", "# training (")):
+                body.pop(0)
+        for k, v in keys.items():
+            pattern = re.compile(rf"^\s*{re.escape(k)}\s*=")
+            hit = [i for i, x in enumerate(body) if pattern.match(x)]
+            if hit:
+                # The line's own comment (its unit, say) stays.
+                note = body[hit[0]].partition("#")[2]
+                body[hit[0]] = f"{k} = {v}" + (f"  #{note}" if note else "")
+            else:
+                body.append(f"{k} = {v}")
+        lines = lines[: header + 1] + comment + body + lines[end:]
+    tmp = path.with_name(f".{path.name}.tune-{os.getpid()}")
+    try:
+        tmp.write_text("\n".join(lines) + "\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OptionError(f"--scenario: cannot write {path} ({exc.strerror})") from None

@@ -1,0 +1,138 @@
+"""`tune`: gains measured for the arm by DE against each episode's own limit."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from arm_control.cli import main as cli
+from arm_control.errors import OptionError
+from arm_control.experiments import factory, ladder, statistics, tune
+from arm_control.resources import DEFAULT_SCENARIO, SCENARIOS_DIR
+from arm_control.scenario import spec
+
+
+def _short(path=None):
+    sc = spec.load(path) if path else spec.load()
+    return sc.replace(run={"duration": 1.0})
+
+
+def _opts(**kw):
+    base = dict(controller="pd", families=("nominal",), episodes=2, held_out=2, population=4,
+                generations=1, grid_dt=0.05)  # fmt: skip
+    return tune.TuneOptions(**(base | kw))
+
+
+def test_tuning_never_ends_worse_on_its_training_episodes_and_is_judged_on_other_draws():
+    sc = _short()
+    models = factory.Models.load(sc, ["pd"])
+    r = tune.tune(sc, _opts(), models)
+    # The scenario's own gains are a member of the first population: DE keeps the best.
+    assert r.train_after.fitness <= r.train_before.fitness
+    assert r.before == {"kp": (60.0,), "kd": (10.0,)}
+    assert set(r.after) == {"kp", "kd"} and all(len(v) == 1 for v in r.after.values())
+    lo, hi = tune._box(sc, "pd")
+    assert np.all(tune._encode(r.after, "pd") >= lo - 1e-12)
+    assert np.all(tune._encode(r.after, "pd") <= hi + 1e-12)
+    # The held-out episodes are other draws than the training ones.
+    a = [statistics.draw(sc, 2, 0).params(b) for b in range(2)]
+    b = [statistics.draw(sc, 2, 1).params(b) for b in range(2)]
+    assert a != b
+    assert r.held_out_after.episodes == r.held_out_before.episodes == 2
+    # The same seed gives the same gains, bit for bit.
+    again = tune.tune(sc, _opts(), models)
+    assert again.after == r.after and again.train_after == r.train_after
+
+
+def test_the_score_is_the_pooled_ratio_and_a_lost_episode_is_a_large_penalty(monkeypatch):
+    sc = _short()
+    models = factory.Models.load(sc, ["pd"])
+    eps = tune.Episodes(sc, _opts(), 2, 0, tune.solves.Cache(None), 1)
+    limits = eps.limits["nominal"]
+    # The family's episodes: the draws of the scenario named after it.
+    recs = statistics.episode_records(ladder.variant(sc, "nominal"), "pd", models, 2, 0)
+    s = eps.score(sc, "pd", models)
+    iae = [r["metrics"]["iae"] for r in recs]
+    assert s.ratio == pytest.approx(sum(iae) / limits.sum(), rel=1e-12)
+    assert s.fitness == s.ratio and s.diverged == 0
+    lost = [dict(recs[0], status="diverged"), recs[1]]
+    monkeypatch.setattr(statistics, "episode_records", lambda *a, **k: lost)
+    s = eps.score(sc, "pd", models)
+    assert s.diverged == 1 and s.ratio == pytest.approx(iae[1] / limits[1], rel=1e-12)
+    want = (iae[1] + tune.DIVERGED_RATIO * limits[0]) / limits.sum()
+    assert s.fitness == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kw", "needle"),
+    [
+        ({"controller": "mpc"}, "has no tuned gains"),
+        ({"families": ("sideways",)}, "unknown family 'sideways'"),
+        ({"held_out_seed": 0}, "is the training seed"),
+        ({"population": 2}, "--population"),
+        ({"episodes": 0}, "--episodes"),
+    ],
+)
+def test_options_out_of_range_are_refused_naming_the_option(kw, needle):
+    with pytest.raises(OptionError, match=needle):
+        _opts(**kw)
+
+
+def _result(controller, after, n):
+    score = tune.Score(1.5, 1.5, 4, 0)
+    return tune.TuneResult(controller, {k: (1.0,) * n for k in after}, after, score, score,
+                           score, tune.Score(1.25, 1.25, 4, 1), 3, "max_generations",
+                           _opts(controller=controller))  # fmt: skip
+
+
+def test_written_gains_load_back_and_every_other_line_stays(tmp_path):
+    path = tmp_path / "paper.toml"
+    text = DEFAULT_SCENARIO.read_text()  # its model resolves to the shipped models/
+    path.write_text(text)
+    tune.write_gains(path, _result("pd", {"kp": (123.5,), "kd": (7.25,)}, 1))
+    sc = spec.load(path)
+    assert (sc.controller.pd.kp, sc.controller.pd.kd) == (123.5, 7.25)
+    new = path.read_text()
+    assert "1.25 (1 of 4 lost) after" in new and "# N m / rad" in new
+    # Every line but the tuned keys and the comment is what it was.
+    kept = [x for x in text.splitlines() if not x.startswith(("kp =", "kd ="))]
+    assert [x for x in new.splitlines() if not x.startswith(("kp =", "kd =", "# tuned", "# held",
+                                                             "# training"))] == kept  # fmt: skip
+    # A second tuning replaces the first's comment rather than adding another.
+    tune.write_gains(path, _result("pd", {"kp": (99.0,), "kd": (5.0,)}, 1))
+    assert path.read_text().count(tune.MARK) == 1
+    assert spec.load(path).controller.pd.kp == 99.0
+
+
+def test_gains_per_joint_are_written_as_lists_of_n(tmp_path):
+    src = SCENARIOS_DIR / "two_link.toml"
+    path = tmp_path / "two_link.toml"
+    path.write_text(src.read_text())
+    tune.write_gains(path, _result("smc", {"c": (4.0, 9.5), "K": (30.0, 12.0)}, 2))
+    sc = spec.load(path)
+    assert tuple(sc.controller.smc.c) == (4.0, 9.5) and tuple(sc.controller.smc.K) == (30.0, 12.0)
+
+
+def test_tune_refuses_to_write_into_the_shipped_scenario(capsys):
+    code = cli.main(["tune", "--controller", "pd"])
+    _, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1 and "--no-write" in err
+
+
+@pytest.mark.slow
+def test_the_command_tunes_writes_and_reports(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(DEFAULT_SCENARIO.read_text().replace("duration = 10.0", "duration = 1.0"))
+    j = tmp_path / "t.json"
+    argv = ["tune", "--scenario", str(path), "--controller", "pd", "--families", "nominal",
+            "--episodes", "2", "--held-out", "2", "--population", "4", "--generations", "1",
+            "--grid-dt", "0.05", "--quiet", "--json", str(j), "--workers", "1"]  # fmt: skip
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "held-out" in out and "wrote the tuned gains" in out
+    d = json.loads(j.read_text())
+    sc = spec.load(path)
+    assert (sc.controller.pd.kp,) == tuple(d["after"]["kp"])
+    assert d["train_after"]["fitness"] <= d["train_before"]["fitness"]
