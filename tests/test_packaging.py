@@ -77,3 +77,18 @@ def test_the_wheel_runs_simulate_next_to_the_local_torch(tmp_path):
         capture_output=True, text=True, check=True, env=env, cwd=work,
     ).stdout.strip()  # fmt: skip
     assert version.startswith("2.13.0")
+
+
+def test_the_citation_file_parses_and_names_this_version_and_the_paper():
+    import tomllib
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    cff = yaml.safe_load((root / "CITATION.cff").read_text())
+    version = tomllib.loads((root / "pyproject.toml").read_text())["project"]["version"]
+    assert cff["cff-version"] == "1.2.0" and cff["version"] == version
+    paper = cff["preferred-citation"]
+    assert paper["title"].startswith("Adaptive Neural Network Sliding Mode Control")
+    assert [a["family-names"] for a in paper["authors"]] == ["Wang", "Chen", "Wu", "Zhang"]
+    assert (root / "CHANGELOG.md").read_text().startswith("# Changelog")
