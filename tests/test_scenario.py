@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import tomllib
 
 import pytest
 
 from arm_control.errors import ModelError, ScenarioError
-from arm_control.resources import MODELS_DIR
+from arm_control.resources import MINIMAL_SCENARIO, MODELS_DIR
 from arm_control.scenario import spec as scenario
 
 
@@ -130,3 +131,28 @@ def test_replace_keeps_the_checks():
     sc = scenario.load()
     with pytest.raises(ValueError, match="umax"):
         sc.replace(plant={"umax": -1.0})
+
+
+@pytest.mark.parametrize(("timestep", "override"), [("0.002", None), ("0.004", None),
+                                                     ("0.002", 0.0025)])  # fmt: skip
+def test_an_absent_control_dt_is_the_arm_s_own_timestep(tmp_path, timestep, override):
+    # An arm file with a 2 ms timestep (as public model collections ship many) runs without
+    # editing the scenario: the law then acts at every physics step.
+    text = (
+        (MODELS_DIR / "arm.xml").read_text().replace('timestep="0.001"', f'timestep="{timestep}"')
+    )
+    (tmp_path / "arm2.xml").write_text(text)
+    f = tmp_path / "s.toml"
+    plant = '[plant]\nmodel = "arm2.xml"\n' + (f"timestep = {override}\n" if override else "")
+    f.write_text(plant + "[run]\nduration = 1.0\n")
+    sc = scenario.load(f)
+    h = override if override else float(timestep)
+    assert sc.run.control_dt == h and sc.steps_per_tick == 1 and sc.ticks == round(1.0 / h)
+    # Given, it is kept, and one that is not a multiple is refused with the fix.
+    f.write_text(plant + "[run]\ncontrol_dt = 0.001\n")
+    with pytest.raises(ScenarioError, match=r"set control_dt to a multiple of .*leave it out"):
+        scenario.load(f)
+
+
+def test_the_scenario_init_copies_leaves_control_dt_to_the_arm():
+    assert "control_dt" not in tomllib.loads(MINIMAL_SCENARIO.read_text())["run"]

@@ -15,7 +15,7 @@ import numpy as np
 
 from arm_control import checks, files
 from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
-from arm_control.errors import ModelError, ScenarioError
+from arm_control.errors import ArmControlError, ModelError, ScenarioError
 from arm_control.plant.joints import PerJoint, normalise, per_joint
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
@@ -174,7 +174,8 @@ class Scenario:
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(
                 f"{label}: [run] control_dt = {dt} is not a whole multiple of the timestep "
-                f"{h} s ({arm.timestep_source})"
+                f"{h} s ({arm.timestep_source}); set control_dt to a multiple of {h:g} (or "
+                "leave it out, for the timestep itself)"
             )
         if self.ticks < 1:
             raise ScenarioError(
@@ -412,6 +413,18 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
         scenario = Scenario(name=name, path=path, **tables)
     except ValueError as exc:
         raise ScenarioError(f"{label}: {exc}") from None
+    run = data.get("run")
+    if not (isinstance(run, dict) and "control_dt" in run):
+        # No control_dt given: the law runs at every physics step of the arm's own timestep
+        # (an arm file with a 2 ms timestep is not refused for the 1 ms of the paper's).
+        try:
+            h = scenario.arm.timestep
+        except ArmControlError:
+            h = None  # the arm cannot be read: check() says why
+        if h is not None:
+            scenario = dataclasses.replace(
+                scenario, run=dataclasses.replace(scenario.run, control_dt=float(h))
+            )
     return scenario.check()
 
 
