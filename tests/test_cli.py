@@ -102,7 +102,6 @@ BAD_MJCF = {
         ('name = "x"\n', ["--duration", "-1"], "--duration must be a finite number > 0"),
         ('name = "x"\n', ["--duration", "1e-5"], "shorter than one control tick"),
         ('name = "x"\n', ["--controller", "lqr"], "unknown controller 'lqr'"),
-        ('name = "x"\n', ["--weights", "w.safetensors"], "no controller of this run uses"),
         ('name = "x"\n', ["--plot", "p.xyz"], "--plot"),
         ('name = "x"\n', ["--plot", "noext"], "no extension"),
         ('name = "x"\n', ["--json", "."], "is a folder"),
@@ -150,3 +149,17 @@ def test_spawn_without_rrd_or_display_writes_a_file_and_says_why(tmp_path, capsy
     written = list(tmp_path.glob("arm-control-*.rrd"))
     assert len(written) == 1 and written[0].stat().st_size > 0
     assert "viewer" in err.lower() and "Traceback" not in err
+
+
+def test_weights_a_law_does_not_use_are_a_warning_not_an_error(tmp_path, capsys):
+    # A loop that passes the same flags to every controller keeps working: pd runs, and
+    # one line says that --weights went unused.
+    from arm_control.identification import weights
+    from arm_control.scenario import spec
+
+    shipped = str(weights.default_path(spec.load()))
+    code, _, err = _run(capsys, "simulate", "--controller", "pd", "--duration", "0.05",
+                        "--weights", shipped)  # fmt: skip
+    lines = err.strip().splitlines()
+    assert code == 0 and len(lines) == 1, err
+    assert lines[0].startswith("arm-control simulate: warning: --weights") and "unused" in lines[0]

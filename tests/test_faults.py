@@ -619,7 +619,6 @@ def test_11_spawn_without_rrd_writes_a_fresh_temp_file(tmp_path, capsys, monkeyp
     [
         ("int_tensors", "dtype int64"),
         ("hidden_4.7", "hidden must be an integer"),
-        ("weights_with_pd", "no controller of this run uses"),
         ("controllers_pd_pd", "more than once"),
         ("plot_noext", "no extension"),
     ],
@@ -634,8 +633,6 @@ def test_12_bad_values_are_refused(tmp_path, capsys, case, needle):
     elif case == "hidden_4.7":
         _write_shipped_variant(w, {"architecture.hidden": 4.7})
         argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
-    elif case == "weights_with_pd":
-        argv = [*SIM, "--weights", str(SHIPPED)]
     elif case == "controllers_pd_pd":
         argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,pd", "--no-bound",
                 "--duration", "0.05", "--quiet", "--out-dir", str(tmp_path / "c")]  # fmt: skip

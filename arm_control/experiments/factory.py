@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -130,6 +131,10 @@ ABLATIONS: dict[str, Variant] = {
 }
 
 
+class UnusedOptionWarning(UserWarning):
+    """An option that no part of the run uses (it is ignored, and said so)."""
+
+
 @dataclass(frozen=True)
 class Models:
     """The models the laws are built on, each loaded once per run of many laws.
@@ -178,15 +183,21 @@ class Models:
 
         Raises:
             WeightsError: the network file is missing, corrupt or of another arm.
-            OptionError: `weights` is given but no law of the run uses a network.
+        Warns:
+            UnusedOptionWarning: `weights` is given but no law of the run uses a network.
         """
         need_trained = ablation or any(n in TRAINED_LAWS for n in names)
         need_untrained = ablation or any(n in UNTRAINED_LAWS for n in names)
         if weights is not None and not need_trained:
-            raise OptionError(
-                f"--weights is given but no controller of this run uses the network "
-                f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}"
+            # A warning, not an error: a script that passes the same flags to every
+            # controller (a loop over pd, smc, afsmc) keeps working.
+            warnings.warn(
+                f"--weights {weights} is unused: no controller of this run uses the network "
+                f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}",
+                UnusedOptionWarning,
+                stacklevel=2,
             )
+            weights = None
         trained = untrained = None
         note = None
         if need_trained:
