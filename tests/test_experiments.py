@@ -556,3 +556,42 @@ def test_the_committed_two_link_numbers_are_todays():
         for c in ("afsmc", "pd", "oracle"):
             iae = of_trace(simulate(sc, factory.build(c, sc, models)))["iae"]
             assert iae == pytest.approx(two["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
+
+
+# Issue 24, defect 5: a checkpoint cut at any record boundary, the last episode's own bound
+# included, resumes to the uninterrupted comparison, byte for byte.
+
+
+def _bound_argv(toml: str) -> list[str]:
+    return ["compare", "--scenario", str(ROOT / "scripts" / "scenarios" / toml), "--scenarios",
+            "nominal", "--controllers", "pd", "--duration", "0.3", "--episodes", "2",
+            "--grid-dt", "0.02", "--no-rrd", "--quiet", "--workers", "1"]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "toml", ["paper.toml", pytest.param("two_link.toml", marks=pytest.mark.slow)]
+)
+def test_a_checkpoint_cut_at_every_record_resumes_to_the_uninterrupted_run(tmp_path, capsys, toml):
+    argv = _bound_argv(toml)
+    assert cli.main([*argv, "--out-dir", str(tmp_path / "full")]) == 0
+    want = (tmp_path / "full" / "episodes.jsonl").read_bytes()
+    metrics = json.loads((tmp_path / "full" / "metrics.json").read_text())
+    lines = want.splitlines(keepends=True)
+    kinds = [json.loads(x)["type"] for x in lines]
+    assert kinds == ["header", "episode", "episode", "bound", "bound"]
+    # Every prefix: the header alone, ..., every record (the run was cut while its folder
+    # was written). The own bounds come from the solve cache the first run filled, so
+    # even their solve times are the uninterrupted run's.
+    for k in range(1, len(lines) + 1):
+        out = tmp_path / f"cut{k}"
+        partial = tmp_path / f"cut{k}.partial"
+        partial.mkdir()
+        (partial / "episodes.jsonl").write_bytes(b"".join(lines[:k]))
+        code = cli.main([*argv, "--out-dir", str(out), "--resume"])
+        err = capsys.readouterr().err
+        assert code == 0, (k, err)
+        assert (out / "episodes.jsonl").read_bytes() == want, k
+        got = json.loads((out / "metrics.json").read_text())
+        for key in ("statistics", "own_bounds", "paired", "claims"):
+            assert got[key] == metrics[key], (k, key)
+        assert not partial.exists()

@@ -225,7 +225,8 @@ class Checkpoint:
                 {
                     "type": records_mod.one_of(["bound"]),
                     "scenario": records_mod.one_of(self.options.scenarios),
-                    "episode": records_mod.integer(0, max(self.options.episodes - 1, 0)),
+                    # integer(lo, hi) is [lo, hi): every one of the N episodes has a bound.
+                    "episode": records_mod.integer(0, self.options.episodes),
                     "key": records_mod.text(),
                     "status": records_mod.one_of(["ok", "failed"]),
                     "message": records_mod.text(),

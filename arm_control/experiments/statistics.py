@@ -84,13 +84,17 @@ def episode_records(
             truth = None if models.nominal is None else arms.params(models.nominal, single=False)
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
-            new = [
+            ran = [
                 _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
                 for b in range(len(chunk))
             ]
+            # A chunk cut short in the checkpoint (a write torn between its lines) is run
+            # whole, but only its missing records are saved: the others are there already,
+            # and a second copy would make the checkpoint one that no resume accepts.
+            new = [r for r in ran if r["episode"] not in have]
             if on_records is not None:
                 on_records(new)
-            out.extend(new)
+            out.extend(have.get(r["episode"], r) for r in ran)
         if progress is not None:
             progress(hi - lo)
     return out
