@@ -15,6 +15,8 @@
   on a hidden `.<name>.lock` beside it) from the check to the end of the run; a second run
   on it is refused at once, naming the holder's PID (`lock`, `release_locks`). The refusal
   to replace results without --force is made again at the moment of replacing.
+- No output destroys an input of its run: every input read (`check_input`, and the
+  cache) is checked against the run's outputs (`not_an_output`), --force or not.
 """
 
 from __future__ import annotations
@@ -70,14 +72,76 @@ def check(outputs: Iterable[Output | None], *, force: bool = False, resume_hint:
     """
     seen: dict[Path, str] = {}
     taken: list[Path] = []
+    added = len(_OUTPUTS)
     try:
         for out in outputs:
             if out is not None:
                 _check_one(out, seen, taken, force=force, resume_hint=resume_hint)
+                _OUTPUTS.append(out)
     except BaseException:
+        del _OUTPUTS[added:]
         for lf in taken:
             _release(lf)
         raise
+
+
+#: The outputs of the run in progress (from `check` and `add_output`), until
+#: `release_locks`: every input the run reads is checked against them (`not_an_output`).
+_OUTPUTS: list[Output] = []
+
+
+def add_output(out: Output) -> None:
+    """Count `out` among the run's outputs without the checks of `check` (a folder the run
+    may remove, such as compare's `<out>.partial`), so that no input may lie there."""
+    _OUTPUTS.append(out)
+
+
+def _inside(path: str, folder: str) -> bool:
+    """Whether the real path `path` is `folder` or lies under it (both real paths)."""
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def not_an_output(path: str | os.PathLike[str], what: str) -> None:
+    """Refuse an input of the run that an output of the run would destroy.
+
+    An input may not be an output file (by its real path or, for a second name of the
+    same file, its device and inode), and may not lie in a folder the run writes as a
+    whole (that folder is replaced, and everything in it goes); an input folder (the
+    cache) may not hold such a folder either, or be one.
+
+    Raises:
+        OptionError: naming the output's option, the output and the input.
+    """
+    if not _OUTPUTS:
+        return
+    real = os.path.realpath(path)
+    for out in _OUTPUTS:
+        o = os.path.realpath(out.path)
+        where = f"{out.option} {out.path}"
+        if out.kind == "folder":
+            if _inside(real, o):
+                raise OptionError(
+                    f"{where}: holds the {what} {path} that this run reads, and is replaced "
+                    "as a whole: the run would delete its own input (even with --force); "
+                    "write the results to a folder of their own"
+                )
+            if os.path.isdir(real) and _inside(o, real):
+                raise OptionError(
+                    f"{where}: lies in the {what} {path} that this run reads, and would "
+                    "replace part of it; write the results to a folder of their own"
+                )
+        elif real == o or _same_file(path, out.path):
+            raise OptionError(
+                f"{where}: is the {what} this run reads ({path}); it would be overwritten "
+                "(even with --force); give the output a path of its own"
+            )
+
+
+def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return False
 
 
 def _check_one(
@@ -249,6 +313,8 @@ def release_locks() -> None:
     folders made for them)."""
     for lf in list(_LOCKS):
         _release(lf)
+    # The run is over: its outputs no longer constrain what a next run (in-process) reads.
+    _OUTPUTS.clear()
 
 
 def _release(lf: Path) -> None:
@@ -265,10 +331,25 @@ def check_input(
     """Refuse an input that exists but is not a regular file (a FIFO would block, a device
     such as /dev/zero would be read until memory runs out), or is larger than `limit`
     bytes, before anything reads it. A missing file or a folder is left to the caller, which
-    names it in its own words.
+    names it in its own words. An input that an output of the run would destroy is refused
+    too (`not_an_output`).
 
     Raises:
         error: one line naming the path and what it is.
+        OptionError: an output of the run would destroy the input.
+    """
+    not_an_output(path, what)
+    check_regular(path, what, limit, error)
+
+
+def check_regular(
+    path: str | os.PathLike[str], what: str, limit: int, error: type[Exception] = OptionError
+) -> None:
+    """`check_input` without the check against the run's outputs: for a file the run
+    both reads and writes (a resume file).
+
+    Raises:
+        error: the file exists and is not a regular file, or is larger than `limit` bytes.
     """
     import stat
 

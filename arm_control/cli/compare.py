@@ -248,23 +248,28 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     folder = files.Output("--out-dir", cmd.out_dir, kind="folder", costly=True)
     files.check([folder, json_out], force=cmd.force)
     partial = partial_of(cmd.out_dir)
+    # Removed with --force, and made the results folder on an interrupt: an output too.
+    files.add_output(files.Output("--out-dir", partial, kind="folder"))
     if cmd.resume and not (partial / EPISODES_FILE).is_file():
         raise OptionError(
             f"--resume: {partial / EPISODES_FILE} does not exist; nothing to resume "
             "(run without --resume)"
         )
-    if not cmd.resume and partial.exists():
-        if not cmd.force:
-            raise OptionError(
-                f"{partial} holds an interrupted comparison; pass --resume to continue it "
-                "or --force to start over"
-            )
-        shutil.rmtree(partial)
+    if not cmd.resume and partial.exists() and not cmd.force:
+        raise OptionError(
+            f"{partial} holds an interrupted comparison; pass --resume to continue it "
+            "or --force to start over"
+        )
+    # The inputs are read (and each checked against the outputs) before anything is removed.
     base = common.load_scenario(cmd.scenario, cmd.duration, cmd.seed)
     names = list(cmd.options.controllers)
     models = factory.Models.load(
         base, names, weights=cmd.weights, force=cmd.force_weights, ablation=cmd.options.ablation
     )
+    if cmd.options.cache is not None:
+        files.not_an_output(cmd.options.cache, "cache folder")
+    if not cmd.resume and partial.exists():
+        shutil.rmtree(partial)
     checkpoint = None
     if cmd.options.episodes:
         partial.mkdir(parents=True, exist_ok=True)

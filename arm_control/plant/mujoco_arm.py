@@ -41,6 +41,9 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     included = mjcf_files(p)
     for f in included[1:]:
         files.check_input(f, "file an MJCF includes", MAX_MJCF_BYTES, ModelError)
+    for f in asset_files(p):
+        # Before anything is written: no output of the run may destroy the arm it reads.
+        files.not_an_output(f, "file an MJCF names")
     key = _signature(included)
     model = _MODELS.get(key)
     if model is None:
@@ -449,9 +452,10 @@ def mjcf_files(path: str | Path) -> list[Path]:
     """
     main = Path(path).resolve()
     kept = _FILES.get(main)
-    if kept is not None and _signature(kept[1]) == kept[0]:
+    if kept is not None and _signature(kept[1]) == kept[0] and kept[0] in _ASSETS:
         return list(kept[1])
     seen: list[Path] = []
+    roots: list[ET.Element] = []
 
     def visit(p: Path) -> None:
         if p in seen:
@@ -466,14 +470,66 @@ def mjcf_files(path: str | Path) -> list[Path]:
             root = ET.fromstring(p.read_bytes())
         except (ET.ParseError, OSError):
             return
+        roots.append(root)
         for inc in root.iter("include"):
             name = inc.get("file")
             if name:
                 visit((main.parent / name).resolve())
 
     visit(main)
-    _FILES[main] = (_signature(seen), seen)
+    signature = _signature(seen)
+    _FILES[main] = (signature, seen)
+    # The asset files too, from the same parse (`asset_files`).
+    _ASSETS[signature] = _assets_of(main, roots)
     return list(seen)
+
+
+#: asset_files' answers by the signature of the MJCF's files (found by mjcf_files' parse).
+_ASSETS: dict[tuple[object, ...], list[Path]] = {}
+#: The attributes of MJCF asset elements that name a file, by element.
+ASSET_FILES = {
+    "mesh": ("file",),
+    "texture": ("file", "fileright", "fileleft", "fileup", "filedown", "filefront",
+                "fileback"),
+    "hfield": ("file",),
+    "skin": ("file",),
+    "model": ("file",),
+}  # fmt: skip
+#: The compiler attribute that roots each element's files ("assetdir" roots them all).
+ASSET_DIRS = {"mesh": "meshdir", "skin": "meshdir", "hfield": "meshdir", "texture": "texturedir"}
+
+
+def asset_files(path: str | Path) -> list[Path]:
+    """The files an MJCF's assets name (meshes, textures, height fields, skins, models),
+    in any of its files, resolved as MuJoCo resolves them: against the main file's folder,
+    under the compiler's meshdir, texturedir or assetdir. Read in `mjcf_files`' one parse
+    of each file; a file that cannot be parsed names none (the compile says why).
+    """
+    included = mjcf_files(path)
+    return list(_ASSETS[_signature(included)])
+
+
+def _assets_of(main: Path, roots: list[ET.Element]) -> list[Path]:
+    """The asset files the parsed MJCF files `roots` name (see `asset_files`)."""
+    dirs: dict[str, str] = {}
+    for root in roots:
+        for comp in root.iter("compiler"):
+            for attr in ("assetdir", "meshdir", "texturedir"):
+                value = comp.get(attr)
+                if value is not None:
+                    dirs[attr] = value
+    out: list[Path] = []
+    for root in roots:
+        for tag, attrs in ASSET_FILES.items():
+            sub = ASSET_DIRS.get(tag)
+            folder = dirs.get(sub, dirs.get("assetdir", "")) if sub else ""
+            for el in root.iter(tag):
+                for attr in attrs:
+                    name = el.get(attr)
+                    p = (main.parent / folder / name).resolve() if name else None
+                    if p is not None and p not in out:
+                        out.append(p)
+    return out
 
 
 def mjcf_sha256(path: str | Path) -> str:
