@@ -12,8 +12,10 @@
 - The one exception to atomic writes is an append-only results file (`AppendLog`), written
   line by line and flushed; a reader tolerates its torn last line.
 - One writer at a time: every costly output is held under an advisory lock (`fcntl.flock`
-  on a hidden `.<name>.lock` beside it) from the check to the end of the run; a second run
-  on it is refused at once, naming the holder's PID (`lock`, `release_locks`). The refusal
+  on a hidden `.<name>.lock` beside it, and on the output itself where it exists, so that
+  a second name of one file, a hard link, meets the same lock) from the check to the end
+  of the run; a second run on it is refused at once, naming the holder's PID (`lock`,
+  `release_locks`). The refusal
   to replace results without --force is made again at the moment of replacing.
 - No output destroys an input of its run: every input read (`check_input`, and the
   cache) is checked against the run's outputs (`not_an_output`), --force or not.
@@ -71,12 +73,13 @@ def check(outputs: Iterable[Output | None], *, force: bool = False, resume_hint:
         OptionError: one line naming the option, the path and what to do.
     """
     seen: dict[Path, str] = {}
+    seen_inodes: dict[tuple[int, int], str] = {}
     taken: list[Path] = []
     added = len(_OUTPUTS)
     try:
         for out in outputs:
             if out is not None:
-                _check_one(out, seen, taken, force=force, resume_hint=resume_hint)
+                _check_one(out, seen, seen_inodes, taken, force=force, resume_hint=resume_hint)
                 _OUTPUTS.append(out)
     except BaseException:
         del _OUTPUTS[added:]
@@ -145,7 +148,13 @@ def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
 
 
 def _check_one(
-    out: Output, seen: dict[Path, str], taken: list[Path], *, force: bool, resume_hint: str
+    out: Output,
+    seen: dict[Path, str],
+    seen_inodes: dict[tuple[int, int], str],
+    taken: list[Path],
+    *,
+    force: bool,
+    resume_hint: str,
 ) -> None:
     p = out.path
     where = f"{out.option} {p}"
@@ -153,6 +162,18 @@ def _check_one(
     if key in seen:
         raise OptionError(f"{where}: the same path as {seen[key]}; give each output its own")
     seen[key] = out.option
+    try:
+        st = os.stat(p)
+        inode: tuple[int, int] | None = (st.st_dev, st.st_ino)
+    except OSError:
+        inode = None
+    if inode is not None:
+        if inode in seen_inodes:
+            raise OptionError(
+                f"{where}: the same file as {seen_inodes[inode]} under another name; give "
+                "each output its own"
+            )
+        seen_inodes[inode] = out.option
     _check_name(p, where)
     if out.kind == "folder":
         if p.exists() and not p.is_dir():
@@ -270,7 +291,7 @@ def lock(path: str | os.PathLike[str], where: str | None = None) -> Path:
             f.mkdir()
             made.append(f)
         while True:
-            fh = open(lf, "a+", encoding="utf-8")  # noqa: SIM115
+            fh = _open_lock_file(lf)
             try:
                 fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -298,8 +319,78 @@ def lock(path: str | os.PathLike[str], where: str | None = None) -> Path:
     except OSError as exc:
         _remove_made(made)
         raise OptionError(f"{where}: cannot make its lock file {lf} ({exc.strerror})") from None
+    try:
+        inode = _lock_inode(path, where)
+    except BaseException:
+        fh.close()
+        with contextlib.suppress(OSError):
+            lf.unlink()
+        _remove_made(made)
+        raise
     _LOCKS[lf] = (fh, made)
+    if inode is not None:
+        _INODE_LOCKS[lf] = inode
     return lf
+
+
+#: The output files (and folders) themselves that this process holds: lock file -> the
+#: descriptor `flock`ed on the output, so that a second name (a hard link) meets the lock.
+_INODE_LOCKS: dict[Path, int] = {}
+
+
+def _open_lock_file(lf: Path) -> IO[str]:
+    """The lock file, made if missing; never through a link planted at its name (the PID
+    written into it would truncate the file the link names)."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    return os.fdopen(os.open(lf, flags, 0o666), "r+", encoding="utf-8")
+
+
+def _lock_inode(path: str | os.PathLike[str], where: str) -> int | None:
+    """An exclusive `flock` on the output itself, if it exists: one file under two names
+    (hard links) has two lock files beside it, but one inode.
+
+    Returns:
+        The locked descriptor, or None where there is nothing to lock (a new output).
+
+    Raises:
+        OptionError: another run holds the file under another name (naming its PID where
+            /proc/locks tells it).
+    """
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0) | os.O_NONBLOCK)
+    except OSError:  # missing, or unreadable: the lock beside it stands alone
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        st = os.fstat(fd)
+        os.close(fd)
+        raise OptionError(
+            f"{where}: in use by another run (PID {_flock_holder(st) or 'unknown'}) under "
+            "another name of the same file (a hard link); wait for it to end or write "
+            "elsewhere"
+        ) from None
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _flock_holder(st: os.stat_result) -> str | None:
+    """The PID holding an flock on the file of `st`, from Linux's /proc/locks, or None."""
+    want = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    try:
+        with open("/proc/locks", encoding="ascii", errors="replace") as f:
+            for line in f:
+                parts = line.split()
+                # "1: FLOCK  ADVISORY  WRITE 1234 08:02:56789 0 EOF"
+                if len(parts) > 5 and parts[1] == "FLOCK" and parts[5] == want:
+                    return parts[4]
+    except OSError:
+        pass
+    return None
 
 
 def _remove_made(made: list[Path]) -> None:
@@ -319,6 +410,9 @@ def release_locks() -> None:
 
 def _release(lf: Path) -> None:
     fh, made = _LOCKS.pop(lf)
+    inode = _INODE_LOCKS.pop(lf, None)
+    if inode is not None:
+        os.close(inode)
     with contextlib.suppress(OSError):
         lf.unlink()
     fh.close()

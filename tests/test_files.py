@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
-from cli_contract import check_error, snapshot
+from cli_contract import check_error, child_env, snapshot
 
 from arm_control import files
 from arm_control.cli import main as cli
@@ -188,3 +191,101 @@ def test_the_outputs_of_a_run_no_longer_count_once_it_ends(tmp_path, capsys):
     shutil.copyfile(a / "arm.xml", out / "arm.xml")
     assert _main(capsys, *COMPARE, "--scenario", str(out / "s.toml"),
                  "--out-dir", str(tmp_path / "p"))[0] == 0  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------
+# Defect 4: one file under two names (hard links) is one output: its lock is on the file.
+
+SWEEP = ["sweep", "--n", "4", "--chunk", "2", "--duration", "0.05", "--controller", "pd",
+         "--quiet"]  # fmt: skip
+_HOLD = (
+    "import sys, time; from arm_control import files; files.lock(sys.argv[1]); "
+    "print('held', flush=True); time.sleep(60)"
+)
+
+
+def _holder(path: Path) -> subprocess.Popen:
+    """Another process that holds `path`, as a running command would."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, str(path)], stdout=subprocess.PIPE, text=True,
+        env=child_env(),
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+    return proc
+
+
+@pytest.mark.parametrize("extra", [["--resume"], ["--force"]])
+def test_a_sweep_on_a_second_name_of_a_held_results_file_is_refused(
+    tmp_path, capsys, monkeypatch, extra
+):
+    monkeypatch.chdir(tmp_path)
+    assert _main(capsys, *SWEEP, "--out", "r.jsonl")[0] == 0
+    os.link("r.jsonl", "s.jsonl")
+    proc = _holder(tmp_path / "r.jsonl")
+    try:
+        before = snapshot(tmp_path)
+        start = time.monotonic()
+        code, _, err = _main(capsys, *SWEEP, "--out", "s.jsonl", *extra)
+        line = check_error(code, err, "sweep")
+        assert code == 2 and "in use by another run" in line and "hard link" in line, line
+        assert f"PID {proc.pid}" in line, line
+        assert time.monotonic() - start < 10
+        assert snapshot(tmp_path) == before
+    finally:
+        proc.kill()
+        proc.wait()
+    # Once the holder is gone, the second name is free.
+    assert _main(capsys, *SWEEP, "--out", "s.jsonl", "--resume")[0] == 0
+
+
+@pytest.mark.slow
+def test_two_real_resumes_on_hard_linked_names_never_both_run(tmp_path):
+    """The issue's case: two sweep --resume runs on two names of one results file both ran
+    and left duplicate records that the next resume refused."""
+    env = child_env()
+    run = [sys.executable, "-m", "arm_control", *SWEEP, "--n", "2048", "--chunk", "512",
+           "--duration", "0.5"]  # fmt: skip
+    # The header of the sweep alone: each resume has every chunk to run (seconds).
+    r = subprocess.run([*run, "--n", "1", "--out", str(tmp_path / "one.jsonl")], env=env,
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    import json
+
+    header = json.loads((tmp_path / "one.jsonl").read_text().splitlines()[0]) | {"n": 2048}
+    (tmp_path / "r.jsonl").write_text(json.dumps(header) + "\n")
+    os.link(tmp_path / "r.jsonl", tmp_path / "s.jsonl")
+    procs = []
+    for name in ("r.jsonl", "s.jsonl"):
+        procs.append(subprocess.Popen(
+            [*run, "--out", str(tmp_path / name), "--resume"], env=env,
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        ))  # fmt: skip
+    codes = [(p.wait(timeout=600), p.stderr.read() if p.stderr else "") for p in procs]
+    # One ran; the other was refused, unless it started after the first had ended.
+    assert all(c == 0 or (c == 2 and "in use by another run" in e) for c, e in codes), codes
+    # Either way the file is whole, each record once: a further resume has nothing to run.
+    r = subprocess.run([*run, "--out", str(tmp_path / "s.jsonl"), "--resume"], env=env,
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0 and "nothing to run" in r.stdout, r.stderr
+    lines = (tmp_path / "r.jsonl").read_text().splitlines()
+    assert len(lines) == 1 + 2048
+
+
+def test_two_names_of_one_file_in_one_run_are_one_output(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _main(capsys, *SWEEP, "--out", "r.jsonl", "--json", "r.json")[0] == 0
+    os.link("r.jsonl", "s.json")
+    code, _, err = _main(capsys, *SWEEP, "--out", "r.jsonl", "--json", "s.json", "--resume")
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "the same file as --out" in line, line
+
+
+def test_a_link_planted_at_a_lock_files_name_is_not_written_through(tmp_path, capsys):
+    """The PID goes into the lock file; through a link it would replace another file."""
+    mine = tmp_path / "mine.txt"
+    mine.write_text("keep me\n")
+    (tmp_path / ".r.jsonl.lock").symlink_to(mine)
+    code, _, err = _main(capsys, *SWEEP, "--out", str(tmp_path / "r.jsonl"))
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "lock file" in line, line
+    assert mine.read_text() == "keep me\n"
