@@ -250,10 +250,12 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     partial = partial_of(cmd.out_dir)
     # Removed with --force, and made the results folder on an interrupt: an output too.
     files.add_output(files.Output("--out-dir", partial, kind="folder"))
-    if cmd.resume and not (partial / EPISODES_FILE).is_file():
+    checkpoint_file = partial / EPISODES_FILE
+    if cmd.resume and not (checkpoint_file.exists() or checkpoint_file.is_symlink()):
+        # Only a missing one here: a folder, a device or a file too large is named as such
+        # when the checkpoint is read (`records.read_lines`).
         raise OptionError(
-            f"--resume: {partial / EPISODES_FILE} does not exist; nothing to resume "
-            "(run without --resume)"
+            f"--resume: {checkpoint_file} does not exist; nothing to resume (run without --resume)"
         )
     if not cmd.resume and partial.exists() and not cmd.force:
         raise OptionError(

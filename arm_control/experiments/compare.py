@@ -194,6 +194,13 @@ class Checkpoint:
     # What each kind of record holds: its schema, and how a record of it is kept.
     KINDS = ("episode", "bound")
 
+    def most(self) -> int:
+        """The most records this comparison writes: every controller's episodes and each
+        episode's own bound, on every scenario."""
+        per = sum(self.episodes_of(c) for c in self.options.controllers)
+        bounds = self.options.episodes if self.options.bound else 0
+        return (per + bounds) * len(self.options.scenarios)
+
     def episodes_of(self, controller: str) -> int:
         """How many episodes `controller` runs per scenario."""
         return self.options.episodes
@@ -269,17 +276,7 @@ class Checkpoint:
             self.log.open(fresh=True)
             self.log.write_lines([json.dumps(self.header)])
             return
-        try:
-            data = self.path.read_bytes()
-        except OSError:
-            raise OptionError(
-                f"--resume: {self.path} cannot be read; run without --resume"
-            ) from None
-        good = data.rfind(b"\n") + 1
-        try:
-            lines = [json.loads(x) for x in data[:good].decode("utf-8").splitlines()]
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            raise OptionError(f"--resume: {self.path} is not a comparison checkpoint") from None
+        lines, good = records_mod.read_lines(self.path, "comparison checkpoint", self.most())
         if not lines or lines[0] != self.header:
             raise OptionError(
                 f"--resume: {self.path} was written for another comparison (scenario, seed, "

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from arm_control import checks
@@ -28,6 +30,12 @@ if TYPE_CHECKING:
 
 #: Bytes of one episode record held in memory (parsed JSON, measured 2.7 kB a record).
 RECORD_BYTES = 3_000
+#: The longest line a resume file may have: a record of a seven-hinge arm is about
+#: 1.3 kB of JSON, a single hinge's about 0.8 kB, so this is ten times the largest.
+MAX_LINE_BYTES = 16 << 10
+#: How deeply a line may nest lists and objects: a record holds objects (metrics,
+#: parameters) that hold lists (one value per joint), three levels.
+MAX_DEPTH = 8
 
 #: A check of one value: None if it is good, else what is wrong ("must be a finite number in
 #: [0, 1], got -1", as `checks.problem` words it).
@@ -90,6 +98,93 @@ def text(*, null: bool = False) -> Check:
         return None if isinstance(v, str) else f"{v!r} is not a string"
 
     return check
+
+
+def read_lines(path: Path, what: str, records: int) -> tuple[list[Any], int]:
+    """The lines of a resume file, each parsed as JSON, and the byte length of its whole
+    lines (a last line without its newline, torn by an interruption, is left out).
+
+    The file is checked before it is read: it must be a regular file of at most
+    (`records` + 1) x MAX_LINE_BYTES bytes (the records the run can hold, and the
+    header), so a file of another size is refused without reading it into memory.
+
+    Args:
+        path: the file.
+        what: what it is, for messages ("sweep results file", "comparison checkpoint").
+        records: the most records the run can hold.
+
+    Raises:
+        OptionError: "--resume: <path>: ..." naming what is wrong (missing, a folder, not
+            a regular file, too large, a line too long or nested too deeply, or not JSON),
+            in one line.
+    """
+    import stat
+
+    where = f"--resume: {path}"
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            raise OptionError(
+                f"{where}: is a link to {os.readlink(path)}, which does not exist"
+            ) from None
+        raise OptionError(f"{where}: does not exist; run without --resume to start") from None
+    except OSError as exc:
+        raise OptionError(f"{where}: cannot be read ({exc.strerror})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise OptionError(f"{where}: is a folder, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a named pipe" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
+        raise OptionError(f"{where}: is {kind}, not a {what} (a regular file)")
+    cap = (records + 1) * MAX_LINE_BYTES
+    if st.st_size > cap:
+        raise OptionError(
+            f"{where}: {st.st_size} bytes, more than the {cap} bytes a {what} of {records} "
+            f"records may have ({MAX_LINE_BYTES} bytes a line); not read"
+        )
+    try:
+        with open(path, "rb") as f:
+            data = f.read(cap + 1)
+    except OSError as exc:
+        raise OptionError(f"{where}: cannot be read ({exc.strerror})") from None
+    good = data.rfind(b"\n") + 1
+    out = []
+    for number, raw in enumerate(data[:good].split(b"\n")[:-1], start=1):
+        if len(raw) > MAX_LINE_BYTES:
+            raise OptionError(
+                f"{where} line {number}: {len(raw)} bytes, more than the {MAX_LINE_BYTES} "
+                "bytes a line may have"
+            )
+        try:
+            value = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise OptionError(f"{where} line {number}: not JSON; this is not a {what}") from None
+        except RecursionError:
+            value = None
+            depth = MAX_DEPTH + 1
+        else:
+            depth = _depth(value)
+        if depth > MAX_DEPTH:
+            raise OptionError(
+                f"{where} line {number}: nested more than {MAX_DEPTH} levels deep; no record is"
+            )
+        out.append(value)
+    return out, good
+
+
+def _depth(value: Any) -> int:
+    """How deeply `value` nests lists and dicts (0 for a number or string), without
+    recursion, stopping past MAX_DEPTH."""
+    deepest = 0
+    todo = [(value, 0)]
+    while todo:
+        v, d = todo.pop()
+        if isinstance(v, (list, dict)):
+            d += 1
+            deepest = max(deepest, d)
+            if d <= MAX_DEPTH:
+                todo.extend((x, d) for x in (v.values() if isinstance(v, dict) else v))
+    return deepest
 
 
 @dataclass(frozen=True)
@@ -202,6 +297,8 @@ def params_schema() -> Schema:
 
 
 __all__ = [
+    "MAX_DEPTH",
+    "MAX_LINE_BYTES",
     "RECORD_BYTES",
     "Check",
     "Schema",
@@ -212,6 +309,7 @@ __all__ = [
     "number",
     "one_of",
     "params_schema",
+    "read_lines",
     "scenario_hash",
     "text",
 ]

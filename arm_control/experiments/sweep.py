@@ -216,7 +216,7 @@ class Sweep:
             self.log.write_lines([json.dumps(self.header)])
             self.records = []
             return
-        header, recs, good = read_results(self.out)
+        header, recs, good = read_results(self.out, self.spec.n * len(self.spec.controllers))
         self._check_header(header)
         check_records(recs, self.spec, self.out)
         # A line cut short by the interruption is dropped, so the appended lines follow
@@ -347,34 +347,20 @@ def _names(value: Any) -> str:
     return json.dumps(value)[:80]
 
 
-def read_results(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
+def read_results(path: Path, records: int) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
     """The header, the episode records and the byte length of the whole lines of a file.
 
-    A last line without its newline (torn by an interruption) is left out.
+    A last line without its newline (torn by an interruption) is left out. The file is
+    refused unread past the size `records` records can have (`records.read_lines`).
 
     Raises:
-        OptionError: the file is missing or is not a sweep's results.
+        OptionError: the file is missing, not a regular file, too large, or is not a
+            sweep's results.
     """
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise OptionError(
-            f"--resume: {path} does not exist; run without --resume to start"
-        ) from None
-    except IsADirectoryError:
-        raise OptionError(f"--resume: {path} is a folder, not a results file") from None
-    except OSError as exc:
-        raise OptionError(f"--resume: cannot read {path} ({exc.strerror})") from None
-    good = data.rfind(b"\n") + 1
-    try:
-        lines = data[:good].decode("utf-8").splitlines()
-        parsed = [json.loads(line) for line in lines]
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise OptionError(
-            f"--resume: {path} is not a sweep results file (a line is not JSON)"
-        ) from None
+    what = "sweep results file"
+    parsed, good = records_mod.read_lines(path, what, records)
     if not parsed or not isinstance(parsed[0], dict) or parsed[0].get("type") != "header":
-        raise OptionError(f"--resume: {path} is not a sweep results file (no header line)")
+        raise OptionError(f"--resume: {path} is not a {what} (no header line)")
     return parsed[0], parsed[1:], good
 
 

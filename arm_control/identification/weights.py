@@ -168,6 +168,8 @@ def read(path: str | Path) -> tuple[Network, dict[str, Any]]:
                 raise TypeError(f"{key} must be a JSON object, got {type(meta[key]).__name__}")
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise WeightsError(f"{p}: corrupt metadata ({exc})") from None
+    except RecursionError:  # json recurses into each nested list or object
+        raise WeightsError(f"{p}: corrupt metadata (lists or objects nested too deeply)") from None
     shapes = arch.shapes()
     if set(tensors) != set(shapes):
         raise WeightsError(

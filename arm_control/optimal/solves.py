@@ -68,7 +68,7 @@ class Cache:
             return None
         try:
             value = json.loads(self._path(kind, key).read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):  # a damaged entry is a miss
             self.misses += 1
             return None
         self.hits += 1

@@ -443,6 +443,8 @@ def load(path: str | Path | None = None) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{p}: not valid TOML ({exc})") from None
+    except RecursionError:  # tomllib recurses into each nested array or inline table
+        raise ScenarioError(f"{p}: not valid TOML (arrays or tables nested too deeply)") from None
     if not data:
         # An empty file would silently run every default; saying so is kinder than guessing.
         raise ScenarioError(

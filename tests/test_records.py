@@ -1,0 +1,198 @@
+"""Resume files read back (`experiments.records`): a size cap checked before reading, one-line
+refusals of what a checkpoint is not, and records checked against what physics allows
+(issue 24, class B)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+from cli_contract import check_error
+
+from arm_control.cli import main as cli
+from arm_control.experiments import records
+
+CMP = ["compare", "--scenarios", "nominal", "--controllers", "pd,smc", "--episodes", "4",
+       "--no-bound", "--duration", "0.2", "--quiet", "--no-rrd"]  # fmt: skip
+SWEEP = ["sweep", "--n", "4", "--chunk", "2", "--duration", "0.2", "--controller", "pd",
+         "--quiet"]  # fmt: skip
+
+
+def _main(capsys, *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> bytes:
+    """The checkpoint of a finished statistics comparison."""
+    root = tmp_path_factory.mktemp("ckpt")
+    assert cli.main([*CMP, "--out-dir", str(root / "out")]) == 0
+    return (root / "out" / "episodes.jsonl").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory) -> bytes:
+    """The results file of a finished sweep."""
+    root = tmp_path_factory.mktemp("sweep")
+    assert cli.main([*SWEEP, "--out", str(root / "s.jsonl")]) == 0
+    return (root / "s.jsonl").read_bytes()
+
+
+def _resume_compare(capsys, tmp_path: Path, body: bytes | None) -> tuple[int, str]:
+    partial = tmp_path / "out.partial"
+    partial.mkdir(exist_ok=True)
+    if body is not None:
+        (partial / "episodes.jsonl").write_bytes(body)
+    code, _, err = _main(capsys, *CMP, "--out-dir", str(tmp_path / "out"), "--resume")
+    return code, err
+
+
+def _resume_sweep(capsys, tmp_path: Path, body: bytes) -> tuple[int, str]:
+    (tmp_path / "s.jsonl").write_bytes(body)
+    code, _, err = _main(capsys, *SWEEP, "--out", str(tmp_path / "s.jsonl"), "--resume")
+    return code, err
+
+
+# ---------------------------------------------------------------------------------------
+# Defect 6: a size cap, checked with stat before reading, stated in the message.
+
+
+@pytest.mark.parametrize("command", ["compare", "sweep"])
+def test_a_resume_file_past_its_cap_is_refused_unread(
+    tmp_path, capsys, checkpoint, results, command
+):
+    body = checkpoint if command == "compare" else results
+    path = tmp_path / ("out.partial/episodes.jsonl" if command == "compare" else "s.jsonl")
+    path.parent.mkdir(exist_ok=True)
+    path.write_bytes(body)
+    # A 1 GB tail without a newline, as a torn last line: sparse, so it costs no disk. It
+    # used to be read whole (1.16 GB of memory) and the resume exited 0.
+    with open(path, "r+b") as f:
+        f.truncate(1 << 30)
+    if command == "compare":
+        code, _, err = _main(capsys, *CMP, "--out-dir", str(tmp_path / "out"), "--resume")
+        most = 4 * 2
+    else:
+        code, _, err = _main(capsys, *SWEEP, "--out", str(path), "--resume")
+        most = 4
+    line = check_error(code, err, command)
+    cap = (most + 1) * records.MAX_LINE_BYTES
+    assert code == 2 and f"{1 << 30} bytes, more than the {cap} bytes" in line, line
+    assert f"of {most} records" in line and "not read" in line, line
+    assert path.stat().st_size == 1 << 30
+
+
+def test_a_line_past_its_cap_is_refused_naming_it(tmp_path, capsys, checkpoint):
+    lines = checkpoint.splitlines(keepends=True)
+    rec = json.loads(lines[2])
+    rec["padding"] = "x" * records.MAX_LINE_BYTES
+    body = b"".join([*lines[:2], json.dumps(rec).encode() + b"\n"])
+    code, err = _resume_compare(capsys, tmp_path, body)
+    line = check_error(code, err, "compare")
+    assert code == 2 and "line 3" in line and "bytes a line may have" in line, line
+
+
+@pytest.mark.parametrize("toml", ["paper.toml", "seven_link.toml"])
+def test_a_line_holds_ten_of_the_largest_records(toml):
+    """MAX_LINE_BYTES is stated as ten times the largest record: a sweep's record (the
+    longer kind) of a seven-hinge arm, every number at full length (measured 1284 bytes;
+    916 on one hinge)."""
+    from arm_control.closed_loop.metrics import METRIC_KEYS
+    from arm_control.experiments import statistics
+    from arm_control.scenario import spec
+
+    sc = spec.load(Path(__file__).resolve().parents[1] / "scripts" / "scenarios" / toml)
+    long = 1.2345678901234567e-05
+    rec = {
+        "type": "episode", "scenario": "disturbance", "controller": "afsmc_coupled",
+        "episode": 9_999_999, "status": "diverged", "metrics": dict.fromkeys(METRIC_KEYS, long),
+        "scenario_hash": "0" * 16, "seed": 2**62, "params": statistics.draw(sc, 2, 0).params(1),
+        "t_diverged": long, "reason": "command not finite or beyond 1e10 in actuator units",
+    }  # fmt: skip
+    assert 10 * len(json.dumps(rec)) <= records.MAX_LINE_BYTES
+
+
+# ---------------------------------------------------------------------------------------
+# Defect 7: what a checkpoint is not is said in one line, by what it is.
+
+
+@pytest.mark.parametrize("depth", [20, 5000])
+@pytest.mark.parametrize("command", ["compare", "sweep"])
+def test_a_deeply_nested_line_is_refused_in_one_line(
+    tmp_path, capsys, checkpoint, results, command, depth
+):
+    body = checkpoint if command == "compare" else results
+    lines = body.splitlines(keepends=True)
+    lines[2] = b"[" * depth + b"]" * depth + b"\n"
+    body = b"".join(lines)
+    if command == "compare":
+        code, err = _resume_compare(capsys, tmp_path, body)
+    else:
+        code, err = _resume_sweep(capsys, tmp_path, body)
+    line = check_error(code, err, command)
+    assert code == 2 and "line 3" in line and "nested more than 8 levels" in line, line
+
+
+@pytest.mark.parametrize("case", ["folder", "dev-zero", "fifo", "dangling"])
+def test_a_checkpoint_that_is_not_a_file_is_called_what_it_is(tmp_path, capsys, case):
+    path = tmp_path / "out.partial" / "episodes.jsonl"
+    path.parent.mkdir()
+    if case == "folder":
+        path.mkdir()
+        needle = "is a folder, not a comparison checkpoint"
+    elif case == "dev-zero":
+        path.symlink_to("/dev/zero")
+        needle = "is a device or socket"
+    elif case == "fifo":
+        os.mkfifo(path)
+        needle = "is a named pipe"
+    else:
+        path.symlink_to(tmp_path / "gone.jsonl")
+        needle = "which does not exist"
+    code, err = _resume_compare(capsys, tmp_path, None)
+    line = check_error(code, err, "compare")
+    assert code == 2 and needle in line and "does not exist; nothing" not in line, line
+
+
+# The class: every other file the package parses refuses a deeply nested document in one
+# line too (it gave "unexpected RecursionError").
+
+
+def test_a_deeply_nested_scenario_is_refused_in_one_line(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text("[run]\nduration = 0.1\nx = " + "[" * 5000 + "]" * 5000)
+    code, _, err = _main(capsys, "simulate", "--scenario", str(tmp_path / "s.toml"))
+    line = check_error(code, err, "simulate")
+    assert code == 2 and "nested too deeply" in line, line
+
+
+def test_weights_whose_metadata_nests_deeply_are_refused_in_one_line(tmp_path, capsys):
+    from safetensors import safe_open
+    from safetensors.numpy import load_file, save_file
+
+    from arm_control.identification import weights
+    from arm_control.resources import MODELS_DIR
+
+    shipped = MODELS_DIR / "paper_weights.safetensors"
+    with safe_open(str(shipped), "np") as f:
+        meta = dict(f.metadata())
+    meta[weights.METADATA_KEY] = "[" * 5000 + "]" * 5000
+    save_file(load_file(shipped), str(tmp_path / "w.safetensors"), metadata=meta)
+    code, _, err = _main(capsys, "simulate", "--controller", "afsmc", "--duration", "0.1",
+                         "--weights", str(tmp_path / "w.safetensors"))  # fmt: skip
+    line = check_error(code, err, "simulate")
+    assert code == 2 and "nested too deeply" in line, line
+
+
+def test_a_deeply_nested_cache_entry_is_a_miss(tmp_path):
+    from arm_control.optimal.solves import Cache
+
+    cache = Cache(tmp_path)
+    cache.put("bound", "ab" * 8, {"iae": 1.0})
+    assert cache.get("bound", "ab" * 8) == {"iae": 1.0}
+    path = next(tmp_path.rglob("*.json"))
+    path.write_text("[" * 5000 + "]" * 5000)
+    assert cache.get("bound", "ab" * 8) is None
