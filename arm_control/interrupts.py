@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from types import FrameType
@@ -92,6 +93,30 @@ def held() -> Iterator[Callable[[], bool]]:
                 signal.raise_signal(got[0])
 
 
+def quit_at_start(name: str) -> Callable[[int, FrameType | None], None]:
+    """The handler of SIGINT and SIGTERM while a command starts (its modules imported).
+
+    A KeyboardInterrupt raised inside the import of an extension module (MuJoCo's, torch's)
+    becomes "ImportError: initialization failed" with a traceback; nothing has been written
+    yet, so the process ends at once, with the command line's one line and exit code
+    (130 after SIGINT, 143 after SIGTERM).
+
+    Args:
+        name: the command, e.g. "arm-control simulate", that starts the line.
+    """
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        term = signum == signal.SIGTERM
+        what = "terminated (SIGTERM)" if term else "interrupted"
+        with contextlib.suppress(Exception):
+            sys.stderr.write(f"{name}: {what}; stopped before it began, nothing was written\n")
+            sys.stderr.flush()
+        os._exit(128 + signum)
+
+    handler.at_start = True  # type: ignore[attr-defined]
+    return handler
+
+
 def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
     """nlpsol options that make IPOPT stop at its next iteration once `pending()` is true.
 
@@ -139,6 +164,7 @@ __all__ = [
     "held",
     "ipopt_stop",
     "pending",
+    "quit_at_start",
     "request_stop",
     "stop_workers",
 ]

@@ -22,13 +22,16 @@ from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import Any
 
-from arm_control import __version__
+from arm_control import __version__, interrupts
 from arm_control.errors import ArmControlError
+from arm_control.outputs import gl
 
 # MuJoCo picks its GL backend when it is first imported, which no command has done yet:
-# without a display, offscreen rendering (simulate --video) needs EGL.
+# without a display, offscreen rendering (simulate --video) needs EGL. A value MuJoCo would
+# refuse at its import is put aside, so that only what renders is refused.
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "egl")
+gl.sanitise()
 
 #: command -> (module under arm_control.cli, one-line help). Each module has
 #: configure(parser) and main(args) -> exit code.
@@ -273,31 +276,53 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = next((a for a in argv if a in COMMANDS), None)
     _terminated[0] = False
     # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
-    # signals are handled from here on: Ctrl-C or SIGTERM there is an interrupt, not a traceback.
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    # signals are handled from here on: Ctrl-C or SIGTERM there ends the process at once
+    # (`interrupts.quit_at_start`), and once the command runs it is an interrupt (`_run_handlers`).
+    quit_now = interrupts.quit_at_start(f"arm-control {command}" if command else "arm-control")
+    previous = signal.signal(signal.SIGTERM, quit_now)
+    previous_int = signal.getsignal(signal.SIGINT)
+    # Ctrl-C while the command runs: KeyboardInterrupt, unless SIGINT is ignored (a
+    # background job) or handled by whoever called main().
+    run_int = previous_int
+    if previous_int in (None, signal.SIG_DFL) or getattr(previous_int, "at_start", False):
+        run_int = signal.default_int_handler
+    if run_int is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, quit_now)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda unraisable: _redeliver(unraisable, hook)
     stdout = sys.stdout
     guard = sys.stdout = _PipeGuard(stdout)  # type: ignore[assignment]
     try:
-        code = _main(argv, command)
+        code = _main(argv, command, run_int)
         # Flushed here, so that a closed pipe shows up now and not at the interpreter's exit.
         guard.flush()
         return EXIT_BROKEN_PIPE if guard.broken and code == 0 else code
     finally:
         sys.stdout = stdout
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
         sys.unraisablehook = hook
 
 
-def _main(argv: list[str], command: str | None) -> int:
+def _run_handlers(run_int: Any) -> None:
+    """The signal handlers of a running command: Ctrl-C is KeyboardInterrupt (`run_int`),
+    SIGTERM Terminated, so that what finished is written."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    signal.signal(signal.SIGINT, run_int)
+
+
+def _main(argv: list[str], command: str | None, run_int: Any = signal.default_int_handler) -> int:
     try:
         args = build_parser(command).parse_args(argv)
+        _no_mujoco_log_file()
     except SystemExit as exc:  # --help, or a usage error already printed as one line
         return int(exc.code or 0)
     except KeyboardInterrupt:
         name = f"arm-control {command}" if command else "arm-control"
         return _interrupted(name, "stopped before it began, nothing was written")
+    finally:
+        _run_handlers(run_int)
     name = f"arm-control {args.command}"
 
     def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
@@ -313,7 +338,6 @@ def _main(argv: list[str], command: str | None) -> int:
     if json_stdout:
         sys.stdout = sys.stderr
     try:
-        _no_mujoco_log_file()
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         # One line whatever the message holds (a line break in a path or a key).

@@ -469,6 +469,9 @@ def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Ren
     about three quarters of a frame on those two, which add only a thin line on the floor.
     """
     # The offscreen buffer grows on a copy, leaving the caller's model as it was.
+    from arm_control.outputs import gl
+
+    gl.check("cannot render offscreen")
     model = copy.copy(model)
     buffer = model.vis.global_
     buffer.offwidth, buffer.offheight = max(width, buffer.offwidth), max(height, buffer.offheight)

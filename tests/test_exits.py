@@ -1,0 +1,84 @@
+"""Issue 24, classes C and D: every exit on time and in one line, whatever the signal or
+the surroundings (a wrong MUJOCO_GL, a bad stdout, a deleted working folder, odd names)."""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from cli_contract import SIGNAL_CODES, Child, check_error, child_env
+
+from arm_control.cli import main as cli
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _main(capsys, *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# ---------------------------------------------------------------------------------------
+# 9. A signal while the command's modules are imported
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_9_a_signal_during_import_mujoco_is_one_line_never_a_traceback(tmp_path, sig):
+    # `import mujoco` runs from about 0.3 s to 0.7 s after start (more under load); a signal
+    # inside it used to give "ImportError: initialization failed" with a traceback, 3 times
+    # in 7. Seeded delays spread over the whole start-up.
+    rng = random.Random(f"import-{int(sig)}")
+    for i in range(10):
+        delay = 0.15 + 0.1 * (i + rng.random())
+        child = Child(["simulate", "--controller", "pd", "--duration", "0.5"], tmp_path)
+        try:
+            child.proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            child.signal(sig)
+        code = child.finish()
+        assert "Traceback" not in child.stderr, (delay, child.stderr)
+        assert code in (0, *SIGNAL_CODES[sig]), (delay, code, child.stderr)
+        if code == SIGNAL_CODES[sig][0]:
+            line = child.stderr.strip().splitlines()[-1]
+            assert line.startswith("arm-control"), line
+            assert ("interrupted;" if sig == signal.SIGINT else "terminated (SIGTERM);") in line
+
+
+# ---------------------------------------------------------------------------------------
+# 15. A MUJOCO_GL that MuJoCo refuses at its import
+
+
+def _bogus_gl(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = child_env() | {"MUJOCO_GL": "bogus"}
+    return subprocess.run(
+        [sys.executable, "-m", "arm_control", *argv],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_15_a_bogus_mujoco_gl_leaves_every_help_and_init_working(tmp_path):
+    for command in cli.COMMANDS:
+        out = _bogus_gl([command, "--help"], tmp_path)
+        assert out.returncode == 0 and out.stderr == "", (command, out.stderr)
+        assert "usage: arm-control" in out.stdout
+    out = _bogus_gl(["init", "arm"], tmp_path)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert (tmp_path / "arm" / "arm.xml").is_file()
+    # What does not render runs as usual.
+    out = _bogus_gl(["simulate", "--controller", "pd", "--duration", "0.05"], tmp_path)
+    assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.slow
+def test_15b_a_bogus_mujoco_gl_refuses_what_renders_in_one_line(tmp_path):
+    out = _bogus_gl(["simulate", "--duration", "0.05", "--video", "v.mp4"], tmp_path)
+    line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 2 and "MUJOCO_GL='bogus' is not a rendering backend" in line
+    assert "egl" in line and not (tmp_path / "v.mp4").exists()
