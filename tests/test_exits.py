@@ -82,3 +82,45 @@ def test_15b_a_bogus_mujoco_gl_refuses_what_renders_in_one_line(tmp_path):
     line = check_error(out.returncode, out.stderr, "simulate")
     assert out.returncode == 2 and "MUJOCO_GL='bogus' is not a rendering backend" in line
     assert "egl" in line and not (tmp_path / "v.mp4").exists()
+
+
+# ---------------------------------------------------------------------------------------
+# 16. A stdout that cannot be written
+
+
+def _with_stdout(redirect: str, argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """`python -m arm_control argv` with stdout redirected by the shell (`>/dev/full`, `>&-`)."""
+    line = f'exec "$@" {redirect}'
+    return subprocess.run(
+        ["sh", "-c", line, "sh", sys.executable, "-m", "arm_control", *argv],
+        cwd=cwd, env=child_env(), stderr=subprocess.PIPE, text=True, timeout=120,
+    )  # fmt: skip
+
+
+SIMULATE_SHORT = ["simulate", "--controller", "pd", "--duration", "0.05"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+@pytest.mark.parametrize("json_dash", [True, False], ids=["json-dash", "tables"])
+def test_16_a_full_stdout_is_one_line_and_the_files_are_written(tmp_path, json_dash):
+    argv = [*SIMULATE_SHORT, "--plot", "p.png"] + (["--json", "-"] if json_dash else [])
+    out = _with_stdout(">/dev/full", argv, tmp_path)
+    if json_dash:  # every other line goes to stderr then; the error is the last one
+        assert "Traceback" not in out.stderr and out.stderr.count("error:") == 1, out.stderr
+        line = out.stderr.strip().splitlines()[-1]
+    else:
+        line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 1 and "cannot write to stdout (No space left on device)" in line
+    assert (tmp_path / "p.png").is_file()
+
+
+@pytest.mark.slow
+def test_16b_a_closed_stdout_refuses_json_dash_and_otherwise_runs(tmp_path):
+    out = _with_stdout(">&-", [*SIMULATE_SHORT, "--json", "-"], tmp_path)
+    line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 2 and "--json -: stdout is closed" in line
+    out = _with_stdout(">&-", [*SIMULATE_SHORT, "--json", "j.json"], tmp_path)
+    assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
+    assert "warning: stdout is closed" in out.stderr
+    assert (tmp_path / "j.json").is_file()

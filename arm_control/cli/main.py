@@ -231,11 +231,17 @@ def _unknown_command(argv: list[str]) -> str | None:
 class _PipeGuard:
     """stdout, where a reader that went away (`simulate | head -1`) stops the printing and
     nothing else: the command goes on and writes every file it was asked for, and `broken`
-    says so at the end. Everything else is the wrapped stream's."""
+    says so at the end. A stdout that cannot be written (`> /dev/full`: `failed` holds why)
+    or that was closed before the start (`closed`) is silenced the same way, and the end
+    says so in one line. Everything else is the wrapped stream's."""
 
     def __init__(self, stream: Any):
-        self._stream = stream
+        #: Whether stdout was closed when the command started (Python then gives None).
+        self.closed = stream is None
+        self._stream = open(os.devnull, "w", encoding="utf-8") if stream is None else stream  # noqa: SIM115
         self.broken = False
+        #: Why a write to stdout failed (e.g. "No space left on device"), or None.
+        self.failed: str | None = None
 
     def _silence(self) -> None:
         self.broken = True
@@ -248,20 +254,29 @@ class _PipeGuard:
         finally:
             os.close(devnull)
 
+    def _failed(self, exc: OSError) -> None:
+        self.failed = self.failed or exc.strerror or str(exc)
+        self._silence()
+        self.broken = False  # not a reader that went away: an error, said at the end
+
     def write(self, text: str) -> int:
-        if not self.broken:
+        if not (self.broken or self.failed):
             try:
                 return int(self._stream.write(text))
             except BrokenPipeError:
                 self._silence()
+            except OSError as exc:
+                self._failed(exc)
         return len(text)
 
     def flush(self) -> None:
-        if not self.broken:
+        if not (self.broken or self.failed):
             try:
                 self._stream.flush()
             except BrokenPipeError:
                 self._silence()
+            except OSError as exc:
+                self._failed(exc)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._stream, name)
@@ -293,9 +308,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     stdout = sys.stdout
     guard = sys.stdout = _PipeGuard(stdout)  # type: ignore[assignment]
     try:
-        code = _main(argv, command, run_int)
+        code = _main(argv, command, run_int, guard)
         # Flushed here, so that a closed pipe shows up now and not at the interpreter's exit.
         guard.flush()
+        if guard.failed:
+            name = f"arm-control {command}" if command else "arm-control"
+            print(
+                f"{name}: error: cannot write to stdout ({guard.failed}); what it was to "
+                "show is lost, the files asked for are written",
+                file=sys.stderr,
+            )
+            return code or EXIT_FAILED
         return EXIT_BROKEN_PIPE if guard.broken and code == 0 else code
     finally:
         sys.stdout = stdout
@@ -312,7 +335,12 @@ def _run_handlers(run_int: Any) -> None:
     signal.signal(signal.SIGINT, run_int)
 
 
-def _main(argv: list[str], command: str | None, run_int: Any = signal.default_int_handler) -> int:
+def _main(
+    argv: list[str],
+    command: str | None,
+    run_int: Any = signal.default_int_handler,
+    guard: _PipeGuard | None = None,
+) -> int:
     try:
         args = build_parser(command).parse_args(argv)
         _no_mujoco_log_file()
@@ -335,6 +363,11 @@ def _main(argv: list[str], command: str | None, run_int: Any = signal.default_in
     # line of the command goes to stderr.
     json_stdout = getattr(args, "json", None) == "-"
     real_stdout = sys.stdout
+    if guard is not None and guard.closed:
+        if json_stdout:
+            print(f"{name}: error: --json -: stdout is closed; name a file", file=sys.stderr)
+            return EXIT_INPUT
+        print(f"{name}: warning: stdout is closed; what it would show is dropped", file=sys.stderr)
     if json_stdout:
         sys.stdout = sys.stderr
     try:
