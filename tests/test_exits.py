@@ -124,3 +124,29 @@ def test_16b_a_closed_stdout_refuses_json_dash_and_otherwise_runs(tmp_path):
     assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
     assert "warning: stdout is closed" in out.stderr
     assert (tmp_path / "j.json").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 18. A working folder deleted under the shell
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--controller", "pd", "--duration", "0.05", "--json", "j.json"],
+        ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound", "--quiet"],
+        ["sweep", "--n", "2", "--duration", "0.05", "--controller", "pd", "--out", "s.jsonl"],
+        ["identify", "--generations", "2", "--population", "4", "--out", "/tmp/never.st"],
+        ["init", "arm"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_18_a_deleted_working_folder_is_said_in_one_line(tmp_path, capsys, monkeypatch, argv):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    monkeypatch.setenv("PWD", str(gone))
+    gone.rmdir()
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, argv[0])
+    assert code == 2 and f"the working folder {gone} no longer exists" in line

@@ -228,6 +228,23 @@ def _unknown_command(argv: list[str]) -> str | None:
     return f"arm-control: error: unknown command {words[0]!r}{hint}"
 
 
+def _deleted_working_folder() -> str | None:
+    """What to say when the working folder was deleted (by another program, while the
+    shell was in it), or None: every relative path would fail later without a name, and
+    torch's import dies in oneMKL, so this is said first, in one line."""
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        # The shell's $PWD names it, unless it was changed since.
+        pwd = os.environ.get("PWD", "")
+        where = f" {pwd}" if pwd and not os.path.isdir(pwd) else ""
+        return (
+            f"the working folder{where} no longer exists (it was deleted); cd to a folder "
+            "that exists and run again"
+        )
+    return None
+
+
 class _PipeGuard:
     """stdout, where a reader that went away (`simulate | head -1`) stops the printing and
     nothing else: the command goes on and writes every file it was asked for, and `broken`
@@ -289,6 +306,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(unknown, file=sys.stderr)
         return EXIT_INPUT
     command = next((a for a in argv if a in COMMANDS), None)
+    gone = _deleted_working_folder()
+    if gone:
+        name = f"arm-control {command}" if command else "arm-control"
+        print(f"{name}: error: {gone}", file=sys.stderr)
+        return EXIT_INPUT
     _terminated[0] = False
     # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
     # signals are handled from here on: Ctrl-C or SIGTERM there ends the process at once
