@@ -165,6 +165,23 @@ def _check_writable(folder: Path, where: str) -> None:
         Path(tmp).unlink(missing_ok=True)
 
 
+def unusable_folder(folder: Path) -> str | None:
+    """Why files cannot be kept in `folder` (e.g. "/x is not a folder"), or None if they can:
+    the folder, or the nearest folder above it that exists, is a folder this user may
+    write. Nothing is made (for a default folder, such as a cache, that may be done without).
+    """
+    existing = folder
+    while not existing.exists() and existing.parent != existing:
+        if existing.is_symlink():
+            return f"{existing} is a dangling symbolic link"
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{existing} is not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{existing} is not writable"
+    return None
+
+
 #: The locks this process holds: lock file -> (open file, folders made for it).
 _LOCKS: dict[Path, tuple[IO[str], list[Path]]] = {}
 

@@ -150,3 +150,42 @@ def test_18_a_deleted_working_folder_is_said_in_one_line(tmp_path, capsys, monke
     code, _, err = _main(capsys, *argv)
     line = check_error(code, err, argv[0])
     assert code == 2 and f"the working folder {gone} no longer exists" in line
+
+
+# ---------------------------------------------------------------------------------------
+# 22. A default cache or config folder that cannot be written
+
+
+def test_22_an_unwritable_default_cache_runs_without_it_and_warns_once(
+    tmp_path, capsys, monkeypatch
+):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    monkeypatch.delenv("ARM_CONTROL_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(a_file))
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--duration", "0.5",
+            "--episodes", "2", "--quiet", "--no-rrd", "--out-dir", str(tmp_path / "c")]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 0, err
+    warned = [ln for ln in err.splitlines() if "cache" in ln]
+    assert len(warned) == 1 and warned[0].startswith("arm-control compare: warning:"), err
+    assert f"{a_file} is not a folder" in warned[0] and "--cache" not in err.split("(name")[0]
+    assert (tmp_path / "c" / "report.md").is_file()
+    # A cache the user named is still refused when it cannot be written.
+    argv[-1] = str(tmp_path / "d")
+    code, _, err = _main(capsys, *argv, "--cache", str(a_file / "sub"))
+    assert code == 2 and "--cache" in check_error(code, err, "compare")
+
+
+@pytest.mark.slow
+def test_22b_an_unwritable_matplotlib_folder_adds_nothing_to_stderr(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    env = {k: v for k, v in child_env().items() if not k.startswith(("XDG_", "MPL"))}
+    env["HOME"] = str(a_file)
+    out = subprocess.run(
+        [sys.executable, "-m", "arm_control", *SIMULATE_SHORT, "--plot", "p.png"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert (tmp_path / "p.png").is_file()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,17 +131,36 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def cache_of(args: argparse.Namespace) -> str | None:
-    """The cache folder the options name: --cache, none with --no-cache, else the default."""
-    from arm_control.optimal.solves import default_cache_dir
+    """The cache folder the options name: --cache, none with --no-cache, else the default
+    (or none, with one warning, where the default cannot be written: a read-only $HOME)."""
 
     if args.no_cache:
         if args.cache:
             raise OptionError("--cache and --no-cache contradict each other; give one")
         return None
-    folder = Path(args.cache) if args.cache else default_cache_dir()
+    if not args.cache:
+        return default_cache()
+    folder = Path(args.cache)
     if folder.exists() and not folder.is_dir():
         raise OptionError(f"--cache {folder}: exists and is not a folder")
     return str(folder)
+
+
+def default_cache() -> str | None:
+    """The default cache folder (`solves.default_cache_dir`), or None with one warning
+    where it cannot be written: the run goes on without a cache, as with --no-cache."""
+    from arm_control.optimal import solves
+
+    folder = solves.default_cache_dir()
+    why = files.unusable_folder(folder)
+    if why is None:
+        return str(folder)
+    warnings.warn(
+        f"the default cache {folder} cannot be used ({why}); running without a cache "
+        "(name one with --cache DIR)",
+        stacklevel=2,
+    )
+    return None
 
 
 def add_figure_format(p: argparse.ArgumentParser) -> None:
@@ -174,6 +194,7 @@ def options(args: argparse.Namespace) -> CompareCommand:
             threads=args.threads,
             workers=args.workers,
             cache=cache_of(args),
+            cache_optional=not args.cache,
             ray=args.ray,
         ),
         scenario=args.scenario,

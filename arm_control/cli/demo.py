@@ -18,7 +18,6 @@ from pathlib import Path
 from arm_control.cli import compare as compare_cli
 from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
-from arm_control.optimal.solves import default_cache_dir
 from arm_control.outputs import report
 
 #: The scratch folder demo replaces at every run.
@@ -73,7 +72,8 @@ def main(args: argparse.Namespace) -> int:
             scenarios=DEMO_SCENARIOS,
             controllers=DEMO_CONTROLLERS,
             episodes=EPISODES,
-            cache=str(default_cache_dir()),
+            cache=compare_cli.default_cache(),
+            cache_optional=True,
         ),
         out_dir=Path(args.out_dir),
         quiet=args.quiet,

@@ -228,6 +228,39 @@ def _unknown_command(argv: list[str]) -> str | None:
     return f"arm-control: error: unknown command {words[0]!r}{hint}"
 
 
+def _matplotlib_config() -> None:
+    """Point matplotlib at a fresh temporary folder (MPLCONFIGDIR) when its config or cache
+    folder cannot be written (a read-only $HOME, XDG_CACHE_HOME naming a file): matplotlib
+    would do the same, but with two lines of its own on stderr. Removed at exit."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return
+    from pathlib import Path
+
+    from arm_control import files
+
+    try:
+        home = Path.home()
+    except (KeyError, RuntimeError):  # no home folder at all
+        home = None
+    bases = [os.environ.get("XDG_CONFIG_HOME"), os.environ.get("XDG_CACHE_HOME")]
+    defaults = [".config", ".cache"]
+    folders = []
+    for base, default in zip(bases, defaults, strict=True):
+        if base:
+            folders.append(Path(base) / "matplotlib")
+        elif home is not None:
+            folders.append(home / default / "matplotlib")
+    if home is not None and all(files.unusable_folder(f) is None for f in folders):
+        return
+    import atexit
+    import shutil
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="arm-control-matplotlib-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    os.environ["MPLCONFIGDIR"] = folder
+
+
 def _deleted_working_folder() -> str | None:
     """What to say when the working folder was deleted (by another program, while the
     shell was in it), or None: every relative path would fail later without a name, and
@@ -311,6 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         name = f"arm-control {command}" if command else "arm-control"
         print(f"{name}: error: {gone}", file=sys.stderr)
         return EXIT_INPUT
+    _matplotlib_config()
     _terminated[0] = False
     # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
     # signals are handled from here on: Ctrl-C or SIGTERM there ends the process at once

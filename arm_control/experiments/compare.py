@@ -77,6 +77,8 @@ class CompareOptions:
         workers: processes for the MPC's episodes and the episodes' bounds, 0 for one per
             core.
         cache: the folder of the content-keyed cache of solves (None: no cache).
+        cache_optional: the cache is the default one, not named by the user: a write that
+            fails drops it with one warning instead of stopping the run.
         ray: solve the MPC's episodes and the bounds as Ray tasks at this address ("local",
             "auto", "ray://host:port" or "host:port"; `experiments.distributed`), or None.
     """
@@ -92,6 +94,7 @@ class CompareOptions:
     threads: int = 0
     workers: int = 0
     cache: str | None = None
+    cache_optional: bool = False
     ray: str | None = None
 
     def __post_init__(self) -> None:
@@ -368,7 +371,7 @@ def compare(
         if options.episodes:
             from arm_control.optimal.solves import Cache
 
-            cache = Cache(options.cache)
+            cache = Cache(options.cache, optional=options.cache_optional)
             n, workers = options.episodes, options.n_workers
             on_ray = options.ray is not None
             if on_ray:

@@ -51,12 +51,15 @@ class Cache:
 
     Attributes:
         hits, misses: lookups answered and not, since creation.
+        optional: the default cache, not one the user named: a write that fails drops the
+            cache with one warning (the run goes on without it) instead of stopping the run.
     """
 
-    def __init__(self, folder: str | os.PathLike[str] | None):
+    def __init__(self, folder: str | os.PathLike[str] | None, *, optional: bool = False):
         self.folder = None if folder is None else Path(folder)
         self.hits = 0
         self.misses = 0
+        self.optional = optional
 
     def _path(self, kind: str, key: str) -> Path:
         assert self.folder is not None
@@ -80,12 +83,20 @@ class Cache:
             return
         path = self._path(kind, key)
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OptionError(
-                f"--cache {self.folder}: cannot write there ({exc.strerror or exc})"
-            ) from None
-        files.write_text(path, json.dumps(value, sort_keys=True))
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OptionError(
+                    f"--cache {self.folder}: cannot write there ({exc.strerror or exc})"
+                ) from None
+            files.write_text(path, json.dumps(value, sort_keys=True))
+        except OptionError as exc:
+            if not self.optional:
+                raise
+            import warnings
+
+            warnings.warn(f"{exc}; going on without a cache", stacklevel=2)
+            self.folder = None
 
 
 #: BLAS and OpenMP thread counts of each worker: one, as the workers are one per core.
