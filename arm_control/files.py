@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
 import tempfile
@@ -33,6 +34,28 @@ from arm_control.errors import OptionError
 
 #: The figure formats matplotlib writes here.
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+#: The longest file name (one path component) the file systems here take, bytes.
+NAME_MAX = 255
+#: The suffix of the folder where an interrupted folder output keeps what it finished.
+PARTIAL = ".partial"
+
+
+def short_name(name: str, room: int) -> str:
+    """`name` if it takes at most `room` bytes, else its start and a hash of the whole name
+    (so still one name per output): for the hidden temporary and lock names made from an
+    output's name, which must fit NAME_MAX however long a legal name the user gave.
+
+    Args:
+        name: a file name (one component).
+        room: bytes it may take.
+    """
+    raw = os.fsencode(name)
+    if len(raw) <= room:
+        return name
+    digest = hashlib.sha256(raw).hexdigest()[:16]
+    # fsdecode keeps a multibyte character cut in two as the same bytes (surrogateescape).
+    return f"{os.fsdecode(raw[: max(0, room - 17)])}~{digest}"
 
 
 @dataclass(frozen=True)
@@ -93,6 +116,11 @@ def _check_one(
     if out.kind == "folder":
         if p.exists() and not p.is_dir():
             raise OptionError(f"{where}: exists and is not a folder")
+        if len(os.fsencode(Path(os.path.abspath(p)).name + PARTIAL)) > NAME_MAX:
+            raise OptionError(
+                f"{where}: a name over {NAME_MAX - len(PARTIAL)} bytes leaves no room for "
+                f"<name>{PARTIAL}, where an interrupted run keeps what it finished; shorten it"
+            )
         real, cwd = os.path.realpath(p), os.path.realpath(os.getcwd())
         if real == cwd or cwd.startswith(real.rstrip(os.sep) + os.sep):
             raise OptionError(
@@ -119,11 +147,22 @@ def _check_one(
         raise OptionError(f"{where}: exists and holds results; pass --force to replace it{also}")
 
 
+def check_name(p: Path, where: str) -> None:
+    """Every component of the path fits the file system, and no folder above is a loop.
+
+    Raises:
+        OptionError: naming `where` and what is wrong.
+    """
+    _check_name(p, where)
+
+
 def _check_name(p: Path, where: str) -> None:
-    """Every component of the path fits the file system, and no folder above is a loop."""
     for part in Path(os.path.abspath(p)).parts:
-        if len(os.fsencode(part)) > 255:
-            raise OptionError(f"{where}: a path component is longer than 255 bytes")
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise OptionError(
+                f"{where}: a path component is longer than {NAME_MAX} bytes "
+                f"({len(os.fsencode(part))}), more than a file name may have"
+            )
     try:
         os.path.realpath(p, strict=False)
         parent = Path(os.path.abspath(p)).parent
@@ -192,7 +231,7 @@ def lock_file(path: str | os.PathLike[str]) -> Path:
     p = Path(os.path.abspath(path))
     if not p.name:
         raise OptionError(f"{path}: names the root folder; name a file or folder in it")
-    return Path(os.path.realpath(p.parent)) / f".{p.name}.lock"
+    return Path(os.path.realpath(p.parent)) / f".{short_name(p.name, NAME_MAX - 6)}.lock"
 
 
 def lock(path: str | os.PathLike[str], where: str | None = None) -> Path:
@@ -326,7 +365,9 @@ def atomic_write(
         raise OptionError(f"{path}: exists and is not a regular file; will not replace it")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        # mkstemp adds 8 characters between prefix and suffix.
+        prefix = f".{short_name(path.name, NAME_MAX - 14)}."
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
     except OSError as exc:
         raise OptionError(f"{path}: cannot write ({exc.strerror})") from None
     os.close(fd)
@@ -356,7 +397,8 @@ def _link_new(tmp: Path, path: Path) -> None:
     try:
         os.link(tmp, path)
     except FileExistsError:
-        kept = path.with_name(f"{path.stem}-{os.getpid()}{path.suffix}")
+        tag = f"-{os.getpid()}{path.suffix}"
+        kept = path.with_name(short_name(path.stem, NAME_MAX - len(tag)) + tag)
         os.replace(tmp, kept)
         raise OptionError(
             f"{path}: a file appeared there during this run; not replaced without --force; "
@@ -400,8 +442,9 @@ def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path
     # Whether `path` holds results is checked at the moment of replacing (below), so that
     # what this run writes is kept in `<path>.partial` if it may not replace them.
     path.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".stage"))
-    partial = path.with_name(path.name + ".partial")
+    hidden = short_name(path.name, NAME_MAX - 16)  # with ".", ".", 8 random, ".stage"
+    stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{hidden}.", suffix=".stage"))
+    partial = path.with_name(path.name + PARTIAL)
 
     def keep_partial() -> None:
         shutil.rmtree(partial, ignore_errors=True)
@@ -432,7 +475,8 @@ def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path
             )
         old = None
         if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            tag = f".old-{os.getpid()}"
+            old = path.with_name(f".{short_name(path.name, NAME_MAX - 1 - len(tag))}{tag}")
             os.replace(path, old)
         os.replace(stage, path)
         if old is not None:

@@ -189,3 +189,52 @@ def test_22b_an_unwritable_matplotlib_folder_adds_nothing_to_stderr(tmp_path):
     )  # fmt: skip
     assert out.returncode == 0 and out.stderr == "", out.stderr
     assert (tmp_path / "p.png").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 20. Names: as long as the file system takes, and no longer
+
+
+def test_20_init_with_a_name_past_255_bytes_is_one_line(tmp_path, capsys):
+    code, _, err = _main(capsys, "init", str(tmp_path / ("a" * 256)))
+    line = check_error(code, err, "init")
+    assert code == 2 and "longer than 255 bytes (256)" in line and "unexpected" not in line
+
+
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["simulate", "--controller", "pd", "--duration", "0.05", "--json"], "j" * 250 + ".json"),
+        (["simulate", "--controller", "pd", "--duration", "0.05", "--plot"], "p" * 251 + ".png"),
+        (
+            ["sweep", "--n", "2", "--duration", "0.05", "--controller", "pd", "--quiet", "--out"],
+            "s" * 249 + ".jsonl",
+        ),  # fmt: skip
+        (
+            ["identify", "--generations", "2", "--population", "4", "--quiet", "--out"],
+            "w" * 243 + ".safetensors",
+        ),  # fmt: skip
+    ],
+    ids=["json", "plot", "sweep-out", "identify-out"],
+)
+def test_20b_a_legal_name_of_255_bytes_is_written(tmp_path, capsys, argv, name):
+    assert len(name) == 255
+    code, _, err = _main(capsys, *argv, str(tmp_path / name))
+    assert code == 0, err
+    assert (tmp_path / name).is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name], "a temporary or lock file left"
+
+
+def test_20c_a_folder_output_too_long_for_its_partial_is_refused_up_front(tmp_path, capsys):
+    out = tmp_path / ("c" * 250)
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.1", "--quiet", "--out-dir", str(out)]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, "compare")
+    assert code == 2 and "no room for <name>.partial" in line
+    assert list(tmp_path.iterdir()) == []
+    # One that leaves room (247 bytes) is written.
+    out = tmp_path / ("c" * 247)
+    code, _, err = _main(capsys, *argv[:-1], str(out))
+    assert code == 0, err
+    assert (out / "report.md").is_file()

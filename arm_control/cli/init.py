@@ -11,7 +11,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from arm_control import resources
+from arm_control import files, resources
 from arm_control.errors import OptionError
 
 #: The name of the scenario file in DIR.
@@ -67,6 +67,9 @@ def init(opts: InitOptions) -> list[Path]:
 
 
 def main(args: argparse.Namespace) -> int:
+    # A name no file system takes (a component over 255 bytes) is named as such, before
+    # anything is made.
+    files.check_name(Path(args.folder), str(args.folder))
     written = init(InitOptions(Path(args.folder), force=args.force))
     for path in written:
         print(f"wrote {path}")

@@ -749,9 +749,12 @@ def _write_atomically(out: Path, write: Callable[[str], int], clip: _Clip) -> Vi
     # A hidden name, like every other writer's temporary file (a SIGKILL leaves it unseen);
     # the extension last, since it tells the encoder the container.
     try:
-        fd, tmp = tempfile.mkstemp(
-            dir=out.parent, prefix=f".{out.name}.", suffix=f".tmp{out.suffix}"
-        )
+        from arm_control.files import NAME_MAX, short_name
+
+        suffix = f".tmp{out.suffix}"
+        # mkstemp adds 8 characters between prefix and suffix.
+        prefix = f".{short_name(out.name, NAME_MAX - 10 - len(suffix))}."
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=prefix, suffix=suffix)
     except OSError as exc:
         raise OptionError(f"{out}: cannot write ({exc.strerror})") from None
     os.close(fd)
