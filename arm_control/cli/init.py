@@ -148,6 +148,9 @@ def _write_new(folder: Path, todo: dict[str, Path]) -> list[Path]:
 
 
 def main(args: argparse.Namespace) -> int:
+    # A name no file system takes (a component over 255 bytes) is named as such, before
+    # anything is made.
+    files.check_name(Path(args.folder), str(args.folder))
     written = init(InitOptions(Path(args.folder), force=args.force))
     for path in written:
         print(f"wrote {path}")

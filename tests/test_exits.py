@@ -1,0 +1,240 @@
+"""Issue 24, classes C and D: every exit on time and in one line, whatever the signal or
+the surroundings (a wrong MUJOCO_GL, a bad stdout, a deleted working folder, odd names)."""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from cli_contract import SIGNAL_CODES, Child, check_error, child_env
+
+from arm_control.cli import main as cli
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _main(capsys, *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# ---------------------------------------------------------------------------------------
+# 9. A signal while the command's modules are imported
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_9_a_signal_during_import_mujoco_is_one_line_never_a_traceback(tmp_path, sig):
+    # `import mujoco` runs from about 0.3 s to 0.7 s after start (more under load); a signal
+    # inside it used to give "ImportError: initialization failed" with a traceback, 3 times
+    # in 7. Seeded delays spread over the whole start-up.
+    rng = random.Random(f"import-{int(sig)}")
+    for i in range(10):
+        delay = 0.15 + 0.1 * (i + rng.random())
+        child = Child(["simulate", "--controller", "pd", "--duration", "0.5"], tmp_path)
+        try:
+            child.proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            child.signal(sig)
+        code = child.finish()
+        assert "Traceback" not in child.stderr, (delay, child.stderr)
+        assert code in (0, *SIGNAL_CODES[sig]), (delay, code, child.stderr)
+        if code == SIGNAL_CODES[sig][0]:
+            line = child.stderr.strip().splitlines()[-1]
+            assert line.startswith("arm-control"), line
+            assert ("interrupted;" if sig == signal.SIGINT else "terminated (SIGTERM);") in line
+
+
+# ---------------------------------------------------------------------------------------
+# 15. A MUJOCO_GL that MuJoCo refuses at its import
+
+
+def _bogus_gl(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = child_env() | {"MUJOCO_GL": "bogus"}
+    return subprocess.run(
+        [sys.executable, "-m", "arm_control", *argv],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_15_a_bogus_mujoco_gl_leaves_every_help_and_init_working(tmp_path):
+    for command in cli.COMMANDS:
+        out = _bogus_gl([command, "--help"], tmp_path)
+        assert out.returncode == 0 and out.stderr == "", (command, out.stderr)
+        assert "usage: arm-control" in out.stdout
+    out = _bogus_gl(["init", "arm"], tmp_path)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert (tmp_path / "arm" / "arm.xml").is_file()
+    # What does not render runs as usual.
+    out = _bogus_gl(["simulate", "--controller", "pd", "--duration", "0.05"], tmp_path)
+    assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.slow
+def test_15b_a_bogus_mujoco_gl_refuses_what_renders_in_one_line(tmp_path):
+    out = _bogus_gl(["simulate", "--duration", "0.05", "--video", "v.mp4"], tmp_path)
+    line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 2 and "MUJOCO_GL='bogus' is not a rendering backend" in line
+    assert "egl" in line and not (tmp_path / "v.mp4").exists()
+
+
+# ---------------------------------------------------------------------------------------
+# 16. A stdout that cannot be written
+
+
+def _with_stdout(redirect: str, argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """`python -m arm_control argv` with stdout redirected by the shell (`>/dev/full`, `>&-`)."""
+    line = f'exec "$@" {redirect}'
+    return subprocess.run(
+        ["sh", "-c", line, "sh", sys.executable, "-m", "arm_control", *argv],
+        cwd=cwd, env=child_env(), stderr=subprocess.PIPE, text=True, timeout=120,
+    )  # fmt: skip
+
+
+SIMULATE_SHORT = ["simulate", "--controller", "pd", "--duration", "0.05"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+@pytest.mark.parametrize("json_dash", [True, False], ids=["json-dash", "tables"])
+def test_16_a_full_stdout_is_one_line_and_the_files_are_written(tmp_path, json_dash):
+    argv = [*SIMULATE_SHORT, "--plot", "p.png"] + (["--json", "-"] if json_dash else [])
+    out = _with_stdout(">/dev/full", argv, tmp_path)
+    if json_dash:  # every other line goes to stderr then; the error is the last one
+        assert "Traceback" not in out.stderr and out.stderr.count("error:") == 1, out.stderr
+        line = out.stderr.strip().splitlines()[-1]
+    else:
+        line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 1 and "cannot write to stdout (No space left on device)" in line
+    assert (tmp_path / "p.png").is_file()
+
+
+@pytest.mark.slow
+def test_16b_a_closed_stdout_refuses_json_dash_and_otherwise_runs(tmp_path):
+    out = _with_stdout(">&-", [*SIMULATE_SHORT, "--json", "-"], tmp_path)
+    line = check_error(out.returncode, out.stderr, "simulate")
+    assert out.returncode == 2 and "--json -: stdout is closed" in line
+    out = _with_stdout(">&-", [*SIMULATE_SHORT, "--json", "j.json"], tmp_path)
+    assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
+    assert "warning: stdout is closed" in out.stderr
+    assert (tmp_path / "j.json").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 18. A working folder deleted under the shell
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--controller", "pd", "--duration", "0.05", "--json", "j.json"],
+        ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound", "--quiet"],
+        ["sweep", "--n", "2", "--duration", "0.05", "--controller", "pd", "--out", "s.jsonl"],
+        ["identify", "--generations", "2", "--population", "4", "--out", "/tmp/never.st"],
+        ["init", "arm"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_18_a_deleted_working_folder_is_said_in_one_line(tmp_path, capsys, monkeypatch, argv):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    monkeypatch.setenv("PWD", str(gone))
+    gone.rmdir()
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, argv[0])
+    assert code == 2 and f"the working folder {gone} no longer exists" in line
+
+
+# ---------------------------------------------------------------------------------------
+# 22. A default cache or config folder that cannot be written
+
+
+def test_22_an_unwritable_default_cache_runs_without_it_and_warns_once(
+    tmp_path, capsys, monkeypatch
+):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    monkeypatch.delenv("ARM_CONTROL_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(a_file))
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--duration", "0.5",
+            "--episodes", "2", "--quiet", "--no-rrd", "--out-dir", str(tmp_path / "c")]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 0, err
+    warned = [ln for ln in err.splitlines() if "cache" in ln]
+    assert len(warned) == 1 and warned[0].startswith("arm-control compare: warning:"), err
+    assert f"{a_file} is not a folder" in warned[0] and "--cache" not in err.split("(name")[0]
+    assert (tmp_path / "c" / "report.md").is_file()
+    # A cache the user named is still refused when it cannot be written.
+    argv[-1] = str(tmp_path / "d")
+    code, _, err = _main(capsys, *argv, "--cache", str(a_file / "sub"))
+    assert code == 2 and "--cache" in check_error(code, err, "compare")
+
+
+@pytest.mark.slow
+def test_22b_an_unwritable_matplotlib_folder_adds_nothing_to_stderr(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    env = {k: v for k, v in child_env().items() if not k.startswith(("XDG_", "MPL"))}
+    env["HOME"] = str(a_file)
+    out = subprocess.run(
+        [sys.executable, "-m", "arm_control", *SIMULATE_SHORT, "--plot", "p.png"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert (tmp_path / "p.png").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 20. Names: as long as the file system takes, and no longer
+
+
+def test_20_init_with_a_name_past_255_bytes_is_one_line(tmp_path, capsys):
+    code, _, err = _main(capsys, "init", str(tmp_path / ("a" * 256)))
+    line = check_error(code, err, "init")
+    assert code == 2 and "longer than 255 bytes (256)" in line and "unexpected" not in line
+
+
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["simulate", "--controller", "pd", "--duration", "0.05", "--json"], "j" * 250 + ".json"),
+        (["simulate", "--controller", "pd", "--duration", "0.05", "--plot"], "p" * 251 + ".png"),
+        (
+            ["sweep", "--n", "2", "--duration", "0.05", "--controller", "pd", "--quiet", "--out"],
+            "s" * 249 + ".jsonl",
+        ),  # fmt: skip
+        (
+            ["identify", "--generations", "2", "--population", "4", "--quiet", "--out"],
+            "w" * 243 + ".safetensors",
+        ),  # fmt: skip
+    ],
+    ids=["json", "plot", "sweep-out", "identify-out"],
+)
+def test_20b_a_legal_name_of_255_bytes_is_written(tmp_path, capsys, argv, name):
+    assert len(name) == 255
+    code, _, err = _main(capsys, *argv, str(tmp_path / name))
+    assert code == 0, err
+    assert (tmp_path / name).is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name], "a temporary or lock file left"
+
+
+def test_20c_a_folder_output_too_long_for_its_partial_is_refused_up_front(tmp_path, capsys):
+    out = tmp_path / ("c" * 250)
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.1", "--quiet", "--out-dir", str(out)]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, "compare")
+    assert code == 2 and "no room for <name>.partial" in line
+    assert list(tmp_path.iterdir()) == []
+    # One that leaves room (247 bytes) is written.
+    out = tmp_path / ("c" * 247)
+    code, _, err = _main(capsys, *argv[:-1], str(out))
+    assert code == 0, err
+    assert (out / "report.md").is_file()
