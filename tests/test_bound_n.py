@@ -110,3 +110,11 @@ def test_expanded_nlp_reaches_the_same_optimum():
     assert plain.success and expanded.success
     np.testing.assert_allclose(expanded.iae, plain.iae, rtol=1e-8)
     np.testing.assert_allclose(expanded.u, plain.u, atol=1e-5 * 14.0)
+
+
+def test_a_replay_mujoco_resets_is_refused_not_counted():
+    # MuJoCo resets a state past 1e10 and steps on from rest: the IAE after it was the
+    # reset arm's, with no word.
+    model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
+    with pytest.raises(ModelError, match=r"bad state at t = 0\.0000 s in the replay"):
+        bn.replay(model, REFERENCE, np.zeros((3, 2)), control_dt=0.01, q0=Q0, v0=[0.0, 1e300])

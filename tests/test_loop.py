@@ -437,3 +437,65 @@ def test_a_small_batch_steps_on_one_thread_and_a_large_one_on_each_core():
     assert batch_threads(100 * ARMS_PER_THREAD, 4) == 4
     assert batch_threads(100 * ARMS_PER_THREAD, 1) == 1
     assert 1 <= batch_threads(100 * ARMS_PER_THREAD, 0)
+
+
+def _bad_start(sc, theta=None, omega=None):
+    """The scenario's arm with an initial state no scenario file may hold (the load
+    refuses it), as an API caller can still build one."""
+    import dataclasses
+
+    arms = Arms.of(sc)
+    if theta is not None:
+        arms = dataclasses.replace(arms, theta0=np.full_like(arms.theta0, theta))
+    if omega is not None:
+        o = np.array(arms.omega0, dtype=float)
+        o[:, -1] = omega
+        arms = dataclasses.replace(arms, omega0=o)
+    return arms
+
+
+@pytest.mark.parametrize(
+    ("where", "state"),
+    [
+        ("paper", {"omega": 1e300}),
+        ("paper", {"theta": 1e20}),
+        ("two_link", {"omega": 1e300}),  # omega = [0, 1e300]
+    ],
+)
+def test_mujoco_resetting_the_start_is_divergence_at_t0(default, where, state):
+    # MuJoCo resets a state past 1e10 in its first step, at t = 0, and the reset state's
+    # clock matches tick 0's: the run used to be "diverged" at its end, its IAE taken
+    # over the arm MuJoCo had put back at rest.
+    from pathlib import Path
+
+    if where == "paper":
+        sc = default.replace(run={"duration": 0.5})
+    else:
+        root = Path(__file__).resolve().parents[1]
+        sc = scenario.load(root / "scripts" / "scenarios" / "two_link.toml")
+        sc = sc.replace(run={"duration": 0.5})
+    arms = _bad_start(sc, **state)
+    law = factory.build("pd", sc, factory.Models.load(sc, ["pd"]))
+    tr = loop.simulate(sc, law, arm=arms)
+    assert tr.status == "diverged" and tr.t_diverged == 0.0 and len(tr.t) == 0
+    assert metrics.of_trace(tr)["iae"] is None
+    batch = loop.run_batch(sc, factory.build("pd", sc, factory.Models.load(sc, ["pd"])), arms)
+    assert batch.status == ["diverged"] and int(batch.done[0]) == 0
+
+
+@pytest.mark.parametrize(
+    ("initial", "message"),
+    [
+        ({"omega": 1e300}, "omega is 1e+300 rad/s, which would carry the arm past"),
+        ({"theta": 1e20}, "theta is 1e+20 rad, beyond the 100 rad"),
+        ({"theta": -100.5}, "theta is -100.5 rad, beyond"),
+        ({"omega": 2.1e5}, "at most 200000 rad/s"),
+    ],
+)
+def test_a_start_no_run_can_begin_from_is_refused_at_load(default, initial, message):
+    import re
+
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        default.replace(initial=initial)
+    # The edge is a start a run can begin from.
+    default.replace(initial={"theta": 100.0, "omega": 2e5})

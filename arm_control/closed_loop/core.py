@@ -48,11 +48,12 @@ from arm_control.closed_loop.trace import Trace
 from arm_control.control import specialise
 from arm_control.control.law import Law
 from arm_control.control.ops import ARRAY, FLOAT, NUMPY, Ops
+from arm_control.scenario import spec
 from arm_control.scenario.arm import Plant
 from arm_control.scenario.spec import Scenario
 from arm_control.signals.sensor import Sensor
 
-DIVERGED_ANGLE = 100.0  # rad: beyond this |theta| an arm is diverged
+DIVERGED_ANGLE = spec.DIVERGED_ANGLE  # rad: beyond this |theta| an arm is diverged
 MAX_CTRL = 1e10  # actuator units: MuJoCo zeroes a larger |ctrl| (mjMAXVAL) with a warning
 
 THETA_RULE = "theta not finite or beyond 100 rad"

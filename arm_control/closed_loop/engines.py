@@ -60,6 +60,12 @@ def control_callback(fn: Any) -> Iterator[None]:
         mujoco.set_mjcb_control(previous)
 
 
+def bad_warnings(data: Any) -> int:
+    """How many times MuJoCo flagged a bad state (BAD_WARNINGS) on `data` since its reset."""
+    w = data.warning
+    return sum(int(w[i].number) for i in range(BAD_WARNINGS.start, BAD_WARNINGS.stop))
+
+
 class Engine(Protocol):
     def advance(self, lo: int, hi: int) -> int:
         """Run ticks lo .. hi - 1; returns the tick reached (hi unless a run stopped)."""
@@ -190,6 +196,9 @@ class MujocoSingle:
             self.inv_gear = 1.0 / arm.gears
         self.callbacks: dict[bool, Any] = {}
         self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
+        #: Whether MuJoCo flagged the state bad in tick 0 (a reset there leaves the clock
+        #: at 0, where tick 0's clock is too, so only its warning tells).
+        self.bad_at_start = False
 
     def _callback(self, chunked: bool) -> Any:
         """The control callback: the law on Python floats (one hinge) or on (1, n) arrays.
@@ -287,12 +296,27 @@ class MujocoSingle:
         if callback is None:
             callback = self.callbacks[chunked] = self._callback(chunked)
         with control_callback(callback):
-            if chunked:
-                self.clock[0] = d.time
-                self.go[0] = True
-                step(m, d, hi - lo)
-            else:
-                self._per_step(lo, hi, step)
+            if lo == 0 and hi > 0:
+                # Tick 0 on its own: MuJoCo resets a bad initial state (not finite, or past
+                # mjMAXVAL) in the first step, to its reset state at t = 0, which no clock
+                # tells from tick 0's; its warning does.
+                if chunked:
+                    self.clock[0] = d.time
+                    self.go[0] = True
+                    step(m, d, 1)
+                else:
+                    self._per_step(0, 1, step)
+                if self.error[0] is None and bad_warnings(d):
+                    self.bad_at_start = True
+                    return 0
+                lo = 1
+            if self.error[0] is None and lo < hi:
+                if chunked:
+                    self.clock[0] = d.time
+                    self.go[0] = True
+                    step(m, d, hi - lo)
+                else:
+                    self._per_step(lo, hi, step)
         exc = self.error[0]
         if exc is not None:
             # The arm as it was when the callback raised: the steps after it held on.
@@ -351,10 +375,12 @@ class MujocoSingle:
             # The last tick's torque, which no later callback stored.
             last = (self.arm.data.qfrc_actuator if p.n_sub == 1 else self.stash[1])[self.dof]
             rec.u[n - 1] = float(last) if self.joints == 1 else last
+        if self.bad_at_start:
+            health.kill(True, 0, BAD_STATE_RULE)
+            return 0
         t = rec.times()
         bad = np.flatnonzero(np.abs(t - np.arange(n) * p.dt) > 0.25 * p.dt)
-        w = self.arm.data.warning
-        warned = any(w[i].number for i in range(BAD_WARNINGS.start, BAD_WARNINGS.stop))
+        warned = bad_warnings(self.arm.data) > 0
         if len(bad) or (warned and health.reason[0] is None):
             k = int(bad[0]) if len(bad) else n
             health.kill(True, k, RESET_RULE if len(bad) else BAD_STATE_RULE)

@@ -33,6 +33,11 @@ from arm_control import checks, interrupts
 from arm_control.errors import ModelError, OptionError
 from arm_control.plant import rigid_body as rb
 
+#: MuJoCo's warnings of a bad state, which it resets (as `closed_loop.engines.BAD_WARNINGS`).
+_BAD_WARNINGS = range(
+    int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL) + 1
+)
+
 
 @dataclass(frozen=True)
 class JointSines:
@@ -454,6 +459,12 @@ def replay(
             mujoco.mj_step(model, data)
             if data.nefc:
                 raise ModelError(f"a constraint acts at t = {data.time:.4f} s in the replay")
+            if any(data.warning[i].number for i in _BAD_WARNINGS):
+                # MuJoCo reset a bad state: the IAE after it would be the reset arm's.
+                raise ModelError(
+                    f"MuJoCo flagged a bad state at t = {k * tree.timestep:.4f} s in the "
+                    "replay and reset it"
+                )
             k += 1
     if trajectory is not None:
         trajectory["t"] = t_steps[::measure_every]

@@ -26,6 +26,9 @@ from arm_control.signals.reference import ReferenceSpec
 from arm_control.signals.sensor import SensorSpec
 
 PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
+#: rad: beyond this |theta| an arm is diverged (the loop's first divergence rule,
+#: `closed_loop.core.DIVERGED_ANGLE`), so no run may start there.
+DIVERGED_ANGLE = 100.0
 
 
 @dataclass(frozen=True)
@@ -187,6 +190,7 @@ class Scenario:
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
                 self._per_joint(arm, table, key)
+        self._check_initial(arm, label)
         for law in dataclasses.fields(self.controller):
             gains = getattr(self.controller, law.name)
             for key in getattr(gains, "PER_JOINT", ()):
@@ -226,6 +230,29 @@ class Scenario:
                 )
             )
         return float(self._per_joint(arm, table, key)[0])
+
+    def _check_initial(self, arm: ResolvedArm, label: str) -> None:
+        """The initial state is one a run can start from, or a one-line ScenarioError: an
+        angle past the divergence rule (the run would be diverged before its first tick),
+        or a velocity that carries the arm past it within the first control tick (MuJoCo
+        resets a state past 1e10 in its first step, and would hide the divergence)."""
+        theta0 = self._per_joint(arm, "initial", "theta")
+        omega0 = self._per_joint(arm, "initial", "omega")
+        dt = self.run.control_dt
+        omega_max = 2 * DIVERGED_ANGLE / dt
+        for i, name in enumerate(arm.joints):
+            joint = f" of joint '{name}'" if arm.n_joints > 1 else ""
+            if not abs(theta0[i]) <= DIVERGED_ANGLE:
+                raise ScenarioError(
+                    f"{label}: [initial] theta{joint} is {theta0[i]:.6g} rad, beyond the "
+                    f"{DIVERGED_ANGLE:g} rad at which a run is diverged"
+                )
+            if not abs(omega0[i]) <= omega_max:
+                raise ScenarioError(
+                    f"{label}: [initial] omega{joint} is {omega0[i]:.6g} rad/s, which would "
+                    f"carry the arm past the {DIVERGED_ANGLE:g} rad divergence rule within "
+                    f"the first control tick ({dt:g} s); at most {omega_max:.6g} rad/s"
+                )
 
     def _check_ranges(self, arm: ResolvedArm, label: str) -> None:
         """The reference's envelope and the initial angle of each limited joint lie in its
