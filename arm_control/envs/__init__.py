@@ -14,9 +14,9 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the installed extras
     raise ImportError("arm_control.envs needs gymnasium: pip install 'arm-control[gym]'") from exc
 
-from arm_control.envs.tracking import TrackingEnv
+from arm_control.envs.tracking import InvalidAction, TrackingEnv
 
-__all__ = ["ENV_ID", "TrackingEnv"]
+__all__ = ["ENV_ID", "InvalidAction", "TrackingEnv"]
 
 #: The registered, versioned id.
 ENV_ID = "arm_control/Tracking-v0"
