@@ -195,3 +195,50 @@ def test_shipped_weights_load_for_the_default_scenario(paper):
     assert abs(f - (-2.0 * 9.8 * 0.4 / (4 / 3 * 2.0 * 0.4**2))) < 0.05
     assert abs(g - 1.0 / (4 / 3 * 2.0 * 0.4**2)) < 0.01
     assert abs(est.a - 11.0) < 0.05
+
+
+def _interrupted_copy(tmp_path):
+    """The shipped weights with the metadata of a search Ctrl-C stopped at 697 of 3000."""
+    network, meta = weights.read(MODELS_DIR / "paper_weights.safetensors")
+    meta = dict(meta, status="interrupted", generations=697)
+    meta["options"] = dict(meta.get("options", {}), generations=3000)
+    out = tmp_path / "partial.safetensors"
+    weights.save(out, network, meta)
+    return out
+
+
+def test_interrupted_weights_are_named_on_the_header_and_refused_by_compare(tmp_path, capsys):
+    # They were taken by simulate and compare without a word, and claims judged on them.
+    from arm_control.cli import main as cli
+
+    partial = _interrupted_copy(tmp_path)
+    said = "identified by a search interrupted at generation 697 of 3000"
+    assert weights.partial_reason(weights.metadata(partial)) == said
+    assert (
+        weights.partial_reason(weights.metadata(MODELS_DIR / "paper_weights.safetensors")) is None
+    )
+    code = cli.main(
+        ["simulate", "--controller", "afsmc", "--weights", str(partial), "--duration", "0.05"]
+    )
+    out = capsys.readouterr().out
+    header = out.splitlines()[0]
+    assert code == 0 and header.startswith("scenario ") and f"warning: the network {said}" in header
+    base = ["compare", "--scenarios", "nominal", "--controllers", "afsmc", "--no-bound",
+            "--no-rrd", "--duration", "0.05", "--quiet", "--weights", str(partial)]  # fmt: skip
+    code = cli.main([*base, "--out-dir", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert code != 0 and not (tmp_path / "c").exists()
+    assert err.count("\n") == 1 and said in err and "--allow-partial-weights" in err
+    assert cli.main([*base, "--out-dir", str(tmp_path / "c"), "--allow-partial-weights"]) == 0
+    out = capsys.readouterr().out
+    assert f"warning: the network {said}" in out.splitlines()[0]
+    # The report names the network and what it is.
+    assert said in (tmp_path / "c" / "report.md").read_text()
+    # sweep, whose statistics are judged as compare's are, refuses them too.
+    sweep = ["sweep", "--n", "2", "--controllers", "afsmc", "--duration", "0.05", "--quiet",
+             "--weights", str(partial), "--out", str(tmp_path / "s.jsonl")]  # fmt: skip
+    assert cli.main(sweep) != 0
+    assert "--allow-partial-weights" in capsys.readouterr().err
+    assert not (tmp_path / "s.jsonl").exists()
+    assert cli.main([*sweep, "--allow-partial-weights"]) == 0
+    assert said in capsys.readouterr().out.splitlines()[0]

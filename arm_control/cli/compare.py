@@ -35,6 +35,7 @@ class CompareCommand:
     scenario: str | None = None
     weights: str | None = None
     force_weights: bool = False
+    allow_partial_weights: bool = False  # use weights whose identification was interrupted
     out_dir: Path = DEFAULT_OUT
     json: Path | None = None
     duration: float | None = None
@@ -67,6 +68,12 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--force-weights",
         action="store_true",
         help="accept weights identified on another arm, with a warning",
+    )
+    p.add_argument(
+        "--allow-partial-weights",
+        action="store_true",
+        help="use weights whose identification was interrupted (their metadata says so), "
+        "with a warning",
     )
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
     p.add_argument(
@@ -179,6 +186,7 @@ def options(args: argparse.Namespace) -> CompareCommand:
         scenario=args.scenario,
         weights=args.weights,
         force_weights=args.force_weights,
+        allow_partial_weights=args.allow_partial_weights,
         out_dir=Path(os.path.normpath(args.out_dir)),
         json=common.path_or_none(args.json),
         duration=args.duration,
@@ -263,7 +271,12 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     base = common.load_scenario(cmd.scenario, cmd.duration, cmd.seed)
     names = list(cmd.options.controllers)
     models = factory.Models.load(
-        base, names, weights=cmd.weights, force=cmd.force_weights, ablation=cmd.options.ablation
+        base,
+        names,
+        weights=cmd.weights,
+        force=cmd.force_weights,
+        ablation=cmd.options.ablation,
+        allow_partial=cmd.allow_partial_weights,
     )
     checkpoint = None
     if cmd.options.episodes:
@@ -278,7 +291,7 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     if cmd.rrd:
         # Imported now (a second), not after an interrupt, which must end within 2 s.
         from arm_control.outputs import recording  # noqa: F401
-    print(common.header(base))
+    print(common.header(base) + models.warning())
     bar = common.progress(cmd.options.work(), cmd.quiet, "compare", unit="run")
     try:
         cmp = compare(base, models, cmd.options, progress=bar.update, checkpoint=checkpoint)

@@ -190,7 +190,7 @@ def run(opts: SimulateOptions) -> int:
 
         # Before the run: a renderer that cannot start is found now, not after it.
         video.check_renderer(sc.model_path)
-    print(common.header(sc))
+    print(common.header(sc) + models.warning())
     try:
         plant = make_plant(sc)
         if opts.viewer:

@@ -40,6 +40,7 @@ class SweepCommand:
     weights: str | None
     force_weights: bool
     ray: str | None
+    allow_partial_weights: bool
     quiet: bool
     argv: tuple[str, ...]
 
@@ -105,6 +106,12 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--force-weights", action="store_true", help="accept weights of another arm, with a warning"
     )
     p.add_argument(
+        "--allow-partial-weights",
+        action="store_true",
+        help="use weights whose identification was interrupted (their metadata says so), "
+        "with a warning",
+    )
+    p.add_argument(
         "--ray",
         metavar="ADDRESS",
         help="run the chunks as Ray tasks: local (a Ray instance on this machine), auto "
@@ -147,6 +154,7 @@ def options(args: argparse.Namespace) -> SweepCommand:
         weights=args.weights,
         force_weights=args.force_weights,
         ray=args.ray,
+        allow_partial_weights=args.allow_partial_weights,
         quiet=args.quiet,
         argv=tuple(sys.argv[1:]),
     )
@@ -167,6 +175,8 @@ def resume_command(cmd: SweepCommand) -> str:
     ):
         if value is not None:
             parts += [opt, str(value)]
+    if cmd.allow_partial_weights:
+        parts.append("--allow-partial-weights")
     return shlex.join(parts)
 
 
@@ -202,10 +212,10 @@ def run(cmd: SweepCommand) -> int:
         # Before the results file is touched: no Ray or a bad address is one line and
         # exit 2, not a sweep stopped by an error.
         distributed.check(cmd.ray)
-    models = load_models(spec)
+    models = load_models(spec, allow_partial=cmd.allow_partial_weights)
     sw = Sweep(spec, cmd.out)
     sw.start(resume=cmd.resume, force=cmd.force, models_note=models.note)
-    print(common.header(sc))
+    print(common.header(sc) + models.warning())
     before = sw.n_done
     total = spec.n * len(spec.controllers)
     todo = sw.units()

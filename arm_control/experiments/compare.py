@@ -455,6 +455,8 @@ def result_of(
     result: dict[str, Any] = {
         "base_scenario": base.to_dict(),
         "models": models.note,
+        # Why the network is not its search's result (an interrupted identification).
+        "models_partial": models.partial,
         "settings": {
             "episodes": options.episodes,
             "no_de_seeds": options.no_de_seeds,

@@ -22,7 +22,7 @@ from arm_control.control.estimators import (
 from arm_control.control.law import Law, joint_gains
 from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle, RigidOracle
-from arm_control.errors import OptionError
+from arm_control.errors import OptionError, WeightsError
 from arm_control.plant.joints import per_joint, values
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.plant.params import ArmParams
@@ -141,6 +141,8 @@ class Models:
         trained: the identified network, or None if no law of the run needs it.
         untrained: the network at its untrained initialisation, or None.
         note: which network file was loaded, with its sha256, for reports.
+        partial: why the network file is not its search's result (an interrupted
+            identification, `weights.partial_reason`), or None.
     """
 
     nominal: ArmParams | None
@@ -150,6 +152,13 @@ class Models:
     note: str | None = None
     #: The model-file arm of n > 1 hinges (its rigid-body model is the laws'), else None.
     arm: MujocoArm | None = None
+    partial: str | None = None
+
+    def warning(self) -> str:
+        """ "; warning: ..." for a command's header line when the network is partial, else ""."""
+        if self.partial is None:
+            return ""
+        return f"; warning: the network {self.partial}"
 
     @property
     def joints(self) -> int:
@@ -165,6 +174,7 @@ class Models:
         weights: str | Path | None = None,
         force: bool = False,
         ablation: bool = False,
+        allow_partial: bool = True,
     ) -> Models:
         """The models that the laws `names` (and the ablation, if asked) need.
 
@@ -175,9 +185,12 @@ class Models:
                 (`weights.default_path`).
             force: accept a network identified on another arm, with a warning.
             ablation: the ablation's variants will be built too (both networks).
+            allow_partial: accept a network whose identification was interrupted (it is
+                then named in `partial`); False refuses it.
 
         Raises:
-            WeightsError: the network file is missing, corrupt or of another arm.
+            WeightsError: the network file is missing, corrupt or of another arm, or it is
+                partial and `allow_partial` is False.
             OptionError: `weights` is given but no law of the run uses a network.
         """
         need_trained = ablation or any(n in TRAINED_LAWS for n in names)
@@ -188,7 +201,7 @@ class Models:
                 f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}"
             )
         trained = untrained = None
-        note = None
+        note = partial = None
         if need_trained:
             from arm_control.identification import weights as weights_mod
 
@@ -196,6 +209,14 @@ class Models:
             trained = weights_mod.load_estimator(path, scenario, force=force)
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
             note = f"network {path.name} sha256:{digest}"
+            partial = weights_mod.partial_reason(weights_mod.metadata(path))
+            if partial is not None:
+                if not allow_partial:
+                    raise WeightsError(
+                        f"{path}: {partial}, not the search's result; identify again, or "
+                        "pass --allow-partial-weights to use it anyway"
+                    )
+                note += f" ({partial})"
         if need_untrained:
             from arm_control.identification.network import untrained_estimator
 
@@ -203,8 +224,10 @@ class Models:
         if scenario.arm.n_joints > 1:
             plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
             assert isinstance(plant, MujocoArm)
-            return cls(None, plant_gain(scenario), trained, untrained, note, plant)
-        return cls(scenario.arm.nominal, plant_gain(scenario), trained, untrained, note)
+            return cls(None, plant_gain(scenario), trained, untrained, note, plant, partial)
+        return cls(
+            scenario.arm.nominal, plant_gain(scenario), trained, untrained, note, partial=partial
+        )
 
     def network(self, which: str) -> Estimator:
         """The "trained" or "untrained" network; an error if it was not loaded."""

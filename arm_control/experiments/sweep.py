@@ -98,10 +98,15 @@ class SweepSpec:
 scenario_hash = records_mod.scenario_hash
 
 
-def load_models(spec: SweepSpec) -> Models:
-    """The models the sweep's laws need, loaded once per process."""
+def load_models(spec: SweepSpec, *, allow_partial: bool = True) -> Models:
+    """The models the sweep's laws need, loaded once per process (`allow_partial`: as
+    `Models.load`)."""
     return Models.load(
-        spec.scenario, list(spec.controllers), weights=spec.weights, force=spec.force_weights
+        spec.scenario,
+        list(spec.controllers),
+        weights=spec.weights,
+        force=spec.force_weights,
+        allow_partial=allow_partial,
     )
 
 

@@ -271,6 +271,20 @@ def load(path: str | Path, scenario: Scenario | None = None, *, force: bool = Fa
     return network
 
 
+def partial_reason(meta: dict[str, Any]) -> str | None:
+    """Why a weights file's network is not its search's result, or None: the search was
+    interrupted (its metadata's status), so the network is the best of the generations
+    that ran, e.g. "identified by a search interrupted at generation 697 of 3000"."""
+    if meta.get("status") != "interrupted":
+        return None
+    ran = meta.get("generations")
+    options = meta.get("options")
+    planned = options.get("generations") if isinstance(options, dict) else None
+    if isinstance(ran, int) and isinstance(planned, int):
+        return f"identified by a search interrupted at generation {ran} of {planned}"
+    return "identified by an interrupted search"
+
+
 def metadata(path: str | Path) -> dict[str, Any]:
     """The JSON metadata of a weights file.
 

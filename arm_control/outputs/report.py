@@ -204,7 +204,14 @@ def results_markdown(result: dict[str, Any]) -> str:
     # The saturation of the first scenario: a number for one hinge, a list of n for n.
     umax = next(iter(result.get("umax", {}).values()), None)
     n = len(umax) if isinstance(umax, list) else 1
-    parts = ["Scenarios (each a variant of the base scenario):", ""]
+    parts = []
+    if result.get("models_partial"):
+        parts += [
+            f"**Warning: the network was {result['models_partial']}** (run with "
+            "--allow-partial-weights): every figure below is of that network.",
+            "",
+        ]
+    parts += ["Scenarios (each a variant of the base scenario):", ""]
     parts += [f"- `{s}`: {scenario_note(s, n)}" for s in result["scenarios"]]
     parts += ["", nominal_reading(n), ""]
     if result.get("bound"):
