@@ -152,3 +152,19 @@ def test_ctrl_c_stops_a_seven_link_limit_whose_iterations_take_seconds(tmp_path)
     assert time.monotonic() - sent < 2.0, child.stderr
     assert code == 130, child.stderr
     assert json.loads(out.read_text())["status"] == "interrupted"
+
+
+def test_a_limit_too_large_for_memory_is_refused_before_it_is_built(monkeypatch, capsys):
+    # `bound` of two links over 10 000 s built a million-interval transcription for minutes.
+    from arm_control import sizes
+    from arm_control.cli import main as cli
+
+    monkeypatch.setattr(sizes, "memory", lambda: 16 * 2**30)
+    with pytest.raises(OptionError, match=r"1000000 intervals x 10 physics steps .* needs about"):
+        bn.of_scenario(_two_link(duration=1e4))
+    code = cli.main(["bound", "--scenario", str(TWO_LINK), "--duration", "1e4"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "2-hinge limit's problem" in err
+    # The shipped run is far inside: a few MiB.
+    need = bn.BYTES_PER_VARIABLE * bn.variables(2, 1000, 10)
+    assert need < 2**30

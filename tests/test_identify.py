@@ -291,3 +291,52 @@ def test_identify_reproduces_the_shipped_weights(shipped_run):
         assert getattr(ident.network.norm, k) == pytest.approx(v, rel=1e-12)
     assert ident.result.fun == pytest.approx(meta["final_J"], rel=1e-6)
     assert Path(SHIPPED).stat().st_size < 100_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--hidden", "3000000"], "--hidden 3000000"),  # tried 1.47 TB after 10 s
+        (["--rollouts", "100000000"], "--rollouts 100000000"),  # "unexpected MemoryError"
+        (["--generations", "1000000000"], "--generations 1000000000"),
+        (["--population", "10000", "--hidden", "2000"], "--population 10000"),
+        (["--mode", "faithful", "--hidden", "100000", "--rollouts", "4000"], "faithful mode"),
+    ],
+)
+def test_an_identification_too_large_for_memory_is_refused_before_it_starts(
+    monkeypatch, capsys, argv, named
+):
+    from arm_control import sizes
+    from arm_control.identification import excitation
+
+    monkeypatch.setattr(sizes, "memory", lambda: 16 * 2**30)
+
+    def never(*args, **kwargs):
+        raise AssertionError("the excitation ran")
+
+    monkeypatch.setattr(excitation, "collect", never)
+    assert cli.main(["identify", *argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err
+    assert "needs about" in err and "more than the 8 GiB a run may use" in err
+
+
+def test_the_memory_estimate_passes_the_defaults_and_grows_with_each_size(paper):
+    from arm_control.errors import OptionError
+    from arm_control.identification import fit
+
+    base = fit.IdentifyOptions()
+    need = fit.memory_need(base, 1, 0.001)[0]
+    assert need < 64 * 2**20  # the shipped settings: a few MiB
+    ex = dataclasses.replace(base.excitation, rollouts=4000)
+    for bigger in (
+        dataclasses.replace(base, hidden=40),
+        dataclasses.replace(base, population=160),
+        dataclasses.replace(base, generations=10**7),
+        dataclasses.replace(base, excitation=ex),
+    ):
+        assert fit.memory_need(bigger, 1, 0.001)[0] > need
+    # The API checks too, also on data already collected.
+    data = excitation.collect(paper, ExcitationOptions(rollouts=20))
+    with pytest.raises(OptionError, match="needs about"):
+        fit.identify(None, dataclasses.replace(base, hidden=3_000_000), data=data)

@@ -319,6 +319,88 @@ class Identification:
         }
 
 
+#: Bytes per excitation rollout and physics step and joint: about a dozen float64 arrays
+#: of (R, nstep, n) live at once (the commands, the batch's record, the measured states
+#: and the samples cut from them); measured: 423 MiB at 80 000 rollouts of 60 steps.
+EXCITATION_BYTES = 12 * 8
+#: Bytes per rollout beyond its arrays (the batch's per-arm state).
+ROLLOUT_BYTES = 1024
+#: Bytes DE keeps per generation run (its record, `de.Generation`: about 430 measured).
+GENERATION_BYTES = 450
+
+
+def memory_need(
+    opts: IdentifyOptions, joints: int, timestep: float, samples: tuple[int, int] | None = None
+) -> tuple[float, str]:
+    """The bytes an identification would take at its peak, and the options that set it.
+
+    The excitation holds a dozen (rollouts, steps, joints) float64 arrays; DE keeps a
+    record per generation and P x P keys a generation; each generation evaluates the whole
+    population on the training samples at once: in hybrid mode the features (P, K, N) and
+    two (P, K, K) normal-equation matrices (the Gram matrix and its Cholesky factor) with
+    K = (n + 1) (H + 1) (`network.hybrid_fit`), in faithful mode about four (P, H, N)
+    activations. Measured: 424 MiB estimated against 421 MiB at H = 400, 530 against 423
+    at 80 000 rollouts.
+
+    Args:
+        opts: the options.
+        joints: the arm's hinges n.
+        timestep: the physics timestep, s.
+        samples: (training, held-out) sample counts of data already collected, or None
+            to count those the excitation would collect.
+    """
+    ex = opts.excitation
+    P, H, n = opts.population, opts.hidden, joints
+    if samples is None:
+        hold_steps = max(1, int(round(ex.hold / timestep)))
+        nstep = max(1, int(round(ex.duration / (hold_steps * timestep)))) * hold_steps
+        R = ex.rollouts
+        held = min(R - 1, max(1, int(round(ex.heldout * R))))
+        kept = len(range(min(ex.stride // 2, nstep - 1), nstep, ex.stride))
+        train, heldout = (R - held) * kept, held * nstep
+        collect = float(R) * (nstep * n * EXCITATION_BYTES + ROLLOUT_BYTES)
+    else:
+        train, heldout = samples
+        collect = 0.0
+    data = 8.0 * 6 * n * (train + heldout)
+    if opts.mode == "hybrid":
+        K = (n + 1) * (H + 1)
+        search = 8.0 * P * (K * train + 3.0 * K * K)
+    else:
+        search = 8.0 * P * 4 * H * train * n
+    # DE itself: a generation's P x P donor keys and their argsort, a handful of (P, D)
+    # member arrays, and each generation's record.
+    D = opts.arch_for(n).size
+    search += 8.0 * (2.0 * P * P + 6.0 * P * D) + GENERATION_BYTES * opts.generations
+    # The network's final evaluation on the held-out samples.
+    final = 8.0 * 4 * H * heldout * n
+    what = (
+        f"--rollouts {ex.rollouts} ({train + heldout} samples), --hidden {H}, --population "
+        f"{P} and --generations {opts.generations} ({opts.mode} mode)"
+    )
+    return max(collect, search, final) + data, what
+
+
+def check_memory(
+    opts: IdentifyOptions, joints: int, timestep: float, samples: tuple[int, int] | None = None
+) -> None:
+    """Refuse an identification past the memory budget (`sizes.refuse_past`), before the
+    excitation or the search allocates anything (arguments as `memory_need`).
+
+    Raises:
+        OptionError: naming the option that sets the size, its estimate and the budget.
+    """
+    from arm_control import sizes
+
+    need, what = memory_need(opts, joints, timestep, samples)
+    sizes.refuse_past(
+        f"identify with {what}",
+        need,
+        "use a smaller --hidden or --population, fewer --rollouts or --generations, or a "
+        "larger --stride",
+    )
+
+
 def identify(
     scenario: Scenario | None,
     options: IdentifyOptions | None = None,
@@ -344,7 +426,7 @@ def identify(
 
     Raises:
         ExcitationError: the plant cannot be excited.
-        OptionError: an option out of range.
+        OptionError: an option out of range, or the run would not fit in memory.
     """
     opts = options if options is not None else IdentifyOptions()
     start = time.perf_counter()
@@ -352,7 +434,10 @@ def identify(
     if data is None:
         if scenario is None:
             raise OptionError("identify needs a scenario or its excitation data")
+        check_memory(opts, scenario.arm.n_joints, scenario.timestep)
         data = excitation.collect(scenario, opts.excitation_options())
+    else:
+        check_memory(opts, data.n_joints, 1.0, (len(data.train), len(data.heldout)))
     tr = data.train
     norm = Normalisation.from_data(tr.theta, tr.omega, tr.v, tr.acc)
     arch = opts.arch_for(data.n_joints)

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from arm_control import checks, interrupts
+from arm_control import checks, interrupts, sizes
 from arm_control.errors import ModelError, OptionError
 from arm_control.plant import rigid_body as rb
 
@@ -298,6 +298,7 @@ def solve(
         raise OptionError(
             f"measure_every must divide the {seg_steps} physics steps of a node, got {m!r}"
         )
+    check_size(n, intervals, steps, c, m)
     # r for segment j is columns j*seg_steps .. (j+1)*seg_steps of the (n, N*steps) matrix.
     t_steps = np.arange(intervals * steps) * h
     r_all = ca.DM(reference(t_steps).T)
@@ -476,6 +477,33 @@ def replay(
 #: s, the IPOPT iteration above which `of_arms` solves in a worker that Ctrl-C kills (a
 #: signal is otherwise seen between iterations only, and must stop a solve within 2 s).
 ISOLATE_ABOVE_S = 0.5
+
+
+#: Bytes of the transcription per NLP variable (casadi's graph, IPOPT's Jacobian, Hessian
+#: and factorisation): measured 5.3 to 6.3 KB a variable on 2 to 4 hinges at 100 to 1600
+#: intervals (234 MiB at 1600 intervals of two links), with a margin.
+BYTES_PER_VARIABLE = 8 << 10
+
+
+def variables(n: int, intervals: int, steps: int, nodes: int = 1, every: int = 1) -> int:
+    """The NLP variables of an n-hinge limit: each node's state, each interval's torque,
+    each measured step's slack (as `solve` lays them out)."""
+    return 2 * n * (intervals * nodes + 1) + n * intervals + n * (steps // every) * intervals
+
+
+def check_size(n: int, intervals: int, steps: int, nodes: int = 1, every: int = 1) -> None:
+    """Refuse a limit whose transcription cannot fit in memory, before it is built.
+
+    Raises:
+        OptionError: naming the intervals, the variables and the estimate (`sizes`).
+    """
+    count = variables(n, intervals, steps, nodes, every)
+    sizes.refuse_past(
+        f"the {n}-hinge limit's problem of {intervals} intervals x {steps} physics steps "
+        f"({count} variables)",
+        BYTES_PER_VARIABLE * float(count),
+        "shorten the duration, or use a coarser --grid-dt",
+    )
 
 
 def iteration_s(n: int, intervals: int) -> float:
@@ -676,6 +704,8 @@ def of_arms(
         raise OptionError(
             f"the duration {horizon} s must be a whole number of --grid-dt {grid_dt} s"
         )
+    # Before a worker is started for it: the refusal is then one line here.
+    check_size(n, intervals, ticks_per_hold * scenario.steps_per_tick, 1, scenario.steps_per_tick)
     if iteration_s(n, intervals) > ISOLATE_ABOVE_S:
         # A signal reaches IPOPT between iterations only: a long one is solved in a worker
         # that Ctrl-C kills (there, this runs on).
