@@ -1381,16 +1381,21 @@ def test_27_an_arm_mujoco_keeps_resetting_is_a_divergence_with_its_json(tmp_path
     assert r["status"] == "diverged" and "reset" in r["reason"], r
 
 
-def test_27b_a_run_diverged_at_t0_with_video_reports_the_divergence(tmp_path, capsys):
-    scenario = _scenario(tmp_path, "[initial]\ntheta = 200.0\n")
+def test_27b_a_run_diverged_in_its_first_ticks_with_video_reports_the_divergence(tmp_path, capsys):
+    # A start beyond 100 rad is refused at load now; a torque of 1e6 N m from the first tick
+    # on carries the arm past 100 rad within the first ticks instead.
+    scenario = _scenario(
+        tmp_path,
+        '[initial]\ntheta = 99.5\n[disturbance]\nkind = "step"\namplitude = 1e6\n',
+    )
     argv = [*SIM, "--scenario", scenario, "--json", str(tmp_path / "r.json"),
             "--video", str(tmp_path / "r.mp4")]  # fmt: skip
     code, _, err = _main(capsys, *argv)
     line = check_error(code, err, "simulate")
-    assert code == 1 and "diverged at t = 0.000 s" in line, line
-    assert "--video" in err and "not written" in err  # a one-line warning
+    assert code == 1 and "diverged at t = 0.00" in line, line
     assert check_file(tmp_path / "r.json")["status"] == "diverged"
-    assert not (tmp_path / "r.mp4").exists()
+    # What was simulated before the divergence is in the video: its first tick.
+    assert (tmp_path / "r.mp4").stat().st_size > 0
 
 
 def test_28_a_motor_forcerange_is_honoured(tmp_path, capsys):

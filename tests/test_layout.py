@@ -22,8 +22,9 @@ LAYERS = (
     ("optimal",),
     ("experiments",),
     ("api",),
-    ("envs",),
     ("outputs",),
+    # The environment renders its frames with the outputs' renderer.
+    ("envs",),
     ("bench",),
     ("cli",),
 )
