@@ -163,3 +163,29 @@ def test_weights_a_law_does_not_use_are_a_warning_not_an_error(tmp_path, capsys)
     lines = err.strip().splitlines()
     assert code == 0 and len(lines) == 1, err
     assert lines[0].startswith("arm-control simulate: warning: --weights") and "unused" in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needles"),
+    [
+        (["simulate", "--controler", "pd"], ["arm-control simulate: error:", "--controler",
+                                             "did you mean --controller?"]),
+        (["bound", "--grid-td", "0.01"], ["arm-control bound: error:", "did you mean --grid-dt?"]),
+        (["simulate", "--controller", "PD"], ["unknown controller 'PD'", "did you mean 'pd'?"]),
+        (["simulate", "--controller", "Afsmc"], ["did you mean 'afsmc'?"]),
+    ],
+)  # fmt: skip
+def test_a_mistyped_option_or_name_gets_the_command_and_the_nearest_spelling(capsys, argv,
+                                                                           needles):  # fmt: skip
+    code = cli.main(argv)
+    _, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def test_a_bare_arm_control_prints_the_help(capsys):
+    assert cli.main([]) == 0
+    out, err = capsys.readouterr()
+    assert out.startswith("usage: arm-control") and "simulate" in out and "tune" in out
+    assert err == ""

@@ -135,10 +135,34 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with its usage errors as one line and exit code 2."""
+    """argparse with its usage errors as one line and exit code 2, and options it does not
+    know named with the command and the nearest option it has."""
+
+    commands: dict[str, argparse.ArgumentParser]
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+        parsed, extra = self.parse_known_args(args, namespace)
+        if extra:
+            command = getattr(parsed, "command", None) or ""
+            owner = self.commands.get(command, self) if hasattr(self, "commands") else self
+            owner.error(_unrecognized(owner, extra))
+        return parsed
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """What argparse says of arguments it does not know, with the nearest option for each
+    mistyped one (`--controler` -> `--controller`)."""
+    options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extra:
+        if word.startswith("--"):
+            near = difflib.get_close_matches(word.split("=")[0].lower(), options, n=1, cutoff=0.6)
+            if near:
+                hints.append(f"did you mean {near[0]}?")
+    return f"unrecognized arguments: {' '.join(extra)}" + (f"; {' '.join(hints)}" if hints else "")
 
 
 def _epilog(command: str) -> str:
@@ -162,8 +186,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the traceback of an unexpected error"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.commands = {}
     for name, (module, help_text) in COMMANDS.items():
-        p = sub.add_parser(
+        p = parser.commands[name] = sub.add_parser(
             name,
             help=help_text,
             description=help_text,
@@ -346,6 +371,10 @@ class _PipeGuard:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not [a for a in argv if a != "--debug"]:
+        # A bare `arm-control`: what it can do, not an error.
+        build_parser().print_help()
+        return 0
     unknown = _unknown_command(argv)
     if unknown:
         print(unknown, file=sys.stderr)

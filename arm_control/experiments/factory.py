@@ -276,7 +276,9 @@ def check_names(names: list[str] | tuple[str, ...], known: tuple[str, ...], what
         raise OptionError(f"no {what} given; known: {', '.join(known)}")
     for n in out:
         if n not in known:
-            near = difflib.get_close_matches(n, known, n=1, cutoff=0.6)
+            # The case folded first ("PD" is pd), then the nearest spelling.
+            folded = [k for k in known if k.lower() == n.lower()]
+            near = folded or difflib.get_close_matches(n.lower(), known, n=1, cutoff=0.6)
             hint = f"did you mean {near[0]!r}? " if near else ""
             raise OptionError(f"unknown {what} {n!r}; {hint}known: {', '.join(known)}")
     repeated = sorted({n for n in out if out.count(n) > 1})
