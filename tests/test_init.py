@@ -62,9 +62,23 @@ def test_init_refuses_to_overwrite_without_force(tmp_path, capsys):
     assert code == 2 and "not a folder" in err
 
 
-def test_the_sources_are_the_shipped_files():
+def _content(src):
+    return src if isinstance(src, bytes) else src.read_bytes()
+
+
+def test_the_sources_are_the_shipped_files_and_the_scenario_is_named_after_dir(tmp_path):
     for name, src in init_cli.sources().items():
-        assert src.is_file(), (name, src)
+        if name != init_cli.SCENARIO_NAME:
+            assert src.is_file(), (name, src)
+    for folder, want in [("ur5e_ac", "ur5e_ac"), ('we"ird arm', 'we"ird arm')]:
+        d = tmp_path / folder
+        text = init_cli.sources(d)[init_cli.SCENARIO_NAME].decode()
+        assert tomllib.loads(text)["name"] == want
+        # Everything else is the shipped minimal scenario.
+        shipped = resources.MINIMAL_SCENARIO.read_text().splitlines()
+        assert [x for x in text.splitlines() if not x.startswith("name =")] == [
+            x for x in shipped if not x.startswith("name =")
+        ]
 
 
 @pytest.mark.parametrize(("ctrlrange", "umax", "warned"), [(11, 11.0, False), (20, 11.0, True)])
@@ -111,7 +125,7 @@ def test_init_never_writes_through_a_link_to_a_missing_file(tmp_path, capsys, na
     assert _run(capsys, "init", str(d), "--force")[0] == 0
     assert not target.exists()
     assert not (d / name).is_symlink() and (d / name).is_file()
-    assert (d / name).read_bytes() == init_cli.sources()[name].read_bytes()
+    assert (d / name).read_bytes() == _content(init_cli.sources(d)[name])
 
 
 @pytest.mark.parametrize("name", sorted(init_cli.sources()))
@@ -136,23 +150,20 @@ def test_init_into_a_link_to_a_missing_folder_is_refused(tmp_path, capsys):
 
 
 def _full_disk_on(monkeypatch, call: int):
-    """shutil.copyfile writes half of its file and fails with ENOSPC at the call-th copy."""
+    """init's file writer writes half of its file and fails with ENOSPC at the call-th file."""
     import errno
-    import shutil
 
-    real = shutil.copyfile
+    real = init_cli.write_file
     calls = []
 
-    def copyfile(src, dst, *args, **kw):  # type: ignore[no-untyped-def]
-        calls.append(dst)
+    def write_file(path, data):  # type: ignore[no-untyped-def]
+        calls.append(path)
         if len(calls) == call:
-            data = open(src, "rb").read()  # noqa: SIM115
-            with open(dst, "wb") as f:
-                f.write(data[: len(data) // 2])
+            real(path, data[: len(data) // 2])
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(src, dst, *args, **kw)
+        return real(path, data)
 
-    monkeypatch.setattr(shutil, "copyfile", copyfile)
+    monkeypatch.setattr(init_cli, "write_file", write_file)
     return calls
 
 
@@ -183,23 +194,21 @@ def test_init_on_a_full_disk_writes_nothing_and_a_rerun_works(
     monkeypatch.undo()
     assert _run(capsys, *argv)[0] == 0
     assert sorted(p.name for p in d.iterdir()) == sorted(init_cli.sources())
-    for name, src in init_cli.sources().items():
-        assert (d / name).read_bytes() == src.read_bytes()
+    for name, src in init_cli.sources(d).items():
+        assert (d / name).read_bytes() == _content(src)
 
 
 def test_init_interrupted_while_copying_writes_nothing(tmp_path, capsys, monkeypatch):
-    import shutil
-
-    real = shutil.copyfile
+    real = init_cli.write_file
     calls = []
 
-    def copyfile(src, dst, *args, **kw):  # type: ignore[no-untyped-def]
-        calls.append(dst)
+    def write_file(path, data):  # type: ignore[no-untyped-def]
+        calls.append(path)
         if len(calls) == 2:
             raise KeyboardInterrupt
-        return real(src, dst, *args, **kw)
+        return real(path, data)
 
-    monkeypatch.setattr(shutil, "copyfile", copyfile)
+    monkeypatch.setattr(init_cli, "write_file", write_file)
     d = tmp_path / "d"
     d.mkdir()
     assert _run(capsys, "init", str(d))[0] == 130

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import shutil
 import tempfile
@@ -36,10 +37,18 @@ def configure(p: argparse.ArgumentParser) -> None:
     )
 
 
-def sources() -> dict[str, Path]:
-    """File name in DIR -> the shipped file it is copied from."""
-    out = {name: resources.MODELS_DIR / name for name in resources.MODEL_FILES}
-    out[SCENARIO_NAME] = resources.MINIMAL_SCENARIO
+def sources(folder: Path | None = None) -> dict[str, Path | bytes]:
+    """File name in DIR -> the shipped file it is copied from, or its bytes: the scenario
+    named after DIR (`init ur5e` writes `name = "ur5e"`)."""
+    out: dict[str, Path | bytes] = {
+        name: resources.MODELS_DIR / name for name in resources.MODEL_FILES
+    }
+    text = resources.MINIMAL_SCENARIO.read_text()
+    if folder is not None:
+        name = Path(os.path.abspath(folder)).name or "my_arm"
+        # A TOML basic string: JSON's escapes are TOML's.
+        text = text.replace('name = "my_arm"', f"name = {json.dumps(name)}", 1)
+    out[SCENARIO_NAME] = text.encode()
     return out
 
 
@@ -65,7 +74,7 @@ def init(opts: InitOptions) -> list[Path]:
             f"{folder}: is a link to {os.readlink(folder)}, which does not exist; "
             "init writes nowhere else"
         )
-    todo = sources()
+    todo = sources(folder)
     # is_symlink too: a link to a missing file does not "exist", yet writing to it would
     # create its target, outside DIR.
     present = [name for name in todo if (folder / name).exists() or (folder / name).is_symlink()]
@@ -87,7 +96,7 @@ def init(opts: InitOptions) -> list[Path]:
 
 
 def _copies(
-    stage: Path, todo: dict[str, Path], prefix: str = "", suffix: str = ""
+    stage: Path, todo: dict[str, Path | bytes], prefix: str = "", suffix: str = ""
 ) -> dict[str, Path]:
     """Copy each shipped file into `stage`, as prefix + name + suffix; name -> the copy."""
     umask = os.umask(0)
@@ -96,12 +105,19 @@ def _copies(
     for name, src in todo.items():
         tmp = stage / f"{prefix}{name}{suffix}"
         made[name] = tmp
-        shutil.copyfile(src, tmp)
+        write_file(tmp, src if isinstance(src, bytes) else src.read_bytes())
         os.chmod(tmp, 0o666 & ~umask)
     return made
 
 
-def _write_in(folder: Path, todo: dict[str, Path]) -> list[Path]:
+def write_file(path: Path, data: bytes) -> None:
+    """One file's bytes written to `path` (a new temporary name): every file init writes
+    goes through here."""
+    with open(path, "xb") as f:
+        f.write(data)
+
+
+def _write_in(folder: Path, todo: dict[str, Path | bytes]) -> list[Path]:
     """An existing DIR: the copies under hidden temporary names in it, then three renames."""
     tag = f".init-{os.getpid()}.tmp"
     made: dict[str, Path] = {}
@@ -119,7 +135,7 @@ def _write_in(folder: Path, todo: dict[str, Path]) -> list[Path]:
     return [folder / name for name in todo]
 
 
-def _write_new(folder: Path, todo: dict[str, Path]) -> list[Path]:
+def _write_new(folder: Path, todo: dict[str, Path | bytes]) -> list[Path]:
     """A new DIR: a staging folder beside it, renamed to DIR once it holds all three."""
     parent = Path(os.path.abspath(folder)).parent
     made_parents = []
