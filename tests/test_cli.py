@@ -189,3 +189,13 @@ def test_a_bare_arm_control_prints_the_help(capsys):
     out, err = capsys.readouterr()
     assert out.startswith("usage: arm-control") and "simulate" in out and "tune" in out
     assert err == ""
+
+
+@pytest.mark.parametrize(
+    ("simulated", "wall", "shown"),
+    [(10, 0.055, "182x"), (1, 30, "0.033x"), (10, 250, "0.04x"), (1, 1, "1x"), (1, 0.4, "2.5x")],
+)
+def test_the_pace_of_a_run_is_never_shown_as_0x(simulated, wall, shown):
+    from arm_control.cli.simulate import real_time
+
+    assert real_time(simulated, wall) == f"{shown} real time"

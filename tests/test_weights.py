@@ -242,3 +242,17 @@ def test_interrupted_weights_are_named_on_the_header_and_refused_by_compare(tmp_
     assert not (tmp_path / "s.jsonl").exists()
     assert cli.main([*sweep, "--allow-partial-weights"]) == 0
     assert said in capsys.readouterr().out.splitlines()[0]
+
+
+def test_the_refusal_of_another_arm_s_network_says_how_to_identify_this_one(tmp_path):
+    from arm_control.errors import WeightsError
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    text = (MODELS_DIR / "arm.xml").read_text().replace('mass="2"', 'mass="3"')
+    (tmp_path / "arm.xml").write_text(text)
+    (tmp_path / "scene.xml").write_text((MODELS_DIR / "scene.xml").read_text())
+    (tmp_path / "s.toml").write_text('[plant]\nmodel = "scene.xml"\n')
+    sc = spec_mod.load(tmp_path / "s.toml")
+    with pytest.raises(WeightsError, match=r"run `arm-control identify .*--force-weights"):
+        weights_mod.load_estimator(weights_mod.default_path(spec_mod.load()), sc)

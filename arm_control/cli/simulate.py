@@ -203,10 +203,9 @@ def run(opts: SimulateOptions) -> int:
     # leaves its JSON, plot and recording behind, marked with its status.
     written = write_outputs(trace, opts)
     print(format_metrics({trace.controller: result_dict(trace)}))
-    rt = trace.sim_time_s / trace.wall_s if trace.wall_s > 0 else float("inf")
     print(
         f"{trace.steps} steps, {trace.sim_time_s:.3f} s simulated in {trace.wall_s:.3f} s "
-        f"({rt:.0f}x real time)"
+        f"({real_time(trace.sim_time_s, trace.wall_s)})"
     )
     for w in written:
         print(f"wrote {w}")
@@ -220,6 +219,15 @@ def run(opts: SimulateOptions) -> int:
         )
         return 1
     return 0
+
+
+def real_time(simulated: float, wall: float) -> str:
+    """How the run's pace compares with real time, in two significant digits: "0.04x real
+    time" for a slow run (never "0x"), "180x" for a fast one."""
+    if wall <= 0:
+        return "faster than the clock could measure"
+    ratio = simulated / wall
+    return f"{ratio:.0f}x real time" if ratio >= 10 else f"{ratio:.2g}x real time"
 
 
 def main(args: argparse.Namespace) -> int:

@@ -256,7 +256,10 @@ def check_arm(
         return
     msg = f"{where} belong to another arm than scenario {scenario.name!r}: " + "; ".join(problems)
     if not force:
-        raise WeightsError(msg + "; pass --force-weights to use them anyway")
+        raise WeightsError(
+            msg + "; run `arm-control identify --scenario SCENARIO --out FILE` for this arm's "
+            "own network, or pass --force-weights to use them anyway"
+        )
     warnings.warn(msg + "; used anyway (--force-weights)", WeightsWarning, stacklevel=3)
 
 
