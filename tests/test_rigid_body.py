@@ -211,11 +211,13 @@ def _refusal(body: str, actuators: str, extra: str = "") -> str:
             "joint 'spring' has a spring",
         ),
         (
+            # The link's bumper can touch the floor (a geom alone, with nothing it could
+            # touch, is no contact).
             _refusal(
                 "<joint name='j' type='hinge'/><geom name='bumper' size='.05'/>",
                 "<motor joint='j'/>",
-            ),
-            "geom 'bumper' can collide",
+            ).replace("<worldbody>", "<worldbody><geom name='floor' type='plane' size='1 1 .1'/>"),
+            "bodies 'world' and 'link' can touch",
         ),
         (_refusal("", ""), "the model has no joint"),
     ],

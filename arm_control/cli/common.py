@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_control import api, files
+from arm_control.plant.contacts import Contacts
 from arm_control.scenario.spec import Scenario
 
 
@@ -26,6 +27,11 @@ def load_scenario(
 def header(sc: Scenario) -> str:
     """One line naming the scenario and where its saturation and timestep came from."""
     arm = sc.arm
+    touch = ""
+    if arm.contacts:
+        # Contacts change what the network learns and what the laws face, and the limit's
+        # rigid-body dynamics have none: said on every command's first line.
+        touch = f"; warning: {Contacts(arm.contacts).message()}"
     if arm.n_joints > 1:
         limits = ", ".join(
             f"{j} {u:g}" for j, u in zip(arm.joints, arm.umax_per_joint, strict=True)
@@ -34,7 +40,7 @@ def header(sc: Scenario) -> str:
             f"scenario {sc.name}: {arm.n_joints} hinges, umax {limits} N m ({arm.umax_source}), "
             f"timestep {arm.timestep:g} s ({arm.timestep_source}), control_dt "
             f"{sc.run.control_dt:g} s, {sc.run.duration:g} s, seed {sc.run.seed}"
-        )
+        ) + touch
     line = (
         f"scenario {sc.name}: umax {arm.umax:g} N m ({arm.umax_source}), timestep "
         f"{arm.timestep:g} s ({arm.timestep_source}), control_dt {sc.run.control_dt:g} s, "
@@ -48,7 +54,7 @@ def header(sc: Scenario) -> str:
             f"; warning: [plant] umax {arm.umax:g} N m overrides the model's ctrlrange x gear "
             f"{mjcf:g} N m"
         )
-    return line
+    return line + touch
 
 
 #: The unit of each column the tables print ("" for a count or a status).

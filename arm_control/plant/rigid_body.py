@@ -35,6 +35,7 @@ import numpy as np
 
 from arm_control import checks
 from arm_control.errors import ModelError
+from arm_control.plant import contacts
 from arm_control.plant.hinges import plain_name, read_hinges
 
 #: A casadi expression: SX or MX symbols, or DM numbers (casadi's own typing mixes them badly).
@@ -137,7 +138,6 @@ def _refuse_what_is_not_modelled(model: mujoco.MjModel) -> None:
         ("tendons", model.ntendon),
         ("equality constraints", model.neq),
         ("flexes", model.nflex),
-        ("explicit contact pairs", model.npair),
     ]
     for what, count in others:
         if count:
@@ -147,13 +147,11 @@ def _refuse_what_is_not_modelled(model: mujoco.MjModel) -> None:
             "the model has a fluid (density or viscosity), which the rigid-body "
             "dynamics do not model"
         )
-    if not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
-        for g in range(model.ngeom):
-            if model.geom_contype[g] or model.geom_conaffinity[g]:
-                raise ModelError(
-                    f"geom {plain_name(model, mujoco.mjtObj.mjOBJ_GEOM, g)!r} can collide "
-                    "(contype or conaffinity is not 0); the rigid-body dynamics have no contacts"
-                )
+    touch = contacts.colliding(model)
+    if touch:
+        raise ModelError(
+            f"{touch.message()}: the rigid-body dynamics of the limit and the MPC have no contacts"
+        )
 
 
 def hinge_tree(model: mujoco.MjModel) -> HingeTree:

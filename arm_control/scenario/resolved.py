@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from arm_control.errors import ModelError, ScenarioError
+from arm_control.plant import contacts
 from arm_control.plant.joints import per_joint
 from arm_control.plant.mujoco_arm import MujocoArm, mjcf_signature, single_hinge_message
 from arm_control.plant.params import ArmParams
@@ -38,6 +39,7 @@ class ResolvedArm:
         joint_ranges: each joint's (lower, upper) range, rad, or None where it is unlimited.
         model: the MJCF's file name, for messages.
         eq30: m, l, I, d, g and umax of the model-file arm for a single hinge, else None.
+        contacts: the pairs of bodies whose geoms can collide (`plant.contacts`), by name.
 
     `nominal`, `umax`, `gear` and `mjcf_umax` are the single hinge's; on an arm of n > 1
     hinges reading them is refused in one line (see `single_hinge_message`).
@@ -54,6 +56,7 @@ class ResolvedArm:
     joint_ranges: tuple[tuple[float, float] | None, ...]
     model: str = ""
     eq30: ArmParams | None = None
+    contacts: tuple[tuple[str, str], ...] = ()
 
     @property
     def n_joints(self) -> int:
@@ -124,6 +127,7 @@ def _read(
         joint_ranges=ranges,
         model=Path(path).name,
         eq30=arm.nominal if arm.n_joints == 1 else None,
+        contacts=contacts.colliding(m).pairs,
     )
 
 
