@@ -340,3 +340,18 @@ def test_the_memory_estimate_passes_the_defaults_and_grows_with_each_size(paper)
     data = excitation.collect(paper, ExcitationOptions(rollouts=20))
     with pytest.raises(OptionError, match="needs about"):
         fit.identify(None, dataclasses.replace(base, hidden=3_000_000), data=data)
+
+
+def test_identify_warns_of_a_network_that_fits_poorly(tmp_path, capsys):
+    # Two generations of four members: far from a fit, which the run must say.
+    out = tmp_path / "w.safetensors"
+    argv = ["identify", "--generations", "2", "--population", "4", "--quiet", "--out", str(out)]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    why = weights_mod.poor_reason(weights_mod.metadata(out), spec_mod.load())
+    assert why is not None
+    lines = [x for x in err.splitlines() if "warning:" in x]
+    assert len(lines) == 1 and "fits the arm poorly" in lines[0] and "contacts off" in lines[0]

@@ -256,3 +256,62 @@ def test_the_refusal_of_another_arm_s_network_says_how_to_identify_this_one(tmp_
     sc = spec_mod.load(tmp_path / "s.toml")
     with pytest.raises(WeightsError, match=r"run `arm-control identify .*--force-weights"):
         weights_mod.load_estimator(weights_mod.default_path(spec_mod.load()), sc)
+
+
+@pytest.mark.parametrize("toml", [None, "two_link.toml", "seven_link.toml"])
+def test_the_shipped_networks_fit_their_arms(toml):
+    from arm_control.identification import weights as weights_mod
+    from arm_control.resources import SCENARIOS_DIR
+    from arm_control.scenario import spec as spec_mod
+
+    sc = spec_mod.load(SCENARIOS_DIR / toml if toml else None)
+    meta = weights_mod.metadata(weights_mod.default_path(sc))
+    assert weights_mod.poor_reason(meta, sc) is None
+
+
+def _poor_copy(tmp_path, nmse=None, level=None):
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    sc = spec_mod.load()
+    net, meta = weights_mod.read(weights_mod.default_path(sc))
+    if nmse is not None:
+        meta["metrics"]["nmse_heldout"] = nmse
+    if level is not None:
+        meta["metrics"]["umax_hat"] = level
+    out = tmp_path / "poor.safetensors"
+    weights_mod.save(out, net, meta)
+    return sc, out
+
+
+@pytest.mark.parametrize(
+    ("nmse", "level", "needles"),
+    [
+        (0.84, None, ["held-out NMSE 0.84 at shoulder"]),
+        (None, 2.4, ["learned torque limit of 2.4 N m at shoulder, not 11"]),
+        (0.9, 48.6, ["NMSE 0.9", "48.6 N m"]),
+        (0.19, 9.0, None),  # within both thresholds: 0.2 and 20% of 11 N m
+    ],
+)
+def test_a_network_that_fits_its_arm_poorly_is_named_and_refused_by_compare(
+    tmp_path, capsys, nmse, level, needles
+):
+    from arm_control.cli import main as cli
+    from arm_control.identification import weights as weights_mod
+
+    sc, path = _poor_copy(tmp_path, nmse, level)
+    why = weights_mod.poor_reason(weights_mod.metadata(path), sc)
+    if needles is None:
+        assert why is None
+        return
+    assert why is not None and all(n in why for n in needles), why
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,afsmc", "--no-bound",
+            "--duration", "0.05", "--quiet", "--no-rrd", "--weights", str(path),
+            "--out-dir", str(tmp_path / "c")]  # fmt: skip
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--allow-poor-weights" in err and needles[0] in err
+    assert not (tmp_path / "c").exists()
+    assert cli.main([*argv, "--allow-poor-weights"]) == 0
+    out = capsys.readouterr().out
+    assert "warning: the network fits the arm poorly" in out.splitlines()[0]

@@ -37,6 +37,7 @@ class CompareCommand:
     weights: str | None = None
     force_weights: bool = False
     allow_partial_weights: bool = False  # use weights whose identification was interrupted
+    allow_poor_weights: bool = False  # use weights that fit the arm poorly
     out_dir: Path = DEFAULT_OUT
     json: Path | None = None
     duration: float | None = None
@@ -75,6 +76,12 @@ def configure(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="use weights whose identification was interrupted (their metadata says so), "
         "with a warning",
+    )
+    p.add_argument(
+        "--allow-poor-weights",
+        action="store_true",
+        help="use weights that fit the arm poorly (held-out NMSE above 0.2, or a learned "
+        "torque limit 20%% off the arm's), with a warning",
     )
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
     p.add_argument(
@@ -208,6 +215,7 @@ def options(args: argparse.Namespace) -> CompareCommand:
         weights=args.weights,
         force_weights=args.force_weights,
         allow_partial_weights=args.allow_partial_weights,
+        allow_poor_weights=args.allow_poor_weights,
         out_dir=Path(os.path.normpath(args.out_dir)),
         json=common.path_or_none(args.json),
         duration=args.duration,
@@ -301,6 +309,7 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
         force=cmd.force_weights,
         ablation=cmd.options.ablation,
         allow_partial=cmd.allow_partial_weights,
+        allow_poor=cmd.allow_poor_weights,
     )
     if cmd.options.cache is not None:
         files.not_an_output(cmd.options.cache, "cache folder")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -211,6 +212,15 @@ def run(cmd: IdentifyCommand) -> int:
         # Without --force, checked again now: a file that appeared meanwhile is kept.
         weights.save(cmd.out, ident.network, weights_metadata(ident, sc), replace=cmd.force)
         say(f"wrote {cmd.out}")
+    poor = weights.poor_reason(weights_metadata(ident, sc), sc)
+    if poor is not None:
+        # Said here, where it can be mended; compare refuses such a network unless told.
+        warnings.warn(
+            f"the network {poor}; more generations, more rollouts, or the arm's contacts off "
+            "(contype and conaffinity 0) may help",
+            weights.WeightsWarning,
+            stacklevel=1,
+        )
     if cmd.json:
         common.write_json(cmd.json, report)
     say(_line(ident))

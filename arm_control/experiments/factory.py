@@ -148,6 +148,7 @@ class Models:
         note: which network file was loaded, with its sha256, for reports.
         partial: why the network file is not its search's result (an interrupted
             identification, `weights.partial_reason`), or None.
+        poor: why the network fits the arm poorly (`weights.poor_reason`), or None.
     """
 
     nominal: ArmParams | None
@@ -158,12 +159,13 @@ class Models:
     #: The model-file arm of n > 1 hinges (its rigid-body model is the laws'), else None.
     arm: MujocoArm | None = None
     partial: str | None = None
+    poor: str | None = None
 
     def warning(self) -> str:
-        """ "; warning: ..." for a command's header line when the network is partial, else ""."""
-        if self.partial is None:
-            return ""
-        return f"; warning: the network {self.partial}"
+        """ "; warning: ..." for a command's header line when the network is partial or
+        poor, else ""."""
+        said = [f"the network {why}" for why in (self.partial, self.poor) if why is not None]
+        return "".join(f"; warning: {x}" for x in said)
 
     @property
     def joints(self) -> int:
@@ -180,6 +182,7 @@ class Models:
         force: bool = False,
         ablation: bool = False,
         allow_partial: bool = True,
+        allow_poor: bool = True,
     ) -> Models:
         """The models that the laws `names` (and the ablation, if asked) need.
 
@@ -192,10 +195,12 @@ class Models:
             ablation: the ablation's variants will be built too (both networks).
             allow_partial: accept a network whose identification was interrupted (it is
                 then named in `partial`); False refuses it.
+            allow_poor: accept a network that fits the arm poorly (named in `poor`); False
+                refuses it.
 
         Raises:
             WeightsError: the network file is missing, corrupt or of another arm, or it is
-                partial and `allow_partial` is False.
+                partial and `allow_partial` is False, or poor and `allow_poor` is False.
 
         Warns:
             UnusedOptionWarning: `weights` is given but no law of the run uses a network.
@@ -213,7 +218,7 @@ class Models:
             )
             weights = None
         trained = untrained = None
-        note = partial = None
+        note = partial = poor = None
         if need_trained:
             from arm_control.identification import weights as weights_mod
 
@@ -229,6 +234,14 @@ class Models:
                         "pass --allow-partial-weights to use it anyway"
                     )
                 note += f" ({partial})"
+            poor = weights_mod.poor_reason(weights_mod.metadata(path), scenario)
+            if poor is not None:
+                if not allow_poor:
+                    raise WeightsError(
+                        f"{path}: the network {poor}; identify again (more generations, "
+                        "contacts off), or pass --allow-poor-weights to use it anyway"
+                    )
+                note += f" ({poor})"
         if need_untrained:
             from arm_control.identification.network import untrained_estimator
 
@@ -236,10 +249,11 @@ class Models:
         if scenario.arm.n_joints > 1:
             plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
             assert isinstance(plant, MujocoArm)
-            return cls(None, plant_gain(scenario), trained, untrained, note, plant, partial)
+            return cls(None, plant_gain(scenario), trained, untrained, note, plant, partial, poor)
         return cls(
-            scenario.arm.nominal, plant_gain(scenario), trained, untrained, note, partial=partial
-        )
+            scenario.arm.nominal, plant_gain(scenario), trained, untrained, note,
+            partial=partial, poor=poor,
+        )  # fmt: skip
 
     def network(self, which: str) -> Estimator:
         """The "trained" or "untrained" network; an error if it was not loaded."""

@@ -290,6 +290,50 @@ def partial_reason(meta: dict[str, Any]) -> str | None:
     return "identified by an interrupted search"
 
 
+#: A held-out NMSE above this at any joint is a poor fit: the network misses a fifth of the
+#: variance of that joint's acceleration (the shipped networks: at most 0.15, on seven links).
+POOR_NMSE = 0.2
+#: A learned torque limit further than this share from the arm's own is a poor fit (the
+#: shipped networks: within 8%; an arm whose floor contacts were on: 3x off).
+POOR_LEVEL = 0.2
+
+
+def _numbers(value: Any) -> list[float | None]:
+    items = value if isinstance(value, list) else [value]
+    return [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+            for v in items]  # fmt: skip
+
+
+def poor_reason(meta: dict[str, Any], scenario: Scenario) -> str | None:
+    """Why a weights file's network fits the scenario's arm poorly, or None: a held-out
+    NMSE above POOR_NMSE at a joint, or a learned torque limit further than POOR_LEVEL from
+    the joint's own (its saturation in this scenario), from the metadata `identify` wrote."""
+    m = meta.get("metrics")
+    if not isinstance(m, dict):
+        return None
+    got = m.get("metrics_per_joint")
+    per: dict[str, Any] = got if isinstance(got, dict) else {}
+    nmse = _numbers(per.get("nmse_heldout", m.get("nmse_heldout")))
+    levels = _numbers(per.get("level", m.get("umax_hat")))
+    arm = scenario.arm
+    problems = []
+    for j, v in zip(arm.joints, nmse, strict=False):
+        if v is not None and v > POOR_NMSE:
+            problems.append(f"held-out NMSE {v:.2g} at {j}")
+    for j, a, u in zip(arm.joints, levels, arm.umax_per_joint, strict=False):
+        if a is not None and abs(a - float(u)) > POOR_LEVEL * float(u):
+            problems.append(f"a learned torque limit of {a:.3g} N m at {j}, not {float(u):g}")
+    if not problems:
+        return None
+    shown = "; ".join(problems[:4]) + (
+        f"; and {len(problems) - 4} more" if len(problems) > 4 else ""
+    )
+    return (
+        f"fits the arm poorly ({shown}; the thresholds are NMSE {POOR_NMSE:g} and the limit "
+        f"within {POOR_LEVEL:.0%})"
+    )
+
+
 def metadata(path: str | Path) -> dict[str, Any]:
     """The JSON metadata of a weights file.
 
