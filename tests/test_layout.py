@@ -22,8 +22,9 @@ LAYERS = (
     ("optimal",),
     ("experiments",),
     ("api",),
-    ("envs",),
     ("outputs",),
+    # The Gymnasium environment renders its frames with `outputs.video`.
+    ("envs",),
     ("bench",),
     ("cli",),
 )
