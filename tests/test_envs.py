@@ -299,3 +299,14 @@ def test_any_action_is_taken_within_the_space_or_refused_in_one_line(action):
 
 
 _PROPERTY_ENV = TrackingEnv(spec.load().replace(run={"duration": 0.01}))
+
+
+def test_a_step_while_a_run_holds_the_control_callback_is_refused():
+    # The callback would be called by the env's mj_step with another run's law.
+    from arm_control.closed_loop.engines import control_callback
+
+    env = TrackingEnv(_short(duration=0.01))
+    env.reset()
+    with control_callback(lambda m, d: None), pytest.raises(RuntimeError, match="callback"):
+        env.step(np.zeros(1))
+    env.step(np.zeros(1))  # once it is gone, the episode goes on
