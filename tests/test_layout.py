@@ -12,7 +12,7 @@ PACKAGE = Path(arm_control.__file__).parent
 
 #: The layers, lowest first: a module may import its own layer and those before it.
 LAYERS = (
-    ("errors", "checks", "resources", "interrupts", "sizes", "files"),
+    ("errors", "checks", "resources", "interrupts", "sizes", "files", "jsontext"),
     ("plant",),
     ("signals",),
     ("control",),

@@ -379,3 +379,141 @@ def test_the_no_de_readings_are_the_one_summary_of_their_seeds():
     assert r["iae_median"] == float(np.median(iae))
     # The median's interval is drawn with seed 7, as the committed rows were.
     assert r["iae_median_ci95"] == st.bootstrap_ci(iae, lambda x: np.median(x, axis=1), seed=7)
+
+
+# -- no nan or inf reaches a table, JSON or claim (issue 24, #24) --------------------------
+
+
+def _events(values, status=None, iae=0.1):
+    """Records whose t_reach and t_settle are `values` (None: never)."""
+    status = status or ["ok"] * len(values)
+    return [
+        {
+            "episode": i,
+            "status": s,
+            "metrics": {"iae": iae, "t_reach": v, "t_settle": v, "max_abs_u": 11.0},
+        }  # fmt: skip
+        for i, (v, s) in enumerate(zip(values, status, strict=True))
+    ]
+
+
+def _strings(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _strings(v)
+    elif isinstance(x, (list, tuple)):
+        for v in x:
+            yield from _strings(v)
+    else:
+        yield x
+
+
+def _no_nan_or_inf(x):
+    """Every number of x is finite and no text says nan or inf, and x is strict JSON."""
+    import json
+    import math
+    import re
+
+    from arm_control import jsontext
+
+    for v in _strings(x):
+        if isinstance(v, float):
+            assert math.isfinite(v), x
+        elif isinstance(v, str):
+            assert not re.search(r"\b(nan|inf|infinity)\b", v, re.I), v
+    json.loads(jsontext.dumps(x), parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
+
+
+TABLE = {"nominal": {"afsmc": {"status": "ok", "iae": 0.1, "t_reach": 0.29, "t_settle": None,
+                               "max_abs_u": 11.0},
+                     "oracle": {"status": "ok", "iae": 0.0, "t_reach": 0.1, "t_settle": 0.2,
+                                "max_abs_u": 11.0}}}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "values",
+    [[None] * 5, [None, None, 0.2, 0.3], [0.2], [None], [0.1, 0.2, None]],
+    ids=["no-episode-reaches", "half-never", "one-episode", "one-that-never", "one-never"],
+)
+def test_a_time_that_never_happened_is_never_with_its_count(values):
+    # The claims table said "median inf s [nan, nan]".
+    judged = claims_mod.claims(
+        {"scenarios": TABLE}, records={"nominal": {"afsmc": _events(values)}}
+    )
+    _no_nan_or_inf(judged)
+    times = [c["measured"] for c in judged["claims"] if "episodes started" in c["measured"]]
+    assert len(times) == 2
+    never = sum(v is None for v in values)
+    for text in times:
+        assert (f"{never} of {len(values)} never" in text) == bool(never)
+        if 2 * never >= len(values):
+            assert "median never" in text
+    # A ratio to an IAE of 0 does not exist: left out with why, not a ZeroDivisionError.
+    assert any("oracle on nominal is 0: no ratio" in n for n in judged["not_judged"])
+
+
+@pytest.mark.parametrize(
+    "records",
+    [
+        _events([None, None]),  # no episode reaches
+        _events([0.2, 0.3], status=["diverged", "diverged"]),  # all diverge
+        _events([0.2]),  # one episode
+        _events([None], iae=1e308) + _events([None], iae=1e308),  # a mean past the floats
+    ],
+    ids=["none-reach", "all-diverge", "one", "overflow"],
+)
+def test_degenerate_episodes_give_no_nan_or_inf(records):
+    from arm_control.outputs import report
+
+    for i, r in enumerate(records):
+        r["episode"] = i
+    s = st.summary(records, seed=0, bound_iae=0.07)
+    _no_nan_or_inf(s)
+    assert s["t_reach_never"] == sum(
+        r["metrics"]["t_reach"] is None for r in records if r["status"] == "ok"
+    )
+    zero_b = _events([0.1] * len(records), iae=0.0)
+    p = st.paired(records, zero_b, seed=0)
+    _no_nan_or_inf(p)
+    bounds = [{"episode": r["episode"], "status": "ok", "iae": 0.0} for r in records]
+    o = st.own_bound_summary(records, bounds, seed=0)
+    _no_nan_or_inf(o)
+    s["own_bound"] = o
+    text = report.statistics_markdown({"nominal": {"afsmc": s}})
+    _no_nan_or_inf(text)
+    if s["t_reach_never"]:
+        assert f"never ({s['t_reach_never']} of {s['n_finished']} never)" in text
+
+
+def test_json_is_strict_and_maps_what_is_not_finite_to_null(tmp_path, capsys):
+    import json
+    import math
+
+    from arm_control.cli import common
+
+    data = {"a": math.nan, "b": [math.inf, -math.inf, 1.5], "c": np.float64("nan"),
+            "e": np.array([1.0, np.inf])}  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        data["d"] = list(np.array([0.0, 1.0]) / 0.0)
+    path = common.write_json(tmp_path / "x.json", data)
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    back = json.loads(text, parse_constant=lambda c: pytest.fail(c))
+    assert back == {"a": None, "b": [None, None, 1.5], "c": None, "d": [None, None],
+                    "e": [1.0, None]}  # fmt: skip
+    common.write_json(common.Path("-"), data)
+    common.flush_stdout_json(__import__("sys").stdout)
+    out = capsys.readouterr().out
+    assert json.loads(out, parse_constant=lambda c: pytest.fail(c))["a"] is None
+
+
+def test_a_table_cell_never_shows_nan_or_inf():
+    import math
+
+    from arm_control.cli import common
+
+    assert common.cell(math.nan) == common.MISSING and common.cell(math.inf) == common.MISSING
+    table = common.table("controller", ("iae", "t_reach", "t_settle"),
+                         {"pd": [math.nan, None, math.inf]})  # fmt: skip
+    assert "nan" not in table and "inf" not in table
+    assert table.splitlines()[-1].split() == ["pd", common.MISSING, "never", "never"]

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
-from arm_control import api, files
+from arm_control import api, files, jsontext
 from arm_control.scenario.spec import Scenario
 
 
@@ -63,17 +63,25 @@ UNITS = {
 MISSING = "\u2013"
 
 
-def cell(value: Any) -> str:
-    """One table cell: floats to 4 significant digits, None as an en dash."""
-    if value is None:
-        return MISSING
+#: The columns that hold the time of an event, "never" where it did not happen.
+TIMES = ("t_reach", "t_settle")
+
+
+def cell(value: Any, time: bool = False) -> str:
+    """One table cell: floats to 4 significant digits; None (and a number that is not
+    finite: a figure that does not exist) as an en dash, or "never" for a `time`."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "never" if time else MISSING
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def table(first: str, columns: tuple[str, ...], rows: dict[str, list[Any]]) -> str:
     """A plain-text table: a header line, a line of units under it, then one line per row."""
     lines = [[first, *columns], ["", *(UNITS.get(c, "") for c in columns)]]
-    lines += [[name, *(cell(v) for v in values)] for name, values in rows.items()]
+    lines += [
+        [name, *(cell(v, c in TIMES) for c, v in zip(columns, values, strict=True))]
+        for name, values in rows.items()
+    ]
     widths = [max(len(line[i]) for line in lines) for i in range(len(columns) + 1)]
     return "\n".join(
         "  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in lines
@@ -104,7 +112,7 @@ def flush_stdout_json(stream: Any) -> None:
     if _stdout_json:
         data = _stdout_json.pop()
         _stdout_json.clear()
-        stream.write(json.dumps(data, indent=2, allow_nan=True) + "\n")
+        stream.write(jsontext.dumps(data, indent=2) + "\n")
 
 
 def figure_output(option: str, value: str | None) -> files.Output | None:
@@ -117,7 +125,7 @@ def write_json(path: Path, data: Any) -> Path:
     if str(path) == STDOUT:
         _stdout_json[:] = [data]
         return Path("<stdout>")
-    return files.write_text(path, json.dumps(data, indent=2, allow_nan=True) + "\n")
+    return files.write_text(path, jsontext.dumps(data, indent=2) + "\n")
 
 
 def on_terminal() -> bool:

@@ -27,6 +27,7 @@ reproduced".
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from arm_control.experiments import no_de as no_de_mod
@@ -53,7 +54,21 @@ def _verdict(value: float | None, ci: Any, threshold: float, *, below: bool) -> 
 
 
 def _fmt(x: float | None) -> str:
-    return "-" if x is None else f"{x:.4g}"
+    """A number to 4 significant digits, "-" for None or a number that is not finite."""
+    return "-" if x is None or not math.isfinite(x) else f"{x:.4g}"
+
+
+def _time(x: float | None) -> str:
+    """A time, "never" for an event that did not happen (None or inf)."""
+    return "never" if x is None or math.isinf(x) else f"{_fmt(x)} s"
+
+
+def _ratio(a: float, b: float) -> float | None:
+    """a / b, None where b is 0 or the ratio is not finite: it does not exist."""
+    if b == 0:
+        return None
+    r = a / b
+    return r if math.isfinite(r) else None
 
 
 def _ci(ci: Any) -> str:
@@ -131,7 +146,10 @@ class _Claims:
         if ma is None or mb is None:
             self.not_judged.append(f"{claim} ({self.why_missing(s, a, b)})")
             return
-        r = ma["iae"] / mb["iae"]
+        r = _ratio(ma["iae"], mb["iae"])
+        if r is None:
+            self.not_judged.append(f"{claim} (the IAE of {b} on {s} is 0: no ratio)")
+            return
         self.add(
             claim,
             criterion + " (single seed)",
@@ -166,10 +184,15 @@ class _Claims:
                 [np.inf if r["metrics"][key] is None else r["metrics"][key] for r in ok]
             )
             if len(vals):
-                ci = bootstrap_ci(vals, lambda x: np.median(x, axis=1), seed=11)
+                # A time that never happened counts as later than any (inf), and is
+                # "never", with the count of such episodes: no "inf s [nan, nan]".
+                ci = bootstrap_ci(vals, lambda x: np.median(x, axis=1), seed=11, events=True)
+                never = int(np.isinf(vals).sum())
+                interval = "" if ci is None else f" [{_time(ci[0])}, {_time(ci[1])}]"
                 measured += (
                     f"; over {len(vals)} episodes started within +-0.3 rad of it, median "
-                    f"{_fmt(float(np.median(vals)))} s{_ci(ci)}"
+                    f"{_time(float(np.median(vals)))}{interval}"
+                    + (f", {never} of {len(vals)} never" if never else "")
                 )
         b = self.bound.get(s, {})
         bv = b.get(key) if b.get("status") == "ok" else None
@@ -197,7 +220,10 @@ class _Claims:
             if m is None or b.get("status") != "ok":
                 self.not_judged.append(f"{claim} (no bound or no finished run)")
                 return
-            r = m["iae"] / b["iae"]
+            r = _ratio(m["iae"], b["iae"])
+            if r is None:
+                self.not_judged.append(f"{claim} (the bound's IAE on {s} is 0: no ratio)")
+                return
             self.add(
                 claim,
                 f"IAE {c} / bound on {s} <= {threshold:g} (one deterministic run)",
@@ -346,7 +372,7 @@ def _no_de_claims(c: _Claims, no_de: dict[str, Any]) -> None:
             else "infeasible",
             None if not b_ok else f"the limit settles at {_fmt(b.get('t_settle'))} s",
         )
-        if nn is not None and r.get("iae_median") is not None:
+        if nn is not None and r.get("iae_median") is not None and nn["iae"] > 0:
             ratio = r["iae_median"] / nn["iae"]
             ci = r.get("iae_median_ci95")
             ci_r = None if ci is None else [ci[0] / nn["iae"], ci[1] / nn["iae"]]

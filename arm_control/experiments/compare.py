@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import checks, sizes
+from arm_control import checks, jsontext, sizes
 from arm_control.errors import OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
@@ -266,7 +266,7 @@ class Checkpoint:
         if not resume:
             self.path.unlink(missing_ok=True)
             self.log.open(fresh=True)
-            self.log.write_lines([json.dumps(self.header)])
+            self.log.write_lines([jsontext.dumps(self.header)])
             return
         try:
             data = self.path.read_bytes()
@@ -315,7 +315,7 @@ class Checkpoint:
 
     def save(self, s: str, c: str, records: list[dict[str, Any]]) -> None:
         self.log.write_lines(
-            json.dumps(
+            jsontext.dumps(
                 {
                     "type": "episode",
                     "scenario": s,
@@ -330,7 +330,7 @@ class Checkpoint:
     def save_bound(self, s: str, episode: int, summary: dict[str, Any]) -> None:
         line = {"type": "bound", "scenario": s, "episode": episode}
         line.update({k: summary.get(k) for k in self.BOUND_FIELDS})
-        self.log.write_lines([json.dumps(line)])
+        self.log.write_lines([jsontext.dumps(line)])
 
     def close(self) -> None:
         self.log.close()

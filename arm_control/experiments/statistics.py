@@ -280,18 +280,21 @@ def own_bound_summary(
     if len(x) == 0:
         return out | {"sum_ratio": None, "sum_ratio_ci95": None, "median_ratio": None,
                       "median_ratio_ci95": None, "min_ratio": None}  # fmt: skip
-    ratios = x[:, 0] / x[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ratios = x[:, 0] / x[:, 1]
 
-    def sum_ratio(s: np.ndarray) -> np.ndarray:
-        return s[..., 0].sum(axis=-1) / s[..., 1].sum(axis=-1)
+        def sum_ratio(s: np.ndarray) -> np.ndarray:
+            return s[..., 0].sum(axis=-1) / s[..., 1].sum(axis=-1)
 
-    return out | {
-        "sum_ratio": float(x[:, 0].sum() / x[:, 1].sum()),
-        "sum_ratio_ci95": bootstrap_ci(x, sum_ratio, seed=seed + 2),
-        "median_ratio": float(np.median(ratios)),
-        "median_ratio_ci95": bootstrap_ci(ratios, _median, seed=seed + 3),
-        "min_ratio": float(ratios.min()),
-    }
+        # A ratio to a bound of 0 (an episode that starts on its reference) does not exist:
+        # None, not inf.
+        return out | {
+            "sum_ratio": _figure(x[:, 0].sum() / x[:, 1].sum()),
+            "sum_ratio_ci95": bootstrap_ci(x, sum_ratio, seed=seed + 2),
+            "median_ratio": _figure(np.median(ratios)),
+            "median_ratio_ci95": bootstrap_ci(ratios, _median, seed=seed + 3),
+            "min_ratio": _figure(ratios.min()),
+        }
 
 
 def bound_times(bounds: list[dict[str, Any]]) -> dict[str, Any]:
@@ -315,7 +318,9 @@ def bound_times(bounds: list[dict[str, Any]]) -> dict[str, Any]:
         "cpu_s_median": _finite_median(cpu),
         "cpu_s_max": float(cpu.max()) if len(cpu) else None,
         "t_reach_median": _median_time(ok, "t_reach"),
+        "t_reach_never": _never(ok, "t_reach"),
         "t_settle_median": _median_time(ok, "t_settle"),
+        "t_settle_never": _never(ok, "t_settle"),
     }
 
 
@@ -337,14 +342,19 @@ def bootstrap_ci(
     *,
     seed: int,
     resamples: int = RESAMPLES,
+    events: bool = False,
 ) -> tuple[float, float] | None:
-    """The 95% percentile-bootstrap interval of `stat` over `values` (None for no value).
+    """The 95% percentile-bootstrap interval of `stat` over `values` (None for no value,
+    and for an interval whose bound is not a number: a ratio to a resampled zero).
 
     Args:
         values: the sample, (n,) or (n, k) for paired columns.
         stat: maps resamples (R, n[, k]) to R statistics, e.g. `lambda x: x.mean(axis=1)`.
         seed: the resampler's seed.
         resamples: R.
+        events: the values are times of an event, inf where it never happened: a bound
+            is then a resampled statistic itself (the nearest), inf where that never
+            happened, instead of an interpolation between inf and a time (NaN).
     """
     x = np.asarray(values, dtype=float)
     if len(x) == 0:
@@ -352,8 +362,22 @@ def bootstrap_ci(
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, len(x), size=(resamples, len(x)))
     s = np.asarray(stat(x[idx]), dtype=float)
-    lo, hi = np.percentile(s, [2.5, 97.5])
-    return float(lo), float(hi)
+    if events and np.isinf(s).any():
+        lo, hi = np.percentile(s, [2.5, 97.5], method="nearest")
+        return (float(lo), float(hi)) if not np.isnan([lo, hi]).any() else None
+    with np.errstate(invalid="ignore"):
+        lo, hi = np.percentile(s, [2.5, 97.5])
+    return (float(lo), float(hi)) if np.isfinite([lo, hi]).all() else None
+
+
+def _figure(x: float) -> float | None:
+    """x, or None where it is not finite (a ratio to zero, a sum past the float range)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def _never(rows: Sequence[dict[str, Any]], key: str) -> int:
+    """How many of `rows` have no `key` time: the event never happened there."""
+    return sum(r[key] is None for r in rows)
 
 
 def _mean(x: np.ndarray) -> np.ndarray:
@@ -386,13 +410,29 @@ def summary(
     scored = [r for r in ok if r["metrics"]["iae"] is not None]
     iae = np.array([r["metrics"]["iae"] for r in scored], dtype=float)
     have = len(iae) > 0
+    # A sum past the float range (IAEs near 1e308) gives None, not inf, and no warning.
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _summary(records, ok, scored, iae, have, n, seed, bound_iae)
+
+
+def _summary(
+    records: Sequence[dict[str, Any]],
+    ok: list[dict[str, Any]],
+    scored: list[dict[str, Any]],
+    iae: np.ndarray,
+    have: bool,
+    n: int,
+    seed: int | None,
+    bound_iae: float | None,
+) -> dict[str, Any]:
+    """The body of `summary`."""
     us = [r["metrics"]["max_abs_u"] for r in records if r["metrics"]["max_abs_u"] is not None]
     out: dict[str, Any] = {
         "n": n,
         "n_finished": len(ok),
         "n_diverged": n - len(ok),
-        "iae_mean": float(iae.mean()) if have else None,
-        "iae_median": float(np.median(iae)) if have else None,
+        "iae_mean": _figure(iae.mean()) if have else None,
+        "iae_median": _figure(np.median(iae)) if have else None,
     }
     if seed is not None:
         out["iae_ci95"] = bootstrap_ci(iae, _mean, seed=seed)
@@ -400,10 +440,12 @@ def summary(
     reached = sum(r["metrics"]["t_reach"] is not None for r in records)
     out |= {
         "t_reach_median": _median_time([r["metrics"] for r in ok], "t_reach"),
+        "t_reach_never": _never([r["metrics"] for r in ok], "t_reach"),
         "t_settle_median": _median_time([r["metrics"] for r in ok], "t_settle"),
+        "t_settle_never": _never([r["metrics"] for r in ok], "t_settle"),
         "max_abs_u": max(us) if us else None,
-        "iae_p95": float(np.percentile(iae, 95)) if have else None,
-        "iae_worst": float(iae.max()) if have else None,
+        "iae_p95": _figure(np.percentile(iae, 95)) if have else None,
+        "iae_worst": _figure(iae.max()) if have else None,
         "worst_episode": scored[int(np.argmax(iae))]["episode"] if have else None,
         "reach_fraction": reached / n if n else None,
         "diverged_fraction": (n - len(ok)) / n if n else None,
@@ -414,6 +456,8 @@ def summary(
             out[f"{key}_over_bound"] = None if v is None else v / bound_iae
         ci = out.get("iae_ci95")
         out["iae_ci95_over_bound"] = None if ci is None else [ci[0] / bound_iae, ci[1] / bound_iae]
+        for key in ("iae_mean_over_bound", "iae_median_over_bound"):
+            out[key] = None if out[key] is None else _figure(out[key])
     return out
 
 
@@ -451,14 +495,16 @@ def paired(
     def diff(s: np.ndarray) -> np.ndarray:
         return (s[..., 0] - s[..., 1]).mean(axis=-1)
 
-    return {
-        "n_pairs": len(x),
-        "n_excluded": n_ex,
-        "ratio": float(x[:, 0].mean() / x[:, 1].mean()),
-        "ratio_ci95": bootstrap_ci(x, ratio, seed=seed),
-        "mean_difference": float((x[:, 0] - x[:, 1]).mean()),
-        "mean_difference_ci95": bootstrap_ci(x, diff, seed=seed + 1),
-    }
+    # A mean of 0 (b's) or past the float range gives no ratio or difference: None.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return {
+            "n_pairs": len(x),
+            "n_excluded": n_ex,
+            "ratio": _figure(x[:, 0].mean() / x[:, 1].mean()),
+            "ratio_ci95": bootstrap_ci(x, ratio, seed=seed),
+            "mean_difference": _figure((x[:, 0] - x[:, 1]).mean()),
+            "mean_difference_ci95": bootstrap_ci(x, diff, seed=seed + 1),
+        }
 
 
 def fraction_ci(hits: int, n: int) -> tuple[float, float] | None:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import checks, interrupts, sizes
+from arm_control import checks, interrupts, jsontext, sizes
 from arm_control.closed_loop import metrics as metrics_mod
 from arm_control.closed_loop.core import BatchTrace, run_batch
 from arm_control.errors import OptionError
@@ -218,7 +218,7 @@ class Sweep:
             if force:
                 self.out.unlink(missing_ok=True)
             self.log.open(fresh=True)
-            self.log.write_lines([json.dumps(self.header)])
+            self.log.write_lines([jsontext.dumps(self.header)])
             self.records = []
             return
         header, recs, good = read_results(self.out)
@@ -279,7 +279,7 @@ class Sweep:
         # The file and the records in memory together: a Ctrl-C between the two would leave
         # a summary that misses lines the file has.
         with interrupts.held():
-            self.log.write_lines(json.dumps(r) for r in new)
+            self.log.write_lines(jsontext.dumps(r) for r in new)
             self.records.extend(new)
         c = result.controller
         self.wall_s[c] = self.wall_s.get(c, 0.0) + result.wall_s

@@ -30,7 +30,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import files, jsontext
 from arm_control.errors import OptionError
 
 #: Where the cache lives unless told: $ARM_CONTROL_CACHE, else $XDG_CACHE_HOME/arm-control,
@@ -85,7 +85,7 @@ class Cache:
             raise OptionError(
                 f"--cache {self.folder}: cannot write there ({exc.strerror or exc})"
             ) from None
-        files.write_text(path, json.dumps(value, sort_keys=True))
+        files.write_text(path, jsontext.dumps(value, sort_keys=True))
 
 
 #: BLAS and OpenMP thread counts of each worker: one, as the workers are one per core.

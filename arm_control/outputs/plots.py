@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,6 +26,11 @@ ERROR_FLOOR = 1e-6  # rad, |e| is clipped up to this so exact zeros stay on a lo
 COINCIDE_ATOL = 1e-4
 #: The figure formats compare and demo can write.
 FORMATS = ("png", "svg", "pdf")
+
+
+def _num(x: float, spec: str = ".4g") -> str:
+    """A number for a label, an en dash for one that is not finite (no "nan" or "inf")."""
+    return format(x, spec) if math.isfinite(x) else "\u2013"
 
 
 def coinciding(traces: Sequence[Trace], atol: float = COINCIDE_ATOL) -> dict[int, int]:
@@ -279,7 +285,7 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
     one = n == 1
     for i in range(n):
         order = np.argsort(ho.v[:, i])
-        label = f"phi, {names[i]} (a = {levels[i]:.4g}, umax = {umax[i]:g})"
+        label = f"phi, {names[i]} (a = {_num(levels[i])}, umax = {umax[i]:g})"
         a.plot(
             ho.v[order, i],
             ho.phi[order, i],
@@ -298,7 +304,7 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
         )
     title = "phi_hat (dashed) against phi"
     if one:
-        title = f"phi_hat against phi (a = {levels[0]:.4g}, umax = {umax[0]:g})"
+        title = f"phi_hat against phi (a = {_num(levels[0])}, umax = {umax[0]:g})"
     a.set(xlabel="v (N m)", ylabel="phi (N m)", title=title)
     a.legend(loc="best", fontsize="small")
     a = ax[1, 1]
@@ -307,7 +313,7 @@ def plot_identification(path: str | Path, runs: list[Any]) -> Path:
         a.semilogy(
             [t.generation for t in tr],
             [t.best for t in tr],
-            label=f"{run.options.mode}: J = {run.result.fun:.3g}",
+            label=f"{run.options.mode}: J = {_num(run.result.fun, '.3g')}",
         )
     a.set(xlabel="generation", ylabel="best J (fraction of var x_ddot)", title="DE convergence")
     a.legend(loc="best")
@@ -415,14 +421,16 @@ def plot_bound(bound: Any, path: str | os.PathLike[str]) -> Path:
     t = res.t
     ax_pos.plot(t, res.theta, label=r"$\theta$ (optimum)")
     ax_pos.plot(t, res.theta - res.error, "--", label=r"$\theta_d$")
-    ax_pos.set(ylabel="angle (rad)", title=f"(a) the optimal run, IAE {res.iae:.4g} rad s")
+    ax_pos.set(ylabel="angle (rad)", title=f"(a) the optimal run, IAE {_num(res.iae)} rad s")
     grid_t = np.arange(len(res.u)) * res.grid_dt
     ax_u.step(grid_t, res.u, where="post", color="C2", label="u (held over each interval)")
     _limits(ax_u, umax)
     ax_u.set(ylabel="u (N m)", title=f"(b) torque on a {res.grid_dt * 1e3:g} ms grid")
     ax_e.plot(t, res.error, color="C3", label="e, optimum")
     if rp is not None:
-        ax_e.plot(rp["t"], rp["error"], ":", color="k", label=f"e, replayed (IAE {rp['iae']:.4g})")
+        ax_e.plot(
+            rp["t"], rp["error"], ":", color="k", label=f"e, replayed (IAE {_num(rp['iae'])})"
+        )
     ax_e.set(ylabel="e (rad)", xlabel="t (s)", title="(c) tracking error")
     for ax in (ax_pos, ax_u, ax_e):
         ax.grid(True, alpha=0.3)
@@ -501,10 +509,10 @@ def plot_plan(runs: Sequence[tuple[Any, Any, Trace]], path: str | os.PathLike[st
         ax_pos.plot(tr.t, plan.theta[:n], color="C1", lw=1.0, label=r"$\theta$, plan")
         ax_pos.plot(tr.t, tr.theta, ":", color="C0", lw=1.4, label=r"$\theta$, tracked run")
         ax_pos.set(ylabel="angle (rad)", title=f"({'ab'[col]}) {tr.scenario.name}")
-        ax_e.plot(res.t, res.error, color="C2", label=f"optimum, IAE {res.iae:.4g}")
+        ax_e.plot(res.t, res.error, color="C2", label=f"optimum, IAE {_num(res.iae)}")
         ax_e.plot(tr.t, plan.theta[:n] - tr.theta_d[:, 0], color="C1", label="plan")
         iae = float(np.sum(np.abs(tr.error)) * (tr.t[1] - tr.t[0]))
-        ax_e.plot(tr.t, tr.error, ":", color="C0", lw=1.4, label=f"tracked, IAE {iae:.4g}")
+        ax_e.plot(tr.t, tr.error, ":", color="C0", lw=1.4, label=f"tracked, IAE {_num(iae)}")
         ax_e.set(ylabel=r"$\theta - \theta_d$ (rad)")
         grid_t = np.arange(len(res.u)) * res.grid_dt
         ax_u.step(grid_t, res.u, where="post", color="C2", lw=1.0, label="u, optimum")
@@ -537,7 +545,7 @@ def plot_bound_n(bound: Any, path: str | os.PathLike[str]) -> Path:
         ax_u.step(grid_t, res.u[:, i], where="post", color=color, label=name)
         ax_e.plot(t, q[:, i] - r[:, i], color=color, label=name)
     ax_pos.set(ylabel="angle (rad)", title=f"(a) the optimal run (dashed: the reference), "
-               f"IAE {res.iae:.4g} rad s")  # fmt: skip
+               f"IAE {_num(res.iae)} rad s")  # fmt: skip
     ax_u.set(
         ylabel="u (N m)", title=f"(b) each motor's torque on a {bound.grid_dt * 1e3:g} ms grid"
     )

@@ -6,6 +6,7 @@ cell (as in "max |u|") would otherwise end the cell and shift every later column
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 #: The columns of the single-seed tables: (metric key, header).
@@ -33,7 +34,9 @@ def table(head: list[str], rows: list[list[str]]) -> str:
 
 
 def _cell(value: Any) -> str:
-    if value is None:
+    """A number to 4 significant digits; "-" for None and for a number that is not finite
+    (a figure that does not exist, e.g. a ratio to zero)."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -71,7 +74,19 @@ def markdown_table(runs: dict[str, dict[str, dict[str, Any]]], first: str = "con
 
 def _time(value: Any) -> str:
     """A time in s, or "never" for an event that did not happen."""
-    return "never" if value is None else _cell(value)
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "never"
+    return _cell(value)
+
+
+def _median_time(stats: dict[str, Any], key: str) -> str:
+    """The median of an event's time over episodes, with how many never had it: "0.31 (2
+    of 20 never)", "never (12 of 20 never)"."""
+    text = _time(stats.get(f"{key}_median"))
+    never = stats.get(f"{key}_never")
+    if never:
+        text += f" ({never} of {stats.get('n_finished', stats.get('n'))} never)"
+    return text
 
 
 def bound_markdown(bounds: dict[str, dict[str, Any]]) -> str:
@@ -138,7 +153,7 @@ def statistics_markdown(
                 f"{_cell(o.get('sum_ratio'))} {_ci(o.get('sum_ratio_ci95'))}" if o else "-",
                 f"{_cell(o.get('median_ratio'))} {_ci(o.get('median_ratio_ci95'))}" if o else "-",
                 _cell(o.get("min_ratio")) if o else "-",
-                _time(v["t_reach_median"]), _time(v["t_settle_median"]),
+                _median_time(v, "t_reach"), _median_time(v, "t_settle"),
             ])  # fmt: skip
         parts += [table(head_row, rows), ""]
     return "\n".join(parts).rstrip("\n")
