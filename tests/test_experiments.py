@@ -556,3 +556,14 @@ def test_the_committed_two_link_numbers_are_todays():
         for c in ("afsmc", "pd", "oracle"):
             iae = of_trace(simulate(sc, factory.build(c, sc, models)))["iae"]
             assert iae == pytest.approx(two["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
+
+
+def test_compare_refuses_more_workers_than_memory_holds(monkeypatch, capsys):
+    # 256 worker processes of 82 MiB each before they solve: 21 GiB.
+    from arm_control import sizes
+    from arm_control.experiments.compare import CompareOptions
+
+    monkeypatch.setattr(sizes, "memory", lambda: 16 * 2**30)
+    with pytest.raises(Exception, match=r"--workers 256 processes needs about 24 GiB"):
+        CompareOptions(workers=256, episodes=2)
+    CompareOptions(workers=8, episodes=2)

@@ -60,6 +60,11 @@ PLAN_PAIRS = (("afsmc_plan", "afsmc"), ("afsmc_plan", "mpc"))
 MAX_EPISODES = 10_000_000
 
 
+#: Bytes of one pool worker before it solves: measured 82 MiB of a process with the
+#: solvers (casadi, mujoco, the bounds and the MPC) imported.
+WORKER_BYTES = 96 << 20
+
+
 @dataclass(frozen=True)
 class CompareOptions:
     """What to compare.
@@ -111,6 +116,13 @@ class CompareOptions:
                 f"{len(self.scenarios)} scenarios",
                 records_mod.RECORD_BYTES * runs * len(self.scenarios),
                 "use fewer --episodes",
+            )
+        if self.workers:
+            # Each worker is a process of its own, its solvers imported before it solves.
+            sizes.refuse_past(
+                f"--workers {self.workers} processes",
+                WORKER_BYTES * self.workers,
+                "use fewer --workers (0: one per core)",
             )
         checks.integer(self.adam_steps, "--adam-steps", minimum=1, error=OptionError)
 
