@@ -340,3 +340,12 @@ def test_the_memory_estimate_passes_the_defaults_and_grows_with_each_size(paper)
     data = excitation.collect(paper, ExcitationOptions(rollouts=20))
     with pytest.raises(OptionError, match="needs about"):
         fit.identify(None, dataclasses.replace(base, hidden=3_000_000), data=data)
+
+
+def test_a_rollout_mujoco_resets_is_refused_not_taken_as_data(paper):
+    # The rollout of a start MuJoCo resets gave finite rows: omega 1e300 paired with the
+    # reset arm's acceleration, silently part of the training data.
+    plant = make_plant(paper)
+    with pytest.raises(ExcitationError, match=r"bad state in 1 of 3 excitation rollouts"):
+        excitation.rollout(plant, np.zeros(3), np.array([0.0, 1e300, 0.0]), np.zeros((3, 10)))
+    excitation.rollout(plant, np.zeros(3), np.zeros(3), np.zeros((3, 10)))

@@ -34,6 +34,12 @@ class ExcitationError(ArmControlError):
     """The plant cannot be excited enough to identify f, g and phi from its rollouts."""
 
 
+#: MuJoCo's warnings of a bad state, which it resets (as `closed_loop.engines.BAD_WARNINGS`).
+_BAD_WARNINGS = slice(
+    int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL) + 1
+)
+
+
 @dataclass(frozen=True)
 class ExcitationOptions:
     """How the arm is excited: `rollouts` runs of `duration` from random states, with v
@@ -258,6 +264,15 @@ def rollout(
         ctrl = np.zeros((R, nstep, m.nu))
         ctrl[:, :, act] = v3 / plant.gears
         rec = batch.rollout(nstep, control=ctrl, record=("qpos", "qvel", "qacc", "qfrc_actuator"))
+        # MuJoCo resets a bad state (past 1e10, not finite) and steps on from rest: that
+        # rollout's rows would pair its start with the reset arm's motion.
+        reset = np.flatnonzero(batch.warning[:, _BAD_WARNINGS, 1].any(axis=1))
+        if len(reset):
+            raise ExcitationError(
+                f"MuJoCo flagged a bad state in {len(reset)} of {R} excitation rollouts "
+                f"(the first: rollout {int(reset[0])}) and reset it; their data would be "
+                "the reset arm's"
+            )
         theta = np.concatenate([th0[:, None, :], rec["qpos"][:, :-1][:, :, q]], axis=1)
         omega = np.concatenate([om0[:, None, :], rec["qvel"][:, :-1][:, :, dof]], axis=1)
         # The applied joint torque (actuator force x gear), as the closed loop records u.
