@@ -349,3 +349,14 @@ def test_a_rollout_mujoco_resets_is_refused_not_taken_as_data(paper):
     with pytest.raises(ExcitationError, match=r"bad state in 1 of 3 excitation rollouts"):
         excitation.rollout(plant, np.zeros(3), np.array([0.0, 1e300, 0.0]), np.zeros((3, 10)))
     excitation.rollout(plant, np.zeros(3), np.zeros(3), np.zeros((3, 10)))
+
+
+def test_the_summary_line_shows_no_nan(paper):
+    # A network whose normal equations were singular has no error: an en dash, not "nan".
+    from arm_control.cli import identify as identify_cli
+
+    ident = identify.identify(paper, IdentifyOptions(generations=1, population=4))
+    metrics = dict(ident.metrics, nmse_heldout=math.nan)
+    metrics["metrics_per_joint"] = dict(metrics["metrics_per_joint"], level=[math.inf])
+    line = identify_cli._line(dataclasses.replace(ident, metrics=metrics))
+    assert "nan" not in line and "inf" not in line and "nmse_heldout \u2013" in line

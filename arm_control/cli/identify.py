@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -170,16 +171,24 @@ def options(args: argparse.Namespace) -> IdentifyCommand:
     )
 
 
+def _g(x: Any, spec: str) -> str:
+    """A figure of the summary line; an en dash for one that is missing or not finite (a
+    network whose normal equations were singular has no error, not "nan")."""
+    if x is None or not math.isfinite(x):
+        return common.MISSING
+    return format(x, spec)
+
+
 def _line(ident: Identification) -> str:
     """One run's summary: the figures of eq. (9)'s model, each joint's for n joints."""
     m = ident.metrics
     per = m["metrics_per_joint"]
-    levels = ", ".join(f"{a:.4g}" for a in per["level"])
+    levels = ", ".join(_g(a, ".4g") for a in per["level"])
 
     def fig(key: str) -> str:
         if len(per[key]) == 1:
-            return f"{m[key]:.3g}"
-        return "[" + ", ".join(f"{x:.3g}" for x in per[key]) + "]"
+            return _g(m[key], ".3g")
+        return "[" + ", ".join(_g(x, ".3g") for x in per[key]) + "]"
 
     joints = "" if len(per["level"]) == 1 else f" over {', '.join(m['joints'])}"
     return (
