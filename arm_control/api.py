@@ -10,6 +10,7 @@ Each is what the command of the same name does, without its files: the commands 
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -70,6 +71,11 @@ def run(
     sc = load_scenario() if scenario is None else scenario
     factory.check_names([controller], factory.CONTROLLERS, "controller")
     models = factory.Models.load(sc, [controller], weights=weights, force=force_weights)
+    if models.partial is not None:
+        from arm_control.identification.weights import WeightsWarning
+
+        # As simulate's header line warns.
+        warnings.warn(f"the network {models.partial}", WeightsWarning, stacklevel=2)
     return simulate(sc, factory.build(controller, sc, models), plant=make_plant(sc))
 
 
@@ -87,9 +93,14 @@ def compare(
     force_weights: bool = False,
     bound: bool = True,
     episodes: int = 0,
+    allow_partial_weights: bool = False,
 ) -> Comparison:
     """The controllers on each variant of the scenario, with the physical limit and the
     claims (as `arm-control compare`, without its folder).
+
+    Weights whose identification was interrupted are refused (WeightsError), as compare
+    refuses them, unless `allow_partial_weights`; the result then says so
+    (`models_partial`).
 
     Returns:
         The comparison: `.result` is compare's metrics.json (per scenario and controller
@@ -104,5 +115,7 @@ def compare(
     options = CompareOptions(
         scenarios=tuple(scenarios), controllers=names, bound=bound, episodes=episodes
     )
-    models = factory.Models.load(sc, names, weights=weights, force=force_weights)
+    models = factory.Models.load(
+        sc, names, weights=weights, force=force_weights, allow_partial=allow_partial_weights
+    )
     return compare_all(sc, models, options)

@@ -242,3 +242,19 @@ def test_interrupted_weights_are_named_on_the_header_and_refused_by_compare(tmp_
     assert not (tmp_path / "s.jsonl").exists()
     assert cli.main([*sweep, "--allow-partial-weights"]) == 0
     assert said in capsys.readouterr().out.splitlines()[0]
+
+
+def test_the_api_warns_of_interrupted_weights_and_its_compare_refuses_them(tmp_path):
+    from arm_control import api
+
+    partial = _interrupted_copy(tmp_path)
+    sc = api.load_scenario(duration=0.05)
+    with pytest.warns(weights.WeightsWarning, match="interrupted at generation 697 of 3000"):
+        api.run(sc, "afsmc", weights=partial)
+    with pytest.raises(WeightsError, match="--allow-partial-weights"):
+        api.compare(sc, ["afsmc"], scenarios=["nominal"], weights=partial, bound=False)
+    cmp = api.compare(
+        sc, ["afsmc"], scenarios=["nominal"], weights=partial, bound=False,
+        allow_partial_weights=True,
+    )  # fmt: skip
+    assert "697 of 3000" in cmp.result["models_partial"]
