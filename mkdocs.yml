@@ -36,5 +36,7 @@ nav:
   - Plan, then track: plan.md
   - The command line: cli.md
   - Performance: performance.md
-  - Reliability: reliability.md
+  - Reliability:
+      - Outputs, errors and interrupts: reliability.md
+      - No silent output, sizes, the environment: reliability-values.md
   - Development: development.md

@@ -595,3 +595,14 @@ def test_a_checkpoint_cut_at_every_record_resumes_to_the_uninterrupted_run(tmp_p
         for key in ("statistics", "own_bounds", "paired", "claims"):
             assert got[key] == metrics[key], (k, key)
         assert not partial.exists()
+
+
+def test_compare_refuses_more_workers_than_memory_holds(monkeypatch, capsys):
+    # 256 worker processes of 82 MiB each before they solve: 21 GiB.
+    from arm_control import sizes
+    from arm_control.experiments.compare import CompareOptions
+
+    monkeypatch.setattr(sizes, "memory", lambda: 16 * 2**30)
+    with pytest.raises(Exception, match=r"--workers 256 processes needs about 24 GiB"):
+        CompareOptions(workers=256, episodes=2)
+    CompareOptions(workers=8, episodes=2)

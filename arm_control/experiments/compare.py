@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import checks, sizes
+from arm_control import checks, jsontext, sizes
 from arm_control.errors import OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
@@ -58,6 +58,11 @@ MPC_PAIR = ("mpc", "afsmc")
 PLAN_PAIRS = (("afsmc_plan", "afsmc"), ("afsmc_plan", "mpc"))
 #: The most episodes per controller and scenario: their records must fit in memory.
 MAX_EPISODES = 10_000_000
+
+
+#: Bytes of one pool worker before it solves: measured 82 MiB of a process with the
+#: solvers (casadi, mujoco, the bounds and the MPC) imported.
+WORKER_BYTES = 96 << 20
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,13 @@ class CompareOptions:
                 f"{len(self.scenarios)} scenarios",
                 records_mod.RECORD_BYTES * runs * len(self.scenarios),
                 "use fewer --episodes",
+            )
+        if self.workers:
+            # Each worker is a process of its own, its solvers imported before it solves.
+            sizes.refuse_past(
+                f"--workers {self.workers} processes",
+                WORKER_BYTES * self.workers,
+                "use fewer --workers (0: one per core)",
             )
         checks.integer(self.adam_steps, "--adam-steps", minimum=1, error=OptionError)
 
@@ -277,7 +289,7 @@ class Checkpoint:
         if not resume:
             self.path.unlink(missing_ok=True)
             self.log.open(fresh=True)
-            self.log.write_lines([json.dumps(self.header)])
+            self.log.write_lines([jsontext.dumps(self.header)])
             return
         lines, good = records_mod.read_lines(self.path, "comparison checkpoint", self.most())
         if not lines or lines[0] != self.header:
@@ -316,7 +328,7 @@ class Checkpoint:
 
     def save(self, s: str, c: str, records: list[dict[str, Any]]) -> None:
         self.log.write_lines(
-            json.dumps(
+            jsontext.dumps(
                 {
                     "type": "episode",
                     "scenario": s,
@@ -331,7 +343,7 @@ class Checkpoint:
     def save_bound(self, s: str, episode: int, summary: dict[str, Any]) -> None:
         line = {"type": "bound", "scenario": s, "episode": episode}
         line.update({k: summary.get(k) for k in self.BOUND_FIELDS})
-        self.log.write_lines([json.dumps(line)])
+        self.log.write_lines([jsontext.dumps(line)])
 
     def close(self) -> None:
         self.log.close()
