@@ -337,3 +337,27 @@ class _ComputedTorque:
         f, g = self.model.fg(theta, omega)
         u = (xd_ddot - self.kd * (omega - xd_dot) - self.kp * (theta - xd) - f) / g
         return min(max(u, -self.model.u_max), self.model.u_max)
+
+
+def test_an_mpc_whose_solves_fail_is_never_ok_and_says_what_it_applied(tmp_path, capsys):
+    # One IPOPT iteration per solve: none finishes, and the arm gets the fallback (zero
+    # torque, as no plan ever solved), which a run reported as "ok" would hide.
+    import json
+
+    from arm_control.cli import main as cli
+
+    (tmp_path / "m.toml").write_text("[controller.mpc]\nmax_iter = 1\n")
+    out = tmp_path / "m.json"
+    argv = ["simulate", "--controller", "mpc", "--duration", "0.1", "--scenario",
+            str(tmp_path / "m.toml"), "--json", str(out)]  # fmt: skip
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["status"] == "failed" and d["solves"] == 5 and d["failed_solves"] == 5
+    assert "5 of 5 solves failed" in d["reason"] and "zero torque" in d["reason"]
+    assert "solver failed" in err and err.count("\n") == 1
+    # The same run with the shipped settings solves every time and is ok.
+    (tmp_path / "m.toml").write_text('name = "m"\n')
+    assert cli.main(argv) == 0
+    d = json.loads(out.read_text())
+    assert d["status"] == "ok" and d["solves"] == 5 and d["failed_solves"] == 0

@@ -118,6 +118,8 @@ def result_dict(trace: Trace) -> dict[str, Any]:
         "ticks": trace.ticks,
         "sim_time_s": trace.sim_time_s,
         "wall_s": trace.wall_s,
+        "solves": trace.solves,
+        "failed_solves": trace.failed_solves,
         "units": {"u": "N m at the joint", "v": "N m at the joint", "umax": "N m at the joint"},
         "umax": trace.umax if trace.n_joints == 1 else trace.umax_per_joint.tolist(),
         "metrics": metrics.aggregate(joints),
@@ -217,6 +219,10 @@ def run(opts: SimulateOptions) -> int:
             f"{trace.reason}",
             file=sys.stderr,
         )
+        return 1
+    if trace.status == "failed":
+        print(f"arm-control simulate: error: the controller's solver failed: {trace.reason}",
+              file=sys.stderr)  # fmt: skip
         return 1
     return 0
 

@@ -69,6 +69,12 @@ LOST_TIME = 0.5  # s
 LOST_RULE = "tracking error beyond pi rad for 0.5 s"
 
 
+def solve_counts(law: Law) -> tuple[int, int]:
+    """(solves run, solves failed) of a law that optimises at its ticks (the MPC,
+    afsmc_plan: `solves` and `failures`), (0, 0) for any other."""
+    return int(getattr(law, "solves", 0) or 0), int(getattr(law, "failures", 0) or 0)
+
+
 def lost_tick(error: Any, dt: float) -> int | None:
     """The tick at which an arm's run breaks the lost-arm rule, or None.
 
@@ -588,6 +594,11 @@ def _trace_of(
         if k is not None:  # the run ends with the tick that broke the rule
             n, reason, xd = k + 1, LOST_RULE, xd[: k + 1]
     status = "diverged" if reason else ("interrupted" if interrupted else "ok")
+    solves, failed = solve_counts(law)
+    if failed and status == "ok":
+        # A controller whose solver failed applied its fallback: said, and never "ok".
+        status = "failed"
+        reason = f"{failed} of {solves} solves failed; {getattr(law, 'FALLBACK', 'its fallback')}"
     tau = p.tau[:: p.n_sub, 0][:n] if p.tau is not None else np.zeros_like(xd)
     trace = Trace(
         controller=law.name,
@@ -610,6 +621,8 @@ def _trace_of(
         f_hat=ch["f_hat"][:n],
         g_hat=ch["g_hat"][:n],
         tau_dist=tau,
+        solves=solves,
+        failed_solves=failed,
     )
     return trace
 

@@ -10,8 +10,10 @@ import numpy as np
 
 from arm_control.scenario.spec import Scenario
 
-#: Run statuses: finished, stopped by a divergence rule, or cut short by an interrupt.
-STATUSES = ("ok", "diverged", "interrupted")
+#: Run statuses: finished, stopped by a divergence rule, cut short by an interrupt, or gone
+#: its whole length with some of its controller's solves failed (the law applied its
+#: fallback then: never a result to judge as it stands).
+STATUSES = ("ok", "diverged", "interrupted", "failed")
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,8 @@ class Trace:
     f_hat: np.ndarray
     g_hat: np.ndarray
     tau_dist: np.ndarray
+    solves: int = 0  # optimisations the controller ran (the MPC's and afsmc_plan's), 0 for others
+    failed_solves: int = 0  # of those, the ones that did not finish
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:

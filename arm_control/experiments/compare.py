@@ -235,7 +235,8 @@ class Checkpoint:
                     "scenario_hash": records_mod.text(),
                     "seed": records_mod.integer(0, 2**63),
                     "params": records_mod.params_schema().as_check(),
-                    "status": records_mod.one_of(["ok", "diverged"]),
+                    # "failed": the MPC's or afsmc_plan's episode with solves that failed.
+                    "status": records_mod.one_of(["ok", "diverged", "failed"]),
                     "metrics": records_mod.metrics_schema(duration).as_check(),
                 },
             )

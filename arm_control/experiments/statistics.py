@@ -28,6 +28,10 @@ from arm_control.experiments.factory import Models
 from arm_control.optimal import solves
 from arm_control.scenario.spec import Scenario
 
+#: The rules that decide a record's status, in the content key of a cached one: 2 since a
+#: lost arm is diverged and a run with failed solves is "failed" (a record cached under
+#: the rules before says "ok" of both, and is solved again).
+RECORD_RULES = 2
 #: Bootstrap resamples for every confidence interval.
 RESAMPLES = 4000
 #: Episodes stepped together in one batch.
@@ -137,7 +141,7 @@ def record_key(scenario: Scenario, name: str, models: Models, params: dict[str, 
         params = {k: v for k, v in params.items() if k != "payload_scale"}
     text = json.dumps(
         {"scenario": d, "law": name, "models": models.note, "episode": params,
-         "version": __version__}, sort_keys=True, default=str,
+         "version": __version__, "rules": RECORD_RULES}, sort_keys=True, default=str,
     )  # fmt: skip
     return hashlib.sha256(text.encode()).hexdigest()
 

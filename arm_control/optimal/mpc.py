@@ -204,6 +204,13 @@ class MPC(Law):
     """
 
     name = "mpc"
+    #: What a failed solve leaves the arm with, as a run's reason says it.
+    FALLBACK = "each applied the last good plan shifted to its tick (zero torque before any)"
+
+    @property
+    def solves(self) -> int:
+        """The solves since reset."""
+        return len(self.solve_times)
 
     def __init__(
         self,

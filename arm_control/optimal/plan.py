@@ -428,6 +428,13 @@ class AFSMCPlan(Law):
     """
 
     name = "afsmc_plan"
+    #: What a failed plan leaves the inner loop with, as a run's reason says it.
+    FALLBACK = "the inner AFSMC tracked the last plan that solved"
+
+    @property
+    def solves(self) -> int:
+        """The plans since reset (the offline one first)."""
+        return len(getattr(self, "plan_times", ()))
 
     def __init__(
         self,
