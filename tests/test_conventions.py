@@ -151,14 +151,16 @@ def test_progress_is_drawn_on_a_terminal_only(monkeypatch):
     bar.close()
 
 
-def test_tables_carry_units_and_show_missing_times_as_an_en_dash():
+def test_tables_carry_units_and_show_times_that_never_happened_as_never():
     text = format_metrics(
         {"pd": {"status": "ok", "metrics": {"iae": 1.5, "t_reach": None, "t_settle": None}}}
     )
     header, units, row = text.splitlines()
     assert header.split()[:4] == ["controller", "status", "iae", "rms_error_after_1s"]
     assert units.split() == ["rad", "s", "rad", "rad", "s", "s", "share", "N", "m"]
-    assert row.split()[4:6] == ["\u2013", "\u2013"] and "None" not in text
+    # A time that never happened is "never" (issue 24, #24); any other missing figure an
+    # en dash.
+    assert row.split()[3:7] == ["\u2013", "\u2013", "never", "never"] and "None" not in text
     text = format_table({"controllers": {"pd": {"episodes": 3, "iae_mean": 0.5}}})
     assert text.splitlines()[1].split()[:2] == ["rad", "s"]
 

@@ -1385,7 +1385,9 @@ def test_27_an_arm_mujoco_keeps_resetting_is_a_divergence_with_its_json(tmp_path
 
 
 def test_27b_a_run_diverged_at_t0_with_video_reports_the_divergence(tmp_path, capsys):
-    scenario = _scenario(tmp_path, "[initial]\ntheta = 200.0\n")
+    # A start past the 100 rad rule is refused at load now (issue 24, #23): a command past
+    # 1e10 at the first tick diverges there instead.
+    scenario = _scenario(tmp_path, "[controller.pd]\nkp = 1e12\n")
     argv = [*SIM, "--scenario", scenario, "--json", str(tmp_path / "r.json"),
             "--video", str(tmp_path / "r.mp4")]  # fmt: skip
     code, _, err = _main(capsys, *argv)
