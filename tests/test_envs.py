@@ -310,3 +310,26 @@ def test_a_step_while_a_run_holds_the_control_callback_is_refused():
     with control_callback(lambda m, d: None), pytest.raises(RuntimeError, match="callback"):
         env.step(np.zeros(1))
     env.step(np.zeros(1))  # once it is gone, the episode goes on
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"run": {"duration": 0.3, "control_dt": 0.002}},  # two physics steps a tick
+        {"run": {"duration": 0.3}, "disturbance": {"kind": "sine", "amplitude": 1.0}},
+        {
+            "run": {"duration": 0.3, "control_dt": 0.003},
+            "disturbance": {"kind": "sine", "amplitude": 1.0},
+            "payload": {"mass_scale": 2.0, "time": 0.15},
+        },  # fmt: skip
+    ],
+    ids=["n_sub-2", "disturbance", "n_sub-3-disturbance-payload"],
+)
+def test_the_env_steps_the_physics_as_the_loop_does(changes):
+    # Without MuJoCo's control callback: the hold over the physics steps, each step's
+    # disturbance and the payload as `engines.MujocoSingle` applies them.
+    sc = spec.load().replace(**changes)
+    env = TrackingEnv(sc)
+    ret, info = _episode(env, LawPolicy("pd", env))
+    trace = simulate(sc, factory.build("pd", sc, factory.Models.load(sc, ["pd"])))
+    assert -ret == pytest.approx(metrics.of_trace(trace)["iae"], rel=1e-12)
