@@ -517,3 +517,15 @@ def test_a_table_cell_never_shows_nan_or_inf():
                          {"pd": [math.nan, None, math.inf]})  # fmt: skip
     assert "nan" not in table and "inf" not in table
     assert table.splitlines()[-1].split() == ["pd", common.MISSING, "never", "never"]
+
+
+def test_the_reports_and_the_bound_line_never_print_nan_or_inf():
+    import math
+
+    from arm_control.cli import bound as bound_cli
+    from arm_control.outputs import report
+
+    for x in (math.nan, math.inf, -math.inf, None):
+        assert report._num(x) == "-" and report._cell(x) == "-" and report._time(x) != "nan"
+        assert bound_cli._num(x, ".6g") == "-"
+    assert report._time(math.inf) == "never" and report._num(0.25) == "0.25"

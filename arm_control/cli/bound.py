@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,7 +42,9 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _num(x: float | None, spec: str) -> str:
     """A number of the result, or "-" where there is none (a failed solve, no tail after 1 s)."""
-    return "-" if x is None else format(x, spec)
+    if x is None or not math.isfinite(x):
+        return "-"
+    return format(x, spec)
 
 
 def _solve(cmd: BoundCommand, sc: Any, solve: Callable[[], Any]) -> Any:
@@ -84,7 +87,9 @@ def run(cmd: BoundCommand) -> int:
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations)"
     )
     if d["replay_iae"] is not None:
-        print(f"replayed open loop through the closed loop: IAE {d['replay_iae']:.6g} rad s")
+        print(
+            f"replayed open loop through the closed loop: IAE {_num(d['replay_iae'], '.6g')} rad s"
+        )
     if cmd.json:
         common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})
         print(f"wrote {cmd.json}")
@@ -117,8 +122,9 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
         print("|---|---|---|---|")
         for j, name in enumerate(d["joints"]):
             print(
-                f"| {name} | {d['iae_per_joint'][j]:.6g} | {d['ise_per_joint'][j]:.6g} "
-                f"| {d['replay_iae_per_joint'][j]:.6g} |"
+                f"| {name} | {_num(d['iae_per_joint'][j], '.6g')} | "
+                f"{_num(d['ise_per_joint'][j], '.6g')} "
+                f"| {_num(d['replay_iae_per_joint'][j], '.6g')} |"
             )
     if cmd.json:
         common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})

@@ -275,7 +275,10 @@ def report_markdown(result: dict[str, Any], figures: list[str]) -> str:
 
 
 def _num(x: Any, digits: int = 3) -> str:
-    return "-" if x is None else f"{x:.{digits}g}"
+    """A number to `digits` significant digits, "-" for None or one that is not finite."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
 
 
 def glance_markdown(result: dict[str, Any]) -> str:
