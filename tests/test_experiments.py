@@ -216,6 +216,13 @@ def test_demo_writes_every_file_it_promises(tmp_path, capsys):
     text = capsys.readouterr().out
     assert str(out) in text and "afsmc" in text
     assert "![fig05-08_afsmc_nominal.png]" in (out / "report.md").read_text()
+    # A summary on the terminal, the tables in report.md: one line a scenario, each
+    # controller's ratio as the JSON has it.
+    assert len(text.splitlines()) <= 30 and "| scenario |" not in text
+    for s in ("nominal", "disturbance", "mismatch"):
+        line = next(x for x in text.splitlines() if x.strip().startswith(f"{s}:"))
+        mpc = result["statistics"][s]["mpc"]["own_bound"]["sum_ratio"]
+        assert f"mpc {mpc:.3g}" in line, line
 
 
 def _check_statistics_shape(r):

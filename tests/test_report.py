@@ -72,3 +72,22 @@ def test_the_results_page_and_a_report_parse_with_every_verdict_in_its_column(tm
     result = dict(result)
     result["claims"] = [dict(result["claims"][0], claim="max |u| | over | runs")]
     assert _check_claims_tables(report.report_markdown(result, []), "report.md") == 1
+
+
+def test_the_terminal_summary_orders_by_ratio_and_says_what_is_missing():
+    result = {
+        "settings": {"episodes": 3},
+        "statistics": {
+            "nominal": {
+                "pd": {"own_bound": {"sum_ratio": 9.5, "n_diverged": 0}},
+                "afsmc": {"own_bound": {"sum_ratio": 1.25, "n_diverged": 1}},
+                "smc": {"own_bound": {"sum_ratio": None, "n_diverged": 3}},
+            }
+        },
+        "claims": [{"verdict": "holds"}, {"verdict": "fails"}, {"verdict": "holds"}],
+    }
+    lines = report.summary_lines(result)
+    assert "3 episodes a scenario" in lines[0]
+    assert lines[1].split(":", 1)[1].strip() == "afsmc 1.25 (1 lost), pd 9.5, smc - (3 lost)"
+    assert lines[2] == "The paper's claims, 3 readings: fails 1, holds 2."
+    assert report.summary_lines({})[1:] == []

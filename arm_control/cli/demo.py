@@ -20,6 +20,8 @@ from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
 from arm_control.outputs import report
 
+#: s, the demo's aim on this 2-core machine with an empty cache; it says so when it misses.
+AIM_S = 120.0
 #: The scratch folder demo replaces at every run.
 DEFAULT_OUT = Path("runs") / "latest"
 #: The scenarios the demo shows: where the laws differ, and nominal, where they cannot.
@@ -84,9 +86,16 @@ def main(args: argparse.Namespace) -> int:
         video=("disturbance", "afsmc", 4.0, 9.0),
     )
     cmp, written = compare_cli.run(cmd)
-    print(report.results_markdown(cmp.result))
+    # Ten lines here; the tables are in report.md.
+    print("\n".join(report.summary_lines(cmp.result)))
     out = cmd.out_dir
-    print(f"\nDone in {time.perf_counter() - start:.1f} s. Everything is in {out}/:")
+    took = time.perf_counter() - start
+    print(f"\nDone in {took:.1f} s. Everything is in {out}/:")
+    if took > AIM_S:
+        print(
+            f"(over the {AIM_S:.0f} s the demo aims at: the physical limits and the MPC's "
+            "episodes take most of it; a second run takes them from the cache)"
+        )
     for p in written:
         print(f"  {p}")
     print(f"Read {out / 'report.md'}; view the runs with: {rerun_command()} {out / 'compare.rrd'}")

@@ -370,3 +370,36 @@ def glance_markdown(result: dict[str, Any]) -> str:
             )
         out.append(line)
     return "\n".join(out)
+
+
+def summary_lines(result: dict[str, Any]) -> list[str]:
+    """A comparison in a few lines for the terminal: per scenario each controller's sum IAE
+    over the sum of its episodes' own limits, best first (the lost episodes counted), and
+    the claims' verdicts by count; the tables are report.md's."""
+    stats = result.get("statistics") or {}
+    n = (result.get("settings") or {}).get("episodes")
+    lines = [
+        f"Sum IAE / sum of each episode's own limit, {n} episodes a scenario "
+        "(1 is the limit; lower is better):"
+    ]
+    width = max((len(s) for s in stats), default=0) + 1
+    for scenario, row in stats.items():
+        cells: list[tuple[float, str]] = []
+        for c, v in row.items():
+            own = v.get("own_bound") or {}
+            got = own.get("sum_ratio")
+            ratio = float(got) if isinstance(got, (int, float)) else math.nan
+            lost = own.get("n_diverged") or 0
+            known = math.isfinite(ratio)
+            text = f"{c} {ratio:.3g}" if known else f"{c} -"
+            cells.append((ratio if known else math.inf,
+                          text + (f" ({lost} lost)" if lost else "")))  # fmt: skip
+        cells.sort(key=lambda x: x[0])
+        lines.append(f"  {scenario + ':':<{width}} " + ", ".join(text for _, text in cells))
+    verdicts: dict[str, int] = {}
+    for claim in result.get("claims") or []:
+        verdicts[claim.get("verdict", "?")] = verdicts.get(claim.get("verdict", "?"), 0) + 1
+    if verdicts:
+        counted = ", ".join(f"{k} {v}" for k, v in sorted(verdicts.items()))
+        lines.append(f"The paper's claims, {sum(verdicts.values())} readings: {counted}.")
+    return lines
