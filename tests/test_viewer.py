@@ -11,10 +11,12 @@ import sys
 
 import mujoco
 import pytest
+from random_arms import random_arm_xml
 
 from arm_control import resources
 from arm_control.cli import main as cli
 from arm_control.outputs import video
+from arm_control.resources import MODELS_DIR
 
 XVFB = shutil.which("xvfb-run")
 
@@ -107,3 +109,36 @@ def test_under_xvfb_the_ghost_of_a_two_link_arm_is_at_every_joints_reference(tmp
     assert out.returncode == 0, out.stderr
     n, worst = out.stdout.split()
     assert n == "2" and float(worst) == 0.0
+
+
+@pytest.mark.parametrize("name", ["scene.xml", "two_link_scene.xml", "seven_link_scene.xml"])
+def test_the_viewer_opens_on_the_camera_the_video_uses(name):
+    import mujoco
+
+    from arm_control.outputs import video, viewer
+
+    model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / name))
+    picked = viewer.camera_for(model)
+    cam = mujoco.MjvCamera()
+    viewer.aim(cam, picked)
+    if isinstance(picked, int):
+        assert cam.type == mujoco.mjtCamera.mjCAMERA_FIXED and cam.fixedcamid == picked
+        # The camera sees the arm's whole swing, as the video checks it.
+        swing = video._swing_points(video.bodies.arm_of_model(model))
+        assert video._sees(model, picked, swing, viewer.WINDOW, (0.05, 0.95))
+    else:
+        assert cam.type == mujoco.mjtCamera.mjCAMERA_FREE and cam.distance == picked.distance
+    # Never MuJoCo's default free camera.
+    default = mujoco.MjvCamera()
+    assert not (cam.type == default.type and cam.distance == default.distance)
+
+
+def test_an_arm_without_a_camera_gets_a_free_camera_framed_on_its_reach():
+    import mujoco
+
+    from arm_control.outputs import viewer
+
+    model = mujoco.MjModel.from_xml_string(random_arm_xml(3))
+    assert model.ncam == 0
+    picked = viewer.camera_for(model)
+    assert isinstance(picked, mujoco.MjvCamera) and picked.distance > 0

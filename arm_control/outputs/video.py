@@ -335,7 +335,7 @@ def _swing_points(arm: bodies.Arm, count: int = 36) -> np.ndarray:
     return np.concatenate([circle(a) for a in np.eye(3)])
 
 
-def _pick_camera(
+def pick_camera(
     model: mujoco.MjModel, camera: str | None, size: tuple[int, int], clear: tuple[float, float]
 ) -> int | mujoco.MjvCamera:
     """The camera to render from.
@@ -544,7 +544,7 @@ class _Clip:
         return cls(
             model=model,
             adrs=model.jnt_qposadr[bodies.hinges(model)].astype(np.int64),
-            camera=_pick_camera(model, camera, (width, height), clear),
+            camera=pick_camera(model, camera, (width, height), clear),
             size=(width, height),
             ghost_rgba=rgba,
             overlay=drawer,

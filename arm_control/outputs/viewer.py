@@ -59,6 +59,8 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
     every = max(1, round(1.0 / (FPS * dt)))
     before = set(threading.enumerate())
     handle = mujoco.viewer.launch_passive(model, data)
+    with handle.lock():
+        aim(handle.cam, camera_for(model))
     # The viewer draws from a daemon thread of its own; left running at exit, its teardown
     # races the interpreter's and crashes the process (seen under Xvfb), so it is joined.
     drawing = set(threading.enumerate()) - before
@@ -86,6 +88,33 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
         handle.close()
         for thread in drawing:
             thread.join(timeout=5.0)
+
+
+#: (width, height) the viewer's camera is framed for, pixels: a 16:9 window.
+WINDOW = (1280, 720)
+
+
+def camera_for(model: Any) -> Any:
+    """The camera the viewer opens on: the one the video renders from (the model's first
+    camera where it sees the arm's whole swing, else a free camera framed on the swing),
+    never MuJoCo's default free camera, from which an arm can swing out of the frame."""
+    return video.pick_camera(model, None, WINDOW, (0.05, 0.95))
+
+
+def aim(cam: Any, picked: Any) -> None:
+    """Point the viewer's MjvCamera `cam` at `picked`: a model camera's id, or a free
+    camera (an MjvCamera) whose lookat, distance and angles are copied."""
+    import mujoco
+
+    if isinstance(picked, int):
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = picked
+        return
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = picked.lookat
+    cam.distance = picked.distance
+    cam.azimuth = picked.azimuth
+    cam.elevation = picked.elevation
 
 
 def _theta_d(spec: Any, t: float, n: int) -> np.ndarray:
