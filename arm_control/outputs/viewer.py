@@ -65,24 +65,29 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
     # races the interpreter's and crashes the process (seen under Xvfb), so it is joined.
     drawing = set(threading.enumerate()) - before
     try:
-        start = [time.perf_counter()]
+        start: list[float | None] = [None]
 
         def frame(fraction: float) -> None:
             if not handle.is_running():
                 raise KeyboardInterrupt  # the window was closed
             t = fraction * duration
+            began = start[0]
+            if began is None:
+                # The clock starts at the loop's first frame, not before the run's set-up
+                # (which a loaded machine can make take longer than the first frames).
+                began = start[0] = time.perf_counter() - t / speed
             ghost.qpos[adrs] = _theta_d(xd, t, len(adrs))
             mujoco.mj_kinematics(model, ghost)
             with handle.lock():
                 handle.user_scn.ngeom = 0
                 video.add_ghost(model, ghost, handle.user_scn)
             handle.sync()
-            late = start[0] + t / speed - time.perf_counter()
+            late = began + t / speed - time.perf_counter()
             if late > 0:
                 time.sleep(late)
 
         frame(0.0)
-        start[0] = time.perf_counter()
+        start[0] = None
         return simulate(scenario, law, plant=plant, progress=frame, progress_ticks=every)
     finally:
         handle.close()
