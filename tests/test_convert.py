@@ -157,6 +157,9 @@ def test_a_ur5e_as_collections_ship_it_becomes_torque_motors_with_its_own_limits
     assert xml.count("was: position servo, kp 2000, kv 400; limit +-150 N m") == 3
     assert xml.count("was: position servo, kp 500, kv 100; limit +-28 N m") == 3
     assert xml.count("<motor ") == 6 and "<general" not in xml.split("</default>")[-1]
+    # No servo setting is left, not even in a default class for a new actuator to take.
+    for servo in ("biastype=", "biasprm=", "gainprm=", "forcerange=", "kp=", "kv="):
+        assert servo not in xml, servo
     # The meshes and the texture, copied byte for byte and used from there.
     assets = DATA / "ur5e_like" / "assets"
     for f in assets.iterdir():

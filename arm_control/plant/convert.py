@@ -350,6 +350,7 @@ class _Conversion:
                 f"hinges){removed}"
             )
         self._keys(arm, qkey)
+        self._plain_defaults()
         self._options()
         assets = self._assets()
         xml = self._xml(motors)
@@ -538,6 +539,25 @@ class _Conversion:
         if sensors:
             parts.append(f"sensors {', '.join(sensors)}")
         return "; removed with them: " + "; ".join(parts) if parts else ""
+
+    def _plain_defaults(self) -> None:
+        """Every default class's actuator settings back to a plain motor's, so that no servo
+        gain, bias or force range is left in the written file for a new actuator to take."""
+        names = re.findall(r'<default class="([^"]+)"', self.spec.to_xml())
+        classes = [self.spec.default] + [self.spec.find_default(n) for n in names]
+        for d in classes:
+            if d is None:
+                continue
+            act = d.actuator
+            act.set_to_motor()
+            act.gear = [1.0, 0, 0, 0, 0, 0]
+            act.gainprm = [1.0] + [0.0] * (len(act.gainprm) - 1)
+            act.biasprm = [0.0] * len(act.biasprm)
+            act.dynprm = [1.0] + [0.0] * (len(act.dynprm) - 1)
+            act.forcerange = [0.0, 0.0]
+            act.ctrlrange = [0.0, 0.0]
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_AUTO
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_AUTO
 
     def _keys(self, arm: list[int], qkey: np.ndarray) -> None:
         """Every keyframe keeps the arm's joints (and its mocap poses); ctrl is zero, since
