@@ -101,12 +101,13 @@ def _need(sc: scenario.Scenario) -> np.ndarray:
 
 
 def _table(text: str) -> dict[str, list[float]]:
-    """The measurement the scenario's comment gives: joint -> [limit, A, w, peak, ratio, %]."""
+    """The measurement the scenario's comment gives:
+    joint -> [own limit, limit, A, w, peak, peak / limit, beyond %]."""
     rows = {}
     for line in text.splitlines():
-        m = re.match(r"#\s+(\S+)\s+([\d.e+-]+)\s+(?:arm|scenario)\s+(.+)$", line)
+        m = re.match(r"#\s+(\w+)((?:\s+[\d.e+-]+){7})$", line)
         if m:
-            rows[m.group(1)] = [float(m.group(2)), *map(float, m.group(3).split())]
+            rows[m.group(1)] = [float(v) for v in m.group(2).split()]
     return rows
 
 
@@ -122,7 +123,9 @@ def _check_scenario(folder: Path) -> scenario.Scenario:
     assert_allclose(peak / umax, convert.NEED_RATIO, atol=convert.NEED_TOLERANCE)
     rows = _table(text)
     assert list(rows) == list(sc.arm.joints)
-    for i, (limit, _, _, written_peak, ratio, beyond) in enumerate(rows.values()):
+    own = MujocoArm(sc.model_path).mjcf_umax_per_joint
+    for i, (mine, limit, _, _, written_peak, ratio, beyond) in enumerate(rows.values()):
+        assert mine == pytest.approx(own[i], rel=1e-3)
         assert limit == pytest.approx(umax[i], rel=1e-3)
         assert written_peak == pytest.approx(peak[i], rel=1e-3)
         assert ratio == pytest.approx(peak[i] / umax[i], abs=1e-3)

@@ -988,14 +988,14 @@ def _scenario_text(
         )
     dt = float(m.opt.timestep)
     rows = "\n".join(
-        f"#   {mt.joint:<16} {r.limit:>9.4g} {'scenario' if r.overridden else 'arm':>8} "
-        f"{r.amplitude:>7.3f} {r.omega:>7.3f} {r.peak:>9.4g} {r.ratio:>6.3f} {100 * r.beyond:>6.1f}"
+        f"#   {mt.joint:<20} {mt.limit:>8.4g} {r.limit:>9.4g} {r.amplitude:>6.3f} "
+        f"{r.omega:>7.3f} {r.peak:>9.4g} {r.ratio:>7.3f} {100 * r.beyond:>7.1f}"
         for mt, r in zip(motors, refs, strict=True)
     )
     any_over = any(r.overridden for r in refs)
     umax = (
-        f"umax = {_fmt([r.limit for r in refs], 4)}  # N m: the arm's own, lowered where "
-        "marked 'scenario' above\n"
+        f"umax = {_fmt([r.limit for r in refs], 4)}  # N m, the limits above; delete the line "
+        "for the arm's own\n"
         if any_over
         else "# umax absent: the motors' ctrlrange (the servos' force limits), N m per joint.\n"
     )
@@ -1005,12 +1005,15 @@ def _scenario_text(
 # order: {", ".join(joints)}.
 #
 # As in the paper's single-joint case (peak need 1.08 x umax), the reference asks a little
-# more than the motors give: each joint's amplitude (then, where its range allows no more,
-# its frequency) was sized so that the arm's own inverse dynamics along the reference
-# (mj_inverse, gravity, damping and armature included, contacts off) peak at about
-# {NEED_RATIO:g} x the joint's limit. Measured on this arm at its timestep ({dt:g} s):
+# more than the motors give: each joint's amplitude, up to {AMPLITUDE_MAX:g} rad and what its
+# range allows, then its frequency, up to {OMEGA_MAX:g} rad/s, was sized so that the arm's own
+# inverse dynamics along the reference (mj_inverse, gravity, damping and armature included,
+# contacts off) peak at about {NEED_RATIO:g} x the joint's limit. Where the arm's own limit
+# ("own", the servo's force limit) is out of that reach, the joint keeps its gentlest
+# sine ({AMPLITUDE_MAX:g} rad at its base frequency) and [plant] umax lowers its limit to
+# that sine's peak need / {NEED_RATIO:g}. Measured on this arm at its timestep ({dt:g} s):
 #
-#   joint            limit N m   source     A rad w rad/s peak N m  ratio beyond %
+#   joint                 own N m limit N m  A rad w rad/s  peak N m  peak/limit beyond %
 {rows}
 name = "{name}"
 
