@@ -32,6 +32,7 @@ nav:
   - The method: method.md
   - Results: results.md
   - Arms with n hinges: n-hinge.md
+  - Your own arm file: your-arm.md
   - The physical limit: limit.md
   - Plan, then track: plan.md
   - The command line: cli.md

@@ -215,6 +215,23 @@ def test_a_panda_with_a_gripper_on_slides_has_the_gripper_welded_at_home(tmp_pat
     assert code == 0, err
 
 
+def test_a_free_base_a_ball_and_an_undriven_hinge_are_welded_and_activations_dropped(
+    tmp_path, capsys
+):
+    source = DATA / "convert" / "floating_base.xml"
+    code, out, err = _run(capsys, "init", tmp_path / "out", "--from", source)
+    assert code == 0, err
+    assert "note: welded at the keyframe 'home': float, ball, free_hinge" in out
+    xml = (tmp_path / "out" / "arm.xml").read_text()
+    assert "was: position servo with integrator activation, kp 100, kv 0" in xml
+    assert "was: position servo with filterexact activation, kp 50, kv 0" in xml
+    assert "e-17" not in xml  # no rounding noise in the welded poses
+    m1 = mujoco.MjModel.from_xml_path(str(tmp_path / "out" / "arm.xml"))
+    assert m1.na == 0 and not m1.actuator_dyntype.any()
+    _assert_passive_dynamics_equal(source, tmp_path / "out" / "arm.xml")
+    _check_scenario(tmp_path / "out")
+
+
 def _edited(tmp_path: Path, source: Path, old: str, new: str) -> Path:
     """A copy of a test arm's folder with one edit to its MJCF."""
     folder = tmp_path / source.parent.name

@@ -311,7 +311,7 @@ class _Conversion:
             return "motor" + (
                 f", gear {m.actuator_gear[a, 0]:g}" if m.actuator_gear[a, 0] != 1 else ""
             )
-        kp, kv = -float(bias[1]), -float(bias[2])
+        kp, kv = -float(bias[1]) + 0.0, -float(bias[2]) + 0.0  # + 0.0: no "-0"
         if float(gain[0]) == 0:
             what = "servo of no gain"
         elif kp != 0 and math.isclose(kp, float(gain[0])):
@@ -320,6 +320,9 @@ class _Conversion:
             what = "velocity servo"
         else:
             what = "affine general servo"
+        dyn = int(m.actuator_dyntype[a])
+        if dyn != int(mujoco.mjtDyn.mjDYN_NONE):
+            what += f" with {mujoco.mjtDyn(dyn).name[6:].lower()} activation"
         return f"{what}, kp {kp:g}, kv {kv:g}"
 
     # -- the steps -----------------------------------------------------------------------
@@ -464,8 +467,10 @@ class _Conversion:
                     f"{self.label}: body {plain_name(m0, _BODY, b)!r} to weld sits in a "
                     "<frame>; move its pos and quat onto the body itself"
                 )
-            body.pos = pos
-            body.quat = quat / np.linalg.norm(quat)
+            # Rounded at 1e-12 (m, and for the quaternion, which MuJoCo normalises), so that
+            # no 2.7755575615628914e-17 of rounding noise is written.
+            body.pos = np.round(pos, 12) + 0.0
+            body.quat = np.round(quat / np.linalg.norm(quat), 12) + 0.0
             body.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
 
     def _edit_actuators(self, motor_of: dict[int, int], motors: list[Motor]) -> None:
@@ -496,6 +501,8 @@ class _Conversion:
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
             act.forcerange = [0.0, 0.0]
             act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+            act.actrange = [0.0, 0.0]
+            act.actlimited = mujoco.mjtLimited.mjLIMITED_AUTO
             act.damping = [0.0] * len(act.damping)
             act.armature = 0.0
             act.delay = 0.0
@@ -543,7 +550,13 @@ class _Conversion:
     def _plain_defaults(self) -> None:
         """Every default class's actuator settings back to a plain motor's, so that no servo
         gain, bias or force range is left in the written file for a new actuator to take."""
-        names = re.findall(r'<default class="([^"]+)"', self.spec.to_xml())
+        try:
+            written = self.spec.to_xml()
+        except ValueError as exc:
+            raise ModelError(
+                f"{self.label}: the converted arm does not compile ({_first_line(exc)})"
+            ) from None
+        names = re.findall(r'<default class="([^"]+)"', written)
         classes = [self.spec.default] + [self.spec.find_default(n) for n in names]
         for d in classes:
             if d is None:
