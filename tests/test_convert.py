@@ -18,9 +18,10 @@ from numpy.testing import assert_allclose
 
 from arm_control.cli import main as cli
 from arm_control.errors import ModelError
-from arm_control.plant import convert, rigid_body
+from arm_control.plant import rigid_body
 from arm_control.plant.hinges import read_hinges
 from arm_control.plant.mujoco_arm import MujocoArm
+from arm_control.scenario import convert
 from arm_control.scenario import spec as scenario
 from arm_control.signals import reference
 

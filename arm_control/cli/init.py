@@ -1,5 +1,5 @@
 """`arm-control init DIR`: the shipped arm and a commented scenario, copied to edit; or,
-with `--from MODEL.xml`, your own arm converted from the file you have (`plant.convert`).
+with `--from MODEL.xml`, your own arm converted from the file you have (`scenario.convert`).
 
 The shipped files come from wherever the package finds its shipped data (`resources`):
 the repository in a checkout, `arm_control/_data/` in an installed wheel.
@@ -57,7 +57,7 @@ def planned(opts: InitOptions) -> tuple[dict[str, bytes], tuple[str, ...]]:
     """
     if opts.source is None:
         return {name: src.read_bytes() for name, src in sources().items()}, ()
-    from arm_control.plant import convert  # MuJoCo, only when there is a model to convert
+    from arm_control.scenario import convert  # MuJoCo, only when there is a model to convert
 
     made = convert.convert(opts.source, name=opts.folder.name or None)
     return made.files, made.notes

@@ -39,7 +39,10 @@ import numpy as np
 
 from arm_control import files
 from arm_control.errors import ModelError
+from arm_control.plant import rigid_body
 from arm_control.plant.hinges import MAX_JOINTS, plain_name, read_hinges
+from arm_control.scenario import spec as scenario_spec
+from arm_control.sizes import human
 
 #: The peak joint torque the written reference needs, as a multiple of the joint's limit.
 NEED_RATIO = 1.1
@@ -665,9 +668,7 @@ class _Conversion:
         spec.texturedir = ASSET_DIR
         spec.assets = dict(out)  # compiled from these bytes, not from the source folder
         if out:
-            self.notes.append(
-                f"{len(out)} asset files ({files_human(total)}) copied into {ASSET_DIR}/"
-            )
+            self.notes.append(f"{len(out)} asset files ({human(total)}) copied into {ASSET_DIR}/")
         return out
 
     def _xml(self, motors: list[Motor]) -> str:
@@ -729,8 +730,6 @@ class _Conversion:
         """Load the folder as `init` will write it, as the plant and the scenario loader
         read it: what they refuse (a single hinge that is not eq. (30)'s arm) is refused
         here, before anything is written."""
-        from arm_control.scenario import spec as scenario_spec
-
         with tempfile.TemporaryDirectory(prefix="arm-control-convert-") as tmp:
             for name, data in out.items():
                 target = Path(tmp) / name
@@ -746,8 +745,6 @@ class _Conversion:
 
     def _limit_note(self, m1: mujoco.MjModel) -> None:
         """Say so where the bound and the MPC will refuse the arm (a feature they omit)."""
-        from arm_control.plant import rigid_body
-
         try:
             rigid_body.hinge_tree(m1)
         except ModelError as exc:
@@ -782,7 +779,7 @@ _EXACT: dict[str, dict[str, tuple[str, int | None]]] = {
 }
 
 
-def _number(v: float) -> str:
+def _shortest(v: float) -> str:
     """The shortest text that reads back as v exactly."""
     text = repr(float(v))
     return text[:-2] if text.endswith(".0") else text
@@ -802,7 +799,7 @@ def _exact(element: ET.Element, obj: object, fields: dict[str, tuple[str, int | 
         shown = np.array(written.split(), dtype=float)
         values = values[: len(shown)]
         if len(values) == len(shown) and np.allclose(values, shown, rtol=1e-5, atol=1e-12):
-            element.set(attr, " ".join(_number(v) for v in values))
+            element.set(attr, " ".join(_shortest(v) for v in values))
 
 
 def _exact_body(element: ET.Element, body: mujoco.MjsBody) -> None:
@@ -845,12 +842,6 @@ def _full_precision(xml: str, spec: mujoco.MjSpec) -> str:
     if option is not None:
         _exact(option, spec.option, {"timestep": ("timestep", None), "gravity": ("gravity", None)})
     return ET.tostring(root, encoding="unicode") + "\n"
-
-
-def files_human(n: int) -> str:
-    from arm_control.sizes import human
-
-    return human(n)
 
 
 # -- the scenario ----------------------------------------------------------------------
