@@ -810,6 +810,13 @@ def _exact_body(element: ET.Element, body: mujoco.MjsBody) -> None:
         _exact(element, body, _EXACT["body"])
         inertial = element.find("inertial")
         if inertial is not None:
+            full = np.asarray(body.fullinertia, dtype=float)
+            if body.explicitinertial and np.isfinite(full).all():
+                # The writer gives a full inertia as the compiled principal axes and moments
+                # (6 digits): the file's own six numbers instead, which compile to the same.
+                for attr in ("quat", "diaginertia"):
+                    inertial.attrib.pop(attr, None)
+                inertial.set("fullinertia", " ".join(_shortest(v) for v in full))
             _exact(inertial, body, _EXACT["inertial"])
     for tag, objs in (("joint", body.joints), ("geom", body.geoms), ("site", body.sites)):
         elements = element.findall(tag)
