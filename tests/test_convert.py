@@ -233,6 +233,14 @@ def test_a_free_base_a_ball_and_an_undriven_hinge_are_welded_and_activations_dro
     _check_scenario(tmp_path / "out")
 
 
+def test_a_folder_and_a_file_named_with_quotes_and_a_line_break_still_make_valid_toml(tmp_path):
+    odd = tmp_path / 'my "arm"\nfile.xml'
+    shutil.copy(DATA / "convert" / "floating_base.xml", odd)
+    made = convert.convert(odd, name='my "arm"\\')
+    text = made.files["scenario.toml"].decode()
+    assert tomllib.loads(text)["name"] == 'my "arm"\\'
+
+
 def _edited(tmp_path: Path, source: Path, old: str, new: str) -> Path:
     """A copy of a test arm's folder with one edit to its MJCF."""
     folder = tmp_path / source.parent.name

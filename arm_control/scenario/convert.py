@@ -27,6 +27,7 @@ NEED_RATIO x its limit, as in the paper's single-joint case (1.08 x).
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import tempfile
@@ -1010,8 +1011,9 @@ def _scenario_text(
         if any_over
         else "# umax absent: the motors' ctrlrange (the servos' force limits), N m per joint.\n"
     )
+    shown = json.dumps(source)[1:-1]  # a line break in the file name stays on the line
     return f"""\
-# The arm converted by `arm-control init --from {source}` (arm.xml beside this file),
+# The arm converted by `arm-control init --from {shown}` (arm.xml beside this file),
 # tracking a sine per joint around its {key}. Every per-joint number is a list in dof
 # order: {", ".join(joints)}.
 #
@@ -1026,7 +1028,7 @@ def _scenario_text(
 #
 #   joint                 own N m limit N m  A rad w rad/s  peak N m  peak/limit beyond %
 {rows}
-name = "{name}"
+name = {json.dumps(name)}
 
 [plant]
 kind = "mujoco"
