@@ -241,6 +241,18 @@ def test_a_folder_and_a_file_named_with_quotes_and_a_line_break_still_make_valid
     assert tomllib.loads(text)["name"] == 'my "arm"\\'
 
 
+def test_init_from_into_a_folder_that_holds_its_files_needs_force(tmp_path, capsys):
+    folder = tmp_path / "arm"
+    source = DATA / "convert" / "floating_base.xml"
+    assert _run(capsys, "init", folder, "--from", source)[0] == 0
+    (folder / "scenario.toml").write_text("# mine\n")
+    code, _, err = _run(capsys, "init", folder, "--from", source)
+    assert code == 2 and "already holds arm.xml, scenario.toml" in err and "--force" in err
+    assert (folder / "scenario.toml").read_text() == "# mine\n"  # not touched
+    assert _run(capsys, "init", folder, "--from", source, "--force")[0] == 0
+    assert (folder / "scenario.toml").read_text().startswith("# The arm converted by")
+
+
 def _edited(tmp_path: Path, source: Path, old: str, new: str) -> Path:
     """A copy of a test arm's folder with one edit to its MJCF."""
     folder = tmp_path / source.parent.name
