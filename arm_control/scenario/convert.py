@@ -133,6 +133,7 @@ class Converted:
         notes: one line each: what was welded, removed, dropped or changed.
         key: where the reference is centred ("keyframe 'home'" or "qpos0").
         timestep: the arm's timestep, s.
+        welded: the joints welded, by name.
     """
 
     files: dict[str, bytes]
