@@ -1,7 +1,8 @@
-"""`arm-control init DIR`: the shipped arm and a commented scenario, copied to edit.
+"""`arm-control init DIR`: the shipped arm and a commented scenario, copied to edit; or,
+with `--from MODEL.xml`, your own arm converted from the file you have (`scenario.convert`).
 
-The files come from wherever the package finds its shipped data (`resources`): the
-repository in a checkout, `arm_control/_data/` in an installed wheel.
+The shipped files come from wherever the package finds its shipped data (`resources`):
+the repository in a checkout, `arm_control/_data/` in an installed wheel.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,12 +30,20 @@ class InitOptions:
 
     folder: Path
     force: bool = False
+    #: The MJCF to convert (--from); None copies the shipped arm.
+    source: Path | None = None
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", metavar="DIR", help="the folder to create (or an empty one)")
     p.add_argument(
-        "--force", action="store_true", help="replace the three files in an existing DIR"
+        "--force", action="store_true", help="replace the files init writes in an existing DIR"
+    )
+    p.add_argument(
+        "--from",
+        dest="source",
+        metavar="MODEL.xml",
+        help="convert your own arm (position servos, meshes, a gripper) into DIR instead",
     )
 
 
@@ -52,9 +62,25 @@ def sources(folder: Path | None = None) -> dict[str, Path | bytes]:
     return out
 
 
-def init(opts: InitOptions) -> list[Path]:
-    """Copy the shipped model and the minimal scenario into `opts.folder`, all three files
-    or none.
+def planned(opts: InitOptions) -> tuple[dict[str, bytes], tuple[str, ...]]:
+    """The files init writes (path in DIR -> contents) and the notes it prints: the shipped
+    arm and a scenario named after DIR, or the arm converted from `opts.source`.
+
+    Raises:
+        ModelError: the model cannot be converted (one line saying what to change).
+    """
+    if opts.source is None:
+        todo = sources(opts.folder)
+        return {k: v if isinstance(v, bytes) else v.read_bytes() for k, v in todo.items()}, ()
+    from arm_control.scenario import convert  # MuJoCo, only when there is a model to convert
+
+    name = Path(os.path.abspath(opts.folder)).name or None
+    made = convert.convert(opts.source, name=name)
+    return made.files, made.notes
+
+
+def init(opts: InitOptions, todo: dict[str, bytes] | None = None) -> list[Path]:
+    """Write the files of `planned(opts)` (or `todo`) into `opts.folder`, all or none.
 
     Nothing outside DIR is touched: a name in DIR that is a symbolic link counts as taken
     (without --force) and is replaced as a link, never written through (with --force). The
@@ -74,7 +100,8 @@ def init(opts: InitOptions) -> list[Path]:
             f"{folder}: is a link to {os.readlink(folder)}, which does not exist; "
             "init writes nowhere else"
         )
-    todo = sources(folder)
+    if todo is None:
+        todo = planned(opts)[0]
     # is_symlink too: a link to a missing file does not "exist", yet writing to it would
     # create its target, outside DIR.
     present = [name for name in todo if (folder / name).exists() or (folder / name).is_symlink()]
@@ -96,14 +123,17 @@ def init(opts: InitOptions) -> list[Path]:
 
 
 def _copies(
-    stage: Path, todo: dict[str, Path | bytes], prefix: str = "", suffix: str = ""
+    stage: Path, todo: Mapping[str, Path | bytes], prefix: str = "", suffix: str = ""
 ) -> dict[str, Path]:
     """Copy each shipped file into `stage`, as prefix + name + suffix; name -> the copy."""
     umask = os.umask(0)
     os.umask(umask)
     made: dict[str, Path] = {}
     for name, src in todo.items():
-        tmp = stage / f"{prefix}{name}{suffix}"
+        where = Path(name)
+        # A converted arm's meshes go under assets/: the folder is made in the stage.
+        (stage / where.parent).mkdir(parents=True, exist_ok=True)
+        tmp = stage / where.parent / f"{prefix}{where.name}{suffix}"
         made[name] = tmp
         write_file(tmp, src if isinstance(src, bytes) else src.read_bytes())
         os.chmod(tmp, 0o666 & ~umask)
@@ -117,7 +147,7 @@ def write_file(path: Path, data: bytes) -> None:
         f.write(data)
 
 
-def _write_in(folder: Path, todo: dict[str, Path | bytes]) -> list[Path]:
+def _write_in(folder: Path, todo: Mapping[str, Path | bytes]) -> list[Path]:
     """An existing DIR: the copies under hidden temporary names in it, then three renames."""
     tag = f".init-{os.getpid()}.tmp"
     made: dict[str, Path] = {}
@@ -131,11 +161,12 @@ def _write_in(folder: Path, todo: dict[str, Path | bytes]) -> list[Path]:
         for tmp in made.values():
             tmp.unlink(missing_ok=True)
         for name in todo:  # a copy cut short before it was counted
-            (folder / f".{name}{tag}").unlink(missing_ok=True)
+            where = Path(name)
+            (folder / where.parent / f".{where.name}{tag}").unlink(missing_ok=True)
     return [folder / name for name in todo]
 
 
-def _write_new(folder: Path, todo: dict[str, Path | bytes]) -> list[Path]:
+def _write_new(folder: Path, todo: Mapping[str, Path | bytes]) -> list[Path]:
     """A new DIR: a staging folder beside it, renamed to DIR once it holds all three."""
     parent = Path(os.path.abspath(folder)).parent
     made_parents = []
@@ -167,13 +198,23 @@ def main(args: argparse.Namespace) -> int:
     # A name no file system takes (a component over 255 bytes) is named as such, before
     # anything is made.
     files.check_name(Path(args.folder), str(args.folder))
-    written = init(InitOptions(Path(args.folder), force=args.force))
+    source = Path(args.source) if args.source else None
+    opts = InitOptions(Path(args.folder), force=args.force, source=source)
+    todo, notes = planned(opts)
+    written = init(opts, todo)
+    assets = [p for p in written if p.parent.name == "assets" and p.parent != opts.folder]
     for path in written:
-        print(f"wrote {path}")
+        if path not in assets:
+            print(f"wrote {path}")
+    if assets:
+        print(f"wrote {assets[0].parent}/ ({len(assets)} mesh and texture files)")
+    for note in notes:
+        print(f"note: {note}")
     folder = Path(args.folder)
     scenario, weights = folder / SCENARIO_NAME, folder / "weights.safetensors"
+    edit = f"{scenario} (reference, umax)" if source else f"{folder / 'arm.xml'} (mass, ctrlrange)"
     print(
-        f"next: edit {folder / 'arm.xml'} (mass, ctrlrange), then\n"
+        f"next: edit {edit}, then\n"
         f"  arm-control identify --scenario {scenario} --out {weights}\n"
         f"  arm-control simulate --scenario {scenario} --weights {weights}"
     )
