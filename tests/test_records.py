@@ -196,3 +196,128 @@ def test_a_deeply_nested_cache_entry_is_a_miss(tmp_path):
     path = next(tmp_path.rglob("*.json"))
     path.write_text("[" * 5000 + "]" * 5000)
     assert cache.get("bound", "ab" * 8) is None
+
+
+# ---------------------------------------------------------------------------------------
+# Defect 8: each record is checked against what physics allows, not only its ranges.
+
+CMP_BOUND = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--episodes", "2",
+             "--duration", "0.3", "--grid-dt", "0.02", "--workers", "1", "--quiet",
+             "--no-rrd"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def bound_checkpoint(tmp_path_factory) -> bytes:
+    """The checkpoint of a comparison with each episode's own bound."""
+    root = tmp_path_factory.mktemp("bound")
+    assert cli.main([*CMP_BOUND, "--out-dir", str(root / "out")]) == 0
+    return (root / "out" / "episodes.jsonl").read_bytes()
+
+
+def _edit(body: bytes, line: int, **changes: object) -> bytes:
+    """Line `line` (1-based) with keys set: "a.b" for rec[a][b]."""
+    lines = body.splitlines(keepends=True)
+    rec = json.loads(lines[line - 1])
+    for key, value in changes.items():
+        d = rec
+        *outer, last = key.split(".")
+        for k in outer:
+            d = d[k]
+        d[last] = value
+    lines[line - 1] = json.dumps(rec).encode() + b"\n"
+    return b"".join(lines)
+
+
+#: (edits, what the refusal says): each a value within its range that no run can have.
+EPISODE_EDITS = [
+    ({"metrics.max_abs_u": 1e6}, "max_abs_u 1000000.0 is more than 11"),
+    ({"metrics.iae": 1e308}, "iae 1e+308 is more than"),
+    ({"metrics.ise": 1e300}, "ise 1e+300 is more than"),
+    ({"metrics.control_tv": 1e9}, "control_tv 1000000000.0 is more than"),
+    ({"metrics.itae": 1.0, "metrics.iae": 0.5}, "itae 1.0 is more than duration x iae"),
+    ({"metrics.t_reach": 0.15, "metrics.t_settle": 0.1}, "t_settle 0.1 is before t_reach"),
+    ({"metrics.t_reach": None, "metrics.t_settle": 0.1}, "t_settle 0.1 without a t_reach"),
+    ({"metrics.iae": None}, "a finished (ok) episode without its iae"),
+]
+EPISODE_IDS = ["max_abs_u", "iae", "ise", "control_tv", "itae", "settle-before-reach",
+               "settle-without-reach", "ok-without-iae"]  # fmt: skip
+SWEEP_EDITS = [
+    *EPISODE_EDITS,
+    ({"t_diverged": 0.1}, "an ok episode with a t_diverged (0.1)"),
+    ({"reason": "theta not finite"}, "an ok episode with a t_diverged (None) or reason"),
+    ({"status": "diverged"}, "a diverged episode without its t_diverged and reason"),
+    ({"status": "diverged", "t_diverged": 0.05, "reason": "theta not finite",
+      "metrics.t_reach": 0.1}, "t_reach is after t_diverged 0.05"),
+]  # fmt: skip
+SWEEP_IDS = [*EPISODE_IDS, "t_diverged-on-ok", "reason-on-ok", "diverged-without-time",
+             "reached-after-diverging"]  # fmt: skip
+
+
+@pytest.mark.parametrize("edits, needle", EPISODE_EDITS, ids=EPISODE_IDS)
+def test_compare_resume_refuses_an_episode_no_run_can_have(
+    tmp_path, capsys, checkpoint, edits, needle
+):
+    body = _edit(checkpoint, 3, **edits)
+    code, err = _resume_compare(capsys, tmp_path, body)
+    line = check_error(code, err, "compare")
+    assert code == 2 and "line 3" in line and needle in line, line
+    assert (tmp_path / "out.partial" / "episodes.jsonl").read_bytes() == body
+
+
+@pytest.mark.parametrize("edits, needle", SWEEP_EDITS, ids=SWEEP_IDS)
+def test_sweep_resume_refuses_an_episode_no_run_can_have(tmp_path, capsys, results, edits, needle):
+    body = _edit(results, 3, **edits)
+    code, err = _resume_sweep(capsys, tmp_path, body)
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "line 3" in line and needle in line, line
+    assert (tmp_path / "s.jsonl").read_bytes() == body
+
+
+BOUND_EDITS = [
+    ({"iae": 1e308}, "iae 1e+308 is more than"),
+    ({"iae": None}, "an ok bound without its iae"),
+    ({"t_reach": None}, "a t_settle or t_leave without a t_reach"),
+    ({"t_reach": 0.2, "t_settle": 0.1, "t_leave": None}, "t_settle 0.1 is before t_reach"),
+    ({"t_leave": 0.1}, "t_leave 0.1 is not after t_reach"),
+    ({"t_settle": 0.2}, "t_settle 0.2 is not after t_leave"),
+]
+BOUND_IDS = ["iae", "ok-without-iae", "leave-without-reach", "settle-before-reach",
+             "leave-before-reach", "settle-before-leave"]  # fmt: skip
+
+
+@pytest.mark.parametrize("edits, needle", BOUND_EDITS, ids=BOUND_IDS)
+def test_compare_resume_refuses_a_bound_no_solve_gives(
+    tmp_path, capsys, bound_checkpoint, edits, needle
+):
+    lines = [json.loads(x) for x in bound_checkpoint.splitlines()]
+    # The bound that reached the band and left it again: every time field is there.
+    n = next(k for k, r in enumerate(lines, 1) if r["type"] == "bound" and r["t_leave"])
+    assert lines[n - 1]["t_reach"] < 0.2 < lines[n - 1]["t_leave"], lines[n - 1]
+    body = _edit(bound_checkpoint, n, **edits)
+    partial = tmp_path / "out.partial"
+    partial.mkdir()
+    (partial / "episodes.jsonl").write_bytes(body)
+    code, _, err = _main(capsys, *CMP_BOUND, "--out-dir", str(tmp_path / "out"), "--resume")
+    line = check_error(code, err, "compare")
+    assert code == 2 and f"line {n}" in line and needle in line, line
+
+
+def test_every_record_a_run_writes_is_within_what_physics_allows(
+    checkpoint, results, bound_checkpoint
+):
+    """The bounds never refuse a real record (the three files above, whole)."""
+    from arm_control import api
+    from arm_control.experiments import ladder
+    from arm_control.experiments.sweep import SweepSpec, check_records
+
+    for body in (checkpoint, bound_checkpoint):
+        base = api.load_scenario(None, duration=0.2 if body is checkpoint else 0.3)
+        for r in (json.loads(x) for x in body.splitlines()[1:]):
+            lim = records.Limits.of(ladder.variant(base, r["scenario"]))
+            if r["type"] == "bound":
+                records.check_bound(r, lim, "here")
+            else:
+                records.check_physics(r, lim, "here")
+    sc = api.load_scenario(None, duration=0.2)
+    sweep_spec = SweepSpec(scenario=sc, controllers=("pd",), n=4, seed=0, chunk=2)
+    check_records([json.loads(x) for x in results.splitlines()[1:]], sweep_spec, Path("r"))

@@ -190,6 +190,7 @@ class Checkpoint:
         self.have: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
         self.bounds: dict[str, dict[int, dict[str, Any]]] = {}
         self._variants: dict[str, tuple[str, episodes_mod.Episodes]] = {}
+        self._limits: dict[str, records_mod.Limits] = {}
 
     # What each kind of record holds: its schema, and how a record of it is kept.
     KINDS = ("episode", "bound")
@@ -259,6 +260,12 @@ class Checkpoint:
             )
         return self._variants[s]
 
+    def limits(self, s: str) -> records_mod.Limits:
+        """What physics allows in the records of scenario s (its own umax and reference)."""
+        if s not in self._limits:
+            self._limits[s] = records_mod.Limits.of(ladder.variant(self.base, s))
+        return self._limits[s]
+
     def identity(self, s: str, i: int) -> dict[str, Any]:
         """What identifies episode i of scenario s in this comparison."""
         key, eps = self._variant(s)
@@ -288,7 +295,9 @@ class Checkpoint:
             if kind not in self.KINDS:
                 raise OptionError(f"{where}: a record of unknown type {kind!r}")
             records_mod.check(line, self.schema(kind), where)
+            limits = self.limits(line["scenario"])
             if kind == "bound":
+                records_mod.check_bound(line, limits, where)
                 b = {k: line[k] for k in self.BOUND_FIELDS}
                 b["episode"] = line["episode"]
                 by_s = self.bounds.setdefault(line["scenario"], {})
@@ -304,6 +313,7 @@ class Checkpoint:
                     f"{where}: episode {i} of {c}, which runs {self.episodes_of(c)} episodes"
                 )
             records_mod.check_identity(line, self.identity(s, i), where)
+            records_mod.check_physics(line, limits, where)
             if i in self.have.get((s, c), {}):
                 raise OptionError(f"{where}: episode {i} of {c} on {s} is there twice")
             rec = {"episode": i, "status": line["status"], "metrics": line["metrics"]}

@@ -279,6 +279,162 @@ def metrics_schema(duration: float) -> Schema:
     return Schema("the metrics", fields)
 
 
+#: How far a record's number may pass a bound below: the rounding of a sum of ticks.
+PHYSICS_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What physics allows in the metrics of one run of a scenario (`physics_problem`).
+
+    Attributes:
+        duration: the run's length, s.
+        control_dt: the control tick, s.
+        umax: the saturation of each joint, N m, one per joint: no applied torque is larger.
+        error: the largest |e| of each joint at a recorded tick, rad: the angle is within
+            `DIVERGED_ANGLE` (an arm beyond it is stopped before its tick is recorded), and
+            the reference within its envelope, so |e| <= DIVERGED_ANGLE + max |reference|.
+    """
+
+    duration: float
+    control_dt: float
+    umax: tuple[float, ...]
+    error: tuple[float, ...]
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> Limits:
+        """The limits of `scenario`'s runs."""
+        from arm_control.closed_loop.core import DIVERGED_ANGLE
+        from arm_control.signals import reference
+
+        arm = scenario.arm
+        lo, hi = reference.envelope(scenario.reference, arm.n_joints)
+        peak = [max(abs(float(a)), abs(float(b))) for a, b in zip(lo, hi, strict=True)]
+        return cls(
+            duration=float(scenario.run.duration),
+            control_dt=float(scenario.run.control_dt),
+            umax=tuple(float(u) for u in arm.umax_per_joint),
+            error=tuple(DIVERGED_ANGLE + p for p in peak),
+        )
+
+    @property
+    def span(self) -> float:
+        """The time the ticks of a run cover, s: at most duration + half a tick (the ticks
+        are duration / control_dt, rounded)."""
+        return self.duration + self.control_dt
+
+
+def _over(value: Any, bound: float) -> bool:
+    return value is not None and value > bound * (1 + PHYSICS_RTOL) + 1e-300
+
+
+def physics_problem(m: dict[str, Any], limits: Limits) -> str | None:
+    """What in a run's metrics (`metrics.compute`, summed or worst over the joints) no
+    run can have, or None. Each bound holds for every run, diverged or not:
+
+    - max_abs_u <= the largest umax: the applied torque is saturated;
+    - iae <= span x sum of the joints' largest |e|, ise <= span x sum of their squares,
+      max_error_after_1s <= the largest |e|, rms_error_after_1s <= max_error_after_1s;
+    - itae <= duration x iae (every tick's t is within the run);
+    - control_tv <= 2 x the sum of umax / control_dt (u moves at most 2 umax a tick);
+    - t_settle is not before t_reach, and there is no t_settle without a t_reach (the
+      arm settles inside the band it reached);
+    - the two "after 1 s" metrics are both null (a run shorter than 1 s) or neither.
+
+    Args:
+        m: the metrics, already checked by `metrics_schema` (finite, non-negative or null).
+        limits: the scenario's.
+    """
+    umax, error = max(limits.umax), limits.error
+    bounds = {
+        "max_abs_u": (umax, f"the saturation umax {umax:g} N m"),
+        "iae": (limits.span * sum(error), f"{limits.span:g} s x |e| <= {sum(error):g} rad"),
+        "ise": (
+            limits.span * sum(e * e for e in error),
+            f"{limits.span:g} s x e^2 <= {sum(e * e for e in error):g} rad^2",
+        ),
+        "max_error_after_1s": (max(error), f"|e| <= {max(error):g} rad at a recorded tick"),
+        "control_tv": (
+            2 * sum(limits.umax) / limits.control_dt,
+            f"2 umax a tick of {limits.control_dt:g} s",
+        ),
+    }
+    for key, (bound, why) in bounds.items():
+        if _over(m.get(key), bound):
+            return f"metrics.{key} {m[key]!r} is more than {bound:g}, what physics allows ({why})"
+    if m.get("iae") is not None and _over(m.get("itae"), limits.duration * m["iae"]):
+        return (
+            f"metrics.itae {m['itae']!r} is more than duration x iae = "
+            f"{limits.duration * m['iae']:g}; no run has that"
+        )
+    rms, peak = m.get("rms_error_after_1s"), m.get("max_error_after_1s")
+    if (rms is None) != (peak is None):
+        return "metrics.rms_error_after_1s and max_error_after_1s are null together or not at all"
+    if peak is not None and _over(rms, peak):
+        return f"metrics.rms_error_after_1s {rms!r} is more than max_error_after_1s {peak!r}"
+    reach, settle = m.get("t_reach"), m.get("t_settle")
+    if settle is not None and reach is None:
+        return f"metrics.t_settle {settle!r} without a t_reach: the arm settles where it reached"
+    if settle is not None and settle < reach:
+        return f"metrics.t_settle {settle!r} is before t_reach {reach!r}"
+    return None
+
+
+def check_physics(record: dict[str, Any], limits: Limits, where: str) -> None:
+    """Refuse an episode record that no run can have: its metrics (`physics_problem`),
+    and its status against its other fields: a finished ("ok") run has an IAE, and where
+    the record says when and why it diverged (a sweep's), "ok" has neither and
+    "diverged" both, within the run.
+
+    Raises:
+        OptionError: "<where>: <what is wrong>".
+    """
+    why = physics_problem(record["metrics"], limits)
+    status = record["status"]
+    if why is None and status == "ok" and record["metrics"].get("iae") is None:
+        why = "a finished (ok) episode without its iae"
+    if why is None and "t_diverged" in record:
+        t, reason = record["t_diverged"], record.get("reason")
+        if status == "ok" and (t is not None or reason is not None):
+            why = f"an ok episode with a t_diverged ({t!r}) or reason ({reason!r})"
+        elif status == "diverged" and (t is None or reason is None):
+            why = "a diverged episode without its t_diverged and reason"
+        elif t is not None:
+            late = [k for k in ("t_reach", "t_settle") if _over(record["metrics"].get(k), t)]
+            if late:
+                why = f"metrics.{late[0]} is after t_diverged {t!r}, when the run stopped"
+    if why is not None:
+        raise OptionError(f"{where}: {why}")
+
+
+def check_bound(record: dict[str, Any], limits: Limits, where: str) -> None:
+    """Refuse an own-bound record no solve gives: an "ok" one has an IAE within the runs'
+    bound (`physics_problem`'s), its times are ordered (t_reach <= t_settle, t_reach <
+    t_leave, t_leave < t_settle: it leaves the band after reaching it and before
+    settling in it), and t_leave and t_settle come only after a t_reach.
+
+    Raises:
+        OptionError: "<where>: <what is wrong>".
+    """
+    why = None
+    iae, reach = record["iae"], record["t_reach"]
+    settle, leave = record["t_settle"], record["t_leave"]
+    if record["status"] == "ok" and iae is None:
+        why = "an ok bound without its iae"
+    elif record["status"] == "ok" and _over(iae, limits.span * sum(limits.error)):
+        why = f"iae {iae!r} is more than {limits.span * sum(limits.error):g}, what physics allows"
+    elif reach is None and (settle is not None or leave is not None):
+        why = "a t_settle or t_leave without a t_reach"
+    elif settle is not None and settle < reach:
+        why = f"t_settle {settle!r} is before t_reach {reach!r}"
+    elif leave is not None and leave <= reach:
+        why = f"t_leave {leave!r} is not after t_reach {reach!r}"
+    elif leave is not None and settle is not None and settle <= leave:
+        why = f"t_settle {settle!r} is not after t_leave {leave!r}"
+    if why is not None:
+        raise OptionError(f"{where}: {why}")
+
+
 def params_schema() -> Schema:
     """An episode's drawn parameters (`episodes.Episodes.params`): the scales and the
     initial angle a number, or a list of n for an arm of n > 1 hinges."""
@@ -300,15 +456,20 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_LINE_BYTES",
     "RECORD_BYTES",
+    "PHYSICS_RTOL",
     "Check",
+    "Limits",
     "Schema",
     "check",
+    "check_bound",
+    "check_physics",
     "check_identity",
     "integer",
     "metrics_schema",
     "number",
     "one_of",
     "params_schema",
+    "physics_problem",
     "read_lines",
     "scenario_hash",
     "text",

@@ -387,8 +387,9 @@ def record_schema(spec: SweepSpec) -> records_mod.Schema:
 def check_records(recs: list[Any], spec: SweepSpec, path: Path) -> None:
     """Every record of a resume file is an episode of this sweep, and none is there twice.
 
-    Each record is checked against the schema (every number finite and in range) and
-    against what this sweep draws: its scenario hash, seed and episode parameters.
+    Each record is checked against the schema (every number finite and in range),
+    against what this sweep draws (its scenario hash, seed and episode parameters), and
+    against what physics allows (`records.check_physics`).
 
     Raises:
         OptionError: naming the first line that is not.
@@ -396,6 +397,7 @@ def check_records(recs: list[Any], spec: SweepSpec, path: Path) -> None:
     schema = record_schema(spec)
     key = scenario_hash(spec.scenario)
     eps = spec.episodes() if recs else None
+    limits = records_mod.Limits.of(spec.scenario)
     seen: set[tuple[int, str]] = set()
     for line, r in enumerate(recs, start=2):
         where = f"--resume: {path} line {line}"
@@ -406,6 +408,5 @@ def check_records(recs: list[Any], spec: SweepSpec, path: Path) -> None:
             raise OptionError(f"{where}: episode {i} of {c} is there twice")
         expected = {"scenario_hash": key, "seed": spec.seed, "params": eps.params(i)}
         records_mod.check_identity(r, expected, where)
-        if r["status"] == "ok" and r["metrics"]["iae"] is None:
-            raise OptionError(f"{where}: a finished episode without its iae")
+        records_mod.check_physics(r, limits, where)
         seen.add((i, c))
