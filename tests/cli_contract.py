@@ -144,7 +144,8 @@ def check_file(path: Path, *, torn_ok: bool = False) -> Any:
 
 
 def check_jsonl(path: Path, *, torn_ok: bool = False) -> list[dict[str, Any]]:
-    """A sweep's results: a header line, then whole JSON records (bar a torn last line)."""
+    """A sweep's results or a compare checkpoint: a header line, then whole JSON records
+    (bar a torn last line), episodes (and a checkpoint's own bounds)."""
     data = path.read_bytes()
     assert data, f"{path}: empty"
     if not data.endswith(b"\n"):
@@ -152,7 +153,7 @@ def check_jsonl(path: Path, *, torn_ok: bool = False) -> list[dict[str, Any]]:
         data = data[: data.rfind(b"\n") + 1]
     rows = [json.loads(line) for line in data.decode("utf-8").splitlines()]
     assert rows and rows[0].get("type") == "header", f"{path}: no header line"
-    assert all(r.get("type") == "episode" for r in rows[1:]), path
+    assert all(r.get("type") in ("episode", "bound") for r in rows[1:]), path
     return rows
 
 

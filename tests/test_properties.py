@@ -106,6 +106,9 @@ def workdir() -> Iterator[Path]:
             tempfile.tempdir = old_tmp
 
 
+#: The options that name a file or folder a run reads.
+INPUT_OPTIONS = ("--scenario", "--weights", "--cache")
+
 COSTLY = {
     ("sweep", "--out"),
     ("identify", "--out"),
@@ -199,6 +202,12 @@ def _check_preexisting(
             if (command, option) in COSTLY:
                 costly.add(partial)
     allowed = "--force" in argv or "--resume" in argv
+    # What the run reads is never changed, whatever it writes (issue 24, defect 1).
+    for flag, value in zip(argv, argv[1:], strict=False):
+        if flag in INPUT_OPTIONS and value:
+            rel = os.path.relpath(os.path.abspath(w / value), w)
+            if rel in before:
+                assert now.get(rel) == before[rel], f"{flag} {value}: an input was changed"
     for rel, h in before.items():
         p = Path(os.path.abspath(w / rel))
         inside = [f for f in folders_out if f in p.parents]
@@ -1047,3 +1056,219 @@ def test_random_arguments_at_the_top_level_print_no_traceback(command, data):
 def test_a_quick_bench_writes_valid_json(capsys, repeats):
     with workdir() as w:
         run_example(capsys, w, ["bench", "--quick", "--repeats", repeats, "--json", "b.json"])
+
+
+# ---------------------------------------------------------------------------------------
+# init: whatever DIR holds, and wherever the disk fills or Ctrl-C comes, init writes all
+# three files or none, and nothing outside DIR (issue 24, defects 2 and 3).
+
+_INIT_NAMES = ("arm.xml", "scene.xml", "scenario.toml")
+_ENTRY = ["absent", "absent", "file", "link-missing", "link-file", "folder", "fifo"]
+
+
+def _tree(root: Path) -> dict[str, Any]:
+    """Everything under `root` (not following links): path -> its kind and content."""
+    out: dict[str, Any] = {}
+    if not root.exists() and not root.is_symlink():
+        return out
+    for folder, dirs, names in os.walk(root, followlinks=False):
+        for name in [*dirs, *names]:
+            p = Path(folder) / name
+            rel = str(p.relative_to(root))
+            if p.is_symlink():
+                out[rel] = ("link", os.readlink(p))
+            elif p.is_dir():
+                out[rel] = ("folder",)
+            elif p.is_fifo():
+                out[rel] = ("fifo",)
+            else:
+                out[rel] = ("file", p.read_bytes())
+    return out
+
+
+@examples(2.0)
+@given(
+    where=st.sampled_from(["absent", "absent-parents", "empty", "link-to-folder",
+                           "dangling-link"]),
+    entries=st.tuples(*[st.sampled_from(_ENTRY) for _ in _INIT_NAMES]),
+    force=st.booleans(),
+    fault=st.one_of(st.none(), st.tuples(st.integers(1, 3), st.sampled_from(["full", "int"]))),
+)  # fmt: skip
+def test_init_writes_all_three_files_or_none_and_nothing_outside_dir(
+    capsys, where, entries, force, fault
+):
+    import errno
+    import shutil
+    from unittest import mock
+
+    from arm_control.cli import init as init_cli
+
+    with workdir() as w:
+        outside = w / "outside"
+        outside.mkdir()
+        (outside / "mine.txt").write_text("the user's own file\n")
+        real = w / "real"
+        d = w / ("a" / Path("b") / "d" if where == "absent-parents" else "d")
+        if where == "link-to-folder":
+            real.mkdir()
+            d.symlink_to(real)
+        elif where == "dangling-link":
+            d.symlink_to(outside / "missing-folder")
+        elif where == "empty":
+            d.mkdir()
+        exists = where in ("empty", "link-to-folder")
+        present = []
+        if exists:
+            for name, entry in zip(_INIT_NAMES, entries, strict=True):
+                p = d / name
+                if entry == "file":
+                    p.write_text(f"the user's {name}\n")
+                elif entry == "link-missing":
+                    p.symlink_to(outside / f"{name}.target")
+                elif entry == "link-file":
+                    p.symlink_to(outside / "mine.txt")
+                elif entry == "folder":
+                    p.mkdir()
+                    (p / "keep").write_text("kept\n")
+                elif entry == "fifo":
+                    os.mkfifo(p)
+                if entry != "absent":
+                    present.append(entry)
+        before_dir = _tree(real if where == "link-to-folder" else d)
+        before_out = _tree(outside)
+        real_copy = shutil.copyfile
+        copies: list[str] = []
+
+        def copyfile(src: Any, dst: Any, *args: Any, **kw: Any) -> Any:
+            copies.append(str(dst))
+            if fault is not None and len(copies) == fault[0]:
+                if fault[1] == "int":
+                    raise KeyboardInterrupt
+                with open(dst, "wb") as f:
+                    f.write(b"half")
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return real_copy(src, dst, *args, **kw)
+
+        note(f"DIR {where}, entries {entries}, force {force}, fault {fault}")
+        capsys.readouterr()
+        with mock.patch.object(shutil, "copyfile", copyfile):
+            code = cli.main(["init", str(d), *(["--force"] if force else [])])
+        _, err = capsys.readouterr()
+        assert "Traceback" not in err, err
+        # Outside DIR nothing changed, whatever happened.
+        assert _tree(outside) == before_out
+        assert not leftovers(w), leftovers(w)
+        refused = where == "dangling-link" or (present and not force)
+        refused = refused or any(e in ("folder", "fifo") for e in present)
+        faulted = not refused and fault is not None
+        want = 2 if refused or (faulted and fault[1] == "full") else 130 if faulted else 0
+        assert code == want, (code, err)
+        after_dir = _tree(real if where == "link-to-folder" else d)
+        if code == 0:
+            for name, src in init_cli.sources().items():
+                assert (d / name).is_file() and not (d / name).is_symlink(), name
+                assert (d / name).read_bytes() == src.read_bytes(), name
+            assert set(after_dir) == set(_INIT_NAMES) | set(before_dir)
+        else:
+            if code == 2:
+                assert err.count("\n") == 1 and err.startswith("arm-control init: error:"), err
+            # All or none: DIR as it was, and no folder made above it.
+            assert after_dir == before_dir
+            if where == "absent-parents":
+                assert not (w / "a").exists()
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints with own bounds: cut at any byte, and any record's any field edited (issue
+# 24, defects 5 and 8). A cut alone resumes to the uninterrupted run's bytes; an edit is
+# refused naming its line, or resumes to records whose identity is this run's and whose
+# numbers physics allows.
+
+CMP_BOUNDS = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--episodes", "2",
+              "--duration", "0.3", "--grid-dt", "0.02", "--workers", "1", "--quiet",
+              "--no-rrd"]  # fmt: skip
+
+
+@functools.lru_cache(maxsize=1)
+def _bounds_checkpoint() -> tuple[bytes, str]:
+    """The checkpoint of a comparison with own bounds, and the cache it filled (so that a
+    resume reads the bounds' solve times back and its bytes are the uninterrupted run's)."""
+    cache = tempfile.mkdtemp(prefix="arm-prop-cache-")
+    with tempfile.TemporaryDirectory() as d:
+        with contextlib.redirect_stdout(open(os.devnull, "w")):  # noqa: SIM115
+            argv = [*CMP_BOUNDS, "--cache", cache, "--out-dir", str(Path(d) / "out")]
+            assert cli.main(argv) == 0
+        return (Path(d) / "out" / "episodes.jsonl").read_bytes(), cache
+
+
+def _scaled(v: Any, factor: float) -> Any:
+    return v * factor if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
+@st.composite
+def checkpoint_cuts(draw: st.DrawFn) -> tuple[bytes, bool]:
+    """The checkpoint cut at any byte, then perhaps one field of one record edited (to a
+    foreign value, a scaled one, or another field's); whether it was edited."""
+    full, _ = _bounds_checkpoint()
+    lines = full.decode().splitlines()
+    edited = False
+    if draw(st.booleans()):
+        i = draw(st.integers(1, len(lines) - 1))
+        rec = json.loads(lines[i])
+        where = draw(st.sampled_from(["top", "metrics", "params"]))
+        d = rec if where == "top" or where not in rec else rec[where]
+        key = draw(st.sampled_from(sorted(d)))
+        how = draw(st.sampled_from(["foreign", "scaled", "swap"]))
+        if how == "foreign":
+            d[key] = draw(st.sampled_from([*_FOREIGN, 1e308, 1e6, 2, "ok", "failed", True]))
+        elif how == "scaled":
+            d[key] = _scaled(d[key], draw(st.sampled_from([1e6, 2.0, 0.5, -1.0, 1e-6])))
+        else:
+            other = draw(st.sampled_from(sorted(d)))
+            d[key], d[other] = d[other], d[key]
+        edited = json.dumps(rec) != lines[i]
+        lines[i] = json.dumps(rec)
+    body = "".join(x + "\n" for x in lines).encode()
+    cut = draw(st.integers(len(lines[0]) + 1, len(body)))
+    return body[:cut], edited
+
+
+@examples(0.6)
+@given(case=checkpoint_cuts())
+def test_any_cut_or_edited_checkpoint_resumes_to_the_uninterrupted_run_or_is_refused(capsys, case):
+    from arm_control import api
+    from arm_control.experiments import ladder, records
+
+    body, edited = case
+    full, cache = _bounds_checkpoint()
+    with workdir() as w:
+        (w / "out.partial").mkdir()
+        (w / "out.partial" / "episodes.jsonl").write_bytes(body)
+        argv = [*CMP_BOUNDS, "--cache", cache, "--out-dir", "out", "--resume"]
+        result = run_example(capsys, w, argv, strict=True)
+        if result is None:
+            return
+        code, _, err = result
+        if not edited:
+            # A cut at any byte is an interrupted checkpoint: it resumes to the same bytes.
+            assert code == 0, err
+            assert (w / "out" / "episodes.jsonl").read_bytes() == full
+            return
+        if code != 0:
+            assert code == EXIT_INPUT and " line " in err, err
+            assert (w / "out.partial" / "episodes.jsonl").read_bytes() == body
+            return
+        got = [json.loads(x) for x in (w / "out" / "episodes.jsonl").read_text().splitlines()]
+        truth = [json.loads(x) for x in full.decode().splitlines()]
+        assert got[0] == truth[0]
+        base = api.load_scenario(None, duration=0.3)
+        for g, t in zip(got[1:], truth[1:], strict=True):
+            # What identifies a record is this run's, and its numbers are ones physics allows.
+            for k in ("type", "scenario", "episode", "controller", "seed", "scenario_hash",
+                      "params", "key"):  # fmt: skip
+                assert g.get(k) == t.get(k), (k, g.get(k), t.get(k))
+            limits = records.Limits.of(ladder.variant(base, g["scenario"]))
+            if g["type"] == "bound":
+                records.check_bound(g, limits, "kept")
+            else:
+                records.check_physics(g, limits, "kept")
