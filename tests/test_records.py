@@ -321,3 +321,49 @@ def test_every_record_a_run_writes_is_within_what_physics_allows(
     sc = api.load_scenario(None, duration=0.2)
     sweep_spec = SweepSpec(scenario=sc, controllers=("pd",), n=4, seed=0, chunk=2)
     check_records([json.loads(x) for x in results.splitlines()[1:]], sweep_spec, Path("r"))
+
+
+# The class: the solve cache is read back like a resume file. An entry that is a FIFO, too
+# large, or holds a bound no solve gives is a miss (solved again), never a hang or a number
+# taken on trust.
+
+
+@pytest.mark.parametrize("damage", ["fifo", "huge", "iae", "times", "record-u"])
+def test_a_damaged_cache_entry_is_solved_again(tmp_path, capsys, damage):
+    cache = tmp_path / "cache"
+    argv = [*CMP_BOUND, "--controllers", "pd,mpc", "--cache", str(cache)]
+    assert cli.main([*argv, "--out-dir", str(tmp_path / "a")]) == 0
+    want = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    kind = "record" if damage == "record-u" else "bound"
+    entry = sorted((cache / kind).rglob("*.json"))[-1]
+    value = json.loads(entry.read_text())
+    orig = json.loads(entry.read_text())
+    entry.unlink()
+    if damage == "fifo":
+        os.mkfifo(entry)
+    elif damage == "huge":
+        entry.write_text(json.dumps(value) + " " * (1 << 20))
+    elif damage == "iae":
+        entry.write_text(json.dumps({**value, "iae": 1e308}))
+    elif damage == "times":
+        entry.write_text(json.dumps({**value, "t_reach": 0.25, "t_settle": 0.1}))
+    else:
+        value["metrics"]["max_abs_u"] = 1e6
+        entry.write_text(json.dumps(value))
+    code, _, err = _main(capsys, *argv, "--out-dir", str(tmp_path / "b"))
+    assert code == 0, err
+    got = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert got["statistics"] == want["statistics"]
+
+    def solved(d: dict) -> dict:  # the bounds' figures, without their solve times
+        return {k: v for k, v in d.items() if "solve" not in k and "cpu" not in k}
+
+    assert solved(got["own_bounds"]["nominal"]) == solved(want["own_bounds"]["nominal"])
+    if damage == "fifo":
+        assert entry.is_fifo()  # not the cache's own file: left alone
+    else:  # solved again and stored whole
+        got_entry = json.loads(entry.read_text())
+        timing = ("solve_s", "cpu_s")
+        assert {k: v for k, v in got_entry.items() if k not in timing} == {
+            k: v for k, v in orig.items() if k not in timing
+        }

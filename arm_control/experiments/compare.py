@@ -226,8 +226,6 @@ class Checkpoint:
                 },
             )
         if kind == "bound":
-            num = records_mod.number(0.0, null=True)
-            t = records_mod.number(0.0, duration, null=True)
             return records_mod.Schema(
                 "the bound record",
                 {
@@ -235,16 +233,7 @@ class Checkpoint:
                     "scenario": records_mod.one_of(self.options.scenarios),
                     # integer(lo, hi) is [lo, hi): every one of the N episodes has a bound.
                     "episode": records_mod.integer(0, self.options.episodes),
-                    "key": records_mod.text(),
-                    "status": records_mod.one_of(["ok", "failed"]),
-                    "message": records_mod.text(),
-                    "iae": num,
-                    "t_reach": t,
-                    "t_settle": t,
-                    "t_leave": t,
-                    "iterations": records_mod.integer(-1, 10**9),
-                    "solve_s": num,
-                    "cpu_s": num,
+                    **records_mod.bound_schema(duration).fields,
                 },
             )
         raise KeyError(kind)

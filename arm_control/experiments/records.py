@@ -408,31 +408,94 @@ def check_physics(record: dict[str, Any], limits: Limits, where: str) -> None:
 
 
 def check_bound(record: dict[str, Any], limits: Limits, where: str) -> None:
-    """Refuse an own-bound record no solve gives: an "ok" one has an IAE within the runs'
-    bound (`physics_problem`'s), its times are ordered (t_reach <= t_settle, t_reach <
-    t_leave, t_leave < t_settle: it leaves the band after reaching it and before
-    settling in it), and t_leave and t_settle come only after a t_reach.
+    """Refuse an own-bound record no solve gives (`bound_problem`).
 
     Raises:
         OptionError: "<where>: <what is wrong>".
     """
-    why = None
-    iae, reach = record["iae"], record["t_reach"]
-    settle, leave = record["t_settle"], record["t_leave"]
-    if record["status"] == "ok" and iae is None:
-        why = "an ok bound without its iae"
-    elif record["status"] == "ok" and _over(iae, limits.span * sum(limits.error)):
-        why = f"iae {iae!r} is more than {limits.span * sum(limits.error):g}, what physics allows"
-    elif reach is None and (settle is not None or leave is not None):
-        why = "a t_settle or t_leave without a t_reach"
-    elif settle is not None and settle < reach:
-        why = f"t_settle {settle!r} is before t_reach {reach!r}"
-    elif leave is not None and leave <= reach:
-        why = f"t_leave {leave!r} is not after t_reach {reach!r}"
-    elif leave is not None and settle is not None and settle <= leave:
-        why = f"t_settle {settle!r} is not after t_leave {leave!r}"
+    why = bound_problem(record, limits)
     if why is not None:
         raise OptionError(f"{where}: {why}")
+
+
+def bound_problem(record: dict[str, Any], limits: Limits) -> str | None:
+    """What in an own bound's summary no solve gives, or None: an "ok" one has an IAE
+    within the runs' bound (`physics_problem`'s), its times are ordered (t_reach <=
+    t_settle, t_reach < t_leave, t_leave < t_settle: it leaves the band after reaching it
+    and before settling in it), and t_leave and t_settle come only after a t_reach.
+
+    Args:
+        record: a summary whose fields passed their schema (numbers finite, in range).
+        limits: the scenario's.
+    """
+    iae, reach = record["iae"], record["t_reach"]
+    settle, leave = record["t_settle"], record["t_leave"]
+    most = limits.span * sum(limits.error)
+    if record["status"] == "ok" and iae is None:
+        return "an ok bound without its iae"
+    if record["status"] == "ok" and _over(iae, most):
+        return f"iae {iae!r} is more than {most:g}, what physics allows"
+    if reach is None and (settle is not None or leave is not None):
+        return "a t_settle or t_leave without a t_reach"
+    if settle is not None and settle < reach:
+        return f"t_settle {settle!r} is before t_reach {reach!r}"
+    if leave is not None and leave <= reach:
+        return f"t_leave {leave!r} is not after t_reach {reach!r}"
+    if leave is not None and settle is not None and settle <= leave:
+        return f"t_settle {settle!r} is not after t_leave {leave!r}"
+    return None
+
+
+def bound_schema(duration: float) -> Schema:
+    """The fields of an own bound's summary (`bound.bound_summary`) a resume reads."""
+    num = number(0.0, null=True)
+    t = number(0.0, duration, null=True)
+    return Schema(
+        "the bound",
+        {
+            "key": text(),
+            "status": one_of(["ok", "failed"]),
+            "message": text(),
+            "iae": num,
+            "t_reach": t,
+            "t_settle": t,
+            "t_leave": t,
+            "iterations": integer(-1, 10**9),
+            "solve_s": num,
+            "cpu_s": num,
+        },
+    )
+
+
+def cached_problem(kind: str, value: dict[str, Any], limits: Limits) -> str | None:
+    """What in a solve-cache entry no solve gives, or None: the cache is a file like a
+    resume file, read back and checked, never trusted (a bad entry is solved again).
+
+    Args:
+        kind: "record" (an episode of a law that runs one arm at a time: the MPC) or
+            "bound" (an episode's own bound).
+        value: the entry.
+        limits: the scenario's.
+    """
+    if kind == "record":
+        schema = Schema(
+            "the cached record",
+            {
+                "episode": integer(0, 2**63),
+                "status": one_of(["ok", "diverged"]),
+                "metrics": metrics_schema(limits.duration).as_check(),
+            },
+        )
+        why = schema.problem(value)
+        if why is None:
+            why = physics_problem(value["metrics"], limits)
+        if why is None and value["status"] == "ok" and value["metrics"]["iae"] is None:
+            why = "a finished (ok) episode without its iae"
+        return why
+    fields = bound_schema(limits.duration).fields
+    # A summary holds more (an n-hinge bound's per-joint IAE): only these are read back.
+    why = Schema("the cached bound", fields).problem({k: value.get(k) for k in fields})
+    return why if why is not None else bound_problem(value, limits)
 
 
 def params_schema() -> Schema:
@@ -461,6 +524,9 @@ __all__ = [
     "Limits",
     "Schema",
     "check",
+    "bound_problem",
+    "bound_schema",
+    "cached_problem",
     "check_bound",
     "check_physics",
     "check_identity",

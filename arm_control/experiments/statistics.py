@@ -105,6 +105,18 @@ def draw(scenario: Scenario, n: int, seed: int) -> episodes_mod.Episodes:
     return episodes_mod.draw(scenario, n, seed, episodes_mod.family_of(scenario.name))
 
 
+def _cached(cache: solves.Cache, kind: str, key: str, scenario: Scenario) -> dict[str, Any] | None:
+    """The cache's entry, if it is one a solve gives (`records.cached_problem`); a damaged
+    or doctored one is a miss, solved again and overwritten."""
+    from arm_control.experiments import records as records_mod
+
+    got = cache.get(kind, key)
+    if got is None:
+        return None
+    limits = records_mod.Limits.of(scenario)
+    return got if records_mod.cached_problem(kind, got, limits) is None else None
+
+
 def _record(i: int, status: str, m: dict[str, Any]) -> dict[str, Any]:
     return {"episode": i, "status": status, "metrics": m}
 
@@ -162,7 +174,7 @@ def _solved_records(
     for b in range(len(eps)):
         i = int(eps.index[b])
         keys[b] = record_key(scenario, name, models, eps.params(b))
-        got = have.get(i) or cache.get("record", keys[b])
+        got = have.get(i) or _cached(cache, "record", keys[b], scenario)
         if got is not None:
             rec = {"episode": i, "status": got["status"], "metrics": got["metrics"]}
             out[i] = rec
@@ -231,7 +243,7 @@ def own_bounds(
             continue
         problem = bound_mod.episode_problem(scenario, eps, b, grid_dt)
         key = problem.key()
-        got = cache.get("bound", key)
+        got = _cached(cache, "bound", key, scenario)
         if got is not None:
             out[i] = {**got, "episode": i}
             if on_bound is not None:

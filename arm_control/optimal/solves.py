@@ -46,6 +46,24 @@ def default_cache_dir() -> Path:
     return Path(base) / "arm-control"
 
 
+#: The largest cache entry read: an entry is one summary or record of about 1 kB (an own
+#: bound of seven hinges, with its per-joint IAE, about 1.5 kB).
+MAX_ENTRY_BYTES = 64 << 10
+
+
+def _read_entry(path: Path) -> bytes:
+    """A cache entry's bytes, opened without blocking: a FIFO, a device or a file past
+    MAX_ENTRY_BYTES put there by something else raises ValueError (a miss, not a hang)."""
+    import stat
+
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_ENTRY_BYTES:
+            raise ValueError(f"{path}: not a cache entry")
+        return f.read(MAX_ENTRY_BYTES + 1)
+
+
 class Cache:
     """Results by content key; `Cache(None)` keeps nothing.
 
@@ -67,18 +85,23 @@ class Cache:
         if self.folder is None:
             return None
         try:
-            value = json.loads(self._path(kind, key).read_text())
+            value = json.loads(_read_entry(self._path(kind, key)))
         except (OSError, ValueError, RecursionError):  # a damaged entry is a miss
             self.misses += 1
             return None
+        if not isinstance(value, dict):
+            self.misses += 1
+            return None
         self.hits += 1
-        return value if isinstance(value, dict) else None
+        return value
 
     def put(self, kind: str, key: str, value: dict[str, Any]) -> None:
         """Store a result (JSON-ready) under (kind, key)."""
         if self.folder is None:
             return
         path = self._path(kind, key)
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            return  # not an entry this cache wrote (a FIFO, a folder): left alone, a miss
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
