@@ -289,3 +289,20 @@ def test_a_link_planted_at_a_lock_files_name_is_not_written_through(tmp_path, ca
     line = check_error(code, err, "sweep")
     assert code == 2 and "lock file" in line, line
     assert mine.read_text() == "keep me\n"
+
+
+def test_a_compare_folder_under_a_second_name_is_held_too(tmp_path, capsys, monkeypatch):
+    """A link to a results folder is another name of it: its lock is on the folder."""
+    monkeypatch.chdir(tmp_path)
+    assert _main(capsys, *COMPARE, "--out-dir", "out")[0] == 0
+    Path("link").symlink_to("out")
+    proc = _holder(tmp_path / "out")
+    try:
+        before = snapshot(tmp_path)
+        code, _, err = _main(capsys, *COMPARE, "--out-dir", "link", "--force")
+        line = check_error(code, err, "compare")
+        assert code == 2 and "in use by another run" in line and f"PID {proc.pid}" in line, line
+        assert snapshot(tmp_path) == before
+    finally:
+        proc.kill()
+        proc.wait()
