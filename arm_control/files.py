@@ -622,6 +622,10 @@ class AppendLog:
                 "or --force to replace it"
             )
         try:
+            if fresh and self.path.is_symlink():
+                # A link to a missing file: a new file replaces the link, as an atomic write
+                # does, rather than being made wherever the link points.
+                self.path.unlink()
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
         except OSError as exc:

@@ -306,3 +306,14 @@ def test_a_compare_folder_under_a_second_name_is_held_too(tmp_path, capsys, monk
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_a_fresh_results_file_replaces_a_dangling_link_not_its_target(tmp_path, capsys):
+    """An appended results file, like every atomically written one, replaces a link at its
+    name: it is never made wherever the link points."""
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "s.jsonl").symlink_to(tmp_path / "outside" / "x.jsonl")
+    assert _main(capsys, *SWEEP, "--out", str(tmp_path / "s.jsonl"))[0] == 0
+    assert list((tmp_path / "outside").iterdir()) == []
+    out = tmp_path / "s.jsonl"
+    assert out.is_file() and not out.is_symlink()
