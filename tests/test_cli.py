@@ -102,7 +102,6 @@ BAD_MJCF = {
         ('name = "x"\n', ["--duration", "-1"], "--duration must be a finite number > 0"),
         ('name = "x"\n', ["--duration", "1e-5"], "shorter than one control tick"),
         ('name = "x"\n', ["--controller", "lqr"], "unknown controller 'lqr'"),
-        ('name = "x"\n', ["--weights", "w.safetensors"], "no controller of this run uses"),
         ('name = "x"\n', ["--plot", "p.xyz"], "--plot"),
         ('name = "x"\n', ["--plot", "noext"], "no extension"),
         ('name = "x"\n', ["--json", "."], "is a folder"),
@@ -150,3 +149,53 @@ def test_spawn_without_rrd_or_display_writes_a_file_and_says_why(tmp_path, capsy
     written = list(tmp_path.glob("arm-control-*.rrd"))
     assert len(written) == 1 and written[0].stat().st_size > 0
     assert "viewer" in err.lower() and "Traceback" not in err
+
+
+def test_weights_a_law_does_not_use_are_a_warning_not_an_error(tmp_path, capsys):
+    # A loop that passes the same flags to every controller keeps working: pd runs, and
+    # one line says that --weights went unused.
+    from arm_control.identification import weights
+    from arm_control.scenario import spec
+
+    shipped = str(weights.default_path(spec.load()))
+    code, _, err = _run(capsys, "simulate", "--controller", "pd", "--duration", "0.05",
+                        "--weights", shipped)  # fmt: skip
+    lines = err.strip().splitlines()
+    assert code == 0 and len(lines) == 1, err
+    assert lines[0].startswith("arm-control simulate: warning: --weights") and "unused" in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needles"),
+    [
+        (["simulate", "--controler", "pd"], ["arm-control simulate: error:", "--controler",
+                                             "did you mean --controller?"]),
+        (["bound", "--grid-td", "0.01"], ["arm-control bound: error:", "did you mean --grid-dt?"]),
+        (["simulate", "--controller", "PD"], ["unknown controller 'PD'", "did you mean 'pd'?"]),
+        (["simulate", "--controller", "Afsmc"], ["did you mean 'afsmc'?"]),
+    ],
+)  # fmt: skip
+def test_a_mistyped_option_or_name_gets_the_command_and_the_nearest_spelling(capsys, argv,
+                                                                           needles):  # fmt: skip
+    code = cli.main(argv)
+    _, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def test_a_bare_arm_control_prints_the_help(capsys):
+    assert cli.main([]) == 0
+    out, err = capsys.readouterr()
+    assert out.startswith("usage: arm-control") and "simulate" in out and "tune" in out
+    assert err == ""
+
+
+@pytest.mark.parametrize(
+    ("simulated", "wall", "shown"),
+    [(10, 0.055, "182x"), (1, 30, "0.033x"), (10, 250, "0.04x"), (1, 1, "1x"), (1, 0.4, "2.5x")],
+)
+def test_the_pace_of_a_run_is_never_shown_as_0x(simulated, wall, shown):
+    from arm_control.cli.simulate import real_time
+
+    assert real_time(simulated, wall) == f"{shown} real time"

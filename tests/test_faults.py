@@ -619,7 +619,6 @@ def test_11_spawn_without_rrd_writes_a_fresh_temp_file(tmp_path, capsys, monkeyp
     [
         ("int_tensors", "dtype int64"),
         ("hidden_4.7", "hidden must be an integer"),
-        ("weights_with_pd", "no controller of this run uses"),
         ("controllers_pd_pd", "more than once"),
         ("plot_noext", "no extension"),
     ],
@@ -634,8 +633,6 @@ def test_12_bad_values_are_refused(tmp_path, capsys, case, needle):
     elif case == "hidden_4.7":
         _write_shipped_variant(w, {"architecture.hidden": 4.7})
         argv = ["simulate", "--controller", "afsmc", "--duration", "0.05", "--weights", str(w)]
-    elif case == "weights_with_pd":
-        argv = [*SIM, "--weights", str(SHIPPED)]
     elif case == "controllers_pd_pd":
         argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,pd", "--no-bound",
                 "--duration", "0.05", "--quiet", "--out-dir", str(tmp_path / "c")]  # fmt: skip
@@ -1385,7 +1382,9 @@ def test_27_an_arm_mujoco_keeps_resetting_is_a_divergence_with_its_json(tmp_path
 
 
 def test_27b_a_run_diverged_at_t0_with_video_reports_the_divergence(tmp_path, capsys):
-    scenario = _scenario(tmp_path, "[initial]\ntheta = 200.0\n")
+    # A start past the 100 rad rule is refused at load now (issue 24, #23): a command past
+    # 1e10 at the first tick diverges there instead.
+    scenario = _scenario(tmp_path, "[controller.pd]\nkp = 1e12\n")
     argv = [*SIM, "--scenario", scenario, "--json", str(tmp_path / "r.json"),
             "--video", str(tmp_path / "r.mp4")]  # fmt: skip
     code, _, err = _main(capsys, *argv)

@@ -291,3 +291,87 @@ def test_identify_reproduces_the_shipped_weights(shipped_run):
         assert getattr(ident.network.norm, k) == pytest.approx(v, rel=1e-12)
     assert ident.result.fun == pytest.approx(meta["final_J"], rel=1e-6)
     assert Path(SHIPPED).stat().st_size < 100_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--hidden", "3000000"], "--hidden 3000000"),  # tried 1.47 TB after 10 s
+        (["--rollouts", "100000000"], "--rollouts 100000000"),  # "unexpected MemoryError"
+        (["--generations", "1000000000"], "--generations 1000000000"),
+        (["--population", "10000", "--hidden", "2000"], "--population 10000"),
+        (["--mode", "faithful", "--hidden", "100000", "--rollouts", "4000"], "faithful mode"),
+    ],
+)
+def test_an_identification_too_large_for_memory_is_refused_before_it_starts(
+    monkeypatch, capsys, argv, named
+):
+    from arm_control import sizes
+    from arm_control.identification import excitation
+
+    monkeypatch.setattr(sizes, "memory", lambda: 16 * 2**30)
+
+    def never(*args, **kwargs):
+        raise AssertionError("the excitation ran")
+
+    monkeypatch.setattr(excitation, "collect", never)
+    assert cli.main(["identify", *argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err
+    assert "needs about" in err and "more than the 8 GiB a run may use" in err
+
+
+def test_the_memory_estimate_passes_the_defaults_and_grows_with_each_size(paper):
+    from arm_control.errors import OptionError
+    from arm_control.identification import fit
+
+    base = fit.IdentifyOptions()
+    need = fit.memory_need(base, 1, 0.001)[0]
+    assert need < 64 * 2**20  # the shipped settings: a few MiB
+    ex = dataclasses.replace(base.excitation, rollouts=4000)
+    for bigger in (
+        dataclasses.replace(base, hidden=40),
+        dataclasses.replace(base, population=160),
+        dataclasses.replace(base, generations=10**7),
+        dataclasses.replace(base, excitation=ex),
+    ):
+        assert fit.memory_need(bigger, 1, 0.001)[0] > need
+    # The API checks too, also on data already collected.
+    data = excitation.collect(paper, ExcitationOptions(rollouts=20))
+    with pytest.raises(OptionError, match="needs about"):
+        fit.identify(None, dataclasses.replace(base, hidden=3_000_000), data=data)
+
+
+def test_identify_warns_of_a_network_that_fits_poorly(tmp_path, capsys):
+    # Two generations of four members: far from a fit, which the run must say.
+    out = tmp_path / "w.safetensors"
+    argv = ["identify", "--generations", "2", "--population", "4", "--quiet", "--out", str(out)]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    why = weights_mod.poor_reason(weights_mod.metadata(out), spec_mod.load())
+    assert why is not None
+    lines = [x for x in err.splitlines() if "warning:" in x]
+    assert len(lines) == 1 and "fits the arm poorly" in lines[0] and "contacts off" in lines[0]
+
+
+def test_a_rollout_mujoco_resets_is_refused_not_taken_as_data(paper):
+    # The rollout of a start MuJoCo resets gave finite rows: omega 1e300 paired with the
+    # reset arm's acceleration, silently part of the training data.
+    plant = make_plant(paper)
+    with pytest.raises(ExcitationError, match=r"bad state in 1 of 3 excitation rollouts"):
+        excitation.rollout(plant, np.zeros(3), np.array([0.0, 1e300, 0.0]), np.zeros((3, 10)))
+    excitation.rollout(plant, np.zeros(3), np.zeros(3), np.zeros((3, 10)))
+
+
+def test_the_summary_line_shows_no_nan(paper):
+    # A network whose normal equations were singular has no error: an en dash, not "nan".
+    from arm_control.cli import identify as identify_cli
+
+    ident = identify.identify(paper, IdentifyOptions(generations=1, population=4))
+    metrics = dict(ident.metrics, nmse_heldout=math.nan)
+    metrics["metrics_per_joint"] = dict(metrics["metrics_per_joint"], level=[math.inf])
+    line = identify_cli._line(dataclasses.replace(ident, metrics=metrics))
+    assert "nan" not in line and "inf" not in line and "nmse_heldout \u2013" in line

@@ -195,3 +195,139 @@ def test_shipped_weights_load_for_the_default_scenario(paper):
     assert abs(f - (-2.0 * 9.8 * 0.4 / (4 / 3 * 2.0 * 0.4**2))) < 0.05
     assert abs(g - 1.0 / (4 / 3 * 2.0 * 0.4**2)) < 0.01
     assert abs(est.a - 11.0) < 0.05
+
+
+def _interrupted_copy(tmp_path):
+    """The shipped weights with the metadata of a search Ctrl-C stopped at 697 of 3000."""
+    network, meta = weights.read(MODELS_DIR / "paper_weights.safetensors")
+    meta = dict(meta, status="interrupted", generations=697)
+    meta["options"] = dict(meta.get("options", {}), generations=3000)
+    out = tmp_path / "partial.safetensors"
+    weights.save(out, network, meta)
+    return out
+
+
+def test_interrupted_weights_are_named_on_the_header_and_refused_by_compare(tmp_path, capsys):
+    # They were taken by simulate and compare without a word, and claims judged on them.
+    from arm_control.cli import main as cli
+
+    partial = _interrupted_copy(tmp_path)
+    said = "identified by a search interrupted at generation 697 of 3000"
+    assert weights.partial_reason(weights.metadata(partial)) == said
+    assert (
+        weights.partial_reason(weights.metadata(MODELS_DIR / "paper_weights.safetensors")) is None
+    )
+    code = cli.main(
+        ["simulate", "--controller", "afsmc", "--weights", str(partial), "--duration", "0.05"]
+    )
+    out = capsys.readouterr().out
+    header = out.splitlines()[0]
+    assert code == 0 and header.startswith("scenario ") and f"warning: the network {said}" in header
+    base = ["compare", "--scenarios", "nominal", "--controllers", "afsmc", "--no-bound",
+            "--no-rrd", "--duration", "0.05", "--quiet", "--weights", str(partial)]  # fmt: skip
+    code = cli.main([*base, "--out-dir", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert code != 0 and not (tmp_path / "c").exists()
+    assert err.count("\n") == 1 and said in err and "--allow-partial-weights" in err
+    assert cli.main([*base, "--out-dir", str(tmp_path / "c"), "--allow-partial-weights"]) == 0
+    out = capsys.readouterr().out
+    assert f"warning: the network {said}" in out.splitlines()[0]
+    # The report names the network and what it is.
+    assert said in (tmp_path / "c" / "report.md").read_text()
+    # sweep, whose statistics are judged as compare's are, refuses them too.
+    sweep = ["sweep", "--n", "2", "--controllers", "afsmc", "--duration", "0.05", "--quiet",
+             "--weights", str(partial), "--out", str(tmp_path / "s.jsonl")]  # fmt: skip
+    assert cli.main(sweep) != 0
+    assert "--allow-partial-weights" in capsys.readouterr().err
+    assert not (tmp_path / "s.jsonl").exists()
+    assert cli.main([*sweep, "--allow-partial-weights"]) == 0
+    assert said in capsys.readouterr().out.splitlines()[0]
+
+
+def test_the_refusal_of_another_arm_s_network_says_how_to_identify_this_one(tmp_path):
+    from arm_control.errors import WeightsError
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    text = (MODELS_DIR / "arm.xml").read_text().replace('mass="2"', 'mass="3"')
+    (tmp_path / "arm.xml").write_text(text)
+    (tmp_path / "scene.xml").write_text((MODELS_DIR / "scene.xml").read_text())
+    (tmp_path / "s.toml").write_text('[plant]\nmodel = "scene.xml"\n')
+    sc = spec_mod.load(tmp_path / "s.toml")
+    with pytest.raises(WeightsError, match=r"run `arm-control identify .*--force-weights"):
+        weights_mod.load_estimator(weights_mod.default_path(spec_mod.load()), sc)
+
+
+@pytest.mark.parametrize("toml", [None, "two_link.toml", "seven_link.toml"])
+def test_the_shipped_networks_fit_their_arms(toml):
+    from arm_control.identification import weights as weights_mod
+    from arm_control.resources import SCENARIOS_DIR
+    from arm_control.scenario import spec as spec_mod
+
+    sc = spec_mod.load(SCENARIOS_DIR / toml if toml else None)
+    meta = weights_mod.metadata(weights_mod.default_path(sc))
+    assert weights_mod.poor_reason(meta, sc) is None
+
+
+def _poor_copy(tmp_path, nmse=None, level=None):
+    from arm_control.identification import weights as weights_mod
+    from arm_control.scenario import spec as spec_mod
+
+    sc = spec_mod.load()
+    net, meta = weights_mod.read(weights_mod.default_path(sc))
+    if nmse is not None:
+        meta["metrics"]["nmse_heldout"] = nmse
+    if level is not None:
+        meta["metrics"]["umax_hat"] = level
+    out = tmp_path / "poor.safetensors"
+    weights_mod.save(out, net, meta)
+    return sc, out
+
+
+@pytest.mark.parametrize(
+    ("nmse", "level", "needles"),
+    [
+        (0.84, None, ["held-out NMSE 0.84 at shoulder"]),
+        (None, 2.4, ["learned torque limit of 2.4 N m at shoulder, not 11"]),
+        (0.9, 48.6, ["NMSE 0.9", "48.6 N m"]),
+        (0.19, 9.0, None),  # within both thresholds: 0.2 and 20% of 11 N m
+    ],
+)
+def test_a_network_that_fits_its_arm_poorly_is_named_and_refused_by_compare(
+    tmp_path, capsys, nmse, level, needles
+):
+    from arm_control.cli import main as cli
+    from arm_control.identification import weights as weights_mod
+
+    sc, path = _poor_copy(tmp_path, nmse, level)
+    why = weights_mod.poor_reason(weights_mod.metadata(path), sc)
+    if needles is None:
+        assert why is None
+        return
+    assert why is not None and all(n in why for n in needles), why
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd,afsmc", "--no-bound",
+            "--duration", "0.05", "--quiet", "--no-rrd", "--weights", str(path),
+            "--out-dir", str(tmp_path / "c")]  # fmt: skip
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--allow-poor-weights" in err and needles[0] in err
+    assert not (tmp_path / "c").exists()
+    assert cli.main([*argv, "--allow-poor-weights"]) == 0
+    out = capsys.readouterr().out
+    assert "warning: the network fits the arm poorly" in out.splitlines()[0]
+
+
+def test_the_api_warns_of_interrupted_weights_and_its_compare_refuses_them(tmp_path):
+    from arm_control import api
+
+    partial = _interrupted_copy(tmp_path)
+    sc = api.load_scenario(duration=0.05)
+    with pytest.warns(weights.WeightsWarning, match="interrupted at generation 697 of 3000"):
+        api.run(sc, "afsmc", weights=partial)
+    with pytest.raises(WeightsError, match="--allow-partial-weights"):
+        api.compare(sc, ["afsmc"], scenarios=["nominal"], weights=partial, bound=False)
+    cmp = api.compare(
+        sc, ["afsmc"], scenarios=["nominal"], weights=partial, bound=False,
+        allow_partial_weights=True,
+    )  # fmt: skip
+    assert "697 of 3000" in cmp.result["models_partial"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +36,8 @@ class CompareCommand:
     scenario: str | None = None
     weights: str | None = None
     force_weights: bool = False
+    allow_partial_weights: bool = False  # use weights whose identification was interrupted
+    allow_poor_weights: bool = False  # use weights that fit the arm poorly
     out_dir: Path = DEFAULT_OUT
     json: Path | None = None
     duration: float | None = None
@@ -67,6 +70,18 @@ def configure(p: argparse.ArgumentParser) -> None:
         "--force-weights",
         action="store_true",
         help="accept weights identified on another arm, with a warning",
+    )
+    p.add_argument(
+        "--allow-partial-weights",
+        action="store_true",
+        help="use weights whose identification was interrupted (their metadata says so), "
+        "with a warning",
+    )
+    p.add_argument(
+        "--allow-poor-weights",
+        action="store_true",
+        help="use weights that fit the arm poorly (held-out NMSE above 0.2, or a learned "
+        "torque limit 20%% off the arm's), with a warning",
     )
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
     p.add_argument(
@@ -130,17 +145,36 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def cache_of(args: argparse.Namespace) -> str | None:
-    """The cache folder the options name: --cache, none with --no-cache, else the default."""
-    from arm_control.optimal.solves import default_cache_dir
+    """The cache folder the options name: --cache, none with --no-cache, else the default
+    (or none, with one warning, where the default cannot be written: a read-only $HOME)."""
 
     if args.no_cache:
         if args.cache:
             raise OptionError("--cache and --no-cache contradict each other; give one")
         return None
-    folder = Path(args.cache) if args.cache else default_cache_dir()
+    if not args.cache:
+        return default_cache()
+    folder = Path(args.cache)
     if folder.exists() and not folder.is_dir():
         raise OptionError(f"--cache {folder}: exists and is not a folder")
     return str(folder)
+
+
+def default_cache() -> str | None:
+    """The default cache folder (`solves.default_cache_dir`), or None with one warning
+    where it cannot be written: the run goes on without a cache, as with --no-cache."""
+    from arm_control.optimal import solves
+
+    folder = solves.default_cache_dir()
+    why = files.unusable_folder(folder)
+    if why is None:
+        return str(folder)
+    warnings.warn(
+        f"the default cache {folder} cannot be used ({why}); running without a cache "
+        "(name one with --cache DIR)",
+        stacklevel=2,
+    )
+    return None
 
 
 def add_figure_format(p: argparse.ArgumentParser) -> None:
@@ -174,11 +208,14 @@ def options(args: argparse.Namespace) -> CompareCommand:
             threads=args.threads,
             workers=args.workers,
             cache=cache_of(args),
+            cache_optional=not args.cache,
             ray=args.ray,
         ),
         scenario=args.scenario,
         weights=args.weights,
         force_weights=args.force_weights,
+        allow_partial_weights=args.allow_partial_weights,
+        allow_poor_weights=args.allow_poor_weights,
         out_dir=Path(os.path.normpath(args.out_dir)),
         json=common.path_or_none(args.json),
         duration=args.duration,
@@ -266,7 +303,13 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     base = common.load_scenario(cmd.scenario, cmd.duration, cmd.seed)
     names = list(cmd.options.controllers)
     models = factory.Models.load(
-        base, names, weights=cmd.weights, force=cmd.force_weights, ablation=cmd.options.ablation
+        base,
+        names,
+        weights=cmd.weights,
+        force=cmd.force_weights,
+        ablation=cmd.options.ablation,
+        allow_partial=cmd.allow_partial_weights,
+        allow_poor=cmd.allow_poor_weights,
     )
     if cmd.options.cache is not None:
         files.not_an_output(cmd.options.cache, "cache folder")
@@ -285,7 +328,7 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     if cmd.rrd:
         # Imported now (a second), not after an interrupt, which must end within 2 s.
         from arm_control.outputs import recording  # noqa: F401
-    print(common.header(base))
+    print(common.header(base) + models.warning())
     bar = common.progress(cmd.options.work(), cmd.quiet, "compare", unit="run")
     try:
         cmp = compare(base, models, cmd.options, progress=bar.update, checkpoint=checkpoint)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -170,16 +172,24 @@ def options(args: argparse.Namespace) -> IdentifyCommand:
     )
 
 
+def _g(x: Any, spec: str) -> str:
+    """A figure of the summary line; an en dash for one that is missing or not finite (a
+    network whose normal equations were singular has no error, not "nan")."""
+    if x is None or not math.isfinite(x):
+        return common.MISSING
+    return format(x, spec)
+
+
 def _line(ident: Identification) -> str:
     """One run's summary: the figures of eq. (9)'s model, each joint's for n joints."""
     m = ident.metrics
     per = m["metrics_per_joint"]
-    levels = ", ".join(f"{a:.4g}" for a in per["level"])
+    levels = ", ".join(_g(a, ".4g") for a in per["level"])
 
     def fig(key: str) -> str:
         if len(per[key]) == 1:
-            return f"{m[key]:.3g}"
-        return "[" + ", ".join(f"{x:.3g}" for x in per[key]) + "]"
+            return _g(m[key], ".3g")
+        return "[" + ", ".join(_g(x, ".3g") for x in per[key]) + "]"
 
     joints = "" if len(per["level"]) == 1 else f" over {', '.join(m['joints'])}"
     return (
@@ -211,6 +221,15 @@ def run(cmd: IdentifyCommand) -> int:
         # Without --force, checked again now: a file that appeared meanwhile is kept.
         weights.save(cmd.out, ident.network, weights_metadata(ident, sc), replace=cmd.force)
         say(f"wrote {cmd.out}")
+    poor = weights.poor_reason(weights_metadata(ident, sc), sc)
+    if poor is not None:
+        # Said here, where it can be mended; compare refuses such a network unless told.
+        warnings.warn(
+            f"the network {poor}; more generations, more rollouts, or the arm's contacts off "
+            "(contype and conaffinity 0) may help",
+            weights.WeightsWarning,
+            stacklevel=1,
+        )
     if cmd.json:
         common.write_json(cmd.json, report)
     say(_line(ident))

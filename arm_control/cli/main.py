@@ -22,13 +22,16 @@ from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import Any
 
-from arm_control import __version__
+from arm_control import __version__, interrupts
 from arm_control.errors import ArmControlError
+from arm_control.outputs import gl
 
 # MuJoCo picks its GL backend when it is first imported, which no command has done yet:
-# without a display, offscreen rendering (simulate --video) needs EGL.
+# without a display, offscreen rendering (simulate --video) needs EGL. A value MuJoCo would
+# refuse at its import is put aside, so that only what renders is refused.
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "egl")
+gl.sanitise()
 
 #: command -> (module under arm_control.cli, one-line help). Each module has
 #: configure(parser) and main(args) -> exit code.
@@ -39,6 +42,7 @@ COMMANDS = {
     "demo": ("demo", "the informative comparison on the default arm, into runs/latest/"),
     "sweep": ("sweep", "every controller on N randomised arms, batched"),
     "bound": ("bound", "the physical limit: the least IAE any controller could reach"),
+    "tune": ("tune", "a law's gains tuned for the arm by DE, against each episode's own limit"),
     "bench": ("bench", "measure the speed of every part, in one run"),
     "init": ("init", "copy the shipped arm and a commented scenario into a folder, to edit"),
 }
@@ -90,6 +94,17 @@ EXAMPLES = {
         ),
     ],
     "bound": [("the physical limit, on a 5 ms grid", "arm-control bound --grid-dt 0.005")],
+    "tune": [
+        (
+            "pd's gains for your own arm, written into its scenario",
+            "arm-control tune --scenario my_arm/scenario.toml --controller pd",
+        ),
+        (
+            "the AFSMC's, on more episodes, printed only",
+            "arm-control tune --scenario my_arm/scenario.toml --weights "
+            "my_arm/weights.safetensors --controller afsmc --episodes 8 --no-write",
+        ),
+    ],
     "bench": [("a quick smoke run", "arm-control bench --quick --repeats 5")],
     "init": [
         ("a copy of the arm to edit", "arm-control init my_arm"),
@@ -120,10 +135,34 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with its usage errors as one line and exit code 2."""
+    """argparse with its usage errors as one line and exit code 2, and options it does not
+    know named with the command and the nearest option it has."""
+
+    commands: dict[str, argparse.ArgumentParser]
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+        parsed, extra = self.parse_known_args(args, namespace)
+        if extra:
+            command = getattr(parsed, "command", None) or ""
+            owner = self.commands.get(command, self) if hasattr(self, "commands") else self
+            owner.error(_unrecognized(owner, extra))
+        return parsed
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extra: list[str]) -> str:
+    """What argparse says of arguments it does not know, with the nearest option for each
+    mistyped one (`--controler` -> `--controller`)."""
+    options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for word in extra:
+        if word.startswith("--"):
+            near = difflib.get_close_matches(word.split("=")[0].lower(), options, n=1, cutoff=0.6)
+            if near:
+                hints.append(f"did you mean {near[0]}?")
+    return f"unrecognized arguments: {' '.join(extra)}" + (f"; {' '.join(hints)}" if hints else "")
 
 
 def _epilog(command: str) -> str:
@@ -147,8 +186,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the traceback of an unexpected error"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.commands = {}
     for name, (module, help_text) in COMMANDS.items():
-        p = sub.add_parser(
+        p = parser.commands[name] = sub.add_parser(
             name,
             help=help_text,
             description=help_text,
@@ -225,14 +265,70 @@ def _unknown_command(argv: list[str]) -> str | None:
     return f"arm-control: error: unknown command {words[0]!r}{hint}"
 
 
+def _matplotlib_config() -> None:
+    """Point matplotlib at a fresh temporary folder (MPLCONFIGDIR) when its config or cache
+    folder cannot be written (a read-only $HOME, XDG_CACHE_HOME naming a file): matplotlib
+    would do the same, but with two lines of its own on stderr. Removed at exit."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return
+    from pathlib import Path
+
+    from arm_control import files
+
+    try:
+        home = Path.home()
+    except (KeyError, RuntimeError):  # no home folder at all
+        home = None
+    bases = [os.environ.get("XDG_CONFIG_HOME"), os.environ.get("XDG_CACHE_HOME")]
+    defaults = [".config", ".cache"]
+    folders = []
+    for base, default in zip(bases, defaults, strict=True):
+        if base:
+            folders.append(Path(base) / "matplotlib")
+        elif home is not None:
+            folders.append(home / default / "matplotlib")
+    if home is not None and all(files.unusable_folder(f) is None for f in folders):
+        return
+    import atexit
+    import shutil
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="arm-control-matplotlib-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    os.environ["MPLCONFIGDIR"] = folder
+
+
+def _deleted_working_folder() -> str | None:
+    """What to say when the working folder was deleted (by another program, while the
+    shell was in it), or None: every relative path would fail later without a name, and
+    torch's import dies in oneMKL, so this is said first, in one line."""
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        # The shell's $PWD names it, unless it was changed since.
+        pwd = os.environ.get("PWD", "")
+        where = f" {pwd}" if pwd and not os.path.isdir(pwd) else ""
+        return (
+            f"the working folder{where} no longer exists (it was deleted); cd to a folder "
+            "that exists and run again"
+        )
+    return None
+
+
 class _PipeGuard:
     """stdout, where a reader that went away (`simulate | head -1`) stops the printing and
     nothing else: the command goes on and writes every file it was asked for, and `broken`
-    says so at the end. Everything else is the wrapped stream's."""
+    says so at the end. A stdout that cannot be written (`> /dev/full`: `failed` holds why)
+    or that was closed before the start (`closed`) is silenced the same way, and the end
+    says so in one line. Everything else is the wrapped stream's."""
 
     def __init__(self, stream: Any):
-        self._stream = stream
+        #: Whether stdout was closed when the command started (Python then gives None).
+        self.closed = stream is None
+        self._stream = open(os.devnull, "w", encoding="utf-8") if stream is None else stream  # noqa: SIM115
         self.broken = False
+        #: Why a write to stdout failed (e.g. "No space left on device"), or None.
+        self.failed: str | None = None
 
     def _silence(self) -> None:
         self.broken = True
@@ -245,20 +341,29 @@ class _PipeGuard:
         finally:
             os.close(devnull)
 
+    def _failed(self, exc: OSError) -> None:
+        self.failed = self.failed or exc.strerror or str(exc)
+        self._silence()
+        self.broken = False  # not a reader that went away: an error, said at the end
+
     def write(self, text: str) -> int:
-        if not self.broken:
+        if not (self.broken or self.failed):
             try:
                 return int(self._stream.write(text))
             except BrokenPipeError:
                 self._silence()
+            except OSError as exc:
+                self._failed(exc)
         return len(text)
 
     def flush(self) -> None:
-        if not self.broken:
+        if not (self.broken or self.failed):
             try:
                 self._stream.flush()
             except BrokenPipeError:
                 self._silence()
+            except OSError as exc:
+                self._failed(exc)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._stream, name)
@@ -266,38 +371,83 @@ class _PipeGuard:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not [a for a in argv if a != "--debug"]:
+        # A bare `arm-control`: what it can do, not an error.
+        build_parser().print_help()
+        return 0
     unknown = _unknown_command(argv)
     if unknown:
         print(unknown, file=sys.stderr)
         return EXIT_INPUT
     command = next((a for a in argv if a in COMMANDS), None)
+    gone = _deleted_working_folder()
+    if gone:
+        name = f"arm-control {command}" if command else "arm-control"
+        print(f"{name}: error: {gone}", file=sys.stderr)
+        return EXIT_INPUT
+    _matplotlib_config()
     _terminated[0] = False
     # Building the parser imports the command's module (MuJoCo, torch: seconds), so the
-    # signals are handled from here on: Ctrl-C or SIGTERM there is an interrupt, not a traceback.
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    # signals are handled from here on: Ctrl-C or SIGTERM there ends the process at once
+    # (`interrupts.quit_at_start`), and once the command runs it is an interrupt (`_run_handlers`).
+    quit_now = interrupts.quit_at_start(f"arm-control {command}" if command else "arm-control")
+    previous = signal.signal(signal.SIGTERM, quit_now)
+    previous_int = signal.getsignal(signal.SIGINT)
+    # Ctrl-C while the command runs: KeyboardInterrupt, unless SIGINT is ignored (a
+    # background job) or handled by whoever called main().
+    run_int = previous_int
+    if previous_int in (None, signal.SIG_DFL) or getattr(previous_int, "at_start", False):
+        run_int = signal.default_int_handler
+    if run_int is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, quit_now)
     hook = sys.unraisablehook
     sys.unraisablehook = lambda unraisable: _redeliver(unraisable, hook)
     stdout = sys.stdout
     guard = sys.stdout = _PipeGuard(stdout)  # type: ignore[assignment]
     try:
-        code = _main(argv, command)
+        code = _main(argv, command, run_int, guard)
         # Flushed here, so that a closed pipe shows up now and not at the interpreter's exit.
         guard.flush()
+        if guard.failed:
+            name = f"arm-control {command}" if command else "arm-control"
+            print(
+                f"{name}: error: cannot write to stdout ({guard.failed}); what it was to "
+                "show is lost, the files asked for are written",
+                file=sys.stderr,
+            )
+            return code or EXIT_FAILED
         return EXIT_BROKEN_PIPE if guard.broken and code == 0 else code
     finally:
         sys.stdout = stdout
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
         sys.unraisablehook = hook
 
 
-def _main(argv: list[str], command: str | None) -> int:
+def _run_handlers(run_int: Any) -> None:
+    """The signal handlers of a running command: Ctrl-C is KeyboardInterrupt (`run_int`),
+    SIGTERM Terminated, so that what finished is written."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    signal.signal(signal.SIGINT, run_int)
+
+
+def _main(
+    argv: list[str],
+    command: str | None,
+    run_int: Any = signal.default_int_handler,
+    guard: _PipeGuard | None = None,
+) -> int:
     try:
         args = build_parser(command).parse_args(argv)
+        _no_mujoco_log_file()
     except SystemExit as exc:  # --help, or a usage error already printed as one line
         return int(exc.code or 0)
     except KeyboardInterrupt:
         name = f"arm-control {command}" if command else "arm-control"
         return _interrupted(name, "stopped before it began, nothing was written")
+    finally:
+        _run_handlers(run_int)
     name = f"arm-control {args.command}"
 
     def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
@@ -310,10 +460,14 @@ def _main(argv: list[str], command: str | None) -> int:
     # line of the command goes to stderr.
     json_stdout = getattr(args, "json", None) == "-"
     real_stdout = sys.stdout
+    if guard is not None and guard.closed:
+        if json_stdout:
+            print(f"{name}: error: --json -: stdout is closed; name a file", file=sys.stderr)
+            return EXIT_INPUT
+        print(f"{name}: warning: stdout is closed; what it would show is dropped", file=sys.stderr)
     if json_stdout:
         sys.stdout = sys.stderr
     try:
-        _no_mujoco_log_file()
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         # One line whatever the message holds (a line break in a path or a key).

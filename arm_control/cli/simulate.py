@@ -118,6 +118,8 @@ def result_dict(trace: Trace) -> dict[str, Any]:
         "ticks": trace.ticks,
         "sim_time_s": trace.sim_time_s,
         "wall_s": trace.wall_s,
+        "solves": trace.solves,
+        "failed_solves": trace.failed_solves,
         "units": {"u": "N m at the joint", "v": "N m at the joint", "umax": "N m at the joint"},
         "umax": trace.umax if trace.n_joints == 1 else trace.umax_per_joint.tolist(),
         "metrics": metrics.aggregate(joints),
@@ -190,7 +192,7 @@ def run(opts: SimulateOptions) -> int:
 
         # Before the run: a renderer that cannot start is found now, not after it.
         video.check_renderer(sc.model_path)
-    print(common.header(sc))
+    print(common.header(sc) + models.warning())
     try:
         plant = make_plant(sc)
         if opts.viewer:
@@ -203,10 +205,9 @@ def run(opts: SimulateOptions) -> int:
     # leaves its JSON, plot and recording behind, marked with its status.
     written = write_outputs(trace, opts)
     print(format_metrics({trace.controller: result_dict(trace)}))
-    rt = trace.sim_time_s / trace.wall_s if trace.wall_s > 0 else float("inf")
     print(
         f"{trace.steps} steps, {trace.sim_time_s:.3f} s simulated in {trace.wall_s:.3f} s "
-        f"({rt:.0f}x real time)"
+        f"({real_time(trace.sim_time_s, trace.wall_s)})"
     )
     for w in written:
         print(f"wrote {w}")
@@ -219,7 +220,20 @@ def run(opts: SimulateOptions) -> int:
             file=sys.stderr,
         )
         return 1
+    if trace.status == "failed":
+        print(f"arm-control simulate: error: the controller's solver failed: {trace.reason}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 0
+
+
+def real_time(simulated: float, wall: float) -> str:
+    """How the run's pace compares with real time, in two significant digits: "0.04x real
+    time" for a slow run (never "0x"), "180x" for a fast one."""
+    if wall <= 0:
+        return "faster than the clock could measure"
+    ratio = simulated / wall
+    return f"{ratio:.0f}x real time" if ratio >= 10 else f"{ratio:.2g}x real time"
 
 
 def main(args: argparse.Namespace) -> int:

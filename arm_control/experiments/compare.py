@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_control import checks, sizes
+from arm_control import checks, jsontext, sizes
 from arm_control.errors import OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
@@ -60,6 +60,11 @@ PLAN_PAIRS = (("afsmc_plan", "afsmc"), ("afsmc_plan", "mpc"))
 MAX_EPISODES = 10_000_000
 
 
+#: Bytes of one pool worker before it solves: measured 82 MiB of a process with the
+#: solvers (casadi, mujoco, the bounds and the MPC) imported.
+WORKER_BYTES = 96 << 20
+
+
 @dataclass(frozen=True)
 class CompareOptions:
     """What to compare.
@@ -77,6 +82,8 @@ class CompareOptions:
         workers: processes for the MPC's episodes and the episodes' bounds, 0 for one per
             core.
         cache: the folder of the content-keyed cache of solves (None: no cache).
+        cache_optional: the cache is the default one, not named by the user: a write that
+            fails drops it with one warning instead of stopping the run.
         ray: solve the MPC's episodes and the bounds as Ray tasks at this address ("local",
             "auto", "ray://host:port" or "host:port"; `experiments.distributed`), or None.
     """
@@ -92,6 +99,7 @@ class CompareOptions:
     threads: int = 0
     workers: int = 0
     cache: str | None = None
+    cache_optional: bool = False
     ray: str | None = None
 
     def __post_init__(self) -> None:
@@ -111,6 +119,13 @@ class CompareOptions:
                 f"{len(self.scenarios)} scenarios",
                 records_mod.RECORD_BYTES * runs * len(self.scenarios),
                 "use fewer --episodes",
+            )
+        if self.workers:
+            # Each worker is a process of its own, its solvers imported before it solves.
+            sizes.refuse_past(
+                f"--workers {self.workers} processes",
+                WORKER_BYTES * self.workers,
+                "use fewer --workers (0: one per core)",
             )
         checks.integer(self.adam_steps, "--adam-steps", minimum=1, error=OptionError)
 
@@ -221,7 +236,8 @@ class Checkpoint:
                     "scenario_hash": records_mod.text(),
                     "seed": records_mod.integer(0, 2**63),
                     "params": records_mod.params_schema().as_check(),
-                    "status": records_mod.one_of(["ok", "diverged"]),
+                    # "failed": the MPC's or afsmc_plan's episode with solves that failed.
+                    "status": records_mod.one_of(["ok", "diverged", "failed"]),
                     "metrics": records_mod.metrics_schema(duration).as_check(),
                 },
             )
@@ -270,7 +286,7 @@ class Checkpoint:
         if not resume:
             self.path.unlink(missing_ok=True)
             self.log.open(fresh=True)
-            self.log.write_lines([json.dumps(self.header)])
+            self.log.write_lines([jsontext.dumps(self.header)])
             return
         lines, good = records_mod.read_lines(self.path, "comparison checkpoint", self.most())
         if not lines or lines[0] != self.header:
@@ -312,7 +328,7 @@ class Checkpoint:
 
     def save(self, s: str, c: str, records: list[dict[str, Any]]) -> None:
         self.log.write_lines(
-            json.dumps(
+            jsontext.dumps(
                 {
                     "type": "episode",
                     "scenario": s,
@@ -327,7 +343,7 @@ class Checkpoint:
     def save_bound(self, s: str, episode: int, summary: dict[str, Any]) -> None:
         line = {"type": "bound", "scenario": s, "episode": episode}
         line.update({k: summary.get(k) for k in self.BOUND_FIELDS})
-        self.log.write_lines([json.dumps(line)])
+        self.log.write_lines([jsontext.dumps(line)])
 
     def close(self) -> None:
         self.log.close()
@@ -365,7 +381,7 @@ def compare(
         if options.episodes:
             from arm_control.optimal.solves import Cache
 
-            cache = Cache(options.cache)
+            cache = Cache(options.cache, optional=options.cache_optional)
             n, workers = options.episodes, options.n_workers
             on_ray = options.ray is not None
             if on_ray:
@@ -452,6 +468,8 @@ def result_of(
     result: dict[str, Any] = {
         "base_scenario": base.to_dict(),
         "models": models.note,
+        # Why the network is not its search's result (an interrupted identification).
+        "models_partial": models.partial,
         "settings": {
             "episodes": options.episodes,
             "no_de_seeds": options.no_de_seeds,

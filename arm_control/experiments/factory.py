@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from arm_control.control.estimators import (
 from arm_control.control.law import Law, joint_gains
 from arm_control.control.pd import PD
 from arm_control.control.smc import SMC, Oracle, RigidOracle
-from arm_control.errors import OptionError
+from arm_control.errors import OptionError, WeightsError
 from arm_control.plant.joints import per_joint, values
 from arm_control.plant.mujoco_arm import MujocoArm
 from arm_control.plant.params import ArmParams
@@ -130,6 +131,10 @@ ABLATIONS: dict[str, Variant] = {
 }
 
 
+class UnusedOptionWarning(UserWarning):
+    """An option that no part of the run uses (it is ignored, and said so)."""
+
+
 @dataclass(frozen=True)
 class Models:
     """The models the laws are built on, each loaded once per run of many laws.
@@ -141,6 +146,9 @@ class Models:
         trained: the identified network, or None if no law of the run needs it.
         untrained: the network at its untrained initialisation, or None.
         note: which network file was loaded, with its sha256, for reports.
+        partial: why the network file is not its search's result (an interrupted
+            identification, `weights.partial_reason`), or None.
+        poor: why the network fits the arm poorly (`weights.poor_reason`), or None.
     """
 
     nominal: ArmParams | None
@@ -150,6 +158,14 @@ class Models:
     note: str | None = None
     #: The model-file arm of n > 1 hinges (its rigid-body model is the laws'), else None.
     arm: MujocoArm | None = None
+    partial: str | None = None
+    poor: str | None = None
+
+    def warning(self) -> str:
+        """ "; warning: ..." for a command's header line when the network is partial or
+        poor, else ""."""
+        said = [f"the network {why}" for why in (self.partial, self.poor) if why is not None]
+        return "".join(f"; warning: {x}" for x in said)
 
     @property
     def joints(self) -> int:
@@ -165,6 +181,8 @@ class Models:
         weights: str | Path | None = None,
         force: bool = False,
         ablation: bool = False,
+        allow_partial: bool = True,
+        allow_poor: bool = True,
     ) -> Models:
         """The models that the laws `names` (and the ablation, if asked) need.
 
@@ -175,20 +193,32 @@ class Models:
                 (`weights.default_path`).
             force: accept a network identified on another arm, with a warning.
             ablation: the ablation's variants will be built too (both networks).
+            allow_partial: accept a network whose identification was interrupted (it is
+                then named in `partial`); False refuses it.
+            allow_poor: accept a network that fits the arm poorly (named in `poor`); False
+                refuses it.
 
         Raises:
-            WeightsError: the network file is missing, corrupt or of another arm.
-            OptionError: `weights` is given but no law of the run uses a network.
+            WeightsError: the network file is missing, corrupt or of another arm, or it is
+                partial and `allow_partial` is False, or poor and `allow_poor` is False.
+
+        Warns:
+            UnusedOptionWarning: `weights` is given but no law of the run uses a network.
         """
         need_trained = ablation or any(n in TRAINED_LAWS for n in names)
         need_untrained = ablation or any(n in UNTRAINED_LAWS for n in names)
         if weights is not None and not need_trained:
-            raise OptionError(
-                f"--weights is given but no controller of this run uses the network "
-                f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}"
+            # A warning, not an error: a script that passes the same flags to every
+            # controller (a loop over pd, smc, afsmc) keeps working.
+            warnings.warn(
+                f"--weights {weights} is unused: no controller of this run uses the network "
+                f"({', '.join(names)}); the network laws are {', '.join(TRAINED_LAWS)}",
+                UnusedOptionWarning,
+                stacklevel=2,
             )
+            weights = None
         trained = untrained = None
-        note = None
+        note = partial = poor = None
         if need_trained:
             from arm_control.identification import weights as weights_mod
 
@@ -196,6 +226,22 @@ class Models:
             trained = weights_mod.load_estimator(path, scenario, force=force)
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
             note = f"network {path.name} sha256:{digest}"
+            partial = weights_mod.partial_reason(weights_mod.metadata(path))
+            if partial is not None:
+                if not allow_partial:
+                    raise WeightsError(
+                        f"{path}: {partial}, not the search's result; identify again, or "
+                        "pass --allow-partial-weights to use it anyway"
+                    )
+                note += f" ({partial})"
+            poor = weights_mod.poor_reason(weights_mod.metadata(path), scenario)
+            if poor is not None:
+                if not allow_poor:
+                    raise WeightsError(
+                        f"{path}: the network {poor}; identify again (more generations, "
+                        "contacts off), or pass --allow-poor-weights to use it anyway"
+                    )
+                note += f" ({poor})"
         if need_untrained:
             from arm_control.identification.network import untrained_estimator
 
@@ -203,8 +249,11 @@ class Models:
         if scenario.arm.n_joints > 1:
             plant = make_plant(scenario.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
             assert isinstance(plant, MujocoArm)
-            return cls(None, plant_gain(scenario), trained, untrained, note, plant)
-        return cls(scenario.arm.nominal, plant_gain(scenario), trained, untrained, note)
+            return cls(None, plant_gain(scenario), trained, untrained, note, plant, partial, poor)
+        return cls(
+            scenario.arm.nominal, plant_gain(scenario), trained, untrained, note,
+            partial=partial, poor=poor,
+        )  # fmt: skip
 
     def network(self, which: str) -> Estimator:
         """The "trained" or "untrained" network; an error if it was not loaded."""
@@ -241,7 +290,9 @@ def check_names(names: list[str] | tuple[str, ...], known: tuple[str, ...], what
         raise OptionError(f"no {what} given; known: {', '.join(known)}")
     for n in out:
         if n not in known:
-            near = difflib.get_close_matches(n, known, n=1, cutoff=0.6)
+            # The case folded first ("PD" is pd), then the nearest spelling.
+            folded = [k for k in known if k.lower() == n.lower()]
+            near = folded or difflib.get_close_matches(n.lower(), known, n=1, cutoff=0.6)
             hint = f"did you mean {near[0]!r}? " if near else ""
             raise OptionError(f"unknown {what} {n!r}; {hint}known: {', '.join(known)}")
     repeated = sorted({n for n in out if out.count(n) > 1})

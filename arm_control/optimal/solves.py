@@ -30,7 +30,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import files, jsontext
 from arm_control.errors import OptionError
 
 #: Where the cache lives unless told: $ARM_CONTROL_CACHE, else $XDG_CACHE_HOME/arm-control,
@@ -69,12 +69,15 @@ class Cache:
 
     Attributes:
         hits, misses: lookups answered and not, since creation.
+        optional: the default cache, not one the user named: a write that fails drops the
+            cache with one warning (the run goes on without it) instead of stopping the run.
     """
 
-    def __init__(self, folder: str | os.PathLike[str] | None):
+    def __init__(self, folder: str | os.PathLike[str] | None, *, optional: bool = False):
         self.folder = None if folder is None else Path(folder)
         self.hits = 0
         self.misses = 0
+        self.optional = optional
 
     def _path(self, kind: str, key: str) -> Path:
         assert self.folder is not None
@@ -103,12 +106,20 @@ class Cache:
         if path.is_symlink() or (path.exists() and not path.is_file()):
             return  # not an entry this cache wrote (a FIFO, a folder): left alone, a miss
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OptionError(
-                f"--cache {self.folder}: cannot write there ({exc.strerror or exc})"
-            ) from None
-        files.write_text(path, json.dumps(value, sort_keys=True))
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OptionError(
+                    f"--cache {self.folder}: cannot write there ({exc.strerror or exc})"
+                ) from None
+            files.write_text(path, jsontext.dumps(value, sort_keys=True))
+        except OptionError as exc:
+            if not self.optional:
+                raise
+            import warnings
+
+            warnings.warn(f"{exc}; going on without a cache", stacklevel=2)
+            self.folder = None
 
 
 #: BLAS and OpenMP thread counts of each worker: one, as the workers are one per core.

@@ -6,6 +6,7 @@ cell (as in "max |u|") would otherwise end the cell and shift every later column
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 #: The columns of the single-seed tables: (metric key, header).
@@ -33,7 +34,9 @@ def table(head: list[str], rows: list[list[str]]) -> str:
 
 
 def _cell(value: Any) -> str:
-    if value is None:
+    """A number to 4 significant digits; "-" for None and for a number that is not finite
+    (a figure that does not exist, e.g. a ratio to zero)."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -71,7 +74,19 @@ def markdown_table(runs: dict[str, dict[str, dict[str, Any]]], first: str = "con
 
 def _time(value: Any) -> str:
     """A time in s, or "never" for an event that did not happen."""
-    return "never" if value is None else _cell(value)
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "never"
+    return _cell(value)
+
+
+def _median_time(stats: dict[str, Any], key: str) -> str:
+    """The median of an event's time over episodes, with how many never had it: "0.31 (2
+    of 20 never)", "never (12 of 20 never)"."""
+    text = _time(stats.get(f"{key}_median"))
+    never = stats.get(f"{key}_never")
+    if never:
+        text += f" ({never} of {stats.get('n_finished', stats.get('n'))} never)"
+    return text
 
 
 def bound_markdown(bounds: dict[str, dict[str, Any]]) -> str:
@@ -138,7 +153,7 @@ def statistics_markdown(
                 f"{_cell(o.get('sum_ratio'))} {_ci(o.get('sum_ratio_ci95'))}" if o else "-",
                 f"{_cell(o.get('median_ratio'))} {_ci(o.get('median_ratio_ci95'))}" if o else "-",
                 _cell(o.get("min_ratio")) if o else "-",
-                _time(v["t_reach_median"]), _time(v["t_settle_median"]),
+                _median_time(v, "t_reach"), _median_time(v, "t_settle"),
             ])  # fmt: skip
         parts += [table(head_row, rows), ""]
     return "\n".join(parts).rstrip("\n")
@@ -204,7 +219,14 @@ def results_markdown(result: dict[str, Any]) -> str:
     # The saturation of the first scenario: a number for one hinge, a list of n for n.
     umax = next(iter(result.get("umax", {}).values()), None)
     n = len(umax) if isinstance(umax, list) else 1
-    parts = ["Scenarios (each a variant of the base scenario):", ""]
+    parts = []
+    if result.get("models_partial"):
+        parts += [
+            f"**Warning: the network was {result['models_partial']}** (run with "
+            "--allow-partial-weights): every figure below is of that network.",
+            "",
+        ]
+    parts += ["Scenarios (each a variant of the base scenario):", ""]
     parts += [f"- `{s}`: {scenario_note(s, n)}" for s in result["scenarios"]]
     parts += ["", nominal_reading(n), ""]
     if result.get("bound"):
@@ -253,7 +275,10 @@ def report_markdown(result: dict[str, Any], figures: list[str]) -> str:
 
 
 def _num(x: Any, digits: int = 3) -> str:
-    return "-" if x is None else f"{x:.{digits}g}"
+    """A number to `digits` significant digits, "-" for None or one that is not finite."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
 
 
 def glance_markdown(result: dict[str, Any]) -> str:
@@ -345,3 +370,36 @@ def glance_markdown(result: dict[str, Any]) -> str:
             )
         out.append(line)
     return "\n".join(out)
+
+
+def summary_lines(result: dict[str, Any]) -> list[str]:
+    """A comparison in a few lines for the terminal: per scenario each controller's sum IAE
+    over the sum of its episodes' own limits, best first (the lost episodes counted), and
+    the claims' verdicts by count; the tables are report.md's."""
+    stats = result.get("statistics") or {}
+    n = (result.get("settings") or {}).get("episodes")
+    lines = [
+        f"Sum IAE / sum of each episode's own limit, {n} episodes a scenario "
+        "(1 is the limit; lower is better):"
+    ]
+    width = max((len(s) for s in stats), default=0) + 1
+    for scenario, row in stats.items():
+        cells: list[tuple[float, str]] = []
+        for c, v in row.items():
+            own = v.get("own_bound") or {}
+            got = own.get("sum_ratio")
+            ratio = float(got) if isinstance(got, (int, float)) else math.nan
+            lost = own.get("n_diverged") or 0
+            known = math.isfinite(ratio)
+            text = f"{c} {ratio:.3g}" if known else f"{c} -"
+            cells.append((ratio if known else math.inf,
+                          text + (f" ({lost} lost)" if lost else "")))  # fmt: skip
+        cells.sort(key=lambda x: x[0])
+        lines.append(f"  {scenario + ':':<{width}} " + ", ".join(text for _, text in cells))
+    verdicts: dict[str, int] = {}
+    for claim in result.get("claims") or []:
+        verdicts[claim.get("verdict", "?")] = verdicts.get(claim.get("verdict", "?"), 0) + 1
+    if verdicts:
+        counted = ", ".join(f"{k} {v}" for k, v in sorted(verdicts.items()))
+        lines.append(f"The paper's claims, {sum(verdicts.values())} readings: {counted}.")
+    return lines

@@ -335,7 +335,7 @@ def _swing_points(arm: bodies.Arm, count: int = 36) -> np.ndarray:
     return np.concatenate([circle(a) for a in np.eye(3)])
 
 
-def _pick_camera(
+def pick_camera(
     model: mujoco.MjModel, camera: str | None, size: tuple[int, int], clear: tuple[float, float]
 ) -> int | mujoco.MjvCamera:
     """The camera to render from.
@@ -469,6 +469,9 @@ def _open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Ren
     about three quarters of a frame on those two, which add only a thin line on the floor.
     """
     # The offscreen buffer grows on a copy, leaving the caller's model as it was.
+    from arm_control.outputs import gl
+
+    gl.check("cannot render offscreen")
     model = copy.copy(model)
     buffer = model.vis.global_
     buffer.offwidth, buffer.offheight = max(width, buffer.offwidth), max(height, buffer.offheight)
@@ -541,7 +544,7 @@ class _Clip:
         return cls(
             model=model,
             adrs=model.jnt_qposadr[bodies.hinges(model)].astype(np.int64),
-            camera=_pick_camera(model, camera, (width, height), clear),
+            camera=pick_camera(model, camera, (width, height), clear),
             size=(width, height),
             ghost_rgba=rgba,
             overlay=drawer,
@@ -746,9 +749,12 @@ def _write_atomically(out: Path, write: Callable[[str], int], clip: _Clip) -> Vi
     # A hidden name, like every other writer's temporary file (a SIGKILL leaves it unseen);
     # the extension last, since it tells the encoder the container.
     try:
-        fd, tmp = tempfile.mkstemp(
-            dir=out.parent, prefix=f".{out.name}.", suffix=f".tmp{out.suffix}"
-        )
+        from arm_control.files import NAME_MAX, short_name
+
+        suffix = f".tmp{out.suffix}"
+        # mkstemp adds 8 characters between prefix and suffix.
+        prefix = f".{short_name(out.name, NAME_MAX - 10 - len(suffix))}."
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=prefix, suffix=suffix)
     except OSError as exc:
         raise OptionError(f"{out}: cannot write ({exc.strerror})") from None
     os.close(fd)

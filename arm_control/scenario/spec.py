@@ -15,7 +15,7 @@ import numpy as np
 
 from arm_control import checks, files
 from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
-from arm_control.errors import ModelError, ScenarioError
+from arm_control.errors import ArmControlError, ModelError, ScenarioError
 from arm_control.plant.joints import PerJoint, normalise, per_joint
 from arm_control.plant.mujoco_arm import single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
@@ -26,6 +26,9 @@ from arm_control.signals.reference import ReferenceSpec
 from arm_control.signals.sensor import SensorSpec
 
 PLANT_KINDS = ("mujoco", "analytic", "analytic-paper-gain")
+#: rad: beyond this |theta| an arm is diverged (the loop's first divergence rule,
+#: `closed_loop.core.DIVERGED_ANGLE`), so no run may start there.
+DIVERGED_ANGLE = 100.0
 
 
 @dataclass(frozen=True)
@@ -174,7 +177,8 @@ class Scenario:
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             raise ScenarioError(
                 f"{label}: [run] control_dt = {dt} is not a whole multiple of the timestep "
-                f"{h} s ({arm.timestep_source})"
+                f"{h} s ({arm.timestep_source}); set control_dt to a multiple of {h:g} (or "
+                "leave it out, for the timestep itself)"
             )
         if self.ticks < 1:
             raise ScenarioError(
@@ -187,6 +191,7 @@ class Scenario:
         for table in ("initial", "reference", "disturbance"):
             for key in getattr(self, table).PER_JOINT:
                 self._per_joint(arm, table, key)
+        self._check_initial(arm, label)
         for law in dataclasses.fields(self.controller):
             gains = getattr(self.controller, law.name)
             for key in getattr(gains, "PER_JOINT", ()):
@@ -226,6 +231,29 @@ class Scenario:
                 )
             )
         return float(self._per_joint(arm, table, key)[0])
+
+    def _check_initial(self, arm: ResolvedArm, label: str) -> None:
+        """The initial state is one a run can start from, or a one-line ScenarioError: an
+        angle past the divergence rule (the run would be diverged before its first tick),
+        or a velocity that carries the arm past it within the first control tick (MuJoCo
+        resets a state past 1e10 in its first step, and would hide the divergence)."""
+        theta0 = self._per_joint(arm, "initial", "theta")
+        omega0 = self._per_joint(arm, "initial", "omega")
+        dt = self.run.control_dt
+        omega_max = 2 * DIVERGED_ANGLE / dt
+        for i, name in enumerate(arm.joints):
+            joint = f" of joint '{name}'" if arm.n_joints > 1 else ""
+            if not abs(theta0[i]) <= DIVERGED_ANGLE:
+                raise ScenarioError(
+                    f"{label}: [initial] theta{joint} is {theta0[i]:.6g} rad, beyond the "
+                    f"{DIVERGED_ANGLE:g} rad at which a run is diverged"
+                )
+            if not abs(omega0[i]) <= omega_max:
+                raise ScenarioError(
+                    f"{label}: [initial] omega{joint} is {omega0[i]:.6g} rad/s, which would "
+                    f"carry the arm past the {DIVERGED_ANGLE:g} rad divergence rule within "
+                    f"the first control tick ({dt:g} s); at most {omega_max:.6g} rad/s"
+                )
 
     def _check_ranges(self, arm: ResolvedArm, label: str) -> None:
         """The reference's envelope and the initial angle of each limited joint lie in its
@@ -412,6 +440,18 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
         scenario = Scenario(name=name, path=path, **tables)
     except ValueError as exc:
         raise ScenarioError(f"{label}: {exc}") from None
+    run = data.get("run")
+    if not (isinstance(run, dict) and "control_dt" in run):
+        # No control_dt given: the law runs at every physics step of the arm's own timestep
+        # (an arm file with a 2 ms timestep is not refused for the 1 ms of the paper's).
+        try:
+            h = scenario.arm.timestep
+        except ArmControlError:
+            h = None  # the arm cannot be read: check() says why
+        if h is not None:
+            scenario = dataclasses.replace(
+                scenario, run=dataclasses.replace(scenario.run, control_dt=float(h))
+            )
     return scenario.check()
 
 
