@@ -482,7 +482,8 @@ def cached_problem(kind: str, value: dict[str, Any], limits: Limits) -> str | No
             "the cached record",
             {
                 "episode": integer(0, 2**63),
-                "status": one_of(["ok", "diverged"]),
+                # "failed": an MPC or afsmc_plan run whose solves failed, as compare's own.
+                "status": one_of(["ok", "diverged", "failed"]),
                 "metrics": metrics_schema(limits.duration).as_check(),
             },
         )
