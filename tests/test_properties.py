@@ -1098,7 +1098,6 @@ def test_init_writes_all_three_files_or_none_and_nothing_outside_dir(
     capsys, where, entries, force, fault
 ):
     import errno
-    import shutil
     from unittest import mock
 
     from arm_control.cli import init as init_cli
@@ -1136,22 +1135,23 @@ def test_init_writes_all_three_files_or_none_and_nothing_outside_dir(
                     present.append(entry)
         before_dir = _tree(real if where == "link-to-folder" else d)
         before_out = _tree(outside)
-        real_copy = shutil.copyfile
+        real_write = init_cli.write_file
         copies: list[str] = []
 
-        def copyfile(src: Any, dst: Any, *args: Any, **kw: Any) -> Any:
-            copies.append(str(dst))
+        def write_file(path: Path, data: bytes) -> None:
+            # Every file init writes goes through write_file: the disk fills (half the
+            # file written) or Ctrl-C comes at the fault's file.
+            copies.append(str(path))
             if fault is not None and len(copies) == fault[0]:
                 if fault[1] == "int":
                     raise KeyboardInterrupt
-                with open(dst, "wb") as f:
-                    f.write(b"half")
+                real_write(path, data[: len(data) // 2])
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            return real_copy(src, dst, *args, **kw)
+            real_write(path, data)
 
         note(f"DIR {where}, entries {entries}, force {force}, fault {fault}")
         capsys.readouterr()
-        with mock.patch.object(shutil, "copyfile", copyfile):
+        with mock.patch.object(init_cli, "write_file", write_file):
             code = cli.main(["init", str(d), *(["--force"] if force else [])])
         _, err = capsys.readouterr()
         assert "Traceback" not in err, err
@@ -1165,9 +1165,10 @@ def test_init_writes_all_three_files_or_none_and_nothing_outside_dir(
         assert code == want, (code, err)
         after_dir = _tree(real if where == "link-to-folder" else d)
         if code == 0:
-            for name, src in init_cli.sources().items():
+            for name, src in init_cli.sources(d).items():
                 assert (d / name).is_file() and not (d / name).is_symlink(), name
-                assert (d / name).read_bytes() == src.read_bytes(), name
+                want_bytes = src if isinstance(src, bytes) else src.read_bytes()
+                assert (d / name).read_bytes() == want_bytes, name
             assert set(after_dir) == set(_INIT_NAMES) | set(before_dir)
         else:
             if code == 2:
