@@ -188,3 +188,10 @@ def numbers(
             dtype=np.float64,
         )
     return np.array([number(value, what, **bounds, unit=unit, error=error)])
+
+
+def printable(text: str) -> str:
+    """`text` with every control character escaped (a line break as \\n, ESC as \\x1b), so
+    that a name or path the user gave prints as one line and cannot drive the terminal."""
+    # repr escapes exactly the characters that are not printable.
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)

@@ -238,3 +238,58 @@ def test_20c_a_folder_output_too_long_for_its_partial_is_refused_up_front(tmp_pa
     code, _, err = _main(capsys, *argv[:-1], str(out))
     assert code == 0, err
     assert (out / "report.md").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 21. Wording: exact numbers, hints that apply, user-facing names, escaped user text
+
+
+def test_21_a_run_too_large_names_exact_counts_and_no_arms_for_one(capsys):
+    code, _, err = _main(capsys, "simulate", "--controller", "pd", "--duration", "1000000")
+    line = check_error(code, err, "simulate")
+    assert code == 2 and "13,000,000,000 values" in line and "400,000,000 values" in line
+    assert "e+" not in line and "arms" not in line and "1 arm)" in line
+
+
+def test_21b_a_sweep_too_large_suggests_fewer_arms(tmp_path, capsys):
+    argv = ["sweep", "--n", "100000", "--duration", "1000", "--controller", "pd",
+            "--out", str(tmp_path / "s.jsonl")]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, "sweep")
+    assert code == 2 and "fewer arms" in line and "e+" not in line
+
+
+def test_21c_no_internal_class_name_reaches_a_message(capsys):
+    code, _, err = _main(capsys, "identify", "--hidden", "0", "--generations", "2")
+    line = check_error(code, err, "identify")
+    assert code == 2 and "hidden must be an integer >= 1, got 0" in line
+    assert "Architecture" not in line
+    from arm_control.errors import ModelError
+    from arm_control.scenario.spec import load
+
+    two = load(Path(__file__).parents[1] / "scripts" / "scenarios" / "two_link.toml")
+    for attr in ("umax", "gear", "mjcf_umax", "nominal"):
+        with pytest.raises(ModelError) as info:
+            getattr(two.arm, attr)
+        assert "ResolvedArm" not in str(info.value) and "single-hinge" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "name", ["a\nb", "red\x1b[31m", "tab\there"], ids=["newline", "esc", "tab"]
+)
+def test_21d_a_scenario_name_with_a_control_character_is_refused_escaped(tmp_path, capsys, name):
+    import json as json_mod
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"name = {json_mod.dumps(name)}\n")
+    code, _, err = _main(capsys, "simulate", "--scenario", str(path), "--duration", "0.1")
+    line = check_error(code, err, "simulate")
+    assert code == 2 and "control character" in line
+    assert "\x1b" not in err and "\t" not in err and repr(name)[1:-1] in line
+
+
+def test_21e_an_error_holding_an_escape_is_printed_escaped(tmp_path, capsys):
+    path = tmp_path / "no\x1b[2Jsuch.toml"
+    code, _, err = _main(capsys, "simulate", "--scenario", str(path))
+    check_error(code, err, "simulate")
+    assert code == 2 and "\x1b" not in err and "no\\x1b[2Jsuch.toml" in err

@@ -25,18 +25,21 @@ def load_scenario(
 
 def header(sc: Scenario) -> str:
     """One line naming the scenario and where its saturation and timestep came from."""
+    from arm_control.checks import printable
+
     arm = sc.arm
+    name = printable(sc.name)  # a Scenario built in code may hold any name
     if arm.n_joints > 1:
         limits = ", ".join(
             f"{j} {u:g}" for j, u in zip(arm.joints, arm.umax_per_joint, strict=True)
         )
         return (
-            f"scenario {sc.name}: {arm.n_joints} hinges, umax {limits} N m ({arm.umax_source}), "
+            f"scenario {name}: {arm.n_joints} hinges, umax {limits} N m ({arm.umax_source}), "
             f"timestep {arm.timestep:g} s ({arm.timestep_source}), control_dt "
             f"{sc.run.control_dt:g} s, {sc.run.duration:g} s, seed {sc.run.seed}"
         )
     line = (
-        f"scenario {sc.name}: umax {arm.umax:g} N m ({arm.umax_source}), timestep "
+        f"scenario {name}: umax {arm.umax:g} N m ({arm.umax_source}), timestep "
         f"{arm.timestep:g} s ({arm.timestep_source}), control_dt {sc.run.control_dt:g} s, "
         f"gear {arm.gear:g}, {sc.run.duration:g} s, seed {sc.run.seed}"
     )

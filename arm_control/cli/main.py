@@ -216,6 +216,14 @@ def _redeliver(unraisable: Any, fallback: Callable[[Any], None]) -> None:
     fallback(unraisable)
 
 
+def _one_line(text: str) -> str:
+    """A message as one line: its line breaks as spaces, any other control character
+    escaped (a path or a key can hold ESC, which would drive the terminal)."""
+    from arm_control.checks import printable
+
+    return printable(" ".join(text.splitlines()))
+
+
 def _unknown_command(argv: list[str]) -> str | None:
     """A one-line error for a mistyped command, with the nearest command, or None."""
     # The top-level options take no value, so the first word that is not an option is the
@@ -411,7 +419,7 @@ def _main(
 
     def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
         # A warning is one line naming the command, never the source line Python shows.
-        print(f"{name}: warning: {message}", file=sys.stderr)
+        print(f"{name}: warning: {_one_line(str(message))}", file=sys.stderr)
 
     shown = warnings.showwarning
     warnings.showwarning = one_line  # type: ignore[assignment]
@@ -430,14 +438,14 @@ def _main(
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         # One line whatever the message holds (a line break in a path or a key).
-        print(f"{name}: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)
+        print(f"{name}: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         return _interrupted(name)
     except Exception as exc:  # the last resort: one line, and the traceback on request
         if getattr(args, "debug", False):
             traceback.print_exc()
-        first = (str(exc).strip().splitlines() or [""])[0]
+        first = _one_line((str(exc).strip().splitlines() or [""])[0])
         print(
             f"{name}: error: unexpected {type(exc).__name__}: {first} "
             "(run with --debug for the traceback)",

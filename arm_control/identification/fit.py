@@ -80,6 +80,9 @@ class IdentifyOptions:
         checks.number(self.noise, "noise", minimum=0, unit="rad/s", error=OptionError)
         checks.number(self.ridge, "ridge", minimum=0, error=OptionError)
         checks.integer(self.threads, "threads", minimum=1, error=OptionError)
+        # Checked here under the option's own name, not the network's internal one.
+        checks.integer(self.hidden, "hidden", minimum=1, error=OptionError)
+        checks.number(self.g_min, "g_min", above=0, unit="rad/s^2 per N m", error=OptionError)
         try:
             Architecture(self.hidden, self.g_min)
         except ValueError as exc:

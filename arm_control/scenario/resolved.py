@@ -67,26 +67,26 @@ class ResolvedArm:
     @property
     def nominal(self) -> ArmParams:
         """m, l, I, d, g and umax of the model-file single-hinge arm (umax at the joint, N m)."""
-        self._single("ResolvedArm.nominal (the constants of eq. 30)")
+        self._single("the constants m, l, I, d of eq. (30)")
         assert self.eq30 is not None
         return self.eq30
 
     @property
     def umax(self) -> float:
         """The single hinge's saturation, N m."""
-        self._single("ResolvedArm.umax (one number)")
+        self._single("one saturation umax for the whole arm")
         return float(self.umax_per_joint[0])
 
     @property
     def gear(self) -> float:
         """The single hinge's joint torque per unit of ctrl, N m."""
-        self._single("ResolvedArm.gear (one number)")
+        self._single("one gear for the whole arm")
         return float(self.gears[0])
 
     @property
     def mjcf_umax(self) -> float | None:
         """The single hinge's saturation in the model file, N m (None: it has none)."""
-        self._single("ResolvedArm.mjcf_umax (one number)")
+        self._single("one model-file umax for the whole arm")
         return self.mjcf_umax_per_joint[0]
 
 

@@ -402,6 +402,12 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
         elif key == "name":
             if not isinstance(value, str):
                 raise ScenarioError(f"{label}: name must be a string, got {value!r}")
+            if not value.isprintable():
+                # It starts the header line and names the run in every table and report.
+                raise ScenarioError(
+                    f"{label}: name '{checks.printable(value)}' holds a control character "
+                    "(a line break, a tab, an escape); give one line of printable text"
+                )
             name = value
         else:
             raise ScenarioError(
