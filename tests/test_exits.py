@@ -293,3 +293,27 @@ def test_21e_an_error_holding_an_escape_is_printed_escaped(tmp_path, capsys):
     code, _, err = _main(capsys, "simulate", "--scenario", str(path))
     check_error(code, err, "simulate")
     assert code == 2 and "\x1b" not in err and "no\\x1b[2Jsuch.toml" in err
+
+
+# ---------------------------------------------------------------------------------------
+# 17. --viewer with a display that is named but cannot be opened
+
+
+@pytest.mark.parametrize(
+    "env", [{"DISPLAY": ":99"}, {"WAYLAND_DISPLAY": "wayland-99"}], ids=["x11", "wayland"]
+)
+def test_17_a_display_that_cannot_be_opened_is_refused_in_one_line(
+    tmp_path, capsys, monkeypatch, env
+):
+    if Path("/tmp/.X11-unix/X99").exists():
+        pytest.skip("a display :99 exists here")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))  # no Wayland socket there
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    out = tmp_path / "r.json"
+    code, _, err = _main(capsys, "simulate", "--viewer", "--duration", "0.1", "--json", str(out))
+    line = check_error(code, err, "simulate")
+    assert code == 2 and "--viewer cannot open the display" in line, line
+    assert not out.exists()

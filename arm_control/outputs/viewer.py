@@ -10,6 +10,8 @@ Closing the window stops the run as Ctrl-C does: what ran is kept and marked int
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
 import time
 from typing import Any
@@ -29,13 +31,43 @@ from arm_control.signals import reference
 FPS = 60
 
 
+#: Asks GLFW, in a child process, whether it can open the display; prints why not.
+_PROBE = """
+import sys, glfw
+why = []
+glfw.set_error_callback(lambda code, text: why.append(text.decode(errors="replace")))
+ok = glfw.init()
+print(why[-1] if why else "GLFW could not start")
+if ok:
+    glfw.terminate()
+sys.exit(0 if ok else 1)
+"""
+
+
 def check_display() -> None:
-    """Raises OptionError without a display: the viewer would end the process outright."""
+    """Raises OptionError where the viewer could not open a window: no display, or one that
+    cannot be opened (DISPLAY=:99 with no server, WAYLAND_DISPLAY alone where GLFW speaks
+    X11). MuJoCo would otherwise end the run with "could not initialize GLFW"."""
+    from arm_control.outputs import gl
+
+    gl.check("--viewer")
+    hint = "use --video FILE.mp4 or --rrd FILE here, or run under xvfb-run"
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise OptionError(
-            "--viewer needs a display (DISPLAY is not set); use --video FILE.mp4 or --rrd "
-            "FILE here, or run under xvfb-run"
+        raise OptionError(f"--viewer needs a display (DISPLAY is not set); {hint}")
+    # In a child: the variable names a display, only opening it tells whether it is
+    # there, and a GL library that crashes must not take this process with it.
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=20
         )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise OptionError(f"--viewer: cannot open the display ({exc}); {hint}") from None
+    if probe.returncode != 0:
+        why = " ".join(probe.stdout.split()) or "GLFW could not start"
+        shown = ", ".join(
+            f"{k}={os.environ[k]}" for k in ("DISPLAY", "WAYLAND_DISPLAY") if os.environ.get(k)
+        )
+        raise OptionError(f"--viewer cannot open the display {shown} ({why}); {hint}")
 
 
 def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1.0) -> Trace:
