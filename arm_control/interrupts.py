@@ -93,6 +93,27 @@ def held() -> Iterator[Callable[[], bool]]:
                 signal.raise_signal(got[0])
 
 
+@contextlib.contextmanager
+def recorded() -> Iterator[list[int]]:
+    """SIGINT and SIGTERM recorded for the block and not acted on: yields the list of the
+    signals that arrived (for a clean-up that must finish, whose caller then decides).
+    Only in the main thread; elsewhere the list stays empty."""
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def record(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+
+    before = {s: signal.signal(s, record) for s in SIGNALS}
+    try:
+        yield got
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+
+
 def quit_at_start(name: str) -> Callable[[int, FrameType | None], None]:
     """The handler of SIGINT and SIGTERM while a command starts (its modules imported).
 
@@ -165,6 +186,7 @@ __all__ = [
     "ipopt_stop",
     "pending",
     "quit_at_start",
+    "recorded",
     "request_stop",
     "stop_workers",
 ]

@@ -3,10 +3,14 @@ the surroundings (a wrong MUJOCO_GL, a bad stdout, a deleted working folder, odd
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
 import random
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -317,3 +321,125 @@ def test_17_a_display_that_cannot_be_opened_is_refused_in_one_line(
     line = check_error(code, err, "simulate")
     assert code == 2 and "--viewer cannot open the display" in line, line
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------------------------
+# 11. Ctrl-C while the outputs are written: the JSON says what was not written
+
+
+def test_11_ctrl_c_while_the_plot_is_drawn_marks_the_json_and_names_the_rest(
+    tmp_path, capsys, monkeypatch
+):
+    from arm_control.outputs import plots
+
+    def cut(*args: object, **kw: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "plot_run", cut)
+    j, p, r = tmp_path / "j.json", tmp_path / "p.png", tmp_path / "r.rrd"
+    argv = ["simulate", "--controller", "pd", "--duration", "0.2", "--json", str(j),
+            "--plot", str(p), "--rrd", str(r)]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 130 and "Traceback" not in err
+    data = json.loads(j.read_text())
+    assert data["status"] == "interrupted" and data["steps"] == 200
+    assert data["not_written"] == [f"--plot {p}", f"--rrd {r}"]
+    assert not p.exists() and not r.exists()
+    assert f"not written after the interrupt: --plot {p}, --rrd {r}" in err
+    assert err.strip().splitlines()[-1].startswith("arm-control simulate: interrupted;")
+
+
+def test_11b_a_whole_run_lists_nothing_as_not_written(tmp_path, capsys):
+    j = tmp_path / "j.json"
+    code, _, err = _main(capsys, "simulate", "--controller", "pd", "--duration", "0.1",
+                         "--json", str(j), "--rrd", str(tmp_path / "r.rrd"))  # fmt: skip
+    assert code == 0, err
+    data = json.loads(j.read_text())
+    assert data["status"] == "ok" and data["not_written"] == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_11c_a_signal_during_a_long_run_ends_it_within_2_s_with_its_json(tmp_path, sig):
+    # The defect: SIGINT at 3 s of a 120 s run gave exit 130, a JSON saying "ok" and no
+    # recording, and a 500 s run with every output took 3.6-3.9 s to exit after SIGTERM.
+    argv = ["simulate", "--controller", "pd", "--duration", "500", "--json", "j.json",
+            "--rrd", "r.rrd", "--plot", "p.png"]  # fmt: skip
+    child = Child(argv, tmp_path)
+    child.wait_for(["scenario "])
+    time.sleep(1.0)
+    sent = child.signal(sig)
+    code = child.finish()
+    took = time.monotonic() - sent
+    assert code == SIGNAL_CODES[sig][0], child.stderr
+    assert "Traceback" not in child.stderr
+    assert took < 2.0, f"{took:.2f} s from the signal to the exit"
+    data = json.loads((tmp_path / "j.json").read_text())
+    assert data["status"] == "interrupted" and 0 < data["steps"] < 500_000
+    assert data["not_written"] == ["--rrd r.rrd", "--plot p.png"] or data["not_written"] == [
+        "--plot p.png", "--rrd r.rrd"]  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------
+# 12. --viewer: a Ctrl-C at any moment still writes the run
+
+
+class _FakeViewer:
+    """mujoco.viewer.launch_passive's handle, without a window: `sync` raises
+    KeyboardInterrupt at its n-th call (a Ctrl-C while that frame is drawn)."""
+
+    def __init__(self, model, n_cut: int, cut_close: bool = False):  # type: ignore[no-untyped-def]
+        import mujoco
+
+        self.user_scn = mujoco.MjvScene(model, maxgeom=100)
+        self.calls, self.n_cut, self.cut_close = 0, n_cut, cut_close
+
+    def is_running(self) -> bool:
+        return True
+
+    def lock(self):  # type: ignore[no-untyped-def]
+        return contextlib.nullcontext()
+
+    def sync(self) -> None:
+        self.calls += 1
+        if self.calls == self.n_cut:
+            raise KeyboardInterrupt
+
+    def close(self) -> None:
+        if self.cut_close:
+            self.cut_close = False
+            os.kill(os.getpid(), signal.SIGINT)
+
+
+@pytest.mark.parametrize(
+    "where",
+    ["opening", "first-frame", "mid-run", "closing"],
+)
+def test_12_ctrl_c_in_the_viewer_writes_the_run_whenever_it_comes(
+    tmp_path, capsys, monkeypatch, where
+):
+    import mujoco.viewer
+
+    from arm_control.outputs import viewer
+
+    monkeypatch.setattr(viewer, "check_display", lambda: None)
+    monkeypatch.setattr(viewer, "FPS", 1000)  # a frame per tick, no real-time wait
+
+    def launch(model, data):  # type: ignore[no-untyped-def]
+        if where == "opening":
+            raise KeyboardInterrupt
+        n_cut = {"first-frame": 1, "mid-run": 20, "closing": 0}[where]
+        return _FakeViewer(model, n_cut, cut_close=where == "closing")
+
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch)
+    monkeypatch.setattr(viewer.time, "sleep", lambda s: None)
+    j = tmp_path / "j.json"
+    argv = ["simulate", "--controller", "pd", "--duration", "0.1", "--viewer", "--json", str(j)]
+    code, _, err = _main(capsys, *argv)
+    assert "Traceback" not in err
+    data = json.loads(j.read_text())
+    if where == "closing":  # after the last tick: the whole run
+        assert data["status"] == "ok" and data["steps"] == 100, err
+    else:
+        assert code == 130, err
+        assert data["status"] == "interrupted" and data["steps"] < 100

@@ -208,10 +208,13 @@ def _redeliver(unraisable: Any, fallback: Callable[[Any], None]) -> None:
     if isinstance(exc, KeyboardInterrupt):
         sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
         # From another thread, a moment later: the handler then runs in the command's own
-        # code, not here (where it would be dropped again).
-        resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
-        resend.daemon = True
-        resend.start()
+        # code, not here (where it would be dropped again). Starting the thread waits for
+        # it, and a signal resent earlier could strike in that wait and escape this hook
+        # (the control callback then fails, and MuJoCo resets the run): recorded instead.
+        with interrupts.recorded():
+            resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+            resend.daemon = True
+            resend.start()
         return
     fallback(unraisable)
 

@@ -142,37 +142,108 @@ def format_metrics(rows: dict[str, dict[str, Any]]) -> str:
     return common.table("controller", cols, values)
 
 
-def write_outputs(trace: Trace, opts: SimulateOptions) -> list[Path]:
-    """Write whatever outputs were asked for, each atomically; returns what was written."""
+def write_outputs(trace: Trace, opts: SimulateOptions) -> tuple[list[Path], list[str]]:
+    """Write whatever outputs were asked for, each atomically; returns what was written and
+    the outputs not written ("--rrd run.rrd"), which the JSON lists under `not_written`.
+
+    After an interrupt the exit must come within well under 2 s, and the plot, recording
+    and video take seconds (matplotlib's and rerun's imports alone, under load): an
+    interrupted run writes its JSON only, and a Ctrl-C while those are written stops the
+    writing there. The JSON is written last, with the signals held (it takes milliseconds
+    to a few tenths of a second), so that it always says how the run and its writing ended.
+
+    Raises:
+        KeyboardInterrupt: a signal arrived while the outputs were written (the JSON was
+            written first, marked "interrupted").
+    """
     written: list[Path] = []
-    if opts.json:
-        written.append(common.write_json(opts.json, result_dict(trace)))
+    heavy = _heavy_outputs(trace, opts)
+    not_written = [what for what, _ in heavy] if trace.status == "interrupted" else []
+    cut: KeyboardInterrupt | None = None
+    if not not_written:
+        for what, write in heavy:
+            if cut is not None:
+                not_written.append(what)
+                continue
+            try:
+                path = write()
+            except KeyboardInterrupt as exc:
+                cut = exc
+                not_written.append(what)
+            else:
+                if path is not None:
+                    written.append(path)
+    with files.signals_held():
+        if opts.json:
+            data = result_dict(trace)
+            if cut is not None:
+                # The run finished; its writing did not.
+                data["status"] = "interrupted"
+                data["reason"] = "interrupted while the outputs were written"
+            data["not_written"] = not_written
+            written.insert(0, common.write_json(opts.json, data))
+    if cut is not None:
+        _say_not_written(not_written)
+        raise cut
+    if not_written:
+        _say_not_written(not_written)
+    return written, not_written
+
+
+def _say_not_written(not_written: list[str]) -> None:
+    print(
+        f"arm-control simulate: not written after the interrupt: {', '.join(not_written)}",
+        file=sys.stderr,
+    )
+
+
+def _heavy_outputs(trace: Trace, opts: SimulateOptions) -> list[tuple[str, Any]]:
+    """(the output as its option names it, a writer returning its path or None) for the
+    plot, the recording and the video asked for, in that order."""
+    out: list[tuple[str, Any]] = []
     if opts.plot:
-        from arm_control.outputs import plots
+        plot = opts.plot
 
-        written.append(plots.plot_run(trace, opts.plot))
+        def write_plot() -> Path:
+            from arm_control.outputs import plots
+
+            return Path(plots.plot_run(trace, plot))
+
+        out.append((f"--plot {plot}", write_plot))
     rrd = opts.rrd
-    if rrd is None and opts.spawn:
-        # The viewer opens a file: without --rrd, a fresh temp file (never a fixed name).
-        fd, name = tempfile.mkstemp(prefix="arm-control-", suffix=".rrd")
-        os.close(fd)
-        rrd = Path(name)
-    if rrd is not None:
-        from arm_control.outputs import recording
+    if rrd is not None or opts.spawn:
 
-        written.append(recording.write_rrd(rrd, trace, spawn=opts.spawn))
-    if opts.video and trace.ticks == 0:
-        # A run that stopped before its first tick has no frame to draw; its status (and
-        # why) is still reported below.
-        warnings.warn(
-            f"--video {opts.video}: not written, the run has no tick to draw", stacklevel=1
-        )
-    elif opts.video:
-        from arm_control.outputs import video
+        def write_rrd() -> Path:
+            from arm_control.outputs import recording
 
-        info = video.render_trace(opts.video, trace)
-        written.append(info.path)
-    return written
+            path = rrd
+            if path is None:
+                # The viewer opens a file: without --rrd, a fresh temp file (never a fixed
+                # name), made only when it is written.
+                fd, name = tempfile.mkstemp(prefix="arm-control-", suffix=".rrd")
+                os.close(fd)
+                path = Path(name)
+            return Path(recording.write_rrd(path, trace, spawn=opts.spawn))
+
+        out.append((f"--rrd {rrd}" if rrd is not None else "--spawn's recording", write_rrd))
+    if opts.video:
+        video_path = opts.video
+
+        def write_video() -> Path | None:
+            if trace.ticks == 0:
+                # A run that stopped before its first tick has no frame to draw; its status
+                # (and why) is still reported.
+                warnings.warn(
+                    f"--video {video_path}: not written, the run has no tick to draw",
+                    stacklevel=1,
+                )
+                return None
+            from arm_control.outputs import video
+
+            return Path(video.render_trace(video_path, trace).path)
+
+        out.append((f"--video {video_path}", write_video))
+    return out
 
 
 def run(opts: SimulateOptions) -> int:
@@ -201,7 +272,7 @@ def run(opts: SimulateOptions) -> int:
         trace = stop.trace
     # The outputs are written whatever happened, so a diverged or interrupted run still
     # leaves its JSON, plot and recording behind, marked with its status.
-    written = write_outputs(trace, opts)
+    written, _ = write_outputs(trace, opts)
     print(format_metrics({trace.controller: result_dict(trace)}))
     rt = trace.sim_time_s / trace.wall_s if trace.wall_s > 0 else float("inf")
     print(

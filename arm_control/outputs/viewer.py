@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from arm_control.closed_loop.core import simulate
+from arm_control import interrupts
+from arm_control.closed_loop.core import Interrupted, simulate
 from arm_control.closed_loop.trace import Trace
 from arm_control.control.law import Law
 from arm_control.errors import OptionError
@@ -90,10 +91,16 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
     duration = scenario.run.duration
     every = max(1, round(1.0 / (FPS * dt)))
     before = set(threading.enumerate())
-    handle = mujoco.viewer.launch_passive(model, data)
+    try:
+        handle = mujoco.viewer.launch_passive(model, data)
+    except KeyboardInterrupt:
+        # Cut while the window opened: a run of no tick, kept and marked as any other.
+        raise Interrupted(_cut_at_once(scenario, law, plant)) from None
     # The viewer draws from a daemon thread of its own; left running at exit, its teardown
     # races the interpreter's and crashes the process (seen under Xvfb), so it is joined.
     drawing = set(threading.enumerate()) - before
+    trace: Trace | None = None
+    cut = False
     try:
         start = [time.perf_counter()]
 
@@ -113,11 +120,37 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
 
         frame(0.0)
         start[0] = time.perf_counter()
-        return simulate(scenario, law, plant=plant, progress=frame, progress_ticks=every)
+        trace = simulate(scenario, law, plant=plant, progress=frame, progress_ticks=every)
+    except Interrupted as stop:
+        trace, cut = stop.trace, True
+    except KeyboardInterrupt:
+        cut = True  # before the first tick: the run is made below, cut at once
     finally:
-        handle.close()
-        for thread in drawing:
-            thread.join(timeout=5.0)
+        # A signal while the window closes (its thread is joined) must not lose the run:
+        # it is recorded here and counted as the interrupt it is.
+        with interrupts.recorded() as late:
+            handle.close()
+            for thread in drawing:
+                thread.join(timeout=5.0)
+    if trace is None:
+        trace = _cut_at_once(scenario, law, plant)
+    if cut or late:
+        # A signal as the window closed after the last tick leaves a whole run: it is
+        # written as such (status "ok"), and the command ends as it would have.
+        raise Interrupted(trace)
+    return trace
+
+
+def _cut_at_once(scenario: Scenario, law: Law, plant: MujocoArm) -> Trace:
+    """The run stopped at its first tick: the trace of a run interrupted before it began."""
+
+    def stop(fraction: float) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        return simulate(scenario, law, plant=plant, progress=stop, progress_ticks=1)
+    except Interrupted as got:
+        return got.trace
 
 
 def _theta_d(spec: Any, t: float, n: int) -> np.ndarray:
