@@ -422,12 +422,22 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
 
 
 @contextlib.contextmanager
-def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path]:
+def staged_folder(
+    path: str | os.PathLike[str], *, force: bool, kept: tuple[str, ...] = ()
+) -> Iterator[Path]:
     """A folder written as a whole: files go to a staging folder beside `path`, which
     replaces `path` when the block ends without error, so no stale file of an earlier run
     is left beside the new ones. On an error or interrupt the staging folder is renamed
     to `<path>.partial` (replacing an older one), keeping what was finished without
     touching `path`.
+
+    Args:
+        path: the folder.
+        force: replace a `path` that holds results.
+        kept: names of files that `<path>.partial` may already hold, whole, from this run
+            (a checkpoint written there as the run went): an existing one is kept as it is
+            rather than replaced by the staging folder's copy, which may be cut short.
+            Every other file of the staging folder is moved into `<path>.partial`.
 
     Raises:
         OptionError: `path` holds results when the block ends and `force` is not set (the
@@ -447,11 +457,22 @@ def staged_folder(path: str | os.PathLike[str], *, force: bool) -> Iterator[Path
     partial = path.with_name(path.name + PARTIAL)
 
     def keep_partial() -> None:
-        shutil.rmtree(partial, ignore_errors=True)
-        if any(stage.iterdir()):
-            os.replace(stage, partial)
-        else:
-            stage.rmdir()
+        if not partial.is_dir():
+            if any(stage.iterdir()):
+                os.replace(stage, partial)
+            else:
+                stage.rmdir()
+            return
+        # Merged, not replaced: the partial folder may hold what this run finished before
+        # (its checkpoint), which the staging folder's copy of it must not undo.
+        for entry in stage.iterdir():
+            target = partial / entry.name
+            if entry.name in kept and target.is_file():
+                continue
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target, ignore_errors=True)
+            os.replace(entry, target)
+        shutil.rmtree(stage, ignore_errors=True)
 
     try:
         # mkdtemp makes the folder private; give it the usual permissions of a new folder.

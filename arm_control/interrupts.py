@@ -35,6 +35,15 @@ _got: list[int] = []
 _stop = threading.Event()
 
 
+class Stopped(KeyboardInterrupt):
+    """An interrupt a command has acted on, carrying what its one last line says of what
+    was kept (e.g. "what finished is in out.partial; continue with --resume")."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
 def request_stop() -> None:
     """Ask every solver polling `pending` to stop (for threads, which get no signals)."""
     _stop.set()
@@ -181,6 +190,7 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
 
 __all__ = [
     "SIGNALS",
+    "Stopped",
     "clear_stop",
     "held",
     "ipopt_stop",

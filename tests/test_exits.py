@@ -443,3 +443,72 @@ def test_12_ctrl_c_in_the_viewer_writes_the_run_whenever_it_comes(
     else:
         assert code == 130, err
         assert data["status"] == "interrupted" and data["steps"] < 100
+
+
+# ---------------------------------------------------------------------------------------
+# 14. compare's <out>.partial holds what finished, and the last line names it and --resume
+
+CMP_EPISODES = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+                "--duration", "0.3", "--episodes", "3", "--quiet"]  # fmt: skip
+
+
+@pytest.mark.parametrize("cut", ["rrd", "figures"])
+def test_14_a_cut_while_the_folder_is_written_leaves_a_whole_resumable_partial(
+    tmp_path, capsys, monkeypatch, cut
+):
+    from arm_control.outputs import plots, recording
+
+    out = tmp_path / "cmp"
+    real_figures = plots.write_compare_figures
+
+    def figures_then_cut(runs, folder, result, fmt):  # type: ignore[no-untyped-def]
+        written = real_figures(runs, folder, result, fmt)
+        if cut == "rrd":
+            return written
+        written[-1].unlink()  # the last figure was being drawn
+        raise KeyboardInterrupt
+
+    def rrd_cut(*args: object, **kw: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "write_compare_figures", figures_then_cut)
+    if cut == "rrd":
+        monkeypatch.setattr(recording, "write_rrd", rrd_cut)
+    code, _, err = _main(capsys, *CMP_EPISODES, "--out-dir", str(out))
+    assert code == 130 and "Traceback" not in err and not out.exists()
+    last = err.strip().splitlines()[-1]
+    assert f"what finished is in {out}.partial; continue it with --resume" in last, last
+    partial = out.with_name("cmp.partial")
+    names = {p.name for p in partial.iterdir()}
+    assert {"episodes.jsonl", "metrics.json", "report.md"} <= names, names
+    assert json.loads((partial / "metrics.json").read_text())["interrupted"] is True
+    shown = [n for n in names if n.endswith(".png")]
+    assert all(n in (partial / "report.md").read_text() for n in shown)
+    assert shown or cut == "figures", "the figures finished before the cut were lost"
+    monkeypatch.undo()
+    code, _, err = _main(capsys, *CMP_EPISODES, "--out-dir", str(out), "--resume")
+    assert code == 0, err
+    assert (out / "report.md").is_file() and not partial.exists()
+
+
+def test_14b_a_cut_run_names_its_partial_and_how_to_complete_it(tmp_path, capsys, monkeypatch):
+    from arm_control.experiments import ladder
+
+    real = ladder.simulate
+
+    def ctrl_c_run(sc, law, **kw):  # type: ignore[no-untyped-def]
+        def stop(fraction: float) -> None:
+            raise KeyboardInterrupt
+
+        return real(sc, law, progress=stop, **kw)
+
+    monkeypatch.setattr(ladder, "simulate", ctrl_c_run)
+    out = tmp_path / "cmp"
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.3", "--quiet", "--out-dir", str(out)]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    assert code == 130
+    last = err.strip().splitlines()[-1]
+    assert f"what finished is in {out}.partial; run again to complete it" in last, last
+    names = {p.name for p in out.with_name("cmp.partial").iterdir()}
+    assert {"metrics.json", "report.md"} <= names, names

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from arm_control import files
+from arm_control import files, interrupts
 from arm_control.cli import common
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
@@ -251,6 +252,36 @@ def write_folder(
     return [p.name for p in written]
 
 
+def write_partial(cmp: Comparison, folder: Path, rrd: bool) -> list[str]:
+    """What an interrupted comparison finished, into `folder` (its `<out>.partial`), within
+    the 2 s an exit may take: the JSON and the report first, with the signals held
+    (milliseconds), then the recording, which a second signal stops. No figures: drawing
+    them takes seconds."""
+    with files.signals_held():
+        written = [common.write_json(folder / "metrics.json", cmp.result).name]
+        written.append(_write_report(cmp, folder))
+    traces = [tr for row in cmp.runs.values() for tr in row.values()]
+    if rrd and traces:
+        from arm_control.outputs import recording
+
+        with contextlib.suppress(KeyboardInterrupt):  # the exit says interrupted anyway
+            written.append(recording.write_rrd(folder / "compare.rrd", cmp.runs).name)
+    return written
+
+
+def _write_report(cmp: Comparison, folder: Path) -> str:
+    """report.md of `cmp` into `folder`, showing the figures already there."""
+    shown = sorted(p.name for p in folder.iterdir() if p.suffix in (".png", ".svg"))
+    files.write_text(folder / "report.md", report.report_markdown(cmp.result, shown))
+    return "report.md"
+
+
+def partial_message(partial: Path, resumable: bool) -> str:
+    """The last line's account of an interrupted comparison: where it is, what to do."""
+    then = "continue it with --resume" if resumable else "run again to complete it"
+    return f"what finished is in {partial}; {then}"
+
+
 def partial_of(out_dir: Path) -> Path:
     """Where an interrupted comparison leaves what it finished: `<out_dir>.partial`."""
     return out_dir.with_name(out_dir.name + ".partial")
@@ -309,11 +340,11 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
             checkpoint.close()
     if cmp.interrupted:
         partial.mkdir(parents=True, exist_ok=True)
-        names_written = write_folder(cmp, partial, cmd.rrd, None, cmd.figure_format, figures=False)
-        return cmp, [partial / n for n in names_written]
+        return cmp, [partial / n for n in write_partial(cmp, partial, cmd.rrd)]
     try:
         # force again at the moment of replacing: results that appeared meanwhile are kept.
-        with files.staged_folder(cmd.out_dir, force=cmd.force) as stage:
+        kept = (EPISODES_FILE,)
+        with files.staged_folder(cmd.out_dir, force=cmd.force, kept=kept) as stage:
             # The checkpoint first: if the writing is cut, the staging folder becomes
             # <out>.partial, and must still hold it for --resume.
             if checkpoint is not None:
@@ -322,11 +353,13 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
             if checkpoint is not None:
                 names_written.append(EPISODES_FILE)
     except KeyboardInterrupt:
-        # Cut while writing: the staging folder became <out>.partial; say so in its JSON.
+        # Cut while writing: what the staging folder held went into <out>.partial; its
+        # JSON and report say so (the report names the figures that were finished).
         with files.signals_held():
             cmp.result["interrupted"] = True
             common.write_json(partial / "metrics.json", cmp.result)
-        raise
+            _write_report(cmp, partial)
+        raise interrupts.Stopped(partial_message(partial, checkpoint is not None)) from None
     shutil.rmtree(partial, ignore_errors=True)
     written = [cmd.out_dir / n for n in names_written]
     if cmd.json:
@@ -335,10 +368,13 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
 
 
 def main(args: argparse.Namespace) -> int:
-    cmp, written = run(options(args))
+    cmd = options(args)
+    cmp, written = run(cmd)
     print(report.results_markdown(cmp.result))
     for p in written:
         print(f"wrote {p}")
     if cmp.interrupted:
-        raise KeyboardInterrupt
+        raise interrupts.Stopped(
+            partial_message(partial_of(cmd.out_dir), bool(cmd.options.episodes))
+        )
     return 0

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from arm_control import interrupts
 from arm_control.cli import compare as compare_cli
 from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
@@ -86,10 +87,12 @@ def main(args: argparse.Namespace) -> int:
     cmp, written = compare_cli.run(cmd)
     print(report.results_markdown(cmp.result))
     out = cmd.out_dir
+    if cmp.interrupted:
+        # Not "Done ... Everything is in runs/latest/": runs/latest/ is as it was.
+        partial = compare_cli.partial_of(out)
+        raise interrupts.Stopped(compare_cli.partial_message(partial, resumable=False))
     print(f"\nDone in {time.perf_counter() - start:.1f} s. Everything is in {out}/:")
     for p in written:
         print(f"  {p}")
     print(f"Read {out / 'report.md'}; view the runs with: {rerun_command()} {out / 'compare.rrd'}")
-    if cmp.interrupted:
-        raise KeyboardInterrupt
     return 0

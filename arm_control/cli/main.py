@@ -443,7 +443,9 @@ def _main(
         # One line whatever the message holds (a line break in a path or a key).
         print(f"{name}: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, interrupts.Stopped):
+            return _interrupted(name, exc.what)
         return _interrupted(name)
     except Exception as exc:  # the last resort: one line, and the traceback on request
         if getattr(args, "debug", False):
