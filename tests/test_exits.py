@@ -512,3 +512,18 @@ def test_14b_a_cut_run_names_its_partial_and_how_to_complete_it(tmp_path, capsys
     assert f"what finished is in {out}.partial; run again to complete it" in last, last
     names = {p.name for p in out.with_name("cmp.partial").iterdir()}
     assert {"metrics.json", "report.md"} <= names, names
+
+
+def test_11d_ctrl_c_while_the_bound_is_drawn_marks_its_json(tmp_path, capsys, monkeypatch):
+    from arm_control.outputs import plots
+
+    def cut(*args: object, **kw: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "plot_bound", cut)
+    j, p = tmp_path / "b.json", tmp_path / "b.png"
+    code, _, err = _main(capsys, "bound", "--duration", "0.5", "--json", str(j), "--plot", str(p))
+    assert code == 130 and "Traceback" not in err
+    data = json.loads(j.read_text())
+    assert data["status"] == "interrupted" and data["iae"] is not None  # solved, not drawn
+    assert data["not_written"] == [f"--plot {p}"] and not p.exists()

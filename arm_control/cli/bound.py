@@ -85,18 +85,54 @@ def run(cmd: BoundCommand) -> int:
     )
     if d["replay_iae"] is not None:
         print(f"replayed open loop through the closed loop: IAE {d['replay_iae']:.6g} rad s")
-    if cmd.json:
-        common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})
-        print(f"wrote {cmd.json}")
-    if cmd.plot and b.replay is not None:
+    def draw(plot: Path) -> None:
         from arm_control.outputs import plots
 
-        plots.plot_bound(b, cmd.plot)
-        print(f"wrote {cmd.plot}")
+        plots.plot_bound(b, plot)
+
+    _write(cmd, sc, d, draw if b.replay is not None else None)
     if d["status"] != "ok":
         print(f"arm-control bound: error: the solve failed: {d['message']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _write(
+    cmd: BoundCommand, sc: Any, d: dict[str, Any], draw: Callable[[Path], None] | None
+) -> None:
+    """The plot (if asked for and there is a replay to draw), then the JSON, with the
+    signals held (milliseconds), so that it says how the writing ended: a Ctrl-C while the
+    plot is drawn (seconds) stops it there, and the JSON says "interrupted", with the plot
+    under `not_written`.
+
+    Raises:
+        KeyboardInterrupt: a signal arrived while the plot was drawn (after the JSON).
+    """
+    cut: KeyboardInterrupt | None = None
+    not_written: list[str] = []
+    if cmd.plot and draw is not None:
+        try:
+            draw(cmd.plot)
+        except KeyboardInterrupt as exc:
+            cut = exc
+            not_written.append(f"--plot {cmd.plot}")
+    with files.signals_held():
+        if cmd.json:
+            data = {"scenario": sc.to_dict(), **d, "not_written": not_written}
+            if cut is not None:
+                data["status"] = "interrupted"
+                data["message"] = "the bound was solved; interrupted while the plot was drawn"
+            common.write_json(cmd.json, data)
+    if cmd.json:
+        print(f"wrote {cmd.json}")
+    if cmd.plot and draw is not None and cut is None:
+        print(f"wrote {cmd.plot}")
+    if cut is not None:
+        print(
+            f"arm-control bound: not written after the interrupt: {', '.join(not_written)}",
+            file=sys.stderr,
+        )
+        raise cut
 
 
 def _run_n(cmd: BoundCommand, sc: Any) -> int:
@@ -120,14 +156,12 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
                 f"| {name} | {d['iae_per_joint'][j]:.6g} | {d['ise_per_joint'][j]:.6g} "
                 f"| {d['replay_iae_per_joint'][j]:.6g} |"
             )
-    if cmd.json:
-        common.write_json(cmd.json, {"scenario": sc.to_dict(), **d})
-        print(f"wrote {cmd.json}")
-    if cmd.plot and d["status"] == "ok":
+    def draw(plot: Path) -> None:
         from arm_control.outputs import plots
 
-        plots.plot_bound_n(b, cmd.plot)
-        print(f"wrote {cmd.plot}")
+        plots.plot_bound_n(b, plot)
+
+    _write(cmd, sc, d, draw if d["status"] == "ok" else None)
     if d["status"] != "ok":
         print(f"arm-control bound: error: the solve failed: {d['message']}", file=sys.stderr)
         return 1
