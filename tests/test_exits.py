@@ -527,3 +527,23 @@ def test_11d_ctrl_c_while_the_bound_is_drawn_marks_its_json(tmp_path, capsys, mo
     data = json.loads(j.read_text())
     assert data["status"] == "interrupted" and data["iae"] is not None  # solved, not drawn
     assert data["not_written"] == [f"--plot {p}"] and not p.exists()
+
+
+@pytest.mark.slow
+def test_13_an_interrupted_identify_with_a_plot_exits_within_2_s(tmp_path):
+    # The defect: identify --generations 3000 --plot took 3.2-3.3 s to exit after SIGINT,
+    # drawing the plot of the interrupted search (matplotlib's import alone takes seconds).
+    argv = ["identify", "--generations", "3000", "--plot", "p.png", "--json", "j.json",
+            "--out", "w.safetensors"]  # fmt: skip
+    child = Child(argv, tmp_path)
+    child.wait_for(["scenario "])
+    time.sleep(1.0)  # into the search (about 50 s in all)
+    sent = child.signal(signal.SIGINT)
+    code = child.finish()
+    took = time.monotonic() - sent
+    assert code == 130 and "Traceback" not in child.stderr, child.stderr
+    assert took < 2.0, f"{took:.2f} s from the signal to the exit"
+    assert (tmp_path / "j.json").is_file(), child.stderr
+    data = json.loads((tmp_path / "j.json").read_text())
+    assert data["not_written"] == ["--plot p.png"] and not (tmp_path / "p.png").exists()
+    assert (tmp_path / "w.safetensors").is_file()

@@ -85,6 +85,7 @@ def run(cmd: BoundCommand) -> int:
     )
     if d["replay_iae"] is not None:
         print(f"replayed open loop through the closed loop: IAE {d['replay_iae']:.6g} rad s")
+
     def draw(plot: Path) -> None:
         from arm_control.outputs import plots
 
@@ -156,6 +157,7 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
                 f"| {name} | {d['iae_per_joint'][j]:.6g} | {d['ise_per_joint'][j]:.6g} "
                 f"| {d['replay_iae_per_joint'][j]:.6g} |"
             )
+
     def draw(plot: Path) -> None:
         from arm_control.outputs import plots
 

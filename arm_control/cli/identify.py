@@ -197,12 +197,15 @@ def run(cmd: IdentifyCommand) -> int:
     # DE draws its bar on a terminal only: in a log file it would be a wall of redraws.
     progress = None if cmd.quiet or not common.on_terminal() else sys.stderr
     say: Callable[[str], None] = (lambda s: None) if cmd.quiet else print
+    # As simulate does: the scenario, and a sign that the search has begun.
+    say(common.header(sc))
     ident = identify(sc, cmd.options, output=progress)
     report: dict[str, Any] = {
         "scenario": sc.name,
         "scenario_path": sc.path,
         "weights": str(cmd.out) if cmd.out else None,
         **ident.summary(),
+        "not_written": [],
     }
     # Each output is written as soon as it exists, so that a later failure or Ctrl-C
     # loses nothing already produced. After a Ctrl-C in the search the outputs of the best
@@ -223,14 +226,38 @@ def run(cmd: IdentifyCommand) -> int:
         if cmd.json:
             common.write_json(cmd.json, report)
         say(_line(second))
-    if cmd.plot:
+    # The plot takes seconds (matplotlib's import alone, under load), more than an exit
+    # after a signal may: an interrupted search is not drawn, and a Ctrl-C while it is
+    # drawn stops there. The JSON then lists it under not_written.
+    interrupted = any(r.interrupted for r in runs)
+    cut: KeyboardInterrupt | None = None
+    not_written: list[str] = []
+    if cmd.plot and interrupted:
+        not_written.append(f"--plot {cmd.plot}")
+    elif cmd.plot:
         from arm_control.outputs import plots
 
-        plots.plot_identification(cmd.plot, runs)
-        say(f"wrote {cmd.plot}")
+        try:
+            plots.plot_identification(cmd.plot, runs)
+        except KeyboardInterrupt as exc:
+            cut = exc
+            not_written.append(f"--plot {cmd.plot}")
+        else:
+            say(f"wrote {cmd.plot}")
+    if cmd.json and not_written:
+        with files.signals_held():
+            report["not_written"] = not_written
+            common.write_json(cmd.json, report)
     if cmd.json:
         say(f"wrote {cmd.json}")
-    if any(r.interrupted for r in runs):
+    if not_written:
+        print(
+            f"arm-control identify: not written after the interrupt: {', '.join(not_written)}",
+            file=sys.stderr,
+        )
+    if cut is not None:
+        raise cut
+    if interrupted:
         raise KeyboardInterrupt
     return 0
 

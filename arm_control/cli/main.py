@@ -344,6 +344,33 @@ class _PipeGuard:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    code = _run_command(argv)
+    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """End the process now, after a signal, once the command has written what it keeps
+    and its last line: the interpreter's own teardown of torch's and MuJoCo's modules
+    takes seconds (2.1-2.5 s measured after an interrupted identify) and does nothing for
+    the user, while an exit after a signal must come within 2 s. The atexit handlers still
+    run (they remove temporary folders, stop worker pools); only the teardown is skipped.
+    Only for the program itself (argv from the command line), never for a caller of main().
+    """
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     unknown = _unknown_command(argv)
     if unknown:
