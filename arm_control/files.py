@@ -480,6 +480,14 @@ def staged_folder(
         os.umask(umask)
         os.chmod(stage, 0o777 & ~umask)
         yield stage
+    except OptionError as exc:
+        with signals_held():
+            keep_partial()
+        # The error names a file in the hidden staging folder: name the output instead,
+        # and where what was written went.
+        message = str(exc).replace(str(stage), str(path))
+        saved = f"; the files written are in {partial}" if partial.exists() else ""
+        raise OptionError(message + saved) from None
     except BaseException:
         with signals_held():
             keep_partial()

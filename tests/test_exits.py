@@ -547,3 +547,47 @@ def test_13_an_interrupted_identify_with_a_plot_exits_within_2_s(tmp_path):
     data = json.loads((tmp_path / "j.json").read_text())
     assert data["not_written"] == ["--plot p.png"] and not (tmp_path / "p.png").exists()
     assert (tmp_path / "w.safetensors").is_file()
+
+
+# ---------------------------------------------------------------------------------------
+# 19. A disk that fills mid-run: the error names the output
+
+
+def test_19_weights_on_a_full_disk_name_the_output(tmp_path, capsys, monkeypatch):
+    from safetensors import SafetensorError
+
+    from arm_control.identification import weights
+
+    def full(*args: object, **kw: object) -> None:
+        raise SafetensorError("Error while serializing: I/O error: No space left on device "
+                              "(os error 28)")  # fmt: skip
+
+    monkeypatch.setattr(weights, "save_file", full)
+    out = tmp_path / "w.safetensors"
+    argv = ["identify", "--generations", "2", "--population", "4", "--quiet", "--out", str(out)]
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, "identify")
+    assert code == 2 and f"{out}: cannot write (No space left on device)" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_19b_a_compare_folder_on_a_full_disk_names_the_output_not_its_staging(
+    tmp_path, capsys, monkeypatch
+):
+    import errno
+
+    real = Path.write_text
+
+    def write_text(self, *args, **kw):  # type: ignore[no-untyped-def]
+        if self.name.startswith(".report.md."):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *args, **kw)
+
+    monkeypatch.setattr(Path, "write_text", write_text)
+    out = tmp_path / "cmp"
+    argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--no-bound",
+            "--duration", "0.2", "--quiet", "--out-dir", str(out)]  # fmt: skip
+    code, _, err = _main(capsys, *argv)
+    line = check_error(code, err, "compare")
+    assert code == 2 and f"{out / 'report.md'}: cannot write (No space left on device)" in line
+    assert ".stage" not in line and f"the files written are in {out}.partial" in line

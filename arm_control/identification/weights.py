@@ -15,12 +15,14 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import re
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from safetensors import safe_open
+from safetensors import SafetensorError, safe_open
 from safetensors.numpy import save_file
 
 from arm_control import files
@@ -120,7 +122,21 @@ def save(
     meta["normalisation"] = network.norm.to_dict()
     blocks = {k: np.ascontiguousarray(v) for k, v in network.arch.split(network.params).items()}
     header = {"format": FORMAT, METADATA_KEY: json.dumps(meta)}
-    files.atomic_write(path, lambda tmp: save_file(blocks, tmp, metadata=header), replace=replace)
+
+    def write(tmp: str) -> None:
+        try:
+            save_file(blocks, tmp, metadata=header)
+        except SafetensorError as exc:
+            # safetensors reports a failed write ("I/O error: No space left on device (os
+            # error 28)") as its own error: turned into the OSError it is, which
+            # atomic_write names with the output.
+            found = re.search(r"os error (\d+)", str(exc))
+            if found:
+                code = int(found.group(1))
+                raise OSError(code, os.strerror(code)) from None
+            raise OSError(str(exc)) from None
+
+    files.atomic_write(path, write, replace=replace)
 
 
 #: The largest weights file read: the network is a few kB.
