@@ -193,9 +193,17 @@ class Checkpoint:
         self.have: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
         self.bounds: dict[str, dict[int, dict[str, Any]]] = {}
         self._variants: dict[str, tuple[str, episodes_mod.Episodes]] = {}
+        self._limits: dict[str, records_mod.Limits] = {}
 
     # What each kind of record holds: its schema, and how a record of it is kept.
     KINDS = ("episode", "bound")
+
+    def most(self) -> int:
+        """The most records this comparison writes: every controller's episodes and each
+        episode's own bound, on every scenario."""
+        per = sum(self.episodes_of(c) for c in self.options.controllers)
+        bounds = self.options.episodes if self.options.bound else 0
+        return (per + bounds) * len(self.options.scenarios)
 
     def episodes_of(self, controller: str) -> int:
         """How many episodes `controller` runs per scenario."""
@@ -221,24 +229,14 @@ class Checkpoint:
                 },
             )
         if kind == "bound":
-            num = records_mod.number(0.0, null=True)
-            t = records_mod.number(0.0, duration, null=True)
             return records_mod.Schema(
                 "the bound record",
                 {
                     "type": records_mod.one_of(["bound"]),
                     "scenario": records_mod.one_of(self.options.scenarios),
-                    "episode": records_mod.integer(0, max(self.options.episodes - 1, 0)),
-                    "key": records_mod.text(),
-                    "status": records_mod.one_of(["ok", "failed"]),
-                    "message": records_mod.text(),
-                    "iae": num,
-                    "t_reach": t,
-                    "t_settle": t,
-                    "t_leave": t,
-                    "iterations": records_mod.integer(-1, 10**9),
-                    "solve_s": num,
-                    "cpu_s": num,
+                    # integer(lo, hi) is [lo, hi): every one of the N episodes has a bound.
+                    "episode": records_mod.integer(0, self.options.episodes),
+                    **records_mod.bound_schema(duration).fields,
                 },
             )
         raise KeyError(kind)
@@ -253,6 +251,12 @@ class Checkpoint:
                 stats_mod.draw(sc, n, self.base.run.seed),
             )
         return self._variants[s]
+
+    def limits(self, s: str) -> records_mod.Limits:
+        """What physics allows in the records of scenario s (its own umax and reference)."""
+        if s not in self._limits:
+            self._limits[s] = records_mod.Limits.of(ladder.variant(self.base, s))
+        return self._limits[s]
 
     def identity(self, s: str, i: int) -> dict[str, Any]:
         """What identifies episode i of scenario s in this comparison."""
@@ -271,17 +275,7 @@ class Checkpoint:
             self.log.open(fresh=True)
             self.log.write_lines([json.dumps(self.header)])
             return
-        try:
-            data = self.path.read_bytes()
-        except OSError:
-            raise OptionError(
-                f"--resume: {self.path} cannot be read; run without --resume"
-            ) from None
-        good = data.rfind(b"\n") + 1
-        try:
-            lines = [json.loads(x) for x in data[:good].decode("utf-8").splitlines()]
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            raise OptionError(f"--resume: {self.path} is not a comparison checkpoint") from None
+        lines, good = records_mod.read_lines(self.path, "comparison checkpoint", self.most())
         if not lines or lines[0] != self.header:
             raise OptionError(
                 f"--resume: {self.path} was written for another comparison (scenario, seed, "
@@ -293,7 +287,9 @@ class Checkpoint:
             if kind not in self.KINDS:
                 raise OptionError(f"{where}: a record of unknown type {kind!r}")
             records_mod.check(line, self.schema(kind), where)
+            limits = self.limits(line["scenario"])
             if kind == "bound":
+                records_mod.check_bound(line, limits, where)
                 b = {k: line[k] for k in self.BOUND_FIELDS}
                 b["episode"] = line["episode"]
                 by_s = self.bounds.setdefault(line["scenario"], {})
@@ -309,6 +305,7 @@ class Checkpoint:
                     f"{where}: episode {i} of {c}, which runs {self.episodes_of(c)} episodes"
                 )
             records_mod.check_identity(line, self.identity(s, i), where)
+            records_mod.check_physics(line, limits, where)
             if i in self.have.get((s, c), {}):
                 raise OptionError(f"{where}: episode {i} of {c} on {s} is there twice")
             rec = {"episode": i, "status": line["status"], "metrics": line["metrics"]}

@@ -84,13 +84,17 @@ def episode_records(
             truth = None if models.nominal is None else arms.params(models.nominal, single=False)
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
-            new = [
+            ran = [
                 _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
                 for b in range(len(chunk))
             ]
+            # A chunk cut short in the checkpoint (a write torn between its lines) is run
+            # whole, but only its missing records are saved: the others are there already,
+            # and a second copy would make the checkpoint one that no resume accepts.
+            new = [r for r in ran if r["episode"] not in have]
             if on_records is not None:
                 on_records(new)
-            out.extend(new)
+            out.extend(have.get(r["episode"], r) for r in ran)
         if progress is not None:
             progress(hi - lo)
     return out
@@ -99,6 +103,18 @@ def episode_records(
 def draw(scenario: Scenario, n: int, seed: int) -> episodes_mod.Episodes:
     """The statistics' episodes of a scenario: the family of its name (`episodes.FAMILIES`)."""
     return episodes_mod.draw(scenario, n, seed, episodes_mod.family_of(scenario.name))
+
+
+def _cached(cache: solves.Cache, kind: str, key: str, scenario: Scenario) -> dict[str, Any] | None:
+    """The cache's entry, if it is one a solve gives (`records.cached_problem`); a damaged
+    or doctored one is a miss, solved again and overwritten."""
+    from arm_control.experiments import records as records_mod
+
+    got = cache.get(kind, key)
+    if got is None:
+        return None
+    limits = records_mod.Limits.of(scenario)
+    return got if records_mod.cached_problem(kind, got, limits) is None else None
 
 
 def _record(i: int, status: str, m: dict[str, Any]) -> dict[str, Any]:
@@ -158,7 +174,7 @@ def _solved_records(
     for b in range(len(eps)):
         i = int(eps.index[b])
         keys[b] = record_key(scenario, name, models, eps.params(b))
-        got = have.get(i) or cache.get("record", keys[b])
+        got = have.get(i) or _cached(cache, "record", keys[b], scenario)
         if got is not None:
             rec = {"episode": i, "status": got["status"], "metrics": got["metrics"]}
             out[i] = rec
@@ -227,7 +243,7 @@ def own_bounds(
             continue
         problem = bound_mod.episode_problem(scenario, eps, b, grid_dt)
         key = problem.key()
-        got = cache.get("bound", key)
+        got = _cached(cache, "bound", key, scenario)
         if got is not None:
             out[i] = {**got, "episode": i}
             if on_bound is not None:
