@@ -591,3 +591,64 @@ def test_19b_a_compare_folder_on_a_full_disk_names_the_output_not_its_staging(
     line = check_error(code, err, "compare")
     assert code == 2 and f"{out / 'report.md'}: cannot write (No space left on device)" in line
     assert ".stage" not in line and f"the files written are in {out}.partial" in line
+
+
+# ---------------------------------------------------------------------------------------
+# 10. Every file an MJCF names is checked before MuJoCo reads it
+
+ARM_XML = (Path(__file__).parents[1] / "models" / "arm.xml").read_text()
+
+
+def _arm_with_asset(tmp_path: Path, element: str) -> str:
+    """The shipped arm with one asset element added, and a scenario on it."""
+    text = ARM_XML.replace("<worldbody>", f"<asset>{element}</asset>\n  <worldbody>", 1)
+    (tmp_path / "arm.xml").write_text(text)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('[plant]\nmodel = "arm.xml"\n')
+    return str(scenario)
+
+
+ASSETS = {
+    "mesh": '<mesh name="m" file="m.stl"/>',
+    "texture": '<texture name="t" type="2d" file="m.png"/>',
+    "hfield": '<hfield name="h" file="m.png" size="1 1 1 1"/>',
+    "meshdir": None,  # a mesh under the compiler's meshdir
+}
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "huge"])
+@pytest.mark.parametrize("element", list(ASSETS))
+def test_10_an_asset_that_is_not_a_regular_file_or_too_large_is_refused_at_once(
+    tmp_path, capsys, kind, element
+):
+    from arm_control.plant.mujoco_arm import MAX_ASSET_BYTES
+
+    folder = tmp_path
+    if element == "meshdir":
+        xml = '<mesh name="m" file="m.stl"/>'
+        folder = tmp_path / "meshes"
+        folder.mkdir()
+        scenario = _arm_with_asset(tmp_path, xml)
+        arm = tmp_path / "arm.xml"
+        arm.write_text(arm.read_text().replace("<asset>", '<compiler meshdir="meshes"/><asset>'))
+        name = "m.stl"
+    else:
+        scenario = _arm_with_asset(tmp_path, ASSETS[element])
+        name = "m.stl" if element == "mesh" else "m.png"
+    target = folder / name
+    if kind == "fifo":
+        os.mkfifo(target)
+        needle = "is a named pipe"
+    elif kind == "device":
+        target.symlink_to("/dev/zero")
+        needle = "is a device"
+    else:
+        with open(target, "wb") as f:
+            f.truncate(MAX_ASSET_BYTES + 1)  # sparse: no disk used
+        needle = f"more than the {MAX_ASSET_BYTES} bytes"
+    start = time.monotonic()
+    code, _, err = _main(capsys, "simulate", "--scenario", scenario, "--duration", "0.05")
+    line = check_error(code, err, "simulate")
+    # A link is named by what it leads to (the MJCF's files are resolved).
+    assert code == 2 and needle in line and (name in line or "/dev/zero" in line), line
+    assert time.monotonic() - start < 30  # a FIFO used to hang for good

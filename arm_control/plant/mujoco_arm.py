@@ -23,6 +23,9 @@ from arm_control.plant.params import ArmParams
 #: The largest MJCF file (or included file) read: MuJoCo compiles a 50 MB file in 0.13 s,
 #: so the limit is about memory, not time.
 MAX_MJCF_BYTES = 256 << 20
+#: The largest file an MJCF names (a mesh, texture, height field, skin), bytes: a binary
+#: STL of a million triangles is 50 MB.
+MAX_ASSET_BYTES = 64 << 20
 #: Compiled models by the signature of their files, copied out (MujocoArm edits its copy).
 _MODELS: dict[tuple[object, ...], mujoco.MjModel] = {}
 _MODELS_KEPT = 8
@@ -44,6 +47,9 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     for f in asset_files(p):
         # Before anything is written: no output of the run may destroy the arm it reads.
         files.not_an_output(f, "file an MJCF names")
+        # Before MuJoCo reads it, in C, where no signal reaches: a FIFO would hang the run
+        # for good, a device or a huge mesh would be read until memory runs out.
+        files.check_input(f, "file an MJCF names", MAX_ASSET_BYTES, ModelError)
     key = _signature(included)
     model = _MODELS.get(key)
     if model is None:
