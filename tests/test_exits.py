@@ -251,7 +251,7 @@ def test_20c_a_folder_output_too_long_for_its_partial_is_refused_up_front(tmp_pa
 def test_21_a_run_too_large_names_exact_counts_and_no_arms_for_one(capsys):
     code, _, err = _main(capsys, "simulate", "--controller", "pd", "--duration", "1000000")
     line = check_error(code, err, "simulate")
-    assert code == 2 and "13,000,000,000 values" in line and "400,000,000 values" in line
+    assert code == 2 and "13000000000 values" in line and "400000000 values" in line
     assert "e+" not in line and "arms" not in line and "1 arm)" in line
 
 

@@ -168,18 +168,17 @@ def check_size(scenario: Scenario, n_arms: int, channels: int) -> None:
     """
     ticks, n_sub = scenario.ticks, scenario.steps_per_tick
     values = ticks * n_arms * (n_sub + channels)
-    # Exact integers: rounded to 3 digits, a refused count could read as the limit itself.
-    arms = f"{n_arms:,} arms" if n_arms > 1 else "1 arm"
+    # Exact integers, as the other sizes are: rounded to 3 digits, a refused count could
+    # read as the limit itself ("4e+08 values, more than the 4e+08 allowed").
+    arms = f"{n_arms} arms" if n_arms > 1 else "1 arm"
     steps = f"{n_sub} steps" if n_sub > 1 else "1 step"
-    what = (
-        f"the run's {values:,} values ({ticks:,} ticks x ({steps} + {channels} channels) x {arms})"
-    )
+    what = f"the run's {values} values ({ticks} ticks x ({steps} + {channels} channels) x {arms})"
     fewer = " use fewer arms," if n_arms > 1 else ""
     hint = f"shorten the duration,{fewer} or use a longer control_dt or timestep"
     if values > MAX_VALUES:
         raise OptionError(
             f"{what} need about {sizes.human(8.0 * values)} of memory, more than the "
-            f"{MAX_VALUES:,} values a run may hold: {hint}"
+            f"{MAX_VALUES} values a run may hold: {hint}"
         )
     sizes.refuse_past(what, 8.0 * values, hint)
 
