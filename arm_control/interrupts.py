@@ -35,6 +35,15 @@ _got: list[int] = []
 _stop = threading.Event()
 
 
+class Stopped(KeyboardInterrupt):
+    """An interrupt a command has acted on, carrying what its one last line says of what
+    was kept (e.g. "what finished is in out.partial; continue with --resume")."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
 def request_stop() -> None:
     """Ask every solver polling `pending` to stop (for threads, which get no signals)."""
     _stop.set()
@@ -91,6 +100,27 @@ def held() -> Iterator[Callable[[], bool]]:
                 handler(got[0], None)
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(got[0])
+
+
+@contextlib.contextmanager
+def recorded() -> Iterator[list[int]]:
+    """SIGINT and SIGTERM recorded for the block and not acted on: yields the list of the
+    signals that arrived (for a clean-up that must finish, whose caller then decides).
+    Only in the main thread; elsewhere the list stays empty."""
+    got: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+
+    def record(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+
+    before = {s: signal.signal(s, record) for s in SIGNALS}
+    try:
+        yield got
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
 
 
 def quit_at_start(name: str) -> Callable[[int, FrameType | None], None]:
@@ -160,11 +190,13 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
 
 __all__ = [
     "SIGNALS",
+    "Stopped",
     "clear_stop",
     "held",
     "ipopt_stop",
     "pending",
     "quit_at_start",
+    "recorded",
     "request_stop",
     "stop_workers",
 ]

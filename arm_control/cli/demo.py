@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from arm_control import interrupts
 from arm_control.cli import compare as compare_cli
 from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
@@ -89,6 +90,10 @@ def main(args: argparse.Namespace) -> int:
     # Ten lines here; the tables are in report.md.
     print("\n".join(report.summary_lines(cmp.result)))
     out = cmd.out_dir
+    if cmp.interrupted:
+        # Not "Done ... Everything is in runs/latest/": runs/latest/ is as it was.
+        partial = compare_cli.partial_of(out)
+        raise interrupts.Stopped(compare_cli.partial_message(partial, resumable=False))
     took = time.perf_counter() - start
     print(f"\nDone in {took:.1f} s. Everything is in {out}/:")
     if took > AIM_S:
@@ -99,6 +104,4 @@ def main(args: argparse.Namespace) -> int:
     for p in written:
         print(f"  {p}")
     print(f"Read {out / 'report.md'}; view the runs with: {rerun_command()} {out / 'compare.rrd'}")
-    if cmp.interrupted:
-        raise KeyboardInterrupt
     return 0

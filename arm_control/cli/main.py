@@ -245,12 +245,23 @@ def _redeliver(unraisable: Any, fallback: Callable[[Any], None]) -> None:
     if isinstance(exc, KeyboardInterrupt):
         sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
         # From another thread, a moment later: the handler then runs in the command's own
-        # code, not here (where it would be dropped again).
-        resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
-        resend.daemon = True
-        resend.start()
+        # code, not here (where it would be dropped again). Starting the thread waits for
+        # it, and a signal resent earlier could strike in that wait and escape this hook
+        # (the control callback then fails, and MuJoCo resets the run): recorded instead.
+        with interrupts.recorded():
+            resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+            resend.daemon = True
+            resend.start()
         return
     fallback(unraisable)
+
+
+def _one_line(text: str) -> str:
+    """A message as one line: its line breaks as spaces, any other control character
+    escaped (a path or a key can hold ESC, which would drive the terminal)."""
+    from arm_control.checks import printable
+
+    return printable(" ".join(text.splitlines()))
 
 
 def _unknown_command(argv: list[str]) -> str | None:
@@ -370,6 +381,33 @@ class _PipeGuard:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    code = _run_command(argv)
+    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """End the process now, after a signal, once the command has written what it keeps
+    and its last line: the interpreter's own teardown of torch's and MuJoCo's modules
+    takes seconds (2.1-2.5 s measured after an interrupted identify) and does nothing for
+    the user, while an exit after a signal must come within 2 s. The atexit handlers still
+    run (they remove temporary folders, stop worker pools); only the teardown is skipped.
+    Only for the program itself (argv from the command line), never for a caller of main().
+    """
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not [a for a in argv if a != "--debug"]:
         # A bare `arm-control`: what it can do, not an error.
@@ -452,7 +490,7 @@ def _main(
 
     def one_line(message: Warning | str, category: type[Warning], *rest: object) -> None:
         # A warning is one line naming the command, never the source line Python shows.
-        print(f"{name}: warning: {message}", file=sys.stderr)
+        print(f"{name}: warning: {_one_line(str(message))}", file=sys.stderr)
 
     shown = warnings.showwarning
     warnings.showwarning = one_line  # type: ignore[assignment]
@@ -471,14 +509,16 @@ def _main(
         return int(importlib.import_module(args._module).main(args))
     except ArmControlError as exc:
         # One line whatever the message holds (a line break in a path or a key).
-        print(f"{name}: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)
+        print(f"{name}: error: {_one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, interrupts.Stopped):
+            return _interrupted(name, exc.what)
         return _interrupted(name)
     except Exception as exc:  # the last resort: one line, and the traceback on request
         if getattr(args, "debug", False):
             traceback.print_exc()
-        first = (str(exc).strip().splitlines() or [""])[0]
+        first = _one_line((str(exc).strip().splitlines() or [""])[0])
         print(
             f"{name}: error: unexpected {type(exc).__name__}: {first} "
             "(run with --debug for the traceback)",

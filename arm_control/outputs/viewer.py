@@ -10,13 +10,16 @@ Closing the window stops the run as Ctrl-C does: what ran is kept and marked int
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
 import time
 from typing import Any
 
 import numpy as np
 
-from arm_control.closed_loop.core import simulate
+from arm_control import interrupts
+from arm_control.closed_loop.core import Interrupted, simulate
 from arm_control.closed_loop.trace import Trace
 from arm_control.control.law import Law
 from arm_control.errors import OptionError
@@ -29,13 +32,43 @@ from arm_control.signals import reference
 FPS = 60
 
 
+#: Asks GLFW, in a child process, whether it can open the display; prints why not.
+_PROBE = """
+import sys, glfw
+why = []
+glfw.set_error_callback(lambda code, text: why.append(text.decode(errors="replace")))
+ok = glfw.init()
+print(why[-1] if why else "GLFW could not start")
+if ok:
+    glfw.terminate()
+sys.exit(0 if ok else 1)
+"""
+
+
 def check_display() -> None:
-    """Raises OptionError without a display: the viewer would end the process outright."""
+    """Raises OptionError where the viewer could not open a window: no display, or one that
+    cannot be opened (DISPLAY=:99 with no server, WAYLAND_DISPLAY alone where GLFW speaks
+    X11). MuJoCo would otherwise end the run with "could not initialize GLFW"."""
+    from arm_control.outputs import gl
+
+    gl.check("--viewer")
+    hint = "use --video FILE.mp4 or --rrd FILE here, or run under xvfb-run"
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise OptionError(
-            "--viewer needs a display (DISPLAY is not set); use --video FILE.mp4 or --rrd "
-            "FILE here, or run under xvfb-run"
+        raise OptionError(f"--viewer needs a display (DISPLAY is not set); {hint}")
+    # In a child: the variable names a display, only opening it tells whether it is
+    # there, and a GL library that crashes must not take this process with it.
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=20
         )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise OptionError(f"--viewer: cannot open the display ({exc}); {hint}") from None
+    if probe.returncode != 0:
+        why = " ".join(probe.stdout.split()) or "GLFW could not start"
+        shown = ", ".join(
+            f"{k}={os.environ[k]}" for k in ("DISPLAY", "WAYLAND_DISPLAY") if os.environ.get(k)
+        )
+        raise OptionError(f"--viewer cannot open the display {shown} ({why}); {hint}")
 
 
 def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1.0) -> Trace:
@@ -58,12 +91,18 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
     duration = scenario.run.duration
     every = max(1, round(1.0 / (FPS * dt)))
     before = set(threading.enumerate())
-    handle = mujoco.viewer.launch_passive(model, data)
+    try:
+        handle = mujoco.viewer.launch_passive(model, data)
+    except KeyboardInterrupt:
+        # Cut while the window opened: a run of no tick, kept and marked as any other.
+        raise Interrupted(_cut_at_once(scenario, law, plant)) from None
     with handle.lock():
         aim(handle.cam, camera_for(model))
     # The viewer draws from a daemon thread of its own; left running at exit, its teardown
     # races the interpreter's and crashes the process (seen under Xvfb), so it is joined.
     drawing = set(threading.enumerate()) - before
+    trace: Trace | None = None
+    cut = False
     try:
         start: list[float | None] = [None]
 
@@ -88,11 +127,37 @@ def run_live(scenario: Scenario, law: Law, plant: MujocoArm, *, speed: float = 1
 
         frame(0.0)
         start[0] = None
-        return simulate(scenario, law, plant=plant, progress=frame, progress_ticks=every)
+        trace = simulate(scenario, law, plant=plant, progress=frame, progress_ticks=every)
+    except Interrupted as stop:
+        trace, cut = stop.trace, True
+    except KeyboardInterrupt:
+        cut = True  # before the first tick: the run is made below, cut at once
     finally:
-        handle.close()
-        for thread in drawing:
-            thread.join(timeout=5.0)
+        # A signal while the window closes (its thread is joined) must not lose the run:
+        # it is recorded here and counted as the interrupt it is.
+        with interrupts.recorded() as late:
+            handle.close()
+            for thread in drawing:
+                thread.join(timeout=5.0)
+    if trace is None:
+        trace = _cut_at_once(scenario, law, plant)
+    if cut or late:
+        # A signal as the window closed after the last tick leaves a whole run: it is
+        # written as such (status "ok"), and the command ends as it would have.
+        raise Interrupted(trace)
+    return trace
+
+
+def _cut_at_once(scenario: Scenario, law: Law, plant: MujocoArm) -> Trace:
+    """The run stopped at its first tick: the trace of a run interrupted before it began."""
+
+    def stop(fraction: float) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        return simulate(scenario, law, plant=plant, progress=stop, progress_ticks=1)
+    except Interrupted as got:
+        return got.trace
 
 
 #: (width, height) the viewer's camera is framed for, pixels: a 16:9 window.
