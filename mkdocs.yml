@@ -39,5 +39,7 @@ nav:
   - Performance: performance.md
   - Reliability:
       - Outputs, errors and interrupts: reliability.md
+      - What is never lost: reliability-data.md
+      - Signals, exits and messages: reliability-exits.md
       - No silent output, sizes, the environment: reliability-values.md
   - Development: development.md
