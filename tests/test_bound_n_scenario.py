@@ -121,7 +121,7 @@ def test_random_arm_episode_limit_knows_its_links_and_keys_its_content(tmp_path,
     summaries = [bound_mod.bound_summary(p) for p in problems]
     for p, s in zip(problems, summaries, strict=True):
         assert s["status"] == "ok", s["message"]
-        assert s["key"] == p.key() and len(s["iae_per_joint"]) == arm.n
+        assert s["key"] == bound_mod.summary_key(p) and len(s["iae_per_joint"]) == arm.n
         # The closed loop, given this episode's arm (link masses, damping, payload), meets
         # the limit's IAE: the limit solved that arm, not the scenario's.
         assert s["replay_iae"] == pytest.approx(s["iae"], rel=1e-9)

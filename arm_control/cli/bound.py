@@ -44,10 +44,15 @@ def _num(x: float | None, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
-def _solve(cmd: BoundCommand, sc: Any, solve: Callable[[], Any]) -> Any:
-    """`solve()`, and on Ctrl-C the JSON of an interrupted solve (no bound: no numbers)."""
+def _solve(cmd: BoundCommand, sc: Any, solve: Callable[..., Any], *args: Any) -> Any:
+    """`solve(*args)` in a worker process that Ctrl-C or SIGTERM kills at once, in any phase
+    (the build, an IPOPT iteration, a start, the replay: IPOPT would see a signal only
+    between its iterations, and casadi's build not at all); on an interrupt the JSON of an
+    interrupted solve (no bound: no numbers), and the interrupt raised on."""
+    from arm_control.optimal import solves
+
     try:
-        return solve()
+        return solves.isolated(solve, *args)
     except KeyboardInterrupt:
         if cmd.json:
             common.write_json(
@@ -57,6 +62,17 @@ def _solve(cmd: BoundCommand, sc: Any, solve: Callable[[], Any]) -> Any:
             )  # fmt: skip
             print(f"wrote {cmd.json}")
         raise
+
+
+def _print_starts(d: dict[str, Any]) -> None:
+    """Each start's IAE and status, the best first, and how many agreed."""
+    starts = d.get("starts") or []
+    if not starts:
+        return
+    listed = ", ".join(f"{s['name']} {_num(s['iae'], '.6g')} ({s['status']})" for s in starts)
+    print(
+        f"starts (best first): {listed}; {d['starts_agree']} of {d['starts_n']} agree within 1e-6"
+    )
 
 
 def run(cmd: BoundCommand) -> int:
@@ -74,7 +90,7 @@ def run(cmd: BoundCommand) -> int:
     check_size(sc, 1, 12)
 
     print(common.header(sc))
-    b = _solve(cmd, sc, lambda: bound_of(sc, cmd.grid_dt))
+    b = _solve(cmd, sc, bound_of, sc, cmd.grid_dt)
     d = b.to_dict()
     print(
         f"bound: status {d['status']}, IAE {_num(d['iae'], '.6g')} rad s, "
@@ -83,6 +99,7 @@ def run(cmd: BoundCommand) -> int:
         f"on a {d['grid_dt'] * 1e3:g} ms grid, "
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations)"
     )
+    _print_starts(d)
     if d["replay_iae"] is not None:
         print(f"replayed open loop through the closed loop: IAE {d['replay_iae']:.6g} rad s")
     if cmd.json:
@@ -104,7 +121,7 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
     from arm_control.optimal import bound_n
 
     print(common.header(sc))
-    b = _solve(cmd, sc, lambda: bound_n.of_scenario(sc, cmd.grid_dt))
+    b = _solve(cmd, sc, bound_n.of_scenario, sc, cmd.grid_dt)
     d = b.to_dict()
     print(
         f"bound on {d['n_joints']} hinges: status {d['status']}, IAE {_num(d['iae'], '.6g')} "
@@ -112,6 +129,7 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations, warm start: "
         f"{d['warm_start']})"
     )
+    _print_starts(d)
     if d["status"] == "ok":
         print("| joint | IAE (rad s) | ISE (rad^2 s) | replayed IAE (rad s) |")
         print("|---|---|---|---|")

@@ -336,6 +336,20 @@ class Checkpoint:
         self.log.close()
 
 
+def _run_torques(sc: Scenario, runs: dict[str, Any], grid_dt: float | None) -> dict[str, Any]:
+    """Each finished run's applied torques on the limit's grid (`bound_n.grid_torques`)."""
+    from arm_control.optimal import bound_n
+
+    grid = bound_n.grid_of(sc, grid_dt)
+    hold, intervals = round(grid / sc.run.control_dt), round(sc.run.duration / grid)
+    out = {}
+    for name, trace in runs.items():
+        u = None if trace.status != "ok" else bound_n.grid_torques(trace.u, hold, intervals)
+        if u is not None:
+            out[name] = u
+    return out
+
+
 def compare(
     base: Scenario,
     models: Models,
@@ -360,10 +374,16 @@ def compare(
             on_run=lambda s, c: tick(1), sink=cmp.runs,
         )  # fmt: skip
         if options.bound:
+            from arm_control.optimal import solves
             from arm_control.optimal.bound import bound_of
 
             for s in options.scenarios:
-                cmp.bounds[s] = bound_of(ladder.variant(base, s), options.grid_dt)
+                sc = ladder.variant(base, s)
+                # Each controller's run is a start of the limit (the limit is then at most
+                # the best one's IAE on the limit's grid).
+                starts = _run_torques(sc, cmp.runs.get(s, {}), options.grid_dt)
+                # In a worker that a signal kills at once, in any phase of the solve.
+                cmp.bounds[s] = solves.isolated(bound_of, sc, options.grid_dt, starts)
                 tick(1)
         if options.episodes:
             from arm_control.optimal.solves import Cache
@@ -381,7 +401,11 @@ def compare(
             for s in options.scenarios:
                 sc = ladder.variant(base, s)
                 cmp.records[s] = {}
+                # episode -> controller -> its torques on the limit's grid: starts of
+                # each episode's own limit.
+                torques: dict[int, dict[str, Any]] = {}
                 for c in options.controllers:
+                    got: dict[int, Any] = {}
                     have = None if checkpoint is None else checkpoint.have.get((s, c))
                     save = None
                     if checkpoint is not None:
@@ -389,7 +413,10 @@ def compare(
                     cmp.records[s][c] = stats_mod.episode_records(
                         sc, c, models, n, seed, threads=options.threads, progress=tick,
                         have=have, on_records=save, workers=workers, cache=cache, ray=on_ray,
+                        torques=got, grid_dt=options.grid_dt,
                     )  # fmt: skip
+                    for i, u in got.items():
+                        torques.setdefault(i, {})[c] = u
                 if options.bound:
                     on_bound = None
                     if checkpoint is not None:
@@ -397,7 +424,7 @@ def compare(
                     cmp.own_bounds[s] = stats_mod.own_bounds(
                         sc, n, seed, grid_dt=options.grid_dt, workers=workers, cache=cache,
                         have=None if checkpoint is None else checkpoint.bounds.get(s),
-                        on_bound=on_bound, progress=tick, ray=on_ray,
+                        on_bound=on_bound, progress=tick, ray=on_ray, torques=torques,
                     )  # fmt: skip
         if options.no_de_seeds:
             from arm_control.experiments import no_de as no_de_mod

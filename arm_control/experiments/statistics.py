@@ -48,6 +48,8 @@ def episode_records(
     workers: int = 1,
     cache: solves.Cache | None = None,
     ray: bool = False,
+    torques: dict[int, Any] | None = None,
+    grid_dt: float | None = None,
 ) -> list[dict[str, Any]]:
     """Controller `name` on episodes 0 .. n-1 of `scenario`: one record per episode.
 
@@ -63,6 +65,11 @@ def episode_records(
         workers: processes for the MPC's episodes (the batched laws use threads).
         ray: solve the MPC's episodes as Ray tasks (this process is connected to Ray).
         cache: where the MPC's episode records are kept by content (None: nowhere).
+        torques: filled, where given, with each episode's applied torques on the limit's
+            grid of `grid_dt` (`bound_n.grid_torques`), by episode, for the episodes run
+            here in a batch that did not diverge: the starts of each episode's limit at
+            this controller's torques (`own_bounds`). The MPC's episodes, solved in
+            workers and cached as records, give none.
 
     Raises:
         Interrupted: on Ctrl-C (nothing of the unfinished chunk is returned).
@@ -84,6 +91,8 @@ def episode_records(
             truth = None if models.nominal is None else arms.params(models.nominal, single=False)
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
+            if torques is not None:
+                _keep_torques(scenario, bt, chunk, grid_dt, torques)
             new = [
                 _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
                 for b in range(len(chunk))
@@ -94,6 +103,22 @@ def episode_records(
         if progress is not None:
             progress(hi - lo)
     return out
+
+
+def _keep_torques(scenario: Scenario, bt: Any, chunk: episodes_mod.Episodes,
+                  grid_dt: float | None, into: dict[int, Any]) -> None:  # fmt: skip
+    """Each finished episode's applied torques of a batch, on the limit's grid, into `into`."""
+    from arm_control.optimal import bound_n
+
+    grid = bound_n.grid_of(scenario, grid_dt)
+    hold = round(grid / scenario.run.control_dt)
+    intervals = round(scenario.run.duration / grid)
+    for b in range(len(chunk)):
+        if bt.status[b] != "ok":
+            continue
+        u = bound_n.grid_torques(bt.arm(b).u, hold, intervals)
+        if u is not None:
+            into[int(chunk.index[b])] = u
 
 
 def draw(scenario: Scenario, n: int, seed: int) -> episodes_mod.Episodes:
@@ -179,7 +204,7 @@ def _solved_records(
             progress(1)
 
     solves.run_tasks(one_episode, [(scenario, name, models, eps, b) for b in todo],
-                     workers=workers, on_result=done, ray=ray)  # fmt: skip
+                     workers=workers, on_result=done, ray=ray, isolate=True)  # fmt: skip
     return [out[int(i)] for i in eps.index]
 
 
@@ -195,6 +220,7 @@ def own_bounds(
     on_bound: Callable[[int, dict[str, Any]], None] | None = None,
     progress: Callable[[int], None] | None = None,
     ray: bool = False,
+    torques: dict[int, dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """The physical limit of each of episodes 0 .. n-1 of `scenario`, on its own arm.
 
@@ -206,6 +232,9 @@ def own_bounds(
     Args:
         have: bounds already known, by episode (a resumed comparison).
         on_bound: called with (episode, summary) for each newly obtained bound.
+        torques: by episode, controller name -> its applied torques on the limit's grid
+            (`episode_records`'s): more starts of that episode's limit, besides the
+            reference and the bang-bang law (`bound_n.DEFAULT_STARTS`).
 
     Returns:
         One summary per episode, in order, each with its `episode` number; a failed solve
@@ -217,7 +246,7 @@ def own_bounds(
     have = have or {}
     eps = draw(scenario, n, seed)
     out: dict[int, dict[str, Any]] = {}
-    todo: dict[str, tuple[Any, list[int]]] = {}
+    todo: dict[str, tuple[Any, Any, list[int]]] = {}
     for b in range(n):
         i = int(eps.index[b])
         if i in have:
@@ -226,7 +255,8 @@ def own_bounds(
                 progress(1)
             continue
         problem = bound_mod.episode_problem(scenario, eps, b, grid_dt)
-        key = problem.key()
+        own = (torques or {}).get(i) or None
+        key = bound_mod.summary_key(problem, own)
         got = cache.get("bound", key)
         if got is not None:
             out[i] = {**got, "episode": i}
@@ -235,20 +265,21 @@ def own_bounds(
             if progress is not None:
                 progress(1)
             continue
-        todo.setdefault(key, (problem, []))[1].append(i)
+        todo.setdefault(key, (problem, own, []))[2].append(i)
     keys = list(todo)
 
     def done(j: int, summary: dict[str, Any]) -> None:
         cache.put("bound", keys[j], summary)
-        for i in todo[keys[j]][1]:
+        for i in todo[keys[j]][2]:
             out[i] = {**summary, "episode": i}
             if on_bound is not None:
                 on_bound(i, out[i])
             if progress is not None:
                 progress(1)
 
-    solves.run_tasks(bound_mod.bound_summary, [(todo[k][0],) for k in keys],
-                     workers=workers, on_result=done, ray=ray)  # fmt: skip
+    # Isolated: a signal stops a solve at once in any phase (`solves.run_tasks`).
+    solves.run_tasks(bound_mod.bound_summary, [todo[k][:2] for k in keys],
+                     workers=workers, on_result=done, ray=ray, isolate=True)  # fmt: skip
     return [out[int(i)] for i in eps.index]
 
 

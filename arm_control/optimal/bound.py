@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
@@ -19,6 +20,7 @@ import numpy.typing as npt
 from arm_control import checks, interrupts, sizes
 from arm_control.closed_loop import metrics
 from arm_control.errors import OptionError
+from arm_control.optimal import bound_n
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.params import ArmParams, drift, input_gain, saturate
 from arm_control.signals import disturbance as disturbance_mod
@@ -44,18 +46,6 @@ _MJ_INTEGRATORS = {
     mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
     mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
     mujoco.mjtIntegrator.mjINT_RK4: "rk4",
-}
-
-# IPOPT's options. On the default scenario the adaptive barrier update took 20 to 30% less
-# CPU time than the monotone one for as many iterations (about 30 at every grid). `sb`
-# silences IPOPT's banner.
-_IPOPT_OPTIONS = {
-    "mu_strategy": "adaptive",
-    # IPOPT relaxes bounds by 1e-8 relative by default; |u| <= umax must hold exactly, as
-    # clipping a 1e-7 N m overshoot afterwards moved the IAE by 2e-6 rad s.
-    "bound_relax_factor": 0.0,
-    "print_level": 0,
-    "sb": "yes",
 }
 
 
@@ -214,6 +204,7 @@ class BoundResult:
     t: np.ndarray = field(repr=False)
     theta: np.ndarray = field(repr=False)
     error: np.ndarray = field(repr=False)
+    starts: tuple[dict[str, Any], ...] = ()
 
 
 def _ratio(a: float, b: float, name_a: str, name_b: str) -> int:
@@ -412,8 +403,9 @@ def solve(
     max_iter: int = 3000,
     tol: float = 1e-8,
     ipopt_options: dict[str, Any] | None = None,
+    starts: Sequence[str | bound_n.Start] | None = None,
 ) -> BoundResult:
-    """The least IAE over every u with |u| <= umax held over the grid: a lower bound on the IAE.
+    """The least IAE found over every u with |u| <= umax held over the grid.
 
     Direct multiple shooting: the state at each grid node is a variable, each interval is
     `interval_function`'s M physics steps, and the IAE is made smooth by splitting each
@@ -435,9 +427,13 @@ def solve(
         max_iter: IPOPT's iteration limit.
         tol: IPOPT's convergence tolerance.
         ipopt_options: more IPOPT options, overriding the defaults.
+        starts: solve from each of these and keep the best (`bound_n.pick`): "reference"
+            (warm_start None's start), "bang-bang" (`Transcription.bang_bang`), or a
+            `bound_n.Start` (a controller's torques, (N, 1)); warm_start is then ignored.
+            None: warm_start's start alone.
 
     Returns:
-        The result; see BoundResult.
+        The result; see BoundResult. Its `starts` lists every start's outcome.
 
     Raises:
         OptionError: for a bad option or warm start.
@@ -447,7 +443,7 @@ def solve(
     # returned: a handler raising inside casadi would turn it into a failed solve or a
     # SystemError. An interrupted bound is no bound, so nothing is returned.
     with interrupts.held():
-        return _solve(problem, warm_start, max_iter, tol, ipopt_options)
+        return _solve(problem, warm_start, max_iter, tol, ipopt_options, starts)
 
 
 #: Bytes per tick of the bound's problem (casadi's graph, IPOPT and MUMPS): measured 33 MB
@@ -461,6 +457,7 @@ def _solve(
     max_iter: int,
     tol: float,
     ipopt_options: dict[str, Any] | None,
+    starts: Sequence[str | bound_n.Start] | None = None,
 ) -> BoundResult:
     checks.integer(max_iter, "max_iter", minimum=0, error=OptionError)
     checks.number(tol, "tol", above=0, error=OptionError)
@@ -473,107 +470,94 @@ def _solve(
     )
     start, cpu_start = time.perf_counter(), time.process_time()
     prm = problem.params
-    n, n_tick = problem.intervals, problem.ticks_per_interval
-    rows = 3 + 2 * n_tick
     t, p = _signals(problem)
-    f = interval_function(problem)
-    inf = np.inf
-    lbw = np.tile(np.r_[-inf, -inf, -prm.umax, np.zeros(2 * n_tick)], n)
-    ubw = np.tile(np.r_[inf, inf, prm.umax, np.full(2 * n_tick, inf)], n)
-    lbw, ubw = np.r_[lbw, -inf, -inf], np.r_[ubw, inf, inf]
+    options = {**bound_n.IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt_options or {})}
+    nlp = _transcription(problem, options)
     x0 = np.array([problem.theta0, problem.omega0])
-    lbw[:2] = ubw[:2] = x0  # IPOPT removes fixed variables from the problem.
-    lbg = ubg = np.zeros(n * (2 + n_tick))
-
-    w0 = _initial_guess(problem, f, t, p, warm_start)
-    options = {**_IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt_options or {})}
-    solver = _solver(problem, options)
-    try:
-        sol = solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-        stats = solver.stats()
-        message = str(stats.get("return_status", "unknown"))
-        ok = bool(stats.get("success", False))
-        w_opt = np.asarray(sol["x"]).reshape(-1)
-        objective_value = float(sol["f"]) * problem.control_dt
-        iterations = int(stats.get("iter_count", -1))
-    except RuntimeError as exc:  # casadi raises where IPOPT could not even start.
-        message = f"error: {str(exc).strip().splitlines()[-1]}"
-        ok, w_opt, objective_value, iterations = False, w0, math.nan, 0
-    # With bound_relax_factor = 0 the iterates stay within the bounds; the clip only guards
-    # a caller's ipopt_options that relax them again.
-    u_opt = saturate(w_opt[: rows * n].reshape(n, rows)[:, 2], prm.umax, np.clip)
-    roll = _rollout(problem, f, t, p, u_opt)
+    runs: list[bound_n.Start] = []
+    for start_ in [warm_start] if starts is None else starts:
+        if isinstance(start_, bound_n.Start) and start_.u is not None:
+            u = np.asarray(start_.u, dtype=float).reshape(-1)
+            if u.shape != (problem.intervals,):
+                raise OptionError(
+                    f"the start {start_.name!r} must have {problem.intervals} torques, one "
+                    f"per interval; got {u.size}"
+                )
+            runs.append(bound_n.Start(start_.name, u, start_.nodes))
+        elif isinstance(start_, bound_n.Start) or (
+            isinstance(start_, str) and start_ == "bang-bang"
+        ):
+            t_nodes = np.arange(problem.intervals) * problem.grid_dt
+            xd, xd_dot, _ = reference_mod.evaluate(problem.reference, t_nodes)
+            u = nlp.bang_bang(x0, p, -prm.umax, prm.umax, xd[:, None], xd_dot[:, None])
+            runs.append(bound_n.Start("bang-bang", u.reshape(-1)))
+        elif starts is not None and not (isinstance(start_, str) and start_ == "reference"):
+            raise OptionError(f"unknown start {start_!r}: reference, bang-bang or a Start")
+        else:
+            u0, nodes = _initial_guess(
+                problem, nlp, t, p, None if starts is not None else warm_start
+            )
+            name = "reference" if starts is not None or warm_start is None else "given"
+            runs.append(bound_n.Start(name, u0, nodes))
+    found: list[tuple[bound_n.Start, bound_n.Solution]] = []
+    for run in runs:
+        if interrupts.pending():  # the interrupt is raised by solve's held block
+            break
+        u_run = np.asarray(run.u, dtype=float).reshape(-1, 1)
+        found.append((run, nlp.solve(x0, p, -prm.umax, prm.umax, u_run, run.nodes)))
+    if not found:  # interrupted before a start ran: no bound (the signal is raised on)
+        raise KeyboardInterrupt
+    sol = bound_n.pick(found)[1]
+    u_opt = sol.u.reshape(-1)
+    roll = _rollout(problem, nlp.shooting.first, t, p, u_opt)
     return BoundResult(
-        status="ok" if ok else "failed",
-        message=message,
+        status="ok" if sol.success else "failed",
+        message=sol.status,
         iae=roll["iae"],
         ise=roll["ise"],
         rms_error_after_1s=roll["rms_error_after_1s"],
-        objective=objective_value,
+        objective=sol.objective,
         grid_dt=problem.grid_dt,
         solve_s=time.perf_counter() - start,
         cpu_s=time.process_time() - cpu_start,
-        iterations=iterations,
+        iterations=sol.iterations,
         u=u_opt,
         t=t,
         theta=roll["theta"],
         error=roll["error"],
+        starts=tuple(bound_n.start_records(found)),
     )
 
 
-#: Solvers built, by structure and options: the NLP's symbols and derivatives are built
-#: once per process and grid (about 2 s), and every arm, start and disturbance of that
-#: grid is only a new numeric parameter.
-_SOLVERS: dict[tuple[Any, ...], tuple[ca.Function, dict[str, Any]]] = {}
+#: The NLPs built, by structure and options: the symbols and derivatives are built once per
+#: process and grid (about 2 s), and every arm, start and disturbance of that grid is only
+#: a new numeric parameter.
+_TRANSCRIPTIONS: dict[tuple[Any, ...], bound_n.Transcription] = {}
 
 
-def _solver(problem: BoundProblem, options: dict[str, Any]) -> ca.Function:
-    """The IPOPT solver of the problem's structure, with the signals and arm as parameter p.
-
-    Direct multiple shooting over the decision vector w, interval by interval:
-    w = [x_j (2); u_j; a_j (T); b_j (T)] for j < N, then x_N, where e = a - b with a, b >= 0
-    splits each tick's error into its positive and negative parts. Keeping each interval's
-    variables together keeps the KKT matrix banded. The graph is expanded to scalar
-    operations (casadi's `expand`), which halved the time per iteration here.
-    """
+def _transcription(problem: BoundProblem, options: dict[str, Any]) -> bound_n.Transcription:
+    """The n-hinge limit's NLP (`bound_n.Transcription`) of one hinge with the problem's
+    interval function, the signals and the arm a parameter p; one node per grid interval.
+    The graph is expanded to scalar operations (casadi's `expand`), which halved the time
+    per iteration here."""
     key = (_structure(problem), json.dumps(options, sort_keys=True, default=repr))
-    if key in _SOLVERS:
-        return _SOLVERS[key][0]
-    n, n_tick = problem.intervals, problem.ticks_per_interval
-    f = interval_function(problem)
-    rows = 3 + 2 * n_tick
-    w = ca.MX.sym("w", rows * n + 2)
-    p = ca.MX.sym("p", f.size1_in(2) * n)
-    block = ca.reshape(w[: rows * n], rows, n)
-    x, uu = block[0:2, :], block[2, :]
-    a, b = block[3 : 3 + n_tick, :], block[3 + n_tick :, :]
-    x_next = ca.horzcat(x[:, 1:], w[rows * n :])
-    fx, fe = f.map(n, "serial")(x, uu, ca.reshape(p, f.size1_in(2), n))
-    g = ca.vec(ca.vertcat(fx - x_next, fe - a + b))
-    # sum (a + b), not times control_dt: the barrier leaves the zero slack of each pair at
-    # about mu / (its bound multiplier), and the factor control_dt would make those
-    # multipliers 1000 times smaller and the slacks, so the IAE's error, 1000 times larger.
-    objective = ca.sum1(ca.sum2(a + b))
-    # A signal stops IPOPT at its next iteration (see `interrupts`); the callback is kept
-    # with the solver, as casadi holds no Python reference to it.
-    stop = interrupts.ipopt_stop(w.numel(), g.numel(), p.numel())
-    solver = ca.nlpsol(
-        "bound", "ipopt", {"x": w, "p": p, "f": objective, "g": g},
-        {"ipopt": options, "print_time": False, "error_on_fail": False, "expand": True, **stop},
-    )  # fmt: skip
-    _SOLVERS[key] = (solver, stop)
-    return solver
+    if key not in _TRANSCRIPTIONS:
+        shooting = bound_n.Shooting(interval_function(problem), problem.intervals)
+        _TRANSCRIPTIONS[key] = bound_n.Transcription(
+            shooting, 1, problem.intervals, 1, problem.control_dt, options, expand=True
+        )
+    return _TRANSCRIPTIONS[key]
 
 
 def _initial_guess(
     problem: BoundProblem,
-    f: ca.Function,
+    nlp: bound_n.Transcription,
     t: np.ndarray,
     p: np.ndarray,
     warm_start: BoundResult | npt.ArrayLike | None,
-) -> np.ndarray:
-    """The starting point w0, laid out as in solve()."""
-    prm, n, n_tick = problem.params, problem.intervals, problem.ticks_per_interval
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The start: u0 (N,) and the nodes (2, N + 1), or None for u0 rolled out."""
+    prm, n = problem.params, problem.intervals
     if warm_start is None:
         # The torque that tracks the reference exactly, eq. (30) solved for u, (xdd - f) / g
         # less the disturbance, held at each interval's start and clipped; the nodes on
@@ -586,25 +570,14 @@ def _initial_guess(
         u0 = saturate((xd_ddot - f0) / g0 - problem.torque(t_nodes), prm.umax, np.clip)
         nodes = np.vstack([xd, xd_dot])
         nodes[:, 0] = problem.theta0, problem.omega0
-        x_end = nodes[:, -1]
-        error = np.asarray(f.map(n, "serial")(nodes, u0.reshape(1, -1), p)[1])
+        return u0, np.column_stack([nodes, nodes[:, -1]])
+    if isinstance(warm_start, BoundResult):
+        u0 = resample(warm_start, problem)
     else:
-        if isinstance(warm_start, BoundResult):
-            u0 = resample(warm_start, problem)
-        else:
-            u0 = np.asarray(warm_start, dtype=float).reshape(-1)
-            if u0.shape != (n,):
-                raise OptionError(
-                    f"warm_start must have {n} values, one per interval; got {u0.size}"
-                )
-        u0 = saturate(u0, prm.umax, np.clip)
-        roll = _rollout(problem, f, t, p, u0)
-        nodes, x_end = roll["x_nodes"][:, :-1], roll["x_nodes"][:, -1]
-        error = roll["error"].reshape(n, n_tick).T
-    # The two slacks a little inside their bounds, with a - b = e.
-    pos, neg = np.maximum(error, 0.0) + 1e-4, np.maximum(-error, 0.0) + 1e-4
-    block = np.vstack([nodes, u0.reshape(1, -1), pos, neg])
-    return np.r_[block.T.reshape(-1), x_end]
+        u0 = np.asarray(warm_start, dtype=float).reshape(-1)
+        if u0.shape != (n,):
+            raise OptionError(f"warm_start must have {n} values, one per interval; got {u0.size}")
+    return saturate(u0, prm.umax, np.clip), None
 
 
 def solve_refined(
@@ -716,6 +689,7 @@ def solution_dict(result: BoundResult, *, replay_iae: float | None = None) -> di
         "solve_s": result.solve_s,
         "iterations": result.iterations,
         "message": result.message,
+        **bound_n.starts_dict(result.starts),
     }
 
 
@@ -751,19 +725,21 @@ class Bound:
         return solution_dict(self.result, replay_iae=rp)
 
 
-def bound_of(scenario: Scenario, grid_dt: float | None = None) -> Bound:
-    """Solve the scenario's physical limit and replay it through the closed loop.
+def bound_of(
+    scenario: Scenario, grid_dt: float | None = None, torques: dict[str, np.ndarray] | None = None
+) -> Bound:
+    """Solve the scenario's physical limit from every start and replay the best through the
+    closed loop.
 
-    A failed solve is returned with status "failed" and IPOPT's reason, not raised. An arm
-    of n > 1 hinges gets `bound_n.of_scenario`, whose `to_dict` has the same keys (and
-    each per joint).
+    The starts: `bound_n.DEFAULT_STARTS` and each controller's torques of `torques` (by
+    name, (N, 1) on the limit's grid, `bound_n.grid_torques`). A failed solve is returned
+    with status "failed" and IPOPT's reason, not raised. An arm of n > 1 hinges gets
+    `bound_n.of_scenario`, whose `to_dict` has the same keys (and each per joint).
     """
     if scenario.arm.n_joints > 1:
-        from arm_control.optimal import bound_n
-
-        return bound_n.of_scenario(scenario, grid_dt)  # type: ignore[return-value]
+        return bound_n.of_scenario(scenario, grid_dt, torques=torques)  # type: ignore[return-value]
     problem = problem_of(scenario, grid_dt)
-    result = solve(problem)
+    result = solve(problem, starts=[*bound_n.DEFAULT_STARTS, *bound_n.controller_starts(torques)])
     rp = replay(scenario, problem, result.u) if result.status == "ok" else None
     return Bound(scenario.name, problem, result, rp)
 
@@ -778,8 +754,6 @@ def episode_problem(
     (per-link masses, per-joint damping and start, the payload on the last link), which
     `bound_summary` solves alike."""
     if scenario.arm.n_joints > 1:
-        from arm_control.optimal import bound_n
-
         return bound_n.EpisodeProblem(  # type: ignore[return-value]
             scenario, episodes.subset([b]).arms(scenario), grid_dt
         )
@@ -799,24 +773,36 @@ def episode_problem(
     )
 
 
-def bound_summary(problem: BoundProblem) -> dict[str, Any]:
-    """Solve one problem and keep what the statistics read: JSON-ready, for the cache.
+def summary_key(problem: BoundProblem, torques: dict[str, np.ndarray] | None = None) -> str:
+    """The content key of `bound_summary(problem, torques)`: the problem's and its starts'."""
+    if not isinstance(problem, BoundProblem):
+        return problem.summary_key(torques)  # type: ignore[no-any-return]
+    return bound_n.starts_key(problem.key(), torques)
 
-    Keys: key (the problem's content key), status, message, iae, t_reach, t_settle, t_leave,
-    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran); an
-    n-hinge episode's (`bound_n.EpisodeProblem.summary`) also iae_per_joint.
+
+def bound_summary(
+    problem: BoundProblem, torques: dict[str, np.ndarray] | None = None
+) -> dict[str, Any]:
+    """Solve one problem from every start (as `bound_of`) and keep what the statistics
+    read: JSON-ready, for the cache.
+
+    Keys: key (`summary_key`), status, message, iae, t_reach, t_settle, t_leave,
+    iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran), and the
+    starts (`bound_n.starts_dict`); an n-hinge episode's (`bound_n.EpisodeProblem.summary`)
+    also iae_per_joint.
     """
     if not isinstance(problem, BoundProblem):
-        return problem.summary()  # type: ignore[no-any-return]
-    r = solve(problem)
+        return problem.summary(torques)  # type: ignore[no-any-return]
+    r = solve(problem, starts=[*bound_n.DEFAULT_STARTS, *bound_n.controller_starts(torques)])
     out = {
-        "key": problem.key(),
+        "key": summary_key(problem, torques),
         "status": r.status,
         "message": r.message,
         "iae": None if not math.isfinite(r.iae) else float(r.iae),
         "iterations": r.iterations,
         "solve_s": r.solve_s,
         "cpu_s": r.cpu_s,
+        **bound_n.starts_dict(r.starts),
     }
     out.update(metrics.band_times(r.t, r.error, problem.duration))
     return out

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -109,6 +109,8 @@ class BoundN:
         iterations: IPOPT's iteration count.
         solve_s: wall time of the solve (building excluded), s.
         build_s: wall time of building the NLP, s.
+        sizes: the NLP's variables and constraints, the grid's intervals and steps.
+        starts: every start's outcome (`start_records`), the best first.
     """
 
     iae: float
@@ -123,6 +125,126 @@ class BoundN:
     solve_s: float
     build_s: float
     sizes: dict[str, int] = field(default_factory=dict)
+    starts: tuple[dict[str, Any], ...] = ()
+
+
+#: IPOPT's options of every limit. The adaptive barrier update: on the single hinge 20 to
+#: 30% less CPU time than the monotone one for as many iterations; on the two-link arm over
+#: 3 s 107 iterations against 245, the optimum within 1e-6 relative. bound_relax_factor 0:
+#: IPOPT otherwise lets u pass its bounds by 1e-8 relative, which MuJoCo's ctrl clamp then
+#: cuts off (the replay drifted by 1e-6, the IAE by 2e-6 rad s). `sb` silences the banner.
+IPOPT_OPTIONS: dict[str, Any] = {
+    "mu_strategy": "adaptive",
+    "bound_relax_factor": 0.0,
+    "print_level": 0,
+    "sb": "yes",
+}
+
+#: 1/s, the slope of the bang-bang start's sliding surface (`Transcription.bang_bang`): an
+#: error decays in about 0.1 s once on it.
+BANG_BANG_RATE = 10.0
+
+#: Starts whose limits agree within this, relative, count as agreeing (`agreement`).
+AGREE_REL = 1e-6
+
+
+@dataclass(frozen=True)
+class Start:
+    """A start of the limit's solve.
+
+    Attributes:
+        name: what it is: "reference" (the reference's inverse dynamics, the nodes on the
+            reference), "bang-bang", or a controller's name (its applied torques).
+        u: (N, n_u) the torques per grid interval, N m (clipped into the limits); None for
+            the bang-bang law's (`Transcription.bang_bang`), run by the solve.
+        nodes: (segments + 1, nx) the shooting nodes, or None for u rolled out (a feasible
+            start).
+    """
+
+    name: str
+    u: np.ndarray | None
+    nodes: np.ndarray | None = None
+
+
+def pick(found: list[tuple[Start, Solution]]) -> tuple[Start, Solution]:
+    """The best of the solves: the least IAE of those IPOPT converged, else the first."""
+    ok = [f for f in found if f[1].success and math.isfinite(f[1].iae)]
+    if not ok:
+        return found[0]
+    return min(ok, key=lambda f: f[1].iae)
+
+
+def start_records(found: list[tuple[Start, Solution]]) -> list[dict[str, Any]]:
+    """Each start's name, IAE (rad s), IPOPT status, success and iterations, the best
+    first (`pick`'s order: converged by IAE, then the rest as they ran)."""
+    if not found:  # interrupted before a start ran (a thread's `request_stop`)
+        raise KeyboardInterrupt
+    best = pick(found)[1]
+    order = sorted(range(len(found)), key=lambda i: (
+        found[i][1] is not best, not found[i][1].success, found[i][1].iae, i))  # fmt: skip
+    return [
+        {"name": found[i][0].name, "iae": found[i][1].iae, "status": found[i][1].status,
+         "success": found[i][1].success, "iterations": found[i][1].iterations}
+        for i in order
+    ]  # fmt: skip
+
+
+def agreement(starts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The spread of a multi-start limit: `starts_agree`, how many converged starts found
+    the best IAE within AGREE_REL relative (the best included), `starts_worst_iae`, the
+    largest IAE a converged start ended at (rad s), and `starts_n`, how many ran."""
+    ok = [s["iae"] for s in starts if s.get("success") and s.get("iae") is not None]
+    if not ok:
+        return {"starts_n": len(starts), "starts_agree": 0, "starts_worst_iae": None}
+    best = min(ok)
+    return {
+        "starts_n": len(starts),
+        "starts_agree": sum(x <= best * (1 + AGREE_REL) + 1e-300 for x in ok),
+        "starts_worst_iae": max(ok),
+    }
+
+
+def starts_dict(starts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The JSON of a multi-start limit's starts: `starts`, each start's name, iae (rad s,
+    None if not finite) and IPOPT status, the best first; and `agreement`'s spread."""
+
+    def num(x: Any) -> float | None:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    listed = [{"name": s["name"], "iae": num(s["iae"]), "status": s["status"]} for s in starts]
+    spread = agreement(starts)
+    spread["starts_worst_iae"] = num(spread["starts_worst_iae"])
+    return {"starts": listed, **spread}
+
+
+#: The starts every limit is solved from; a comparison adds each controller's torques.
+DEFAULT_STARTS = ("reference", "bang-bang")
+
+
+def controller_starts(torques: dict[str, np.ndarray] | None) -> list[Start]:
+    """A start per controller: its applied torques on the limit's grid (N, n), by name."""
+    return [Start(name, np.asarray(u, dtype=float)) for name, u in sorted((torques or {}).items())]
+
+
+def starts_key(key: str, torques: dict[str, np.ndarray] | None) -> str:
+    """The content key of a multi-start limit: the problem's `key`, the default starts and
+    each controller start's torques (to the bit)."""
+    import hashlib
+
+    h = hashlib.sha256(f"{key}|multi-start/1|{','.join(DEFAULT_STARTS)}".encode())
+    for name, u in sorted((torques or {}).items()):
+        h.update(f"|{name}:".encode())
+        h.update(np.ascontiguousarray(u, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def grid_torques(u: np.ndarray, hold: int, intervals: int) -> np.ndarray | None:
+    """A run's applied torques per tick (ticks, n) as held torques on the limit's grid
+    (intervals, n): each interval's mean over its `hold` ticks; None for a run cut short."""
+    a = np.asarray(u, dtype=float).reshape(len(u), -1)
+    if len(a) < hold * intervals or not np.all(np.isfinite(a[: hold * intervals])):
+        return None
+    return a[: hold * intervals].reshape(intervals, hold, -1).mean(axis=1)
 
 
 def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
@@ -135,29 +257,34 @@ def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
 
 
 def interval_function(tree: rb.HingeTree, steps: int, every: int = 1) -> ca.Function:
-    """(x, u, r, d) -> (x_next, e): one grid interval of `steps` Euler steps with u held.
+    """(x, u, p) -> (x_next, e): one grid interval of `steps` Euler steps with u held.
 
-    x = (q, v) (2n,) at the interval's start, u (n,) N m, r (n, steps) the reference at
-    the start of each physics step, d (n, steps) the disturbance torque of each physics
-    step (MuJoCo's `qfrc_applied`, added to the motors' torque); e (n, steps / every) =
-    q - r before every `every`-th step (the control clock's ticks, where the loop measures).
+    x = (q, v) (2n,) at the interval's start, u (n,) N m, p = [vec(r); vec(d)] with r
+    (n, steps) the reference at the start of each physics step and d (n, steps) the
+    disturbance torque of each physics step (MuJoCo's `qfrc_applied`, added to the motors'
+    torque); e = vec of (n, steps / every), q - r before every `every`-th step (the control
+    clock's ticks, where the loop measures), joint by joint within a tick.
     """
     n = tree.n
     x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
-    r, d = ca.SX.sym("r", n, steps), ca.SX.sym("d", n, steps)
+    p = ca.SX.sym("p", 2 * n * steps)
+    r, d = ca.reshape(p[: n * steps], n, steps), ca.reshape(p[n * steps :], n, steps)
     q, v = x[:n], x[n:]
     errors = []
     for k in range(steps):
         if k % every == 0:
             errors.append(q - r[:, k])
         q, v = rb.euler_step(tree, q, v, u + d[:, k])
-    return ca.Function("interval", [x, u, r, d], [ca.vertcat(q, v), ca.horzcat(*errors)])
+    return ca.Function("interval", [x, u, p], [ca.vertcat(q, v), ca.vec(ca.horzcat(*errors))])
 
 
-class _Shooting:
+class Shooting:
     """The segments of the horizon: `first`'s interval function on segments 0 .. cut - 1
     and `after`'s (another arm: a payload) from `cut` on; one function if `after` is None.
-    The reference and disturbance columns of each segment follow its place."""
+
+    Both map (x, u, p) -> (x_next, e) as `interval_function`'s, p being the segment's
+    column of known signals (and, for the single hinge, the arm's constants).
+    """
 
     def __init__(self, first: ca.Function, segments: int, after: ca.Function | None = None,
                  cut: int | None = None):  # fmt: skip
@@ -171,30 +298,224 @@ class _Shooting:
             parts.append((self.after, self.cut, self.segments))
         return [(f, lo, hi) for f, lo, hi in parts if hi > lo]
 
-    def _columns(self, lo: int, hi: int, a: Any, per: int) -> Any:
-        return a[:, lo * per : hi * per]
-
-    def map(self, xs: Any, held: Any, r: Any, d: Any) -> tuple[Any, Any]:
-        """(x_next, e) of every segment shot from its own node xs[:, j]."""
-        per = r.shape[1] // self.segments
+    def map(self, xs: Any, held: Any, p: Any) -> tuple[Any, Any]:
+        """(x_next, e) of every segment shot from its own node xs[:, j], p (np, segments)."""
         outs = [
-            f.map(hi - lo)(xs[:, lo:hi], held[:, lo:hi], self._columns(lo, hi, r, per),
-                           self._columns(lo, hi, d, per))
+            f.map(hi - lo, "serial")(xs[:, lo:hi], held[:, lo:hi], p[:, lo:hi])
             for f, lo, hi in self._parts()
-        ]  # fmt: skip
+        ]
         return ca.horzcat(*[o[0] for o in outs]), ca.horzcat(*[o[1] for o in outs])
 
-    def roll(self, x0: Any, held: Any, r: Any, d: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The nodes after each segment and the errors, rolled out from x0 (numbers)."""
-        per = r.shape[1] // self.segments
+    def roll(self, x0: Any, held: Any, p: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The nodes after each segment (nx, segments) and the errors (ne, segments),
+        rolled out from x0 (numbers): each segment starts where the one before ended."""
         xs, es, x = [], [], x0
         for f, lo, hi in self._parts():
-            xk, ek = f.mapaccum(hi - lo)(x, held[:, lo:hi], self._columns(lo, hi, r, per),
-                                         self._columns(lo, hi, d, per))  # fmt: skip
+            xk, ek = f.mapaccum(hi - lo)(x, held[:, lo:hi], p[:, lo:hi])
             xs.append(np.asarray(xk))
             es.append(np.asarray(ek))
             x = xs[-1][:, -1]
         return np.hstack(xs), np.hstack(es)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One solve of a `Transcription` from one start.
+
+    Attributes:
+        u: (N, n_u) the held torques, N m, clipped into their bounds.
+        nodes: (nx, segments + 1) the shooting nodes at the optimum.
+        errors: (ne, segments) e of `u` rolled out from the start through the transcription.
+        iae: weight x sum |errors|, rad s: the IAE of u (whether or not IPOPT converged).
+        objective: weight x the NLP's objective, rad s (above iae by IPOPT's tolerance).
+        status: IPOPT's return status ("error: ..." where it could not start).
+        success: whether IPOPT converged.
+        iterations: IPOPT's iteration count.
+        solve_s: wall time of the solve, s.
+    """
+
+    u: np.ndarray
+    nodes: np.ndarray
+    errors: np.ndarray
+    iae: float
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+
+
+class Transcription:
+    """A limit's NLP, built once and solved from any start and on any parameters.
+
+    Direct multiple shooting over the decision vector w, interval by interval:
+    w = [x_j (nx, per segment of the interval); u_j (n_u); a_j; b_j] for each grid interval
+    j, then the last node, where e = a - b with a, b >= 0 splits each measured error into
+    its positive and negative parts (at the optimum one of them is zero, so a + b = |e|):
+
+        min  sum (a + b)
+        s.t. x_{s+1} = F(x_s, u_j, p_s),  x_0 fixed,  e(x_s, u_j, p_s) = a_s - b_s,
+             a, b >= 0,  u_lo <= u_j <= u_hi.
+
+    The split form has the same optimum as s >= |e| with two inequalities, with equalities
+    and simple bounds only, and took 25 to 30% less CPU time on the single hinge. Keeping
+    each interval's variables together keeps the KKT matrix banded. The objective is the
+    plain sum, not times the measuring interval: the barrier leaves the zero slack of each
+    pair at about mu / (its bound multiplier), and a factor 1e-3 would make those
+    multipliers 1000 times smaller and the slacks, so the IAE's error, 1000 times larger.
+
+    Args:
+        shooting: the segments' interval functions.
+        n_u: torques per interval.
+        intervals: grid intervals N (each `nodes` segments, its torque held over them).
+        nodes: shooting nodes per interval.
+        weight: s, the time each measured error stands for (the IAE is weight sum |e|).
+        options: IPOPT's options (without the "ipopt." prefix).
+        expand: expand the NLP into one SX graph (casadi's `expand`).
+    """
+
+    def __init__(self, shooting: Shooting, n_u: int, intervals: int, nodes: int, weight: float,
+                 options: dict[str, Any], expand: bool):  # fmt: skip
+        f = shooting.first
+        self.shooting, self.n_u, self.intervals, self.nodes = shooting, n_u, intervals, nodes
+        self.weight = weight
+        self.nx, self.ne, self.np = f.size1_in(0), f.size1_out(1), f.size1_in(2)
+        c, nx, ne, segs = nodes, self.nx, self.ne, intervals * nodes
+        self.segments = segs
+        self.rows = rows = c * nx + n_u + 2 * c * ne
+        w = ca.MX.sym("w", rows * intervals + nx)
+        p = ca.MX.sym("p", self.np * segs)
+        block = ca.reshape(w[: rows * intervals], rows, intervals)
+        xs = ca.reshape(block[: c * nx, :], nx, segs)
+        us = block[c * nx : c * nx + n_u, :]
+        a = ca.reshape(block[c * nx + n_u : c * nx + n_u + c * ne, :], ne, segs)
+        b = ca.reshape(block[c * nx + n_u + c * ne :, :], ne, segs)
+        x_next = ca.horzcat(xs[:, 1:], w[rows * intervals :])
+        held = us if c == 1 else ca.kron(us, ca.DM.ones(1, c))
+        fx, fe = shooting.map(xs, held, ca.reshape(p, self.np, segs))
+        g = ca.vec(ca.vertcat(fx - x_next, fe - a + b))
+        objective = ca.sum1(ca.sum2(a + b))
+        # A signal stops IPOPT at its next iteration (see `interrupts`); the callback is
+        # kept with the solver, as casadi holds no Python reference to it.
+        self._stop = interrupts.ipopt_stop(int(w.numel()), int(g.numel()), int(p.numel()))
+        self.solver = ca.nlpsol(
+            "limit", "ipopt", {"x": w, "p": p, "f": objective, "g": g},
+            {"ipopt": options, "print_time": False, "error_on_fail": False,
+             "expand": bool(expand), **self._stop},
+        )  # fmt: skip
+        self.sizes = {"variables": int(w.numel()), "constraints": int(g.numel())}
+
+    def held(self, u: np.ndarray) -> np.ndarray:
+        """(n_u, segments): each interval's torque on each of its segments."""
+        return np.repeat(np.asarray(u, dtype=float).reshape(self.intervals, self.n_u),
+                         self.nodes, axis=0).T  # fmt: skip
+
+    def roll(self, x0: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u (N, n_u) rolled out from x0: the nodes (nx, segments + 1) and the errors
+        (ne, segments)."""
+        xs, es = self.shooting.roll(x0, self.held(u), p)
+        return np.column_stack([x0, xs]), es
+
+    def start(self, x0: np.ndarray, p: np.ndarray, u0: np.ndarray,
+              nodes: np.ndarray | None) -> np.ndarray:  # fmt: skip
+        """w0 of the torques u0 (N, n_u): at the nodes given (nx, segments + 1; each
+        segment is shot from its own node, so they need not be a trajectory), else at u0
+        rolled out; the slacks a little inside their bounds, with a - b = e."""
+        if nodes is None:
+            nodes, error = self.roll(x0, u0, p)
+        else:
+            nodes = np.asarray(nodes, dtype=float).reshape(self.nx, self.segments + 1).copy()
+            nodes[:, 0] = x0
+            error = np.asarray(self.shooting.map(nodes[:, :-1], self.held(u0), p)[1])
+        pos, neg = np.maximum(error, 0.0) + 1e-4, np.maximum(-error, 0.0) + 1e-4
+        c, n = self.nodes, self.intervals
+
+        def per_interval(a: np.ndarray) -> np.ndarray:  # (k, segments) -> (c k, N)
+            return a.T.reshape(n, -1).T
+
+        block = np.vstack([per_interval(nodes[:, :-1]), u0.reshape(n, self.n_u).T,
+                           per_interval(pos), per_interval(neg)])  # fmt: skip
+        assert block.shape == (self.rows, n) and c >= 1
+        return np.r_[block.T.reshape(-1), nodes[:, -1]]
+
+    def bang_bang(self, x0: npt.ArrayLike, p: np.ndarray, u_lo: npt.ArrayLike,
+                  u_hi: npt.ArrayLike, r: np.ndarray, r_dot: np.ndarray,
+                  rate: float = BANG_BANG_RATE) -> np.ndarray:  # fmt: skip
+        """The torques (N, n_u) of a bang-bang feedback law run on the transcription: at
+        each interval's start, each motor at its upper limit where the sliding variable
+        sigma = rate (q - r) + (v - r') is below zero, else at its lower one, held over the
+        interval. A feasible start far from the reference's inverse dynamics.
+
+        Args:
+            x0: (nx,) the start, (q, v).
+            p: (np, segments) the signals.
+            u_lo, u_hi: (n_u,) the limits, N m.
+            r, r_dot: (N, n_u) the reference and its rate at each interval's start.
+            rate: 1/s, the sliding surface's slope.
+        """
+        n = self.n_u
+        lo = np.broadcast_to(np.asarray(u_lo, dtype=float), (n,))
+        hi = np.broadcast_to(np.asarray(u_hi, dtype=float), (n,))
+        x = np.asarray(x0, dtype=float).reshape(-1)
+        us = np.empty((self.intervals, n))
+        parts = self.shooting._parts()
+        for k in range(self.intervals):
+            sigma = rate * (x[:n] - r[k]) + (x[n : 2 * n] - r_dot[k])
+            us[k] = np.where(sigma > 0, lo, hi)
+            for seg in range(k * self.nodes, (k + 1) * self.nodes):
+                f = next(f for f, a, b in parts if a <= seg < b)
+                x = np.asarray(f(x, us[k], p[:, seg])[0]).reshape(-1)
+        return us
+
+    def solve(self, x0: npt.ArrayLike, p: np.ndarray, u_lo: npt.ArrayLike, u_hi: npt.ArrayLike,
+              u0: npt.ArrayLike, nodes: np.ndarray | None = None) -> Solution:  # fmt: skip
+        """Solve from the torques u0 (N, n_u), clipped into [u_lo, u_hi] (each (n_u,)), and
+        the nodes given (default: u0 rolled out), with the signals p (np, segments).
+
+        A solve IPOPT could not start is returned with status "error: ...", its start as
+        the solution. Call inside `interrupts.held()`: a signal stops IPOPT at its next
+        iteration, and is raised when the block ends.
+        """
+        x0a = np.asarray(x0, dtype=float).reshape(-1)
+        lo = np.broadcast_to(np.asarray(u_lo, dtype=float), (self.n_u,))
+        hi = np.broadcast_to(np.asarray(u_hi, dtype=float), (self.n_u,))
+        ua = np.clip(np.asarray(u0, dtype=float).reshape(self.intervals, self.n_u), lo, hi)
+        w0 = self.start(x0a, p, ua, nodes)
+        c, nx, ne, n = self.nodes, self.nx, self.ne, self.intervals
+        inf = np.inf
+        lbw = np.tile(np.r_[np.full(c * nx, -inf), lo, np.zeros(2 * c * ne)], n)
+        ubw = np.tile(np.r_[np.full(c * nx, inf), hi, np.full(2 * c * ne, inf)], n)
+        lbw, ubw = np.r_[lbw, np.full(nx, -inf)], np.r_[ubw, np.full(nx, inf)]
+        lbw[:nx] = ubw[:nx] = x0a  # IPOPT removes fixed variables from the problem.
+        g0 = np.zeros(n * c * (nx + ne))
+        t0 = time.perf_counter()
+        try:
+            sol = self.solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=g0, ubg=g0)
+            stats = self.solver.stats()
+            status = str(stats.get("return_status", "unknown"))
+            ok, w = bool(stats.get("success", False)), np.asarray(sol["x"]).reshape(-1)
+            objective = float(sol["f"]) * self.weight
+            iterations = int(stats.get("iter_count", -1))
+        except RuntimeError as exc:  # casadi raises where IPOPT could not even start.
+            status = f"error: {str(exc).strip().splitlines()[-1]}"
+            ok, w, objective, iterations = False, w0, math.nan, 0
+        solve_s = time.perf_counter() - t0
+        block = w[: self.rows * n].reshape(n, self.rows).T
+        # Within the bounds to the last bit, as MuJoCo's ctrl clamp will hold them.
+        u = np.clip(block[c * nx : c * nx + self.n_u, :].T, lo, hi)
+        nodes_opt = np.column_stack([block[: c * nx, :].T.reshape(-1, nx).T, w[self.rows * n :]])
+        _, errors = self.roll(x0a, u, p)
+        return Solution(
+            u=u, nodes=nodes_opt, errors=errors, iae=self.weight * float(np.abs(errors).sum()),
+            objective=objective, status=status, success=ok, iterations=iterations,
+            solve_s=solve_s,
+        )  # fmt: skip
+
+
+def _columns(a: np.ndarray, segments: int) -> np.ndarray:
+    """A signal (T, n) over the physics steps as one column per segment, each the vec
+    (column-major, joint fastest) of its (n, T / segments) block."""
+    return np.ascontiguousarray(a).reshape(segments, -1).T
 
 
 def _check(model: mujoco.MjModel, reference: JointReference, horizon: float, control_dt: float,
@@ -230,6 +551,7 @@ def solve(
     nodes_per_interval: int = 1,
     expand: bool = False,
     ipopt_options: dict[str, Any] | None = None,
+    starts: Sequence[Start] | None = None,
 ) -> BoundN:
     """The least IAE over held torques within the motors' limits, by multiple shooting.
 
@@ -258,10 +580,12 @@ def solve(
             n = 7 IPOPT's solve gets 1.5 to 1.7 times faster and the building 30 to 60
             times slower; for n <= 2 it does not pay. It may where one NLP is solved many
             times.
-        ipopt_options: passed to IPOPT over the defaults (quiet, tol 1e-10).
+        ipopt_options: passed to IPOPT over the defaults (IPOPT_OPTIONS, tol 1e-10).
+        starts: solve from each of these (the NLP built once) and keep the best
+            (`pick`); u_guess and x_guess are then ignored.
 
     Returns:
-        The optimum, with IPOPT's status.
+        The optimum, with IPOPT's status and every start's outcome.
 
     Raises:
         ModelError, OptionError: naming what is wrong.
@@ -293,11 +617,11 @@ def solve(
         raise OptionError(
             f"measure_every must divide the {seg_steps} physics steps of a node, got {m!r}"
         )
-    # r for segment j is columns j*seg_steps .. (j+1)*seg_steps of the (n, N*steps) matrix.
+    # Segment j's column of p: the reference and the disturbance over its physics steps.
     t_steps = np.arange(intervals * steps) * h
-    r_all = ca.DM(reference(t_steps).T)
-    d_all = ca.DM(_disturbance_at(disturbance, t_steps, n).T)
-    segment = _Shooting(interval_function(tree, seg_steps, m), segments)
+    p = np.vstack([_columns(reference(t_steps), segments),
+                   _columns(_disturbance_at(disturbance, t_steps, n), segments)])  # fmt: skip
+    segment = Shooting(interval_function(tree, seg_steps, m), segments)
     if payload is not None:
         k, after = payload
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= intervals:
@@ -305,106 +629,60 @@ def solve(
         tree_after = rb.hinge_tree(after)
         if tree_after.joints != tree.joints or tree_after.timestep != tree.timestep:
             raise ModelError("the payload's model must be the same hinge tree and timestep")
-        segment = _Shooting(segment.first, segments, interval_function(tree_after, seg_steps, m),
-                            k * c)  # fmt: skip
-
-    nx = 2 * n
-    n_x, n_u, n_s = nx * (segments + 1), n * intervals, n * (steps // m) * intervals
-    w = ca.MX.sym("w", n_x + n_u + n_s)
-    xs = ca.reshape(w[:n_x], nx, segments + 1)
-    us = ca.reshape(w[n_x : n_x + n_u], n, intervals)
-    ss = ca.reshape(w[n_x + n_u :], n, (steps // m) * intervals)
-    # Each interval's torque, held over its c segments.
-    held = ca.kron(us, ca.DM.ones(1, c))
-    x_next, e = segment.map(xs[:, :-1], held, r_all, d_all)
-    g = ca.vertcat(ca.vec(xs[:, 1:] - x_next), ca.vec(ss - e), ca.vec(ss + e))
-    objective = m * h * ca.sum1(ca.vec(ss))
-    # bound_relax_factor 0: IPOPT otherwise lets u pass its bounds by 1e-8 relative, which
-    # MuJoCo's ctrl clamp then cuts off, and the replay drifts by about 1e-6.
-    options: dict[str, Any] = {
-        "ipopt.print_level": 0,
-        "print_time": False,
-        "ipopt.tol": 1e-10,
-        # Measured on the two-link arm over 3 s: 107 iterations against 245 with the
-        # monotone barrier, the optimum within 1e-6 relative.
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.sb": "yes",
-        "ipopt.bound_relax_factor": 0.0,
-    }
+        segment = Shooting(segment.first, segments, interval_function(tree_after, seg_steps, m),
+                           k * c)  # fmt: skip
+    options: dict[str, Any] = {**IPOPT_OPTIONS, "tol": 1e-10}
     for key, value in (ipopt_options or {}).items():
-        options[key if key.startswith("ipopt.") else f"ipopt.{key}"] = value
-    nlp: dict[str, Any] = {"x": w, "f": objective, "g": g}
-    # SIGINT and SIGTERM stop IPOPT at its next iteration (see `interrupts`); the callback
-    # lives in `stop` as long as the solver.
-    stop = interrupts.ipopt_stop(int(w.shape[0]), int(g.shape[0]))
-    options |= stop
-    options["expand"] = bool(expand)
-    solver = ca.nlpsol("bound_n", "ipopt", nlp, options)
-
-    x0 = np.concatenate([q0a, v0a])
-    lbw = np.full(n_x + n_u + n_s, -np.inf)
-    ubw = np.full(n_x + n_u + n_s, np.inf)
-    lbw[:nx], ubw[:nx] = x0, x0
-    lbw[n_x : n_x + n_u] = np.tile(tree.tau_min, intervals)
-    ubw[n_x : n_x + n_u] = np.tile(tree.tau_max, intervals)
-    lbw[n_x + n_u :] = 0.0
-    lbg = np.zeros(g.shape[0])
-    ubg = np.concatenate([np.zeros(nx * segments), np.full(2 * n_s, np.inf)])
-
-    # The start: the guessed torques rolled out through the transcription, the slacks at |e|.
-    u0 = np.zeros((intervals, n)) if u_guess is None else np.asarray(u_guess, dtype=float)
-    if u0.shape != (intervals, n):
-        raise OptionError(f"u_guess must have shape ({intervals}, {n}), got {u0.shape}")
-    u0 = np.clip(u0, tree.tau_min, tree.tau_max)
-    roll = segment.roll
-    if x_guess is None:
-        x_roll, e_roll = roll(x0, np.repeat(u0, c, axis=0).T, r_all, d_all)
-        x_nodes = np.column_stack([x0, np.asarray(x_roll)])
-    else:
-        # The nodes where the guess puts them (x_0 the start): each segment is shot from
-        # its own node, so the start need not be a trajectory.
-        x_nodes = np.asarray(x_guess, dtype=float).reshape(segments + 1, nx).T.copy()
-        x_nodes[:, 0] = x0
-        _, e_roll = segment.map(x_nodes[:, :-1], np.repeat(u0, c, axis=0).T, r_all, d_all)
-    w0 = np.concatenate([
-        x_nodes.ravel(order="F"),
-        u0.ravel(),
-        np.abs(np.asarray(e_roll)).ravel(order="F") + 1e-6,
-    ])  # fmt: skip
-    build_s = time.perf_counter() - t_build
-
-    t0 = time.perf_counter()
-    # Raised as KeyboardInterrupt (the CLI's Terminated for SIGTERM) once IPOPT returned.
-    with interrupts.held():
-        sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-    solve_s = time.perf_counter() - t0
-    stats = solver.stats()
-    wopt = np.asarray(sol["x"]).ravel()
-    # Within the limits to the last bit, as MuJoCo's ctrl clamp will hold them.
-    u_opt = np.clip(wopt[n_x : n_x + n_u].reshape(intervals, n), tree.tau_min, tree.tau_max)
-    q_nodes = wopt[:n_x].reshape(segments + 1, nx)[::c, :n]
-    _, e_opt = roll(x0, np.repeat(u_opt, c, axis=0).T, r_all, d_all)
-    e_opt = np.asarray(e_opt)
-    per_joint = m * h * np.abs(e_opt).sum(axis=1)
+        options[key.removeprefix("ipopt.")] = value
+    nx = 2 * n
+    runs: list[Start] = list(starts or ())
+    if not runs:
+        u0 = np.zeros((intervals, n)) if u_guess is None else np.asarray(u_guess, dtype=float)
+        xg = None if x_guess is None else np.asarray(x_guess, dtype=float)
+        runs = [Start("given" if u_guess is not None else "zero", u0, xg)]
+    for s in runs:
+        if s.u is not None and np.shape(s.u) != (intervals, n):
+            raise OptionError(f"u_guess must have shape ({intervals}, {n}), got {np.shape(s.u)}")
+    # Raised as KeyboardInterrupt (the CLI's Terminated for SIGTERM) once IPOPT returned,
+    # at the latest after the start that was running.
+    with interrupts.held() as stopped:
+        nlp = Transcription(segment, n, intervals, c, m * h, options, expand)
+        build_s = time.perf_counter() - t_build
+        x0 = np.concatenate([q0a, v0a])
+        found: list[tuple[Start, Solution]] = []
+        for s in runs:
+            if stopped():
+                break
+            nodes, u = None, s.u
+            if s.nodes is not None:
+                nodes = np.asarray(s.nodes, dtype=float).reshape(segments + 1, nx).T
+            if u is None:  # the bang-bang law, on the reference and its rate (numeric)
+                t_nodes, dt = np.arange(intervals) * control_dt, 1e-6
+                r_dot = (reference(t_nodes + dt) - reference(t_nodes - dt)) / (2 * dt)
+                u = nlp.bang_bang(x0, p, tree.tau_min, tree.tau_max, reference(t_nodes), r_dot)
+            found.append((s, nlp.solve(x0, p, tree.tau_min, tree.tau_max, u, nodes)))
+    best = pick(found)[1]
+    e = best.errors.reshape(n, -1, order="F")
+    per_joint = m * h * np.abs(e).sum(axis=1)
     return BoundN(
         iae=float(per_joint.sum()),
         iae_per_joint=per_joint,
-        ise_per_joint=m * h * (e_opt**2).sum(axis=1),
-        objective=float(sol["f"]),
-        u=u_opt,
-        q_nodes=q_nodes,
-        status=str(stats["return_status"]),
-        success=bool(stats["success"]),
-        iterations=int(stats["iter_count"]),
-        solve_s=solve_s,
+        ise_per_joint=m * h * (e**2).sum(axis=1),
+        objective=best.objective,
+        u=best.u,
+        q_nodes=best.nodes[:, ::c].T[:, :n],
+        status=best.status,
+        success=best.success,
+        iterations=best.iterations,
+        solve_s=sum(f.solve_s for _, f in found),
         build_s=build_s,
-        sizes={
-            "variables": int(w.shape[0]),
-            "constraints": int(g.shape[0]),
+        sizes=nlp.sizes
+        | {
             "intervals": intervals,
             "steps_per_interval": steps,
             "nodes_per_interval": c,
         },  # fmt: skip
+        starts=tuple(start_records(found)),
     )
 
 
@@ -478,6 +756,13 @@ def iteration_s(n: int, intervals: int) -> float:
 DEFAULT_GRID_DT = 0.01
 
 
+def grid_of(scenario: Any, grid_dt: float | None = None) -> float:
+    """The limit's grid, s: grid_dt, or DEFAULT_GRID_DT rounded to a multiple of the
+    scenario's control_dt."""
+    dt = scenario.run.control_dt
+    return float(grid_dt) if grid_dt is not None else dt * max(1, round(DEFAULT_GRID_DT / dt))
+
+
 @dataclass(frozen=True)
 class Signal:
     """A scenario's per-joint signal (the reference or the disturbance) as a `JointReference`."""
@@ -539,6 +824,7 @@ class ScenarioBound:
             "iterations": r.iterations,
             "warm_start": self.warm_start,
             "sizes": dict(r.sizes),
+            **starts_dict(r.starts),
             **self.band_times(),
         }
 
@@ -609,18 +895,20 @@ def reference_start(
 
 
 def of_scenario(
-    scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True
-) -> ScenarioBound:
+    scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True,
+    torques: dict[str, np.ndarray] | None = None,
+) -> ScenarioBound:  # fmt: skip
     """Solve the limit of a scenario on its n-hinge MuJoCo arm, and replay it through the
     project's closed loop: `of_arms` of the scenario's own arm."""
     from arm_control.closed_loop.arms import Arms
 
-    return of_arms(scenario, Arms.of(scenario), grid_dt, warm_start=warm_start)
+    return of_arms(scenario, Arms.of(scenario), grid_dt, warm_start=warm_start, torques=torques)
 
 
 def of_arms(
-    scenario: Any, arms: Any, grid_dt: float | None = None, *, warm_start: bool = True
-) -> ScenarioBound:
+    scenario: Any, arms: Any, grid_dt: float | None = None, *, warm_start: bool = True,
+    torques: dict[str, np.ndarray] | None = None,
+) -> ScenarioBound:  # fmt: skip
     """Solve the limit of one arm of `arms` (an `closed_loop.arms.Arms` of one) on the
     scenario's n-hinge MuJoCo model, and replay it through the project's closed loop.
 
@@ -637,8 +925,12 @@ def of_arms(
         arms: the arm (one), as a run of it would be given.
         grid_dt: the hold of each torque, s, a whole number of control ticks; None for
             DEFAULT_GRID_DT rounded to a multiple of control_dt.
-        warm_start: start from the reference's inverse dynamics, the nodes on the
-            reference (else from zero torque rolled out).
+        warm_start: solve from every start: the reference's inverse dynamics with the
+            nodes on the reference, the bang-bang law (`Transcription.bang_bang`) and each
+            controller's torques of `torques`, and keep the best (else from zero torque
+            rolled out, alone).
+        torques: controller name -> its applied torques on this grid (N, n), each a start
+            (`grid_torques`).
 
     Raises:
         OptionError, ModelError: naming what the limit cannot take (an analytic plant, a
@@ -670,11 +962,14 @@ def of_arms(
         # that Ctrl-C kills (there, this runs on).
         from arm_control.optimal import solves
 
-        return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start)  # type: ignore[no-any-return]
-    return of_arms_here(scenario, arms, grid_dt, warm_start)
+        return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start, torques)  # type: ignore[no-any-return]
+    return of_arms_here(scenario, arms, grid_dt, warm_start, torques)
 
 
-def of_arms_here(scenario: Any, arms: Any, grid_dt: float, warm_start: bool) -> ScenarioBound:
+def of_arms_here(
+    scenario: Any, arms: Any, grid_dt: float, warm_start: bool,
+    torques: dict[str, np.ndarray] | None = None,
+) -> ScenarioBound:  # fmt: skip
     """`of_arms` in this process, its arguments checked (a pool's task)."""
     from arm_control.closed_loop import arms as arms_mod
     from arm_control.closed_loop import engines
@@ -694,13 +989,13 @@ def of_arms_here(scenario: Any, arms: Any, grid_dt: float, warm_start: bool) -> 
     # The loop's plan of this run: where the payload lands, and whether any torque acts.
     p = arms_mod.plan(scenario, arms, channels=0)
 
-    def torques(t: np.ndarray) -> np.ndarray:
+    def disturbances(t: np.ndarray) -> np.ndarray:
         out = np.zeros((len(t), n))
         for d in arms.disturbances[0]:  # summed as `arms.plan` sums them
             out += disturbance_mod.torque(d, t, n)
         return out
 
-    tau = Signal(torques, n) if p.tau is not None else None
+    tau = Signal(disturbances, n) if p.tau is not None else None
     q0, v0 = arms.theta0[0].astype(float), arms.omega0[0].astype(float)
     horizon = scenario.run.duration
     intervals = round(horizon / grid_dt)
@@ -719,15 +1014,16 @@ def of_arms_here(scenario: Any, arms: Any, grid_dt: float, warm_start: bool) -> 
         heavier = engines.own_plant(scenario, after)
         assert isinstance(heavier, MujocoArm)
         payload = (p.payload_tick // ticks_per_hold, heavier.model)
-    u_guess = x_guess = None
+    starts = None
     if warm_start:
         u_guess, x_guess = reference_start(
             model, lambda t: reference_mod.evaluate(spec, t, n), tau, intervals, grid_dt
         )
+        starts = [Start("reference", u_guess, x_guess), Start("bang-bang", None),
+                  *controller_starts(torques)]  # fmt: skip
     res = solve(
         model, ref, horizon=horizon, control_dt=grid_dt, q0=q0, v0=v0,
-        disturbance=tau, measure_every=every, u_guess=u_guess, x_guess=x_guess,
-        payload=payload,
+        disturbance=tau, measure_every=every, payload=payload, starts=starts,
     )  # fmt: skip
     replayed, trajectory = None, dict[str, np.ndarray]()
     if res.success:
@@ -779,7 +1075,7 @@ class EpisodeProblem:
         a = self.arms
         text = json.dumps(
             {
-                "format": "bound_n/1",
+                "format": "bound_n/2",
                 "scenario": self.scenario.content(),
                 "arm": {
                     k: np.asarray(getattr(a, k)).tolist()
@@ -793,14 +1089,19 @@ class EpisodeProblem:
         )
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def summary(self) -> dict[str, Any]:
-        """Solve it: the keys of `bound.bound_summary` (key, status, message, iae,
-        t_reach, t_settle, t_leave, iterations, solve_s, cpu_s), and the IAE per joint."""
+    def summary_key(self, torques: dict[str, np.ndarray] | None = None) -> str:
+        """The content key of `summary(torques)`: the problem's and its starts'."""
+        return starts_key(self.key(), torques)
+
+    def summary(self, torques: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+        """Solve it from every start (`of_arms`, with the controllers' `torques`): the keys
+        of `bound.bound_summary` (key, status, message, iae, t_reach, t_settle, t_leave,
+        iterations, solve_s, cpu_s, the starts), and the IAE per joint."""
         cpu = time.process_time()
-        b = of_arms(self.scenario, self.arms, self.grid_dt)
+        b = of_arms(self.scenario, self.arms, self.grid_dt, torques=torques)
         d = b.to_dict()
         return {
-            "key": self.key(),
+            "key": self.summary_key(torques),
             "status": d["status"],
             "message": d["message"],
             "iae": d["iae"],
@@ -812,4 +1113,5 @@ class EpisodeProblem:
             "t_reach": d["t_reach"],
             "t_settle": d["t_settle"],
             "t_leave": d["t_leave"],
+            **starts_dict(b.result.starts),
         }

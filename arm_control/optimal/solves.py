@@ -161,13 +161,17 @@ def run_tasks(
     workers: int,
     on_result: Callable[[int, Any], None],
     ray: bool = False,
+    isolate: bool = False,
 ) -> None:
     """fn(*task) for every task, on `workers` processes, each result to on_result(i, r).
 
     With workers <= 1 or a single task the tasks run here, in order (the same results: each
     task is a pure function of its arguments). `fn` must be a module-level function, its
     arguments and result picklable. The workers stay up for the next call; `shutdown` ends
-    them. With `ray`, the tasks are Ray tasks on the instance this process is connected to
+    them. With `isolate` and workers <= 1 they run one after another in one worker
+    (`isolated`), so that a signal stops them at once in any phase (a solve's build, an
+    iteration, a replay), where this process would see it between IPOPT iterations only.
+    With `ray`, the tasks are Ray tasks on the instance this process is connected to
     (`distributed.connect`), whatever `workers` says; the results are the same.
 
     Raises:
@@ -179,7 +183,7 @@ def run_tasks(
         return
     if workers <= 1 or len(tasks) <= 1:
         for i, task in enumerate(tasks):
-            on_result(i, fn(*task))
+            on_result(i, isolated(fn, *task) if isolate else fn(*task))
         return
     try:
         pool = _POOL.get(workers)
