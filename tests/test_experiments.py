@@ -461,6 +461,7 @@ def test_the_readme_prose_quotes_the_committed_comparison():
 
 def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt_at):
     from arm_control.optimal import bound as bound_mod
+    from arm_control.optimal import solves
 
     argv = ["compare", "--scenarios", "nominal", "--controllers", "pd", "--duration", "0.3",
             "--episodes", "3", "--grid-dt", "0.02", "--no-rrd", "--quiet", "--workers", "1",
@@ -469,7 +470,9 @@ def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt
     assert cli.main([*argv, "--out-dir", str(full)]) == 0
     want = json.loads((full / "metrics.json").read_text())
     cut = tmp_path / "cut"
-    stop = interrupt_at(bound_mod, "bound_summary", 2)
+    # Every limit is solved in a worker (`solves.isolated`): the scenario's, then each
+    # episode's; the third call is the second episode's.
+    stop = interrupt_at(solves, "isolated", 3)
     assert cli.main([*argv, "--out-dir", str(cut)]) == 130
     lines = [json.loads(x) for x in (tmp_path / "cut.partial" / "episodes.jsonl").open()]
     bounds = [x for x in lines if x["type"] == "bound"]
@@ -477,10 +480,15 @@ def test_a_resume_keeps_the_own_bounds_that_finished(tmp_path, capsys, interrupt
     assert set(bounds[0]) >= {"scenario", "episode", "key", "status", "iae", "t_reach"}
     stop.restore()
     calls = []
-    real = bound_mod.bound_summary
-    stop.monkeypatch.setattr(bound_mod, "bound_summary", lambda p: calls.append(1) or real(p))
+    real = solves.isolated
+
+    def counted(fn, *args):  # type: ignore[no-untyped-def]
+        calls.append(fn is bound_mod.bound_summary)
+        return real(fn, *args)
+
+    stop.monkeypatch.setattr(solves, "isolated", counted)
     assert cli.main([*argv, "--out-dir", str(cut), "--resume"]) == 0
-    assert len(calls) == 2  # the two bounds that had not finished
+    assert sum(calls) == 2  # the two bounds that had not finished
     got = json.loads((cut / "metrics.json").read_text())
     assert got["statistics"] == want["statistics"]
     assert got["own_bounds"]["nominal"]["iae_median"] == want["own_bounds"]["nominal"]["iae_median"]

@@ -1077,9 +1077,10 @@ def test_19b_a_signal_inside_an_mpc_solve_marks_compare_interrupted(
 def test_20_a_signal_inside_the_bound_solve_is_an_interrupt_not_a_failure(
     tmp_path, capsys, signal_inside, sig
 ):
-    from arm_control.optimal import bound
+    from arm_control.optimal import solves
 
-    inside = signal_inside(bound, "solve", sig, f"bound-{sig}", 0.05, 0.6)
+    # The limit is solved in a worker (`solves.isolated`) that the signal kills at once.
+    inside = signal_inside(solves, "isolated", sig, f"bound-{sig}", 0.05, 0.6)
     out = tmp_path / "b.json"
     code, _, err = _main(capsys, "bound", "--json", str(out))
     inside.check(code, sig, err)
@@ -1090,12 +1091,12 @@ def test_20_a_signal_inside_the_bound_solve_is_an_interrupt_not_a_failure(
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
 def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, signal_inside, sig):
-    from arm_control.optimal import bound
+    from arm_control.optimal import solves
 
     latest = tmp_path / "latest"
     latest.mkdir()
     (latest / "report.md").write_text("the last demo\n")
-    inside = signal_inside(bound, "solve", sig, f"demo-{sig}", 0.05, 0.6)
+    inside = signal_inside(solves, "isolated", sig, f"demo-{sig}", 0.05, 0.6)
     code, _, err = _main(capsys, "demo", "--out-dir", str(latest), "--quiet")
     inside.check(code, sig, err)
     assert sorted(p.name for p in latest.iterdir()) == ["report.md"]

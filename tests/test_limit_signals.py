@@ -37,7 +37,14 @@ def _signalled(args: list[str], after: float, sig: int, tmp_path: Path) -> tuple
     assert p.poll() is None, "".join(lines)
     p.send_signal(sig)
     sent = time.perf_counter()
-    rest, _ = p.communicate(timeout=120)
+    try:
+        rest, _ = p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        rest, _ = p.communicate()
+        raise AssertionError(
+            f"still running 120 s after the signal: {''.join(lines)}{rest}"
+        ) from None
     return p.returncode, "".join(lines) + rest, time.perf_counter() - sent
 
 
@@ -110,8 +117,10 @@ def test_a_signal_stops_every_solve_at_once(case: str, tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_a_signal_stops_a_multi_start_sweep_in_process() -> None:
     # Three starts of about a second or more each: the signal lands in the first, and
-    # neither of the others runs.
+    # neither of the others runs. The NLP is built first (a build in this process is not
+    # interruptible: the command line solves in a worker, which the cases above cover).
     problem = bound.BoundProblem(duration=10.0, grid_dt=0.01)
+    bound.solve(problem)
     timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
     t0 = time.perf_counter()
     timer.start()

@@ -181,12 +181,14 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
     # -- the scale -----------------------------------------------------------------------
 
     def physical_limit(self) -> float:
-        """The least IAE any controller could reach on this episode, rad s (the bound:
+        """The least IAE found for any controller on this episode, rad s (the limit:
         full knowledge, |u| <= umax on the default 10 ms grid; seconds to solve)."""
         if self._limit is None:
-            from arm_control.optimal import bound
+            from arm_control.optimal import bound, bound_n
 
-            result = bound.solve(bound.problem_of(self.scenario))
+            # Multi-start, as every limit: the least IAE found from the default starts.
+            problem = bound.problem_of(self.scenario)
+            result = bound.solve(problem, starts=bound_n.DEFAULT_STARTS)
             if result.status != "ok":
                 raise RuntimeError(f"the bound's solve failed: {result.message}")
             self._limit = float(result.iae)

@@ -1,4 +1,9 @@
-"""The physical limit: the least IAE any zero-order-hold controller can reach on the true arm."""
+"""The single hinge's physical limit: the least IAE found for held torques on the true arm.
+
+The problem in physical units (`BoundProblem`), its transcription of one physics step per
+integrator (`physics_step`) and its replay; the NLP and the starts are `bound_n`'s, which
+serves every number of hinges.
+"""
 
 from __future__ import annotations
 

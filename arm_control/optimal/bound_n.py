@@ -1,4 +1,4 @@
-"""The physical limit on an n-hinge arm: the least IAE any held-torque controller can reach.
+"""The physical limit, one solver for any number of hinges: the least IAE found for held torques.
 
 On a zero-order-hold grid of `control_dt`, the torques u_k (n,) with tau_min <= u_k <=
 tau_max are chosen, knowing everything (the model, the reference, the start), to minimise
@@ -6,14 +6,23 @@ tau_max are chosen, knowing everything (the model, the reference, the start), to
     IAE = sum_k sum_i h |q_i(t_k) - r_i(t_k)|    over every physics step k of the horizon,
 
 with the error measured at the start of each physics step (as the loop measures it before
-each tick at 1 kHz). Direct multiple shooting: the state (q, v) at each grid node is a
-variable, tied to the next by the casadi transcription of MuJoCo's Euler step
-(`plant.rigid_body`, exact to rounding); |e| is smoothed by slacks s >= e, s >= -e, and
-IPOPT (through casadi) solves the NLP. `replay` steps MuJoCo itself with the held torques
-and measures the IAE the same way, which checks the transcription end to end.
+each tick at 1 kHz). `Transcription` is the one NLP, for n = 1 .. 7: direct multiple
+shooting, the state at each grid node a variable, tied to the next by an interval function
+(here the casadi transcription of MuJoCo's Euler step, `plant.rigid_body`, exact to
+rounding; for the single hinge `optimal.bound`'s, with its integrators and the analytic
+plant); |e| split into two non-negative slacks; IPOPT (through casadi) solves it. `replay`
+steps MuJoCo itself with the held torques and measures the IAE the same way, which checks
+the transcription end to end.
 
-Not wired to the command line. A Ctrl-C or SIGTERM stops a solve within one IPOPT iteration
-(`interrupts`: the signal is recorded, an iteration callback polls it, and it is raised after).
+The problem is not convex. So every limit is solved from several starts (`Start`: the
+reference's inverse dynamics, a bang-bang law and, in a comparison, each controller's own
+torques of the episode), the NLP built once, and the least IAE found is kept. It is an
+upper bound on the true limit (a better local optimum may exist), so a controller's ratio
+to it is a lower bound on its true ratio.
+
+A Ctrl-C or SIGTERM stops a solve within one IPOPT iteration and between starts
+(`interrupts`: the signal is recorded, an iteration callback polls it, and it is raised
+after); the command line solves in a worker that a signal kills at once (`solves.isolated`).
 """
 
 from __future__ import annotations
