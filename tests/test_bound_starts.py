@@ -115,3 +115,23 @@ def test_cli_bound_json_lists_the_starts_best_first(tmp_path):
     assert d["starts"][0]["iae"] == pytest.approx(d["iae"], rel=1e-12)
     assert d["starts"][0]["iae"] <= d["starts"][1]["iae"]
     assert d["starts_n"] == 2 and "starts (best first): " in r.stdout
+
+
+def test_the_fold_keeps_the_single_hinges_figures():
+    # The nominal limit of the shipped scenario, as published before the fold (0.0713359),
+    # to 1e-9 relative: the same NLP, now bound_n's Transcription.
+    sc = spec.load()
+    r = bound.solve(bound.problem_of(sc))
+    assert r.status == "ok" and r.iterations == 33
+    assert r.iae == pytest.approx(0.07133588945982175, rel=1e-9)
+
+
+def test_one_solver_serves_one_hinge_through_the_n_hinge_path():
+    # The single hinge's MuJoCo arm through bound_n (the rigid-body transcription) and
+    # through bound (the hinge's own): the same limit.
+    sc = spec.load().replace(run={"duration": 2.0})
+    one = bound.bound_of(sc)
+    n = bn.of_scenario(sc)
+    assert one.result.status == "ok" and n.result.success
+    assert n.to_dict()["iae"] == pytest.approx(one.to_dict()["iae"], rel=1e-6)
+    assert n.to_dict()["replay_iae"] == pytest.approx(one.to_dict()["replay_iae"], rel=1e-6)
