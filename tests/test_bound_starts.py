@@ -135,3 +135,9 @@ def test_one_solver_serves_one_hinge_through_the_n_hinge_path():
     assert one.result.status == "ok" and n.result.success
     assert n.to_dict()["iae"] == pytest.approx(one.to_dict()["iae"], rel=1e-6)
     assert n.to_dict()["replay_iae"] == pytest.approx(one.to_dict()["replay_iae"], rel=1e-6)
+
+
+def test_controllers_with_the_same_torques_are_one_start():
+    u = np.ones((3, 1))
+    starts = bn.controller_starts({"smc": u, "oracle": u.copy(), "pd": -u})
+    assert [s.name for s in starts] == ["oracle+smc", "pd"]

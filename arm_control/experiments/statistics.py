@@ -59,8 +59,9 @@ def episode_records(
 
     Args:
         have: records already computed, by episode (a resumed comparison): a chunk whose
-            episodes are all there is not run again. A chunk is a pure function of the
-            scenario, the seed and its episodes, so the result is the same either way.
+            episodes are all there is not run again, unless `torques` asks for its
+            torques. A chunk is a pure function of the scenario, the seed and its
+            episodes, so the result is the same either way.
         on_records: called with each newly computed chunk's records (a checkpoint).
         workers: processes for the MPC's episodes (the batched laws use threads).
         ray: solve the MPC's episodes as Ray tasks (this process is connected to Ray).
@@ -83,7 +84,8 @@ def episode_records(
     size = CHUNK
     for lo in range(0, n, size):
         hi = min(n, lo + size)
-        if all(i in have for i in range(lo, hi)):
+        kept = all(i in have for i in range(lo, hi))
+        if kept and torques is None:
             out.extend(have[i] for i in range(lo, hi))
         else:
             chunk = eps.subset(slice(lo, hi))
@@ -92,14 +94,19 @@ def episode_records(
             law = factory.build(name, scenario, models, truth=truth, arms=arms)
             bt = run_batch(scenario, law, arms, threads=threads)
             if torques is not None:
+                # Run again where the records were kept (a resume): the limits' starts must
+                # be the same torques as a run without the cut, so the limits are the same.
                 _keep_torques(scenario, bt, chunk, grid_dt, torques)
-            new = [
-                _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
-                for b in range(len(chunk))
-            ]
-            if on_records is not None:
-                on_records(new)
-            out.extend(new)
+            if kept:
+                out.extend(have[i] for i in range(lo, hi))
+            else:
+                new = [
+                    _record(int(chunk.index[b]), bt.status[b], metrics_mod.of_trace(bt.arm(b)))
+                    for b in range(len(chunk))
+                ]
+                if on_records is not None:
+                    on_records(new)
+                out.extend(new)
         if progress is not None:
             progress(hi - lo)
     return out

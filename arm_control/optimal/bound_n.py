@@ -231,8 +231,18 @@ DEFAULT_STARTS = ("reference", "bang-bang")
 
 
 def controller_starts(torques: dict[str, np.ndarray] | None) -> list[Start]:
-    """A start per controller: its applied torques on the limit's grid (N, n), by name."""
-    return [Start(name, np.asarray(u, dtype=float)) for name, u in sorted((torques or {}).items())]
+    """A start per controller: its applied torques on the limit's grid (N, n), by name.
+    Controllers whose torques are the same to the bit (the SMC and the oracle on a
+    single hinge's nominal arm) are one start, named "smc+oracle": the same solve."""
+    starts: list[Start] = []
+    for name, u in sorted((torques or {}).items()):
+        a = np.asarray(u, dtype=float)
+        same = next((i for i, s in enumerate(starts) if np.array_equal(s.u, a)), None)
+        if same is None:
+            starts.append(Start(name, a))
+        else:
+            starts[same] = Start(f"{starts[same].name}+{name}", starts[same].u)
+    return starts
 
 
 def starts_key(key: str, torques: dict[str, np.ndarray] | None) -> str:
