@@ -234,15 +234,17 @@ def controller_starts(torques: dict[str, np.ndarray] | None) -> list[Start]:
     """A start per controller: its applied torques on the limit's grid (N, n), by name.
     Controllers whose torques are the same to the bit (the SMC and the oracle on a
     single hinge's nominal arm) are one start, named "smc+oracle": the same solve."""
-    starts: list[Start] = []
+    names: list[str] = []
+    arrays: list[np.ndarray] = []
     for name, u in sorted((torques or {}).items()):
         a = np.asarray(u, dtype=float)
-        same = next((i for i, s in enumerate(starts) if np.array_equal(s.u, a)), None)
+        same = next((i for i, b in enumerate(arrays) if np.array_equal(a, b)), None)
         if same is None:
-            starts.append(Start(name, a))
+            names.append(name)
+            arrays.append(a)
         else:
-            starts[same] = Start(f"{starts[same].name}+{name}", starts[same].u)
-    return starts
+            names[same] = f"{names[same]}+{name}"
+    return [Start(name, a) for name, a in zip(names, arrays, strict=True)]
 
 
 def starts_key(key: str, torques: dict[str, np.ndarray] | None) -> str:
