@@ -98,7 +98,7 @@ def _derivatives(ref: bn.JointSines) -> Any:
 
 
 def run(case: Case, horizon: float, nodes: int, expand: bool = False,
-        start: str = "reference") -> dict:  # fmt: skip
+        start: str = "reference", solver: str = "ipopt") -> dict:  # fmt: skip
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
     guess = {}
     if start == "reference":  # what `bound_n.of_arms` starts from
@@ -108,12 +108,12 @@ def run(case: Case, horizon: float, nodes: int, expand: bool = False,
         guess = {"u_guess": u, "x_guess": x}
     cpu = time.process_time()
     res = bn.solve(model, case.reference, horizon=horizon, control_dt=CONTROL_DT, q0=case.q0,
-                   nodes_per_interval=nodes, expand=expand, **guess)  # fmt: skip
+                   nodes_per_interval=nodes, expand=expand, solver=solver, **guess)  # fmt: skip
     cpu = time.process_time() - cpu
     replayed = bn.replay(model, case.reference, res.u, control_dt=CONTROL_DT, q0=case.q0)
     return {
         "model": case.file, "n": len(case.q0), "horizon_s": horizon, "nodes_per_interval": nodes,
-        "expand": expand, "start": start,
+        "expand": expand, "start": start, "solver": solver,
         "variables": res.sizes["variables"], "constraints": res.sizes["constraints"],
         "status": res.status, "iterations": res.iterations, "build_s": res.build_s,
         "solve_s": res.solve_s, "cpu_s": cpu, "iae": res.iae,
@@ -135,9 +135,30 @@ def main(argv: list[str] | None = None) -> int:
         help="the solver's start: the nodes on the reference (what the CLI does), the "
         "guessed torques rolled out, or both",
     )  # fmt: skip
+    parser.add_argument(
+        "--solvers",
+        default="ipopt",
+        metavar="A,B",
+        help="the NLP solvers to run side by side on each problem: ipopt, fatrop",
+    )
+    parser.add_argument(
+        "--horizons",
+        default=None,
+        metavar="N:S,...",
+        help="the horizon of each case by its number of joints, e.g. 1:10,2:10,7:0.5 "
+        "(a case not named is skipped)",
+    )
     args = parser.parse_args(argv)
+    solvers = tuple(args.solvers.split(","))
+    chosen = None
+    if args.horizons:
+        chosen = {int(k): float(v) for k, v in (x.split(":") for x in args.horizons.split(","))}
     rows, demand = [], {}
     for case in cases(args.quick):
+        if chosen is not None:
+            if len(case.q0) not in chosen:
+                continue
+            case = Case(case.file, case.reference, case.q0, (chosen[len(case.q0)],), case.nodes)
         model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
         tree = rb.hinge_tree(model)
         peak = peak_demand(model, case.reference, DEMAND_HORIZON)
@@ -148,14 +169,15 @@ def main(argv: list[str] | None = None) -> int:
         )
         layouts = (1, 10) if args.full else (case.nodes,)
         starts = ("reference", "rollout") if args.start == "both" else (args.start,)
-        runs = [(h, c, False, st) for h in case.horizons for c in layouts for st in starts]
+        runs = [(h, c, False, st, so) for h in case.horizons for c in layouts for st in starts
+                for so in solvers]  # fmt: skip
         if args.full:
-            runs += [(h, case.nodes, True, starts[0]) for h in case.horizons[:2]]
-        for horizon, nodes, expand, start in runs:
-            r = run(case, horizon, nodes, expand, start)
+            runs += [(h, case.nodes, True, starts[0], solvers[0]) for h in case.horizons[:2]]
+        for horizon, nodes, expand, start, solver in runs:
+            r = run(case, horizon, nodes, expand, start, solver)
             rows.append(r)
             print(
-                f"  horizon {horizon:>5} s, nodes/interval {nodes:>2}, from the {start}"
+                f"  {solver}: horizon {horizon:>5} s, nodes/interval {nodes:>2}, from the {start}"
                 f"{', expanded' if expand else ''}: {r['status']}, "
                 f"{r['iterations']} it, build {r['build_s']:.2f} s, "
                 f"solve {r['solve_s']:.2f} s (CPU {r['cpu_s']:.2f} s), IAE {r['iae']:.6g}, "

@@ -396,7 +396,7 @@ class Transcription:
     """
 
     def __init__(self, shooting: Shooting, n_u: int, intervals: int, nodes: int, weight: float,
-                 options: dict[str, Any], expand: bool):  # fmt: skip
+                 options: dict[str, Any], expand: bool, solver: str = "ipopt"):  # fmt: skip
         f = shooting.first
         self.shooting, self.n_u, self.intervals, self.nodes = shooting, n_u, intervals, nodes
         self.weight = weight
@@ -414,16 +414,22 @@ class Transcription:
         x_next = ca.horzcat(xs[:, 1:], w[rows * intervals :])
         held = us if c == 1 else ca.kron(us, ca.DM.ones(1, c))
         fx, fe = shooting.map(xs, held, ca.reshape(p, self.np, segs))
-        g = ca.vec(ca.vertcat(fx - x_next, fe - a + b))
+        # x_next - F: the gap-closing form fatrop's structure detection reads.
+        g = ca.vec(ca.vertcat(x_next - fx, fe - a + b))
         objective = ca.sum1(ca.sum2(a + b))
         # A signal stops IPOPT at its next iteration (see `interrupts`); the callback is
         # kept with the solver, as casadi holds no Python reference to it.
         self._stop = interrupts.ipopt_stop(int(w.numel()), int(g.numel()), int(p.numel()))
-        self.solver = ca.nlpsol(
-            "limit", "ipopt", {"x": w, "p": p, "f": objective, "g": g},
-            {"ipopt": options, "print_time": False, "error_on_fail": False,
-             "expand": bool(expand), **self._stop},
-        )  # fmt: skip
+        nlp = {"x": w, "p": p, "f": objective, "g": g}
+        common = {"print_time": False, "error_on_fail": False, "expand": bool(expand)}
+        if solver == "fatrop":  # measured against IPOPT only (scripts/bench_bound_n.py)
+            fatrop = {"print_level": 0, "tol": options.get("tol", 1e-8)}
+            self.solver = ca.nlpsol("limit", "fatrop", nlp, {
+                **common, "structure_detection": "auto", "fatrop": fatrop,
+                "equality": [True] * int(g.numel())})  # fmt: skip
+        else:
+            self.solver = ca.nlpsol("limit", "ipopt", nlp,
+                                    {"ipopt": options, **common, **self._stop})  # fmt: skip
         self.sizes = {"variables": int(w.numel()), "constraints": int(g.numel())}
 
     def held(self, u: np.ndarray) -> np.ndarray:
@@ -515,6 +521,8 @@ class Transcription:
             stats = self.solver.stats()
             status = str(stats.get("return_status", "unknown"))
             ok, w = bool(stats.get("success", False)), np.asarray(sol["x"]).reshape(-1)
+            if "return_status" not in stats:  # fatrop: 0 is success
+                ok = ok or stats.get("return_status", 0) == 0
             objective = float(sol["f"]) * self.weight
             iterations = int(stats.get("iter_count", -1))
         except RuntimeError as exc:  # casadi raises where IPOPT could not even start.
@@ -573,6 +581,7 @@ def solve(
     expand: bool = False,
     ipopt_options: dict[str, Any] | None = None,
     starts: Sequence[Start] | None = None,
+    solver: str = "ipopt",
 ) -> BoundN:
     """The least IAE over held torques within the motors' limits, by multiple shooting.
 
@@ -604,6 +613,9 @@ def solve(
         ipopt_options: passed to IPOPT over the defaults (IPOPT_OPTIONS, tol 1e-10).
         starts: solve from each of these (the NLP built once) and keep the best
             (`pick`); u_guess and x_guess are then ignored.
+        solver: "ipopt", or "fatrop" (casadi's structure-exploiting interior point, the
+            stage structure detected from the layout; measured, not the default: see
+            docs/limit.md). A signal stops fatrop only when it returns.
 
     Returns:
         The optimum, with IPOPT's status and every start's outcome.
@@ -667,7 +679,7 @@ def solve(
     # Raised as KeyboardInterrupt (the CLI's Terminated for SIGTERM) once IPOPT returned,
     # at the latest after the start that was running.
     with interrupts.held() as stopped:
-        nlp = Transcription(segment, n, intervals, c, m * h, options, expand)
+        nlp = Transcription(segment, n, intervals, c, m * h, options, expand, solver)
         build_s = time.perf_counter() - t_build
         x0 = np.concatenate([q0a, v0a])
         found: list[tuple[Start, Solution]] = []
