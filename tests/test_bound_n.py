@@ -110,3 +110,14 @@ def test_expanded_nlp_reaches_the_same_optimum():
     assert plain.success and expanded.success
     np.testing.assert_allclose(expanded.iae, plain.iae, rtol=1e-8)
     np.testing.assert_allclose(expanded.u, plain.u, atol=1e-5 * 14.0)
+
+
+def test_fatrop_solves_the_same_transcription_to_the_same_optimum():
+    # The bench's other solver (scripts/bench_bound_n.py --solvers ipopt,fatrop): the stage
+    # structure detected from the layout, the optimum IPOPT's to its tolerance.
+    model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
+    ipopt = bn.solve(model, REFERENCE, horizon=0.1, control_dt=0.01, q0=Q0)
+    fatrop = bn.solve(model, REFERENCE, horizon=0.1, control_dt=0.01, q0=Q0, solver="fatrop",
+                      ipopt_options={"tol": 1e-8})  # fmt: skip
+    assert ipopt.success and fatrop.success
+    np.testing.assert_allclose(fatrop.iae, ipopt.iae, rtol=1e-5)
