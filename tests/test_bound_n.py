@@ -118,3 +118,14 @@ def test_a_replay_mujoco_resets_is_refused_not_counted():
     model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
     with pytest.raises(ModelError, match=r"bad state at t = 0\.0000 s in the replay"):
         bn.replay(model, REFERENCE, np.zeros((3, 2)), control_dt=0.01, q0=Q0, v0=[0.0, 1e300])
+
+
+def test_fatrop_solves_the_same_transcription_to_the_same_optimum():
+    # The bench's other solver (scripts/bench_bound_n.py --solvers ipopt,fatrop): the stage
+    # structure detected from the layout, the optimum IPOPT's to its tolerance.
+    model = mujoco.MjModel.from_xml_path(str(TWO_LINK))
+    ipopt = bn.solve(model, REFERENCE, horizon=0.1, control_dt=0.01, q0=Q0)
+    fatrop = bn.solve(model, REFERENCE, horizon=0.1, control_dt=0.01, q0=Q0, solver="fatrop",
+                      ipopt_options={"tol": 1e-8})  # fmt: skip
+    assert ipopt.success and fatrop.success
+    np.testing.assert_allclose(fatrop.iae, ipopt.iae, rtol=1e-5)
