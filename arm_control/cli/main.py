@@ -360,6 +360,11 @@ def _exit_now(code: int) -> None:
     """
     import atexit
 
+    # The solve pool's workers are otherwise ended by concurrent.futures at the
+    # interpreter's shutdown, which os._exit skips: killed here (they hold nothing).
+    solves = sys.modules.get("arm_control.optimal.solves")
+    if solves is not None:
+        solves.kill()
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:

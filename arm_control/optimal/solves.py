@@ -188,6 +188,11 @@ def shutdown() -> None:
     _POOL.shutdown()
 
 
+def kill() -> None:
+    """Kill this process's workers now, whatever they run (for an exit after a signal)."""
+    _POOL.kill()
+
+
 def run_tasks(
     fn: Callable[..., Any],
     tasks: Sequence[tuple[Any, ...]],
