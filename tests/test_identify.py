@@ -221,7 +221,12 @@ def test_cli_writes_weights_json_and_plot(tmp_path, capsys):
     assert cli.main([*args, "--force"]) == 0
 
 
-def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, capsys, interrupt_at):
+def test_ctrl_c_in_the_search_writes_the_weights_and_json_and_names_the_plot(
+    tmp_path, capsys, interrupt_at
+):
+    # The plot of an interrupted search is not drawn: it takes 4-5 s (matplotlib imported
+    # already, at load 9), and an exit after a signal must come within 2 s (issue 24,
+    # defect 13). The JSON lists it as not written; the weights and the JSON are written.
     interrupt_at(identify.Objective, "__call__", 5)  # at the fourth generation
     out, js, png = tmp_path / "w.safetensors", tmp_path / "r.json", tmp_path / "p.png"
     args = [
@@ -243,7 +248,7 @@ def test_ctrl_c_in_the_search_still_writes_every_output(tmp_path, capsys, interr
     report = json.loads(js.read_text())
     assert report["status"] == "interrupted" and report["generations"] == 3
     assert weights.metadata(out)["status"] == "interrupted"
-    assert png.is_file()
+    assert report["not_written"] == [f"--plot {png}"] and not png.exists()
 
 
 def test_cli_bad_option_is_one_line_and_exit_2(capsys):
