@@ -635,3 +635,17 @@ def test_make_vec_on_two_links_with_drawn_episodes(mode):
             assert info["torque"].shape == (2, 2)
     finally:
         envs.close()
+
+
+@pytest.mark.parametrize("tick", [0, 5])
+def test_a_state_mujoco_resets_ends_the_episode_at_that_tick(tick):
+    # A velocity past mjMAXVAL: MuJoCo warns and resets the arm (its clock too) by itself.
+    env = TrackingEnv(_short(TWO, 0.05))
+    env.reset()
+    for _ in range(tick):
+        env.step(np.zeros(2))
+    env._plant.data.qvel[:] = 1e11
+    obs, _, term, trunc, info = env.step(np.zeros(2))
+    assert term and not trunc and info["reason"] == "MuJoCo flagged a bad state and reset it"
+    assert info["t"] == pytest.approx((tick + 1) * env.dt)
+    assert env.observation_space.contains(obs)
