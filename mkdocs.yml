@@ -35,6 +35,7 @@ nav:
   - The physical limit: limit.md
   - Plan, then track: plan.md
   - The command line: cli.md
+  - The Gymnasium environment: gymnasium.md
   - Performance: performance.md
   - Reliability:
       - Outputs, errors and interrupts: reliability.md
