@@ -588,6 +588,9 @@ class _FakeViewer:
         import mujoco.viewer
 
         monkeypatch.setenv("DISPLAY", ":99")
+        # A display that opens: the probe of a real one (a child opening GLFW) is the
+        # viewer's own test's business.
+        monkeypatch.setattr("arm_control.outputs.viewer.check_display", lambda: None)
         monkeypatch.setattr(mujoco.viewer, "launch_passive", self.handle)
         monkeypatch.setattr("arm_control.outputs.video.add_ghost", lambda *a: None)
         return self.shown

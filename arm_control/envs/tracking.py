@@ -176,11 +176,10 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
 
             try:
                 viewer.check_display()
-            except OptionError:
-                raise OptionError(
-                    'render_mode="human" needs a display (DISPLAY is not set); use '
-                    '"rgb_array" here, or run under xvfb-run'
-                ) from None
+            except OptionError as exc:
+                # The viewer's reason (no display, or one that does not open), for this env.
+                why = str(exc).replace("--viewer", 'render_mode="human"', 1)
+                raise OptionError(f'{why}; render_mode="rgb_array" renders without one') from None
         if family not in FAMILIES:
             raise OptionError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
         self.decimation = checks.integer(decimation, "decimation", minimum=1, error=OptionError)
