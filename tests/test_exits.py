@@ -392,6 +392,7 @@ class _FakeViewer:
         import mujoco
 
         self.user_scn = mujoco.MjvScene(model, maxgeom=100)
+        self.cam = mujoco.MjvCamera()  # aimed by the viewer as the real handle's is
         self.calls, self.n_cut, self.cut_close = 0, n_cut, cut_close
 
     def is_running(self) -> bool:

@@ -547,3 +547,27 @@ def test_a_start_no_run_can_begin_from_is_refused_at_load(default, initial, mess
         default.replace(initial=initial)
     # The edge is a start a run can begin from.
     default.replace(initial={"theta": 100.0, "omega": 2e5})
+
+
+@pytest.mark.parametrize("after", [0.3, 0.7])
+def test_a_signal_from_outside_while_mujoco_steps_interrupts_the_run_and_never_diverges_it(
+    default, after
+):
+    # A real SIGINT sent while mj_step runs: Python raises it as the control callback is
+    # entered, before the callback's own try, where ctypes dropped it; the tick went
+    # uncounted and the run was reported as diverged ("MuJoCo reset the simulation").
+    import os
+    import signal
+    import threading
+
+    sc = default.replace(run={"duration": 500.0})
+    timer = threading.Timer(after, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(loop.Interrupted) as got:
+            loop.simulate(sc, PD(sc.controller.pd))
+    finally:
+        timer.cancel()
+    tr = got.value.trace
+    assert tr.status == "interrupted" and tr.reason is None and 0 < len(tr.t) < 500_000
+    assert_allclose(tr.t, np.arange(len(tr.t)) * sc.run.control_dt, atol=1e-9)

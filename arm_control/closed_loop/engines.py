@@ -25,6 +25,7 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
+from arm_control import interrupts
 from arm_control.closed_loop.arms import Arms, Plan
 from arm_control.control.ops import FLOAT
 from arm_control.errors import OptionError
@@ -295,7 +296,12 @@ class MujocoSingle:
         callback = self.callbacks.get(chunked)
         if callback is None:
             callback = self.callbacks[chunked] = self._callback(chunked)
-        with control_callback(callback):
+        # Ctrl-C and SIGTERM are acted on when the stretch is over, never inside it: Python
+        # may raise a signal's exception as the callback is entered, before its own `try`,
+        # where ctypes drops it, the tick goes uncounted and MuJoCo steps on (a run cut so
+        # was reported as diverged, "MuJoCo reset the simulation"). A stretch is a few
+        # milliseconds to a few tens of them.
+        with interrupts.held(), control_callback(callback):
             if lo == 0 and hi > 0:
                 # Tick 0 on its own: MuJoCo resets a bad initial state (not finite, or past
                 # mjMAXVAL) in the first step, to its reset state at t = 0, which no clock
