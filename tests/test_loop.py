@@ -571,3 +571,10 @@ def test_a_signal_from_outside_while_mujoco_steps_interrupts_the_run_and_never_d
     tr = got.value.trace
     assert tr.status == "interrupted" and tr.reason is None and 0 < len(tr.t) < 500_000
     assert_allclose(tr.t, np.arange(len(tr.t)) * sc.run.control_dt, atol=1e-9)
+
+
+def test_the_lost_arm_rule_takes_a_run_of_no_tick():
+    # A run cut before its first tick (Ctrl-C while afsmc_plan's planner was built) has an
+    # empty error: "cannot reshape array of size 0" came out of the rule.
+    for shape in [(0,), (0, 1), (0, 3), (5, 2)]:
+        assert loop.lost_tick(np.zeros(shape), 0.001) is None

@@ -88,10 +88,10 @@ def lost_tick(error: Any, dt: float) -> int | None:
         (rounded to ticks) ending at tick k, the first such k; None if there is none.
     """
     e = np.asarray(error, dtype=float)
-    beyond = (np.abs(e.reshape(e.shape[0], -1)) > LOST_ERROR).astype(np.int64)
     hold = max(1, round(LOST_TIME / dt))
-    if beyond.shape[0] < hold:
-        return None
+    if e.ndim == 0 or e.shape[0] < hold:
+        return None  # too short to hold (a run cut at its start has no tick at all)
+    beyond = (np.abs(e.reshape(e.shape[0], -1)) > LOST_ERROR).astype(np.int64)
     # The ticks beyond the band in each window of `hold` ticks, from a running count.
     count = np.cumsum(beyond, axis=0)
     window = count[hold - 1 :] - np.vstack(
@@ -678,7 +678,7 @@ def run_batch(
     for arm in range(B):
         if health.reason[arm] is None:
             m = int(health.done[arm])
-            k = lost_tick(theta[:m, arm].reshape(m, -1) - xd[:m].reshape(m, -1), p.dt)
+            k = lost_tick(theta[:m, arm] - xd[:m].reshape(theta[:m, arm].shape), p.dt)
             if k is not None:
                 health.done[arm], health.reason[arm] = k + 1, LOST_RULE
     status = ["diverged" if r else ("interrupted" if interrupted else "ok") for r in health.reason]
