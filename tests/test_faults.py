@@ -1107,6 +1107,10 @@ def test_20c_the_interrupt_mechanism_stops_a_solve_in_c_and_raises_after_it():
     from arm_control.scenario import spec
 
     problem = bound.problem_of(spec.load(None))
+    # Built once (the NLP is kept per process), so the signal lands in IPOPT's iterations:
+    # the build is one C++ call that no signal reaches, which is why every command line
+    # solve runs in a worker the signal kills (tests/test_limit_signals.py).
+    bound.solve(problem)
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
     start = time.monotonic()
     timer.start()
