@@ -17,6 +17,7 @@ threads calls on an interrupt.
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import os
 import signal
@@ -121,6 +122,34 @@ def recorded() -> Iterator[list[int]]:
     finally:
         for s, handler in before.items():
             signal.signal(s, signal.SIG_DFL if handler is None else handler)
+
+
+@contextlib.contextmanager
+def deadline(seconds: float) -> Iterator[None]:
+    """The block raises KeyboardInterrupt once `seconds` have passed (in the main thread
+    only; elsewhere it runs as it is): for a clean-up after an interrupt that is worth
+    having but must not hold the exit past its 2 s, e.g. an interrupted run's recording.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    lock = threading.Lock()
+    active = [True]
+
+    def expire() -> None:
+        with lock:
+            if active[0]:
+                _thread.interrupt_main(signal.SIGINT)
+
+    timer = threading.Timer(max(seconds, 0.0), expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        with lock:
+            active[0] = False
+        timer.cancel()
 
 
 def quit_at_start(name: str) -> Callable[[int, FrameType | None], None]:

@@ -1087,11 +1087,6 @@ def test_20_a_signal_inside_the_bound_solve_is_an_interrupt_not_a_failure(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
-@pytest.mark.xfail(
-    reason="a known miss: the demo stopped inside a limit's worker took 5.2 s from the signal "
-    "to its return here, past the 2 s asked (issue 24, defect 13); runs/latest/ is kept",
-    strict=False,
-)
 def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, signal_inside, sig):
     from arm_control.optimal import solves
 
@@ -1103,6 +1098,21 @@ def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, si
     inside.check(code, sig, err)
     assert sorted(p.name for p in latest.iterdir()) == ["report.md"]
     assert (latest / "report.md").read_text() == "the last demo\n"
+
+
+def test_20e_a_deadline_cuts_its_block_on_time_and_never_after_it():
+    """`interrupts.deadline`: the block is stopped at its time, and a block that ends first
+    leaves no interrupt behind (the timer is cancelled, not fired later)."""
+    from arm_control import interrupts
+
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), interrupts.deadline(0.2):
+        while time.monotonic() - start < 5.0:
+            time.sleep(0.01)
+    assert 0.2 <= time.monotonic() - start < 0.5
+    with interrupts.deadline(0.1):
+        pass
+    time.sleep(0.3)  # a timer left armed would raise here
 
 
 def test_20c_the_interrupt_mechanism_stops_a_solve_in_c_and_raises_after_it():
@@ -1634,18 +1644,22 @@ def test_30b_a_signal_while_ray_starts_ends_the_sweep_and_leaves_no_process(tmp_
         assert not left, f"Ray processes left behind: {left}"
 
 
-def _solve_in_a_worker(n: int) -> int:
-    """In a pool's worker: n bound solves (seconds each), each inside interrupts.held."""
+def _solve_in_a_worker(n: int, built: str) -> int:
+    """In a pool's worker: n bound solves (seconds each), each inside interrupts.held; the
+    file `built` is made once the NLP is built (a C++ call no signal reaches) and solved
+    once, so that what follows is IPOPT iterating."""
     from arm_control.optimal import bound
     from arm_control.scenario import spec
 
     problem = bound.problem_of(spec.load(None))
+    bound.solve(problem)
+    Path(built).touch()
     for _ in range(n):
         bound.solve(problem)
     return os.getpid()
 
 
-def test_20d_a_pools_worker_stops_its_solve_when_the_parent_asks():
+def test_20d_a_pools_worker_stops_its_solve_when_the_parent_asks(tmp_path):
     """The pattern for solves in worker processes: the parent's stop_workers sends SIGINT,
     the worker's IPOPT stops at its next iteration and the task ends in KeyboardInterrupt."""
     import concurrent.futures
@@ -1653,10 +1667,15 @@ def test_20d_a_pools_worker_stops_its_solve_when_the_parent_asks():
 
     from arm_control import interrupts
 
+    built = tmp_path / "built"
     ctx = multiprocessing.get_context("fork")
     with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
-        future = pool.submit(_solve_in_a_worker, 50)
-        time.sleep(1.5)
+        future = pool.submit(_solve_in_a_worker, 50, str(built))
+        # Timed from IPOPT's iterations, not from the build (seconds on a loaded machine).
+        waited = time.monotonic()
+        while not built.exists() and not future.done() and time.monotonic() - waited < 120:
+            time.sleep(0.05)
+        time.sleep(0.3)
         assert not future.done()
         pids = list(pool._processes)  # the pool's workers
         sent = time.monotonic()

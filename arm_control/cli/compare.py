@@ -268,11 +268,17 @@ def write_folder(
     return [p.name for p in written]
 
 
+#: The seconds an interrupted comparison's recording may take (of the 2 s an exit may):
+#: past them the `.partial` folder has its JSON and report but no compare.rrd.
+PARTIAL_RRD_S = 1.2
+
+
 def write_partial(cmp: Comparison, folder: Path, rrd: bool) -> list[str]:
     """What an interrupted comparison finished, into `folder` (its `<out>.partial`), within
     the 2 s an exit may take: the JSON and the report first, with the signals held
-    (milliseconds), then the recording, which a second signal stops. No figures: drawing
-    them takes seconds."""
+    (milliseconds), then the recording, which a second signal stops, and so does the end
+    of its PARTIAL_RRD_S (it is written whole or not at all). No figures: drawing them
+    takes seconds."""
     with files.signals_held():
         written = [common.write_json(folder / "metrics.json", cmp.result).name]
         written.append(_write_report(cmp, folder))
@@ -280,7 +286,8 @@ def write_partial(cmp: Comparison, folder: Path, rrd: bool) -> list[str]:
     if rrd and traces:
         from arm_control.outputs import recording
 
-        with contextlib.suppress(KeyboardInterrupt):  # the exit says interrupted anyway
+        # The exit says interrupted anyway; the runs are in metrics.json.
+        with contextlib.suppress(KeyboardInterrupt), interrupts.deadline(PARTIAL_RRD_S):
             written.append(recording.write_rrd(folder / "compare.rrd", cmp.runs).name)
     return written
 
