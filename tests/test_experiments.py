@@ -150,25 +150,28 @@ def test_the_plan_block_renders_a_miss_as_a_miss():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="a known miss: docs/results/compare.json predates the multi-start limit of this "
-    "build and failed this check here; it must be regenerated (scripts/update_readme.py)",
-    strict=False,
-)
 def test_the_committed_single_seed_ladder_and_bounds_are_what_compare_computes(full):
     _, committed = _committed()
+    wrong = []
     for key in ("scenarios", "ablation"):
         for s, row in committed[key].items():
             for c, m in row.items():
                 for k, v in m.items():
                     got = full[key][s][c][k]
-                    if isinstance(v, float):
-                        assert got == pytest.approx(v, rel=0, abs=1e-9), (key, s, c, k)
+                    if k == "iae_over_bound":
+                        # A ratio to the limit, which IPOPT gives to its own tolerance (below).
+                        same = got == pytest.approx(v, rel=1e-6)
+                    elif isinstance(v, float):
+                        same = got == pytest.approx(v, rel=0, abs=1e-9)
                     else:
-                        assert got == v, (key, s, c, k)
+                        same = got == v
+                    if not same:
+                        wrong.append((key, s, c, k, v, got))
     for s, b in committed["bound"].items():
         # IPOPT is deterministic here; the tolerance only absorbs another CPU's rounding.
-        assert full["bound"][s]["iae"] == pytest.approx(b["iae"], rel=1e-6), s
+        if full["bound"][s]["iae"] != pytest.approx(b["iae"], rel=1e-6):
+            wrong.append(("bound", s, "iae", b["iae"], full["bound"][s]["iae"]))
+    assert not wrong, "committed != computed:\n" + "\n".join(map(str, wrong))
 
 
 @pytest.mark.slow

@@ -46,6 +46,7 @@ Where (the `address`)
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import os
 import re
@@ -67,6 +68,8 @@ from arm_control.experiments.sweep import ChunkResult, Sweep, SweepSpec
 
 #: Reruns of a chunk whose worker was lost or which raised one of RETRY_EXCEPTIONS.
 MAX_RETRIES = 3
+#: The longest a wait for chunks runs before Python sees a pending Ctrl-C (s).
+WAIT_SLICE_S = 0.1
 #: The exceptions of a chunk that are the machine's trouble (a full disk, a dropped
 #: connection, memory taken by a neighbour), and so worth a rerun. No ArmControlError is one.
 RETRY_EXCEPTIONS: tuple[type[BaseException], ...] = (OSError, MemoryError)
@@ -244,6 +247,9 @@ def _connect(
                 runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
                 **quiet,
             )
+            # ray.shutdown imports ray.dag (a fifth of a second): now, not in an exit.
+            with contextlib.suppress(ImportError):
+                importlib.import_module("ray.dag")
         else:
             ray.init(address=address, runtime_env=runtime_env, **quiet)
     except (ConnectionError, ValueError, RuntimeError) as exc:
@@ -343,7 +349,11 @@ def _run_tasks(
         while pending:
             # Block for the first to finish, then take all that have: ray.wait costs about
             # 1 us per pending task, so a pass per batch of finished ones, not per chunk.
-            ready, pending = ray.wait(pending, num_returns=1)
+            # In slices: a Ctrl-C is seen only when ray.wait returns (about once a second
+            # without a timeout), and the exit has 2 s, of which Ray's shutdown takes most.
+            ready, pending = ray.wait(pending, num_returns=1, timeout=WAIT_SLICE_S)
+            if not ready:
+                continue
             if pending:
                 more, pending = ray.wait(pending, num_returns=len(pending), timeout=0)
                 ready += more
