@@ -214,12 +214,9 @@ def test_episodes_of_an_n_hinge_arm_draw_each_link_and_joint():
     _batch_is_each_arm_alone(sc, "smc", arms)
 
 
-@pytest.mark.parametrize("name", ["afsmc_plan"])
-def test_single_hinge_laws_refuse_an_n_hinge_arm_in_one_line(name):
-    sc = _scene("two_link_scene.xml")
-    models = factory.Models(None, "physical", arm=MujocoArm(sc.model_path))
-    with pytest.raises(OptionError, match=f"{name} does not run yet on an arm of n = 2"):
-        factory.build(name, sc, models)
+def test_every_law_builds_on_an_n_hinge_arm():
+    # afsmc_plan, the last law that was one hinge's only, runs on n (tests/test_plan_n.py).
+    assert factory.JOINT_LAWS == factory.CONTROLLERS
 
 
 def test_a_sweep_of_an_n_hinge_arm_runs_and_resumes(tmp_path, capsys):

@@ -365,13 +365,14 @@ def build(
     raise OptionError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
 
 
-#: The laws whose model is the single hinge's eq. (30) (smc, oracle: an n-hinge arm's is
-#: its rigid body, `_build_joints`) or that run on one hinge only (mpc, afsmc_plan). The
-#: network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for any n.
+#: The laws built otherwise on an arm of n > 1 hinges (`_build_joints`): those whose model
+#: is the single hinge's eq. (30) (smc, oracle: an n-hinge arm's is its rigid body), and
+#: the optimisers (mpc, afsmc_plan), whose bound is each motor's within the network's
+#: levels. The network laws (nnsmc_no_de, nnsmc, afsmc and the ablation) are the same for
+#: any n.
 ONE_HINGE_LAWS = ("smc", "oracle", "mpc", "afsmc_plan")
-#: The laws an arm of n > 1 hinges runs (the network laws and the MPC on its identified
-#: network, and the coupled AFSMC).
-JOINT_LAWS = tuple(name for name in CONTROLLERS if name != "afsmc_plan")
+#: The laws an arm of n > 1 hinges runs: every one.
+JOINT_LAWS = CONTROLLERS
 
 
 def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | None) -> Law:
@@ -397,6 +398,22 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
         est = models.network("trained")
         model = network_model(est, arm.umax)  # type: ignore[arg-type]
         return MPC(model, scenario.reference, gains.mpc, joint_gains(gains.smc, arm.n_joints))
+    if name == "afsmc_plan":
+        from arm_control.optimal.mpc import network_model
+        from arm_control.optimal.plan import AFSMCPlan
+
+        # The plan on the network's coupled model under each joint's learned level within
+        # its motor's limit (the n-joint MPC's bound), tracked by the coupled AFSMC (on
+        # two links the decentralised one lost the elbow's plan by up to 1.9 rad, 24 times
+        # the limit offline over 2 s, against 2.4 coupled: docs/plan.md). Its problem
+        # steps as the MPC's prediction does ([controller.mpc] rate / substeps): with
+        # every 1 ms tick in it a solve took seconds on two links.
+        est = models.network("trained")
+        bound = network_model(est, arm.umax).u_max  # type: ignore[arg-type]
+        step = gains.mpc.rate / gains.mpc.substeps
+        return AFSMCPlan(gains.afsmc_plan, gains.afsmc, est, scenario.reference,
+                         scenario.run.duration, u_max=bound, coupled=True,
+                         step=step)  # fmt: skip
     raise OptionError(
         f"{name} does not run yet on an arm of n = {arm.n_joints} hinges ({arm.path.name}); "
         f"the laws that do: {', '.join(JOINT_LAWS)}"

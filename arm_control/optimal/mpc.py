@@ -283,7 +283,8 @@ class MPC(Law):
         for _ in range(m):
             xs = self._substep(xs, u, kappa, d)[0]
         self._interval = ca.Function("F", [x, u, kappa, d], [xs])
-        self._rollouts: dict[int, Any] = {}  # the substep accumulated over J steps, by J
+        self._rollouts: dict[Any, Any] = {}  # the substep accumulated over J steps, by J
+        self._fine: dict[int, Any] = {}  # `_step_at` of the rollouts at other substeps
         interval = self._interval.map(n)
 
         # Small problems on SX: the mapped interval is expanded into one scalar graph, whose
@@ -355,11 +356,27 @@ class MPC(Law):
         self._ubg = np.r_[np.zeros(2 * nj + 2 * nj * n), inf, inf]
         self._n, self._nx = n, nx
 
-    def _kappa(self, x: np.ndarray) -> np.ndarray:
-        """K = (I - h df/dqd)^-1 at the state x (2n,), (n, n)."""
+    def _kappa(self, x: np.ndarray, h: float | None = None) -> np.ndarray:
+        """K = (I - h df/dqd)^-1 at the state x (2n,), (n, n); h the prediction's step
+        unless given."""
         J = np.asarray(self._jacobian(x), dtype=np.float64).reshape(self.joints, self.joints)
         # One joint: 1 / (1 - h df/domega) to the bit (LAPACK's inverse of a 1 x 1 divides).
-        return np.linalg.inv(np.eye(self.joints) - self._h * J)
+        return np.linalg.inv(np.eye(self.joints) - (self._h if h is None else h) * J)
+
+    def _step_at(self, h: float) -> Any:
+        """The prediction's semi-implicit Euler step (`_substep`) at another step h (s)."""
+        import casadi as ca
+
+        nj = self.joints
+        x, u = ca.SX.sym("x", 2 * nj), ca.SX.sym("u", nj)
+        kappa, d = ca.SX.sym("kappa", nj, nj), ca.SX.sym("d", nj)
+        q, qd = x[:nj], x[nj:]
+        f, G = self.model.dynamics(q, qd)
+        acc = f + ca.mtimes(G, u) + d
+        omega = qd + ca.mtimes(kappa, h * acc)
+        return ca.Function(
+            "step", [x, u, kappa, d], [ca.vertcat(q + h * omega, omega), ca.mtimes(kappa, acc)]
+        )
 
     def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
         """Start a run at control interval `dt` (s): one arm, on Python floats for one
@@ -526,7 +543,12 @@ class MPC(Law):
         return stats["return_status"] in _SOLVED
 
     def rollout(
-        self, theta: Any, omega: Any, u: np.ndarray, offset: np.ndarray | None = None
+        self,
+        theta: Any,
+        omega: Any,
+        u: np.ndarray,
+        offset: np.ndarray | None = None,
+        substeps: int | None = None,
     ) -> np.ndarray:
         """The model's states and accelerations at every substep under controls u.
 
@@ -534,12 +556,15 @@ class MPC(Law):
             theta, omega: rad, rad/s: the start (floats, or (n,)).
             u: N m, (J,) for one joint or (J, n): one control per interval of `gains.rate`.
             offset: rad/s^2, like u: the acceleration offset of each interval; zeros if None.
+            substeps: Euler steps per interval of the rollout (the same step, finer: e.g.
+                one per control tick); `gains.substeps` when None.
 
         Returns:
             (J substeps + 1, 3 n): q, qd and the acceleration taken from each node (the
             last row's acceleration repeats the one before it).
         """
-        m, nj = self.gains.substeps, self.joints
+        nj = self.joints
+        m = self.gains.substeps if substeps is None else substeps
         u = np.repeat(np.asarray(u, dtype=np.float64).reshape(-1, nj), m, axis=0)
         d = (
             np.zeros_like(u)
@@ -547,10 +572,19 @@ class MPC(Law):
             else np.repeat(np.asarray(offset, float).reshape(-1, nj), m, axis=0)
         )
         x0 = self._state(theta, omega)
-        kappa = self._kappa(x0)
-        steps = self._rollouts.get(len(u))
+        if m == self.gains.substeps:
+            kappa = self._kappa(x0)
+            key: Any = len(u)
+            step = self._substep
+        else:
+            h = self.gains.rate / m
+            kappa, key = self._kappa(x0, h), (m, len(u))
+            if m not in self._fine:
+                self._fine[m] = self._step_at(h)
+            step = self._fine[m]
+        steps = self._rollouts.get(key)
         if steps is None:
-            steps = self._rollouts[len(u)] = self._substep.mapaccum(len(u))
+            steps = self._rollouts[key] = step.mapaccum(len(u))
         xs, acc = steps(x0, u.T, kappa, d.T)
         xs, acc = np.asarray(xs), np.asarray(acc)
         out = np.empty((len(u) + 1, 3 * nj))

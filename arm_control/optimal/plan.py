@@ -46,6 +46,7 @@ from arm_control.control.gains import (  # noqa: F401  (re-exported)
     whole_intervals,
 )
 from arm_control.control.law import Law
+from arm_control.control.smc import apply_input
 from arm_control.optimal.mpc import MPC, EstimatorModel, MPCGains
 from arm_control.signals.reference import ReferenceSpec
 
@@ -54,23 +55,33 @@ class Plan:
     """The plan at the control rate: theta_p, omega_p, x_ddot_p and u_p at every tick.
 
     Attributes:
-        theta, omega, acc, u: (T,) arrays, NaN where nothing was planned.
+        theta, omega, acc, u: (T,) arrays for one joint, (T, n) for n, NaN where nothing
+            was planned.
     """
 
-    def __init__(self, ticks: int):
-        self.theta = np.full(ticks, np.nan)
-        self.omega = np.full(ticks, np.nan)
-        self.acc = np.full(ticks, np.nan)
-        self.u = np.full(ticks, np.nan)
+    def __init__(self, ticks: int, joints: int = 1):
+        shape = ticks if joints == 1 else (ticks, joints)
+        self.joints = joints
+        self.theta = np.full(shape, np.nan)
+        self.omega = np.full(shape, np.nan)
+        self.acc = np.full(shape, np.nan)
+        self.u = np.full(shape, np.nan)
 
     def write(self, k: int, rows: np.ndarray, u: np.ndarray) -> None:
-        """Ticks k, k + 1, ... from a rollout's rows (theta, omega, acc) and controls u."""
+        """Ticks k, k + 1, ... from a rollout's rows (theta, omega, acc: n columns each) and
+        controls u ((J,) or (J, n))."""
         n = min(len(self.theta) - k, len(u))
         if n <= 0:
             return
-        self.theta[k : k + n] = rows[:n, 0]
-        self.omega[k : k + n] = rows[:n, 1]
-        self.acc[k : k + n] = rows[:n, 2]
+        j = self.joints
+        if j == 1:
+            self.theta[k : k + n] = rows[:n, 0]
+            self.omega[k : k + n] = rows[:n, 1]
+            self.acc[k : k + n] = rows[:n, 2]
+        else:
+            self.theta[k : k + n] = rows[:n, :j]
+            self.omega[k : k + n] = rows[:n, j : 2 * j]
+            self.acc[k : k + n] = rows[:n, 2 * j : 3 * j]
         self.u[k : k + n] = u[:n]
 
 
@@ -78,11 +89,16 @@ class Planner:
     """Plans on a prediction model: the MPC's problem over the whole run or a horizon.
 
     Args:
-        model: the network with its learned saturation level (`mpc.network_model`).
+        model: the network with its learned saturation level (`mpc.network_model`): one
+            joint or n, whose coupled model x_ddot = f_hat + G_hat u the plan is solved on,
+            under each joint's bound.
         reference: the known reference.
         duration: s, the run's length (the offline plan covers it).
-        dt: s, the control interval (the plan's substep, so its rollout has every tick).
+        dt: s, the control interval: the rollout's step, so that the plan has every tick.
         gains: the settings.
+        step: s, the Euler step of the optimal control problem (a whole fraction of
+            `gains.rate`); dt when None (the single hinge's plan: every tick in the
+            problem too). The rollout is always at dt.
     """
 
     def __init__(
@@ -92,12 +108,26 @@ class Planner:
         duration: float,
         dt: float,
         gains: PlanGains,
+        step: float | None = None,
     ):
         self.gains = gains
-        self.u_max = float(model.u_max)
+        self.joints = int(model.joints)
+        # N m: a float on one joint, (n,) on n.
+        self.u_max: Any = (
+            float(model.u_max) if self.joints == 1 else np.asarray(model.u_max, dtype=float)
+        )
         self.dt = dt
-        substeps = whole_intervals(gains.rate, dt, "PlanGains.rate (as a multiple of control_dt)")
-        self.ticks_per_interval = substeps
+        ticks = whole_intervals(gains.rate, dt, "PlanGains.rate (as a multiple of control_dt)")
+        self.ticks_per_interval = ticks
+        substeps = (
+            ticks
+            if step is None
+            else whole_intervals(
+                gains.rate, step, "PlanGains.rate (as a multiple of the plan's step)"
+            )
+        )
+        # The rollout at every tick: the problem's own substeps, or finer.
+        self._rollout_substeps = None if substeps == ticks else ticks
         self.offline_intervals = max(1, math.ceil(duration / gains.rate - 1e-9))
         common = MPCGains(
             horizon=gains.rate, rate=gains.rate, substeps=substeps, tol=gains.tol, du_weight=0.0
@@ -118,44 +148,52 @@ class Planner:
         self,
         solver: MPC,
         t: float,
-        theta: float,
-        omega: float,
+        theta: Any,
+        omega: Any,
         *,
-        u_now: float,
-        v_fa: float = 0.0,
+        u_now: Any,
+        v_fa: Any = 0.0,
         predicted: Any = None,
         decay: float = 0.0,
-        margin: float = 0.0,
+        margin: Any = 0.0,
         shift: int = 1,
     ) -> tuple[bool, np.ndarray, np.ndarray]:
-        """One plan from the measured (theta, omega) at t.
+        """One plan from the measured (theta, omega) at t (floats, or (n,) on n joints).
 
         Args:
             solver: `offline` or `receding`.
-            u_now: N m, the plan's control held now (the smoothness term's start).
-            v_fa: rad/s^2, the disturbance estimate held over the plan.
+            u_now: N m, the plan's control held now (the smoothness term's start): a
+                float, or (n,).
+            v_fa: rad/s^2, the disturbance estimate held over the plan (a float, or (n,)).
             predicted: a function of time (s, (N,)) giving the disturbance estimate,
-                rad/s^2, at each interval's middle; replaces v_fa when given.
+                rad/s^2, at each interval's middle ((N,), or (N, n)); replaces v_fa when given.
             decay: s, the estimate's weight decays as exp(-tau / decay) over the plan; 0: held.
-            margin: N m, the torque left to the inner loop: the plan's bound is a - margin.
+            margin: N m, the torque left to the inner loop: the plan's bound is a - margin
+                (a float, or (n,): each joint's).
             shift: intervals since this solver's last plan (its warm start).
 
         Returns:
-            (solved, rows, u): the rollout's (theta, omega, acc) at every tick and the
-            control of every tick.
+            (solved, rows, u): the rollout's (theta, omega, acc) at every tick ((T, 3) or
+            (T, 3 n)) and the control of every tick ((T,) or (T, n)).
         """
         n = solver.gains.intervals
+        decays = np.exp(-solver.gains.rate * np.arange(n) / decay) if decay > 0 else None
         if predicted is not None:
             offset = np.asarray(predicted(t + solver.gains.rate * (np.arange(n) + 0.5)), float)
-        else:
+        elif self.joints == 1:
             offset = np.full(n, float(v_fa))
-        if decay > 0:
-            offset *= np.exp(-solver.gains.rate * np.arange(n) / decay)
-        solver._u = u_now
+        else:
+            offset = np.tile(np.broadcast_to(np.asarray(v_fa, dtype=float), self.joints), (n, 1))
+        if decays is not None:
+            offset *= decays if self.joints == 1 else decays[:, None]
+        solver._u = u_now if self.joints == 1 else np.reshape(u_now, (1, self.joints))
         ok = solver.solve(t, theta, omega, offset=offset, u_max=self.u_max - margin, shift=shift)
         u = solver.plan
-        rows = solver.rollout(theta, omega, u, offset)
-        return ok, rows, np.repeat(u, self.ticks_per_interval)
+        if not len(u):
+            # No plan ever solved (a first solve that failed): nothing to roll out.
+            return ok, np.empty((0, 3 * self.joints)), u
+        rows = solver.rollout(theta, omega, u, offset, self._rollout_substeps)
+        return ok, rows, np.repeat(u, self.ticks_per_interval, axis=0)
 
 
 #: Planners built in this process, by what they are built from: building the offline
@@ -166,19 +204,19 @@ _PLANNERS: dict[str, Planner] = {}
 
 def _planner(
     estimator: Any,
-    u_max: float,
+    u_max: Any,
     reference: ReferenceSpec,
     duration: float,
     dt: float,
     gains: PlanGains,
+    step: float | None = None,
 ) -> Planner:
     """The planner of these inputs, built once per process (keyed by their content)."""
-    key = hashlib.sha256(
-        pickle.dumps((estimator, u_max, reference, duration, dt, gains))
-    ).hexdigest()
+    what: tuple[Any, ...] = (estimator, u_max, reference, duration, dt, gains)
+    key = hashlib.sha256(pickle.dumps(what if step is None else (*what, step))).hexdigest()
     if key not in _PLANNERS:
         model = EstimatorModel(estimator, u_max)
-        _PLANNERS[key] = Planner(model, reference, duration, dt, gains)
+        _PLANNERS[key] = Planner(model, reference, duration, dt, gains, step)
     return _PLANNERS[key]
 
 
@@ -416,14 +454,22 @@ def _refine(grid: np.ndarray, rss: np.ndarray, i: int) -> float:
 class AFSMCPlan(Law):
     """The AFSMC (eq. 20) tracking a plan made on the identified network (see the module).
 
+    One hinge runs on Python floats; n hinges on one arm's (1, n) arrays: the plan is then
+    the n-joint MPC's problem on the network's coupled model x_ddot = f_hat + G_hat u under
+    each joint's bound, the receding plan's disturbance estimate one `AngleFit` per joint
+    (on the coupled prediction, so that the plan's model and the fit's agree on what the
+    other joints' torques do), and the inner law the n-joint AFSMC.
+
     Attributes:
         plan: the plan at every tick, as it stands.
         offline_plan: the first (offline) plan, kept.
         plan_times: s, the wall time of every plan since reset (the offline one first).
-        margins: N m, the margin of every receding plan.
-        fits: (t, (c, w, a, b)) of every angle fit a receding plan used (`AngleFit.fit`).
-        offsets: (t, rad/s^2 at each interval) the disturbance each of those plans held.
-        fit_times: s, the wall time of every angle fit.
+        margins: N m, the margin of every receding plan (a float; (n,) on n joints).
+        fits: (t, fit) of every angle fit a receding plan used: (c, w, a, b)
+            (`AngleFit.fit`), or on n joints a list of one per joint.
+        offsets: (t, rad/s^2 at each interval: (N,), or (N, n)) the disturbance each of
+            those plans held.
+        fit_times: s, the wall time of every angle fit (all joints').
         failures: plans IPOPT did not finish.
     """
 
@@ -444,7 +490,9 @@ class AFSMCPlan(Law):
         reference: ReferenceSpec,
         duration: float,
         name: str = "afsmc_plan",
-        u_max: float | None = None,
+        u_max: Any = None,
+        coupled: bool = False,
+        step: float | None = None,
     ):
         """Args:
         gains: the plan's settings.
@@ -453,151 +501,237 @@ class AFSMCPlan(Law):
             the plan's, with its learned saturation level a as the plan's torque bound.
         reference: the known reference.
         duration: s, the run's length.
-        u_max: N m, the plan's torque bound; the network's learned level a when None (an
-            estimator without one, such as a model of the arm, must be given it).
+        u_max: N m, the plan's torque bound (a float, or (n,) on n joints); the network's
+            learned levels when None (an estimator without them, such as a model of the
+            arm, must be given it).
+        coupled: the inner AFSMC on the network's full input matrix (`AFSMC(coupled=True)`,
+            n > 1 joints only).
+        step: s, the Euler step of the plan's optimal control problem (`Planner`); the
+            control tick when None (the single hinge's). The plan is rolled out at every
+            tick either way.
+
+        Raises:
+            ValueError: `coupled` on one joint, or a u_max that is not one per joint.
         """
         self.gains = gains
         self.estimator = estimator
         self.reference = reference
         self.duration = float(duration)
-        self.inner = AFSMC(afsmc, estimator, "afsmc")
-        self.u_max = float(estimator.a if u_max is None else u_max)
+        self.arm_joints = nj = int(getattr(estimator, "joints", 1))
+        if coupled and nj == 1:
+            raise ValueError("afsmc_plan's coupled inner law needs n > 1 joints; one has g_hat")
+        self.inner = AFSMC(afsmc, estimator, "afsmc", coupled=coupled)
+        self.u_max: Any
+        if nj == 1:
+            self.u_max = float(estimator.a if u_max is None else u_max)
+        else:
+            bound = np.asarray(estimator.levels if u_max is None else u_max, dtype=float)
+            if bound.shape != (nj,):
+                raise ValueError(f"afsmc_plan's u_max must be {nj} numbers, got {bound.shape}")
+            self.u_max = bound
         self.name = name
+        self.step_s = step
         self._planner: Planner | None = None
 
-    def reset(self, n: int, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
-        """Start a run (one arm, on floats: each plan is an optimal control problem).
+    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
+        """Start a run: one arm, on floats for one hinge, on (1, n) arrays (`n` the shape
+        (1, joints)) for n (each plan is an optimal control problem).
 
         Raises:
-            ValueError: batch ops, or a rate that is not a whole multiple of dt.
+            ValueError: a batch, the wrong flavour or number of joints, or a rate that is
+                not a whole multiple of dt.
         """
-        if not ops.scalar:
+        nj = self.arm_joints
+        shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
+        if (ops.scalar if nj == 1 else (not ops.scalar and shape == (1, nj))) is False:
             raise ValueError(
-                f"afsmc_plan runs one arm on Python floats (ops.FLOAT); it has no batch path, "
-                f"got array ops with n = {n}"
+                f"afsmc_plan runs one arm on Python floats (ops.FLOAT) for one hinge, or one "
+                f"arm of its network's {nj} hinges on (1, n) arrays; it has no batch path, "
+                f"got {n} on {getattr(ops, 'name', ops)} ops"
             )
         super().reset(n, dt, ops)
         self._planner = planner = _planner(self.estimator, self.u_max, self.reference,
-                                           self.duration, dt, self.gains)  # fmt: skip
+                                           self.duration, dt, self.gains,
+                                           self.step_s)  # fmt: skip
         for solver in (planner.offline, planner.receding):
             if solver is not None:
-                solver.reset(1, dt)  # no warm start carried over from another run
-        self.inner.reset(1, dt, ops)
+                solver.reset(1 if nj == 1 else (1, nj), dt, ops)  # no warm start carried over
+        self.inner.reset(1 if nj == 1 else (1, nj), dt, ops)
         ticks = round(self.duration / dt) + 2
-        self.plan = Plan(ticks)
-        self.offline_plan = Plan(ticks)
+        self.plan = Plan(ticks, nj)
+        self.offline_plan = Plan(ticks, nj)
         self._replan_ticks = round(self.gains.replan / dt)
         self._replan_intervals = round(self.gains.replan / self.gains.rate)
         self._k = 0
-        self._need = 0.0  # N m, the most |v| - a since the last plan
+        self._need = np.zeros(nj)  # N m, the most |v| - a since the last plan, per joint
         self._receding_started = False
-        # v_FA and its square summed over the ticks since the last plan.
-        self._v_fa_sum, self._v_fa_sq, self._v_fa_n = 0.0, 0.0, 0
+        # v_FA and its square summed over the ticks since the last plan, per joint.
+        self._v_fa_sum, self._v_fa_sq, self._v_fa_n = np.zeros(nj), np.zeros(nj), 0
         g = self.gains
-        self.fit: AngleFit | None = None
+        self.angle_fits: list[AngleFit] = []
         if g.mode == "receding" and g.disturbance and g.disturbance_model != "v_fa":
             sines = g.disturbance_sines if g.disturbance_model == "sine" else 0
             stride = max(1, round(0.01 / dt))  # an angle every 10 ms
-            self.fit = AngleFit(
-                dt, g.disturbance_window, sines, stride,
-                floor=g.disturbance_floor, gains_too=g.disturbance_gains,
-            )  # fmt: skip
+            # One fit per joint: each joint's angle against its coupled prediction.
+            self.angle_fits = [
+                AngleFit(dt, g.disturbance_window, sines, stride,
+                         floor=g.disturbance_floor, gains_too=g.disturbance_gains)
+                for _ in range(nj)
+            ]  # fmt: skip
         self.plan_times: list[float] = []
-        self.margins: list[float] = []
-        self.fits: list[tuple[float, tuple[float, np.ndarray, np.ndarray, np.ndarray]]] = []
+        self.margins: list[Any] = []
+        self.fits: list[tuple[float, Any]] = []
         # (t, the disturbance the receding plan made at t holds over its horizon, rad/s^2).
         self.offsets: list[tuple[float, np.ndarray]] = []
         self.fit_times: list[float] = []  # s, the wall time of each angle fit
         self.failures = 0
 
-    def _margin(self) -> float:
+    def _margin(self) -> np.ndarray:
+        """N m, the torque left to the inner loop at each joint, (n,)."""
         g = self.gains
         if g.margin_mode == "fixed":
-            return g.margin
-        return min(max(g.margin, self._need), g.margin_max)
+            return np.full(self.arm_joints, g.margin)
+        return np.minimum(np.maximum(g.margin, self._need), g.margin_max)
 
-    def step(
-        self, theta: float, omega: float, acc: float, xd: float, xd_dot: float, xd_ddot: float
-    ) -> float:
-        """The inner AFSMC's command, N m, on the plan's x_d, x_d_dot and x_d_ddot at this tick."""
-        k, planner, g = self._k, self._planner, self.gains
+    def _out(self, x: np.ndarray) -> Any:
+        """A per-joint (n,) value as the planner takes it: a float on one joint."""
+        return float(x[0]) if self.arm_joints == 1 else x
+
+    def _replan_estimate(self) -> tuple[np.ndarray, np.ndarray, Any]:
+        """(v_fa (n,), margin (n,), predicted or None): the receding plan's disturbance
+        estimate and the torque it leaves to the inner loop, from measurements only."""
+        g, planner, nj = self.gains, self._planner, self.arm_joints
+        assert planner is not None
+        t = self._k * self.dt
+        margin = self._margin()
+        v_fa = np.ravel(np.asarray(self.inner.v_fa, dtype=float)).copy()
+        if self._v_fa_n:
+            mean = self._v_fa_sum / self._v_fa_n
+            std = np.sqrt(np.maximum(self._v_fa_sq / self._v_fa_n - mean * mean, 0.0))
+            if g.disturbance_mean:
+                v_fa = mean
+            if g.disturbance_gate > 0:
+                # v_FA wanders more than it holds a value: noise, not a disturbance.
+                v_fa = np.where(np.abs(mean) <= g.disturbance_gate * std, 0.0, v_fa)
+        if not g.disturbance:
+            v_fa = np.zeros(nj)
+        self._v_fa_sum, self._v_fa_sq, self._v_fa_n = np.zeros(nj), np.zeros(nj), 0
+        fits = self.angle_fits
+        if not fits:
+            return v_fa, margin, None
+        started = time.perf_counter()
+        got = [fit.fit() for fit in fits]
+        self.fit_times.append(time.perf_counter() - started)
+        if got[0] is None:  # every joint's fit has as many ticks
+            return np.zeros(nj), margin, None
+        # Held to what the window showed, and to what the torque can do (g_hat a): no fit
+        # makes the plan fight more than the arm can.
+        g_hat = np.ravel(np.asarray(self.inner.g_hat, dtype=float))
+        lim = np.minimum([fit.limit for fit in fits], np.abs(g_hat) * planner.u_max)
+        ds = [_disturbance(x) for x in got if x is not None]
+        if g.disturbance_gains:
+            # The control term's error as a torque bound: the true arm moves as the model
+            # does under (1 + gain) u, so the plan may use (1 + gain) a; the velocity's,
+            # along the plan as it stands.
+            gain = np.clip([fit.gain for fit in fits], -GAIN_MOST, GAIN_MOST)
+            margin = margin - gain * planner.u_max
+            omega = self.plan.omega.reshape(len(self.plan.omega), nj)
+            ds = [_with_damping(d, fit.damping, omega[:, i], self.dt)
+                  for i, (d, fit) in enumerate(zip(ds, fits, strict=True))]  # fmt: skip
+        if nj == 1:
+            d0, l0 = ds[0], float(lim[0])
+            predicted = lambda tt: np.clip(d0(tt), -l0, l0)  # noqa: E731
+        else:
+
+            def predicted(tt: np.ndarray) -> np.ndarray:
+                return np.stack(
+                    [np.clip(d(tt), -li, li) for d, li in zip(ds, lim, strict=True)], axis=1
+                )
+
+        ahead = g.rate * (np.arange(round(g.horizon / g.rate)) + 0.5)
+        self.offsets.append((t, predicted(t + ahead)))
+        self.fits.append((t, got[0] if nj == 1 else got))
+        return v_fa, margin, predicted
+
+    def _coupled_prediction(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The inner law's x_ddot_hat* of this tick on the network's coupled model, f_hat +
+        G_hat (v + phi_hat), and its control term, rad/s^2, (n,) each. The decentralised
+        law predicts with G_hat's diagonal; the plan's model has the whole matrix."""
+        inner = self.inner
+        f_hat = np.ravel(np.asarray(inner.f_hat, dtype=float))
+        if inner.coupled:
+            pred = np.ravel(np.asarray(inner.predicted, dtype=float))
+            return pred, pred - f_hat
+        # v + phi_hat as the inner law applied it: its prediction is f_hat + g_hat (v + phi).
+        applied = (np.asarray(inner.predicted, dtype=float) - inner.f_hat) / inner.g_hat
+        G = self.estimator.input_matrix(np.asarray(theta), np.asarray(omega))
+        control = np.ravel(apply_input(None, G, applied))
+        return f_hat + control, control
+
+    def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
+        """The inner AFSMC's command, N m, on the plan's x_d, x_d_dot and x_d_ddot at this
+        tick (a float on one joint, (1, n) on n)."""
+        k, planner, g, nj = self._k, self._planner, self.gains, self.arm_joints
         assert planner is not None
         t = k * self.dt
-        fit = self.fit
-        if fit is not None:
-            fit.push_angle(theta)
+        fits = self.angle_fits
+        th, om = (theta, omega) if nj == 1 else (np.ravel(theta), np.ravel(omega))
+        if nj == 1:
+            for fit in fits:
+                fit.push_angle(theta)
+        else:
+            for fit, x in zip(fits, th.tolist(), strict=False):
+                fit.push_angle(x)
         if k == 0:
             # No measurement of the inner loop's need yet: the floor (or the fixed margin).
-            margin = g.margin
-            ok, rows, u = planner.plan(planner.offline, t, theta, omega, u_now=0.0, margin=margin)
+            u0 = 0.0 if nj == 1 else np.zeros(nj)
+            ok, rows, u = planner.plan(planner.offline, t, th, om, u_now=u0, margin=g.margin)
             self.plan_times.append(planner.offline.solve_times[-1])
             self.failures += not ok
             self.plan.write(0, rows, u)
             self.offline_plan.write(0, rows, u)
         elif planner.receding is not None and k % self._replan_ticks == 0:
-            margin = self._margin()
-            v_fa = float(self.inner.v_fa)
-            if self._v_fa_n:
-                mean = self._v_fa_sum / self._v_fa_n
-                std = math.sqrt(max(self._v_fa_sq / self._v_fa_n - mean * mean, 0.0))
-                if g.disturbance_mean:
-                    v_fa = mean
-                if g.disturbance_gate > 0 and abs(mean) <= g.disturbance_gate * std:
-                    # v_FA wanders more than it holds a value: noise, not a disturbance.
-                    v_fa = 0.0
-            v_fa = v_fa if g.disturbance else 0.0
-            self._v_fa_sum, self._v_fa_sq, self._v_fa_n = 0.0, 0.0, 0
+            v_fa, margin, predicted = self._replan_estimate()
             shift = self._replan_intervals if self._receding_started else 1
-            predicted = None
-            if fit is not None:
-                started = time.perf_counter()
-                got = fit.fit()
-                self.fit_times.append(time.perf_counter() - started)
-                if got is not None:
-                    # Held to what the window showed, and to what the torque can do
-                    # (g_hat a): no fit makes the plan fight more than the arm can.
-                    lim = min(fit.limit, abs(float(self.inner.g_hat)) * planner.u_max)
-                    d = _disturbance(got)
-                    if g.disturbance_gains:
-                        # The control term's error as a torque bound: the true arm moves
-                        # as the model does under (1 + gain) u, so the plan may use
-                        # (1 + gain) a; the velocity's, along the plan as it stands.
-                        gain = min(max(fit.gain, -GAIN_MOST), GAIN_MOST)
-                        margin -= gain * planner.u_max
-                        d = _with_damping(d, fit.damping, self.plan.omega, self.dt)
-                    predicted = lambda tt: np.clip(d(tt), -lim, lim)  # noqa: E731
-                    ahead = g.rate * (np.arange(round(g.horizon / g.rate)) + 0.5)
-                    self.offsets.append((t, predicted(t + ahead)))
-                    self.fits.append((t, got))
-                else:
-                    v_fa = 0.0
             ok, rows, u = planner.plan(
-                planner.receding, t, theta, omega,
-                u_now=float(self.plan.u[k - 1]), v_fa=v_fa, predicted=predicted,
-                decay=g.disturbance_decay, margin=margin, shift=shift,
+                planner.receding, t, th, om,
+                u_now=self._out(np.atleast_1d(self.plan.u[k - 1])), v_fa=self._out(v_fa),
+                predicted=predicted, decay=g.disturbance_decay, margin=self._out(margin),
+                shift=shift,
             )  # fmt: skip
             self._receding_started = True
             self.plan_times.append(planner.receding.solve_times[-1])
-            self.margins.append(margin)
-            self._need = 0.0
+            self.margins.append(self._out(margin))
+            self._need = np.zeros(nj)
             if ok:
                 self.plan.write(k, rows, u)
             else:
                 self.failures += 1
-        p = self.plan
-        if k < len(p.theta) and math.isfinite(p.theta[k]):
-            v = self.inner.step(theta, omega, acc, p.theta[k], p.omega[k], p.acc[k])
+        p, inner = self.plan, self.inner
+        if k < len(p.theta) and np.isfinite(p.theta[k]).all():
+            if nj == 1:
+                v = inner.step(theta, omega, acc, p.theta[k], p.omega[k], p.acc[k])
+            else:
+                kk = slice(k, k + 1)
+                v = inner.step(theta, omega, acc, p.theta[kk], p.omega[kk], p.acc[kk])
             # The torque the inner loop asked for beyond what the actuator gives.
-            self._need = max(self._need, abs(v) - planner.u_max)
+            self._need = np.maximum(self._need, np.abs(np.ravel(v)) - planner.u_max)
         else:
             # Past the plan (a run longer than the duration it was built for): x_d itself.
-            v = self.inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
-        inner = self.inner
-        if fit is not None:
-            fit.push_prediction(float(inner.predicted), float(inner.predicted - inner.f_hat))
-        self._v_fa_sum += float(inner.v_fa)
-        self._v_fa_sq += float(inner.v_fa) ** 2
+            v = inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
+        if fits:
+            if nj == 1:
+                fits[0].push_prediction(
+                    float(inner.predicted), float(inner.predicted - inner.f_hat)
+                )
+            else:
+                pred, control = self._coupled_prediction(theta, omega)
+                for fit, a, b in zip(fits, pred.tolist(), control.tolist(), strict=True):
+                    fit.push_prediction(a, b)
+        v_fa = np.ravel(np.asarray(inner.v_fa, dtype=float))
+        self._v_fa_sum += v_fa
+        self._v_fa_sq += v_fa**2
         self._v_fa_n += 1
         self.s, self.v_fa, self.f_hat, self.g_hat = inner.s, inner.v_fa, inner.f_hat, inner.g_hat
         self._k = k + 1
-        return float(v)
+        return float(v) if nj == 1 else np.array(v, dtype=float).reshape(1, nj)
