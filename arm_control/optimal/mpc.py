@@ -218,6 +218,7 @@ class MPC(Law):
         reference: ReferenceSpec,
         gains: MPCGains | None = None,
         surface: SMCGains | None = None,
+        symbolic: str | None = None,
     ):
         """Build the optimal control problem once (about half a second).
 
@@ -231,6 +232,10 @@ class MPC(Law):
             surface: the gains whose c the telemetry s = c e + e_dot (`smc.sliding_surface`)
                 has, so that the MPC reports the surface the other laws report: the
                 scenario's [controller.smc]; `SMCGains()` when None. The MPC never uses s.
+            symbolic: "SX" or "MX", the problem's graph; None: by its size (SX_NODES).
+                afsmc_plan's n-joint problems are built over MX: the n-joint network
+                expanded into SX took nlpsol 8.6 s for 200 nodes on two links, in C,
+                where no signal is handled.
         """
         self.model = model
         self.surface_c = (surface if surface is not None else SMCGains()).c
@@ -245,6 +250,9 @@ class MPC(Law):
             BYTES_PER_NODE * n * (m + 1) * self.joints,
             "shorten [controller.mpc] horizon, or lengthen its rate",
         )
+        if symbolic not in (None, "SX", "MX"):
+            raise ValueError(f"symbolic must be 'SX', 'MX' or None, got {symbolic!r}")
+        self._symbolic_asked = symbolic
         self._build()
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
@@ -292,7 +300,9 @@ class MPC(Law):
         # derivatives casadi builds from the interval's once, so that building stays cheap
         # (expanded, afsmc_plan's offline plan of 1000 x 10 substeps took 8 to 20 s in
         # nlpsol, in C, where no signal is handled; over MX under 0.1 s). See SX_NODES.
-        sym: Any = ca.SX if n * m * nj <= SX_NODES else ca.MX  # one type for the stubs
+        asked = self._symbolic_asked
+        small = n * m * nj <= SX_NODES if asked is None else asked == "SX"
+        sym: Any = ca.SX if small else ca.MX  # one type for the stubs
         self._symbolic = sym.__name__
         X = sym.sym("X", 2 * nj, n + 1)
         U = sym.sym("U", nj, n)

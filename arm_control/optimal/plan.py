@@ -138,11 +138,14 @@ class Planner:
             max_iter=gains.offline_max_iter,
             warm_start=False,
         )
-        self.offline = MPC(model, reference, offline)
+        # n joints: over MX whatever the size (see `MPC`'s symbolic), so that a signal is
+        # seen within an IPOPT iteration rather than after seconds of building in C.
+        symbolic = None if self.joints == 1 else "MX"
+        self.offline = MPC(model, reference, offline, symbolic=symbolic)
         self.receding: MPC | None = None
         if gains.mode == "receding":
             receding = dataclasses.replace(common, horizon=gains.horizon, max_iter=gains.max_iter)
-            self.receding = MPC(model, reference, receding)
+            self.receding = MPC(model, reference, receding, symbolic=symbolic)
 
     def plan(
         self,
