@@ -24,6 +24,7 @@ from arm_control.control import ops
 from arm_control.control.smc import guard_gain
 from arm_control.experiments import factory, ladder, statistics
 from arm_control.identification.network import untrained_estimator
+from arm_control.optimal import mpc as mpc_mod
 from arm_control.optimal.mpc import MPC, MPCGains, RigidModel, network_model
 from arm_control.optimal.plan import AFSMCPlan
 from arm_control.plant.mujoco_arm import MujocoArm
@@ -265,6 +266,13 @@ def test_rollout_at_finer_substeps_is_the_same_euler_step_finer(two_link):
     five = np.abs(mpc.rollout(th, om, u, None, 5)[::5, :4] - finest).max()
     ten = np.abs(fine[::10, :4] - finest).max()
     assert 0 < ten < 0.6 * five
+    # Rolled out in pieces (so that a signal waits for one piece): the same steps, the
+    # same bits.
+    chunk, mpc_mod.ROLLOUT_CHUNK = mpc_mod.ROLLOUT_CHUNK, 7
+    try:
+        assert_array_equal(mpc.rollout(th, om, u, None, 10), fine)
+    finally:
+        mpc_mod.ROLLOUT_CHUNK = chunk
 
 
 def test_simulate_json_on_two_link(tmp_path, capsys):

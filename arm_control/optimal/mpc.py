@@ -29,6 +29,10 @@ BYTES_PER_NODE = 15_000
 #: handled. Larger horizons are built over MX, in under 0.1 s at any of these sizes.
 SX_NODES = 500
 
+#: Steps per piece of a rollout at finer substeps than the prediction's (afsmc_plan's on n
+#: joints, at every tick).
+ROLLOUT_CHUNK = 500
+
 # IPOPT returns these when it stopped at a point it accepts as a solution.
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -584,19 +588,29 @@ class MPC(Law):
         x0 = self._state(theta, omega)
         if m == self.gains.substeps:
             kappa = self._kappa(x0)
-            key: Any = len(u)
-            step = self._substep
+            steps = self._rollouts.get(len(u))
+            if steps is None:
+                steps = self._rollouts[len(u)] = self._substep.mapaccum(len(u))
+            xs, acc = steps(x0, u.T, kappa, d.T)
+            xs, acc = np.asarray(xs), np.asarray(acc)
         else:
             h = self.gains.rate / m
-            kappa, key = self._kappa(x0, h), (m, len(u))
+            kappa = self._kappa(x0, h)
             if m not in self._fine:
                 self._fine[m] = self._step_at(h)
-            step = self._fine[m]
-        steps = self._rollouts.get(key)
-        if steps is None:
-            steps = self._rollouts[key] = step.mapaccum(len(u))
-        xs, acc = steps(x0, u.T, kappa, d.T)
-        xs, acc = np.asarray(xs), np.asarray(acc)
+            # In pieces of ROLLOUT_CHUNK steps: a signal waits for one piece (milliseconds)
+            # rather than for a whole run's 10000 ticks (a second in C on two links).
+            parts, x = [], x0
+            for a in range(0, len(u), ROLLOUT_CHUNK):
+                b = min(a + ROLLOUT_CHUNK, len(u))
+                key = (m, b - a)
+                if key not in self._rollouts:
+                    self._rollouts[key] = self._fine[m].mapaccum(b - a)
+                xs_c, acc_c = self._rollouts[key](x, u[a:b].T, kappa, d[a:b].T)
+                parts.append((np.asarray(xs_c), np.asarray(acc_c)))
+                x = parts[-1][0][:, -1]
+            xs = np.concatenate([q for q, _ in parts], axis=1)
+            acc = np.concatenate([a_ for _, a_ in parts], axis=1)
         out = np.empty((len(u) + 1, 3 * nj))
         out[0, : 2 * nj] = x0
         out[1:, : 2 * nj] = xs.T
