@@ -152,6 +152,54 @@ def deadline(seconds: float) -> Iterator[None]:
         timer.cancel()
 
 
+@contextlib.contextmanager
+def ended_if_stuck(on_stuck: Callable[[int], None], grace: float) -> Iterator[None]:
+    """For a block that waits in C code no signal reaches (Ray's start waits in C++ for its
+    raylet to register, seconds at a time): a SIGINT or SIGTERM that the block has not
+    acted on within `grace` s calls `on_stuck(signum)` from a watching thread, which must
+    end the process (the block itself is still waiting). A signal the block acts on in time
+    (the KeyboardInterrupt leaves the block) calls nothing. Main thread only; elsewhere the
+    block runs as it is.
+
+    The watch reads `signal.set_wakeup_fd`, where Python's C-level handler writes each
+    signal's number as it arrives, whatever the main thread is doing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    import socket
+
+    ours, theirs = socket.socketpair()
+    theirs.setblocking(False)
+    ended = threading.Event()
+    watched = {int(s) for s in SIGNALS}
+
+    def watch() -> None:
+        while not ended.is_set():
+            try:
+                got = ours.recv(64)
+            except OSError:
+                return
+            for signum in got:
+                if signum in watched and not ended.wait(grace):
+                    on_stuck(signum)
+                    return
+
+    previous = signal.set_wakeup_fd(theirs.fileno(), warn_on_full_buffer=False)
+    watcher = threading.Thread(target=watch, name="ended_if_stuck", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        ended.set()
+        signal.set_wakeup_fd(previous)
+        with contextlib.suppress(OSError):
+            theirs.send(b"\0")  # wakes the watcher, which sees the block ended
+        watcher.join(timeout=1.0)
+        ours.close()
+        theirs.close()
+
+
 def quit_at_start(name: str) -> Callable[[int, FrameType | None], None]:
     """The handler of SIGINT and SIGTERM while a command starts (its modules imported).
 

@@ -305,3 +305,60 @@ def test_importing_distributed_does_not_import_ray():
     code = "import sys, arm_control.experiments.distributed; print('ray' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# Ray's start waits in C++ for its raylet (seconds at a time, measured up to 10 s at load
+# 5) where no signal reaches. The stand-in below waits the same way: the main thread blocks
+# the signals and sleeps, so a signal is taken by another thread and its Python handler
+# would run only when the wait ends, as after Ray's C++ call.
+_STUCK_START = """
+import signal, sys, time
+from pathlib import Path
+import ray
+from arm_control.experiments import distributed
+STARTED = Path(sys.argv.pop())
+distributed._descendants = lambda: set()  # no Ray process is started here
+def stuck_init(*args, **kwargs):
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    STARTED.touch()
+    time.sleep(60)
+    raise SystemExit("the stuck start was never ended")
+ray.init = stuck_init
+from arm_control.cli.main import main
+sys.argv[0] = "arm-control"
+main()
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stuck_in_rays_start_still_ends_the_program_within_2_s(tmp_path, sig):
+    pytest.importorskip("ray")
+    out, started = tmp_path / "run.jsonl", tmp_path / "started"
+    argv = ["sweep", *SMALL, "--quiet", "--out", str(out), "--ray", "local", str(started)]
+    p = subprocess.Popen(
+        [sys.executable, "-c", _STUCK_START, *argv],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        waited = time.monotonic()
+        while not started.exists() and p.poll() is None and time.monotonic() - waited < 120:
+            time.sleep(0.05)
+        assert started.exists(), p.communicate()[1]
+        sent = time.monotonic()
+        p.send_signal(sig)
+        _, stderr = p.communicate(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        p.kill()
+    assert p.returncode == 128 + sig, stderr
+    assert took < 2.0, (took, stderr)
+    assert "never ended" not in stderr and "Traceback" not in stderr, stderr
+    word = "terminated (SIGTERM)" if sig == signal.SIGTERM else "interrupted"
+    assert stderr.rstrip().endswith(f"arm-control sweep: {word}; what finished is written")
+    assert "resume with:" in stderr and "--resume" in stderr
+    head = json.loads(out.read_text().splitlines()[0])  # the header is kept, to resume from
+    assert head["n"] == 6, head

@@ -380,11 +380,31 @@ class _PipeGuard:
         return getattr(self._stream, name)
 
 
+#: Whether main() runs as the program (argv from the command line): only then may a
+#: command end the process itself (`_exit_now`, `end_now`), never for a caller of main().
+_PROGRAM = [False]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _PROGRAM[0] = argv is None
     code = _run_command(argv)
     if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
         _exit_now(code)
     return code
+
+
+def is_program() -> bool:
+    """Whether main() runs as the program, which a command may end itself (`end_now`)."""
+    return _PROGRAM[0]
+
+
+def end_now(name: str, signum: int, what: str) -> None:
+    """End the program from a thread watching a command stuck in C code that no signal
+    reaches (`interrupts.ended_if_stuck`): the interrupt's last line, then `_exit_now`.
+    Only where `is_program()`; a caller of main() is never ended."""
+    term = signum == signal.SIGTERM
+    print(f"{name}: {'terminated (SIGTERM)' if term else 'interrupted'}; {what}", file=sys.stderr)
+    _exit_now(EXIT_TERMINATED if term else EXIT_INTERRUPTED)
 
 
 def _exit_now(code: int) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -227,7 +228,13 @@ def run(cmd: SweepCommand) -> int:
             # Each task steps its chunk on --threads threads (one by default: a task is
             # one CPU of the cluster).
             threads = max(1, cmd.threads)
-            distributed.run(sw, cmd.ray, on_chunk=lambda r: bar.update(1), threads_per_task=threads)
+            distributed.run(
+                sw,
+                cmd.ray,
+                on_chunk=lambda r: bar.update(1),
+                threads_per_task=threads,
+                on_stuck=_stuck(cmd, sw, total),
+            )
         else:
             sw.run(models, threads=cmd.threads, on_chunk=lambda r: bar.update(1))
     except KeyboardInterrupt:
@@ -269,6 +276,28 @@ def run(cmd: SweepCommand) -> int:
     for w in written:
         print(f"wrote {w}")
     return 0
+
+
+def _stuck(cmd: SweepCommand, sw: Sweep, total: int) -> Callable[[int], None] | None:
+    """What ends the program when a signal goes unanswered while Ray starts (its start
+    waits in C++, seconds at a time): the lines an interrupt prints, then the exit. None
+    for a caller of cli.main.main(), which is never ended."""
+    from arm_control.cli import main as cli_main
+
+    if not cli_main.is_program():
+        return None
+
+    def stuck(signum: int) -> None:
+        if cmd.json:
+            common.write_json(cmd.json, sw.summary())
+        print(
+            f"stopped: {sw.n_done} of {total} episodes are in {cmd.out}; resume with:\n"
+            f"  {resume_command(cmd)}",
+            file=sys.stderr,
+        )
+        cli_main.end_now("arm-control sweep", signum, "what finished is written")
+
+    return stuck
 
 
 def main(args: argparse.Namespace) -> int:

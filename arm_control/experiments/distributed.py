@@ -45,6 +45,7 @@ Where (the `address`)
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import importlib
 import logging
@@ -70,6 +71,8 @@ from arm_control.experiments.sweep import ChunkResult, Sweep, SweepSpec
 MAX_RETRIES = 3
 #: The longest a wait for chunks runs before Python sees a pending Ctrl-C (s).
 WAIT_SLICE_S = 0.1
+#: The seconds a signal may wait in Ray's start before `run`'s on_stuck ends the process.
+STUCK_GRACE_S = 0.8
 #: The exceptions of a chunk that are the machine's trouble (a full disk, a dropped
 #: connection, memory taken by a neighbour), and so worth a rerun. No ArmControlError is one.
 RETRY_EXCEPTIONS: tuple[type[BaseException], ...] = (OSError, MemoryError)
@@ -112,6 +115,7 @@ def run(
     num_cpus: int | None = None,
     models: Models | None = None,
     runtime_env: dict[str, Any] | None = None,
+    on_stuck: Callable[[int], None] | None = None,
 ) -> None:
     """Run every unit of `sweep` still missing as a Ray task, adding each as it finishes.
 
@@ -128,6 +132,11 @@ def run(
         runtime_env: Ray's runtime_env for the job, instead of the default (see the module),
             e.g. {"env_vars": {"PYTHONPATH": "/shared/arm-control"}} on a cluster that
             shares a folder holding the checkout.
+        on_stuck: for the command line, which must exit within 2 s of a signal: called
+            with the signal's number where one comes while a local instance starts and is
+            not acted on within STUCK_GRACE_S (Ray waits in C++ for its raylet, seconds at
+            a time, where no signal reaches), once every process the start made is killed
+            and the file is closed; it must end the process.
 
     Raises:
         OptionError: Ray is not installed, the address is not one or nothing answers there,
@@ -149,7 +158,7 @@ def run(
     ours = not ray.is_initialized()
     try:
         if ours:
-            _connect(ray, address, num_cpus, runtime_env)
+            _connect(ray, address, num_cpus, runtime_env, _stuck(sweep, on_stuck))
         _run_tasks(ray, sweep, models, threads_per_task, on_chunk, cancel=not ours)
     finally:
         sweep.log.close()
@@ -222,8 +231,40 @@ def _check_num_cpus(address: str, num_cpus: int | None) -> None:
         )
 
 
+def _stuck(
+    sweep: Sweep, on_stuck: Callable[[int], None] | None
+) -> Callable[[set[int], int], None] | None:
+    """What ends the process when a signal is stuck in Ray's start: the processes the start
+    made killed (`before`: those there before it), the file closed, then `on_stuck`."""
+    if on_stuck is None:
+        return None
+    callback = on_stuck
+
+    def end(before: set[int], signum: int) -> None:
+        for pid in sorted(_descendants() - before):
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+        sweep.log.close()
+        # Ray's own atexit shutdown would wait on the start the main thread is still in.
+        atexit.unregister(ray_shutdown())
+        callback(signum)
+
+    return end
+
+
+def ray_shutdown() -> Callable[..., Any]:
+    """ray.shutdown, which Ray registers with atexit."""
+    import ray
+
+    return ray.shutdown  # type: ignore[no-any-return]
+
+
 def _connect(
-    ray: Any, address: str, num_cpus: int | None, runtime_env: dict[str, Any] | None
+    ray: Any,
+    address: str,
+    num_cpus: int | None,
+    runtime_env: dict[str, Any] | None,
+    on_stuck: Callable[[set[int], int], None] | None = None,
 ) -> None:
     """Start a local Ray instance, or join the cluster at `address` (already checked).
 
@@ -240,13 +281,19 @@ def _connect(
     before = _descendants() if address == "local" else set()
     try:
         if address == "local":
-            ray.init(
-                address="local",
-                num_cpus=num_cpus or local_cpus(),
-                include_dashboard=False,
-                runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
-                **quiet,
-            )
+            stuck: Any = contextlib.nullcontext()
+            if on_stuck is not None:
+                stuck = interrupts.ended_if_stuck(
+                    lambda signum: on_stuck(before, signum), STUCK_GRACE_S
+                )
+            with stuck:
+                ray.init(
+                    address="local",
+                    num_cpus=num_cpus or local_cpus(),
+                    include_dashboard=False,
+                    runtime_env=runtime_env if runtime_env is not None else local_runtime_env(),
+                    **quiet,
+                )
             # ray.shutdown imports ray.dag (a fifth of a second): now, not in an exit.
             with contextlib.suppress(ImportError):
                 importlib.import_module("ray.dag")
