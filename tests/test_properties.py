@@ -1273,3 +1273,125 @@ def test_any_cut_or_edited_checkpoint_resumes_to_the_uninterrupted_run_or_is_ref
                 records.check_bound(g, limits, "kept")
             else:
                 records.check_physics(g, limits, "kept")
+
+
+# ---------------------------------------------------------------------------------------
+# Every file an MJCF names (issue 24, defect 10): meshes, textures, height fields, skins,
+# models and includes, under any compiler folder, in any state a user's disk can hold.
+
+_NAMED_ELEMENTS = {
+    "mesh": ("asset", '<mesh name="m" file="{f}"/>'),
+    "texture": ("asset", '<texture name="t" type="2d" file="{f}"/>'),
+    "cube texture": ("asset", '<texture name="t" type="cube" fileright="{f}"/>'),
+    "hfield": ("asset", '<hfield name="h" file="{f}" size="1 1 1 1"/>'),
+    "model": ("asset", '<model name="sub" file="{f}"/>'),
+    "skin": ("deformable", '<skin name="s" file="{f}"/>'),
+    "include": ("worldbody", '<include file="{f}"/>'),
+}
+_NAMED_STATES = ["valid", "valid", "absent", "empty", "bytes", "text", "mjcf", "folder", "fifo",
+                 "dangling link", "link to a file", "device", "huge"]  # fmt: skip
+
+
+def _png(width: int = 2, height: int = 2) -> bytes:
+    """A grey RGB PNG."""
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
+
+    rows = b"".join(b"\0" + b"\x80" * 3 * width for _ in range(height))
+    head = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head) + chunk(b"IDAT", zlib.compress(rows))
+            + chunk(b"IEND", b""))  # fmt: skip
+
+
+def _stl() -> bytes:
+    """A binary STL of one tetrahedron."""
+    v = [(0, 0, 0), (0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1)]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    tris = b"".join(struct.pack("<12fH", 0, 0, 0, *v[a], *v[b], *v[c], 0) for a, b, c in faces)
+    return b"\0" * 80 + struct.pack("<I", len(faces)) + tris
+
+
+#: What a file of each element holds when it is "valid": these must run (exit 0).
+_VALID = {
+    "mesh": _stl,
+    "texture": _png,
+    "cube texture": _png,
+    "hfield": _png,
+    "include": lambda: b'<mujoco><site name="included" pos="0 0 0"/></mujoco>\n',
+}
+_NAMES = st.sampled_from(["m.stl", "a b.png", "ü.obj", "x", "sub/m.stl", "up/../m2.stl", ".h"])
+
+
+@examples()
+@given(
+    element=st.sampled_from(sorted(_NAMED_ELEMENTS)),
+    state=st.sampled_from(_NAMED_STATES),
+    name=_NAMES,
+    folder=st.sampled_from(["", "meshdir", "texturedir", "assetdir"]),
+    content=st.binary(max_size=64),
+)
+def test_any_file_an_mjcf_names_is_run_or_refused_in_one_line(
+    capsys, element, state, name, folder, content
+):
+    from arm_control.plant.mujoco_arm import MAX_ASSET_BYTES
+
+    if state == "valid" and element in _VALID:
+        # MuJoCo picks a file's decoder by its extension.
+        ext = {"mesh": ".stl", "include": ".xml"}.get(element, ".png")
+        name = name.rsplit(".", 1)[0] + ext if "." in name.split("/")[-1] else name + ext
+
+    where, xml = _NAMED_ELEMENTS[element]
+    with workdir() as w:
+        arm = ARM_XML
+        if folder:
+            arm = arm.replace("<worldbody>", f'<compiler {folder}="d"/>\n  <worldbody>', 1)
+        tag = xml.format(f=name)
+        if f"<{where}>" in arm:
+            arm = arm.replace(f"<{where}>", f"<{where}>{tag}", 1)
+        else:
+            arm = arm.replace("<worldbody>", f"<{where}>{tag}</{where}>\n  <worldbody>", 1)
+            if where == "worldbody":  # the replace above made a second worldbody: undo
+                arm = ARM_XML.replace("<worldbody>", f"<worldbody>{tag}", 1)
+        (w / "arm.xml").write_text(arm)
+        # MuJoCo resolves the file under the compiler's folder for its kind (an include is
+        # always against the main file's folder); either may be where the state is put.
+        for base in {w, w / "d"} if folder else {w}:
+            target = base / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if state == "valid":
+                target.write_bytes(_VALID[element]() if element in _VALID else content)
+            elif state == "empty":
+                target.write_bytes(b"")
+            elif state == "bytes":
+                target.write_bytes(content)
+            elif state == "text":
+                target.write_text("solid x\nendsolid x\n")
+            elif state == "mjcf":
+                target.write_text("<mujoco><worldbody/></mujoco>\n")
+            elif state == "folder":
+                target.mkdir(exist_ok=True)
+            elif state == "fifo":
+                os.mkfifo(target)
+            elif state == "dangling link":
+                target.symlink_to(w / "nowhere")
+            elif state == "link to a file":
+                target.symlink_to(w / "unrelated.bin")
+            elif state == "device":
+                target.symlink_to("/dev/zero")
+            elif state == "huge":
+                with open(target, "wb") as f:
+                    f.truncate(MAX_ASSET_BYTES + 1)  # sparse: no disk used
+        sc = _write(w, "s.toml", '[plant]\nmodel = "arm.xml"\n')
+        got = run_example(capsys, w, [*SIM_SHORT, "--scenario", sc, "--json", "run.json"],
+                          strict=True)  # fmt: skip
+        assert got is not None, "a file an MJCF names hung the run"
+        code, _, err = got
+        event(f"{state}: exit {code}")
+        if state in ("fifo", "device", "huge"):
+            # Refused before MuJoCo reads it, in C, where no signal reaches.
+            assert code == EXIT_INPUT, err
+        if state == "valid" and element in _VALID:
+            assert code == 0, err
