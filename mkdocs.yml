@@ -38,6 +38,7 @@ nav:
   - The command line: cli.md
   - The Gymnasium environment: gymnasium.md
   - Performance: performance.md
+  - Troubleshooting: troubleshooting.md
   - Reliability:
       - Outputs, errors and interrupts: reliability.md
       - What is never lost: reliability-data.md
