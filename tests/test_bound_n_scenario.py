@@ -85,7 +85,9 @@ def test_cli_bound_on_two_links_reports_each_joint(tmp_path):
         tmp_path,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
-    assert "| shoulder |" in r.stdout and "| elbow |" in r.stdout
+    # One row a joint, in the terminal's aligned style.
+    rows = {line.split()[0] for line in r.stdout.splitlines() if line.strip()}
+    assert {"shoulder", "elbow"} <= rows and "|" not in r.stdout, r.stdout
     d = json.loads(out.read_text())
     assert d["status"] == "ok" and d["n_joints"] == 2
     np.testing.assert_allclose(d["replay_iae_per_joint"], d["iae_per_joint"], rtol=1e-9)

@@ -173,14 +173,13 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
     )
     _print_starts(d)
     if d["status"] == "ok":
-        print("| joint | IAE (rad s) | ISE (rad^2 s) | replayed IAE (rad s) |")
-        print("|---|---|---|---|")
-        for j, name in enumerate(d["joints"]):
-            print(
-                f"| {name} | {_num(d['iae_per_joint'][j], '.6g')} | "
-                f"{_num(d['ise_per_joint'][j], '.6g')} "
-                f"| {_num(d['replay_iae_per_joint'][j], '.6g')} |"
-            )
+        # The terminal's one style: aligned text with units (Markdown is for report files).
+        cols = ("iae", "ise", "replay_iae")
+        rows = {
+            name: [d["iae_per_joint"][j], d["ise_per_joint"][j], d["replay_iae_per_joint"][j]]
+            for j, name in enumerate(d["joints"])
+        }
+        print(common.table("joint", cols, rows))
 
     def draw(plot: Path) -> None:
         from arm_control.outputs import plots

@@ -66,7 +66,8 @@ UNITS = {
     "max_error_after_1s": "rad", "t_reach": "s", "t_settle": "s", "saturation_fraction": "share",
     "max_abs_u": "N m", "control_tv": "N m/s", "iae_mean": "rad s", "iae_median": "rad s",
     "iae_p95": "rad s", "iae_worst": "rad s", "reach_fraction": "share",
-    "diverged_fraction": "share", "us_per_arm_step": "us",
+    "diverged_fraction": "share", "us_per_arm_step": "us", "replay_iae": "rad s",
+    "iae_over_bound": "x limit",
 }  # fmt: skip
 #: What a table shows for a value that does not exist (a band never reached: t_reach null).
 MISSING = "\u2013"

@@ -9,6 +9,7 @@ import shutil
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from arm_control import files, interrupts
 from arm_control.cli import common
@@ -403,10 +404,45 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     return cmp, written
 
 
+#: The columns of compare's terminal table, one row per scenario and controller.
+TERMINAL_COLUMNS = ("status", "iae", "iae_over_bound", "t_reach", "saturation_fraction",
+                    "max_abs_u")  # fmt: skip
+
+
+def terminal_lines(result: dict[str, Any]) -> list[str]:
+    """A comparison for the terminal, in the style of every command's (aligned text with
+    units; Markdown is report.md's): the one-seed runs, each scenario's limit, and, with
+    episodes, the summary against each episode's own limit and the claims by count."""
+    rows = {
+        f"{s} {c}": [m.get(k) for k in TERMINAL_COLUMNS]
+        for s, row in (result.get("scenarios") or {}).items()
+        for c, m in row.items()
+    }
+    lines = [common.table("scenario controller", TERMINAL_COLUMNS, rows)] if rows else []
+    bounds = result.get("bound") or {}
+    if bounds:
+        limits = ", ".join(
+            f"{s} {common.cell(b.get('iae'))}" if b.get("status") == "ok" else f"{s} -"
+            for s, b in bounds.items()
+        )
+        lines.append(f"the physical limit, IAE (rad s): {limits}")
+    if result.get("statistics"):
+        lines += report.summary_lines(result)
+    elif result.get("claims"):
+        counts: dict[str, int] = {}
+        for claim in result["claims"]:
+            counts[claim.get("verdict", "?")] = counts.get(claim.get("verdict", "?"), 0) + 1
+        listed = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        lines.append(f"The paper's claims, {sum(counts.values())} readings: {listed}.")
+    return lines
+
+
 def main(args: argparse.Namespace) -> int:
     cmd = options(args)
     cmp, written = run(cmd)
-    print(report.results_markdown(cmp.result))
+    print("\n".join(terminal_lines(cmp.result)))
+    if not cmp.interrupted:
+        print(f"the tables, the claims and the checks are in {cmd.out_dir / 'report.md'}")
     for p in written:
         print(f"wrote {p}")
     if cmp.interrupted:
