@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 from arm_control import api, files, jsontext
+from arm_control.errors import OptionError
 from arm_control.plant.contacts import Contacts
 from arm_control.scenario.spec import Scenario
 
@@ -155,3 +158,63 @@ def progress(total: int, quiet: bool, desc: str, unit: str = "run") -> Any:
         file=sys.stderr,
         leave=False,
     )
+
+
+def add_weights_options(
+    p: argparse.ArgumentParser, *, partial: bool = False, poor: bool = False
+) -> None:
+    """--weights and --force-weights, and where the command checks them, the options that
+    accept weights of an interrupted identification (`partial`) or a poor fit (`poor`)."""
+    p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
+    p.add_argument(
+        "--force-weights",
+        action="store_true",
+        help="accept weights identified on another arm, with a warning",
+    )
+    if partial:
+        p.add_argument(
+            "--allow-partial-weights",
+            action="store_true",
+            help="use weights whose identification was interrupted (their metadata says "
+            "so), with a warning",
+        )
+    if poor:
+        p.add_argument(
+            "--allow-poor-weights",
+            action="store_true",
+            help="use weights that fit the arm poorly (held-out NMSE above 0.2, or a learned "
+            "torque limit 20%% off the arm's), with a warning",
+        )
+
+
+def cache_of(args: argparse.Namespace) -> str | None:
+    """The cache folder the options name: --cache, none with --no-cache, else the default
+    (or none, with one warning, where the default cannot be written: a read-only $HOME)."""
+
+    if args.no_cache:
+        if args.cache:
+            raise OptionError("--cache and --no-cache contradict each other; give one")
+        return None
+    if not args.cache:
+        return default_cache()
+    folder = Path(args.cache)
+    if folder.exists() and not folder.is_dir():
+        raise OptionError(f"--cache {folder}: exists and is not a folder")
+    return str(folder)
+
+
+def default_cache() -> str | None:
+    """The default cache folder (`solves.default_cache_dir`), or None with one warning
+    where it cannot be written: the run goes on without a cache, as with --no-cache."""
+    from arm_control.optimal import solves
+
+    folder = solves.default_cache_dir()
+    why = files.unusable_folder(folder)
+    if why is None:
+        return str(folder)
+    warnings.warn(
+        f"the default cache {folder} cannot be used ({why}); running without a cache "
+        "(name one with --cache DIR)",
+        stacklevel=2,
+    )
+    return None

@@ -6,7 +6,6 @@ import argparse
 import contextlib
 import os
 import shutil
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,24 +66,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="A,B",
         help=f"which controllers, of {', '.join(CONTROLLERS)} (default: all but afsmc_plan)",
     )
-    p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
-    p.add_argument(
-        "--force-weights",
-        action="store_true",
-        help="accept weights identified on another arm, with a warning",
-    )
-    p.add_argument(
-        "--allow-partial-weights",
-        action="store_true",
-        help="use weights whose identification was interrupted (their metadata says so), "
-        "with a warning",
-    )
-    p.add_argument(
-        "--allow-poor-weights",
-        action="store_true",
-        help="use weights that fit the arm poorly (held-out NMSE above 0.2, or a learned "
-        "torque limit 20%% off the arm's), with a warning",
-    )
+    common.add_weights_options(p, partial=True, poor=True)
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
     p.add_argument(
         "--episodes",
@@ -146,39 +128,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def cache_of(args: argparse.Namespace) -> str | None:
-    """The cache folder the options name: --cache, none with --no-cache, else the default
-    (or none, with one warning, where the default cannot be written: a read-only $HOME)."""
-
-    if args.no_cache:
-        if args.cache:
-            raise OptionError("--cache and --no-cache contradict each other; give one")
-        return None
-    if not args.cache:
-        return default_cache()
-    folder = Path(args.cache)
-    if folder.exists() and not folder.is_dir():
-        raise OptionError(f"--cache {folder}: exists and is not a folder")
-    return str(folder)
-
-
-def default_cache() -> str | None:
-    """The default cache folder (`solves.default_cache_dir`), or None with one warning
-    where it cannot be written: the run goes on without a cache, as with --no-cache."""
-    from arm_control.optimal import solves
-
-    folder = solves.default_cache_dir()
-    why = files.unusable_folder(folder)
-    if why is None:
-        return str(folder)
-    warnings.warn(
-        f"the default cache {folder} cannot be used ({why}); running without a cache "
-        "(name one with --cache DIR)",
-        stacklevel=2,
-    )
-    return None
-
-
 def add_figure_format(p: argparse.ArgumentParser) -> None:
     """--figure-format, shared by compare and demo."""
     from arm_control.outputs.plots import FORMATS
@@ -209,7 +158,7 @@ def options(args: argparse.Namespace) -> CompareCommand:
             no_de_seeds=args.no_de_seeds,
             threads=args.threads,
             workers=args.workers,
-            cache=cache_of(args),
+            cache=common.cache_of(args),
             cache_optional=not args.cache,
             ray=args.ray,
         ),

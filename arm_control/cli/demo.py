@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from arm_control import interrupts
+from arm_control.cli import common
 from arm_control.cli import compare as compare_cli
 from arm_control.experiments.compare import CompareOptions
 from arm_control.experiments.factory import LADDER
@@ -75,7 +76,7 @@ def main(args: argparse.Namespace) -> int:
             scenarios=DEMO_SCENARIOS,
             controllers=DEMO_CONTROLLERS,
             episodes=EPISODES,
-            cache=compare_cli.default_cache(),
+            cache=common.default_cache(),
             cache_optional=True,
         ),
         out_dir=Path(args.out_dir),

@@ -102,16 +102,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="B",
         help=f"episodes stepped together in one batch (default: {DEFAULT_CHUNK})",
     )
-    p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
-    p.add_argument(
-        "--force-weights", action="store_true", help="accept weights of another arm, with a warning"
-    )
-    p.add_argument(
-        "--allow-partial-weights",
-        action="store_true",
-        help="use weights whose identification was interrupted (their metadata says so), "
-        "with a warning",
-    )
+    common.add_weights_options(p, partial=True)
     p.add_argument(
         "--ray",
         metavar="ADDRESS",

@@ -150,8 +150,6 @@ def run(cmd: TuneCommand) -> int:
 
 
 def main(args: argparse.Namespace) -> int:
-    from arm_control.cli.compare import cache_of
-
     families = tuple(x.strip() for x in args.families.split(",") if x.strip())
     return run(
         TuneCommand(
@@ -170,7 +168,7 @@ def main(args: argparse.Namespace) -> int:
             duration=args.duration,
             write=not args.no_write,
             json=common.path_or_none(args.json),
-            cache=cache_of(args),
+            cache=common.cache_of(args),
             workers=args.workers,
             quiet=args.quiet,
         )
