@@ -156,18 +156,49 @@ def run(
         return
     models = sweep_mod.load_models(sweep.spec) if models is None else models
     ours = not ray.is_initialized()
+    before = _descendants() if ours else set()
+    cut = False
     try:
         if ours:
             _connect(ray, address, num_cpus, runtime_env, _stuck(sweep, on_stuck))
         _run_tasks(ray, sweep, models, threads_per_task, on_chunk, cancel=not ours)
+    except KeyboardInterrupt:
+        cut = True
+        raise
     finally:
         sweep.log.close()
         if ours:
             # A local instance stops; a joined cluster is only left (the driver disconnects).
             # A second Ctrl-C must not cut the shutdown short (it would leave Ray's
-            # processes behind): held for it (a second or two), then acted on.
+            # processes behind): held for it, then acted on.
             with interrupts.held():
-                ray.shutdown()
+                if cut:
+                    _shutdown_now(ray, before)
+                else:
+                    ray.shutdown()
+
+
+def _shutdown_now(ray: Any, before: set[int]) -> None:
+    """Ray's shutdown after an interrupt, which must exit within 2 s: the driver disconnects
+    as always, but Ray's processes are killed at once rather than each asked to stop and
+    waited for up to a second in turn (2.1-2.5 s at load 8, 0.7-0.9 s this way), and those
+    it does not know of (its agents) with them: every process started since `before`."""
+    started = _descendants() - before
+    worker = getattr(getattr(ray, "_private", None), "worker", None)
+    node: Any = getattr(worker, "_global_node", None)
+    real = getattr(node, "kill_all_processes", None)
+    if node is not None and callable(real):
+
+        def kill_all_processes(*args: Any, **kwargs: Any) -> Any:
+            return real(check_alive=False, allow_graceful=False, wait=kwargs.get("wait", False))
+
+        node.kill_all_processes = kill_all_processes
+    try:
+        ray.shutdown()
+    finally:
+        for pid in sorted(started):
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def check(address: str) -> Any:
