@@ -6,9 +6,9 @@ import argparse
 import contextlib
 import os
 import shutil
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from arm_control import files, interrupts
 from arm_control.cli import common
@@ -66,24 +66,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="A,B",
         help=f"which controllers, of {', '.join(CONTROLLERS)} (default: all but afsmc_plan)",
     )
-    p.add_argument("--weights", metavar="FILE", help="network weights (default: the shipped ones)")
-    p.add_argument(
-        "--force-weights",
-        action="store_true",
-        help="accept weights identified on another arm, with a warning",
-    )
-    p.add_argument(
-        "--allow-partial-weights",
-        action="store_true",
-        help="use weights whose identification was interrupted (their metadata says so), "
-        "with a warning",
-    )
-    p.add_argument(
-        "--allow-poor-weights",
-        action="store_true",
-        help="use weights that fit the arm poorly (held-out NMSE above 0.2, or a learned "
-        "torque limit 20%% off the arm's), with a warning",
-    )
+    common.add_weights_options(p, partial=True, poor=True)
     p.add_argument("--ablation", action="store_true", help="also run the ablation of the AFSMC")
     p.add_argument(
         "--episodes",
@@ -145,39 +128,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def cache_of(args: argparse.Namespace) -> str | None:
-    """The cache folder the options name: --cache, none with --no-cache, else the default
-    (or none, with one warning, where the default cannot be written: a read-only $HOME)."""
-
-    if args.no_cache:
-        if args.cache:
-            raise OptionError("--cache and --no-cache contradict each other; give one")
-        return None
-    if not args.cache:
-        return default_cache()
-    folder = Path(args.cache)
-    if folder.exists() and not folder.is_dir():
-        raise OptionError(f"--cache {folder}: exists and is not a folder")
-    return str(folder)
-
-
-def default_cache() -> str | None:
-    """The default cache folder (`solves.default_cache_dir`), or None with one warning
-    where it cannot be written: the run goes on without a cache, as with --no-cache."""
-    from arm_control.optimal import solves
-
-    folder = solves.default_cache_dir()
-    why = files.unusable_folder(folder)
-    if why is None:
-        return str(folder)
-    warnings.warn(
-        f"the default cache {folder} cannot be used ({why}); running without a cache "
-        "(name one with --cache DIR)",
-        stacklevel=2,
-    )
-    return None
-
-
 def add_figure_format(p: argparse.ArgumentParser) -> None:
     """--figure-format, shared by compare and demo."""
     from arm_control.outputs.plots import FORMATS
@@ -208,7 +158,7 @@ def options(args: argparse.Namespace) -> CompareCommand:
             no_de_seeds=args.no_de_seeds,
             threads=args.threads,
             workers=args.workers,
-            cache=cache_of(args),
+            cache=common.cache_of(args),
             cache_optional=not args.cache,
             ray=args.ray,
         ),
@@ -403,10 +353,45 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     return cmp, written
 
 
+#: The columns of compare's terminal table, one row per scenario and controller.
+TERMINAL_COLUMNS = ("status", "iae", "iae_over_bound", "t_reach", "saturation_fraction",
+                    "max_abs_u")  # fmt: skip
+
+
+def terminal_lines(result: dict[str, Any]) -> list[str]:
+    """A comparison for the terminal, in the style of every command's (aligned text with
+    units; Markdown is report.md's): the one-seed runs, each scenario's limit, and, with
+    episodes, the summary against each episode's own limit and the claims by count."""
+    rows = {
+        f"{s} {c}": [m.get(k) for k in TERMINAL_COLUMNS]
+        for s, row in (result.get("scenarios") or {}).items()
+        for c, m in row.items()
+    }
+    lines = [common.table("scenario controller", TERMINAL_COLUMNS, rows)] if rows else []
+    bounds = result.get("bound") or {}
+    if bounds:
+        limits = ", ".join(
+            f"{s} {common.cell(b.get('iae'))}" if b.get("status") == "ok" else f"{s} -"
+            for s, b in bounds.items()
+        )
+        lines.append(f"the physical limit, IAE (rad s): {limits}")
+    if result.get("statistics"):
+        lines += report.summary_lines(result)
+    elif result.get("claims"):
+        counts: dict[str, int] = {}
+        for claim in result["claims"]:
+            counts[claim.get("verdict", "?")] = counts.get(claim.get("verdict", "?"), 0) + 1
+        listed = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        lines.append(f"The paper's claims, {sum(counts.values())} readings: {listed}.")
+    return lines
+
+
 def main(args: argparse.Namespace) -> int:
     cmd = options(args)
     cmp, written = run(cmd)
-    print(report.results_markdown(cmp.result))
+    print("\n".join(terminal_lines(cmp.result)))
+    if not cmp.interrupted:
+        print(f"the tables, the claims and the checks are in {cmd.out_dir / 'report.md'}")
     for p in written:
         print(f"wrote {p}")
     if cmp.interrupted:
