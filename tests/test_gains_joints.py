@@ -33,8 +33,15 @@ PER_JOINT = [(law, key) for law, cls in TABLES.items() for key in cls.PER_JOINT]
 
 def _with_gains(path, folder, tables, name="s.toml", duration=None):
     """The scenario file `path` with [controller.*] tables appended (and a duration), in
-    `folder`, its model found beside it or in models/."""
-    text = path.read_text()
+    `folder`, its model found beside it or in models/. A table the file already has (the
+    shipped scenarios' tuned gains) is dropped first: TOML refuses a table declared twice."""
+    kept, drop = [], False
+    for line in path.read_text().splitlines(keepends=True):
+        if line.startswith("["):
+            drop = line.strip() in {f"[controller.{law}]" for law in tables}
+        if not drop:
+            kept.append(line)
+    text = "".join(kept)
     if duration is not None:
         text = text.replace("duration = 10.0", f"duration = {duration}")
         text = text.replace("duration = 0.5", f"duration = {duration}")
