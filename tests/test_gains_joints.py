@@ -223,12 +223,12 @@ def test_simulate_and_sweep_name_afsmc_coupled_on_n_hinges(tmp_path, capsys):
     assert "afsmc_coupled" in js.read_text()
 
 
-def test_a_sweeps_afsmc_coupled_is_each_episode_alone():
-    # On the default gains, which this test was written on: with the shipped tuned ones
-    # (K 49.5 and 215 rad/s^2) the batched and lone runs' IAE part at 1.3e-6 relative in
-    # 0.2 s, past this test's 1e-9 (measured, cause not yet found).
+def _coupled_batch_against_alone(gains: AFSMCGains | None) -> None:
+    """A sweep's batched afsmc_coupled against each of its episodes run alone, over 0.2 s:
+    the same IAE to 1e-9, on the scenario's gains or on `gains`."""
     sc = scenario.load(TWO_LINK).replace(run={"duration": 0.2})
-    sc = sc.replace(controller=dataclasses.replace(sc.controller, afsmc=AFSMCGains()))
+    if gains is not None:
+        sc = sc.replace(controller=dataclasses.replace(sc.controller, afsmc=gains))
     models = factory.Models.load(sc, ["afsmc_coupled"])
     spec = sweep.SweepSpec(scenario=sc, controllers=("afsmc_coupled",), n=3, seed=2, chunk=3)
     got = sweep.run_chunk(spec, 0, "afsmc_coupled", models=models, threads=1).records
@@ -237,6 +237,20 @@ def test_a_sweeps_afsmc_coupled_is_each_episode_alone():
         one = arms.subset([b])
         alone = core.simulate(sc, factory.build("afsmc_coupled", sc, models, arms=one), arm=one)
         assert rec["metrics"]["iae"] == pytest.approx(metrics.of_trace(alone)["iae"], rel=1e-9)
+
+
+def test_a_sweeps_afsmc_coupled_is_each_episode_alone():
+    # On the default gains, which this test was written on.
+    _coupled_batch_against_alone(AFSMCGains())
+
+
+@pytest.mark.xfail(
+    reason="a known defect: on the two-link arm's tuned gains (K 49.5 and 215 rad/s^2) the "
+    "batched and lone runs' IAE part at 1.3e-6 relative in 0.2 s; cause not yet found",
+    strict=True,
+)
+def test_a_sweeps_afsmc_coupled_is_each_episode_alone_on_the_shipped_gains():
+    _coupled_batch_against_alone(None)
 
 
 def test_afsmc_coupled_is_refused_on_one_hinge_in_one_line(capsys):
