@@ -170,3 +170,21 @@ def test_a_limit_too_large_for_memory_is_refused_before_it_is_built(monkeypatch,
     # The shipped run is far inside: a few MiB.
     need = bn.BYTES_PER_VARIABLE * bn.variables(2, 1000, 10)
     assert need < 2**30
+
+
+def test_an_episodes_limit_key_holds_what_the_limit_reads_and_not_the_gains():
+    # `tune` writes [controller] gains into the scenario; the limit never reads them, so its
+    # cached solves must survive (the controllers' starts are keyed apart, summary_key).
+    import dataclasses
+
+    from arm_control.control.gains import PDGains
+    from arm_control.experiments import episodes as episodes_mod
+
+    sc = _two_link(duration=0.2)
+    arms = episodes_mod.draw(sc, 1, 0, "mismatch").arms(sc)
+    base = bn.EpisodeProblem(sc, arms).key()
+    tuned = sc.replace(controller=dataclasses.replace(sc.controller, pd=PDGains(kp=1.0)))
+    assert bn.EpisodeProblem(tuned, arms).key() == base
+    longer = sc.replace(run={"duration": 0.3})
+    assert bn.EpisodeProblem(longer, arms).key() != base
+    assert bn.EpisodeProblem(sc, arms, grid_dt=0.02).key() != base

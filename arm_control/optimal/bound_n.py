@@ -1142,15 +1142,20 @@ class EpisodeProblem:
 
     def key(self) -> str:
         """A sha256 of everything the solve depends on: the scenario (`Scenario.content`:
-        bar its file paths, with its MJCF's content), the arm's numbers and the grid."""
+        bar its file paths, with its MJCF's content; bar its [controller] gains too, which
+        the limit never reads: a `tune` that writes them keeps the cached limits, and the
+        controllers' starts have keys of their own, `summary_key`), the arm's numbers and
+        the grid."""
         import hashlib
         import json
 
         a = self.arms
+        content = self.scenario.content()
+        content.pop("controller", None)
         text = json.dumps(
             {
-                "format": "bound_n/2",
-                "scenario": self.scenario.content(),
+                "format": "bound_n/3",
+                "scenario": content,
                 "arm": {
                     k: np.asarray(getattr(a, k)).tolist()
                     for k in ("mass_scale", "damping_scale", "theta0", "omega0", "payload_scale")
