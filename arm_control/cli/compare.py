@@ -368,6 +368,13 @@ def terminal_lines(result: dict[str, Any]) -> list[str]:
         for c, m in row.items()
     }
     lines = [common.table("scenario controller", TERMINAL_COLUMNS, rows)] if rows else []
+    for s, row in (result.get("scenarios") or {}).items():
+        for c, m in row.items():
+            if m.get("status") not in ("ok", None):
+                when = m.get("t_diverged")
+                at = f" at {when:.2f} s" if isinstance(when, (int, float)) else ""
+                why = f": {m['reason']}" if m.get("reason") else ""
+                lines.append(f"{c} on {s}: {m['status']}{at}{why}")
     bounds = result.get("bound") or {}
     if bounds:
         limits = ", ".join(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import math
 import os
@@ -551,12 +552,19 @@ def _encode(
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "run"
     rec = rr.RecordingStream(application_id, recording_id=f"{slug}-{uuid.uuid4().hex[:8]}")
     memory = rec.memory_recording()
-    rec.send_recording_name(name)
-    if layout is not None:
-        rec.send_blueprint(layout, make_active=True, make_default=True)
-    _log_static(rec, trace, name, geometry)
-    _log_columns(rec, trace, geometry)
-    return memory.drain_as_bytes()
+    try:
+        rec.send_recording_name(name)
+        if layout is not None:
+            rec.send_blueprint(layout, make_active=True, make_default=True)
+        _log_static(rec, trace, name, geometry)
+        _log_columns(rec, trace, geometry)
+        return memory.drain_as_bytes()
+    except BaseException:
+        # Cut short (an interrupt, a deadline): drained before it is dropped, or rerun
+        # warns on stderr ("Dropping data in MemorySink") after the command's last line.
+        with contextlib.suppress(Exception):
+            memory.drain_as_bytes()
+        raise
 
 
 def _rerun_cli() -> Path | None:
@@ -864,61 +872,68 @@ def _encode_comparison(
         COMPARE_APPLICATION_ID, recording_id=f"compare-{slug}-{uuid.uuid4().hex[:8]}"
     )
     memory = rec.memory_recording()
-    rec.send_recording_name(comparison_name(scenario))
-    if layout is not None:
-        rec.send_blueprint(layout, make_active=True, make_default=True)
-    _log_frame(rec, geo)
-    ghost = _shape_archetype(geo.moving, GHOST_COLOR, GHOST_SCALE, label="theta_d")
-    _log_bodies(rec, geo, "/world/base/reference", geo.moving, ghost)
-    rec.log(
-        "/info",
-        rr.TextDocument(
-            _comparison_markdown(scenario, traces, scenarios or (scenario,)),
-            media_type=rr.MediaType.MARKDOWN,
-        ),
-        static=True,
-    )
+    try:
+        rec.send_recording_name(comparison_name(scenario))
+        if layout is not None:
+            rec.send_blueprint(layout, make_active=True, make_default=True)
+        _log_frame(rec, geo)
+        ghost = _shape_archetype(geo.moving, GHOST_COLOR, GHOST_SCALE, label="theta_d")
+        _log_bodies(rec, geo, "/world/base/reference", geo.moving, ghost)
+        rec.log(
+            "/info",
+            rr.TextDocument(
+                _comparison_markdown(scenario, traces, scenarios or (scenario,)),
+                media_type=rr.MediaType.MARKDOWN,
+            ),
+            static=True,
+        )
 
-    def series(path: str, label: str, color: tuple[int, int, int], values: np.ndarray,
-               idx: list[rr.TimeColumn], width: float | None = None) -> None:  # fmt: skip
-        names = [label] if n == 1 else [f"{label} {j}" for j in joints]
-        colors = [color] if n == 1 else [_shade(color, j, n) for j in range(n)]
-        rec.log(path, rr.SeriesLines(names=names, colors=colors, widths=width), static=True)
-        rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=values))
+        def series(path: str, label: str, color: tuple[int, int, int], values: np.ndarray,
+                   idx: list[rr.TimeColumn], width: float | None = None) -> None:  # fmt: skip
+            names = [label] if n == 1 else [f"{label} {j}" for j in joints]
+            colors = [color] if n == 1 else [_shade(color, j, n) for j in range(n)]
+            rec.log(path, rr.SeriesLines(names=names, colors=colors, widths=width), static=True)
+            rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=values))
 
-    first = traces[0]
-    if first.ticks:
-        t = np.asarray(first.t, dtype=np.float64)
-        idx = _indexes(t)
-        grey = (150, 150, 150)
-        series("/plots/position/theta_d", "theta_d", grey, _channel(first, "theta_d", n), idx,
-               width=2.0)  # fmt: skip
-        disturbance = _channel(first, "tau_dist", n)
-        if np.any(disturbance != 0):
-            series("/plots/disturbance", "disturbance", grey, disturbance, idx)
-        poses = arm_ticks(t)
-        q = _channel(first, "theta_d", n)[poses]
-        _log_motions(rec, geo, "/world/base/reference", t[poses], q)
-    for i, tr in enumerate(traces):
-        name = tr.controller
-        color = palette.rgb(name, i, dark=True)
-        arms = _shape_archetype(geo.moving, (*color, 255), label=name)
-        _log_bodies(rec, geo, f"/world/base/arms/{name}", geo.moving, arms)
-        if not tr.ticks:
-            continue
-        t = np.asarray(tr.t, dtype=np.float64)
-        idx = _indexes(t)
-        for panel, (channel, _) in COMPARE_PANELS.items():
-            values = _channel(tr, channel, n)
-            if np.all(np.isnan(values)) or (channel == "v_fa" and not np.any(values)):
-                continue  # a law without this quantity (pd has no model, nnsmc no v_FA)
-            # f_hat and v_FA share a panel and a colour: the legend names which is which.
-            label = f"{name} v_FA" if channel == "v_fa" else name
-            series(f"/plots/{panel}/{name}", label, color, values, idx)
-        poses = arm_ticks(t)
-        _log_motions(rec, geo, f"/world/base/arms/{name}", t[poses],
-                     _channel(tr, "theta", n)[poses])  # fmt: skip
-    return memory.drain_as_bytes()
+        first = traces[0]
+        if first.ticks:
+            t = np.asarray(first.t, dtype=np.float64)
+            idx = _indexes(t)
+            grey = (150, 150, 150)
+            series("/plots/position/theta_d", "theta_d", grey, _channel(first, "theta_d", n), idx,
+                   width=2.0)  # fmt: skip
+            disturbance = _channel(first, "tau_dist", n)
+            if np.any(disturbance != 0):
+                series("/plots/disturbance", "disturbance", grey, disturbance, idx)
+            poses = arm_ticks(t)
+            q = _channel(first, "theta_d", n)[poses]
+            _log_motions(rec, geo, "/world/base/reference", t[poses], q)
+        for i, tr in enumerate(traces):
+            name = tr.controller
+            color = palette.rgb(name, i, dark=True)
+            arms = _shape_archetype(geo.moving, (*color, 255), label=name)
+            _log_bodies(rec, geo, f"/world/base/arms/{name}", geo.moving, arms)
+            if not tr.ticks:
+                continue
+            t = np.asarray(tr.t, dtype=np.float64)
+            idx = _indexes(t)
+            for panel, (channel, _) in COMPARE_PANELS.items():
+                values = _channel(tr, channel, n)
+                if np.all(np.isnan(values)) or (channel == "v_fa" and not np.any(values)):
+                    continue  # a law without this quantity (pd has no model, nnsmc no v_FA)
+                # f_hat and v_FA share a panel and a colour: the legend names which is which.
+                label = f"{name} v_FA" if channel == "v_fa" else name
+                series(f"/plots/{panel}/{name}", label, color, values, idx)
+            poses = arm_ticks(t)
+            _log_motions(rec, geo, f"/world/base/arms/{name}", t[poses],
+                         _channel(tr, "theta", n)[poses])  # fmt: skip
+        return memory.drain_as_bytes()
+    except BaseException:
+        # Cut short (an interrupt, a deadline): drained before it is dropped, or rerun
+        # warns on stderr ("Dropping data in MemorySink") after the command's last line.
+        with contextlib.suppress(Exception):
+            memory.drain_as_bytes()
+        raise
 
 
 def write_comparison(path: str | os.PathLike[str], runs: Mapping[str, Mapping[str, Trace]]) -> Path:
