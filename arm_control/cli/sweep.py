@@ -230,13 +230,7 @@ def run(cmd: SweepCommand) -> int:
             sw.run(models, threads=cmd.threads, on_chunk=lambda r: bar.update(1))
     except KeyboardInterrupt:
         bar.close()
-        if cmd.json:
-            common.write_json(cmd.json, sw.summary())
-        print(
-            f"stopped: {sw.n_done} of {total} episodes are in {cmd.out}; resume with:\n"
-            f"  {resume_command(cmd)}",
-            file=sys.stderr,
-        )
+        _keep_stopped(cmd, sw, total)
         raise
     except Exception:
         bar.close()
@@ -269,6 +263,17 @@ def run(cmd: SweepCommand) -> int:
     return 0
 
 
+def _keep_stopped(cmd: SweepCommand, sw: Sweep, total: int) -> None:
+    """What a stopped sweep keeps and says: its summary in --json, and how to resume."""
+    if cmd.json:
+        common.write_json(cmd.json, sw.summary())
+    print(
+        f"stopped: {sw.n_done} of {total} episodes are in {cmd.out}; resume with:\n"
+        f"  {resume_command(cmd)}",
+        file=sys.stderr,
+    )
+
+
 def _stuck(cmd: SweepCommand, sw: Sweep, total: int) -> Callable[[int], None] | None:
     """What ends the program when a signal goes unanswered while Ray starts (its start
     waits in C++, seconds at a time): the lines an interrupt prints, then the exit. None
@@ -279,13 +284,7 @@ def _stuck(cmd: SweepCommand, sw: Sweep, total: int) -> Callable[[int], None] | 
         return None
 
     def stuck(signum: int) -> None:
-        if cmd.json:
-            common.write_json(cmd.json, sw.summary())
-        print(
-            f"stopped: {sw.n_done} of {total} episodes are in {cmd.out}; resume with:\n"
-            f"  {resume_command(cmd)}",
-            file=sys.stderr,
-        )
+        _keep_stopped(cmd, sw, total)
         cli_main.end_now("arm-control sweep", signum, "what finished is written")
 
     return stuck
