@@ -286,3 +286,17 @@ class Child:
         self.proc.stdout.close()  # type: ignore[union-attr]
         self.proc.stderr.close()  # type: ignore[union-attr]
         return code
+
+
+def check_ctrl_c_within_2_s(argv: Sequence[str], cwd: Path, delay: float) -> None:
+    """`arm-control argv` in a child, SIGINT `delay` s after its header line: it exits 130
+    within 2 s, with no traceback and the interrupt's one line last."""
+    child = Child(list(argv), cwd)
+    child.wait_for(["scenario "])
+    time.sleep(delay)
+    sent = child.signal(signal.SIGINT)
+    code = child.finish()
+    assert time.monotonic() - sent < 2.0, child.stderr
+    assert code == SIGNAL_CODES[signal.SIGINT][0], child.stderr
+    assert "Traceback" not in child.stderr, child.stderr
+    assert "interrupted;" in child.stderr.splitlines()[-1], child.stderr

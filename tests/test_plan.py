@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
-import time
 
 import mujoco
 import numpy as np
 import pytest
-from cli_contract import SIGNAL_CODES, Child
+from cli_contract import check_ctrl_c_within_2_s
 from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.closed_loop import metrics
@@ -228,15 +226,7 @@ def test_ctrl_c_while_the_offline_planner_is_built_ends_simulate_within_2_s(tmp_
     # of 1000 intervals x 10 substeps first. Expanded over SX, nlpsol spent 8 to 20 s in C
     # (after a first part that casadi polls signals in): both delays waited 9 s for it.
     # Now either lands in the build or in the solves after it, which IPOPT stops.
-    child = Child(["simulate", "--controller", "afsmc_plan"], tmp_path)
-    child.wait_for(["scenario "])
-    time.sleep(delay)
-    sent = child.signal(signal.SIGINT)
-    code = child.finish()
-    assert time.monotonic() - sent < 2.0, child.stderr
-    assert code == SIGNAL_CODES[signal.SIGINT][0], child.stderr
-    assert "Traceback" not in child.stderr, child.stderr
-    assert "interrupted;" in child.stderr.splitlines()[-1], child.stderr
+    check_ctrl_c_within_2_s(["simulate", "--controller", "afsmc_plan"], tmp_path, delay)
 
 
 def test_compare_runs_afsmc_plan_only_when_named():

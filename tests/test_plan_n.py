@@ -7,13 +7,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import signal
-import time
 
 import numpy as np
 import pytest
 from arms import random_arm, random_scenario
-from cli_contract import SIGNAL_CODES, Child
+from cli_contract import check_ctrl_c_within_2_s
 from numpy.testing import assert_allclose, assert_array_equal
 from test_mpc import _FailingSolver
 
@@ -291,13 +289,6 @@ def test_simulate_json_on_two_link(tmp_path, capsys):
 def test_ctrl_c_in_the_n_joint_plan_ends_simulate_within_2_s(tmp_path, delay):
     # The shipped two-link run of 10 s: the offline plan over the whole run (500 intervals
     # x 2 joints, over MX), then receding plans; IPOPT stops at its next iteration.
-    child = Child(["simulate", "--controller", "afsmc_plan", "--scenario", str(TWO_LINK)],
-                  tmp_path)  # fmt: skip
-    child.wait_for(["scenario "])
-    time.sleep(delay)
-    sent = child.signal(signal.SIGINT)
-    code = child.finish()
-    assert time.monotonic() - sent < 2.0, child.stderr
-    assert code == SIGNAL_CODES[signal.SIGINT][0], child.stderr
-    assert "Traceback" not in child.stderr, child.stderr
-    assert "interrupted;" in child.stderr.splitlines()[-1], child.stderr
+    check_ctrl_c_within_2_s(
+        ["simulate", "--controller", "afsmc_plan", "--scenario", str(TWO_LINK)], tmp_path, delay
+    )
