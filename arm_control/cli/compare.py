@@ -384,12 +384,8 @@ def terminal_lines(result: dict[str, Any]) -> list[str]:
         lines.append(f"the physical limit, IAE (rad s): {limits}")
     if result.get("statistics"):
         lines += report.summary_lines(result)
-    elif result.get("claims"):
-        counts: dict[str, int] = {}
-        for claim in result["claims"]:
-            counts[claim.get("verdict", "?")] = counts.get(claim.get("verdict", "?"), 0) + 1
-        listed = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-        lines.append(f"The paper's claims, {sum(counts.values())} readings: {listed}.")
+    else:
+        lines += report.claims_lines(result)
     return lines
 
 

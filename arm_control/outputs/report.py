@@ -396,10 +396,15 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
                           text + (f" ({lost} lost)" if lost else "")))  # fmt: skip
         cells.sort(key=lambda x: x[0])
         lines.append(f"  {scenario + ':':<{width}} " + ", ".join(text for _, text in cells))
+    return lines + claims_lines(result)
+
+
+def claims_lines(result: dict[str, Any]) -> list[str]:
+    """The claims' verdicts by count, in one line (none where nothing was judged)."""
     verdicts: dict[str, int] = {}
     for claim in result.get("claims") or []:
         verdicts[claim.get("verdict", "?")] = verdicts.get(claim.get("verdict", "?"), 0) + 1
-    if verdicts:
-        counted = ", ".join(f"{k} {v}" for k, v in sorted(verdicts.items()))
-        lines.append(f"The paper's claims, {sum(verdicts.values())} readings: {counted}.")
-    return lines
+    if not verdicts:
+        return []
+    counted = ", ".join(f"{k} {v}" for k, v in sorted(verdicts.items()))
+    return [f"The paper's claims, {sum(verdicts.values())} readings: {counted}."]
