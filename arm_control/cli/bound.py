@@ -22,6 +22,10 @@ class BoundCommand:
     duration: float | None
     json: Path | None
     plot: Path | None
+    #: The cache folder of each start's solve (None: keep nothing), and whether it is the
+    #: default one (a write that fails there warns instead of stopping the solve).
+    cache: str | None = None
+    cache_optional: bool = True
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -38,6 +42,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--json", metavar="FILE", help="write the result as JSON (.json; - for stdout)")
     p.add_argument("--plot", metavar="FILE", help="the optimal run (.png, .pdf, .svg)")
+    common.add_cache_options(p, "solved limits")
 
 
 def _num(x: float | None, spec: str) -> str:
@@ -67,15 +72,29 @@ def _solve(cmd: BoundCommand, sc: Any, solve: Callable[..., Any], *args: Any) ->
         raise
 
 
-def _print_starts(d: dict[str, Any]) -> None:
-    """Each start's IAE and status, the best first, and how many agreed."""
+def _print_starts(d: dict[str, Any], records: Any) -> None:
+    """Each start's IAE and status, the best first, how many agreed, and how many were
+    read back from the cache rather than solved (`records`: the result's `starts`)."""
     starts = d.get("starts") or []
     if not starts:
         return
     listed = ", ".join(f"{s['name']} {_num(s['iae'], '.6g')} ({s['status']})" for s in starts)
+    cached = sum(bool(r.get("cached")) for r in records)
     print(
-        f"starts (best first): {listed}; {d['starts_agree']} of {d['starts_n']} agree within 1e-6"
+        f"starts (best first): {listed}; {d['starts_agree']} of {d['starts_n']} agree within "
+        f"1e-6; {cached} of {len(records)} read from the cache"
     )
+
+
+def _cache(cmd: BoundCommand) -> Any:
+    """The cache each start's solve is kept in (`bound_n.StartMemo`), as the solve's worker
+    writes it; None with --no-cache."""
+    from arm_control.optimal import solves
+
+    if cmd.cache is None:
+        return None
+    files.not_an_output(cmd.cache, "cache folder")
+    return solves.Cache(cmd.cache, optional=cmd.cache_optional)
 
 
 def run(cmd: BoundCommand) -> int:
@@ -93,7 +112,7 @@ def run(cmd: BoundCommand) -> int:
     check_size(sc, 1, 12)
 
     print(common.header(sc))
-    b = _solve(cmd, sc, bound_of, sc, cmd.grid_dt)
+    b = _solve(cmd, sc, bound_of, sc, cmd.grid_dt, None, _cache(cmd))
     d = b.to_dict()
     print(
         f"bound: status {d['status']}, IAE {_num(d['iae'], '.6g')} rad s, "
@@ -102,7 +121,7 @@ def run(cmd: BoundCommand) -> int:
         f"on a {d['grid_dt'] * 1e3:g} ms grid, "
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations)"
     )
-    _print_starts(d)
+    _print_starts(d, b.result.starts)
     if d["replay_iae"] is not None:
         print(
             f"replayed open loop through the closed loop: IAE {_num(d['replay_iae'], '.6g')} rad s"
@@ -160,10 +179,8 @@ def _write(
 
 def _run_n(cmd: BoundCommand, sc: Any) -> int:
     """The limit on an n-hinge arm (`optimal.bound_n`): per joint and in total."""
-    from arm_control.optimal import bound_n
-
     print(common.header(sc))
-    b = _solve(cmd, sc, bound_n.of_scenario, sc, cmd.grid_dt)
+    b = _solve(cmd, sc, _limit_n, sc, cmd.grid_dt, _cache(cmd))
     d = b.to_dict()
     print(
         f"bound on {d['n_joints']} hinges: status {d['status']}, IAE {_num(d['iae'], '.6g')} "
@@ -171,7 +188,7 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
         f"solved in {d['solve_s']:.1f} s ({d['iterations']} iterations, warm start: "
         f"{d['warm_start']})"
     )
-    _print_starts(d)
+    _print_starts(d, b.result.starts)
     if d["status"] == "ok":
         # The terminal's one style: aligned text with units (Markdown is for report files).
         cols = ("iae", "ise", "replay_iae")
@@ -193,6 +210,14 @@ def _run_n(cmd: BoundCommand, sc: Any) -> int:
     return 0
 
 
+def _limit_n(sc: Any, grid_dt: float | None, cache: Any) -> Any:
+    """`bound_n.of_scenario` with the cache of its starts (a worker's task)."""
+    from arm_control.optimal import bound_n
+
+    return bound_n.of_scenario(sc, grid_dt, cache=cache)
+
+
 def main(args: argparse.Namespace) -> int:
     json_path, plot_path = common.path_or_none(args.json), common.path_or_none(args.plot)
-    return run(BoundCommand(args.scenario, args.grid_dt, args.duration, json_path, plot_path))
+    return run(BoundCommand(args.scenario, args.grid_dt, args.duration, json_path, plot_path,
+                            common.cache_of(args), not args.cache))  # fmt: skip

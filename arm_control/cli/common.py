@@ -187,6 +187,17 @@ def add_weights_options(
         )
 
 
+def add_cache_options(p: argparse.ArgumentParser, what: str) -> None:
+    """--cache DIR and --no-cache, the same on every command that solves limits."""
+    p.add_argument(
+        "--cache",
+        metavar="DIR",
+        help=f"the cache of {what}, each limit's starts included (default: $ARM_CONTROL_CACHE, "
+        "else $XDG_CACHE_HOME/arm-control or ~/.cache/arm-control)",
+    )
+    p.add_argument("--no-cache", action="store_true", help="solve everything afresh, keep nothing")
+
+
 def cache_of(args: argparse.Namespace) -> str | None:
     """The cache folder the options name: --cache, none with --no-cache, else the default
     (or none, with one warning, where the default cannot be written: a read-only $HOME)."""

@@ -83,13 +83,7 @@ def configure(p: argparse.ArgumentParser) -> None:
         metavar="W",
         help="processes for the episodes' bounds and MPC runs (default: 0, one per core)",
     )
-    p.add_argument(
-        "--cache",
-        metavar="DIR",
-        help="the cache of solved bounds and MPC episodes (default: $ARM_CONTROL_CACHE, "
-        "else $XDG_CACHE_HOME/arm-control or ~/.cache/arm-control)",
-    )
-    p.add_argument("--no-cache", action="store_true", help="solve everything afresh, keep nothing")
+    common.add_cache_options(p, "solved limits and MPC episodes")
     p.add_argument(
         "--ray",
         metavar="ADDRESS",

@@ -67,8 +67,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="override [run] duration, s")
     p.add_argument("--no-write", action="store_true", help="print the gains, write no TOML")
     p.add_argument("--json", metavar="FILE", help="the result as JSON (.json; - for stdout)")
-    p.add_argument("--cache", metavar="DIR", help="the cache of solved limits")
-    p.add_argument("--no-cache", action="store_true", help="solve every limit afresh")
+    common.add_cache_options(p, "solved limits")
     p.add_argument("--workers", type=int, default=0, help="processes for the limits (0: cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

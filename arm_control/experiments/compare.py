@@ -386,22 +386,23 @@ def compare(
             base, options.scenarios, options.controllers, models,
             on_run=lambda s, c: tick(1), sink=cmp.runs,
         )  # fmt: skip
+        from arm_control.optimal import solves
+
+        cache = solves.Cache(options.cache, optional=options.cache_optional)
         if options.bound:
-            from arm_control.optimal import solves
             from arm_control.optimal.bound import bound_of
 
             for s in options.scenarios:
                 sc = ladder.variant(base, s)
                 # Each controller's run is a start of the limit (the limit is then at most
-                # the best one's IAE on the limit's grid).
+                # the best one's IAE on the limit's grid); the starts `bound` solved (the
+                # reference, bang-bang) are read back from the cache, not solved again.
                 starts = _run_torques(sc, cmp.runs.get(s, {}), options.grid_dt)
                 # In a worker that a signal kills at once, in any phase of the solve.
-                cmp.bounds[s] = solves.isolated(bound_of, sc, options.grid_dt, starts)
+                cmp.bounds[s] = solves.isolated(bound_of, sc, options.grid_dt, starts,
+                                                solves.worker_cache(cache))  # fmt: skip
                 tick(1)
         if options.episodes:
-            from arm_control.optimal.solves import Cache
-
-            cache = Cache(options.cache, optional=options.cache_optional)
             n, workers = options.episodes, options.n_workers
             on_ray = options.ray is not None
             if on_ray:

@@ -302,7 +302,10 @@ def own_bounds(
                 progress(1)
 
     # Isolated: a signal stops a solve at once in any phase (`solves.run_tasks`).
-    solves.run_tasks(bound_mod.bound_summary, [todo[k][:2] for k in keys],
+    # Each start of each limit is kept too (`bound_n.StartMemo`): a comparison with other
+    # controllers' starts (after a `tune`) solves only those.
+    starts_cache = solves.worker_cache(cache)
+    solves.run_tasks(bound_mod.bound_summary, [(*todo[k][:2], starts_cache) for k in keys],
                      workers=workers, on_result=done, ray=ray, isolate=True)  # fmt: skip
     return [out[int(i)] for i in eps.index]
 

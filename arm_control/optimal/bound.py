@@ -409,6 +409,7 @@ def solve(
     tol: float = 1e-8,
     ipopt_options: dict[str, Any] | None = None,
     starts: Sequence[str | bound_n.Start] | None = None,
+    cache: Any = None,
 ) -> BoundResult:
     """The least IAE found over every u with |u| <= umax held over the grid.
 
@@ -436,6 +437,8 @@ def solve(
             (warm_start None's start), "bang-bang" (`Transcription.bang_bang`), or a
             `bound_n.Start` (a controller's torques, (N, 1)); warm_start is then ignored.
             None: warm_start's start alone.
+        cache: a `solves.Cache` keeping each start's solve (`bound_n.StartMemo`): a start
+            solved before on the same problem and options is read back, not solved.
 
     Returns:
         The result; see BoundResult. Its `starts` lists every start's outcome.
@@ -448,7 +451,7 @@ def solve(
     # returned: a handler raising inside casadi would turn it into a failed solve or a
     # SystemError. An interrupted bound is no bound, so nothing is returned.
     with interrupts.held():
-        return _solve(problem, warm_start, max_iter, tol, ipopt_options, starts)
+        return _solve(problem, warm_start, max_iter, tol, ipopt_options, starts, cache)
 
 
 #: Bytes per tick of the bound's problem (casadi's graph, IPOPT and MUMPS): measured 33 MB
@@ -463,6 +466,7 @@ def _solve(
     tol: float,
     ipopt_options: dict[str, Any] | None,
     starts: Sequence[str | bound_n.Start] | None = None,
+    cache: Any = None,
 ) -> BoundResult:
     checks.integer(max_iter, "max_iter", minimum=0, error=OptionError)
     checks.number(tol, "tol", above=0, error=OptionError)
@@ -505,11 +509,13 @@ def _solve(
             name = "reference" if starts is not None or warm_start is None else "given"
             runs.append(bound_n.Start(name, u0, nodes))
     found: list[tuple[bound_n.Start, bound_n.Solution]] = []
+    base = bound_n.digest("one hinge", problem.key(), repr(sorted(options.items())))
+    memo = bound_n.StartMemo(cache, base)
     for run in runs:
         if interrupts.pending():  # the interrupt is raised by solve's held block
             break
         u_run = np.asarray(run.u, dtype=float).reshape(-1, 1)
-        found.append((run, nlp.solve(x0, p, -prm.umax, prm.umax, u_run, run.nodes)))
+        found.append((run, memo.solve(nlp, x0, p, -prm.umax, prm.umax, u_run, run.nodes)))
     if not found:  # interrupted before a start ran: no bound (the signal is raised on)
         raise KeyboardInterrupt
     sol = bound_n.pick(found)[1]
@@ -731,20 +737,29 @@ class Bound:
 
 
 def bound_of(
-    scenario: Scenario, grid_dt: float | None = None, torques: dict[str, np.ndarray] | None = None
+    scenario: Scenario,
+    grid_dt: float | None = None,
+    torques: dict[str, np.ndarray] | None = None,
+    cache: Any = None,
 ) -> Bound:
     """Solve the scenario's physical limit from every start and replay the best through the
     closed loop.
 
     The starts: `bound_n.DEFAULT_STARTS` and each controller's torques of `torques` (by
-    name, (N, 1) on the limit's grid, `bound_n.grid_torques`). A failed solve is returned
-    with status "failed" and IPOPT's reason, not raised. An arm of n > 1 hinges gets
-    `bound_n.of_scenario`, whose `to_dict` has the same keys (and each per joint).
+    name, (N, 1) on the limit's grid, `bound_n.grid_torques`), each kept in `cache` (a
+    `solves.Cache`, or None), so that `bound` and `compare` never solve one start twice. A
+    failed solve is returned with status "failed" and IPOPT's reason, not raised. An arm of
+    n > 1 hinges gets `bound_n.of_scenario`, whose `to_dict` has the same keys (and each per
+    joint).
     """
     if scenario.arm.n_joints > 1:
-        return bound_n.of_scenario(scenario, grid_dt, torques=torques)  # type: ignore[return-value]
+        return bound_n.of_scenario(scenario, grid_dt, torques=torques, cache=cache)  # type: ignore[return-value]
     problem = problem_of(scenario, grid_dt)
-    result = solve(problem, starts=[*bound_n.DEFAULT_STARTS, *bound_n.controller_starts(torques)])
+    all_starts: list[str | bound_n.Start] = [
+        *bound_n.DEFAULT_STARTS,
+        *bound_n.controller_starts(torques),
+    ]
+    result = solve(problem, starts=all_starts, cache=cache)
     rp = replay(scenario, problem, result.u) if result.status == "ok" else None
     return Bound(scenario.name, problem, result, rp)
 
@@ -786,7 +801,7 @@ def summary_key(problem: BoundProblem, torques: dict[str, np.ndarray] | None = N
 
 
 def bound_summary(
-    problem: BoundProblem, torques: dict[str, np.ndarray] | None = None
+    problem: BoundProblem, torques: dict[str, np.ndarray] | None = None, cache: Any = None
 ) -> dict[str, Any]:
     """Solve one problem from every start (as `bound_of`) and keep what the statistics
     read: JSON-ready, for the cache.
@@ -794,11 +809,15 @@ def bound_summary(
     Keys: key (`summary_key`), status, message, iae, t_reach, t_settle, t_leave,
     iterations, solve_s and cpu_s (the solve's wall and CPU time where it ran), and the
     starts (`bound_n.starts_dict`); an n-hinge episode's (`bound_n.EpisodeProblem.summary`)
-    also iae_per_joint.
+    also iae_per_joint. Each start is kept in `cache` (`bound_n.StartMemo`).
     """
     if not isinstance(problem, BoundProblem):
-        return problem.summary(torques)  # type: ignore[no-any-return]
-    r = solve(problem, starts=[*bound_n.DEFAULT_STARTS, *bound_n.controller_starts(torques)])
+        return problem.summary(torques, cache)  # type: ignore[no-any-return]
+    all_starts: list[str | bound_n.Start] = [
+        *bound_n.DEFAULT_STARTS,
+        *bound_n.controller_starts(torques),
+    ]
+    r = solve(problem, starts=all_starts, cache=cache)
     out = {
         "key": summary_key(problem, torques),
         "status": r.status,

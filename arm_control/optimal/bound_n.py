@@ -189,7 +189,8 @@ def pick(found: list[tuple[Start, Solution]]) -> tuple[Start, Solution]:
 
 
 def start_records(found: list[tuple[Start, Solution]]) -> list[dict[str, Any]]:
-    """Each start's name, IAE (rad s), IPOPT status, success and iterations, the best
+    """Each start's name, IAE (rad s), IPOPT status, success, iterations and whether it was
+    read from the cache (`StartMemo`), the best
     first (`pick`'s order: converged by IAE, then the rest as they ran)."""
     if not found:  # interrupted before a start ran (a thread's `request_stop`)
         raise KeyboardInterrupt
@@ -198,7 +199,8 @@ def start_records(found: list[tuple[Start, Solution]]) -> list[dict[str, Any]]:
         found[i][1] is not best, not found[i][1].success, found[i][1].iae, i))  # fmt: skip
     return [
         {"name": found[i][0].name, "iae": found[i][1].iae, "status": found[i][1].status,
-         "success": found[i][1].success, "iterations": found[i][1].iterations}
+         "success": found[i][1].success, "iterations": found[i][1].iterations,
+         "cached": found[i][1].cached}
         for i in order
     ]  # fmt: skip
 
@@ -262,6 +264,107 @@ def starts_key(key: str, torques: dict[str, np.ndarray] | None) -> str:
         h.update(f"|{name}:".encode())
         h.update(np.ascontiguousarray(u, dtype=float).tobytes())
     return h.hexdigest()
+
+
+#: The format of a start's cache entry (`StartMemo`): bump it whenever the transcription,
+#: its options' meaning or an entry's content changes, so that no older solve is read back.
+START_FORMAT = "start/1"
+
+
+def digest(*parts: Any) -> str:
+    """The sha256 of strings and arrays (each array's shape and float64 bytes)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, str):
+            h.update(f"|s{len(part)}:{part}".encode())
+        else:
+            a = np.ascontiguousarray(part, dtype="<f8")
+            h.update(f"|a{a.shape}:".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def model_digest(model: mujoco.MjModel) -> str:
+    """The sha256 of a compiled model's MJB bytes: everything the transcription reads of it."""
+    import hashlib
+
+    buf = np.empty(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    return hashlib.sha256(buf.tobytes()).hexdigest()
+
+
+class StartMemo:
+    """Each start's solve of a limit, kept in the content-keyed cache (kind "start"), so
+    that no start is solved twice: `compare` after `bound` solves only its controllers'
+    starts, `bound` after `compare` none, and a comparison after a `tune` (new controller
+    torques, the same episodes) only the new controllers' starts.
+
+    A start's key is the NLP's (`base`: the model, the grid, the solver and its options,
+    START_FORMAT) and the start's own numbers to the bit (x0, the signals p, the torque
+    bounds, its torques and nodes). The entry holds the optimum's torques to the bit
+    (base64 of float64) and IPOPT's status, objective and iterations. A start read back is
+    rolled out through the transcription as a solved one is, so it gives the same IAE to
+    the last bit. A solve a signal cut short, or one IPOPT could not start, is not kept.
+    """
+
+    def __init__(self, cache: Any, base: str):
+        """`cache`: a `solves.Cache` (or None: nothing kept); `base`: the NLP's key."""
+        self.cache, self.base = cache, base
+        #: Starts read back, and solved, by this memo.
+        self.hits = 0
+        self.solved = 0
+
+    def key(self, x0: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            u0: np.ndarray, nodes: np.ndarray | None) -> str:  # fmt: skip
+        """The content key of one start's solve."""
+        rolled = "rolled" if nodes is None else "nodes"
+        return digest(START_FORMAT, self.base, x0, p, lo, hi, u0, rolled,
+                       np.zeros(0) if nodes is None else nodes)  # fmt: skip
+
+    def solve(self, nlp: Transcription, x0: np.ndarray, p: np.ndarray, lo: Any, hi: Any,
+              u0: np.ndarray, nodes: np.ndarray | None) -> Solution:  # fmt: skip
+        """`nlp.solve(x0, p, lo, hi, u0, nodes)`, or its cached outcome rolled out."""
+        import base64
+
+        x0a = np.asarray(x0, dtype=float).reshape(-1)
+        lo_a = np.broadcast_to(np.asarray(lo, dtype=float), (nlp.n_u,))
+        hi_a = np.broadcast_to(np.asarray(hi, dtype=float), (nlp.n_u,))
+        key = self.key(x0a, p, lo_a, hi_a, u0, nodes)
+        got = None if self.cache is None else self.cache.get("start", key)
+        shape = (nlp.intervals, nlp.n_u)
+        try:
+            if got is not None:
+                raw = base64.b64decode(str(got["u"]), validate=True)
+                u = np.frombuffer(raw, dtype="<f8").astype(float).reshape(shape)
+                status, success = str(got["status"]), bool(got["success"])
+                iterations = int(got["iterations"])
+                objective = math.nan if got["objective"] is None else float(got["objective"])
+                if not (np.all(np.isfinite(u)) and np.all((lo_a <= u) & (u <= hi_a))):
+                    raise ValueError("torques off their bounds")
+                rolled, errors = nlp.roll(x0a, u, p)
+                self.hits += 1
+                return Solution(
+                    u=u, nodes=rolled, errors=errors,
+                    iae=nlp.weight * float(np.abs(errors).sum()), objective=objective,
+                    status=status, success=success, iterations=iterations, solve_s=0.0,
+                    cached=True,
+                )  # fmt: skip
+        except (KeyError, TypeError, ValueError):  # a damaged entry: solved again
+            pass
+        sol = nlp.solve(x0a, p, lo_a, hi_a, u0, nodes)
+        self.solved += 1
+        cut = interrupts.pending() or sol.status in ("User_Requested_Stop", "unknown")
+        if self.cache is not None and not cut and not sol.status.startswith("error"):
+            u_bytes = np.ascontiguousarray(sol.u, dtype="<f8").tobytes()
+            self.cache.put("start", key, {
+                "format": START_FORMAT, "u": base64.b64encode(u_bytes).decode(),
+                "status": sol.status, "success": sol.success, "iterations": sol.iterations,
+                "objective": sol.objective if math.isfinite(sol.objective) else None,
+                "solve_s": sol.solve_s,
+            })  # fmt: skip
+        return sol
 
 
 def grid_torques(u: np.ndarray, hold: int, intervals: int) -> np.ndarray | None:
@@ -369,6 +472,7 @@ class Solution:
     success: bool
     iterations: int
     solve_s: float
+    cached: bool = False
 
 
 class Transcription:
@@ -425,17 +529,32 @@ class Transcription:
         # A signal stops IPOPT at its next iteration (see `interrupts`); the callback is
         # kept with the solver, as casadi holds no Python reference to it.
         self._stop = interrupts.ipopt_stop(int(w.numel()), int(g.numel()), int(p.numel()))
-        nlp = {"x": w, "p": p, "f": objective, "g": g}
-        common = {"print_time": False, "error_on_fail": False, "expand": bool(expand)}
-        if solver == "fatrop":  # measured against IPOPT only (scripts/bench_bound_n.py)
-            fatrop = {"print_level": 0, "tol": options.get("tol", 1e-8)}
-            self.solver = ca.nlpsol("limit", "fatrop", nlp, {
-                **common, "structure_detection": "auto", "fatrop": fatrop,
-                "equality": [True] * int(g.numel())})  # fmt: skip
-        else:
-            self.solver = ca.nlpsol("limit", "ipopt", nlp,
-                                    {"ipopt": options, **common, **self._stop})  # fmt: skip
+        self._nlp = {"x": w, "p": p, "f": objective, "g": g}
+        self._options, self._expand, self._solver_name = options, bool(expand), solver
+        self._solver: Any = None
+        #: s, the wall time of building the solver (its derivatives), once it is built.
+        self.build_s = 0.0
         self.sizes = {"variables": int(w.numel()), "constraints": int(g.numel())}
+
+    @property
+    def solver(self) -> Any:
+        """casadi's nlpsol, built on first use: deriving the Hessian is the costly part of
+        the build (seconds on seven links), and a limit whose starts all come from the cache
+        (`StartMemo`) only rolls its torques out."""
+        if self._solver is None:
+            t0 = time.perf_counter()
+            nlp, ng = self._nlp, int(self._nlp["g"].numel())
+            common = {"print_time": False, "error_on_fail": False, "expand": self._expand}
+            if self._solver_name == "fatrop":  # measured against IPOPT only (bench_bound_n)
+                fatrop = {"print_level": 0, "tol": self._options.get("tol", 1e-8)}
+                self._solver = ca.nlpsol("limit", "fatrop", nlp, {
+                    **common, "structure_detection": "auto", "fatrop": fatrop,
+                    "equality": [True] * ng})  # fmt: skip
+            else:
+                opts = {"ipopt": self._options, **common, **self._stop}
+                self._solver = ca.nlpsol("limit", "ipopt", nlp, opts)
+            self.build_s = time.perf_counter() - t0
+        return self._solver
 
     def held(self, u: np.ndarray) -> np.ndarray:
         """(n_u, segments): each interval's torque on each of its segments."""
@@ -520,10 +639,11 @@ class Transcription:
         lbw, ubw = np.r_[lbw, np.full(nx, -inf)], np.r_[ubw, np.full(nx, inf)]
         lbw[:nx] = ubw[:nx] = x0a  # IPOPT removes fixed variables from the problem.
         g0 = np.zeros(n * c * (nx + ne))
+        solver = self.solver  # built here on first use: not part of the solve's time
         t0 = time.perf_counter()
         try:
-            sol = self.solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=g0, ubg=g0)
-            stats = self.solver.stats()
+            sol = solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=g0, ubg=g0)
+            stats = solver.stats()
             status = str(stats.get("return_status", "unknown"))
             ok, w = bool(stats.get("success", False)), np.asarray(sol["x"]).reshape(-1)
             if "return_status" not in stats:  # fatrop: 0 is success
@@ -587,6 +707,7 @@ def solve(
     ipopt_options: dict[str, Any] | None = None,
     starts: Sequence[Start] | None = None,
     solver: str = "ipopt",
+    cache: Any = None,
 ) -> BoundN:
     """The least IAE over held torques within the motors' limits, by multiple shooting.
 
@@ -621,6 +742,8 @@ def solve(
         solver: "ipopt", or "fatrop" (casadi's structure-exploiting interior point, the
             stage structure detected from the layout; measured, not the default: see
             docs/limit.md). A signal stops fatrop only when it returns.
+        cache: a `solves.Cache` that keeps each start's solve (`StartMemo`): a start solved
+            before, on the same model, grid, signals and options, is read back, not solved.
 
     Returns:
         The optimum, with IPOPT's status and every start's outcome.
@@ -688,6 +811,14 @@ def solve(
         nlp = Transcription(segment, n, intervals, c, m * h, options, expand, solver)
         build_s = time.perf_counter() - t_build
         x0 = np.concatenate([q0a, v0a])
+        after_digest = "none" if payload is None else f"{payload[0]}:{model_digest(payload[1])}"
+        base = digest(
+            "n hinges",
+            model_digest(model),
+            after_digest,
+            repr((intervals, steps, c, m, h, bool(expand), solver, sorted(options.items()))),
+        )
+        memo = StartMemo(cache, base)
         found: list[tuple[Start, Solution]] = []
         for s in runs:
             if stopped():
@@ -699,7 +830,7 @@ def solve(
                 t_nodes, dt = np.arange(intervals) * control_dt, 1e-6
                 r_dot = (reference(t_nodes + dt) - reference(t_nodes - dt)) / (2 * dt)
                 u = nlp.bang_bang(x0, p, tree.tau_min, tree.tau_max, reference(t_nodes), r_dot)
-            found.append((s, nlp.solve(x0, p, tree.tau_min, tree.tau_max, u, nodes)))
+            found.append((s, memo.solve(nlp, x0, p, tree.tau_min, tree.tau_max, u, nodes)))
     best = pick(found)[1]
     e = best.errors.reshape(n, -1, order="F")
     per_joint = m * h * np.abs(e).sum(axis=1)
@@ -714,7 +845,7 @@ def solve(
         success=best.success,
         iterations=best.iterations,
         solve_s=sum(f.solve_s for _, f in found),
-        build_s=build_s,
+        build_s=build_s + nlp.build_s,
         sizes=nlp.sizes
         | {
             "intervals": intervals,
@@ -968,18 +1099,19 @@ def reference_start(
 
 def of_scenario(
     scenario: Any, grid_dt: float | None = None, *, warm_start: bool = True,
-    torques: dict[str, np.ndarray] | None = None,
+    torques: dict[str, np.ndarray] | None = None, cache: Any = None,
 ) -> ScenarioBound:  # fmt: skip
     """Solve the limit of a scenario on its n-hinge MuJoCo arm, and replay it through the
     project's closed loop: `of_arms` of the scenario's own arm."""
     from arm_control.closed_loop.arms import Arms
 
-    return of_arms(scenario, Arms.of(scenario), grid_dt, warm_start=warm_start, torques=torques)
+    return of_arms(scenario, Arms.of(scenario), grid_dt, warm_start=warm_start,
+                   torques=torques, cache=cache)  # fmt: skip
 
 
 def of_arms(
     scenario: Any, arms: Any, grid_dt: float | None = None, *, warm_start: bool = True,
-    torques: dict[str, np.ndarray] | None = None,
+    torques: dict[str, np.ndarray] | None = None, cache: Any = None,
 ) -> ScenarioBound:  # fmt: skip
     """Solve the limit of one arm of `arms` (an `closed_loop.arms.Arms` of one) on the
     scenario's n-hinge MuJoCo model, and replay it through the project's closed loop.
@@ -1003,6 +1135,7 @@ def of_arms(
             rolled out, alone).
         torques: controller name -> its applied torques on this grid (N, n), each a start
             (`grid_torques`).
+        cache: a `solves.Cache` keeping each start's solve (`StartMemo`), or None.
 
     Raises:
         OptionError, ModelError: naming what the limit cannot take (an analytic plant, a
@@ -1036,13 +1169,13 @@ def of_arms(
         # that Ctrl-C kills (there, this runs on).
         from arm_control.optimal import solves
 
-        return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start, torques)  # type: ignore[no-any-return]
-    return of_arms_here(scenario, arms, grid_dt, warm_start, torques)
+        return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start, torques, cache)  # type: ignore[no-any-return]
+    return of_arms_here(scenario, arms, grid_dt, warm_start, torques, cache)
 
 
 def of_arms_here(
     scenario: Any, arms: Any, grid_dt: float, warm_start: bool,
-    torques: dict[str, np.ndarray] | None = None,
+    torques: dict[str, np.ndarray] | None = None, cache: Any = None,
 ) -> ScenarioBound:  # fmt: skip
     """`of_arms` in this process, its arguments checked (a pool's task)."""
     from arm_control.closed_loop import arms as arms_mod
@@ -1097,7 +1230,7 @@ def of_arms_here(
                   *controller_starts(torques)]  # fmt: skip
     res = solve(
         model, ref, horizon=horizon, control_dt=grid_dt, q0=q0, v0=v0,
-        disturbance=tau, measure_every=every, payload=payload, starts=starts,
+        disturbance=tau, measure_every=every, payload=payload, starts=starts, cache=cache,
     )  # fmt: skip
     replayed, trajectory = None, dict[str, np.ndarray]()
     if res.success:
@@ -1172,12 +1305,15 @@ class EpisodeProblem:
         """The content key of `summary(torques)`: the problem's and its starts'."""
         return starts_key(self.key(), torques)
 
-    def summary(self, torques: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
-        """Solve it from every start (`of_arms`, with the controllers' `torques`): the keys
-        of `bound.bound_summary` (key, status, message, iae, t_reach, t_settle, t_leave,
-        iterations, solve_s, cpu_s, the starts), and the IAE per joint."""
+    def summary(
+        self, torques: dict[str, np.ndarray] | None = None, cache: Any = None
+    ) -> dict[str, Any]:
+        """Solve it from every start (`of_arms`, with the controllers' `torques`, each
+        start kept in `cache`): the keys of `bound.bound_summary` (key, status, message,
+        iae, t_reach, t_settle, t_leave, iterations, solve_s, cpu_s, the starts), and the
+        IAE per joint."""
         cpu = time.process_time()
-        b = of_arms(self.scenario, self.arms, self.grid_dt, torques=torques)
+        b = of_arms(self.scenario, self.arms, self.grid_dt, torques=torques, cache=cache)
         d = b.to_dict()
         return {
             "key": self.summary_key(torques),

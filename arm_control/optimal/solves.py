@@ -47,8 +47,10 @@ def default_cache_dir() -> Path:
 
 
 #: The largest cache entry read: an entry is one summary or record of about 1 kB (an own
-#: bound of seven hinges, with its per-joint IAE, about 1.5 kB).
-MAX_ENTRY_BYTES = 64 << 10
+#: bound of seven hinges, with its per-joint IAE, about 1.5 kB), or one start's torques
+#: (`bound_n.StartMemo`: 11 bytes a torque, 75 kB for seven links over 10 s on the 10 ms
+#: grid, 160 kB for one hinge over 30 s on a 2 ms grid).
+MAX_ENTRY_BYTES = 8 << 20
 
 
 def _read_entry(path: Path) -> bytes:
@@ -120,6 +122,15 @@ class Cache:
 
             warnings.warn(f"{exc}; going on without a cache", stacklevel=2)
             self.folder = None
+
+
+def worker_cache(cache: Cache | None) -> Cache | None:
+    """The cache a worker process writes each solved start to (`bound_n.StartMemo`): the
+    same folder, optional (a write that fails warns once and the solve goes on), or None
+    where there is none."""
+    if cache is None or cache.folder is None:
+        return None
+    return Cache(cache.folder, optional=True)
 
 
 #: BLAS and OpenMP thread counts of each worker: one, as the workers are one per core.
