@@ -33,6 +33,7 @@ nav:
   - Results: results.md
   - Arms with n hinges: n-hinge.md
   - Your own arm file: your-arm.md
+  - Gallery of the arms: gallery.md
   - The physical limit: limit.md
   - Plan, then track: plan.md
   - The command line: cli.md
