@@ -28,9 +28,11 @@ AIM_S = 120.0
 DEFAULT_OUT = Path("runs") / "latest"
 #: The scenarios the demo shows: where the laws differ, and nominal, where they cannot.
 DEMO_SCENARIOS = ("nominal", "disturbance", "mismatch")
-#: A modest statistics run: every controller, the MPC included, on the same episodes, each
-#: against its own bound.
-EPISODES = 4
+#: A small statistics run: every controller, the MPC included, on the same episodes, each
+#: against its own bound. Two, not four: with an empty cache the episodes' own limits took
+#: 54% of the demo's CPU time and the MPC's episodes 19% (scripts/demo_phases.py, measured
+#: in docs/results.md), both in proportion to the episodes; `compare --episodes N` runs more.
+EPISODES = 2
 #: The demo's controllers: the ladder bar afsmc_plan, whose plans (seconds per episode)
 #: would take the demo past its two minutes; `compare` runs it.
 DEMO_CONTROLLERS = tuple(c for c in LADDER if c != "afsmc_plan")
@@ -100,7 +102,8 @@ def main(args: argparse.Namespace) -> int:
     if took > AIM_S:
         print(
             f"(over the {AIM_S:.0f} s the demo aims at: the physical limits and the MPC's "
-            "episodes take most of it; a second run takes them from the cache)"
+            "episodes take most of it; a second run takes the episodes' limits and the MPC's "
+            "episodes from the cache, and solves the three scenarios' limits again)"
         )
     for p in written:
         print(f"  {p}")
