@@ -28,11 +28,13 @@ AIM_S = 120.0
 DEFAULT_OUT = Path("runs") / "latest"
 #: The scenarios the demo shows: where the laws differ, and nominal, where they cannot.
 DEMO_SCENARIOS = ("nominal", "disturbance", "mismatch")
-#: A small statistics run: every controller, the MPC included, on the same episodes, each
-#: against its own bound. Two, not four: with an empty cache the episodes' own limits took
-#: 54% of the demo's CPU time and the MPC's episodes 19% (scripts/demo_phases.py, measured
-#: in docs/results.md), both in proportion to the episodes; `compare --episodes N` runs more.
-EPISODES = 2
+#: A modest statistics run: every controller, the MPC included, on the same episodes, each
+#: against its own bound. Not 2, though the episodes' own limits and the MPC's episodes
+#: (73% of the demo's CPU time with an empty cache) go with the episodes: 2 took 415 CPU s
+#: against 4's 641, still far past the demo's aim, and on 2 episodes "mpc below afsmc on
+#: disturbance" came out "fails" (ratio 1.048 [1.024, 1.080]), where 100 episodes give
+#: 0.890 [0.859, 0.921] and 4 "inconclusive" (docs/results.md, "The demo's time").
+EPISODES = 4
 #: The demo's controllers: the ladder bar afsmc_plan, whose plans (seconds per episode)
 #: would take the demo past its two minutes; `compare` runs it.
 DEMO_CONTROLLERS = tuple(c for c in LADDER if c != "afsmc_plan")
