@@ -29,7 +29,11 @@ DEFAULT_OUT = Path("runs") / "latest"
 #: The scenarios the demo shows: where the laws differ, and nominal, where they cannot.
 DEMO_SCENARIOS = ("nominal", "disturbance", "mismatch")
 #: A modest statistics run: every controller, the MPC included, on the same episodes, each
-#: against its own bound.
+#: against its own bound. Not 2, though the episodes' own limits and the MPC's episodes
+#: (73% of the demo's CPU time with an empty cache) go with the episodes: 2 took 415 CPU s
+#: against 4's 641, still far past the demo's aim, and on 2 episodes "mpc below afsmc on
+#: disturbance" came out "fails" (ratio 1.048 [1.024, 1.080]), where 100 episodes give
+#: 0.890 [0.859, 0.921] and 4 "inconclusive" (docs/results.md, "The demo's time").
 EPISODES = 4
 #: The demo's controllers: the ladder bar afsmc_plan, whose plans (seconds per episode)
 #: would take the demo past its two minutes; `compare` runs it.
@@ -100,7 +104,8 @@ def main(args: argparse.Namespace) -> int:
     if took > AIM_S:
         print(
             f"(over the {AIM_S:.0f} s the demo aims at: the physical limits and the MPC's "
-            "episodes take most of it; a second run takes them from the cache)"
+            "episodes take most of it; a second run takes the episodes' limits and the MPC's "
+            "episodes from the cache, and solves the three scenarios' limits again)"
         )
     for p in written:
         print(f"  {p}")
