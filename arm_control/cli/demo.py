@@ -104,8 +104,8 @@ def main(args: argparse.Namespace) -> int:
     if took > AIM_S:
         print(
             f"(over the {AIM_S:.0f} s the demo aims at: the physical limits and the MPC's "
-            "episodes take most of it; a second run takes the episodes' limits and the MPC's "
-            "episodes from the cache, and solves the three scenarios' limits again)"
+            "episodes take most of it; a second run reads them back from the cache, each "
+            "start of each limit included)"
         )
     for p in written:
         print(f"  {p}")
