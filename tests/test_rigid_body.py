@@ -127,6 +127,80 @@ def test_casadi_euler_replay_matches_mj_step(name, model):
     print(f"{name}: n = {tree.n}, worst relative state error over 100 steps {worst:.2e}")
 
 
+#: The relative agreement asked of the articulated-body algorithm against CRBA and MuJoCo.
+ABA_RTOL = 1e-10
+
+
+@pytest.mark.parametrize(("name", "model"), MODELS, ids=IDS)
+def test_aba_gives_crba_and_mujoco_qacc_and_the_same_euler_step(name, model):
+    """ABA (armature and damping in each hinge's pivot) against CRBA plus the L D L^T solve
+    and MuJoCo's mj_forward, and the Euler step (damping implicit, or not where the model
+    disables eulerdamp) against the CRBA step, at random states."""
+    tree = rb.hinge_tree(model)
+    q, v, tau = _symbols(tree.n)
+    crba_step = rb.euler_step(tree, q, v, tau, algorithm="crba")
+    aba_step = rb.euler_step(tree, q, v, tau, algorithm="aba")
+    f = ca.Function(
+        "f",
+        [q, v, tau],
+        [
+            rb.forward_dynamics(tree, q, v, tau, algorithm="crba"),
+            rb.forward_dynamics_aba(tree, q, v, tau),
+            ca.vertcat(*crba_step),
+            ca.vertcat(*aba_step),
+        ],
+    )
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(20):
+        qn, vn, tn = _random_state(model, tree, rng)
+        data.qpos[:], data.qvel[:], data.ctrl[:] = qn, vn, _ctrl(model, tree, tn)
+        mujoco.mj_forward(model, data)
+        assert data.nefc == 0, "a constraint acts: the state is not one the check is about"
+        a_crba, a_aba, x_crba, x_aba = (np.array(x).ravel() for x in f(qn, vn, tn))
+        scale = np.abs(data.qacc).max()
+        np.testing.assert_allclose(a_aba, data.qacc, rtol=ABA_RTOL, atol=ABA_RTOL * scale)
+        np.testing.assert_allclose(a_aba, a_crba, rtol=ABA_RTOL, atol=ABA_RTOL * scale)
+        np.testing.assert_allclose(
+            x_aba, x_crba, rtol=ABA_RTOL, atol=ABA_RTOL * np.abs(x_crba).max()
+        )
+        worst = max(worst, _rel(a_aba, data.qacc), _rel(x_aba, x_crba))
+    print(f"{name}: n = {tree.n}, worst relative ABA error {worst:.2e}")
+
+
+@pytest.mark.parametrize("name", ["two_link.xml", "seven_link.xml", "random-0", "random-7"])
+def test_aba_euler_replay_matches_mj_step(name):
+    model = dict(MODELS)[name]
+    tree = rb.hinge_tree(model)
+    step = rb.step_function(tree, substeps=5, algorithm="aba")
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    lo = np.where(model.jnt_limited, model.jnt_range[:, 0], -np.pi)
+    hi = np.where(model.jnt_limited, model.jnt_range[:, 1], np.pi)
+    q, v = 0.5 * (lo + hi), rng.normal(scale=0.3, size=tree.n)
+    data.qpos[:], data.qvel[:] = q, v
+    for _ in range(20):
+        tau = rng.uniform(tree.tau_min, tree.tau_max) * 0.3
+        data.ctrl[:] = _ctrl(model, tree, tau)
+        for _ in range(5):
+            mujoco.mj_step(model, data)
+            assert data.nefc == 0
+        qn, vn = step(q, v, tau)
+        q, v = np.array(qn).ravel(), np.array(vn).ravel()
+    np.testing.assert_allclose(q, data.qpos, rtol=RTOL, atol=RTOL * np.abs(data.qpos).max())
+    np.testing.assert_allclose(v, data.qvel, rtol=RTOL, atol=RTOL * np.abs(data.qvel).max())
+
+
+def test_an_unknown_algorithm_is_refused_by_name():
+    tree = rb.hinge_tree(dict(MODELS)["two_link.xml"])
+    q, v, tau = _symbols(tree.n)
+    with pytest.raises(ModelError, match="algorithm must be one of crba, aba, got 'rnea'"):
+        rb.forward_dynamics(tree, q, v, tau, algorithm="rnea")
+    with pytest.raises(ModelError, match="algorithm must be one of"):
+        rb.step_function(tree, algorithm="ABA")
+
+
 def test_substeps_hold_the_torque():
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "two_link.xml"))
     tree = rb.hinge_tree(model)

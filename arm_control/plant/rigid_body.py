@@ -408,7 +408,21 @@ def _crba(tree: HingeTree, kin: _Kinematics) -> Expr:
     return ca.vertcat(*rows)
 
 
-def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
+#: The ways of writing the forward dynamics: "crba" (the mass matrix by composite rigid
+#: bodies, the bias by Newton-Euler, then an L D L^T solve) and "aba" (Featherstone's
+#: articulated-body algorithm, O(n)). Both give MuJoCo's qacc to rounding; the default is
+#: the one that solved the limit faster (scripts/bench_dynamics.py, docs/limit.md).
+ALGORITHMS = ("crba", "aba")
+DEFAULT_ALGORITHM = "crba"
+
+
+def _check_algorithm(algorithm: str) -> None:
+    if algorithm not in ALGORITHMS:
+        raise ModelError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+
+
+def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
+                     algorithm: str = DEFAULT_ALGORITHM) -> Expr:  # fmt: skip
     """a = M(q)^-1 (tau - b(q, v) - D v): the acceleration MuJoCo's mj_forward gives as qacc
     while no constraint acts.
 
@@ -416,11 +430,118 @@ def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s).
         tau: (n,) joint torques, N m (the motors' torque at the joints, ctrl x gear x gain).
+        algorithm: "crba" (mass matrix and solve) or "aba" (articulated bodies).
 
     Returns:
         (n, 1) joint accelerations, rad/s^2.
+
+    Raises:
+        ModelError: for an unknown algorithm.
     """
-    return _accelerate(tree, q, v, tau, implicit_step=0.0)
+    return _accelerate(tree, q, v, tau, implicit_step=0.0, algorithm=algorithm)
+
+
+def forward_dynamics_aba(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
+    """`forward_dynamics` by the articulated-body algorithm (`algorithm="aba"`)."""
+    return forward_dynamics(tree, q, v, tau, algorithm="aba")
+
+
+def _spatial_matrix(i: _Inertia) -> Expr:
+    """The 6 x 6 matrix of a spatial inertia: [[J, h x], [(h x)^T, m 1]]."""
+    hx = _skew(i.h)
+    return ca.vertcat(ca.horzcat(i.j, hx), ca.horzcat(hx.T, i.m * ca.DM.eye(3)))
+
+
+def _dof_tree(tree: HingeTree) -> tuple[list[int], list[list[int]]]:
+    """The hinges as a tree of their own: each dof's parent dof (-1: the world) and the
+    bodies each dof carries (those it is the last hinge to move).
+
+    A body with two hinges is a massless body between them; a body without hinges is
+    welded to the body that carries its parent, and in world coordinates welding is the
+    sum of the inertias. Bodies welded to the world move not and are left out."""
+    parent_dof = [-1] * tree.n
+    carried: list[list[int]] = [[] for _ in range(tree.n)]
+    carrier: list[int] = []
+    for b, p in enumerate(tree.parent):
+        up = -1 if p < 0 else carrier[p]
+        for d in tree.body_dofs[b]:
+            parent_dof[d] = up
+            up = d
+        carrier.append(up)
+        if up >= 0:
+            carried[up].append(b)
+    return parent_dof, carried
+
+
+def _symmetric(rows: list[list[Expr]]) -> Expr:
+    """The symmetric matrix of the upper triangle of `rows` (the lower one is not read)."""
+    k = len(rows)
+    return ca.vertcat(*[ca.horzcat(*[rows[min(i, j)][max(i, j)] for j in range(k)])
+                        for i in range(k)])  # fmt: skip
+
+
+def _aba(tree: HingeTree, kin: _Kinematics, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+    """a from (M + implicit_step D) a = tau - b(q, v) - D v by articulated bodies.
+
+    Featherstone's ABA in absolute (world) coordinates, so no frame is transformed between
+    a dof and its parent: the articulated inertia I^A and bias force p^A of a dof's
+    subtree pass to its parent as they are. The armature and the implicit damping add to
+    each hinge's D = S^T I^A S + armature + implicit_step damping, as they add to M's
+    diagonal; the explicit damping is a joint torque, -damping v.
+    """
+    parent_dof, carried = _dof_tree(tree)
+    n = tree.n
+    zero = ca.DM.zeros(6, 1)
+    a_world = ca.vertcat(ca.DM.zeros(3, 1), ca.DM(-tree.gravity))
+    vel: list[Expr] = []
+    bias_acc: list[Expr] = []  # c = V_parent x S v: the velocity-product acceleration
+    art_inertia: list[Expr] = []
+    art_bias: list[Expr] = []
+    for d in range(n):
+        s, up = kin.axes[d], parent_dof[d]
+        v_up = zero if up < 0 else vel[up]
+        bias_acc.append(_motion_cross(v_up, s) * v[d])
+        vd = v_up + s * v[d]
+        vel.append(vd)
+        if carried[d]:
+            body = carried[d][0]
+            inertia = kin.inertias[body]
+            for other in carried[d][1:]:
+                inertia = inertia + kin.inertias[other]
+            art_inertia.append(_spatial_matrix(inertia))
+            art_bias.append(_force_cross(vd, inertia.times(vd)))
+        else:  # a massless body between two hinges of one MJCF body
+            art_inertia.append(ca.DM.zeros(6, 6))
+            art_bias.append(zero)
+    u_vec: list[Expr] = [zero] * n
+    pivot: list[Expr] = [ca.DM(0)] * n
+    torque: list[Expr] = [ca.DM(0)] * n
+    for d in reversed(range(n)):
+        s, ia = kin.axes[d], art_inertia[d]
+        u_d: Expr = ca.mtimes(ia, s)
+        extra = float(tree.armature[d]) + implicit_step * float(tree.damping[d])
+        pivot[d] = ca.dot(s, u_d) + extra
+        torque[d] = tau[d] - float(tree.damping[d]) * v[d] - ca.dot(s, art_bias[d])
+        u_vec[d] = u_d
+        up = parent_dof[d]
+        if up < 0:
+            continue
+        inv = 1 / pivot[d]
+        w = u_d * inv
+        ia_up = _symmetric([[ia[i, j] - u_d[i] * w[j] if j >= i else ca.DM(0) for j in range(6)]
+                            for i in range(6)])  # fmt: skip
+        above = art_inertia[up]  # summed over the upper triangle only, as it is symmetric
+        art_inertia[up] = _symmetric([[above[i, j] + ia_up[i, j] if j >= i else ca.DM(0)
+                                       for j in range(6)] for i in range(6)])  # fmt: skip
+        art_bias[up] = art_bias[up] + art_bias[d] + ca.mtimes(ia_up, bias_acc[d]) + w * torque[d]
+    acc: list[Expr] = [zero] * n
+    out: list[Expr] = [ca.DM(0)] * n
+    for d in range(n):
+        up = parent_dof[d]
+        a_pre = (a_world if up < 0 else acc[up]) + bias_acc[d]
+        out[d] = (torque[d] - ca.dot(u_vec[d], a_pre)) / pivot[d]
+        acc[d] = a_pre + kin.axes[d] * out[d]
+    return ca.vertcat(*out)
 
 
 def _solve_spd(a: Expr, b: Expr) -> Expr:
@@ -446,9 +567,13 @@ def _solve_spd(a: Expr, b: Expr) -> Expr:
     return ca.vertcat(*x)
 
 
-def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float,
+                algorithm: str = DEFAULT_ALGORITHM) -> Expr:  # fmt: skip
     """a from (M + implicit_step D) a = tau - b(q, v) - D v, the kinematics built once."""
+    _check_algorithm(algorithm)
     kin = _kinematics(tree, q)
+    if algorithm == "aba":
+        return _aba(tree, kin, v, tau, implicit_step)
     d = ca.DM(tree.damping)
     lhs = _crba(tree, kin)
     if implicit_step:
@@ -456,7 +581,8 @@ def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: flo
     return _solve_spd(lhs, tau - _rnea(tree, kin, v, ca.DM.zeros(tree.n, 1)) - d * v)
 
 
-def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> tuple[Expr, Expr]:
+def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
+               algorithm: str = DEFAULT_ALGORITHM) -> tuple[Expr, Expr]:  # fmt: skip
     """One step of MuJoCo's Euler integrator (mj_Euler), semi-implicit, damping implicit:
 
         (M + h D) a = tau - b(q, v) - D v,   v' = v + h a,   q' = q + h v'
@@ -467,36 +593,41 @@ def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> tuple[Expr, Expr
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s) at the start of the step.
         tau: (n,) joint torques held over the step, N m.
+        algorithm: "crba" or "aba", the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         (q', v'), each (n, 1).
     """
     h = tree.timestep
-    a = _accelerate(tree, q, v, tau, implicit_step=h if tree.implicit_damping else 0.0)
+    a = _accelerate(tree, q, v, tau, implicit_step=h if tree.implicit_damping else 0.0,
+                    algorithm=algorithm)  # fmt: skip
     v_next = v + h * a
     return q + h * v_next, v_next
 
 
-def step_function(tree: HingeTree, substeps: int = 1) -> ca.Function:
+def step_function(tree: HingeTree, substeps: int = 1,
+                  algorithm: str = DEFAULT_ALGORITHM) -> ca.Function:  # fmt: skip
     """The casadi Function (q, v, tau) -> (q', v') of `substeps` Euler steps with tau held.
 
     Args:
         tree: the hinge tree.
         substeps: physics steps per call (a zero-order hold over substeps x timestep).
+        algorithm: "crba" or "aba", the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         An SX Function with inputs q, v, tau (n each) and outputs q_next, v_next.
 
     Raises:
-        ModelError: if substeps is not an integer >= 1.
+        ModelError: if substeps is not an integer >= 1, or for an unknown algorithm.
     """
     checks.integer(substeps, "substeps", minimum=1, error=ModelError)
+    _check_algorithm(algorithm)
     q = ca.SX.sym("q", tree.n)
     v = ca.SX.sym("v", tree.n)
     tau = ca.SX.sym("tau", tree.n)
     qk, vk = q, v
     for _ in range(substeps):
-        qk, vk = euler_step(tree, qk, vk, tau)
+        qk, vk = euler_step(tree, qk, vk, tau, algorithm)
     return ca.Function("euler_step", [q, v, tau], [qk, vk], ["q", "v", "tau"], ["q_next", "v_next"])
 
 
