@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -55,6 +56,14 @@ ARMS = {
     for name, duration in (("two_link", None), ("seven_link", 0.5))
 }
 TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _ = ARMS["two_link"]
+#: The limit's cost per IPOPT iteration against n (docs/limit.md), rendered from the bench
+#: of the n-hinge limit (scripts/bench_bound_n.py --json docs/results/bench_bound_n.json).
+ITERATIONS = ("<!-- iterations:begin -->", "<!-- iterations:end -->")
+ITERATIONS_RESULTS = ROOT / "docs" / "results" / "bench_bound_n.json"
+#: The two forms of the dynamics side by side (docs/limit.md), rendered from
+#: scripts/bench_dynamics.py --json docs/results/bench_dynamics.json.
+DYNAMICS = ("<!-- dynamics:begin -->", "<!-- dynamics:end -->")
+DYNAMICS_RESULTS = ROOT / "docs" / "results" / "bench_dynamics.json"
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
 #: The scenarios without a disturbance, where the plan aims at a sum-ratio <= 1.2.
@@ -239,6 +248,106 @@ def render_arm(result: dict, name: str = "two_link") -> str:
     return "\n".join(lines)
 
 
+def render_iterations(bench: dict) -> str:
+    """The limit's cost per iteration against n and the horizon, from the bench's rows on
+    the default path (IPOPT, from the reference, not expanded)."""
+    rows = [
+        r for r in bench.get("rows", [])
+        if not r.get("expand") and r.get("solver") in (None, "ipopt")
+        and r.get("start") == "reference"
+    ]  # fmt: skip
+    if not rows:
+        return "(no bench rows in docs/results/bench_bound_n.json)"
+    dt = bench["control_dt"]
+    lines = [
+        "| n | horizon (s) | grid intervals | shooting nodes per interval | variables "
+        "| iterations | CPU-s (build + solve) | ms per iteration "
+        "| ms per iteration per grid interval |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    per_interval: dict[int, tuple[float, float]] = {}  # n -> (horizon, ms) of its longest
+    for r in sorted(rows, key=lambda r: (r["n"], r["horizon_s"])):
+        intervals = round(r["horizon_s"] / dt)
+        ms = 1000 * r["cpu_s"] / r["iterations"]
+        if r["horizon_s"] >= per_interval.get(r["n"], (0.0, 0.0))[0]:
+            per_interval[r["n"]] = (r["horizon_s"], ms / intervals)
+        lines.append(
+            f"| {r['n']} | {r['horizon_s']:g} | {intervals} | {r['nodes_per_interval']} "
+            f"| {r['variables']} | {r['iterations']} | {r['cpu_s']:.2f} | {ms:.1f} "
+            f"| {ms / intervals:.3f} |"
+        )
+    ns = sorted(per_interval)
+    growth = []
+    for a, b in zip(ns, ns[1:], strict=False):
+        power = math.log(per_interval[b][1] / per_interval[a][1]) / math.log(b / a)
+        growth.append(f"n = {a} to {b}: n^{power:.1f}")
+    return "\n".join([
+        f"From `docs/results/bench_bound_n.json` ({len(rows)} solves, 2-core VM shared by other "
+        f"jobs, load {bench.get('load_1min_at_end', float('nan')):.1f} at the end; CPU-s of the "
+        "solving process, the NLP's build included, so the short horizons' figures are high):",
+        "", *lines, "",
+        "The cost per iteration per grid interval at each n's longest horizon grows as "
+        + "; ".join(growth) + ".",
+    ])  # fmt: skip
+
+
+def render_dynamics(bench: dict) -> str:
+    """CRBA plus solve against ABA: the expressions' sizes and the limit's solves."""
+    size_rows, solves = bench.get("sizes", []), bench.get("solves", [])
+    if not size_rows:
+        return "(no dynamics bench in docs/results/bench_dynamics.json)"
+    by = {(r["model"], r["algorithm"]): r for r in size_rows}
+    lines = [
+        "| model | n | step, CRBA / ABA | step's Hessian, CRBA / ABA "
+        "| segment's Lagrangian Hessian, CRBA / ABA | its evaluation (us), CRBA / ABA "
+        "| load |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for model in dict.fromkeys(r["model"] for r in size_rows):
+        c, a = by[(model, "crba")], by[(model, "aba")]
+
+        def pair(key: str, fmt: str = "{:,}", c: dict = c, a: dict = a) -> str:
+            return f"{fmt.format(c[key])} / {fmt.format(a[key])}"
+
+        lines.append(
+            f"| {model} | {c['n']} | {pair('step')} | {pair('step_hessian')} "
+            f"| {pair('interval_hessian')} | {pair('interval_hessian_eval_us', '{:.0f}')} "
+            f"| {c['load_before']:.1f} to {a['load_after']:.1f} |"
+        )
+    lines += [
+        "",
+        "| problem | dynamics | round | build (s) | CPU-s (build + solve) | iterations "
+        "| IAE (rad s) | IAE vs CRBA's (relative) | load before, after |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    problems: dict[str, dict[str, list[dict]]] = {}
+    for r in solves:
+        problem = f"{r['model'].removesuffix('.xml')}, {r['horizon_s']:g} s"
+        problems.setdefault(problem, {}).setdefault(r["algorithm"], []).append(r)
+    verdicts = []
+    for problem, forms in problems.items():
+        ref = forms["crba"][0]["iae"]
+        for form in ("crba", "aba"):
+            for r in forms.get(form, []):
+                rel = abs(r["iae"] - ref) / ref
+                lines.append(
+                    f"| {problem} | {form.upper()} | {r['round'] + 1} | {r['build_s']:.2f} "
+                    f"| {r['cpu_s']:.2f} | {r['iterations']} | {r['iae']:.10f} | {rel:.1e} "
+                    f"| {r['load_before']:.1f}, {r['load_after']:.1f} |"
+                )
+        if "aba" in forms:
+            ratio = min(r["cpu_s"] for r in forms["aba"]) / min(r["cpu_s"] for r in forms["crba"])
+            same = all(abs(r["iae"] - ref) <= 1e-6 * ref for f in forms.values() for r in f)
+            optimum = "the same optimum to 1e-6" if same else "ANOTHER optimum"
+            verdicts.append(f"{problem}: ABA's least CPU-s {ratio:.2f} times CRBA's, {optimum}")
+    return "\n".join([
+        "From `docs/results/bench_dynamics.json` (`scripts/bench_dynamics.py`; instruction "
+        "counts of casadi SX Functions; each solve from the reference, IPOPT to 1e-10, the two "
+        "forms interleaved in one process on the shared 2-core VM, the 1-minute load beside):",
+        "", *lines, "", "; ".join(verdicts) + ".",
+    ])  # fmt: skip
+
+
 def run_compare(results: Path, folder: str, **options: Any) -> list[Path] | None:
     """One comparison through the CLI's own path (`compare_cli.run`, the solve cache on),
     its JSON written to `results`: the files it wrote, None if it was interrupted.
@@ -307,6 +416,9 @@ def main() -> int:
     for name, (markers, results, _, _) in ARMS.items():
         got = json.loads(results.read_text()) if results.is_file() else {}
         splice_into(markers, render_arm(got, name))
+    for markers, path, renderer in ((ITERATIONS, ITERATIONS_RESULTS, render_iterations),
+                                    (DYNAMICS, DYNAMICS_RESULTS, render_dynamics)):  # fmt: skip
+        splice_into(markers, renderer(json.loads(path.read_text()) if path.is_file() else {}))
     print(f"updated the README and docs/ from {RESULTS.parent}")
     return 0
 
