@@ -131,21 +131,28 @@ def test_casadi_euler_replay_matches_mj_step(name, model):
 ABA_RTOL = 1e-10
 
 
+@pytest.mark.parametrize("algorithm", ["aba", "aba_local"])
 @pytest.mark.parametrize(("name", "model"), MODELS, ids=IDS)
-def test_aba_gives_crba_and_mujoco_qacc_and_the_same_euler_step(name, model):
-    """ABA (armature and damping in each hinge's pivot) against CRBA plus the L D L^T solve
-    and MuJoCo's mj_forward, and the Euler step (damping implicit, or not where the model
-    disables eulerdamp) against the CRBA step, at random states."""
+def test_aba_gives_crba_and_mujoco_qacc_and_the_same_euler_step(name, model, algorithm):
+    """ABA (armature and damping in each hinge's pivot), in world coordinates and in the
+    hinges' own frames, against CRBA plus the L D L^T solve and MuJoCo's mj_forward, and
+    the Euler step (damping implicit, or not where the model disables eulerdamp) against
+    the CRBA step, at random states."""
     tree = rb.hinge_tree(model)
     q, v, tau = _symbols(tree.n)
     crba_step = rb.euler_step(tree, q, v, tau, algorithm="crba")
-    aba_step = rb.euler_step(tree, q, v, tau, algorithm="aba")
+    aba_step = rb.euler_step(tree, q, v, tau, algorithm=algorithm)
+    aba = (
+        rb.forward_dynamics_aba(tree, q, v, tau)
+        if algorithm == "aba"
+        else rb.forward_dynamics(tree, q, v, tau, algorithm=algorithm)
+    )
     f = ca.Function(
         "f",
         [q, v, tau],
         [
             rb.forward_dynamics(tree, q, v, tau, algorithm="crba"),
-            rb.forward_dynamics_aba(tree, q, v, tau),
+            aba,
             ca.vertcat(*crba_step),
             ca.vertcat(*aba_step),
         ],
@@ -166,14 +173,15 @@ def test_aba_gives_crba_and_mujoco_qacc_and_the_same_euler_step(name, model):
             x_aba, x_crba, rtol=ABA_RTOL, atol=ABA_RTOL * np.abs(x_crba).max()
         )
         worst = max(worst, _rel(a_aba, data.qacc), _rel(x_aba, x_crba))
-    print(f"{name}: n = {tree.n}, worst relative ABA error {worst:.2e}")
+    print(f"{name}: n = {tree.n}, worst relative {algorithm} error {worst:.2e}")
 
 
+@pytest.mark.parametrize("algorithm", ["aba", "aba_local"])
 @pytest.mark.parametrize("name", ["two_link.xml", "seven_link.xml", "random-0", "random-7"])
-def test_aba_euler_replay_matches_mj_step(name):
+def test_aba_euler_replay_matches_mj_step(name, algorithm):
     model = dict(MODELS)[name]
     tree = rb.hinge_tree(model)
-    step = rb.step_function(tree, substeps=5, algorithm="aba")
+    step = rb.step_function(tree, substeps=5, algorithm=algorithm)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(4)
     lo = np.where(model.jnt_limited, model.jnt_range[:, 0], -np.pi)
@@ -195,7 +203,8 @@ def test_aba_euler_replay_matches_mj_step(name):
 def test_an_unknown_algorithm_is_refused_by_name():
     tree = rb.hinge_tree(dict(MODELS)["two_link.xml"])
     q, v, tau = _symbols(tree.n)
-    with pytest.raises(ModelError, match="algorithm must be one of crba, aba, got 'rnea'"):
+    message = "algorithm must be one of crba, aba, aba_local, got 'rnea'"
+    with pytest.raises(ModelError, match=message):
         rb.forward_dynamics(tree, q, v, tau, algorithm="rnea")
     with pytest.raises(ModelError, match="algorithm must be one of"):
         rb.step_function(tree, algorithm="ABA")

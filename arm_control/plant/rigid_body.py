@@ -409,10 +409,12 @@ def _crba(tree: HingeTree, kin: _Kinematics) -> Expr:
 
 
 #: The ways of writing the forward dynamics: "crba" (the mass matrix by composite rigid
-#: bodies, the bias by Newton-Euler, then an L D L^T solve) and "aba" (Featherstone's
-#: articulated-body algorithm, O(n)). Both give MuJoCo's qacc to rounding; the default is
-#: the one that solved the limit faster (scripts/bench_dynamics.py, docs/limit.md).
-ALGORITHMS = ("crba", "aba")
+#: bodies, the bias by Newton-Euler, then an L D L^T solve), "aba" (Featherstone's
+#: articulated-body algorithm, O(n), in world coordinates over the same kinematics) and
+#: "aba_local" (the same algorithm in each hinge's own frame, where its axis and its
+#: bodies' inertias are constants). All give MuJoCo's qacc to rounding; their sizes and
+#: the limit's solves are measured by scripts/bench_dynamics.py (docs/limit.md).
+ALGORITHMS = ("crba", "aba", "aba_local")
 DEFAULT_ALGORITHM = "crba"
 
 
@@ -430,7 +432,8 @@ def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s).
         tau: (n,) joint torques, N m (the motors' torque at the joints, ctrl x gear x gain).
-        algorithm: "crba" (mass matrix and solve) or "aba" (articulated bodies).
+        algorithm: "crba" (mass matrix and solve), "aba" (articulated bodies in world
+            coordinates) or "aba_local" (in each hinge's frame): `ALGORITHMS`.
 
     Returns:
         (n, 1) joint accelerations, rad/s^2.
@@ -567,10 +570,145 @@ def _solve_spd(a: Expr, b: Expr) -> Expr:
     return ca.vertcat(*x)
 
 
+def _skew_np(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class _LocalFrames:
+    """Each hinge's frame F_d: its origin at the hinge's anchor, turned with the body by
+    the hinge itself, so that the hinge's axis in it is the constant `tree.axis[d]`.
+
+    up[d] is the parent dof (-1: the world); F_d is F_up turned by turn[d] (constant),
+    then by the hinge's angle about its axis, with its origin at offset[d] in F_up's
+    coordinates; inertia[d] is the constant 6 x 6 spatial inertia, in F_d, of the bodies
+    the hinge carries."""
+
+    up: list[int]
+    turn: list[np.ndarray]
+    offset: list[np.ndarray]
+    inertia: list[np.ndarray]
+
+
+def _local_frames(tree: HingeTree) -> _LocalFrames:
+    """The frames of `_LocalFrames`, numbers read from the tree as `_kinematics` places
+    the bodies (a body's frame: its parent's moved by body_pos/body_rot, then turned by
+    each of its hinges in order about the hinge's anchor)."""
+    n = tree.n
+    up, turn = [-1] * n, [np.eye(3)] * n
+    offset = [np.zeros(3)] * n
+    inertia = [np.zeros((6, 6)) for _ in range(n)]
+    # Per body: the dof whose frame it moves with, and its frame (rotation, origin) there.
+    placed: list[tuple[int, np.ndarray, np.ndarray]] = []
+    for b, p in enumerate(tree.parent):
+        dof, rot, origin = (-1, np.eye(3), np.zeros(3)) if p < 0 else placed[p]
+        origin = origin + rot @ tree.body_pos[b]
+        rot = rot @ tree.body_rot[b]
+        for d in tree.body_dofs[b]:
+            up[d], turn[d], offset[d] = dof, rot, origin + rot @ tree.anchor[d]
+            # After the hinge turns it, the body's frame in F_d: unturned, at -anchor.
+            dof, rot, origin = d, np.eye(3), -np.asarray(tree.anchor[d], dtype=float)
+        placed.append((dof, rot, origin))
+        if dof < 0:
+            continue  # welded to the world: it never moves
+        c = origin + rot @ tree.com[b]
+        ri = rot @ tree.inertia_rot[b]
+        m = float(tree.mass[b])
+        j = ri @ np.diag(tree.inertia[b]) @ ri.T + m * (c @ c * np.eye(3) - np.outer(c, c))
+        hx = _skew_np(m * c)
+        inertia[dof] = inertia[dof] + np.block([[j, hx], [hx.T, m * np.eye(3)]])
+    return _LocalFrames(up, turn, offset, inertia)
+
+
+def _aba_local(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+    """a from (M + implicit_step D) a = tau - b(q, v) - D v by articulated bodies, each
+    hinge's quantities in its own frame F_d (`_local_frames`).
+
+    There the motion axis S = (axis, 0) and the carried bodies' inertia are constants, so
+    no world kinematics are written; what is paid instead is the change of frame of each
+    articulated inertia to its parent's, the rotation E = turn Rot(axis, q - qpos0) and the
+    constant offset r: I_up += X^T I X with X (w, v) = (E^T w, E^T (v - r x w)).
+    Armature, damping and gravity enter as in `_aba`.
+    """
+    fr = _local_frames(tree)
+    n = tree.n
+    rot = [ca.mtimes(ca.DM(fr.turn[d]), _rotation(tree.axis[d], q[d] - tree.qpos0[d]))
+           for d in range(n)]  # fmt: skip
+    shift = [ca.DM(_skew_np(fr.offset[d])) for d in range(n)]
+    axis = [ca.DM(np.r_[tree.axis[d], 0.0, 0.0, 0.0]) for d in range(n)]
+
+    def motion_in(d: int, m: Expr) -> Expr:  # a motion in F_up's coordinates, in F_d's
+        w = m[:3]
+        lin = m[3:] - ca.mtimes(shift[d], w)
+        return ca.vertcat(ca.mtimes(rot[d].T, w), ca.mtimes(rot[d].T, lin))
+
+    def force_out(d: int, f: Expr) -> Expr:  # a force in F_d's coordinates, in F_up's
+        lin = ca.mtimes(rot[d], f[3:])
+        return ca.vertcat(ca.mtimes(rot[d], f[:3]) + ca.mtimes(shift[d], lin), lin)
+
+    def inertia_out(d: int, i6: Expr) -> Expr:  # X^T I X, in F_up's coordinates
+        e, rx = rot[d], shift[d]
+        a = ca.mtimes([e, i6[:3, :3], e.T])
+        b = ca.mtimes([e, i6[:3, 3:], e.T])
+        m = ca.mtimes([e, i6[3:, 3:], e.T])
+        a = a - ca.mtimes(b, rx) + ca.mtimes(rx, b.T) - ca.mtimes([rx, m, rx])
+        b = b + ca.mtimes(rx, m)
+        rows = [[ca.vertcat(ca.horzcat(a, b), ca.horzcat(b.T, m))[i, j] for j in range(6)]
+                for i in range(6)]  # fmt: skip
+        return _symmetric(rows)
+
+    zero = ca.DM.zeros(6, 1)
+    vel: list[Expr] = []
+    bias_acc: list[Expr] = []
+    art_inertia: list[Expr] = []
+    art_bias: list[Expr] = []
+    for d in range(n):
+        up = fr.up[d]
+        vd = (zero if up < 0 else motion_in(d, vel[up])) + axis[d] * v[d]
+        vel.append(vd)
+        bias_acc.append(_motion_cross(vd, axis[d]) * v[d])
+        i6 = ca.DM(fr.inertia[d])
+        art_inertia.append(i6)
+        art_bias.append(_force_cross(vd, ca.mtimes(i6, vd)))
+    u_vec: list[Expr] = [zero] * n
+    pivot: list[Expr] = [ca.DM(0)] * n
+    torque: list[Expr] = [ca.DM(0)] * n
+    for d in reversed(range(n)):
+        ia = art_inertia[d]
+        u_d: Expr = ca.mtimes(ia, axis[d])
+        extra = float(tree.armature[d]) + implicit_step * float(tree.damping[d])
+        pivot[d] = ca.dot(axis[d], u_d) + extra
+        torque[d] = tau[d] - float(tree.damping[d]) * v[d] - ca.dot(axis[d], art_bias[d])
+        u_vec[d] = u_d
+        up = fr.up[d]
+        if up < 0:
+            continue
+        w = u_d / pivot[d]
+        ia_d = _symmetric([[ia[i, j] - u_d[i] * w[j] if j >= i else ca.DM(0) for j in range(6)]
+                           for i in range(6)])  # fmt: skip
+        moved = inertia_out(d, ia_d)
+        above = art_inertia[up]
+        art_inertia[up] = _symmetric([[above[i, j] + moved[i, j] if j >= i else ca.DM(0)
+                                       for j in range(6)] for i in range(6)])  # fmt: skip
+        pa = art_bias[d] + ca.mtimes(ia_d, bias_acc[d]) + w * torque[d]
+        art_bias[up] = art_bias[up] + force_out(d, pa)
+    a_world = ca.vertcat(ca.DM.zeros(3, 1), ca.DM(-tree.gravity))
+    acc: list[Expr] = [zero] * n
+    out: list[Expr] = [ca.DM(0)] * n
+    for d in range(n):
+        up = fr.up[d]
+        a_pre = motion_in(d, a_world if up < 0 else acc[up]) + bias_acc[d]
+        out[d] = (torque[d] - ca.dot(u_vec[d], a_pre)) / pivot[d]
+        acc[d] = a_pre + axis[d] * out[d]
+    return ca.vertcat(*out)
+
+
 def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float,
                 algorithm: str = DEFAULT_ALGORITHM) -> Expr:  # fmt: skip
     """a from (M + implicit_step D) a = tau - b(q, v) - D v, the kinematics built once."""
     _check_algorithm(algorithm)
+    if algorithm == "aba_local":
+        return _aba_local(tree, q, v, tau, implicit_step)
     kin = _kinematics(tree, q)
     if algorithm == "aba":
         return _aba(tree, kin, v, tau, implicit_step)
@@ -593,7 +731,7 @@ def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s) at the start of the step.
         tau: (n,) joint torques held over the step, N m.
-        algorithm: "crba" or "aba", the forward dynamics' form (`forward_dynamics`).
+        algorithm: one of `ALGORITHMS`, the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         (q', v'), each (n, 1).
@@ -612,7 +750,7 @@ def step_function(tree: HingeTree, substeps: int = 1,
     Args:
         tree: the hinge tree.
         substeps: physics steps per call (a zero-order hold over substeps x timestep).
-        algorithm: "crba" or "aba", the forward dynamics' form (`forward_dynamics`).
+        algorithm: one of `ALGORITHMS`, the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         An SX Function with inputs q, v, tau (n each) and outputs q_next, v_next.
