@@ -1,6 +1,7 @@
-"""Benchmark the two forms of the rigid-body dynamics (`rigid_body.ALGORITHMS`): composite
-rigid bodies plus an L D L^T solve ("crba") against the articulated-body algorithm ("aba"),
-on the expressions' sizes and on the limit's solve.
+"""Benchmark the forms of the rigid-body dynamics (`rigid_body.ALGORITHMS`): composite
+rigid bodies plus an L D L^T solve ("crba") against the articulated-body algorithm in world
+coordinates ("aba") and in each hinge's frame ("aba_local"), on the expressions' sizes and
+on the limit's solve (`bound_n.DYNAMICS` set to each form in turn).
 
 Sizes, for n = 2 (models/two_link.xml), 3 (the random arm of tests/random_arms.py seed 9)
 and 7 (models/seven_link.xml):
@@ -11,12 +12,12 @@ and 7 (models/seven_link.xml):
   shooting segment as the limit shoots it (`bound_n.interval_function`: ten Euler steps
   for n <= 3, one for n = 7, as scripts/bench_bound_n.py lays them out), over (x, u),
   which is what IPOPT evaluates; with its evaluation time (the least of 7 runs of the
-  Function mapped over 100 points, per point, the two forms taken in turn).
+  Function mapped over 100 points, per point, the forms taken in turn).
 
 Solves (`bound_n.solve` through scripts/bench_bound_n.py's cases, from the reference, IPOPT
 to 1e-10): seven links over 0.1 and 0.2 s (ten shooting nodes per interval) and two links
-over 1 s (one); each problem solved by both forms in turn, --repeat times, interleaved in
-this one process, so that the shared machine's load falls on both alike. The 1-minute load
+over 1 s (one); each problem solved by every form in turn, --repeat times, interleaved in
+this one process, so that the shared machine's load falls on each alike. The 1-minute load
 average (`uptime`'s) is recorded before and after each figure.
 
     .venv/bin/python scripts/bench_dynamics.py [--repeat 2] [--quick] [--json FILE]
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import functools
 import json
 import os
 import sys
@@ -66,14 +66,14 @@ def _model(label: str) -> mujoco.MjModel:
 
 @contextlib.contextmanager
 def dynamics(algorithm: str) -> Iterator[None]:
-    """`rb.euler_step` in the given form while the block runs: the one place where the
-    limit's transcription (`bound_n.interval_function`) reads the dynamics."""
-    original = rb.euler_step
-    rb.euler_step = functools.partial(original, algorithm=algorithm)  # type: ignore[assignment]
+    """The limit's dynamics (`bound_n.DYNAMICS`, read by `bound_n.interval_function` and
+    the limit's cache key) in the given form while the block runs."""
+    original = bn.DYNAMICS
+    bn.DYNAMICS = algorithm
     try:
         yield
     finally:
-        rb.euler_step = original  # type: ignore[assignment]
+        bn.DYNAMICS = original
 
 
 def _eval_us(functions: list[ca.Function], repeat: int, points: int = 100) -> list[float]:
@@ -106,8 +106,7 @@ def sizes(label: str, steps: int, repeat: int) -> list[dict[str, Any]]:
         step = ca.Function("step", [q, v, tau], [qn, vn])
         z = ca.vertcat(q, v, tau)
         step_h = ca.Function("h", [q, v, tau], [ca.hessian(ca.sumsqr(ca.vertcat(qn, vn)), z)[0]])
-        with dynamics(algorithm):
-            f = bn.interval_function(tree, steps)
+        f = bn.interval_function(tree, steps, algorithm=algorithm)
         x, u, p = (ca.SX.sym(s, f.size1_in(i)) for i, s in enumerate("xup"))
         xn, e = f(x, u, p)
         lam = ca.SX.sym("lam", xn.numel() + e.numel())

@@ -291,28 +291,34 @@ def render_iterations(bench: dict) -> str:
     ])  # fmt: skip
 
 
+#: The names of the dynamics' forms in the tables (`rigid_body.ALGORITHMS`).
+FORMS = {"crba": "CRBA", "aba": "ABA", "aba_local": "ABA local"}
+
+
 def render_dynamics(bench: dict) -> str:
-    """CRBA plus solve against ABA: the expressions' sizes and the limit's solves."""
+    """The forms of the dynamics side by side (CRBA plus solve, ABA in world coordinates,
+    ABA in the hinges' frames): the expressions' sizes and the limit's solves."""
     size_rows, solves = bench.get("sizes", []), bench.get("solves", [])
     if not size_rows:
         return "(no dynamics bench in docs/results/bench_dynamics.json)"
+    forms = [f for f in FORMS if any(r["algorithm"] == f for r in size_rows)]
+    names = " / ".join(FORMS[f] for f in forms)
     by = {(r["model"], r["algorithm"]): r for r in size_rows}
     lines = [
-        "| model | n | step, CRBA / ABA | step's Hessian, CRBA / ABA "
-        "| segment's Lagrangian Hessian, CRBA / ABA | its evaluation (us), CRBA / ABA "
-        "| load |",
+        f"| model | n | step, {names} | step's Hessian, {names} "
+        f"| segment's Lagrangian Hessian, {names} | its evaluation (us), {names} | load |",
         "|---|---|---|---|---|---|---|",
     ]
     for model in dict.fromkeys(r["model"] for r in size_rows):
-        c, a = by[(model, "crba")], by[(model, "aba")]
+        rows = [by[(model, f)] for f in forms]
 
-        def pair(key: str, fmt: str = "{:,}", c: dict = c, a: dict = a) -> str:
-            return f"{fmt.format(c[key])} / {fmt.format(a[key])}"
+        def each(key: str, fmt: str = "{:,}", rows: list[dict] = rows) -> str:
+            return " / ".join(fmt.format(r[key]) for r in rows)
 
         lines.append(
-            f"| {model} | {c['n']} | {pair('step')} | {pair('step_hessian')} "
-            f"| {pair('interval_hessian')} | {pair('interval_hessian_eval_us', '{:.0f}')} "
-            f"| {c['load_before']:.1f} to {a['load_after']:.1f} |"
+            f"| {model} | {rows[0]['n']} | {each('step')} | {each('step_hessian')} "
+            f"| {each('interval_hessian')} | {each('interval_hessian_eval_us', '{:.0f}')} "
+            f"| {rows[0]['load_before']:.1f} to {rows[-1]['load_after']:.1f} |"
         )
     lines += [
         "",
@@ -325,24 +331,27 @@ def render_dynamics(bench: dict) -> str:
         problem = f"{r['model'].removesuffix('.xml')}, {r['horizon_s']:g} s"
         problems.setdefault(problem, {}).setdefault(r["algorithm"], []).append(r)
     verdicts = []
-    for problem, forms in problems.items():
-        ref = forms["crba"][0]["iae"]
-        for form in ("crba", "aba"):
-            for r in forms.get(form, []):
+    for problem, runs in problems.items():
+        ref = runs["crba"][0]["iae"]
+        least = min(r["cpu_s"] for r in runs["crba"])
+        for form in FORMS:
+            for r in runs.get(form, []):
                 rel = abs(r["iae"] - ref) / ref
                 lines.append(
-                    f"| {problem} | {form.upper()} | {r['round'] + 1} | {r['build_s']:.2f} "
+                    f"| {problem} | {FORMS[form]} | {r['round'] + 1} | {r['build_s']:.2f} "
                     f"| {r['cpu_s']:.2f} | {r['iterations']} | {r['iae']:.10f} | {rel:.1e} "
                     f"| {r['load_before']:.1f}, {r['load_after']:.1f} |"
                 )
-        if "aba" in forms:
-            ratio = min(r["cpu_s"] for r in forms["aba"]) / min(r["cpu_s"] for r in forms["crba"])
-            same = all(abs(r["iae"] - ref) <= 1e-6 * ref for f in forms.values() for r in f)
+            if form == "crba" or form not in runs:
+                continue
+            ratio = min(r["cpu_s"] for r in runs[form]) / least
+            same = all(abs(r["iae"] - ref) <= 1e-6 * ref for r in runs[form])
             optimum = "the same optimum to 1e-6" if same else "ANOTHER optimum"
-            verdicts.append(f"{problem}: ABA's least CPU-s {ratio:.2f} times CRBA's, {optimum}")
+            verdicts.append(f"{problem}: {FORMS[form]}'s least CPU-s {ratio:.2f} times "
+                            f"CRBA's, {optimum}")  # fmt: skip
     return "\n".join([
         "From `docs/results/bench_dynamics.json` (`scripts/bench_dynamics.py`; instruction "
-        "counts of casadi SX Functions; each solve from the reference, IPOPT to 1e-10, the two "
+        "counts of casadi SX Functions; each solve from the reference, IPOPT to 1e-10, the "
         "forms interleaved in one process on the shared 2-core VM, the 1-minute load beside):",
         "", *lines, "", "; ".join(verdicts) + ".",
     ])  # fmt: skip

@@ -91,6 +91,12 @@ def test_the_dynamics_verdict_names_the_ratio_and_another_optimum():
     solves = [_solve("crba", 0.3, 2.0), _solve("aba", 0.31, 1.0)]
     other = UPD.render_dynamics({"sizes": sizes, "solves": solves})
     assert "ABA's least CPU-s 0.50 times CRBA's, ANOTHER optimum" in other
+    # A third form gets its own column and verdict.
+    sizes.append(_size("aba_local", 50))
+    solves.append(_solve("aba_local", 0.3, 0.5))
+    three = UPD.render_dynamics({"sizes": sizes, "solves": solves})
+    assert "| two_link.xml | 2 | 100 / 150 / 50 | 1,000 / 1,500 / 500 |" in three
+    assert "ABA local's least CPU-s 0.25 times CRBA's, the same optimum to 1e-6" in three
 
 
 def test_the_committed_dynamics_bench_is_what_the_code_gives_and_keeps_its_optimum():

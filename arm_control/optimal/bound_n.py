@@ -385,15 +385,27 @@ def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
     return m
 
 
-def interval_function(tree: rb.HingeTree, steps: int, every: int = 1) -> ca.Function:
+#: The form of the rigid-body dynamics the limit differentiates (`rigid_body.ALGORITHMS`):
+#: the articulated-body algorithm in each hinge's frame. Measured by
+#: scripts/bench_dynamics.py (docs/limit.md): on the seven-link arm the Hessian of a
+#: segment's Lagrangian is 48,860 instructions against CRBA's 110,827, and the limit's
+#: solve is faster at the same optimum. Read when an interval function is built, and part
+#: of the limit's cache keys.
+DYNAMICS = "aba_local"
+
+
+def interval_function(tree: rb.HingeTree, steps: int, every: int = 1,
+                      algorithm: str | None = None) -> ca.Function:  # fmt: skip
     """(x, u, p) -> (x_next, e): one grid interval of `steps` Euler steps with u held.
 
     x = (q, v) (2n,) at the interval's start, u (n,) N m, p = [vec(r); vec(d)] with r
     (n, steps) the reference at the start of each physics step and d (n, steps) the
     disturbance torque of each physics step (MuJoCo's `qfrc_applied`, added to the motors'
     torque); e = vec of (n, steps / every), q - r before every `every`-th step (the control
-    clock's ticks, where the loop measures), joint by joint within a tick.
+    clock's ticks, where the loop measures), joint by joint within a tick. `algorithm` is
+    the dynamics' form (default: `DYNAMICS`).
     """
+    form = DYNAMICS if algorithm is None else algorithm
     n = tree.n
     x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
     p = ca.SX.sym("p", 2 * n * steps)
@@ -403,7 +415,7 @@ def interval_function(tree: rb.HingeTree, steps: int, every: int = 1) -> ca.Func
     for k in range(steps):
         if k % every == 0:
             errors.append(q - r[:, k])
-        q, v = rb.euler_step(tree, q, v, u + d[:, k])
+        q, v = rb.euler_step(tree, q, v, u + d[:, k], algorithm=form)
     return ca.Function("interval", [x, u, p], [ca.vertcat(q, v), ca.vec(ca.horzcat(*errors))])
 
 
@@ -817,6 +829,7 @@ def solve(
             model_digest(model),
             after_digest,
             repr((intervals, steps, c, m, h, bool(expand), solver, sorted(options.items()))),
+            f"dynamics {DYNAMICS}",
         )
         memo = StartMemo(cache, base)
         found: list[tuple[Start, Solution]] = []
@@ -1287,7 +1300,7 @@ class EpisodeProblem:
         content.pop("controller", None)
         text = json.dumps(
             {
-                "format": "bound_n/3",
+                "format": "bound_n/4",
                 "scenario": content,
                 "arm": {
                     k: np.asarray(getattr(a, k)).tolist()
