@@ -415,6 +415,8 @@ def _crba(tree: HingeTree, kin: _Kinematics) -> Expr:
 #: bodies' inertias are constants). All give MuJoCo's qacc to rounding; their sizes and
 #: the limit's solves are measured by scripts/bench_dynamics.py (docs/limit.md).
 ALGORITHMS = ("crba", "aba", "aba_local")
+#: The form every caller gets unless it names one: CRBA, as before the ABAs were written
+#: (the MPC's model). The n-hinge limit names its own (`bound_n.DYNAMICS`, "aba_local").
 DEFAULT_ALGORITHM = "crba"
 
 
