@@ -408,7 +408,25 @@ def _crba(tree: HingeTree, kin: _Kinematics) -> Expr:
     return ca.vertcat(*rows)
 
 
-def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
+#: The ways of writing the forward dynamics: "crba" (the mass matrix by composite rigid
+#: bodies, the bias by Newton-Euler, then an L D L^T solve), "aba" (Featherstone's
+#: articulated-body algorithm, O(n), in world coordinates over the same kinematics) and
+#: "aba_local" (the same algorithm in each hinge's own frame, where its axis and its
+#: bodies' inertias are constants). All give MuJoCo's qacc to rounding; their sizes and
+#: the limit's solves are measured by scripts/bench_dynamics.py (docs/limit.md).
+ALGORITHMS = ("crba", "aba", "aba_local")
+#: The form every caller gets unless it names one: CRBA, as before the ABAs were written
+#: (the MPC's model). The n-hinge limit names its own (`bound_n.DYNAMICS`, "aba_local").
+DEFAULT_ALGORITHM = "crba"
+
+
+def _check_algorithm(algorithm: str) -> None:
+    if algorithm not in ALGORITHMS:
+        raise ModelError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+
+
+def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
+                     algorithm: str = DEFAULT_ALGORITHM) -> Expr:  # fmt: skip
     """a = M(q)^-1 (tau - b(q, v) - D v): the acceleration MuJoCo's mj_forward gives as qacc
     while no constraint acts.
 
@@ -416,11 +434,119 @@ def forward_dynamics(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s).
         tau: (n,) joint torques, N m (the motors' torque at the joints, ctrl x gear x gain).
+        algorithm: "crba" (mass matrix and solve), "aba" (articulated bodies in world
+            coordinates) or "aba_local" (in each hinge's frame): `ALGORITHMS`.
 
     Returns:
         (n, 1) joint accelerations, rad/s^2.
+
+    Raises:
+        ModelError: for an unknown algorithm.
     """
-    return _accelerate(tree, q, v, tau, implicit_step=0.0)
+    return _accelerate(tree, q, v, tau, implicit_step=0.0, algorithm=algorithm)
+
+
+def forward_dynamics_aba(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> Expr:
+    """`forward_dynamics` by the articulated-body algorithm (`algorithm="aba"`)."""
+    return forward_dynamics(tree, q, v, tau, algorithm="aba")
+
+
+def _spatial_matrix(i: _Inertia) -> Expr:
+    """The 6 x 6 matrix of a spatial inertia: [[J, h x], [(h x)^T, m 1]]."""
+    hx = _skew(i.h)
+    return ca.vertcat(ca.horzcat(i.j, hx), ca.horzcat(hx.T, i.m * ca.DM.eye(3)))
+
+
+def _dof_tree(tree: HingeTree) -> tuple[list[int], list[list[int]]]:
+    """The hinges as a tree of their own: each dof's parent dof (-1: the world) and the
+    bodies each dof carries (those it is the last hinge to move).
+
+    A body with two hinges is a massless body between them; a body without hinges is
+    welded to the body that carries its parent, and in world coordinates welding is the
+    sum of the inertias. Bodies welded to the world move not and are left out."""
+    parent_dof = [-1] * tree.n
+    carried: list[list[int]] = [[] for _ in range(tree.n)]
+    carrier: list[int] = []
+    for b, p in enumerate(tree.parent):
+        up = -1 if p < 0 else carrier[p]
+        for d in tree.body_dofs[b]:
+            parent_dof[d] = up
+            up = d
+        carrier.append(up)
+        if up >= 0:
+            carried[up].append(b)
+    return parent_dof, carried
+
+
+def _symmetric(rows: list[list[Expr]]) -> Expr:
+    """The symmetric matrix of the upper triangle of `rows` (the lower one is not read)."""
+    k = len(rows)
+    return ca.vertcat(*[ca.horzcat(*[rows[min(i, j)][max(i, j)] for j in range(k)])
+                        for i in range(k)])  # fmt: skip
+
+
+def _aba(tree: HingeTree, kin: _Kinematics, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+    """a from (M + implicit_step D) a = tau - b(q, v) - D v by articulated bodies.
+
+    Featherstone's ABA in absolute (world) coordinates, so no frame is transformed between
+    a dof and its parent: the articulated inertia I^A and bias force p^A of a dof's
+    subtree pass to its parent as they are. The armature and the implicit damping add to
+    each hinge's D = S^T I^A S + armature + implicit_step damping, as they add to M's
+    diagonal; the explicit damping is a joint torque, -damping v.
+    """
+    parent_dof, carried = _dof_tree(tree)
+    n = tree.n
+    zero = ca.DM.zeros(6, 1)
+    a_world = ca.vertcat(ca.DM.zeros(3, 1), ca.DM(-tree.gravity))
+    vel: list[Expr] = []
+    bias_acc: list[Expr] = []  # c = V_parent x S v: the velocity-product acceleration
+    art_inertia: list[Expr] = []
+    art_bias: list[Expr] = []
+    for d in range(n):
+        s, up = kin.axes[d], parent_dof[d]
+        v_up = zero if up < 0 else vel[up]
+        bias_acc.append(_motion_cross(v_up, s) * v[d])
+        vd = v_up + s * v[d]
+        vel.append(vd)
+        if carried[d]:
+            body = carried[d][0]
+            inertia = kin.inertias[body]
+            for other in carried[d][1:]:
+                inertia = inertia + kin.inertias[other]
+            art_inertia.append(_spatial_matrix(inertia))
+            art_bias.append(_force_cross(vd, inertia.times(vd)))
+        else:  # a massless body between two hinges of one MJCF body
+            art_inertia.append(ca.DM.zeros(6, 6))
+            art_bias.append(zero)
+    u_vec: list[Expr] = [zero] * n
+    pivot: list[Expr] = [ca.DM(0)] * n
+    torque: list[Expr] = [ca.DM(0)] * n
+    for d in reversed(range(n)):
+        s, ia = kin.axes[d], art_inertia[d]
+        u_d: Expr = ca.mtimes(ia, s)
+        extra = float(tree.armature[d]) + implicit_step * float(tree.damping[d])
+        pivot[d] = ca.dot(s, u_d) + extra
+        torque[d] = tau[d] - float(tree.damping[d]) * v[d] - ca.dot(s, art_bias[d])
+        u_vec[d] = u_d
+        up = parent_dof[d]
+        if up < 0:
+            continue
+        inv = 1 / pivot[d]
+        w = u_d * inv
+        ia_up = _symmetric([[ia[i, j] - u_d[i] * w[j] if j >= i else ca.DM(0) for j in range(6)]
+                            for i in range(6)])  # fmt: skip
+        above = art_inertia[up]  # summed over the upper triangle only, as it is symmetric
+        art_inertia[up] = _symmetric([[above[i, j] + ia_up[i, j] if j >= i else ca.DM(0)
+                                       for j in range(6)] for i in range(6)])  # fmt: skip
+        art_bias[up] = art_bias[up] + art_bias[d] + ca.mtimes(ia_up, bias_acc[d]) + w * torque[d]
+    acc: list[Expr] = [zero] * n
+    out: list[Expr] = [ca.DM(0)] * n
+    for d in range(n):
+        up = parent_dof[d]
+        a_pre = (a_world if up < 0 else acc[up]) + bias_acc[d]
+        out[d] = (torque[d] - ca.dot(u_vec[d], a_pre)) / pivot[d]
+        acc[d] = a_pre + kin.axes[d] * out[d]
+    return ca.vertcat(*out)
 
 
 def _solve_spd(a: Expr, b: Expr) -> Expr:
@@ -446,9 +572,148 @@ def _solve_spd(a: Expr, b: Expr) -> Expr:
     return ca.vertcat(*x)
 
 
-def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+def _skew_np(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class _LocalFrames:
+    """Each hinge's frame F_d: its origin at the hinge's anchor, turned with the body by
+    the hinge itself, so that the hinge's axis in it is the constant `tree.axis[d]`.
+
+    up[d] is the parent dof (-1: the world); F_d is F_up turned by turn[d] (constant),
+    then by the hinge's angle about its axis, with its origin at offset[d] in F_up's
+    coordinates; inertia[d] is the constant 6 x 6 spatial inertia, in F_d, of the bodies
+    the hinge carries."""
+
+    up: list[int]
+    turn: list[np.ndarray]
+    offset: list[np.ndarray]
+    inertia: list[np.ndarray]
+
+
+def _local_frames(tree: HingeTree) -> _LocalFrames:
+    """The frames of `_LocalFrames`, numbers read from the tree as `_kinematics` places
+    the bodies (a body's frame: its parent's moved by body_pos/body_rot, then turned by
+    each of its hinges in order about the hinge's anchor)."""
+    n = tree.n
+    up, turn = [-1] * n, [np.eye(3)] * n
+    offset = [np.zeros(3)] * n
+    inertia = [np.zeros((6, 6)) for _ in range(n)]
+    # Per body: the dof whose frame it moves with, and its frame (rotation, origin) there.
+    placed: list[tuple[int, np.ndarray, np.ndarray]] = []
+    for b, p in enumerate(tree.parent):
+        dof, rot, origin = (-1, np.eye(3), np.zeros(3)) if p < 0 else placed[p]
+        origin = origin + rot @ tree.body_pos[b]
+        rot = rot @ tree.body_rot[b]
+        for d in tree.body_dofs[b]:
+            up[d], turn[d], offset[d] = dof, rot, origin + rot @ tree.anchor[d]
+            # After the hinge turns it, the body's frame in F_d: unturned, at -anchor.
+            dof, rot, origin = d, np.eye(3), -np.asarray(tree.anchor[d], dtype=float)
+        placed.append((dof, rot, origin))
+        if dof < 0:
+            continue  # welded to the world: it never moves
+        c = origin + rot @ tree.com[b]
+        ri = rot @ tree.inertia_rot[b]
+        m = float(tree.mass[b])
+        j = ri @ np.diag(tree.inertia[b]) @ ri.T + m * (c @ c * np.eye(3) - np.outer(c, c))
+        hx = _skew_np(m * c)
+        inertia[dof] = inertia[dof] + np.block([[j, hx], [hx.T, m * np.eye(3)]])
+    return _LocalFrames(up, turn, offset, inertia)
+
+
+def _aba_local(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float) -> Expr:
+    """a from (M + implicit_step D) a = tau - b(q, v) - D v by articulated bodies, each
+    hinge's quantities in its own frame F_d (`_local_frames`).
+
+    There the motion axis S = (axis, 0) and the carried bodies' inertia are constants, so
+    no world kinematics are written; what is paid instead is the change of frame of each
+    articulated inertia to its parent's, the rotation E = turn Rot(axis, q - qpos0) and the
+    constant offset r: I_up += X^T I X with X (w, v) = (E^T w, E^T (v - r x w)).
+    Armature, damping and gravity enter as in `_aba`.
+    """
+    fr = _local_frames(tree)
+    n = tree.n
+    rot = [ca.mtimes(ca.DM(fr.turn[d]), _rotation(tree.axis[d], q[d] - tree.qpos0[d]))
+           for d in range(n)]  # fmt: skip
+    shift = [ca.DM(_skew_np(fr.offset[d])) for d in range(n)]
+    axis = [ca.DM(np.r_[tree.axis[d], 0.0, 0.0, 0.0]) for d in range(n)]
+
+    def motion_in(d: int, m: Expr) -> Expr:  # a motion in F_up's coordinates, in F_d's
+        w = m[:3]
+        lin = m[3:] - ca.mtimes(shift[d], w)
+        return ca.vertcat(ca.mtimes(rot[d].T, w), ca.mtimes(rot[d].T, lin))
+
+    def force_out(d: int, f: Expr) -> Expr:  # a force in F_d's coordinates, in F_up's
+        lin = ca.mtimes(rot[d], f[3:])
+        return ca.vertcat(ca.mtimes(rot[d], f[:3]) + ca.mtimes(shift[d], lin), lin)
+
+    def inertia_out(d: int, i6: Expr) -> Expr:  # X^T I X, in F_up's coordinates
+        e, rx = rot[d], shift[d]
+        a = ca.mtimes([e, i6[:3, :3], e.T])
+        b = ca.mtimes([e, i6[:3, 3:], e.T])
+        m = ca.mtimes([e, i6[3:, 3:], e.T])
+        a = a - ca.mtimes(b, rx) + ca.mtimes(rx, b.T) - ca.mtimes([rx, m, rx])
+        b = b + ca.mtimes(rx, m)
+        rows = [[ca.vertcat(ca.horzcat(a, b), ca.horzcat(b.T, m))[i, j] for j in range(6)]
+                for i in range(6)]  # fmt: skip
+        return _symmetric(rows)
+
+    zero = ca.DM.zeros(6, 1)
+    vel: list[Expr] = []
+    bias_acc: list[Expr] = []
+    art_inertia: list[Expr] = []
+    art_bias: list[Expr] = []
+    for d in range(n):
+        up = fr.up[d]
+        vd = (zero if up < 0 else motion_in(d, vel[up])) + axis[d] * v[d]
+        vel.append(vd)
+        bias_acc.append(_motion_cross(vd, axis[d]) * v[d])
+        i6 = ca.DM(fr.inertia[d])
+        art_inertia.append(i6)
+        art_bias.append(_force_cross(vd, ca.mtimes(i6, vd)))
+    u_vec: list[Expr] = [zero] * n
+    pivot: list[Expr] = [ca.DM(0)] * n
+    torque: list[Expr] = [ca.DM(0)] * n
+    for d in reversed(range(n)):
+        ia = art_inertia[d]
+        u_d: Expr = ca.mtimes(ia, axis[d])
+        extra = float(tree.armature[d]) + implicit_step * float(tree.damping[d])
+        pivot[d] = ca.dot(axis[d], u_d) + extra
+        torque[d] = tau[d] - float(tree.damping[d]) * v[d] - ca.dot(axis[d], art_bias[d])
+        u_vec[d] = u_d
+        up = fr.up[d]
+        if up < 0:
+            continue
+        w = u_d / pivot[d]
+        ia_d = _symmetric([[ia[i, j] - u_d[i] * w[j] if j >= i else ca.DM(0) for j in range(6)]
+                           for i in range(6)])  # fmt: skip
+        moved = inertia_out(d, ia_d)
+        above = art_inertia[up]
+        art_inertia[up] = _symmetric([[above[i, j] + moved[i, j] if j >= i else ca.DM(0)
+                                       for j in range(6)] for i in range(6)])  # fmt: skip
+        pa = art_bias[d] + ca.mtimes(ia_d, bias_acc[d]) + w * torque[d]
+        art_bias[up] = art_bias[up] + force_out(d, pa)
+    a_world = ca.vertcat(ca.DM.zeros(3, 1), ca.DM(-tree.gravity))
+    acc: list[Expr] = [zero] * n
+    out: list[Expr] = [ca.DM(0)] * n
+    for d in range(n):
+        up = fr.up[d]
+        a_pre = motion_in(d, a_world if up < 0 else acc[up]) + bias_acc[d]
+        out[d] = (torque[d] - ca.dot(u_vec[d], a_pre)) / pivot[d]
+        acc[d] = a_pre + axis[d] * out[d]
+    return ca.vertcat(*out)
+
+
+def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: float,
+                algorithm: str = DEFAULT_ALGORITHM) -> Expr:  # fmt: skip
     """a from (M + implicit_step D) a = tau - b(q, v) - D v, the kinematics built once."""
+    _check_algorithm(algorithm)
+    if algorithm == "aba_local":
+        return _aba_local(tree, q, v, tau, implicit_step)
     kin = _kinematics(tree, q)
+    if algorithm == "aba":
+        return _aba(tree, kin, v, tau, implicit_step)
     d = ca.DM(tree.damping)
     lhs = _crba(tree, kin)
     if implicit_step:
@@ -456,7 +721,8 @@ def _accelerate(tree: HingeTree, q: Expr, v: Expr, tau: Expr, implicit_step: flo
     return _solve_spd(lhs, tau - _rnea(tree, kin, v, ca.DM.zeros(tree.n, 1)) - d * v)
 
 
-def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> tuple[Expr, Expr]:
+def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr,
+               algorithm: str = DEFAULT_ALGORITHM) -> tuple[Expr, Expr]:  # fmt: skip
     """One step of MuJoCo's Euler integrator (mj_Euler), semi-implicit, damping implicit:
 
         (M + h D) a = tau - b(q, v) - D v,   v' = v + h a,   q' = q + h v'
@@ -467,36 +733,41 @@ def euler_step(tree: HingeTree, q: Expr, v: Expr, tau: Expr) -> tuple[Expr, Expr
         tree: the hinge tree.
         q, v: (n,) joint angles (rad) and velocities (rad/s) at the start of the step.
         tau: (n,) joint torques held over the step, N m.
+        algorithm: one of `ALGORITHMS`, the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         (q', v'), each (n, 1).
     """
     h = tree.timestep
-    a = _accelerate(tree, q, v, tau, implicit_step=h if tree.implicit_damping else 0.0)
+    a = _accelerate(tree, q, v, tau, implicit_step=h if tree.implicit_damping else 0.0,
+                    algorithm=algorithm)  # fmt: skip
     v_next = v + h * a
     return q + h * v_next, v_next
 
 
-def step_function(tree: HingeTree, substeps: int = 1) -> ca.Function:
+def step_function(tree: HingeTree, substeps: int = 1,
+                  algorithm: str = DEFAULT_ALGORITHM) -> ca.Function:  # fmt: skip
     """The casadi Function (q, v, tau) -> (q', v') of `substeps` Euler steps with tau held.
 
     Args:
         tree: the hinge tree.
         substeps: physics steps per call (a zero-order hold over substeps x timestep).
+        algorithm: one of `ALGORITHMS`, the forward dynamics' form (`forward_dynamics`).
 
     Returns:
         An SX Function with inputs q, v, tau (n each) and outputs q_next, v_next.
 
     Raises:
-        ModelError: if substeps is not an integer >= 1.
+        ModelError: if substeps is not an integer >= 1, or for an unknown algorithm.
     """
     checks.integer(substeps, "substeps", minimum=1, error=ModelError)
+    _check_algorithm(algorithm)
     q = ca.SX.sym("q", tree.n)
     v = ca.SX.sym("v", tree.n)
     tau = ca.SX.sym("tau", tree.n)
     qk, vk = q, v
     for _ in range(substeps):
-        qk, vk = euler_step(tree, qk, vk, tau)
+        qk, vk = euler_step(tree, qk, vk, tau, algorithm)
     return ca.Function("euler_step", [q, v, tau], [qk, vk], ["q", "v", "tau"], ["q_next", "v_next"])
 
 
