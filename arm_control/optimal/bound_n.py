@@ -385,13 +385,29 @@ def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
     return m
 
 
-#: The form of the rigid-body dynamics the limit differentiates (`rigid_body.ALGORITHMS`):
-#: the articulated-body algorithm in each hinge's frame. Measured by
-#: scripts/bench_dynamics.py (docs/limit.md): on the seven-link arm the Hessian of a
-#: segment's Lagrangian is 48,860 instructions against CRBA's 110,827, and the limit's
-#: solve is faster at the same optimum. Read when an interval function is built, and part
-#: of the limit's cache keys.
-DYNAMICS = "aba_local"
+#: The form of the rigid-body dynamics the limit differentiates (`rigid_body.ALGORITHMS`),
+#: or "auto": for each arm, the lighter of CRBA and the articulated-body algorithm in each
+#: hinge's frame (`dynamics_of`). Measured by scripts/bench_dynamics.py (docs/limit.md): on
+#: the seven-link arm, whose frames are aligned with its axes, the Hessian of a segment's
+#: Lagrangian is 48,860 instructions in the hinges' frames against CRBA's 110,827, and the
+#: limit's solve faster at the same optimum; on a random arm whose frames are all turned,
+#: 643,192 against CRBA's 522,809. Read when an interval function is built, and part of
+#: the limit's cache keys.
+DYNAMICS = "auto"
+
+#: The forms "auto" chooses between.
+AUTO_FORMS = ("crba", "aba_local")
+
+
+def dynamics_of(tree: rb.HingeTree) -> str:
+    """The form the limit differentiates on this arm: `DYNAMICS`, or where it is "auto" the
+    one of AUTO_FORMS whose Euler step has the fewest casadi instructions (the step's size
+    ranks the forms as their Lagrangian Hessians do on every arm benched: two links, seven
+    links and a turned three-link arm), the first on a tie."""
+    if DYNAMICS != "auto":
+        return DYNAMICS
+    sizes = [rb.step_function(tree, algorithm=a).n_instructions() for a in AUTO_FORMS]
+    return AUTO_FORMS[sizes.index(min(sizes))]
 
 
 def interval_function(tree: rb.HingeTree, steps: int, every: int = 1,
@@ -403,9 +419,9 @@ def interval_function(tree: rb.HingeTree, steps: int, every: int = 1,
     disturbance torque of each physics step (MuJoCo's `qfrc_applied`, added to the motors'
     torque); e = vec of (n, steps / every), q - r before every `every`-th step (the control
     clock's ticks, where the loop measures), joint by joint within a tick. `algorithm` is
-    the dynamics' form (default: `DYNAMICS`).
+    the dynamics' form (default: `dynamics_of(tree)`).
     """
-    form = DYNAMICS if algorithm is None else algorithm
+    form = dynamics_of(tree) if algorithm is None else algorithm
     n = tree.n
     x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
     p = ca.SX.sym("p", 2 * n * steps)
@@ -829,7 +845,7 @@ def solve(
             model_digest(model),
             after_digest,
             repr((intervals, steps, c, m, h, bool(expand), solver, sorted(options.items()))),
-            f"dynamics {DYNAMICS}",
+            f"dynamics {dynamics_of(tree)}",
         )
         memo = StartMemo(cache, base)
         found: list[tuple[Start, Solution]] = []

@@ -416,7 +416,7 @@ def _crba(tree: HingeTree, kin: _Kinematics) -> Expr:
 #: the limit's solves are measured by scripts/bench_dynamics.py (docs/limit.md).
 ALGORITHMS = ("crba", "aba", "aba_local")
 #: The form every caller gets unless it names one: CRBA, as before the ABAs were written
-#: (the MPC's model). The n-hinge limit names its own (`bound_n.DYNAMICS`, "aba_local").
+#: (the MPC's model). The n-hinge limit chooses its own per arm (`bound_n.dynamics_of`).
 DEFAULT_ALGORITHM = "crba"
 
 
