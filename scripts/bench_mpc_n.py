@@ -14,12 +14,20 @@ Per run: IAE, IAE / limit, and per solve (one every [controller.mpc] rate) the w
 time (median, 90th percentile, worst) and IPOPT's iterations. The machine is shared: CPU
 times are the process's, and the 1-minute load average is printed.
 
+With `--solvers`, instead: the MPC on the network with each of IPOPT's Hessians
+(`[controller.mpc] solver`, `MPC_SOLVERS`) on the same run, two_link over `--duration` s and
+seven_link over `--seven` s: IAE, and CPU and wall ms per solve (median, 95th percentile),
+with the 1-minute load average before and after each run; written into the JSON's
+"solvers" (the file's other rows kept).
+
     .venv/bin/python scripts/bench_mpc_n.py [--duration S] [--seven S] [--json FILE]
+    .venv/bin/python scripts/bench_mpc_n.py --solvers [--duration S] [--seven S] [--json FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -30,6 +38,7 @@ import numpy as np
 from arm_control import api
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.metrics import of_trace, of_trace_per_joint
+from arm_control.control.gains import MPC_SOLVERS
 from arm_control.experiments import factory
 from arm_control.files import write_text
 from arm_control.optimal import bound_n as bn
@@ -104,12 +113,67 @@ def run(name: str, duration: float) -> dict[str, Any]:
     return out
 
 
+def solvers(name: str, duration: float) -> list[dict[str, Any]]:
+    """The network's MPC on `name` over `duration` s with each of MPC_SOLVERS."""
+    out = []
+    for solver in MPC_SOLVERS:
+        sc = api.load_scenario(str(SCENARIOS_DIR / f"{name}.toml"), duration=duration)
+        mpc = dataclasses.replace(sc.controller.mpc, solver=solver)
+        sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, mpc=mpc))
+        law = factory.build("mpc", sc, factory.Models.load(sc, ["mpc"]))
+        assert isinstance(law, MPC)
+        load_before = os.getloadavg()[0]
+        tr = simulate(sc, law)
+        iae = of_trace(tr)["iae"]
+        cpu, wall = np.array(law.solve_cpu_times) * 1e3, np.array(law.solve_times) * 1e3
+        row = {
+            "scenario": name,
+            "n": sc.arm.n_joints,
+            "duration_s": duration,
+            "solver": solver,
+            "status": tr.status,
+            "iae": iae,
+            "solves": law.solves,
+            "failures": law.failures,
+            "cpu_ms_median": float(np.median(cpu)),
+            "cpu_ms_p95": float(np.percentile(cpu, 95)),
+            "wall_ms_median": float(np.median(wall)),
+            "wall_ms_p95": float(np.percentile(wall, 95)),
+            "iterations_mean": float(np.mean(law.iterations)),
+            "load_1min_before": load_before,
+            "load_1min_after": os.getloadavg()[0],
+        }
+        out.append(row)
+        print(
+            f"{name} (n = {row['n']}) over {duration} s, {solver}: {tr.status}, IAE {iae:.6g}; "
+            f"CPU per solve {row['cpu_ms_median']:.1f} ms median, {row['cpu_ms_p95']:.1f} p95 "
+            f"(wall {row['wall_ms_median']:.1f}, {row['wall_ms_p95']:.1f}); "
+            f"{row['iterations_mean']:.1f} iterations, {law.failures} of {law.solves} failed; "
+            f"load {load_before:.2f} -> {row['load_1min_after']:.2f}",
+            flush=True,
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="two_link's run, s")
     parser.add_argument("--seven", type=float, default=0.5, help="seven_link's run, s (0: skip)")
     parser.add_argument("--json", default=None)
+    parser.add_argument("--solvers", action="store_true", help="compare IPOPT's Hessians")
     args = parser.parse_args(argv)
+    if args.solvers:
+        table = solvers("two_link", args.duration)
+        if args.seven > 0:
+            table += solvers("seven_link", args.seven)
+        if args.json:
+            try:
+                with open(args.json) as fh:
+                    kept = json.load(fh)
+            except FileNotFoundError:
+                kept = {}
+            write_text(args.json, json.dumps(kept | {"solvers": table}, indent=2) + "\n")
+        return 0
     rows = [run("two_link", args.duration)]
     if args.seven > 0:
         rows.append(run("seven_link", args.seven))

@@ -183,6 +183,7 @@ def test_prediction_is_mujocos_euler_step(scene):
         ("tol", 0.0),
         ("du_weight", -1e-6),
         ("warm_start", 1),
+        ("solver", "rti"),
     ],
 )
 def test_bad_gains_name_the_field(field, value):

@@ -15,6 +15,12 @@ from arm_control import checks
 #: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
 INFERENCES = ("product", "mamdani")
 
+#: How the MPC's IPOPT solves (`MPCGains.solver`, `optimal.mpc`): "ipopt" with the exact
+#: Hessian of the Lagrangian, "gauss_newton" with the cost's Hessian alone (the
+#: constraints' curvature dropped: cheaper iterations, which on seven links took 0.70 x the
+#: CPU time per solve at the same IAE, but on two links failed 18 of 50 solves).
+MPC_SOLVERS = ("ipopt", "gauss_newton")
+
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
 PHI_LOOPS = ("fixed_point", "delay")
 
@@ -137,8 +143,13 @@ class MPCGains:
     tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
     du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
+    solver: str = "ipopt"  # see MPC_SOLVERS: "ipopt" (exact Hessian) or "gauss_newton"
 
     def __post_init__(self) -> None:
+        if self.solver not in MPC_SOLVERS:
+            raise ValueError(
+                f"MPCGains.solver must be one of {', '.join(MPC_SOLVERS)}, got {self.solver!r}"
+            )
         for name in ("horizon", "rate", "tol"):
             checks.number(getattr(self, name), f"MPCGains.{name}", above=0)
         checks.number(self.du_weight, "MPCGains.du_weight", minimum=0)

@@ -186,8 +186,9 @@ class MPC(Law):
 
     an IAE over the horizon and the joints made smooth by the slacks S_ij (u_{-1} is the
     command held now), by multiple shooting with IPOPT. F is `substeps` steps of h = rate /
-    substeps of the semi-implicit Euler that MuJoCo's Euler integrator takes, with the
-    damping implicit:
+    substeps of the semi-implicit Euler that MuJoCo's Euler integrator takes (IPOPT with
+    the exact Hessian, or with the cost's alone: `MPCGains.solver`), with the damping
+    implicit:
 
         qd' = qd + K h (f + G u),   q' = q + h qd',   K = (I - h df/dqd)^-1,
 
@@ -257,6 +258,8 @@ class MPC(Law):
         if symbolic not in (None, "SX", "MX"):
             raise ValueError(f"symbolic must be 'SX', 'MX' or None, got {symbolic!r}")
         self._symbolic_asked = symbolic
+        #: "ipopt" or "gauss_newton": IPOPT's Hessian (`MPCGains.solver`).
+        self.solver = self.gains.solver
         self._build()
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
@@ -356,11 +359,25 @@ class MPC(Law):
             }
         nx = 2 * nj * (n + 1)
         nw, ng = nx + 2 * nj * n, 2 * nj + 4 * nj * n
+        extra: dict[str, Any] = {}
+        if self.solver == "gauss_newton":
+            # The cost's own Hessian alone (constant: the du term; the slacks are linear),
+            # the constraints' curvature (the network's second derivatives) dropped: on
+            # seven links an iteration then costs 15 ms of CPU rather than 24, for a few
+            # more iterations; on two links' 1 s preview it often fails to converge
+            # (docs/method.md, "The MPC").
+            w = nlp["x"]
+            lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", ng)
+            hess = ca.triu(lam_f * ca.hessian(cost, w)[0])
+            extra["hess_lag"] = ca.Function(
+                "nlp_hess_l", [w, P, lam_f, lam_g], [hess],
+                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"],
+            )  # fmt: skip
         # IPOPT stops at its next iteration on Ctrl-C or SIGTERM (see `interrupts`).
         # The callback must outlive the solver, which holds no Python reference to it.
         self._stop = interrupts.ipopt_stop(nw, ng, int(P.shape[0]))
         self._solver = ca.nlpsol(
-            "mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, **self._stop}
+            "mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, **self._stop, **extra}
         )
         inf = np.full(nj * n, np.inf)
         bound = np.tile(self._bound, n)
@@ -533,12 +550,13 @@ class MPC(Law):
             args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(nj * n), np.abs(x0[:nj] - ref).ravel()]
         started, started_cpu = time.perf_counter(), time.process_time()
         sol = self._solver(**args)
+        stats = self._solver.stats()
+        solved, steps = stats["return_status"] in _SOLVED, int(stats["iter_count"])
         self.solve_times.append(time.perf_counter() - started)
         self.solve_cpu_times.append(time.process_time() - started_cpu)
-        stats = self._solver.stats()
-        self.iterations.append(int(stats["iter_count"]))
+        self.iterations.append(steps)
         w = self._guess
-        if stats["return_status"] in _SOLVED:
+        if solved:
             w = np.asarray(sol["x"]).ravel()
             self._lam_x = np.asarray(sol["lam_x"]).ravel()
             self._lam_g = np.asarray(sol["lam_g"]).ravel()
@@ -554,7 +572,7 @@ class MPC(Law):
         assert self._lam_x is not None and self._lam_g is not None
         self._lam_x = _shift(self._lam_x, n, shift, nj)
         self._lam_g = _shift_constraints(self._lam_g, n, shift, nj)
-        return stats["return_status"] in _SOLVED
+        return solved
 
     def rollout(
         self,

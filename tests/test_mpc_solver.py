@@ -1,0 +1,89 @@
+"""The MPC's IPOPT with the cost's Hessian alone (`[controller.mpc] solver = "gauss_newton"`)
+reaches the exact Hessian's IAE, is deterministic, stops on a signal, and a bad name is
+refused in one line."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+from arms import random_arm, random_scenario
+from numpy.testing import assert_array_equal
+
+from arm_control import api
+from arm_control.closed_loop.core import simulate
+from arm_control.closed_loop.metrics import of_trace
+from arm_control.control import ops
+from arm_control.control.gains import MPCGains
+from arm_control.errors import ScenarioError
+from arm_control.identification.network import untrained_estimator
+from arm_control.optimal.mpc import MPC, network_model
+
+SHORT = MPCGains(horizon=0.2, rate=0.02, substeps=2)
+
+
+@pytest.fixture(scope="module")
+def random_three(tmp_path_factory):
+    """A random 3-link arm (3D chain) and an untrained network of its state."""
+    arm = random_arm(12, n=3, layout="chain3d")
+    folder = tmp_path_factory.mktemp("arm")
+    sc = api.load_scenario(str(random_scenario(arm, folder, duration=0.2)))
+    return arm, sc, untrained_estimator(sc, seed=3)
+
+
+def _run(random_three, solver: str):
+    arm, sc, est = random_three
+    law = MPC(network_model(est, arm.umax), sc.reference, dataclasses.replace(SHORT, solver=solver))
+    return law, simulate(sc, law)
+
+
+def test_gauss_newton_reaches_the_exact_hessians_iae_deterministically(random_three):
+    exact, tr_exact = _run(random_three, "ipopt")
+    gn, tr_gn = _run(random_three, "gauss_newton")
+    assert gn.solver == "gauss_newton" and exact.solver == "ipopt"
+    assert tr_gn.status == tr_exact.status == "ok"
+    assert gn.failures == exact.failures == 0
+    # The same problem to IPOPT's tolerance: the IAE within 0.1 % of the exact Hessian's.
+    iae_gn, iae_exact = of_trace(tr_gn)["iae"], of_trace(tr_exact)["iae"]
+    assert abs(iae_gn - iae_exact) <= 1e-3 * iae_exact, (iae_gn, iae_exact)
+    assert np.all(np.abs(tr_gn.v) <= np.asarray(gn.u_max) + 1e-12)
+    # Deterministic: a second run gives the same commands to the bit.
+    _, again = _run(random_three, "gauss_newton")
+    assert_array_equal(again.v, tr_gn.v)
+
+
+def test_a_signal_stops_a_gauss_newton_solve_within_2_s(random_three):
+    arm, sc, est = random_three
+    # A long horizon, cold every time: each solve takes many iterations, so that the
+    # signal lands inside IPOPT, which must stop at its next iteration.
+    gains = MPCGains(horizon=1.0, rate=0.02, substeps=4, warm_start=False, solver="gauss_newton")
+    law = MPC(network_model(est, arm.umax), sc.reference, gains)
+    law.reset((1, 3), 0.02, ops.ARRAY)
+    q = np.full(3, 0.5)
+    sent: list[float] = []
+
+    def send() -> None:
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Timer(0.3, send)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            for k in range(1000):
+                law.solve(0.02 * k, q, np.zeros(3))
+    finally:
+        timer.cancel()
+    assert sent and time.monotonic() - sent[0] < 2.0
+
+
+def test_an_unknown_solver_is_refused_naming_the_key(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('[controller.mpc]\nsolver = "rti"\n')
+    with pytest.raises(ScenarioError, match=r"\[controller.mpc\].*solver.*ipopt, gauss_newton"):
+        api.load_scenario(str(path))
