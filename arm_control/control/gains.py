@@ -17,8 +17,9 @@ INFERENCES = ("product", "mamdani")
 
 #: How the MPC's IPOPT solves (`MPCGains.solver`, `optimal.mpc`): "ipopt" with the exact
 #: Hessian of the Lagrangian, "gauss_newton" with the cost's Hessian alone (the
-#: constraints' curvature dropped: cheaper iterations, which on seven links took 0.70 x the
-#: CPU time per solve at the same IAE, but on two links failed 18 of 50 solves).
+#: constraints' curvature dropped: cheaper iterations, 0.54 x the exact Hessian's median
+#: CPU per solve on seven links, but 2 of 25 solves failed there and 19 of 500 on two links:
+#: docs/method.md, "The MPC").
 MPC_SOLVERS = ("ipopt", "gauss_newton")
 
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.

@@ -363,9 +363,9 @@ class MPC(Law):
         if self.solver == "gauss_newton":
             # The cost's own Hessian alone (constant: the du term; the slacks are linear),
             # the constraints' curvature (the network's second derivatives) dropped: on
-            # seven links an iteration then costs 15 ms of CPU rather than 24, for a few
-            # more iterations; on two links' 1 s preview it often fails to converge
-            # (docs/method.md, "The MPC").
+            # seven links an iteration then costs about 11 ms of CPU rather than 28, for
+            # more iterations, but some solves no longer converge in max_iter (2 of 25
+            # there, 19 of 500 on two links: docs/method.md, "The MPC").
             w = nlp["x"]
             lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", ng)
             hess = ca.triu(lam_f * ca.hessian(cost, w)[0])
