@@ -82,6 +82,37 @@ def test_a_signal_stops_a_gauss_newton_solve_within_2_s(random_three):
     assert sent and time.monotonic() - sent[0] < 2.0
 
 
+def test_a_signal_inside_the_nlps_build_is_acted_on_once_it_returned(random_three, monkeypatch):
+    """A Ctrl-C while casadi builds the MPC's solver is acted on once the build returned,
+    never inside it: casadi polls Python's signals inside nlpsol, where the KeyboardInterrupt
+    either escaped from the middle of the build (here, on the old code) or was swallowed, and
+    the law was built as if no signal had come (a Ctrl-C in afsmc_plan's start was lost so,
+    1 time in 30)."""
+    import casadi as ca
+
+    arm, sc, est = random_three
+    real = ca.nlpsol
+    landed: list[bool] = []
+
+    def nlpsol_with_a_signal_inside(*args, **kwargs):
+        # The signal comes from another thread while the build runs in C++.
+        timer = threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            out = real(*args, **kwargs)
+        finally:
+            timer.join()
+        landed.append(True)  # the build returned: the signal struck inside it
+        return out
+
+    monkeypatch.setattr(ca, "nlpsol", nlpsol_with_a_signal_inside)
+    # A long horizon over MX: the build takes well over the 20 ms before the signal.
+    gains = MPCGains(horizon=3.0, rate=0.01, substeps=4)
+    with pytest.raises(KeyboardInterrupt):
+        MPC(network_model(est, arm.umax), sc.reference, gains, symbolic="MX")
+    assert landed == [True]
+
+
 def test_an_unknown_solver_is_refused_naming_the_key(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('[controller.mpc]\nsolver = "rti"\n')

@@ -99,7 +99,17 @@ def test_a_list_on_a_single_hinge_is_that_hinge_and_the_default_dict_does_not_mo
             for law in list(d["controller"]):
                 if law not in committed["controllers"]:
                     del d["controller"][law]
+        # A key the scenario gained after the comparison was made, absent from its record,
+        # is held at the value that runs what the comparison ran, and only then left out.
+        for (law, key), value in ADDED_SINCE.items():
+            if law in now["controller"] and key not in base["controller"].get(law, {}):
+                assert now["controller"][law].pop(key) == value, (name, law, key)
         assert now == base, name
+
+
+#: Gains the scenario gained after the committed comparisons, with the value that runs what
+#: those comparisons ran: the MPC's solver, IPOPT with the exact Hessian.
+ADDED_SINCE = {("mpc", "solver"): "ipopt"}
 
 
 @pytest.mark.parametrize("kind", REFERENCE_KINDS)

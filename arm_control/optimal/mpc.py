@@ -260,7 +260,13 @@ class MPC(Law):
         self._symbolic_asked = symbolic
         #: "ipopt" or "gauss_newton": IPOPT's Hessian (`MPCGains.solver`).
         self.solver = self.gains.solver
-        self._build()
+        # Built with the signals held: casadi polls Python's signals inside its own calls
+        # (nlpsol's build above all), where a Ctrl-C's KeyboardInterrupt is swallowed and
+        # the build returns as if none came. afsmc_plan builds its plans when the run starts,
+        # and a Ctrl-C in that build was lost 1 time in 30 (the run went on to its end).
+        # Held, it is acted on once the build returned.
+        with interrupts.held():
+            self._build()
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
         self.iterations: list[int] = []
