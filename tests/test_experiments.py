@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import script_module
 
 from arm_control.cli import main as cli
 from arm_control.closed_loop.core import simulate
@@ -21,12 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _update_readme():
-    spec = importlib.util.spec_from_file_location(
-        "update_readme", ROOT / "scripts" / "update_readme.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return script_module.load("update_readme")
 
 
 @pytest.fixture(scope="module")

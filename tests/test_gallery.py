@@ -4,14 +4,13 @@ the arm."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import script_module
 from PIL import Image
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -20,12 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _gallery():
-    spec = importlib.util.spec_from_file_location("gallery", ROOT / "scripts" / "gallery.py")
-    mod = importlib.util.module_from_spec(spec)
-    # Registered first: its dataclasses look their module up while they are made.
-    sys.modules["gallery"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return script_module.load("gallery")
 
 
 GALLERY = _gallery()

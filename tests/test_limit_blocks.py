@@ -3,13 +3,13 @@ of the dynamics (CRBA plus solve, ABA), each the rendering of its bench's JSON."
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import casadi as ca
 import mujoco
 import pytest
+import script_module
 
 from arm_control.plant import rigid_body as rb
 from arm_control.resources import MODELS_DIR
@@ -18,12 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _update_readme():
-    spec = importlib.util.spec_from_file_location(
-        "update_readme", ROOT / "scripts" / "update_readme.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return script_module.load("update_readme")
 
 
 UPD = _update_readme()

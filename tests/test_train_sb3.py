@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -13,17 +12,15 @@ pytest.importorskip(
     "stable_baselines3", reason="stable-baselines3 is a docs/test extra: pip install '.[rl]'"
 )
 
+import script_module
+
 from arm_control.scenario import spec  # noqa: E402
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "train_sb3.py"
 
 
 def _script():
-    s = importlib.util.spec_from_file_location("train_sb3", SCRIPT)
-    assert s is not None and s.loader is not None
-    module = importlib.util.module_from_spec(s)
-    s.loader.exec_module(module)
-    return module
+    return script_module.load("train_sb3")
 
 
 def _scenario():
