@@ -55,6 +55,18 @@ def _ctrl(model: mujoco.MjModel, tree: rb.HingeTree, tau: np.ndarray) -> np.ndar
     return ctrl
 
 
+def _forward_at_random_state(
+    model: mujoco.MjModel, tree: rb.HingeTree, data: mujoco.MjData, rng: np.random.Generator
+):
+    """`_random_state` set into `data` and run through mj_forward, where no constraint acts;
+    returns (q, v, tau)."""
+    q, v, tau = _random_state(model, tree, rng)
+    data.qpos[:], data.qvel[:], data.ctrl[:] = q, v, _ctrl(model, tree, tau)
+    mujoco.mj_forward(model, data)
+    assert data.nefc == 0, "a constraint acts: the state is not one the check is about"
+    return q, v, tau
+
+
 def _symbols(n: int):
     return ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("tau", n)
 
@@ -77,10 +89,7 @@ def test_mass_matrix_bias_and_forward_dynamics_match_mujoco(name, model):
     full = np.zeros((model.nv, model.nv))
     worst = 0.0
     for _ in range(20):
-        qn, vn, tn = _random_state(model, tree, rng)
-        data.qpos[:], data.qvel[:], data.ctrl[:] = qn, vn, _ctrl(model, tree, tn)
-        mujoco.mj_forward(model, data)
-        assert data.nefc == 0, "a constraint acts: the state is not one the check is about"
+        qn, vn, tn = _forward_at_random_state(model, tree, data, rng)
         mujoco.mj_fullM(model, data, full)
         m_, b_, a_ = (np.array(x) for x in f(qn, vn, tn))
         np.testing.assert_allclose(m_, full, rtol=RTOL, atol=RTOL * np.abs(full).max())
@@ -161,10 +170,7 @@ def test_aba_gives_crba_and_mujoco_qacc_and_the_same_euler_step(name, model, alg
     rng = np.random.default_rng(3)
     worst = 0.0
     for _ in range(20):
-        qn, vn, tn = _random_state(model, tree, rng)
-        data.qpos[:], data.qvel[:], data.ctrl[:] = qn, vn, _ctrl(model, tree, tn)
-        mujoco.mj_forward(model, data)
-        assert data.nefc == 0, "a constraint acts: the state is not one the check is about"
+        qn, vn, tn = _forward_at_random_state(model, tree, data, rng)
         a_crba, a_aba, x_crba, x_aba = (np.array(x).ravel() for x in f(qn, vn, tn))
         scale = np.abs(data.qacc).max()
         np.testing.assert_allclose(a_aba, data.qacc, rtol=ABA_RTOL, atol=ABA_RTOL * scale)
