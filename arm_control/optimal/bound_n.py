@@ -811,7 +811,9 @@ def solve(
     t_steps = np.arange(intervals * steps) * h
     p = np.vstack([_columns(reference(t_steps), segments),
                    _columns(_disturbance_at(disturbance, t_steps, n), segments)])  # fmt: skip
-    segment = Shooting(interval_function(tree, seg_steps, m), segments)
+    # One form for the arm, before and after its payload, and the one its cache keys name.
+    form = dynamics_of(tree)
+    segment = Shooting(interval_function(tree, seg_steps, m, form), segments)
     if payload is not None:
         k, after = payload
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= intervals:
@@ -819,8 +821,8 @@ def solve(
         tree_after = rb.hinge_tree(after)
         if tree_after.joints != tree.joints or tree_after.timestep != tree.timestep:
             raise ModelError("the payload's model must be the same hinge tree and timestep")
-        segment = Shooting(segment.first, segments, interval_function(tree_after, seg_steps, m),
-                           k * c)  # fmt: skip
+        after_segment = interval_function(tree_after, seg_steps, m, form)
+        segment = Shooting(segment.first, segments, after_segment, k * c)
     options: dict[str, Any] = {**IPOPT_OPTIONS, "tol": 1e-10}
     for key, value in (ipopt_options or {}).items():
         options[key.removeprefix("ipopt.")] = value
@@ -845,7 +847,7 @@ def solve(
             model_digest(model),
             after_digest,
             repr((intervals, steps, c, m, h, bool(expand), solver, sorted(options.items()))),
-            f"dynamics {dynamics_of(tree)}",
+            f"dynamics {form}",
         )
         memo = StartMemo(cache, base)
         found: list[tuple[Start, Solution]] = []
