@@ -24,9 +24,10 @@ import numpy as np
 from arm_control import checks
 from arm_control.closed_loop.core import simulate
 from arm_control.closed_loop.engines import control_callback, local_cpus
+from arm_control.control import specialise
 from arm_control.control.afsmc import AFSMC
 from arm_control.control.law import Law
-from arm_control.control.ops import ARRAY, FLOAT
+from arm_control.control.ops import ARRAY
 from arm_control.errors import OptionError
 from arm_control.experiments import factory
 from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies
@@ -118,12 +119,14 @@ def loop_and_raw(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[
 
 
 class _Hold(Law):
-    """A trivial law: the adapter and the loop around a law that costs nothing."""
+    """A trivial law: the adapter and the loop around a law that costs nothing (a
+    generated step, as the project's laws run)."""
 
     name = "hold"
+    specialise = True
 
     def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
-        return 5.0
+        return theta * 0.0 + 5.0
 
 
 class _Taping(Law):
@@ -133,7 +136,7 @@ class _Taping(Law):
         self.inner, self.name = inner, inner.name
         self.tape: list[tuple[Any, ...]] = []
 
-    def reset(self, n: int, dt: float, ops: Any = FLOAT) -> None:
+    def reset(self, n: Any, dt: float, ops: Any = ARRAY) -> None:
         super().reset(n, dt, ops)
         self.inner.reset(n, dt, ops)
         self.tape = []
@@ -162,8 +165,8 @@ def breakdown(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[str
       as the loop installs its own, less the steps without it;
     - adapter: `simulate` of a law that returns a constant (the callback's body, the loop's
       rules, the record and the trace), less the steps with the empty callback;
-    - law: the law alone on floats, replayed on the inputs it saw in a run (its reset and
-      the generation of its float step included), per physics step;
+    - law: the law alone, replayed on the inputs it saw in a run as the loop hands them
+      (its reset and the generation of its step included), per physics step;
     - setup: loading the models, building the law and the plant;
     - recording: writing the run's .rrd.
 
@@ -195,14 +198,19 @@ def breakdown(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[str
     trace = simulate(sc, taping, plant=plant)
     tape = taping.tape
     law = factory.build(controller, sc, models)
+    # The inputs as the loop hands them to a generated step: (1, n) nested tuples.
+    rows = [tuple(_nested(a) for a in args) for args in tape]
+    shape = (1, sc.arm.n_joints)
 
     def adapter() -> None:
         simulate(sc, _Hold(), plant=plant)
 
     def law_alone() -> None:
-        law.reset(1, sc.run.control_dt, FLOAT)
-        for args in tape:
+        law.reset(shape, sc.run.control_dt, ARRAY)
+        specialise.install_arrays(law, (shape,) * 6)
+        for args in rows:
             law.step(*args)
+        specialise.settle(law)
 
     def setup() -> None:
         mm = factory.Models.load(sc, [controller])
@@ -339,46 +347,51 @@ class TorchEstimator:
         self.network = network
 
     def fg(self, theta: Any, omega: Any, o: Any) -> tuple[Any, Any]:
-        p = self.network.predict(theta, omega, 0.0)
-        return float(p["f_hat"][0]), float(p["g_hat"][0])
+        p = self.network.predict(np.ravel(theta), np.ravel(omega), 0.0)
+        return np.full((1, 1), p["f_hat"][0]), np.full((1, 1), p["g_hat"][0])
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Any) -> Any:
-        return float(self.network.predict(theta, omega, v)["phi_hat"][0])
+        phi = self.network.predict(np.ravel(theta), np.ravel(omega), np.ravel(v))["phi_hat"][0]
+        return np.full((1, 1), phi)
+
+
+def _nested(a: Any) -> Any:
+    """One arm's (1, n) numbers as the nested tuples of floats a generated step takes."""
+    return tuple(map(tuple, np.asarray(a, dtype=np.float64).reshape(1, -1).tolist()))
 
 
 def controller_step_us(sc: Scenario, repeats: int, calls: int = 2000) -> dict[str, float]:
-    """One call of the afsmc law: the float path the loop runs, numpy with B = 1, and torch."""
+    """One call of the afsmc law on one hinge: the generated step the loop runs, the law's
+    own step on (1, 1) arrays, and torch."""
     from arm_control.identification import weights
 
     net = weights.load(SHIPPED_WEIGHTS, sc)
     rng = np.random.default_rng(0)
     th, om = rng.uniform(-1, 1, calls), rng.uniform(-2, 2, calls)
     acc, xd = rng.uniform(-5, 5, calls), rng.uniform(-1, 1, calls)
+    arrays = [
+        tuple(np.full((1, 1), x) for x in (th[k], om[k], acc[k], xd[k], 0.5, -0.2))
+        for k in range(calls)
+    ]
+    nested = [tuple(_nested(a) for a in args) for args in arrays]
     out = {}
-    for key, est, o, n in (
-        ("controller_step_us", net.estimator(), FLOAT, calls),
-        ("controller_step_us_numpy_b1", net.estimator(), ARRAY, calls),
-        ("controller_step_us_torch", TorchEstimator(net), FLOAT, calls // 10),
+    for key, est, generated, n in (
+        ("controller_step_us", net.estimator(), True, calls),
+        ("controller_step_us_numpy_b1", net.estimator(), False, calls),
+        ("controller_step_us_torch", TorchEstimator(net), False, calls // 10),
     ):
         law = AFSMC(sc.controller.afsmc, est)
-        args: list[Any]
-        if o.scalar:
-            args = [
-                (float(th[k]), float(om[k]), float(acc[k]), float(xd[k]), 0.5, -0.2)
-                for k in range(n)
-            ]
-        else:
-            args = [
-                tuple(np.array([x]) for x in (th[k], om[k], acc[k], xd[k], 0.5, -0.2))
-                for k in range(n)
-            ]
+        args = nested[:n] if generated else arrays[:n]
 
-        def run(law: AFSMC = law, args: list[Any] = args, o: Any = o) -> None:
-            law.reset(1, sc.run.control_dt, o)
-            # Looked up per call, as the loop does: on floats the law's generated step
-            # replaces itself as it grows (`control.specialise`).
+        def run(law: AFSMC = law, args: list[Any] = args, generated: bool = generated) -> None:
+            law.reset((1, 1), sc.run.control_dt, ARRAY)
+            if generated:
+                specialise.install_arrays(law, ((1, 1),) * 6)
+            # Looked up per call, as the loop does: the generated step replaces itself as
+            # it grows (`control.specialise`).
             for a in args:
                 law.step(*a)
+            specialise.settle(law)
 
         out[key] = median_time(run, repeats) / n * 1e6
     return out

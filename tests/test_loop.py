@@ -270,7 +270,8 @@ class _Push(Law):
         self.value = value
 
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
-        return self.value
+        # The value at every joint of every arm, in the shape of the run's numbers.
+        return theta * 0.0 + self.value
 
 
 def test_divergence_ends_the_run_with_its_time(default):

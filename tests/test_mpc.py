@@ -70,6 +70,11 @@ class Run:
         return float(np.sum(np.abs(self.error)) * DT)
 
 
+
+def _one(x):
+    """One arm's (1, 1) number, as the MPC takes it."""
+    return np.full((1, 1), float(x))
+
 def closed_loop(law, model: mujoco.MjModel, duration: float, gear: float = 1.0) -> Run:
     """The law in MuJoCo between steps, one tick per 1 ms step, from x(0) = [pi/20, 0].
 
@@ -82,10 +87,11 @@ def closed_loop(law, model: mujoco.MjModel, duration: float, gear: float = 1.0) 
     ticks = round(duration / DT)
     xd, xd_dot, xd_ddot = evaluate(law.reference, np.arange(ticks) * DT)
     theta, v = np.empty(ticks), np.empty(ticks)
-    law.reset(1, DT, ops.FLOAT)
+    law.reset((1, 1), DT, ops.ARRAY)
     for k in range(ticks):
         theta[k] = data.qpos[0]
-        v[k] = law.step(float(data.qpos[0]), float(data.qvel[0]), 0.0, xd[k], xd_dot[k], xd_ddot[k])
+        state = (data.qpos[0], data.qvel[0], 0.0, xd[k], xd_dot[k], xd_ddot[k])
+        v[k] = np.ravel(law.step(*map(_one, state)))[0]
         # The law speaks joint torque; the motor's ctrl is in actuator units.
         data.ctrl[0] = v[k] / gear
         mujoco.mj_step(model, data)
@@ -126,11 +132,12 @@ def test_network_model_matches_the_estimator(estimator, network):
     th, om = ca.SX.sym("th"), ca.SX.sym("om")
     fg = ca.Function("fg", [th, om], list(network.fg(th, om)))
     for theta, omega in zip(rng.uniform(-2, 2, 50), rng.uniform(-6, 6, 50), strict=True):
-        f_ref, g_ref = estimator.fg(float(theta), float(omega), ops.FLOAT)
+        f_ref, g_ref = estimator.fg(_one(theta), _one(omega), ops.ARRAY)
         f, g = (float(y) for y in fg(theta, omega))
-        assert_allclose([f, g], [f_ref, g_ref], rtol=0, atol=1e-9)
-        # The float path is the estimator's own arithmetic.
-        assert network.fg(float(theta), float(omega)) == (f_ref, g_ref)
+        assert_allclose([f, g], [f_ref[0, 0], g_ref[0, 0]], rtol=0, atol=1e-9)
+        # On numbers, the estimator's own arithmetic.
+        f_num, g_num = network.fg(_one(theta), _one(omega))
+        assert (f_num, g_num) == (f_ref, g_ref)
     assert network.u_max == estimator.a
 
 
@@ -203,9 +210,9 @@ def test_the_telemetry_s_is_the_scenarios_surface():
     theta, omega, xd, xd_dot = 0.3, -0.2, 0.1, 0.4
     for surface, c in ((SMCGains(c=5.0), 5.0), (None, SMCGains().c)):
         law = MPC(NOMINAL, ReferenceSpec(), MPCGains(horizon=0.2), surface)
-        law.reset(1, DT, ops.FLOAT)
-        law.step(theta, omega, 0.0, xd, xd_dot, 0.0)
-        assert law.s == c * (theta - xd) + (omega - xd_dot)
+        law.reset((1, 1), DT, ops.ARRAY)
+        law.step(*map(_one, (theta, omega, 0.0, xd, xd_dot, 0.0)))
+        assert law.s == _one(c * (theta - xd) + (omega - xd_dot))
     # The comparison's MPC takes the scenario's c.
     from arm_control import scenario
     from arm_control.experiments import factory
@@ -221,8 +228,10 @@ def test_reset_refuses_batches_and_an_off_grid_rate():
     law = MPC(NOMINAL, ReferenceSpec(), MPCGains(horizon=0.2))
     with pytest.raises(ValueError, match="one arm"):
         law.reset(4, DT, ops.ARRAY)
+    with pytest.raises(ValueError, match="one arm"):
+        law.reset((4, 1), DT, ops.ARRAY)
     with pytest.raises(ValueError, match="rate"):
-        law.reset(1, 0.003, ops.FLOAT)
+        law.reset((1, 1), 0.003, ops.ARRAY)
 
 
 # ---------------------------------------------------------------------------------------
@@ -248,8 +257,8 @@ def test_short_run_tracks(short_run):
     # From 0.157 rad off into the 0.01 rad band by 0.3 s: the IAE optimum lets the rising
     # reference come up to the arm rather than push the arm down to meet it.
     assert np.argmax(np.abs(run.error) < 0.01) * DT < 0.3
-    assert math.isfinite(law.f_hat) and math.isfinite(law.g_hat) and math.isfinite(law.s)
-    assert math.isnan(law.v_fa)
+    assert np.isfinite([law.f_hat, law.g_hat, law.s]).all()
+    assert np.isnan(law.v_fa).all()
 
 
 def test_warm_start_saves_iterations(network, scene):
@@ -280,24 +289,24 @@ class _FailingSolver:
 
 def test_failed_solve_falls_back_on_the_shifted_plan():
     law = MPC(NOMINAL, ReferenceSpec(), MPCGains(horizon=0.4))
-    law.reset(1, DT, ops.FLOAT)
-    xd, xd_dot, xd_ddot = (float(y) for y in evaluate(law.reference, 0.0))
-    v0 = law.step(THETA0, 0.0, 0.0, xd, xd_dot, xd_ddot)
+    law.reset((1, 1), DT, ops.ARRAY)
+    state = [_one(y) for y in (THETA0, 0.0, 0.0, *(float(y) for y in evaluate(law.reference, 0.0)))]
+    v0 = law.step(*state)
     plan = law.plan
-    assert v0 == plan[0] and law.failures == 0
+    assert v0[0, 0] == plan[0] and law.failures == 0
     for _ in range(19):
-        law.step(THETA0, 0.0, 0.0, xd, xd_dot, xd_ddot)
+        law.step(*state)
     law._solver = _FailingSolver(law._solver)  # noqa: SLF001 - the one way to make IPOPT fail on cue
-    v1 = law.step(THETA0, 0.0, 0.0, xd, xd_dot, xd_ddot)
+    v1 = law.step(*state)
     assert law.failures == 1
-    assert v1 == plan[1]
+    assert v1[0, 0] == plan[1]
     assert_array_equal(law.plan[:-1], plan[1:])
 
 
 def test_first_solve_failing_gives_zero():
     law = MPC(NOMINAL, ReferenceSpec(), MPCGains(horizon=0.4, max_iter=1))
-    law.reset(1, DT, ops.FLOAT)
-    assert law.step(THETA0, 0.0, 0.0, 0.0, 1.0, 0.0) == 0.0
+    law.reset((1, 1), DT, ops.ARRAY)
+    assert law.step(*map(_one, (THETA0, 0.0, 0.0, 0.0, 1.0, 0.0))) == _one(0.0)
     assert law.failures == 1
 
 
@@ -337,7 +346,7 @@ class _ComputedTorque:
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
         f, g = self.model.fg(theta, omega)
         u = (xd_ddot - self.kd * (omega - xd_dot) - self.kp * (theta - xd) - f) / g
-        return min(max(u, -self.model.u_max), self.model.u_max)
+        return np.clip(u, -self.model.u_max, self.model.u_max)
 
 
 def test_an_mpc_whose_solves_fail_is_never_ok_and_says_what_it_applied(tmp_path, capsys):

@@ -27,6 +27,11 @@ from arm_control.signals.reference import ReferenceSpec
 DURATION = 1.0  # s: short runs, so that each plan is small
 
 
+def _one(x):
+    """One arm's (1, 1) number, as a law on one hinge takes it."""
+    return np.full((1, 1), float(x))
+
+
 @pytest.fixture(scope="module")
 def base():
     return load().replace(run={"duration": DURATION})
@@ -45,10 +50,10 @@ def _with(sc, **changes):
 def first_plan(sc, models, theta0: float) -> np.ndarray:
     """The offline plan the law makes at its first tick from the measured (theta0, 0)."""
     law = factory.build("afsmc_plan", sc, models)
-    law.reset(1, sc.run.control_dt, ops.FLOAT)
-    law.step(theta0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    law.reset((1, 1), sc.run.control_dt, ops.ARRAY)
+    law.step(*map(_one, (theta0, 0.0, 0.0, 0.0, 1.0, 0.0)))
     p = law.offline_plan
-    return np.stack([p.theta, p.omega, p.acc, p.u])
+    return np.stack([p.theta[:, 0], p.omega[:, 0], p.acc[:, 0], p.u[:, 0]])
 
 
 def test_gains_are_checked():
@@ -78,10 +83,10 @@ def test_the_plan_never_reads_the_true_plant_or_the_episode(base, models):
     truth = arms.params(models.nominal, single=True)
     law = factory.build("afsmc_plan", sc, models, truth=truth, arms=arms)
     assert not any(isinstance(v, ArmParams) for v in vars(law).values())
-    law.reset(1, sc.run.control_dt, ops.FLOAT)
-    law.step(theta0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    law.reset((1, 1), sc.run.control_dt, ops.ARRAY)
+    law.step(*map(_one, (theta0, 0.0, 0.0, 0.0, 1.0, 0.0)))
     p = law.offline_plan
-    assert_array_equal(np.stack([p.theta, p.omega, p.acc, p.u]), nominal)
+    assert_array_equal(np.stack([p.theta[:, 0], p.omega[:, 0], p.acc[:, 0], p.u[:, 0]]), nominal)
 
 
 def test_the_plan_starts_at_the_measured_state(base, models):
@@ -116,8 +121,10 @@ def test_receding_replans_from_the_measurement(base, models):
 
 def test_no_batch_path(base, models):
     law = factory.build("afsmc_plan", base, models)
-    with pytest.raises(ValueError, match="one arm on Python floats"):
+    with pytest.raises(ValueError, match="no batch path"):
         law.reset(4, 0.001, ops.ARRAY)
+    with pytest.raises(ValueError, match="no batch path"):
+        law.reset((4, 1), 0.001, ops.ARRAY)
     assert "afsmc_plan" in factory.LADDER and "afsmc_plan" not in factory.BATCHED
 
 
@@ -174,7 +181,7 @@ def test_on_an_arm_nobody_tuned_for():
     dt = 0.002
     law = AFSMCPlan(PlanGains(rate=0.02, replan=0.1), AFSMCGains(), ModelEstimator(params), ref,
                     2.0, u_max=15.0)  # fmt: skip
-    law.reset(1, dt, ops.FLOAT)
+    law.reset((1, 1), dt, ops.ARRAY)
     ticks = 1000
     err, off_plan = np.empty(ticks), np.empty(ticks)
     acc = 0.0
@@ -182,8 +189,8 @@ def test_on_an_arm_nobody_tuned_for():
         t = k * dt
         th, om = float(data.qpos[0]), float(data.qvel[0])
         err[k] = th - math.sin(t)
-        v = law.step(th, om, acc, math.sin(t), math.cos(t), -math.sin(t))
-        off_plan[k] = th - law.plan.theta[k]
+        v = law.step(*map(_one, (th, om, acc, math.sin(t), math.cos(t), -math.sin(t))))[0, 0]
+        off_plan[k] = th - law.plan.theta[k, 0]
         data.ctrl[0] = np.clip(v, -15.0, 15.0) / 2.0
         mujoco.mj_step(model, data)
         acc = float(data.qacc[0])
@@ -215,7 +222,7 @@ def test_large_horizons_are_built_over_mx_and_one_problem_has_one_optimum_on_bot
         mpc_mod.SX_NODES = limit
     assert mx._symbolic == "MX"
     for law in (sx, mx):
-        law.reset(1, 0.001)
+        law.reset((1, 1), 0.001)
         assert law.solve(0.0, 0.1, -0.2)
     assert_allclose(mx.plan, sx.plan, rtol=0, atol=1e-6)
 

@@ -35,10 +35,12 @@ one hinge, the new link mass scales (B, n) for n. The engines in
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,7 +52,7 @@ from arm_control.closed_loop.engines import control_callback  # noqa: F401  (re-
 from arm_control.closed_loop.trace import Trace
 from arm_control.control import specialise
 from arm_control.control.law import Law
-from arm_control.control.ops import ARRAY, FLOAT, NUMPY, Ops
+from arm_control.control.ops import ARRAY, NUMPY, Ops
 from arm_control.scenario import spec
 from arm_control.scenario.arm import Plant
 from arm_control.scenario.spec import Scenario
@@ -141,60 +143,6 @@ class Health:
         return self.alive[:, None] if np.ndim(v) == 2 else self.alive
 
 
-class FloatRecorder:
-    """One arm's ticks as Python floats, stored by tick into preallocated lists (cheap).
-
-    A store into a list by index is the cheapest write Python has: no per-tick object,
-    and one conversion to numpy at the end.
-
-    Attributes:
-        u: the joint torque of each tick, N m, NaN until the engine stores it.
-        ticks: the ticks recorded.
-    """
-
-    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
-
-    def __init__(self, ticks: int, n: int):
-        self.columns = [[math.nan] * ticks for _ in self.ROW]
-        self.u = [math.nan] * ticks
-        self.done = [0]
-        self.record = self._recorder()
-
-    def _recorder(self) -> Callable[..., None]:
-        ct, cth, com, cv, cs, cfa, cf, cg = self.columns
-        done = self.done
-
-        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
-            ct[k] = t
-            cth[k] = theta
-            com[k] = omega
-            cv[k] = v
-            cs[k] = law.s
-            cfa[k] = law.v_fa
-            cf[k] = law.f_hat
-            cg[k] = law.g_hat
-            done[0] = k + 1
-
-        return record
-
-    @property
-    def ticks(self) -> int:
-        return self.done[0]
-
-    def times(self) -> np.ndarray:
-        """The clock at each recorded tick, s."""
-        return np.fromiter(self.columns[0], np.float64, self.ticks)
-
-    def channels(self) -> dict[str, np.ndarray]:
-        n = self.ticks
-        out = {
-            name: np.fromiter(col, np.float64, n)
-            for name, col in zip(self.ROW, self.columns, strict=True)
-        }
-        out["u"] = np.fromiter(self.u, np.float64, n)
-        return out
-
-
 class ArrayRecorder:
     """B arms' ticks in preallocated (ticks, B, joints) arrays; `full` also keeps the
     telemetry."""
@@ -229,44 +177,106 @@ class ArrayRecorder:
         return record
 
 
-class TupleRecorder(FloatRecorder):
-    """One arm of n hinges whose law runs a generated step on arrays: a FloatRecorder whose
-    entries are each tick's (1, n) numbers (nested tuples of floats, or arrays) kept by
-    reference, made into (ticks, n) arrays once at the end, read as `JointsRecorder` is
-    read."""
+class RowRecorder:
+    """One arm whose law runs a generated step on its (1, n) numbers as nested tuples of
+    floats (`engines.MujocoSingle`): each tick's rows stored by tick into preallocated
+    lists, made into (ticks, n) arrays once at the end, read as `JointsRecorder` is read.
 
-    #: The engine hands this recorder's law nested tuples (see `engines.MujocoSingle`).
+    A store into a list by index is the cheapest write Python has; one hinge's rows are
+    stored as their floats, n hinges' as their n-tuples (kept by reference). Where the
+    law's own step ran (its first tick, or a tick its generated step could not take) a
+    row is an array, converted at the end.
+
+    Attributes:
+        u: the joint torques of each tick, N m: a float on one hinge, an n-tuple on n
+            (NaN until the engine stores it).
+        ticks: the ticks recorded.
+    """
+
+    ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
+    #: The engine hands this recorder's law nested tuples.
     tuples = True
 
     def __init__(self, ticks: int, joints: int):
-        super().__init__(ticks, 1)
         self.joints = joints
-        #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
-        self.u: Any = np.full((ticks, joints), np.nan)
+        self.columns = [[math.nan] * ticks for _ in self.ROW]
+        self.u: list[Any] = [math.nan if joints == 1 else (math.nan,) * joints] * ticks
+        self.done = [0]
+        self.record = self._recorder()
+
+    def _recorder(self) -> Callable[..., None]:
+        ct, cth, com, cv, cs, cfa, cf, cg = self.columns
+        done = self.done
+        if self.joints == 1:
+
+            def record_1(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+                ct[k] = t
+                cth[k] = theta[0][0]
+                com[k] = omega[0][0]
+                cv[k] = v[0][0]
+                cs[k] = law.s[0][0]
+                cfa[k] = law.v_fa[0][0]
+                cf[k] = law.f_hat[0][0]
+                cg[k] = law.g_hat[0][0]
+                done[0] = k + 1
+
+            return record_1
+
+        def record(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+            ct[k] = t
+            cth[k] = theta[0]
+            com[k] = omega[0]
+            cv[k] = v[0]
+            cs[k] = law.s[0]
+            cfa[k] = law.v_fa[0]
+            cf[k] = law.f_hat[0]
+            cg[k] = law.g_hat[0]
+            done[0] = k + 1
+
+        return record
+
+    def store_u(self, k: int, u: np.ndarray) -> None:
+        """The joint torques u ((n,), N m) of tick k."""
+        self.u[k] = float(u[0]) if self.joints == 1 else tuple(u.tolist())
+
+    @property
+    def ticks(self) -> int:
+        return self.done[0]
+
+    def times(self) -> np.ndarray:
+        """The clock at each recorded tick, s."""
+        return np.fromiter(self.columns[0], np.float64, self.ticks)
 
     def channels(self) -> dict[str, np.ndarray]:
         n, joints = self.ticks, self.joints
 
         def rows(col: list[Any]) -> np.ndarray:
-            # Each tick's (1, n) row, its floats chained: a fifth of the cost of numpy
-            # reading the nested sequence.
-            entries = itertools.chain.from_iterable(r[0] for r in col[:n])
+            head = col[:n]
+            if joints > 1:
+                head = [r if type(r) is tuple else tuple(np.ravel(r).tolist()) for r in head]
+                entries: Any = itertools.chain.from_iterable(head)
+            else:
+                entries = head
             return np.fromiter(entries, np.float64, count=n * joints).reshape(n, joints)
 
         out = {name: rows(col) for name, col in zip(self.ROW[1:], self.columns[1:], strict=True)}
         out["t"] = self.times()
-        out["u"] = self.u[:n].copy()
+        out["u"] = rows(self.u)
         return out
 
 
 class JointsRecorder(ArrayRecorder):
-    """One arm of n hinges: an ArrayRecorder of one arm read as FloatRecorder is read,
-    with (ticks, n) channels."""
+    """One arm whose law runs its own step on (1, n) arrays: an ArrayRecorder of one arm,
+    read as `RowRecorder` is read, with (ticks, n) channels."""
 
     def __init__(self, ticks: int, joints: int):
         super().__init__(ticks, 1, True, joints)
         #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
         self.u = self.arrays["u"][:, 0, :]
+
+    def store_u(self, k: int, u: np.ndarray) -> None:
+        """The joint torques u ((n,), N m) of tick k."""
+        self.u[k] = u
 
     @property
     def ticks(self) -> int:
@@ -329,6 +339,7 @@ def make_control(
     record: Callable[..., None],
     gear: Any,
     tuples: bool = False,
+    one_arm_rows: bool = False,
 ) -> Callable[[int, float, Any, Any, Any], Any]:
     """The body of every tick, for floats and for arrays alike (see the module docstring).
 
@@ -341,26 +352,26 @@ def make_control(
         no arm is left running. Stopped arms of a batch get the command 0.
     """
     xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
+    if tuples and np.ndim(xd) == 1:
+        # One hinge's generated step: each tick's reference made a (1, 1) row at its tick.
+        return _one_arm_control(
+            law, record, sensor_of(plan_, True), health, xd, xd_dot, xd_ddot, gear
+        )
+    if one_arm_rows and np.ndim(xd) == 1:
+        # One hinge as one arm of n = 1: each tick's reference a (1, 1) row.
+        xd, xd_dot, xd_ddot = (np.asarray(r, np.float64)[:, None] for r in (xd, xd_dot, xd_ddot))
     if not o.scalar and np.ndim(xd) == 2:
         # n hinges: each tick's reference as a (1, n) row, the shape of one arm's states,
         # for which numpy's elementwise operations cost half of a broadcast (n,) row's.
         xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
         if tuples:
-            xd, xd_dot, xd_ddot = (
-                list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
-            )
-    noise = plan_.noise
-    if noise is not None and not o.scalar and noise.ndim == 2:
-        noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
-    sensor = Sensor(noise, plan_.dt, o.scalar)
-    measure = sensor.measure if sensor.noisy else None
-    if measure is not None and tuples:
-        noisy = measure
-
-        def measure(k: int, omega: Any, acc: Any) -> tuple[Any, Any]:
-            # The sensor adds its noise to arrays.
-            return noisy(k, np.asarray(omega), np.asarray(acc))
-
+            with _no_gc():  # tens of thousands of tuples, which the collector tracks
+                xd, xd_dot, xd_ddot = (
+                    list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
+                )
+    measure = sensor_of(plan_, tuples, o.scalar)
+    if tuples:
+        return _one_arm_control(law, record, measure, health, xd, xd_dot, xd_ddot, gear)
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
     limit_v = MAX_CTRL * np.abs(gear) if np.ndim(gear) else MAX_CTRL * abs(gear)
@@ -388,6 +399,78 @@ def make_control(
             v = np.where(ok, v, 0.0)
         if health.any_dead:
             (v,) = health.mask(v)
+        record(k, t, theta, omega, v, law)
+        return v
+
+    return control
+
+
+def sensor_of(plan_: Plan, tuples: bool, scalar: bool = False) -> Callable[..., Any] | None:
+    """The plan's noisy measurement of (omega, acc) at tick k, or None without noise; on
+    one arm's nested tuples (`tuples`) it returns arrays."""
+    noise = plan_.noise
+    if noise is not None and not scalar and noise.ndim == 2:
+        noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
+    sensor = Sensor(noise, plan_.dt, scalar)
+    if not sensor.noisy:
+        return None
+    noisy = sensor.measure
+    if not tuples:
+        return noisy
+
+    def measure(k: int, omega: Any, acc: Any) -> tuple[Any, Any]:
+        # The sensor adds its noise to arrays.
+        return noisy(k, np.asarray(omega), np.asarray(acc))
+
+    return measure
+
+
+def _one_arm_control(
+    law: Law,
+    record: Callable[..., None],
+    measure: Callable[..., tuple[Any, Any]] | None,
+    health: Health,
+    xd: list[Any],
+    xd_dot: list[Any],
+    xd_ddot: list[Any],
+    gear: Any,
+) -> Callable[[int, float, Any, Any, Any], Any]:
+    """`make_control`'s tick for one arm whose law runs a generated step on its (1, n)
+    numbers as nested tuples of floats: the same rules, checked on the floats. One hinge's
+    reference comes as floats, made (1, 1) rows at each tick."""
+    limit_theta = DIVERGED_ANGLE
+    limits_v = (MAX_CTRL * np.abs(np.ravel(gear))).tolist()
+    if len(limits_v) == 1:
+        (limit_1,) = limits_v
+
+        def control_1(k: int, t: float, theta: Any, omega: Any, acc: Any) -> Any:
+            # One hinge: the same rules on its one entry, without the loops.
+            if measure is not None:
+                omega, acc = measure(k, omega, acc)
+            if not abs(theta[0][0]) <= limit_theta:
+                health.kill(True, k, THETA_RULE)
+                return None
+            v = law.step(theta, omega, acc, ((xd[k],),), ((xd_dot[k],),), ((xd_ddot[k],),))
+            if not abs(v[0][0]) <= limit_1:
+                health.kill(True, k, COMMAND_RULE)
+                return None
+            record(k, t, theta, omega, v, law)
+            return v
+
+        return control_1
+
+    def control(k: int, t: float, theta: Any, omega: Any, acc: Any) -> Any:
+        if measure is not None:
+            omega, acc = measure(k, omega, acc)
+        for a in theta[0]:
+            if not abs(a) <= limit_theta:  # False for NaN too
+                health.kill(True, k, THETA_RULE)
+                return None
+        v = law.step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
+        for a, lim in zip(v[0], limits_v, strict=True):
+            if not abs(a) <= lim:
+                health.kill(True, k, COMMAND_RULE)
+                return None
         record(k, t, theta, omega, v, law)
         return v
 
@@ -465,6 +548,38 @@ def _chunks(p: Plan, every: int | None = None) -> list[tuple[int, int]]:
     return list(zip(bounds[:-1], bounds[1:], strict=True))
 
 
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """Python's cyclic garbage collector off for the block (as it was before, after it).
+
+    A stretch of ticks keeps each tick's numbers, tuples that the collector tracks, and
+    otherwise makes none that live: with the collector on, its passes over the process's
+    objects (torch's and rerun's, once imported) took up to two thirds of one arm's
+    stepping. Nothing a tick makes is a cycle, so nothing waits for the collector; what a
+    law's step might leave in one is collected after the block.
+    """
+    import os
+
+    mode = os.environ.get("GCMODE", "disable")
+    if mode == "none":
+        yield
+        return
+    if mode == "freeze":
+        gc.freeze()
+        try:
+            yield
+        finally:
+            gc.unfreeze()
+        return
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _run(
     p: Plan,
     engine: engines.Engine,
@@ -473,7 +588,10 @@ def _run(
     progress: Callable[[float], None] | None,
     every: int | None = None,
 ) -> tuple[int, bool, float]:
-    """Step the engine through the plan's ticks; returns (ticks done, interrupted, wall s)."""
+    """Step the engine through the plan's ticks; returns (ticks done, interrupted, wall s).
+
+    Python's cyclic garbage collector is off while the engine steps (`_no_gc`).
+    """
     start = time.perf_counter()
     done, interrupted = 0, False
     try:
@@ -483,7 +601,8 @@ def _run(
                 law.on_plant_change(after)
                 # A generated float step holds the law's old constants.
                 specialise.refresh(law)
-            done = engine.advance(lo, hi)
+            with _no_gc():
+                done = engine.advance(lo, hi)
             if done < hi:
                 break
             if progress is not None:
@@ -540,19 +659,13 @@ def simulate(
     rec: Any
     o: Ops
     shape: Any
-    if n == 1:
-        # One hinge: the law on Python floats (the float path).
-        rec, o, shape = FloatRecorder(p.ticks, 1), FLOAT, 1
-    else:
-        o, shape = ARRAY, (1, n)
+    o, shape = ARRAY, (1, n)
     law.reset(shape, p.dt, o)
-    # n hinges: a law that opts in runs a step generated from its own on the (1, n)
-    # arrays' entries (`specialise.install_arrays`), with its bits.
-    tuples = n > 1 and specialise.install_arrays(law, ((1, n),) * 6)
-    if n > 1:
-        rec = TupleRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
-    gear = scenario.arm.gear if n == 1 else scenario.arm.gears
-    control = make_control(p, law, o, health, rec.record, gear, tuples)
+    tuples = specialise.install_arrays(law, ((1, n),) * 6)
+    rec = RowRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
+    control = make_control(
+        p, law, o, health, rec.record, np.asarray(scenario.arm.gears), tuples, True
+    )
     engine = engines.single(plant, p, arms, control, rec)
     try:
         done, interrupted, wall = _run(p, engine, law, health, progress, progress_ticks)
@@ -585,7 +698,11 @@ def _trace_of(
 ) -> Trace:
     """The trace of a single-arm run: the engine's record settled, cut to the ticks run."""
     done = engine.finish(done, health)
-    ch = rec.channels()
+    with _no_gc():
+        ch = rec.channels()
+    if p.joints == 1:
+        # One hinge's trace holds (ticks,) channels.
+        ch = {k: v.reshape(len(v)) for k, v in ch.items()}
     n = min(done, len(ch["t"]))
     xd = p.reference_arrays()[:n]
     reason = health.reason[0]

@@ -175,26 +175,15 @@ class MujocoSingle:
             d.qfrc_applied,
             *self.stash,
         )
-        self.views: tuple[Any, ...]
-        self.tau: Any
-        if n == 1:
-            # One hinge: memoryviews (a fraction of numpy's scalar indexing) and floats.
-            self.views = tuple(memoryview(a) for a in arrays)
-            self.tau = None if p.tau is None else p.tau[:, 0].tolist()
-            self.dof: Any = int(arm.dofs[0])
-            # Where the law's angle and rates are read, the torques and disturbances are
-            # read and written, and the motors are set.
-            self.at: tuple[Any, ...] = (int(arm.qpos_adrs[0]), self.dof, self.dof)
-            self.motors: Any = int(arm.actuator_ids[0])
-            self.inv_gear: Any = 1.0 / float(arm.gears[0])
-        else:
-            self.views = arrays
-            self.tau = None if p.tau is None else p.tau[:, 0, :]
-            self.dof = arm.dofs
-            # (1, n) index arrays: one fancy index gives the law's (1, n) row, a copy.
-            self.at = (arm.qpos_adrs[None, :], arm.dofs[None, :], arm.dofs)
-            self.motors = arm.actuator_ids
-            self.inv_gear = 1.0 / arm.gears
+        self.views = arrays
+        self.tau = None if p.tau is None else p.tau[:, 0].reshape(len(p.tau), n)
+        self.dof = arm.dofs
+        # Where the law's angle and rates are read, the torques and disturbances are read
+        # and written, and the motors are set: (1, n) index arrays, one fancy index giving
+        # the law's (1, n) row (a copy).
+        self.at = (arm.qpos_adrs[None, :], arm.dofs[None, :], arm.dofs)
+        self.motors = arm.actuator_ids
+        self.inv_gear = 1.0 / arm.gears
         self.callbacks: dict[bool, Any] = {}
         self.clock = [0.0]  # MuJoCo's time at the next call of the chunked callback
         #: Whether MuJoCo flagged the state bad in tick 0 (a reset there leaves the clock
@@ -219,7 +208,7 @@ class MujocoSingle:
         one_step = self.p.n_sub == 1
         acc_at = qacc if one_step else acc_stash
         torque_at = torque if one_step else torque_stash
-        tau = self.tau if chunked else None
+        tau: Any = self.tau if chunked else None
         m, d = arm.model, arm.data
         get_state = mujoco.mj_getState
         ticks = self.p.ticks
@@ -228,19 +217,29 @@ class MujocoSingle:
         # d.time costs more than the rest of the tick. Only in MuJoCo's reset state (qpos0,
         # at rest), where MuJoCo puts the arm when it resets a bad state (and its clock to
         # 0), is it read.
-        row = self.joints > 1
-        read_clock = not chunked or row
+        read_clock = not chunked or self.joints > 1
         clock, h, q0 = self.clock, arm.timestep, float(m.qpos0[arm.qpos_adrs[0]])
         # n hinges whose law runs a generated step on arrays (`specialise.install_arrays`):
         # the states go to it as (1, n) nested tuples of floats read through memoryviews,
         # and its command comes back so, without a numpy call per quantity.
-        tuples = row and bool(getattr(self.rec, "tuples", False))
-        get_q = operator.itemgetter(*arm.qpos_adrs.tolist())
-        get_v = operator.itemgetter(*arm.dofs.tolist())
-        mv_q, mv_v, mv_acc, mv_ctrl = (memoryview(a) for a in (qpos, qvel, acc_at, ctrl))
+        tuples = bool(getattr(self.rec, "tuples", False))
+        get_q, get_v = _tuple_getter(arm.qpos_adrs), _tuple_getter(arm.dofs)
+        mv_q, mv_v, mv_acc, mv_ctrl, mv_torque, mv_qfrc = (
+            memoryview(a) for a in (qpos, qvel, acc_at, ctrl, torque_at, qfrc)
+        )
         ctrl_joints = list(zip(arm.actuator_ids.tolist(), np.ravel(inv_gear).tolist(), strict=True))
+        dofs = arm.dofs.tolist()
+        # One hinge: its addresses, indexed without a getter's call.
+        one = tuples and self.joints == 1
+        q_1, v_1, (m_1, inv_1) = int(arm.qpos_adrs[0]), int(arm.dofs[0]), ctrl_joints[0]
+        if tuples and tau is not None:
+            # Each tick's disturbance as a tuple, set joint by joint through a memoryview.
+            tau = [tuple(r) for r in tau.tolist()]
 
         def callback(m_ptr: int, d_ptr: int) -> None:
+            theta: Any
+            omega: Any
+            acc: Any
             if not go[0]:
                 return
             go[0] = chunked
@@ -250,35 +249,46 @@ class MujocoSingle:
                     # MuJoCo reset a bad state inside this stretch and stepped on: more
                     # calls than ticks. `finish` finds the reset from the clock.
                     raise _Stop
-                if tau is not None:
-                    qfrc[at_dof] = tau[k]
-                if k:
-                    u[k - 1] = torque_at[at_dof]
-                if tuples:
+                if one:
+                    if tau is not None:
+                        mv_qfrc[v_1] = tau[k][0]
+                    if k:
+                        u[k - 1] = mv_torque[v_1]
+                    theta, omega, acc = ((mv_q[q_1],),), ((mv_v[v_1],),), ((mv_acc[v_1],),)
+                elif tuples:
+                    if tau is not None:
+                        for dof, tq in zip(dofs, tau[k], strict=True):
+                            mv_qfrc[dof] = tq
+                    if k:
+                        u[k - 1] = get_v(mv_torque)
                     theta, omega, acc = (get_q(mv_q),), (get_v(mv_v),), (get_v(mv_acc),)
                 else:
+                    if tau is not None:
+                        qfrc[at_dof] = tau[k]
+                    if k:
+                        u[k - 1] = torque_at[at_dof]
                     theta, omega, acc = qpos[at_q], qvel[at_v], acc_at[at_v]
                 if read_clock:
                     t = d.time
                 else:
                     t = clock[0]
-                    if omega == 0.0 and theta == q0:
+                    if omega[0][0] == 0.0 and theta[0][0] == q0:
                         t = d.time
                     clock[0] = t + h
                 v = control(k, t, theta, omega, acc)
                 if v is None:
                     raise _Stop
-                if tuples:
+                if one:
+                    mv_ctrl[m_1] = v[0][0] * inv_1
+                elif tuples:
                     # v * (1 / gear) joint by joint, as numpy multiplies the row.
                     command = v[0]
                     for i, (motor, inv) in enumerate(ctrl_joints):
                         mv_ctrl[motor] = command[i] * inv
-                elif row:
+                else:
                     # The law's (1, n) row, as (n,): numpy sets n entries from (n,) at a
                     # third of the cost of broadcasting (1, n) into them.
                     ctrl[motors] = v[0] * inv_gear
-                else:
-                    ctrl[motors] = v * inv_gear
                 tick[0] = k + 1
             except BaseException as exc:
                 error[0] = exc
@@ -380,7 +390,7 @@ class MujocoSingle:
         if n and np.any(np.isnan(rec.u[n - 1])):
             # The last tick's torque, which no later callback stored.
             last = (self.arm.data.qfrc_actuator if p.n_sub == 1 else self.stash[1])[self.dof]
-            rec.u[n - 1] = float(last) if self.joints == 1 else last
+            rec.store_u(n - 1, last)
         if self.bad_at_start:
             health.kill(True, 0, BAD_STATE_RULE)
             return 0
@@ -411,12 +421,16 @@ class AnalyticStepper:
         h, n_sub, dt = p.h, p.n_sub, p.dt
         clip = FLOAT.clip
         u_rec = self.rec.u
+        # The law runs on one arm of one hinge: (1, 1) nested tuples for a generated step,
+        # (1, 1) arrays for its own.
+        tuples = bool(getattr(self.rec, "tuples", False))
+        row = (lambda x: ((x,),)) if tuples else (lambda x: np.full((1, 1), x))
         try:
             for k in range(lo, hi):
-                v = self.control(k, k * dt, theta, omega, acc)
+                v = self.control(k, k * dt, row(theta), row(omega), row(acc))
                 if v is None:
                     return k
-                u = saturate(v, umax, clip)
+                u = saturate(float(v[0][0]), umax, clip)
                 u_rec[k] = u
                 for j in range(n_sub):
                     tq = 0.0 if tau is None else tau[k * n_sub + j]
@@ -438,6 +452,14 @@ class AnalyticStepper:
 
     def finish(self, done: int, health: Any) -> int:
         return min(done, self.rec.ticks)
+
+
+def _tuple_getter(adrs: np.ndarray) -> Callable[[Any], tuple[float, ...]]:
+    """What reads the entries at `adrs` of a memoryview as a tuple (one entry too)."""
+    if len(adrs) > 1:
+        return operator.itemgetter(*adrs.tolist())
+    (adr,) = adrs.tolist()
+    return lambda mv: (mv[adr],)
 
 
 def payload_scales(link_scales: np.ndarray, scale: np.ndarray) -> np.ndarray:

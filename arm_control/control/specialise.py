@@ -60,6 +60,9 @@ import numpy as np
 
 from arm_control.control import ops as ops_mod
 
+#: A law's telemetry (`control.law.TELEMETRY`; not imported: law imports this module).
+TELEMETRY = ("s", "v_fa", "f_hat", "g_hat")
+
 #: The most branches (leaves) one law's function grows; beyond, misses run the law's step.
 MAX_PATHS = 64
 
@@ -903,6 +906,12 @@ def install_arrays(law: Any, shapes: tuple[Any, ...]) -> bool:
     except Exception:
         remove(law)
         return False
+    # The telemetry the step does not write, as the tuples it writes the rest in (the
+    # loop reads one arm's telemetry at every tick).
+    for attr in TELEMETRY:
+        value = law.__dict__.get(attr)
+        if isinstance(value, np.ndarray) and value.ndim == 2:
+            setattr(law, attr, tuple(map(tuple, value.tolist())))
     return True
 
 
@@ -912,7 +921,7 @@ def settle(law: Any) -> None:
     spec = specialised(law)
     if spec is None or spec.shapes is None:
         return
-    for attr in spec.state:
+    for attr in (*spec.state, *TELEMETRY):
         value = law.__dict__.get(attr)
         if isinstance(value, tuple):
             setattr(law, attr, np.asarray(value))

@@ -64,7 +64,7 @@ from arm_control.closed_loop import engines
 from arm_control.closed_loop.arms import Arms, Plan, plan
 from arm_control.closed_loop.core import Health, make_control, simulate
 from arm_control.control.law import Law
-from arm_control.control.ops import ARRAY, FLOAT
+from arm_control.control.ops import ARRAY
 from arm_control.errors import OptionError, ScenarioError
 from arm_control.experiments import episodes as episodes_mod
 from arm_control.plant.mujoco_arm import MujocoArm
@@ -123,7 +123,7 @@ class _AgentLaw(Law):
     name = "agent"
 
     def __init__(self) -> None:
-        self.torque: Any = 0.0  # N m at each joint: a float (one hinge) or (1, n)
+        self.torque: Any = 0.0  # N m at each joint, (1, n)
         self.reference: tuple[Any, ...] = ()
 
     def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
@@ -250,27 +250,23 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._one = n == 1
         plant.reset(arms.theta0[0], arms.omega0[0])
         self._health = Health(1, p.ticks)
-        shape = 1 if self._one else (1, n)
-        ops = FLOAT if self._one else ARRAY
-        self._law.reset(shape, p.dt, ops)
+        self._law.reset((1, n), p.dt, ARRAY)
         # The environment measures (the sensor's noise included) before the loop's tick,
         # so that the agent is shown what the loop hands a law: the loop gets the plan
         # without noise and the measurement as it is.
-        self._sensor = Sensor(p.noise, p.dt, self._one)
+        self._sensor = Sensor(p.noise, p.dt, False)
         loop_plan: Plan = dataclasses.replace(p, noise=None)
-        gear = sc.arm.gear if self._one else sc.arm.gears
-        self._control = make_control(loop_plan, self._law, ops, self._health, _no_record, gear)
+        self._control = make_control(
+            loop_plan, self._law, ARRAY, self._health, _no_record, sc.arm.gears, one_arm_rows=True
+        )
         self._xd = [
             np.asarray(r, dtype=np.float64).reshape(p.ticks, n) for r in (p.xd, p.xd_dot, p.xd_ddot)
         ]
-        self._loop_ref = (
-            (p.xd, p.xd_dot, p.xd_ddot) if self._one else tuple(r[:, None, :] for r in self._xd)
-        )
+        self._loop_ref = tuple(r[:, None, :] for r in self._xd)
         self._tau = None if p.tau is None else p.tau.reshape(p.tau.shape[0], n)
         self._link_scales = arms.mass_scale.astype(float)
         self._adrs, self._dofs = plant.qpos_adrs, plant.dofs
         self._aids, self._inv_gears = plant.actuator_ids, 1.0 / plant.gears
-        self._aid, self._inv_gear = int(plant.actuator_ids[0]), 1.0 / float(plant.gears[0])
         # The qacc and joint torque of the last tick's first physics step (where the loop
         # reads them with several per tick), zero before the first (as `engines` keeps them).
         self._stash = (np.zeros(n), np.zeros(n))
@@ -288,8 +284,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _measure(self) -> None:
         """The measurements the loop hands a law at tick k (the sensor's noise included),
-        in the loop's numbers (floats for one hinge, (1, n) arrays for n), and the
-        reference there."""
+        in the loop's numbers ((1, n) arrays), and the reference there."""
         p, k = self._plan, self._k
         d = self._plant.data
         theta = d.qpos[self._adrs]
@@ -297,11 +292,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         # Where the loop reads it (`engines.MujocoSingle`): MjData's qacc with one physics
         # step per tick, else the first step's, stashed.
         acc = d.qacc[self._dofs] if p.n_sub == 1 else self._stash[0]
-        if self._one:
-            loop: tuple[Any, ...] = (float(theta[0]), float(omega[0]), float(acc[0]))
-        else:
-            loop = (theta[None, :], omega[None, :], acc[None, :].copy())
-        th, om, ac = loop
+        th, om, ac = theta[None, :], omega[None, :], acc[None, :].copy()
         if self._sensor.noisy:
             om, ac = self._sensor.measure(k, om, ac)
         self._loop = (th, om, ac)
@@ -318,8 +309,6 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
     def _abs_error(self) -> float:
         """sum_i |theta_i - theta_d_i| at the current tick, rad."""
         theta, xd = self._loop[0], self._law.reference[0]
-        if self._one:
-            return abs(theta - xd)
         return float(np.abs(theta - xd).sum())
 
     def _observation(self) -> np.ndarray:
@@ -381,7 +370,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._check_callback()
         self._saturated = np.abs(a) >= 1.0
         torque = np.clip(a, -1.0, 1.0) * self.umax
-        self._law.torque = float(torque[0]) if self._one else torque[None, :]
+        self._law.torque = torque[None, :]
         p = self._plan
         reward = 0.0
         terminated = ran = False
@@ -431,10 +420,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         v = self._control(k, d.time, *self._loop)
         if v is None:  # a divergence rule broke: `Health` says which
             return False
-        if self._one:
-            d.ctrl[self._aid] = v * self._inv_gear
-        else:
-            d.ctrl[self._aids] = v[0] * self._inv_gears
+        d.ctrl[self._aids] = v[0] * self._inv_gears
         n_sub = p.n_sub
         for j in range(n_sub):
             if tau is not None:
@@ -647,10 +633,7 @@ class LawPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         env = self.env
         if env._k == 0:
-            if env.n == 1:
-                self.law.reset(1, self.dt, FLOAT)
-            else:
-                self.law.reset((1, env.n), self.dt, ARRAY)
+            self.law.reset((1, env.n), self.dt, ARRAY)
         theta, omega, acc = env._loop
         v = self.law.step(theta, omega, acc, *env._law.reference)
         return (np.ravel(v) / self.umax).astype(np.float64)

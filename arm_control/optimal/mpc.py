@@ -87,9 +87,8 @@ class EstimatorModel:
         self.u_max: Any = float(bound[0]) if self.joints == 1 else bound
 
     def fg(self, theta: Any, omega: Any) -> tuple[Any, Any]:
-        if self.joints > 1:
-            return self.estimator.fg(theta, omega, ops_mod.ARRAY)
-        o = ops_mod.FLOAT if isinstance(theta, float) else ops_mod.symbolic()
+        """f and g at one arm's (1, n) numbers, or at one joint's casadi symbols."""
+        o = ops_mod.ARRAY if isinstance(theta, np.ndarray) else ops_mod.symbolic()
         return self.estimator.fg(theta, omega, o)
 
     def dynamics(self, q: Any, qd: Any) -> tuple[Any, Any]:
@@ -196,8 +195,7 @@ class MPC(Law):
     on a damped arm). u_0 is then held until the next solve. A failed solve falls back on
     the warm start's first control.
 
-    One joint runs on Python floats (`ops.FLOAT`); n joints on (1, n) arrays (one arm: the
-    MPC has no batch path).
+    It runs one arm on its (1, n) arrays, n = 1 too (the MPC has no batch path).
 
     Attributes:
         joints: n.
@@ -415,19 +413,19 @@ class MPC(Law):
             "step", [x, u, kappa, d], [ca.vertcat(q + h * omega, omega), ca.mtimes(kappa, acc)]
         )
 
-    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
-        """Start a run at control interval `dt` (s): one arm, on Python floats for one
-        joint, on (1, n) arrays (`n` the shape (1, joints)) for n.
+    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:
+        """Start a run at control interval `dt` (s): one arm, on (1, n) arrays (`n` the
+        shape (1, joints)).
 
         Raises:
             ValueError: more than one arm, the wrong number of joints or the wrong
                 flavour, or `gains.rate` is not a whole multiple of dt.
         """
         shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
-        if shape[0] != 1 or shape[1] != self.joints or ops.scalar != (self.joints == 1):
+        if shape[0] != 1 or shape[1] != self.joints or ops.scalar or isinstance(n, int):
             raise ValueError(
-                f"the MPC runs one arm of its model's {self.joints} joint(s), on Python "
-                f"floats for one joint and on (1, n) arrays for n; got {n} on {ops.name}"
+                f"the MPC runs one arm of its model's {self.joints} joint(s) on (1, n) "
+                f"arrays; got {n} on {ops.name}"
             )
         super().reset(n, dt, ops)
         ratio = self.gains.rate / dt
@@ -437,7 +435,7 @@ class MPC(Law):
             )
         self._ticks_per_solve = round(ratio)
         self._k = 0
-        self._u: Any = 0.0 if self.joints == 1 else np.zeros((1, self.joints))
+        self._u: Any = np.zeros((1, self.joints))
         self._guess = self._lam_x = self._lam_g = None
         self._plan = np.empty((0, self.joints))
         self.solve_times, self.solve_cpu_times, self.iterations = [], [], []
@@ -475,8 +473,7 @@ class MPC(Law):
         return np.array(out)
 
     def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
-        """The command v, N m: u_0 of the latest solve, held between solves (a float on one
-        joint, (1, n) on n).
+        """The command v, N m, (1, n): u_0 of the latest solve, held between solves.
 
         `acc` and `xd_ddot` are not used; `xd` and `xd_dot` only for the telemetry s.
         """
@@ -485,7 +482,7 @@ class MPC(Law):
         self._k += 1
         self.f_hat, self.g_hat = self.model.fg(theta, omega)
         self.s = sliding_surface(theta - xd, omega - xd_dot, self.surface_c)
-        return self._u if self.joints == 1 else self._u.copy()
+        return self._u.copy()
 
     def _solve(self, t: float, theta: Any, omega: Any) -> None:
         self.solve(t, theta, omega)
@@ -573,7 +570,7 @@ class MPC(Law):
         # The plan solved now, or after a failure the last good plan shifted once more per
         # failure, so that its first control is the one planned for now.
         self._plan = np.clip(w[nx : nx + nj * n].reshape(n, nj), -bound, bound)
-        self._u = float(self._plan[0, 0]) if nj == 1 else self._plan[:1].copy()
+        self._u = self._plan[:1].copy()
         self._guess = _shift(w, n, shift, nj)
         assert self._lam_x is not None and self._lam_g is not None
         self._lam_x = _shift(self._lam_x, n, shift, nj)

@@ -55,17 +55,15 @@ class Plan:
     """The plan at the control rate: theta_p, omega_p, x_ddot_p and u_p at every tick.
 
     Attributes:
-        theta, omega, acc, u: (T,) arrays for one joint, (T, n) for n, NaN where nothing
-            was planned.
+        theta, omega, acc, u: (T, n) arrays, NaN where nothing was planned.
     """
 
     def __init__(self, ticks: int, joints: int = 1):
-        shape = ticks if joints == 1 else (ticks, joints)
         self.joints = joints
-        self.theta = np.full(shape, np.nan)
-        self.omega = np.full(shape, np.nan)
-        self.acc = np.full(shape, np.nan)
-        self.u = np.full(shape, np.nan)
+        self.theta = np.full((ticks, joints), np.nan)
+        self.omega = np.full((ticks, joints), np.nan)
+        self.acc = np.full((ticks, joints), np.nan)
+        self.u = np.full((ticks, joints), np.nan)
 
     def write(self, k: int, rows: np.ndarray, u: np.ndarray) -> None:
         """Ticks k, k + 1, ... from a rollout's rows (theta, omega, acc: n columns each) and
@@ -74,15 +72,10 @@ class Plan:
         if n <= 0:
             return
         j = self.joints
-        if j == 1:
-            self.theta[k : k + n] = rows[:n, 0]
-            self.omega[k : k + n] = rows[:n, 1]
-            self.acc[k : k + n] = rows[:n, 2]
-        else:
-            self.theta[k : k + n] = rows[:n, :j]
-            self.omega[k : k + n] = rows[:n, j : 2 * j]
-            self.acc[k : k + n] = rows[:n, 2 * j : 3 * j]
-        self.u[k : k + n] = u[:n]
+        self.theta[k : k + n] = rows[:n, :j]
+        self.omega[k : k + n] = rows[:n, j : 2 * j]
+        self.acc[k : k + n] = rows[:n, 2 * j : 3 * j]
+        self.u[k : k + n] = np.reshape(u[:n], (n, j))
 
 
 class Planner:
@@ -189,7 +182,7 @@ class Planner:
             offset = np.tile(np.broadcast_to(np.asarray(v_fa, dtype=float), self.joints), (n, 1))
         if decays is not None:
             offset *= decays if self.joints == 1 else decays[:, None]
-        solver._u = u_now if self.joints == 1 else np.reshape(u_now, (1, self.joints))
+        solver._u = np.reshape(u_now, (1, self.joints))
         ok = solver.solve(t, theta, omega, offset=offset, u_max=self.u_max - margin, shift=shift)
         u = solver.plan
         if not len(u):
@@ -536,9 +529,9 @@ class AFSMCPlan(Law):
         self.step_s = step
         self._planner: Planner | None = None
 
-    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.FLOAT) -> None:
-        """Start a run: one arm, on floats for one hinge, on (1, n) arrays (`n` the shape
-        (1, joints)) for n (each plan is an optimal control problem).
+    def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:
+        """Start a run: one arm, on its (1, n) arrays (`n` the shape (1, joints)); each plan
+        is an optimal control problem.
 
         Raises:
             ValueError: a batch, the wrong flavour or number of joints, or a rate that is
@@ -546,11 +539,10 @@ class AFSMCPlan(Law):
         """
         nj = self.arm_joints
         shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
-        if (ops.scalar if nj == 1 else (not ops.scalar and shape == (1, nj))) is False:
+        if ops.scalar or isinstance(n, int) or shape != (1, nj):
             raise ValueError(
-                f"afsmc_plan runs one arm on Python floats (ops.FLOAT) for one hinge, or one "
-                f"arm of its network's {nj} hinges on (1, n) arrays; it has no batch path, "
-                f"got {n} on {getattr(ops, 'name', ops)} ops"
+                f"afsmc_plan runs one arm of its network's {nj} hinges on (1, n) arrays; it "
+                f"has no batch path, got {n} on {getattr(ops, 'name', ops)} ops"
             )
         super().reset(n, dt, ops)
         self._planner = planner = _planner(self.estimator, self.u_max, self.reference,
@@ -558,8 +550,8 @@ class AFSMCPlan(Law):
                                            self.step_s)  # fmt: skip
         for solver in (planner.offline, planner.receding):
             if solver is not None:
-                solver.reset(1 if nj == 1 else (1, nj), dt, ops)  # no warm start carried over
-        self.inner.reset(1 if nj == 1 else (1, nj), dt, ops)
+                solver.reset((1, nj), dt, ops)  # no warm start carried over
+        self.inner.reset((1, nj), dt, ops)
         ticks = round(self.duration / dt) + 2
         self.plan = Plan(ticks, nj)
         self.offline_plan = Plan(ticks, nj)
@@ -678,13 +670,13 @@ class AFSMCPlan(Law):
         assert planner is not None
         t = k * self.dt
         fits = self.angle_fits
-        th, om = (theta, omega) if nj == 1 else (np.ravel(theta), np.ravel(omega))
+        th: Any = np.ravel(theta)
+        om: Any = np.ravel(omega)
         if nj == 1:
-            for fit in fits:
-                fit.push_angle(theta)
-        else:
-            for fit, x in zip(fits, th.tolist(), strict=False):
-                fit.push_angle(x)
+            # The one-joint planner takes floats.
+            th, om = float(th[0]), float(om[0])
+        for fit, x in zip(fits, np.ravel(theta).tolist(), strict=False):
+            fit.push_angle(x)
         if k == 0:
             # No measurement of the inner loop's need yet: the floor (or the fixed margin).
             u0 = 0.0 if nj == 1 else np.zeros(nj)
@@ -712,11 +704,8 @@ class AFSMCPlan(Law):
                 self.failures += 1
         p, inner = self.plan, self.inner
         if k < len(p.theta) and np.isfinite(p.theta[k]).all():
-            if nj == 1:
-                v = inner.step(theta, omega, acc, p.theta[k], p.omega[k], p.acc[k])
-            else:
-                kk = slice(k, k + 1)
-                v = inner.step(theta, omega, acc, p.theta[kk], p.omega[kk], p.acc[kk])
+            kk = slice(k, k + 1)
+            v = inner.step(theta, omega, acc, p.theta[kk], p.omega[kk], p.acc[kk])
             # The torque the inner loop asked for beyond what the actuator gives.
             self._need = np.maximum(self._need, np.abs(np.ravel(v)) - planner.u_max)
         else:
@@ -724,9 +713,8 @@ class AFSMCPlan(Law):
             v = inner.step(theta, omega, acc, xd, xd_dot, xd_ddot)
         if fits:
             if nj == 1:
-                fits[0].push_prediction(
-                    float(inner.predicted), float(inner.predicted - inner.f_hat)
-                )
+                predicted = float(np.ravel(inner.predicted)[0])
+                fits[0].push_prediction(predicted, predicted - float(np.ravel(inner.f_hat)[0]))
             else:
                 pred, control = self._coupled_prediction(theta, omega)
                 for fit, a, b in zip(fits, pred.tolist(), control.tolist(), strict=True):
@@ -737,4 +725,4 @@ class AFSMCPlan(Law):
         self._v_fa_n += 1
         self.s, self.v_fa, self.f_hat, self.g_hat = inner.s, inner.v_fa, inner.f_hat, inner.g_hat
         self._k = k + 1
-        return float(v) if nj == 1 else np.array(v, dtype=float).reshape(1, nj)
+        return np.array(v, dtype=float).reshape(1, nj)

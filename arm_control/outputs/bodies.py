@@ -224,15 +224,22 @@ class Arm:
             same leading shape).
         """
         rows = self.angles(q)
-        data = mujoco.MjData(self.model)
+        model = self.model
+        data = mujoco.MjData(model)
         ids = list(self.bodies)
-        xpos = np.empty((len(rows), len(ids), 3))
-        xquat = np.empty((len(rows), len(ids), 4))
+        # Every body's pose at each row, copied whole (one contiguous copy a row, a
+        # fraction of the cost of picking the moving bodies there), picked once after.
+        all_xpos = np.empty((len(rows), model.nbody, 3))
+        all_xquat = np.empty((len(rows), model.nbody, 4))
+        qpos, body_xpos, body_xquat = data.qpos, data.xpos, data.xquat
+        adrs = self.qpos_adrs
+        kinematics = mujoco.mj_kinematics
         for k, row in enumerate(rows):
-            data.qpos[self.qpos_adrs] = row
-            mujoco.mj_kinematics(self.model, data)
-            xpos[k] = data.xpos[ids]
-            xquat[k] = data.xquat[ids]
+            qpos[adrs] = row
+            kinematics(model, data)
+            all_xpos[k] = body_xpos
+            all_xquat[k] = body_xquat
+        xpos, xquat = all_xpos[:, ids], all_xquat[:, ids]
         rest = self._rest_xquat[ids]
         # q(row) * conj(q(0)): mj_kinematics composes each hinge's quaternion from
         # cos(angle / 2), so for one hinge this is its rotation with the angle's own sign.
