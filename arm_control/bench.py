@@ -207,7 +207,7 @@ def breakdown(sc: Scenario, repeats: int, controller: str = "afsmc") -> dict[str
 
     def law_alone() -> None:
         law.reset(shape, sc.run.control_dt, ARRAY)
-        specialise.install_arrays(law, (shape,) * 6)
+        specialise.install(law, (shape,) * 6)
         for args in rows:
             law.step(*args)
         specialise.settle(law)
@@ -386,7 +386,7 @@ def controller_step_us(sc: Scenario, repeats: int, calls: int = 2000) -> dict[st
         def run(law: AFSMC = law, args: list[Any] = args, generated: bool = generated) -> None:
             law.reset((1, 1), sc.run.control_dt, ARRAY)
             if generated:
-                specialise.install_arrays(law, ((1, 1),) * 6)
+                specialise.install(law, ((1, 1),) * 6)
             # Looked up per call, as the loop does: the generated step replaces itself as
             # it grows (`control.specialise`).
             for a in args:

@@ -1,4 +1,4 @@
-"""The control laws: each equation against an independent form, floats against arrays."""
+"""The control laws: each equation against an independent form, one arm against a batch."""
 
 from __future__ import annotations
 
@@ -80,29 +80,29 @@ def test_resolve_phi_mixed_batch_keeps_converging_entries():
 def test_guard_gain_keeps_sign_and_magnitude():
     g = np.array([-1.0, -0.01, 0.0, 0.01, 1.0])
     assert_array_equal(guard_gain(g, 0.05), [-1.0, -0.05, 0.05, 0.05, 1.0])
-    assert guard_gain(-0.01, 0.05, ops.FLOAT) == -0.05
-    assert guard_gain(0.0, 0.05, ops.FLOAT) == 0.05
+    assert guard_gain(_one(-0.01), 0.05) == -0.05
+    assert guard_gain(_one(0.0), 0.05) == 0.05
 
 
-def test_ops_flavours_agree_bit_for_bit():
+def test_the_array_flavour_is_libm_entry_by_entry():
     rng = np.random.default_rng(0)
     x = rng.normal(0, 3, 200)
-    for name in ("erf", "tanh", "cos", "abs"):
-        arr = getattr(ops.ARRAY, name)(x)
-        flt = [getattr(ops.FLOAT, name)(float(v)) for v in x]
-        assert_array_equal(arr, flt, err_msg=name)
-    assert_array_equal(ops.ARRAY.clip(x, -1, 2), [ops.FLOAT.clip(float(v), -1, 2) for v in x])
-    assert_array_equal(ops.ARRAY.maximum(x, 0.5), [ops.FLOAT.maximum(float(v), 0.5) for v in x])
+    for name, fn in (("erf", math.erf), ("tanh", math.tanh), ("cos", math.cos), ("abs", abs)):
+        assert_array_equal(getattr(ops.ARRAY, name)(x), [fn(float(v)) for v in x], err_msg=name)
+        # A small array (one arm's) goes through a list of floats: the same bits.
+        assert_array_equal(getattr(ops.ARRAY, name)(x[:3]), [fn(float(v)) for v in x[:3]])
+    assert_array_equal(ops.ARRAY.clip(x, -1, 2), [min(max(float(v), -1), 2) for v in x])
+    assert_array_equal(ops.ARRAY.maximum(x, 0.5), [max(float(v), 0.5) for v in x])
 
 
 def test_model_estimator_is_eq_30_for_one_arm_and_a_batch():
     est = ModelEstimator(P, knows_saturation=True)
-    f, g = est.fg(0.3, -0.7, ops.FLOAT)
-    assert f == pytest.approx(
+    f, g = est.fg(_one(0.3), _one(-0.7), ops.ARRAY)
+    assert f[0, 0] == pytest.approx(
         -(4.0 * -0.7 + 2.0 * 9.8 * 0.4 * math.cos(0.3)) / P.inertia, rel=1e-14
     )
-    assert g == pytest.approx(1.0 / P.inertia, rel=1e-15)
-    assert est.phi(0.0, 0.0, 15.0, ops.FLOAT) == -4.0
+    assert g[0, 0] == pytest.approx(1.0 / P.inertia, rel=1e-15)
+    assert est.phi(_one(0.0), _one(0.0), _one(15.0), ops.ARRAY) == -4.0
     # Three different arms in one estimator are, arm by arm, the single-arm estimators.
     ms, ds = np.array([0.8, 1.0, 1.3]), np.array([1.2, 1.0, 0.7])
     batch = ModelEstimator(P.scaled(ms, ds), knows_saturation=True)
@@ -110,11 +110,12 @@ def test_model_estimator_is_eq_30_for_one_arm_and_a_batch():
     fb, gb = batch.fg(th, om, ops.ARRAY)
     for b in range(3):
         one = ModelEstimator(P.scaled(float(ms[b]), float(ds[b])), knows_saturation=True)
-        fo, go = one.fg(float(th[b]), float(om[b]), ops.FLOAT)
-        assert (fb[b], gb[b]) == (fo, go)
-        assert batch.phi(th, om, v, ops.ARRAY)[b] == one.phi(0.0, 0.0, float(v[b]), ops.FLOAT)
-    assert ModelEstimator(P).phi(0.0, 0.0, 30.0, ops.FLOAT) == 0.0
-    assert WithoutPhi(est).phi(0.0, 0.0, 30.0, ops.FLOAT) == 0.0
+        fo, go = one.fg(_one(th[b]), _one(om[b]), ops.ARRAY)
+        assert (fb[b], gb[b]) == (fo[0, 0], go[0, 0])
+        phi_one = one.phi(_one(0.0), _one(0.0), _one(v[b]), ops.ARRAY)
+        assert batch.phi(th, om, v, ops.ARRAY)[b] == phi_one[0, 0]
+    assert ModelEstimator(P).phi(_one(0.0), _one(0.0), _one(30.0), ops.ARRAY) == 0.0
+    assert WithoutPhi(est).phi(_one(0.0), _one(0.0), _one(30.0), ops.ARRAY) == 0.0
 
 
 LAWS = ["pd", "smc", "oracle", "afsmc", "afsmc_unfiltered", "afsmc_faithful", "afsmc_default",
@@ -140,25 +141,52 @@ def _law(make):
     return AFSMC(gains, ModelEstimator(P, knows_saturation=True))
 
 
+def _one(x):
+    """One arm's (1, 1) number."""
+    return np.full((1, 1), float(x))
+
+
+class _OneArm:
+    """A law on one arm of one hinge as the loop runs it: reset on (1, 1) arrays, and its
+    generated step (`specialise.install`) given (1, 1) nested tuples, or its own step
+    (1, 1) arrays where it has none."""
+
+    def __init__(self, law, dt=1e-3):
+        self.law = law
+        law.reset((1, 1), dt, ops.ARRAY)
+        self.generated = specialise.install(law, ((1, 1),) * 6)
+
+    def step(self, *floats):
+        """The command of these inputs (floats), as a float."""
+        if self.generated:
+            # Nested tuples, or arrays at a tick that traced a new branch.
+            v = self.law.step(*(((float(x),),) for x in floats))
+        else:
+            v = self.law.step(*(_one(x) for x in floats))
+        return float(np.asarray(v)[0, 0])
+
+    def get(self, name):
+        """A state or telemetry of the law, as a Python number (a float or a bool)."""
+        return np.ravel(np.asarray(getattr(self.law, name)))[0].item()
+
+
 @pytest.mark.parametrize("make", LAWS)
-def test_float_path_equals_the_array_path_bit_for_bit(make):
+def test_one_arms_generated_step_equals_the_batch_bit_for_bit(make):
     rng = np.random.default_rng(3)
     n = 400
     theta, omega = rng.uniform(-1.5, 1.5, n), rng.uniform(-3, 3, n)
     acc = rng.normal(0, 5, n)
     xd, xdd, xddd = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
-    single, batch = _law(make), _law(make)
-    single.reset(1, 1e-3, ops.FLOAT)
+    single, batch = _OneArm(_law(make)), _law(make)
     batch.reset(3, 1e-3, ops.ARRAY)
     for k in range(n):
         args = [float(x[k]) for x in (theta, omega, acc, xd, xdd, xddd)]
         vs = single.step(*args)
         vb = batch.step(*[np.full(3, a) for a in args])
-        assert isinstance(vs, float)
         assert_array_equal(vb, vs)
         if make.startswith("afsmc"):
-            assert_array_equal(batch.v_fa, single.v_fa)
-            assert_array_equal(batch.s, single.s)
+            assert_array_equal(batch.v_fa, single.get("v_fa"))
+            assert_array_equal(batch.s, single.get("s"))
 
 
 def test_batch_law_on_different_arms_equals_each_arm_alone():
@@ -169,8 +197,7 @@ def test_batch_law_on_different_arms_equals_each_arm_alone():
         Oracle(SMCGains(), P.scaled(float(m), float(d))) for m, d in zip(ms, ds, strict=True)
     ]
     batch.reset(3, 1e-3, ops.ARRAY)
-    for s in singles:
-        s.reset(1, 1e-3, ops.FLOAT)
+    singles = [_OneArm(s) for s in singles]
     for _ in range(100):
         th, om = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)
         vb = batch.step(th, om, np.zeros(3), 0.2, 0.1, -0.3)
@@ -190,12 +217,11 @@ def test_model_error_and_v_fa_step_are_eqs_21_and_23():
 def _afsmc_run(gains, sat_level, e_m_bias=5.0, ticks=50):
     """AFSMC on a fake plant whose acceleration is always 5 rad/s^2 above the model."""
     est = ModelEstimator(dataclasses.replace(P, umax=sat_level), knows_saturation=True)
-    law = AFSMC(gains, est)
-    law.reset(1, 1e-3, ops.FLOAT)
+    law = _OneArm(AFSMC(gains, est))
     vs = []
     for _ in range(ticks):
-        law.step(0.0, 0.0, law.predicted + e_m_bias, 1.0, 0.0, 0.0)
-        vs.append(law.v_fa)
+        law.step(0.0, 0.0, law.get("predicted") + e_m_bias, 1.0, 0.0, 0.0)
+        vs.append(law.get("v_fa"))
     return np.array(vs)
 
 
@@ -253,16 +279,10 @@ def test_bad_gains(kwargs, message):
 
 
 def test_pd_is_its_formula_and_bad_pd_gains_are_refused():
-    law = PD(PDGains(kp=60, kd=10))
-    law.reset(1, 1e-3, ops.FLOAT)
+    law = _OneArm(PD(PDGains(kp=60, kd=10)))
     assert law.step(0.3, 0.5, 0.0, 0.1, 0.2, 0.0) == pytest.approx(-60 * 0.2 - 10 * 0.3)
     with pytest.raises(ValueError, match="kd"):
         PDGains(kd=-1.0)
-
-
-def test_reset_refuses_a_batch_on_floats():
-    with pytest.raises(ValueError, match="one arm"):
-        PD(PDGains()).reset(3, 1e-3, ops.FLOAT)
 
 
 # --- Table I -----------------------------------------------------------------------------
@@ -286,19 +306,21 @@ def test_centroid_output_by_hand():
 
 
 @pytest.mark.parametrize("method", fuzzy.INFERENCES)
-def test_float_path_equals_array_path(method):
+def test_each_entrys_inference_is_that_of_an_array_of_one(method):
     f = fuzzy.inference(method)
     e = np.linspace(-3, 3, 61)
-    assert_array_equal(f(e, 1.3, ops.ARRAY), [f(float(x), 1.3, ops.FLOAT) for x in e])
+    # Entry by entry: each entry's F is that of an array of one.
+    assert_array_equal(f(e, 1.3, ops.ARRAY), [f(np.array([x]), 1.3, ops.ARRAY)[0] for x in e])
 
 
 def test_mamdani_by_hand_at_a_quarter_width():
     # e = w/4: ZO fires 0.75 and P 0.25. The clipped ZO triangle (height 0.75, centre 0)
     # and the clipped P triangle (0.25 at 1) under their maximum have the centroid
     # 0.2895 = 11/38, worked out by integrating the piecewise-linear shape by hand.
-    assert fuzzy.mamdani(0.25, 1.0, ops.FLOAT) == pytest.approx(11 / 38, abs=2e-5)
-    assert fuzzy.mamdani(5.0, 1.0, ops.FLOAT) == pytest.approx(1.0, abs=1e-9)
-    assert fuzzy.mamdani(0.0, 1.0, ops.FLOAT) == pytest.approx(0.0, abs=1e-12)
+    f = fuzzy.mamdani(np.array([0.25, 5.0, 0.0]), 1.0, ops.ARRAY)
+    assert f[0] == pytest.approx(11 / 38, abs=2e-5)
+    assert f[1] == pytest.approx(1.0, abs=1e-9)
+    assert f[2] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_width_must_be_positive():
@@ -306,7 +328,7 @@ def test_width_must_be_positive():
         fuzzy.memberships(np.zeros(1), 0.0)
 
 
-# --- The generated float step (control.specialise) --------------------------------------
+# --- The generated step of one arm of one hinge (control.specialise) --------------------
 
 
 def _network_estimator(seed=0):
@@ -343,37 +365,53 @@ class _Own(AFSMC):
     specialise = False  # the same law on its own step
 
 
+def _nested(args):
+    return tuple(((float(x),),) for x in args)
+
+
+def _arrays(args):
+    return tuple(_one(x) for x in args)
+
+
+def _reset(*laws):
+    for law in laws:
+        law.reset((1, 1), 1e-3, ops.ARRAY)
+
+
 @pytest.mark.parametrize("make", SPECIALISED)
-def test_the_generated_float_step_is_the_laws_own_bit_for_bit(make):
-    # The one definition run both ways on the same inputs: the law's own step (removed
-    # from specialisation) and the step generated from it by tracing.
+def test_the_generated_step_is_the_laws_own_bit_for_bit(make):
+    # The one definition run both ways on the same inputs: the law's own step on (1, 1)
+    # arrays and the step generated from it by tracing, on (1, 1) nested tuples.
     fast, own = _any_law(make), _any_law(make)
-    fast.reset(1, 1e-3, ops.FLOAT)
-    own.reset(1, 1e-3, ops.FLOAT)
-    specialise.remove(own)
+    _reset(fast, own)
+    generated = specialise.install(fast, ((1, 1),) * 6)
     names = ("s", "v_fa", "f_hat", "g_hat", "predicted", "saturated", "v_prev", "e_m")
     for args in _inputs(600, seed=7):
-        vf, vo = fast.step(*args), own.step(*args)
-        assert type(vf) is type(vo)
-        assert_array_equal(vf, vo)
+        vf = fast.step(*(_nested(args) if generated else _arrays(args)))
+        vo = own.step(*_arrays(args))
+        assert_array_equal(np.asarray(vf), vo)
         for name in names:
             if hasattr(own, name):
-                assert_array_equal(getattr(fast, name), getattr(own, name), err_msg=name)
+                assert_array_equal(
+                    np.asarray(getattr(fast, name)), getattr(own, name), err_msg=name
+                )
     spec = specialise.specialised(fast)
     if make == "afsmc_mamdani":
-        # Mamdani's F is computed on a numpy array: the tracer cannot follow it, and the
-        # law keeps its own step.
-        assert spec is not None and spec.failed and "step" not in vars(fast)
+        # Mamdani's F is computed on a numpy array: the tracer cannot follow it, and every
+        # tick its traced branches do not cover runs the law's own step.
+        assert generated and spec is not None and spec.failed
     else:
-        assert spec is not None and not spec.failed and 1 <= spec.paths <= specialise.MAX_PATHS
+        assert generated and spec is not None and not spec.failed
+        assert 1 <= spec.paths <= specialise.MAX_PATHS
         assert "def step(" in spec.source()
 
 
 def test_the_generated_step_has_no_call_but_the_math_functions():
     law = AFSMC(AFSMCGains(), _network_estimator())
-    law.reset(1, 1e-3, ops.FLOAT)
+    _reset(law)
+    assert specialise.install(law, ((1, 1),) * 6)
     for args in _inputs(200, seed=1):
-        law.step(*args)
+        law.step(*_nested(args))
     body = specialise.specialised(law).source().split("def step(", 1)[1]
     called = set(re.findall(r"([A-Za-z_][A-Za-z_0-9]*)\(", body))
     assert called <= {"tanh", "erf", "cos", "abs", "miss"}, called
@@ -387,11 +425,11 @@ def test_a_kept_step_of_an_earlier_shape_forwards_to_the_latest():
         AFSMC(AFSMCGains(), ModelEstimator(P, knows_saturation=True)),
         _Own(AFSMCGains(), ModelEstimator(P, knows_saturation=True)),
     )
-    law.reset(1, 1e-3, ops.FLOAT)
-    own.reset(1, 1e-3, ops.FLOAT)
+    _reset(law, own)
+    assert specialise.install(law, ((1, 1),) * 6)
     first = law.step
     for args in _inputs(300, seed=2):
-        assert first(*args) == own.step(*args)
+        assert_array_equal(np.asarray(first(*_nested(args))), own.step(*_arrays(args)))
     spec = specialise.specialised(law)
     assert spec.paths <= 8 and law.step is spec.current
 
@@ -402,30 +440,36 @@ def test_an_opted_out_subclass_and_a_new_step_keep_their_own_step():
             return super().step(*args)
 
     for law in (_Own(AFSMCGains(), ModelEstimator(P)), Counting(AFSMCGains(), ModelEstimator(P))):
-        law.reset(1, 1e-3, ops.FLOAT)
+        _reset(law)
+        assert not specialise.install(law, ((1, 1),) * 6)
         assert "step" not in vars(law) and specialise.specialised(law) is None
-    # On arrays every law runs its own step.
+    # A reset puts every law back on its own step.
     law = AFSMC(AFSMCGains(), ModelEstimator(P))
-    law.reset(1, 1e-3, ops.FLOAT)
-    assert "step" in vars(law)
+    _reset(law)
+    assert specialise.install(law, ((1, 1),) * 6) and "step" in vars(law)
     law.reset(3, 1e-3, ops.NUMPY)
     assert "step" not in vars(law)
 
 
 def test_refresh_traces_the_new_constants_of_a_changed_plant():
     law, own = Oracle(SMCGains(), P), Oracle(SMCGains(), P)
-    law.reset(1, 1e-3, ops.FLOAT)
-    own.reset(1, 1e-3, ops.FLOAT)
-    specialise.remove(own)
+    _reset(law, own)
+    assert specialise.install(law, ((1, 1),) * 6)
     inputs = _inputs(100, seed=3)
     for args in inputs:
-        assert law.step(*args) == own.step(*args)
+        assert_array_equal(np.asarray(law.step(*_nested(args))), own.step(*_arrays(args)))
     heavy = P.scaled(1.4)
     for x in (law, own):
         x.on_plant_change(heavy)
     specialise.refresh(law)
     for args in inputs:
-        assert law.step(*args) == own.step(*args)
+        assert_array_equal(np.asarray(law.step(*_nested(args))), own.step(*_arrays(args)))
+    # The heavier arm's constants are in the traced step: it differs from the old one's.
+    old = Oracle(SMCGains(), P)
+    _reset(old)
+    assert any(
+        not np.array_equal(np.asarray(law.step(*_nested(a))), old.step(*_arrays(a))) for a in inputs
+    )
 
 
 # --- The array flavours ------------------------------------------------------------------
@@ -441,15 +485,16 @@ def test_numpy_flavour_differs_from_libm_only_in_the_last_bits():
         assert getattr(ops.NUMPY, name) is getattr(ops.ARRAY, name), name
 
 
-def test_the_network_is_the_same_on_floats_libm_arrays_and_numpy_arrays():
+def test_the_network_is_the_same_on_one_arm_a_libm_batch_and_a_numpy_batch():
     est = _network_estimator()
     rng = np.random.default_rng(4)
     th, om = rng.uniform(-2, 2, 300), rng.uniform(-4, 4, 300)
     fa, ga = est.fg(th, om, ops.ARRAY)
     fn, gn = est.fg(th, om, ops.NUMPY)
     for b in range(300):
-        f, g = est.fg(float(th[b]), float(om[b]), ops.FLOAT)
-        assert (fa[b], ga[b]) == (f, g)  # bit for bit
+        # One arm's (1, 1) numbers take the (B, n) form; the (B,) batch the one-joint form.
+        f, g = est.fg(_one(th[b]), _one(om[b]), ops.ARRAY)
+        assert (fa[b], ga[b]) == (f[0, 0], g[0, 0])  # bit for bit
     assert_allclose(fn, fa, rtol=1e-13, atol=1e-12)
     assert_allclose(gn, ga, rtol=1e-13, atol=1e-13)
     # The layer is the units' own numbers.
@@ -460,20 +505,21 @@ def test_the_network_is_the_same_on_floats_libm_arrays_and_numpy_arrays():
 
 
 @pytest.mark.parametrize("make", LAWS)
-def test_the_numpy_array_path_is_the_float_path_to_rounding_per_step(make):
-    # One step at a time from the same state: ops.NUMPY's law against the floats'. Over a
+def test_the_numpy_batch_is_one_arms_step_to_rounding_per_step(make):
+    # One step at a time from the same state: ops.NUMPY's law against one arm's. Over a
     # run the two part further where a sliding mode chatters (see tests/test_sweep.py).
     state = ("v_fa", "predicted", "saturated", "v_prev", "acc_f", "pred_f", "started")
-    single, batch = _law(make), _law(make)
-    single.reset(1, 1e-3, ops.FLOAT)
+    law, batch = _law(make), _law(make)
+    single = _OneArm(law)
     batch.reset(2, 1e-3, ops.NUMPY)
     for args in _inputs(300, seed=5):
         vs = single.step(*args)
         vb = batch.step(*[np.full(2, a) for a in args])
         assert_allclose(vb, vs, rtol=1e-12, atol=1e-9)
         for name in state:
-            if hasattr(single, name):
-                value = getattr(single, name)
+            if hasattr(law, name):
+                value = getattr(law, name)
+                value = value if isinstance(value, bool) else single.get(name)
                 setattr(
                     batch,
                     name,

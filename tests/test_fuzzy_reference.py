@@ -48,15 +48,18 @@ POINTS = [-2.5, -1.0, -0.7, -0.4, -0.25, -0.1, 0.0, 0.05, 0.25, 0.5, 0.8, 1.0, 2
 
 @pytest.mark.parametrize("e", POINTS)
 def test_mamdani_equals_scikit_fuzzy(reference, e):
-    assert fuzzy.mamdani(e, WIDTH, ops.FLOAT) == pytest.approx(reference(e), abs=2e-3)
+    assert fuzzy.mamdani(np.array([e]), WIDTH, ops.ARRAY)[0] == pytest.approx(
+        reference(e), abs=2e-3
+    )
 
 
 def test_the_default_inference_differs_from_mamdani_where_documented(reference):
-    diffs = [abs(fuzzy.infer(e, WIDTH, ops.FLOAT) - reference(e)) for e in POINTS]
+    ours = fuzzy.infer(np.array(POINTS), WIDTH, ops.ARRAY)
+    diffs = [abs(f - reference(e)) for f, e in zip(ours, POINTS, strict=True)]
     # Equal at 0 and beyond the width; apart in between, by at most about 0.06.
     for e, d in zip(POINTS, diffs, strict=True):
         if e == 0.0 or abs(e) >= WIDTH:
             assert d < 2e-3, e
     assert 0.02 < max(diffs) < 0.07
-    assert fuzzy.infer(0.25, WIDTH, ops.FLOAT) == pytest.approx(0.25)
+    assert fuzzy.infer(np.array([0.25]), WIDTH, ops.ARRAY)[0] == pytest.approx(0.25)
     assert reference(0.25) == pytest.approx(0.289, abs=1e-3)

@@ -159,10 +159,10 @@ def test_predict_and_the_estimator_agree_on_b_by_n_states():
     with pytest.raises(ValueError, match=r"shape \(B, 3\)"):
         est.fg(q[:, :2], qd[:, :2], ops.ARRAY)
     with pytest.raises(ValueError, match="3 joints"):
-        est.fg(0.1, 0.2, ops.FLOAT)
+        est.fg(np.array([0.1]), np.array([0.2]), ops.ARRAY)
 
 
-def test_one_joint_on_b_by_1_arrays_is_the_float_path_bit_for_bit():
+def test_one_joint_on_b_by_1_arrays_is_the_one_joint_form_bit_for_bit():
     rng = np.random.default_rng(5)
     arch = Architecture(hidden=6)
     net = Network(
@@ -172,10 +172,11 @@ def test_one_joint_on_b_by_1_arrays_is_the_float_path_bit_for_bit():
     q, qd, v = states(rng, 50, 1)
     f, g = est.fg(q, qd, ops.ARRAY)
     p = est.phi(q, qd, v, ops.ARRAY)
-    for k in range(50):
-        ff, gf = est.fg(float(q[k, 0]), float(qd[k, 0]), ops.FLOAT)
-        assert (f[k, 0], g[k, 0]) == (ff, gf)
-        assert p[k, 0] == est.phi(float(q[k, 0]), float(qd[k, 0]), float(v[k, 0]), ops.FLOAT)
+    # The (B, n) form against the one-joint form's loop over the units, on (B,) arrays.
+    ff, gf = est.fg(q[:, 0], qd[:, 0], ops.ARRAY)
+    assert_array_equal(f[:, 0], ff)
+    assert_array_equal(g[:, 0], gf)
+    assert_array_equal(p[:, 0], est.phi(q[:, 0], qd[:, 0], v[:, 0], ops.ARRAY))
     # numpy's flavour gives the (B,) form's bits on (B, 1).
     fn, gn = est.fg(q[:, 0], qd[:, 0], ops.NUMPY)
     f2, g2 = est.fg(q, qd, ops.NUMPY)
@@ -198,7 +199,9 @@ def test_the_shipped_single_hinge_weights_give_the_same_numbers():
         (22.312192488504834, 2.3440152465254154, 0.0),
     ]
     for (th, om, v), w in zip(pinned, want, strict=True):
-        assert (*est.fg(th, om, ops.FLOAT), est.phi(th, om, v, ops.FLOAT)) == w
+        one = [np.full((1, 1), x) for x in (th, om, v)]
+        got = (*est.fg(one[0], one[1], ops.ARRAY), est.phi(*one, ops.ARRAY))
+        assert tuple(float(x[0, 0]) for x in got) == w
     q = np.array([[s[0]] for s in pinned])
     qd = np.array([[s[1]] for s in pinned])
     f, g = est.fg(q, qd, ops.ARRAY)

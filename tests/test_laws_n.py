@@ -65,11 +65,6 @@ def test_the_batch_oracle_of_different_arms_on_b_by_1_arrays_is_the_b_run():
         assert_array_equal(column.step(*(a[:, None] for a in args))[:, 0], flat.step(*args))
 
 
-def test_the_float_path_refuses_several_hinges():
-    with pytest.raises(ValueError, match="one arm of one hinge, got 1 arms of 3 hinges"):
-        PD(PDGains()).reset((1, 3), 1e-3, ops.FLOAT)
-
-
 # --- The rigid-body model ------------------------------------------------------------
 
 

@@ -70,10 +70,10 @@ class Run:
         return float(np.sum(np.abs(self.error)) * DT)
 
 
-
 def _one(x):
     """One arm's (1, 1) number, as the MPC takes it."""
     return np.full((1, 1), float(x))
+
 
 def closed_loop(law, model: mujoco.MjModel, duration: float, gear: float = 1.0) -> Run:
     """The law in MuJoCo between steps, one tick per 1 ms step, from x(0) = [pi/20, 0].

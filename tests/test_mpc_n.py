@@ -135,4 +135,4 @@ def test_reset_refuses_a_batch_or_another_arm(random_three):
     with pytest.raises(ValueError, match="one arm of its model's 3 joint"):
         law.reset((1, 2), 0.01, ops.ARRAY)
     with pytest.raises(ValueError, match="one arm of its model's 3 joint"):
-        law.reset(1, 0.01, ops.FLOAT)
+        law.reset(1, 0.01, ops.ARRAY)

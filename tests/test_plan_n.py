@@ -202,7 +202,7 @@ class _OneJoint:
 def test_reset_refuses_a_batch_or_another_arm(two_link):
     sc, models = two_link
     law = factory.build("afsmc_plan", sc, models)
-    for shape, o in (((4, 2), ops.ARRAY), ((1, 3), ops.ARRAY), (1, ops.FLOAT)):
+    for shape, o in (((4, 2), ops.ARRAY), ((1, 3), ops.ARRAY), (1, ops.ARRAY)):
         with pytest.raises(ValueError, match="of its network's 2 hinges on \\(1, n\\) arrays"):
             law.reset(shape, 0.001, o)
 

@@ -78,13 +78,13 @@ def test_noise_is_each_arms_own_stream():
 
 
 def test_the_sensor_differences_the_measured_velocity():
-    noise = np.array([[0.1], [-0.2], [0.05]])
-    s = Sensor(noise, dt=0.01, scalar=True)
-    om0, acc0 = s.measure(0, 1.0, 99.0)
-    om1, acc1 = s.measure(1, 1.5, 99.0)
-    om2, acc2 = s.measure(2, 1.5, 99.0)
-    assert (om0, acc0) == (1.1, 0.0)  # no previous measurement: no acceleration yet
-    assert om1 == 1.3 and acc1 == pytest.approx((1.3 - 1.1) / 0.01)
-    assert om2 == 1.55 and acc2 == pytest.approx((1.55 - 1.3) / 0.01)
-    clean = Sensor(None, dt=0.01, scalar=True)
+    noise = np.array([[0.1], [-0.2], [0.05]])  # (ticks, B) of one arm
+    s = Sensor(noise, dt=0.01)
+    om0, acc0 = s.measure(0, np.array([1.0]), np.array([99.0]))
+    om1, acc1 = s.measure(1, np.array([1.5]), np.array([99.0]))
+    om2, acc2 = s.measure(2, np.array([1.5]), np.array([99.0]))
+    assert (om0[0], acc0[0]) == (1.1, 0.0)  # no previous measurement: no acceleration yet
+    assert om1[0] == 1.3 and acc1[0] == pytest.approx((1.3 - 1.1) / 0.01)
+    assert om2[0] == 1.55 and acc2[0] == pytest.approx((1.55 - 1.3) / 0.01)
+    clean = Sensor(None, dt=0.01)
     assert clean.measure(3, 2.0, 4.0) == (2.0, 4.0)  # the simulator's own, untouched

@@ -1,6 +1,6 @@
-"""The generated step of one n-hinge arm (`specialise.install_arrays`): the same bits as
-the law's own step on `ops.ARRAY`, in the loop for every law on the two- and seven-link
-arms, and alone on inputs that saturate."""
+"""The generated step of one arm (`specialise.install`): the same bits as the law's own
+step on `ops.ARRAY`, in the loop for every law on the single hinge and the two- and
+seven-link arms, and alone on inputs that saturate."""
 
 from __future__ import annotations
 
@@ -19,23 +19,30 @@ from arm_control.resources import SCENARIOS_DIR
 
 #: The laws of the ladder on n hinges.
 LAWS = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc", "oracle")
-#: The laws whose step traces on arrays (the oracle's coupled solve does not: it keeps
-#: its own step).
+#: The laws whose step traces on n > 1 hinges (the oracle's coupled solve does not: it
+#: keeps its own step); on one hinge every law's does.
 TRACED = ("pd", "smc", "nnsmc_no_de", "nnsmc", "afsmc")
+
+
+def _traced(n):
+    return LAWS if n == 1 else TRACED
+
+
 CHANNELS = ("t", "theta", "omega", "v", "u", "s", "v_fa", "f_hat", "g_hat")
 
 
 def _scenario(n, **extra):
-    sc = scenario.load(SCENARIOS_DIR / {2: "two_link.toml", 7: "seven_link.toml"}[n])
+    files = {1: None, 2: SCENARIOS_DIR / "two_link.toml", 7: SCENARIOS_DIR / "seven_link.toml"}
+    sc = scenario.load(files[n])
     return sc.replace(run={"duration": 0.4}, **extra)
 
 
 def _generic(monkeypatch):
     # The loop as it runs a law that does not opt in: the law's own step on (1, n) arrays.
-    monkeypatch.setattr(specialise, "install_arrays", lambda law, shapes: False)
+    monkeypatch.setattr(specialise, "install", lambda law, shapes: False)
 
 
-@pytest.mark.parametrize("n", [2, 7])
+@pytest.mark.parametrize("n", [1, 2, 7])
 @pytest.mark.parametrize("name", LAWS)
 def test_a_generated_step_gives_the_bits_of_the_laws_own_step_in_the_loop(n, name, monkeypatch):
     # A step disturbance, velocity noise and a payload that retraces the step mid-run.
@@ -49,7 +56,7 @@ def test_a_generated_step_gives_the_bits_of_the_laws_own_step_in_the_loop(n, nam
     fast_law = factory.build(name, sc, models)
     fast = core.simulate(sc, fast_law)
     spec = specialise.specialised(fast_law)
-    assert (spec is not None and not spec.failed) == (name in TRACED)
+    assert (spec is not None and not spec.failed) == (name in _traced(n))
     with monkeypatch.context() as m:
         _generic(m)
         slow = core.simulate(sc, factory.build(name, sc, models))
@@ -62,10 +69,10 @@ def test_a_generated_step_gives_the_bits_of_the_laws_own_step_in_the_loop(n, nam
         assert isinstance(getattr(fast_law, attr), np.ndarray)
 
 
-@pytest.mark.parametrize("n", [2, 7])
+@pytest.mark.parametrize("n", [1, 2, 7])
 def test_a_generated_step_of_a_plain_run_is_the_generic_one(n, monkeypatch):
     sc = _scenario(n)
-    for name in TRACED:
+    for name in _traced(n):
         models = factory.Models.load(sc, [name])
         fast = core.simulate(sc, factory.build(name, sc, models))
         with monkeypatch.context() as m:
@@ -87,7 +94,7 @@ def test_the_generated_step_alone_follows_saturating_inputs_bit_for_bit(name):
     generic, fast = (factory.build(name, sc, models) for _ in range(2))
     generic.reset((1, n), sc.run.control_dt, ops.ARRAY)
     fast.reset((1, n), sc.run.control_dt, ops.ARRAY)
-    assert specialise.install_arrays(fast, ((1, n),) * 6)
+    assert specialise.install(fast, ((1, n),) * 6)
     rng = np.random.default_rng(3)
     for _ in range(120):
         x = [rng.uniform(-4.0, 4.0, (1, n)) for _ in range(6)]
@@ -105,7 +112,7 @@ def test_a_law_whose_step_cannot_be_traced_keeps_its_own_step():
     models = factory.Models.load(sc, ["oracle"])
     law = factory.build("oracle", sc, models)
     law.reset((1, 2), sc.run.control_dt, ops.ARRAY)
-    assert not specialise.install_arrays(law, ((1, 2),) * 6)
+    assert not specialise.install(law, ((1, 2),) * 6)
     assert specialise.specialised(law) is None and "step" not in vars(law)
 
 
@@ -122,7 +129,7 @@ class _Ratio(Law):
 def test_a_division_by_zero_gives_numpys_result_as_the_laws_own_step():
     law = _Ratio()
     law.reset((1, 2), 0.01, ops.ARRAY)
-    assert specialise.install_arrays(law, ((1, 2),) * 6)
+    assert specialise.install(law, ((1, 2),) * 6)
     zero = ((0.0, 0.0),)
     assert np.array_equal(
         np.asarray(law.step(((3.0, 1.0),), ((2.0, 4.0),), *[zero] * 4)), [[1.5, 0.25]]

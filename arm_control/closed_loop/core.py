@@ -15,12 +15,11 @@ k = 0 .. ticks - 1 at t_k = k control_dt. At each tick, for every engine alike:
    lost arm (`LOST_RULE`: the tracking error beyond pi rad at one joint for 0.5 s) is
    diverged too, its run cut at the tick that broke the rule, found from the record once
    the run is over (it costs the loop nothing).
-3. The law's step, on floats for one single-hinge arm and on (B, n) arrays otherwise (a
-   batch, or one arm of n > 1 hinges as a batch of one): the same code (on floats, a step
-   generated from it, `control.specialise`; on arrays, `ops.NUMPY` by default for a batch
-   or `ops.ARRAY` for the float path's bits, `control.ops`; one n-hinge arm runs on
-   `ops.ARRAY`, through a step generated from the law's over the (1, n) arrays' entries
-   where the law's step traces, `specialise.install_arrays`, with the same bits).
+3. The law's step, on (B, n) arrays: a batch of B arms, or one arm as a batch of one (a
+   single hinge is n = 1). The same code everywhere (`control.ops`): `ops.NUMPY` by
+   default for a batch, `ops.ARRAY` for libm's bits; one arm runs on `ops.ARRAY`, through a
+   step generated from the law's own over its (1, n) numbers' entries where the law's step
+   traces (`specialise.install`), with the same bits.
 4. The zero-order hold: the command is held over the tick's physics steps, each with its
    own disturbance torque.
 5. The record: u is the joint torque applied over the tick (actuator force x gear, after
@@ -341,7 +340,7 @@ def make_control(
     tuples: bool = False,
     one_arm_rows: bool = False,
 ) -> Callable[[int, float, Any, Any, Any], Any]:
-    """The body of every tick, for floats and for arrays alike (see the module docstring).
+    """The body of every tick, for a batch and for one arm alike (see the module docstring).
 
     `gear` (joint torque per unit of ctrl, N m; (n,) for n hinges) sets the command limit
     MAX_CTRL x gear. With `tuples` (one arm of n hinges whose law runs a generated step on
@@ -360,7 +359,7 @@ def make_control(
     if one_arm_rows and np.ndim(xd) == 1:
         # One hinge as one arm of n = 1: each tick's reference a (1, 1) row.
         xd, xd_dot, xd_ddot = (np.asarray(r, np.float64)[:, None] for r in (xd, xd_dot, xd_ddot))
-    if not o.scalar and np.ndim(xd) == 2:
+    if np.ndim(xd) == 2:
         # n hinges: each tick's reference as a (1, n) row, the shape of one arm's states,
         # for which numpy's elementwise operations cost half of a broadcast (n,) row's.
         xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
@@ -369,13 +368,12 @@ def make_control(
                 xd, xd_dot, xd_ddot = (
                     list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
                 )
-    measure = sensor_of(plan_, tuples, o.scalar)
+    measure = sensor_of(plan_, tuples)
     if tuples:
         return _one_arm_control(law, record, measure, health, xd, xd_dot, xd_ddot, gear)
     all_ = o.all
     limit_theta = DIVERGED_ANGLE
     limit_v = MAX_CTRL * np.abs(gear) if np.ndim(gear) else MAX_CTRL * abs(gear)
-    scalar = o.scalar
     theta_within = _within(limit_theta, health.n == 1)
     v_within = _within(limit_v, health.n == 1)
 
@@ -383,7 +381,7 @@ def make_control(
         if measure is not None:
             omega, acc = measure(k, omega, acc)
         # False for NaN too.
-        ok = abs(theta) <= limit_theta if scalar else theta_within(theta)
+        ok = theta_within(theta)
         if ok is not True and not all_(ok):
             if health.kill(np.logical_not(ok), k, THETA_RULE):
                 return None
@@ -392,7 +390,7 @@ def make_control(
         # Looked up at every tick: on floats the law's generated step replaces itself as
         # it grows (`control.specialise`).
         v = law.step(theta, omega, acc, xd[k], xd_dot[k], xd_ddot[k])
-        ok = abs(v) <= limit_v if scalar else v_within(v)
+        ok = v_within(v)
         if ok is not True and not all_(ok):
             if health.kill(np.logical_not(ok), k, COMMAND_RULE):
                 return None
@@ -405,13 +403,13 @@ def make_control(
     return control
 
 
-def sensor_of(plan_: Plan, tuples: bool, scalar: bool = False) -> Callable[..., Any] | None:
+def sensor_of(plan_: Plan, tuples: bool) -> Callable[..., Any] | None:
     """The plan's noisy measurement of (omega, acc) at tick k, or None without noise; on
     one arm's nested tuples (`tuples`) it returns arrays."""
     noise = plan_.noise
-    if noise is not None and not scalar and noise.ndim == 2:
-        noise = noise[:, :, None]  # one hinge on arrays: (ticks, B, 1)
-    sensor = Sensor(noise, plan_.dt, scalar)
+    if noise is not None and noise.ndim == 2:
+        noise = noise[:, :, None]  # one hinge: (ticks, B, 1)
+    sensor = Sensor(noise, plan_.dt)
     if not sensor.noisy:
         return None
     noisy = sensor.measure
@@ -624,9 +622,9 @@ def simulate(
 ) -> Trace:
     """Run `law` on the scenario's plant (MuJoCo or analytic) for the scenario's duration.
 
-    On the MuJoCo arm the law runs inside MuJoCo's control callback, on Python floats for
-    one hinge and on (1, n) arrays for n (`ops.ARRAY`: each arm's bits; a step generated
-    from the law's over the arrays' entries where it traces). A run
+    On the MuJoCo arm the law runs inside MuJoCo's control callback, on the arm's (1, n)
+    numbers, one hinge too (`ops.ARRAY`: each arm's bits; a step generated from the law's
+    over the arrays' entries where it traces). A run
     that breaks a divergence rule stops there with status "diverged"; the trace holds every
     tick simulated until then.
 
@@ -661,7 +659,7 @@ def simulate(
     shape: Any
     o, shape = ARRAY, (1, n)
     law.reset(shape, p.dt, o)
-    tuples = specialise.install_arrays(law, ((1, n),) * 6)
+    tuples = specialise.install(law, ((1, n),) * 6)
     rec = RowRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
     control = make_control(
         p, law, o, health, rec.record, np.asarray(scenario.arm.gears), tuples, True
@@ -779,8 +777,6 @@ def run_batch(
     p = plan(scenario, arms, channels=8 if full else 4)
     health = Health(B, p.ticks)
     rec = ArrayRecorder(p.ticks, B, full, n)
-    if ops.scalar:
-        raise ValueError("run_batch runs on array ops (ops.NUMPY or ops.ARRAY)")
     law.reset((B, n), p.dt, ops)
     gear = scenario.arm.gear if n == 1 else scenario.arm.gears
     control = make_control(p, law, ops, health, rec.record, gear)

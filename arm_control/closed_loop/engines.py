@@ -27,7 +27,7 @@ import numpy as np
 
 from arm_control import interrupts
 from arm_control.closed_loop.arms import Arms, Plan
-from arm_control.control.ops import FLOAT
+from arm_control.control.ops import ARRAY
 from arm_control.errors import OptionError
 from arm_control.plant.analytic import AnalyticArm
 from arm_control.plant.mujoco_arm import MujocoArm, scale_bodies, scale_links
@@ -128,8 +128,7 @@ def own_plant(scenario: Scenario, arms: Arms) -> Plant:
 
 
 class MujocoSingle:
-    """One MuJoCo arm, its law run inside MuJoCo's control callback on Python floats (one
-    hinge) or on (1, n) arrays (n hinges).
+    """One MuJoCo arm, its law run inside MuJoCo's control callback on its (1, n) numbers.
 
     The law updates exactly once per tick: never at the other physics steps of the tick,
     and never at the extra stages of RK4, which call the callback again. Two ways:
@@ -141,11 +140,10 @@ class MujocoSingle:
       step, and the callback disarms itself when it runs.
 
     The callback is installed as a C function pointer (ctypes), which MuJoCo calls at
-    less than half the cost of a Python callable, and reads and writes MjData through
-    memoryviews, a fraction of the cost of numpy's scalar indexing (n hinges: numpy's
-    arrays at the hinges' addresses, or, for a law with a generated step on arrays, the
-    hinges' floats through memoryviews as (1, n) nested tuples; MuJoCo's clock read from
-    MjData). An exception cannot
+    less than half the cost of a Python callable. For a law with a generated step it reads
+    and writes MjData through memoryviews, a fraction of the cost of numpy's scalar
+    indexing, and hands the law the hinges' floats as (1, n) nested tuples; for a law on
+    its own step, numpy's arrays at the hinges' addresses. An exception cannot
     cross a ctypes callback: the callback keeps the first one (a law's error, Ctrl-C, or
     the end of every arm's run), saves the arm's state, and does nothing more; once
     `mj_step` returns, the state is put back and the exception raised.
@@ -191,7 +189,7 @@ class MujocoSingle:
         self.bad_at_start = False
 
     def _callback(self, chunked: bool) -> Any:
-        """The control callback: the law on Python floats (one hinge) or on (1, n) arrays.
+        """The control callback: the law on the arm's (1, n) numbers.
 
         `chunked`: every call is the first (and only) physics step of tick k, whose
         disturbance it applies; otherwise the loop arms the callback per tick and applies the
@@ -219,9 +217,9 @@ class MujocoSingle:
         # 0), is it read.
         read_clock = not chunked or self.joints > 1
         clock, h, q0 = self.clock, arm.timestep, float(m.qpos0[arm.qpos_adrs[0]])
-        # n hinges whose law runs a generated step on arrays (`specialise.install_arrays`):
-        # the states go to it as (1, n) nested tuples of floats read through memoryviews,
-        # and its command comes back so, without a numpy call per quantity.
+        # A law that runs a generated step (`specialise.install`): the states go to it as
+        # (1, n) nested tuples of floats read through memoryviews, and its command comes
+        # back so, without a numpy call per quantity.
         tuples = bool(getattr(self.rec, "tuples", False))
         get_q, get_v = _tuple_getter(arm.qpos_adrs), _tuple_getter(arm.dofs)
         mv_q, mv_v, mv_acc, mv_ctrl, mv_torque, mv_qfrc = (
@@ -419,7 +417,7 @@ class AnalyticStepper:
         umax = plant.params.umax
         theta, omega, acc = self.theta, self.omega, self.acc
         h, n_sub, dt = p.h, p.n_sub, p.dt
-        clip = FLOAT.clip
+        clip = ARRAY.clip
         u_rec = self.rec.u
         # The law runs on one arm of one hinge: (1, 1) nested tuples for a generated step,
         # (1, 1) arrays for its own.
@@ -430,7 +428,7 @@ class AnalyticStepper:
                 v = self.control(k, k * dt, row(theta), row(omega), row(acc))
                 if v is None:
                     return k
-                u = saturate(float(v[0][0]), umax, clip)
+                u = float(saturate(float(v[0][0]), umax, clip))
                 u_rec[k] = u
                 for j in range(n_sub):
                     tq = 0.0 if tau is None else tau[k * n_sub + j]

@@ -18,10 +18,11 @@ from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain, s
 class Estimator(Protocol):
     """What a model-based law needs: q_ddot_hat = f_hat + G (v + phi_hat)  (eq. 9).
 
-    The states q, qd are floats for one single-hinge arm on `ops.FLOAT`, else (B, n)
-    arrays (the joint axis last; (B,) for a single hinge works too). The decentralised
-    law reads g_hat, the diagonal of the input matrix G; the coupled one G itself
-    (`CoupledEstimator`). Every method takes the number flavour `o` of the run.
+    The states q, qd are (B, n) arrays (the joint axis last; (B,) for a single hinge
+    works too), or one joint's casadi symbols on `ops.symbolic()` (the MPC's problem).
+    The decentralised law reads g_hat, the diagonal of the input matrix G; the coupled
+    one G itself (`CoupledEstimator`). Every method takes the number flavour `o` of the
+    run.
     """
 
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:

@@ -84,10 +84,8 @@ def mamdani(e: Any, width: float, o: Ops = ARRAY) -> Any:
     It is a smooth sign function in [-1, 1] like `infer`, but not the same one: at
     e = width / 4 it gives 0.289 where `infer` gives 0.25.
 
-    Defined once, on arrays; a float goes through the same code as an array of one.
+    Defined once, on arrays.
     """
-    if o.scalar:
-        return float(_mamdani_array(np.array([e]), width)[0])
     return _mamdani_array(e, width)
 
 

@@ -21,15 +21,15 @@ Shape = int | tuple[int, int]
 class Law:
     """A controller: `reset(n, dt, ops)` once per run, then `step(...)` once per control tick.
 
-    A law never touches MjData: state in, command out. `ops` says what the numbers are:
-    `ops.FLOAT` for one single-hinge arm on Python floats (MuJoCo's control callback),
-    `ops.NUMPY` or `ops.ARRAY` for B arms of n hinges on (B, n) arrays (the joint axis
-    last; `n` given to `reset` as the shape (B, n)); the step is written once against
-    `ops`, elementwise over arms and joints, and serves all. A law given an int B on
-    arrays runs on (B,) arrays, the same arithmetic. On floats a law with
-    `specialise = True` runs a step generated from its own at reset
-    (`control.specialise`), which replaces itself as it grows: call `law.step` afresh at
-    each tick rather than keeping it.
+    A law never touches MjData: state in, command out. Its numbers are arrays of shape
+    (B, n), B arms of n hinges (the joint axis last; `n` given to `reset` as the shape
+    (B, n)), on `ops.ARRAY` (libm's transcendentals) or `ops.NUMPY` (numpy's): one arm is
+    a batch of one and one hinge is n = 1. The step is written once against `ops`,
+    elementwise over arms and joints, and serves every shape. A law given an int B runs on
+    (B,) arrays, the same arithmetic. One arm's loop (`closed_loop.core.simulate`) runs a
+    law with `specialise = True` through a step generated from its own (`control.specialise`),
+    which replaces itself as it grows: call `law.step` afresh at each tick rather than
+    keeping it.
 
     A law with `gains` reads them in its step as `joint_gains`, set at reset: the gains
     resolved against the arm's hinges (`joint_gains`).
@@ -39,27 +39,22 @@ class Law:
 
     Attributes:
         name: the law's name in tables and recordings.
-        n: the number of arms of the run (1 on floats).
-        joints: the number of hinges of each arm (1 on floats).
-        shape: the shape of the run's numbers: 1 on floats, (B, n) or B on arrays.
+        n: the number of arms of the run.
+        joints: the number of hinges of each arm.
+        shape: the shape of the run's numbers: (B, n), or B.
         dt: the control interval, s.
         ops: the number flavour of the run.
     """
 
     name = "law"
     ops: ops_mod.Ops = ops_mod.ARRAY
-    #: Whether one arm (on floats, or on (1, n) arrays in `simulate`) runs a step generated
-    #: from this class's `step` (`specialise`).
+    #: Whether one arm runs a step generated from this class's `step` (`specialise`).
     specialise = False
 
     def reset(self, n: Any, dt: float, ops: ops_mod.Ops = ops_mod.ARRAY) -> None:
-        """Start a run at control interval `dt` (s), on `ops`' numbers: `n` arms (an int),
-        or on arrays a shape (B, joints), B arms of `joints` hinges."""
+        """Start a run at control interval `dt` (s), on `ops`' arrays: the shape (B, joints),
+        B arms of `joints` hinges, or an int B (B arms of one hinge, on (B,) arrays)."""
         arms, joints = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
-        if ops.scalar and (arms, joints) != (1, 1):
-            raise ValueError(
-                f"the float path runs one arm of one hinge, got {arms} arms of {joints} hinges"
-            )
         checks.number(dt, "dt", above=0)
         self.n, self.joints, self.shape, self.dt, self.ops = arms, joints, n, dt, ops
         gains = getattr(self, "gains", None)
@@ -67,12 +62,8 @@ class Law:
             self.joint_gains = joint_gains(gains, joints)
         nan = ops.full(n, math.nan)
         self.s = self.v_fa = self.f_hat = self.g_hat = nan
-        # On floats a law that opts in runs a step generated from its own (see
-        # `specialise`); on arrays, and for the others, its own step serves.
-        if ops.scalar:
-            specialise_mod.install(self)
-        else:
-            specialise_mod.remove(self)
+        # A generated step of an earlier run goes; one arm's loop installs its own.
+        specialise_mod.remove(self)
 
     def step(self, theta: Any, omega: Any, acc: Any, xd: Any, xd_dot: Any, xd_ddot: Any) -> Any:
         """The command v, N m at the joint, from the measurements and the reference.
@@ -85,7 +76,7 @@ class Law:
             xd, xd_dot, xd_ddot: the reference and its derivatives at this tick.
 
         Returns:
-            v, N m: a float on `ops.FLOAT`, (B, n) on `ops.ARRAY` (the inputs' shape).
+            v, N m, in the inputs' shape.
         """
         raise NotImplementedError
 
@@ -96,8 +87,8 @@ class Law:
 def joint_gains(gains: G, n: int) -> G:
     """`gains` as a law on n hinges reads them: each per-joint field (the class's
     PER_JOINT) that holds a tuple of n becomes an (n,) array in dof order, which
-    broadcasts over the (B, n) numbers of a step, or a float on one hinge (so that the
-    single hinge's float path reads plain floats); a field of one number stays that number.
+    broadcasts over the (B, n) numbers of a step, or a float on one hinge (a constant of
+    a generated step, as a field of one number is); a field of one number stays that number.
     The gains themselves when nothing changes.
 
     Raises:

@@ -1,17 +1,18 @@
-"""The few operations the laws use, in three flavours: Python floats, and (B,) arrays two ways.
+"""The few operations the laws use, on (B, n) arrays two ways (and on casadi symbols).
 
-Every law, estimator and the fuzzy map is written once against this interface. `FLOAT`
-runs one arm on Python floats, several times faster than numpy on one element inside
-MuJoCo's 1 kHz control callback; `ARRAY` and `NUMPY` run B arms on numpy arrays of
-shape (B, n), n hinges each (or (B,)): every operation is elementwise, so the joint axis
-changes nothing of an entry's arithmetic and a (B, 1) run has the bits of a (B,) one.
+Every law, estimator and the fuzzy map is written once against this interface. `ARRAY`
+and `NUMPY` run B arms on numpy arrays of shape (B, n), n hinges each (or (B,)): one arm
+is B = 1 and one hinge n = 1. Every operation is elementwise, so the joint axis changes
+nothing of an entry's arithmetic and a (B, 1) run has the bits of a (B,) one. One arm's
+loop runs a law through a step generated from its own on `ARRAY` (`control.specialise`),
+Python floats entry by entry with `ARRAY`'s bits.
 Each operation is an attribute of the flavour's instance (not a method), so
 that a law reads it as cheaply as a local.
 
 The two array flavours differ only in their transcendental functions (tanh, erf, cos):
 
-- `ARRAY` takes libm's, which `math` uses, entry by entry (`libm`): bit for bit the float
-  path, at about 100 us for 256 entries. A batch run on it gives each arm's single-arm
+- `ARRAY` takes libm's, which `math` uses, entry by entry (`libm`): bit for bit one arm's
+  generated step, at about 100 us for 256 entries. A batch run on it gives each arm's single-arm
   trace exactly (tests/test_sweep.py checks this to 1e-9, in fact bit for bit).
 - `NUMPY` takes numpy's own tanh and cos and scipy's erf, about 2, 6 and 4 us for 256
   entries, and computes a layer of tanh units as one (H, B) array (its heads summed unit
@@ -21,8 +22,8 @@ The two array flavours differ only in their transcendental functions (tanh, erf,
   Batches run on it by default (`closed_loop.core.run_batch`: the sweeps and the episode
   statistics).
 
-How far `NUMPY` drifts from the float path, measured: a batch on it against `simulate`
-of each arm alone (the float path, which is libm's), every batched law, 3 to 4 arms each.
+How far `NUMPY` drifts from `ARRAY`, measured: a batch on it against `simulate` of each
+arm alone (libm's), every batched law, 3 to 4 arms each.
 A last-bit difference of tanh or erf enters at the first tick; a sliding mode that
 chatters, switching erf(s / eps) on a thin layer, amplifies it into another switching
 sequence, while a smooth one damps it:
@@ -76,40 +77,12 @@ def libm(fn: Callable[[float], float]) -> Callable[[Any], np.ndarray]:
     return apply
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
-
-
-def _where(cond: Any, a: Any, b: Any) -> Any:
-    return a if cond else b
-
-
-def _maximum(a: float, b: float) -> float:
-    return a if a > b else b
-
-
-def _minimum(a: float, b: float) -> float:
-    return a if a < b else b
-
-
 def _external(fn: Callable[..., Any], *args: Any, floats: Any = None) -> Any:
     return fn(*args)
 
 
-def _full_float(n: Any, value: float) -> float:
-    return float(value)
-
-
-def _zeros_float(n: Any) -> float:
-    return 0.0
-
-
-def _falses_float(n: Any) -> bool:
-    return False
-
-
 class Weights(tuple):  # type: ignore[type-arg]
-    """Per-unit weights of a layer: a tuple of floats (what the float path reads) that also
+    """Per-unit weights of a layer: a tuple of floats (what `ARRAY` reads unit by unit) that also
     holds them as an (H, 1) column, `col` (what the batch path broadcasts)."""
 
     col: np.ndarray
@@ -157,7 +130,7 @@ def _numpy_weighted_sum(c: Any, w: Weights, z: np.ndarray) -> np.ndarray:
 
 
 def _array_clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
-    # min(max(x, lo), hi), as the float path's clip: a NaN stays NaN, and so does a -0.0.
+    # min(max(x, lo), hi): a NaN stays NaN, and so does a -0.0.
     return np.minimum(np.maximum(x, lo), hi)
 
 
@@ -183,33 +156,6 @@ def _zeros_array(n: Any) -> np.ndarray:
 
 def _falses_array(n: Any) -> np.ndarray:
     return np.zeros(n, dtype=bool)
-
-
-class _Float:
-    """One arm: Python floats in, Python floats out."""
-
-    scalar = True
-    name = "float"
-
-    def __init__(self) -> None:
-        self.erf: Callable[[Any], Any] = math.erf
-        self.tanh: Callable[[Any], Any] = math.tanh
-        self.cos: Callable[[Any], Any] = math.cos
-        self.abs: Callable[[Any], Any] = abs
-        self.clip: Callable[[Any, Any, Any], Any] = _clip
-        self.where: Callable[[Any, Any, Any], Any] = _where
-        self.maximum: Callable[[Any, Any], Any] = _maximum
-        self.minimum: Callable[[Any, Any], Any] = _minimum
-        self.any: Callable[[Any], bool] = bool
-        self.all: Callable[[Any], bool] = bool
-        self.full: Callable[[Any, float], Any] = _full_float
-        self.zeros: Callable[[Any], Any] = _zeros_float
-        self.falses: Callable[[Any], Any] = _falses_float
-        self.tanh_layer: Callable[..., Any] = tanh_layer_of(math.tanh)
-        self.weighted_sum: Callable[..., Any] = weighted_sum
-        # fn(*args): a computation outside the ops (MuJoCo's), on the flavour's numbers;
-        # a traced step calls it as one opaque function of its inputs' entries.
-        self.external: Callable[..., Any] = _external
 
 
 class _Array:
@@ -255,7 +201,7 @@ class _Array:
         return self.erf(x)
 
 
-#: How closely a run on `NUMPY` gives the float path's metrics (`closed_loop.metrics`),
+#: How closely a run on `NUMPY` gives `ARRAY`'s metrics (`closed_loop.metrics`),
 #: whatever the law and gains, chattering included: relative for the integrals, the
 #: errors after 1 s, max |u| and the control's total variation, absolute for the share of
 #: saturated ticks and for t_reach and t_settle (s). The measurements behind each bound
@@ -275,16 +221,15 @@ NUMPY_TOLERANCE = {
 #: The metrics of NUMPY_TOLERANCE held absolutely, not relatively.
 NUMPY_ABSOLUTE = ("saturation_fraction", "t_reach", "t_settle")
 #: Where no sliding mode chatters (the default gains, a trained network), NUMPY gives the
-#: float path's IAE to this (relative; measured 1e-15).
+#: IAE on `ARRAY` to this (relative; measured 1e-15).
 NUMPY_SMOOTH_RTOL = 1e-9
 
 
-FLOAT = _Float()
-#: B arms with libm's transcendentals: bit for bit the float path.
+#: B arms with libm's transcendentals: each arm's bits whatever the batch.
 ARRAY = _Array(exact=True)
 #: B arms with numpy's transcendentals: the fast batch (see the module docstring).
 NUMPY = _Array(exact=False)
-Ops = _Float | _Array
+Ops = _Array
 
 
 class _Symbolic:

@@ -1,49 +1,47 @@
-"""A law's float step as straight-line Python, generated from its one definition by tracing.
+"""A law's step on one arm as straight-line Python, generated from its one definition by tracing.
 
-Every law is written once over the ops layer (`control.ops`): the sliding surface, the
-estimator, the fuzzy map and the phi loop are functions that call one another, and on one
-arm's Python floats most of a tick's time goes to those calls rather than to the
-arithmetic. `install(law)` removes that overhead without writing the law a second time.
-The first call of the installed step runs the law's own `step` on traced numbers (`Sym`):
-each carries its float value, computed by the same Python operation as on a float, and
-the operation that produced it. The record of that run is written out as one Python
-function with no calls but the math functions, which then serves the later ticks:
+Every law is written once over the ops layer (`control.ops`), on arrays: the sliding
+surface, the estimator, the fuzzy map and the phi loop are functions that call one
+another, and on one arm's (1, n) numbers most of a tick's time goes to those calls and to
+numpy's per-call cost rather than to the arithmetic. `install(law, shapes)` removes that
+overhead without writing the law a second time. It runs the law's own step on `ops.ARRAY`
+once on numpy object arrays of traced numbers (`Sym`), entry by entry (`_TracedArrayOps`:
+libm's functions, and maximum, minimum and clip as numpy computes them on floats). Each
+traced number carries its float value, computed by the same Python operation as on a
+float, and the operation that produced it. The record of that run is written out as one
+Python function with no calls but the math functions, which then serves the later ticks:
 
 - arithmetic and comparisons are the same operations on the same operands in the same
   order, and tanh, erf, cos and abs the same functions, so the function returns the bits
-  the law's step returns; `ops.FLOAT`'s clip, where, maximum and minimum become their
-  conditional expressions. Only rewrites exact for every float are made: a repeated
-  operation on the same operands is computed once, x * 1.0, 1.0 * x, x / 1.0 and
-  x - 0.0 are x, a result nothing uses is dropped (unless its operation can raise), and
-  a result used once, just after, is computed where it is used;
-- a Python branch on a number (`if`, `and`, `o.all`, `o.any`) becomes an `if`; a branch
-  that no traced run took ends in `return miss(...)`, which traces that case (one more run
-  of the law's own step, on this tick's inputs, which gives this tick's result) and
-  writes the function anew with the new branch, up to MAX_PATHS branches;
+  the law's step returns; maximum, minimum and clip become their conditional expressions.
+  Only rewrites exact for every float are made: a repeated operation on the same operands
+  is computed once, x * 1.0, 1.0 * x, x / 1.0 and x - 0.0 are x, a result nothing uses is
+  dropped (unless its operation can raise), and a result used once, just after, is
+  computed where it is used;
+- a Python branch on a number (numpy turns each comparison of an entry into a bool, and
+  `o.all`, `o.any`) becomes an `if`; a branch that no traced run took ends in
+  `return miss(...)`, which traces that case (one more run of the law's own step, on this
+  tick's inputs, which gives this tick's result) and writes the function anew with the new
+  branch, up to MAX_PATHS branches;
 - the attributes that the step writes (its state and telemetry) are read from the law
   and written back to it at the end of the step; every other attribute is a constant of
   the run (gains, the estimator's weights, dt), passed into the function as a value, so
-  that one compiled function (cached by its source) serves every law of the same shape.
+  that one compiled function (cached by its source) serves every law of the same shape;
+- a computation outside the ops (MuJoCo's rigid-body model, `ops.external`) is one opaque
+  call on the entries' floats.
+
+The generated function takes the (1, n) inputs as arrays or nested tuples of floats, keeps
+the law's array state as nested tuples between ticks (`settle` makes them arrays again),
+and returns the command as nested tuples. Where Python's floats raise and numpy's do not
+(a division by zero), the tick runs the law's own step.
 
 The constants are those of the law when it was traced: a law whose configuration changes
 mid-run must be traced again (`refresh`), which the loop does after `Law.on_plant_change`.
-A step the tracer cannot follow (a number turned into an int or an array, an unsupported
-operation, `super()` on the law) raises inside the trace, and the law then keeps its own
-step. A law opts in with `specialise = True` on the class that defines its step (a
-subclass may set it False again); `tests/test_control.py` runs each opted-in law both
-ways on the same inputs and asserts the same bits.
-
-One arm of n hinges (`install_arrays`, which `closed_loop.core.simulate` uses): the law's
-step on `ops.ARRAY` runs once on numpy object arrays of traced numbers, entry by entry
-(`_TracedArrayOps`: libm's functions, and maximum, minimum and clip as numpy computes them
-on floats; numpy turns each comparison of an entry into a bool, a branch here). The
-generated function takes the (1, n) inputs as arrays or nested tuples of floats, keeps the
-law's array state as nested tuples between ticks (`settle` makes them arrays again), and
-returns the command as nested tuples, with the bits of the law's own step on `ops.ARRAY`;
-a computation outside the ops (MuJoCo's rigid-body model, `ops.external`) is one opaque
-call on the entries' floats. Where Python's floats raise and numpy's do not (a division by
-zero), the tick runs the law's own step. `tests/test_specialise_n.py` holds every law's
-trace on the two- and seven-link arms to the generic path's bits.
+A step the tracer cannot follow (a number turned into an int, an unsupported operation,
+`super()` on the law) raises inside the trace, and the law then keeps its own step. A law
+opts in with `specialise = True` on the class that defines its step (a subclass may set it
+False again); `tests/test_specialise_n.py` holds every law's trace on one, two and seven
+hinges to the bits of its own step.
 """
 
 from __future__ import annotations
@@ -248,9 +246,8 @@ class _Consts:
 class _Tracer:
     """One run of a law's step on traced numbers: the events it produced, in order."""
 
-    def __init__(self, consts: _Consts, arrays: bool = False):
+    def __init__(self, consts: _Consts):
         self.consts = consts
-        self.arrays = arrays  # one arm's (1, n) arrays, not floats
         self.events: list[Event] = []
         self.count = 0
         self.seen: dict[tuple[str, tuple[str, ...]], Sym] = {}
@@ -294,7 +291,7 @@ class _Tracer:
         return self.node(fn(x.v), f"{name}({{0}})", (x.n,), (True,))
 
     def load(self, attr: str, value: Any) -> Any:
-        if self.arrays and isinstance(value, np.ndarray | tuple):
+        if isinstance(value, np.ndarray | tuple):
             # One arm's state on arrays, an array of traced numbers, one per entry.
             values = np.asarray(value)
             if values.dtype.kind not in "fb":
@@ -320,66 +317,25 @@ class _Tracer:
         return answer
 
 
-class _TracedOps:
-    """`ops.FLOAT` on traced numbers: the same functions, recorded where a Sym goes in."""
-
-    scalar = True
-    name = "traced float"
-    any = all = bool
-    abs = abs
-    full = staticmethod(ops_mod.FLOAT.full)
-    zeros = staticmethod(ops_mod.FLOAT.zeros)
-    falses = staticmethod(ops_mod.FLOAT.falses)
-
-    weighted_sum = staticmethod(ops_mod.weighted_sum)
-
-    def __init__(self) -> None:
-        self.tanh_layer = ops_mod.tanh_layer_of(self.tanh)
-
-    def erf(self, x: Any) -> Any:
-        return x.tr.call(math.erf, "erf", x) if isinstance(x, Sym) else math.erf(x)
-
-    def tanh(self, x: Any) -> Any:
-        return x.tr.call(math.tanh, "tanh", x) if isinstance(x, Sym) else math.tanh(x)
-
-    def cos(self, x: Any) -> Any:
-        return x.tr.call(math.cos, "cos", x) if isinstance(x, Sym) else math.cos(x)
-
-    def where(self, c: Any, a: Any, b: Any) -> Any:
-        if not isinstance(c, Sym):
-            return ops_mod.FLOAT.where(c, a, b)
-        tr = c.tr
-        value = _value(a) if c.v else _value(b)
-        args = (c.n, tr.name(a), tr.name(b))
-        return tr.node(value, "({1} if {0} else {2})", args, (True, False, False))
-
-    def clip(self, x: Any, lo: Any, hi: Any) -> Any:
-        tr = _tracer_of(x, lo, hi)
-        if tr is None:
-            return ops_mod.FLOAT.clip(x, lo, hi)
-        value = ops_mod.FLOAT.clip(_value(x), _value(lo), _value(hi))
-        fmt = "({1} if {0} < {1} else ({2} if {0} > {2} else {0}))"
-        args = (tr.name(x), tr.name(lo), tr.name(hi))
-        return tr.node(value, fmt, args, (False, False, False))
-
-    def maximum(self, a: Any, b: Any) -> Any:
-        tr = _tracer_of(a, b)
-        if tr is None:
-            return ops_mod.FLOAT.maximum(a, b)
-        value = ops_mod.FLOAT.maximum(_value(a), _value(b))
-        args = (tr.name(a), tr.name(b))
-        return tr.node(value, "({0} if {0} > {1} else {1})", args, (False, False))
-
-    def minimum(self, a: Any, b: Any) -> Any:
-        tr = _tracer_of(a, b)
-        if tr is None:
-            return ops_mod.FLOAT.minimum(a, b)
-        value = ops_mod.FLOAT.minimum(_value(a), _value(b))
-        args = (tr.name(a), tr.name(b))
-        return tr.node(value, "({0} if {0} < {1} else {1})", args, (False, False))
+def _erf(x: Any) -> Any:
+    return x.tr.call(math.erf, "erf", x) if isinstance(x, Sym) else math.erf(x)
 
 
-TRACED = _TracedOps()
+def _tanh(x: Any) -> Any:
+    return x.tr.call(math.tanh, "tanh", x) if isinstance(x, Sym) else math.tanh(x)
+
+
+def _cos(x: Any) -> Any:
+    return x.tr.call(math.cos, "cos", x) if isinstance(x, Sym) else math.cos(x)
+
+
+def _where(c: Any, a: Any, b: Any) -> Any:
+    if not isinstance(c, Sym):
+        return a if c else b
+    tr = c.tr
+    value = _value(a) if c.v else _value(b)
+    args = (c.n, tr.name(a), tr.name(b))
+    return tr.node(value, "({1} if {0} else {2})", args, (True, False, False))
 
 
 def _np_maximum(a: Any, b: Any) -> Any:
@@ -435,10 +391,10 @@ class _TracedArrayOps:
     abs = staticmethod(np.abs)  # abs() of each entry
 
     def __init__(self) -> None:
-        self.erf = np.frompyfunc(TRACED.erf, 1, 1)
-        self.tanh = np.frompyfunc(TRACED.tanh, 1, 1)
-        self.cos = np.frompyfunc(TRACED.cos, 1, 1)
-        self.where = np.frompyfunc(TRACED.where, 3, 1)
+        self.erf = np.frompyfunc(_erf, 1, 1)
+        self.tanh = np.frompyfunc(_tanh, 1, 1)
+        self.cos = np.frompyfunc(_cos, 1, 1)
+        self.where = np.frompyfunc(_where, 3, 1)
         self.maximum = np.frompyfunc(self._maximum, 2, 1)
         self.minimum = np.frompyfunc(self._minimum, 2, 1)
         self.tanh_layer = ops_mod.tanh_layer_of(self.tanh)
@@ -512,7 +468,7 @@ class _Self:
             return d["_loaded"][name]
         law = d["_law"]
         if name == "ops":
-            return TRACED_ARRAY if d["_tr"].arrays else TRACED
+            return TRACED_ARRAY
         if name in d["_state"]:
             sym = d["_loaded"][name] = d["_tr"].load(name, getattr(law, name))
             return sym
@@ -591,11 +547,9 @@ _STATE: dict[type, set[str]] = {}
 class Specialised:
     """One law's generated step as it grows: its branches, its constants, its state."""
 
-    def __init__(
-        self, law: Any, generic: Step, params: list[str], shapes: tuple[Any, ...] | None = None
-    ):
+    def __init__(self, law: Any, generic: Step, params: list[str], shapes: tuple[Any, ...]):
         self.law, self.generic, self.params = law, generic, params
-        #: One arm's inputs on arrays: each parameter's shape ((1, n), or (n,)); None: floats.
+        #: One arm's inputs: each parameter's shape ((1, n), or (n,)).
         self.shapes = shapes
         self.consts = _Consts()
         self.root: _Node | None = None
@@ -608,14 +562,11 @@ class Specialised:
     def _trace(self, args: tuple[Any, ...]) -> tuple[Any, _Tracer, dict[str, Any]]:
         """Run the law's own step once on traced inputs: its result, events and writes."""
         for _ in range(8):
-            tr = _Tracer(self.consts, arrays=self.shapes is not None)
+            tr = _Tracer(self.consts)
             me = _Self(self.law, tr, self.state)
-            if self.shapes is None:
-                inputs: list[Any] = [Sym(a, p, tr) for a, p in zip(args, self.params, strict=True)]
-            else:
-                inputs = [_inputs(a, p, tr) for a, p in zip(args, self.params, strict=True)]
-                if tuple(x.shape for x in inputs) != self.shapes:
-                    raise NotSpecialisable("the inputs' shapes changed between ticks")
+            inputs = [_inputs(a, p, tr) for a, p in zip(args, self.params, strict=True)]
+            if tuple(x.shape for x in inputs) != self.shapes:
+                raise NotSpecialisable("the inputs' shapes changed between ticks")
             result = self.generic(me, *inputs)
             written = _written(me)
             new = set(written) - self.state
@@ -658,8 +609,6 @@ class Specialised:
             # The law keeps its own step for the rest of the run (this tick included: the
             # trace wrote nothing to the law).
             self.failed = True
-            if self.shapes is None:
-                law.__dict__.pop("step", None)
             return self._generic(args)
         for attr, value in written.items():
             setattr(law, attr, _values(value))
@@ -669,10 +618,8 @@ class Specialised:
         return _values(result)
 
     def _generic(self, args: tuple[Any, ...]) -> Any:
-        """The law's own step on these inputs (on arrays: the inputs and the state as
-        numpy arrays again, as the law's step takes them)."""
-        if self.shapes is None:
-            return self.generic(self.law, *args)
+        """The law's own step on these inputs, and the state, as numpy arrays again (as the
+        law's step takes them)."""
         settle(self.law)
         return self.generic(self.law, *(np.asarray(a, dtype=np.float64) for a in args))
 
@@ -708,12 +655,11 @@ class Specialised:
         ks = "".join(f", k{i}" for i in range(len(self.consts.values)))
         params = ", ".join(self.params)
         lines = [f"def make(law, miss, tanh, erf, cos{ks}):", f"    def step({params}):"]
-        if self.shapes is not None:
-            # One arm's arrays (or nested tuples) unpacked into their entries' floats.
-            for p, shape in zip(self.params, self.shapes, strict=True):
-                entries = np.array([f"{p}_{i}" for i in range(int(np.prod(shape)))])
-                names = _nest(entries.reshape(shape), str)
-                lines.append(f"        {_render_nest(names, str)} = {p}")
+        # One arm's arrays (or nested tuples) unpacked into their entries' floats.
+        for p, shape in zip(self.params, self.shapes, strict=True):
+            entries = np.array([f"{p}_{i}" for i in range(int(np.prod(shape)))])
+            names = _nest(entries.reshape(shape), str)
+            lines.append(f"        {_render_nest(names, str)} = {p}")
 
         def emit(node: _Node, indent: str) -> None:
             # A name read once only, in this stretch and at a place where it is always
@@ -789,16 +735,13 @@ class Specialised:
                 else:
                     emit(kid, indent + "    ")
 
-        if self.shapes is None:
-            emit(self.root, "        ")
-        else:
-            # Where Python's floats raise and numpy's give inf or NaN (a division by zero,
-            # an overflowing power), the tick goes to `miss`, which ends on the law's own
-            # step on arrays (tracing it raises too).
-            lines.append("        try:")
-            emit(self.root, "            ")
-            lines.append("        except (ZeroDivisionError, OverflowError):")
-            lines.append(f"            return miss({params})")
+        # Where Python's floats raise and numpy's give inf or NaN (a division by zero, an
+        # overflowing power), the tick goes to `miss`, which ends on the law's own step on
+        # arrays (tracing it raises too).
+        lines.append("        try:")
+        emit(self.root, "            ")
+        lines.append("        except (ZeroDivisionError, OverflowError):")
+        lines.append(f"            return miss({params})")
         lines.append("    return step")
         return "\n".join(lines) + "\n"
 
@@ -859,19 +802,20 @@ def _defining_class(law: Any) -> type:
     raise TypeError(f"{type(law).__name__} has no step")
 
 
-def install(law: Any, shapes: tuple[Any, ...] | None = None) -> bool:
-    """Give `law` (just reset on `ops.FLOAT`) a generated step, grown from its first call.
+def install(law: Any, shapes: tuple[Any, ...]) -> bool:
+    """Give `law` (just reset on `ops.ARRAY`, one arm) a step generated from its own over
+    its inputs' entries, traced at once at zero inputs (the law's state untouched) and
+    grown from then on; whether the law runs one.
 
-    With `shapes` (each input's shape: one arm of n hinges on `ops.ARRAY`, (1, n) states
-    and (1, n) or (n,) references) the step is generated over the arrays' entries: it
+    `shapes` are its inputs' shapes: (1, n) states and (1, n) or (n,) references. The step
     takes the inputs as arrays or nested tuples of floats, keeps the law's array state as
     nested tuples between ticks (`settle` turns them back into arrays), and returns the
     command as nested tuples, with the bits of the law's own step on `ops.ARRAY`.
 
-    Returns:
-        Whether the law opted in (`specialise = True` on the class that defines its step,
-        and not False on the law's own class). Either way a generated step of an earlier
-        run is removed first.
+    A law that did not opt in (`specialise = True` on the class that defines its step, and
+    not False on the law's own class), or whose step cannot be traced (an operation that
+    traced numbers do not support), keeps its own step. Either way a generated step of an
+    earlier run is removed first.
     """
     remove(law)
     cls = _defining_class(law)
@@ -883,18 +827,6 @@ def install(law: Any, shapes: tuple[Any, ...] | None = None) -> bool:
     spec = Specialised(law, generic, params, shapes)
     law.__dict__["_specialised"] = spec
     law.__dict__["step"] = spec.miss
-    return True
-
-
-def install_arrays(law: Any, shapes: tuple[Any, ...]) -> bool:
-    """`install` on one arm's arrays of `shapes`, traced at once at zero inputs (the
-    law's state untouched); whether the law runs a generated step. A law whose step cannot
-    be traced on arrays (an operation that traced numbers do not support) is left on its
-    own step."""
-    if not install(law, shapes):
-        return False
-    spec = specialised(law)
-    assert spec is not None
     try:
         _, tr, _ = spec._trace(tuple(np.zeros(shape) for shape in shapes))
         spec._merge(tr.events)
@@ -919,7 +851,7 @@ def settle(law: Any) -> None:
     """The law's array state kept as nested tuples by a generated step on arrays (see
     `install`) as numpy arrays again, as its own step leaves it."""
     spec = specialised(law)
-    if spec is None or spec.shapes is None:
+    if spec is None:
         return
     for attr in (*spec.state, *TELEMETRY):
         value = law.__dict__.get(attr)
@@ -941,7 +873,7 @@ def specialised(law: Any) -> Specialised | None:
 
 
 def refresh(law: Any) -> None:
-    """Trace the law's step anew from its next call, if it runs a generated one.
+    """Trace the law's step anew, if it runs a generated one.
 
     For a law whose configuration changed mid-run (`Law.on_plant_change`): the generated
     step holds the constants of the old one. The law's state is kept.

@@ -254,7 +254,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         # The environment measures (the sensor's noise included) before the loop's tick,
         # so that the agent is shown what the loop hands a law: the loop gets the plan
         # without noise and the measurement as it is.
-        self._sensor = Sensor(p.noise, p.dt, False)
+        self._sensor = Sensor(p.noise, p.dt)
         loop_plan: Plan = dataclasses.replace(p, noise=None)
         self._control = make_control(
             loop_plan, self._law, ARRAY, self._health, _no_record, sc.arm.gears, one_arm_rows=True

@@ -627,10 +627,10 @@ class NumpyEstimator:
     - q, qd of shape (B, n) on an array flavour (the contract of control/estimators.py):
       f_hat, g_hat and phi_hat (B, n); the H units as one (H, B) array, summed input by
       input and unit by unit, in order (an arm's bits do not depend on its batch), with the
-      flavour's tanh: on `ops.ARRAY` libm's, which gives the float path's bits for n = 1.
-    - one joint on floats (`ops.FLOAT`, the casadi flavour, the tracer of
-      control/specialise.py) or on (B,) arrays: a loop over the H units with the flavour's
-      layer operations (`ops.tanh_layer`, `ops.weighted_sum`), as before n joints.
+      flavour's tanh: on `ops.ARRAY` libm's, whose bits one arm's generated step keeps.
+    - one joint on casadi symbols (`ops.symbolic()`, the MPC's problem) or on (B,) arrays:
+      a loop over the H units with the flavour's layer operations (`ops.tanh_layer`,
+      `ops.weighted_sum`), as before n joints.
 
     Attributes:
         joints: n.

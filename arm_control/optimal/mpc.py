@@ -422,7 +422,7 @@ class MPC(Law):
                 flavour, or `gains.rate` is not a whole multiple of dt.
         """
         shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
-        if shape[0] != 1 or shape[1] != self.joints or ops.scalar or isinstance(n, int):
+        if isinstance(n, int) or shape != (1, self.joints):
             raise ValueError(
                 f"the MPC runs one arm of its model's {self.joints} joint(s) on (1, n) "
                 f"arrays; got {n} on {ops.name}"

@@ -539,7 +539,7 @@ class AFSMCPlan(Law):
         """
         nj = self.arm_joints
         shape = (n, 1) if isinstance(n, int) else (int(n[0]), int(n[1]))
-        if ops.scalar or isinstance(n, int) or shape != (1, nj):
+        if isinstance(n, int) or shape != (1, nj):
             raise ValueError(
                 f"afsmc_plan runs one arm of its network's {nj} hinges on (1, n) arrays; it "
                 f"has no batch path, got {n} on {getattr(ops, 'name', ops)} ops"

@@ -70,7 +70,7 @@ def drift(params: ArmParams, theta: Any, omega: Any, cos: Callable[[Any], Any] =
     Args:
         params: the arm (floats, or (B,) arrays for B arms).
         theta, omega: the state x1 (rad) and x2 (rad/s), floats or (B,).
-        cos: the cosine of the number flavour (`ops.FLOAT.cos` or `ops.ARRAY.cos`).
+        cos: the cosine of the number flavour (`math.cos`, or `ops.ARRAY.cos`).
     """
     return -(params.damping * omega + params.gravity_torque * cos(theta)) / params.inertia
 
@@ -92,6 +92,6 @@ def saturate(v: Any, umax: Any, clip: Callable[[Any, Any, Any], Any]) -> Any:
     Args:
         v: the command, N m, a float or (B,).
         umax: the saturation level, N m, a float or (B,).
-        clip: the clip of the number flavour (`ops.FLOAT.clip` or `ops.ARRAY.clip`).
+        clip: the clip of the number flavour (`ops.ARRAY.clip`, or casadi's).
     """
     return clip(v, -umax, umax)

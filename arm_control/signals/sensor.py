@@ -48,7 +48,7 @@ def noise_table(
 
 
 class Sensor:
-    """The measurement at each tick, for floats (one arm) or (B,) arrays.
+    """The measurement at each tick, on (B,) or (B, n) arrays.
 
     `measure(k, omega, acc)` takes the true velocity at tick k and the simulator's
     acceleration paired with the previous tick (see `closed_loop.core`), and returns
@@ -56,12 +56,9 @@ class Sensor:
     the difference (omega_k - omega_{k-1}) / dt of the measured velocity, 0 at k = 0.
     """
 
-    def __init__(self, noise: np.ndarray | None, dt: float, scalar: bool):
+    def __init__(self, noise: np.ndarray | None, dt: float):
         self.noisy = noise is not None
-        # Lists index faster than arrays and give Python floats, which the float path needs.
-        self.noise: Any = None
-        if noise is not None:
-            self.noise = noise[:, 0].tolist() if scalar else noise
+        self.noise: Any = noise
         self.dt = dt
         self.previous: Any = 0.0
 
