@@ -579,3 +579,37 @@ def test_the_lost_arm_rule_takes_a_run_of_no_tick():
     # empty error: "cannot reshape array of size 0" came out of the rule.
     for shape in [(0,), (0, 1), (0, 3), (5, 2)]:
         assert loop.lost_tick(np.zeros(shape), 0.001) is None
+
+
+def test_the_collector_is_off_only_while_the_engine_steps(default):
+    # The loop turns Python's cyclic collector off around each stretch of ticks, and on
+    # again after it, also when the law raises; a collector already off stays off.
+    import gc
+
+    seen = []
+
+    class Watching(PD):
+        boom = False
+
+        def step(self, *args):
+            seen.append(gc.isenabled())
+            if len(seen) == 50 and self.boom:
+                raise RuntimeError("boom")
+            return super().step(*args)
+
+    sc = default.replace(run={"duration": 0.2})
+    law = Watching(sc.controller.pd)
+    assert gc.isenabled()
+    loop.simulate(sc, law)
+    assert seen and not any(seen) and gc.isenabled()
+    law.boom = True
+    seen.clear()
+    with pytest.raises(RuntimeError, match="boom"):
+        loop.simulate(sc, law)
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        loop.simulate(sc, Watching(sc.controller.pd))
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -128,8 +128,7 @@ class Plan:
     Attributes:
         ticks: control ticks; n_sub: physics steps per tick; dt, h: their lengths, s.
         joints: the hinges of each arm, n.
-        xd, xd_dot, xd_ddot: the reference at each tick: for one hinge lists of floats
-            (what the float path indexes fastest), else (ticks, n) arrays.
+        xd, xd_dot, xd_ddot: the reference at each tick, (ticks, n) arrays.
         tau: the disturbance at each physics step, N m, (ticks x n_sub, B) for one hinge,
             (ticks x n_sub, B, n) for n; None if zero.
         noise: the velocity noise at each tick, rad/s, (ticks, B) for one hinge, (ticks,
@@ -142,9 +141,9 @@ class Plan:
     n_sub: int
     dt: float
     h: float
-    xd: Any
-    xd_dot: Any
-    xd_ddot: Any
+    xd: np.ndarray
+    xd_dot: np.ndarray
+    xd_ddot: np.ndarray
     tau: np.ndarray | None
     noise: np.ndarray | None
     payload_tick: int
@@ -199,13 +198,9 @@ def plan(scenario: Scenario, arms: Arms, channels: int = 12) -> Plan:
     dt, h = scenario.run.control_dt, scenario.timestep
     t = np.arange(ticks) * dt
     ref: Any = reference_mod.evaluate(scenario.reference, t, n)
-    xd: Any
-    xd_dot: Any
-    xd_ddot: Any
-    if n == 1:
-        xd, xd_dot, xd_ddot = (np.asarray(r).reshape(ticks).tolist() for r in ref)
-    else:
-        xd, xd_dot, xd_ddot = (np.ascontiguousarray(r, dtype=np.float64) for r in ref)
+    xd, xd_dot, xd_ddot = (
+        np.ascontiguousarray(np.reshape(r, (ticks, n)), dtype=np.float64) for r in ref
+    )
     steps_t = np.arange(ticks * n_sub) * h
     tau: Any = None
     if any(

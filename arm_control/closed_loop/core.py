@@ -338,36 +338,30 @@ def make_control(
     record: Callable[..., None],
     gear: Any,
     tuples: bool = False,
-    one_arm_rows: bool = False,
 ) -> Callable[[int, float, Any, Any, Any], Any]:
     """The body of every tick, for a batch and for one arm alike (see the module docstring).
 
     `gear` (joint torque per unit of ctrl, N m; (n,) for n hinges) sets the command limit
-    MAX_CTRL x gear. With `tuples` (one arm of n hinges whose law runs a generated step on
+    MAX_CTRL x gear. With `tuples` (one arm whose law runs a generated step on
     arrays) the reference goes to the law as (1, n) nested tuples of floats.
 
     Returns:
         control(k, t, theta, omega, acc) -> the command v (N m at the joint), or None when
         no arm is left running. Stopped arms of a batch get the command 0.
     """
-    xd, xd_dot, xd_ddot = plan_.xd, plan_.xd_dot, plan_.xd_ddot
-    if tuples and np.ndim(xd) == 1:
+    refs = (plan_.xd, plan_.xd_dot, plan_.xd_ddot)
+    if tuples and plan_.joints == 1:
         # One hinge's generated step: each tick's reference made a (1, 1) row at its tick.
-        return _one_arm_control(
-            law, record, sensor_of(plan_, True), health, xd, xd_dot, xd_ddot, gear
-        )
-    if one_arm_rows and np.ndim(xd) == 1:
-        # One hinge as one arm of n = 1: each tick's reference a (1, 1) row.
-        xd, xd_dot, xd_ddot = (np.asarray(r, np.float64)[:, None] for r in (xd, xd_dot, xd_ddot))
-    if np.ndim(xd) == 2:
-        # n hinges: each tick's reference as a (1, n) row, the shape of one arm's states,
-        # for which numpy's elementwise operations cost half of a broadcast (n,) row's.
-        xd, xd_dot, xd_ddot = (r[:, None, :] for r in (xd, xd_dot, xd_ddot))
-        if tuples:
-            with _no_gc():  # tens of thousands of tuples, which the collector tracks
-                xd, xd_dot, xd_ddot = (
-                    list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
-                )
+        floats = [r[:, 0].tolist() for r in refs]
+        return _one_arm_control(law, record, sensor_of(plan_, True), health, *floats, gear)
+    # Each tick's reference as a (1, n) row, the shape of one arm's states, for which
+    # numpy's elementwise operations cost half of a broadcast (n,) row's.
+    xd, xd_dot, xd_ddot = (r[:, None, :] for r in refs)
+    if tuples:
+        with _no_gc():  # tens of thousands of tuples, which the collector tracks
+            xd, xd_dot, xd_ddot = (
+                list(zip(map(tuple, r[:, 0].tolist()))) for r in (xd, xd_dot, xd_ddot)
+            )
     measure = sensor_of(plan_, tuples)
     if tuples:
         return _one_arm_control(law, record, measure, health, xd, xd_dot, xd_ddot, gear)
@@ -661,9 +655,7 @@ def simulate(
     law.reset(shape, p.dt, o)
     tuples = specialise.install(law, ((1, n),) * 6)
     rec = RowRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
-    control = make_control(
-        p, law, o, health, rec.record, np.asarray(scenario.arm.gears), tuples, True
-    )
+    control = make_control(p, law, o, health, rec.record, scenario.arm.gears, tuples)
     engine = engines.single(plant, p, arms, control, rec)
     try:
         done, interrupted, wall = _run(p, engine, law, health, progress, progress_ticks)
@@ -778,8 +770,7 @@ def run_batch(
     health = Health(B, p.ticks)
     rec = ArrayRecorder(p.ticks, B, full, n)
     law.reset((B, n), p.dt, ops)
-    gear = scenario.arm.gear if n == 1 else scenario.arm.gears
-    control = make_control(p, law, ops, health, rec.record, gear)
+    control = make_control(p, law, ops, health, rec.record, scenario.arm.gears)
     engine = engines.batch(scenario, p, arms, control, rec, threads, health)
     done, interrupted, wall = _run(p, engine, law, health, progress)
     engine.finish(done, health)

@@ -257,7 +257,7 @@ class TrackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._sensor = Sensor(p.noise, p.dt)
         loop_plan: Plan = dataclasses.replace(p, noise=None)
         self._control = make_control(
-            loop_plan, self._law, ARRAY, self._health, _no_record, sc.arm.gears, one_arm_rows=True
+            loop_plan, self._law, ARRAY, self._health, _no_record, sc.arm.gears
         )
         self._xd = [
             np.asarray(r, dtype=np.float64).reshape(p.ticks, n) for r in (p.xd, p.xd_dot, p.xd_ddot)
