@@ -352,10 +352,13 @@ def make_control(
     refs = (plan_.xd, plan_.xd_dot, plan_.xd_ddot)
     if tuples and plan_.joints == 1:
         # One hinge's generated step: each tick's reference made a (1, 1) row at its tick.
-        floats = [r[:, 0].tolist() for r in refs]
-        return _one_arm_control(law, record, sensor_of(plan_, True), health, *floats, gear)
+        x, x_dot, x_ddot = (r[:, 0].tolist() for r in refs)
+        return _one_arm_control(law, record, sensor_of(plan_, True), health, x, x_dot, x_ddot, gear)
     # Each tick's reference as a (1, n) row, the shape of one arm's states, for which
     # numpy's elementwise operations cost half of a broadcast (n,) row's.
+    xd: Any
+    xd_dot: Any
+    xd_ddot: Any
     xd, xd_dot, xd_ddot = (r[:, None, :] for r in refs)
     if tuples:
         with _no_gc():  # tens of thousands of tuples, which the collector tracks
