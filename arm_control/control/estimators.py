@@ -178,7 +178,7 @@ class RigidBodyEstimator:
         self._views = [(d.qpos, d.qvel, d.qfrc_passive, d.qfrc_bias) for d in self.datas]
         self._rhs = np.vstack([np.zeros((1, n)), self._eye])
         self._out = np.empty((n + 1, n))
-        self._adrs_list, self._dofs_list = self.qpos_adrs.tolist(), self.dofs.tolist()
+        self._dofs_list = self.dofs.tolist()
 
     @classmethod
     def of_arm(
@@ -209,6 +209,23 @@ class RigidBodyEstimator:
             models.append(m)
         return cls(models, arm.dofs, arm.qpos_adrs, umax)
 
+    def _mujoco(self, b: int, q: Any, qd: Any) -> np.ndarray:
+        """M^-1 [passive - bias, I] of arm b at one state q, qd (n numbers each), by
+        MuJoCo on its scratch MjData: (n + 1, n) in the model's dof order, row 0 the free
+        acceleration f, the others G = M^-1 (a view of a buffer the next call reuses)."""
+        shared = len(self.models) == 1
+        m = self.models[0 if shared else b]
+        d = self.datas[0 if shared else b]
+        qpos, qvel, passive, bias = self._views[0 if shared else b]
+        qpos[self.qpos_adrs] = q
+        qvel[self.dofs] = qd
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        rhs, out = self._rhs, self._out
+        np.subtract(passive, bias, out=rhs[0])
+        mujoco.mj_solveM(m, d, out, rhs)
+        return out
+
     def _solve(self, theta: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(theta, dtype=np.float64).reshape(-1, self.n)
         qd = np.asarray(omega, dtype=np.float64).reshape(-1, self.n)
@@ -220,26 +237,11 @@ class RigidBodyEstimator:
             raise ValueError(f"the estimator holds {len(self.models)} arms' models, got {B} arms")
         f = np.empty((B, n))
         G = np.empty((B, n, n))
-        rhs, out = self._rhs, np.empty((n + 1, n))
-        shared = len(self.models) == 1
-        adrs, dofs, ordered = self.qpos_adrs, self.dofs, self._ordered
-        fwd_position, fwd_velocity, solve = (
-            mujoco.mj_fwdPosition,
-            mujoco.mj_fwdVelocity,
-            mujoco.mj_solveM,
-        )
+        dofs = self.dofs
         for b in range(B):
-            m = self.models[0 if shared else b]
-            d = self.datas[0 if shared else b]
-            qpos, qvel, passive, bias = self._views[0 if shared else b]
-            qpos[adrs] = q[b]
-            qvel[dofs] = qd[b]
-            fwd_position(m, d)
-            fwd_velocity(m, d)
+            out = self._mujoco(b, q[b], qd[b])
             # In the model's dof order, then read at the hinges' dofs.
-            np.subtract(passive, bias, out=rhs[0])
-            solve(m, d, out, rhs)
-            if ordered:
+            if self._ordered:
                 f[b] = out[0]
                 G[b] = out[1:]
             else:
@@ -255,21 +257,11 @@ class RigidBodyEstimator:
 
     def _fg_floats(self, *x: float) -> tuple[float, ...]:
         """`_fg` of one arm on its flat floats, q then qd, as flat floats, f_hat then g_hat:
-        the same MuJoCo calls on the same numbers."""
+        the same MuJoCo calls (`_mujoco`) on the same numbers."""
         if len(self.models) != 1:
             raise ValueError(f"the estimator holds {len(self.models)} arms' models, got 1 arm")
-        n, m, d = self.n, self.models[0], self.datas[0]
-        qpos, qvel, passive, bias = self._views[0]
-        for i, a in enumerate(self._adrs_list):
-            qpos[a] = x[i]
-        for i, a in enumerate(self._dofs_list):
-            qvel[a] = x[n + i]
-        mujoco.mj_fwdPosition(m, d)
-        mujoco.mj_fwdVelocity(m, d)
-        rhs, out = self._rhs, self._out
-        np.subtract(passive, bias, out=rhs[0])
-        mujoco.mj_solveM(m, d, out, rhs)
-        rows = out.tolist()
+        n = self.n
+        rows = self._mujoco(0, x[:n], x[n:]).tolist()
         dofs = self._dofs_list
         return tuple(rows[0][j] for j in dofs) + tuple(rows[1 + j][j] for j in dofs)
 
