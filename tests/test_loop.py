@@ -563,10 +563,18 @@ def test_a_signal_from_outside_while_mujoco_steps_interrupts_the_run_and_never_d
 
     sc = default.replace(run={"duration": 500.0})
     timer = threading.Timer(after, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    reports = []
+
+    def started(_: float) -> None:
+        # Sent once the loop runs (the first report comes after its first 100 ticks), so
+        # that the signal lands while MuJoCo steps, whatever the run's set-up took.
+        reports.append(1)
+        if len(reports) == 1:
+            timer.start()
+
     try:
         with pytest.raises(loop.Interrupted) as got:
-            loop.simulate(sc, PD(sc.controller.pd))
+            loop.simulate(sc, PD(sc.controller.pd), progress=started, progress_ticks=100)
     finally:
         timer.cancel()
     tr = got.value.trace
@@ -613,3 +621,27 @@ def test_the_collector_is_off_only_while_the_engine_steps(default):
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def test_a_law_that_returns_one_array_changed_in_place_is_recorded_tick_by_tick(default):
+    # A law on its own step may hand back the same array every tick, changed in place:
+    # the record keeps each tick's numbers, not the array's last ones.
+    class InPlace(Law):
+        name = "in_place"
+
+        def reset(self, n, dt, o=ops.ARRAY):
+            super().reset(n, dt, o)
+            self.out = np.zeros(n)
+            self.k = 0
+
+        def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):
+            self.k += 1
+            self.out[...] = 0.001 * self.k
+            self.s = self.out
+            return self.out
+
+    sc = default.replace(run={"duration": 0.05})
+    tr = loop.simulate(sc, InPlace())
+    want = 0.001 * np.arange(1, len(tr.t) + 1)[:, None]
+    assert_array_equal(tr.v, want)
+    assert_array_equal(tr.s, want)

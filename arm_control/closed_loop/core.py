@@ -177,28 +177,28 @@ class ArrayRecorder:
 
 
 class RowRecorder:
-    """One arm whose law runs a generated step on its (1, n) numbers as nested tuples of
-    floats (`engines.MujocoSingle`): each tick's rows stored by tick into preallocated
-    lists, made into (ticks, n) arrays once at the end, read as `JointsRecorder` is read.
+    """One arm's ticks (`engines.MujocoSingle`, `engines.AnalyticStepper`): each tick's rows
+    stored by tick into preallocated lists, made into (ticks, n) arrays once at the end.
 
-    A store into a list by index is the cheapest write Python has; one hinge's rows are
-    stored as their floats, n hinges' as their n-tuples (kept by reference). Where the
-    law's own step ran (its first tick, or a tick its generated step could not take) a
-    row is an array, converted at the end.
+    A store into a list by index is the cheapest write Python has. With `tuples` the law
+    runs a generated step on its (1, n) numbers as nested tuples of floats, which the
+    engine hands it: one hinge's rows are stored as their floats, n hinges' as their
+    n-tuples (kept by reference; a row that is an array, where the law's own step ran, is
+    converted at the end). Without, the law runs its own step on (1, n) arrays, and each
+    row is stored as its floats at its tick (an array the law might change in place is
+    never kept).
 
     Attributes:
-        u: the joint torques of each tick, N m: a float on one hinge, an n-tuple on n
-            (NaN until the engine stores it).
+        tuples: whether the engine hands the law nested tuples.
+        u: the joint torques of each tick, N m, NaN until the engine stores them.
         ticks: the ticks recorded.
     """
 
     ROW = ("t", "theta", "omega", "v", "s", "v_fa", "f_hat", "g_hat")
-    #: The engine hands this recorder's law nested tuples.
-    tuples = True
 
-    def __init__(self, ticks: int, joints: int):
-        self.joints = joints
-        self.columns = [[math.nan] * ticks for _ in self.ROW]
+    def __init__(self, ticks: int, joints: int, tuples: bool = True):
+        self.joints, self.tuples = joints, tuples
+        self.columns: list[list[Any]] = [[math.nan] * ticks for _ in self.ROW]
         self.u: list[Any] = [math.nan if joints == 1 else (math.nan,) * joints] * ticks
         self.done = [0]
         self.record = self._recorder()
@@ -206,6 +206,21 @@ class RowRecorder:
     def _recorder(self) -> Callable[..., None]:
         ct, cth, com, cv, cs, cfa, cf, cg = self.columns
         done = self.done
+        if not self.tuples:
+            row: Callable[[Any], Any] = _float if self.joints == 1 else _floats
+
+            def record_own(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
+                ct[k] = t
+                cth[k] = row(theta)
+                com[k] = row(omega)
+                cv[k] = row(v)
+                cs[k] = row(law.s)
+                cfa[k] = row(law.v_fa)
+                cf[k] = row(law.f_hat)
+                cg[k] = row(law.g_hat)
+                done[0] = k + 1
+
+            return record_own
         if self.joints == 1:
 
             def record_1(k: int, t: float, theta: Any, omega: Any, v: Any, law: Law) -> None:
@@ -236,7 +251,7 @@ class RowRecorder:
 
     def store_u(self, k: int, u: np.ndarray) -> None:
         """The joint torques u ((n,), N m) of tick k."""
-        self.u[k] = float(u[0]) if self.joints == 1 else tuple(u.tolist())
+        self.u[k] = _float(u) if self.joints == 1 else _floats(u)
 
     @property
     def ticks(self) -> int:
@@ -252,10 +267,10 @@ class RowRecorder:
         def rows(col: list[Any]) -> np.ndarray:
             head = col[:n]
             if joints > 1:
-                head = [r if type(r) is tuple else tuple(np.ravel(r).tolist()) for r in head]
+                head = [r if type(r) is tuple else _floats(r) for r in head]
                 entries: Any = itertools.chain.from_iterable(head)
             else:
-                entries = head
+                entries = [r if isinstance(r, float) else _float(r) for r in head]
             return np.fromiter(entries, np.float64, count=n * joints).reshape(n, joints)
 
         out = {name: rows(col) for name, col in zip(self.ROW[1:], self.columns[1:], strict=True)}
@@ -264,31 +279,14 @@ class RowRecorder:
         return out
 
 
-class JointsRecorder(ArrayRecorder):
-    """One arm whose law runs its own step on (1, n) arrays: an ArrayRecorder of one arm,
-    read as `RowRecorder` is read, with (ticks, n) channels."""
+def _float(x: Any) -> float:
+    """One hinge's number (a (1, 1) array or nested tuple, or a float) as a float."""
+    return float(np.ravel(np.asarray(x, dtype=np.float64))[0])
 
-    def __init__(self, ticks: int, joints: int):
-        super().__init__(ticks, 1, True, joints)
-        #: The joint torque of each tick, N m, (ticks, n), NaN until the engine stores it.
-        self.u = self.arrays["u"][:, 0, :]
 
-    def store_u(self, k: int, u: np.ndarray) -> None:
-        """The joint torques u ((n,), N m) of tick k."""
-        self.u[k] = u
-
-    @property
-    def ticks(self) -> int:
-        return self.ticks_done
-
-    def times(self) -> np.ndarray:
-        return self.t[: self.ticks_done].copy()
-
-    def channels(self) -> dict[str, np.ndarray]:
-        n = self.ticks_done
-        out = {name: a[:n, 0, :].copy() for name, a in self.arrays.items()}
-        out["t"] = self.times()
-        return out
+def _floats(x: Any) -> tuple[float, ...]:
+    """One arm's (1, n) numbers as a tuple of n floats."""
+    return tuple(np.ravel(np.asarray(x, dtype=np.float64)).tolist())
 
 
 def _entries(x: Any) -> Any:
@@ -657,7 +655,7 @@ def simulate(
     o, shape = ARRAY, (1, n)
     law.reset(shape, p.dt, o)
     tuples = specialise.install(law, ((1, n),) * 6)
-    rec = RowRecorder(p.ticks, n) if tuples else JointsRecorder(p.ticks, n)
+    rec = RowRecorder(p.ticks, n, tuples)
     control = make_control(p, law, o, health, rec.record, scenario.arm.gears, tuples)
     engine = engines.single(plant, p, arms, control, rec)
     try:
@@ -693,9 +691,6 @@ def _trace_of(
     done = engine.finish(done, health)
     with _no_gc():
         ch = rec.channels()
-    if p.joints == 1:
-        # One hinge's trace holds (ticks,) channels.
-        ch = {k: v.reshape(len(v)) for k, v in ch.items()}
     n = min(done, len(ch["t"]))
     xd = p.reference_arrays()[:n]
     reason = health.reason[0]
