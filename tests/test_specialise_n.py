@@ -137,3 +137,23 @@ def test_a_division_by_zero_gives_numpys_result_as_the_laws_own_step():
     with np.errstate(divide="ignore"):
         got = law.step(((1.0, 2.0),), ((0.0, 4.0),), *[zero] * 4)
     assert_array_equal(np.asarray(got), [[np.inf, 0.5]])
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_a_step_that_no_longer_traces_after_a_payload_runs_the_laws_own_step(n, monkeypatch):
+    # Mamdani's F does not trace; at the payload the loop traces the step anew, on the
+    # law's state of that tick, where F is reached: the law must go on (its own step at
+    # every tick, on the nested tuples the loop hands it), with its own step's bits.
+    import dataclasses
+
+    sc = _scenario(n, payload={"time": 0.2, "mass_scale": 1.3})
+    afsmc = dataclasses.replace(sc.controller.afsmc, inference="mamdani")
+    sc = sc.replace(controller=dataclasses.replace(sc.controller, afsmc=afsmc))
+    models = factory.Models.load(sc, ["afsmc"])
+    fast = core.simulate(sc, factory.build("afsmc", sc, models))
+    with monkeypatch.context() as m:
+        _generic(m)
+        slow = core.simulate(sc, factory.build("afsmc", sc, models))
+    assert fast.status == slow.status == "ok"
+    for ch in CHANNELS:
+        assert_array_equal(getattr(fast, ch), getattr(slow, ch), err_msg=ch)

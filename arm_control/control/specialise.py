@@ -802,7 +802,7 @@ def _defining_class(law: Any) -> type:
     raise TypeError(f"{type(law).__name__} has no step")
 
 
-def install(law: Any, shapes: tuple[Any, ...]) -> bool:
+def install(law: Any, shapes: tuple[Any, ...], keep: bool = False) -> bool:
     """Give `law` (just reset on `ops.ARRAY`, one arm) a step generated from its own over
     its inputs' entries, traced at once at zero inputs (the law's state untouched) and
     grown from then on; whether the law runs one.
@@ -814,8 +814,10 @@ def install(law: Any, shapes: tuple[Any, ...]) -> bool:
 
     A law that did not opt in (`specialise = True` on the class that defines its step, and
     not False on the law's own class), or whose step cannot be traced (an operation that
-    traced numbers do not support), keeps its own step. Either way a generated step of an
-    earlier run is removed first.
+    traced numbers do not support), keeps its own step; with `keep` (a law whose loop
+    already hands it nested tuples) a step that cannot be traced is kept as a generated
+    step whose every tick runs the law's own step on arrays. Either way a generated step of
+    an earlier run is removed first.
     """
     remove(law)
     cls = _defining_class(law)
@@ -836,8 +838,10 @@ def install(law: Any, shapes: tuple[Any, ...]) -> bool:
         # Arithmetic that zero inputs break (not the law's form): traced at its first tick.
         pass
     except Exception:
-        remove(law)
-        return False
+        if not keep:
+            remove(law)
+            return False
+        spec.failed = True
     # The telemetry the step does not write, as the tuples it writes the rest in (the
     # loop reads one arm's telemetry at every tick).
     for attr in TELEMETRY:
@@ -876,8 +880,9 @@ def refresh(law: Any) -> None:
     """Trace the law's step anew, if it runs a generated one.
 
     For a law whose configuration changed mid-run (`Law.on_plant_change`): the generated
-    step holds the constants of the old one. The law's state is kept.
+    step holds the constants of the old one. The law's state is kept, and so is the form
+    of its inputs: a step that no longer traces runs the law's own step at every tick.
     """
     spec = specialised(law)
     if spec is not None:
-        install(law, spec.shapes)
+        install(law, spec.shapes, keep=True)
