@@ -565,8 +565,9 @@ def _no_gc() -> Iterator[None]:
             gc.unfreeze()
         return
     enabled = gc.isenabled()
-    gc.disable()
     try:
+        # Inside the try: a signal raised just after it cannot leave the collector off.
+        gc.disable()
         yield
     finally:
         if enabled:
