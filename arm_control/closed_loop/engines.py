@@ -221,7 +221,9 @@ class MujocoSingle:
         # (1, n) nested tuples of floats read through memoryviews, and its command comes
         # back so, without a numpy call per quantity.
         tuples = bool(getattr(self.rec, "tuples", False))
-        get_q, get_v = _tuple_getter(arm.qpos_adrs), _tuple_getter(arm.dofs)
+        # n > 1 hinges (one hinge is read inline below): a tuple of the entries.
+        get_q = operator.itemgetter(*arm.qpos_adrs.tolist())
+        get_v = operator.itemgetter(*arm.dofs.tolist())
         mv_q, mv_v, mv_acc, mv_ctrl, mv_torque, mv_qfrc = (
             memoryview(a) for a in (qpos, qvel, acc_at, ctrl, torque_at, qfrc)
         )
@@ -450,14 +452,6 @@ class AnalyticStepper:
 
     def finish(self, done: int, health: Any) -> int:
         return min(done, self.rec.ticks)
-
-
-def _tuple_getter(adrs: np.ndarray) -> Callable[[Any], tuple[float, ...]]:
-    """What reads the entries at `adrs` of a memoryview as a tuple (one entry too)."""
-    if len(adrs) > 1:
-        return operator.itemgetter(*adrs.tolist())
-    (adr,) = adrs.tolist()
-    return lambda mv: (mv[adr],)
 
 
 def payload_scales(link_scales: np.ndarray, scale: np.ndarray) -> np.ndarray:
