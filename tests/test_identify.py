@@ -380,3 +380,85 @@ def test_the_summary_line_shows_no_nan(paper):
     metrics["metrics_per_joint"] = dict(metrics["metrics_per_joint"], level=[math.inf])
     line = identify_cli._line(dataclasses.replace(ident, metrics=metrics))
     assert "nan" not in line and "inf" not in line and "nmse_heldout \u2013" in line
+
+
+def test_cli_path_rollouts_start_near_the_reference_and_report_the_errors_along_it(
+    tmp_path, capsys
+):
+    out, js = tmp_path / "w.safetensors", tmp_path / "r.json"
+    args = ["identify", "--generations", "2", "--population", "4", "--rollouts", "40"]
+    assert cli.main([*args, "--path-rollouts", "30", "--out", str(out), "--json", str(js)]) == 0
+    line = capsys.readouterr().out
+    assert "along the reference f_rel_rmse" in line and "G_rel_rmse" in line
+    report = json.loads(js.read_text())
+    for key in ("f_rel_rmse_path", "g_rel_rmse_path", "G_rel_rmse_path"):
+        assert math.isfinite(report[key]) and report[key] == max(report["metrics_per_joint"][key])
+    meta = weights.metadata(out)
+    assert meta["options"]["excitation"]["path_rollouts"] == 30
+    # The weights' options give the same excitation back.
+    assert IdentifyOptions.from_dict(meta["options"]).excitation.path_rollouts == 30
+    # 32 of the 40 box rollouts and 24 of the 30 path ones train, 6 samples each.
+    assert report["samples"]["train"] == (32 + 24) * 6
+    assert cli.main([*args, "--path-rollouts", "-1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--path-rollouts must be an integer >= 0" in err
+
+
+def test_closed_loop_rounds_identify_again_on_the_states_the_controller_visited(tmp_path, capsys):
+    from arm_control.experiments import refine
+
+    out, js = tmp_path / "w.safetensors", tmp_path / "r.json"
+    args = ["identify", "--generations", "2", "--population", "4", "--rollouts", "40"]
+    args += ["--path-rollouts", "20", "--closed-loop", "afsmc", "--rounds", "2"]
+    assert cli.main([*args, "--out", str(out), "--json", str(js)]) == 0
+    said = capsys.readouterr().out
+    assert "round 1: afsmc on the network before ran ok" in said and "round 2:" in said
+    report = json.loads(js.read_text())
+    loop = report["closed_loop"]
+    assert loop["controller"] == "afsmc" and len(loop["rounds"]) == 2
+    # The top level is the network --out holds: the last round's.
+    assert report["final_J"] == loop["rounds"][1]["final_J"] != loop["first"]["final_J"]
+    assert weights.metadata(out)["closed_loop"] == {"controller": "afsmc", "rounds": 2}
+    # Round 1 is afsmc on the first network, then the same options on the reference and the
+    # states that run visited, the box's rollouts unchanged.
+    sc = scenario.load(None)
+    first = identify.identify(sc, IdentifyOptions.from_dict(weights.metadata(out)["options"]))
+    assert first.result.fun == loop["first"]["final_J"]
+    trace = refine.run_on(sc, "afsmc", first.network)
+    from arm_control.closed_loop.metrics import of_trace
+
+    assert loop["rounds"][0]["run_iae"] == of_trace(trace)["iae"]
+    th, om = refine.visited_states(trace)
+    assert loop["rounds"][0]["visited_states"] == len(th) == 10000
+    ex = first.options.excitation_options()
+    plant = make_plant(sc)
+    reg = excitation.scenario_region(sc, ex, plant)
+    path = reg.on_path(np.concatenate([reg.path_theta, th]), np.concatenate([reg.path_omega, om]))
+    again = identify.identify(None, first.options, data=excitation.collect_from(plant, path, ex))
+    assert again.result.fun == loop["rounds"][0]["final_J"]
+    box = again.data.from_box(again.data.train).theta
+    assert_array_equal(box, first.data.from_box(first.data.train).theta)
+
+
+@pytest.mark.parametrize("call", [4, 5])
+def test_a_ctrl_c_in_a_closed_loop_round_keeps_the_network_before_it(
+    tmp_path, capsys, interrupt_at, call
+):
+    # The first search runs Objective 3 times (its start and 2 generations); the 4th call
+    # is round 1's start (no member yet), the 5th its first generation.
+    interrupt_at(identify.Objective, "__call__", call)
+    out, js, png = tmp_path / "w.safetensors", tmp_path / "r.json", tmp_path / "p.png"
+    args = ["identify", "--generations", "2", "--population", "4", "--rollouts", "40", "--quiet"]
+    args += ["--path-rollouts", "20", "--closed-loop", "pd", "--out", str(out), "--json", str(js)]
+    assert cli.main([*args, "--plot", str(png)]) == 130
+    assert f"not written after the interrupt: --plot {png}" in capsys.readouterr().err
+    report = json.loads(js.read_text())
+    loop = report["closed_loop"]
+    assert loop["interrupted"] is True and report["not_written"] == [f"--plot {png}"]
+    assert len(loop["rounds"]) == 1 and loop["rounds"][0]["saved"] is False
+    assert loop["rounds"][0]["status"] == "interrupted"
+    # --out and the top level are the first search's network, complete.
+    meta = weights.metadata(out)
+    assert meta["status"] == report["status"] == "max_generations" and "closed_loop" not in meta
+    assert meta["final_J"] == loop["first"]["final_J"] == report["final_J"]
+    assert not png.exists()

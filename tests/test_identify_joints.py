@@ -4,6 +4,7 @@ on random arms that nobody tuned (tests/arms.py)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -380,3 +381,87 @@ def test_the_shipped_n_joint_weights_are_found_for_their_scenarios(toml, weights
     # On the single hinge's scenario they are refused, naming both arms.
     with pytest.raises(WeightsError, match=rf"n = {n} hinges.*not on .*scene.xml.*n = 1 hinge"):
         weights.load(path, scenario.load(None))
+
+
+def path_region(h: MujocoArm) -> Region:
+    """region_of(h) with a path: a slow circle through the box, T = 50 states."""
+    reg = region_of(h)
+    t = np.linspace(0.0, 2 * np.pi, 50)[:, None]
+    mid = 0.5 * (reg.theta_lo + reg.theta_hi)
+    half = 0.25 * (reg.theta_hi - reg.theta_lo)
+    return reg.on_path(mid + half * np.sin(t + np.arange(h.n_joints)), half * np.cos(t))
+
+
+def test_path_rollouts_start_on_the_path_and_leave_the_box_rollouts_as_they_were(tmp_path):
+    h = random_plant(tmp_path, 6, 3, "chain3d")
+    reg = path_region(h)
+    box = excitation.collect_from(h, reg, SMALL)
+    opts = dataclasses.replace(SMALL, path_rollouts=30, path_spread=0.2)
+    both = excitation.collect_from(h, reg, opts)
+    # The box's rollouts, their split and their samples are those of a run without the path's.
+    assert both.box_rollouts == SMALL.rollouts
+    for name in ("train", "heldout"):
+        a, b = getattr(box, name), both.from_box(getattr(both, name))
+        for field in dataclasses.fields(a):
+            assert_array_equal(getattr(a, field.name), getattr(b, field.name))
+    # The path's 30 rollouts follow, each starting within the spread of a path state.
+    ho = both.heldout
+    extra = np.unique(np.concatenate([both.train.rollout, ho.rollout]))
+    assert_array_equal(extra[extra >= SMALL.rollouts], np.arange(40, 70))
+    starts = [k for k in np.unique(ho.rollout) if k >= SMALL.rollouts]
+    assert len(starts) == round(SMALL.heldout * 30)
+    lo, hi = excitation.joint_ranges(h)
+    for k in starts:
+        first = np.flatnonzero(ho.rollout == k)[0]
+        th, om = ho.theta[first], ho.omega[first]
+        dth = np.abs(reg.path_theta - th)
+        dom = np.abs(reg.path_omega - om)
+        near = np.all(dth <= 0.2 * SMALL.theta_margin + 1e-12, axis=1) & np.all(
+            dom <= 0.2 * SMALL.omega_margin + 1e-12, axis=1
+        )
+        # A start clipped into a hinge's range may lie off the spread only at that bound.
+        clipped = np.isclose(th, lo + 0.05) | np.isclose(th, hi - 0.05)
+        assert near.any() or clipped.any()
+    # The same seed gives the same data, path rollouts included.
+    again = excitation.collect_from(h, reg, opts)
+    assert_array_equal(again.train.theta, both.train.theta)
+    assert_array_equal(again.heldout.acc, both.heldout.acc)
+
+
+def test_path_rollouts_need_a_path_and_are_counted_in_the_memory_estimate(tmp_path):
+    h = random_plant(tmp_path, 7, 2, "planar")
+    opts = dataclasses.replace(SMALL, path_rollouts=10)
+    with pytest.raises(excitation.ExcitationError, match="has no path"):
+        excitation.collect_from(h, region_of(h), opts)
+    with pytest.raises(ValueError, match="path_rollouts"):
+        ExcitationOptions(path_rollouts=-1)
+    with pytest.raises(excitation.ExcitationError, match="a path is"):
+        region_of(h).on_path(np.zeros((5, 3)), np.zeros((5, 3)))
+    data = excitation.collect_from(h, path_region(h), opts)
+    ident = IdentifyOptions(excitation=opts)
+    need = identify.memory_need(ident, 2, h.timestep)[1]
+    counted = identify.memory_need(ident, 2, h.timestep, (len(data.train), len(data.heldout)))
+    assert f"({len(data.train) + len(data.heldout)} samples)" in need
+    assert counted[1] == need
+
+
+def test_the_errors_along_the_path_are_the_models_at_the_paths_states(tmp_path):
+    h = random_plant(tmp_path, 8, 2, "planar")
+    reg = path_region(h)
+    data = excitation.collect_from(h, reg, dataclasses.replace(SMALL, path_rollouts=20))
+    ident = identify.identify(None, IdentifyOptions(generations=4, population=6, hidden=4), data=data)
+    per = ident.metrics["metrics_per_joint"]
+    f, G = excitation.true_model(h, reg.path_theta, reg.path_omega)
+    p = ident.network.predict(reg.path_theta, reg.path_omega, np.zeros_like(reg.path_theta))
+    rel = np.sqrt(np.mean((p["f_hat"] - f) ** 2, axis=0) / np.mean(f**2, axis=0))
+    assert_allclose(per["f_rel_rmse_path"], rel, rtol=1e-12)
+    rows = np.sqrt(np.mean(np.sum((p["input_matrix"] - G) ** 2, axis=2), axis=0))
+    assert_allclose(per["G_rel_rmse_path"], rows / np.sqrt(np.mean(np.sum(G**2, 2), 0)))
+    assert ident.metrics["G_rel_rmse_path"] == max(per["G_rel_rmse_path"])
+    # The held-out figures are the box's rollouts' alone.
+    ho = data.from_box(data.heldout)
+    assert np.all(ho.rollout < SMALL.rollouts) and len(ho) < len(data.heldout)
+    fb, _ = data.truth(ho)
+    pb = ident.network.predict(ho.theta, ho.omega, ho.v)
+    box = np.sqrt(np.mean((pb["f_hat"] - fb) ** 2, axis=0) / np.mean(fb**2, axis=0))
+    assert_allclose(per["f_rel_rmse"], box, rtol=1e-12)

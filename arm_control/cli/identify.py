@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import re
 import sys
 import warnings
 from collections.abc import Callable
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arm_control import files
+from arm_control import checks, files
 from arm_control.cli import common
 from arm_control.errors import OptionError
 from arm_control.identification import weights
@@ -38,6 +39,8 @@ class IdentifyCommand:
     compare_modes: bool
     force: bool
     quiet: bool
+    closed_loop: str | None = None  # the first controller of the closed-loop rounds
+    rounds: int = 1
 
     def outputs(self) -> list[files.Output | None]:
         return [
@@ -120,6 +123,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="training keeps every N-th sample of a rollout (default: %(default)s)",
     )
     parser.add_argument(
+        "--path-rollouts",
+        type=int,
+        default=d.excitation.path_rollouts,
+        metavar="N",
+        help="extra rollouts started near the reference, where the controller goes "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--closed-loop",
+        metavar="CONTROLLER",
+        help="then run CONTROLLER on the network, add the states it visits to the path and "
+        "identify again (needs --path-rollouts; e.g. mpc)",
+    )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        metavar="N",
+        help="closed-loop rounds, each on the network of the one before (default: %(default)s)",
+    )
+    parser.add_argument(
         "--compare-modes",
         action="store_true",
         help="also run the other mode on the same data and report it",
@@ -136,16 +160,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
-def _excitation(rollouts: int, stride: int) -> ExcitationOptions:
+def _excitation(rollouts: int, stride: int, path_rollouts: int = 0) -> ExcitationOptions:
     """The excitation of `IdentifyOptions` with the rollouts and stride asked for.
 
     Raises:
-        OptionError: either out of range, in one line.
+        OptionError: one out of range, in one line.
     """
     try:
-        return dataclasses.replace(IdentifyOptions().excitation, rollouts=rollouts, stride=stride)
+        return dataclasses.replace(
+            IdentifyOptions().excitation,
+            rollouts=rollouts,
+            stride=stride,
+            path_rollouts=path_rollouts,
+        )
     except ValueError as exc:
-        raise OptionError(str(exc).replace("ExcitationOptions.", "--")) from None
+        # The option's own spelling: "ExcitationOptions.path_rollouts" is --path-rollouts.
+        text = re.sub(
+            r"ExcitationOptions\.(\w+)", lambda m: "--" + m[1].replace("_", "-"), str(exc)
+        )
+        raise OptionError(text) from None
 
 
 def options(args: argparse.Namespace) -> IdentifyCommand:
@@ -161,12 +194,14 @@ def options(args: argparse.Namespace) -> IdentifyCommand:
             noise=args.noise,
             patience=args.patience,
             hidden=args.hidden,
-            excitation=_excitation(args.rollouts, args.stride),
+            excitation=_excitation(args.rollouts, args.stride, args.path_rollouts),
         ),
         out=common.path_or_none(args.out),
         json=common.path_or_none(args.json),
         plot=common.path_or_none(args.plot),
         compare_modes=args.compare_modes,
+        closed_loop=args.closed_loop,
+        rounds=args.rounds,
         force=args.force,
         quiet=args.quiet,
     )
@@ -196,9 +231,83 @@ def _line(ident: Identification) -> str:
         f"{ident.options.mode}{joints}: nmse_heldout {fig('nmse_heldout')}, "
         f"f_rel_rmse {fig('f_rel_rmse')}, "
         f"g_rel_rmse {fig('g_rel_rmse')}, phi_rmse/umax {fig('phi_rmse_over_umax')}, "
-        f"a {levels} N m, {ident.result.generations} generations x NP "
+        + (
+            f"along the reference f_rel_rmse {fig('f_rel_rmse_path')} and G_rel_rmse "
+            f"{fig('G_rel_rmse_path')}, "
+            if "f_rel_rmse_path" in per
+            else ""
+        )
+        + f"a {levels} N m, {ident.result.generations} generations x NP "
         f"{ident.options.population}, {ident.wall_s:.1f} s"
     )
+
+
+def _rounds(
+    cmd: IdentifyCommand,
+    sc: Any,
+    first: Identification,
+    report: dict[str, Any],
+    progress: Any,
+    say: Callable[[str], None],
+) -> Identification:
+    """The closed-loop rounds after the first identification; returns the last one whose
+    network --out holds (an interrupted round's search is reported, not saved). The
+    report's top level becomes that identification's, the first's is kept under
+    closed_loop.first."""
+    assert cmd.closed_loop is not None
+    from arm_control.experiments import refine
+
+    loop: dict[str, Any] = {"controller": cmd.closed_loop, "first": first.summary(), "rounds": []}
+    report["closed_loop"] = loop
+    kept = first
+
+    def done(r: Any) -> None:
+        nonlocal kept
+        kept = r.identification
+        k = len(loop["rounds"]) + 1
+        loop["rounds"].append(r.summary())
+        if cmd.out is not None:
+            meta = weights_metadata(kept, sc)
+            meta["closed_loop"] = {"controller": cmd.closed_loop, "rounds": k}
+            weights.save(cmd.out, kept.network, meta, replace=True)
+        report.update(kept.summary())
+        if cmd.json:
+            common.write_json(cmd.json, report)
+        say(
+            f"round {k}: {cmd.closed_loop} on the network before ran {r.trace.status} "
+            f"(IAE {_g(loop['rounds'][-1]['run_iae'], '.5g')} rad s); {r.visited} of its "
+            f"states added to the path; {_line(kept)}"
+        )
+
+    say(f"closed-loop rounds: {cmd.rounds} of {cmd.closed_loop}, each on the network before")
+    try:
+        made = refine.refine(sc, first, cmd.closed_loop, cmd.rounds, output=progress, done=done)
+    except KeyboardInterrupt:
+        # In a run, or before a search had a member: nothing of the round to report.
+        _stop_rounds(cmd, report, {"status": "interrupted", "saved": False})
+        raise
+    if made and made[-1].identification.interrupted:
+        # Its best member so far is reported, not saved: --out keeps the round before's.
+        _stop_rounds(cmd, report, {**made[-1].summary(), "saved": False})
+        raise KeyboardInterrupt
+    return kept
+
+
+def _stop_rounds(cmd: IdentifyCommand, report: dict[str, Any], last: dict[str, Any]) -> None:
+    """After a signal in a closed-loop round: the round in the JSON, the plot named as not
+    written (as after an interrupted first search)."""
+    with files.signals_held():
+        report["closed_loop"]["rounds"].append(last)
+        report["closed_loop"]["interrupted"] = True
+        not_written = [f"--plot {cmd.plot}"] if cmd.plot else []
+        report["not_written"] = not_written
+        if cmd.json:
+            common.write_json(cmd.json, report)
+    if not_written:
+        print(
+            f"arm-control identify: not written after the interrupt: {', '.join(not_written)}",
+            file=sys.stderr,
+        )
 
 
 def run(cmd: IdentifyCommand) -> int:
@@ -209,6 +318,12 @@ def run(cmd: IdentifyCommand) -> int:
     say: Callable[[str], None] = (lambda s: None) if cmd.quiet else print
     # As simulate does: the scenario, and a sign that the search has begun.
     say(common.header(sc))
+    if cmd.closed_loop is not None:
+        from arm_control.experiments import refine
+
+        # Refused before the first search, not after it.
+        refine.check_controller(cmd.closed_loop, cmd.options)
+        checks.integer(cmd.rounds, "--rounds", minimum=1, error=OptionError)
     ident = identify(sc, cmd.options, output=progress)
     report: dict[str, Any] = {
         "scenario": sc.name,
@@ -224,6 +339,14 @@ def run(cmd: IdentifyCommand) -> int:
         # Without --force, checked again now: a file that appeared meanwhile is kept.
         weights.save(cmd.out, ident.network, weights_metadata(ident, sc), replace=cmd.force)
         say(f"wrote {cmd.out}")
+    if cmd.closed_loop is not None and not ident.interrupted:
+        if cmd.json:
+            common.write_json(cmd.json, report)
+        say(_line(ident))
+        ident = _rounds(cmd, sc, ident, report, progress, say)
+        said = True
+    else:
+        said = False
     poor = weights.poor_reason(weights_metadata(ident, sc), sc)
     if poor is not None:
         # Said here, where it can be mended; compare refuses such a network unless told.
@@ -235,7 +358,8 @@ def run(cmd: IdentifyCommand) -> int:
         )
     if cmd.json:
         common.write_json(cmd.json, report)
-    say(_line(ident))
+    if not said:
+        say(_line(ident))
     runs: list[Identification] = [ident]
     if cmd.compare_modes and not ident.interrupted:
         other = dataclasses.replace(cmd.options, mode=MODES[1 - MODES.index(cmd.options.mode)])

@@ -8,6 +8,7 @@ model come from MuJoCo itself (`true_fg`).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, fields
 
 import mujoco
@@ -59,12 +60,19 @@ class ExcitationOptions:
     stride: int = 10  # training keeps every stride-th sample of a rollout (they correlate)
     noise: float = 0.0  # rad/s RMS on omega; > 0: acceleration by differentiating omega
     seed: int = 0
+    # Rollouts started on the region's path (the reference, or a run's visited states),
+    # on top of `rollouts` from the box: 0 keeps the box alone, as every shipped weights
+    # file was identified.
+    path_rollouts: int = 0
+    path_spread: float = 0.25  # path starts are offset within +-path_spread x the margins
 
     def __post_init__(self) -> None:
         what = "ExcitationOptions."
         checks.integer(self.rollouts, what + "rollouts", minimum=2)
         checks.integer(self.stride, what + "stride", minimum=1)
         checks.integer(self.seed, what + "seed", minimum=0)
+        checks.integer(self.path_rollouts, what + "path_rollouts", minimum=0)
+        checks.number(self.path_spread, what + "path_spread", minimum=0)
         for name in ("duration", "hold"):
             checks.number(getattr(self, name), what + name, above=0)
         checks.number(self.v_factor, what + "v_factor", above=1)
@@ -78,13 +86,28 @@ class ExcitationOptions:
 
 @dataclass(frozen=True)
 class Region:
-    """Where the rollouts start: the states the controller visits, with margins; each
-    field (n,), joint by joint."""
+    """Where the rollouts start: a box around the states the controller visits, with
+    margins, each field (n,) joint by joint; and the path those states lie on, (T, n)
+    (the reference, or the states a run visited), where the path rollouts start."""
 
     theta_lo: np.ndarray  # rad
     theta_hi: np.ndarray  # rad
     omega_max: np.ndarray  # rad/s, |qd_i| <= omega_max_i
     v_max: np.ndarray  # N m, |v_i| <= v_max_i
+    path_theta: np.ndarray | None = None  # rad, (T, n)
+    path_omega: np.ndarray | None = None  # rad/s, (T, n)
+
+    def on_path(self, theta: np.ndarray, omega: np.ndarray) -> Region:
+        """This box with the path (theta, omega), (T, n) each, in place of its own."""
+        th, om = np.asarray(theta, dtype=np.float64), np.asarray(omega, dtype=np.float64)
+        n = np.size(self.theta_lo)
+        if th.ndim != 2 or th.shape[1] != n or om.shape != th.shape or len(th) == 0:
+            raise ExcitationError(
+                f"a path is (T, {n}) angles and velocities; got {th.shape} and {om.shape}"
+            )
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(om))):
+            raise ExcitationError("the path holds NaN or inf")
+        return dataclasses.replace(self, path_theta=th, path_omega=om)
 
 
 @dataclass(frozen=True)
@@ -169,6 +192,15 @@ class Dataset:
     options: ExcitationOptions = field(default_factory=ExcitationOptions)
     arm: MujocoArm | None = None  # the MuJoCo plant rolled out; None for the analytic plant
     umax_per_joint: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N m, (n,)
+    #: Rollouts 0 .. box_rollouts - 1 started in the region's box, the rest on its path;
+    #: None: all from the box.
+    box_rollouts: int | None = None
+
+    def from_box(self, samples: Samples) -> Samples:
+        """The samples of the rollouts started in the box (all of them without path ones)."""
+        if self.box_rollouts is None:
+            return samples
+        return samples.take(samples.rollout < self.box_rollouts)
 
     @property
     def umax(self) -> float:
@@ -192,17 +224,21 @@ class Dataset:
     def truth(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
         """The true f (N, n) and input matrix M^-1 (N, n, n) at the samples' states:
         MuJoCo's for the MuJoCo arm (`true_model`), eq. (30)'s for the analytic plant."""
+        return self.truth_at(samples.theta, samples.omega)
+
+    def truth_at(self, th: np.ndarray, om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The true f and input matrix at states (N, n), as `truth`."""
         if self.arm is not None:
-            return true_model(self.arm, samples.theta, samples.omega)
+            return true_model(self.arm, th, om)
         assert self.params is not None
-        th, om = samples.theta, samples.omega
         g = input_gain(self.params, th, om, self.gain)
         return drift(self.params, th, om, np.cos), np.asarray(g)[..., None]
 
 
 def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) -> Region:
     """The excitation region: the reference's range over the run, and the initial state,
-    with the margins of `options`, joint by joint; v within +-v_factor umax_i."""
+    with the margins of `options`, joint by joint; v within +-v_factor umax_i; its path is
+    the reference at each control tick."""
     umax = np.atleast_1d(np.asarray(umax, dtype=np.float64))
     n = umax.size
     t = np.arange(0.0, scenario.run.duration + 1e-12, scenario.run.control_dt)
@@ -213,7 +249,7 @@ def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) 
     w = np.maximum(np.abs(xd_dot).max(axis=0), np.abs(om0)) + options.omega_margin
     flat = hi <= lo
     lo, hi = np.where(flat, lo - 1e-3, lo), np.where(flat, lo + 1e-3, hi)
-    return Region(lo, hi, np.maximum(w, 1e-3), options.v_factor * umax)
+    return Region(lo, hi, np.maximum(w, 1e-3), options.v_factor * umax, xd, xd_dot)
 
 
 def within_ranges(reg: Region, arm: MujocoArm | None, margin: float = 0.05) -> Region:
@@ -226,7 +262,10 @@ def within_ranges(reg: Region, arm: MujocoArm | None, margin: float = 0.05) -> R
         return reg
     t_lo = np.clip(reg.theta_lo, lo + margin, hi - margin)
     t_hi = np.clip(reg.theta_hi, lo + margin, hi - margin)
-    return Region(t_lo, np.maximum(t_hi, t_lo + 1e-3), reg.omega_max, reg.v_max)
+    path = None if reg.path_theta is None else np.clip(reg.path_theta, lo + margin, hi - margin)
+    return dataclasses.replace(
+        reg, theta_lo=t_lo, theta_hi=np.maximum(t_hi, t_lo + 1e-3), path_theta=path
+    )
 
 
 def rollout(
@@ -373,10 +412,14 @@ def collect(
     """
     opts = options if options is not None else ExcitationOptions()
     plant = make_plant(scenario) if plant is None else plant
+    return collect_from(plant, scenario_region(scenario, opts, plant), opts)
+
+
+def scenario_region(scenario: Scenario, options: ExcitationOptions, plant: Plant) -> Region:
+    """The scenario's excitation region (`region`) for its plant, inside the hinges' ranges."""
     arm = plant if isinstance(plant, MujocoArm) else None
     umax = arm.umax if arm is not None else np.array([plant.params.umax])
-    reg = within_ranges(region(scenario, umax, opts), arm)
-    return collect_from(plant, reg, opts)
+    return within_ranges(region(scenario, umax, options), arm)
 
 
 def collect_from(plant: Plant, reg: Region, options: ExcitationOptions | None = None) -> Dataset:
@@ -432,9 +475,16 @@ def collect_from(plant: Plant, reg: Region, options: ExcitationOptions | None = 
     # The noise is drawn last, so that the same seed gives the same rollouts and split
     # with and without it.
     noise = rng.normal(0.0, opts.noise, (R, nstep, n)) if opts.noise > 0 else None
+    if opts.path_rollouts:
+        # Their own stream: the box's rollouts and split are the same with and without them.
+        p0, pv, p_held, p_noise = _path_starts(arm, reg, opts, nseg, hold_steps, nstep)
+        theta0, omega0 = np.concatenate([theta0, p0[0]]), np.concatenate([omega0, p0[1]])
+        v, held = np.concatenate([v, pv]), np.concatenate([held, p_held])
+        if noise is not None:
+            noise = np.concatenate([noise, p_noise])
 
     rec = rollout(plant, theta0, omega0, v)
-    ids = np.broadcast_to(np.arange(R)[:, None], (R, nstep))
+    ids = np.broadcast_to(np.arange(len(held))[:, None], (len(held), nstep))
     omega_m, acc_m = rec["omega"], rec["acc"]
     if noise is not None:
         omega_m, acc_m = _differentiate(rec["omega"] + noise, hold_steps, h)
@@ -442,13 +492,45 @@ def collect_from(plant: Plant, reg: Region, options: ExcitationOptions | None = 
     keep[min(opts.stride // 2, nstep - 1) :: opts.stride] = True
     tr = ~held[:, None] & keep[None, :]
     train = Samples(rec["theta"][tr], omega_m[tr], v[tr], rec["u"][tr], acc_m[tr], ids[tr])
-    he = np.broadcast_to(held[:, None], (R, nstep))
+    he = np.broadcast_to(held[:, None], (len(held), nstep))
     heldout = Samples(
         rec["theta"][he], rec["omega"][he], v[he], rec["u"][he], rec["acc"][he], ids[he]
     )
     _check(train, umax, names)
     _check(heldout, umax, names)
-    return Dataset(train, heldout, reg, params, gain, opts, arm, umax)
+    return Dataset(train, heldout, reg, params, gain, opts, arm, umax, R)
+
+
+def _path_starts(
+    arm: MujocoArm | None,
+    reg: Region,
+    opts: ExcitationOptions,
+    nseg: int,
+    hold_steps: int,
+    nstep: int,
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray, np.ndarray | None]:
+    """The path rollouts' starts ((P, n) angles, velocities), commands (P, nstep, n), held-out
+    flags (P,) and noise: each starts at a point of the path drawn uniformly, offset
+    uniformly within +-path_spread x (theta_margin, omega_margin), inside the hinges' ranges;
+    commands as the box's. Drawn from a stream of their own."""
+    if reg.path_theta is None or reg.path_omega is None:
+        raise ExcitationError(
+            f"path_rollouts = {opts.path_rollouts}, but the excitation region has no path"
+        )
+    P, n = opts.path_rollouts, reg.path_theta.shape[1]
+    rng = np.random.default_rng([opts.seed, 1])
+    k = rng.integers(0, len(reg.path_theta), P)
+    spread = opts.path_spread
+    theta0 = reg.path_theta[k] + rng.uniform(-1.0, 1.0, (P, n)) * spread * opts.theta_margin
+    omega0 = reg.path_omega[k] + rng.uniform(-1.0, 1.0, (P, n)) * spread * opts.omega_margin
+    if arm is not None:
+        lo, hi = joint_ranges(arm)
+        theta0 = np.clip(theta0, lo + 0.05, hi - 0.05)
+    v = np.repeat(rng.uniform(-reg.v_max, reg.v_max, (P, nseg, n)), hold_steps, axis=1)
+    held = np.zeros(P, dtype=bool)
+    held[rng.permutation(P)[: int(round(opts.heldout * P))]] = True
+    noise = rng.normal(0.0, opts.noise, (P, nstep, n)) if opts.noise > 0 else None
+    return (theta0, omega0), v, held, noise
 
 
 def as_arrays(samples: Samples) -> dict[str, np.ndarray]:

@@ -216,8 +216,9 @@ def _rms(a: np.ndarray) -> np.ndarray:
 
 
 def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]]:
-    """The model's errors on the held-out samples, joint by joint, against the plant's true
-    f, g (the diagonal of M^-1, from MuJoCo itself for the MuJoCo arm) and phi.
+    """The model's errors on the held-out samples of the box's rollouts, joint by joint,
+    against the plant's true f, g (the diagonal of M^-1, from MuJoCo itself for the
+    MuJoCo arm) and phi; and its errors along the region's path (`path_errors`).
 
     Returns:
         Each a list of n:
@@ -231,9 +232,10 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
         coupling_share: RMS(sum_{j != i} (M^-1)_ij u_j) / std(qdd_i), how much of joint
             i's acceleration the other joints' torques make (0 for one joint);
         coupling_rel_rmse: the error of the network's off-diagonal terms on that part,
-            RMS(sum_{j != i} G_hat_ij u_j - sum_{j != i} (M^-1)_ij u_j) / its RMS.
+            RMS(sum_{j != i} G_hat_ij u_j - sum_{j != i} (M^-1)_ij u_j) / its RMS;
+        f_rel_rmse_path, g_rel_rmse_path, G_rel_rmse_path: where the region has a path.
     """
-    ho, tr = data.heldout, data.train
+    ho, tr = data.from_box(data.heldout), data.train
     p = network.predict(ho.theta, ho.omega, ho.v)
     f, G = data.truth(ho)
     g = np.diagonal(G, axis1=1, axis2=2)
@@ -254,7 +256,38 @@ def evaluate_per_joint(network: Network, data: Dataset) -> dict[str, list[float]
         "coupling_share": _rms(coupling) / np.std(ho.acc, axis=0),
         "coupling_rel_rmse": _rms(coupling_hat - coupling) / np.maximum(_rms(coupling), 1e-300),
     }
+    reg = data.region
+    if reg.path_theta is not None and reg.path_omega is not None:
+        out.update(path_errors(network, data, reg.path_theta, reg.path_omega))
     return {k: [float(x) for x in v] for k, v in out.items()}
+
+
+#: The errors along the region's path, joint by joint (`path_errors`); the summary gives the
+#: worst joint's.
+PATH_KEYS = ("f_rel_rmse_path", "g_rel_rmse_path", "G_rel_rmse_path")
+#: The most path states `path_errors` judges a model at (evenly spaced along the path).
+PATH_POINTS = 2000
+
+
+def path_errors(
+    network: Network, data: Dataset, theta: np.ndarray, omega: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The model's errors at the states of a path (T, n), joint by joint, (n,) each:
+    f_rel_rmse_path and g_rel_rmse_path as on the held-out samples, and G_rel_rmse_path,
+    the RMS over the path of |G_hat_i - G_i| (joint i's row of the input matrix) over the
+    RMS of |G_i|: what the coupled laws and the MPC invert. At most `PATH_POINTS` states,
+    evenly spaced."""
+    idx = np.unique(np.linspace(0, len(theta) - 1, min(len(theta), PATH_POINTS)).astype(int))
+    th, om = theta[idx], omega[idx]
+    p = network.predict(th, om, np.zeros_like(th))
+    f, G = data.truth_at(th, om)
+    g = np.diagonal(G, axis1=1, axis2=2)
+    row = np.sqrt(np.mean(np.sum((p["input_matrix"] - G) ** 2, axis=2), axis=0))
+    return {
+        "f_rel_rmse_path": _rms(p["f_hat"] - f) / np.maximum(_rms(f), 1e-300),
+        "g_rel_rmse_path": _rms(p["g_hat"] - g) / _rms(g),
+        "G_rel_rmse_path": row / np.sqrt(np.mean(np.sum(G**2, axis=2), axis=0)),
+    }
 
 
 def evaluate(network: Network, data: Dataset) -> dict[str, Any]:
@@ -274,6 +307,9 @@ def evaluate(network: Network, data: Dataset) -> dict[str, Any]:
         "g_rel_rmse": max(per["g_rel_rmse"]),
         "phi_rmse_over_umax": max(per["phi_rmse_over_umax"]),
     }
+    for key in PATH_KEYS:
+        if key in per:
+            out[key] = max(per[key])
     if network.arch.joints == 1:
         out["umax_hat"] = network.umax_hat
     out["nmse_train"] = float(np.mean(per["nmse_train"]))
@@ -357,8 +393,9 @@ def memory_need(
     if samples is None:
         hold_steps = max(1, int(round(ex.hold / timestep)))
         nstep = max(1, int(round(ex.duration / (hold_steps * timestep)))) * hold_steps
-        R = ex.rollouts
-        held = min(R - 1, max(1, int(round(ex.heldout * R))))
+        R, on_path = ex.rollouts, ex.path_rollouts
+        held = min(R - 1, max(1, int(round(ex.heldout * R)))) + int(round(ex.heldout * on_path))
+        R += on_path
         kept = len(range(min(ex.stride // 2, nstep - 1), nstep, ex.stride))
         train, heldout = (R - held) * kept, held * nstep
         collect = float(R) * (nstep * n * EXCITATION_BYTES + ROLLOUT_BYTES)
