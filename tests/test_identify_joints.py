@@ -449,7 +449,9 @@ def test_the_errors_along_the_path_are_the_models_at_the_paths_states(tmp_path):
     h = random_plant(tmp_path, 8, 2, "planar")
     reg = path_region(h)
     data = excitation.collect_from(h, reg, dataclasses.replace(SMALL, path_rollouts=20))
-    ident = identify.identify(None, IdentifyOptions(generations=4, population=6, hidden=4), data=data)
+    ident = identify.identify(
+        None, IdentifyOptions(generations=4, population=6, hidden=4), data=data
+    )
     per = ident.metrics["metrics_per_joint"]
     f, G = excitation.true_model(h, reg.path_theta, reg.path_omega)
     p = ident.network.predict(reg.path_theta, reg.path_omega, np.zeros_like(reg.path_theta))
