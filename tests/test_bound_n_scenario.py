@@ -188,3 +188,33 @@ def test_an_episodes_limit_key_holds_what_the_limit_reads_and_not_the_gains():
     longer = sc.replace(run={"duration": 0.3})
     assert bn.EpisodeProblem(longer, arms).key() != base
     assert bn.EpisodeProblem(sc, arms, grid_dt=0.02).key() != base
+
+
+def test_compare_refuses_an_arm_its_limit_cannot_model_before_any_run(
+    tmp_path, monkeypatch, capsys
+):
+    # Random arm 0 has friction loss on its first hinge: the limit refuses it, and compare
+    # says so at once, not after its controllers' runs (176 s on a random two-link arm).
+    from arm_control.cli import compare as compare_cli
+    from arm_control.cli import main as cli
+
+    arm = random_arm(0, n=2)
+    path = random_scenario(arm, tmp_path, duration=0.12)
+
+    class Reached(Exception):
+        pass
+
+    def never(*args, **kwargs):
+        raise Reached
+
+    monkeypatch.setattr(compare_cli, "compare", never)
+    args = ["compare", "--scenario", str(path), "--controllers", "pd", "--scenarios", "nominal"]
+    args += ["--out-dir", str(tmp_path / "out"), "--quiet", "--no-rrd"]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"joint '{arm.joints[0]}' has frictionloss" in err
+    assert "or pass --no-bound" in err and not (tmp_path / "out").exists()
+    # Without the limit the comparison goes ahead (to the stand-in, which the command
+    # reports as an unexpected error).
+    cli.main([*args, "--no-bound"])
+    assert "unexpected Reached" in capsys.readouterr().err

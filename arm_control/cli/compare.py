@@ -12,7 +12,7 @@ from typing import Any
 
 from arm_control import files, interrupts
 from arm_control.cli import common
-from arm_control.errors import OptionError
+from arm_control.errors import ModelError, OptionError
 from arm_control.experiments import factory
 from arm_control.experiments.compare import (
     Checkpoint,
@@ -254,6 +254,25 @@ def partial_of(out_dir: Path) -> Path:
     return out_dir.with_name(out_dir.name + ".partial")
 
 
+def _check_limit_models(base: Any) -> None:
+    """Refuse now, before any controller runs, an arm of n hinges whose limit cannot be
+    transcribed (friction loss, springs, tendons, contacts...): the limit would refuse it
+    only after every run of the comparison, minutes later.
+
+    Raises:
+        ModelError: naming what the limit does not model, and --no-bound.
+    """
+    if base.arm.n_joints == 1:
+        return
+    from arm_control.plant import rigid_body
+    from arm_control.scenario.arm import make_plant
+
+    try:
+        rigid_body.hinge_tree(make_plant(base).model)
+    except ModelError as exc:
+        raise ModelError(f"{exc}; the limit needs it gone, or pass --no-bound") from None
+
+
 def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     """Everything `compare` does; returns the comparison and the files written.
 
@@ -293,6 +312,8 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
         allow_partial=cmd.allow_partial_weights,
         allow_poor=cmd.allow_poor_weights,
     )
+    if cmd.options.bound:
+        _check_limit_models(base)
     if cmd.options.cache is not None:
         files.not_an_output(cmd.options.cache, "cache folder")
     if not cmd.resume and partial.exists():
