@@ -265,10 +265,13 @@ def _check_limit_models(base: Any) -> None:
     if base.arm.n_joints == 1:
         return
     from arm_control.plant import rigid_body
+    from arm_control.plant.mujoco_arm import MujocoArm
     from arm_control.scenario.arm import make_plant
 
+    plant = make_plant(base)
+    assert isinstance(plant, MujocoArm)  # n > 1 hinges: MuJoCo only
     try:
-        rigid_body.hinge_tree(make_plant(base).model)
+        rigid_body.hinge_tree(plant.model)
     except ModelError as exc:
         raise ModelError(f"{exc}; the limit needs it gone, or pass --no-bound") from None
 
