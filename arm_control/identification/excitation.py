@@ -252,7 +252,11 @@ def region(scenario: Scenario, umax: npt.ArrayLike, options: ExcitationOptions) 
     return Region(lo, hi, np.maximum(w, 1e-3), options.v_factor * umax, xd, xd_dot)
 
 
-def within_ranges(reg: Region, arm: MujocoArm | None, margin: float = 0.05) -> Region:
+#: rad: how far inside a hinge's range every rollout starts.
+RANGE_MARGIN = 0.05
+
+
+def within_ranges(reg: Region, arm: MujocoArm | None, margin: float = RANGE_MARGIN) -> Region:
     """The region with each joint's start range kept inside its hinge's range (less
     `margin` rad on each side), where the hinge has one."""
     if arm is None:
@@ -525,7 +529,7 @@ def _path_starts(
     omega0 = reg.path_omega[k] + rng.uniform(-1.0, 1.0, (P, n)) * spread * opts.omega_margin
     if arm is not None:
         lo, hi = joint_ranges(arm)
-        theta0 = np.clip(theta0, lo + 0.05, hi - 0.05)
+        theta0 = np.clip(theta0, lo + RANGE_MARGIN, hi - RANGE_MARGIN)
     v = np.repeat(rng.uniform(-reg.v_max, reg.v_max, (P, nseg, n)), hold_steps, axis=1)
     held = np.zeros(P, dtype=bool)
     held[rng.permutation(P)[: int(round(opts.heldout * P))]] = True
