@@ -218,3 +218,25 @@ def test_compare_refuses_an_arm_its_limit_cannot_model_before_any_run(
     # reports as an unexpected error).
     cli.main([*args, "--no-bound"])
     assert "unexpected Reached" in capsys.readouterr().err
+
+
+def test_api_compare_refuses_an_arm_its_limit_cannot_model_before_any_run(tmp_path, monkeypatch):
+    # The same check in the library's comparison, which api.compare and scripts call: no
+    # controller runs first.
+    from arm_control.experiments import ladder
+
+    arm = random_arm(0, n=2)
+    sc = api.load_scenario(str(random_scenario(arm, tmp_path, duration=0.12)))
+
+    class Reached(Exception):
+        pass
+
+    def never(*args, **kwargs):
+        raise Reached
+
+    monkeypatch.setattr(ladder, "run_grid", never)
+    with pytest.raises(ModelError, match=f"joint '{arm.joints[0]}' has frictionloss") as info:
+        api.compare(sc, ["pd"], scenarios=["nominal"])
+    assert str(info.value).endswith("the limit needs it gone, or set bound=False")
+    with pytest.raises(Reached):
+        api.compare(sc, ["pd"], scenarios=["nominal"], bound=False)

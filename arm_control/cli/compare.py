@@ -12,12 +12,13 @@ from typing import Any
 
 from arm_control import files, interrupts
 from arm_control.cli import common
-from arm_control.errors import ModelError, OptionError
+from arm_control.errors import OptionError
 from arm_control.experiments import factory
 from arm_control.experiments.compare import (
     Checkpoint,
     CompareOptions,
     Comparison,
+    check_limit_models,
     compare,
 )
 from arm_control.experiments.factory import COMPARED, CONTROLLERS
@@ -254,28 +255,6 @@ def partial_of(out_dir: Path) -> Path:
     return out_dir.with_name(out_dir.name + ".partial")
 
 
-def _check_limit_models(base: Any) -> None:
-    """Refuse now, before any controller runs, an arm of n hinges whose limit cannot be
-    transcribed (friction loss, springs, tendons, contacts...): the limit would refuse it
-    only after every run of the comparison, minutes later.
-
-    Raises:
-        ModelError: naming what the limit does not model, and --no-bound.
-    """
-    if base.arm.n_joints == 1:
-        return
-    from arm_control.plant import rigid_body
-    from arm_control.plant.mujoco_arm import MujocoArm
-    from arm_control.scenario.arm import make_plant
-
-    plant = make_plant(base)
-    assert isinstance(plant, MujocoArm)  # n > 1 hinges: MuJoCo only
-    try:
-        rigid_body.hinge_tree(plant.model)
-    except ModelError as exc:
-        raise ModelError(f"{exc}; the limit needs it gone, or pass --no-bound") from None
-
-
 def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
     """Everything `compare` does; returns the comparison and the files written.
 
@@ -316,7 +295,7 @@ def run(cmd: CompareCommand) -> tuple[Comparison, list[Path]]:
         allow_poor=cmd.allow_poor_weights,
     )
     if cmd.options.bound:
-        _check_limit_models(base)
+        check_limit_models(base, "pass --no-bound")
     if cmd.options.cache is not None:
         files.not_an_output(cmd.options.cache, "cache folder")
     if not cmd.resume and partial.exists():

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_control import checks, jsontext, sizes
-from arm_control.errors import OptionError
+from arm_control.errors import ModelError, OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
 from arm_control.experiments import factory, ladder
@@ -363,6 +363,31 @@ def _run_torques(sc: Scenario, runs: dict[str, Any], grid_dt: float | None) -> d
     return out
 
 
+def check_limit_models(base: Scenario, hint: str = "set bound=False") -> None:
+    """Refuse now, before any controller runs, an arm of n hinges whose limit cannot be
+    transcribed (friction loss, springs, tendons, contacts...): the limit would refuse it
+    only after every run of the comparison, minutes later.
+
+    Args:
+        hint: how to go on without the limit, in the caller's words (`pass --no-bound`).
+
+    Raises:
+        ModelError: naming what the limit does not model, and `hint`.
+    """
+    if base.arm.n_joints == 1:
+        return
+    from arm_control.plant import rigid_body
+    from arm_control.plant.mujoco_arm import MujocoArm
+    from arm_control.scenario.arm import make_plant
+
+    plant = make_plant(base)
+    assert isinstance(plant, MujocoArm)  # n > 1 hinges: MuJoCo only
+    try:
+        rigid_body.hinge_tree(plant.model)
+    except ModelError as exc:
+        raise ModelError(f"{exc}; the limit needs it gone, or {hint}") from None
+
+
 def compare(
     base: Scenario,
     models: Models,
@@ -376,6 +401,8 @@ def compare(
     With a `checkpoint`, the episode records are saved as chunks finish, and those it
     already holds (a resume) are not run again.
     """
+    if options.bound:
+        check_limit_models(base)
     tick = progress or (lambda k: None)
     cmp = Comparison(result={}, runs={})
     seed = base.run.seed
