@@ -49,7 +49,7 @@ def test_tuning_never_ends_worse_on_its_training_episodes_and_is_judged_on_other
 def test_the_score_is_the_pooled_ratio_and_a_lost_episode_is_a_large_penalty(monkeypatch):
     sc = _short()
     models = factory.Models.load(sc, ["pd"])
-    eps = tune.Episodes(sc, _opts(), 2, 0, tune.solves.Cache(None), 1)
+    (eps,) = tune.Episodes.solve(sc, _opts(), [(2, 0)], tune.solves.Cache(None), 1)
     limits = eps.limits["nominal"]
     # The family's episodes: the draws of the scenario named after it.
     recs = statistics.episode_records(ladder.variant(sc, "nominal"), "pd", models, 2, 0)
@@ -136,3 +136,30 @@ def test_the_command_tunes_writes_and_reports(tmp_path, capsys):
     sc = spec.load(path)
     assert (sc.controller.pd.kp,) == tuple(d["after"]["kp"])
     assert d["train_after"]["fitness"] <= d["train_before"]["fitness"]
+
+
+def test_every_sets_limits_go_to_the_pool_at_once_and_match_each_set_alone(monkeypatch):
+    # tune's training and held-out sets, every family: one pool of every limit, so that
+    # one episode a family does not keep one core busy; each set's limits are its own.
+    sc = _short()
+    opts = _opts(families=("nominal", "disturbance"))
+    alone = {
+        (fam, seed): [
+            b["iae"] for b in statistics.own_bounds(ladder.variant(sc, fam), 1, seed, grid_dt=0.05)
+        ]
+        for fam in opts.families
+        for seed in (0, 1)
+    }
+    pools = []
+    real = statistics.solves.run_tasks
+
+    def counted(fn, tasks, **kw):
+        pools.append(len(tasks))
+        return real(fn, tasks, **kw)
+
+    monkeypatch.setattr(statistics.solves, "run_tasks", counted)
+    train, held = tune.Episodes.solve(sc, opts, [(1, 0), (1, 1)], tune.solves.Cache(None), 1)
+    assert pools == [2 * len(opts.families)]
+    for eps in (train, held):
+        for fam in opts.families:
+            assert list(eps.limits[fam]) == alone[(fam, eps.seed)], (fam, eps.seed)

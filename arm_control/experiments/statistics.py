@@ -15,6 +15,7 @@ together.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -264,42 +265,75 @@ def own_bounds(
         One summary per episode, in order, each with its `episode` number; a failed solve
         has status "failed" and is kept (counted, never dropped).
     """
+    request = BoundRequest(scenario, n, seed, have or {}, on_bound, progress, torques)
+    return own_bounds_of([request], grid_dt=grid_dt, workers=workers, cache=cache, ray=ray)[0]
+
+
+@dataclass(frozen=True)
+class BoundRequest:
+    """One set of episodes whose own limits are wanted: `own_bounds`'s arguments."""
+
+    scenario: Scenario
+    n: int
+    seed: int
+    have: dict[int, dict[str, Any]] = field(default_factory=dict)
+    on_bound: Callable[[int, dict[str, Any]], None] | None = None
+    progress: Callable[[int], None] | None = None
+    torques: dict[int, dict[str, Any]] | None = None
+
+
+def own_bounds_of(
+    requests: Sequence[BoundRequest],
+    *,
+    grid_dt: float | None = None,
+    workers: int = 1,
+    cache: solves.Cache | None = None,
+    ray: bool = False,
+) -> list[list[dict[str, Any]]]:
+    """`own_bounds` of several sets of episodes (families, seeds) in one pool: every limit
+    not cached is solved side by side, not one set after another (`tune`'s sets of one
+    episode a family would otherwise keep one core busy). A problem two sets share is
+    solved once. One list of summaries per request, as `own_bounds` gives."""
     from arm_control.optimal import bound as bound_mod
 
     cache = cache or solves.Cache(None)
-    have = have or {}
-    eps = draw(scenario, n, seed)
-    out: dict[int, dict[str, Any]] = {}
-    todo: dict[str, tuple[Any, Any, list[int]]] = {}
-    for b in range(n):
-        i = int(eps.index[b])
-        if i in have:
-            out[i] = have[i]
-            if progress is not None:
-                progress(1)
-            continue
-        problem = bound_mod.episode_problem(scenario, eps, b, grid_dt)
-        own = (torques or {}).get(i) or None
-        key = bound_mod.summary_key(problem, own)
-        got = _cached(cache, "bound", key, scenario)
-        if got is not None:
-            out[i] = {**got, "episode": i}
-            if on_bound is not None:
-                on_bound(i, out[i])
-            if progress is not None:
-                progress(1)
-            continue
-        todo.setdefault(key, (problem, own, []))[2].append(i)
+    outs: list[dict[int, dict[str, Any]]] = [{} for _ in requests]
+    # key -> (problem, own starts, the (request, episode) pairs it answers)
+    todo: dict[str, tuple[Any, Any, list[tuple[int, int]]]] = {}
+
+    def give(r: int, i: int, summary: dict[str, Any]) -> None:
+        outs[r][i] = {**summary, "episode": i}
+        req = requests[r]
+        if req.on_bound is not None:
+            req.on_bound(i, outs[r][i])
+        if req.progress is not None:
+            req.progress(1)
+
+    draws = []
+    for r, req in enumerate(requests):
+        eps = draw(req.scenario, req.n, req.seed)
+        draws.append(eps)
+        for b in range(req.n):
+            i = int(eps.index[b])
+            if i in req.have:
+                outs[r][i] = req.have[i]
+                if req.progress is not None:
+                    req.progress(1)
+                continue
+            problem = bound_mod.episode_problem(req.scenario, eps, b, grid_dt)
+            own = (req.torques or {}).get(i) or None
+            key = bound_mod.summary_key(problem, own)
+            got = _cached(cache, "bound", key, req.scenario)
+            if got is not None:
+                give(r, i, got)
+                continue
+            todo.setdefault(key, (problem, own, []))[2].append((r, i))
     keys = list(todo)
 
     def done(j: int, summary: dict[str, Any]) -> None:
         cache.put("bound", keys[j], summary)
-        for i in todo[keys[j]][2]:
-            out[i] = {**summary, "episode": i}
-            if on_bound is not None:
-                on_bound(i, out[i])
-            if progress is not None:
-                progress(1)
+        for r, i in todo[keys[j]][2]:
+            give(r, i, summary)
 
     # Isolated: a signal stops a solve at once in any phase (`solves.run_tasks`).
     # Each start of each limit is kept too (`bound_n.StartMemo`): a comparison with other
@@ -307,7 +341,7 @@ def own_bounds(
     starts_cache = solves.worker_cache(cache)
     solves.run_tasks(bound_mod.bound_summary, [(*todo[k][:2], starts_cache) for k in keys],
                      workers=workers, on_result=done, ray=ray, isolate=True)  # fmt: skip
-    return [out[int(i)] for i in eps.index]
+    return [[out[int(i)] for i in eps.index] for out, eps in zip(outs, draws, strict=True)]
 
 
 def own_bound_summary(

@@ -206,23 +206,44 @@ def _encode(gains: dict[str, tuple[float, ...]], controller: str) -> np.ndarray:
 class Episodes:
     """One set of episodes (a seed, N per family) with their own limits, solved once."""
 
-    def __init__(self, scenario: Scenario, opts: TuneOptions, n: int, seed: int,
-                 cache: solves.Cache, workers: int) -> None:  # fmt: skip
+    def __init__(self, families: tuple[str, ...], n: int, seed: int,
+                 limits: dict[str, np.ndarray]) -> None:  # fmt: skip
         self.n, self.seed = n, seed
-        self.families = opts.families
-        self.limits: dict[str, np.ndarray] = {}
-        for fam in opts.families:
-            sc = ladder.variant(scenario, fam)
-            bounds = statistics.own_bounds(
-                sc, n, seed, grid_dt=opts.grid_dt, workers=workers, cache=cache
-            )
-            failed = [b["episode"] for b in bounds if b["status"] != "ok" or b.get("iae") is None]
-            if failed:
-                raise OptionError(
-                    f"the own limit of {fam} episode(s) {failed} (seed {seed}) failed to "
-                    "solve; tune needs every limit"
-                )
-            self.limits[fam] = np.array([b["iae"] for b in bounds], dtype=float)
+        self.families = families
+        self.limits = limits
+
+    @staticmethod
+    def solve(scenario: Scenario, opts: TuneOptions, sets: list[tuple[int, int]],
+              cache: solves.Cache, workers: int) -> list[Episodes]:  # fmt: skip
+        """The sets of (N a family, seed), every family's limits of all of them solved in
+        one pool (`statistics.own_bounds_of`), not family after family.
+
+        Raises:
+            OptionError: a limit failed to solve.
+        """
+        requests = [
+            statistics.BoundRequest(ladder.variant(scenario, fam), n, seed)
+            for n, seed in sets
+            for fam in opts.families
+        ]
+        got = iter(statistics.own_bounds_of(
+            requests, grid_dt=opts.grid_dt, workers=workers, cache=cache
+        ))  # fmt: skip
+        out = []
+        for n, seed in sets:
+            limits = {}
+            for fam in opts.families:
+                bounds = next(got)
+                failed = [b["episode"] for b in bounds
+                          if b["status"] != "ok" or b.get("iae") is None]  # fmt: skip
+                if failed:
+                    raise OptionError(
+                        f"the own limit of {fam} episode(s) {failed} (seed {seed}) failed to "
+                        "solve; tune needs every limit"
+                    )
+                limits[fam] = np.array([b["iae"] for b in bounds], dtype=float)
+            out.append(Episodes(opts.families, n, seed, limits))
+        return out
 
     def score(self, scenario: Scenario, controller: str, models: Models) -> Score:
         """`controller` with the gains of `scenario` on these episodes."""
@@ -265,8 +286,8 @@ def tune(
     t0 = time.perf_counter()
     cache = cache or solves.Cache(None)
     c = opts.controller
-    train = Episodes(scenario, opts, opts.episodes, opts.seed, cache, workers)
-    held = Episodes(scenario, opts, opts.held_out, opts.held_out_seed, cache, workers)
+    sets = [(opts.episodes, opts.seed), (opts.held_out, opts.held_out_seed)]
+    train, held = Episodes.solve(scenario, opts, sets, cache, workers)
     before = current_gains(scenario, c)
     lo, hi = _box(scenario, c)
     evaluations = [0]
