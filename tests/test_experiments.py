@@ -646,3 +646,21 @@ def test_compare_refuses_more_workers_than_memory_holds(monkeypatch, capsys):
     with pytest.raises(Exception, match=r"--workers 256 processes needs about 24 GiB"):
         CompareOptions(workers=256, episodes=2)
     CompareOptions(workers=8, episodes=2)
+
+
+def test_the_scenarios_limits_are_solved_side_by_side_and_kept_in_order(tmp_path):
+    # compare's own limit of each scenario goes to the pool at once; on two workers the
+    # result is that of one worker, in the scenarios' order, whichever finished first.
+    base = scenario.load().replace(run={"duration": 0.5})
+    models = factory.Models.load(base, ["pd"])
+    names = ("disturbance", "nominal", "payload")
+    got = {}
+    for w in (1, 2):
+        opts = compare.CompareOptions(scenarios=names, controllers=("pd",), workers=w,
+                                      grid_dt=0.01)  # fmt: skip
+        got[w] = compare.compare(base, models, opts)
+    for w in (1, 2):
+        assert tuple(got[w].bounds) == names
+        assert list(got[w].result["bound"]) == list(names)
+    for s in names:
+        assert got[2].bounds[s].result.iae == got[1].bounds[s].result.iae

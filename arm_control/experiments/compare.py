@@ -419,16 +419,29 @@ def compare(
         if options.bound:
             from arm_control.optimal.bound import bound_of
 
+            tasks = []
             for s in options.scenarios:
                 sc = ladder.variant(base, s)
                 # Each controller's run is a start of the limit (the limit is then at most
                 # the best one's IAE on the limit's grid); the starts `bound` solved (the
                 # reference, bang-bang) are read back from the cache, not solved again.
                 starts = _run_torques(sc, cmp.runs.get(s, {}), options.grid_dt)
-                # In a worker that a signal kills at once, in any phase of the solve.
-                cmp.bounds[s] = solves.isolated(bound_of, sc, options.grid_dt, starts,
-                                                solves.worker_cache(cache))  # fmt: skip
+                tasks.append((sc, options.grid_dt, starts, solves.worker_cache(cache)))
+            solved: dict[int, Any] = {}
+
+            def bound_done(j: int, b: Any) -> None:
+                solved[j] = b
                 tick(1)
+
+            # The scenarios' limits side by side, each in a worker that a signal kills at
+            # once, in any phase of the solve; kept in the scenarios' order.
+            try:
+                solves.run_tasks(bound_of, tasks, workers=options.n_workers,
+                                 on_result=bound_done, isolate=True)  # fmt: skip
+            finally:
+                for j, s in enumerate(options.scenarios):
+                    if j in solved:
+                        cmp.bounds[s] = solved[j]
         if options.episodes:
             n, workers = options.episodes, options.n_workers
             on_ray = options.ray is not None
