@@ -1093,7 +1093,9 @@ def test_20b_an_interrupted_demo_never_replaces_runs_latest(tmp_path, capsys, si
     latest = tmp_path / "latest"
     latest.mkdir()
     (latest / "report.md").write_text("the last demo\n")
-    inside = signal_inside(solves, "isolated", sig, f"demo-{sig}", 0.05, 0.6)
+    # The demo's limits go to the workers side by side (`solves.run_tasks`, which kills
+    # them on a signal), or one at a time in a worker of their own on one core.
+    inside = signal_inside(solves, "run_tasks", sig, f"demo-{sig}", 0.05, 0.6)
     code, _, err = _main(capsys, "demo", "--out-dir", str(latest), "--quiet")
     inside.check(code, sig, err)
     assert sorted(p.name for p in latest.iterdir()) == ["report.md"]
