@@ -206,10 +206,9 @@ def _encode(gains: dict[str, tuple[float, ...]], controller: str) -> np.ndarray:
 class Episodes:
     """One set of episodes (a seed, N per family) with their own limits, solved once."""
 
-    def __init__(self, families: tuple[str, ...], n: int, seed: int,
-                 limits: dict[str, np.ndarray]) -> None:  # fmt: skip
+    def __init__(self, n: int, seed: int, limits: dict[str, np.ndarray]) -> None:
         self.n, self.seed = n, seed
-        self.families = families
+        #: family -> its episodes' own limits, in the options' order of families.
         self.limits = limits
 
     @staticmethod
@@ -242,13 +241,13 @@ class Episodes:
                         "solve; tune needs every limit"
                     )
                 limits[fam] = np.array([b["iae"] for b in bounds], dtype=float)
-            out.append(Episodes(opts.families, n, seed, limits))
+            out.append(Episodes(n, seed, limits))
         return out
 
     def score(self, scenario: Scenario, controller: str, models: Models) -> Score:
         """`controller` with the gains of `scenario` on these episodes."""
         iae_ok, lim_ok, penalty, diverged, total = 0.0, 0.0, 0.0, 0, 0
-        for fam in self.families:
+        for fam in self.limits:
             sc = ladder.variant(scenario, fam)
             recs = statistics.episode_records(sc, controller, models, self.n, self.seed)
             for r, lim in zip(recs, self.limits[fam], strict=True):
