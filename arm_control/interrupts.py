@@ -234,7 +234,9 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
         {"iteration_callback": ...}: merge into the options of `casadi.nlpsol`. Keep this
         dict as long as the solver: casadi holds no Python reference to the callback.
         IPOPT then returns "User_Requested_Stop"; call the solver inside `held()`, so the
-        interrupt is raised once it returned.
+        interrupt is raised once it returned. The callback also stops IPOPT once it has
+        made `budget` iterations (an attribute, None for no budget; set it and reset
+        `calls` before each solve); it then sets `spent` to True.
     """
     import casadi as ca
 
@@ -242,6 +244,8 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
         def __init__(self) -> None:
             ca.Callback.__init__(self)
             self.construct("interrupt_poll", {})
+            self.budget: int | None = None
+            self.calls, self.spent = 0, False
 
         def get_n_in(self) -> int:
             return int(ca.nlpsol_n_out())
@@ -260,6 +264,11 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
             return ca.Sparsity.dense(n.get(str(ca.nlpsol_out(i)), 0), 1)
 
         def eval(self, arg: Any) -> list[int]:
+            # IPOPT calls back at iteration 0 too: after k + 1 calls it has made k.
+            self.calls += 1
+            if self.budget is not None and self.calls > self.budget:
+                self.spent = True
+                return [1]
             return [1 if pending() else 0]
 
     return {"iteration_callback": _Stop()}

@@ -5,6 +5,7 @@ that controller's IAE on the limit's own grid."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -111,7 +112,7 @@ def test_cli_bound_json_lists_the_starts_best_first(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     d = json.loads(out.read_text())
-    assert [set(s) for s in d["starts"]] == [{"name", "iae", "status"}] * 2
+    assert [set(s) for s in d["starts"]] == [{"name", "iae", "status", "iterations"}] * 2
     assert d["starts"][0]["iae"] == pytest.approx(d["iae"], rel=1e-12)
     assert d["starts"][0]["iae"] <= d["starts"][1]["iae"]
     assert d["starts_n"] == 2 and "starts (best first): " in r.stdout
@@ -141,3 +142,88 @@ def test_controllers_with_the_same_torques_are_one_start():
     u = np.ones((3, 1))
     starts = bn.controller_starts({"smc": u, "oracle": u.copy(), "pd": -u})
     assert [s.name for s in starts] == ["oracle+smc", "pd"]
+
+
+class _Roll:
+    """A stand-in transcription: a start's rolled-out IAE is the sum of its torques."""
+
+    intervals, n_u, weight = 2, 1, 1.0
+
+    def roll(self, x0, u, p):
+        return None, np.asarray(u, dtype=float)
+
+
+class _Memo:
+    """A stand-in StartMemo: records each start's budget and returns the given outcomes."""
+
+    def __init__(self, outcomes):
+        self.outcomes, self.budgets = list(outcomes), []
+
+    def solve(self, nlp, x0, p, lo, hi, u, nodes, budget=None):
+        self.budgets.append(budget)
+        iae, success, iterations = self.outcomes.pop(0)
+        return bn.Solution(
+            u=np.asarray(u), nodes=np.zeros((2, 3)), errors=np.zeros((1, 2)), iae=iae,
+            objective=iae, status="Solve_Succeeded" if success else "x", success=success,
+            iterations=iterations, solve_s=0.0,
+        )  # fmt: skip
+
+
+def _sweep(outcomes, starts):
+    memo = _Memo(outcomes)
+    runs = [(bn.Start(name, u), np.asarray(u, dtype=float), nodes) for name, u, nodes in starts]
+    found = bn.solve_starts(memo, _Roll(), np.zeros(2), np.zeros((1, 2)), -10.0, 10.0, runs,
+                            lambda: False)  # fmt: skip
+    return memo.budgets, found
+
+
+def test_later_starts_get_a_budget_from_the_first_starts_iterations(monkeypatch):
+    monkeypatch.setattr(bn, "START_BUDGET_FACTOR", 3)
+    monkeypatch.setattr(bn, "START_BUDGET_MIN", 100)
+    nodes = np.zeros((2, 3))
+    # The first converged at 1.0 in 40 iterations: a budget of 120 for the later ones whose
+    # own torques track worse than 1.0 (IAE 4 and 6 here) and for a start at given nodes.
+    budgets, found = _sweep(
+        [(1.0, True, 40), (1.0, True, 120), (1.0, True, 120), (2.0, True, 50)],
+        [("reference", [0.0, 0.0], nodes), ("pd", [2.0, 2.0], None),
+         ("bang-bang", [3.0, 3.0], None), ("nodes", [0.1, 0.1], nodes)],
+    )  # fmt: skip
+    assert budgets == [None, 120, 120, 120]
+    assert [s.name for s, _ in found] == ["reference", "pd", "bang-bang", "nodes"]
+    # Few iterations first: the floor.
+    budgets, _ = _sweep([(1.0, True, 10), (1.0, True, 5)],
+                        [("reference", [0.0, 0.0], nodes), ("pd", [2.0, 2.0], None)])  # fmt: skip
+    assert budgets == [None, 100]
+
+
+def test_a_start_that_already_beats_the_best_limit_runs_to_convergence():
+    nodes = np.zeros((2, 3))
+    # pd's own torques roll out to IAE 0.5, below the first start's optimum 1.0: no budget,
+    # so the limit can end at or below pd's IAE. Then smc's own 0.6 is above the best (0.4
+    # from pd's start): a budget again.
+    budgets, _ = _sweep(
+        [(1.0, True, 40), (0.4, True, 900), (0.4, True, 10)],
+        [("reference", [0.0, 0.0], nodes), ("pd", [0.25, 0.25], None),
+         ("smc", [0.3, 0.3], None)],
+    )  # fmt: skip
+    assert budgets == [None, None, 120]
+    # Nothing converged yet: no budget, as nothing is known to be beaten.
+    budgets, _ = _sweep([(math.inf, False, 3000), (2.0, True, 900)],
+                        [("reference", [0.0, 0.0], nodes), ("pd", [5.0, 5.0], None)])  # fmt: skip
+    assert budgets == [None, None]
+
+
+def test_a_start_past_its_budget_is_stopped_and_listed_as_not_converged(monkeypatch):
+    monkeypatch.setattr(bn, "START_BUDGET_FACTOR", 0)
+    monkeypatch.setattr(bn, "START_BUDGET_MIN", 2)
+    sc = _short("mismatch")
+    problem = bound.problem_of(sc, 0.02)
+    res = bound.solve(problem, starts=["reference", "bang-bang"])
+    by_name = {s["name"]: s for s in res.starts}
+    assert res.status == "ok" and by_name["reference"]["success"]
+    assert by_name["bang-bang"]["status"] == bn.BUDGET_STATUS
+    assert by_name["bang-bang"]["iterations"] == 2 and not by_name["bang-bang"]["success"]
+    # The limit is the converged start's, and the stopped one is not counted as agreeing.
+    assert res.iae == pytest.approx(by_name["reference"]["iae"], rel=1e-12)
+    assert res.starts[0]["name"] == "reference"
+    assert bn.agreement(res.starts)["starts_agree"] == 1

@@ -95,10 +95,15 @@ class _Cut:
 
     intervals, n_u, weight = 2, 1, 0.01
 
-    def solve(self, x0, p, lo, hi, u0, nodes):
+    status = "User_Requested_Stop"
+
+    def solve(self, x0, p, lo, hi, u0, nodes, budget=None):
         return bn.Solution(u=np.zeros((2, 1)), nodes=np.zeros((2, 3)), errors=np.zeros((1, 2)),
-                           iae=0.0, objective=0.0, status="User_Requested_Stop", success=False,
-                           iterations=3, solve_s=0.1)  # fmt: skip
+                           iae=0.0, objective=0.0, status=self.status, success=False,
+                           iterations=3 if budget is None else budget, solve_s=0.1)  # fmt: skip
+
+    def roll(self, x0, u, p):
+        return np.zeros((2, 3)), np.zeros((1, 2))
 
 
 def test_a_solve_a_signal_cut_short_is_not_kept(tmp_path):
@@ -106,6 +111,22 @@ def test_a_solve_a_signal_cut_short_is_not_kept(tmp_path):
     sol = memo.solve(_Cut(), np.zeros(2), np.zeros((1, 2)), -1.0, 1.0, np.zeros((2, 1)), None)
     assert sol.status == "User_Requested_Stop" and memo.solved == 1
     assert _entries(tmp_path) == []
+
+
+def test_a_solve_stopped_at_its_budget_is_kept_under_that_budget_only(tmp_path):
+    # Stopped at a budget is an outcome of that budget, the same every time: kept, and read
+    # back for the same budget; another budget (or none) is another solve.
+    nlp = _Cut()
+    nlp.status = bn.BUDGET_STATUS
+    args = (np.zeros(2), np.zeros((1, 2)), -1.0, 1.0, np.zeros((2, 1)), None)
+    memo = bn.StartMemo(Cache(tmp_path), "base")
+    first = memo.solve(nlp, *args, 5)
+    assert first.status == bn.BUDGET_STATUS and len(_entries(tmp_path)) == 1
+    again = memo.solve(nlp, *args, 5)
+    assert again.cached and again.status == bn.BUDGET_STATUS and again.iterations == 5
+    memo.solve(nlp, *args, 7)
+    memo.solve(nlp, *args)
+    assert memo.hits == 1 and memo.solved == 3 and len(_entries(tmp_path)) == 3
 
 
 def test_a_two_link_limit_read_back_is_the_solved_one_to_the_bit(tmp_path):

@@ -508,14 +508,13 @@ def _solve(
             )
             name = "reference" if starts is not None or warm_start is None else "given"
             runs.append(bound_n.Start(name, u0, nodes))
-    found: list[tuple[bound_n.Start, bound_n.Solution]] = []
     base = bound_n.digest("one hinge", problem.key(), repr(sorted(options.items())))
     memo = bound_n.StartMemo(cache, base)
-    for run in runs:
-        if interrupts.pending():  # the interrupt is raised by solve's held block
-            break
-        u_run = np.asarray(run.u, dtype=float).reshape(-1, 1)
-        found.append((run, memo.solve(nlp, x0, p, -prm.umax, prm.umax, u_run, run.nodes)))
+    prepared = [(run, np.asarray(run.u, dtype=float).reshape(-1, 1), run.nodes) for run in runs]
+    # An interrupt stops the sweep; it is raised by solve's held block.
+    found = bound_n.solve_starts(
+        memo, nlp, x0, p, -prm.umax, prm.umax, prepared, interrupts.pending
+    )
     if not found:  # interrupted before a start ran: no bound (the signal is raised on)
         raise KeyboardInterrupt
     sol = bound_n.pick(found)[1]

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -161,6 +161,18 @@ BANG_BANG_RATE = 10.0
 #: Starts whose limits agree within this, relative, count as agreeing (`agreement`).
 AGREE_REL = 1e-6
 
+#: The iteration budget of every start after the first (`solve_starts`): this many times
+#: the first start's iterations, and at least START_BUDGET_MIN. Measured on a new two-link
+#: arm (docs/limit.md, "The starts' budget"): the reference start converged in 38 to 48
+#: iterations, the controllers' and bang-bang starts in 87 to 1,965 (27 to 783 s each),
+#: and none of those past 150 iterations ended below the reference's optimum.
+START_BUDGET_FACTOR = 3
+START_BUDGET_MIN = 100
+
+#: The status of a start stopped at its iteration budget: not converged, so not a limit
+#: (`pick`), and listed as such.
+BUDGET_STATUS = "Stopped_At_Start_Budget"
+
 
 @dataclass(frozen=True)
 class Start:
@@ -222,12 +234,14 @@ def agreement(starts: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def starts_dict(starts: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The JSON of a multi-start limit's starts: `starts`, each start's name, iae (rad s,
-    None if not finite) and IPOPT status, the best first; and `agreement`'s spread."""
+    None if not finite), IPOPT status and iterations, the best first; and `agreement`'s
+    spread."""
 
     def num(x: Any) -> float | None:
         return None if x is None or not math.isfinite(x) else float(x)
 
-    listed = [{"name": s["name"], "iae": num(s["iae"]), "status": s["status"]} for s in starts]
+    listed = [{"name": s["name"], "iae": num(s["iae"]), "status": s["status"],
+               "iterations": s.get("iterations")} for s in starts]  # fmt: skip
     spread = agreement(starts)
     spread["starts_worst_iae"] = num(spread["starts_worst_iae"])
     return {"starts": listed, **spread}
@@ -259,7 +273,7 @@ def starts_key(key: str, torques: dict[str, np.ndarray] | None) -> str:
     each controller start's torques (to the bit)."""
     import hashlib
 
-    h = hashlib.sha256(f"{key}|multi-start/1|{','.join(DEFAULT_STARTS)}".encode())
+    h = hashlib.sha256(f"{key}|multi-start/2|{','.join(DEFAULT_STARTS)}".encode())
     for name, u in sorted((torques or {}).items()):
         h.update(f"|{name}:".encode())
         h.update(np.ascontiguousarray(u, dtype=float).tobytes())
@@ -317,21 +331,25 @@ class StartMemo:
         self.solved = 0
 
     def key(self, x0: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-            u0: np.ndarray, nodes: np.ndarray | None) -> str:  # fmt: skip
-        """The content key of one start's solve."""
+            u0: np.ndarray, nodes: np.ndarray | None,
+            budget: int | None = None) -> str:  # fmt: skip
+        """The content key of one start's solve (a budget is part of it: a solve stopped at
+        one budget is not another budget's)."""
         rolled = "rolled" if nodes is None else "nodes"
+        extra = () if budget is None else (f"budget {int(budget)}",)
         return digest(START_FORMAT, self.base, x0, p, lo, hi, u0, rolled,
-                       np.zeros(0) if nodes is None else nodes)  # fmt: skip
+                       np.zeros(0) if nodes is None else nodes, *extra)  # fmt: skip
 
     def solve(self, nlp: Transcription, x0: np.ndarray, p: np.ndarray, lo: Any, hi: Any,
-              u0: np.ndarray, nodes: np.ndarray | None) -> Solution:  # fmt: skip
-        """`nlp.solve(x0, p, lo, hi, u0, nodes)`, or its cached outcome rolled out."""
+              u0: np.ndarray, nodes: np.ndarray | None,
+              budget: int | None = None) -> Solution:  # fmt: skip
+        """`nlp.solve(x0, p, lo, hi, u0, nodes, budget)`, or its cached outcome rolled out."""
         import base64
 
         x0a = np.asarray(x0, dtype=float).reshape(-1)
         lo_a = np.broadcast_to(np.asarray(lo, dtype=float), (nlp.n_u,))
         hi_a = np.broadcast_to(np.asarray(hi, dtype=float), (nlp.n_u,))
-        key = self.key(x0a, p, lo_a, hi_a, u0, nodes)
+        key = self.key(x0a, p, lo_a, hi_a, u0, nodes, budget)
         got = None if self.cache is None else self.cache.get("start", key)
         shape = (nlp.intervals, nlp.n_u)
         try:
@@ -353,7 +371,7 @@ class StartMemo:
                 )  # fmt: skip
         except (KeyError, TypeError, ValueError):  # a damaged entry: solved again
             pass
-        sol = nlp.solve(x0a, p, lo_a, hi_a, u0, nodes)
+        sol = nlp.solve(x0a, p, lo_a, hi_a, u0, nodes, budget)
         self.solved += 1
         cut = interrupts.pending() or sol.status in ("User_Requested_Stop", "unknown")
         if self.cache is not None and not cut and not sol.status.startswith("error"):
@@ -365,6 +383,40 @@ class StartMemo:
                 "solve_s": sol.solve_s,
             })  # fmt: skip
         return sol
+
+
+def solve_starts(memo: StartMemo, nlp: Transcription, x0: np.ndarray, p: np.ndarray,
+                 lo: Any, hi: Any, runs: Iterable[tuple[Start, np.ndarray, np.ndarray | None]],
+                 stopped: Callable[[], bool]) -> list[tuple[Start, Solution]]:  # fmt: skip
+    """Each start's solve (`memo.solve`), in order, until `stopped()`: runs are (start,
+    its torques (N, n_u), its nodes or None for the torques rolled out).
+
+    The first start runs to convergence. Each later one is stopped at an iteration
+    budget (START_BUDGET_FACTOR times the first's iterations, at least START_BUDGET_MIN),
+    since a start far from the reference can wander for thousands of iterations, unless
+    it is a feasible start (nodes None) whose own torques already track better than the
+    best limit found so far: that one runs to convergence, so the limit is at most the
+    IAE of every controller whose torques started it.
+    """
+    found: list[tuple[Start, Solution]] = []
+    lo_a = np.broadcast_to(np.asarray(lo, dtype=float), (nlp.n_u,))
+    hi_a = np.broadcast_to(np.asarray(hi, dtype=float), (nlp.n_u,))
+    budget: int | None = None
+    for start, u, nodes in runs:
+        if stopped():
+            break
+        limit = budget
+        if limit is not None and nodes is None and found:
+            ok = [f.iae for _, f in found if f.success and math.isfinite(f.iae)]
+            _, errors = nlp.roll(x0, np.clip(np.asarray(u, dtype=float).reshape(
+                nlp.intervals, nlp.n_u), lo_a, hi_a), p)  # fmt: skip
+            if not ok or nlp.weight * float(np.abs(errors).sum()) < min(ok):
+                limit = None
+        sol = memo.solve(nlp, x0, p, lo, hi, u, nodes, limit)
+        found.append((start, sol))
+        if budget is None and len(found) == 1:
+            budget = max(START_BUDGET_MIN, START_BUDGET_FACTOR * max(sol.iterations, 0))
+    return found
 
 
 def grid_torques(u: np.ndarray, hold: int, intervals: int) -> np.ndarray | None:
@@ -647,13 +699,16 @@ class Transcription:
         return us
 
     def solve(self, x0: npt.ArrayLike, p: np.ndarray, u_lo: npt.ArrayLike, u_hi: npt.ArrayLike,
-              u0: npt.ArrayLike, nodes: np.ndarray | None = None) -> Solution:  # fmt: skip
+              u0: npt.ArrayLike, nodes: np.ndarray | None = None,
+              budget: int | None = None) -> Solution:  # fmt: skip
         """Solve from the torques u0 (N, n_u), clipped into [u_lo, u_hi] (each (n_u,)), and
         the nodes given (default: u0 rolled out), with the signals p (np, segments).
 
         A solve IPOPT could not start is returned with status "error: ...", its start as
         the solution. Call inside `interrupts.held()`: a signal stops IPOPT at its next
-        iteration, and is raised when the block ends.
+        iteration, and is raised when the block ends. `budget`: IPOPT is stopped after this
+        many iterations (IPOPT only), and the solve returns BUDGET_STATUS, not converged,
+        with its last iterate's torques rolled out.
         """
         x0a = np.asarray(x0, dtype=float).reshape(-1)
         lo = np.broadcast_to(np.asarray(u_lo, dtype=float), (self.n_u,))
@@ -668,11 +723,15 @@ class Transcription:
         lbw[:nx] = ubw[:nx] = x0a  # IPOPT removes fixed variables from the problem.
         g0 = np.zeros(n * c * (nx + ne))
         solver = self.solver  # built here on first use: not part of the solve's time
+        stop = self._stop["iteration_callback"]
+        stop.budget, stop.calls, stop.spent = budget, 0, False
         t0 = time.perf_counter()
         try:
             sol = solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=g0, ubg=g0)
             stats = solver.stats()
             status = str(stats.get("return_status", "unknown"))
+            if stop.spent and status == "User_Requested_Stop" and not interrupts.pending():
+                status = BUDGET_STATUS
             ok, w = bool(stats.get("success", False)), np.asarray(sol["x"]).reshape(-1)
             if "return_status" not in stats:  # fatrop: 0 is success
                 ok = ok or stats.get("return_status", 0) == 0
@@ -850,18 +909,22 @@ def solve(
             f"dynamics {form}",
         )
         memo = StartMemo(cache, base)
-        found: list[tuple[Start, Solution]] = []
-        for s in runs:
-            if stopped():
-                break
-            nodes, u = None, s.u
-            if s.nodes is not None:
-                nodes = np.asarray(s.nodes, dtype=float).reshape(segments + 1, nx).T
-            if u is None:  # the bang-bang law, on the reference and its rate (numeric)
-                t_nodes, dt = np.arange(intervals) * control_dt, 1e-6
-                r_dot = (reference(t_nodes + dt) - reference(t_nodes - dt)) / (2 * dt)
-                u = nlp.bang_bang(x0, p, tree.tau_min, tree.tau_max, reference(t_nodes), r_dot)
-            found.append((s, memo.solve(nlp, x0, p, tree.tau_min, tree.tau_max, u, nodes)))
+
+        def prepared() -> Iterator[tuple[Start, np.ndarray, np.ndarray | None]]:
+            for s in runs:  # each start's torques, computed only when it is its turn
+                nodes, u = None, s.u
+                if s.nodes is not None:
+                    nodes = np.asarray(s.nodes, dtype=float).reshape(segments + 1, nx).T
+                if u is None:  # the bang-bang law, on the reference and its rate (numeric)
+                    t_nodes, dt = np.arange(intervals) * control_dt, 1e-6
+                    r_dot = (reference(t_nodes + dt) - reference(t_nodes - dt)) / (2 * dt)
+                    u = nlp.bang_bang(x0, p, tree.tau_min, tree.tau_max, reference(t_nodes),
+                                      r_dot)  # fmt: skip
+                yield s, np.asarray(u, dtype=float), nodes
+
+        found = solve_starts(memo, nlp, x0, p, tree.tau_min, tree.tau_max, prepared(), stopped)
+    if not found:  # interrupted before a start ran (the signal is raised by the held block)
+        raise KeyboardInterrupt
     best = pick(found)[1]
     e = best.errors.reshape(n, -1, order="F")
     per_joint = m * h * np.abs(e).sum(axis=1)
