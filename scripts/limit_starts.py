@@ -27,7 +27,7 @@ import numpy as np
 
 from arm_control.experiments import factory, ladder
 from arm_control.experiments import statistics as st
-from arm_control.optimal import bound, solves
+from arm_control.optimal import bound, bound_n, solves
 from arm_control.scenario import spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,8 +105,30 @@ def summarise(paths: list[str]) -> dict[str, Any]:
             "worst_start_over_best_max": max(
                 (r["starts_worst_iae"] / r["iae"] - 1 for r in sel), default=None),
             "cpu_s_median": float(np.median([r["cpu_s"] for r in sel])) if sel else None,
+            **_iterations(sel),
         }  # fmt: skip
     return out
+
+
+def _iterations(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """IPOPT's iterations of the reference start and of the others (min, max), and how many
+    starts were stopped at their budget (`bound_n.START_BUDGET_FACTOR`); lines written
+    before the starts listed their iterations give none."""
+    ref, other, stopped = [], [], 0
+    for r in rows:
+        for x in r["starts"]:
+            if x.get("iterations") is None:
+                continue
+            (ref if x["name"] == "reference" else other).append(int(x["iterations"]))
+            stopped += x["status"] == bound_n.BUDGET_STATUS
+    if not ref and not other:
+        return {}
+    return {
+        "reference_iterations": [min(ref), max(ref)] if ref else None,
+        "other_iterations": [min(other), max(other)] if other else None,
+        "starts": len(ref) + len(other),
+        "stopped_at_budget": stopped,
+    }
 
 
 def main() -> None:

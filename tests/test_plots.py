@@ -190,3 +190,20 @@ def test_compare_figures_in_each_format(tmp_path, oracle_trace, fmt):
     )
     head = written[0].read_bytes()[:8]
     assert head.startswith({"png": PNG_MAGIC[:4], "svg": b"<?xml", "pdf": b"%PDF"}[fmt])
+
+
+def test_iae_over_bound_names_a_failed_run_where_its_bar_would_be():
+    result = {
+        "scenarios": {
+            "nominal": {"pd": {"iae_over_bound": 4.0, "status": "ok"},
+                        "afsmc_plan": {"iae_over_bound": None, "status": "failed"}},
+        },
+        "bound": {"nominal": {"status": "ok"}},
+    }  # fmt: skip
+    fig = plots.iae_over_bound_figure(result)
+    (ax,) = fig.axes
+    texts = [t.get_text() for t in ax.texts]
+    assert texts == ["afsmc_plan failed"]
+    # At afsmc_plan's slot, right of pd's bar.
+    (bar,) = [p for p in ax.patches if p.get_height() == 4.0]
+    assert ax.texts[0].get_position()[0] > bar.get_x() + bar.get_width()

@@ -444,7 +444,8 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
 
     With statistics, the bar is sum IAE / sum of the episodes' own bounds and the whisker
     its 95% CI; without, the single-seed run against its bound. 1 is the limit no
-    controller can pass.
+    controller can pass. A run with no ratio (failed, diverged) is named, with its status,
+    where its bar would be.
     """
     stats = result.get("statistics") or {}
     table = result["scenarios"]
@@ -453,6 +454,7 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
     fig = _new_figure(max(7.5, 1.6 * len(scenarios) + 3.5), 4.5)
     ax = fig.subplots()
     width = 0.8 / max(1, len(names))
+    missing: list[tuple[float, str, str]] = []  # (x, name, status)
     for i, c in enumerate(names):
         xs, ys, lo, hi = [], [], [], []
         for j, s in enumerate(scenarios):
@@ -463,9 +465,12 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
             else:
                 y = table[s].get(c, {}).get("iae_over_bound")
                 ci = [y, y]
-            if y is None:
+            x = j + (i - (len(names) - 1) / 2) * width
+            if y is None:  # a run that failed or lost the arm: said where its bar would be
+                status = table[s].get(c, {}).get("status")
+                missing.append((x, c, "no ratio" if status in (None, "ok") else status))
                 continue
-            xs.append(j + (i - (len(names) - 1) / 2) * width)
+            xs.append(x)
             ys.append(y)
             lo.append(y - ci[0])
             hi.append(ci[1] - y)
@@ -475,6 +480,9 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
         )  # fmt: skip
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="the physical limit")
     ax.set_yscale("log")
+    for x, c, status in missing:  # dark, as a light bar colour would not read on white
+        ax.text(x, 0.03, f"{c} {status}", transform=ax.get_xaxis_transform(), rotation=90,
+                ha="center", va="bottom", fontsize="small", color="0.15")  # fmt: skip
     ax.set_xticks(range(len(scenarios)), scenarios)
     what = "each episode against its own bound, 95% CI" if stats else "one seed"
     ax.set(xlabel="scenario", ylabel="sum IAE / sum bound",
