@@ -1,8 +1,8 @@
 """The starts' budget against none: each episode's limit solved both ways, the same starts.
 
-Each episode of the named families (`statistics.draw`, seed 0) has its limit solved from
-the reference start, the bang-bang law and pd's and smc's applied torques of that
-episode, once with the starts' iteration budget (`bound_n.START_BUDGET_FACTOR`,
+Each episode of the named families (`limit_starts.episode_tasks`, seed 0) has its limit
+solved from the reference start, the bang-bang law and pd's and smc's applied torques of
+that episode, once with the starts' iteration budget (`bound_n.START_BUDGET_FACTOR`,
 `START_BUDGET_MIN`) and once without, with no cache, so nothing is read back. One JSON line
 per solve: the limit, the CPU-s and every start's iterations and status.
 
@@ -20,9 +20,9 @@ import time
 from typing import Any
 
 import numpy as np
+from limit_starts import episode_tasks  # this folder's, as `python scripts/...` runs it
 
-from arm_control.experiments import factory, ladder
-from arm_control.experiments import statistics as st
+from arm_control.experiments import ladder
 from arm_control.optimal import bound, bound_n, solves
 from arm_control.scenario import spec
 
@@ -50,19 +50,10 @@ def main() -> None:
     base = spec.load(args.scenario).replace(run={"duration": args.duration})
     tasks, meta = [], []
     for name in args.scenarios.split(","):
-        sc = ladder.variant(base, name)
-        models = factory.Models.load(sc, list(LAWS))
-        torques: dict[int, dict[str, np.ndarray]] = {}
-        for law in LAWS:
-            got: dict[int, np.ndarray] = {}
-            st.episode_records(sc, law, models, args.episodes, 0, torques=got)
-            for i, u in got.items():
-                torques.setdefault(i, {})[law] = u
-        eps = st.draw(sc, args.episodes, 0)
-        for b in range(args.episodes):
-            problem = bound.episode_problem(sc, eps, b)
+        episodes = episode_tasks(ladder.variant(base, name), LAWS, args.episodes, 0)
+        for b, (problem, torques) in enumerate(episodes):
             for budget in (True, False):
-                tasks.append((problem, torques.get(int(eps.index[b]), {}), budget))
+                tasks.append((problem, torques, budget))
                 meta.append((name, b, budget))
     with open(args.out, "a") as out:
 

@@ -40,6 +40,21 @@ def _task(problem: Any, torques: dict[str, np.ndarray]) -> dict[str, Any]:
     return bound.bound_summary(problem, torques)
 
 
+def episode_tasks(sc: Any, laws: tuple[str, ...], per: int, seed: int) -> list[tuple[Any, Any]]:
+    """(problem, torques) of each of `per` episodes of `sc` (`statistics.draw`, `seed`): its
+    limit's problem and each law's applied torques on that episode, the limit's starts."""
+    models = factory.Models.load(sc, list(laws))
+    torques: dict[int, dict[str, np.ndarray]] = {}
+    for law in laws:
+        got: dict[int, np.ndarray] = {}
+        st.episode_records(sc, law, models, per, seed, torques=got)
+        for i, u in got.items():
+            torques.setdefault(i, {})[law] = u
+    eps = st.draw(sc, per, seed)
+    return [(bound.episode_problem(sc, eps, b), torques.get(int(eps.index[b]), {}))
+            for b in range(per)]  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> None:
     base = (
         spec.load(ROOT / "scripts" / "scenarios" / "two_link.toml")
@@ -53,16 +68,7 @@ def run(args: argparse.Namespace) -> None:
     out = open(args.out, "a")
     for s in names:
         sc = ladder.variant(base, s)
-        models = factory.Models.load(sc, list(laws))
-        torques: dict[int, dict[str, np.ndarray]] = {}
-        for law in laws:
-            got: dict[int, np.ndarray] = {}
-            st.episode_records(sc, law, models, per, args.seed, torques=got)
-            for i, u in got.items():
-                torques.setdefault(i, {})[law] = u
-        eps = st.draw(sc, per, args.seed)
-        tasks = [(bound.episode_problem(sc, eps, b), torques.get(int(eps.index[b]), {}))
-                 for b in range(per)]  # fmt: skip
+        tasks = episode_tasks(sc, laws, per, args.seed)
 
         def done(j: int, summary: dict[str, Any], s: str = s, n: int = sc.arm.n_joints) -> None:
             line = {"scenario": s, "n_joints": n, "episode": j,
