@@ -405,8 +405,8 @@ def solve_starts(memo: StartMemo, nlp: Transcription, x0: np.ndarray, p: np.ndar
     for start, u, nodes in runs:
         if stopped():
             break
-        limit = budget
-        if limit is not None and nodes is None and found:
+        limit = budget  # None until the first start has run
+        if limit is not None and nodes is None:
             ok = [f.iae for _, f in found if f.success and math.isfinite(f.iae)]
             _, errors = nlp.roll(x0, np.clip(np.asarray(u, dtype=float).reshape(
                 nlp.intervals, nlp.n_u), lo_a, hi_a), p)  # fmt: skip
@@ -414,7 +414,7 @@ def solve_starts(memo: StartMemo, nlp: Transcription, x0: np.ndarray, p: np.ndar
                 limit = None
         sol = memo.solve(nlp, x0, p, lo, hi, u, nodes, limit)
         found.append((start, sol))
-        if budget is None and len(found) == 1:
+        if len(found) == 1:
             budget = max(START_BUDGET_MIN, START_BUDGET_FACTOR * max(sol.iterations, 0))
     return found
 
@@ -923,7 +923,7 @@ def solve(
                 yield s, np.asarray(u, dtype=float), nodes
 
         found = solve_starts(memo, nlp, x0, p, tree.tau_min, tree.tau_max, prepared(), stopped)
-    if not found:  # interrupted before a start ran (the signal is raised by the held block)
+    if not found:  # stopped before a start ran, in a thread (`request_stop`) or a nested block
         raise KeyboardInterrupt
     best = pick(found)[1]
     e = best.errors.reshape(n, -1, order="F")
