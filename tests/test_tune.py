@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -163,3 +164,64 @@ def test_every_sets_limits_go_to_the_pool_at_once_and_match_each_set_alone(monke
     for eps in (train, held):
         for fam in opts.families:
             assert list(eps.limits[fam]) == alone[(fam, eps.seed)], (fam, eps.seed)
+
+
+def test_a_law_tuned_by_choice_tries_every_choice_and_keeps_the_best_on_training():
+    # afsmc_plan: every choice of its receding plan's estimate and budget scored on the
+    # training episodes (all in one pool); the best kept and judged on the held-out ones.
+    sc = _short()
+    models = factory.Models.load(sc, ["afsmc_plan"])
+    opts = _opts(controller="afsmc_plan", families=("nominal", "disturbance"), episodes=1,
+                 held_out=1)  # fmt: skip
+    r = tune.tune(sc, opts, models)
+    assert r.before == {"disturbance": True, "disturbance_model": "sine", "max_iter": 60}
+    assert [c for c, _ in r.choices] == list(tune.CHOICES["afsmc_plan"])
+    # Each choice's pooled score is the score of that choice alone.
+    (train,) = tune.Episodes.solve(sc, opts, [(1, 0)], tune.solves.Cache(None), 1)
+    alone = [train.score(tune.with_gains(sc, "afsmc_plan", c), "afsmc_plan", models)
+             for c, _ in r.choices]  # fmt: skip
+    assert [s for _, s in r.choices] == alone
+    best = min(range(len(alone)), key=lambda i: (alone[i].fitness, i))
+    assert r.after == r.choices[best][0] and r.train_after == alone[best]
+    assert r.train_after.fitness <= r.train_before.fitness
+    assert r.held_out_after.episodes == r.held_out_before.episodes == 2
+    # The scenario's own settings, when they are no choice, are tried first.
+    own = sc.replace(controller={"afsmc_plan": {"disturbance_model": "window", "max_iter": 80}})
+    mine = tune.tune(own, dataclasses.replace(opts, families=("nominal",)), models)
+    assert mine.choices[0][0] == {"disturbance": True, "disturbance_model": "window",
+                                  "max_iter": 80}  # fmt: skip
+    assert len(mine.choices) == len(tune.CHOICES["afsmc_plan"]) + 1
+
+
+def test_scores_of_several_settings_share_one_pool(monkeypatch):
+    sc = _short()
+    models = factory.Models.load(sc, ["afsmc_plan"])
+    opts = _opts(controller="afsmc_plan", families=("nominal", "disturbance"), episodes=2)
+    (train,) = tune.Episodes.solve(sc, opts, [(2, 0)], tune.solves.Cache(None), 1)
+    pools = []
+    real = statistics.solves.run_tasks
+
+    def counted(fn, tasks, **kw):
+        pools.append(len(tasks))
+        return real(fn, tasks, **kw)
+
+    monkeypatch.setattr(statistics.solves, "run_tasks", counted)
+    settings = [tune.with_gains(sc, "afsmc_plan", c) for c in tune.CHOICES["afsmc_plan"][:3]]
+    got = train.scores(settings, "afsmc_plan", models, workers=2)
+    assert pools == [3 * 2 * 2]
+    assert [s.episodes for s in got] == [4, 4, 4]
+
+
+def test_chosen_settings_are_written_as_toml_values_and_load_back(tmp_path):
+    path = tmp_path / "two_link.toml"
+    path.write_text((SCENARIOS_DIR / "two_link.toml").read_text())
+    after = {"disturbance": False, "disturbance_model": "v_fa", "max_iter": 200}
+    score = tune.Score(1.5, 1.5, 4, 0)
+    result = tune.TuneResult("afsmc_plan", {"disturbance": True, "disturbance_model": "sine",
+                             "max_iter": 60}, after, score, score, score, score, 0,
+                             "every one of 8 choices tried",
+                             _opts(controller="afsmc_plan"))  # fmt: skip
+    tune.write_gains(path, result)
+    plan = spec.load(path).controller.afsmc_plan
+    assert (plan.disturbance, plan.disturbance_model, plan.max_iter) == (False, "v_fa", 200)
+    assert "every one of 8 choices tried." in path.read_text()

@@ -104,6 +104,11 @@ EXAMPLES = {
             "arm-control tune --scenario my_arm/scenario.toml --weights "
             "my_arm/weights.safetensors --controller afsmc --episodes 8 --no-write",
         ),
+        (
+            "the plan's disturbance estimate chosen for the arm (after afsmc's gains)",
+            "arm-control tune --scenario my_arm/scenario.toml --weights "
+            "my_arm/weights.safetensors --controller afsmc_plan",
+        ),
     ],
     "bench": [("a quick smoke run", "arm-control bench --quick --repeats 5")],
     "init": [

@@ -42,10 +42,8 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="scenario TOML; the tuned gains are "
         "written into it (default: the shipped paper.toml, which is never written)",
     )
-    p.add_argument(
-        "--controller", required=True, help=f"the law to tune: {', '.join(tune.SEARCHED)}"
-    )
-    p.add_argument("--weights", metavar="FILE", help="the network file (afsmc)")
+    p.add_argument("--controller", required=True, help=f"the law to tune: {', '.join(tune.TUNED)}")
+    p.add_argument("--weights", metavar="FILE", help="the network file (afsmc, afsmc_plan)")
     p.add_argument("--force-weights", action="store_true", help="accept another arm's network")
     p.add_argument(
         "--families",
@@ -59,8 +57,15 @@ def configure(p: argparse.ArgumentParser) -> None:
         default=8,
         help="held-out episodes a family, other draws (default 8)",
     )
-    p.add_argument("--population", type=int, default=12, help="DE's population (default 12)")
-    p.add_argument("--generations", type=int, default=10, help="DE's generations (default 10)")
+    p.add_argument(
+        "--population", type=int, default=12, help="DE's population (default 12; not afsmc_plan's)"
+    )
+    p.add_argument(
+        "--generations",
+        type=int,
+        default=10,
+        help="DE's generations (default 10; not afsmc_plan's)",
+    )
     p.add_argument("--seed", type=int, default=0, help="the training draws' and DE's seed")
     p.add_argument("--held-out-seed", type=int, help="the held-out draws' seed (default seed+1)")
     p.add_argument("--grid-dt", type=float, metavar="S", help="the limits' grid, s")
@@ -68,8 +73,20 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-write", action="store_true", help="print the gains, write no TOML")
     p.add_argument("--json", metavar="FILE", help="the result as JSON (.json; - for stdout)")
     common.add_cache_options(p, "solved limits")
-    p.add_argument("--workers", type=int, default=0, help="processes for the limits (0: cores)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="processes for the limits and afsmc_plan's runs (0: cores)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _shown(v: object) -> str:
+    """A tuned value as the summary prints it: per-joint numbers to 4 digits, a setting as is."""
+    if isinstance(v, (tuple, list)):
+        return ", ".join(f"{x:.4g}" for x in v)
+    return str(v).lower() if isinstance(v, bool) else str(v)
 
 
 def _score(s: object) -> str:
@@ -110,7 +127,7 @@ def run(cmd: TuneCommand) -> int:
             "--duration tunes on shorter runs than the scenario's; pass --no-write with it, "
             "so that the file is not given gains measured on other runs"
         )
-    uses_network = cmd.controller in ("afsmc",)
+    uses_network = cmd.controller in ("afsmc", "afsmc_plan")
     models = Models.load(
         sc, [cmd.controller], weights=cmd.weights if uses_network else None, force=cmd.force_weights
     )
@@ -131,14 +148,18 @@ def run(cmd: TuneCommand) -> int:
         f"  held-out, {opts.held_out} a family (seed {opts.held_out_seed}): "
         f"{_score(result.held_out_before)} before, {_score(result.held_out_after)} after"
     )
+    for choice, score in result.choices:
+        shown = ", ".join(f"{k} {_shown(v)}" for k, v in choice.items())
+        print(f"  tried {shown}: {_score(score)}")
     for k in result.after:
-        b = ", ".join(f"{x:.4g}" for x in result.before[k])
-        a = ", ".join(f"{x:.4g}" for x in result.after[k])
-        print(f"  {k}: {b} -> {a}")
-    print(
-        f"  DE {opts.population} x {result.generations} generations ({result.status}), "
-        f"{result.evaluations} batched runs, {result.wall_s:.1f} s"
-    )
+        print(f"  {k}: {_shown(result.before[k])} -> {_shown(result.after[k])}")
+    if result.choices:
+        print(f"  {result.status}, {result.evaluations} family runs, {result.wall_s:.1f} s")
+    else:
+        print(
+            f"  DE {opts.population} x {result.generations} generations ({result.status}), "
+            f"{result.evaluations} batched runs, {result.wall_s:.1f} s"
+        )
     if cmd.json:
         common.write_json(cmd.json, {"scenario": sc.to_dict(), **result.to_dict()})
         print(f"wrote {cmd.json}")

@@ -202,35 +202,64 @@ def _solved_records(
 ) -> list[dict[str, Any]]:
     """The episodes of a law that runs one arm at a time (the MPC): each from the
     checkpoint, the cache, or a worker, in that order of preference."""
-    out: dict[int, dict[str, Any]] = {}
-    todo: list[int] = []
-    keys = {}
-    for b in range(len(eps)):
-        i = int(eps.index[b])
-        keys[b] = record_key(scenario, name, models, eps.params(b))
-        got = have.get(i) or _cached(cache, "record", keys[b], scenario)
-        if got is not None:
+    kept = None if on_records is None else (lambda _j, recs: on_records(recs))
+    return solved_records([(scenario, eps)], name, models, workers=workers, cache=cache,
+                          have=[have], on_records=kept, progress=progress, ray=ray)[0]  # fmt: skip
+
+
+def solved_records(
+    jobs: list[tuple[Scenario, episodes_mod.Episodes]],
+    name: str,
+    models: Models,
+    *,
+    workers: int = 1,
+    cache: solves.Cache | None = None,
+    have: list[dict[int, dict[str, Any]]] | None = None,
+    on_records: Callable[[int, list[dict[str, Any]]], None] | None = None,
+    progress: Callable[[int], None] | None = None,
+    ray: bool = False,
+) -> list[list[dict[str, Any]]]:
+    """Law `name`, one arm at a time, on each job's episodes (a scenario and its draws): one
+    list of records per job, every episode not checkpointed (`have`, one dict per job) or
+    cached run in one pool, so that the jobs' episodes share the workers.
+
+    Args:
+        on_records: called with (job, its newly computed records).
+
+    Raises:
+        Interrupted: on Ctrl-C.
+    """
+    cache = cache or solves.Cache(None)
+    out: list[dict[int, dict[str, Any]]] = [{} for _ in jobs]
+    todo: list[tuple[int, int, str]] = []  # (job, b, key)
+    for j, (scenario, eps) in enumerate(jobs):
+        had = have[j] if have is not None else {}
+        for b in range(len(eps)):
+            i = int(eps.index[b])
+            key = record_key(scenario, name, models, eps.params(b))
+            got = had.get(i) or _cached(cache, "record", key, scenario)
+            if got is None:
+                todo.append((j, b, key))
+                continue
             rec = {"episode": i, "status": got["status"], "metrics": got["metrics"]}
-            out[i] = rec
-            if i not in have and on_records is not None:
-                on_records([rec])
+            out[j][i] = rec
+            if i not in had and on_records is not None:
+                on_records(j, [rec])
             if progress is not None:
                 progress(1)
-        else:
-            todo.append(b)
 
-    def done(j: int, rec: dict[str, Any]) -> None:
-        b = todo[j]
-        cache.put("record", keys[b], rec)
-        out[rec["episode"]] = rec
+    def done(k: int, rec: dict[str, Any]) -> None:
+        j, _, key = todo[k]
+        cache.put("record", key, rec)
+        out[j][rec["episode"]] = rec
         if on_records is not None:
-            on_records([rec])
+            on_records(j, [rec])
         if progress is not None:
             progress(1)
 
-    solves.run_tasks(one_episode, [(scenario, name, models, eps, b) for b in todo],
-                     workers=workers, on_result=done, ray=ray, isolate=True)  # fmt: skip
-    return [out[int(i)] for i in eps.index]
+    tasks = [(jobs[j][0], name, models, jobs[j][1], b) for j, b, _ in todo]
+    solves.run_tasks(one_episode, tasks, workers=workers, on_result=done, ray=ray, isolate=True)
+    return [[out[j][int(i)] for i in eps.index] for j, (_, eps) in enumerate(jobs)]
 
 
 def own_bounds(

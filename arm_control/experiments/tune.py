@@ -9,6 +9,12 @@ the families, where an episode the law loses (status "diverged") counts as
 another seed, before and after; `write_gains` puts the gains into the scenario's TOML with
 a comment that gives those measurements.
 
+The plan-then-track law (`afsmc_plan`) is tuned otherwise: what decides it on an arm is
+structure, not a scale, so `tune` tries every one of its `CHOICES` (the receding plan's
+disturbance estimate and its iteration budget) on the training episodes, keeps the best
+and judges it on the held-out ones the same way. Its episodes run one arm at a time, all
+of one choice's families in one pool of workers.
+
 The limits do not depend on the gains: they are solved once per episode (cached, as in
 `compare`), and every member of every generation is one batched run per family.
 """
@@ -29,7 +35,7 @@ import numpy as np
 
 from arm_control import checks
 from arm_control.errors import OptionError
-from arm_control.experiments import ladder, statistics
+from arm_control.experiments import factory, ladder, statistics
 from arm_control.experiments.factory import Models
 from arm_control.identification import de
 from arm_control.optimal import solves
@@ -47,8 +53,27 @@ SEARCHED: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
     "oracle": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False)),
     "afsmc": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False), ("lambda_a", 1.0, 2000.0, False)),
 }
+#: The settings `tune` chooses among, per law tuned by choice: each a full set of the
+#: tuned keys. For afsmc_plan: the receding plan's disturbance estimate (the angle fit's
+#: sines, its window mean, the AFSMC's v_FA, or none) and its IPOPT iterations a plan (60,
+#: or 200 where a plan that stops short fails the run). On the single hinge the sines
+#: measured best (docs/plan.md); on an untuned two-link arm v_FA did, 3.7 against 11x the
+#: limit under the disturbance (docs/n-hinge.md), so it is measured for each arm.
+CHOICES: dict[str, tuple[dict[str, Any], ...]] = {
+    "afsmc_plan": tuple(
+        {
+            "disturbance": model != "none",
+            "disturbance_model": "sine" if model == "none" else model,
+            "max_iter": iters,
+        }
+        for model in ("sine", "window", "v_fa", "none")
+        for iters in (60, 200)
+    ),  # fmt: skip
+}
+#: The laws `tune` takes.
+TUNED = (*SEARCHED, *CHOICES)
 #: The scenario table each tuned law reads its gains from.
-TABLE = {"pd": "pd", "smc": "smc", "oracle": "oracle", "afsmc": "afsmc"}
+TABLE = {"pd": "pd", "smc": "smc", "oracle": "oracle", "afsmc": "afsmc", "afsmc_plan": "afsmc_plan"}
 #: The families the training and held-out episodes come from, by default.
 FAMILIES = ("nominal", "disturbance", "mismatch")
 
@@ -80,10 +105,10 @@ class TuneOptions:
     grid_dt: float | None = None
 
     def __post_init__(self) -> None:
-        if self.controller not in SEARCHED:
+        if self.controller not in TUNED:
             raise OptionError(
                 f"--controller {self.controller!r} has no tuned gains; tuned laws are: "
-                f"{', '.join(SEARCHED)}"
+                f"{', '.join(TUNED)}"
             )
         for name in self.families:
             if name not in ladder.SCENARIOS:
@@ -110,9 +135,10 @@ class Score:
 
     Attributes:
         ratio: sum IAE / sum own limit over the finished episodes, or None if none was.
-        fitness: the objective: a lost episode counted as DIVERGED_RATIO x its limit.
+        fitness: the objective: an episode not "ok" counted as DIVERGED_RATIO x its limit.
         episodes: the episodes measured.
-        diverged: how many the law lost.
+        diverged: how many were not "ok": lost ("diverged"), or run on a solver's fallback
+            ("failed", a plan-then-track law's).
     """
 
     ratio: float | None
@@ -130,17 +156,19 @@ class TuneResult:
 
     Attributes:
         controller: the law tuned.
-        before: the scenario's gains, as a dict of per-joint tuples.
+        before: the scenario's gains, as a dict of per-joint tuples (a law tuned by choice:
+            of its settings' values).
         after: the tuned gains, the same keys.
         train_before, train_after: both scored on the training episodes.
         held_out_before, held_out_after: both scored on the held-out episodes.
-        generations: the generations DE ran; status: why it stopped.
+        generations: the generations DE ran (0 for a law tuned by choice); status: why
+            it stopped.
         evaluations: batched runs made; wall_s: the tuning's wall time, s.
     """
 
     controller: str
-    before: dict[str, tuple[float, ...]]
-    after: dict[str, tuple[float, ...]]
+    before: dict[str, Any]
+    after: dict[str, Any]
     train_before: Score
     train_after: Score
     held_out_before: Score
@@ -151,10 +179,13 @@ class TuneResult:
     evaluations: int = 0
     wall_s: float = 0.0
     trace: tuple[float, ...] = field(default=())  # the best fitness of each generation
+    # A law tuned by choice: each choice with its training score, in CHOICES' order.
+    choices: tuple[tuple[dict[str, Any], Score], ...] = field(default=())
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["options"] = dataclasses.asdict(self.options)
+        d["choices"] = [{"settings": c, "train": sc.to_dict()} for c, sc in self.choices]
         return d
 
 
@@ -163,19 +194,25 @@ def _per_joint(value: Any, n: int) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
 
 
-def current_gains(scenario: Scenario, controller: str) -> dict[str, tuple[float, ...]]:
-    """The scenario's gains of `controller` that `tune` searches, one value per joint."""
+def current_gains(scenario: Scenario, controller: str) -> dict[str, Any]:
+    """The scenario's gains of `controller` that `tune` searches, one value per joint (a
+    law tuned by choice: its settings as they are)."""
     gains = getattr(scenario.controller, TABLE[controller])
+    if controller in CHOICES:
+        return {k: getattr(gains, k) for k in CHOICES[controller][0]}
     n = scenario.arm.n_joints
     return {name: _per_joint(getattr(gains, name), n) for name, *_ in SEARCHED[controller]}
 
 
-def with_gains(
-    scenario: Scenario, controller: str, gains: dict[str, tuple[float, ...]]
-) -> Scenario:
-    """`scenario` with `controller`'s table holding `gains` (per joint; one hinge: floats)."""
+def with_gains(scenario: Scenario, controller: str, gains: dict[str, Any]) -> Scenario:
+    """`scenario` with `controller`'s table holding `gains` (per joint; one hinge: floats;
+    a law tuned by choice: its settings)."""
     n = scenario.arm.n_joints
-    values = {k: (v[0] if n == 1 else tuple(v)) for k, v in gains.items()}
+    values = (
+        dict(gains)
+        if controller in CHOICES
+        else {k: (v[0] if n == 1 else tuple(v)) for k, v in gains.items()}
+    )
     return scenario.replace(controller={TABLE[controller]: values})
 
 
@@ -246,10 +283,29 @@ class Episodes:
 
     def score(self, scenario: Scenario, controller: str, models: Models) -> Score:
         """`controller` with the gains of `scenario` on these episodes."""
+        return self.scores([scenario], controller, models)[0]
+
+    def scores(self, scenarios: list[Scenario], controller: str, models: Models, *,
+               workers: int = 1, cache: solves.Cache | None = None) -> list[Score]:  # fmt: skip
+        """`controller` with the gains of each of `scenarios` on these episodes. A law that
+        runs one arm at a time has every scenario's episodes of every family run in one pool
+        of `workers` (each record kept in `cache`); the batched laws run family by family."""
+        fams = list(self.limits)
+        jobs = [ladder.variant(sc, fam) for sc in scenarios for fam in fams]
+        if controller in factory.BATCHED + factory.COUPLED:
+            recs = [statistics.episode_records(sc, controller, models, self.n, self.seed)
+                    for sc in jobs]  # fmt: skip
+        else:
+            pairs = [(sc, statistics.draw(sc, self.n, self.seed)) for sc in jobs]
+            recs = statistics.solved_records(pairs, controller, models, workers=workers,
+                                             cache=cache)  # fmt: skip
+        k = len(fams)
+        return [self._score(dict(zip(fams, recs[i * k : (i + 1) * k], strict=True)))
+                for i in range(len(scenarios))]  # fmt: skip
+
+    def _score(self, records: dict[str, list[dict[str, Any]]]) -> Score:
         iae_ok, lim_ok, penalty, diverged, total = 0.0, 0.0, 0.0, 0, 0
-        for fam in self.limits:
-            sc = ladder.variant(scenario, fam)
-            recs = statistics.episode_records(sc, controller, models, self.n, self.seed)
+        for fam, recs in records.items():
             for r, lim in zip(recs, self.limits[fam], strict=True):
                 total += 1
                 if r["status"] == "ok" and math.isfinite(r["metrics"]["iae"]):
@@ -277,6 +333,8 @@ def tune(
 
     The DE population starts with the scenario's own gains as one member (clipped to the
     box), so the tuned gains are never worse on the training episodes than the shipped ones.
+    A law tuned by choice has its scenario's own settings among those tried, for the same
+    reason.
 
     Raises:
         OptionError: an episode's limit failed to solve, or the options are out of range.
@@ -288,6 +346,8 @@ def tune(
     sets = [(opts.episodes, opts.seed), (opts.held_out, opts.held_out_seed)]
     train, held = Episodes.solve(scenario, opts, sets, cache, workers)
     before = current_gains(scenario, c)
+    if c in CHOICES:
+        return _choose(scenario, opts, models, train, held, before, cache, workers, t0)
     lo, hi = _box(scenario, c)
     evaluations = [0]
 
@@ -327,8 +387,48 @@ def tune(
     )
 
 
-def _toml_value(v: tuple[float, ...]) -> str:
+def _choose(scenario: Scenario, opts: TuneOptions, models: Models, train: Episodes,
+            held: Episodes, before: dict[str, Any], cache: solves.Cache, workers: int,
+            t0: float) -> TuneResult:  # fmt: skip
+    """A law tuned by choice: every one of its CHOICES (and the scenario's own settings,
+    first, where they are none of them) scored on the training episodes; the best (the
+    first of equals) judged on the held-out ones."""
+    c = opts.controller
+    choices = [dict(x) for x in CHOICES[c]]
+    if before not in choices:
+        choices.insert(0, dict(before))
+    scenarios = [with_gains(scenario, c, x) for x in choices]
+    scores = train.scores(scenarios, c, models, workers=workers, cache=cache)
+    best = min(range(len(choices)), key=lambda i: (scores[i].fitness, i))
+    mine = choices.index(before)
+    judged = [scenarios[mine]] if best == mine else [scenarios[mine], scenarios[best]]
+    held_scores = held.scores(judged, c, models, workers=workers, cache=cache)
+    return TuneResult(
+        controller=c,
+        before=before,
+        after=choices[best],
+        train_before=scores[mine],
+        train_after=scores[best],
+        held_out_before=held_scores[0],
+        held_out_after=held_scores[-1],
+        generations=0,
+        status=f"every one of {len(choices)} choices tried",
+        options=opts,
+        evaluations=(len(choices) + len(judged)) * len(opts.families),
+        wall_s=time.perf_counter() - t0,
+        trace=tuple(s.fitness for s in scores),
+        choices=tuple(zip(choices, scores, strict=True)),
+    )
+
+
+def _toml_value(v: Any) -> str:
     # Every digit: the file holds exactly the gains the comment's ratios were measured with.
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     shown = [repr(float(x)) for x in v]
     return shown[0] if len(shown) == 1 else "[" + ", ".join(shown) + "]"
 
@@ -363,7 +463,12 @@ def write_gains(path: Path, result: TuneResult) -> None:
         f"# held-out ({o.held_out} a family, seed {o.held_out_seed}): {fmt(result.held_out_before)}"
         f" before, {fmt(result.held_out_after)} after;",
         f"# training ({o.episodes} a family, seed {o.seed}): {fmt(result.train_before)} before,"
-        f" {fmt(result.train_after)} after; DE {o.population} x {result.generations} generations.",
+        f" {fmt(result.train_after)} after; "
+        + (
+            f"{result.status}."
+            if result.controller in CHOICES
+            else f"DE {o.population} x {result.generations} generations."
+        ),
     ]
     keys = {k: _toml_value(v) for k, v in result.after.items()}
     header = next((i for i, x in enumerate(lines) if x.strip() == table), None)
