@@ -63,6 +63,18 @@ def test_gains_are_checked():
         PlanGains(margin=-1.0)
     with pytest.raises(ValueError, match="PlanGains.replan"):
         PlanGains(replan=0.015)
+    with pytest.raises(ValueError, match="PlanGains.inner must be one of afsmc, default"):
+        PlanGains(inner="paper")
+
+
+def test_the_inner_law_runs_on_the_gains_the_plan_names(base, models):
+    # "afsmc": the scenario's [controller.afsmc] (whatever tune wrote there); "default":
+    # AFSMCGains' own, whatever the table holds.
+    tuned = base.replace(controller={"afsmc": {"c": 4.5, "K": 40.0, "lambda_a": 900.0}})
+    law = factory.build("afsmc_plan", tuned, models)
+    assert law.inner.gains == tuned.controller.afsmc != AFSMCGains()
+    plain = tuned.replace(controller={"afsmc_plan": {"inner": "default"}})
+    assert factory.build("afsmc_plan", plain, models).inner.gains == AFSMCGains()
 
 
 def test_the_plan_never_reads_the_true_plant_or_the_episode(base, models):

@@ -108,8 +108,9 @@ def test_a_list_on_a_single_hinge_is_that_hinge_and_the_default_dict_does_not_mo
 
 
 #: Gains the scenario gained after the committed comparisons, with the value that runs what
-#: those comparisons ran: the MPC's solver, IPOPT with the exact Hessian.
-ADDED_SINCE = {("mpc", "solver"): "ipopt"}
+#: those comparisons ran: the MPC's solver, IPOPT with the exact Hessian; the plan's inner
+#: AFSMC on [controller.afsmc]'s gains.
+ADDED_SINCE = {("mpc", "solver"): "ipopt", ("afsmc_plan", "inner"): "afsmc"}
 
 
 @pytest.mark.parametrize("kind", REFERENCE_KINDS)

@@ -174,8 +174,10 @@ def test_a_law_tuned_by_choice_tries_every_choice_and_keeps_the_best_on_training
     opts = _opts(controller="afsmc_plan", families=("nominal", "disturbance"), episodes=1,
                  held_out=1)  # fmt: skip
     r = tune.tune(sc, opts, models)
-    assert r.before == {"disturbance": True, "disturbance_model": "sine", "max_iter": 60}
-    assert [c for c, _ in r.choices] == list(tune.CHOICES["afsmc_plan"])
+    own = {"disturbance": True, "disturbance_model": "sine", "max_iter": 60, "inner": "afsmc"}
+    assert r.before == own
+    # The scenario's own settings are no choice: they are tried first.
+    assert [c for c, _ in r.choices] == [own, *tune.CHOICES["afsmc_plan"]]
     # Each choice's pooled score is the score of that choice alone.
     (train,) = tune.Episodes.solve(sc, opts, [(1, 0)], tune.solves.Cache(None), 1)
     alone = [train.score(tune.with_gains(sc, "afsmc_plan", c), "afsmc_plan", models)
@@ -185,12 +187,12 @@ def test_a_law_tuned_by_choice_tries_every_choice_and_keeps_the_best_on_training
     assert r.after == r.choices[best][0] and r.train_after == alone[best]
     assert r.train_after.fitness <= r.train_before.fitness
     assert r.held_out_after.episodes == r.held_out_before.episodes == 2
-    # The scenario's own settings, when they are no choice, are tried first.
-    own = sc.replace(controller={"afsmc_plan": {"disturbance_model": "window", "max_iter": 80}})
-    mine = tune.tune(own, dataclasses.replace(opts, families=("nominal",)), models)
-    assert mine.choices[0][0] == {"disturbance": True, "disturbance_model": "window",
-                                  "max_iter": 80}  # fmt: skip
-    assert len(mine.choices) == len(tune.CHOICES["afsmc_plan"]) + 1
+    # Settings that are a choice are tried once, in their place.
+    chosen = tune.CHOICES["afsmc_plan"][5]
+    mine = tune.tune(tune.with_gains(sc, "afsmc_plan", chosen),
+                     dataclasses.replace(opts, families=("nominal",)), models)  # fmt: skip
+    assert [c for c, _ in mine.choices] == list(tune.CHOICES["afsmc_plan"])
+    assert mine.before == chosen
 
 
 def test_scores_of_several_settings_share_one_pool(monkeypatch):
@@ -215,13 +217,15 @@ def test_scores_of_several_settings_share_one_pool(monkeypatch):
 def test_chosen_settings_are_written_as_toml_values_and_load_back(tmp_path):
     path = tmp_path / "two_link.toml"
     path.write_text((SCENARIOS_DIR / "two_link.toml").read_text())
-    after = {"disturbance": False, "disturbance_model": "v_fa", "max_iter": 200}
+    after = {"disturbance": False, "disturbance_model": "v_fa", "max_iter": 200,
+             "inner": "default"}  # fmt: skip
     score = tune.Score(1.5, 1.5, 4, 0)
-    result = tune.TuneResult("afsmc_plan", {"disturbance": True, "disturbance_model": "sine",
-                             "max_iter": 60}, after, score, score, score, score, 0,
+    before = {"disturbance": True, "disturbance_model": "sine", "max_iter": 60, "inner": "afsmc"}
+    result = tune.TuneResult("afsmc_plan", before, after, score, score, score, score, 0,
                              "every one of 8 choices tried",
                              _opts(controller="afsmc_plan"))  # fmt: skip
     tune.write_gains(path, result)
     plan = spec.load(path).controller.afsmc_plan
     assert (plan.disturbance, plan.disturbance_model, plan.max_iter) == (False, "v_fa", 200)
+    assert plan.inner == "default"
     assert "every one of 8 choices tried." in path.read_text()

@@ -173,6 +173,10 @@ MARGINS = ("fixed", "measured")
 #: The disturbance estimates the receding plan can hold (`PlanGains.disturbance_model`):
 #: the AFSMC's v_FA held, or `AngleFit` on the measured angle (a constant, or sines).
 DISTURBANCE_MODELS = ("v_fa", "window", "sine")
+#: Whose gains the plan's inner AFSMC runs on (`PlanGains.inner`): the scenario's
+#: `[controller.afsmc]` (tuned there to track x_d alone), or `AFSMCGains`' defaults (the
+#: paper's single-hinge gains), gentler, which the plan's own torque may leave room for.
+INNERS = ("afsmc", "default")
 
 
 @dataclass(frozen=True)
@@ -201,6 +205,11 @@ class PlanGains:
     tol: float = 1e-5  # IPOPT's tolerance, on an objective in rad s
     max_iter: int = 60  # IPOPT iterations per receding plan
     offline_max_iter: int = 300  # IPOPT iterations of the offline plan
+    inner: str = "afsmc"  # the inner AFSMC's gains: see INNERS
+
+    def inner_gains(self, afsmc: AFSMCGains) -> AFSMCGains:
+        """The inner AFSMC's gains, given the scenario's `[controller.afsmc]`."""
+        return afsmc if self.inner == "afsmc" else AFSMCGains()
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -209,6 +218,10 @@ class PlanGains:
             raise ValueError(
                 f"PlanGains.disturbance_model must be one of {', '.join(DISTURBANCE_MODELS)}, "
                 f"got {self.disturbance_model!r}"
+            )
+        if self.inner not in INNERS:
+            raise ValueError(
+                f"PlanGains.inner must be one of {', '.join(INNERS)}, got {self.inner!r}"
             )
         if self.margin_mode not in MARGINS:
             raise ValueError(

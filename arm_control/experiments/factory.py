@@ -358,7 +358,8 @@ def build(
         from arm_control.optimal.plan import AFSMCPlan
 
         est = models.network("trained")
-        return AFSMCPlan(gains.afsmc_plan, gains.afsmc, est, scenario.reference,
+        inner = gains.afsmc_plan.inner_gains(gains.afsmc)
+        return AFSMCPlan(gains.afsmc_plan, inner, est, scenario.reference,
                          scenario.run.duration)  # fmt: skip
     if name in ABLATIONS:
         return variant(name, gains.afsmc, models)
@@ -411,7 +412,8 @@ def _build_joints(name: str, scenario: Scenario, models: Models, arms: Arms | No
         est = models.network("trained")
         bound = network_model(est, arm.umax).u_max  # type: ignore[arg-type]
         step = gains.mpc.rate / gains.mpc.substeps
-        return AFSMCPlan(gains.afsmc_plan, gains.afsmc, est, scenario.reference,
+        inner = gains.afsmc_plan.inner_gains(gains.afsmc)
+        return AFSMCPlan(gains.afsmc_plan, inner, est, scenario.reference,
                          scenario.run.duration, u_max=bound, coupled=True,
                          step=step)  # fmt: skip
     raise OptionError(

@@ -55,19 +55,22 @@ SEARCHED: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
 }
 #: The settings `tune` chooses among, per law tuned by choice: each a full set of the
 #: tuned keys. For afsmc_plan: the receding plan's disturbance estimate (the angle fit's
-#: sines, its window mean, the AFSMC's v_FA, or none) and its IPOPT iterations a plan (60,
-#: or 200 where a plan that stops short fails the run). On the single hinge the sines
-#: measured best (docs/plan.md); on an untuned two-link arm v_FA did, 3.7 against 11x the
-#: limit under the disturbance (docs/n-hinge.md), so it is measured for each arm.
+#: sines, its window mean, the AFSMC's v_FA, or none), with 200 IPOPT iterations a plan
+#: (the shipped 60 left plans unfinished, and so runs `failed`, on an untuned two-link
+#: arm), and whose gains its inner AFSMC runs on (`PlanGains.inner`: afsmc's table, tuned
+#: to track x_d alone, or the gentler defaults). On the single hinge the sines measured
+#: best (docs/plan.md); on an untuned two-link arm v_FA with the default inner gains did
+#: (docs/n-hinge.md), so each arm has it measured.
 CHOICES: dict[str, tuple[dict[str, Any], ...]] = {
     "afsmc_plan": tuple(
         {
             "disturbance": model != "none",
             "disturbance_model": "sine" if model == "none" else model,
-            "max_iter": iters,
+            "max_iter": 200,
+            "inner": inner,
         }
+        for inner in ("afsmc", "default")
         for model in ("sine", "window", "v_fa", "none")
-        for iters in (60, 200)
     ),  # fmt: skip
 }
 #: The laws `tune` takes.

@@ -492,7 +492,8 @@ class AFSMCPlan(Law):
     ):
         """Args:
         gains: the plan's settings.
-        afsmc: the inner AFSMC's gains (the scenario's [controller.afsmc]).
+        afsmc: the inner AFSMC's gains (`PlanGains.inner_gains` of the scenario's
+            [controller.afsmc]).
         estimator: the identified network (`NumpyEstimator`): the inner law's model and
             the plan's, with its learned saturation level a as the plan's torque bound.
         reference: the known reference.
