@@ -64,6 +64,13 @@ def test_the_score_is_the_pooled_ratio_and_a_lost_episode_is_a_large_penalty(mon
     assert s.diverged == 1 and s.ratio == pytest.approx(iae[1] / limits[1], rel=1e-12)
     want = (iae[1] + tune.DIVERGED_RATIO * limits[0]) / limits.sum()
     assert s.fitness == pytest.approx(want, rel=1e-12)
+    assert s.shown() == f"{s.ratio:.4g} (1 of 2 lost)"
+    # A run on a solver's fallback weighs as a lost one, and is told apart from it.
+    failed = [dict(recs[0], status="failed"), recs[1]]
+    monkeypatch.setattr(statistics, "episode_records", lambda *a, **k: failed)
+    f = eps.score(sc, "pd", models)
+    assert (f.diverged, f.failed, f.fitness) == (0, 1, s.fitness)
+    assert f.shown() == f"{f.ratio:.4g} (0 of 2 lost, 1 failed)"
 
 
 @pytest.mark.parametrize(

@@ -89,12 +89,6 @@ def _shown(v: object) -> str:
     return str(v).lower() if isinstance(v, bool) else str(v)
 
 
-def _score(s: object) -> str:
-    ratio = getattr(s, "ratio", None)
-    shown = "none finished" if ratio is None else f"{ratio:.4g}"
-    return f"{shown} ({getattr(s, 'diverged', 0)} of {getattr(s, 'episodes', 0)} lost)"
-
-
 def run(cmd: TuneCommand) -> int:
     import os
     import sys
@@ -142,15 +136,15 @@ def run(cmd: TuneCommand) -> int:
     print(f"tune {cmd.controller}: sum IAE / sum own limit over {', '.join(opts.families)}")
     print(
         f"  training, {opts.episodes} a family (seed {opts.seed}): "
-        f"{_score(result.train_before)} before, {_score(result.train_after)} after"
+        f"{result.train_before.shown()} before, {result.train_after.shown()} after"
     )
     print(
         f"  held-out, {opts.held_out} a family (seed {opts.held_out_seed}): "
-        f"{_score(result.held_out_before)} before, {_score(result.held_out_after)} after"
+        f"{result.held_out_before.shown()} before, {result.held_out_after.shown()} after"
     )
     for choice, score in result.choices:
         shown = ", ".join(f"{k} {_shown(v)}" for k, v in choice.items())
-        print(f"  tried {shown}: {_score(score)}")
+        print(f"  tried {shown}: {score.shown()}")
     for k in result.after:
         print(f"  {k}: {_shown(result.before[k])} -> {_shown(result.after[k])}")
     if result.choices:

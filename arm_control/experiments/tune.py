@@ -4,16 +4,16 @@
 (`identification.de`) on training episodes drawn from the scenario's families
 (`experiments.episodes`, the same draws as `compare`'s statistics). Its objective is the
 headline ratio of the comparison, sum IAE / sum of the episodes' own limits, pooled over
-the families, where an episode the law loses (status "diverged") counts as
-`DIVERGED_RATIO` times its own limit. The result is judged on held-out episodes drawn with
-another seed, before and after; `write_gains` puts the gains into the scenario's TOML with
-a comment that gives those measurements.
+the families, where an episode the law loses (status "diverged"), or runs on a solver's
+fallback (status "failed"), counts as `DIVERGED_RATIO` times its own limit. The result is
+judged on held-out episodes drawn with another seed, before and after; `write_gains` puts
+the gains into the scenario's TOML with a comment that gives those measurements.
 
 The plan-then-track law (`afsmc_plan`) is tuned otherwise: what decides it on an arm is
 structure, not a scale, so `tune` tries every one of its `CHOICES` (the receding plan's
-disturbance estimate and its iteration budget) on the training episodes, keeps the best
-and judges it on the held-out ones the same way. Its episodes run one arm at a time, all
-of one choice's families in one pool of workers.
+disturbance estimate, its iteration budget and its inner law's gains) on the training
+episodes, keeps the best and judges it on the held-out ones the same way. Its episodes
+run one arm at a time, every choice's in one pool of workers.
 
 The limits do not depend on the gains: they are solved once per episode (cached, as in
 `compare`), and every member of every generation is one batched run per family.
@@ -140,17 +140,25 @@ class Score:
         ratio: sum IAE / sum own limit over the finished episodes, or None if none was.
         fitness: the objective: an episode not "ok" counted as DIVERGED_RATIO x its limit.
         episodes: the episodes measured.
-        diverged: how many were not "ok": lost ("diverged"), or run on a solver's fallback
-            ("failed", a plan-then-track law's).
+        diverged: how many the law lost (status "diverged").
+        failed: how many ran on a solver's fallback (status "failed": a plan that IPOPT
+            did not finish), counted in the fitness as a lost one is.
     """
 
     ratio: float | None
     fitness: float
     episodes: int
     diverged: int
+    failed: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    def shown(self) -> str:
+        """The score as the summary and the scenario's comment give it."""
+        r = "none finished" if self.ratio is None else f"{self.ratio:.4g}"
+        failed = f", {self.failed} failed" if self.failed else ""
+        return f"{r} ({self.diverged} of {self.episodes} lost{failed})"
 
 
 @dataclass(frozen=True)
@@ -307,7 +315,7 @@ class Episodes:
                 for i in range(len(scenarios))]  # fmt: skip
 
     def _score(self, records: dict[str, list[dict[str, Any]]]) -> Score:
-        iae_ok, lim_ok, penalty, diverged, total = 0.0, 0.0, 0.0, 0, 0
+        iae_ok, lim_ok, penalty, diverged, failed, total = 0.0, 0.0, 0.0, 0, 0, 0
         for fam, recs in records.items():
             for r, lim in zip(recs, self.limits[fam], strict=True):
                 total += 1
@@ -315,11 +323,12 @@ class Episodes:
                     iae_ok += r["metrics"]["iae"]
                     lim_ok += lim
                 else:
-                    diverged += 1
+                    failed += r["status"] == "failed"
+                    diverged += r["status"] != "failed"
                     penalty += DIVERGED_RATIO * lim
         lim_all = float(sum(lim.sum() for lim in self.limits.values()))
         ratio = float(iae_ok / lim_ok) if lim_ok > 0 else None
-        return Score(ratio, float((iae_ok + penalty) / lim_all), total, diverged)
+        return Score(ratio, float((iae_ok + penalty) / lim_all), total, diverged, failed)
 
 
 def tune(
@@ -456,17 +465,13 @@ def write_gains(path: Path, result: TuneResult) -> None:
     table = f"[controller.{TABLE[result.controller]}]"
     lines = text.splitlines()
 
-    def fmt(s: Score) -> str:
-        r = "none finished" if s.ratio is None else f"{s.ratio:.4g}"
-        return f"{r} ({s.diverged} of {s.episodes} lost)"
-
     o = result.options
     comment = [
         f"{MARK} sum IAE / sum own limit over {', '.join(o.families)};",
-        f"# held-out ({o.held_out} a family, seed {o.held_out_seed}): {fmt(result.held_out_before)}"
-        f" before, {fmt(result.held_out_after)} after;",
-        f"# training ({o.episodes} a family, seed {o.seed}): {fmt(result.train_before)} before,"
-        f" {fmt(result.train_after)} after; "
+        f"# held-out ({o.held_out} a family, seed {o.held_out_seed}): "
+        f"{result.held_out_before.shown()} before, {result.held_out_after.shown()} after;",
+        f"# training ({o.episodes} a family, seed {o.seed}): {result.train_before.shown()} before,"
+        f" {result.train_after.shown()} after; "
         + (
             f"{result.status}."
             if result.controller in CHOICES
