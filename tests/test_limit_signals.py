@@ -59,10 +59,12 @@ CASES = {
     # The single hinge over 30 s on a 2 ms grid: the signal lands in the solve's build
     # (before: it ran to the end, 51 s later, and said "status ok").
     "bound-build": (["bound", "--duration", "30", "--grid-dt", "0.002"], 1.5, signal.SIGINT),
-    # Over 10 s, in IPOPT's iterations or a later start (before: "the solve failed:
-    # User_Requested_Stop", exit 1).
-    "bound-iterations": (["bound", "--duration", "10"], 6.0, signal.SIGINT),
-    "bound-sigterm": (["bound", "--duration", "10"], 4.0, signal.SIGTERM),
+    # Over 30 s, in IPOPT's iterations or a later start (before: "the solve failed:
+    # User_Requested_Stop", exit 1). Over 10 s the whole limit took 5.8 s on a faster
+    # machine, and was done before the signal: each run here is long enough to be
+    # running when the signal comes on any machine, which costs no test time.
+    "bound-iterations": (["bound", "--duration", "30"], 6.0, signal.SIGINT),
+    "bound-sigterm": (["bound", "--duration", "30"], 4.0, signal.SIGTERM),
     "bound-two-link": (
         [
             "bound",
@@ -95,7 +97,8 @@ CASES = {
         signal.SIGINT,
     ),  # fmt: skip
     "simulate-mpc": (
-        ["simulate", "--controller", "mpc", "--duration", "10"],
+        # 60 s: over 10 s the run took 2.9 s on a faster machine, ending before the signal.
+        ["simulate", "--controller", "mpc", "--duration", "60"],
         3.0,
         signal.SIGINT,
     ),  # fmt: skip
