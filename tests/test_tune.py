@@ -236,3 +236,17 @@ def test_chosen_settings_are_written_as_toml_values_and_load_back(tmp_path):
     assert (plan.disturbance, plan.disturbance_model, plan.max_iter) == (False, "v_fa", 200)
     assert plan.inner == "default"
     assert "every one of 8 choices tried." in path.read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [1.0, 4.0])
+def test_ctrl_c_ends_the_plans_tune_within_2_s(tmp_path, delay):
+    # 2 s runs from an empty cache: the limits take about a second here, then the nine
+    # settings' plans in two workers; 1 s lands in the limits or the first runs, 4 s in
+    # the runs.
+    from cli_contract import check_ctrl_c_within_2_s
+
+    argv = ["tune", "--controller", "afsmc_plan", "--duration", "2", "--no-write",
+            "--families", "nominal,disturbance", "--episodes", "1", "--held-out", "1",
+            "--workers", "2", "--quiet", "--cache", str(tmp_path / "cache")]  # fmt: skip
+    check_ctrl_c_within_2_s(argv, tmp_path, delay)

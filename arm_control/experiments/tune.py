@@ -71,7 +71,7 @@ CHOICES: dict[str, tuple[dict[str, Any], ...]] = {
         }
         for inner in ("afsmc", "default")
         for model in ("sine", "window", "v_fa", "none")
-    ),  # fmt: skip
+    ),
 }
 #: The laws `tune` takes.
 TUNED = (*SEARCHED, *CHOICES)
