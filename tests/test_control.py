@@ -77,6 +77,29 @@ def test_resolve_phi_mixed_batch_keeps_converging_entries():
     assert v[2] == 12.0  # no solution: the law asks for what it wants
 
 
+@pytest.mark.parametrize("flavour", ["array", "numpy"])
+def test_resolve_phi_gives_each_arm_of_a_batch_what_it_gets_alone(flavour):
+    # Each row (arm) stops on its own residuals: a row just past its level (by less than
+    # the tolerance, so it converges at once) beside rows that iterate (a soft saturation)
+    # or run away (a clip beyond it) gets the bits it gets alone, in any batch.
+    o = ops.ARRAY if flavour == "array" else ops.NUMPY
+    a = np.array([14.0, 3.0])
+
+    def phi(v):
+        hard = np.minimum(np.maximum(v, -a), a) - v
+        return np.where(v[:, :1] >= 14.0, hard, a * np.tanh(v / a) - v)
+
+    rows = np.array([[14.0 + 1e-9, 0.5], [20.0, 0.5], [13.0, -2.9], [-5.0, 1.0]])
+    alone = [resolve_phi(rows[[b]], phi, o=o) for b in range(len(rows))]
+    for order in ([0, 1], [1, 0, 2], [3, 2, 1, 0], [0, 0, 1]):
+        v, phi_v = resolve_phi(rows[order], phi, o=o)
+        for i, b in enumerate(order):
+            assert_array_equal(v[i], alone[b][0][0], err_msg=f"row {b} in {order}")
+            assert_array_equal(phi_v[i], alone[b][1][0], err_msg=f"row {b} in {order}")
+    # The row past its level converged at once: v = w, not w doubled by later iterations.
+    assert alone[0][1][0, 0] == pytest.approx(-1e-9, rel=1e-6)
+
+
 def test_guard_gain_keeps_sign_and_magnitude():
     g = np.array([-1.0, -0.01, 0.0, 0.01, 1.0])
     assert_array_equal(guard_gain(g, 0.05), [-1.0, -0.05, 0.05, 0.05, 1.0])

@@ -12,6 +12,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from arm_control.cli import main as cli
 from arm_control.closed_loop import core, metrics
+from arm_control.control import ops
 from arm_control.control.afsmc import AFSMC
 from arm_control.control.estimators import RigidBodyEstimator, WithoutPhi
 from arm_control.control.gains import AFSMCGains, PDGains, SMCGains
@@ -244,13 +245,27 @@ def test_a_sweeps_afsmc_coupled_is_each_episode_alone():
     _coupled_batch_against_alone(AFSMCGains())
 
 
-@pytest.mark.xfail(
-    reason="a known defect: on the two-link arm's tuned gains (K 49.5 and 215 rad/s^2) the "
-    "batched and lone runs' IAE part at 1.3e-6 relative in 0.2 s; cause not yet found",
-    strict=True,
-)
-def test_a_sweeps_afsmc_coupled_is_each_episode_alone_on_the_shipped_gains():
-    _coupled_batch_against_alone(None)
+def test_a_sweeps_afsmc_coupled_on_the_shipped_gains_is_each_episode_alone():
+    # On the tuned gains (K 49.5 and 215 rad/s^2) the loop chatters between saturated
+    # commands: one ulp of theta0 moves a lone 0.2 s run's IAE by 4e-5 relative (measured;
+    # 1e-16 on the default gains), so the sweep's ops.NUMPY batch (numpy's tanh in the
+    # network) parts from the lone runs (libm's) at 1.3e-6, which ops.NUMPY_TOLERANCE
+    # allows. The rows are independent all the same: on ops.ARRAY the batch is each episode
+    # run alone, bit for bit.
+    sc = scenario.load(TWO_LINK).replace(run={"duration": 0.2})
+    models = factory.Models.load(sc, ["afsmc_coupled"])
+    spec = sweep.SweepSpec(scenario=sc, controllers=("afsmc_coupled",), n=3, seed=2, chunk=3)
+    arms = spec.episodes().arms(sc)
+    law = factory.build("afsmc_coupled", sc, models, arms=arms)
+    batch = core.run_batch(sc, law, arms, threads=1, ops=ops.ARRAY)
+    records = sweep.run_chunk(spec, 0, "afsmc_coupled", models=models, threads=1).records
+    for b, rec in enumerate(records):
+        one = arms.subset([b])
+        alone = core.simulate(sc, factory.build("afsmc_coupled", sc, models, arms=one), arm=one)
+        for name in ("theta", "omega", "u"):
+            assert_array_equal(batch.channels[name][:, b], getattr(alone, name), err_msg=name)
+        iae = metrics.of_trace(alone)["iae"]
+        assert rec["metrics"]["iae"] == pytest.approx(iae, rel=ops.NUMPY_TOLERANCE["iae"])
 
 
 def test_afsmc_coupled_is_refused_on_one_hinge_in_one_line(capsys):

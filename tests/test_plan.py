@@ -63,8 +63,12 @@ def test_gains_are_checked():
         PlanGains(margin=-1.0)
     with pytest.raises(ValueError, match="PlanGains.replan"):
         PlanGains(replan=0.015)
-    with pytest.raises(ValueError, match="PlanGains.inner must be one of afsmc, default"):
+    with pytest.raises(ValueError, match="PlanGains.inner must be one of afsmc, default, own"):
         PlanGains(inner="paper")
+    with pytest.raises(ValueError, match=r"PlanGains.inner_c\[1\] must be"):
+        PlanGains(inner_c=(2.0, 0.0))
+    with pytest.raises(ValueError, match="PlanGains.inner_K must be"):
+        PlanGains(inner_K=-1.0)
 
 
 def test_the_inner_law_runs_on_the_gains_the_plan_names(base, models):
@@ -75,6 +79,17 @@ def test_the_inner_law_runs_on_the_gains_the_plan_names(base, models):
     assert law.inner.gains == tuned.controller.afsmc != AFSMCGains()
     plain = tuned.replace(controller={"afsmc_plan": {"inner": "default"}})
     assert factory.build("afsmc_plan", plain, models).inner.gains == AFSMCGains()
+    # "own": the plan's inner_c, inner_K and inner_lambda_a, on [controller.afsmc]'s other
+    # settings.
+    mine = tuned.replace(
+        controller={
+            "afsmc": {"eps": 0.07},
+            "afsmc_plan": {"inner": "own", "inner_c": 6.0, "inner_K": 11.0, "inner_lambda_a": 50.0},
+        }
+    )
+    got = factory.build("afsmc_plan", mine, models).inner.gains
+    assert (got.c, got.K, got.lambda_a, got.eps) == (6.0, 11.0, 50.0, 0.07)
+    assert dataclasses.replace(got, c=4.5, K=40.0, lambda_a=900.0) == mine.controller.afsmc
 
 
 def test_the_plan_never_reads_the_true_plant_or_the_episode(base, models):

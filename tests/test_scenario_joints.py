@@ -109,8 +109,27 @@ def test_a_list_on_a_single_hinge_is_that_hinge_and_the_default_dict_does_not_mo
 
 #: Gains the scenario gained after the committed comparisons, with the value that runs what
 #: those comparisons ran: the MPC's solver, IPOPT with the exact Hessian; the plan's inner
-#: AFSMC on [controller.afsmc]'s gains.
-ADDED_SINCE = {("mpc", "solver"): "ipopt", ("afsmc_plan", "inner"): "afsmc"}
+#: AFSMC on [controller.afsmc]'s gains (its own inner gains then unread).
+ADDED_SINCE = {
+    ("mpc", "solver"): "ipopt",
+    ("afsmc_plan", "inner"): "afsmc",
+    ("afsmc_plan", "inner_c"): 8.0,
+    ("afsmc_plan", "inner_K"): 3.0,
+    ("afsmc_plan", "inner_lambda_a"): 200.0,
+}
+
+
+def test_the_plans_own_inner_gains_are_per_joint_and_checked_against_n(tmp_path):
+    f = _scenario_file(tmp_path, "two_link_scene.xml", {})
+    f.write_text(f.read_text() + '[controller.afsmc_plan]\ninner = "own"\ninner_c = [3.0, 5.0]\n')
+    plan = scenario.load(f).controller.afsmc_plan
+    assert plan.inner_c == (3.0, 5.0) and plan.inner_K == 3.0
+    f.write_text(f.read_text().replace("[3.0, 5.0]", "[3.0, 5.0, 7.0]"))
+    with pytest.raises(ScenarioError) as info:
+        scenario.load(f)
+    msg = str(info.value)
+    assert "[controller.afsmc_plan] inner_c has 3 values; the arm has n = 2 hinges" in msg
+    assert "\n" not in msg
 
 
 @pytest.mark.parametrize("kind", REFERENCE_KINDS)

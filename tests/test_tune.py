@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+from arms import random_arm, random_scenario
 
+from arm_control import api
 from arm_control.cli import main as cli
 from arm_control.errors import OptionError
 from arm_control.experiments import factory, ladder, statistics, tune
+from arm_control.identification.network import untrained_estimator
 from arm_control.resources import DEFAULT_SCENARIO, SCENARIOS_DIR
 from arm_control.scenario import spec
+from arm_control.scenario.arm import make_plant
 
 
 def _short(path=None):
@@ -179,7 +184,7 @@ def test_a_law_tuned_by_choice_tries_every_choice_and_keeps_the_best_on_training
     sc = _short()
     models = factory.Models.load(sc, ["afsmc_plan"])
     opts = _opts(controller="afsmc_plan", families=("nominal", "disturbance"), episodes=1,
-                 held_out=1)  # fmt: skip
+                 held_out=1, generations=0)  # fmt: skip
     r = tune.tune(sc, opts, models)
     own = {"disturbance": True, "disturbance_model": "sine", "max_iter": 60, "inner": "afsmc"}
     assert r.before == own
@@ -200,6 +205,50 @@ def test_a_law_tuned_by_choice_tries_every_choice_and_keeps_the_best_on_training
                      dataclasses.replace(opts, families=("nominal",)), models)  # fmt: skip
     assert [c for c, _ in mine.choices] == list(tune.CHOICES["afsmc_plan"])
     assert mine.before == chosen
+
+
+def test_a_law_tuned_by_choice_runs_no_de_unless_asked():
+    plan = tune.TuneOptions(controller="afsmc_plan")
+    assert (plan.population, plan.generations) == (6, 0)
+    assert (tune.TuneOptions(controller="afsmc").generations) == 10
+    with pytest.raises(OptionError, match="--generations"):
+        tune.TuneOptions(controller="afsmc", generations=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["paper", "random two-link"])
+def test_the_plans_inner_gains_by_de_start_from_the_choice_and_never_end_worse(arm, tmp_path):
+    # After the choice, DE over the inner AFSMC's c, K and lambda_a per joint, with the
+    # chosen setting's inner gains as a member: its training fitness is never worse than
+    # the choice's, and the gains written load back as the plan's own.
+    if arm == "paper":
+        sc = _short()
+        models = factory.Models.load(sc, ["afsmc_plan"])
+    else:
+        # A random arm nobody tuned for, on an untrained network of it.
+        sc = api.load_scenario(str(random_scenario(random_arm(8, n=2), tmp_path, duration=0.6)))
+        plant = make_plant(sc.replace(plant={"mass_scale": 1.0, "damping_scale": 1.0}))
+        models = factory.Models(None, "physical", trained=untrained_estimator(sc, seed=3),
+                                arm=plant)  # fmt: skip
+    n = sc.arm.n_joints
+    opts = _opts(controller="afsmc_plan", families=("nominal",), episodes=1, held_out=1,
+                 population=4, generations=1, grid_dt=0.05 if arm == "paper" else None)  # fmt: skip
+    r = tune.tune(sc, opts, models)
+    chosen = min(r.choices, key=lambda x: x[1].fitness)
+    inner = ("inner_c", "inner_K", "inner_lambda_a")
+    assert r.after == {**chosen[0], "inner": "own", **{k: r.after[k] for k in inner}}
+    assert all(len(r.after[k]) == n for k in inner)
+    assert r.train_after.fitness <= chosen[1].fitness
+    assert r.generations == 1 and "inner gains by DE 4 x 1 generations" in r.status
+    # `before` gives the inner gains the scenario ran: its [controller.afsmc]'s here.
+    assert r.before["inner_c"] == tune._per_joint(sc.controller.afsmc.c, n)
+    path = tmp_path / "tuned.toml"
+    path.write_text(Path(sc.path).read_text())
+    tune.write_gains(path, r)
+    plan = spec.load(path).controller.afsmc_plan
+    assert plan.inner == "own"
+    assert tune._per_joint(plan.inner_lambda_a, n) == r.after["inner_lambda_a"]
+    assert "inner gains by DE 4 x 1 generations" in path.read_text()
 
 
 def test_scores_of_several_settings_share_one_pool(monkeypatch):

@@ -109,6 +109,11 @@ EXAMPLES = {
             "arm-control tune --scenario my_arm/scenario.toml --weights "
             "my_arm/weights.safetensors --controller afsmc_plan",
         ),
+        (
+            "then its inner AFSMC's gains by DE too (6 members, 3 generations)",
+            "arm-control tune --scenario my_arm/scenario.toml --weights "
+            "my_arm/weights.safetensors --controller afsmc_plan --generations 3",
+        ),
     ],
     "bench": [("a quick smoke run", "arm-control bench --quick --repeats 5")],
     "init": [

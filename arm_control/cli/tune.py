@@ -20,8 +20,8 @@ class TuneCommand:
     families: tuple[str, ...]
     episodes: int
     held_out: int
-    population: int
-    generations: int
+    population: int | None
+    generations: int | None
     seed: int
     held_out_seed: int | None
     grid_dt: float | None
@@ -58,13 +58,13 @@ def configure(p: argparse.ArgumentParser) -> None:
         help="held-out episodes a family, other draws (default 8)",
     )
     p.add_argument(
-        "--population", type=int, default=12, help="DE's population (default 12; not afsmc_plan's)"
+        "--population", type=int, help="DE's population (default 12; afsmc_plan's inner gains: 6)"
     )
     p.add_argument(
         "--generations",
         type=int,
-        default=10,
-        help="DE's generations (default 10; not afsmc_plan's)",
+        help="DE's generations (default 10; afsmc_plan: 0, the choice alone, and N > 0 then "
+        "tunes its inner AFSMC's c, K and lambda_a by DE)",
     )
     p.add_argument("--seed", type=int, default=0, help="the training draws' and DE's seed")
     p.add_argument("--held-out-seed", type=int, help="the held-out draws' seed (default seed+1)")
@@ -148,7 +148,7 @@ def run(cmd: TuneCommand) -> int:
     for k in result.after:
         print(f"  {k}: {_shown(result.before[k])} -> {_shown(result.after[k])}")
     if result.choices:
-        print(f"  {result.status}, {result.evaluations} family runs, {result.wall_s:.1f} s")
+        print(f"  {result.status}; {result.evaluations} family runs, {result.wall_s:.1f} s")
     else:
         print(
             f"  DE {opts.population} x {result.generations} generations ({result.status}), "

@@ -174,9 +174,11 @@ MARGINS = ("fixed", "measured")
 #: the AFSMC's v_FA held, or `AngleFit` on the measured angle (a constant, or sines).
 DISTURBANCE_MODELS = ("v_fa", "window", "sine")
 #: Whose gains the plan's inner AFSMC runs on (`PlanGains.inner`): the scenario's
-#: `[controller.afsmc]` (tuned there to track x_d alone), or `AFSMCGains`' defaults (the
-#: paper's single-hinge gains), gentler, which the plan's own torque may leave room for.
-INNERS = ("afsmc", "default")
+#: `[controller.afsmc]` (tuned there to track x_d alone), `AFSMCGains`' defaults (the
+#: paper's single-hinge gains), gentler, which the plan's own torque may leave room for, or
+#: the plan's own `inner_c`, `inner_K` and `inner_lambda_a` (what `tune`'s DE of the inner
+#: gains writes), on [controller.afsmc]'s other settings.
+INNERS = ("afsmc", "default", "own")
 
 
 @dataclass(frozen=True)
@@ -206,10 +208,22 @@ class PlanGains:
     max_iter: int = 60  # IPOPT iterations per receding plan
     offline_max_iter: int = 300  # IPOPT iterations of the offline plan
     inner: str = "afsmc"  # the inner AFSMC's gains: see INNERS
+    inner_c: PerJoint = 8.0  # 1/s, the inner AFSMC's c where inner = "own"
+    inner_K: PerJoint = 3.0  # rad/s^2, its K there
+    inner_lambda_a: PerJoint = 200.0  # rad/s^3, its lambda_a there
+
+    #: The settings that may hold one number per joint (a scenario's list of n).
+    PER_JOINT: ClassVar[tuple[str, ...]] = ("inner_c", "inner_K", "inner_lambda_a")
 
     def inner_gains(self, afsmc: AFSMCGains) -> AFSMCGains:
         """The inner AFSMC's gains, given the scenario's `[controller.afsmc]`."""
-        return afsmc if self.inner == "afsmc" else AFSMCGains()
+        if self.inner == "afsmc":
+            return afsmc
+        if self.inner == "default":
+            return AFSMCGains()
+        return dataclasses.replace(
+            afsmc, c=self.inner_c, K=self.inner_K, lambda_a=self.inner_lambda_a
+        )
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -228,6 +242,9 @@ class PlanGains:
                 f"PlanGains.margin_mode must be one of {', '.join(MARGINS)}, "
                 f"got {self.margin_mode!r}"
             )
+        for name in ("inner_c", "inner_lambda_a"):
+            checks.numbers(getattr(self, name), f"PlanGains.{name}", above=0)
+        checks.numbers(self.inner_K, "PlanGains.inner_K", minimum=0)
         for name in ("disturbance", "disturbance_mean", "disturbance_gains"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PlanGains.{name} must be a bool, got {getattr(self, name)!r}")

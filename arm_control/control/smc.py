@@ -110,6 +110,8 @@ def resolve_phi(
     # residual below would be exactly 0), so return at once.
     if o.all(phi_w == 0.0):
         return w, phi_w
+    if isinstance(w, np.ndarray) and w.ndim == 2 and len(w) > 1:
+        return _resolve_rows(w, phi, phi_w, iterations, tol)
     abs_, all_ = o.abs, o.all
     bound = tol * (1.0 + abs_(w))
     previous = None
@@ -130,6 +132,33 @@ def resolve_phi(
         residual = abs_(v + phi_v - w)
     ok = residual <= bound
     return o.where(ok, v, w), o.where(ok, phi_v, phi_w)
+
+
+def _resolve_rows(
+    w: np.ndarray, phi: Callable[[Any], Any], phi_w: np.ndarray, iterations: int, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """`resolve_phi`'s fixed point on a batch (B, n), each arm (row) stopped by its own
+    residuals, as it is when run alone: an arm that has converged, or whose entries no
+    longer contract, is held while the others iterate, so no arm's command depends on
+    what else is in its batch."""
+    v, phi_v = w, phi_w
+    bound = tol * (1.0 + np.abs(w))
+    active = np.ones(len(w), dtype=bool)
+    previous = None
+    for _ in range(iterations):
+        residual = np.abs(v + phi_v - w)
+        done = np.all(residual <= bound, axis=1)
+        if previous is not None:
+            done |= ~np.any(residual < previous, axis=1)
+        active &= ~done
+        if not active.any():
+            break
+        previous = residual
+        hold = ~active[:, None]
+        v = np.where(hold, v, w - phi_v)
+        phi_v = np.where(hold, phi_v, phi(v))
+    ok = np.abs(v + phi_v - w) <= bound
+    return np.where(ok, v, w), np.where(ok, phi_v, phi_w)
 
 
 class SMC(Law):

@@ -52,7 +52,11 @@ SEARCHED: dict[str, tuple[tuple[str, float, float, bool], ...]] = {
     "smc": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False)),
     "oracle": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False)),
     "afsmc": (("c", 0.5, 100.0, False), ("K", 0.1, 300.0, False), ("lambda_a", 1.0, 2000.0, False)),
-}
+    # The plan's inner AFSMC (`PlanGains.inner` = "own"), in the same box as afsmc's, tuned
+    # after the choice among CHOICES when `--generations` asks for it.
+    "afsmc_plan": (("inner_c", 0.5, 100.0, False), ("inner_K", 0.1, 300.0, False),
+                   ("inner_lambda_a", 1.0, 2000.0, False)),
+}  # fmt: skip
 #: The settings `tune` chooses among, per law tuned by choice: each a full set of the
 #: tuned keys. For afsmc_plan: the receding plan's disturbance estimate (the angle fit's
 #: sines, its window mean, the AFSMC's v_FA, or none), with 200 IPOPT iterations a plan
@@ -74,7 +78,12 @@ CHOICES: dict[str, tuple[dict[str, Any], ...]] = {
     ),
 }
 #: The laws `tune` takes.
-TUNED = (*SEARCHED, *CHOICES)
+TUNED = tuple(dict.fromkeys((*SEARCHED, *CHOICES)))
+#: DE's population and generations where `TuneOptions` names none: a law tuned by choice
+#: runs no DE unless asked (each of its members is a set of plan-then-track runs, about
+#: 25 CPU-s per 10 s episode on two links).
+DE_DEFAULTS = {"afsmc_plan": (6, 0)}
+DE_DEFAULT = (12, 10)
 #: The scenario table each tuned law reads its gains from.
 TABLE = {"pd": "pd", "smc": "smc", "oracle": "oracle", "afsmc": "afsmc", "afsmc_plan": "afsmc_plan"}
 #: The families the training and held-out episodes come from, by default.
@@ -90,8 +99,9 @@ class TuneOptions:
         families: the scenario families the episodes come from.
         episodes: training episodes per family.
         held_out: held-out episodes per family, drawn with `held_out_seed`.
-        population: DE's NP.
-        generations: DE's most generations.
+        population: DE's NP (None: DE_DEFAULTS's, else DE_DEFAULT's).
+        generations: DE's most generations (the same defaults); 0, for a law tuned by
+            choice, is the choice alone, and N > 0 then tunes its SEARCHED gains by DE.
         seed: the training draws' seed and DE's.
         held_out_seed: the held-out draws' seed (another than `seed`).
         grid_dt: the limits' control grid, s (None: the limit's default).
@@ -101,8 +111,8 @@ class TuneOptions:
     families: tuple[str, ...] = FAMILIES
     episodes: int = 4
     held_out: int = 8
-    population: int = 12
-    generations: int = 10
+    population: int | None = None
+    generations: int | None = None
     seed: int = 0
     held_out_seed: int = 1
     grid_dt: float | None = None
@@ -122,9 +132,15 @@ class TuneOptions:
             raise OptionError("--families: name at least one family")
         checks.integer(self.episodes, "--episodes", minimum=1, error=OptionError)
         checks.integer(self.held_out, "--held-out", minimum=1, error=OptionError)
+        population, generations = DE_DEFAULTS.get(self.controller, DE_DEFAULT)
+        if self.population is None:
+            object.__setattr__(self, "population", population)
+        if self.generations is None:
+            object.__setattr__(self, "generations", generations)
         checks.integer(self.population, "--population", minimum=4, maximum=de.MAX_POPULATION,
                        error=OptionError)  # fmt: skip
-        checks.integer(self.generations, "--generations", minimum=1, error=OptionError)
+        checks.integer(self.generations, "--generations", minimum=int(self.controller not in
+                       CHOICES), error=OptionError)  # fmt: skip
         if self.held_out_seed == self.seed:
             raise OptionError(
                 f"--held-out-seed {self.held_out_seed} is the training seed: held-out "
@@ -219,12 +235,20 @@ def with_gains(scenario: Scenario, controller: str, gains: dict[str, Any]) -> Sc
     """`scenario` with `controller`'s table holding `gains` (per joint; one hinge: floats;
     a law tuned by choice: its settings)."""
     n = scenario.arm.n_joints
-    values = (
-        dict(gains)
-        if controller in CHOICES
-        else {k: (v[0] if n == 1 else tuple(v)) for k, v in gains.items()}
-    )
+    values = {
+        k: (v[0] if n == 1 else tuple(v)) if isinstance(v, (tuple, list)) else v
+        for k, v in gains.items()
+    }
     return scenario.replace(controller={TABLE[controller]: values})
+
+
+def inner_of(scenario: Scenario) -> dict[str, tuple[float, ...]]:
+    """The gains the plan's inner AFSMC runs on in `scenario`, per joint, under the keys
+    that `PlanGains.inner` = "own" reads them from."""
+    ctl = scenario.controller
+    g = ctl.afsmc_plan.inner_gains(ctl.afsmc)
+    n = scenario.arm.n_joints
+    return {f"inner_{k}": _per_joint(getattr(g, k), n) for k in ("c", "K", "lambda_a")}
 
 
 def _box(scenario: Scenario, controller: str) -> tuple[np.ndarray, np.ndarray]:
@@ -359,28 +383,14 @@ def tune(
     train, held = Episodes.solve(scenario, opts, sets, cache, workers)
     before = current_gains(scenario, c)
     if c in CHOICES:
-        return _choose(scenario, opts, models, train, held, before, cache, workers, t0)
-    lo, hi = _box(scenario, c)
+        return _choose(scenario, opts, models, train, held, before, cache, workers, t0, output)
     evaluations = [0]
 
-    def fitness(pop: np.ndarray) -> np.ndarray:
-        out = np.empty(len(pop))
-        for i, x in enumerate(pop):
-            sc = with_gains(scenario, c, _decode(x, scenario, c))
-            out[i] = train.score(sc, c, models).fitness
-            evaluations[0] += len(opts.families)
-        return out
+    def score(scenarios: list[Scenario]) -> list[float]:
+        evaluations[0] += len(scenarios) * len(opts.families)
+        return [train.score(sc, c, models).fitness for sc in scenarios]
 
-    rng = np.random.default_rng(opts.seed)
-    init = lo + (hi - lo) * rng.random((opts.population, lo.size))
-    init[0] = np.clip(_encode(before, c), lo, hi)
-    result = de.differential_evolution(
-        fitness, (lo, hi), population=opts.population, generations=opts.generations,
-        seed=rng, init=init, output=output,
-    )  # fmt: skip
-    if result.status is de.Status.INTERRUPTED:
-        raise KeyboardInterrupt
-    after = _decode(result.x, scenario, c)
+    after, result = _search(scenario, c, before, opts, score, output)
     tuned = with_gains(scenario, c, after)
     return TuneResult(
         controller=c,
@@ -399,12 +409,40 @@ def tune(
     )
 
 
+def _search(base: Scenario, c: str, start: dict[str, tuple[float, ...]], opts: TuneOptions,
+            score: Callable[[list[Scenario]], list[float]],
+            output: Any) -> tuple[dict[str, tuple[float, ...]], de.Result]:  # fmt: skip
+    """DE over `c`'s SEARCHED gains on `base`, with `start` (clipped to the box) as one
+    member of the first population; `score` gives the training fitness of scenarios.
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C.
+    """
+    lo, hi = _box(base, c)
+    assert opts.population is not None and opts.generations is not None  # set by the options
+
+    def fitness(pop: np.ndarray) -> np.ndarray:
+        return np.array(score([with_gains(base, c, _decode(x, base, c)) for x in pop]))
+
+    rng = np.random.default_rng(opts.seed)
+    init = lo + (hi - lo) * rng.random((opts.population, lo.size))
+    init[0] = np.clip(_encode(start, c), lo, hi)
+    result = de.differential_evolution(
+        fitness, (lo, hi), population=opts.population, generations=opts.generations,
+        seed=rng, init=init, output=output,
+    )  # fmt: skip
+    if result.status is de.Status.INTERRUPTED:
+        raise KeyboardInterrupt
+    return _decode(result.x, base, c), result
+
+
 def _choose(scenario: Scenario, opts: TuneOptions, models: Models, train: Episodes,
             held: Episodes, before: dict[str, Any], cache: solves.Cache, workers: int,
-            t0: float) -> TuneResult:  # fmt: skip
+            t0: float, output: Any = None) -> TuneResult:  # fmt: skip
     """A law tuned by choice: every one of its CHOICES (and the scenario's own settings,
     first, where they are none of them) scored on the training episodes; the best (the
-    first of equals) judged on the held-out ones."""
+    first of equals), with its SEARCHED gains then tuned by DE where `opts.generations` >
+    0, judged on the held-out ones."""
     c = opts.controller
     choices = [dict(x) for x in CHOICES[c]]
     if before not in choices:
@@ -413,22 +451,46 @@ def _choose(scenario: Scenario, opts: TuneOptions, models: Models, train: Episod
     scores = train.scores(scenarios, c, models, workers=workers, cache=cache)
     best = min(range(len(choices)), key=lambda i: (scores[i].fitness, i))
     mine = choices.index(before)
-    judged = [scenarios[mine]] if best == mine else [scenarios[mine], scenarios[best]]
+    evaluations = len(choices) * len(opts.families)
+    after, train_after, tuned = choices[best], scores[best], scenarios[best]
+    status, generations = f"every one of {len(choices)} choices tried", 0
+    trace: tuple[float, ...] = ()
+    if opts.generations:
+        # The inner gains by DE, from the chosen setting's (`PlanGains.inner` = "own").
+        base = with_gains(scenario, c, {**choices[best], "inner": "own"})
+
+        def score(members: list[Scenario]) -> list[float]:
+            got = train.scores(members, c, models, workers=workers, cache=cache)
+            return [x.fitness for x in got]
+
+        gains, result = _search(base, c, inner_of(tuned), opts, score, output)
+        evaluations += result.evaluations * len(opts.families)
+        before = {**before, **inner_of(scenario)}
+        after = {**choices[best], "inner": "own", **gains}
+        tuned = with_gains(base, c, gains)
+        train_after = train.scores([tuned], c, models, workers=workers, cache=cache)[0]
+        evaluations += len(opts.families)
+        generations, trace = result.generations, tuple(float(g.best) for g in result.trace)
+        status += (
+            f", then the inner gains by DE {opts.population} x {generations} generations "
+            f"({result.status.value})"
+        )
+    judged = [scenarios[mine]] if tuned is scenarios[mine] else [scenarios[mine], tuned]
     held_scores = held.scores(judged, c, models, workers=workers, cache=cache)
     return TuneResult(
         controller=c,
         before=before,
-        after=choices[best],
+        after=after,
         train_before=scores[mine],
-        train_after=scores[best],
+        train_after=train_after,
         held_out_before=held_scores[0],
         held_out_after=held_scores[-1],
-        generations=0,
-        status=f"every one of {len(choices)} choices tried",
+        generations=generations,
+        status=status,
         options=opts,
-        evaluations=(len(choices) + len(judged)) * len(opts.families),
+        evaluations=evaluations + len(judged) * len(opts.families),
         wall_s=time.perf_counter() - t0,
-        trace=tuple(s.fitness for s in scores),
+        trace=trace or tuple(s.fitness for s in scores),
         choices=tuple(zip(choices, scores, strict=True)),
     )
 
