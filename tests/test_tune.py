@@ -109,6 +109,10 @@ def test_written_gains_load_back_and_every_other_line_stays(tmp_path):
     assert (sc.controller.pd.kp, sc.controller.pd.kd) == (123.5, 7.25)
     new = path.read_text()
     assert "1.25 (1 of 4 lost) after" in new and "# N m / rad" in new
+    # A tuned line's own comment stays in its column where the value leaves room.
+    was = next(x for x in text.splitlines() if x.startswith("kd ="))
+    now = next(x for x in new.splitlines() if x.startswith("kd ="))
+    assert now.index("#") == was.index("#") and now.startswith("kd = 7.25 ")
     # Every line but the tuned keys and the comment is what it was.
     kept = [x for x in text.splitlines() if not x.startswith(("kp =", "kd ="))]
     assert [x for x in new.splitlines() if not x.startswith(("kp =", "kd =", "# tuned", "# held",

@@ -559,9 +559,11 @@ def write_gains(path: Path, result: TuneResult) -> None:
             pattern = re.compile(rf"^\s*{re.escape(k)}\s*=")
             hit = [i for i, x in enumerate(body) if pattern.match(x)]
             if hit:
-                # The line's own comment (its unit, say) stays.
-                note = body[hit[0]].partition("#")[2]
-                body[hit[0]] = f"{k} = {v}" + (f"  #{note}" if note else "")
+                # The line's own comment (its unit, say) stays, in its column if it fits.
+                line = body[hit[0]]
+                head, note = f"{k} = {v}", line.partition("#")[2]
+                column = max(line.find("#"), len(head) + 2)
+                body[hit[0]] = head.ljust(column) + f"#{note}" if note else head
             else:
                 body.append(f"{k} = {v}")
         lines = lines[: header + 1] + comment + body + lines[end:]
