@@ -52,6 +52,23 @@ def test_tuning_never_ends_worse_on_its_training_episodes_and_is_judged_on_other
     assert again.after == r.after and again.train_after == r.train_after
 
 
+def test_des_first_member_is_the_scenarios_own_gains_exactly(monkeypatch):
+    # Not 10^log10 of them, an ulp off: on a sensitive loop an ulp moves the score.
+    sc = _short().replace(controller={"pd": {"kp": 61.7, "kd": 9.3}})
+    seen = []
+
+    def score(self, s, controller, models):
+        seen.append((s.controller.pd.kp, s.controller.pd.kd))
+        return tune.Score(1.0, 1.0, 2, 0)
+
+    monkeypatch.setattr(tune.Episodes, "score", score)
+    assert 10.0 ** np.log10(61.7) != 61.7  # the round trip this guards against
+    r = tune.tune(sc, _opts(), factory.Models.load(sc, ["pd"]))
+    assert seen[0] == (61.7, 9.3)
+    # Every member scores the same, so the start stays the best: the gains come back as given.
+    assert r.after == {"kp": (61.7,), "kd": (9.3,)}
+
+
 def test_the_score_is_the_pooled_ratio_and_a_lost_episode_is_a_large_penalty(monkeypatch):
     sc = _short()
     models = factory.Models.load(sc, ["pd"])

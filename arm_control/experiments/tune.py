@@ -420,20 +420,28 @@ def _search(base: Scenario, c: str, start: dict[str, tuple[float, ...]], opts: T
     """
     lo, hi = _box(base, c)
     assert opts.population is not None and opts.generations is not None  # set by the options
+    x0 = np.clip(_encode(start, c), lo, hi)
+    inside = np.array_equal(x0, _encode(start, c))
+
+    def gains_of(x: np.ndarray) -> dict[str, tuple[float, ...]]:
+        # The start member is `start` itself, not 10^log10 of it, which can be an ulp off:
+        # on a loop as sensitive as the plan's on two links, an ulp of c moved the training
+        # ratio by 6 % (docs/plan.md), so an ulp-off start would not be the start.
+        return dict(start) if inside and np.array_equal(x, x0) else _decode(x, base, c)
 
     def fitness(pop: np.ndarray) -> np.ndarray:
-        return np.array(score([with_gains(base, c, _decode(x, base, c)) for x in pop]))
+        return np.array(score([with_gains(base, c, gains_of(x)) for x in pop]))
 
     rng = np.random.default_rng(opts.seed)
     init = lo + (hi - lo) * rng.random((opts.population, lo.size))
-    init[0] = np.clip(_encode(start, c), lo, hi)
+    init[0] = x0
     result = de.differential_evolution(
         fitness, (lo, hi), population=opts.population, generations=opts.generations,
         seed=rng, init=init, output=output,
     )  # fmt: skip
     if result.status is de.Status.INTERRUPTED:
         raise KeyboardInterrupt
-    return _decode(result.x, base, c), result
+    return gains_of(result.x), result
 
 
 def _choose(scenario: Scenario, opts: TuneOptions, models: Models, train: Episodes,
