@@ -31,6 +31,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from arm_control.experiments.factory import CONTROLLERS
+
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 FIGURES = ROOT / "docs" / "figures"
@@ -52,10 +54,15 @@ ARMS = {
         ROOT / "docs" / "results" / f"compare_{name}.json",
         ROOT / "scripts" / "scenarios" / f"{name}.toml",
         duration,
+        controllers,
     )
-    for name, duration in (("two_link", None), ("seven_link", 0.5))
+    for name, duration, controllers in (
+        # Every law on two links, the plan and the coupled AFSMC included.
+        ("two_link", None, CONTROLLERS),
+        ("seven_link", 0.5, None),
+    )
 }
-TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _ = ARMS["two_link"]
+TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _, _ = ARMS["two_link"]
 #: The limit's cost per IPOPT iteration against n (docs/limit.md), rendered from the bench
 #: of the n-hinge limit (scripts/bench_bound_n.py --json docs/results/bench_bound_n.json).
 ITERATIONS = ("<!-- iterations:begin -->", "<!-- iterations:end -->")
@@ -237,14 +244,16 @@ def render_arm(result: dict, name: str = "two_link") -> str:
             f"{sum(o['n_failed'] for o in own.values())} failed; median CPU time per solve "
             f"{min(solve):.1f} to {max(solve):.1f} s over the scenarios.",
         ]
-    mpc = [(sname, d["mpc/afsmc"]) for sname, d in pairs.items() if "mpc/afsmc" in d]
-    if mpc:
-        lines += [
-            "",
-            "mpc against afsmc on the same episodes (ratio of mean IAE [95% CI]): "
-            + "; ".join(f"{sname} {_f(p['ratio'])}{_ci(p['ratio_ci95'])}" for sname, p in mpc)
-            + ".",
-        ]
+    for pair in ("mpc/afsmc", "afsmc/pd", "afsmc_plan/afsmc", "afsmc_plan/mpc"):
+        got = [(sname, d[pair]) for sname, d in pairs.items() if pair in d]
+        if got:
+            a, b = pair.split("/")
+            lines += [
+                "",
+                f"{a} against {b} on the same episodes (ratio of mean IAE [95% CI]): "
+                + "; ".join(f"{sname} {_f(p['ratio'])}{_ci(p['ratio_ci95'])}" for sname, p in got)
+                + ".",
+            ]
     return "\n".join(lines)
 
 
@@ -395,9 +404,10 @@ def main() -> int:
     arm = next(((k, getattr(args, k)) for k in ARMS if getattr(args, k)), None)
     if arm is not None:
         name, episodes = arm
-        _, results, scenario, duration = ARMS[name]
+        _, results, scenario, duration, controllers = ARMS[name]
+        more = {} if controllers is None else {"controllers": controllers}
         written = run_compare(results, f"readme_{name}", scenario=scenario, duration=duration,
-                              episodes=episodes)  # fmt: skip
+                              episodes=episodes, **more)  # fmt: skip
         if written is None:
             return 130
         # Its ratios' figure, which the README shows.
@@ -422,7 +432,7 @@ def main() -> int:
     splice_into(GLANCE, render_glance(result))
     plan = json.loads(PLAN_RESULTS.read_text()) if PLAN_RESULTS.is_file() else {}
     splice_into(PLAN, render_plan(plan))
-    for name, (markers, results, _, _) in ARMS.items():
+    for name, (markers, results, _, _, _) in ARMS.items():
         got = json.loads(results.read_text()) if results.is_file() else {}
         splice_into(markers, render_arm(got, name))
     for markers, path, renderer in ((ITERATIONS, ITERATIONS_RESULTS, render_iterations),

@@ -539,7 +539,7 @@ def _two_link_committed():
 @pytest.mark.parametrize("arm", ["two_link", "seven_link"])
 def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison(arm):
     upd = _update_readme()
-    markers, results, _, duration = upd.ARMS[arm]
+    markers, results, _, duration, _ = upd.ARMS[arm]
     got = json.loads(results.read_text())
     page = upd.holder(markers).read_text()
     assert upd.block_of(page, markers) == upd.render_arm(got, arm), (

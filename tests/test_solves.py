@@ -108,6 +108,29 @@ def test_a_signal_stops_the_pool_and_its_workers_within_two_seconds(sig, tmp_pat
     assert not [p for p in children if _alive(p)]
 
 
+def test_the_workers_of_a_parent_killed_outright_end_within_two_seconds(tmp_path):
+    # SIGKILL (or SIGTERM to a script that handles none) runs no cleanup in the parent:
+    # the workers see it gone and end themselves, instead of solving on for nobody.
+    script = tmp_path / "pool.py"
+    script.write_text(_STOPPED)
+    up = tmp_path / "up"
+    up.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(up)])
+    deadline = time.monotonic() + 120
+    while len(list(up.iterdir())) < 2:
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.1)
+    children = _children(proc.pid)
+    assert len(children) >= 2
+    proc.kill()
+    proc.wait(timeout=10)
+    t0 = time.monotonic()
+    while [p for p in children if _alive(p)] and time.monotonic() - t0 < 5.0:
+        time.sleep(0.05)
+    assert not [p for p in children if _alive(p)]
+    assert time.monotonic() - t0 < 2.0
+
+
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
     return [int(x) for x in out.stdout.split()]

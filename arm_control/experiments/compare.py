@@ -54,6 +54,8 @@ PAIRS = (
     ("noise", "afsmc", "oracle"),
 )
 MPC_PAIR = ("mpc", "afsmc")
+#: The AFSMC against the model-free baseline it must beat, paired on every scenario.
+PD_PAIR = ("afsmc", "pd")
 #: The plan-then-track law against the two it combines, paired on every scenario.
 PLAN_PAIRS = (("afsmc_plan", "afsmc"), ("afsmc_plan", "mpc"))
 #: The most episodes per controller and scenario: their records must fit in memory.
@@ -578,6 +580,7 @@ def result_of(
         result["paired"] = {}
         pairs = list(PAIRS) + [(s, *MPC_PAIR) for s in options.scenarios]
         pairs += [(s, a, b) for s in options.scenarios for a, b in PLAN_PAIRS]
+        pairs += [(s, *PD_PAIR) for s in options.scenarios if (s, *PD_PAIR) not in PAIRS]
         for s, a, b in pairs:
             recs_of = cmp.records.get(s, {})
             if a in recs_of and b in recs_of and complete.get(s):

@@ -24,6 +24,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
@@ -141,11 +143,28 @@ _ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
 _IN_WORKER: list[bool] = [False]
 
 
+#: s between a worker's looks at its parent (`_watch_parent`).
+PARENT_POLL_S = 0.25
+
+
 def _worker_start() -> None:
     # The parent alone decides on Ctrl-C (the terminal sends it to the whole group): a
     # worker that raised KeyboardInterrupt inside IPOPT would only delay the kill.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _IN_WORKER[0] = True
+    threading.Thread(
+        target=_watch_parent, args=(os.getppid(),), name="parent-watch", daemon=True
+    ).start()
+
+
+def _watch_parent(parent: int) -> None:
+    """End this worker once its parent is gone: a parent killed without its own cleanup
+    (SIGKILL, or SIGTERM to a script that handles none) would leave it solving, its
+    results to nobody, for minutes. The solves give the thread its turn between IPOPT
+    iterations (their interrupt callback), so it ends a worker within one iteration."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 class _Pool:
