@@ -366,6 +366,74 @@ def render_dynamics(bench: dict) -> str:
     ])  # fmt: skip
 
 
+def records_of(results: Path) -> Path:
+    """Where a results JSON's per-episode records are shipped: beside it, gzipped."""
+    return results.with_name(f"{results.stem}.episodes.jsonl.gz")
+
+
+def first_difference(a: Any, b: Any, where: str = "") -> str | None:
+    """The first path at which two JSON values differ ("statistics.nominal.pd...: x in the
+    JSON, y from the records"), or None; NaN equals NaN, as the JSON writes both."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            here = f"{where}.{k}" if where else str(k)
+            if k not in a or k not in b:
+                return f"{here}: only {'from the records' if k in b else 'in the JSON'}"
+            got = first_difference(a[k], b[k], here)
+            if got:
+                return got
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            got = first_difference(x, y, f"{where}[{i}]")
+            if got:
+                return got
+        return None
+    if json.dumps(a) != json.dumps(b):
+        return f"{where}: {json.dumps(a)} in the JSON, {json.dumps(b)} from the records"
+    return None
+
+
+def check_results() -> int:
+    """Every statistic, bound time and paired ratio of each results JSON that ships its
+    per-episode records, recomputed from them (`compare.from_records`); 1 on a difference."""
+    from arm_control.errors import ArmControlError
+    from arm_control.experiments.compare import FROM_RECORDS, from_records
+
+    bad = 0
+    for results in [RESULTS, PLAN_RESULTS, *(arm[1] for arm in ARMS.values())]:
+        records = records_of(results)
+        if not records.is_file():
+            print(f"{results.name}: no per-episode records ({records.name}); not checked")
+            continue
+        result = json.loads(results.read_text())
+        try:
+            got = json.loads(json.dumps(from_records(result, records)))
+        except ArmControlError as exc:
+            print(f"{results.name}: error: {exc}")
+            bad += 1
+            continue
+        wrong = first_difference({k: result.get(k) for k in FROM_RECORDS}, got)
+        if wrong:
+            print(f"{results.name}: differs from its records at {wrong}")
+            bad += 1
+            continue
+        n = sum(len(row) for row in got["statistics"].values())
+        print(f"{results.name}: {', '.join(FROM_RECORDS)} recomputed from {records.name} "
+              f"({len(got['statistics'])} scenarios, {n} controller rows): the same")  # fmt: skip
+    return 1 if bad else 0
+
+
+def ship_records(results: Path, out_dir: Path) -> None:
+    """The run's per-episode records, gzipped beside its results JSON (mtime 0, so that the
+    same records give the same bytes)."""
+    import gzip
+
+    src = out_dir / "episodes.jsonl"
+    if src.is_file():
+        records_of(results).write_bytes(gzip.compress(src.read_bytes(), mtime=0))
+
+
 def run_compare(results: Path, folder: str, **options: Any) -> list[Path] | None:
     """One comparison through the CLI's own path (`compare_cli.run`, the solve cache on),
     its JSON written to `results`: the files it wrote, None if it was interrupted.
@@ -389,18 +457,24 @@ def run_compare(results: Path, folder: str, **options: Any) -> list[Path] | None
         return None
     results.parent.mkdir(parents=True, exist_ok=True)
     results.write_text(json.dumps(cmp.result, indent=1) + "\n")
+    ship_records(results, cmd.out_dir)
     return list(written)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from-json", action="store_true", help="re-render from docs/results/")
+    ap.add_argument("--check", action="store_true",
+                    help="recompute every statistic of each results JSON from its shipped "
+                    "per-episode records; exit 1 on a difference")  # fmt: skip
     ap.add_argument("--plan", type=int, metavar="N", help="run afsmc_plan's comparison on N")
     for name in ARMS:
         flag = name.replace("_", "-")
         ap.add_argument(f"--{flag}", type=int, metavar="N",
                         help=f"run the {flag} arm's comparison on N episodes")  # fmt: skip
     args = ap.parse_args()
+    if args.check:
+        return check_results()
     arm = next(((k, getattr(args, k)) for k in ARMS if getattr(args, k)), None)
     if arm is not None:
         name, episodes = arm

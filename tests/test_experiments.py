@@ -11,6 +11,7 @@ import script_module
 
 from arm_control.cli import main as cli
 from arm_control.closed_loop.core import simulate
+from arm_control.errors import OptionError
 from arm_control.experiments import compare, factory, ladder
 from arm_control.experiments.factory import ABLATIONS
 from arm_control.experiments.ladder import SCENARIOS
@@ -428,6 +429,52 @@ def test_ctrl_c_during_compare_keeps_the_runs_that_finished(tmp_path, capsys, in
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert "interrupted comparison" in err and "--resume" in err and err.count("\n") == 1
+
+
+def test_every_statistic_is_recomputed_from_the_records_a_comparison_ships(tmp_path, capsys):
+    # What update_readme.py --check does: the records (episodes.jsonl, gzipped as shipped)
+    # give back the JSON's statistics, bound times and paired ratios, bit for bit; a record
+    # changed is found, and one of another draw refused.
+    import gzip
+
+    upd = _update_readme()
+    out = tmp_path / "run"
+    argv = ["compare", "--scenarios", "nominal,disturbance", "--controllers", "pd,afsmc",
+            "--duration", "0.3", "--episodes", "3", "--grid-dt", "0.02", "--no-rrd",
+            "--quiet", "--workers", "1", "--out-dir", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    capsys.readouterr()
+    result = json.loads((out / "metrics.json").read_text())
+    results = tmp_path / "compare_x.json"
+    results.write_text(json.dumps(result))
+    upd.ship_records(results, out)
+    shipped = upd.records_of(results)
+    assert shipped.name == "compare_x.episodes.jsonl.gz"
+    got = json.loads(json.dumps(compare.from_records(result, shipped)))
+    assert set(got) == set(compare.FROM_RECORDS)
+    assert upd.first_difference({k: result[k] for k in compare.FROM_RECORDS}, got) is None
+    own = got["statistics"]["disturbance"]["afsmc"]["own_bound"]
+    assert own == result["statistics"]["disturbance"]["afsmc"]["own_bound"]
+    # One episode's IAE changed: the sums and ratios it enters differ, and the first is named.
+    lines = gzip.decompress(shipped.read_bytes()).decode().splitlines()
+    k = next(i for i, x in enumerate(lines) if '"controller": "pd"' in x)
+    rec = json.loads(lines[k])
+    rec["metrics"]["iae"] *= 1.5
+    changed = [*lines[:k], json.dumps(rec), *lines[k + 1 :]]
+    shipped.write_bytes(gzip.compress(("\n".join(changed) + "\n").encode()))
+    diff = upd.first_difference(
+        {k: result[k] for k in compare.FROM_RECORDS},
+        json.loads(json.dumps(compare.from_records(result, shipped))),
+    )
+    assert diff is not None and diff.split(".")[0] in ("paired", "statistics"), diff
+    assert "in the JSON" in diff and "from the records" in diff
+    # A record whose draws are not the seed's is refused, naming its line.
+    rec = json.loads(lines[k])
+    rec["params"]["theta0"] += 0.01
+    forged = [*lines[:k], json.dumps(rec), *lines[k + 1 :]]
+    shipped.write_bytes(gzip.compress(("\n".join(forged) + "\n").encode()))
+    with pytest.raises(OptionError, match=rf"line {k + 1}"):
+        compare.from_records(result, shipped)
 
 
 def test_an_interrupted_statistics_run_resumes_to_the_uninterrupted_result(

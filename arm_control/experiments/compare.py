@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_control import checks, jsontext, sizes
-from arm_control.errors import ModelError, OptionError
+from arm_control.errors import ArmControlError, ModelError, OptionError
 from arm_control.experiments import claims as claims_mod
 from arm_control.experiments import episodes as episodes_mod
 from arm_control.experiments import factory, ladder
@@ -290,14 +290,27 @@ class Checkpoint:
             self.log.open(fresh=True)
             self.log.write_lines([jsontext.dumps(self.header)])
             return
-        lines, good = records_mod.read_lines(self.path, "comparison checkpoint", self.most())
+        good = self.read("--resume")
+        self.log.truncate_to(good)
+        self.log.open(fresh=False)
+
+    def read(self, what: str) -> int:
+        """Read the file's records into `have` and `bounds`, every line checked (`start`);
+        `what` starts each message ("--resume"). Returns the byte length of its whole lines.
+
+        Raises:
+            OptionError: as `start`.
+        """
+        lines, good = records_mod.read_lines(
+            self.path, "comparison checkpoint", self.most(), prefix=what
+        )
         if not lines or lines[0] != self.header:
             raise OptionError(
-                f"--resume: {self.path} was written for another comparison (scenario, seed, "
+                f"{what}: {self.path} was written for another comparison (scenario, seed, "
                 "episodes, scenarios, controllers or network differ)"
             )
         for number, line in enumerate(lines[1:], start=2):
-            where = f"--resume: {self.path} line {number}"
+            where = f"{what}: {self.path} line {number}"
             kind = line.get("type") if isinstance(line, dict) else None
             if kind not in self.KINDS:
                 raise OptionError(f"{where}: a record of unknown type {kind!r}")
@@ -325,8 +338,32 @@ class Checkpoint:
                 raise OptionError(f"{where}: episode {i} of {c} on {s} is there twice")
             rec = {"episode": i, "status": line["status"], "metrics": line["metrics"]}
             self.have.setdefault((s, c), {})[i] = rec
-        self.log.truncate_to(good)
-        self.log.open(fresh=False)
+        return good
+
+    def complete(self) -> tuple[dict[str, dict[str, list[Any]]], dict[str, list[Any]]]:
+        """The records read, as a finished comparison holds them: {scenario: {controller:
+        records in episode order}} and {scenario: own bounds in episode order}.
+
+        Raises:
+            OptionError: a record is missing.
+        """
+        n = self.options.episodes
+        records: dict[str, dict[str, list[Any]]] = {}
+        bounds: dict[str, list[Any]] = {}
+        for s in self.options.scenarios:
+            for c in self.options.controllers:
+                have = self.have.get((s, c), {})
+                missing = [i for i in range(n) if i not in have]
+                if missing:
+                    raise OptionError(f"{self.path}: {c} on {s} lacks episode(s) {missing}")
+                records.setdefault(s, {})[c] = [have[i] for i in range(n)]
+            if self.options.bound:
+                have = self.bounds.get(s, {})
+                missing = [i for i in range(n) if i not in have]
+                if missing:
+                    raise OptionError(f"{self.path}: {s} lacks the own bound of {missing}")
+                bounds[s] = [have[i] for i in range(n)]
+        return records, bounds
 
     def save(self, s: str, c: str, records: list[dict[str, Any]]) -> None:
         self.log.write_lines(
@@ -518,6 +555,98 @@ def _umax(sc: Scenario) -> Any:
     return sc.umax if sc.arm.n_joints == 1 else sc.arm.umax_per_joint.tolist()
 
 
+#: The keys of a comparison's JSON that `statistics_of` computes from its records alone.
+FROM_RECORDS = ("episode_distributions", "statistics", "own_bounds", "paired")
+
+
+def statistics_of(
+    records: dict[str, dict[str, list[Any]]],
+    own_bounds: dict[str, list[Any]],
+    complete: dict[str, bool],
+    options: CompareOptions,
+    seed: int,
+) -> dict[str, Any]:
+    """What the per-episode records give, under FROM_RECORDS' keys: each family's draws,
+    each controller's statistics (against the own bounds), the bounds' times and the
+    paired ratios, of the scenarios whose records are `complete`."""
+    from arm_control.experiments import episodes as episodes_mod
+
+    out: dict[str, Any] = {
+        "episode_distributions": {
+            s: episodes_mod.distribution(episodes_mod.family_of(s)) for s in records
+        },
+        "statistics": {},
+    }
+    for s, by_law in records.items():
+        if not complete[s]:
+            continue
+        own = own_bounds.get(s)
+        out["statistics"][s] = {}
+        for c, recs in by_law.items():
+            summ = stats_mod.summary(recs, seed=seed)
+            if own is not None:
+                summ["own_bound"] = stats_mod.own_bound_summary(recs, own, seed=seed)
+            out["statistics"][s][c] = summ
+    out["own_bounds"] = {
+        s: stats_mod.bound_times(own) for s, own in own_bounds.items() if complete[s]
+    }
+    out["paired"] = {}
+    pairs = list(PAIRS) + [(s, *MPC_PAIR) for s in options.scenarios]
+    pairs += [(s, a, b) for s in options.scenarios for a, b in PLAN_PAIRS]
+    pairs += [(s, *PD_PAIR) for s in options.scenarios if (s, *PD_PAIR) not in PAIRS]
+    for s, a, b in pairs:
+        recs_of = records.get(s, {})
+        if a in recs_of and b in recs_of and complete.get(s):
+            out["paired"].setdefault(s, {})[f"{a}/{b}"] = stats_mod.paired(
+                recs_of[a], recs_of[b], seed=seed
+            )
+    return out
+
+
+def from_records(result: dict[str, Any], path: str | Path) -> dict[str, Any]:
+    """FROM_RECORDS' entries of the comparison `result` (its JSON, read back) recomputed
+    from its per-episode records at `path` (the run's episodes.jsonl, or a gzip of it),
+    every record checked as a resume checks it: its schema, its physics, and its draws
+    against the seed's.
+
+    Raises:
+        OptionError: the records are unreadable, of another comparison or incomplete.
+    """
+    import gzip
+    import tempfile
+
+    from arm_control.scenario.spec import from_record
+
+    base = from_record(result["base_scenario"], name=str(path))
+    with tempfile.TemporaryDirectory() as tmp:
+        plain = Path(path)
+        if plain.suffix == ".gz":
+            plain = Path(tmp) / "episodes.jsonl"
+            try:
+                plain.write_bytes(gzip.decompress(Path(path).read_bytes()))
+            except (OSError, EOFError, gzip.BadGzipFile) as exc:
+                raise OptionError(f"{path}: cannot be read as gzip ({exc})") from None
+        # The run's options as its header gives them; the header must then be the one this
+        # JSON's scenario, seed and network give (`Checkpoint.read`).
+        try:
+            with open(plain, "rb") as f:
+                h = json.loads(f.readline(records_mod.MAX_LINE_BYTES))
+        except (OSError, ValueError) as exc:
+            raise OptionError(f"{path}: its first line cannot be read ({exc})") from None
+        try:
+            options = CompareOptions(
+                scenarios=tuple(h["scenarios"]), controllers=tuple(h["controllers"]),
+                episodes=h["episodes"], bound=h["bound"], grid_dt=h["grid_dt"],
+            )  # fmt: skip
+        except (KeyError, TypeError, ArmControlError):
+            raise OptionError(f"{path}: line 1 is not a comparison's header") from None
+        cp = Checkpoint(plain, base, options, result["models"])
+        cp.read(str(path))
+        records, bounds = cp.complete()
+    complete = dict.fromkeys(records, True)
+    return statistics_of(records, bounds, complete, options, base.run.seed)
+
+
 def result_of(
     base: Scenario,
     models: Models,
@@ -558,35 +687,7 @@ def result_of(
         for s, row in cmp.records.items()
     }  # fmt: skip
     if cmp.records:
-        from arm_control.experiments import episodes as episodes_mod
-
-        result["episode_distributions"] = {
-            s: episodes_mod.distribution(episodes_mod.family_of(s)) for s in cmp.records
-        }
-        result["statistics"] = {}
-        for s, by_law in cmp.records.items():
-            if not complete[s]:
-                continue
-            own = cmp.own_bounds.get(s)
-            result["statistics"][s] = {}
-            for c, recs in by_law.items():
-                summ = stats_mod.summary(recs, seed=seed)
-                if own is not None:
-                    summ["own_bound"] = stats_mod.own_bound_summary(recs, own, seed=seed)
-                result["statistics"][s][c] = summ
-        result["own_bounds"] = {
-            s: stats_mod.bound_times(own) for s, own in cmp.own_bounds.items() if complete[s]
-        }
-        result["paired"] = {}
-        pairs = list(PAIRS) + [(s, *MPC_PAIR) for s in options.scenarios]
-        pairs += [(s, a, b) for s in options.scenarios for a, b in PLAN_PAIRS]
-        pairs += [(s, *PD_PAIR) for s in options.scenarios if (s, *PD_PAIR) not in PAIRS]
-        for s, a, b in pairs:
-            recs_of = cmp.records.get(s, {})
-            if a in recs_of and b in recs_of and complete.get(s):
-                result["paired"].setdefault(s, {})[f"{a}/{b}"] = stats_mod.paired(
-                    recs_of[a], recs_of[b], seed=seed
-                )
+        result.update(statistics_of(cmp.records, cmp.own_bounds, complete, options, seed))
     if no_de is not None:
         result["no_de"] = {r: {k: v for k, v in d.items() if k != "runs"} | {"runs": d["runs"]}
                            for r, d in no_de.items()}  # fmt: skip

@@ -100,7 +100,9 @@ def text(*, null: bool = False) -> Check:
     return check
 
 
-def read_lines(path: Path, what: str, records: int) -> tuple[list[Any], int]:
+def read_lines(
+    path: Path, what: str, records: int, prefix: str = "--resume"
+) -> tuple[list[Any], int]:
     """The lines of a resume file, each parsed as JSON, and the byte length of its whole
     lines (a last line without its newline, torn by an interruption, is left out).
 
@@ -112,15 +114,16 @@ def read_lines(path: Path, what: str, records: int) -> tuple[list[Any], int]:
         path: the file.
         what: what it is, for messages ("sweep results file", "comparison checkpoint").
         records: the most records the run can hold.
+        prefix: what starts each message.
 
     Raises:
-        OptionError: "--resume: <path>: ..." naming what is wrong (missing, a folder, not
+        OptionError: "<prefix>: <path>: ..." naming what is wrong (missing, a folder, not
             a regular file, too large, a line too long or nested too deeply, or not JSON),
             in one line.
     """
     import stat
 
-    where = f"--resume: {path}"
+    where = f"{prefix}: {path}"
     try:
         st = os.stat(path)
     except FileNotFoundError:

@@ -17,7 +17,7 @@ from arm_control import checks, files
 from arm_control.control.gains import AFSMCGains, MPCGains, PDGains, PlanGains, SMCGains
 from arm_control.errors import ArmControlError, ModelError, ScenarioError
 from arm_control.plant.joints import PerJoint, normalise, per_joint
-from arm_control.plant.mujoco_arm import single_hinge_message
+from arm_control.plant.mujoco_arm import FROM_OVERRIDE, single_hinge_message
 from arm_control.resources import DEFAULT_SCENARIO, MODELS_DIR
 from arm_control.scenario.resolved import ResolvedArm, resolve
 from arm_control.signals import reference as reference_mod
@@ -459,6 +459,25 @@ def from_dict(data: dict[str, Any], *, name: str = "scenario", path: str = "") -
                 scenario, run=dataclasses.replace(scenario.run, control_dt=float(h))
             )
     return scenario.check()
+
+
+def from_record(data: dict[str, Any], *, name: str = "scenario") -> Scenario:
+    """The scenario of a `Scenario.to_dict()` record (a results JSON's base_scenario): the
+    entries it derived from the arm dropped, and umax and the timestep kept only where the
+    scenario gave them, so that its `to_dict()` is the record again.
+
+    Raises:
+        ScenarioError: as `from_dict` (its model is looked up as a scenario's is).
+    """
+    d = json.loads(json.dumps(data))
+    d.pop("path", None)
+    plant = d.get("plant", {})
+    for key in ("umax", "timestep"):
+        if plant.get(f"{key}_source") != FROM_OVERRIDE:
+            plant.pop(key, None)
+    for key in ("model_path", "umax_source", "timestep_source", "gear", "integrator", "joints"):
+        plant.pop(key, None)
+    return from_dict(d, name=name)
 
 
 #: The largest scenario file read: a TOML of a few tables is a few kB.
