@@ -87,30 +87,8 @@ if __name__ == "__main__":
 """
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_pool_and_its_workers_within_two_seconds(sig, tmp_path):
-    script = tmp_path / "pool.py"
-    script.write_text(_STOPPED)
-    up = tmp_path / "up"
-    up.mkdir()
-    proc = subprocess.Popen([sys.executable, str(script), str(up)])
-    deadline = time.monotonic() + 120
-    while len(list(up.iterdir())) < 2:  # both workers inside a task
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.1)
-    children = _children(proc.pid)
-    assert len(children) >= 2
-    t0 = time.perf_counter()
-    proc.send_signal(sig)
-    assert proc.wait(timeout=10) == 130
-    assert time.perf_counter() - t0 < 2.0
-    time.sleep(0.2)
-    assert not [p for p in children if _alive(p)]
-
-
-def test_the_workers_of_a_parent_killed_outright_end_within_two_seconds(tmp_path):
-    # SIGKILL (or SIGTERM to a script that handles none) runs no cleanup in the parent:
-    # the workers see it gone and end themselves, instead of solving on for nobody.
+def _pool_with_both_workers_in_a_task(tmp_path) -> tuple[subprocess.Popen, list[int]]:
+    """The _STOPPED script running, both its workers inside a task: it and their PIDs."""
     script = tmp_path / "pool.py"
     script.write_text(_STOPPED)
     up = tmp_path / "up"
@@ -122,6 +100,24 @@ def test_the_workers_of_a_parent_killed_outright_end_within_two_seconds(tmp_path
         time.sleep(0.1)
     children = _children(proc.pid)
     assert len(children) >= 2
+    return proc, children
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_pool_and_its_workers_within_two_seconds(sig, tmp_path):
+    proc, children = _pool_with_both_workers_in_a_task(tmp_path)
+    t0 = time.perf_counter()
+    proc.send_signal(sig)
+    assert proc.wait(timeout=10) == 130
+    assert time.perf_counter() - t0 < 2.0
+    time.sleep(0.2)
+    assert not [p for p in children if _alive(p)]
+
+
+def test_the_workers_of_a_parent_killed_outright_end_within_two_seconds(tmp_path):
+    # SIGKILL (or SIGTERM to a script that handles none) runs no cleanup in the parent:
+    # the workers see it gone and end themselves, instead of solving on for nobody.
+    proc, children = _pool_with_both_workers_in_a_task(tmp_path)
     proc.kill()
     proc.wait(timeout=10)
     t0 = time.monotonic()
