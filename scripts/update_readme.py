@@ -208,7 +208,8 @@ def render_arm(result: dict, name: str = "two_link") -> str:
         f"`docs/results/compare_{name}.json`, from `scripts/update_readme.py --{flag} "
         f"{n}`): each controller's sum IAE / sum of the episodes' own limits, with 95% "
         "paired-bootstrap CIs (every controller on the same episodes, each episode's limit "
-        "solved for its link masses, damping, start, disturbance and payload).",
+        "solved for its link masses, damping, start, disturbance and payload; an episode a "
+        "law lost or ran on a solver's fallback is out of its ratio, and counted beside it).",
         "",
         "| scenario | " + " | ".join(laws) + " |",
         "|---|" + "---|" * len(laws),
@@ -217,7 +218,10 @@ def render_arm(result: dict, name: str = "two_link") -> str:
         cells = []
         for c in laws:
             o = row[c]["own_bound"]
-            cells.append(f"{_f(o['sum_ratio'])}{_ci(o['sum_ratio_ci95'])}")
+            # Episodes a law lost or ran on a solver's fallback are out of its ratio: say so.
+            out = row[c]["n"] - row[c]["n_finished"]
+            note = f" ({out} of {row[c]['n']} lost or failed)" if out else ""
+            cells.append(f"{_f(o['sum_ratio'])}{_ci(o['sum_ratio_ci95'])}{note}")
         lines.append(f"| {sname} | " + " | ".join(cells) + " |")
     lines += [
         "",

@@ -600,7 +600,7 @@ def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison
     if duration is not None:
         assert got["base_scenario"]["run"]["duration"] == duration
     for sname, row in got["statistics"].items():
-        assert set(row) == set(factory.COMPARED), sname
+        assert set(row) == set(upd.ARMS[arm][4] or factory.COMPARED), sname
         assert got["own_bounds"][sname]["n"] == n and got["own_bounds"][sname]["n_failed"] == 0
         for c, v in row.items():
             o = v["own_bound"]
@@ -633,16 +633,25 @@ def test_the_committed_two_link_numbers_are_todays_on_their_gains():
             assert iae == pytest.approx(two["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
 
 
-@pytest.mark.xfail(
-    reason="a known miss: docs/results/compare_two_link.json is of the gains before "
-    "two_link.toml shipped tuned ones; regenerating it (scripts/update_readme.py --two-link "
-    "10: 50 limits from every law's start, about 3 CPU-hours here) did not fit this build",
-    strict=True,
-)
 def test_the_committed_two_link_comparison_is_of_the_shipped_gains():
     upd, two = _two_link_committed()
     shipped = scenario.load(upd.TWO_LINK_SCENARIO).to_dict()["controller"]
-    assert two["base_scenario"]["controller"] == shipped
+    assert two["base_scenario"]["controller"] == json.loads(json.dumps(shipped))
+    # Every law, the plan and the coupled AFSMC included.
+    assert two["controllers"] == list(factory.CONTROLLERS)
+
+
+def test_the_shipped_records_give_every_statistic_of_their_comparison(capsys):
+    # update_readme.py --check on the committed results: those that ship their records
+    # (the two-link comparison) recompute to their JSON; those that do not say so.
+    upd = _update_readme()
+    assert upd.check_results() == 0
+    out = capsys.readouterr().out
+    assert (
+        "compare_two_link.json: episode_distributions, statistics, own_bounds, paired "
+        "recomputed from compare_two_link.episodes.jsonl.gz" in out
+    )
+    assert "compare.json: no per-episode records (compare.episodes.jsonl.gz); not checked" in out
 
 
 # Issue 24, defect 5: a checkpoint cut at any record boundary, the last episode's own bound

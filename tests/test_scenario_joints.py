@@ -119,6 +119,17 @@ ADDED_SINCE = {
 }
 
 
+def test_replace_takes_a_per_joint_list_as_a_table_gives_it():
+    # As a JSON record holds gains: a list, which the laws' arithmetic needs as a tuple.
+    sc = scenario.load(REPO_ROOT / "scripts" / "scenarios" / "two_link.toml")
+    sc = sc.replace(controller={"pd": {"kp": [100.0, 30.0]}}, run={"duration": 0.01})
+    assert sc.controller.pd.kp == (100.0, 30.0)
+    from arm_control.closed_loop.core import simulate
+    from arm_control.experiments import factory
+
+    assert simulate(sc, factory.build("pd", sc, factory.Models.load(sc, ["pd"]))).status == "ok"
+
+
 def test_the_plans_own_inner_gains_are_per_joint_and_checked_against_n(tmp_path):
     f = _scenario_file(tmp_path, "two_link_scene.xml", {})
     f.write_text(f.read_text() + '[controller.afsmc_plan]\ninner = "own"\ninner_c = [3.0, 5.0]\n')

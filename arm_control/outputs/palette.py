@@ -23,6 +23,7 @@ CONTROLLER = {
     "afsmc": "vermillion",
     "mpc": "bluish_green",
     "oracle": "black",
+    "afsmc_plan": "yellow",
 }
 #: The rest of the palette, in order, for names outside the ladder (ablation variants).
 _SPARE = ("yellow", "blue", "sky_blue", "orange", "reddish_purple", "bluish_green")

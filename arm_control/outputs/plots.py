@@ -455,6 +455,7 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
     ax = fig.subplots()
     width = 0.8 / max(1, len(names))
     missing: list[tuple[float, str, str]] = []  # (x, name, status)
+    used: set[tuple[float, float, float]] = set()  # more laws than colours: hatch a repeat
     for i, c in enumerate(names):
         xs, ys, lo, hi = [], [], [], []
         for j, s in enumerate(scenarios):
@@ -474,10 +475,12 @@ def iae_over_bound_figure(result: dict[str, Any]) -> Figure:
             ys.append(y)
             lo.append(y - ci[0])
             hi.append(ci[1] - y)
+        color = palette.mpl(c, i)
         ax.bar(
             xs, ys, width=width * 0.9, label=c, yerr=[lo, hi] if stats else None, capsize=2,
-            color=palette.mpl(c, i), edgecolor="0.2", linewidth=0.4,
+            color=color, edgecolor="0.2", linewidth=0.4, hatch="///" if color in used else None,
         )  # fmt: skip
+        used.add(color)
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="the physical limit")
     ax.set_yscale("log")
     for x, c, status in missing:  # dark, as a light bar colour would not read on white

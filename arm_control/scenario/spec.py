@@ -320,6 +320,9 @@ class Scenario:
         (a table of tables, [controller], as a dict of dicts of changes)."""
 
         def changed(current: Any, value: Any) -> Any:
+            if isinstance(value, list):
+                # A per-joint list, as a JSON record holds it: the tuple a table's list gives.
+                return tuple(value)
             if not isinstance(value, dict):
                 return value
             return dataclasses.replace(
