@@ -130,10 +130,13 @@ def test_the_plan_starts_at_the_measured_state_under_each_motors_bound(two_link)
     assert np.abs(plan[2, k] - kappa @ (f[0] + np.diag(G[0]) * u)).max() > 1e-3
 
 
-@pytest.mark.parametrize("mode", ["offline", "receding"])
-def test_runs_on_two_link_within_each_motor_and_deterministic(two_link, mode):
+@pytest.mark.parametrize(
+    ("mode", "model"), [("offline", "sine"), ("receding", "sine"), ("receding", "v_fa")]
+)
+def test_runs_on_two_link_within_each_motor_and_deterministic(two_link, mode, model):
+    # The angle fit's sines (the single hinge's estimate), and v_FA, two_link.toml's own.
     base, models = two_link
-    sc = _with(ladder.variant(base, "disturbance"), mode=mode)
+    sc = _with(ladder.variant(base, "disturbance"), mode=mode, disturbance_model=model)
     runs = []
     for _ in range(2):
         law = factory.build("afsmc_plan", sc, models)
@@ -145,9 +148,10 @@ def test_runs_on_two_link_within_each_motor_and_deterministic(two_link, mode):
     assert_array_equal(a.u, b.u)
     assert_array_equal(a.theta, b.theta)
     if mode == "receding":
+        assert len(law.plan_times) == 1 + round(DURATION / 0.1) - 1
+    if mode == "receding" and model == "sine":
         # One offline plan, then one every 0.1 s after t = 0, each holding a disturbance
         # estimate per joint over its horizon, fitted one joint at a time.
-        assert len(law.plan_times) == 1 + round(DURATION / 0.1) - 1
         assert len(law.offsets) == len(law.plan_times) - 1
         horizon = round(sc.controller.afsmc_plan.horizon / sc.controller.afsmc_plan.rate)
         assert all(o.shape == (horizon, 2) for _, o in law.offsets)
@@ -163,6 +167,7 @@ def test_the_angle_fit_reads_the_coupled_prediction(two_link):
     is fed f_hat + G_hat (v + phi_hat), the model the plan holds, so that what the other
     joint's torque does is not fitted as a disturbance."""
     sc, models = two_link
+    sc = _with(sc, disturbance_model="sine")  # an angle fit (two_link.toml holds v_FA)
     built = factory.build("afsmc_plan", sc, models)
     law = AFSMCPlan(built.gains, sc.controller.afsmc, models.trained, sc.reference,
                     DURATION, u_max=built.u_max, step=built.step_s)  # fmt: skip
