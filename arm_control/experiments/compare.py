@@ -569,8 +569,6 @@ def statistics_of(
     """What the per-episode records give, under FROM_RECORDS' keys: each family's draws,
     each controller's statistics (against the own bounds), the bounds' times and the
     paired ratios, of the scenarios whose records are `complete`."""
-    from arm_control.experiments import episodes as episodes_mod
-
     out: dict[str, Any] = {
         "episode_distributions": {
             s: episodes_mod.distribution(episodes_mod.family_of(s)) for s in records
