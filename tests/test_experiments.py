@@ -578,11 +578,6 @@ def test_the_nominal_caption_says_what_smc_and_the_oracle_do(toml, same):
         assert ladder.scenario_note(name, n)
 
 
-def _two_link_committed():
-    upd = _update_readme()
-    return upd, json.loads(upd.TWO_LINK_RESULTS.read_text())
-
-
 @pytest.mark.parametrize("arm", ["two_link", "seven_link"])
 def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison(arm):
     upd = _update_readme()
@@ -613,32 +608,38 @@ def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison
 
 
 @pytest.mark.slow
-def test_the_committed_two_link_numbers_are_todays_on_their_gains():
+@pytest.mark.parametrize("arm", ["two_link", "seven_link"])
+def test_the_committed_numbers_of_each_n_hinge_arm_are_todays_on_their_gains(arm):
     # The single runs of the committed comparison are what the code gives now, on the
-    # gains the comparison recorded: the batched laws on nominal and payload, bit for bit up
-    # to the JSON's digits.
+    # gains the comparison recorded and over its duration: the batched laws on nominal and
+    # payload, bit for bit up to the JSON's digits.
     from arm_control import api
     from arm_control.closed_loop.core import simulate
     from arm_control.closed_loop.metrics import of_trace
 
-    upd, two = _two_link_committed()
-    base = api.load_scenario(str(upd.TWO_LINK_SCENARIO))
-    recorded = two["base_scenario"]["controller"]
+    upd = _update_readme()
+    _, results, toml, duration, _ = upd.ARMS[arm]
+    got = json.loads(results.read_text())
+    base = api.load_scenario(str(toml), duration=duration)
+    recorded = got["base_scenario"]["controller"]
     base = base.replace(controller={k: recorded[k] for k in ("pd", "oracle", "afsmc")})
     models = factory.Models.load(base, ["afsmc", "pd", "oracle"])
     for sname in ("nominal", "payload"):
         sc = ladder.variant(base, sname)
         for c in ("afsmc", "pd", "oracle"):
             iae = of_trace(simulate(sc, factory.build(c, sc, models)))["iae"]
-            assert iae == pytest.approx(two["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
+            assert iae == pytest.approx(got["scenarios"][sname][c]["iae"], rel=1e-9), (sname, c)
 
 
-def test_the_committed_two_link_comparison_is_of_the_shipped_gains():
-    upd, two = _two_link_committed()
-    shipped = scenario.load(upd.TWO_LINK_SCENARIO).to_dict()["controller"]
-    assert two["base_scenario"]["controller"] == json.loads(json.dumps(shipped))
-    # Every law, the plan and the coupled AFSMC included.
-    assert two["controllers"] == list(factory.CONTROLLERS)
+@pytest.mark.parametrize("arm", ["two_link", "seven_link"])
+def test_the_committed_comparison_of_each_n_hinge_arm_is_of_its_shipped_gains(arm):
+    upd = _update_readme()
+    _, results, toml, _, controllers = upd.ARMS[arm]
+    got = json.loads(results.read_text())
+    shipped = scenario.load(toml).to_dict()["controller"]
+    assert got["base_scenario"]["controller"] == json.loads(json.dumps(shipped))
+    # Two links: every law, the plan and the coupled AFSMC included.
+    assert got["controllers"] == list(controllers or factory.COMPARED)
 
 
 def test_the_shipped_records_give_every_statistic_of_their_comparison(capsys):
