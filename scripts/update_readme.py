@@ -227,7 +227,8 @@ def render_arm(result: dict, name: str = "two_link") -> str:
         "",
         "The limit of each scenario's own run (its start, no episode draw), per joint "
         f"({', '.join(next(iter(result['bound'].values()))['joints'])}), with its IPOPT "
-        "iterations and solve time on this shared VM:",
+        'iterations and solve time on this shared VM ("cached": every start was read from '
+        "the solve cache, solved by an earlier run):",
         "",
         "| scenario | limit IAE (rad s) | per joint | replayed by the loop | iterations "
         "| solve (s) |",
@@ -235,9 +236,11 @@ def render_arm(result: dict, name: str = "two_link") -> str:
     ]
     for sname, b in result.get("bound", {}).items():
         per = ", ".join(_f(x) for x in b.get("iae_per_joint") or [])
+        # A limit whose starts all came from the cache took no solve time in this run.
+        solve = "cached" if b["solve_s"] == 0.0 else f"{b['solve_s']:.1f}"
         lines.append(
             f"| {sname} | {b['iae']:.5f} | {per} | {b['replay_iae']:.5f} | "
-            f"{b['iterations']} | {b['solve_s']:.1f} |"
+            f"{b['iterations']} | {solve} |"
         )
     own = result.get("own_bounds", {})
     if own:
