@@ -62,7 +62,6 @@ ARMS = {
         ("seven_link", 0.5, None),
     )
 }
-TWO_LINK, TWO_LINK_RESULTS, TWO_LINK_SCENARIO, _, _ = ARMS["two_link"]
 #: The limit's cost per IPOPT iteration against n (docs/limit.md), rendered from the bench
 #: of the n-hinge limit (scripts/bench_bound_n.py --json docs/results/bench_bound_n.json).
 ITERATIONS = ("<!-- iterations:begin -->", "<!-- iterations:end -->")

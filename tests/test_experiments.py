@@ -607,7 +607,6 @@ def test_the_readme_block_of_each_n_hinge_arm_is_the_rendering_of_its_comparison
         assert b["replay_iae"] == pytest.approx(b["iae"], rel=1e-6), sname
 
 
-@pytest.mark.slow
 def test_an_n_hinge_limit_read_from_the_cache_says_so_rather_than_a_zero_solve_time():
     upd = _update_readme()
     got = json.loads(upd.ARMS["seven_link"][1].read_text())
@@ -618,6 +617,7 @@ def test_an_n_hinge_limit_read_from_the_cache_says_so_rather_than_a_zero_solve_t
     assert rows["nominal"].endswith("| cached |") and rows["mismatch"].endswith("| 12.3 |")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", ["two_link", "seven_link"])
 def test_the_committed_numbers_of_each_n_hinge_arm_are_todays_on_their_gains(arm):
     # The single runs of the committed comparison are what the code gives now, on the
