@@ -805,6 +805,106 @@ def test_a_signal_while_a_finalizer_runs_still_stops_the_command(capsys, monkeyp
     assert time.monotonic() - start < 4
 
 
+_FORK_SIGNAL = """
+import _thread, functools, os, signal, sys, time
+# Before logging is imported, so that this runs first of the hooks after each fork: it
+# trips Python's SIGTERM handler without a Python frame, so the handler runs at the top of
+# the next hook, logging's _releaseLock, before it releases the lock its twin took.
+os.register_at_fork(after_in_parent=functools.partial(_thread.interrupt_main, signal.SIGTERM))
+from arm_control.cli import main, simulate
+from arm_control.experiments import distributed
+
+class Ray:  # what _connect uses of ray.init: Ray's own SIGTERM handler, then forks
+    def init(self, **_):
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))
+        pid = os.fork()
+        if pid == 0:
+            os._exit(0)
+        os.waitpid(pid, 0)
+        time.sleep(0.3)
+    def is_initialized(self):
+        return False
+
+def run(opts):
+    distributed._connect(Ray(), "local", 1, None)
+    time.sleep(5)
+    return 0
+
+simulate.run = run
+sys.exit(main.main(["simulate", "--controller", "pd", "--duration", "0.05"]))
+"""
+
+
+def _run_script(tmp_path: Path, text: str) -> tuple[subprocess.CompletedProcess[str], float]:
+    """A Python script run in a process of its own: what it did and its seconds."""
+    script = tmp_path / "script.py"
+    script.write_text(text)
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60, cwd=tmp_path)  # fmt: skip
+    return done, time.monotonic() - start
+
+
+def test_a_sigterm_in_a_fork_hook_while_ray_starts_still_stops_the_command(tmp_path):
+    # Ray starts its processes with a preexec_fn, so os.fork runs logging's fork hooks; a
+    # SIGTERM there raised Ray's SystemExit(15) inside `_releaseLock`, where Python prints
+    # "Exception ignored" with a traceback and drops it. The sweep went on with logging's
+    # lock held, and the thread ending a stuck start then waited on that lock (exit 1, with
+    # Ray's "The program will terminate", in one xdist CI run of test_30b).
+    done, took = _run_script(tmp_path, _FORK_SIGNAL)
+    assert done.returncode == 143, done.stderr
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
+    assert "terminated (SIGTERM);" in done.stderr.splitlines()[-1], done.stderr
+    assert took < 4.5
+
+
+def test_a_signal_dropped_in_loggings_fork_hook_is_sent_again_and_its_lock_released():
+    import logging
+    import types
+
+    got: list[int] = []
+    fallback: list[object] = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
+    try:
+        logging._acquireLock()  # type: ignore[attr-defined]  # what the hook before a fork took
+        dropped = types.SimpleNamespace(exc_value=SystemExit(signal.SIGTERM),
+                                        object=logging._releaseLock)  # type: ignore[attr-defined]  # fmt: skip
+        cli._redeliver(dropped, fallback.append)
+        assert not logging._lock._is_owned()  # type: ignore[attr-defined]
+        deadline = time.monotonic() + 2
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert got == [signal.SIGTERM] and not fallback
+        # Any other exit is no signal's: Python's own report, and nothing sent.
+        other = types.SimpleNamespace(exc_value=SystemExit(1), object=logging._releaseLock)  # type: ignore[attr-defined]
+        cli._redeliver(other, fallback.append)
+        time.sleep(0.1)
+        assert fallback == [other] and got == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, before)
+        while logging._lock._is_owned():  # type: ignore[attr-defined]
+            logging._releaseLock()  # type: ignore[attr-defined]
+
+
+_STUCK_EXIT = """
+import atexit, signal, sys, threading, time
+from arm_control.cli import main
+hold = threading.Lock()
+hold.acquire()  # held by the main thread, as logging's was after a dropped signal
+atexit.register(hold.acquire)  # an exit hook that would wait on it for ever
+main._PROGRAM[0] = True
+threading.Thread(target=main.end_now, args=("arm-control sweep", signal.SIGTERM, "kept")).start()
+time.sleep(30)
+"""
+
+
+def test_a_thread_ending_a_stuck_command_exits_even_if_an_exit_hook_waits(tmp_path):
+    done, took = _run_script(tmp_path, _STUCK_EXIT)
+    assert done.returncode == 143, done.stderr
+    assert done.stderr.strip() == "arm-control sweep: terminated (SIGTERM); kept"
+    assert took < 4.5  # the interpreter's start and import, then EXIT_HOOKS_S, not 30 s
+
+
 # ---------------------------------------------------------------------------------------
 # Defects found by the slow hypothesis profile (HYPOTHESIS_PROFILE=slow)
 

@@ -128,6 +128,9 @@ EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 #: 128 + SIGPIPE: what a shell shows for a Unix tool whose reader went away.
 EXIT_BROKEN_PIPE = 141
+#: The seconds the exit handlers get when a thread ends the program (`end_now`): a signal
+#: stuck in C code waits STUCK_GRACE_S (0.8) first, and the exit must come within 2 s.
+EXIT_HOOKS_S = 0.5
 
 
 class Terminated(KeyboardInterrupt):
@@ -249,21 +252,48 @@ def _interrupted(name: str, what: str = "what finished is written") -> int:
 
 
 def _redeliver(unraisable: Any, fallback: Callable[[Any], None]) -> None:
-    """For sys.unraisablehook: a signal that struck while a finalizer ran (where Python prints
-    the exception and drops it) is sent again, so that it stops the command after all."""
+    """For sys.unraisablehook: a signal that struck where Python prints the exception and
+    drops it (a finalizer, or a hook that os.fork runs) is sent again, so that it stops the
+    command after all.
+
+    The signal's exception is KeyboardInterrupt (Ctrl-C, or the command line's Terminated)
+    or SystemExit(SIGTERM), what Ray's own SIGTERM handler raises while `ray.init` runs.
+    Ray starts its processes with a preexec_fn, so os.fork runs logging's fork hooks: a
+    signal there used to print "Exception ignored in: <function _releaseLock>" and its
+    traceback, drop the SIGTERM, and leave logging's module lock held by the main thread,
+    where the thread ending a stuck Ray start (`interrupts.ended_if_stuck`) then waited on it
+    in logging's exit hook while the main thread's start failed on its own (exit 1).
+    """
     exc = unraisable.exc_value
     if isinstance(exc, KeyboardInterrupt):
         sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-        # From another thread, a moment later: the handler then runs in the command's own
-        # code, not here (where it would be dropped again). Starting the thread waits for
-        # it, and a signal resent earlier could strike in that wait and escape this hook
-        # (the control callback then fails, and MuJoCo resets the run): recorded instead.
-        with interrupts.recorded():
-            resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
-            resend.daemon = True
-            resend.start()
+    elif isinstance(exc, SystemExit) and exc.code == signal.SIGTERM:
+        sig = signal.SIGTERM
+    else:
+        fallback(unraisable)
         return
-    fallback(unraisable)
+    _release_logging_lock(unraisable.object)
+    # From another thread, a moment later: the handler then runs in the command's own
+    # code, not here (where it would be dropped again). Starting the thread waits for
+    # it, and a signal resent earlier could strike in that wait and escape this hook
+    # (the control callback then fails, and MuJoCo resets the run): recorded instead.
+    with interrupts.recorded():
+        resend = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+        resend.daemon = True
+        resend.start()
+
+
+def _release_logging_lock(dropped_in: object) -> None:
+    """After a signal's exception struck logging's fork hook `_releaseLock` before it
+    released the module lock that the hook before the fork took: release it. The fork's
+    own acquisition is the only one the main thread can hold there (a fork from inside a
+    logging call is not something this program does), so a lock still held is that one."""
+    import logging
+
+    lock = getattr(logging, "_lock", None)
+    if dropped_in is getattr(logging, "_releaseLock", None) and lock is not None:
+        if lock._is_owned():
+            lock.release()
 
 
 def _one_line(text: str) -> str:
@@ -432,7 +462,15 @@ def _exit_now(code: int) -> None:
     solves = sys.modules.get("arm_control.optimal.solves")
     if solves is not None:
         solves.kill()
-    atexit._run_exitfuncs()
+    if threading.current_thread() is threading.main_thread():
+        atexit._run_exitfuncs()
+    else:
+        # From the thread ending a command stuck in C code: the exit handlers run beside the
+        # main thread, which still holds whatever it held (a lock one of them waits on would
+        # hold the exit past its 2 s), so they get EXIT_HOOKS_S and the exit comes anyway.
+        hooks = threading.Thread(target=atexit._run_exitfuncs, name="exit hooks", daemon=True)
+        hooks.start()
+        hooks.join(EXIT_HOOKS_S)
     for stream in (sys.stdout, sys.stderr):
         try:
             if stream is not None:
