@@ -256,3 +256,29 @@ def test_the_model_estimator_broadcasts_a_batch_over_one_joint():
     f1, g1 = est.fg(th[:, 0], th[:, 0], ops.ARRAY)
     assert_array_equal(f[:, 0], f1)
     assert_array_equal(g[:, 0], g1)
+
+
+@pytest.mark.parametrize("law", ["smc", "afsmc"])
+@pytest.mark.parametrize("flavour", [ops.ARRAY, ops.NUMPY], ids=lambda o: o.name)
+def test_a_coupled_law_asks_for_its_input_matrix_on_its_own_flavour(law, flavour):
+    # The network's G on a batch's numpy flavour, as its f_hat and g_hat are: the coupled
+    # laws used to ask for it without a flavour, and got libm's bits in a numpy batch.
+    m = _model(4)
+    n = m.nv
+    asked: list[object] = []
+
+    class Seen(RigidBodyEstimator):
+        def input_matrix(self, theta, omega, o=ops.ARRAY):  # type: ignore[no-untyped-def]
+            asked.append(o)
+            return super().input_matrix(theta, omega, o)
+
+    est = Seen([m, m], np.arange(n), m.jnt_qposadr[:n], umax=np.ones(n))
+    made = (
+        SMC(SMCGains(), est, coupled=True)
+        if law == "smc"
+        else AFSMC(AFSMCGains(), est, coupled=True)
+    )
+    made.reset((2, n), 1e-3, flavour)
+    rng = np.random.default_rng(1)
+    made.step(*[rng.uniform(-0.5, 0.5, (2, n)) for _ in range(6)])
+    assert asked and all(o is flavour for o in asked)

@@ -122,7 +122,7 @@ class AFSMC(Law):
                 predicted = self.predicted
             self.e_m = e_m = model_error(acc, predicted, v_fa)
             self.v_fa = v_fa = v_fa_step(v_fa, e_m, self.saturated, g, self.dt, o)
-        G = est.input_matrix(theta, omega) if self.coupled else None  # type: ignore[attr-defined]
+        G = est.input_matrix(theta, omega, o) if self.coupled else None  # type: ignore[attr-defined]
         w = smc_target(e_dot, s, xd_ddot, f_hat, g_hat, g, v_fa, o, None, G)
         phi = est.phi
         v, phi_v = resolve_phi(

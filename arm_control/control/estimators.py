@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
-from arm_control.control.ops import Ops
+from arm_control.control.ops import ARRAY, Ops
 from arm_control.plant.mujoco_arm import MujocoArm, scale_links
 from arm_control.plant.params import GAIN_KINDS, ArmParams, drift, input_gain, saturate
 
@@ -37,8 +37,8 @@ class Estimator(Protocol):
 class CoupledEstimator(Estimator, Protocol):
     """An estimator that also gives the full input matrix G = M^-1 (the coupled law)."""
 
-    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
-        """G at the states (B, n): (B, n, n), rad/s^2 per N m."""
+    def input_matrix(self, theta: Any, omega: Any, o: Ops = ARRAY) -> np.ndarray:
+        """G at the states (B, n): (B, n, n), rad/s^2 per N m, on the law's flavour `o`."""
         ...
 
 
@@ -109,8 +109,8 @@ class WithoutPhi:
     def fg(self, theta: Any, omega: Any, o: Ops) -> tuple[Any, Any]:
         return self.inner.fg(theta, omega, o)
 
-    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
-        return self.inner.input_matrix(theta, omega)  # type: ignore[attr-defined, no-any-return]
+    def input_matrix(self, theta: Any, omega: Any, o: Ops = ARRAY) -> np.ndarray:
+        return self.inner.input_matrix(theta, omega, o)  # type: ignore[attr-defined, no-any-return]
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:
         return v * 0.0
@@ -271,7 +271,8 @@ class RigidBodyEstimator:
         g = np.diagonal(G, axis1=1, axis2=2)
         return f.reshape(shape), g.reshape(shape)
 
-    def input_matrix(self, theta: Any, omega: Any) -> np.ndarray:
+    def input_matrix(self, theta: Any, omega: Any, o: Ops = ARRAY) -> np.ndarray:
+        # MuJoCo's own M^-1: the same numbers on every flavour.
         return self._solve(theta, omega)[1]
 
     def phi(self, theta: Any, omega: Any, v: Any, o: Ops) -> Any:

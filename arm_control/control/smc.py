@@ -104,49 +104,31 @@ def resolve_phi(
     if mode == "delay":
         v = w - phi(w if v_prev is None else v_prev)
         return v, phi(v)
-    v = w
-    phi_v = phi_w = phi(w)
+    phi_w = phi(w)
     # The common case, every entry short of the saturation: w is its own fixed point (the
     # residual below would be exactly 0), so return at once.
     if o.all(phi_w == 0.0):
         return w, phi_w
-    if isinstance(w, np.ndarray) and w.ndim == 2 and len(w) > 1:
-        return _resolve_rows(w, phi, phi_w, iterations, tol)
-    abs_, all_ = o.abs, o.all
-    bound = tol * (1.0 + abs_(w))
-    previous = None
-    residual = None  # the residual of the current v, once computed
-    for _ in range(iterations):
-        residual = abs_(v + phi_v - w)
-        if all_(residual <= bound):
-            return v, phi_v
-        # A hard clip gives the same residual at every iteration: stop as soon as no entry
-        # contracts any more, since more iterations cannot help.
-        if previous is not None and not o.any(residual < previous):
-            break
-        previous = residual
-        v = w - phi_v
-        phi_v = phi(v)
-        residual = None
-    if residual is None:
-        residual = abs_(v + phi_v - w)
-    ok = residual <= bound
-    return o.where(ok, v, w), o.where(ok, phi_v, phi_w)
+    return _fixed_point(np.asarray(w), phi, np.asarray(phi_w), iterations, tol)
 
 
-def _resolve_rows(
+def _fixed_point(
     w: np.ndarray, phi: Callable[[Any], Any], phi_w: np.ndarray, iterations: int, tol: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`resolve_phi`'s fixed point on a batch (B, n), each arm (row) stopped by its own
-    residuals, as it is when run alone: an arm that has converged, or whose entries no
-    longer contract, is held while the others iterate, so no arm's command depends on
-    what else is in its batch."""
-    v, phi_v = w, phi_w
-    bound = tol * (1.0 + np.abs(w))
-    active = np.ones(len(w), dtype=bool)
+    """`resolve_phi`'s fixed point, each arm stopped by its own residuals: a batch (B, n)
+    row by row, anything else as one arm. An arm that has converged, or whose entries no
+    longer contract (a hard clip gives the same residual at every iteration, so more
+    iterations cannot help), is held while the others iterate, so no arm's command depends
+    on what else is in its batch. An entry left unresolved keeps v = w."""
+    shape = w.shape
+    rows = (-1, shape[-1]) if w.ndim == 2 else (1, -1)
+    w2, phi_w2 = w.reshape(rows), phi_w.reshape(rows)
+    v, phi_v = w2, phi_w2
+    bound = tol * (1.0 + np.abs(w2))
+    active = np.ones(len(w2), dtype=bool)
     previous = None
     for _ in range(iterations):
-        residual = np.abs(v + phi_v - w)
+        residual = np.abs(v + phi_v - w2)
         done = np.all(residual <= bound, axis=1)
         if previous is not None:
             done |= ~np.any(residual < previous, axis=1)
@@ -155,10 +137,10 @@ def _resolve_rows(
             break
         previous = residual
         hold = ~active[:, None]
-        v = np.where(hold, v, w - phi_v)
-        phi_v = np.where(hold, phi_v, phi(v))
-    ok = np.abs(v + phi_v - w) <= bound
-    return np.where(ok, v, w), np.where(ok, phi_v, phi_w)
+        v = np.where(hold, v, w2 - phi_v)
+        phi_v = np.where(hold, phi_v, np.asarray(phi(v.reshape(shape))).reshape(rows))
+    ok = np.abs(v + phi_v - w2) <= bound
+    return np.where(ok, v, w2).reshape(shape), np.where(ok, phi_v, phi_w2).reshape(shape)
 
 
 class SMC(Law):
@@ -189,7 +171,7 @@ class SMC(Law):
     def step(self, theta, omega, acc, xd, xd_dot, xd_ddot):  # type: ignore[no-untyped-def]
         g, o, est = self.joint_gains, self.ops, self.estimator
         e_dot, s, f_hat, g_hat = surface_and_model(theta, omega, xd, xd_dot, g, est, o)
-        G = est.input_matrix(theta, omega) if self.coupled else None  # type: ignore[attr-defined]
+        G = est.input_matrix(theta, omega, o) if self.coupled else None  # type: ignore[attr-defined]
         k = g.K if self.K is None else self.K
         if self.disturbance_bound is not None:
             k = coupled_sliding_gain(k, self.disturbance_bound, G)

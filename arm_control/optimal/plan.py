@@ -660,7 +660,7 @@ class AFSMCPlan(Law):
             return pred, pred - f_hat
         # v + phi_hat as the inner law applied it: its prediction is f_hat + g_hat (v + phi).
         applied = (np.asarray(inner.predicted, dtype=float) - inner.f_hat) / inner.g_hat
-        G = self.estimator.input_matrix(np.asarray(theta), np.asarray(omega))
+        G = self.estimator.input_matrix(np.asarray(theta), np.asarray(omega), inner.ops)
         control = np.ravel(apply_input(None, G, applied))
         return f_hat + control, control
 
