@@ -106,3 +106,20 @@ def test_quick_run_reports_every_seed_and_consistent_summaries(bench, tmp_path, 
     ident = fit.identify(spec.load(None), opts)
     ours = next(m for m in report["methods"] if m["method"] == "ours-hybrid")
     assert ours["runs"][1]["final_J"] == ident.result.fun
+
+
+def test_the_gradient_fit_script_is_seeded_and_reports_each_width(tmp_path, capsys):
+    from script_module import load
+
+    gradient = load("gradient_fit")
+    argv = ["--rollouts", "20", "--hidden", "2,3", "--steps", "5", "--json"]
+    assert gradient.main([*argv, str(tmp_path / "a.json")]) == 0
+    assert gradient.main([*argv, str(tmp_path / "b.json")]) == 0
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
+    assert [f["hidden"] for f in a["fits"]] == [2, 3]
+    for fa, fb in zip(a["fits"], b["fits"], strict=True):
+        fa.pop("wall_s"), fb.pop("wall_s")
+        assert fa == fb
+        assert all(len(fa[k]) == 1 for k in gradient.FIGURES)  # the paper's one joint
+    assert gradient.main(["--scenario", str(tmp_path / "none.toml")]) == 2
+    assert "gradient_fit: error:" in capsys.readouterr().err
