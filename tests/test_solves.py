@@ -158,3 +158,17 @@ def test_bounds_on_ray_are_those_of_the_pool(tmp_path):
         ray.shutdown()
     assert [b["iae"] for b in there] == [b["iae"] for b in here]
     assert [b["key"] for b in there] == [b["key"] for b in here]
+
+
+def test_a_killed_pool_has_ended_its_manager_thread_before_the_exit():
+    # concurrent.futures writes to the manager thread's wake-up pipe at the interpreter's
+    # exit, while that thread closes it once it sees its workers dead: on Python 3.11 the
+    # race printed "OSError: [Errno 9] Bad file descriptor" under a command's one-line
+    # error (`bound --grid-dt` on two links, in a CI run). kill() now waits for the thread.
+    executor = solves._POOL.get(1)
+    assert executor.submit(abs, -3).result() == 3
+    manager = executor._executor_manager_thread  # type: ignore[attr-defined]
+    assert manager is not None and manager.is_alive()
+    solves.kill()
+    assert not manager.is_alive()
+    assert solves._POOL.executor is None

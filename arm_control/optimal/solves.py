@@ -167,6 +167,10 @@ def _watch_parent(parent: int) -> None:
     os._exit(1)
 
 
+#: The seconds `_Pool.kill` waits for the executor's manager thread to see its workers dead.
+MANAGER_JOIN_S = 1.0
+
+
 class _Pool:
     """The worker processes of this process, started once and kept between calls (spawning
     a worker and importing the package in it costs seconds), until `shutdown`."""
@@ -189,8 +193,16 @@ class _Pool:
         return self.executor
 
     def kill(self) -> None:
-        """Kill the workers now: a solve in C does not return to Python to be asked."""
+        """Kill the workers now: a solve in C does not return to Python to be asked.
+
+        The executor's manager thread, which notices the dead workers and closes its wake-up
+        pipe, is waited for (MANAGER_JOIN_S at most): at the interpreter's exit
+        concurrent.futures writes to that pipe, and on Python 3.11 a close racing that write
+        printed "Exception ignored ... OSError: [Errno 9] Bad file descriptor" under an
+        error's one line."""
+        manager = None
         if self.executor is not None:
+            manager = getattr(self.executor, "_executor_manager_thread", None)
             procs: Iterable[Any] = (getattr(self.executor, "_processes", None) or {}).values()
             for p in list(procs):
                 try:
@@ -198,6 +210,8 @@ class _Pool:
                 except (OSError, ValueError, AttributeError):
                     pass
         self.shutdown(wait=False)
+        if manager is not None and manager is not threading.current_thread():
+            manager.join(MANAGER_JOIN_S)
 
     def shutdown(self, wait: bool = True) -> None:
         if self.executor is not None:
