@@ -168,7 +168,7 @@ def _watch_parent(parent: int) -> None:
 
 
 #: The seconds `_Pool.kill` waits for the executor's manager thread to see its workers dead.
-MANAGER_JOIN_S = 1.0
+MANAGER_JOIN_S = 0.5
 
 
 class _Pool:
