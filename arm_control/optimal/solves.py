@@ -210,7 +210,7 @@ class _Pool:
                 except (OSError, ValueError, AttributeError):
                     pass
         self.shutdown(wait=False)
-        if manager is not None and manager is not threading.current_thread():
+        if manager is not None:
             manager.join(MANAGER_JOIN_S)
 
     def shutdown(self, wait: bool = True) -> None:
