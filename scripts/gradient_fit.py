@@ -86,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--{name} must be >= 2")
     if not args.lr > 0:
         p.error("--lr must be > 0")
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        p.error(f"--json {args.json}: its folder does not exist")
     try:
         out = measure(args.scenario, args.rollouts, args.hidden, args.steps, args.lr, args.seed)
     except ArmControlError as exc:
@@ -100,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
         for k in FIGURES:
             print(f"  {k}: " + " ".join(f"{x:.3f}" for x in f[k]))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        try:
+            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        except OSError as exc:
+            print(f"gradient_fit: error: --json {args.json}: {exc.strerror} (the figures are "
+                  "above)", file=sys.stderr)  # fmt: skip
+            return 1
     return 0
 
 

@@ -123,3 +123,7 @@ def test_the_gradient_fit_script_is_seeded_and_reports_each_width(tmp_path, caps
         assert all(len(fa[k]) == 1 for k in gradient.FIGURES)  # the paper's one joint
     assert gradient.main(["--scenario", str(tmp_path / "none.toml")]) == 2
     assert "gradient_fit: error:" in capsys.readouterr().err
+    # A --json whose folder is missing is refused before the fits, not after them.
+    with pytest.raises(SystemExit) as exc:
+        gradient.main([*argv, str(tmp_path / "gone" / "c.json")])
+    assert exc.value.code == 2 and "its folder does not exist" in capsys.readouterr().err
