@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -93,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     except ArmControlError as exc:
         print(f"gradient_fit: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("gradient_fit: interrupted; nothing was written", file=sys.stderr)
+        return 130
     names = out["joints"]
     train = out["samples"]["train"]
     print(f"{train} training samples over {len(names)} joints ({', '.join(names)})")
@@ -112,4 +116,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    if code == 130:
+        # After Ctrl-C, skip the interpreter's teardown of torch (seconds): out within 2 s.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
