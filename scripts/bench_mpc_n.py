@@ -14,8 +14,9 @@ Per run: IAE, IAE / limit, and per solve (one every [controller.mpc] rate) the w
 time (median, 90th percentile, worst) and IPOPT's iterations. The machine is shared: CPU
 times are the process's, and the 1-minute load average is printed.
 
-With `--solvers`, instead: the MPC on the network with each of IPOPT's Hessians
-(`[controller.mpc] solver`, `MPC_SOLVERS`) on the same run, two_link over `--duration` s and
+With `--solvers`, instead: the MPC on the network with each of its solvers (`[controller.mpc]
+solver`, `MPC_SOLVERS`: IPOPT's two Hessians and the Gauss-Newton SQP at its default
+`sqp_iterations`) on the same run, two_link over `--duration` s and
 seven_link over `--seven` s: IAE, and CPU and wall ms per solve (median, 95th percentile),
 with the 1-minute load average before and after each run; written into the JSON's
 "solvers" (the file's other rows kept).
@@ -131,6 +132,7 @@ def solvers(name: str, duration: float) -> list[dict[str, Any]]:
             "n": sc.arm.n_joints,
             "duration_s": duration,
             "solver": solver,
+            "sqp_iterations": mpc.sqp_iterations if solver == "sqp" else None,
             "status": tr.status,
             "iae": iae,
             "solves": law.solves,
@@ -160,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="two_link's run, s")
     parser.add_argument("--seven", type=float, default=0.5, help="seven_link's run, s (0: skip)")
     parser.add_argument("--json", default=None)
-    parser.add_argument("--solvers", action="store_true", help="compare IPOPT's Hessians")
+    parser.add_argument("--solvers", action="store_true", help="compare the MPC's solvers")
     args = parser.parse_args(argv)
     if args.solvers:
         table = solvers("two_link", args.duration)

@@ -1,6 +1,7 @@
-"""The MPC's IPOPT with the cost's Hessian alone (`[controller.mpc] solver = "gauss_newton"`)
-reaches the exact Hessian's IAE, is deterministic, stops on a signal, and a bad name is
-refused in one line."""
+"""The MPC's other solvers (`[controller.mpc] solver`): IPOPT with the cost's Hessian alone
+("gauss_newton") reaches the exact Hessian's IAE; the Gauss-Newton SQP ("sqp") takes at most
+its budget of steps from each warm start and comes within 2 % of it. Both are
+deterministic and stop on a signal, and a bad name is refused in one line."""
 
 from __future__ import annotations
 
@@ -57,11 +58,42 @@ def test_gauss_newton_reaches_the_exact_hessians_iae_deterministically(random_th
     assert_array_equal(again.v, tr_gn.v)
 
 
-def test_a_signal_stops_a_gauss_newton_solve_within_2_s(random_three):
+def _sqp(random_three, steps: int):
+    arm, sc, est = random_three
+    gains = dataclasses.replace(SHORT, solver="sqp", sqp_iterations=steps)
+    law = MPC(network_model(est, arm.umax), sc.reference, gains)
+    return law, simulate(sc, law)
+
+
+@pytest.mark.parametrize("steps", [1, 2])
+def test_the_sqp_takes_at_most_its_budget_of_steps_from_a_warm_start(random_three, steps):
+    """The real-time iteration: each warm-started solve takes at most `sqp_iterations` SQP
+    steps and applies the last (not a failure); the first, cold, solve runs on. Every
+    command within its bound, and a second run gives the same commands to the bit."""
+    sqp, tr = _sqp(random_three, steps)
+    assert tr.status == "ok" and sqp.failures == 0 and sqp.solves == 10
+    assert max(sqp.iterations[1:]) == steps < sqp.iterations[0]
+    assert np.all(np.abs(tr.v) <= np.asarray(sqp.u_max) + 1e-12)
+    _, again = _sqp(random_three, steps)
+    assert_array_equal(again.v, tr.v)
+
+
+def test_the_sqp_left_to_converge_reaches_ipopts_iae(random_three):
+    """With a budget no solve reaches, every SQP solve converges, and the run is IPOPT's:
+    the same problem, so the IAE within 0.1 % of the exact Hessian's (measured 1.5e-4)."""
+    sqp, tr_sqp = _sqp(random_three, 50)
+    _, tr_exact = _run(random_three, "ipopt")
+    assert sqp.failures == 0 and max(sqp.iterations) < 50
+    iae_sqp, iae_exact = of_trace(tr_sqp)["iae"], of_trace(tr_exact)["iae"]
+    assert abs(iae_sqp - iae_exact) <= 1e-3 * iae_exact, (iae_sqp, iae_exact)
+
+
+@pytest.mark.parametrize("solver", ["gauss_newton", "sqp"])
+def test_a_signal_stops_a_solve_of_each_other_solver_within_2_s(random_three, solver):
     arm, sc, est = random_three
     # A long horizon, cold every time: each solve takes many iterations, so that the
-    # signal lands inside IPOPT, which must stop at its next iteration.
-    gains = MPCGains(horizon=1.0, rate=0.02, substeps=4, warm_start=False, solver="gauss_newton")
+    # signal lands inside the solver, which must stop at its next iteration.
+    gains = MPCGains(horizon=1.0, rate=0.02, substeps=4, warm_start=False, solver=solver)
     law = MPC(network_model(est, arm.umax), sc.reference, gains)
     law.reset((1, 3), 0.02, ops.ARRAY)
     q = np.full(3, 0.5)
@@ -116,5 +148,6 @@ def test_a_signal_inside_the_nlps_build_is_acted_on_once_it_returned(random_thre
 def test_an_unknown_solver_is_refused_naming_the_key(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('[controller.mpc]\nsolver = "rti"\n')
-    with pytest.raises(ScenarioError, match=r"\[controller.mpc\].*solver.*ipopt, gauss_newton"):
+    names = r"\[controller.mpc\].*solver.*ipopt, gauss_newton, sqp"
+    with pytest.raises(ScenarioError, match=names):
         api.load_scenario(str(path))

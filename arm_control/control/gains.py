@@ -15,12 +15,14 @@ from arm_control import checks
 #: Table I's inference methods (`control.fuzzy`): sum-product with centroid, or Mamdani.
 INFERENCES = ("product", "mamdani")
 
-#: How the MPC's IPOPT solves (`MPCGains.solver`, `optimal.mpc`): "ipopt" with the exact
-#: Hessian of the Lagrangian, "gauss_newton" with the cost's Hessian alone (the
-#: constraints' curvature dropped: cheaper iterations, 0.54 x the exact Hessian's median
-#: CPU per solve on seven links, but 2 of 25 solves failed there and 19 of 500 on two links:
-#: docs/method.md, "The MPC").
-MPC_SOLVERS = ("ipopt", "gauss_newton")
+#: How the MPC solves (`MPCGains.solver`, `optimal.mpc`): "ipopt" with the exact Hessian of
+#: the Lagrangian; "gauss_newton", IPOPT with the cost's Hessian alone (the constraints'
+#: curvature dropped: cheaper iterations, but 2 of 25 solves failed on seven links and 19 of
+#: 500 on two); "sqp", a Gauss-Newton SQP (casadi's sqpmethod, each QP by PIQP's interior
+#: point) that takes at most `MPCGains.sqp_iterations` steps from each warm start, the
+#: real-time iteration scheme: 6.7 against 22 ms of CPU per solve on two links at 0.5 % lower
+#: IAE, 31 against 198 on seven at 3.6 % higher (docs/method.md, "The MPC").
+MPC_SOLVERS = ("ipopt", "gauss_newton", "sqp")
 
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.
 PHI_LOOPS = ("fixed_point", "delay")
@@ -144,7 +146,10 @@ class MPCGains:
     tol: float = 1e-5  # IPOPT's convergence tolerance, on an objective in rad s
     du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
-    solver: str = "ipopt"  # see MPC_SOLVERS: "ipopt" (exact Hessian) or "gauss_newton"
+    solver: str = "ipopt"  # see MPC_SOLVERS: "ipopt" (exact Hessian), "gauss_newton" or "sqp"
+    # SQP steps from each warm start with solver "sqp" (1: one step a tick, the real-time
+    # iteration); a cold solve runs to convergence, at most max_iter steps.
+    sqp_iterations: int = 2
 
     def __post_init__(self) -> None:
         if self.solver not in MPC_SOLVERS:
@@ -154,7 +159,7 @@ class MPCGains:
         for name in ("horizon", "rate", "tol"):
             checks.number(getattr(self, name), f"MPCGains.{name}", above=0)
         checks.number(self.du_weight, "MPCGains.du_weight", minimum=0)
-        for name in ("substeps", "max_iter"):
+        for name in ("substeps", "max_iter", "sqp_iterations"):
             checks.integer(getattr(self, name), f"MPCGains.{name}", minimum=1)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")

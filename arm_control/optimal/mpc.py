@@ -35,6 +35,8 @@ ROLLOUT_CHUNK = 500
 
 # IPOPT returns these when it stopped at a point it accepts as a solution.
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+# sqpmethod returns these when its last QP solved: converged, or out of steps.
+_SQP_STEPPED = ("Solve_Succeeded", "Maximum_Iterations_Exceeded")
 
 
 class PredictionModel(Protocol):
@@ -184,9 +186,10 @@ class MPC(Law):
              S_ij >= q_ij - x_d,i(t_k + j rate),  S_ij >= -(q_ij - x_d,i(t_k + j rate)),
 
     an IAE over the horizon and the joints made smooth by the slacks S_ij (u_{-1} is the
-    command held now), by multiple shooting with IPOPT. F is `substeps` steps of h = rate /
+    command held now), by multiple shooting. F is `substeps` steps of h = rate /
     substeps of the semi-implicit Euler that MuJoCo's Euler integrator takes (IPOPT with
-    the exact Hessian, or with the cost's alone: `MPCGains.solver`), with the damping
+    the exact Hessian, IPOPT with the cost's alone, or a Gauss-Newton SQP of at most
+    `sqp_iterations` steps from each warm start: `MPCGains.solver`), with the damping
     implicit:
 
         qd' = qd + K h (f + G u),   q' = q + h qd',   K = (I - h df/dqd)^-1,
@@ -203,7 +206,8 @@ class MPC(Law):
         solve_cpu_times: s, the process's CPU time of every solve since reset (on a shared
             machine the wall time also counts waiting for a core).
         iterations: IPOPT's iterations of every solve since reset.
-        failures: solves IPOPT did not finish, since reset.
+        failures: solves the solver did not finish (an SQP stopped at its budget of steps
+            is finished), since reset.
     """
 
     name = "mpc"
@@ -364,25 +368,41 @@ class MPC(Law):
         nx = 2 * nj * (n + 1)
         nw, ng = nx + 2 * nj * n, 2 * nj + 4 * nj * n
         extra: dict[str, Any] = {}
-        if self.solver == "gauss_newton":
+        if self.solver in ("gauss_newton", "sqp"):
             # The cost's own Hessian alone (constant: the du term; the slacks are linear),
             # the constraints' curvature (the network's second derivatives) dropped: on
-            # seven links an iteration then costs about 11 ms of CPU rather than 28, for
-            # more iterations, but some solves no longer converge in max_iter (2 of 25
-            # there, 19 of 500 on two links: docs/method.md, "The MPC").
+            # seven links an IPOPT iteration then costs about 11 ms of CPU rather than 28,
+            # for more iterations, but some solves no longer converge in max_iter (2 of 25
+            # there, 19 of 500 on two links: docs/method.md, "The MPC"). IPOPT takes the
+            # upper triangle, sqpmethod the whole matrix.
             w = nlp["x"]
             lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", ng)
-            hess = ca.triu(lam_f * ca.hessian(cost, w)[0])
+            hess = lam_f * ca.hessian(cost, w)[0]
+            upper = self.solver == "gauss_newton"
             extra["hess_lag"] = ca.Function(
-                "nlp_hess_l", [w, P, lam_f, lam_g], [hess],
-                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"],
+                "nlp_hess_l", [w, P, lam_f, lam_g], [ca.triu(hess) if upper else hess],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x" if upper else "hess_gamma_x_x"],
             )  # fmt: skip
-        # IPOPT stops at its next iteration on Ctrl-C or SIGTERM (see `interrupts`).
-        # The callback must outlive the solver, which holds no Python reference to it.
+        # The solver stops at its next iteration on Ctrl-C or SIGTERM (see `interrupts`),
+        # and the SQP's at its budget of steps. The callback must outlive the solver, which
+        # holds no Python reference to it.
         self._stop = interrupts.ipopt_stop(nw, ng, int(P.shape[0]))
-        self._solver = ca.nlpsol(
-            "mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, **self._stop, **extra}
-        )
+        if self.solver == "sqp":
+            # Each QP by PIQP (a sparse interior point): the QP here is nearly a linear
+            # programme (the slacks enter the cost linearly), on which OSQP (ADMM) and
+            # casadi's active-set qrqp took seconds a solve on seven links and failed.
+            self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, {
+                "qpsol": "piqp",
+                "qpsol_options": {"piqp": {"verbose": False}, "error_on_fail": False},
+                "max_iter": gains.max_iter, "tol_pr": gains.tol, "tol_du": gains.tol,
+                "print_header": False, "print_iteration": False, "print_status": False,
+                "print_time": False, "error_on_fail": False, **self._stop, **extra,
+            })  # fmt: skip
+        else:
+            self._solver = ca.nlpsol(
+                "mpc", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, **self._stop, **extra}
+            )
         inf = np.full(nj * n, np.inf)
         bound = np.tile(self._bound, n)
         self._lbx = np.r_[np.full(nx, -np.inf), -bound, -inf]
@@ -509,7 +529,7 @@ class MPC(Law):
             shift: intervals between this solve and the last, for the warm start.
 
         Returns:
-            Whether IPOPT solved it (else the last good plan, shifted, stands).
+            Whether the solver solved it (else the last good plan, shifted, stands).
         """
         # Every casadi call with signals held: a signal stops IPOPT at its next iteration
         # and is raised once the solve returned (a handler raising inside casadi turns
@@ -544,17 +564,31 @@ class MPC(Law):
             "lbg": self._lbg,
             "ubg": self._ubg,
         }
-        if self._guess is not None and self.gains.warm_start:
+        warm = self._guess is not None and self.gains.warm_start
+        if warm:
+            assert self._guess is not None
             guess = self._guess.copy()
             guess[nx : nx + nj * n] = np.clip(guess[nx : nx + nj * n], -bounds, bounds)
             args |= {"x0": guess, "lam_x0": self._lam_x, "lam_g0": self._lam_g}
         else:
             # Cold: the state held where it is, no torque, the slacks at the errors.
             args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(nj * n), np.abs(x0[:nj] - ref).ravel()]
+        # The SQP applies its last iterate, as the real-time iteration does: at most
+        # sqp_iterations steps from a warm start, max_iter from a cold one (a cold solve
+        # run to convergence failed in its 50 steps 18 times in 500 on two links, and its
+        # fallback of zero torque cost 6.6 times the IAE). Only a failed QP fails it.
+        stop = self._stop["iteration_callback"]
+        stop.budget = self.gains.sqp_iterations if self.solver == "sqp" and warm else None
+        stop.calls, stop.spent = 0, False
         started, started_cpu = time.perf_counter(), time.process_time()
         sol = self._solver(**args)
         stats = self._solver.stats()
-        solved, steps = stats["return_status"] in _SOLVED, int(stats["iter_count"])
+        steps = int(stats["iter_count"])
+        status = stats["return_status"]
+        if self.solver == "sqp":
+            solved = status in _SQP_STEPPED or (stop.spent and not interrupts.pending())
+        else:
+            solved = status in _SOLVED
         self.solve_times.append(time.perf_counter() - started)
         self.solve_cpu_times.append(time.process_time() - started_cpu)
         self.iterations.append(steps)
