@@ -16,7 +16,7 @@ times are the process's, and the 1-minute load average is printed.
 
 With `--solvers`, instead: the MPC on the network with each of its solvers (`[controller.mpc]
 solver`, `MPC_SOLVERS`: IPOPT's two Hessians and the Gauss-Newton SQP at its default
-`sqp_iterations`) on the same run, two_link over `--duration` s and
+`optimal.mpc.SQP_STEPS`) on the same run, two_link over `--duration` s and
 seven_link over `--seven` s: IAE, and CPU and wall ms per solve (median, 95th percentile),
 with the 1-minute load average before and after each run; written into the JSON's
 "solvers" (the file's other rows kept).
@@ -132,7 +132,7 @@ def solvers(name: str, duration: float) -> list[dict[str, Any]]:
             "n": sc.arm.n_joints,
             "duration_s": duration,
             "solver": solver,
-            "sqp_iterations": mpc.sqp_iterations if solver == "sqp" else None,
+            "sqp_steps": law.sqp_steps if solver == "sqp" else None,
             "status": tr.status,
             "iae": iae,
             "solves": law.solves,

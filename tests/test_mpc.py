@@ -187,8 +187,6 @@ def test_prediction_is_mujocos_euler_step(scene):
         ("substeps", 0),
         ("substeps", 2.0),
         ("max_iter", 0),
-        ("sqp_iterations", 0),
-        ("sqp_iterations", 1.5),
         ("tol", 0.0),
         ("du_weight", -1e-6),
         ("warm_start", 1),

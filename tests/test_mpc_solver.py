@@ -60,14 +60,14 @@ def test_gauss_newton_reaches_the_exact_hessians_iae_deterministically(random_th
 
 def _sqp(random_three, steps: int):
     arm, sc, est = random_three
-    gains = dataclasses.replace(SHORT, solver="sqp", sqp_iterations=steps)
-    law = MPC(network_model(est, arm.umax), sc.reference, gains)
+    gains = dataclasses.replace(SHORT, solver="sqp")
+    law = MPC(network_model(est, arm.umax), sc.reference, gains, sqp_steps=steps)
     return law, simulate(sc, law)
 
 
 @pytest.mark.parametrize("steps", [1, 2])
 def test_the_sqp_takes_at_most_its_budget_of_steps_from_a_warm_start(random_three, steps):
-    """The real-time iteration: each warm-started solve takes at most `sqp_iterations` SQP
+    """The real-time iteration: each warm-started solve takes at most `sqp_steps` SQP
     steps and applies the last (not a failure); the first, cold, solve runs on. Every
     command within its bound, and a second run gives the same commands to the bit."""
     sqp, tr = _sqp(random_three, steps)

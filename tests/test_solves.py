@@ -172,3 +172,35 @@ def test_a_killed_pool_has_ended_its_manager_thread_before_the_exit():
     solves.kill()
     assert not manager.is_alive()
     assert solves._POOL.executor is None
+
+
+@pytest.mark.parametrize("build", ["limit", "mpc"])
+def test_casadis_blas_is_on_one_thread_once_a_solver_is_built(build):
+    """The solvers are built with casadi's OpenBLAS on one thread (`one_blas_thread`): on
+    two threads the single hinge's limit took twice the CPU for the same optimum. Run in a
+    fresh process, so that neither the variable nor an earlier build sets it first."""
+    code = f"""
+import ctypes, pathlib, casadi
+lib = ctypes.CDLL(str(pathlib.Path(casadi.__file__).parent / "libcasadi-tp-openblas.so.0"))
+lib.openblas_set_num_threads(2)
+before = lib.openblas_get_num_threads()
+if {build!r} == "limit":
+    from arm_control.optimal import bound
+    bound.solve(bound.BoundProblem(duration=0.1), max_iter=1)
+else:
+    from arm_control.control.gains import MPCGains
+    from arm_control.optimal.mpc import MPC, arm_model
+    from arm_control.plant.params import ArmParams
+    from arm_control.signals.reference import ReferenceSpec
+    MPC(arm_model(ArmParams()), ReferenceSpec(), MPCGains(horizon=0.2))
+print(before, lib.openblas_get_num_threads())
+"""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("casadi's OpenBLAS is looked at by its Linux file name")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120, check=True)  # fmt: skip
+    before, after = map(int, out.stdout.split())
+    if before != 2:
+        pytest.skip("this machine's OpenBLAS runs one thread whatever it is told")
+    assert after == 1

@@ -19,7 +19,7 @@ INFERENCES = ("product", "mamdani")
 #: the Lagrangian; "gauss_newton", IPOPT with the cost's Hessian alone (the constraints'
 #: curvature dropped: cheaper iterations, but 2 of 25 solves failed on seven links and 19 of
 #: 500 on two); "sqp", a Gauss-Newton SQP (casadi's sqpmethod, each QP by PIQP's interior
-#: point) that takes at most `MPCGains.sqp_iterations` steps from each warm start, the
+#: point) that takes at most `optimal.mpc.SQP_STEPS` steps from each warm start, the
 #: real-time iteration scheme: 6.7 against 22 ms of CPU per solve on two links at 0.5 % lower
 #: IAE, 31 against 198 on seven at 3.6 % higher (docs/method.md, "The MPC").
 MPC_SOLVERS = ("ipopt", "gauss_newton", "sqp")
@@ -147,9 +147,6 @@ class MPCGains:
     du_weight: float = 1e-6  # rad s per (N m)^2: the weight of sum (u_j - u_{j-1})^2
     warm_start: bool = True  # start each solve from the last one, shifted by one interval
     solver: str = "ipopt"  # see MPC_SOLVERS: "ipopt" (exact Hessian), "gauss_newton" or "sqp"
-    # SQP steps from each warm start with solver "sqp" (1: one step a tick, the real-time
-    # iteration); a cold solve runs to convergence, at most max_iter steps.
-    sqp_iterations: int = 2
 
     def __post_init__(self) -> None:
         if self.solver not in MPC_SOLVERS:
@@ -159,7 +156,7 @@ class MPCGains:
         for name in ("horizon", "rate", "tol"):
             checks.number(getattr(self, name), f"MPCGains.{name}", above=0)
         checks.number(self.du_weight, "MPCGains.du_weight", minimum=0)
-        for name in ("substeps", "max_iter", "sqp_iterations"):
+        for name in ("substeps", "max_iter"):
             checks.integer(getattr(self, name), f"MPCGains.{name}", minimum=1)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"MPCGains.warm_start must be a bool, got {self.warm_start!r}")

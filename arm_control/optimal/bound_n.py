@@ -40,6 +40,7 @@ import numpy.typing as npt
 
 from arm_control import checks, interrupts, sizes
 from arm_control.errors import ModelError, OptionError
+from arm_control.optimal import solves
 from arm_control.plant import rigid_body as rb
 
 #: MuJoCo's warnings of a bad state, which it resets (as `closed_loop.engines.BAD_WARNINGS`).
@@ -624,7 +625,11 @@ class Transcription:
         if self._solver is None:
             t0 = time.perf_counter()
             nlp, ng = self._nlp, int(self._nlp["g"].numel())
-            common = {"print_time": False, "error_on_fail": False, "expand": self._expand}
+            solves.one_blas_thread()
+            # lam_p (the multipliers' sensitivity to p, an extra pass over 20,000 p on the
+            # single hinge) is never read.
+            common = {"print_time": False, "error_on_fail": False, "expand": self._expand,
+                      "calc_lam_p": False}  # fmt: skip
             if self._solver_name == "fatrop":  # measured against IPOPT only (bench_bound_n)
                 fatrop = {"print_level": 0, "tol": self._options.get("tol", 1e-8)}
                 self._solver = ca.nlpsol("limit", "fatrop", nlp, {
@@ -1261,8 +1266,6 @@ def of_arms(
     if iteration_s(n, intervals) > ISOLATE_ABOVE_S:
         # A signal reaches IPOPT between iterations only: a long one is solved in a worker
         # that Ctrl-C kills (there, this runs on).
-        from arm_control.optimal import solves
-
         return solves.isolated(of_arms_here, scenario, arms, grid_dt, warm_start, torques, cache)  # type: ignore[no-any-return]
     return of_arms_here(scenario, arms, grid_dt, warm_start, torques, cache)
 

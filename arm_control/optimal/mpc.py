@@ -12,6 +12,7 @@ from arm_control.control import ops as ops_mod
 from arm_control.control.gains import MPCGains  # noqa: F401  (re-exported)
 from arm_control.control.law import Law
 from arm_control.control.smc import SMCGains, sliding_surface
+from arm_control.optimal import solves
 from arm_control.signals import reference as reference_mod
 from arm_control.signals.reference import ReferenceSpec
 
@@ -35,6 +36,12 @@ ROLLOUT_CHUNK = 500
 
 # IPOPT returns these when it stopped at a point it accepts as a solution.
 _SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: The most steps of the MPC's SQP (`MPCGains.solver` "sqp") from each warm start. Measured
+#: (docs/method.md, "The MPC"; CPU per solve, IAE against IPOPT's exact solves): 1 step, two
+#: links 3.5 ms, 0.2 % lower IAE, seven links 14 ms, 1.9 % higher; 2 steps, 6.0 ms, 0.45 %
+#: lower, and 27 ms, 0.65 % higher; 3 steps, 6.6 ms, 0.07 % higher, and 40 ms, 0.7 % higher.
+SQP_STEPS = 2
+
 # sqpmethod returns these when its last QP solved: converged, or out of steps.
 _SQP_STEPPED = ("Solve_Succeeded", "Maximum_Iterations_Exceeded")
 
@@ -189,7 +196,7 @@ class MPC(Law):
     command held now), by multiple shooting. F is `substeps` steps of h = rate /
     substeps of the semi-implicit Euler that MuJoCo's Euler integrator takes (IPOPT with
     the exact Hessian, IPOPT with the cost's alone, or a Gauss-Newton SQP of at most
-    `sqp_iterations` steps from each warm start: `MPCGains.solver`), with the damping
+    `sqp_steps` steps from each warm start: `MPCGains.solver`), with the damping
     implicit:
 
         qd' = qd + K h (f + G u),   q' = q + h qd',   K = (I - h df/dqd)^-1,
@@ -226,6 +233,7 @@ class MPC(Law):
         gains: MPCGains | None = None,
         surface: SMCGains | None = None,
         symbolic: str | None = None,
+        sqp_steps: int = 0,
     ):
         """Build the optimal control problem once (about half a second).
 
@@ -243,7 +251,12 @@ class MPC(Law):
                 afsmc_plan's n-joint problems are built over MX: the n-joint network
                 expanded into SX took nlpsol 8.6 s for 200 nodes on two links, in C,
                 where no signal is handled.
+            sqp_steps: with `gains.solver` "sqp", the most SQP steps from each warm start
+                (1: one QP a tick, the real-time iteration); 0: SQP_STEPS.
         """
+        checks.integer(sqp_steps, "sqp_steps", minimum=0)
+        #: The SQP's steps from each warm start (read with solver "sqp" only).
+        self.sqp_steps = sqp_steps or SQP_STEPS
         self.model = model
         self.surface_c = (surface if surface is not None else SMCGains()).c
         self.reference = reference
@@ -388,6 +401,7 @@ class MPC(Law):
         # and the SQP's at its budget of steps. The callback must outlive the solver, which
         # holds no Python reference to it.
         self._stop = interrupts.ipopt_stop(nw, ng, int(P.shape[0]))
+        solves.one_blas_thread()
         if self.solver == "sqp":
             # Each QP by PIQP (a sparse interior point): the QP here is nearly a linear
             # programme (the slacks enter the cost linearly), on which OSQP (ADMM) and
@@ -574,11 +588,11 @@ class MPC(Law):
             # Cold: the state held where it is, no torque, the slacks at the errors.
             args["x0"] = np.r_[np.tile(x0, n + 1), np.zeros(nj * n), np.abs(x0[:nj] - ref).ravel()]
         # The SQP applies its last iterate, as the real-time iteration does: at most
-        # sqp_iterations steps from a warm start, max_iter from a cold one (a cold solve
+        # sqp_steps steps from a warm start, max_iter from a cold one (a cold solve
         # run to convergence failed in its 50 steps 18 times in 500 on two links, and its
         # fallback of zero torque cost 6.6 times the IAE). Only a failed QP fails it.
         stop = self._stop["iteration_callback"]
-        stop.budget = self.gains.sqp_iterations if self.solver == "sqp" and warm else None
+        stop.budget = self.sqp_steps if self.solver == "sqp" and warm else None
         stop.calls, stop.spent = 0, False
         started, started_cpu = time.perf_counter(), time.process_time()
         sol = self._solver(**args)

@@ -21,6 +21,7 @@ treated as missing and solved again.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -137,6 +138,39 @@ def worker_cache(cache: Cache | None) -> Cache | None:
 
 #: BLAS and OpenMP thread counts of each worker: one, as the workers are one per core.
 _ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+#: The file names of casadi's own OpenBLAS, the BLAS under IPOPT's MUMPS, by platform.
+_CASADI_BLAS = ("libcasadi-tp-openblas.so.0", "libcasadi-tp-openblas.0.dylib",
+                "libcasadi-tp-openblas.dll")  # fmt: skip
+
+
+@functools.cache
+def one_blas_thread() -> bool:
+    """Run casadi's bundled OpenBLAS on one thread in this process; whether it could.
+
+    The threads cost more than they give on these problems: MUMPS's dense blocks are small,
+    and each hand-off between threads is a trip through the kernel. On the single hinge's
+    limit over 10 s (2 cores) a solve took 1.8 to 2.3 CPU-s on OpenBLAS's two threads, 0.8 of
+    them kernel time, and 1.2 to 1.5 on one, at the same optimum to the last bit. A pool's
+    workers start with OPENBLAS_NUM_THREADS=1 (`_ONE_THREAD`); this does the same in the
+    command's own process, where that variable, read when the library loads, comes too late.
+    Called before every solver is built (`bound_n.Transcription`, `mpc.MPC`). A casadi
+    without its own OpenBLAS is left as it is.
+    """
+    import ctypes
+
+    import casadi
+
+    folder = Path(casadi.__file__).parent
+    for name in _CASADI_BLAS:
+        try:
+            lib = ctypes.CDLL(str(folder / name))
+            lib.openblas_set_num_threads(1)
+        except (OSError, AttributeError):
+            continue
+        return True
+    return False
 
 
 #: Whether this process is one of a pool's workers (`_worker_start` says so).
