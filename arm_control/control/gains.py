@@ -20,8 +20,8 @@ INFERENCES = ("product", "mamdani")
 #: curvature dropped: cheaper iterations, but 2 of 25 solves failed on seven links and 19 of
 #: 500 on two); "sqp", a Gauss-Newton SQP (casadi's sqpmethod, each QP by PIQP's interior
 #: point) that takes at most `optimal.mpc.SQP_STEPS` steps from each warm start, the
-#: real-time iteration scheme: 6.7 against 22 ms of CPU per solve on two links at 0.5 % lower
-#: IAE, 31 against 198 on seven at 3.6 % higher (docs/method.md, "The MPC").
+#: real-time iteration scheme: 5.4 against 23.8 ms of CPU per solve on two links at 0.45 %
+#: lower IAE, 27 against 134 on seven at 0.65 % higher (docs/method.md, "The MPC").
 MPC_SOLVERS = ("ipopt", "gauss_newton", "sqp")
 
 #: How the algebraic loop v = w - phi_hat(v) is resolved: see `resolve_phi`.

@@ -212,7 +212,7 @@ class MPC(Law):
         solve_times: s, the wall time of every solve since reset.
         solve_cpu_times: s, the process's CPU time of every solve since reset (on a shared
             machine the wall time also counts waiting for a core).
-        iterations: IPOPT's iterations of every solve since reset.
+        iterations: the solver's iterations (the SQP's steps) of every solve since reset.
         failures: solves the solver did not finish (an SQP stopped at its budget of steps
             is finished), since reset.
     """

@@ -151,8 +151,9 @@ def one_blas_thread() -> bool:
 
     The threads cost more than they give on these problems: MUMPS's dense blocks are small,
     and each hand-off between threads is a trip through the kernel. On the single hinge's
-    limit over 10 s (2 cores) a solve took 1.8 to 2.3 CPU-s on OpenBLAS's two threads, 0.8 of
-    them kernel time, and 1.2 to 1.5 on one, at the same optimum to the last bit. A pool's
+    limit over 10 s (2 cores, idle) a solve took 2.2 to 2.9 CPU-s on OpenBLAS's two threads,
+    about 0.8 of them kernel time, and 1.0 to 1.3 on one, at the same optimum to the last
+    bit (docs/limit.md, "Solver speed"). A pool's
     workers start with OPENBLAS_NUM_THREADS=1 (`_ONE_THREAD`); this does the same in the
     command's own process, where that variable, read when the library loads, comes too late.
     Called before every solver is built (`bound_n.Transcription`, `mpc.MPC`). A casadi
