@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from arm_control import files
 from arm_control.errors import ArmControlError
 from arm_control.identification import excitation, fit
 from arm_control.identification.network import Architecture
@@ -107,10 +108,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {k}: " + " ".join(f"{x:.3f}" for x in f[k]))
     if args.json:
         try:
-            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
-        except OSError as exc:
-            print(f"gradient_fit: error: --json {args.json}: {exc.strerror} (the figures are "
-                  "above)", file=sys.stderr)  # fmt: skip
+            files.write_text(args.json, json.dumps(out, indent=2) + "\n")
+        except ArmControlError as exc:
+            print(f"gradient_fit: error: --json: {exc} (the figures are above)", file=sys.stderr)
             return 1
     return 0
 
