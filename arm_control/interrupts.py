@@ -236,7 +236,9 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
         IPOPT then returns "User_Requested_Stop"; call the solver inside `held()`, so the
         interrupt is raised once it returned. The callback also stops IPOPT once it has
         made `budget` iterations (an attribute, None for no budget; set it and reset
-        `calls` before each solve); it then sets `spent` to True.
+        `calls` before each solve: `arm(budget)`); it then sets `spent` to True, and
+        `stopped_at_budget()` tells it from a signal. casadi's sqpmethod calls it back as
+        IPOPT does (the MPC's SQP, `optimal.mpc`).
     """
     import casadi as ca
 
@@ -262,6 +264,14 @@ def ipopt_stop(nx: int, ng: int, np_: int = 0) -> dict[str, Any]:
         def get_sparsity_in(self, i: int) -> Any:
             n = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
             return ca.Sparsity.dense(n.get(str(ca.nlpsol_out(i)), 0), 1)
+
+        def arm(self, budget: int | None) -> None:
+            """Before a solve: stop after `budget` iterations (None: never), none made yet."""
+            self.budget, self.calls, self.spent = budget, 0, False
+
+        def stopped_at_budget(self) -> bool:
+            """After a solve: whether the budget, not a signal, stopped it."""
+            return self.spent and not pending()
 
         def eval(self, arg: Any) -> list[int]:
             # IPOPT calls back at iteration 0 too: after k + 1 calls it has made k.

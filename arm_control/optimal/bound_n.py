@@ -729,13 +729,13 @@ class Transcription:
         g0 = np.zeros(n * c * (nx + ne))
         solver = self.solver  # built here on first use: not part of the solve's time
         stop = self._stop["iteration_callback"]
-        stop.budget, stop.calls, stop.spent = budget, 0, False
+        stop.arm(budget)
         t0 = time.perf_counter()
         try:
             sol = solver(x0=w0, p=ca.vec(p), lbx=lbw, ubx=ubw, lbg=g0, ubg=g0)
             stats = solver.stats()
             status = str(stats.get("return_status", "unknown"))
-            if stop.spent and status == "User_Requested_Stop" and not interrupts.pending():
+            if status == "User_Requested_Stop" and stop.stopped_at_budget():
                 status = BUDGET_STATUS
             ok, w = bool(stats.get("success", False)), np.asarray(sol["x"]).reshape(-1)
             if "return_status" not in stats:  # fatrop: 0 is success

@@ -592,15 +592,14 @@ class MPC(Law):
         # run to convergence failed in its 50 steps 18 times in 500 on two links, and its
         # fallback of zero torque cost 6.6 times the IAE). Only a failed QP fails it.
         stop = self._stop["iteration_callback"]
-        stop.budget = self.sqp_steps if self.solver == "sqp" and warm else None
-        stop.calls, stop.spent = 0, False
+        stop.arm(self.sqp_steps if self.solver == "sqp" and warm else None)
         started, started_cpu = time.perf_counter(), time.process_time()
         sol = self._solver(**args)
         stats = self._solver.stats()
         steps = int(stats["iter_count"])
         status = stats["return_status"]
         if self.solver == "sqp":
-            solved = status in _SQP_STEPPED or (stop.spent and not interrupts.pending())
+            solved = status in _SQP_STEPPED or stop.stopped_at_budget()
         else:
             solved = status in _SOLVED
         self.solve_times.append(time.perf_counter() - started)

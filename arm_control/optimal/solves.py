@@ -153,9 +153,9 @@ def one_blas_thread() -> bool:
     and each hand-off between threads is a trip through the kernel. On the single hinge's
     limit over 10 s (2 cores, idle) a solve took 2.2 to 2.9 CPU-s on OpenBLAS's two threads,
     about 0.8 of them kernel time, and 1.0 to 1.3 on one, at the same optimum to the last
-    bit (docs/limit.md, "Solver speed"). A pool's
-    workers start with OPENBLAS_NUM_THREADS=1 (`_ONE_THREAD`); this does the same in the
-    command's own process, where that variable, read when the library loads, comes too late.
+    bit (docs/limit.md, "Solver speed"). A pool's workers start with OPENBLAS_NUM_THREADS=1
+    (`_ONE_THREAD`); this does the same in the command's own process, where that variable,
+    read when the library loads, comes too late.
     Called before every solver is built (`bound_n.Transcription`, `mpc.MPC`). A casadi
     without its own OpenBLAS is left as it is.
     """
