@@ -19,8 +19,11 @@ Each optimum's torques are replayed by `mj_step` and its IAE compared with the
 optimum's. The peak torque the reference itself demands (inverse dynamics along r,
 armature and damping included) is printed per joint beside umax (over the reference's
 first 6 pi s). The machine is shared: the 1-minute load average is printed.
+--compile never,always solves each problem interpreted and with its derivatives compiled
+(`optimal.compiled`), the compiler's CPU time beside; --derivatives segments,casadi with
+each segment's own derivatives and with casadi's (`bound_n.DERIVATIVES`).
 
-    .venv/bin/python scripts/bench_bound_n.py [--full] [--quick] [--json FILE]
+    .venv/bin/python scripts/bench_bound_n.py [--full] [--quick] [--compile A,B] [--json FILE]
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ import casadi as ca
 import mujoco
 import numpy as np
 
+from arm_control.errors import ModelError
 from arm_control.files import write_text
 from arm_control.optimal import bound_n as bn
+from arm_control.optimal import compiled
 from arm_control.plant import rigid_body as rb
 from arm_control.resources import MODELS_DIR
 
@@ -98,7 +103,10 @@ def _derivatives(ref: bn.JointSines) -> Any:
 
 
 def run(case: Case, horizon: float, nodes: int, expand: bool = False,
-        start: str = "reference", solver: str = "ipopt") -> dict:  # fmt: skip
+        start: str = "reference", solver: str = "ipopt", compile: str = "never",
+        derivatives: str = "auto") -> dict:  # fmt: skip
+    os.environ[compiled.MODE_ENV] = compile
+    bn.DERIVATIVES = derivatives
     model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / case.file))
     guess = {}
     if start == "reference":  # what `bound_n.of_arms` starts from
@@ -106,23 +114,37 @@ def run(case: Case, horizon: float, nodes: int, expand: bool = False,
         u, x = bn.reference_start(model, _derivatives(case.reference), None, intervals,
                                   CONTROL_DT, nodes)  # fmt: skip
         guess = {"u_guess": u, "x_guess": x}
-    cpu = time.process_time()
+    cpu, children = time.process_time(), _children_cpu()
     res = bn.solve(model, case.reference, horizon=horizon, control_dt=CONTROL_DT, q0=case.q0,
                    nodes_per_interval=nodes, expand=expand, solver=solver, **guess)  # fmt: skip
-    cpu = time.process_time() - cpu
-    replayed = bn.replay(model, case.reference, res.u, control_dt=CONTROL_DT, q0=case.q0)
+    cpu, compile_cpu = time.process_time() - cpu, _children_cpu() - children
+    try:
+        replayed: float | None = float(
+            bn.replay(model, case.reference, res.u, control_dt=CONTROL_DT, q0=case.q0).sum()
+        )
+        replay_error = None
+    except ModelError as exc:  # e.g. the optimum drives a joint into its range
+        replayed, replay_error = None, str(exc)
     return {
         "model": case.file, "n": len(case.q0), "horizon_s": horizon, "nodes_per_interval": nodes,
-        "expand": expand, "start": start, "solver": solver,
+        "expand": expand, "start": start, "solver": solver, "compile": compile,
+        "derivatives": bn.derivatives_of(len(case.q0)),
+        "compiled": res.compiled, "compile_cpu_s": compile_cpu,
         "variables": res.sizes["variables"], "constraints": res.sizes["constraints"],
         "status": res.status, "iterations": res.iterations, "build_s": res.build_s,
         "solve_s": res.solve_s, "cpu_s": cpu, "iae": res.iae,
         "iae_per_joint": res.iae_per_joint.tolist(),
-        "objective": res.objective, "replay_iae": float(replayed.sum()),
-        "replay_rel_error": abs(float(replayed.sum()) - res.iae) / res.iae,
+        "objective": res.objective, "replay_iae": replayed, "replay_failed": replay_error,
+        "replay_rel_error": None if replayed is None else abs(replayed - res.iae) / res.iae,
         "saturated_fraction": float(np.mean(np.isclose(np.abs(res.u),
                                                        rb.hinge_tree(model).tau_max))),
     }  # fmt: skip
+
+
+def _children_cpu() -> float:
+    """CPU-s of this process's ended children (the compiling worker and its compiler)."""
+    t = os.times()
+    return t.children_user + t.children_system
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,6 +164,20 @@ def main(argv: list[str] | None = None) -> int:
         help="the NLP solvers to run side by side on each problem: ipopt, fatrop",
     )
     parser.add_argument(
+        "--compile",
+        default="never",
+        metavar="A,B",
+        help="the limit's derivatives compiled or not, side by side on each problem: never, "
+        "always, auto ($ARM_CONTROL_COMPILE; default never, the interpreted solve)",
+    )
+    parser.add_argument(
+        "--derivatives",
+        default="auto",
+        metavar="A,B",
+        help="how IPOPT's derivatives are formed, side by side on each problem: segments, "
+        "casadi, auto (bound_n.DERIVATIVES; default auto)",
+    )
+    parser.add_argument(
         "--horizons",
         default=None,
         metavar="N:S,...",
@@ -150,6 +186,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     solvers = tuple(args.solvers.split(","))
+    modes = tuple(args.compile.split(","))
+    forms = tuple(args.derivatives.split(","))
+    if not set(forms) <= {"segments", "casadi", "auto"}:
+        parser.error(f"--derivatives takes segments, casadi and auto, got {args.derivatives!r}")
+    if not set(modes) <= {"never", "always", "auto"}:
+        parser.error(f"--compile takes never, always and auto, got {args.compile!r}")
     chosen = None
     if args.horizons:
         chosen = {int(k): float(v) for k, v in (x.split(":") for x in args.horizons.split(","))}
@@ -169,19 +211,24 @@ def main(argv: list[str] | None = None) -> int:
         )
         layouts = (1, 10) if args.full else (case.nodes,)
         starts = ("reference", "rollout") if args.start == "both" else (args.start,)
-        runs = [(h, c, False, st, so) for h in case.horizons for c in layouts for st in starts
-                for so in solvers]  # fmt: skip
+        runs = [(h, c, False, st, so, m, d) for h in case.horizons for c in layouts
+                for st in starts for so in solvers for d in forms for m in modes]  # fmt: skip
         if args.full:
-            runs += [(h, case.nodes, True, starts[0], solvers[0]) for h in case.horizons[:2]]
-        for horizon, nodes, expand, start, solver in runs:
-            r = run(case, horizon, nodes, expand, start, solver)
+            runs += [(h, case.nodes, True, starts[0], solvers[0], "never", forms[0])
+                     for h in case.horizons[:2]]  # fmt: skip
+        for horizon, nodes, expand, start, solver, mode, form in runs:
+            r = run(case, horizon, nodes, expand, start, solver, mode, form)
             rows.append(r)
+            replay = (f"replay rel. error {r['replay_rel_error']:.1e}" if r["replay_failed"] is None
+                      else f"replay: {r['replay_failed']}")  # fmt: skip
             print(
                 f"  {solver}: horizon {horizon:>5} s, nodes/interval {nodes:>2}, from the {start}"
-                f"{', expanded' if expand else ''}: {r['status']}, "
-                f"{r['iterations']} it, build {r['build_s']:.2f} s, "
-                f"solve {r['solve_s']:.2f} s (CPU {r['cpu_s']:.2f} s), IAE {r['iae']:.6g}, "
-                f"replay rel. error {r['replay_rel_error']:.1e}",
+                f"{', expanded' if expand else ''}, derivatives {r['derivatives']}"
+                f"{', compiled' if r['compiled'] else ''}: {r['status']}, "
+                f"{r['iterations']} it, build {r['build_s']:.2f} s "
+                f"(compiling {r['compile_cpu_s']:.1f} CPU-s), "
+                f"solve {r['solve_s']:.2f} s (CPU {r['cpu_s']:.2f} s), IAE {r['iae']:.17g}, "
+                f"{replay}",
                 flush=True,
             )
     load = os.getloadavg()[0]

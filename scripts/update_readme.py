@@ -70,6 +70,10 @@ ITERATIONS_RESULTS = ROOT / "docs" / "results" / "bench_bound_n.json"
 #: scripts/bench_dynamics.py --json docs/results/bench_dynamics.json.
 DYNAMICS = ("<!-- dynamics:begin -->", "<!-- dynamics:end -->")
 DYNAMICS_RESULTS = ROOT / "docs" / "results" / "bench_dynamics.json"
+#: docs/limit.md's table of the limit compiled and interpreted, from scripts/bench_bound_n.py
+#: --compile always,never --json docs/results/bench_bound_compiled.json.
+COMPILED = ("<!-- compiled:begin -->", "<!-- compiled:end -->")
+COMPILED_RESULTS = ROOT / "docs" / "results" / "bench_bound_compiled.json"
 #: The settings of the README's comparison.
 EPISODES, NO_DE_SEEDS = 100, 20
 #: The scenarios without a disturbance, where the plan aims at a sum-ratio <= 1.2.
@@ -306,6 +310,62 @@ def render_iterations(bench: dict) -> str:
     ])  # fmt: skip
 
 
+def render_compiled(bench: dict) -> str:
+    """Each problem's limit solved with each form of its derivatives (each segment's own, or
+    casadi's through the map), interpreted and compiled: the CPU of the solving process and
+    of the compiling, and whether two solves of one form are the same bits."""
+    rows = [r for r in bench.get("rows", []) if r.get("compile") in ("always", "never")]
+    if not rows:
+        return "(no rows in docs/results/bench_bound_compiled.json)"
+    lines = [
+        "| model | n | horizon (s) | derivatives | evaluated | iterations | CPU-s of the "
+        "solving process (build + solve) | CPU-s compiling | CPU-s in all | IAE (rad s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    by_problem: dict[tuple[str, float], dict[tuple[str, bool], dict]] = {}
+
+    def total(r: dict) -> float:
+        return float(r["cpu_s"] + r["compile_cpu_s"])
+
+    for r in sorted(rows, key=lambda r: (r["n"], r["horizon_s"], r.get("derivatives", "casadi"),
+                                         r["compiled"])):  # fmt: skip
+        form = r.get("derivatives", "casadi")
+        by_problem.setdefault((r["model"], r["horizon_s"]), {})[form, bool(r["compiled"])] = r
+        lines.append(
+            f"| {r['model']} | {r['n']} | {r['horizon_s']:g} | {form} "
+            f"| {'compiled' if r['compiled'] else 'interpreted'} | {r['iterations']} "
+            f"| {r['cpu_s']:.1f} | {r['compile_cpu_s']:.1f} | {total(r):.1f} | {r['iae']!r} |"
+        )
+    notes = []
+    for (model, horizon), runs in by_problem.items():
+        base = runs.get(("casadi", False))
+        if base is None:
+            continue
+        parts = []
+        for (form, is_compiled), r in sorted(runs.items()):
+            if (form, is_compiled) == ("casadi", False):
+                continue
+            twin = runs.get((form, not is_compiled))
+            bits = ""
+            if is_compiled and twin is not None:
+                bits = (
+                    ", the same bits as interpreted"
+                    if r["iae"] == twin["iae"]
+                    else (f", IAE {r['iae'] / twin['iae'] - 1:+.1e} from interpreted")
+                )
+            parts.append(
+                f"{form} {'compiled' if is_compiled else 'interpreted'} "
+                f"{total(r) / base['cpu_s']:.2f} times the CPU (with the compiling){bits}"
+            )
+        notes.append(f"{model} over {horizon:g} s, against casadi's interpreted: "
+                     + "; ".join(parts))  # fmt: skip
+    return "\n".join([
+        f"From `docs/results/bench_bound_compiled.json` ({len(rows)} solves, load "
+        f"{bench.get('load_1min_at_end', float('nan')):.1f} at the end):",
+        "", *lines, "", ". ".join(notes) + ".",
+    ])  # fmt: skip
+
+
 #: The names of the dynamics' forms in the tables (`rigid_body.ALGORITHMS`).
 FORMS = {"crba": "CRBA", "aba": "ABA", "aba_local": "ABA local"}
 
@@ -516,7 +576,8 @@ def main() -> int:
         got = json.loads(results.read_text()) if results.is_file() else {}
         splice_into(markers, render_arm(got, name))
     for markers, path, renderer in ((ITERATIONS, ITERATIONS_RESULTS, render_iterations),
-                                    (DYNAMICS, DYNAMICS_RESULTS, render_dynamics)):  # fmt: skip
+                                    (DYNAMICS, DYNAMICS_RESULTS, render_dynamics),
+                                    (COMPILED, COMPILED_RESULTS, render_compiled)):  # fmt: skip
         splice_into(markers, renderer(json.loads(path.read_text()) if path.is_file() else {}))
     print(f"updated the README and docs/ from {RESULTS.parent}")
     return 0

@@ -29,8 +29,9 @@ UPD = _update_readme()
     [
         (UPD.ITERATIONS, UPD.ITERATIONS_RESULTS, UPD.render_iterations),
         (UPD.DYNAMICS, UPD.DYNAMICS_RESULTS, UPD.render_dynamics),
+        (UPD.COMPILED, UPD.COMPILED_RESULTS, UPD.render_compiled),
     ],
-    ids=["iterations", "dynamics"],
+    ids=["iterations", "dynamics", "compiled"],
 )
 def test_the_limit_page_blocks_are_the_rendering_of_their_json(markers, path, render):
     page = UPD.holder(markers)
@@ -116,3 +117,22 @@ def test_the_committed_dynamics_bench_is_what_the_code_gives_and_keeps_its_optim
     for rows in problems.values():
         iae = [r["iae"] for r in rows]
         assert max(iae) - min(iae) <= 1e-6 * min(iae)
+
+
+def _compiled_row(compiled, cpu, compile_cpu, iae, derivatives="segments"):
+    return {"model": "two_link.xml", "n": 2, "horizon_s": 10.0, "compile": "always" if compiled
+            else "never", "compiled": compiled, "iterations": 44, "cpu_s": cpu,
+            "compile_cpu_s": compile_cpu, "iae": iae, "derivatives": derivatives}  # fmt: skip
+
+
+def test_the_compiled_table_adds_the_compilers_cpu_and_says_whether_the_bits_agree():
+    rows = [_compiled_row(True, 2.0, 4.0, 0.3), _compiled_row(False, 6.0, 0.0, 0.3),
+            _compiled_row(False, 8.0, 0.0, 0.3 * (1 + 1e-12), "casadi"),
+            _compiled_row(True, 4.0, 6.0, 0.3 * (1 + 3e-12), "casadi")]  # fmt: skip
+    text = UPD.render_compiled({"rows": rows})
+    assert "| segments | compiled | 44 | 2.0 | 4.0 | 6.0 | 0.3 |" in text
+    assert "| casadi | interpreted | 44 | 8.0 | 0.0 | 8.0 |" in text
+    assert "segments compiled 0.75 times the CPU (with the compiling), the same bits" in text
+    assert "segments interpreted 0.75 times the CPU" in text
+    assert "casadi compiled 1.25 times the CPU (with the compiling), IAE +2.0e-12" in text
+    assert "no rows" in UPD.render_compiled({})

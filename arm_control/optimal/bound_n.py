@@ -28,7 +28,9 @@ after); the command line solves in a worker that a signal kills at once (`solves
 from __future__ import annotations
 
 import math
+import os
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -40,7 +42,7 @@ import numpy.typing as npt
 
 from arm_control import checks, interrupts, sizes
 from arm_control.errors import ModelError, OptionError
-from arm_control.optimal import solves
+from arm_control.optimal import compiled, solves
 from arm_control.plant import rigid_body as rb
 
 #: MuJoCo's warnings of a bad state, which it resets (as `closed_loop.engines.BAD_WARNINGS`).
@@ -126,6 +128,7 @@ class BoundN:
         build_s: wall time of building the NLP, s.
         sizes: the NLP's variables and constraints, the grid's intervals and steps.
         starts: every start's outcome (`start_records`), the best first.
+        compiled: whether IPOPT's derivatives were compiled (`COMPILE`).
     """
 
     iae: float
@@ -141,6 +144,7 @@ class BoundN:
     build_s: float
     sizes: dict[str, int] = field(default_factory=dict)
     starts: tuple[dict[str, Any], ...] = ()
+    compiled: bool = False
 
 
 #: IPOPT's options of every limit. The adaptive barrier update: on the single hinge 20 to
@@ -448,6 +452,75 @@ def _steps_per_interval(tree: rb.HingeTree, control_dt: float) -> int:
 #: the limit's cache keys.
 DYNAMICS = "auto"
 
+#: Whether the limit's derivatives are compiled to machine code (`optimal.compiled`):
+#: "auto" where the NLP is large enough for the compiling to pay (COMPILE_FROM) and a C
+#: compiler is found, "always" where one is found, "never". $ARM_CONTROL_COMPILE, where it
+#: is set, overrides it (in every process: a pool's workers read it too). The compiled
+#: solve gives the same bits as the interpreted one, so it is not part of the cache keys.
+COMPILE = "auto"
+
+#: "auto" compiles from this many instructions of casadi's virtual machine per evaluation of
+#: the NLP (shooting segments x the instructions of one segment's function). Measured
+#: (docs/limit.md): compiling the seven-link segment's derivatives takes about 35 s and
+#: saves about 1.3 ms of every segment's Hessian and Jacobian at each of some 35 IPOPT
+#: iterations, so it pays from about 1,000 segments (1 s); the seven-link segment is 2,100
+#: instructions. On two links over 10 s (1,000 segments of 1,300) it saves 2.3 CPU-s for
+#: about 6 s of compiling, so it does not.
+COMPILE_FROM = 3_000_000
+
+#: How IPOPT's first and second derivatives are formed: "segments", each shooting
+#: segment's constraint Jacobian and Lagrangian Hessian derived in SX once
+#: (`segment_derivatives`) and placed into the NLP's sparse matrices by index
+#: (`Transcription.segment_derivative_functions`); "casadi", casadi's own automatic
+#: differentiation through the map of segments; "auto", segments from three hinges on.
+#: Measured (docs/limit.md, "The segments' own derivatives"): on seven links, whose
+#: segments are one physics step, the solve over 0.2 s takes 3.6 CPU-s against 11.8 at
+#: the same iterations (the Hessian 1.9 against 7.1, the Jacobian 0.8 against 3.5:
+#: casadi's reverse-then-forward passes over the map cost several times the SX Hessian's
+#: own instructions); on two links over 10 s (segments of ten steps) 7.9 against 7.7, and
+#: on one hinge as much, so those keep casadi's, and their limits the same bits. The
+#: optimum moves by rounding only (4e-12 relative on two links), so the form is part of
+#: the cache keys.
+DERIVATIVES = "auto"
+
+
+def derivatives_of(n: int) -> str:
+    """The form of the limit's derivatives on n hinges (`DERIVATIVES`)."""
+    if DERIVATIVES not in ("auto", "segments", "casadi"):
+        raise OptionError(f"bound_n.DERIVATIVES must be auto, segments or casadi, "
+                          f"got {DERIVATIVES!r}")  # fmt: skip
+    if DERIVATIVES != "auto":
+        return DERIVATIVES
+    return "segments" if n >= 3 else "casadi"
+
+
+def segment_derivatives(segment: ca.Function) -> tuple[ca.Function, ca.Function]:
+    """One segment's derivatives as SX Functions of its own inputs, z = (x, u):
+
+    - (x, u, p) -> vec of d(x_next, e)/dz, dense ((nx + ne) x (nx + nu));
+    - (x, u, p, l_x, l_e) -> vec of the Hessian over z of -l_x . x_next + l_e . e, dense:
+      the segment's share of the Lagrangian of the constraints x_next' - x_next = 0 and
+      e - a + b = 0 (the rest is linear, the objective too).
+    """
+    x, u, p = segment.sx_in()
+    x_next, e = segment.call([x, u, p])
+    z = ca.vertcat(x, u)
+    jac = ca.densify(ca.jacobian(ca.vertcat(x_next, e), z))
+    lx, le = ca.SX.sym("l_x", x_next.numel()), ca.SX.sym("l_e", e.numel())
+    hess = ca.densify(ca.hessian(-ca.dot(lx, x_next) + ca.dot(le, e), z)[0])
+    return (ca.Function(f"{segment.name()}_jac", [x, u, p], [ca.vec(jac)]),
+            ca.Function(f"{segment.name()}_hess", [x, u, p, lx, le], [ca.vec(hess)]))  # fmt: skip
+
+
+def _sparse(rows: np.ndarray, cols: np.ndarray, values: Any, shape: tuple[int, int]) -> Any:
+    """The MX matrix of these entries (no two at one place), casadi's column-major order."""
+    order = np.lexsort((rows, cols))
+    sp = ca.Sparsity.triplet(shape[0], shape[1], rows[order].tolist(), cols[order].tolist())
+    if sp.nnz() != len(rows):
+        raise AssertionError("two entries at one place")  # a defect of the index arithmetic
+    return ca.MX(sp, values[order.tolist()])
+
+
 #: The forms "auto" chooses between.
 AUTO_FORMS = ("crba", "aba_local")
 
@@ -583,10 +656,18 @@ class Transcription:
         weight: s, the time each measured error stands for (the IAE is weight sum |e|).
         options: IPOPT's options (without the "ipopt." prefix).
         expand: expand the NLP into one SX graph (casadi's `expand`).
+        solver: "ipopt" or "fatrop".
+        compile: IPOPT evaluates the Hessian, the constraint Jacobian and the gradient
+            compiled to machine code (`optimal.compiled`; ignored without a C compiler or
+            with `expand`): the same bits, faster on a large NLP, after a compile of
+            seconds to a minute when the solver is built.
+        derivatives: "segments" or "casadi" (`DERIVATIVES`; casadi's with `expand` or
+            fatrop).
     """
 
     def __init__(self, shooting: Shooting, n_u: int, intervals: int, nodes: int, weight: float,
-                 options: dict[str, Any], expand: bool, solver: str = "ipopt"):  # fmt: skip
+                 options: dict[str, Any], expand: bool, solver: str = "ipopt",
+                 compile: bool = False, derivatives: str = "casadi"):  # fmt: skip
         f = shooting.first
         self.shooting, self.n_u, self.intervals, self.nodes = shooting, n_u, intervals, nodes
         self.weight = weight
@@ -612,6 +693,12 @@ class Transcription:
         self._stop = interrupts.ipopt_stop(int(w.numel()), int(g.numel()), int(p.numel()))
         self._nlp = {"x": w, "p": p, "f": objective, "g": g}
         self._options, self._expand, self._solver_name = options, bool(expand), solver
+        self._compile = bool(compile) and not expand and solver == "ipopt"
+        if derivatives not in ("segments", "casadi"):
+            raise OptionError(f"derivatives must be segments or casadi, got {derivatives!r}")
+        self.derivatives = "casadi" if expand or solver != "ipopt" else derivatives
+        #: whether the solver's derivatives were compiled, once it is built.
+        self.compiled = False
         self._solver: Any = None
         #: s, the wall time of building the solver (its derivatives), once it is built.
         self.build_s = 0.0
@@ -637,9 +724,97 @@ class Transcription:
                     "equality": [True] * ng})  # fmt: skip
             else:
                 opts = {"ipopt": self._options, **common, **self._stop}
+                cc = compiled.compiler() if self._compile else None
+                if cc is not None:
+                    try:
+                        opts |= compiled.derivatives(
+                            _compiled_derivatives, self.shooting, self.n_u, self.intervals,
+                            self.nodes, self.weight, self.derivatives, cc,
+                        )  # fmt: skip
+                        self.compiled = True
+                    except RuntimeError as exc:  # the compiler failed: interpreted instead
+                        warnings.warn(f"the limit's derivatives were not compiled ({_last(exc)}); "
+                                      "solving them interpreted", stacklevel=2)  # fmt: skip
+                if not self.compiled and self.derivatives == "segments":
+                    opts |= self.segment_derivative_functions()
                 self._solver = ca.nlpsol("limit", "ipopt", nlp, opts)
             self.build_s = time.perf_counter() - t0
         return self._solver
+
+    def segment_derivative_functions(
+        self, jit: Callable[[ca.Function], ca.Function] | None = None
+    ) -> dict[str, ca.Function]:
+        """nlpsol's `jac_g` and `hess_lag` from each segment's own derivatives
+        (`segment_derivatives`, each passed through `jit` where given), mapped over the
+        segments and placed by index: segment s of interval j, node k, has x_s at
+        w[j rows + k nx ...], u_j at w[j rows + c nx ...], its slacks after, and its
+        constraints at g[s (nx + ne) ...]. The u-u blocks of an interval's c segments are
+        summed."""
+        c, nx, ne, nu, n_int = self.nodes, self.nx, self.ne, self.n_u, self.intervals
+        segs, rows, nz = self.segments, self.rows, self.nx + self.n_u
+        w, p, g = self._nlp["x"], self._nlp["p"], self._nlp["g"]
+        n_w, n_g = int(w.numel()), int(g.numel())
+        block = ca.reshape(w[: rows * n_int], rows, n_int)
+        xs = ca.reshape(block[: c * nx, :], nx, segs)
+        us = block[c * nx : c * nx + nu, :]
+        held = us if c == 1 else ca.kron(us, ca.DM.ones(1, c))
+        ps = ca.reshape(p, self.np, segs)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        lam = ca.reshape(lam_g, nx + ne, segs)
+        jacs, hessians = [], []
+        for f, lo, hi in self.shooting._parts():
+            jac_f, hess_f = segment_derivatives(f)
+            if jit is not None:
+                jac_f, hess_f = jit(jac_f), jit(hess_f)
+            cols = (xs[:, lo:hi], held[:, lo:hi], ps[:, lo:hi])
+            jacs.append(jac_f.map(hi - lo, "serial")(*cols))
+            hessians.append(hess_f.map(hi - lo, "serial")(*cols, lam[:nx, lo:hi], lam[nx:, lo:hi]))
+        s = np.arange(segs)
+        j, k = s // c, s % c
+        x_at = j[:, None] * rows + k[:, None] * nx + np.arange(nx)  # (segs, nx)
+        z_at = np.hstack([x_at, j[:, None] * rows + c * nx + np.arange(nu)])  # (segs, nz)
+        next_at = np.where(k < c - 1, j * rows + (k + 1) * nx, (j + 1) * rows)  # x_{s+1}
+        a_at = j[:, None] * rows + c * nx + nu + k[:, None] * ne + np.arange(ne)
+        g_at = s * (nx + ne)
+        # The Jacobian: rows x_next' - F (-dF/dz, and +1 at x_{s+1}), rows e - a + b (de/dz,
+        # -1 at a_s, +1 at b_s). The segment's dense block, entry (r, q) at vec index
+        # q (nx + ne) + r, taken row by row.
+        r, q = np.meshgrid(np.arange(nx + ne), np.arange(nz), indexing="ij")
+        sign = ca.DM(np.where(r < nx, -1.0, 1.0).reshape(-1))
+        dense = ca.horzcat(*jacs)[(q * (nx + ne) + r).reshape(-1).tolist(), :]
+        ones_x, ones_e = ca.DM.ones(segs * nx), ca.DM.ones(segs * ne)
+        jac = _sparse(
+            np.concatenate([(g_at[:, None] + r.reshape(-1)).reshape(-1),
+                            (g_at[:, None] + np.arange(nx)).reshape(-1),
+                            (g_at[:, None] + nx + np.arange(ne)).reshape(-1),
+                            (g_at[:, None] + nx + np.arange(ne)).reshape(-1)]),
+            np.concatenate([z_at[:, q.reshape(-1)].reshape(-1),
+                            (next_at[:, None] + np.arange(nx)).reshape(-1),
+                            a_at.reshape(-1), (a_at + c * ne).reshape(-1)]),
+            ca.vertcat(ca.vec(dense * ca.repmat(sign, 1, segs)), ones_x, -ones_e, ones_e),
+            (n_g, n_w),
+        )  # fmt: skip
+        # The Hessian's upper triangle: the segment's dense block over z_at (increasing in
+        # w), entry (hr, hq) at vec index hq nz + hr, hr <= hq.
+        hq, hr = np.meshgrid(np.arange(nz), np.arange(nz), indexing="ij")
+        upper = (hr <= hq).reshape(-1)
+        h_rows = z_at[:, hr.reshape(-1)[upper]].reshape(-1)
+        h_cols = z_at[:, hq.reshape(-1)[upper]].reshape(-1)
+        values = ca.vec(ca.horzcat(*hessians)[(hq * nz + hr).reshape(-1)[upper].tolist(), :])
+        place = h_rows.astype(np.int64) * n_w + h_cols
+        unique, where = np.unique(place, return_inverse=True)
+        if len(unique) < len(place):  # the c segments of an interval share its u
+            summed = ca.Sparsity.triplet(len(unique), len(place), where.tolist(),
+                                         list(range(len(place))))  # fmt: skip
+            values = ca.mtimes(ca.DM(summed, 1.0), values)
+        else:
+            values = values[np.argsort(where).tolist()]
+        hess = _sparse(unique // n_w, unique % n_w, values, (n_w, n_w))
+        return {
+            "jac_g": ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hess],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }  # fmt: skip
 
     def held(self, u: np.ndarray) -> np.ndarray:
         """(n_u, segments): each interval's torque on each of its segments."""
@@ -756,6 +931,48 @@ class Transcription:
             objective=objective, status=status, success=ok, iterations=iterations,
             solve_s=solve_s,
         )  # fmt: skip
+
+
+def compiles(segments: int, segment: ca.Function) -> bool:
+    """Whether a limit of `segments` shooting segments of this function is compiled: by
+    $ARM_CONTROL_COMPILE where it is set, else by `COMPILE` (with `COMPILE_FROM`), a C
+    compiler permitting."""
+    mode, named = os.environ.get(compiled.MODE_ENV) or COMPILE, os.environ.get(compiled.MODE_ENV)
+    if mode not in ("auto", "always", "never"):
+        what = f"${compiled.MODE_ENV}" if named else "bound_n.COMPILE"
+        raise OptionError(f"{what} must be auto, always or never, got {mode!r}")
+    work = segments * segment.n_instructions()
+    return mode == "always" or (mode == "auto" and work >= COMPILE_FROM)
+
+
+def _last(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[-1] if lines else type(exc).__name__
+
+
+#: The NLP functions of casadi's own derivatives that the solver evaluates, and the nlpsol
+#: options that take them.
+_NLP_DERIVATIVES = {"nlp_hess_l": "hess_lag", "nlp_jac_g": "jac_g", "nlp_grad_f": "grad_f"}
+
+
+def _compiled_derivatives(shooting: Shooting, n_u: int, intervals: int, nodes: int,
+                          weight: float, derivatives: str, cc: str) -> dict[str, str]:  # fmt: skip
+    """In `compiled.derivatives`'s worker: the nlpsol options of the derivatives of the
+    `Transcription` of these arguments, serialized, their segments compiled by `cc`."""
+
+    def jit(f: ca.Function) -> ca.Function:
+        return compiled.jitted(f, cc)
+
+    if derivatives == "segments":
+        built = Transcription(shooting, n_u, intervals, nodes, weight, {}, expand=False,
+                              derivatives="segments").segment_derivative_functions(jit)  # fmt: skip
+        return {name: f.serialize() for name, f in built.items()}
+    after = None if shooting.after is None else jit(shooting.after)
+    jitted = Shooting(jit(shooting.first), shooting.segments, after, shooting.cut)
+    nlp = Transcription(jitted, n_u, intervals, nodes, weight, {}, expand=False)._nlp
+    solver = ca.nlpsol("derivatives", "ipopt", nlp, {"print_time": False, "calc_lam_p": False})
+    return {option: solver.get_function(name).serialize()
+            for name, option in _NLP_DERIVATIVES.items()}  # fmt: skip
 
 
 def _columns(a: np.ndarray, segments: int) -> np.ndarray:
@@ -902,7 +1119,8 @@ def solve(
     # Raised as KeyboardInterrupt (the CLI's Terminated for SIGTERM) once IPOPT returned,
     # at the latest after the start that was running.
     with interrupts.held() as stopped:
-        nlp = Transcription(segment, n, intervals, c, m * h, options, expand, solver)
+        nlp = Transcription(segment, n, intervals, c, m * h, options, expand, solver,
+                            compiles(segments, segment.first), derivatives_of(n))  # fmt: skip
         build_s = time.perf_counter() - t_build
         x0 = np.concatenate([q0a, v0a])
         after_digest = "none" if payload is None else f"{payload[0]}:{model_digest(payload[1])}"
@@ -912,6 +1130,8 @@ def solve(
             after_digest,
             repr((intervals, steps, c, m, h, bool(expand), solver, sorted(options.items()))),
             f"dynamics {form}",
+            # casadi's derivatives keep the keys they had (one hinge's limits, unchanged).
+            *(() if nlp.derivatives == "casadi" else (f"derivatives {nlp.derivatives}",)),
         )
         memo = StartMemo(cache, base)
 
@@ -952,6 +1172,7 @@ def solve(
             "nodes_per_interval": c,
         },  # fmt: skip
         starts=tuple(start_records(found)),
+        compiled=nlp.compiled,
     )
 
 
@@ -1384,7 +1605,7 @@ class EpisodeProblem:
         content.pop("controller", None)
         text = json.dumps(
             {
-                "format": "bound_n/4",
+                "format": "bound_n/5",
                 "scenario": content,
                 "arm": {
                     k: np.asarray(getattr(a, k)).tolist()

@@ -21,6 +21,7 @@ treated as missing and solved again.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -241,7 +242,7 @@ class _Pool:
             procs: Iterable[Any] = (getattr(self.executor, "_processes", None) or {}).values()
             for p in list(procs):
                 try:
-                    p.kill()
+                    kill_tree(p.pid)
                 except (OSError, ValueError, AttributeError):
                     pass
         self.shutdown(wait=False)
@@ -260,6 +261,26 @@ class _Pool:
 
 
 _POOL = _Pool()
+
+
+def kill_tree(pid: int) -> None:
+    """SIGKILL to `pid` and, first, to every process below it: a worker killed alone would
+    leave what it started running on (the C compiler of `optimal.compiled`, for seconds).
+    The processes below are read from Linux's /proc; elsewhere only `pid` is killed."""
+    for child in children(pid):
+        kill_tree(child)
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.kill(pid, signal.SIGKILL)
+
+
+def children(pid: int) -> list[int]:
+    """The processes `pid` started that are still there (Linux's /proc; elsewhere none)."""
+    out: list[int] = []
+    with contextlib.suppress(OSError):
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            with contextlib.suppress(OSError, ValueError):
+                out += [int(c) for c in (task / "children").read_text().split()]
+    return out
 
 
 def shutdown() -> None:
