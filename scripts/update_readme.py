@@ -319,8 +319,9 @@ def render_compiled(bench: dict) -> str:
         return "(no rows in docs/results/bench_bound_compiled.json)"
     lines = [
         "| model | n | horizon (s) | derivatives | evaluated | iterations | CPU-s of the "
-        "solving process (build + solve) | CPU-s compiling | CPU-s in all | IAE (rad s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "solving process (build + solve) | CPU-s compiling | CPU-s in all | IAE rolled out "
+        "(rad s) | IAE at the nodes (the objective) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     by_problem: dict[tuple[str, float], dict[tuple[str, bool], dict]] = {}
 
@@ -334,7 +335,8 @@ def render_compiled(bench: dict) -> str:
         lines.append(
             f"| {r['model']} | {r['n']} | {r['horizon_s']:g} | {form} "
             f"| {'compiled' if r['compiled'] else 'interpreted'} | {r['iterations']} "
-            f"| {r['cpu_s']:.1f} | {r['compile_cpu_s']:.1f} | {total(r):.1f} | {r['iae']!r} |"
+            f"| {r['cpu_s']:.1f} | {r['compile_cpu_s']:.1f} | {total(r):.1f} | {r['iae']!r} "
+            f"| {r.get('objective', float('nan')):.6g} |"
         )
     notes = []
     for (model, horizon), runs in by_problem.items():

@@ -129,3 +129,18 @@ def test_fatrop_solves_the_same_transcription_to_the_same_optimum():
                       ipopt_options={"tol": 1e-8})  # fmt: skip
     assert ipopt.success and fatrop.success
     np.testing.assert_allclose(fatrop.iae, ipopt.iae, rtol=1e-5)
+
+
+def test_a_rollout_that_leaves_its_optimum_is_not_a_limit():
+    """An arm balanced upright and undamped amplifies IPOPT's gaps between the nodes: over
+    30 s the torques, rolled out from the start, track worse than the optimum's own nodes,
+    and that solve is no limit (over 10 s the rollout holds)."""
+    model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "arm.xml"))
+    model.dof_damping[:] = 0.0
+    upright = bn.JointSines((0.1,), (1.0,), (0.0,), (np.pi,))
+    held = bn.solve(model, upright, horizon=10.0, control_dt=0.01, q0=(np.pi + 0.05,))
+    assert held.success and held.iae <= held.objective * (1 + bn.ROLLOUT_RTOL)
+    lost = bn.solve(model, upright, horizon=30.0, control_dt=0.01, q0=(np.pi + 0.05,))
+    assert lost.status == bn.ROLLOUT_STATUS and not lost.success
+    assert lost.iae > lost.objective * (1 + bn.ROLLOUT_RTOL)
+    assert all(s["status"] == bn.ROLLOUT_STATUS for s in lost.starts)

@@ -122,7 +122,8 @@ def test_the_committed_dynamics_bench_is_what_the_code_gives_and_keeps_its_optim
 def _compiled_row(compiled, cpu, compile_cpu, iae, derivatives="segments"):
     return {"model": "two_link.xml", "n": 2, "horizon_s": 10.0, "compile": "always" if compiled
             else "never", "compiled": compiled, "iterations": 44, "cpu_s": cpu,
-            "compile_cpu_s": compile_cpu, "iae": iae, "derivatives": derivatives}  # fmt: skip
+            "compile_cpu_s": compile_cpu, "iae": iae, "derivatives": derivatives,
+            "objective": 0.31}  # fmt: skip
 
 
 def test_the_compiled_table_adds_the_compilers_cpu_and_says_whether_the_bits_agree():
@@ -130,7 +131,7 @@ def test_the_compiled_table_adds_the_compilers_cpu_and_says_whether_the_bits_agr
             _compiled_row(False, 8.0, 0.0, 0.3 * (1 + 1e-12), "casadi"),
             _compiled_row(True, 4.0, 6.0, 0.3 * (1 + 3e-12), "casadi")]  # fmt: skip
     text = UPD.render_compiled({"rows": rows})
-    assert "| segments | compiled | 44 | 2.0 | 4.0 | 6.0 | 0.3 |" in text
+    assert "| segments | compiled | 44 | 2.0 | 4.0 | 6.0 | 0.3 | 0.31 |" in text
     assert "| casadi | interpreted | 44 | 8.0 | 0.0 | 8.0 |" in text
     assert "segments compiled 0.75 times the CPU (with the compiling), the same bits" in text
     assert "segments interpreted 0.75 times the CPU" in text

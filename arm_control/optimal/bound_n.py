@@ -178,6 +178,34 @@ START_BUDGET_MIN = 100
 #: (`pick`), and listed as such.
 BUDGET_STATUS = "Stopped_At_Start_Budget"
 
+#: The status of a converged solve whose torques, rolled out from the start through the
+#: transcription, track worse than its own nodes do (`ROLLOUT_RTOL`): the arm amplifies
+#: IPOPT's gaps of 1e-10 between the nodes, open loop, until the rollout leaves the
+#: optimum. Measured on seven links over 10 s (docs/limit.md): the nodes' IAE 0.0078 rad s,
+#: the rollout's 11.1, which a limit must never stand for. Not a limit (`pick`).
+ROLLOUT_STATUS = "Rollout_Diverged"
+
+#: What a limit's record says of a diverged rollout.
+ROLLOUT_MESSAGE = (
+    f"{ROLLOUT_STATUS}: the optimum's torques, rolled out open loop from the start, leave "
+    "its nodes (the arm amplifies the solver's gaps between them), so no limit was found "
+    "over this horizon; a shorter one may have one"
+)
+
+#: A converged solve whose rolled-out IAE exceeds its objective (the nodes' slacks, which
+#: sit at or above |e|) by more than this, relative, has a diverged rollout. Where the
+#: rollout holds, the two agree to about 1e-9 (tests/test_bound_n.py: 1e-6).
+ROLLOUT_RTOL = 1e-6
+
+
+def rollout_checked(status: str, success: bool, iae: float, objective: float) -> tuple[str, bool]:
+    """(status, success) of a solve whose torques rolled out give `iae` and whose nodes give
+    `objective`: ROLLOUT_STATUS, not converged, where a converged solve's rollout exceeds
+    its objective by more than ROLLOUT_RTOL (a solve read from the cache is checked too)."""
+    if success and not iae <= objective * (1 + ROLLOUT_RTOL):
+        return ROLLOUT_STATUS, False
+    return status, success
+
 
 @dataclass(frozen=True)
 class Start:
@@ -368,9 +396,10 @@ class StartMemo:
                     raise ValueError("torques off their bounds")
                 rolled, errors = nlp.roll(x0a, u, p)
                 self.hits += 1
+                iae = nlp.weight * float(np.abs(errors).sum())
+                status, success = rollout_checked(status, success, iae, objective)
                 return Solution(
-                    u=u, nodes=rolled, errors=errors,
-                    iae=nlp.weight * float(np.abs(errors).sum()), objective=objective,
+                    u=u, nodes=rolled, errors=errors, iae=iae, objective=objective,
                     status=status, success=success, iterations=iterations, solve_s=0.0,
                     cached=True,
                 )  # fmt: skip
@@ -461,11 +490,11 @@ COMPILE = "auto"
 
 #: "auto" compiles from this many instructions of casadi's virtual machine per evaluation of
 #: the NLP (shooting segments x the instructions of one segment's function). Measured
-#: (docs/limit.md): compiling the seven-link segment's derivatives takes about 35 s and
-#: saves about 1.3 ms of every segment's Hessian and Jacobian at each of some 35 IPOPT
-#: iterations, so it pays from about 1,000 segments (1 s); the seven-link segment is 2,100
-#: instructions. On two links over 10 s (1,000 segments of 1,300) it saves 2.3 CPU-s for
-#: about 6 s of compiling, so it does not.
+#: (docs/limit.md): compiling the seven-link segment's own derivatives takes 20 to 31 CPU-s
+#: and saves about 0.35 ms of every segment's Hessian and Jacobian at each of some 35 to 50
+#: IPOPT iterations (casadi's: 35 to 67 s and 1.3 ms), so it pays from about 1,500 segments
+#: (1.5 s); the seven-link segment is 2,100 instructions. On two links over 10 s (1,000
+#: segments of 1,300) it saves about 2 CPU-s for 6.6 of compiling, so it does not.
 COMPILE_FROM = 3_000_000
 
 #: How IPOPT's first and second derivatives are formed: "segments", each shooting
@@ -926,10 +955,11 @@ class Transcription:
         u = np.clip(block[c * nx : c * nx + self.n_u, :].T, lo, hi)
         nodes_opt = np.column_stack([block[: c * nx, :].T.reshape(-1, nx).T, w[self.rows * n :]])
         _, errors = self.roll(x0a, u, p)
+        iae = self.weight * float(np.abs(errors).sum())
+        status, ok = rollout_checked(status, ok, iae, objective)
         return Solution(
-            u=u, nodes=nodes_opt, errors=errors, iae=self.weight * float(np.abs(errors).sum()),
-            objective=objective, status=status, success=ok, iterations=iterations,
-            solve_s=solve_s,
+            u=u, nodes=nodes_opt, errors=errors, iae=iae, objective=objective, status=status,
+            success=ok, iterations=iterations, solve_s=solve_s,
         )  # fmt: skip
 
 
@@ -1333,7 +1363,7 @@ class ScenarioBound:
             "n_joints": len(self.joints),
             "joints": list(self.joints),
             "status": "ok" if ok else "failed",
-            "message": r.status,
+            "message": ROLLOUT_MESSAGE if r.status == ROLLOUT_STATUS else r.status,
             "iae": float(r.iae) if ok else None,
             "ise": float(r.ise_per_joint.sum()) if ok else None,
             "replay_iae": float(rp.sum()) if rp is not None and ok else None,

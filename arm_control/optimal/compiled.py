@@ -3,8 +3,8 @@
 casadi evaluates its SX functions in a virtual machine, one instruction at a time. For a
 large limit (seven links over a whole run) that virtual machine is most of the solve: the
 Hessian of the Lagrangian and the constraint Jacobian, each a map of one shooting segment's
-derivatives over thousands of segments. Compiled, the same instructions run about nine
-times faster (docs/limit.md, "Compiled derivatives").
+derivatives over thousands of segments. Compiled, the same instructions run nine to
+thirteen times faster (docs/limit.md, "The derivatives: each segment's own, and compiled").
 
 What is compiled is the segment's function and the derivative functions casadi derives from
 it (`jitted`), never the whole NLP, whose generated code grows with the horizon (154 MB of
@@ -36,10 +36,11 @@ import casadi as ca
 
 from arm_control import interrupts
 
-#: The compiler's flags: -O1 compiles the seven-link segment's derivatives in about 35 s and
-#: runs them nine times faster than casadi's virtual machine (-O0: 15 s and four times);
-#: -ffp-contract=off keeps each multiply and add rounded on its own, as the virtual machine
-#: rounds them.
+#: The compiler's flags. -O1: casadi's derivatives of the seven-link segment compile in 35
+#: to 67 s and run nine times faster than in casadi's virtual machine (-O0: 15 s and four
+#: times; -O2: 76 s and no faster), the segment's own in 20 to 31 s and about thirteen
+#: times; -ffp-contract=off keeps each multiply and add rounded on its own, as the virtual
+#: machine rounds them.
 FLAGS = ("-O1", "-ffp-contract=off")
 
 #: The compilers looked for on PATH, in order; $ARM_CONTROL_CC names another, and "none"
