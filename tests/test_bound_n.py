@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import threading
@@ -14,6 +15,7 @@ from random_arms import random_arm_xml
 
 from arm_control.errors import ModelError, OptionError
 from arm_control.optimal import bound_n as bn
+from arm_control.optimal import solves
 from arm_control.plant import rigid_body as rb
 from arm_control.resources import MODELS_DIR
 
@@ -131,7 +133,7 @@ def test_fatrop_solves_the_same_transcription_to_the_same_optimum():
     np.testing.assert_allclose(fatrop.iae, ipopt.iae, rtol=1e-5)
 
 
-def test_a_rollout_that_leaves_its_optimum_is_not_a_limit():
+def test_a_rollout_that_leaves_its_optimum_is_not_a_limit(tmp_path):
     """An arm balanced upright and undamped amplifies IPOPT's gaps between the nodes: over
     30 s the torques, rolled out from the start, track worse than the optimum's own nodes,
     and that solve is no limit (over 10 s the rollout holds)."""
@@ -140,7 +142,18 @@ def test_a_rollout_that_leaves_its_optimum_is_not_a_limit():
     upright = bn.JointSines((0.1,), (1.0,), (0.0,), (np.pi,))
     held = bn.solve(model, upright, horizon=10.0, control_dt=0.01, q0=(np.pi + 0.05,))
     assert held.success and held.iae <= held.objective * (1 + bn.ROLLOUT_RTOL)
-    lost = bn.solve(model, upright, horizon=30.0, control_dt=0.01, q0=(np.pi + 0.05,))
+    cache = solves.Cache(tmp_path / "cache")
+    lost = bn.solve(model, upright, horizon=30.0, control_dt=0.01, q0=(np.pi + 0.05,),
+                    cache=cache)  # fmt: skip
     assert lost.status == bn.ROLLOUT_STATUS and not lost.success
     assert lost.iae > lost.objective * (1 + bn.ROLLOUT_RTOL)
     assert all(s["status"] == bn.ROLLOUT_STATUS for s in lost.starts)
+    # A start cached as converged by a build without the check is checked when read back.
+    entries = list((tmp_path / "cache" / "start").rglob("*.json"))
+    assert len(entries) == 1
+    entry = json.loads(entries[0].read_text())
+    entries[0].write_text(json.dumps(entry | {"status": "Solve_Succeeded", "success": True}))
+    again = bn.solve(model, upright, horizon=30.0, control_dt=0.01, q0=(np.pi + 0.05,),
+                     cache=cache)  # fmt: skip
+    assert again.starts[0]["cached"] and again.status == bn.ROLLOUT_STATUS
+    assert not again.success and again.iae == lost.iae
