@@ -686,10 +686,11 @@ class Transcription:
         options: IPOPT's options (without the "ipopt." prefix).
         expand: expand the NLP into one SX graph (casadi's `expand`).
         solver: "ipopt" or "fatrop".
-        compile: IPOPT evaluates the Hessian, the constraint Jacobian and the gradient
-            compiled to machine code (`optimal.compiled`; ignored without a C compiler or
-            with `expand`): the same bits, faster on a large NLP, after a compile of
-            seconds to a minute when the solver is built.
+        compile: IPOPT evaluates the Hessian and the constraint Jacobian (and, with
+            casadi's derivatives, the gradient) compiled to machine code
+            (`optimal.compiled`; ignored without a C compiler or with `expand`): the same
+            bits, faster on a large NLP, after a compile of seconds to a minute when the
+            solver is built.
         derivatives: "segments" or "casadi" (`DERIVATIVES`; casadi's with `expand` or
             fatrop).
     """
@@ -713,7 +714,10 @@ class Transcription:
         b = ca.reshape(block[c * nx + n_u + c * ne :, :], ne, segs)
         x_next = ca.horzcat(xs[:, 1:], w[rows * intervals :])
         held = us if c == 1 else ca.kron(us, ca.DM.ones(1, c))
-        fx, fe = shooting.map(xs, held, ca.reshape(p, self.np, segs))
+        ps = ca.reshape(p, self.np, segs)
+        # Each segment's node, torque and signals (nx, nu, np by segments), for its derivatives.
+        self._segment_inputs = (xs, held, ps)
+        fx, fe = shooting.map(xs, held, ps)
         # x_next - F: the gap-closing form fatrop's structure detection reads.
         g = ca.vec(ca.vertcat(x_next - fx, fe - a + b))
         objective = ca.sum1(ca.sum2(a + b))
@@ -779,15 +783,11 @@ class Transcription:
         w[j rows + k nx ...], u_j at w[j rows + c nx ...], its slacks after, and its
         constraints at g[s (nx + ne) ...]. The u-u blocks of an interval's c segments are
         summed."""
-        c, nx, ne, nu, n_int = self.nodes, self.nx, self.ne, self.n_u, self.intervals
+        c, nx, ne, nu = self.nodes, self.nx, self.ne, self.n_u
         segs, rows, nz = self.segments, self.rows, self.nx + self.n_u
         w, p, g = self._nlp["x"], self._nlp["p"], self._nlp["g"]
         n_w, n_g = int(w.numel()), int(g.numel())
-        block = ca.reshape(w[: rows * n_int], rows, n_int)
-        xs = ca.reshape(block[: c * nx, :], nx, segs)
-        us = block[c * nx : c * nx + nu, :]
-        held = us if c == 1 else ca.kron(us, ca.DM.ones(1, c))
-        ps = ca.reshape(p, self.np, segs)
+        xs, held, ps = self._segment_inputs
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
         lam = ca.reshape(lam_g, nx + ne, segs)
         jacs, hessians = [], []
@@ -967,7 +967,8 @@ def compiles(segments: int, segment: ca.Function) -> bool:
     """Whether a limit of `segments` shooting segments of this function is compiled: by
     $ARM_CONTROL_COMPILE where it is set, else by `COMPILE` (with `COMPILE_FROM`), a C
     compiler permitting."""
-    mode, named = os.environ.get(compiled.MODE_ENV) or COMPILE, os.environ.get(compiled.MODE_ENV)
+    named = os.environ.get(compiled.MODE_ENV)
+    mode = named or COMPILE
     if mode not in ("auto", "always", "never"):
         what = f"${compiled.MODE_ENV}" if named else "bound_n.COMPILE"
         raise OptionError(f"{what} must be auto, always or never, got {mode!r}")

@@ -28,8 +28,6 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from typing import Any
 
 import casadi as ca
@@ -100,20 +98,10 @@ def derivatives(build: Callable[..., dict[str, str]], *args: Any) -> dict[str, c
     if solves._IN_WORKER[0]:  # a pool's worker, which its parent kills on a signal
         texts = build(*args)
         return {name: ca.Function.deserialize(t) for name, t in texts.items()}
-    saved = {k: os.environ.get(k) for k in solves._ONE_THREAD}
-    os.environ.update(solves._ONE_THREAD)
-    try:
-        pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
-                                   initializer=solves._worker_start)  # fmt: skip
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    pool = solves._Pool()  # a worker of its own: one BLAS thread, killed with what it runs
     done = False
     try:
-        future = pool.submit(build, *args)
+        future = pool.get(1).submit(build, *args)
         while not future.done():
             if interrupts.pending():
                 raise KeyboardInterrupt
@@ -121,8 +109,8 @@ def derivatives(build: Callable[..., dict[str, str]], *args: Any) -> dict[str, c
         texts = future.result()
         done = True
     finally:
-        if not done:
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                solves.kill_tree(p.pid)
-        pool.shutdown(wait=done, cancel_futures=True)
+        if done:
+            pool.shutdown()
+        else:
+            pool.kill()
     return {name: ca.Function.deserialize(text) for name, text in texts.items()}
